@@ -1,0 +1,38 @@
+# `make compare` and `make test` each do all set-up on a fresh machine (scripts/setup.sh),
+# and skip it in well under 2 s when nothing changed (the stamp file).
+VENV    := .venv
+STAMP   := $(VENV)/.setup-stamp
+BSTAMP  := $(VENV)/.browser-stamp
+PYBIN   := $(VENV)/bin
+OUT     ?= out
+JOBS    ?= $(shell nproc 2>/dev/null || echo 2)
+
+.PHONY: setup compare test lint addon clean
+
+$(STAMP): requirements.lock pyproject.toml scripts/setup.sh
+	scripts/setup.sh
+	@touch $@
+
+setup: $(STAMP)
+	@command -v povray >/dev/null 2>&1 || scripts/setup.sh
+
+# The report's browser test needs Debian's chromium.
+$(BSTAMP): $(STAMP)
+	scripts/setup.sh --browser
+	@touch $@
+
+compare: setup
+	$(PYBIN)/phong-approx run --scenes all --methods all --out $(OUT) --jobs $(JOBS)
+
+lint: setup
+	$(PYBIN)/ruff check .
+
+test: setup $(BSTAMP)
+	$(PYBIN)/ruff check .
+	$(PYBIN)/python -m pytest -q
+
+addon: setup
+	$(PYBIN)/python scripts/build_addon.py --out dist
+
+clean:
+	rm -rf $(OUT) dist build .pytest_cache

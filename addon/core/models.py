@@ -1,0 +1,404 @@
+"""Every specular model, defined once as data.
+
+A model is a straight-line program (:class:`Method`): a tuple of :class:`Op` in SSA form over
+two inputs, ``t`` = cos γ (R·L in POV-Ray's terms) and ``n`` (the Phong exponent, POV-Ray's
+``phong_size``). Everything else reads these definitions:
+
+* :func:`evaluate` runs a program with numpy (float32 or float64);
+* the Blender node builder (``phong_approx.blender``) turns each op into one node;
+* :func:`op_counts` counts the cost by kind of operation for the analysis.
+
+The op set is deliberately what a Blender Math node (and a shading language) offers, with the
+*safe* semantics Cycles uses (``svm_math_util.h``): ``log2`` of a value ≤ 0 is 0, ``div`` by 0
+is 0, ``sqrt`` of a negative is 0, ``acos`` clamps. The programs are written so that those
+guards never decide a result (inputs are clamped first), which keeps numpy and Blender equal to
+float32 precision.
+
+Notation follows the paper (Hast, Romanyuk, Lyashenko): x = n·log2(cos γ), eq. (2); the
+log form Ω, eq. (3); the quadratics f1 and f2 and the adherent point, eq. (5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Union
+
+import numpy as np
+
+Arg = Union[str, float]
+
+# Smallest cosine fed to log2: keeps x finite (about -100·n) for t ≤ 0 without a branch.
+# 2**-100 is exact in float32 and far below any visible value of cos^n.
+T_MIN = 2.0**-100
+
+LOG2E = 1.0 / math.log(2.0)
+HALF_PI = math.pi / 2.0
+
+# kind of every op, for the cost table (analysis) and for readers of the definitions
+OP_KIND = {
+    "add": "mad", "sub": "mad", "mul": "mad", "fma": "mad",
+    "max": "select", "min": "select", "lt": "select", "select": "select",
+    "div": "division",
+    "log2": "log2", "exp2": "exp2", "pow": "pow",
+    "sqrt": "sqrt",
+    "cos": "trig", "acos": "trig",
+}
+# number of operands of each op
+OP_ARITY = {
+    "add": 2, "sub": 2, "mul": 2, "fma": 3, "max": 2, "min": 2, "lt": 2, "select": 3,
+    "div": 2, "log2": 1, "exp2": 1, "pow": 2, "sqrt": 1, "cos": 1, "acos": 1,
+}
+COST_KINDS = ("log2", "exp2", "pow", "mad", "select", "division", "sqrt", "trig")
+INPUTS = ("t", "n")
+
+
+@dataclass(frozen=True)
+class Op:
+    """``out = op(*args)``; an arg is the name of an input or earlier op, or a constant.
+
+    Semantics (``fma(a, b, c) = a·b + c``; ``lt(a, b) = 1 if a < b else 0``;
+    ``select(c, a, b) = a if c > 0.5 else b``): see :func:`_apply`.
+    """
+
+    out: str
+    op: str
+    args: tuple[Arg, ...]
+
+    def __post_init__(self):
+        if self.op not in OP_ARITY:
+            raise ValueError(f"unknown op {self.op!r} (for {self.out!r})")
+        if len(self.args) != OP_ARITY[self.op]:
+            raise ValueError(f"op {self.op!r} for {self.out!r} takes {OP_ARITY[self.op]} args")
+
+
+@dataclass(frozen=True)
+class Method:
+    """One specular model: its program, the name of its result, and what it is."""
+
+    id: str
+    title: str
+    ops: tuple[Op, ...]
+    output: str
+    doc: str = ""
+    reference: str = ""
+    params: dict = field(default_factory=dict)
+    # Coefficients of piecewise quadratics in x, for the analysis and the fitter:
+    # ((x_lo, x_hi, (c0, c1, c2)), ...), value 0 below the last x_lo.
+    pieces: tuple = ()
+
+    @property
+    def uses_x(self) -> bool:
+        return any(o.out == "x" for o in self.ops)
+
+
+# --- building blocks -------------------------------------------------------------------------
+
+def _x_prologue() -> list[Op]:
+    """x = n·log2(max(t, T_MIN)), eq. (2); the clamp makes t ≤ 0 give a very negative x."""
+    return [Op("tc", "max", ("t", T_MIN)), Op("lt2", "log2", ("tc",)), Op("x", "mul", ("n", "lt2"))]
+
+
+def _quadratic(prefix: str, coeffs: tuple[float, float, float]) -> tuple[list[Op], str]:
+    """c0 + c1·x + c2·x² by Horner: two fused multiply-adds."""
+    c0, c1, c2 = coeffs
+    return [Op(f"{prefix}a", "fma", (c2, "x", c1)), Op(f"{prefix}", "fma", (f"{prefix}a", "x", c0))], prefix
+
+
+def piecewise_quadratic_ops(pieces) -> tuple[list[Op], str]:
+    """Program for a piecewise quadratic in x.
+
+    ``pieces`` is ordered from x = 0 downwards, ``((lo, hi, (c0, c1, c2)), ...)``; the result is
+    the first piece whose ``lo`` ≤ x, and 0 below the last ``lo`` (the cut-off). Only
+    multiply-adds and compare/selects: no division, no angle.
+    """
+    ops = _x_prologue()
+    names = []
+    for i, (_lo, _hi, coeffs) in enumerate(pieces):
+        q, name = _quadratic(f"q{i}", coeffs)
+        ops += q
+        names.append(name)
+    # select from the deepest piece upwards: below lo_i take what is below, else piece i
+    acc: Arg = 0.0
+    for i in reversed(range(len(pieces))):
+        lo = pieces[i][0]
+        ops.append(Op(f"b{i}", "lt", ("x", lo)))
+        ops.append(Op(f"s{i}", "select", (f"b{i}", acc, names[i])))
+        acc = f"s{i}"
+    ops.append(Op("y", "max", (acc, 0.0)))
+    return ops, "y"
+
+
+# --- the methods -----------------------------------------------------------------------------
+
+def _exact() -> Method:
+    return Method(
+        "exact", "Exact cos^n",
+        (Op("tc", "max", ("t", 0.0)), Op("y", "pow", ("tc", "n"))), "y",
+        doc="max(t, 0)^n, eq. (1)'s specular term as POV-Ray computes it (phong·(R·L)^phong_size).",
+        reference="Phong 1975; POV-Ray 3.7",
+    )
+
+
+def _paper_log() -> Method:
+    ops = _x_prologue() + [
+        Op("om", "sub", (1.0, "x")),
+        Op("lg", "log2", ("om",)),
+        Op("w", "fma", ("lg", -0.5, 1.0)),
+        Op("y", "max", ("w", 0.0)),
+    ]
+    return Method(
+        "paper-log", "Paper: log form Ω",
+        tuple(ops), "y",
+        doc=(
+            "Ω = 1 − ½·log2(1 − x), eq. (3), fitted to 2^x on [−1, 0] and used over the whole range. "
+            "Ω reaches 0 at x = −3 and is negative below (log2(1 − x) > 2), so the result is "
+            "clamped at 0 there: a negative highlight would darken the surface."
+        ),
+        reference="Hast, Romanyuk, Lyashenko, eq. (3)",
+    )
+
+
+# The paper's printed f1 and f2 (section "The Solution"), and the intervals it gives them.
+PAPER_F1 = (1.0, 0.617, 0.124)
+PAPER_F2 = (0.64, 0.227, 0.02)
+PAPER_SWITCH = -2.0
+PAPER_CUTOFF = -8.0  # q = 8: cos^n γ = 2^-8 is the edge of the blooming zone
+
+
+def _paper_quadratic() -> Method:
+    pieces = ((PAPER_SWITCH, 0.0, PAPER_F1), (PAPER_CUTOFF, PAPER_SWITCH, PAPER_F2))
+    ops, out = piecewise_quadratic_ops(pieces)
+    vertex = -PAPER_F2[1] / (2 * PAPER_F2[2])
+    return Method(
+        "paper-quadratic", "Paper: quadratics f1, f2",
+        tuple(ops), out,
+        doc=(
+            "f1 = 1 + 0.617x + 0.124x² on [−2, 0] and f2 = 0.64 + 0.227x + 0.02x² on [−8, −2], as printed. "
+            "We switch at x = −2, the printed interval boundary (eq. (5)'s adherent point uses other "
+            "coefficients, 0.645 and 0.232, and does not lie at −2). Below x = −8 (the q = 8 level) the "
+            f"result is 0. f2 has its vertex at x = {vertex:.3f} and turns upward below it (to 0.104 at "
+            "x = −8, the artefact the paper itself names); we keep that, as printed, and only clamp its "
+            "slightly negative minimum (−0.0041) at 0."
+        ),
+        reference="Hast, Romanyuk, Lyashenko, f1, f2 and eq. (5)",
+        pieces=pieces,
+    )
+
+
+def _schlick() -> Method:
+    ops = (
+        Op("tc", "max", ("t", 0.0)),
+        Op("omt", "sub", (1.0, "tc")),
+        Op("d", "fma", ("n", "omt", "tc")),
+        Op("y", "div", ("tc", "d")),
+    )
+    return Method(
+        "schlick", "Schlick 1994",
+        ops, "y",
+        doc="t / (n − n·t + t): one division, no power.",
+        reference="C. Schlick, A Fast Alternative to Phong's Specular Model, Graphics Gems IV (1994)",
+    )
+
+
+def _lyon(k: int = 3) -> Method:
+    ops = [
+        Op("tc", "max", ("t", 0.0)),
+        Op("omt", "sub", (1.0, "tc")),
+        Op("nk", "mul", ("n", 1.0 / 2**k)),
+        Op("m", "mul", ("nk", "omt")),
+        Op("b", "sub", (1.0, "m")),
+        Op("c0", "max", ("b", 0.0)),
+    ]
+    for i in range(k):
+        ops.append(Op(f"c{i + 1}", "mul", (f"c{i}", f"c{i}")))
+    return Method(
+        "lyon", f"Lyon 1993 (k = {k})",
+        tuple(ops), f"c{k}",
+        doc=f"max(0, 1 − n·(1 − t)/2^k)^(2^k) with k = {k}: {k} squarings, no division.",
+        reference="R. F. Lyon, Phong Shading Reformulation for Hardware Renderer Simplification, "
+        "Apple Technical Report 43 (1993)",
+        params={"k": k},
+    )
+
+
+def _romanyuk(k: int = 2) -> Method:
+    ops = [
+        Op("tc", "max", ("t", -1.0)),
+        Op("tcc", "min", ("tc", 1.0)),
+        Op("g", "acos", ("tcc",)),
+        Op("nk", "mul", ("n", 1.0 / k)),
+        Op("s", "sqrt", ("nk",)),
+        Op("a0", "mul", ("s", "g")),
+        Op("a", "min", ("a0", HALF_PI)),
+        Op("c", "cos", ("a",)),
+        Op("p1", "max", ("c", 0.0)),
+    ]
+    for i in range(1, k):
+        ops.append(Op(f"p{i + 1}", "mul", (f"p{i}", "p1")))
+    return Method(
+        "romanyuk", f"Romanyuk (k = {k})",
+        tuple(ops), f"p{k}",
+        doc=(
+            f"cos^k(√(n/k)·γ) with k = {k}, the paper's reference [3]: the same Gaussian fall-off as "
+            "cos^n γ near γ = 0 (both ≈ exp(−n·γ²/2)); 0 once the argument reaches π/2. k = 2 keeps "
+            "the power to one multiply; it needs the angle γ (acos) and a cosine."
+        ),
+        reference="O. N. Romanyuk, A. V. Chorny (2004), ref. [3] of the paper",
+        params={"k": k},
+    )
+
+
+SG_OFFSET = 0.775
+
+
+def _spherical_gaussian() -> Method:
+    ops = (
+        Op("tc", "max", ("t", 0.0)),
+        Op("tm1", "sub", ("tc", 1.0)),
+        Op("ne", "fma", ("n", LOG2E, SG_OFFSET * LOG2E)),
+        Op("e", "mul", ("ne", "tm1")),
+        Op("y", "exp2", ("e",)),
+    )
+    return Method(
+        "spherical-gaussian", "Spherical Gaussian",
+        ops, "y",
+        doc="exp((n + 0.775)·(t − 1)), evaluated as exp2 (log2 e folded into the constants).",
+        reference="Spherical-Gaussian Phong lobe of real-time engines (e.g. Lagarde, 2012)",
+    )
+
+
+# Our refits: piecewise quadratics in x, minimax under the constraints (continuous, monotone,
+# exactly 1 at x = 0, exactly 0 beyond the cut-off), produced by `phong-approx fit --segments K`.
+# tests/test_fit.py checks that the fitter reproduces them.
+REFIT_PIECES: dict[int, tuple] = {}
+
+
+def _refit(k: int) -> Method:
+    pieces = REFIT_PIECES[k]
+    ops, out = piecewise_quadratic_ops(pieces)
+    return Method(
+        f"refit-{k}", f"Refit, {k} quadratics",
+        tuple(ops), out,
+        doc=(
+            f"Our minimax piecewise quadratic in x with {k} segments, continuous, monotone, exactly 1 "
+            f"at x = 0 and 0 below the cut-off x = {pieces[-1][0]:.4g}; same operations as the paper's f1/f2."
+        ),
+        reference="this project (phong-approx fit)",
+        pieces=pieces,
+    )
+
+
+def _build() -> dict[str, Method]:
+    ms = [_exact(), _paper_log(), _paper_quadratic(), _schlick(), _lyon(), _romanyuk(), _spherical_gaussian()]
+    ms += [_refit(k) for k in sorted(REFIT_PIECES)]
+    return {m.id: m for m in ms}
+
+
+# filled at the bottom, once REFIT_PIECES is known
+METHODS: dict[str, Method] = {}
+
+
+def get(method_id: str) -> Method:
+    try:
+        return METHODS[method_id]
+    except KeyError:
+        raise KeyError(f"unknown method {method_id!r}; known: {', '.join(METHODS)}") from None
+
+
+# --- numpy evaluation ------------------------------------------------------------------------
+
+def _apply(op: str, a, dtype):
+    """One op with Cycles' safe semantics (svm_math_util.h), in ``dtype``."""
+    with np.errstate(all="ignore"):
+        if op == "add":
+            return a[0] + a[1]
+        if op == "sub":
+            return a[0] - a[1]
+        if op == "mul":
+            return a[0] * a[1]
+        if op == "fma":
+            return a[0] * a[1] + a[2]
+        if op == "max":
+            return np.maximum(a[0], a[1])
+        if op == "min":
+            return np.minimum(a[0], a[1])
+        if op == "lt":
+            return (a[0] < a[1]).astype(dtype)
+        if op == "select":
+            return np.where(a[0] > 0.5, a[1], a[2]).astype(dtype)
+        if op == "div":
+            safe = np.where(a[1] == 0, dtype(1), a[1])
+            return np.where(a[1] == 0, dtype(0), a[0] / safe)
+        if op == "log2":
+            pos = a[0] > 0
+            return np.where(pos, np.log2(np.where(pos, a[0], dtype(1))), dtype(0))
+        if op == "exp2":
+            return np.exp2(a[0])
+        if op == "pow":
+            base, e = np.broadcast_arrays(a[0], a[1])
+            bad = (base < 0) & (e != np.floor(e))
+            return np.where(bad, dtype(0), np.power(np.where(bad, dtype(1), base), e))
+        if op == "sqrt":
+            return np.sqrt(np.maximum(a[0], dtype(0)))
+        if op == "cos":
+            return np.cos(a[0])
+        if op == "acos":
+            return np.arccos(np.clip(a[0], dtype(-1), dtype(1)))
+    raise ValueError(op)
+
+
+def run_program(method: Method, t, n, dtype=np.float64, outputs=None) -> dict:
+    """All values of ``method``'s program (broadcast over t and n); ``outputs`` names the ones wanted."""
+    dtype = np.dtype(dtype).type
+    env = {"t": np.asarray(t, dtype=dtype), "n": np.asarray(n, dtype=dtype)}
+    for o in method.ops:
+        args = [env[a] if isinstance(a, str) else dtype(a) for a in o.args]
+        env[o.out] = np.asarray(_apply(o.op, args, dtype), dtype=dtype)
+    if outputs is None:
+        return env
+    return {k: env[k] for k in outputs}
+
+
+def evaluate(method_id: str | Method, t, n, dtype=np.float64) -> np.ndarray:
+    """The specular factor of a method at cosines ``t`` and exponents ``n`` (broadcast)."""
+    m = method_id if isinstance(method_id, Method) else get(method_id)
+    return run_program(m, t, n, dtype)[m.output]
+
+
+def x_of(t, n, dtype=np.float64) -> np.ndarray:
+    """x = n·log2(max(t, T_MIN)), eq. (2), exactly as every method and node group computes it."""
+    prog = Method("x", "x", tuple(_x_prologue()), "x")
+    return run_program(prog, t, n, dtype)["x"]
+
+
+def op_counts(method_id: str | Method) -> dict[str, int]:
+    """Cost of one evaluation, by kind of operation (COST_KINDS)."""
+    m = method_id if isinstance(method_id, Method) else get(method_id)
+    counts = dict.fromkeys(COST_KINDS, 0)
+    for o in m.ops:
+        counts[OP_KIND[o.op]] += 1
+    return counts
+
+
+def needs_division(method_id) -> bool:
+    return op_counts(method_id)["division"] > 0
+
+
+def needs_angle(method_id) -> bool:
+    return op_counts(method_id)["trig"] > 0
+
+
+def piecewise_eval(pieces, x) -> np.ndarray:
+    """Direct evaluation of a piecewise quadratic (for the analysis and the fitter, float64)."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.zeros_like(x)
+    done = np.zeros(x.shape, dtype=bool)
+    for lo, _hi, (c0, c1, c2) in pieces:
+        sel = (~done) & (x >= lo)
+        y[sel] = c0 + c1 * x[sel] + c2 * x[sel] ** 2
+        done |= sel
+    return np.maximum(y, 0.0)
+
+
+METHODS.update(_build())

@@ -1,0 +1,1 @@
+"""Phong Approx pipeline: analysis, scenes, export to POV-Ray, renders, comparison, report."""
