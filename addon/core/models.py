@@ -22,11 +22,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Union
 
 import numpy as np
 
-Arg = Union[str, float]
+Arg = str | float
 
 # Smallest cosine fed to log2: keeps x finite (about -100·n) for t ≤ 0 without a branch.
 # 2**-100 is exact in float32 and far below any visible value of cos^n.
@@ -271,7 +270,23 @@ def _spherical_gaussian() -> Method:
 # Our refits: piecewise quadratics in x, minimax under the constraints (continuous, monotone,
 # exactly 1 at x = 0, exactly 0 beyond the cut-off), produced by `phong-approx fit --segments K`.
 # tests/test_fit.py checks that the fitter reproduces them.
-REFIT_PIECES: dict[int, tuple] = {}
+REFIT_PIECES: dict[int, tuple] = {
+    2: (
+        (-2.1773, 0.0, (1.0, 0.6161491, 0.1178796)),
+        (-6.3166, -2.1773, (0.5059822991405786, 0.16020615731863586, 0.01268128)),
+    ),
+    3: (
+        (-1.4544, 0.0, (1.0, 0.6528732, 0.1483487)),
+        (-3.6541, -1.4544, (0.7785517524154624, 0.3464465, 0.04234911)),
+        (-7.7932, -3.6541, (0.2767389742523409, 0.07101965510887971, 0.004556452)),
+    ),
+    4: (
+        (-1.0863, 0.0, (1.0, 0.6684727, 0.1668396)),
+        (-2.5435, -1.0863, (0.8854124013469359, 0.4569716, 0.0692452)),
+        (-4.753, -2.5435, (0.565015652012021, 0.2051527, 0.01976534)),
+        (-8.8922, -4.753, (0.16818324970482612, 0.03782611480866108, 0.002126869)),
+    ),
+}
 
 
 def _refit(k: int) -> Method:

@@ -1,0 +1,136 @@
+"""The fitter: it reproduces the shipped refits, meets the constraints, and the refits meet their targets."""
+
+import math
+
+import numpy as np
+import pytest
+from phong_approx.core import models
+from phong_pipeline import fit
+
+# Reproduction tolerance: knots are shipped rounded to 4 decimals, so one unit there; coefficients
+# within 1e-4 (a one-unit knot shift moves them by about that much). The run is deterministic, so on
+# the pinned scipy the match is exact; the tolerance only absorbs platform noise in the LP solver.
+KNOT_TOL = 1e-4 + 1e-12
+COEFF_TOL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def fits():
+    return {k: fit.fit(k) for k in (2, 3, 4)}
+
+
+def _max_error_all_x(method_id):
+    """Independent of the fitter: the method's program over x ∈ [-60, 0], via t = 2^x, n = 1."""
+    xs = np.concatenate([np.linspace(-14.0, 0.0, 1_400_001), np.linspace(-60.0, -14.0, 4601)])
+    return float(np.max(np.abs(models.evaluate(method_id, np.exp2(xs), 1.0) - np.exp2(xs))))
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_fit_reproduces_shipped_refits(fits, k):
+    got = fits[k].pieces
+    shipped = models.REFIT_PIECES[k]
+    assert len(got) == len(shipped) == k
+    for (lo, hi, c), (slo, shi, sc) in zip(got, shipped, strict=True):
+        assert abs(lo - slo) <= KNOT_TOL and abs(hi - shi) <= KNOT_TOL
+        assert np.max(np.abs(np.array(c) - np.array(sc))) <= COEFF_TOL, (k, c, sc)
+    assert fits[k].check["max_abs_error"] == pytest.approx(_max_error_all_x(f"refit-{k}"), abs=2e-6)
+
+
+def test_refit_targets():
+    e4 = _max_error_all_x("refit-4")
+    e3 = _max_error_all_x("refit-3")
+    e2 = _max_error_all_x("refit-2")
+    assert e4 <= 0.0025           # the issue's target
+    # The issue asks refit-3 ≤ 0.005; under its constraints (1 at 0, continuous, 0 at the cut-off) the
+    # optimum is 0.00524 (see test_refit3_constrained_optimum): we hold the fitted value to that.
+    assert e3 <= 0.00525
+    assert e2 < 0.0154            # better than the paper's f1 alone on [-2, 0]
+    assert e4 < e3 < e2
+
+
+def test_refit3_constrained_optimum():
+    """Different starts of the knot search all end at ≈ 0.00524 > 0.005: the constraints, not the
+    search, decide (when investigated: dropping p(0) = 1 reaches 0.00487, dropping continuity 0.00404)."""
+    for start in ([0.0, -1.2, -3.3, -7.2], [0.0, -1.7, -4.0, -8.4], [0.0, -1.0, -2.8, -6.8]):
+        from scipy.optimize import minimize
+
+        def obj(z):
+            return fit.solve_lp(np.concatenate([[0.0], -np.cumsum(np.exp(z))]))[0]
+
+        z0 = np.log(-np.diff(start))
+        r = minimize(obj, z0, method="Nelder-Mead", options={"xatol": 1e-5, "fatol": 1e-10, "maxfev": 900})
+        assert 0.00522 <= r.fun <= 0.00526, (start, r.fun)
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_fit_meets_constraints_exactly(fits, k):
+    pieces = fits[k].pieces
+    assert pieces[0][2][0] == 1.0 and pieces[0][1] == 0.0
+    for (lo, _hi, c), (_lo2, hi2, c2) in zip(pieces, pieces[1:], strict=False):
+        assert hi2 == lo
+        assert abs(np.polyval(c[::-1], lo) - np.polyval(c2[::-1], lo)) <= 1e-12
+    assert abs(np.polyval(pieces[-1][2][::-1], pieces[-1][0])) <= 1e-12
+    assert fits[k].check["min_end_slope"] >= 0.0
+    # tail: below the cut-off the error is 2^x, largest at the cut-off, and no piece does worse
+    assert fits[k].check["max_abs_error"] >= 2.0 ** fits[k].cutoff
+    # the fit is near-equioscillating: the LP's grid error is within 0.1% of the fine-grid error
+    assert fits[k].check["max_abs_error"] == pytest.approx(fits[k].lp_error, rel=1e-3)
+
+
+def test_solve_lp_equalities_and_single_linear_piece():
+    # degree 1, one piece, p(0) = 1 and p(c) = 0 leave no freedom: p = 1 − x/c
+    for c in (-3.0, -5.5):
+        err, coeffs = fit.solve_lp([0.0, c], degree=1)
+        np.testing.assert_allclose(coeffs[0], [1.0, -1.0 / c], atol=1e-9)
+        xs = fit._cheb_grid(c, 0.0, fit.SEARCH_GRID)
+        assert err == pytest.approx(np.max(np.abs(1 - xs / c - np.exp2(xs))), abs=1e-9)
+    # quadratic pieces on fixed knots: constraints hold, slopes at the ends ≥ the margin
+    b = [0.0, -1.5, -4.0, -8.0]
+    err, coeffs = fit.solve_lp(b)
+    assert coeffs[0][0] == pytest.approx(1.0, abs=1e-12)
+    for i in range(2):
+        assert np.polyval(coeffs[i][::-1], b[i + 1]) == pytest.approx(np.polyval(coeffs[i + 1][::-1], b[i + 1]),
+                                                                     abs=1e-9)
+    assert np.polyval(coeffs[2][::-1], -8.0) == pytest.approx(0.0, abs=1e-9)
+    for i in range(3):
+        for xv in (b[i], b[i + 1]):
+            assert coeffs[i][1] + 2 * coeffs[i][2] * xv >= fit.DERIV_MARGIN - 1e-9
+    assert err >= 2.0**-8
+
+
+def test_fixed_cutoff_and_degree_one():
+    r = fit.fit(3, cutoff=-8.0)
+    assert r.cutoff == -8.0 and r.pieces[-1][0] == -8.0
+    assert r.check["max_abs_error"] >= 2.0**-8
+    r1 = fit.fit(2, degree=1)
+    assert all(len(c) == 2 for _lo, _hi, c in r1.pieces)
+    assert r1.check["min_end_slope"] >= 0.0
+    assert r1.check["max_abs_error"] > _max_error_all_x("refit-2")   # lines do worse than quadratics
+    with pytest.raises(ValueError, match="degree 3"):
+        fit.fit(2, degree=3)
+
+
+def test_paper_chebyshev_is_the_interpolant_at_chebyshev_nodes():
+    # the formula with the −c0/2 term is Chebyshev interpolation: exact at the K nodes, exact for
+    # polynomials of degree < K
+    for a, b in ((-2.0, 0.0), (-8.0, -2.0)):
+        c = fit.paper_chebyshev(a, b, 3)
+        nodes = 0.5 * (b + a) + 0.5 * (b - a) * np.cos(np.pi * (np.arange(1, 4) - 0.5) / 3)
+        np.testing.assert_allclose(np.polyval(c[::-1], nodes), np.exp2(nodes), atol=1e-12)
+        q = (0.3, -0.2, 0.05)
+        np.testing.assert_allclose(fit.paper_chebyshev(a, b, 3, f=lambda x, q=q: q[0] + q[1] * x + q[2] * x * x),
+                                   q, atol=1e-12)
+    # and independently via numpy's Chebyshev interpolation on [-2, 0]
+    ref = np.polynomial.Chebyshev.interpolate(np.exp2, 2, domain=[-2.0, 0.0]).convert(
+        kind=np.polynomial.Polynomial).coef
+    np.testing.assert_allclose(fit.paper_chebyshev(-2.0, 0.0, 3), ref, atol=1e-12)
+
+
+def test_paper_construction_rows():
+    rows = {r["name"]: r for r in fit.paper_construction()}
+    assert rows["f1"]["printed"] == list(models.PAPER_F1)
+    assert rows["f2"]["interval"] == [-8.0, -2.0]
+    # printed f2's error on its interval: at x = -8, f2 = 0.104 against 2^-8
+    assert rows["f2"]["printed_max_abs_error"] == pytest.approx(0.104 - 2.0**-8, abs=1e-9)
+    assert rows["f2"]["chebyshev_max_abs_error"] < rows["f2"]["printed_max_abs_error"] / 3
+    assert math.isclose(rows["f1"]["chebyshev"][0], 0.9915, abs_tol=1e-4)

@@ -1,0 +1,34 @@
+"""The set-up script refuses a Python other than 3.11 with a clear message, before touching anything."""
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_setup_refuses_other_python(tmp_path):
+    fake_bin = tmp_path / "bin"
+    fake_bin.mkdir()
+    # a python3 that claims 3.10 and fails the version check, and no python3.11 on PATH
+    fake = fake_bin / "python3"
+    fake.write_text('#!/bin/sh\nif [ "$1" = "--version" ]; then echo "Python 3.10.99"; exit 0; fi\nexit 1\n')
+    fake.chmod(0o755)
+    # only the tools the script needs, so that no real python is found
+    for tool in ("dirname", "id", "rm", "env"):
+        (fake_bin / tool).symlink_to(shutil.which(tool))
+    venv = tmp_path / "venv"
+    env = {"PATH": str(fake_bin), "VENV": str(venv), "HOME": str(tmp_path)}
+    p = subprocess.run([shutil.which("bash"), str(REPO / "scripts" / "setup.sh")], env=env, capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
+    assert "Python 3.11 is required" in p.stderr
+    assert "Python 3.10.99" in p.stderr
+    assert not venv.exists()
+
+
+def test_setup_is_fast_noop_target_exists():
+    # `make -n setup` on a set-up tree plans no set-up command (the stamp is newer than its inputs)
+    p = subprocess.run(["make", "-n", "setup"], cwd=REPO, capture_output=True, text=True, env={**os.environ})
+    assert p.returncode == 0
+    assert "scripts/setup.sh" not in p.stdout.replace("command -v povray >/dev/null 2>&1 || scripts/setup.sh", "")
