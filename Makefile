@@ -21,13 +21,18 @@ $(BSTAMP): $(STAMP)
 	scripts/setup.sh --browser
 	@touch $@
 
+# The add-on is also tested on Blender 4.2 LTS: a second cached venv with the newest 4.2.x bpy.
+BPY42   := .venv-bpy42/.bpy42-stamp
+$(BPY42): scripts/setup_bpy42.sh
+	scripts/setup_bpy42.sh
+
 compare: setup
 	$(PYBIN)/phong-approx run --scenes all --methods all --out $(OUT) --jobs $(JOBS)
 
 lint: setup
 	$(PYBIN)/ruff check .
 
-test: setup $(BSTAMP)
+test: setup $(BSTAMP) $(BPY42)
 	$(PYBIN)/ruff check .
 	$(PYBIN)/python -m pytest -q
 

@@ -20,23 +20,8 @@ if [ "${1:-}" = "--browser" ]; then
   exit 0
 fi
 
-find_python() {
-  for cand in "${PYTHON:-}" python3.11 python3; do
-    [ -n "$cand" ] || continue
-    command -v "$cand" >/dev/null 2>&1 || continue
-    if "$cand" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
-      echo "$cand"; return 0
-    fi
-  done
-  return 1
-}
-
-if ! PY=$(find_python); then
-  found=$(python3 --version 2>&1 || echo "no python3")
-  echo "error: Python 3.11 is required (bpy 5.0.1 is built for CPython 3.11 only); found: $found." >&2
-  echo "       Install python3.11, or set PYTHON=/path/to/python3.11, then run make again." >&2
-  exit 2
-fi
+. scripts/find_python.sh
+require_python "the project venv $VENV"
 
 if [ -x "$VENV/bin/python" ] && ! "$VENV/bin/python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
   echo "setup: $VENV is not Python 3.11; recreating it" >&2

@@ -93,7 +93,7 @@ class Method:
 
 # --- building blocks -------------------------------------------------------------------------
 
-def _x_prologue() -> list[Op]:
+def x_prologue() -> list[Op]:
     """x = n·log2(max(t, T_MIN)), eq. (2); the clamp makes t ≤ 0 give a very negative x."""
     return [Op("tc", "max", ("t", T_MIN)), Op("lt2", "log2", ("tc",)), Op("x", "mul", ("n", "lt2"))]
 
@@ -111,7 +111,7 @@ def piecewise_quadratic_ops(pieces) -> tuple[list[Op], str]:
     the first piece whose ``lo`` ≤ x, and 0 below the last ``lo`` (the cut-off). Only
     multiply-adds and compare/selects: no division, no angle.
     """
-    ops = _x_prologue()
+    ops = x_prologue()
     names = []
     for i, (_lo, _hi, coeffs) in enumerate(pieces):
         q, name = _quadratic(f"q{i}", coeffs)
@@ -140,7 +140,7 @@ def _exact() -> Method:
 
 
 def _paper_log() -> Method:
-    ops = _x_prologue() + [
+    ops = x_prologue() + [
         Op("om", "sub", (1.0, "x")),
         Op("lg", "log2", ("om",)),
         Op("w", "fma", ("lg", -0.5, 1.0)),
@@ -383,8 +383,7 @@ def evaluate(method_id: str | Method, t, n, dtype=np.float64) -> np.ndarray:
 
 def x_of(t, n, dtype=np.float64) -> np.ndarray:
     """x = n·log2(max(t, T_MIN)), eq. (2), exactly as every method and node group computes it."""
-    prog = Method("x", "x", tuple(_x_prologue()), "x")
-    return run_program(prog, t, n, dtype)["x"]
+    return run_program(X_PROGRAM, t, n, dtype)["x"]
 
 
 def op_counts(method_id: str | Method) -> dict[str, int]:
@@ -417,3 +416,6 @@ def piecewise_eval(pieces, x) -> np.ndarray:
 
 
 METHODS.update(_build())
+# The x output of every node group, for methods whose program does not compute x itself.
+X_PROGRAM = Method("x", "x = n·log2(cos γ)", tuple(x_prologue()), "x")
+_x_prologue = x_prologue  # old name, still read by the metrics module

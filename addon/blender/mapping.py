@@ -1,0 +1,85 @@
+"""Plain (bpy-free) mappings between Blender's material and light settings and POV-Ray's finish.
+
+Kept apart from bpy so that they have plain unit tests and the exporter can share them.
+"""
+
+from __future__ import annotations
+
+DEFAULT_AMBIENT = 0.1
+DEFAULT_DIFFUSE = 0.6
+DEFAULT_PHONG = 1.0
+
+PHONG_SIZE_MIN = 1.0
+PHONG_SIZE_MAX = 10000.0
+
+# light intensity = colour · energy · scale: a sun's strength is already an irradiance-like
+# factor (1 = intensity 1); a point light's watts are divided by 1000 so that Blender's default
+# 1000 W point light has intensity 1 (team contract).
+LIGHT_SCALE = {"POINT": 1.0 / 1000.0, "SUN": 1.0}
+LIGHT_TYPE_VALUE = {"POINT": 0.0, "SUN": 1.0}
+
+PREVIEW_MODES = ("approximation", "exact", "heatmap")
+
+
+def roughness_to_phong_size(roughness: float) -> float:
+    """Principled roughness r → POV-Ray phong_size n.
+
+    With α = r² (Blender's perceptual roughness squared), the Blinn-Phong exponent matching a
+    GGX/Beckmann lobe is the classic n_B = 2/α² − 2 (Walter et al. 2007); Phong's exponent on
+    R·L is about a quarter of it, because the angle between R and L is about twice the angle
+    between N and H. Hence n = (2/r⁴ − 2)/4 = (1/r⁴ − 1)/2, clamped to [1, 10000].
+    Examples: r = 0.5 (Blender's default) → 7.5; r = 0.3 → 61.2; r = 0.2 → 312; r ≤ 0.084 → 10000.
+    """
+    r = min(max(float(roughness), 0.0), 1.0)
+    if r <= 0.0:
+        return PHONG_SIZE_MAX
+    n = (1.0 / r**4 - 1.0) / 2.0
+    return min(max(n, PHONG_SIZE_MIN), PHONG_SIZE_MAX)
+
+
+def phong_size_to_roughness(n: float) -> float:
+    """Inverse of :func:`roughness_to_phong_size` on its unclamped range (n ≥ 1 → r ≤ 0.76)."""
+    n = min(max(float(n), PHONG_SIZE_MIN), PHONG_SIZE_MAX)
+    return (1.0 / (2.0 * n + 1.0)) ** 0.25
+
+
+def light_intensity(light_type: str, color, energy: float):
+    """Blender light → POV-Ray light colour (RGB), or None for unsupported types."""
+    scale = LIGHT_SCALE.get(light_type)
+    if scale is None:
+        return None
+    return tuple(float(c) * float(energy) * scale for c in color[:3])
+
+
+def preview_value(mode: str) -> float:
+    """The material-level preview switch: 0 approximation, 1 exact, 2 heatmap."""
+    try:
+        return float(PREVIEW_MODES.index(mode))
+    except ValueError:
+        raise ValueError(f"unknown preview mode {mode!r}; known: {', '.join(PREVIEW_MODES)}") from None
+
+
+def preview_mode(value: float) -> str:
+    k = int(round(value))
+    return PREVIEW_MODES[min(max(k, 0), len(PREVIEW_MODES) - 1)]
+
+
+def heatmap_colour(v: float):
+    """The false-colour ramp used for the error heatmap (same stops as the material's ColorRamp)."""
+    v = min(max(v, 0.0), 1.0)
+    for (p0, c0), (p1, c1) in zip(HEATMAP_STOPS, HEATMAP_STOPS[1:], strict=False):
+        if v <= p1:
+            f = 0.0 if p1 == p0 else (v - p0) / (p1 - p0)
+            return tuple(a + (b - a) * f for a, b in zip(c0, c1, strict=True))
+    return HEATMAP_STOPS[-1][1]
+
+
+# black (no error) → blue → cyan → green → yellow → red (error·gain ≥ 1)
+HEATMAP_STOPS = (
+    (0.0, (0.0, 0.0, 0.0, 1.0)),
+    (0.2, (0.0, 0.0, 1.0, 1.0)),
+    (0.4, (0.0, 1.0, 1.0, 1.0)),
+    (0.6, (0.0, 1.0, 0.0, 1.0)),
+    (0.8, (1.0, 1.0, 0.0, 1.0)),
+    (1.0, (1.0, 0.0, 0.0, 1.0)),
+)

@@ -1,0 +1,406 @@
+"""Phong Approx materials: one Phong group per light, linked to the lights by drivers.
+
+Layout of a material made by :func:`build_material` (node names are part of the design; the UI,
+:func:`set_method` and :func:`material_params` find the nodes by them):
+
+* parameter nodes ``PA Pigment`` (RGB), ``PA Ambient``, ``PA Diffuse``, ``PA Phong``,
+  ``PA Phong Size`` (Value), linked to every group node, so one edit changes all lights;
+* per light *i*: ``PA Light i`` (group ``"Phong Approx: <method>"``) and ``PA Exact i`` (group
+  ``"Phong Approx: exact"``, for the previews). Their "Light Vector" and "Light Color" inputs are
+  driven by the light: a point light's world location (TRANSFORMS, WORLD_SPACE), a sun's +Z axis
+  in world space (``matrix_world`` column 2, RNA path ``matrix_world[2][k]``, pointing towards the sun), and
+  ``color·energy·scale`` (scale 1/1000 for a point light, 1 for a sun, see mapping.LIGHT_SCALE).
+  "Light Type" is set from the light's type when the material is built (rebuild or re-assign
+  after changing a light's type). Ambient is fed to light 0 only: POV-Ray adds it once;
+* sums over the lights (Vector Math ADD), ``Emission`` (strength 1) → ``Material Output``, and the
+  AOV outputs ``specular`` (colour: Σ light·phong·S of the method groups) and ``x`` (value: X of
+  the first light's method group);
+* previews: ``PA Preview`` (Value: 0 approximation, 1 exact, 2 error heatmap) and
+  ``PA Heatmap Gain``. The heatmap is max over RGB of |approximation − exact| (the full colours)
+  times the gain, through a false-colour ColorRamp (black → blue → cyan → green → yellow → red,
+  red = error·gain ≥ 1). The switch is two Mix nodes whose factors are clamp(P, 0, 1) and
+  clamp(P − 1, 0, 1): exactly 0 in the default mode, so the approximation passes through
+  bit-exact, and since P is a constant Cycles folds the unused branches away. **The default,
+  approximation, is what the pipeline renders**; the AOVs always carry the method's values.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import bpy
+
+from . import mapping, nodes
+
+PROP_MATERIAL = "phong_approx_material"  # custom property marking our materials (value: layout version)
+PROP_METHOD = "phong_approx_method"
+MATERIAL_VERSION = 1
+
+N_PIGMENT, N_AMBIENT, N_DIFFUSE, N_PHONG, N_SIZE = "PA Pigment", "PA Ambient", "PA Diffuse", "PA Phong", "PA Phong Size"
+N_PREVIEW, N_GAIN = "PA Preview", "PA Heatmap Gain"
+LIGHT_NODE, EXACT_NODE = "PA Light {}", "PA Exact {}"
+DEFAULT_GAIN = 10.0
+
+
+def _light_nodes(nt, prefix):
+    out = []
+    i = 0
+    while (n := nt.nodes.get(prefix.format(i))) is not None:
+        out.append(n)
+        i += 1
+    return out
+
+
+def is_phong_material(material) -> bool:
+    return material is not None and material.get(PROP_MATERIAL) is not None and material.node_tree is not None
+
+
+def _require(material):
+    if not is_phong_material(material):
+        name = getattr(material, "name", material)
+        raise ValueError(f"material {name!r} is not a Phong Approx material (build it with build_material)")
+    return material.node_tree
+
+
+def usable_lights(light_objects, warn=None):
+    """(object, type) for the POINT and SUN lights; the others are reported and skipped."""
+    warn = warn or (lambda msg: warnings.warn(msg, stacklevel=3))
+    out = []
+    for ob in light_objects:
+        if ob is None or ob.type != "LIGHT":
+            warn(f"Phong Approx: object {getattr(ob, 'name', ob)!r} is not a light; skipped")
+            continue
+        lt = ob.data.type
+        if lt not in mapping.LIGHT_SCALE:
+            warn(f"Phong Approx: light {ob.name!r} is a {lt} light; only POINT and SUN are supported; skipped")
+            continue
+        out.append((ob, lt))
+    return out
+
+
+def _drive_light(nt, node, ob, light_type):
+    """Drivers from the light object onto the group node's Light Vector and Light Color."""
+    vec_path = node.inputs["Light Vector"].path_from_id() + ".default_value"
+    col_path = node.inputs["Light Color"].path_from_id() + ".default_value"
+    for k in range(3):
+        fc = nt.driver_add(vec_path, k)
+        drv = fc.driver
+        drv.type = "AVERAGE"
+        while drv.variables:
+            drv.variables.remove(drv.variables[0])
+        var = drv.variables.new()
+        var.name = "v"
+        if light_type == "POINT":
+            var.type = "TRANSFORMS"
+            tgt = var.targets[0]
+            tgt.id = ob
+            tgt.transform_type = ("LOC_X", "LOC_Y", "LOC_Z")[k]
+            tgt.transform_space = "WORLD_SPACE"
+        else:  # SUN: +Z axis of the world matrix (the light shines along −Z), towards the sun
+            var.type = "SINGLE_PROP"
+            tgt = var.targets[0]
+            tgt.id_type = "OBJECT"
+            tgt.id = ob
+            # RNA indexes the column-major storage: [2][k] is column 2 (the Z axis), row k
+            tgt.data_path = f"matrix_world[2][{k}]"
+    scale = mapping.LIGHT_SCALE[light_type]
+    for k in range(3):
+        fc = nt.driver_add(col_path, k)
+        drv = fc.driver
+        drv.type = "SCRIPTED"
+        while drv.variables:
+            drv.variables.remove(drv.variables[0])
+        for name, path in (("c", f"color[{k}]"), ("e", "energy")):
+            var = drv.variables.new()
+            var.name = name
+            var.type = "SINGLE_PROP"
+            var.targets[0].id_type = "LIGHT"
+            var.targets[0].id = ob.data
+            var.targets[0].data_path = path
+        # a "simple expression": evaluated without Python, so it works with auto-run disabled
+        drv.expression = "c * e" if scale == 1.0 else f"c * e / {round(1.0 / scale)}"
+    node.inputs["Light Type"].default_value = mapping.LIGHT_TYPE_VALUE[light_type]
+
+
+def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size, light_objects,
+                   *, warn=None) -> bpy.types.Material:
+    """Create (or rebuild, keeping the datablock) the Phong Approx material ``name``.
+
+    POV-Ray's ``finish { ambient a diffuse d phong p phong_size n }`` with pigment ``pigment``
+    (RGB or RGBA), summed over ``light_objects`` (POINT and SUN lights; others: a warning naming
+    the light, then skipped; ``warn`` receives the messages, default ``warnings.warn``).
+    """
+    nodes.ensure_phong_group(method_id)  # validates the method id before anything changes
+    lights = usable_lights(light_objects, warn)
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    nt = mat.node_tree
+    if nt.animation_data is not None:
+        nt.animation_data_clear()
+    nt.nodes.clear()
+
+    def new(kind, nname, loc, label=None):
+        n = nt.nodes.new(kind)
+        n.name = nname
+        n.label = label or nname
+        n.location = loc
+        return n
+
+    pig = new("ShaderNodeRGB", N_PIGMENT, (-700, 300), "Pigment")
+    rgba = tuple(pigment) + (1.0,) * (4 - len(pigment))
+    pig.outputs[0].default_value = rgba[:4]
+    params = {}
+    for k, (nname, label, value) in enumerate((
+        (N_AMBIENT, "Ambient", ambient), (N_DIFFUSE, "Diffuse", diffuse),
+        (N_PHONG, "Phong", phong), (N_SIZE, "Phong Size", phong_size),
+    )):
+        v = new("ShaderNodeValue", nname, (-700, 100 - 100 * k), label)
+        v.outputs[0].default_value = float(value)
+        params[label] = v.outputs[0]
+    prev = new("ShaderNodeValue", N_PREVIEW, (-700, -400), "Preview (0 approx, 1 exact, 2 heatmap)")
+    prev.outputs[0].default_value = 0.0
+    gain = new("ShaderNodeValue", N_GAIN, (-700, -500), "Heatmap Gain")
+    gain.outputs[0].default_value = DEFAULT_GAIN
+
+    method_tree = nodes.ensure_phong_group(method_id)
+    exact_tree = nodes.ensure_phong_group("exact")
+
+    def light_group(fmt, i, tree, ob, lt, y):
+        g = new("ShaderNodeGroup", fmt.format(i), (-300, y), f"{ob.name} ({'exact' if fmt == EXACT_NODE else 'method'})")
+        g.node_tree = tree
+        nt.links.new(pig.outputs[0], g.inputs["Pigment"])
+        if i == 0:
+            nt.links.new(params["Ambient"], g.inputs["Ambient"])
+        else:
+            g.inputs["Ambient"].default_value = 0.0  # POV-Ray adds the ambient term once
+        for label in ("Diffuse", "Phong", "Phong Size"):
+            nt.links.new(params[label], g.inputs[label])
+        _drive_light(nt, g, ob, lt)
+        return g
+
+    def vadd(a, b, loc):
+        n = nt.nodes.new("ShaderNodeVectorMath")
+        n.operation = "ADD"
+        n.location = loc
+        nt.links.new(a, n.inputs[0])
+        nt.links.new(b, n.inputs[1])
+        return n.outputs["Vector"]
+
+    approx_c = exact_c = spec_c = x_out = None
+    for i, (ob, lt) in enumerate(lights):
+        ga = light_group(LIGHT_NODE, i, method_tree, ob, lt, 300 - 450 * i)
+        ge = light_group(EXACT_NODE, i, exact_tree, ob, lt, 80 - 450 * i)
+        ge.hide = True
+        if i == 0:
+            approx_c, exact_c, spec_c = ga.outputs["Color"], ge.outputs["Color"], ga.outputs["Specular"]
+            x_out = ga.outputs["X"]
+        else:
+            approx_c = vadd(approx_c, ga.outputs["Color"], (0, 300 - 450 * i))
+            exact_c = vadd(exact_c, ge.outputs["Color"], (0, 200 - 450 * i))
+            spec_c = vadd(spec_c, ga.outputs["Specular"], (0, 100 - 450 * i))
+    if not lights:  # ambient only: colour = ambient·pigment, no specular
+        amb = nt.nodes.new("ShaderNodeVectorMath")
+        amb.operation = "SCALE"
+        amb.location = (-300, 300)
+        nt.links.new(pig.outputs[0], amb.inputs[0])
+        nt.links.new(params["Ambient"], amb.inputs["Scale"])
+        approx_c = exact_c = amb.outputs["Vector"]
+
+    # previews: heat = max_c |approx − exact| · gain → false colour
+    diff = nt.nodes.new("ShaderNodeVectorMath")
+    diff.operation = "SUBTRACT"
+    diff.location = (200, -300)
+    nt.links.new(approx_c, diff.inputs[0])
+    nt.links.new(exact_c, diff.inputs[1])
+    absd = nt.nodes.new("ShaderNodeVectorMath")
+    absd.operation = "ABSOLUTE"
+    absd.location = (350, -300)
+    nt.links.new(diff.outputs["Vector"], absd.inputs[0])
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    sep.location = (500, -300)
+    nt.links.new(absd.outputs["Vector"], sep.inputs[0])
+
+    def math(op, a, b, loc, clamp=False):
+        m = nt.nodes.new("ShaderNodeMath")
+        m.operation = op
+        m.use_clamp = clamp
+        m.location = loc
+        for k, v in enumerate((a, b)):
+            if isinstance(v, bpy.types.NodeSocket):
+                nt.links.new(v, m.inputs[k])
+            else:
+                m.inputs[k].default_value = v
+        return m.outputs[0]
+
+    mx = math("MAXIMUM", math("MAXIMUM", sep.outputs[0], sep.outputs[1], (650, -300)), sep.outputs[2], (800, -300))
+    heat = math("MULTIPLY", mx, gain.outputs[0], (950, -300))
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.name = ramp.label = "PA Heatmap Ramp"
+    ramp.location = (1100, -300)
+    els = ramp.color_ramp.elements
+    stops = mapping.HEATMAP_STOPS
+    while len(els) < len(stops):
+        els.new(0.5)
+    for el, (pos, col) in zip(els, stops, strict=True):
+        el.position = pos
+        el.color = col
+    nt.links.new(heat, ramp.inputs["Fac"])
+
+    f_exact = math("SUBTRACT", prev.outputs[0], 0.0, (200, -500), clamp=True)   # clamp(P, 0, 1)
+    f_heat = math("SUBTRACT", prev.outputs[0], 1.0, (200, -600), clamp=True)    # clamp(P − 1, 0, 1)
+
+    def vmix(f, a, b, loc, nname):
+        m = nt.nodes.new("ShaderNodeMix")
+        m.name = m.label = nname
+        m.data_type = "VECTOR"
+        m.factor_mode = "UNIFORM"
+        m.clamp_factor = True
+        m.location = loc
+        nt.links.new(f, nodes._sock(m.inputs, "Factor_Float"))
+        nt.links.new(a, nodes._sock(m.inputs, "A_Vector"))
+        nt.links.new(b, nodes._sock(m.inputs, "B_Vector"))
+        return nodes._sock(m.outputs, "Result_Vector")
+
+    c1 = vmix(f_exact, approx_c, exact_c, (1300, 200), "PA Preview Exact")
+    final = vmix(f_heat, c1, ramp.outputs["Color"], (1500, 200), "PA Preview Heatmap")
+    em = new("ShaderNodeEmission", "PA Emission", (1700, 200), "Emission")
+    em.inputs["Strength"].default_value = 1.0
+    nt.links.new(final, em.inputs["Color"])
+    out = new("ShaderNodeOutputMaterial", "PA Output", (1900, 200), "Material Output")
+    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+    for k, (aname, sock, kind) in enumerate((("specular", spec_c, "Color"), ("x", x_out, "Value"))):
+        aov = new("ShaderNodeOutputAOV", f"PA AOV {aname}", (1900, -50 - 150 * k), f"AOV {aname}")
+        aov.aov_name = aname
+        if sock is not None:
+            nt.links.new(sock, aov.inputs[kind])
+        elif kind == "Color":
+            aov.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    mat[PROP_MATERIAL] = MATERIAL_VERSION
+    mat[PROP_METHOD] = method_id
+    mat.diffuse_color = rgba[:4]  # the solid-mode viewport colour
+    return mat
+
+
+def material_method(material) -> str:
+    _require(material)
+    return str(material.get(PROP_METHOD))
+
+
+def set_method(material, method_id: str) -> None:
+    """Switch the method: the method group nodes get ``"Phong Approx: <id>"``; links stay."""
+    nt = _require(material)
+    tree = nodes.ensure_phong_group(method_id)
+    for g in _light_nodes(nt, LIGHT_NODE):
+        g.node_tree = tree
+    material[PROP_METHOD] = method_id
+
+
+def material_params(material) -> dict:
+    """pigment (RGB), ambient, diffuse, phong, phong_size, method of a Phong Approx material."""
+    nt = _require(material)
+
+    def val(nname):
+        node = nt.nodes.get(nname)
+        if node is None:
+            raise ValueError(f"material {material.name!r} has no node {nname!r}")
+        return float(node.outputs[0].default_value)
+
+    pig = nt.nodes.get(N_PIGMENT)
+    if pig is None:
+        raise ValueError(f"material {material.name!r} has no node {N_PIGMENT!r}")
+    return {
+        "pigment": tuple(float(c) for c in pig.outputs[0].default_value[:3]),
+        "ambient": val(N_AMBIENT),
+        "diffuse": val(N_DIFFUSE),
+        "phong": val(N_PHONG),
+        "phong_size": val(N_SIZE),
+        "method": material_method(material),
+    }
+
+
+def set_params(material, **kw) -> None:
+    """Set pigment / ambient / diffuse / phong / phong_size of a Phong Approx material."""
+    nt = _require(material)
+    names = {"ambient": N_AMBIENT, "diffuse": N_DIFFUSE, "phong": N_PHONG, "phong_size": N_SIZE}
+    for key, value in kw.items():
+        if key == "pigment":
+            rgba = tuple(value) + (1.0,) * (4 - len(value))
+            nt.nodes[N_PIGMENT].outputs[0].default_value = rgba[:4]
+        elif key in names:
+            nt.nodes[names[key]].outputs[0].default_value = float(value)
+        else:
+            raise ValueError(f"unknown material parameter {key!r}")
+
+
+def material_lights(material) -> list:
+    """The light objects driving a Phong Approx material, in light order."""
+    nt = _require(material)
+    out = []
+    for g in _light_nodes(nt, LIGHT_NODE):
+        path = g.inputs["Light Color"].path_from_id() + ".default_value"
+        ob = None
+        if nt.animation_data is not None:
+            fc = nt.animation_data.drivers.find(path, index=0)
+            if fc is not None and fc.driver.variables:
+                light = fc.driver.variables[0].targets[0].id
+                ob = next((o for o in bpy.data.objects if o.data == light), None)
+        out.append(ob)
+    return out
+
+
+def get_preview(material) -> str:
+    nt = _require(material)
+    return mapping.preview_mode(nt.nodes[N_PREVIEW].outputs[0].default_value)
+
+
+def set_preview(material, mode: str) -> None:
+    """Preview ``mode``: "approximation" (default, what the pipeline renders), "exact", "heatmap"."""
+    nt = _require(material)
+    nt.nodes[N_PREVIEW].outputs[0].default_value = mapping.preview_value(mode)
+
+
+def get_heatmap_gain(material) -> float:
+    return float(_require(material).nodes[N_GAIN].outputs[0].default_value)
+
+
+def set_heatmap_gain(material, gain: float) -> None:
+    _require(material).nodes[N_GAIN].outputs[0].default_value = float(gain)
+
+
+def principled_to_params(principled_node) -> dict:
+    """Principled BSDF → POV-Ray finish parameters.
+
+    base colour → pigment (its RGB default value; a linked texture is not followed);
+    roughness → phong_size by :func:`mapping.roughness_to_phong_size`: n = (1/r⁴ − 1)/2, clamped
+    to [1, 10000] (Blinn-Phong's 2/α² − 2 with α = r², quartered for Phong's R·L; r = 0.5 → 7.5);
+    ambient 0.1, diffuse 0.6, phong 1.0 (POV-Ray-like defaults; the Principled BSDF has no
+    equivalent). ``None`` gives the defaults of a default Principled BSDF.
+    """
+    if principled_node is None:
+        pigment, rough = (0.8, 0.8, 0.8), 0.5
+    else:
+        if getattr(principled_node, "type", None) != "BSDF_PRINCIPLED":
+            raise ValueError(f"node {getattr(principled_node, 'name', principled_node)!r} is not a Principled BSDF")
+        pigment = tuple(float(c) for c in principled_node.inputs["Base Color"].default_value[:3])
+        rough = float(principled_node.inputs["Roughness"].default_value)
+    return {
+        "pigment": pigment,
+        "ambient": mapping.DEFAULT_AMBIENT,
+        "diffuse": mapping.DEFAULT_DIFFUSE,
+        "phong": mapping.DEFAULT_PHONG,
+        "phong_size": mapping.roughness_to_phong_size(rough),
+    }
+
+
+def find_principled(material):
+    """The Principled BSDF of a material (the one feeding the output if several), or None."""
+    if material is None or material.node_tree is None:
+        return None
+    nt = material.node_tree
+    for out in nt.nodes:
+        if out.type == "OUTPUT_MATERIAL" and out.is_active_output:
+            for link in out.inputs["Surface"].links:
+                if link.from_node.type == "BSDF_PRINCIPLED":
+                    return link.from_node
+    return next((n for n in nt.nodes if n.type == "BSDF_PRINCIPLED"), None)

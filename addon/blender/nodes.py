@@ -1,0 +1,448 @@
+"""Node groups generated from the models core: one Blender node per :class:`~phong_approx.core.models.Op`.
+
+Three kinds of group, all plain ``ShaderNodeTree`` data (a .blend keeps rendering them without
+the add-on):
+
+* ``"Phong Approx Specular: <id>"`` (:func:`ensure_specular_group`): inputs "Cos" (cos γ = R·L)
+  and "N" (the exponent); outputs "Specular" (the method's S, eq. (1) or its approximation) and
+  "X" (x = n·log2(max(cos γ, 2^-100)), eq. (2)).
+* ``"Phong Approx Specular Vector: <id>"`` (:func:`ensure_specular_vector_group`): inputs
+  "Normal", "To Light", "To Eye", "N"; outputs "Specular", "X", "Cos".
+* ``"Phong Approx: <id>"`` (:func:`ensure_phong_group`): POV-Ray's
+  ``finish { ambient a diffuse d phong p phong_size n }`` for one light, see the module
+  ``materials`` for how a material sums one group per light::
+
+      Color    = ambient·pigment + light·(diffuse·pigment·max(N·L, 0) + phong·S(t, n)·[N·L ≥ ε])
+      Specular = light·phong·S(t, n)·[N·L ≥ ε],   t = R·L,   X = n·log2(max(t, 2^-100))
+
+  with N facing the viewer, R the mirrored eye ray and [N·L ≥ ε] POV-Ray's own test that skips
+  a light behind the surface, highlight included (``Trace::ComputeOneDiffuseLight``, ε = 1e-10).
+
+Robustness (outputs are finite for every input):
+
+* the exponent is clamped, ``n ← max(N, N_MIN)`` with ``N_MIN = 2^-10``: n ≤ 0 would make
+  ``cos^n`` infinite at cos γ = 0 and is meaningless for a highlight;
+* cos γ is clamped above at 1 (``min(Cos, 1)``), below it every method guards itself (the
+  programs clamp t first, see models.py);
+* the light at the shaded point: the to-light vector is normalised with Blender's safe
+  normalize (zero stays zero), so N·L = R·L = 0 there, a finite colour;
+* back faces: the normal is flipped to face the viewer (N ← −N when N·V < 0, V the unit vector
+  to the eye), as POV-Ray does.
+
+So the specular group computes exactly ``models.evaluate(method, min(Cos, 1), max(N, N_MIN))``
+in float32 (Blender's Math nodes have the same *safe* semantics the models core uses).
+
+Each tree carries custom properties ``phong_approx_version`` (:data:`GROUP_VERSION`, bumped when
+the node layout changes) and ``phong_approx_digest`` (a hash of the method's program): an add-on
+that finds an older or different tree rebuilds it *in place* (same datablock, same interface
+sockets), so materials using it keep their links; a tree made by a newer add-on is left alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import bpy
+
+from ..core import models
+
+GROUP_VERSION = 2
+N_MIN = 2.0**-10  # exact in float32
+LIGHT_EPSILON = 1e-10  # POV-Ray's EPSILON in its "light behind the surface" test
+
+SPECULAR_PREFIX = "Phong Approx Specular: "
+SPECULAR_VECTOR_PREFIX = "Phong Approx Specular Vector: "
+PHONG_PREFIX = "Phong Approx: "
+
+PROP_VERSION = "phong_approx_version"
+PROP_DIGEST = "phong_approx_digest"
+PROP_METHOD = "phong_approx_method"
+PROP_KIND = "phong_approx_kind"
+
+# models op → (Math node operation, how the args map onto its three "Value" inputs)
+_MATH = {
+    "add": "ADD", "sub": "SUBTRACT", "mul": "MULTIPLY", "fma": "MULTIPLY_ADD",
+    "max": "MAXIMUM", "min": "MINIMUM", "lt": "LESS_THAN", "div": "DIVIDE",
+    "pow": "POWER", "sqrt": "SQRT", "cos": "COSINE", "acos": "ARCCOSINE",
+    "log2": "LOGARITHM",  # LOGARITHM(a, 2)
+    "exp2": "POWER",      # POWER(2, a)
+}
+
+_FLOAT, _COLOR, _VECTOR, _SHADER = "NodeSocketFloat", "NodeSocketColor", "NodeSocketVector", "NodeSocketShader"
+
+SPECULAR_INTERFACE = (
+    ("INPUT", "Cos", _FLOAT, 1.0),
+    ("INPUT", "N", _FLOAT, 20.0),
+    ("OUTPUT", "Specular", _FLOAT, None),
+    ("OUTPUT", "X", _FLOAT, None),
+)
+SPECULAR_VECTOR_INTERFACE = (
+    ("INPUT", "Normal", _VECTOR, (0.0, 0.0, 1.0)),
+    ("INPUT", "To Light", _VECTOR, (0.0, 0.0, 1.0)),
+    ("INPUT", "To Eye", _VECTOR, (0.0, 0.0, 1.0)),
+    ("INPUT", "N", _FLOAT, 20.0),
+    ("OUTPUT", "Specular", _FLOAT, None),
+    ("OUTPUT", "X", _FLOAT, None),
+    ("OUTPUT", "Cos", _FLOAT, None),
+)
+PHONG_INTERFACE = (
+    ("INPUT", "Pigment", _COLOR, (0.8, 0.8, 0.8, 1.0)),
+    ("INPUT", "Ambient", _FLOAT, 0.1),
+    ("INPUT", "Diffuse", _FLOAT, 0.6),
+    ("INPUT", "Phong", _FLOAT, 1.0),
+    ("INPUT", "Phong Size", _FLOAT, 40.0),
+    ("INPUT", "Light Type", _FLOAT, 0.0),
+    ("INPUT", "Light Vector", _VECTOR, (0.0, 0.0, 10.0)),
+    ("INPUT", "Light Color", _COLOR, (1.0, 1.0, 1.0, 1.0)),
+    ("OUTPUT", "Emission", _SHADER, None),
+    ("OUTPUT", "Color", _COLOR, None),
+    ("OUTPUT", "Specular", _COLOR, None),
+    ("OUTPUT", "X", _FLOAT, None),
+)
+
+
+# --- names and versions (plain functions) --------------------------------------------------
+
+def specular_group_name(method_id: str) -> str:
+    return SPECULAR_PREFIX + method_id
+
+
+def specular_vector_group_name(method_id: str) -> str:
+    return SPECULAR_VECTOR_PREFIX + method_id
+
+
+def phong_group_name(method_id: str) -> str:
+    return PHONG_PREFIX + method_id
+
+
+def method_of_group_name(name: str) -> str | None:
+    """The method id of a Phong Approx group name (any kind), else None."""
+    for prefix in (SPECULAR_VECTOR_PREFIX, SPECULAR_PREFIX, PHONG_PREFIX):
+        if name.startswith(prefix):
+            return name[len(prefix):]
+    return None
+
+
+def method_digest(method: models.Method, kind: str) -> str:
+    """Hash of everything a group is generated from: the program, the clamps, the kind."""
+    text = repr((kind, method.ops, method.output, N_MIN, models.T_MIN))
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def needs_rebuild(stored_version, stored_digest, digest: str) -> bool:
+    """Rebuild trees made by an older add-on (or from another program); keep a newer add-on's."""
+    if not isinstance(stored_version, int) or stored_version < GROUP_VERSION:
+        return True
+    if stored_version > GROUP_VERSION:
+        return False
+    return stored_digest != digest
+
+
+# --- tree helpers ---------------------------------------------------------------------------
+
+def _sync_interface(tree, spec) -> None:
+    """Give ``tree`` exactly the sockets of ``spec``; keep existing ones (and their identifiers,
+    hence the links of every group node using the tree) when they already match.
+
+    Blender lists a tree's outputs before its inputs, so inputs and outputs are compared apart.
+    """
+    iface = tree.interface
+
+    def sockets():
+        return [it for it in iface.items_tree if it.item_type == "SOCKET"]
+
+    def key(items):
+        return {io: [(name, st) for i2, name, st in items if i2 == io] for io in ("INPUT", "OUTPUT")}
+
+    have = key([(it.in_out, it.name, it.socket_type) for it in sockets()])
+    want = key([(io, name, st) for io, name, st, _ in spec])
+    if have != want:
+        iface.clear()
+        for io, name, st, _ in spec:
+            iface.new_socket(name, in_out=io, socket_type=st)
+    by_name = {(it.in_out, it.name): it for it in sockets()}
+    for io, name, _st, default in spec:
+        if default is not None:
+            by_name[(io, name)].default_value = default
+
+
+def _ensure(name: str, kind: str, method: models.Method, spec, build) -> bpy.types.ShaderNodeTree:
+    digest = method_digest(method, kind)
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None and tree.bl_idname != "ShaderNodeTree":
+        raise ValueError(f"node group {name!r} exists but is a {tree.bl_idname}, not a shader node group")
+    if tree is not None and not needs_rebuild(tree.get(PROP_VERSION), tree.get(PROP_DIGEST), digest):
+        return tree
+    if tree is None:
+        tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    else:
+        tree.nodes.clear()  # rebuild in place: same datablock, users keep pointing at it
+    _sync_interface(tree, spec)
+    build(tree, method)
+    tree[PROP_VERSION] = GROUP_VERSION
+    tree[PROP_DIGEST] = digest
+    tree[PROP_METHOD] = method.id
+    tree[PROP_KIND] = kind
+    return tree
+
+
+def _io_nodes(tree):
+    gin = tree.nodes.new("NodeGroupInput")
+    gout = tree.nodes.new("NodeGroupOutput")
+    return gin, gout
+
+
+def _sock(sockets, identifier):
+    for s in sockets:
+        if s.identifier == identifier:
+            return s
+    raise KeyError(identifier)
+
+
+class _Builder:
+    """Adds nodes to a tree, laying them out in columns (readable when opened in the editor)."""
+
+    def __init__(self, tree, x0=0.0):
+        self.tree = tree
+        self.col = 0
+        self.row = 0
+        self.x0 = x0
+
+    def _place(self, node):
+        node.location = (self.x0 + 180.0 * self.col, -160.0 * self.row)
+        self.row += 1
+        if self.row >= 6:
+            self.row = 0
+            self.col += 1
+        return node
+
+    def link(self, src, dst):
+        self.tree.links.new(src, dst)
+
+    def feed(self, socket, value):
+        """Connect a socket or set a constant."""
+        if isinstance(value, bpy.types.NodeSocket):
+            self.link(value, socket)
+        else:
+            socket.default_value = value
+
+    def math(self, operation, *args, label=""):
+        node = self._place(self.tree.nodes.new("ShaderNodeMath"))
+        node.operation = operation
+        node.use_clamp = False
+        if label:
+            node.label = label
+        for i, a in enumerate(args):
+            self.feed(node.inputs[i], a)  # Math inputs are all called "Value": index them
+        return node.outputs[0]
+
+    def vmath(self, operation, *args, label=""):
+        node = self._place(self.tree.nodes.new("ShaderNodeVectorMath"))
+        node.operation = operation
+        if label:
+            node.label = label
+        vec_inputs = [s for s in node.inputs if s.identifier.startswith("Vector")]
+        scale = _sock(node.inputs, "Scale")
+        for i, a in enumerate(args):
+            if operation == "SCALE" and i == 1:
+                self.feed(scale, a)
+            else:
+                self.feed(vec_inputs[i], a)
+        out = "Value" if operation in ("DOT_PRODUCT", "LENGTH", "DISTANCE") else "Vector"
+        return _sock(node.outputs, out)
+
+    def mix(self, data_type, factor, a, b, label=""):
+        """(1 − f)·a + f·b: exactly a at f = 0 and b at f = 1 (a select, for 0/1 factors)."""
+        node = self._place(self.tree.nodes.new("ShaderNodeMix"))
+        node.data_type = data_type
+        if data_type == "VECTOR":
+            node.factor_mode = "UNIFORM"
+        node.clamp_factor = True
+        if label:
+            node.label = label
+        suffix = {"FLOAT": "Float", "VECTOR": "Vector", "RGBA": "Color"}[data_type]
+        self.feed(_sock(node.inputs, "Factor_Float"), factor)
+        self.feed(_sock(node.inputs, "A_" + suffix), a)
+        self.feed(_sock(node.inputs, "B_" + suffix), b)
+        return _sock(node.outputs, "Result_" + suffix)
+
+    def group(self, subtree, label=""):
+        node = self._place(self.tree.nodes.new("ShaderNodeGroup"))
+        node.node_tree = subtree
+        if label:
+            node.label = label
+        return node
+
+
+def emit_program(b: _Builder, method: models.Method, t, n) -> dict:
+    """One node per op of ``method`` (models.Op), inputs ``t`` and ``n`` given as sockets.
+
+    Returns the environment name → output socket. ``select(c, a, b)`` is a Mix (float) node with
+    factor c, A = b, B = a; c is always an ``lt`` result (exactly 0 or 1) in our programs, other
+    conditions get a GREATER_THAN(c, 0.5) node first so the semantics stay models' ``c > 0.5``.
+    """
+    env = {"t": t, "n": n}
+    booleans = set()
+
+    def arg(a):
+        return env[a] if isinstance(a, str) else float(a)
+
+    for o in method.ops:
+        a = [arg(x) for x in o.args]
+        if o.op == "select":
+            cond = a[0]
+            if not (isinstance(o.args[0], str) and o.args[0] in booleans):
+                cond = b.math("GREATER_THAN", cond, 0.5, label=f"{o.out}: c > 0.5")
+            env[o.out] = b.mix("FLOAT", cond, a[2], a[1], label=f"{o.out} = select")
+            continue
+        if o.op == "log2":
+            a = [a[0], 2.0]
+        elif o.op == "exp2":
+            a = [2.0, a[0]]
+        env[o.out] = b.math(_MATH[o.op], *a, label=f"{o.out} = {o.op}")
+        if o.op == "lt":
+            booleans.add(o.out)
+    return env
+
+
+def _build_specular(tree, method):
+    gin, gout = _io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = _Builder(tree)
+    t = b.math("MINIMUM", gin.outputs["Cos"], 1.0, label="t = min(Cos, 1)")
+    n = b.math("MAXIMUM", gin.outputs["N"], N_MIN, label="n = max(N, N_MIN)")
+    env = emit_program(b, method, t, n)
+    if "x" not in env:  # the method has no x of its own: compute eq. (2) for the X output
+        xprog = models.X_PROGRAM
+        env_x = emit_program(b, xprog, t, n)
+        x = env_x["x"]
+    else:
+        x = env["x"]
+    b.link(env[method.output], gout.inputs["Specular"])
+    b.link(x, gout.inputs["X"])
+    gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+def _flip_and_reflect(b: _Builder, normal, to_eye):
+    """N facing the viewer (POV-Ray flips back faces) and R = 2(V·N)N − V, the mirrored eye ray.
+
+    With D = −V the camera→point direction this is POV-Ray's R = D − 2(D·N)N.
+    """
+    nn = b.vmath("NORMALIZE", normal, label="N")
+    v = b.vmath("NORMALIZE", to_eye, label="V")
+    vn = b.vmath("DOT_PRODUCT", nn, v, label="V·N")
+    back = b.math("LESS_THAN", vn, 0.0, label="back face")
+    sign = b.math("MULTIPLY_ADD", back, -2.0, 1.0, label="±1")
+    nf = b.vmath("SCALE", nn, sign, label="N facing viewer")
+    vnf = b.math("MULTIPLY", vn, sign, label="V·N (facing)")
+    two_vn = b.math("MULTIPLY", vnf, 2.0)
+    r2 = b.vmath("SCALE", nf, two_vn)
+    r = b.vmath("SUBTRACT", r2, v, label="R")
+    return nf, r
+
+
+def _build_specular_vector(tree, method):
+    gin, gout = _io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = _Builder(tree)
+    _nf, r = _flip_and_reflect(b, gin.outputs["Normal"], gin.outputs["To Eye"])
+    lv = b.vmath("NORMALIZE", gin.outputs["To Light"], label="L")
+    cos = b.vmath("DOT_PRODUCT", r, lv, label="cos γ = R·L")
+    spec = b.group(ensure_specular_group(method.id))
+    b.link(cos, spec.inputs["Cos"])
+    b.link(gin.outputs["N"], spec.inputs["N"])
+    b.link(spec.outputs["Specular"], gout.inputs["Specular"])
+    b.link(spec.outputs["X"], gout.inputs["X"])
+    b.link(cos, gout.inputs["Cos"])
+    gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+def _build_phong(tree, method):
+    gin, gout = _io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = _Builder(tree)
+    geo = b._place(tree.nodes.new("ShaderNodeNewGeometry"))
+    # Incoming points from the shaded point towards the camera (perspective and orthographic)
+    nf, r = _flip_and_reflect(b, geo.outputs["Normal"], geo.outputs["Incoming"])
+    to_point = b.vmath("SUBTRACT", gin.outputs["Light Vector"], geo.outputs["Position"])
+    l_point = b.vmath("NORMALIZE", to_point, label="L (point)")  # safe: zero stays zero
+    l_sun = b.vmath("NORMALIZE", gin.outputs["Light Vector"], label="L (sun)")
+    lv = b.mix("VECTOR", gin.outputs["Light Type"], l_point, l_sun, label="L")
+    cos = b.vmath("DOT_PRODUCT", r, lv, label="cos γ = R·L")
+    nl = b.vmath("DOT_PRODUCT", nf, lv, label="N·L")
+    nl0 = b.math("MAXIMUM", nl, 0.0, label="max(N·L, 0)")
+    # POV-Ray skips a light whose direction is behind the (viewer-facing) normal, highlight
+    # included (Trace::ComputeOneDiffuseLight: N·L < EPSILON → return): gate the specular term
+    behind = b.math("LESS_THAN", nl, LIGHT_EPSILON, label="light behind")
+    lit = b.math("SUBTRACT", 1.0, behind, label="lit")
+    spec = b.group(ensure_specular_group(method.id))
+    b.link(cos, spec.inputs["Cos"])
+    b.link(gin.outputs["Phong Size"], spec.inputs["N"])
+    # colour = ambient·pigment + light·(diffuse·pigment·max(N·L, 0) + phong·S)
+    amb = b.vmath("SCALE", gin.outputs["Pigment"], gin.outputs["Ambient"], label="ambient·pigment")
+    lp = b.vmath("MULTIPLY", gin.outputs["Pigment"], gin.outputs["Light Color"], label="light·pigment")
+    dnl = b.math("MULTIPLY", gin.outputs["Diffuse"], nl0)
+    dif = b.vmath("SCALE", lp, dnl, label="diffuse term")
+    ps0 = b.math("MULTIPLY", gin.outputs["Phong"], spec.outputs["Specular"])
+    ps = b.math("MULTIPLY", ps0, lit)
+    spc = b.vmath("SCALE", gin.outputs["Light Color"], ps, label="specular term")
+    c1 = b.vmath("ADD", amb, dif)
+    col = b.vmath("ADD", c1, spc, label="colour")
+    em = b._place(tree.nodes.new("ShaderNodeEmission"))
+    b.link(col, em.inputs["Color"])
+    em.inputs["Strength"].default_value = 1.0
+    b.link(em.outputs["Emission"], gout.inputs["Emission"])
+    b.link(col, gout.inputs["Color"])
+    b.link(spc, gout.inputs["Specular"])
+    b.link(spec.outputs["X"], gout.inputs["X"])
+    gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+# --- the contract ---------------------------------------------------------------------------
+
+def ensure_specular_group(method_id: str) -> bpy.types.ShaderNodeTree:
+    """``"Phong Approx Specular: <id>"``: Cos, N → Specular, X (reused, rebuilt when outdated)."""
+    method = models.get(method_id)
+    return _ensure(specular_group_name(method_id), "specular", method, SPECULAR_INTERFACE, _build_specular)
+
+
+def ensure_specular_vector_group(method_id: str) -> bpy.types.ShaderNodeTree:
+    """``"Phong Approx Specular Vector: <id>"``: Normal, To Light, To Eye, N → Specular, X, Cos."""
+    method = models.get(method_id)
+    return _ensure(
+        specular_vector_group_name(method_id), "specular-vector", method,
+        SPECULAR_VECTOR_INTERFACE, _build_specular_vector,
+    )
+
+
+def ensure_phong_group(method_id: str) -> bpy.types.ShaderNodeTree:
+    """``"Phong Approx: <id>"``: POV-Ray's finish for one light (eq. (1) with the method's S)."""
+    method = models.get(method_id)
+    return _ensure(phong_group_name(method_id), "phong", method, PHONG_INTERFACE, _build_phong)
+
+
+def ensure_all_groups() -> list:
+    """Every group of every method in models.METHODS (for tools that want them all)."""
+    out = []
+    for mid in models.METHODS:
+        out += [ensure_specular_group(mid), ensure_specular_vector_group(mid), ensure_phong_group(mid)]
+    return out
+
+
+def upgrade_groups() -> list[str]:
+    """Rebuild in place every outdated Phong Approx group of the file; returns their names.
+
+    Groups of methods this add-on does not know are left as they are (they still render).
+    """
+    ensure = {"specular": ensure_specular_group, "specular-vector": ensure_specular_vector_group,
+              "phong": ensure_phong_group}
+    done = []
+    for tree in list(bpy.data.node_groups):
+        kind, mid = tree.get(PROP_KIND), tree.get(PROP_METHOD)
+        if kind not in ensure or mid not in models.METHODS or tree.library is not None:
+            continue
+        digest = method_digest(models.METHODS[mid], kind)
+        if needs_rebuild(tree.get(PROP_VERSION), tree.get(PROP_DIGEST), digest):
+            ensure[kind](mid)
+            done.append(tree.name)
+    return done

@@ -1,0 +1,65 @@
+"""Add-on preferences: default method and heatmap gain."""
+
+from __future__ import annotations
+
+import bpy
+
+from ..core import models
+from . import materials
+
+# the add-on's root package: "bl_ext.<repo>.phong_approx" as an extension, "phong_approx" otherwise
+ADDON_ID = __package__.rsplit(".", 1)[0]
+
+
+def method_items(_self=None, _context=None):
+    return [(mid, m.title, m.doc.split(". ")[0]) for mid, m in models.METHODS.items()]
+
+
+# EnumProperty keeps no reference to items built at import; a module-level list stays alive
+METHOD_ITEMS = method_items()
+
+
+class PhongApproxPreferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON_ID
+
+    default_method: bpy.props.EnumProperty(
+        name="Default Method", items=METHOD_ITEMS,
+        default="refit-3" if "refit-3" in models.METHODS else next(iter(models.METHODS)),
+        description="Method of the materials made by Assign Phong Approx Material",
+    )
+    heatmap_gain: bpy.props.FloatProperty(
+        name="Heatmap Gain", default=materials.DEFAULT_GAIN, min=0.0, soft_max=1000.0,
+        description="|approximation − exact| is multiplied by this before the false-colour ramp (red = 1)",
+    )
+
+    def draw(self, _context):
+        col = self.layout.column()
+        col.prop(self, "default_method")
+        col.prop(self, "heatmap_gain")
+
+
+def get(context=None):
+    """The preferences, or an object with the defaults when the add-on is not registered as such."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(ADDON_ID)
+    if addon is not None and addon.preferences is not None:
+        return addon.preferences
+
+    class _Defaults:
+        default_method = "refit-3" if "refit-3" in models.METHODS else next(iter(models.METHODS))
+        heatmap_gain = materials.DEFAULT_GAIN
+
+    return _Defaults()
+
+
+classes = (PhongApproxPreferences,)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)
