@@ -1,22 +1,26 @@
 #!/usr/bin/env bash
 # One-time set-up for `make compare` / `make test`: a Python 3.11 venv with the pinned
 # wheels, the project installed editable (.venv/bin/phong-approx), POV-Ray 3.7 when missing.
+# `--browser`: only Debian's chromium, for the report's browser test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
 
-if [ "${1:-}" = "--browser" ]; then
-  # Only the report's browser test needs it.
-  if ! command -v chromium >/dev/null 2>&1; then
-    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-      echo "setup: installing chromium from Debian's packages (for the report's browser test)" >&2
-      apt-get update -qq
-      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
-    else
-      echo "error: chromium is not on PATH. Install it: sudo apt-get install chromium" >&2
-      exit 2
-    fi
+# apt_install COMMAND PACKAGE WHY: install PACKAGE from Debian's packages unless COMMAND exists.
+apt_install() {
+  command -v "$1" >/dev/null 2>&1 && return 0
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "setup: installing $2 from Debian's packages ($3)" >&2
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$2" >/dev/null
+  else
+    echo "error: $1 is not on PATH ($3). Install it: sudo apt-get install $2" >&2
+    exit 2
   fi
+}
+
+if [ "${1:-}" = "--browser" ]; then
+  apt_install chromium chromium "for the report's browser test"
   exit 0
 fi
 
@@ -31,14 +35,4 @@ fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r requirements.lock
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 
-
-if ! command -v povray >/dev/null 2>&1; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-    echo "setup: installing POV-Ray 3.7 from Debian's packages" >&2
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq povray >/dev/null
-  else
-    echo "error: povray (POV-Ray 3.7) is not on PATH. Install it: sudo apt-get install povray" >&2
-    exit 2
-  fi
-fi
+apt_install povray povray "POV-Ray 3.7, the exact reference renderer"
