@@ -21,10 +21,10 @@ $(BSTAMP): $(STAMP)
 	scripts/setup.sh --browser
 	@touch $@
 
-# The add-on is also tested on Blender 4.2 LTS: a second cached venv with the newest 4.2.x bpy.
-BPY42   := .venv-bpy42/.bpy42-stamp
-$(BPY42): scripts/setup_bpy42.sh
-	scripts/setup_bpy42.sh
+# The add-on is also tested on Blender 4.2 and 4.5 LTS: cached venvs with the newest bpy of each line.
+BPYLTS  := .venv-bpy42/.bpy-stamp .venv-bpy45/.bpy-stamp
+.venv-bpy%/.bpy-stamp: scripts/setup_bpy_lts.sh
+	scripts/setup_bpy_lts.sh $(shell echo $* | sed 's/./&./')
 
 compare: setup
 	$(PYBIN)/phong-approx run --scenes all --methods all --out $(OUT) --jobs $(JOBS)
@@ -32,7 +32,7 @@ compare: setup
 lint: setup
 	$(PYBIN)/ruff check .
 
-test: setup $(BSTAMP) $(BPY42)
+test: setup $(BSTAMP) $(BPYLTS)
 	$(PYBIN)/ruff check .
 	$(PYBIN)/python -m pytest -q
 

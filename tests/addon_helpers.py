@@ -12,20 +12,22 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "tests" / "blender"
 
-# Every test interpreter is required (CI has both): bpy 5.0 in .venv, bpy 4.2 LTS in .venv-bpy42.
+# Every test interpreter is required (CI has them all): bpy 5.0 in .venv, the LTS lines in
+# .venv-bpy42 and .venv-bpy45 (scripts/setup_bpy_lts.sh).
 INTERPRETERS = {
     "5.0": ROOT / ".venv" / "bin" / "python",
     "4.2": ROOT / ".venv-bpy42" / "bin" / "python",
+    "4.5": ROOT / ".venv-bpy45" / "bin" / "python",
 }
 
 
 def interpreter(version: str) -> Path:
     py = INTERPRETERS[version]
-    if version == "4.2":
+    if version != "5.0":
         # idempotent and fast when the venv is there; creates it on a fresh machine
-        subprocess.run([str(ROOT / "scripts" / "setup_bpy42.sh")], check=True)
+        subprocess.run([str(ROOT / "scripts" / "setup_bpy_lts.sh"), version], check=True)
     if not py.exists():
-        raise AssertionError(f"{py} is missing: run scripts/setup_bpy42.sh (Blender {version} tests need it)")
+        raise AssertionError(f"{py} is missing: run scripts/setup_bpy_lts.sh {version} (Blender {version} tests need it)")
     return py
 
 

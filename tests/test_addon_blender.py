@@ -19,7 +19,7 @@ from phong_approx.core import models
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
 
-VERSIONS = ["5.0", "4.2"]
+VERSIONS = ["5.0", "4.2", "4.5"]
 EXPECTED_TYPES = {
     "NODE_MT_phong_approx_add", "NODE_MT_phong_approx_add_phong", "NODE_MT_phong_approx_add_specular",
     "NODE_MT_phong_approx_add_specular_vector", "NODE_PT_phong_approx", "PHONG_APPROX_OT_add_group",

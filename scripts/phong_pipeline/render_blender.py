@@ -1,0 +1,416 @@
+"""The Blender stage: render (scene, method) jobs with the Phong Approx node groups in Cycles.
+
+:func:`render_batch` ``(jobs, blender=None, progress=None)`` → one result dict per job,
+``{ok, seconds, message, warnings}``. A job is ``{"blend": path, "method": id, "width": W,
+"height": H, "out_dir": dir, "antialias": False}``; it writes ``out_dir/beauty.exr`` (the Emission
+colour), ``specular.exr`` (the "specular" AOV) — float32 RGB — and ``x.exr`` (the "x" AOV, one
+float32 channel). ``progress(index, result)`` is called as each job finishes.
+
+ONE Blender process renders the whole batch:
+
+* ``blender=None``: this process' ``bpy`` module, jobs in order, each file opened afresh
+  (``open_mainfile`` with ``load_ui=False`` and no embedded scripts; that resets bpy between jobs);
+* ``blender=PATH`` (Blender 4.2+): one ``PATH -b --factory-startup --python render_blender.py --
+  jobs.json`` subprocess for the batch; this file, run as a script, puts the repository's ``addon``
+  (as package ``phong_approx``) and ``scripts`` on ``sys.path`` and needs nothing but bpy. Should
+  Blender die in a job, that job fails with Blender's last messages and a new process takes the rest.
+
+The multilayer EXR Blender writes is split with OpenImageIO in the calling process.
+
+Per job (:func:`prepare_scene`): user materials that are not Phong Approx materials are replaced by
+Phong Approx ones built with ``materials.build_material`` from
+:func:`phong_pipeline.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
+material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
+warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
+then ``materials.set_method`` on all of them. Render settings (the contract): Cycles CPU, 1 sample,
+no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like POV-Ray
+without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film opaque,
+black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer, lights
+invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE); multilayer 32-bit EXR.
+``antialias=True`` (for viewing only): 64 samples, filter width 1.5 px.
+
+:func:`blender_version` ``(blender=None)`` → e.g. ``"5.0.1"``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+MARK = "PHONG_APPROX_JOB"
+MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+AA_SAMPLES = 64
+
+
+class BlenderMissing(Exception):
+    """The given Blender binary cannot be run."""
+
+
+# --- bpy side --------------------------------------------------------------------------------
+
+def _black_world():
+    import bpy
+
+    w = bpy.data.worlds.get("Phong Approx black") or bpy.data.worlds.new("Phong Approx black")
+    w.color = (0.0, 0.0, 0.0)
+    if w.node_tree is not None:  # worlds with nodes render their Background node
+        for n in w.node_tree.nodes:
+            if n.type == "BACKGROUND":
+                n.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+                n.inputs["Strength"].default_value = 0.0
+    return w
+
+
+def _ensure_aov(view_layer, name, kind):
+    aov = next((a for a in view_layer.aovs if a.name == name), None)
+    if aov is None:
+        aov = view_layer.aovs.add()
+        aov.name = name
+    aov.type = kind
+
+
+def apply_render_settings(scene, width, height, antialias=False, output=None):
+    """The contract's render settings on ``scene`` (module doc)."""
+    import bpy
+
+    r = scene.render
+    r.engine = "CYCLES"
+    cy = scene.cycles
+    cy.device = "CPU"
+    cy.samples = AA_SAMPLES if antialias else 1
+    cy.use_adaptive_sampling = False
+    cy.use_denoising = False
+    cy.seed = 0
+    cy.use_animated_seed = False
+    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
+                 "volume_bounces", "transparent_max_bounces"):
+        setattr(cy, attr, 0)
+    cy.sample_clamp_direct = 0.0
+    cy.sample_clamp_indirect = 0.0
+    cy.filter_width = 1.5 if antialias else 0.01
+    r.film_transparent = False
+    r.use_motion_blur = False
+    r.use_border = False
+    r.use_compositing = False
+    r.use_sequencer = False
+    r.resolution_x, r.resolution_y, r.resolution_percentage = int(width), int(height), 100
+    r.use_single_layer = True
+    vs = scene.view_settings
+    vs.view_transform = "Standard"
+    vs.look = "None"
+    vs.exposure = 0.0
+    vs.gamma = 1.0
+    vs.use_curve_mapping = False
+    scene.world = _black_world()
+    if scene.camera is not None and scene.camera.type == "CAMERA":
+        scene.camera.data.dof.use_dof = False
+    for ob in scene.objects:
+        if ob.type == "LIGHT":
+            ob.visible_camera = False
+    vl = bpy.context.view_layer
+    _ensure_aov(vl, "specular", "COLOR")
+    _ensure_aov(vl, "x", "VALUE")
+    if output is not None:
+        ims = r.image_settings
+        if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
+            ims.media_type = "MULTI_LAYER_IMAGE"
+        ims.file_format = "OPEN_EXR_MULTILAYER"
+        ims.color_depth = "32"
+        ims.exr_codec = "ZIP"
+        r.use_file_extension = False
+        r.filepath = str(output)
+
+
+def prepare_scene(method_id: str, warnings: list) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+    import bpy
+    from phong_approx.blender import materials
+
+    from phong_pipeline import scene_data
+
+    scene = bpy.context.scene
+    lights = scene_data.supported_lights(scene, warnings)
+    light_names = sorted(o.name for o in lights)
+    converted: dict = {}
+
+    def build(name, params):
+        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+        return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+
+    def convert(mat):
+        key = None if mat is None else mat.name
+        if key in converted:
+            return converted[key]
+        if materials.is_phong_material(mat):
+            have = sorted(o.name for o in materials.material_lights(mat) if o is not None)
+            out = mat if have == light_names else build(mat.name, materials.material_params(mat))
+        else:
+            params, _src = scene_data.params_for_material(mat)
+            out = build("PA:" + ("<default>" if mat is None else mat.name), params)
+        converted[key] = out
+        return out
+
+    for ob in scene.objects:
+        if ob.type not in MESH_TYPES or ob.data is None:
+            continue
+        if len(ob.material_slots) == 0:
+            ob.data.materials.append(convert(None))
+            continue
+        for slot in ob.material_slots:
+            new = convert(slot.material)
+            if slot.material is not new:
+                slot.material = new
+    used = {m.name: m for m in converted.values()}
+    for mat in used.values():
+        materials.set_method(mat, method_id)
+    return list(used.values())
+
+
+def render_job_bpy(job: dict) -> dict:
+    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr."""
+    import bpy
+
+    from phong_pipeline import scene_data
+
+    out_dir = Path(job["out_dir"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    warnings: list = []
+    scene_data.open_blend(job["blend"])
+    scene = bpy.context.scene
+    if scene.camera is None:
+        raise scene_data.SceneDataError(f"{job['blend']}: scene {scene.name!r} has no camera")
+    prepare_scene(job["method"], warnings)
+    exr = out_dir / "render.exr"
+    if exr.exists():
+        exr.unlink()
+    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr)
+    with scene_data.blender_quiet() as q:
+        bpy.ops.render.render(write_still=True)
+    if not exr.is_file():
+        raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
+    return {"warnings": warnings}
+
+
+# --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
+
+def split_exr(exr_path, out_dir) -> None:
+    """render.exr (multilayer) → beauty.exr, specular.exr (RGB) and x.exr (1 channel), float32."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    exr_path, out_dir = Path(exr_path), Path(out_dir)
+    inp = oiio.ImageInput.open(str(exr_path))
+    if inp is None:
+        raise OSError(f"cannot read {exr_path}: {oiio.geterror()}")
+    found: dict = {}
+    try:
+        sub = 0
+        while inp.seek_subimage(sub, 0):
+            spec = inp.spec()
+            px = None
+            for c, name in enumerate(spec.channelnames):
+                for key, suffix in (("beauty", ".Combined."), ("specular", ".specular."), ("x", ".x.")):
+                    if suffix in "." + name:
+                        if px is None:
+                            px = np.asarray(inp.read_image(sub, 0, 0, spec.nchannels, "float"), dtype=np.float32)
+                            px = px.reshape(spec.height, spec.width, spec.nchannels)
+                        found.setdefault(key, {})[name.rsplit(".", 1)[-1]] = px[:, :, c]
+            sub += 1
+    finally:
+        inp.close()
+    plan = (("beauty", "RGB"), ("specular", "RGB"), ("x", None))
+    for key, chans in plan:
+        got = found.get(key)
+        if not got:
+            raise OSError(f"{exr_path}: no {key} pass (channels found: {sorted(found)})")
+        if chans:
+            img = np.stack([got[c] for c in chans], axis=-1)
+            names = list(chans)
+        else:
+            img = next(iter(got.values()))[:, :, None]
+            names = ["X"]
+        spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], "float")
+        spec.channelnames = names
+        spec.attribute("compression", "zip")
+        tmp = out_dir / f".{key}.tmp.exr"
+        o = oiio.ImageOutput.create(str(tmp))
+        if o is None or not o.open(str(tmp), spec):
+            raise OSError(f"cannot write {tmp}: {oiio.geterror()}")
+        o.write_image(np.ascontiguousarray(img, dtype=np.float32))
+        o.close()
+        os.replace(tmp, out_dir / f"{key}.exr")
+
+
+def _finish_job(job: dict, res: dict) -> dict:
+    """Split the EXR of a rendered job; turns a split failure into a failed job."""
+    if not res.get("ok"):
+        return res
+    exr = Path(job["out_dir"]) / "render.exr"
+    try:
+        split_exr(exr, job["out_dir"])
+        exr.unlink()
+    except OSError as e:
+        res.update(ok=False, message=f"{job['blend']} ({job['method']}): {e}")
+    return res
+
+
+# --- the batch -------------------------------------------------------------------------------
+
+def _norm_job(j: dict) -> dict:
+    return {"blend": str(j["blend"]), "method": str(j["method"]), "width": int(j["width"]),
+            "height": int(j["height"]), "out_dir": str(Path(j["out_dir"]).resolve()),
+            "antialias": bool(j.get("antialias", False))}
+
+
+def _run_inprocess(jobs, progress):
+    results = []
+    for i, job in enumerate(jobs):
+        t0 = time.perf_counter()
+        try:
+            extra = render_job_bpy(job)
+            res = {"ok": True, "message": "ok", **extra}
+        except Exception as e:  # one bad file must not stop the batch
+            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+                   "warnings": []}
+        res["seconds"] = time.perf_counter() - t0
+        res = _finish_job(job, res)
+        results.append(res)
+        if progress is not None:
+            progress(i, res)
+    return results
+
+
+def _blender_cmd(blender, jobs_json: Path) -> list:
+    return [str(blender), "-b", "--factory-startup", "--python", str(Path(__file__).resolve()), "--",
+            str(jobs_json)]
+
+
+def _run_subprocess(jobs, blender, progress):
+    results: list = [None] * len(jobs)
+    pending = list(range(len(jobs)))
+    with tempfile.TemporaryDirectory(prefix="phong-approx-blender-") as tmp:
+        while pending:
+            batch = [dict(jobs[i], index=i) for i in pending]
+            jobs_json = Path(tmp) / "jobs.json"
+            jobs_json.write_text(json.dumps(batch))
+            try:
+                proc = subprocess.Popen(_blender_cmd(blender, jobs_json), stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True, errors="replace")
+            except OSError as e:
+                raise BlenderMissing(f"cannot run Blender {blender!r}: {e}") from None
+            tail: list = []
+            current = None
+            for line in proc.stdout:
+                tail = (tail + [line.rstrip()])[-30:]
+                m = re.match(rf"^{MARK} (START|DONE) (.*)$", line.strip())
+                if not m:
+                    continue
+                if m.group(1) == "START":
+                    current = int(m.group(2))
+                    continue
+                res = json.loads(m.group(2))
+                i = int(res.pop("index"))
+                res = _finish_job(jobs[i], res)
+                results[i] = res
+                pending.remove(i)
+                current = None
+                if progress is not None:
+                    progress(i, res)
+            rc = proc.wait()
+            if not pending:
+                break
+            msg = "\n".join(tail[-12:])
+            if current is None:  # died before or between jobs: nothing to retry safely
+                for i in list(pending):
+                    results[i] = {"ok": False, "seconds": 0.0, "warnings": [],
+                                  "message": f"Blender {blender} exited (status {rc}) before rendering "
+                                             f"{jobs[i]['blend']}:\n{msg}"}
+                    if progress is not None:
+                        progress(i, results[i])
+                break
+            results[current] = {"ok": False, "seconds": 0.0, "warnings": [],
+                                "message": f"Blender {blender} died (status {rc}) rendering "
+                                           f"{jobs[current]['blend']} ({jobs[current]['method']}):\n{msg}"}
+            pending.remove(current)
+            if progress is not None:
+                progress(current, results[current])
+    return results
+
+
+def render_batch(jobs, blender=None, progress=None) -> list[dict]:
+    """Render every job in one Blender process (module doc); never raises for a failing job."""
+    jobs = [_norm_job(j) for j in jobs]
+    if not jobs:
+        return []
+    if blender is None:
+        return _run_inprocess(jobs, progress)
+    return _run_subprocess(jobs, blender, progress)
+
+
+def blender_version(blender=None) -> str:
+    if blender is None:
+        import bpy
+
+        return bpy.app.version_string.split()[0]
+    try:
+        p = subprocess.run([str(blender), "-b", "--factory-startup", "--version"], capture_output=True,
+                           text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise BlenderMissing(f"cannot run Blender {blender!r}: {e}") from None
+    m = re.search(r"Blender\s+(\d+\.\d+(?:\.\d+)?)", p.stdout + p.stderr)
+    if not m:
+        raise BlenderMissing(f"{blender}: not a Blender binary (no version in its output)")
+    return m.group(1)
+
+
+# --- run as a script inside a Blender binary --------------------------------------------------
+
+def _bootstrap_packages():
+    """Make ``phong_approx`` (repo's addon/) and ``phong_pipeline`` importable in Blender's Python."""
+    import importlib.util
+
+    here = Path(__file__).resolve()
+    scripts_dir, repo = here.parents[1], here.parents[2]
+    if str(scripts_dir) not in sys.path:
+        sys.path.insert(0, str(scripts_dir))
+    if "phong_approx" not in sys.modules:
+        addon = repo / "addon"
+        spec = importlib.util.spec_from_file_location("phong_approx", addon / "__init__.py",
+                                                      submodule_search_locations=[str(addon)])
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["phong_approx"] = mod
+        spec.loader.exec_module(mod)
+
+
+def _script_main(argv) -> int:
+    _bootstrap_packages()
+    jobs = json.loads(Path(argv[0]).read_text())
+    for job in jobs:
+        i = job["index"]
+        print(f"{MARK} START {i}", flush=True)
+        t0 = time.perf_counter()
+        try:
+            extra = render_job_bpy(job)
+            res = {"ok": True, "message": "ok", **extra}
+        except Exception as e:
+            traceback.print_exc()
+            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+                   "warnings": []}
+        res["seconds"] = time.perf_counter() - t0
+        res["index"] = i
+        print(f"{MARK} DONE {json.dumps(res)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    code = _script_main(args)
+    sys.stdout.flush()
+    os._exit(code)  # Blender would otherwise go on parsing its own command line

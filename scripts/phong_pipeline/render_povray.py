@@ -1,0 +1,176 @@
+"""The POV-Ray stage: run a job written by :mod:`phong_pipeline.export_pov`, read its image.
+
+* :func:`render` ``(job_dir_or_ini, timeout_s=120, pass_name="beauty")`` → ``dict(ok, image, seconds,
+  message, log)``. Runs ``povray <pass>.ini`` in the job folder (a subprocess with a time limit) with
+  ``HOME`` set to that folder, so POV-Ray reads the folder's ``.povray/3.7/povray.conf`` (file I/O
+  confined to the folder, shell-outs forbidden), and captures all its messages in ``<pass>.log``.
+  A parse error, a crash, a missing image or the time limit → ``ok`` False and ``message`` carrying
+  POV-Ray's own error lines and the scene's name; it never raises for a failing job.
+  Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O Security]`` level of any
+  povray.conf (its parser compares the wrong way), which leaves I/O restrictions *off* whatever the
+  conf says; :func:`io_restrictions_effective` probes it. The exported SDL reads and writes no file
+  besides its output image, so the job stays in its folder either way.
+* :func:`load_image` ``(path)`` → float32 (H, W, 3): the 16-bit PNG through OpenImageIO, times the
+  scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535).
+* :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+
+class PovrayMissing(Exception):
+    """No povray executable (message says how to install it)."""
+
+
+def povray_exe() -> str:
+    """The POV-Ray executable: $PHONG_APPROX_POVRAY if set, else `povray` on PATH."""
+    env = os.environ.get("PHONG_APPROX_POVRAY")
+    if env:
+        exe = shutil.which(env)
+        if not exe:
+            raise PovrayMissing(f"PHONG_APPROX_POVRAY={env}: no such executable")
+        return exe
+    exe = shutil.which("povray")
+    if not exe:
+        raise PovrayMissing("povray not found on PATH (install POV-Ray 3.7: `apt-get install povray`)")
+    return exe
+
+
+@lru_cache(maxsize=1)
+def povray_version() -> str:
+    exe = povray_exe()
+    p = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=30)
+    m = re.search(r"POV-Ray\s+(\d+\.\d+[\w.]*)", p.stdout + p.stderr)
+    return m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
+
+
+def _job_paths(job_dir_or_ini, pass_name: str) -> tuple[Path, Path]:
+    p = Path(job_dir_or_ini)
+    if p.suffix == ".ini":
+        return p.resolve().parent, p.resolve()
+    return p.resolve(), (p / f"{pass_name}.ini").resolve()
+
+
+def _ini_value(ini: Path, key: str) -> str | None:
+    for line in ini.read_text().splitlines():
+        k, _, v = line.partition("=")
+        if k.strip().lower() == key.lower():
+            return v.strip()
+    return None
+
+
+def error_lines(log: str) -> str:
+    """POV-Ray's own error message from its console output (the parse/render error block)."""
+    lines = log.splitlines()
+    keep = []
+    for i, line in enumerate(lines):
+        if re.search(r"(Parse Error|Fatal error|Error:|error:|Render failed|Segmentation|terminated)", line) \
+                and "Possible Parse Error" not in line:
+            keep.extend(lines[max(0, i - 1):i + 3])
+    if not keep:  # the last lines are the best we have
+        keep = [ln for ln in lines if ln.strip()][-6:]
+    out, seen = [], set()
+    for ln in keep:
+        if ln not in seen:
+            seen.add(ln)
+            out.append(ln.rstrip())
+    return "\n".join(out)
+
+
+def _scene_name(job: Path, ini: Path) -> str:
+    meta = ini.with_suffix(".json")
+    try:
+        d = json.loads(meta.read_text())
+        return str(d.get("scene") or d.get("source") or job.name)
+    except (OSError, ValueError):
+        return job.name
+
+
+def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> dict:
+    """Run one POV-Ray job; see the module doc. Raises only :class:`PovrayMissing`."""
+    exe = povray_exe()
+    job, ini = _job_paths(job_dir_or_ini, pass_name)
+    log_path = ini.with_suffix(".log")
+    scene = _scene_name(job, ini)
+    res = {"ok": False, "image": None, "seconds": 0.0, "message": "", "log": log_path}
+    if not ini.is_file():
+        res["message"] = f"scene {scene}: POV-Ray job {ini} does not exist"
+        return res
+    out_name = _ini_value(ini, "Output_File_Name") or ini.with_suffix(".png").name
+    image = job / out_name
+    if image.exists():
+        image.unlink()  # a stale image must not pass for a new one
+    env = dict(os.environ, HOME=str(job))
+    env.pop("POVINI", None)
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run([exe, ini.name], cwd=job, env=env, capture_output=True, text=True,
+                           errors="replace", timeout=timeout_s)
+        out, rc = (p.stdout or "") + (p.stderr or ""), p.returncode
+        timed_out = False
+    except subprocess.TimeoutExpired as e:
+        out = ((e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")) + \
+              ((e.stderr or b"").decode(errors="replace") if isinstance(e.stderr, bytes) else (e.stderr or ""))
+        rc, timed_out = None, True
+    res["seconds"] = time.perf_counter() - t0
+    log_path.write_text(out)
+    if timed_out:
+        res["message"] = f"scene {scene}: POV-Ray exceeded the time limit of {timeout_s:g} s ({ini})"
+    elif rc != 0:
+        res["message"] = f"scene {scene}: POV-Ray failed (exit {rc}) on {ini}:\n{error_lines(out)}"
+    elif not image.is_file():
+        res["message"] = f"scene {scene}: POV-Ray wrote no image {image}:\n{error_lines(out)}"
+    else:
+        res.update(ok=True, image=image, message="ok")
+    return res
+
+
+def load_image(path) -> np.ndarray:
+    """float32 (H, W, 3) of a POV-Ray PNG, times the scale recorded in the sidecar ``<stem>.json``."""
+    import OpenImageIO as oiio
+
+    p = Path(path)
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        raise OSError(f"{p}: cannot read image: {oiio.geterror()}")
+    try:
+        px = inp.read_image(0, 0, 0, 3, "float")
+    finally:
+        inp.close()
+    if px is None:
+        raise OSError(f"{p}: cannot read pixels")
+    img = np.asarray(px, dtype=np.float32).reshape(inp.spec().height, inp.spec().width, -1)[..., :3]
+    scale = 1.0
+    meta = p.with_suffix(".json")
+    if meta.is_file():
+        scale = float(json.loads(meta.read_text()).get("scale", 1.0))
+    return (img * np.float32(scale)).astype(np.float32)
+
+
+@lru_cache(maxsize=1)
+def io_restrictions_effective() -> bool:
+    """True if this POV-Ray refuses to read a file outside a job folder confined by its povray.conf."""
+    exe = povray_exe()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        job, outside = tmp / "job", tmp / "outside.inc"
+        (job / ".povray" / "3.7").mkdir(parents=True)
+        outside.write_text("#declare Probe = 1;\n")
+        (job / ".povray" / "3.7" / "povray.conf").write_text(
+            f"[File I/O Security]\nrestricted\n[Permitted Paths]\nread+write = {job}\n")
+        (job / "p.pov").write_text(f'#version 3.7;\nglobal_settings {{ assumed_gamma 1 }}\n#include "{outside}"\n')
+        p = subprocess.run([exe, "+Ip.pov", "-D", "-V", "+W4", "+H4", "+Op.png"], cwd=job,
+                           env=dict(os.environ, HOME=str(job)), capture_output=True, text=True, timeout=60)
+        return p.returncode != 0

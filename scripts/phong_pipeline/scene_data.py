@@ -1,0 +1,427 @@
+"""What Blender renders, as plain data: the exporter's and the comparison's single view of a scene.
+
+:func:`extract` opens a .blend (``load_ui=False``, embedded scripts NOT run) and reads, through the
+*render* depsgraph (a tiny Python render engine receives it, so modifiers use their render settings,
+subdivision its render levels, and objects hidden for render are left out):
+
+* ``objects``: every mesh-like evaluated object instance, world space, triangulated exactly as Cycles
+  triangulates it (``loop_triangles``), with the normals Blender shades with: for smooth faces the
+  corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), for flat faces the
+  triangle's own normal (Cycles uses the triangle's geometric normal Ng for flat faces). Normals go
+  to world space with the inverse transpose, so mirrored (negative-scale) objects are right.
+  Degenerate (zero-area) triangles are dropped (neither renderer shows them).
+* ``materials``: Phong parameters per material (:func:`params_for_material`): Phong Approx materials
+  through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
+  (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
+* ``lights``: POINT (world position) and SUN (unit vector towards the sun, the light's +Z axis) with
+  the contract's colour (``color·energy/1000`` point, ``color·energy`` sun). Other types: a warning
+  naming the light, skipped (recorded in ``warnings``).
+* ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
+  fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
+  does); ``render``: resolution, percentage and pixel aspect.
+
+Big arrays are kept as numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
+and :func:`load` reads them back. Missing or unreadable .blend → :class:`SceneDataError` naming it.
+Needs ``bpy`` (imported lazily; the rest of the pipeline imports this module without it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+FORMAT_VERSION = 1
+MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+ENGINE_ID = "PHONG_APPROX_EXTRACT"
+
+
+class SceneDataError(Exception):
+    """A scene that cannot be read or described (the message names the file/object)."""
+
+
+# --- Blender's console chatter -----------------------------------------------------------------
+
+class blender_quiet:
+    """Send what Blender prints on stdout (file reads, saves, render progress) to a temp file.
+
+    Blender writes from C straight to file descriptor 1, which would interleave with the pipeline's
+    own output; the text is kept in ``.text`` after the block (errors still raise with their message).
+    """
+
+    def __enter__(self):
+        import sys
+        import tempfile
+
+        self.text = ""
+        sys.stdout.flush()
+        self._tmp = tempfile.TemporaryFile(mode="w+b")
+        self._saved = os.dup(1)
+        os.dup2(self._tmp.fileno(), 1)
+        return self
+
+    def __exit__(self, *exc):
+        import sys
+
+        sys.stdout.flush()
+        os.dup2(self._saved, 1)
+        os.close(self._saved)
+        self._tmp.seek(0)
+        self.text = self._tmp.read().decode(errors="replace")
+        self._tmp.close()
+        return False
+
+
+# --- opening files ---------------------------------------------------------------------------
+
+def open_blend(blend_path) -> None:
+    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts."""
+    import bpy
+
+    p = Path(blend_path)
+    if not p.is_file():
+        raise SceneDataError(f"{p}: no such .blend file")
+    with open(p, "rb") as f:
+        head = f.read(12)
+    # plain .blend files start with BLENDER; compressed ones with gzip/zstd magic
+    if not (head.startswith(b"BLENDER") or head[:2] == b"\x1f\x8b" or head[:4] == b"\x28\xb5\x2f\xfd"):
+        raise SceneDataError(f"{p}: not a .blend file (bad header)")
+    bpy.context.preferences.filepaths.use_scripts_auto_execute = False
+    try:
+        with blender_quiet():
+            bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
+    except RuntimeError as e:
+        raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
+
+
+# --- materials -------------------------------------------------------------------------------
+
+def params_for_material(mat) -> tuple[dict, str]:
+    """(params, source) for a Blender material; source is "phong_approx", "principled" or "default".
+
+    params: pigment (3 floats), ambient, diffuse, phong, phong_size, method. Phong Approx materials
+    give theirs (``materials.material_params``); others go through ``materials.principled_to_params``
+    of their Principled BSDF (``materials.find_principled``), or of a default Principled BSDF when
+    they have none (and for empty slots). The render stage converts user materials with exactly this
+    function, so extraction and rendering agree.
+    """
+    from phong_approx.blender import materials
+
+    if materials.is_phong_material(mat):
+        return _clean_params(materials.material_params(mat)), "phong_approx"
+    node = materials.find_principled(mat)
+    if node is not None:
+        return _clean_params(materials.principled_to_params(node)), "principled"
+    return _clean_params(materials.principled_to_params(None)), "default"
+
+
+def _clean_params(p) -> dict:
+    pig = list(p["pigment"])[:3]
+    return {
+        "pigment": [float(c) for c in pig],
+        "ambient": float(p["ambient"]),
+        "diffuse": float(p["diffuse"]),
+        "phong": float(p["phong"]),
+        "phong_size": float(p["phong_size"]),
+        "method": str(p.get("method", "exact")),
+    }
+
+
+# --- lights ----------------------------------------------------------------------------------
+
+def light_record(obj) -> dict | None:
+    """The contract's view of a light object (evaluated), or None for unsupported types.
+
+    Colour by ``phong_approx.blender.mapping.light_intensity`` (point: colour·energy/1000,
+    sun: colour·energy), the same the node groups' drivers use.
+    """
+    from phong_approx.blender import mapping
+
+    light = obj.data
+    m = np.array(obj.matrix_world, dtype=np.float64)
+    col = mapping.light_intensity(light.type, tuple(light.color[:3]), float(light.energy))
+    if col is None:
+        return None
+    col = [float(c) for c in col][:3]
+    if light.type == "POINT":
+        return {"name": obj.name, "type": "POINT", "location": m[:3, 3].tolist(), "color": col}
+    z = m[:3, 2]
+    return {"name": obj.name, "type": "SUN", "direction": (z / np.linalg.norm(z)).tolist(), "color": col}
+
+
+def supported_lights(scene, warnings: list | None = None) -> list:
+    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render."""
+    out = []
+    for obj in scene.objects:
+        if obj.type != "LIGHT" or obj.hide_render:
+            continue
+        if obj.data.type in ("POINT", "SUN"):
+            out.append(obj)
+        elif warnings is not None:
+            warnings.append(f"light {obj.name!r} is a {obj.data.type} light: not supported, skipped "
+                            "(only POINT and SUN lights are compared)")
+    return out
+
+
+# --- camera ----------------------------------------------------------------------------------
+
+def camera_record(cam_obj, scene) -> dict:
+    cam = cam_obj.data
+    if cam.type not in ("PERSP", "ORTHO"):
+        raise SceneDataError(f"camera {cam_obj.name!r} is {cam.type}: only perspective and orthographic "
+                             "cameras can be exported to POV-Ray")
+    m = np.array(cam_obj.matrix_world, dtype=np.float64)
+    # Cycles removes the camera object's scale (transform_clear_scale)
+    for i in range(3):
+        m[:3, i] /= np.linalg.norm(m[:3, i])
+    r = scene.render
+    return {
+        "name": cam_obj.name, "type": cam.type, "matrix": m.tolist(),
+        "lens": float(cam.lens), "sensor_width": float(cam.sensor_width),
+        "sensor_height": float(cam.sensor_height), "sensor_fit": cam.sensor_fit,
+        "shift_x": float(cam.shift_x), "shift_y": float(cam.shift_y),
+        "ortho_scale": float(cam.ortho_scale),
+        "clip_start": float(cam.clip_start), "clip_end": float(cam.clip_end),
+        "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y),
+    }
+
+
+# --- geometry --------------------------------------------------------------------------------
+
+def mesh_arrays(mesh, matrix) -> dict:
+    """World-space triangles of an evaluated mesh with the normals Blender shades with.
+
+    Returns vertices (V,3), normals (N,3), faces (T,3) and normal_indices (T,3) into them, and
+    material_index (T,) (slot index) — all numpy.
+    """
+    mesh.calc_loop_triangles()
+    nt = len(mesh.loop_triangles)
+    nv = len(mesh.vertices)
+    m = np.asarray(matrix, dtype=np.float64)
+    co = np.empty(nv * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3).astype(np.float64)
+    verts = co @ m[:3, :3].T + m[:3, 3]
+    tri_v = np.empty(nt * 3, dtype=np.int32)
+    tri_l = np.empty(nt * 3, dtype=np.int32)
+    smooth = np.empty(nt, dtype=bool)
+    mat_idx = np.empty(nt, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tri_v)
+    mesh.loop_triangles.foreach_get("loops", tri_l)
+    mesh.loop_triangles.foreach_get("use_smooth", smooth)
+    mesh.loop_triangles.foreach_get("material_index", mat_idx)
+    tri_v = tri_v.reshape(-1, 3)
+    tri_l = tri_l.reshape(-1, 3)
+    nl = len(mesh.loops)
+    cn = np.empty(nl * 3, dtype=np.float32)
+    mesh.corner_normals.foreach_get("vector", cn)
+    cn = cn.reshape(-1, 3).astype(np.float64)
+    # normals transform with the inverse transpose (right for negative scale too)
+    nmat = np.linalg.inv(m[:3, :3]).T
+    cn_w = cn @ nmat.T
+    cn_w /= np.maximum(np.linalg.norm(cn_w, axis=1, keepdims=True), 1e-300)
+
+    p0, p1, p2 = verts[tri_v[:, 0]], verts[tri_v[:, 1]], verts[tri_v[:, 2]]
+    ng = np.cross(p1 - p0, p2 - p0)
+    area2 = np.linalg.norm(ng, axis=1)
+    keep = area2 > 1e-14 * np.maximum(1.0, np.max(np.abs(verts)) ** 2) if nv else area2 > 0
+    ng = ng / np.maximum(area2[:, None], 1e-300)
+    # orient each flat normal like the corner normals of its face (sign is irrelevant to both
+    # renderers, which flip towards the viewer, but keep it tidy)
+    flip = np.sum(ng * cn_w[tri_l[:, 0]], axis=1) < 0
+    ng[flip] *= -1
+
+    # one normal per corner: corner normal when smooth, the triangle's own normal when flat
+    corner_n = np.where(smooth[:, None, None], cn_w[tri_l], ng[:, None, :])
+    corner_n = corner_n[keep]
+    faces = tri_v[keep]
+    normals, inv = np.unique(corner_n.reshape(-1, 3), axis=0, return_inverse=True)
+    return {
+        "vertices": verts, "faces": faces.astype(np.int32),
+        "normals": normals, "normal_indices": inv.reshape(-1, 3).astype(np.int32),
+        "material_index": mat_idx[keep].astype(np.int32),
+        "smooth": smooth[keep],
+    }
+
+
+def _collect(depsgraph, scene, source: str) -> dict:
+    warnings: list[str] = []
+    if scene.camera is None:
+        raise SceneDataError(f"{source}: scene {scene.name!r} has no camera")
+    cam_eval = scene.camera.evaluated_get(depsgraph)
+    data = {
+        "version": FORMAT_VERSION, "source": source, "scene": scene.name,
+        "render": {
+            "resolution_x": int(scene.render.resolution_x), "resolution_y": int(scene.render.resolution_y),
+            "resolution_percentage": int(scene.render.resolution_percentage),
+            "pixel_aspect_x": float(scene.render.pixel_aspect_x),
+            "pixel_aspect_y": float(scene.render.pixel_aspect_y),
+        },
+        "camera": camera_record(cam_eval, scene),
+        "lights": [], "materials": [], "objects": [], "warnings": warnings,
+    }
+    mat_index: dict[str, int] = {}
+
+    def material_slot_index(mat) -> int:
+        key = "\x00default" if mat is None else mat.name
+        if key not in mat_index:
+            params, src = params_for_material(mat)
+            mat_index[key] = len(data["materials"])
+            data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
+        return mat_index[key]
+
+    for obj in supported_lights(scene, warnings):
+        rec = light_record(obj.evaluated_get(depsgraph))
+        data["lights"].append(rec)
+
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type not in MESH_TYPES:
+            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
+                warnings.append(f"object {obj.name!r} is a {obj.type}: not exported, skipped")
+            continue
+        if not getattr(obj, "visible_camera", True):
+            continue
+        matrix = np.array(inst.matrix_world, dtype=np.float64)
+        mesh = obj.to_mesh()
+        try:
+            if mesh is None or len(mesh.polygons) == 0:
+                continue
+            arr = mesh_arrays(mesh, matrix)
+            slots = [s.material for s in obj.material_slots]
+            if slots:
+                idx = np.clip(arr["material_index"], 0, len(slots) - 1)
+                lut = np.array([material_slot_index(m) for m in slots], dtype=np.int32)
+                arr["material"] = lut[idx]
+            else:
+                arr["material"] = np.full(len(arr["faces"]), material_slot_index(None), dtype=np.int32)
+        finally:
+            obj.to_mesh_clear()
+        if len(arr["faces"]) == 0:
+            continue
+        name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
+        data["objects"].append({
+            "name": name, "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
+            "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
+            "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
+        })
+    if not data["objects"]:
+        warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
+    warnings.extend(clip_warnings(data))
+    return data
+
+
+def clip_warnings(data: dict) -> list[str]:
+    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
+    cam = data["camera"]
+    m = np.asarray(cam["matrix"], dtype=np.float64)
+    fwd, loc = -m[:3, 2], m[:3, 3]
+    out = []
+    for o in data["objects"]:
+        depth = (np.asarray(o["vertices"]) - loc) @ fwd
+        if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
+            out.append(f"object {o['name']!r} crosses camera {cam['name']!r}'s clip range "
+                       f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
+                       "so the renders differ there")
+    return out
+
+
+_RESULT: dict = {}
+
+
+def _ensure_engine():
+    """Register the extraction engine once: its render() receives Blender's render depsgraph."""
+    import bpy
+
+    if getattr(bpy.types, "PHONG_APPROX_OT_extract_engine_marker", None) is not None:
+        return
+
+    class _ExtractEngine(bpy.types.RenderEngine):
+        bl_idname = ENGINE_ID
+        bl_label = "Phong Approx extraction"
+
+        def render(self, depsgraph):
+            try:
+                _RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, _RESULT["source"])
+            except Exception as e:  # carried out of the render call, re-raised by extract_current
+                _RESULT["error"] = e
+
+    bpy.utils.register_class(_ExtractEngine)
+    bpy.types.PHONG_APPROX_OT_extract_engine_marker = _ExtractEngine
+
+
+def extract_current(source: str = "<current>") -> dict:
+    """Extract from the scene loaded in this process' bpy (see module doc)."""
+    import bpy
+
+    _ensure_engine()
+    scene = bpy.context.scene
+    engine = scene.render.engine
+    _RESULT.clear()
+    _RESULT["source"] = source
+    scene.render.engine = ENGINE_ID
+    try:
+        with blender_quiet():
+            bpy.ops.render.render(write_still=False)
+    finally:
+        scene.render.engine = engine
+    if "error" in _RESULT:
+        raise _RESULT["error"]
+    if "data" not in _RESULT:
+        raise SceneDataError(f"{source}: Blender did not evaluate the scene for render")
+    return _RESULT["data"]
+
+
+def extract(blend_path) -> dict:
+    """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data."""
+    open_blend(blend_path)
+    return extract_current(str(Path(blend_path)))
+
+
+# --- persistence -----------------------------------------------------------------------------
+
+ARRAY_KEYS = ("vertices", "normals", "faces", "normal_indices", "material", "smooth")
+
+
+def save(data: dict, out_dir) -> Path:
+    """Write ``scene.json`` (everything but big arrays) and ``arrays.npz`` in ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {k: v for k, v in data.items() if k != "objects"}
+    meta["objects"] = []
+    arrays = {}
+    for i, o in enumerate(data["objects"]):
+        meta["objects"].append({k: v for k, v in o.items() if k not in ARRAY_KEYS})
+        for k in ARRAY_KEYS:
+            arrays[f"o{i}_{k}"] = np.asarray(o[k])
+    np.savez_compressed(out / "arrays.npz", **arrays)
+    (out / "scene.json").write_text(json.dumps(meta, indent=1))
+    return out
+
+
+def load(in_dir) -> dict:
+    d = Path(in_dir)
+    try:
+        meta = json.loads((d / "scene.json").read_text())
+        arrays = np.load(d / "arrays.npz")
+    except (OSError, ValueError) as e:
+        raise SceneDataError(f"{d}: cannot read scene data: {e}") from None
+    for i, o in enumerate(meta["objects"]):
+        for k in ARRAY_KEYS:
+            o[k] = arrays[f"o{i}_{k}"]
+    return meta
+
+
+# --- frame size ------------------------------------------------------------------------------
+
+def frame_size(data: dict, width: int | None = None) -> tuple[int, int]:
+    """(W, H) for a render ``width`` pixels wide keeping the scene's frame shape (resolution × %)."""
+    r = data["render"]
+    w0 = r["resolution_x"] * r["resolution_percentage"] / 100.0
+    h0 = r["resolution_y"] * r["resolution_percentage"] / 100.0
+    if width is None:
+        return max(1, round(w0)), max(1, round(h0))
+    return int(width), max(1, int(math.floor(width * h0 / w0 + 0.5)))

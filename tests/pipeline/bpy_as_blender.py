@@ -1,0 +1,25 @@
+"""The Blender command line (`-b --factory-startup --python SCRIPT -- ARGS`, `--version`) over the bpy module.
+
+This machine has Blender as the bpy wheel, not as a binary; this lets the tests drive render_blender's
+`blender=PATH` mode (one subprocess per batch, its stdout protocol) with the real Blender inside.
+Each invocation appends a line to $PA_BLENDER_LOG, so the tests can count processes.
+"""
+
+import os
+import runpy
+import sys
+
+argv = sys.argv[1:]
+log = os.environ.get("PA_BLENDER_LOG")
+if log:
+    with open(log, "a") as f:
+        f.write(" ".join(argv) + "\n")
+import bpy  # noqa: E402
+
+if "--version" in argv:
+    print(f"Blender {bpy.app.version_string}")
+    sys.exit(0)
+script = argv[argv.index("--python") + 1]
+rest = argv[argv.index("--") + 1:] if "--" in argv else []
+sys.argv = ["blender", *argv[:argv.index("--") + 1], *rest] if "--" in argv else ["blender", *argv]
+runpy.run_path(script, run_name="__main__")

@@ -1,0 +1,51 @@
+"""Shared helpers of the pipeline tests: run bpy scripts in subprocesses, run the baseline suite once.
+
+bpy is a process-global singleton, so everything that needs it runs in a child `python` (the venv's);
+the baseline suite (baseline_suite.py) runs once per pytest process and its results are shared by
+test_baseline, test_scenes, test_scene_data and test_export_pov.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+_CACHE: dict = {}
+
+
+def _tmpdir(prefix: str) -> Path:
+    d = Path(tempfile.mkdtemp(prefix=prefix))
+    atexit.register(shutil.rmtree, d, True)
+    return d
+
+
+def child_env() -> dict:
+    env = dict(os.environ)
+    env.setdefault("BLENDER_USER_RESOURCES", str(_tmpdir("pa-blender-user-")))
+    return env
+
+
+def run_script(script, *args, timeout=300) -> subprocess.CompletedProcess:
+    """Run ``script`` with the venv's python; fail the test with its output if it fails."""
+    p = subprocess.run([sys.executable, str(script), *map(str, args)], capture_output=True, text=True,
+                       timeout=timeout, env=child_env(), cwd=REPO)
+    if p.returncode != 0:
+        raise AssertionError(f"{script} failed ({p.returncode}):\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")
+    return p
+
+
+def baseline_results() -> tuple[Path, dict]:
+    """(folder, results.json) of one run of baseline_suite.py (see its docstring)."""
+    if "baseline" not in _CACHE:
+        out = _tmpdir("pa-baseline-")
+        run_script(HERE / "baseline_suite.py", out)
+        _CACHE["baseline"] = (out, json.loads((out / "results.json").read_text()))
+    return _CACHE["baseline"]
