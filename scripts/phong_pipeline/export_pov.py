@@ -286,7 +286,6 @@ def ini_text(pov_name: str, png_name: str, width: int, height: int, antialias: b
         "Display=Off",
         "Verbose=Off",
         "Pause_When_Done=Off",
-        "Create_Ini=Off",
         "Output_To_File=On",
         "",
     ])

@@ -1,0 +1,98 @@
+"""`phong-approx bench`: the pipeline's speed on the default suite (a benchmark, not a test).
+
+Runs `phong-approx run` twice as subprocesses on a fresh cache — every built-in scene × every
+method — and prints: the total wall time of the first run; the pure render time of each renderer
+(the sum of its jobs' own times as the render stages measured them: one POV-Ray process per
+scene and pass, Blender's per-job time inside its one batch); the pipeline's overhead, i.e. wall
+time not spent rendering, as a ratio to the pure render time; and the wall time of the unchanged
+re-run, as a ratio to the first. POV-Ray jobs run in parallel (--jobs), so their summed time can
+exceed the POV-Ray stage's wall time: the overhead figure then includes that gain.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .cli import UsageError
+
+
+def add_arguments(p):
+    p.add_argument("--scenes", nargs="+", default=["all"], metavar="NAME", help="scenes (default: all)")
+    p.add_argument("--methods", nargs="+", default=["all"], metavar="ID", help="methods (default: all)")
+    p.add_argument("--resolution", default=None, metavar="WxH", help="render size (default: run's default)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N", help="passed to run (default: run's default)")
+    p.add_argument("--out", metavar="DIR", help="keep the runs' output here (default: a temporary folder)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def _run(cmd) -> tuple[float, subprocess.CompletedProcess]:
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    return time.perf_counter() - t0, p
+
+
+def main(args) -> int:
+    exe = Path(sys.executable).with_name("phong-approx")
+    base = [str(exe)] if exe.exists() else [sys.executable, "-m", "phong_pipeline.cli"]
+    keep = args.out is not None
+    root = Path(args.out) if keep else Path(tempfile.mkdtemp(prefix="phong-bench-"))
+    if keep and root.exists() and any(root.iterdir()):
+        raise UsageError(f"--out {root} is not empty: the benchmark needs a fresh cache")
+    out = root / "out"
+    cmd = [*base, "run", "--scenes", *args.scenes, "--methods", *args.methods, "--out", str(out), "--quiet"]
+    if args.resolution:
+        cmd += ["--resolution", args.resolution]
+    if args.jobs:
+        cmd += ["--jobs", str(args.jobs)]
+    try:
+        t1, p1 = _run(cmd)
+        if p1.returncode == 2:
+            sys.stderr.write(p1.stderr)
+            return 2
+        r1 = json.loads((out / "results.json").read_text())
+        t2, p2 = _run(cmd)
+        r2 = json.loads((out / "results.json").read_text())
+    finally:
+        if not keep:
+            shutil.rmtree(root, ignore_errors=True)
+    prov = r1["provenance"]
+    pov, bl = prov["render_s"]["povray"], prov["render_s"]["blender"]
+    pure = pov + bl
+    counts = prov["counts"]
+    fig = {
+        "scenes": len(r1["scenes"]), "methods": len(r1["methods"]),
+        "resolution": f"{r1['settings']['width']}x{r1['settings']['height'] or 'auto'}",
+        "jobs": r1["settings"]["jobs"],
+        "povray_jobs": counts.get("povray", {}).get("rendered", 0),
+        "blender_jobs": counts.get("blender", {}).get("rendered", 0),
+        "total_wall_s": t1,
+        "pure_render_povray_s": pov, "pure_render_blender_s": bl, "pure_render_s": pure,
+        "overhead_s": t1 - pure, "overhead_ratio": (t1 - pure) / pure if pure > 0 else None,
+        "stage_s": prov["stage_s"],
+        "rerun_wall_s": t2, "rerun_ratio": t2 / t1 if t1 > 0 else None,
+        "rerun_rendered": sum(c.get("rendered", 0) for c in r2["provenance"]["counts"].values()),
+        "first_exit": p1.returncode, "rerun_exit": p2.returncode, "baseline_ok": r1["baseline_ok"],
+    }
+    if args.json:
+        print(json.dumps(fig, indent=1))
+        return 0
+    print(f"suite: {fig['scenes']} scenes × {fig['methods']} methods at {fig['resolution']}, --jobs {fig['jobs']}"
+          f" ({fig['povray_jobs']} POV-Ray + {fig['blender_jobs']} Blender renders)")
+    print(f"total wall time, first run     {t1:8.2f} s   (exit {p1.returncode}, baseline "
+          f"{'ok' if fig['baseline_ok'] else 'FAILED'})")
+    print(f"pure render time, POV-Ray      {pov:8.2f} s   (sum of job times)")
+    print(f"pure render time, Blender      {bl:8.2f} s   (sum of job times in one batch)")
+    if fig["overhead_ratio"] is not None:
+        print(f"pipeline overhead              {t1 - pure:8.2f} s = {100 * fig['overhead_ratio']:.1f} % of pure "
+              f"render time (target ≤ 15 %)")
+    print(f"unchanged re-run               {t2:8.2f} s = {100 * fig['rerun_ratio']:.1f} % of the first run "
+          f"(target ≤ 5 %), {fig['rerun_rendered']} renders")
+    st = fig["stage_s"]
+    print("stages (first run): " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
+    return 0

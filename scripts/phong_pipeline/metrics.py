@@ -1,0 +1,280 @@
+"""Image metrics for the comparison: OpenImageIO's compare, percentiles, FLIP, heatmaps, previews,
+and the error the models core *predicts* at each pixel from the x AOV.
+
+Everything here is pure (numpy / OpenImageIO / flip_evaluator, no bpy) and works on float32
+arrays of shape (H, W, C). The reference is always POV-Ray's exact render, the test a Blender render.
+
+The predicted error: the Blender side writes x = n·log2(max(cos γ, 2^-100)) per pixel (eq. (2)),
+for the first light. The exact specular term is K·2^x with K = light colour·phong, so a Blender
+`exact` specular pass gives K per pixel (K = spec / 2^x); the method's specular pass is then
+predicted as K·S_method. For methods whose program reads t and n only through x (the paper's
+log form eq. (3), its quadratics eq. (5), the refits) this needs x alone; for the others it
+needs n, which we take from the scene when all its materials share one phong_size.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+FAIL_THRESHOLD = 0.01  # fail_fraction: any channel off by more than this (issue 4)
+WARN_THRESHOLD = 1e-4
+HEATMAP_GAINS = (1, 10, 100, 1000)
+
+
+# --- image I/O -------------------------------------------------------------------------------
+
+def _tmp_beside(path: Path) -> Path:
+    """A unique temporary name in the same folder (os.replace is atomic only within a file system)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def read_image(path) -> np.ndarray:
+    """Any image OpenImageIO reads, as float32 (H, W, C); raises OSError naming the file."""
+    path = Path(path)
+    buf = oiio.ImageBuf(str(path))
+    if buf.has_error:
+        raise OSError(f"cannot read image {path}: {buf.geterror()}")
+    px = buf.get_pixels(oiio.FLOAT)
+    if px is None or buf.has_error:
+        raise OSError(f"cannot read image {path}: {buf.geterror()}")
+    px = np.asarray(px, dtype=np.float32)
+    if px.ndim == 2:
+        px = px[:, :, None]
+    return px
+
+
+def rgb(img: np.ndarray) -> np.ndarray:
+    """The first three channels (a single channel is repeated), float32."""
+    img = np.asarray(img, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    if img.shape[2] == 1:
+        return np.repeat(img, 3, axis=2)
+    return img[:, :, :3]
+
+
+def _write(path, arr: np.ndarray, fmt) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arr = np.ascontiguousarray(arr)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    h, w, c = arr.shape
+    tmp = _tmp_beside(path)
+    try:
+        out = oiio.ImageOutput.create(str(path))  # format from the final name's extension
+        if out is None:
+            raise OSError(f"cannot write {path}: {oiio.geterror()}")
+        spec = oiio.ImageSpec(w, h, c, fmt)
+        if path.suffix.lower() == ".png":
+            spec.attribute("png:compressionLevel", 1)  # previews and heatmaps: speed over bytes
+        if not out.open(str(tmp), spec) or not out.write_image(arr) or not out.close():
+            raise OSError(f"cannot write {path}: {out.geterror()}")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_exr(path, img: np.ndarray) -> Path:
+    """float32 OpenEXR, atomically (temp file in the same folder, then os.replace)."""
+    return _write(path, np.asarray(img, dtype=np.float32), oiio.FLOAT)
+
+
+def write_png(path, img8: np.ndarray) -> Path:
+    """8-bit PNG from a uint8 array, atomically."""
+    return _write(path, np.asarray(img8, dtype=np.uint8), oiio.UINT8)
+
+
+def linear_to_srgb(img: np.ndarray) -> np.ndarray:
+    """sRGB transfer function (IEC 61966-2-1) on values clipped to [0, 1]."""
+    c = np.clip(np.asarray(img, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+def to_uint8(img01: np.ndarray) -> np.ndarray:
+    return (np.clip(img01, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def write_preview(path, linear: np.ndarray) -> Path:
+    """sRGB 8-bit PNG preview of a linear image (what the report and LDR-FLIP look at)."""
+    return write_png(path, to_uint8(linear_to_srgb(rgb(linear))))
+
+
+# --- comparison ------------------------------------------------------------------------------
+
+def _finite_or_none(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def compare(ref: np.ndarray, test: np.ndarray, failthresh: float = FAIL_THRESHOLD,
+            warnthresh: float = WARN_THRESHOLD) -> dict:
+    """OpenImageIO ImageBufAlgo.compare plus p99 and fail_fraction.
+
+    ``mean_abs``, ``rmse`` and ``psnr`` are OpenImageIO's (over every channel value; PSNR with peak 1,
+    None when the images are identical); ``max_abs`` with its pixel (``max_x``, ``max_y``, ``max_c``);
+    ``n_fail``/``n_warn`` are OpenImageIO's pixel counts over the thresholds. ``p99_abs`` is the 99th
+    percentile over pixels of the largest channel error, ``fail_fraction`` the fraction of pixels with
+    any channel off by more than ``failthresh`` (issue 4's definition).
+    """
+    ref = np.ascontiguousarray(rgb(ref))
+    test = np.ascontiguousarray(rgb(test))
+    if ref.shape != test.shape:
+        raise ValueError(f"image sizes differ: reference {ref.shape[1]}×{ref.shape[0]}, "
+                         f"test {test.shape[1]}×{test.shape[0]}")
+    r = oiio.ImageBufAlgo.compare(oiio.ImageBuf(ref), oiio.ImageBuf(test), failthresh, warnthresh)
+    per_pixel = np.max(np.abs(test.astype(np.float64) - ref.astype(np.float64)), axis=2)
+    npix = per_pixel.size
+    return {
+        "mean_abs": float(r.meanerror),
+        "rmse": float(r.rms_error),
+        "psnr": _finite_or_none(r.PSNR),
+        "max_abs": float(r.maxerror),
+        "max_x": int(r.maxx),
+        "max_y": int(r.maxy),
+        "max_c": int(r.maxc),
+        "n_fail": int(r.nfail),
+        "n_warn": int(r.nwarn),
+        "p99_abs": float(np.percentile(per_pixel, 99.0)),
+        "fail_fraction": float(np.count_nonzero(per_pixel > failthresh)) / npix,
+        "pixels": int(npix),
+    }
+
+
+def weighted_median(values: np.ndarray) -> float:
+    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile)."""
+    v = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    total = v.sum()
+    if total <= 0:
+        return 0.0
+    idx = int(np.searchsorted(np.cumsum(v), 0.5 * total, side="right"))
+    return float(v[min(idx, v.size - 1)])
+
+
+def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
+    """NVIDIA FLIP (flip_evaluator): HDR-FLIP on linear images, LDR-FLIP on sRGB images in [0, 1].
+
+    Returns ``flip_mean``, ``flip_median`` (weighted median) and the error map (H, W) in [0, 1].
+    """
+    import flip_evaluator
+
+    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
+    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
+    if hdr:
+        ref, test = np.maximum(ref, 0), np.maximum(test, 0)
+        if not np.any(ref > 0) and not np.any(test > 0):
+            # HDR-FLIP picks its exposures from the reference's luminance: all-black has none
+            z = np.zeros(ref.shape[:2], np.float32)
+            return {"flip_mean": 0.0, "flip_median": 0.0, "map": z}
+    else:
+        ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
+    fmap, mean, _params = flip_evaluator.evaluate(ref, test, "HDR" if hdr else "LDR",
+                                                  inputsRGB=not hdr, applyMagma=False)
+    fmap = np.asarray(fmap, dtype=np.float32).reshape(ref.shape[:2])
+    fmap = np.nan_to_num(fmap, nan=0.0)
+    mean = float(mean) if math.isfinite(mean) else float(np.mean(fmap))
+    return {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
+
+
+# --- heatmaps --------------------------------------------------------------------------------
+
+def _lut(name: str = "inferno") -> np.ndarray:
+    from matplotlib import colormaps
+
+    return (colormaps[name](np.linspace(0, 1, 256))[:, :3] * 255 + 0.5).astype(np.uint8)
+
+
+_LUTS: dict = {}
+
+
+def false_colour(values01: np.ndarray, cmap: str = "inferno") -> np.ndarray:
+    """uint8 RGB of values in [0, 1] through a perceptual colour map."""
+    if cmap not in _LUTS:
+        _LUTS[cmap] = _lut(cmap)
+    idx = (np.clip(values01, 0, 1) * 255 + 0.5).astype(np.int32)
+    return _LUTS[cmap][idx]
+
+
+def abs_error(ref: np.ndarray, test: np.ndarray) -> np.ndarray:
+    """Per-pixel largest channel |test − ref|, (H, W) float32."""
+    return np.max(np.abs(rgb(test).astype(np.float64) - rgb(ref)), axis=2).astype(np.float32)
+
+
+def heatmap(ref: np.ndarray, test: np.ndarray, gain: float) -> np.ndarray:
+    """False-colour uint8 RGB of |test − ref|·gain (1 = saturated)."""
+    return false_colour(abs_error(ref, test) * gain)
+
+
+# --- measured against predicted --------------------------------------------------------------
+
+def x_only(method) -> bool:
+    """True when the program reads t and n only through x = n·log2(max(t, T_MIN)) (eq. (2))."""
+    from phong_approx.core import models
+
+    prologue = {(o.out, o.op, o.args) for o in models._x_prologue()}
+    for o in method.ops:
+        if (o.out, o.op, o.args) in prologue:
+            continue
+        if any(a in ("t", "n", "tc", "lt2") for a in o.args if isinstance(a, str)):
+            return False
+    return method.uses_x
+
+
+def predicted_specular(method, x: np.ndarray, spec_exact: np.ndarray, n: float | None = None):
+    """The specular pass the models core predicts for ``method``, or None if it can't be predicted.
+
+    ``x``: the x AOV (H, W); ``spec_exact``: Blender's `exact` specular pass (H, W, 3) = K·2^x,
+    so K = spec_exact / 2^x per pixel and channel; prediction = K·S_method. Where 2^x underflows
+    (x < −120, no highlight left) K is taken as the median K of the scene's lit pixels.
+    ``n`` is needed only for methods that are not functions of x alone.
+    """
+    from phong_approx.core import models
+
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 3:
+        x = x[:, :, 0]
+    spec = rgb(spec_exact).astype(np.float64)
+    e = np.exp2(np.maximum(x, -1000.0))
+    good = x > -120.0
+    k = np.zeros_like(spec)
+    k[good] = spec[good] / e[good][:, None]
+    lit = good & (np.max(spec, axis=2) > 0)
+    if np.any(~good):
+        fallback = np.median(k[lit], axis=0) if np.any(lit) else np.zeros(3)
+        k[~good] = fallback
+    if x_only(method):
+        # run the program on t = 2^(x/n) with n = 1: x is all it reads, up to float rounding
+        s = models.evaluate(method, np.exp2(np.minimum(x, 0.0)), 1.0)
+    elif n is not None and n > 0:
+        t = np.exp2(np.minimum(x, 0.0) / n)
+        s = models.evaluate(method, t, float(n))
+        s = np.where(x < -100.0 * n + 1e-6, models.evaluate(method, 0.0, float(n)), s)
+    else:
+        return None
+    return (k * np.asarray(s, dtype=np.float64)[:, :, None]).astype(np.float32)
+
+
+def error_by_x(x: np.ndarray, err: np.ndarray, lo: float = -16.0, bins: int = 32) -> dict:
+    """Mean per-pixel error binned by x in [lo, 0] (for the report's error-against-x plot)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 3:
+        x = x[:, :, 0]
+    edges = np.linspace(lo, 0.0, bins + 1)
+    sel = (x >= lo) & (x < 0.0)
+    idx = np.clip(np.digitize(x[sel], edges) - 1, 0, bins - 1)
+    sums = np.bincount(idx, weights=err[sel], minlength=bins)
+    counts = np.bincount(idx, minlength=bins)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    return {"x": centres.tolist(), "mean_abs": [None if not math.isfinite(v) else float(v) for v in mean],
+            "count": counts.astype(int).tolist()}

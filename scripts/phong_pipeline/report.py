@@ -1,0 +1,246 @@
+"""The offline, self-contained HTML report of a run: ``<out>/report/index.html``.
+
+Everything the page needs is inside ``report/``: inline CSS and JS, images as relative files
+under ``report/img`` (hard links to the cached renders) and plots under ``report/plots``; no
+external URL anywhere. Names from scenes and user files reach the page only through jinja2's
+autoescape (HTML) and ``tojson`` (the embedded data), never as raw markup.
+
+Plots: the models' error curves |S(x) − 2^x| against x (eq. (2)) and their worst error against n,
+from ``phong_pipeline.analysis`` when it provides ``error_curve`` or else from the models core;
+and the measured error in the renders against x (from the x AOV) beside the predicted one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from . import cache, metrics
+
+PASSES = ("beauty", "specular")
+
+
+def _link(src: Path, dst: Path) -> str:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if dst.exists():
+        dst.unlink()
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+    return dst.as_posix()
+
+
+def _models_curves(method_ids, xs, n_values):
+    """|S_m − exact| on an x grid (at n = 50) and the worst |S_m − t^n| over t for each n."""
+    from phong_approx.core import models
+
+    try:  # the analysis helper's curves, if its module offers them
+        from . import analysis
+
+        curve_fn = getattr(analysis, "error_curve", None)
+    except Exception:
+        curve_fn = None
+    n0 = 50.0
+    curves, worst = {}, {}
+    t_grid = np.linspace(0.0, 1.0, 4001)
+    for m in method_ids:
+        y = None
+        if curve_fn is not None:
+            try:
+                y = np.asarray(curve_fn(m, xs, n0), dtype=np.float64)
+                if y.shape != xs.shape:
+                    y = None
+            except Exception:
+                y = None
+        if y is None:
+            t = np.exp2(xs / n0)
+            y = np.abs(models.evaluate(m, t, n0) - np.exp2(xs))
+        curves[m] = y
+        w = []
+        for n in n_values:
+            # t spaced where cos^n changes: uniform in x down to x = -30, plus the whole [0, 1]
+            t = np.concatenate([np.exp2(np.linspace(-30, 0, 600) / n), t_grid])
+            w.append(float(np.max(np.abs(models.evaluate(m, t, n) - np.power(t, n)))))
+        worst[m] = w
+    return curves, worst
+
+
+def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plot_dir.mkdir(parents=True, exist_ok=True)
+    methods = [m["id"] for m in results["methods"]]
+    cmap = plt.get_cmap("tab10")
+    colours = {m: cmap(i % 10) for i, m in enumerate(methods)}
+    plt.rcParams.update({"font.size": 9, "axes.spines.top": False, "axes.spines.right": False,
+                         "axes.grid": True, "grid.alpha": 0.3})
+    out = []
+
+    xs = np.linspace(-12, 0, 600)
+    ns = np.geomspace(1, 1000, 28)
+    curves, worst = _models_curves(methods, xs, ns)
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    for m in methods:
+        if m != "exact":
+            ax.plot(xs, curves[m], label=m, color=colours[m], lw=1.4)
+    ax.set_xlabel("x = n·log2(cos γ)   (eq. 2)")
+    ax.set_ylabel("|S(x) − 2^x|  at n = 50")
+    ax.set_title("Models: error against x")
+    _legend(ax)
+    fig.tight_layout()
+    fig.savefig(plot_dir / "model_error_x.png")
+    plt.close(fig)
+    out.append({"file": "model_error_x.png", "title": "Models: error against x",
+                "caption": "The models core's |S − 2^x| on a grid of x (n = 50 for the methods that depend on n)."})
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    for m in methods:
+        if m != "exact":
+            ax.plot(ns, np.maximum(worst[m], 1e-9), label=m, color=colours[m], lw=1.4, marker=".", ms=3)
+    pts = [(s["exponents"][0], r) for s in results["scenes"] if len(s["exponents"]) == 1
+           for r in records if r["scene"] == s["name"] and r["pass"] == "specular" and r["status"] == "ok"
+           and r["method"] != "exact" and r["max_abs"] is not None]
+    for n, r in pts:
+        ax.scatter([n], [max(r["max_abs"], 1e-9)], color=colours[r["method"]], marker="x", s=18)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("n (phong_size)")
+    ax.set_ylabel("max |S − cosⁿ γ|")
+    ax.set_title("Error against n: models (lines), renders (×, max abs, one-n scenes)")
+    _legend(ax)
+    fig.tight_layout()
+    fig.savefig(plot_dir / "error_n.png")
+    plt.close(fig)
+    out.append({"file": "error_n.png", "title": "Error against n",
+                "caption": "Lines: worst error over γ from the models core. Crosses: max abs error measured in "
+                           "the specular pass of scenes whose materials share one n."})
+
+    # measured (POV-Ray vs Blender, specular pass) and predicted error against x, pooled over scenes
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    any_line = False
+    for m in methods:
+        meas, pred = _pool_by_x(records, m, "by_x"), _pool_by_x(records, m, "predicted_by_x")
+        if meas is not None:
+            ax.plot(meas[0], meas[1], color=colours[m], lw=1.4, label=f"{m}")
+            any_line = True
+        if pred is not None and m != "exact":
+            ax.plot(pred[0], pred[1], color=colours[m], lw=1.0, ls="--")
+    ax.set_yscale("log")
+    ax.set_xlabel("x from the Blender x AOV (first light)")
+    ax.set_ylabel("mean |error| per pixel")
+    ax.set_title("Renders: measured (solid) and predicted (dashed) error against x")
+    if any_line:
+        _legend(ax)
+    fig.tight_layout()
+    fig.savefig(plot_dir / "measured_error_x.png")
+    plt.close(fig)
+    out.append({"file": "measured_error_x.png", "title": "Measured and predicted error against x",
+                "caption": "Specular pass, all scenes pooled: POV-Ray vs Blender per pixel (solid) and the error "
+                           "the models core predicts from each pixel's x (dashed)."})
+    return out
+
+
+def _legend(ax):
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=2, frameon=False)
+
+
+def _pool_by_x(records, method, key):
+    rows = [r[key] for r in records if r["method"] == method and r["pass"] == "specular" and r.get(key)]
+    if not rows:
+        return None
+    x = np.asarray(rows[0]["x"])
+    s = np.zeros_like(x)
+    c = np.zeros_like(x)
+    for b in rows:
+        cnt = np.asarray(b["count"], dtype=np.float64)
+        mean = np.asarray([0.0 if v is None else v for v in b["mean_abs"]])
+        s += cnt * mean
+        c += cnt
+    sel = c > 0
+    if not np.any(sel):
+        return None
+    return x[sel], np.maximum(s[sel] / c[sel], 1e-9)
+
+
+def _num(v, digits=3):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}e}" if abs(v) < 1e-2 or abs(v) >= 1e4 else f"{v:.{digits + 1}g}"
+
+
+def write_report(out: Path, results: dict, records: list[dict], scenes, paths: dict) -> Path:
+    """Render ``out/report/index.html`` (plus img/ and plots/ beside it); returns its path."""
+    import jinja2
+
+    out = Path(out)
+    rep = out / "report"
+    if (rep / "img").exists():
+        shutil.rmtree(rep / "img")
+    img = rep / "img"
+    scene_views = []
+    for s in scenes:
+        sv = {"name": s.name, "slug": s.slug, "description": s.description, "builtin": s.builtin,
+              "error": s.error, "exponents": s.exponents, "povray": {}, "methods": {}}
+        for p in PASSES:
+            pov = (s.pov or {}).get(p) or {}
+            if pov.get("ok") and (Path(pov["dir"]) / "preview.png").exists():
+                sv["povray"][p] = os.path.relpath(_link(Path(pov["dir"]) / "preview.png",
+                                                        img / s.slug / "povray" / f"{p}.png"), rep)
+        for r in records:
+            if r["scene"] != s.name:
+                continue
+            mv = sv["methods"].setdefault(r["method"], {})
+            entry = {"status": r["status"], "message": r["message"],
+                     "numbers": {k: r.get(k) for k in ("mean_abs", "rmse", "max_abs", "p99_abs", "psnr",
+                                                       "fail_fraction", "flip_mean", "flip_median",
+                                                       "flip_ldr_mean", "predicted_mean_abs",
+                                                       "blender_vs_exact_mean_abs", "max_x", "max_y",
+                                                       "blender_s", "povray_s")},
+                     "predicted_basis": r.get("predicted_basis")}
+            if r["status"] == "ok" and r.get("dir"):
+                d = Path(r["dir"])
+                base = img / s.slug / r["method"]
+                entry["image"] = os.path.relpath(_link(d / "test.png", base / f"{r['pass']}.png"), rep)
+                entry["heat"] = {str(g): os.path.relpath(_link(d / f"heat_g{g}.png",
+                                                               base / f"{r['pass']}_heat{g}.png"), rep)
+                                 for g in metrics.HEATMAP_GAINS}
+                if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
+                    entry["flip"] = os.path.relpath(_link(d / "flip.png", base / f"{r['pass']}_flip.png"), rep)
+            mv[r["pass"]] = entry
+        scene_views.append(sv)
+
+    plots = make_plots(rep / "plots", results, records)
+    (out / "plots").mkdir(parents=True, exist_ok=True)
+    for p in plots:
+        shutil.copy2(rep / "plots" / p["file"], out / "plots" / p["file"])
+
+    env = jinja2.Environment(loader=jinja2.PackageLoader("phong_pipeline", "templates"),
+                             autoescape=jinja2.select_autoescape(["html", "j2"], default=True),
+                             undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    env.filters["num"] = _num
+    tpl = env.get_template("report.html.j2")
+    table = [{k: r.get(k) for k in ("scene", "method", "pass", "status", "mean_abs", "rmse", "max_abs",
+                                    "p99_abs", "psnr", "fail_fraction", "flip_mean", "flip_median",
+                                    "predicted_mean_abs", "blender_s", "povray_s", "message")}
+             for r in records]
+    data = {"scenes": scene_views, "gains": list(metrics.HEATMAP_GAINS),
+            "methods": [m["id"] for m in results["methods"]]}
+    html = tpl.render(results=results, scenes=scene_views, table=table, plots=plots, data=data,
+                      gains=metrics.HEATMAP_GAINS, passes=PASSES)
+    return cache.atomic_write_text(rep / "index.html", html)

@@ -1,0 +1,49 @@
+"""Test-only fault injection, imported by a sitecustomize.py the tests put on PYTHONPATH.
+
+So it reaches the `phong-approx run` process AND any Python worker it starts (a Blender batch
+in a subprocess sees the same perturbed method). Driven by environment variables:
+
+* ``PHONG_APPROX_TEST_PERTURB=method_id``: nudge the first constant of the method's first fma
+  by +1e-3 (its definition changes, its name does not);
+* ``PHONG_APPROX_TEST_BREAK_POV=scene_name``: after the exporter writes that scene's .pov,
+  append a syntax error, so that the real POV-Ray fails to parse it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+
+def _perturb(method_id: str):
+    from phong_approx.core import models
+
+    m = models.METHODS[method_id]
+    ops = list(m.ops)
+    i = next(k for k, o in enumerate(ops) if o.op == "fma" and not isinstance(o.args[0], str))
+    o = ops[i]
+    ops[i] = models.Op(o.out, o.op, (o.args[0] + 1e-3, *o.args[1:]))
+    models.METHODS[method_id] = dataclasses.replace(m, ops=tuple(ops))
+
+
+def _break_pov(scene_name: str):
+    from phong_pipeline import export_pov
+
+    original = export_pov.write_pov
+
+    def write_pov(scene_data, out_dir, pass_name, *a, **kw):
+        res = original(scene_data, out_dir, pass_name, *a, **kw)
+        if scene_name in Path(str(scene_data.get("source"))).name:
+            with open(res["pov"], "a") as f:
+                f.write("\nsphere { <0, 0, 0>, 1 pigment { rgb <1, 0, 0> } } }} #injected syntax error\n")
+        return res
+
+    export_pov.write_pov = write_pov
+
+
+def install():
+    if os.environ.get("PHONG_APPROX_TEST_PERTURB"):
+        _perturb(os.environ["PHONG_APPROX_TEST_PERTURB"])
+    if os.environ.get("PHONG_APPROX_TEST_BREAK_POV"):
+        _break_pov(os.environ["PHONG_APPROX_TEST_BREAK_POV"])

@@ -1,0 +1,84 @@
+"""cache.py: keys follow content and definitions, entries are valid only once their manifest is written."""
+
+import dataclasses
+import json
+
+from phong_approx.core import models
+from phong_pipeline import cache
+
+
+def test_method_fingerprint_follows_definition_not_name():
+    m = models.get("paper-quadratic")
+    renamed = dataclasses.replace(m, id="other", title="Other", doc="changed text")
+    assert cache.method_fingerprint(renamed) == cache.method_fingerprint(m)
+    ops = list(m.ops)
+    i = next(k for k, o in enumerate(ops) if o.op == "fma")
+    o = ops[i]
+    ops[i] = models.Op(o.out, o.op, (o.args[0] + 1e-6, *o.args[1:]))  # one coefficient nudged
+    nudged = dataclasses.replace(m, ops=tuple(ops))
+    assert cache.method_fingerprint(nudged) != cache.method_fingerprint(m)
+    fps = {cache.method_fingerprint(x) for x in models.METHODS.values()}
+    assert len(fps) == len(models.METHODS)
+
+
+def test_keys_and_file_hashes(tmp_path):
+    a = tmp_path / "a.bin"
+    a.write_bytes(b"one")
+    h1 = cache.hash_file(a)
+    a.write_bytes(b"two!")
+    assert cache.hash_file(a) != h1
+    k1 = cache.make_key("render", blend=h1, width=48, height=32)
+    assert k1 == cache.make_key("render", height=32, width=48, blend=h1)  # order-free
+    assert k1 != cache.make_key("render", blend=h1, width=48, height=33)
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "x.json").write_text("{}")
+    t1 = cache.hash_tree(tmp_path / "d")
+    (tmp_path / "d" / "y.json").write_text("{}")
+    assert cache.hash_tree(tmp_path / "d") != t1
+
+
+def test_store_valid_only_with_manifest(tmp_path):
+    store = cache.Store(tmp_path / "c")
+    key = cache.make_key("k", v=1)
+    assert store.get("k", key) is None
+    d = store.begin("k", key)
+    (d / "beauty.exr").write_bytes(b"12345")
+    assert store.get("k", key) is None  # outputs written, manifest not yet: not a result
+    store.commit("k", key, ["beauty.exr"], {"seconds": 1.5})
+    got = store.get("k", key)
+    assert got["seconds"] == 1.5 and got["files"] == {"beauty.exr": 5}
+    (d / "beauty.exr").write_bytes(b"12")  # truncated behind our back
+    assert store.get("k", key) is None
+    d = store.begin("k", key)  # a new attempt starts clean
+    assert list(d.iterdir()) == []
+
+
+def test_commit_requires_outputs(tmp_path):
+    store = cache.Store(tmp_path)
+    key = cache.make_key("k", v=2)
+    store.begin("k", key)
+    try:
+        store.commit("k", key, ["missing.exr"])
+    except FileNotFoundError as e:
+        assert "missing.exr" in str(e)
+    else:
+        raise AssertionError("commit accepted a missing output")
+    assert store.get("k", key) is None
+
+
+def test_atomic_json_is_strict_and_leaves_no_temp(tmp_path):
+    p = cache.atomic_write_json(tmp_path / "r.json", {"a": float("inf"), "b": [float("nan"), 1.0]})
+    assert json.loads(p.read_text()) == {"a": None, "b": [None, 1.0]}
+    assert [q.name for q in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_code_version_ignores_bytecode(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("X = 1\n")
+    v1 = cache.code_version(pkg)
+    (pkg / "__pycache__").mkdir()
+    (pkg / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0compiled")
+    assert cache.code_version(pkg) == v1  # an import must not invalidate the cache
+    (pkg / "a.py").write_text("X = 2\n")
+    assert cache.code_version(pkg) != v1

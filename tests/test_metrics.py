@@ -1,0 +1,165 @@
+"""metrics.py on synthetic images whose answers are computed here independently."""
+
+import math
+
+import numpy as np
+import pytest
+from phong_approx.core import models
+from phong_pipeline import metrics
+
+H, W = 32, 48
+
+
+def _pair():
+    ref = np.zeros((H, W, 3), np.float32)
+    ref[:, :, 1] = 0.25
+    test = ref.copy()
+    # 5 pixels off by 0.2 in one channel, 3 off by 0.005 (under the fail threshold), one by 0.6 in two
+    for i in range(5):
+        test[3 + i, 10, 0] += 0.2
+    for i in range(3):
+        test[20, 5 + i, 2] += 0.005
+    test[30, 40, 1] += 0.6
+    test[30, 40, 2] += 0.6
+    return ref, test
+
+
+def test_compare_known_values():
+    ref, test = _pair()
+    m = metrics.compare(ref, test)
+    n_values = H * W * 3
+    total = 5 * 0.2 + 3 * 0.005 + 2 * 0.6
+    sq = 5 * 0.2**2 + 3 * 0.005**2 + 2 * 0.6**2
+    assert m["mean_abs"] == pytest.approx(total / n_values, rel=1e-4)
+    assert m["rmse"] == pytest.approx(math.sqrt(sq / n_values), rel=1e-4)
+    assert m["psnr"] == pytest.approx(20 * math.log10(1 / math.sqrt(sq / n_values)), rel=1e-4)
+    assert m["max_abs"] == pytest.approx(0.6, rel=1e-5)
+    assert (m["max_x"], m["max_y"]) == (40, 30)
+    # 6 pixels have a channel off by more than 0.01; OpenImageIO's own count agrees
+    assert m["fail_fraction"] == pytest.approx(6 / (H * W))
+    assert m["n_fail"] == 6
+    assert m["n_warn"] >= 9 - 6
+    # p99 over the per-pixel max error: 9 of 1536 pixels nonzero (< 1 %), so p99 is 0
+    assert m["p99_abs"] == 0.0
+
+
+def test_p99_when_many_pixels_err():
+    ref = np.zeros((10, 10, 3), np.float32)
+    test = ref.copy()
+    test.reshape(-1, 3)[:, 0] = np.arange(100, dtype=np.float32) / 100.0  # errors 0.00 .. 0.99
+    m = metrics.compare(ref, test)
+    assert m["p99_abs"] == pytest.approx(np.percentile(np.arange(100) / 100.0, 99), abs=1e-6)
+    assert m["fail_fraction"] == pytest.approx(98 / 100)  # 0.02 .. 0.99 exceed 0.01
+
+
+def test_identical_images():
+    ref, _ = _pair()
+    m = metrics.compare(ref, ref)
+    assert m["mean_abs"] == 0 and m["max_abs"] == 0 and m["fail_fraction"] == 0
+    assert m["psnr"] is None  # infinite: no error at all
+    f = metrics.flip(ref, ref, hdr=True)
+    assert f["flip_mean"] == pytest.approx(0, abs=1e-7) and f["flip_median"] == pytest.approx(0, abs=1e-7)
+
+
+def test_size_mismatch_is_an_error():
+    with pytest.raises(ValueError, match="sizes differ"):
+        metrics.compare(np.zeros((4, 5, 3)), np.zeros((5, 4, 3)))
+
+
+def test_weighted_median():
+    # weights = values: 1+1+1+1+10 = 14, half = 7; the cumulative sum passes 7 at the value 10
+    assert metrics.weighted_median(np.array([1, 10, 1, 1, 1.0])) == 10
+    assert metrics.weighted_median(np.array([3.0, 3.0, 3.0])) == 3
+    assert metrics.weighted_median(np.zeros(5)) == 0
+
+
+def test_flip_grows_with_the_error():
+    rng = np.random.default_rng(1)
+    ref = rng.uniform(0.1, 0.8, (H, W, 3)).astype(np.float32)
+    small = ref + 0.01
+    big = ref + 0.2
+    for hdr in (True, False):
+        a = metrics.flip(ref, small, hdr)
+        b = metrics.flip(ref, big, hdr)
+        assert 0 < a["flip_mean"] < b["flip_mean"] <= 1
+        assert a["map"].shape == (H, W)
+        assert b["flip_median"] >= b["flip_mean"] * 0.5
+
+
+def test_srgb_transfer():
+    v = metrics.linear_to_srgb(np.array([0.0, 0.002, 0.5, 1.0, 2.0]))
+    assert v[1] == pytest.approx(0.002 * 12.92, rel=1e-5)
+    assert v[2] == pytest.approx(1.055 * 0.5 ** (1 / 2.4) - 0.055, rel=1e-5)
+    assert v[3] == pytest.approx(1.0) and v[4] == pytest.approx(1.0)
+
+
+def test_heatmap_gain():
+    ref = np.zeros((2, 2, 3), np.float32)
+    test = ref.copy()
+    test[0, 0] = 0.001
+    test[1, 1] = 0.5
+    lut = metrics._lut("inferno")
+    h1 = metrics.heatmap(ref, test, 1)
+    h1000 = metrics.heatmap(ref, test, 1000)
+    assert (h1[0, 1] == lut[0]).all()  # no error: the colour map's first entry
+    assert (h1000[0, 0] == lut[255]).all()  # 0.001·1000 saturates
+    assert (h1000[1, 1] == lut[255]).all()
+    assert (h1[1, 1] == lut[128]).all()  # 0.5·1 → the middle
+
+
+def test_exr_and_png_round_trip(tmp_path):
+    rng = np.random.default_rng(2)
+    img = rng.uniform(0, 3, (H, W, 3)).astype(np.float32)
+    p = metrics.write_exr(tmp_path / "a.exr", img)
+    back = metrics.read_image(p)
+    assert back.dtype == np.float32 and np.array_equal(back, img)  # float32 EXR is lossless
+    metrics.write_preview(tmp_path / "a.png", img * 0.3)
+    png = metrics.read_image(tmp_path / "a.png")
+    expect = np.round(metrics.linear_to_srgb(img * 0.3) * 255) / 255
+    assert np.abs(png - expect).max() <= 1 / 255 + 1e-6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "a.png"]  # no temp file left
+    with pytest.raises(OSError, match="missing.exr"):
+        metrics.read_image(tmp_path / "missing.exr")
+
+
+def _scene(n):
+    """A synthetic specular field: t over the frame, K a colour, spec_exact = K·t^n (eq. (1))."""
+    t = np.linspace(1.0, 0.3, H * W).reshape(H, W)
+    k = np.array([0.8, 0.5, 0.2])
+    x = models.x_of(t, n)
+    spec_exact = (k * (t**n)[:, :, None]).astype(np.float32)
+    return t, k, x, spec_exact
+
+
+def test_predicted_for_x_methods():
+    n = 40.0
+    t, k, x, spec_exact = _scene(n)
+    for mid in ("paper-log", "paper-quadratic"):
+        m = models.get(mid)
+        assert metrics.x_only(m)
+        pred = metrics.predicted_specular(m, x, spec_exact)
+        want = k * models.evaluate(mid, t, n)[:, :, None]
+        assert np.abs(pred - want).max() < 1e-5
+
+
+def test_predicted_needs_n_for_other_methods():
+    n = 25.0
+    t, k, x, spec_exact = _scene(n)
+    m = models.get("schlick")
+    assert not metrics.x_only(m) and not metrics.x_only(models.get("exact"))
+    assert metrics.predicted_specular(m, x, spec_exact) is None
+    pred = metrics.predicted_specular(m, x, spec_exact, n=n)
+    want = k * models.evaluate("schlick", t, n)[:, :, None]
+    assert np.abs(pred - want).max() < 1e-5
+    # the exact method predicts the exact pass itself
+    same = metrics.predicted_specular(models.get("exact"), x, spec_exact, n=n)
+    assert np.abs(same - spec_exact).max() < 1e-5
+
+
+def test_error_by_x_bins():
+    x = np.array([[-0.5, -0.5, -3.5, -20.0]])
+    err = np.array([[1.0, 3.0, 5.0, 100.0]])
+    b = metrics.error_by_x(x, err, lo=-4.0, bins=4)
+    assert b["x"] == [-3.5, -2.5, -1.5, -0.5]
+    assert b["mean_abs"][3] == 2.0 and b["mean_abs"][0] == 5.0 and b["mean_abs"][1] is None
+    assert sum(b["count"]) == 3  # x = -20 is outside [-4, 0)

@@ -1,0 +1,225 @@
+"""`phong-approx run` end to end with the real stages (bpy, povray, OpenImageIO, FLIP, chromium).
+
+Tiny renders (48×32) and a subset of scenes and methods. The runs share one cache folder where
+that is the point (unchanged re-run, changed method); the kill test and the failing-job test use
+their own, so that they really render.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.run import browser
+
+REPO = Path(__file__).resolve().parents[1]
+EXE = REPO / ".venv" / "bin" / "phong-approx"
+RES = "48x32"
+SCENES = ["spheres", "torus"]
+METHODS = ["exact", "paper-quadratic", "schlick"]
+
+
+def _env(tmp: Path, **inject) -> dict:
+    """The environment for a run; ``inject`` puts tests/run/inject.py in every Python it starts."""
+    env = dict(os.environ)
+    env.pop("PHONG_APPROX_POVRAY", None)
+    if inject:
+        site = tmp / "site"
+        site.mkdir(exist_ok=True)
+        (site / "sitecustomize.py").write_text(
+            f"import sys\nsys.path.insert(0, {str(REPO)!r})\nfrom tests.run import inject\ninject.install()\n")
+        env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).strip(os.pathsep)
+        for k, v in inject.items():
+            env[f"PHONG_APPROX_TEST_{k.upper()}"] = v
+    return env
+
+
+def run(args, env=None, timeout=600) -> subprocess.CompletedProcess:
+    return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=env or _env(Path("/")),
+                          timeout=timeout, cwd=REPO)
+
+
+def results(out: Path) -> dict:
+    return json.loads((out / "results.json").read_text())
+
+
+def counts(out: Path, stage: str) -> dict:
+    return results(out)["provenance"]["counts"].get(stage, {"rendered": 0, "cached": 0, "failed": 0})
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory):
+    """One real run of SCENES × METHODS into a shared cache."""
+    tmp = tmp_path_factory.mktemp("run")
+    cache = tmp / "cache"
+    out = tmp / "first"
+    args = ["--scenes", *SCENES, "--methods", *METHODS, "--resolution", RES, "--quiet", "--cache", str(cache)]
+    p = run([*args, "--out", str(out)])
+    return {"tmp": tmp, "cache": cache, "out": out, "args": args, "proc": p}
+
+
+def test_first_run_outputs(shared):
+    p, out = shared["proc"], shared["out"]
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    r = results(out)
+    assert r["baseline_ok"] is True
+    recs = r["records"]
+    assert len(recs) == len(SCENES) * len(METHODS) * 2
+    want = {"scene", "method", "pass", "mean_abs", "rmse", "max_abs", "p99_abs", "psnr", "fail_fraction",
+            "blender_s", "povray_s", "flip_mean", "flip_median", "predicted_mean_abs", "status", "message"}
+    for rec in recs:
+        assert want <= set(rec), want - set(rec)
+        assert rec["status"] == "ok"
+        assert rec["blender_s"] > 0 and rec["povray_s"] > 0
+    by = {(x["scene"], x["method"], x["pass"]): x for x in recs}
+    for s in SCENES:
+        for ps in ("beauty", "specular"):
+            assert by[(s, "exact", ps)]["mean_abs"] <= 1e-4
+        # an approximation differs from the reference more than exact does
+        assert by[(s, "schlick", "specular")]["mean_abs"] > by[(s, "exact", "specular")]["mean_abs"]
+    # measured against predicted: paper-quadratic is a function of x alone, so it is always predicted,
+    # and on the one-light sphere row the prediction must be near the measured error
+    pq = by[("spheres", "paper-quadratic", "specular")]
+    assert pq["predicted_mean_abs"] is not None
+    assert pq["predicted_mean_abs"] == pytest.approx(pq["mean_abs"], rel=0.5, abs=2e-4)
+    # the terminal summary: baseline first, then the ranking
+    assert p.stdout.index("Baseline") < p.stdout.index("Methods ranked")
+    assert (out / "results.csv").read_text().count("\n") == len(recs) + 1
+    for s in SCENES:
+        assert (out / "renders" / s / "povray" / "beauty.exr").is_file()
+        assert (out / "renders" / s / "povray" / "specular.png").is_file()
+        assert (out / "renders" / s / "schlick" / "specular.exr").is_file()
+        assert (out / "heatmaps" / s / "schlick" / "specular_g10.png").is_file()
+        assert list((out / "renders" / s / "povray").glob("*.pov"))
+    assert (out / "report" / "index.html").is_file()
+    prov = r["provenance"]
+    assert prov["versions"]["povray"] and prov["versions"]["blender"] and prov["versions"]["openimageio"]
+    assert prov["versions"]["flip_evaluator"]
+    assert counts(out, "blender")["rendered"] == len(SCENES) * len(METHODS)
+
+
+def test_unchanged_rerun_renders_nothing_and_threshold_exits_1(shared):
+    out = shared["tmp"] / "again"
+    p = run([*shared["args"], "--out", str(out), "--fail-mean", "1e-9"])
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    assert "threshold exceeded" in p.stderr and "mean abs" in p.stderr
+    for stage, n in (("blender", len(SCENES) * len(METHODS)), ("povray", len(SCENES) * 2),
+                     ("compare", len(SCENES) * len(METHODS) * 2)):
+        c = counts(out, stage)
+        assert c["rendered"] == 0 and c["failed"] == 0 and c["cached"] == n, (stage, c)
+    assert results(out)["baseline_ok"] is True
+    assert results(out)["thresholds_exceeded"]
+    # same numbers as the first run
+    a = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(shared["out"])["records"]}
+    b = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(out)["records"]}
+    assert a == b
+
+
+def test_changed_method_rerenders_only_that_method(shared):
+    tmp = shared["tmp"] / "perturbed"
+    tmp.mkdir()
+    out = tmp / "out"
+    p = run([*shared["args"], "--out", str(out)], env=_env(tmp, perturb="paper-quadratic"))
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert counts(out, "blender") == {"rendered": len(SCENES), "cached": len(SCENES) * (len(METHODS) - 1),
+                                      "failed": 0}
+    assert counts(out, "povray")["rendered"] == 0
+    assert counts(out, "compare")["rendered"] == len(SCENES) * 2  # paper-quadratic's two passes per scene
+    a = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(shared["out"])["records"]}
+    b = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(out)["records"]}
+    changed = {k for k in a if a[k] != b[k]}
+    assert changed and all(k[1] == "paper-quadratic" for k in changed)
+
+
+def test_report_of_a_real_run_in_chromium(shared):
+    html = shared["out"] / "report" / "index.html"
+    page = browser.open_page(html, shared["tmp"] / "shot.png")
+    assert page["dom_rc"] == 0
+    assert 'data-ready="1"' in page["dom"]
+    errors = [c for c in page["console"] if "error" in c.lower() or "Uncaught" in c]
+    assert not errors, errors
+    text = html.read_text()
+    assert "https://" not in text and "http://" not in text
+
+
+def test_failing_job_keeps_the_others(tmp_path):
+    out = tmp_path / "out"
+    p = run(["--scenes", *SCENES, "--methods", "exact", "schlick", "--resolution", "40x30", "--quiet",
+             "--out", str(out)], env=_env(tmp_path, break_pov="torus"))
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    r = results(out)
+    bad = [x for x in r["records"] if x["scene"] == "torus"]
+    good = [x for x in r["records"] if x["scene"] == "spheres"]
+    assert bad and all(x["status"] == "error" for x in bad)
+    # POV-Ray's own message, with the scene's name
+    assert all("torus" in x["message"] and "POV-Ray" in x["message"] for x in bad)
+    assert any("error" in x["message"].lower() for x in bad)
+    assert good and all(x["status"] == "ok" and x["mean_abs"] is not None for x in good)
+    assert r["baseline_ok"] is False  # no baseline on the broken scene: reported, not hidden
+    assert "BASELINE FAILED" in p.stderr
+    assert "torus" in (out / "report" / "index.html").read_text()
+    assert (out / "renders" / "spheres" / "schlick" / "beauty.exr").is_file()
+
+
+def _manifests(cache: Path) -> dict:
+    return {m: m.stat().st_mtime_ns for m in (cache / "blender").rglob("manifest.json")}
+
+
+def test_resume_after_kill(tmp_path):
+    cache = tmp_path / "cache"
+    out = tmp_path / "out"
+    methods = ["exact", "paper-log", "paper-quadratic", "schlick", "lyon", "romanyuk", "spherical-gaussian"]
+    args = ["--scenes", "spheres", "--methods", *methods, "--resolution", RES, "--quiet", "--out", str(out),
+            "--cache", str(cache)]
+    proc = subprocess.Popen([str(EXE), "run", *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=_env(tmp_path), cwd=REPO, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None and len(_manifests(cache)) < 2:
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the run and its Blender worker, mid-batch
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    seen = _manifests(cache)
+    assert 2 <= len(seen) < len(methods)
+    assert not (out / "results.json").exists()
+
+    p = run(args, env=_env(tmp_path))
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    c = counts(out, "blender")
+    assert c["cached"] >= len(seen) and c["rendered"] == len(methods) - c["cached"] and c["failed"] == 0
+    # the finished results were reused as they were, not redone
+    for m, mtime in seen.items():
+        assert m.stat().st_mtime_ns == mtime
+    assert len(results(out)["records"]) == len(methods) * 2
+
+
+def test_usage_errors_exit_2(tmp_path):
+    env = _env(tmp_path)
+    p = run(["--scenes", "no-such-scene", "--out", str(tmp_path / "o")], env=env)
+    assert p.returncode == 2 and "no-such-scene" in p.stderr
+    p = run(["--scenes", "spheres", "--methods", "exact", "cos-wrong", "--out", str(tmp_path / "o")], env=env)
+    assert p.returncode == 2 and "cos-wrong" in p.stderr
+    bad = tmp_path / "not a scene.blend"
+    bad.write_text("hello")
+    p = run(["--blend", str(bad), "--out", str(tmp_path / "o")], env=env)
+    assert p.returncode == 2 and "not a scene.blend" in p.stderr
+    p = run(["--blend", str(tmp_path / "missing.blend"), "--out", str(tmp_path / "o")], env=env)
+    assert p.returncode == 2 and "missing.blend" in p.stderr
+    p = run(["--scenes", "spheres", "--resolution", "48by32", "--out", str(tmp_path / "o")], env=env)
+    assert p.returncode == 2 and "--resolution" in p.stderr
+    # POV-Ray missing: a PATH without it
+    no_pov = dict(env, PATH=str(tmp_path / "empty-bin"))
+    p = run(["--scenes", "spheres", "--out", str(tmp_path / "o")], env=no_pov)
+    assert p.returncode == 2 and "POV-Ray" in p.stderr
+    assert not (tmp_path / "o" / "results.json").exists()
+    assert sys.executable  # the runs above used the project's own entry point
