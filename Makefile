@@ -7,7 +7,7 @@ PYBIN   := $(VENV)/bin
 OUT     ?= out
 JOBS    ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: setup compare test lint addon clean
+.PHONY: setup compare test lint addon bench clean
 
 $(STAMP): requirements.lock pyproject.toml scripts/setup.sh
 	scripts/setup.sh
@@ -35,6 +35,9 @@ lint: setup
 test: setup $(BSTAMP) $(BPYLTS)
 	$(PYBIN)/ruff check .
 	$(PYBIN)/python -m pytest -q
+
+bench: setup
+	$(PYBIN)/phong-approx bench --jobs $(JOBS)
 
 addon: setup
 	$(PYBIN)/python scripts/build_addon.py --out dist

@@ -877,7 +877,9 @@ def print_summary(results: dict, quiet: bool, file=None):
     from rich.console import Console
     from rich.table import Table
 
-    con = Console(file=file or sys.stdout, width=120 if quiet else None, no_color=quiet)
+    f = file or sys.stdout
+    # a log or pipe gets 120 columns (rich would assume 80 and cut the numbers)
+    con = Console(file=f, width=None if f.isatty() and not quiet else 120, no_color=quiet)
     b = results["baseline"]
     verdict = "PASSED" if b["ok"] else "FAILED"
     con.print(f"[bold]Baseline (Blender exact vs POV-Ray, mean abs ≤ {BASELINE_MEAN_ABS:g}, "
