@@ -163,3 +163,25 @@ def test_error_by_x_bins():
     assert b["x"] == [-3.5, -2.5, -1.5, -0.5]
     assert b["mean_abs"][3] == 2.0 and b["mean_abs"][0] == 5.0 and b["mean_abs"][1] is None
     assert sum(b["count"]) == 3  # x = -20 is outside [-4, 0)
+
+
+def test_hdr_exposures_match_flip_where_every_pixel_is_lit():
+    import flip_evaluator
+
+    rng = np.random.default_rng(3)
+    ref = (rng.random((24, 32, 3)) * 4 + 0.01).astype(np.float32)
+    _m, _e, auto = flip_evaluator.evaluate(ref, ref, "HDR", inputsRGB=False, applyMagma=False)
+    ours = metrics.hdr_exposures(ref)
+    assert ours["startExposure"] == pytest.approx(auto["startExposure"], abs=1e-4)
+    assert ours["stopExposure"] == pytest.approx(auto["stopExposure"], abs=1e-4)
+    assert ours["numExposures"] == auto["numExposures"]
+
+
+def test_hdr_exposures_ignore_a_black_background():
+    rng = np.random.default_rng(4)
+    obj = (rng.random((8, 8, 3)) * 0.5 + 0.05).astype(np.float32)
+    img = np.zeros((40, 40, 3), np.float32)
+    img[:8, :8] = obj  # 4 % of the pixels lit: the whole image's median luminance is 0
+    assert metrics.hdr_exposures(img) == pytest.approx(metrics.hdr_exposures(obj))
+    assert metrics.hdr_exposures(img)["numExposures"] <= 4
+    assert metrics.hdr_exposures(np.zeros((4, 4, 3), np.float32)) == {}

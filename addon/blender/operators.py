@@ -31,6 +31,19 @@ def material_name_for(ob) -> str:
     return name
 
 
+def _any_phong_material(cls, context):
+    return any(materials.is_phong_material(m) for m in bpy.data.materials)
+
+
+def _target_materials(op, context) -> list:
+    """The Phong Approx materials an operator with an ``all_materials`` option acts on (reports none)."""
+    mats = ([m for m in bpy.data.materials if materials.is_phong_material(m)] if op.all_materials
+            else _materials_of(context.selected_objects))
+    if not mats:
+        op.report({"WARNING"}, "No Phong Approx material on the selected objects (nothing changed)")
+    return mats
+
+
 def _materials_of(objects):
     seen = []
     for ob in objects:
@@ -122,15 +135,11 @@ class PHONG_APPROX_OT_set_method(bpy.types.Operator):
         name="All Materials", default=False, description="Every Phong Approx material of the file"
     )
 
-    @classmethod
-    def poll(cls, context):
-        return any(materials.is_phong_material(m) for m in bpy.data.materials)
+    poll = classmethod(_any_phong_material)
 
     def execute(self, context):
-        mats = ([m for m in bpy.data.materials if materials.is_phong_material(m)] if self.all_materials
-                else _materials_of(context.selected_objects))
+        mats = _target_materials(self, context)
         if not mats:
-            self.report({"WARNING"}, "No Phong Approx material on the selected objects (nothing changed)")
             return {"CANCELLED"}
         for m in mats:
             materials.set_method(m, self.method)
@@ -150,15 +159,11 @@ class PHONG_APPROX_OT_set_preview(bpy.types.Operator):
     ])
     all_materials: bpy.props.BoolProperty(name="All Materials", default=False)
 
-    @classmethod
-    def poll(cls, context):
-        return any(materials.is_phong_material(m) for m in bpy.data.materials)
+    poll = classmethod(_any_phong_material)
 
     def execute(self, context):
-        mats = ([m for m in bpy.data.materials if materials.is_phong_material(m)] if self.all_materials
-                else _materials_of(context.selected_objects))
+        mats = _target_materials(self, context)
         if not mats:
-            self.report({"WARNING"}, "No Phong Approx material on the selected objects (nothing changed)")
             return {"CANCELLED"}
         for m in mats:
             materials.set_preview(m, self.mode)

@@ -37,6 +37,10 @@ def _run(cmd) -> tuple[float, subprocess.CompletedProcess]:
     return time.perf_counter() - t0, p
 
 
+def _total(results: dict, field: str) -> float:
+    return float(sum(r.get(field) or 0.0 for r in results["records"]))
+
+
 def main(args) -> int:
     exe = Path(sys.executable).with_name("phong-approx")
     base = [str(exe)] if exe.exists() else [sys.executable, "-m", "phong_pipeline.cli"]
@@ -75,6 +79,8 @@ def main(args) -> int:
         "pure_render_povray_s": pov, "pure_render_blender_s": bl, "pure_render_s": pure,
         "overhead_s": t1 - pure, "overhead_ratio": (t1 - pure) / pure if pure > 0 else None,
         "stage_s": prov["stage_s"],
+        # CPU time of the comparisons themselves (worker processes), and FLIP's part of it
+        "compare_cpu_s": _total(r1, "compare_s"), "flip_cpu_s": _total(r1, "flip_s"),
         "rerun_wall_s": t2, "rerun_ratio": t2 / t1 if t1 > 0 else None,
         "rerun_rendered": sum(c.get("rendered", 0) for c in r2["provenance"]["counts"].values()),
         "first_exit": p1.returncode, "rerun_exit": p2.returncode, "baseline_ok": r1["baseline_ok"],
@@ -91,6 +97,8 @@ def main(args) -> int:
     if fig["overhead_ratio"] is not None:
         print(f"pipeline overhead              {t1 - pure:8.2f} s = {100 * fig['overhead_ratio']:.1f} % of pure "
               f"render time (target ≤ 15 %)")
+    print(f"  comparisons' own work        {fig['compare_cpu_s']:8.2f} s CPU in the workers, of which NVIDIA FLIP "
+          f"{fig['flip_cpu_s']:.2f} s")
     print(f"unchanged re-run               {t2:8.2f} s = {100 * fig['rerun_ratio']:.1f} % of the first run "
           f"(target ≤ 5 %), {fig['rerun_rendered']} renders")
     st = fig["stage_s"]
