@@ -36,3 +36,9 @@ fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 
 apt_install povray povray "POV-Ray 3.7, the exact reference renderer"
+# bubblewrap confines each POV-Ray job to its folder (POV-Ray 3.7's own restrictions are not
+# enforced by Debian's build); without it jobs run unconfined, so a non-root user is only told.
+if ! command -v bwrap >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then apt_install bwrap bubblewrap "to confine POV-Ray's file I/O to each job folder"
+  else echo "note: bwrap not found: POV-Ray jobs will run unconfined (sudo apt-get install bubblewrap)" >&2; fi
+fi

@@ -33,6 +33,27 @@ def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(t
     assert render_povray.render(tmp_path / "good", pass_name="beauty")["ok"]
 
 
+def test_povray_job_is_confined_to_its_folder(tmp_path):
+    # POV-Ray 3.7's own I/O restrictions are not enforced by Debian's build: the sandbox must be there
+    assert render_povray.sandbox_available(), "bwrap missing or unable to create namespaces"
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "secret.inc").write_text("#declare Secret = 1;\n")
+    job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
+    pov = job["pov"].read_text()
+    job["pov"].write_text(pov + f'\n#fopen F "{outside / "written.txt"}" write\n#write (F, "x")\n#fclose F\n')
+    r = render_povray.render(job["ini"])
+    assert r["confined"]
+    assert not (outside / "written.txt").exists()
+    job["pov"].write_text(pov + f'\n#include "{outside / "secret.inc"}"\n')
+    r = render_povray.render(job["ini"])
+    assert r["confined"] and not r["ok"]
+    assert "Cannot open include file" in r["message"]
+    job["pov"].write_text(pov)  # the job itself still renders, writing inside its folder
+    r = render_povray.render(job["ini"])
+    assert r["ok"] and r["image"].parent == job["pov"].parent
+
+
 def test_time_limit_and_missing_job(tmp_path):
     data = synthetic.quad_scene()
     job = export_pov.write_pov(data, tmp_path, "specular", 64, 64)

@@ -8,8 +8,13 @@
   POV-Ray's own error lines and the scene's name; it never raises for a failing job.
   Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O Security]`` level of any
   povray.conf (its parser compares the wrong way), which leaves I/O restrictions *off* whatever the
-  conf says; :func:`io_restrictions_effective` probes it. The exported SDL reads and writes no file
-  besides its output image, so the job stays in its folder either way.
+  conf says (a job including a file outside its folder renders all the same). So the job is
+  confined from outside:
+  where bubblewrap (``bwrap``, Debian's ``bubblewrap``, installed by the set-up) can make a
+  namespace, POV-Ray runs in one that sees only the read-only system (/usr, /etc: its includes and
+  libraries), a private /tmp and the job folder, the only writable place (:func:`sandbox_prefix`;
+  ``res["confined"]`` says whether it was). The exported SDL reads and writes no file besides its
+  output image anyway.
 * :func:`load_image` ``(path)`` → float32 (H, W, 3): the 16-bit PNG through OpenImageIO, times the
   scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535).
 * :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
@@ -98,6 +103,36 @@ def _scene_name(job: Path, ini: Path) -> str:
         return job.name
 
 
+def _bwrap_args(job: Path, exe: str) -> list[str]:
+    exe_dir = str(Path(exe).resolve().parent)
+    args = [shutil.which("bwrap") or "bwrap", "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
+    for d in ("/bin", "/lib", "/lib64", "/sbin"):  # symlinks into /usr on merged-/usr systems
+        args += ["--ro-bind-try", d, d]
+    if not exe_dir.startswith("/usr/"):
+        args += ["--ro-bind", exe_dir, exe_dir]
+    return args + ["--dev", "/dev", "--proc", "/proc", "--tmpfs", "/tmp", "--bind", str(job), str(job),
+                   "--chdir", str(job), "--unshare-all", "--die-with-parent"]
+
+
+@lru_cache(maxsize=1)
+def sandbox_available() -> bool:
+    """True if bubblewrap is installed and may create namespaces here (some containers forbid it)."""
+    if not shutil.which("bwrap"):
+        return False
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            p = subprocess.run([*_bwrap_args(Path(tmp), "/usr/bin/true"), "/usr/bin/true"],
+                               capture_output=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return False
+        return p.returncode == 0
+
+
+def sandbox_prefix(job: Path, exe: str) -> list[str]:
+    """The bubblewrap command that confines a POV-Ray job to its folder, or [] where there is none."""
+    return _bwrap_args(job, exe) if sandbox_available() else []
+
+
 def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> dict:
     """Run one POV-Ray job; see the module doc. Raises only :class:`PovrayMissing`."""
     exe = povray_exe()
@@ -114,9 +149,11 @@ def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") 
         image.unlink()  # a stale image must not pass for a new one
     env = dict(os.environ, HOME=str(job))
     env.pop("POVINI", None)
+    sandbox = sandbox_prefix(job, exe)
+    res["confined"] = bool(sandbox)
     t0 = time.perf_counter()
     try:
-        p = subprocess.run([exe, ini.name], cwd=job, env=env, capture_output=True, text=True,
+        p = subprocess.run([*sandbox, exe, ini.name], cwd=job, env=env, capture_output=True, text=True,
                            errors="replace", timeout=timeout_s)
         out, rc = (p.stdout or "") + (p.stderr or ""), p.returncode
         timed_out = False
@@ -157,20 +194,3 @@ def load_image(path) -> np.ndarray:
     if meta.is_file():
         scale = float(json.loads(meta.read_text()).get("scale", 1.0))
     return (img * np.float32(scale)).astype(np.float32)
-
-
-@lru_cache(maxsize=1)
-def io_restrictions_effective() -> bool:
-    """True if this POV-Ray refuses to read a file outside a job folder confined by its povray.conf."""
-    exe = povray_exe()
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        job, outside = tmp / "job", tmp / "outside.inc"
-        (job / ".povray" / "3.7").mkdir(parents=True)
-        outside.write_text("#declare Probe = 1;\n")
-        (job / ".povray" / "3.7" / "povray.conf").write_text(
-            f"[File I/O Security]\nrestricted\n[Permitted Paths]\nread+write = {job}\n")
-        (job / "p.pov").write_text(f'#version 3.7;\nglobal_settings {{ assumed_gamma 1 }}\n#include "{outside}"\n')
-        p = subprocess.run([exe, "+Ip.pov", "-D", "-V", "+W4", "+H4", "+Op.png"], cwd=job,
-                           env=dict(os.environ, HOME=str(job)), capture_output=True, text=True, timeout=60)
-        return p.returncode != 0

@@ -188,6 +188,7 @@ def _versions(blender_path) -> dict:
         except metadata.PackageNotFoundError:
             v[dist.replace("-", "_")] = None
     v["povray"] = render_povray.povray_version()
+    v["povray_sandbox"] = "bubblewrap (job folder only)" if render_povray.sandbox_available() else "none"
     v["blender"] = render_blender.blender_version(blender_path)
     return v
 
