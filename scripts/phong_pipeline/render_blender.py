@@ -356,9 +356,14 @@ def render_batch(jobs, blender=None, progress=None) -> list[dict]:
 
 def blender_version(blender=None) -> str:
     if blender is None:
-        import bpy
+        from importlib import metadata
 
-        return bpy.app.version_string.split()[0]
+        try:  # the wheel's version is Blender's ("5.0.1"), without the half-second import of bpy
+            return metadata.version("bpy")
+        except metadata.PackageNotFoundError:
+            import bpy
+
+            return bpy.app.version_string.split()[0]
     try:
         p = subprocess.run([str(blender), "-b", "--factory-startup", "--version"], capture_output=True,
                            text=True, timeout=120)

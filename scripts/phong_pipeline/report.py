@@ -12,6 +12,7 @@ and the measured error in the renders against x (from the x AOV) beside the pred
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -68,6 +69,23 @@ def _models_curves(method_ids, xs, n_values):
             w.append(float(np.max(np.abs(models.evaluate(m, t, n) - np.power(t, n)))))
         worst[m] = w
     return curves, worst
+
+
+def cached_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]:
+    """:func:`make_plots`, skipped when its inputs (the records' numbers, the methods, this code) are
+    unchanged: matplotlib costs seconds, most of an unchanged re-run's time otherwise."""
+    key = cache.hash_obj({"methods": results["methods"], "scenes": results["scenes"], "code": Path(__file__).read_text(),
+                          "records": [{k: v for k, v in r.items() if k not in ("dir", "cached")} for r in records]})
+    index = plot_dir / "plots.json"
+    try:
+        got = json.loads(index.read_text())
+        if got["key"] == key and all((plot_dir / p["file"]).is_file() for p in got["plots"]):
+            return got["plots"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    plots = make_plots(plot_dir, results, records)
+    cache.atomic_write_json(index, {"key": key, "plots": plots})
+    return plots
 
 
 def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]:
@@ -225,7 +243,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
             mv[r["pass"]] = entry
         scene_views.append(sv)
 
-    plots = make_plots(rep / "plots", results, records)
+    plots = cached_plots(rep / "plots", results, records)
     (out / "plots").mkdir(parents=True, exist_ok=True)
     for p in plots:
         shutil.copy2(rep / "plots" / p["file"], out / "plots" / p["file"])

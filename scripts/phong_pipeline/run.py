@@ -435,7 +435,8 @@ def _povray_job(ctx: Ctx, s: Scene, pass_name: str) -> dict:
     return {"ok": True, "cached": False, **got}
 
 
-def stage_povray(ctx: Ctx, scenes: list[Scene]):
+def stage_povray(ctx: Ctx, scenes: list[Scene], on_scene=None):
+    """Every scene's POV-Ray jobs, ``ctx.jobs`` at a time; ``on_scene(s)`` once both passes of s are done."""
     todo = [(s, p) for s in scenes if not s.error for p in PASSES]
     ctx.progress.stage("POV-Ray", len(todo))
     with ThreadPoolExecutor(max_workers=max(1, ctx.jobs)) as ex:
@@ -450,6 +451,8 @@ def stage_povray(ctx: Ctx, scenes: list[Scene]):
                 ctx.progress.log(f"error: {r['message']}")
             s.pov[p] = r
             ctx.progress.advance("POV-Ray", note=f"{s.name}/{p}")
+            if on_scene and all(q in s.pov for q in PASSES):
+                on_scene(s)
 
 
 BLENDER_FILES = ("beauty.exr", "specular.exr", "x.exr")
@@ -685,11 +688,21 @@ class Comparer:
     def blender_result(self, s: Scene, m: str, b: dict):
         with self._lock:
             self.bl[(s.name, m)] = b
-            ex = self.bl.get((s.name, "exact"))
-            ready = [mm for mm in self.methods if (s.name, mm) in self.bl and (s.name, mm) not in self.submitted]
-            if ex is None and "exact" in self.methods:
-                return  # wait for the scene's exact render
-            for mm in ready:
+            self._submit_ready(s)
+
+    def povray_result(self, s: Scene):
+        """Both POV-Ray passes of ``s`` are done (the POV-Ray jobs run beside the Blender batch)."""
+        with self._lock:
+            self._submit_ready(s)
+
+    def _submit_ready(self, s: Scene):
+        if not all(p in s.pov for p in PASSES):
+            return  # the references are not there yet (povray_result calls again)
+        ex = self.bl.get((s.name, "exact"))
+        if ex is None and "exact" in self.methods:
+            return  # wait for the scene's exact render
+        for mm in self.methods:
+            if (s.name, mm) in self.bl and (s.name, mm) not in self.submitted:
                 self.submitted.add((s.name, mm))
                 self._submit(s, mm, self.bl[(s.name, mm)], ex if ex and ex.get("ok") else None)
 
@@ -995,11 +1008,21 @@ def main(args) -> int:
             scenes = stage_scenes(ctx, names, blends)
         with _Timer(ctx, "extract"):
             stage_extract(ctx, scenes)
-        with _Timer(ctx, "povray"):
-            stage_povray(ctx, scenes)
         comparer = Comparer(ctx, scenes, methods)
-        with _Timer(ctx, "blender"):
-            bl = stage_blender(ctx, scenes, methods, comparer)
+
+        def povray_side():
+            with _Timer(ctx, "povray"):
+                stage_povray(ctx, scenes, on_scene=comparer.povray_result)
+
+        # POV-Ray's jobs (threads running povray processes) go on beside the Blender batch (one
+        # child process): neither keeps both cores busy all the time on its own.
+        pov_thread = threading.Thread(target=povray_side, name="povray-stage")
+        pov_thread.start()
+        try:
+            with _Timer(ctx, "blender"):
+                bl = stage_blender(ctx, scenes, methods, comparer)
+        finally:
+            pov_thread.join()
         with _Timer(ctx, "compare"):  # what is left of the comparisons after the batch
             records = comparer.finish()
     with _Timer(ctx, "publish"):
