@@ -5,8 +5,9 @@ method — and prints: the total wall time of the first run; the pure render tim
 (the sum of its jobs' own times as the render stages measured them: one POV-Ray process per
 scene and pass, Blender's per-job time inside its one batch); the pipeline's overhead, i.e. wall
 time not spent rendering, as a ratio to the pure render time; and the wall time of the unchanged
-re-run, as a ratio to the first. POV-Ray jobs run in parallel (--jobs), so their summed time can
-exceed the POV-Ray stage's wall time: the overhead figure then includes that gain.
+re-run, as a ratio to the first. POV-Ray jobs run in parallel (--jobs) and beside the Blender
+batch, so their summed time can exceed the wall time they take: the overhead figure includes that
+gain, and the renderers' own times include what they lose to each other on a shared machine.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def main(args) -> int:
     if fig["overhead_ratio"] is not None:
         print(f"pipeline overhead              {t1 - pure:8.2f} s = {100 * fig['overhead_ratio']:.1f} % of pure "
               f"render time (target ≤ 15 %)")
-    print(f"  comparisons' own work        {fig['compare_cpu_s']:8.2f} s CPU in the workers, of which NVIDIA FLIP "
+    print(f"  comparisons' own work        {fig['compare_cpu_s']:8.2f} s CPU (worker processes), of which NVIDIA FLIP "
           f"{fig['flip_cpu_s']:.2f} s")
     print(f"unchanged re-run               {t2:8.2f} s = {100 * fig['rerun_ratio']:.1f} % of the first run "
           f"(target ≤ 5 %), {fig['rerun_rendered']} renders")

@@ -604,18 +604,18 @@ def _compare_compute(d: str, ref_exr: str, test_dir: str, exact_dir: str | None,
     """
     from phong_approx.core import models
 
-    t_start = time.perf_counter()
+    t_start = time.process_time()  # CPU time of this worker (FLIP's own threads included)
     d, test_dir = Path(d), Path(test_dir)
     ref = metrics.read_image(ref_exr)
     test = metrics.read_image(test_dir / f"{pass_name}.exr")
     res = metrics.compare(ref, test)
     files = []
     if pass_name == "beauty":
-        t_flip = time.perf_counter()
+        t_flip = time.process_time()
         hdr = metrics.flip(ref, test, hdr=True)
         ldr = metrics.flip(metrics.linear_to_srgb(metrics.rgb(ref)), metrics.linear_to_srgb(metrics.rgb(test)),
                            hdr=False)
-        res["flip_s"] = time.perf_counter() - t_flip  # the benchmark reports FLIP's share of the work
+        res["flip_s"] = time.process_time() - t_flip  # the benchmark reports FLIP's share of the work
         res.update(flip_mean=hdr["flip_mean"], flip_median=hdr["flip_median"],
                    flip_ldr_mean=ldr["flip_mean"], flip_ldr_median=ldr["flip_median"])
         metrics.write_png(d / "flip.png", metrics.false_colour(hdr["map"], "magma"))
@@ -649,7 +649,7 @@ def _compare_compute(d: str, ref_exr: str, test_dir: str, exact_dir: str | None,
             res["predicted_basis"] = ("needs n: the scene has several phong_size values "
                                       f"({', '.join(f'{v:g}' for v in exponents[:6])})"
                                       if exponents else "needs n: unknown")
-    res["compare_s"] = time.perf_counter() - t_start
+    res["compare_s"] = time.process_time() - t_start
     cache.atomic_write_json(d / "metrics.json", res)
     files.append("metrics.json")
     return res, files
