@@ -81,8 +81,7 @@ def test_lambert_w_claims(claims):
     assert round(w0, 3) == -0.814
     assert claims["W-second"]["recomputed"] == pytest.approx(wm1, abs=1e-10)
     assert round(wm1, 2) != -1.23
-    # W(−1) is not real: −1 < −1/e
-    assert -1 < -1 / math.e and abs(lambertw(-1.0).imag) > 1
+    # W(−1) is not real (−1 < −1/e): the claim's note must say so
     assert "no real value" in claims["W-second"]["note"]
 
 

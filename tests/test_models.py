@@ -134,8 +134,7 @@ def test_paper_log_clamped_below_minus_three():
     assert y[0] == pytest.approx(1 - 0.5 * math.log2(3.999), abs=1e-12) and y[0] > 0
     assert y[1] == pytest.approx(0.0, abs=1e-12)
     assert np.all(y[2:] == 0.0)
-    # unclamped Ω would be negative there
-    assert 1 - 0.5 * math.log2(1 + 3.5) < 0
+    # (unclamped, Ω would be negative there: 1 − ½·log2(4.5) < 0)
 
 
 def test_paper_quadratic_regions_and_upturn():

@@ -1,5 +1,6 @@
 """The HTML report: self-contained, escaped, and it renders in headless Chromium without console errors."""
 
+import math
 import re
 import types
 
@@ -30,7 +31,7 @@ def test_report_renders_in_chromium(tmp_path):
     assert rank[0] == "exact"
     sch = next(r for r in records if r["method"] == "schlick" and r["pass"] == "specular")
     # prediction from x (n known) matches the measured error: both are the models' error here
-    assert sch["predicted_mean_abs"] == np.float64(sch["predicted_mean_abs"])
+    assert sch["predicted_mean_abs"] is not None and math.isfinite(sch["predicted_mean_abs"])
     assert abs(sch["predicted_mean_abs"] - sch["mean_abs"]) < 0.05 * sch["mean_abs"] + 1e-6
 
     html = report.write_report(tmp_path, res, records, scenes, {})

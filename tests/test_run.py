@@ -11,7 +11,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -222,4 +221,3 @@ def test_usage_errors_exit_2(tmp_path):
     p = run(["--scenes", "spheres", "--out", str(tmp_path / "o")], env=no_pov)
     assert p.returncode == 2 and "POV-Ray" in p.stderr
     assert not (tmp_path / "o" / "results.json").exists()
-    assert sys.executable  # the runs above used the project's own entry point

@@ -115,14 +115,6 @@ def phong_group_name(method_id: str) -> str:
     return PHONG_PREFIX + method_id
 
 
-def method_of_group_name(name: str) -> str | None:
-    """The method id of a Phong Approx group name (any kind), else None."""
-    for prefix in (SPECULAR_VECTOR_PREFIX, SPECULAR_PREFIX, PHONG_PREFIX):
-        if name.startswith(prefix):
-            return name[len(prefix):]
-    return None
-
-
 def method_digest(method: models.Method, kind: str) -> str:
     """Hash of everything a group is generated from: the program, the clamps, the kind."""
     text = repr((kind, method.ops, method.output, N_MIN, models.T_MIN))
@@ -419,14 +411,6 @@ def ensure_phong_group(method_id: str) -> bpy.types.ShaderNodeTree:
     """``"Phong Approx: <id>"``: POV-Ray's finish for one light (eq. (1) with the method's S)."""
     method = models.get(method_id)
     return _ensure(phong_group_name(method_id), "phong", method, PHONG_INTERFACE, _build_phong)
-
-
-def ensure_all_groups() -> list:
-    """Every group of every method in models.METHODS (for tools that want them all)."""
-    out = []
-    for mid in models.METHODS:
-        out += [ensure_specular_group(mid), ensure_specular_vector_group(mid), ensure_phong_group(mid)]
-    return out
 
 
 def upgrade_groups() -> list[str]:

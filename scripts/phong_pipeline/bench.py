@@ -43,6 +43,8 @@ def _total(results: dict, field: str) -> float:
 
 
 def main(args) -> int:
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     exe = Path(sys.executable).with_name("phong-approx")
     base = [str(exe)] if exe.exists() else [sys.executable, "-m", "phong_pipeline.cli"]
     keep = args.out is not None
@@ -53,13 +55,18 @@ def main(args) -> int:
     cmd = [*base, "run", "--scenes", *args.scenes, "--methods", *args.methods, "--out", str(out), "--quiet"]
     if args.resolution:
         cmd += ["--resolution", args.resolution]
-    if args.jobs:
+    if args.jobs is not None:
         cmd += ["--jobs", str(args.jobs)]
     try:
         t1, p1 = _run(cmd)
         if p1.returncode == 2:
             sys.stderr.write(p1.stderr)
             return 2
+        if not (out / "results.json").is_file():
+            sys.stderr.write(p1.stdout[-4000:] + p1.stderr[-8000:])
+            print(f"phong-approx bench: error: the run exited {p1.returncode} without {out / 'results.json'}",
+                  file=sys.stderr)
+            return 1
         r1 = json.loads((out / "results.json").read_text())
         t2, p2 = _run(cmd)
         r2 = json.loads((out / "results.json").read_text())

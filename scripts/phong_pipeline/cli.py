@@ -1,7 +1,7 @@
 """`phong-approx`: one entry point, one module per sub-command.
 
-Each sub-command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
-``main(args) -> int``; it is imported only when chosen, so `eval` never loads bpy.
+Each sub-command module defines ``add_arguments(parser)`` and ``main(args) -> int`` (its one-line
+help is in ``HELPS`` here); it is imported only when chosen, so `eval` never loads bpy.
 Exit status: 0 success, 1 a check failed (threshold, baseline), 2 usage or input error.
 """
 

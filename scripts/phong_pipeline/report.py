@@ -25,42 +25,21 @@ from . import cache, metrics
 PASSES = ("beauty", "specular")
 
 
-def _link(src: Path, dst: Path) -> str:
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    if dst.exists():
-        dst.unlink()
-    try:
-        os.link(src, dst)
-    except OSError:
-        shutil.copy2(src, dst)
-    return dst.as_posix()
+def _rel_link(src: Path, dst: Path) -> str:
+    return cache.link_or_copy(src, dst).as_posix()
 
 
 def _models_curves(method_ids, xs, n_values):
     """|S_m − exact| on an x grid (at n = 50) and the worst |S_m − t^n| over t for each n."""
     from phong_approx.core import models
 
-    try:  # the analysis helper's curves, if its module offers them
-        from . import analysis
+    from . import analysis
 
-        curve_fn = getattr(analysis, "error_curve", None)
-    except Exception:
-        curve_fn = None
     n0 = 50.0
     curves, worst = {}, {}
     t_grid = np.linspace(0.0, 1.0, 4001)
     for m in method_ids:
-        y = None
-        if curve_fn is not None:
-            try:
-                y = np.asarray(curve_fn(m, xs, n0), dtype=np.float64)
-                if y.shape != xs.shape:
-                    y = None
-            except Exception:
-                y = None
-        if y is None:
-            t = np.exp2(xs / n0)
-            y = np.abs(models.evaluate(m, t, n0) - np.exp2(xs))
+        y = np.abs(analysis.error_curve(m, xs, n0))  # error_curve is signed: S − 2^x
         curves[m] = y
         w = []
         for n in n_values:
@@ -218,7 +197,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
         for p in PASSES:
             pov = (s.pov or {}).get(p) or {}
             if pov.get("ok") and (Path(pov["dir"]) / "preview.png").exists():
-                sv["povray"][p] = os.path.relpath(_link(Path(pov["dir"]) / "preview.png",
+                sv["povray"][p] = os.path.relpath(_rel_link(Path(pov["dir"]) / "preview.png",
                                                         img / s.slug / "povray" / f"{p}.png"), rep)
         for r in records:
             if r["scene"] != s.name:
@@ -234,12 +213,12 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
             if r["status"] == "ok" and r.get("dir"):
                 d = Path(r["dir"])
                 base = img / s.slug / r["method"]
-                entry["image"] = os.path.relpath(_link(d / "test.png", base / f"{r['pass']}.png"), rep)
-                entry["heat"] = {str(g): os.path.relpath(_link(d / f"heat_g{g}.png",
+                entry["image"] = os.path.relpath(_rel_link(d / "test.png", base / f"{r['pass']}.png"), rep)
+                entry["heat"] = {str(g): os.path.relpath(_rel_link(d / f"heat_g{g}.png",
                                                                base / f"{r['pass']}_heat{g}.png"), rep)
                                  for g in metrics.HEATMAP_GAINS}
                 if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
-                    entry["flip"] = os.path.relpath(_link(d / "flip.png", base / f"{r['pass']}_flip.png"), rep)
+                    entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png"), rep)
             mv[r["pass"]] = entry
         scene_views.append(sv)
 

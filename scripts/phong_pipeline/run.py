@@ -20,11 +20,11 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import platform
 import re
 import shlex
-import shutil
 import sys
 import threading
 import time
@@ -135,25 +135,6 @@ def slug(name: str) -> str:
 
 
 # --- small helpers ---------------------------------------------------------------------------
-
-def link_or_copy(src, dst) -> Path:
-    """Place a cached file at a readable path under --out (hard link when possible), atomically."""
-    src, dst = Path(src), Path(dst)
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    try:
-        if tmp.exists():
-            tmp.unlink()
-        try:
-            os.link(src, tmp)
-        except OSError:
-            shutil.copy2(src, tmp)
-        os.replace(tmp, dst)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return dst
-
 
 def scene_exponents(data) -> list[float]:
     """Every phong_size found in a scene-data dict (walked generically: materials, objects...)."""
@@ -349,9 +330,12 @@ def stage_scenes(ctx: Ctx, names: list[str], blends: list[Path]) -> list[Scene]:
         ctx.progress.advance("scenes", note=name)
     used = {s.name for s in out}
     for b in blends:
-        name = b.name
+        name, k = b.name, 1
         if name in used:  # two files of the same name from different folders
             name = f"{b.parent.name}/{b.name}"
+        while name in used:  # …or from folders of the same name, too
+            k += 1
+            name = f"{b.parent.name}/{b.name} ({k})"
         used.add(name)
         s = Scene(name, slug(name), b, False, f"user file {b}")
         s.blend_hash = cache.hash_file(b)
@@ -400,8 +384,8 @@ def stage_extract(ctx: Ctx, scenes: list[Scene]):
 def _povray_job(ctx: Ctx, s: Scene, pass_name: str) -> dict:
     """Export one pass of one scene and render it with POV-Ray, in one cache entry.
 
-    Export and render share the entry's folder: the exporter confines POV-Ray's file I/O to the
-    folder it writes (its povray.conf names it), and the .pov/.ini stay beside the image.
+    Export and render share the entry's folder: POV-Ray runs confined to it (render_povray's
+    bubblewrap sandbox), and the .pov/.ini stay beside the image.
     """
     from . import export_pov, render_povray
 
@@ -871,7 +855,7 @@ def publish(ctx: Ctx, scenes: list[Scene], methods: list[str], bl: dict, records
                 for name, as_name in ((f"{p}.exr", f"{p}.exr"), ("preview.png", f"{p}.png"),
                                       (pov.get("pov"), pov.get("pov")), (pov.get("ini"), pov.get("ini"))):
                     if name and (d / name).exists():
-                        link_or_copy(d / name, base / as_name)
+                        cache.link_or_copy(d / name, base / as_name)
                 paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}.png"
     for r in records:
         if r["status"] != "ok" or not r.get("dir"):
@@ -879,15 +863,15 @@ def publish(ctx: Ctx, scenes: list[Scene], methods: list[str], bl: dict, records
         s = next(x for x in scenes if x.name == r["scene"])
         b = bl[(s.name, r["method"])]
         base = ctx.out / "renders" / s.slug / r["method"]
-        link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
-        link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}.png")
+        cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
+        cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}.png")
         if r["pass"] == "specular":
-            link_or_copy(Path(b["dir"]) / "x.exr", base / "x.exr")
+            cache.link_or_copy(Path(b["dir"]) / "x.exr", base / "x.exr")
         hb = ctx.out / "heatmaps" / s.slug / r["method"]
         for g in metrics.HEATMAP_GAINS:
-            link_or_copy(Path(r["dir"]) / f"heat_g{g}.png", hb / f"{r['pass']}_g{g}.png")
+            cache.link_or_copy(Path(r["dir"]) / f"heat_g{g}.png", hb / f"{r['pass']}_g{g}.png")
         if (Path(r["dir"]) / "flip.png").exists():
-            link_or_copy(Path(r["dir"]) / "flip.png", hb / f"{r['pass']}_flip.png")
+            cache.link_or_copy(Path(r["dir"]) / "flip.png", hb / f"{r['pass']}_flip.png")
     return paths
 
 
@@ -978,6 +962,12 @@ def main(args) -> int:
     width, height = parse_resolution(args.resolution)
     if args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise UsageError(f"--timeout must be a number of seconds > 0, got {args.timeout:g}")
+    for opt in ("fail_mean", "fail_max", "fail_flip"):
+        v = getattr(args, opt)
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise UsageError(f"--{opt.replace('_', '-')} must be a finite number ≥ 0, got {v:g}")
     blends = [check_blend(b) for b in args.blend]
     names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(blends))
     methods = select_methods(args.methods, list(models.METHODS))
@@ -1029,15 +1019,24 @@ def main(args) -> int:
         paths = publish(ctx, scenes, methods, bl, records)
     results = build_results(ctx, scenes, methods, bl, records)
     base, over = results["baseline"], results["thresholds_exceeded"]
+    report_error = None
     if not args.no_report:
         from . import report
 
-        with _Timer(ctx, "report"):
-            report.write_report(out, results, records, scenes, paths)
+        # the results are on disk before the report is tried: a failing report loses nothing
+        cache.atomic_write_json(out / "results.json", results)
+        write_csv(out / "results.csv", results["records"])
+        try:
+            with _Timer(ctx, "report"):
+                report.write_report(out, results, records, scenes, paths)
+        except Exception as e:
+            report_error = f"the report {out / 'report' / 'index.html'} could not be written: {type(e).__name__}: {e}"
     ctx.timings["total"] = time.perf_counter() - t_start
     cache.atomic_write_json(out / "results.json", results)
     write_csv(out / "results.csv", results["records"])
     print_summary(results, args.quiet)
+    if report_error:
+        print(f"phong-approx run: error: {report_error}", file=sys.stderr)
     if not base["ok"]:
         print("phong-approx run: BASELINE FAILED — Blender exact does not match POV-Ray (see above)",
               file=sys.stderr)
@@ -1045,4 +1044,4 @@ def main(args) -> int:
         print(f"phong-approx run: threshold exceeded: {o}", file=sys.stderr)
     print(f"results: {out / 'results.json'}   report: {out / 'report' / 'index.html'}"
           f"   ({ctx.timings['total']:.1f} s)")
-    return 0 if results["ok"] else 1
+    return 0 if results["ok"] and not report_error else 1

@@ -358,7 +358,6 @@ def ensure_scene_blend(name: str, cache_dir) -> Path:
 
 # --- the command -----------------------------------------------------------------------------
 
-HELP = "list the built-in scenes"
 
 
 def add_arguments(parser) -> None:
