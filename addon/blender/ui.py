@@ -5,39 +5,24 @@ from __future__ import annotations
 import bpy
 
 from ..core import models
-from . import materials
+from . import materials, operators
 
 PANEL_CATEGORY = "Phong Approx"
 
 
-class NODE_MT_phong_approx_add_phong(bpy.types.Menu):
-    bl_idname = "NODE_MT_phong_approx_add_phong"
-    bl_label = "Phong (full shader)"
+def _group_menu(kind: str, label: str) -> type:
+    """An Add-menu submenu listing one kind of group (operators.GROUP_KINDS) for every method."""
+    idname = f"NODE_MT_phong_approx_add_{kind.lower()}"
 
     def draw(self, _context):
         for mid, m in models.METHODS.items():
             op = self.layout.operator("phong_approx.add_group", text=m.title)
-            op.kind, op.method = "PHONG", mid
+            op.kind, op.method = kind, mid
+
+    return type(idname, (bpy.types.Menu,), {"bl_idname": idname, "bl_label": label, "draw": draw})
 
 
-class NODE_MT_phong_approx_add_specular(bpy.types.Menu):
-    bl_idname = "NODE_MT_phong_approx_add_specular"
-    bl_label = "Specular (Cos, N)"
-
-    def draw(self, _context):
-        for mid, m in models.METHODS.items():
-            op = self.layout.operator("phong_approx.add_group", text=m.title)
-            op.kind, op.method = "SPECULAR", mid
-
-
-class NODE_MT_phong_approx_add_specular_vector(bpy.types.Menu):
-    bl_idname = "NODE_MT_phong_approx_add_specular_vector"
-    bl_label = "Specular (vectors)"
-
-    def draw(self, _context):
-        for mid, m in models.METHODS.items():
-            op = self.layout.operator("phong_approx.add_group", text=m.title)
-            op.kind, op.method = "SPECULAR_VECTOR", mid
+GROUP_MENUS = tuple(_group_menu(kind, label) for kind, label, _desc in operators.GROUP_KINDS)
 
 
 class NODE_MT_phong_approx_add(bpy.types.Menu):
@@ -45,10 +30,8 @@ class NODE_MT_phong_approx_add(bpy.types.Menu):
     bl_label = "Phong Approx"
 
     def draw(self, _context):
-        layout = self.layout
-        layout.menu(NODE_MT_phong_approx_add_phong.bl_idname)
-        layout.menu(NODE_MT_phong_approx_add_specular.bl_idname)
-        layout.menu(NODE_MT_phong_approx_add_specular_vector.bl_idname)
+        for menu in GROUP_MENUS:
+            self.layout.menu(menu.bl_idname)
 
 
 def draw_add_menu(self, context):
@@ -111,9 +94,7 @@ class NODE_PT_phong_approx(bpy.types.Panel):
 
 
 classes = (
-    NODE_MT_phong_approx_add_phong,
-    NODE_MT_phong_approx_add_specular,
-    NODE_MT_phong_approx_add_specular_vector,
+    *GROUP_MENUS,
     NODE_MT_phong_approx_add,
     NODE_PT_phong_approx,
 )
