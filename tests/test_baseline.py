@@ -14,7 +14,7 @@ from tests.pipeline import suite
 
 MEAN_ABS_MAX = 1e-4
 FAIL_FRACTION_MAX = 0.002
-NAMES = [*scenes.SCENES, "user"]
+NAMES = [*scenes.SCENES, "user", "user-ortho"]  # user-ortho: the user file through an orthographic camera
 
 
 @pytest.mark.parametrize("pass_name", ["beauty", "specular"])

@@ -108,16 +108,29 @@ def error_cases(out):
     return msgs
 
 
+def make_ortho_variant(src: Path, dst: Path):
+    """The user file seen through a shifted orthographic camera (horizontal fit, 16:9)."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(src), load_ui=False, use_scripts=False)
+    cam = bpy.context.scene.camera.data
+    cam.type, cam.ortho_scale, cam.sensor_fit = "ORTHO", 9.0, "HORIZONTAL"
+    cam.shift_x, cam.shift_y = 0.08, -0.05
+    bpy.ops.wm.save_as_mainfile(filepath=str(dst))
+
+
 def main(out):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     res = {"scenes": {}, "timing": {}}
     make_user_blend.main(str(out / "user.blend"))
+    make_ortho_variant(out / "user.blend", out / "user-ortho.blend")
     blends = {}
     for name in scenes.SCENES:
         blends[name] = scenes.ensure_scene_blend(name, out / "cache")
     blends["user"] = out / "user.blend"
+    blends["user-ortho"] = out / "user-ortho.blend"
     res["timing"]["build"] = time.perf_counter() - t0
 
     datas, pov_jobs, bl_jobs = {}, [], []
