@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from phong_pipeline import cache
 
 from tests.run import browser
 
@@ -93,10 +94,16 @@ def test_first_run_outputs(shared):
     assert (out / "results.csv").read_text().count("\n") == len(recs) + 1
     for s in SCENES:
         assert (out / "renders" / s / "povray" / "beauty.exr").is_file()
-        assert (out / "renders" / s / "povray" / "specular.png").is_file()
+        assert (out / "renders" / s / "povray" / "specular_srgb.png").is_file()
         assert (out / "renders" / s / "schlick" / "specular.exr").is_file()
+        assert (out / "renders" / s / "schlick" / "beauty_srgb.png").is_file()
         assert (out / "heatmaps" / s / "schlick" / "specular_g10.png").is_file()
-        assert list((out / "renders" / s / "povray").glob("*.pov"))
+        # the POV-Ray folder is a runnable job, copied (not linked) so that running it cannot touch the cache
+        job = out / "renders" / s / "povray"
+        assert list(job.glob("*.pov")) and (job / "beauty.ini").is_file() and (job / "beauty.json").is_file()
+        assert (job / "beauty.png").stat().st_nlink == 1 and (job / "beauty.ini").stat().st_nlink == 1
+        # results are readable by others as the umask allows (temporary files start as 0600)
+        assert (out / "renders" / s / "schlick" / "specular.exr").stat().st_mode & 0o777 == cache.FILE_MODE
     assert (out / "report" / "index.html").is_file()
     prov = r["provenance"]
     assert prov["versions"]["povray"] and prov["versions"]["blender"] and prov["versions"]["openimageio"]

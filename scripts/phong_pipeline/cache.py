@@ -29,10 +29,27 @@ MANIFEST = "manifest.json"
 
 # --- atomic writes ---------------------------------------------------------------------------
 
+def _umask() -> int:
+    um = os.umask(0)
+    os.umask(um)
+    return um
+
+
+# mkstemp makes files 0600; results are for people to read, so they get the usual mode
+FILE_MODE = 0o666 & ~_umask()
+
+
+def mkstemp_beside(path: Path, suffix: str = ".tmp") -> tuple[int, str]:
+    """A unique temporary file in path's folder (os.replace is atomic only there), mode FILE_MODE."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.fchmod(fd, FILE_MODE)
+    return fd, tmp
+
+
 def atomic_write_bytes(path, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = mkstemp_beside(path)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -201,8 +218,10 @@ class Store:
         return manifest
 
 
-def link_or_copy(src, dst) -> Path:
-    """Place a cached file at a readable path under --out (hard link when possible), atomically."""
+def link_or_copy(src, dst, link: bool = True) -> Path:
+    """Place a cached file at a readable path under --out (a hard link when possible and ``link``),
+    atomically. ``link=False`` for files a person may run or edit there (a hard link would let
+    them change the cache)."""
     src, dst = Path(src), Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.tmp")
@@ -210,6 +229,8 @@ def link_or_copy(src, dst) -> Path:
         if tmp.exists():
             tmp.unlink()
         try:
+            if not link:
+                raise OSError("copy wanted")
             os.link(src, tmp)
         except OSError:
             shutil.copy2(src, tmp)

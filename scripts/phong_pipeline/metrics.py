@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+
+from . import cache
 
 FAIL_THRESHOLD = 0.01  # fail_fraction: any channel off by more than this (issue 4)
 WARN_THRESHOLD = 1e-4
@@ -31,7 +32,7 @@ HEATMAP_GAINS = (1, 10, 100, 1000)
 
 def _tmp_beside(path: Path) -> Path:
     """A unique temporary name in the same folder (os.replace is atomic only within a file system)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    fd, tmp = cache.mkstemp_beside(path, ".tmp" + path.suffix)
     os.close(fd)
     return Path(tmp)
 

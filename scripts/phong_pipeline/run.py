@@ -852,11 +852,15 @@ def publish(ctx: Ctx, scenes: list[Scene], methods: list[str], bl: dict, records
             if pov.get("ok"):
                 d = Path(pov["dir"])
                 base = ctx.out / "renders" / s.slug / "povray"
-                for name, as_name in ((f"{p}.exr", f"{p}.exr"), ("preview.png", f"{p}.png"),
+                # the folder is the job itself: `povray <pass>.ini` there renders <pass>.png again
+                # (16-bit linear, times the scale in <pass>.json); <pass>_srgb.png is the preview
+                for name, as_name in ((f"{p}.exr", f"{p}.exr"), ("preview.png", f"{p}_srgb.png"),
+                                      (f"{p}.png", f"{p}.png"), (f"{p}.json", f"{p}.json"),
+                                      (f"{p}.log", f"{p}.log"),
                                       (pov.get("pov"), pov.get("pov")), (pov.get("ini"), pov.get("ini"))):
                     if name and (d / name).exists():
-                        cache.link_or_copy(d / name, base / as_name)
-                paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}.png"
+                        cache.link_or_copy(d / name, base / as_name, link=False)
+                paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}_srgb.png"
     for r in records:
         if r["status"] != "ok" or not r.get("dir"):
             continue
@@ -864,7 +868,7 @@ def publish(ctx: Ctx, scenes: list[Scene], methods: list[str], bl: dict, records
         b = bl[(s.name, r["method"])]
         base = ctx.out / "renders" / s.slug / r["method"]
         cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
-        cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}.png")
+        cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}_srgb.png")
         if r["pass"] == "specular":
             cache.link_or_copy(Path(b["dir"]) / "x.exr", base / "x.exr")
         hb = ctx.out / "heatmaps" / s.slug / r["method"]
