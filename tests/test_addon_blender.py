@@ -7,6 +7,7 @@ renders and observations; the assertions are here, against numpy and the models 
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import zipfile
 
@@ -129,6 +130,13 @@ def test_every_method_render_matches_numpy(version, tmp_path_factory, addon_zip)
         xref = models.x_of(cos.astype(np.float64), n.astype(np.float64))
         assert np.abs(value(ch, "x") - xref).max() <= 1e-6 * np.abs(xref).max()
         assert np.abs(rgb(ch, "Combined")[..., 0] - spec).max() == 0  # Emission = the value
+        # and the command users run gives the same numbers (one row of the grid: one n, every cos)
+        row = size // 2
+        cli = subprocess.run([str(ROOT / ".venv" / "bin" / "phong-approx"), "eval", "--method", mid,
+                              "--n", repr(float(n[row, 0])), "--cos", *map(repr, map(float, cos[row]))],
+                             capture_output=True, text=True, check=True)
+        values = np.array(json.loads(cli.stdout)["values"])
+        assert np.abs(spec[row] - values).max() <= 1e-5, mid
     print(f"\nBlender {version}: max |render − numpy| per method:",
           ", ".join(f"{k} {v:.2e}" for k, v in worst.items()))
     assert max(worst.values()) <= 1e-5, worst
