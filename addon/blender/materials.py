@@ -78,16 +78,21 @@ def usable_lights(light_objects, warn=None):
     return out
 
 
+def _fresh_driver(nt, path, index, kind):
+    """The driver of channel ``index`` of ``path``, emptied (re-assigning must not stack variables)."""
+    drv = nt.driver_add(path, index).driver
+    drv.type = kind
+    while drv.variables:
+        drv.variables.remove(drv.variables[0])
+    return drv
+
+
 def _drive_light(nt, node, ob, light_type):
     """Drivers from the light object onto the group node's Light Vector and Light Color."""
     vec_path = node.inputs["Light Vector"].path_from_id() + ".default_value"
     col_path = node.inputs["Light Color"].path_from_id() + ".default_value"
     for k in range(3):
-        fc = nt.driver_add(vec_path, k)
-        drv = fc.driver
-        drv.type = "AVERAGE"
-        while drv.variables:
-            drv.variables.remove(drv.variables[0])
+        drv = _fresh_driver(nt, vec_path, k, "AVERAGE")
         var = drv.variables.new()
         var.name = "v"
         if light_type == "POINT":
@@ -105,11 +110,7 @@ def _drive_light(nt, node, ob, light_type):
             tgt.data_path = f"matrix_world[2][{k}]"
     scale = mapping.LIGHT_SCALE[light_type]
     for k in range(3):
-        fc = nt.driver_add(col_path, k)
-        drv = fc.driver
-        drv.type = "SCRIPTED"
-        while drv.variables:
-            drv.variables.remove(drv.variables[0])
+        drv = _fresh_driver(nt, col_path, k, "SCRIPTED")
         for name, path in (("c", f"color[{k}]"), ("e", "energy")):
             var = drv.variables.new()
             var.name = name

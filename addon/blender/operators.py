@@ -123,14 +123,15 @@ class PHONG_APPROX_OT_assign_material(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class PHONG_APPROX_OT_set_method(bpy.types.Operator):
-    """Switch the method of the selected objects' Phong Approx materials (links stay)"""
+class _OnMaterials:
+    """Operators that change the selected objects' Phong Approx materials, or all with an option.
 
-    bl_idname = "phong_approx.set_method"
-    bl_label = "Set Phong Approx Method"
+    Subclasses give ``what`` (for the report) and ``apply(material)``; the property annotations of
+    a mixin are registered with each operator class.
+    """
+
     bl_options = {"REGISTER", "UNDO"}
 
-    method: bpy.props.EnumProperty(name="Method", items=prefs.METHOD_ITEMS)
     all_materials: bpy.props.BoolProperty(
         name="All Materials", default=False, description="Every Phong Approx material of the file"
     )
@@ -142,33 +143,41 @@ class PHONG_APPROX_OT_set_method(bpy.types.Operator):
         if not mats:
             return {"CANCELLED"}
         for m in mats:
-            materials.set_method(m, self.method)
-        self.report({"INFO"}, f"Method {self.method!r} on {len(mats)} material(s)")
+            self.apply(m)
+        self.report({"INFO"}, f"{self.what()} on {len(mats)} material(s)")
         return {"FINISHED"}
 
 
-class PHONG_APPROX_OT_set_preview(bpy.types.Operator):
+class PHONG_APPROX_OT_set_method(_OnMaterials, bpy.types.Operator):
+    """Switch the method of the selected objects' Phong Approx materials (links stay)"""
+
+    bl_idname = "phong_approx.set_method"
+    bl_label = "Set Phong Approx Method"
+
+    method: bpy.props.EnumProperty(name="Method", items=prefs.METHOD_ITEMS)
+
+    def apply(self, mat):
+        materials.set_method(mat, self.method)
+
+    def what(self):
+        return f"Method {self.method!r}"
+
+
+class PHONG_APPROX_OT_set_preview(_OnMaterials, bpy.types.Operator):
     """Preview the approximation, the exact highlight or the error heatmap"""
 
     bl_idname = "phong_approx.set_preview"
     bl_label = "Set Phong Approx Preview"
-    bl_options = {"REGISTER", "UNDO"}
 
     mode: bpy.props.EnumProperty(name="Preview", items=[
         (m, m.title(), "") for m in mapping.PREVIEW_MODES
     ])
-    all_materials: bpy.props.BoolProperty(name="All Materials", default=False)
 
-    poll = classmethod(_any_phong_material)
+    def apply(self, mat):
+        materials.set_preview(mat, self.mode)
 
-    def execute(self, context):
-        mats = _target_materials(self, context)
-        if not mats:
-            return {"CANCELLED"}
-        for m in mats:
-            materials.set_preview(m, self.mode)
-        self.report({"INFO"}, f"Preview {self.mode!r} on {len(mats)} material(s)")
-        return {"FINISHED"}
+    def what(self):
+        return f"Preview {self.mode!r}"
 
 
 GROUP_KINDS = [

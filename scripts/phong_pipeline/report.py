@@ -93,10 +93,7 @@ def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]
     ax.set_ylabel("|S(x) − 2^x|  at n = 50")
     ax.set_title("Models: error against x")
     _legend(ax)
-    fig.tight_layout()
-    fig.savefig(plot_dir / "model_error_x.png")
-    plt.close(fig)
-    out.append({"file": "model_error_x.png", "title": "Models: error against x",
+    out.append(_save(fig, plot_dir, "model_error_x.png") | {"title": "Models: error against x",
                 "caption": "The models core's |S − 2^x| on a grid of x (n = 50 for the methods that depend on n)."})
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
@@ -114,10 +111,7 @@ def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]
     ax.set_ylabel("max |S − cosⁿ γ|")
     ax.set_title("Error against n: models (lines), renders (×, max abs, one-n scenes)")
     _legend(ax)
-    fig.tight_layout()
-    fig.savefig(plot_dir / "error_n.png")
-    plt.close(fig)
-    out.append({"file": "error_n.png", "title": "Error against n",
+    out.append(_save(fig, plot_dir, "error_n.png") | {"title": "Error against n",
                 "caption": "Lines: worst error over γ from the models core. Crosses: max abs error measured in "
                            "the specular pass of scenes whose materials share one n."})
 
@@ -137,13 +131,20 @@ def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]
     ax.set_title("Renders: measured (solid) and predicted (dashed) error against x")
     if any_line:
         _legend(ax)
-    fig.tight_layout()
-    fig.savefig(plot_dir / "measured_error_x.png")
-    plt.close(fig)
-    out.append({"file": "measured_error_x.png", "title": "Measured and predicted error against x",
+    out.append(_save(fig, plot_dir, "measured_error_x.png") | {"title": "Measured and predicted error against x",
                 "caption": "Specular pass, all scenes pooled: POV-Ray vs Blender per pixel (solid) and the error "
                            "the models core predicts from each pixel's x (dashed)."})
     return out
+
+
+def _save(fig, plot_dir: Path, name: str) -> dict:
+    """Write one plot and close it; the report's entry for it (title and caption added by the caller)."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(plot_dir / name)
+    plt.close(fig)
+    return {"file": name}
 
 
 def _legend(ax):
