@@ -195,6 +195,44 @@ class Store:
         manifest["dir"] = str(d)
         return manifest
 
+    def put(self, kind: str, key: str, files: dict, meta: dict | None = None) -> dict:
+        """Store a finished entry from bytes (``files``: name → bytes) in one atomic step.
+
+        The files and the manifest are written into a private folder beside the entry, which is
+        then renamed into place: a reader sees the whole entry or none, a full disk leaves no
+        partial entry (the private folder is removed), and two runs storing the same entry at
+        once both succeed (the second finds the first's entry, equal by construction, and keeps it).
+        """
+        d = self.path(kind, key)
+        got = self.get(kind, key)
+        if got is not None:
+            return got
+        d.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key[:16]}.", suffix=".tmp", dir=d.parent))
+        try:
+            for name, data in files.items():
+                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+                with open(tmp / name, "wb") as f:
+                    f.write(data)
+                os.chmod(tmp / name, FILE_MODE)
+            manifest = {"kind": kind, "key": key, "files": {n: len(b) for n, b in files.items()},
+                        "created": time.time(), **(meta or {})}
+            (tmp / MANIFEST).write_text(json.dumps(clean_json(manifest), indent=1, default=_json_default) + "\n")
+            os.chmod(tmp, 0o777 & ~_umask())
+            try:
+                os.rename(tmp, d)
+            except OSError:
+                if self.get(kind, key) is None:  # a leftover of an interrupted begin(): replace it
+                    shutil.rmtree(d, ignore_errors=True)
+                    os.rename(tmp, d)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+        got = self.get(kind, key)
+        if got is None:
+            raise OSError(f"cache entry {d} could not be stored")
+        return got
+
     def begin(self, kind: str, key: str) -> Path:
         """A clean folder for a new entry: leftovers of an interrupted attempt are removed."""
         d = self.path(kind, key)

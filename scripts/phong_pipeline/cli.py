@@ -18,7 +18,7 @@ COMMANDS = {
     "models": "phong_pipeline.analysis",
     "fit": "phong_pipeline.fit",
     "scenes": "phong_pipeline.scenes",
-    "run": "phong_pipeline.run",
+    "run": "phong_pipeline.cmd_run",
     "bench": "phong_pipeline.bench",
 }
 

@@ -1,0 +1,309 @@
+"""`phong-approx run`: scenes → extract → POV-Ray / Blender → compare → results → report.
+
+The client (this process) validates the options (:mod:`.config`), plans every result with its cache
+key (:mod:`.plan`), runs the missing ones as pure tasks on Dask (:mod:`.executor`, stage tasks in
+:mod:`.stages`), and alone writes the cache and ``--out``: results.json, results.csv, renders/,
+heatmaps/ and the report. It never imports bpy. An unchanged re-run finds every result cached and
+starts no cluster.
+
+Exit status: 0 all good; 1 a threshold exceeded, the baseline failed, a scene or job failed (the
+others are complete), or the disk filled up (every finished result stays cached: free space and
+run the same command again); 2 a usage or input error, before any work.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import time
+from pathlib import Path
+
+from . import cache, config, metrics
+from . import plan as plan_mod
+from . import results as res_mod
+from .cli import UsageError
+
+add_arguments = config.add_arguments
+PASSES = plan_mod.PASSES
+
+
+class DiskError(Exception):
+    """Writing the cache or --out failed (no space, read-only): the run stops with this message."""
+
+
+def _disk_error(e: OSError, what: str) -> DiskError:
+    why = "no space left on the device" if e.errno == errno.ENOSPC else (e.strerror or str(e))
+    return DiskError(f"cannot write {what}: {why} ({getattr(e, 'filename', None) or ''}). Every result "
+                     "finished before this is kept in the cache; free space and run the same command again")
+
+
+class Run:
+    """The client's state of one run: the plan's nodes fill in as tasks complete."""
+
+    def __init__(self, cfg, store, plan, items, progress):
+        self.cfg, self.store, self.plan, self.items, self.progress = cfg, store, plan, items, progress
+        self.render_s = {"povray": 0.0, "blender": 0.0}
+        self.transfer: dict = {}
+        self.inputs = {k: [a.key for a in spec.args if isinstance(a, plan_mod.Ref)]
+                       for spec in plan.tasks for k in spec.nodes}
+
+    def _put(self, node, files: dict, meta: dict):
+        try:
+            node.manifest = self.store.put(node.kind, node.key, files, meta)
+        except OSError as e:
+            raise _disk_error(e, f"the cache entry {node.kind}/{node.key[:12]} of {node.scene!r}") from None
+
+    def on_done(self, spec, result, error):
+        t = self.transfer.setdefault(spec.stage, {"tasks": 0, "result_bytes": 0})
+        t["tasks"] += 1
+        if error is not None:
+            for k in spec.nodes:
+                self.plan.nodes[k].error = error
+            return
+        t["result_bytes"] += _nbytes(result)
+        for k in spec.nodes:
+            n = self.plan.nodes[k]
+            meta = {"scene": n.scene, "seconds": result.get("seconds")}
+            if n.stage == "blender":
+                entry = result["methods"][n.method]
+                if not entry["ok"]:
+                    n.error = entry["message"]
+                    continue
+                self.render_s["blender"] += float(entry.get("seconds") or 0)
+                self._put(n, entry["files"], {**meta, "seconds": entry.get("seconds"), "method": n.method,
+                                              "warnings": entry.get("warnings", []), "size": result["size"]})
+                continue
+            if n.stage == "povray":
+                self.render_s["povray"] += float(result.get("seconds") or 0)
+                meta.update({k: result.get(k) for k in ("scale", "pov", "ini", "size", "confined")},
+                            **{"pass": n.pass_name})
+            elif n.stage == "extract":
+                meta["warnings"] = result.get("warnings", [])
+            elif n.stage == "compare":
+                meta.update(method=n.method, **{"pass": n.pass_name})
+            self._put(n, result["files"], meta)
+
+    def failure(self, key) -> str | None:
+        """Why a result is missing: its own error, or the first failed input's (upstream first)."""
+        n = self.plan.nodes[key]
+        for k in self.inputs.get(key, []):
+            if k in self.plan.nodes and self.plan.nodes[k].manifest is None:
+                why = self.failure(k)
+                if why:
+                    return why
+        return n.error if n.manifest is None else None
+
+    def counts(self) -> dict:
+        out: dict = {}
+        for k, n in self.plan.nodes.items():
+            c = out.setdefault(n.stage if n.stage != "scene" else "scenes",
+                               {"rendered": 0, "cached": 0, "failed": 0})
+            if n.manifest is not None:
+                c["rendered" if n.needed else "cached"] += 1
+            elif n.error and not any(self.plan.nodes[i].manifest is None and self.plan.nodes[i].error
+                                     for i in self.inputs.get(k, []) if i in self.plan.nodes):
+                c["failed"] += 1
+        return out
+
+
+def _nbytes(o) -> int:
+    if isinstance(o, bytes | bytearray):
+        return len(o)
+    if isinstance(o, dict):
+        return sum(_nbytes(v) for v in o.values())
+    if isinstance(o, list | tuple):
+        return sum(_nbytes(v) for v in o)
+    return 0
+
+
+def _scene_facts(run: Run, s: plan_mod.SceneItem):
+    """Fill a scene item from its cached results: size, exponents, warnings, per-pass POV-Ray entries."""
+    from .stages.extract import exponents, frame_size
+
+    ex = run.plan.get("extract", s.name)
+    if ex.manifest is None:
+        s.error = run.failure(ex.key) or f"reading {s.name!r} gave no scene data"
+        return
+    meta = json.loads((Path(ex.manifest["dir"]) / "scene.json").read_text())
+    s.exponents = exponents(meta)
+    s.size = frame_size(meta, run.cfg.width, run.cfg.height)
+    warns = list(meta.get("warnings") or [])
+    for m in run.cfg.methods:
+        b = run.plan.get("blender", s.name, m)
+        if b.manifest:
+            warns += b.manifest.get("warnings") or []
+    s.warnings = list(dict.fromkeys(warns))
+    for p in PASSES:
+        n = run.plan.get("povray", s.name, pass_name=p)
+        s.pov[p] = ({"ok": True, **n.manifest} if n.manifest else
+                    {"ok": False, "message": run.failure(n.key) or "no POV-Ray render"})
+
+
+def _records(run: Run) -> list[dict]:
+    out = []
+    for s in run.items:
+        for m in run.cfg.methods:
+            b = run.plan.get("blender", s.name, m)
+            for p in PASSES:
+                pov = run.plan.get("povray", s.name, pass_name=p)
+                c = run.plan.get("compare", s.name, m, p)
+                times = {"blender_s": (b.manifest or {}).get("seconds"), "povray_s": (pov.manifest or {}).get("seconds"),
+                         "cached": not b.needed and not pov.needed}
+                if c.manifest is None:
+                    why = s.error or run.failure(c.key) or "not compared"
+                    out.append(res_mod.record(s.name, m, p, "error", why, **times))
+                    continue
+                res = json.loads((Path(c.manifest["dir"]) / "metrics.json").read_text())
+                out.append(res_mod.record(s.name, m, p, **times, **res, dir=c.manifest["dir"]))
+    return out
+
+
+def publish(cfg, run: Run, records: list[dict]) -> dict:
+    """Readable copies (hard links) of the cached files under --out: renders/ and heatmaps/."""
+    paths: dict = {}
+    for s in run.items:
+        for p in PASSES:
+            pov = s.pov.get(p) or {}
+            if not pov.get("ok"):
+                continue
+            d = Path(pov["dir"])
+            base = cfg.out / "renders" / s.slug / "povray"
+            # the folder is the job itself: `povray <pass>.ini` there renders <pass>.png again
+            # (16-bit linear, times the scale in <pass>.json); <pass>_srgb.png is the preview
+            for name, as_name in ((f"{p}.exr", f"{p}.exr"), ("preview.png", f"{p}_srgb.png"),
+                                  (f"{p}.png", f"{p}.png"), (f"{p}.json", f"{p}.json"), (f"{p}.log", f"{p}.log"),
+                                  (pov.get("pov"), pov.get("pov")), (pov.get("ini"), pov.get("ini"))):
+                if name and (d / name).exists():
+                    cache.link_or_copy(d / name, base / as_name, link=False)
+            paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}_srgb.png"
+    slugs = {s.name: s.slug for s in run.items}
+    for r in records:
+        if r["status"] != "ok" or not r.get("dir"):
+            continue
+        b = run.plan.get("blender", r["scene"], r["method"]).manifest
+        base = cfg.out / "renders" / slugs[r["scene"]] / r["method"]
+        cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
+        cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}_srgb.png")
+        if r["pass"] == "specular":
+            cache.link_or_copy(Path(b["dir"]) / "x.exr", base / "x.exr")
+        hb = cfg.out / "heatmaps" / slugs[r["scene"]] / r["method"]
+        for g in metrics.HEATMAP_GAINS:
+            cache.link_or_copy(Path(r["dir"]) / f"heat_g{g}.png", hb / f"{r['pass']}_g{g}.png")
+        if (Path(r["dir"]) / "flip.png").exists():
+            cache.link_or_copy(Path(r["dir"]) / "flip.png", hb / f"{r['pass']}_flip.png")
+    return paths
+
+
+def _method_info(methods) -> list[dict]:
+    from phong_approx.core import models
+
+    return [{"id": m, "title": models.get(m).title, "doc": models.get(m).doc, "ops": models.op_counts(m),
+             "fingerprint": cache.method_fingerprint(models.get(m))[:12]} for m in methods]
+
+
+def _check_povray():
+    import os
+
+    from . import render_povray
+
+    try:
+        exe = render_povray.povray_exe()
+    except render_povray.PovrayMissing as e:
+        raise UsageError(f"POV-Ray is missing: {e}") from None
+    if not (Path(exe).is_file() and os.access(exe, os.X_OK)):
+        raise UsageError(f"POV-Ray is missing: {exe!r} is not an executable file")
+
+
+def main(args) -> int:
+    from . import provenance
+    from .progress import Progress
+
+    t_start = time.perf_counter()
+    cfg = config.from_args(args)
+    _check_povray()
+    timings: dict = {}
+    t0 = time.perf_counter()
+    versions = provenance.versions(cfg.blender)
+    store = cache.Store(cfg.cache)
+    items = plan_mod.scene_items(cfg)
+    plan = plan_mod.make_plan(cfg, items, store, versions, plan_mod.code_versions())
+    timings["plan"] = time.perf_counter() - t0
+    progress = Progress(cfg.quiet)
+    run = Run(cfg, store, plan, items, progress)
+    cluster = None
+    try:
+        if plan.tasks:
+            from .executor import Executor
+
+            t0 = time.perf_counter()
+            with progress, Executor(cfg, versions, progress) as ex:
+                timings["cluster"] = time.perf_counter() - t0
+                cluster = ex.describe()
+                t0 = time.perf_counter()
+                ex.run(plan, run.on_done)
+                timings["tasks"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for s in items:
+            _scene_facts(run, s)
+        records = _records(run)
+        try:
+            paths = publish(cfg, run, records)
+        except OSError as e:
+            raise _disk_error(e, f"the renders under --out {str(cfg.out)!r}") from None
+        timings["publish"] = time.perf_counter() - t0
+    except DiskError as e:
+        print(f"phong-approx run: error: {e}", file=__import__("sys").stderr)
+        return 1
+    scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
+                    "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
+                    "warnings": s.warnings, "size": list(s.size)} for s in items]
+    settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs,
+                "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds()}
+
+    def build():
+        prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer)
+        return res_mod.build(records, list(cfg.methods), scenes_json, _method_info(cfg.methods), settings, prov,
+                             cfg.thresholds())
+
+    return _write_outputs(cfg, build, records, items, paths, t_start, timings)
+
+
+def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
+    import sys
+
+    results = build()
+    report_error = None
+    try:
+        # the results are on disk before the report is tried: a failing report loses nothing
+        cache.atomic_write_json(cfg.out / "results.json", results)
+        cache.atomic_write_text(cfg.out / "results.csv", res_mod.csv_text(results["records"]))
+        if cfg.report:
+            from . import report
+
+            t0 = time.perf_counter()
+            try:
+                report.write_report(cfg.out, results, records, items, paths)
+            except OSError:
+                raise
+            except Exception as e:
+                report_error = (f"the report {cfg.out / 'report' / 'index.html'} could not be written: "
+                                f"{type(e).__name__}: {e}")
+            timings["report"] = time.perf_counter() - t0
+        timings["total"] = time.perf_counter() - t_start
+        results = build()
+        cache.atomic_write_json(cfg.out / "results.json", results)
+    except OSError as e:
+        print(f"phong-approx run: error: {_disk_error(e, f'the results under --out {str(cfg.out)!r}')}",
+              file=sys.stderr)
+        return 1
+    res_mod.print_summary(results, cfg.quiet)
+    if report_error:
+        print(f"phong-approx run: error: {report_error}", file=sys.stderr)
+    if not results["baseline"]["ok"]:
+        print("phong-approx run: BASELINE FAILED — Blender exact does not match POV-Ray (see above)",
+              file=sys.stderr)
+    for o in results["thresholds_exceeded"]:
+        print(f"phong-approx run: threshold exceeded: {o}", file=sys.stderr)
+    print(f"results: {cfg.out / 'results.json'}   report: {cfg.out / 'report' / 'index.html'}"
+          f"   ({timings['total']:.1f} s)")
+    return 0 if results["ok"] and not report_error else 1

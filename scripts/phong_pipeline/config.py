@@ -1,0 +1,171 @@
+"""`phong-approx run`'s options: parsed and validated once into a frozen :class:`RunConfig`.
+
+Nothing after :func:`from_args` reads ``args``. Every check that needs no renderer happens here, so a
+typo costs no render: unknown scene or method, a bad size or number, a file that is not a .blend,
+an ``--out`` or ``--cache`` that cannot be created or written (each a UsageError: exit 2, naming
+the option and the value at fault).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .cli import UsageError
+
+DEFAULT_RESOLUTION = "320"
+DEFAULT_TIMEOUT = 600.0
+SCHEDULER_ENV = "PHONG_APPROX_SCHEDULER"
+BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzip (.blend compression)
+
+
+def add_arguments(p):
+    p.add_argument("--scenes", nargs="+", metavar="NAME",
+                   help="built-in scenes by name, or 'all' (default: all, or none when --blend is given)")
+    p.add_argument("--methods", nargs="+", metavar="ID", default=["all"],
+                   help="method ids, or 'all' (default); 'exact' is always included for the baseline")
+    p.add_argument("--blend", nargs="+", metavar="FILE", default=[], action="extend",
+                   help="your own .blend files, rendered like the built-in scenes")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
+    p.add_argument("--resolution", default=DEFAULT_RESOLUTION, metavar="WxH",
+                   help=f"render size WxH, or W alone to keep each scene's frame shape (default {DEFAULT_RESOLUTION})")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="worker processes of the embedded Dask cluster (default: number of cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=os.environ.get(SCHEDULER_ENV),
+                   help=f"run on this Dask cluster, e.g. tcp://host:8786 (default: ${SCHEDULER_ENV}, "
+                        "else an embedded cluster of --jobs workers)")
+    p.add_argument("--fail-mean", type=float, metavar="X", help="exit 1 if any method's mean abs error > X")
+    p.add_argument("--fail-max", type=float, metavar="Y", help="exit 1 if any method's max abs error > Y")
+    p.add_argument("--fail-flip", type=float, metavar="Z", help="exit 1 if any method's mean FLIP (beauty) > Z")
+    p.add_argument("--quiet", action="store_true", help="no progress display; summary and errors only")
+    p.add_argument("--verbose", action="store_true", help="show Dask's own log messages")
+    p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary (run with -b) instead of the bpy module")
+    p.add_argument("--antialias", action="store_true",
+                   help="anti-aliased renders, for viewing (the registered comparison samples pixel centres)")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
+                   help=f"time limit of one POV-Ray render in seconds (default {DEFAULT_TIMEOUT:g})")
+    p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
+    p.add_argument("--no-report", action="store_true", help="skip the HTML report")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    scenes: tuple[str, ...]
+    blends: tuple[Path, ...]
+    methods: tuple[str, ...]
+    out: Path
+    cache: Path
+    width: int
+    height: int | None
+    jobs: int
+    scheduler: str | None
+    antialias: bool
+    timeout: float
+    blender: str | None
+    fail_mean: float | None
+    fail_max: float | None
+    fail_flip: float | None
+    quiet: bool
+    verbose: bool
+    report: bool
+
+    def thresholds(self) -> dict:
+        return {"fail_mean": self.fail_mean, "fail_max": self.fail_max, "fail_flip": self.fail_flip}
+
+
+def parse_resolution(text: str) -> tuple[int, int | None]:
+    """``WxH`` → (W, H); ``W`` → (W, None): the height then follows each scene's frame shape."""
+    m = re.fullmatch(r"\s*(\d+)\s*(?:[xX×]\s*(\d+)\s*)?", text or "")
+    ok = m and 1 <= int(m.group(1)) <= 16384 and (m.group(2) is None or 1 <= int(m.group(2)) <= 16384)
+    if not ok:
+        raise UsageError(f"--resolution must be WxH (or W) with sizes 1..16384, e.g. 320x240; got {text!r}")
+    return int(m.group(1)), (int(m.group(2)) if m.group(2) else None)
+
+
+def select_scenes(requested, known, have_blends: bool) -> list[str]:
+    if requested is None:
+        return [] if have_blends else list(known)
+    if any(r == "all" for r in requested):
+        return list(known)
+    unknown = [r for r in requested if r not in known]
+    if unknown:
+        raise UsageError(f"unknown scene {', '.join(repr(u) for u in unknown)} for --scenes; "
+                         f"known: {', '.join(known)} (or 'all')")
+    return list(dict.fromkeys(requested))
+
+
+def select_methods(requested, known) -> list[str]:
+    if not requested or any(r == "all" for r in requested):
+        chosen = list(known)
+    else:
+        unknown = [r for r in requested if r not in known]
+        if unknown:
+            raise UsageError(f"unknown method {', '.join(repr(u) for u in unknown)} for --methods; "
+                             f"known: {', '.join(known)} (or 'all')")
+        chosen = list(dict.fromkeys(requested))
+    if "exact" not in chosen:
+        chosen.insert(0, "exact")  # the baseline needs it
+    return chosen
+
+
+def check_blend(path_text: str) -> Path:
+    p = Path(path_text)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(8)
+    except OSError as e:
+        raise UsageError(f"cannot read .blend file {path_text!r} (--blend): {e.strerror or e}") from None
+    if p.is_dir() or not head.startswith(BLEND_MAGIC):
+        raise UsageError(f"{path_text!r} (--blend) is not a .blend file (no Blender header)")
+    return p.resolve()
+
+
+def check_folder(path: Path, option: str) -> Path:
+    """Create ``path`` and prove it writable (a file made and removed), or a UsageError naming it."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-"):
+            pass
+    except OSError as e:
+        raise UsageError(f"{option} {str(path)!r} cannot be created or written: {e.strerror or e}") from None
+    return path
+
+
+def _finite(name: str, v, minimum_exclusive: bool = False):
+    if v is None:
+        return None
+    ok = math.isfinite(v) and (v > 0 if minimum_exclusive else v >= 0)
+    if not ok:
+        raise UsageError(f"--{name} must be a finite number {'>' if minimum_exclusive else '≥'} 0, got {v:g}")
+    return float(v)
+
+
+def from_args(args) -> RunConfig:
+    """Validate the arguments (module doc); folders are created and checked last."""
+    from phong_approx.core import models
+
+    from . import scenes as scenes_mod
+
+    width, height = parse_resolution(args.resolution)
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise UsageError(f"--timeout must be a number of seconds > 0, got {args.timeout:g}")
+    fail = {k: _finite(k.replace("_", "-"), getattr(args, k)) for k in ("fail_mean", "fail_max", "fail_flip")}
+    blends = [check_blend(b) for b in args.blend]
+    names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(blends))
+    methods = select_methods(args.methods, list(models.METHODS))
+    if not names and not blends:
+        raise UsageError("nothing to render: give --scenes and/or --blend")
+    if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
+        raise UsageError(f"--blender {args.blender!r} is not an executable file")
+    scheduler = (args.scheduler or "").strip() or None
+    out = check_folder(Path(args.out), "--out")
+    cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
+    return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
+                     bool(args.antialias), float(args.timeout), args.blender, fail["fail_mean"], fail["fail_max"],
+                     fail["fail_flip"], bool(args.quiet), bool(args.verbose), not args.no_report)

@@ -1,0 +1,182 @@
+"""Runs a plan's tasks on Dask distributed: an embedded cluster by default, any cluster by address.
+
+* Embedded: a ``LocalCluster`` of ``--jobs`` worker processes with one thread each (bpy is not
+  thread-safe, and each worker keeps its Blender in a child process anyway), no dashboard, and no
+  Dask log lines unless ``--verbose``.
+* ``--scheduler ADDRESS``: plain ``dask worker ADDRESS --nthreads 1`` processes started from the
+  project's venv. Nothing is preloaded and no shared filesystem is assumed: tasks get their inputs
+  as bytes (cached inputs are scattered from the client) and return bytes.
+
+Workers differ: each is asked once what it can run (:func:`phong_pipeline.stages.abilities`), and a
+task that needs bpy or POV-Ray is restricted to the workers that have it *in the version the cache
+keys were made with*. Tasks that no worker can run fail at once with a message naming the workers
+and what each lacks. A killed worker's tasks are rescheduled by Dask on the others; a task that
+fails (a renderer's error, a Blender crash in the bpy host) is one failed result, the rest go on.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+
+from .cli import UsageError
+from .plan import Ref, TaskSpec, load_input, task_function
+
+CONNECT_TIMEOUT_S = 15
+
+
+def _quiet_dask(verbose: bool):
+    level = logging.INFO if verbose else logging.CRITICAL
+    for name in ("distributed", "dask", "tornado", "bokeh"):
+        logging.getLogger(name).setLevel(level)
+
+
+class Executor:
+    """``with Executor(cfg, versions, progress) as ex: ex.run(plan, on_done)``."""
+
+    def __init__(self, cfg, versions: dict, progress):
+        self.cfg, self.versions, self.progress = cfg, versions, progress
+        self.client = self.cluster = None
+        self.info: dict = {}
+        self.token = uuid.uuid4().hex[:8]
+
+    # --- the cluster ---------------------------------------------------------------------------
+
+    def __enter__(self):
+        import dask
+        from distributed import Client
+
+        _quiet_dask(self.cfg.verbose)
+        dask.config.set({"distributed.admin.tick.limit": "1h", "distributed.worker.daemon": False})
+        t0 = time.perf_counter()
+        if self.cfg.scheduler:
+            addr = self.cfg.scheduler
+            try:
+                self.client = Client(addr, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as e:
+                raise UsageError(f"cannot reach the Dask scheduler at {addr!r} (--scheduler): "
+                                 f"{type(e).__name__}: {e}") from None
+        else:
+            from distributed import LocalCluster
+
+            self.cluster = LocalCluster(n_workers=self.cfg.jobs, threads_per_worker=1, processes=True,
+                                        dashboard_address=None,
+                                        silence_logs=logging.INFO if self.cfg.verbose else logging.CRITICAL)
+            self.client = Client(self.cluster, set_as_default=False)
+        workers = self.client.scheduler_info()["workers"]
+        if not workers:
+            self.__exit__(None, None, None)
+            raise UsageError(f"the Dask scheduler at {self.cfg.scheduler!r} has no workers: start some with "
+                             f"`.venv/bin/dask worker {self.cfg.scheduler} --nthreads 1`")
+        from .stages import abilities
+
+        self.info = self.client.run(abilities)
+        self.start_s = time.perf_counter() - t0
+        if self.cfg.scheduler:
+            self.progress.log(f"scheduler {self.cfg.scheduler}: {len(self.info)} worker"
+                              f"{'s' if len(self.info) != 1 else ''}")
+        return self
+
+    def __exit__(self, *exc):
+        try:
+            if self.client is not None:
+                self.client.close(timeout=10)
+        except Exception:  # a cluster going away while we close is not a run's error
+            pass
+        if self.cluster is not None:
+            try:
+                self.cluster.close(timeout=20)
+            except Exception:
+                pass
+        self.client = self.cluster = None
+        return False
+
+    def describe(self) -> dict:
+        return {"scheduler": self.cfg.scheduler or "embedded LocalCluster", "workers": len(self.info),
+                "start_s": round(self.start_s, 3),
+                "abilities": {a: {k: v for k, v in i.items() if k != "pid"} for a, i in self.info.items()}}
+
+    def route(self, needs: str | None) -> tuple[list | None, str]:
+        """(workers able to run a task that ``needs`` this, why the others cannot); None = any."""
+        if needs is None:
+            return None, ""
+        want = {"bpy": ("bpy", self.versions.get("bpy"), "bpy"),
+                "povray": ("povray_version", self.versions.get("povray"), "POV-Ray")}[needs]
+        ok, why = [], []
+        for addr, i in sorted(self.info.items()):
+            have = i.get(want[0])
+            if have and have == want[1]:
+                ok.append(addr)
+            elif have:
+                why.append(f"worker {addr} has {want[2]} {have}, the run needs {want[1]}")
+            else:
+                why.append(f"worker {addr} has no {want[2]}" + (f" ({i['povray_error']})" if i.get("povray_error")
+                                                                 else ""))
+        return ok, "; ".join(why)
+
+    # --- running the plan ----------------------------------------------------------------------
+
+    def run(self, plan, on_done) -> None:
+        """Submit every task of ``plan``; ``on_done(spec, result, error_message)`` as each completes."""
+        from distributed import as_completed
+
+        running: dict = {}  # node key -> future of the task producing it
+        derived: dict = {}
+        scattered: dict = {}
+        futs: dict = {}
+
+        def resolve(a):
+            if not isinstance(a, Ref):
+                return a
+            if a.key in running:
+                if a.via is None:
+                    return running[a.key]
+                if (a.key, a.via) not in derived:
+                    derived[(a.key, a.via)] = self.client.submit(task_function(a.via), running[a.key],
+                                                                 key=f"{a.via}-{a.key[:16]}-{self.token}")
+                return derived[(a.key, a.via)]
+            if a not in scattered:
+                scattered[a] = self.client.scatter([load_input(plan, a)], hash=False)[0]
+            return scattered[a]
+
+        for spec in plan.tasks:
+            self.progress.stage(_STAGE_LABEL[spec.stage], sum(1 for t in plan.tasks if t.stage == spec.stage))
+        for spec in plan.tasks:
+            workers, why = self.route(spec.needs)
+            if workers is not None and not workers:
+                on_done(spec, None, f"no worker can run {spec.stage} tasks: {why}")
+                continue
+            args = [resolve(a) for a in spec.args]
+            fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
+                                     f"{self.token}", workers=workers, allow_other_workers=False, pure=False)
+            for k in spec.nodes:
+                running[k] = fut
+            futs[fut] = spec
+        for fut in as_completed(list(futs), loop=self.client.loop):
+            spec = futs.pop(fut)
+            if fut.status == "finished":
+                on_done(spec, fut.result(), None)
+            else:
+                on_done(spec, None, _message(spec, fut))
+            self.progress.advance(_STAGE_LABEL[spec.stage], note=spec.label)
+        scattered.clear()
+
+
+_STAGE_LABEL = {"scene": "scenes", "extract": "extract", "povray": "POV-Ray", "blender": "Blender",
+                "compare": "compare"}
+
+
+def _message(spec: TaskSpec, fut) -> str:
+    from .stages import TaskFailed
+
+    try:
+        e = fut.exception()
+    except Exception as x:  # cancelled: the cluster went away
+        return f"{spec.stage} task {spec.label} was not run: {type(x).__name__}: {x}"
+    if isinstance(e, TaskFailed):
+        return str(e)
+    name = type(e).__name__
+    if name == "KilledWorker":
+        return f"{spec.stage} task {spec.label}: the workers running it died ({e})"
+    return f"{spec.stage} task {spec.label} failed: {name}: {e}"

@@ -1,0 +1,233 @@
+"""Which tasks a run needs, given the cache: scenes → extract → POV-Ray / Blender → compare.
+
+Every result has a cache key computed up front from its inputs' keys (not from their bytes), so the
+whole plan is known before anything runs, and a run whose results are all cached starts no cluster.
+A key covers exactly what makes that result (:func:`code_versions`): the stage's own modules and the
+add-on code it runs, the renderer's version, the inputs' keys and the settings. So editing the
+summary (results.py) or the report re-uses every comparison; editing scene_data.py or changing
+Blender re-extracts and re-renders; a changed method definition re-renders that method only.
+
+:func:`make_plan` → :class:`Plan`: one :class:`Node` per result (with its cache manifest when
+cached) and one :class:`TaskSpec` per task to run. Task arguments that are other results are
+:class:`Ref` placeholders, resolved by the executor to a running task's future or to the cached
+files (loaded by :func:`load_input`).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import cache
+
+PASSES = ("beauty", "specular")
+HERE = Path(__file__).resolve().parent
+ADDON = HERE.parent.parent / "addon"
+
+
+@dataclass
+class SceneItem:
+    """One scene of the run: built-in or a user's file, with what the run learns about it."""
+
+    name: str
+    slug: str
+    builtin: bool
+    description: str = ""
+    blend: Path | None = None  # a user's file; built-in scenes are built by a task
+    blend_id: str = ""
+    error: str | None = None
+    warnings: list = field(default_factory=list)
+    exponents: list = field(default_factory=list)
+    size: tuple = (0, 0)
+    pov: dict = field(default_factory=dict)  # pass -> manifest of its POV-Ray entry, or {"ok": False, ...}
+
+
+@dataclass
+class Node:
+    stage: str  # scene, extract, povray, blender, compare
+    kind: str  # the cache's folder for it
+    key: str
+    scene: str
+    method: str | None = None
+    pass_name: str | None = None
+    manifest: dict | None = None  # cached, if not None
+    needed: bool = False
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class Ref:
+    """A task argument that is another node's result, or ``via(result)`` ("module:function")."""
+
+    key: str
+    via: str | None = None
+
+
+@dataclass
+class TaskSpec:
+    stage: str
+    nodes: list  # keys of the nodes this task produces
+    fn: str  # "module:function" under phong_pipeline.stages
+    args: tuple
+    needs: str | None  # "bpy", "povray" or None (any worker)
+    label: str
+
+
+@dataclass
+class Plan:
+    nodes: dict  # key -> Node
+    tasks: list
+    by: dict  # (stage, scene, method, pass) -> key
+
+    def get(self, stage, scene, method=None, pass_name=None) -> Node | None:
+        k = self.by.get((stage, scene, method, pass_name))
+        return self.nodes.get(k) if k else None
+
+
+def slug(name: str) -> str:
+    """A file-system-safe folder name for a scene name (user file names can hold anything)."""
+    s = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._")[:80] or "scene"
+    if s != name:
+        s = f"{s}-{cache.hash_obj(name)[:6]}"
+    return s
+
+
+def scene_items(cfg) -> list[SceneItem]:
+    """The built-in scenes, then the user's files (two files of one name get distinct names)."""
+    from . import scenes as scenes_mod
+
+    out = [SceneItem(n, slug(n), True, getattr(scenes_mod.SCENES[n], "description", "")) for n in cfg.scenes]
+    used = {s.name for s in out}
+    for b in cfg.blends:
+        name, k = b.name, 1
+        if name in used:  # two files of the same name from different folders
+            name = f"{b.parent.name}/{b.name}"
+        while name in used:  # …or from folders of the same name, too
+            k += 1
+            name = f"{b.parent.name}/{b.name} ({k})"
+        used.add(name)
+        out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b,
+                             blend_id="file:" + cache.hash_file(b)))
+    return out
+
+
+def code_versions() -> dict:
+    """The source each stage's results depend on (see the module doc)."""
+    from . import export_pov, metrics, render_blender, render_povray, scene_data, scenes
+    from .stages import blender, bpy_host, compare, extract, povray
+
+    stages_init = HERE / "stages" / "__init__.py"
+    bpy_side = (bpy_host, stages_init, ADDON / "blender", ADDON / "core")
+    return {
+        "scene": cache.code_version(scenes, *bpy_side, HERE / "stages" / "scenes.py"),
+        "scene_data": cache.code_version(scene_data, extract, *bpy_side),
+        "export_pov": cache.code_version(export_pov, povray, extract, stages_init),
+        "render_povray": cache.code_version(render_povray),
+        # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
+        "render_blender": cache.code_version(render_blender, blender, scene_data, *bpy_side),
+        "compare": cache.code_version(metrics, compare, ADDON / "core" / "models.py"),
+    }
+
+
+def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, codes: dict) -> Plan:
+    """Every node of the run with its key and cache state, and the tasks for the missing ones."""
+    from phong_approx.core import models
+
+    from . import scenes as scenes_mod
+
+    nodes: dict = {}
+    by: dict = {}
+    tasks: list = []
+    size = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias}
+
+    def node(stage, kind, key, scene, method=None, pass_name=None) -> Node:
+        n = Node(stage, kind, key, scene, method, pass_name, manifest=store.get(kind, key))
+        nodes[key] = n
+        by[(stage, scene, method, pass_name)] = key
+        return n
+
+    for s in items:
+        if s.builtin:
+            sn = node("scene", "scenes", cache.make_key("scene", name=s.name, scene=scenes_mod.scene_key(s.name),
+                                                         code=codes["scene"]), s.name)
+            s.blend_id = sn.key
+        ex = node("extract", "scene_data", cache.make_key("scene_data", blend=s.blend_id, code=codes["scene_data"],
+                                                          blender=versions.get("bpy")), s.name)
+        pov = {p: node("povray", "povray", cache.make_key(
+            "povray", data=ex.key, pass_name=p, **size, export_code=codes["export_pov"],
+            version=versions["povray"], code=codes["render_povray"]), s.name, pass_name=p) for p in PASSES}
+        bl = {m: node("blender", "blender", cache.make_key(
+            "blender", data=ex.key, blend=s.blend_id, method=cache.method_fingerprint(models.get(m)), **size,
+            version=versions["blender"], blender=cfg.blender or "bpy", code=codes["render_blender"]),
+            s.name, method=m) for m in cfg.methods}
+        for m in cfg.methods:
+            for p in PASSES:
+                node("compare", "compare", cache.make_key(
+                    "compare", ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, pass_name=p,
+                    method=cache.method_fingerprint(models.get(m)), code=codes["compare"]),
+                    s.name, method=m, pass_name=p)
+
+        # what must run: every missing result, and the inputs those need that are missing too
+        want = [n for n in (*pov.values(), *bl.values()) if n.manifest is None]
+        want += [nodes[by[("compare", s.name, m, p)]] for m in cfg.methods for p in PASSES
+                 if nodes[by[("compare", s.name, m, p)]].manifest is None]
+        if ex.manifest is None:
+            want.append(ex)
+        for n in want:
+            n.needed = True
+        blend_ref = Ref(by[("scene", s.name, None, None)]) if s.builtin else Ref("file:" + str(s.blend))
+        if s.builtin:
+            sn = nodes[blend_ref.key]
+            sn.needed = sn.manifest is None and (ex.needed or any(n.needed for n in bl.values()))
+            if sn.needed:
+                tasks.append(TaskSpec("scene", [sn.key], "scenes:build_task", (s.name,), "bpy", s.name))
+        if ex.needed:
+            tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task", (blend_ref, s.name), "bpy", s.name))
+        for p, n in pov.items():
+            if n.needed:
+                tasks.append(TaskSpec("povray", [n.key], "povray:povray_task",
+                                      (Ref(ex.key), s.name, p, cfg.width, cfg.height, cfg.antialias, cfg.timeout),
+                                      "povray", f"{s.name}/{p}"))
+        for m, n in bl.items():
+            if n.needed:
+                tasks.append(TaskSpec("blender", [n.key], "blender:render_task",
+                                      (blend_ref, Ref(ex.key), s.name, [m], cfg.width, cfg.height, cfg.antialias,
+                                       cfg.blender), "bpy", f"{s.name}/{m}"))
+        for m in cfg.methods:
+            for p in PASSES:
+                n = nodes[by[("compare", s.name, m, p)]]
+                if n.needed:
+                    tasks.append(TaskSpec("compare", [n.key], "compare:compare_task",
+                                          (Ref(pov[p].key), Ref(bl[m].key), Ref(bl["exact"].key), p, m,
+                                           Ref(ex.key, via="extract:exponents_of")), None, f"{s.name}/{m}/{p}"))
+    return Plan(nodes, tasks, by)
+
+
+# --- inputs from the cache ---------------------------------------------------------------------
+
+def task_function(name: str):
+    """``"module:function"`` of phong_pipeline.stages → the function."""
+    import importlib
+
+    mod, fn = name.split(":")
+    return getattr(importlib.import_module(f"phong_pipeline.stages.{mod}"), fn)
+
+
+def _files(manifest: dict, names=None) -> dict:
+    d = Path(manifest["dir"])
+    return {n: (d / n).read_bytes() for n in (names or manifest["files"])}
+
+
+def load_input(plan: Plan, ref: Ref):
+    """The value a task gets for ``ref`` when that result is cached (or a user's file)."""
+    if ref.key.startswith("file:"):
+        return {"files": {"scene.blend": Path(ref.key[5:]).read_bytes()}}
+    n = plan.nodes[ref.key]
+    if ref.via:
+        return task_function(ref.via)({"files": _files(n.manifest, ["scene.json"])})
+    if n.stage == "blender":
+        return {"methods": {n.method: {"ok": True, "files": _files(n.manifest)}}}
+    if n.stage == "povray":  # a compare needs only the pass's image
+        return {"files": _files(n.manifest, [f"{n.pass_name}.exr"])}
+    return {"files": _files(n.manifest)}

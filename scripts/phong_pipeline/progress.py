@@ -1,0 +1,51 @@
+"""Progress bars per stage with an ETA (rich, on stderr), or nothing with --quiet."""
+
+from __future__ import annotations
+
+import sys
+
+
+class Progress:
+    """Counts per stage; fed from the client's one thread (as futures complete)."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self._tasks: dict = {}
+        self._p = None
+        if not quiet:
+            from rich.console import Console
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+            from rich.progress import Progress as RichProgress
+
+            self._p = RichProgress(TextColumn("[bold]{task.description:<9}"), BarColumn(), MofNCompleteColumn(),
+                                   TextColumn("{task.fields[note]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                                   TimeRemainingColumn(), console=Console(stderr=True), transient=False)
+
+    def __enter__(self):
+        if self._p:
+            self._p.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self._p:
+            self._p.stop()
+
+    def stage(self, name: str, total: int):
+        if self._p and name not in self._tasks:
+            self._tasks[name] = self._p.add_task(name, total=max(total, 0), note="")
+
+    def advance(self, name: str, n: int = 1, note: str = ""):
+        if self._p and name in self._tasks:
+            self._p.update(self._tasks[name], advance=n, note=note)
+
+    def log(self, text: str):
+        if self._p:
+            self._p.console.print(text, markup=False, highlight=False)
+        else:
+            print(text, file=sys.stderr)

@@ -1,0 +1,60 @@
+"""Where a run's numbers come from: tool versions, the machine, the command, the cluster."""
+
+from __future__ import annotations
+
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+
+def versions(blender_path: str | None) -> dict:
+    """Versions of everything that makes a result (the renderers' enter the cache keys)."""
+    from importlib import metadata
+
+    import OpenImageIO as oiio
+
+    from . import render_blender, render_povray
+
+    v = {"python": platform.python_version(), "openimageio": oiio.VERSION_STRING}
+    for dist in ("flip-evaluator", "bpy", "numpy", "rich", "jinja2", "matplotlib", "dask", "distributed"):
+        try:
+            v[dist.replace("-", "_")] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            v[dist.replace("-", "_")] = None
+    v["povray"] = render_povray.povray_version()
+    v["povray_sandbox"] = "bubblewrap (job folder only)" if render_povray.sandbox_available() else "none"
+    v["blender"] = render_blender.blender_version(blender_path)
+    return v
+
+
+def machine() -> dict:
+    mem = None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemTotal"):
+                    mem = round(int(line.split()[1]) / 1024 / 1024, 1)
+    except OSError:
+        pass
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"host": platform.node(), "system": platform.platform(), "cpu": cpu, "cores": os.cpu_count(),
+            "memory_gb": mem}
+
+
+def record(versions_: dict, cluster: dict | None, timings: dict, counts: dict, render_s: dict,
+           transfer: dict) -> dict:
+    return {"versions": versions_, "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+            "cwd": os.getcwd(), "machine": machine(), "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+            "cluster": cluster, "stage_s": timings, "counts": counts, "render_s": render_s,
+            "transfer_bytes": transfer}

@@ -1,0 +1,155 @@
+"""A run's verdicts and tables as pure functions over records: baseline, ranking, thresholds, CSV.
+
+A record is one (scene, method, pass) with the keys of :data:`RECORD_FIELDS` (``None`` where not
+measured). The baseline is the pipeline's self-check: Blender `exact` against POV-Ray on every
+scene, mean absolute difference ≤ 1e-4 and fail_fraction ≤ 0.002 on both passes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import sys
+
+import numpy as np
+
+BASELINE_MEAN_ABS = 1e-4
+BASELINE_FAIL_FRACTION = 0.002
+EXTRA = ("dir", "by_x", "predicted_by_x")  # carried for the report, not written to results.json
+
+RECORD_FIELDS = (
+    "scene", "method", "pass", "status", "mean_abs", "rmse", "max_abs", "p99_abs", "psnr", "fail_fraction",
+    "flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median",
+    "predicted_mean_abs", "predicted_max_abs", "blender_vs_exact_mean_abs", "predicted_basis",
+    "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
+)
+
+
+def record(scene: str, method: str, pass_name: str, status="ok", message="", **kw) -> dict:
+    r = dict.fromkeys(RECORD_FIELDS)
+    r.update(scene=scene, method=method, **{"pass": pass_name}, status=status, message=message)
+    r.update({k: v for k, v in kw.items() if k in RECORD_FIELDS or k in EXTRA})
+    return r
+
+
+def baseline(records: list[dict]) -> dict:
+    """Blender exact vs POV-Ray: mean abs ≤ 1e-4 and fail_fraction ≤ 0.002 on both passes of every scene."""
+    rows = []
+    for r in records:
+        if r["method"] != "exact":
+            continue
+        ok = (r["status"] == "ok" and r["mean_abs"] is not None and r["mean_abs"] <= BASELINE_MEAN_ABS
+              and r["fail_fraction"] <= BASELINE_FAIL_FRACTION)
+        rows.append({"scene": r["scene"], "pass": r["pass"], "ok": ok, "mean_abs": r["mean_abs"],
+                     "fail_fraction": r["fail_fraction"], "max_abs": r["max_abs"], "status": r["status"],
+                     "message": r["message"]})
+    return {"ok": bool(rows) and all(x["ok"] for x in rows), "rows": rows,
+            "limits": {"mean_abs": BASELINE_MEAN_ABS, "fail_fraction": BASELINE_FAIL_FRACTION}}
+
+
+def ranking(records: list[dict], methods: list[str]) -> list[dict]:
+    """Methods ranked by their specular-pass mean abs error averaged over the scenes."""
+    out = []
+    for m in methods:
+        rs = [r for r in records if r["method"] == m and r["status"] == "ok"]
+        spec = [r for r in rs if r["pass"] == "specular"]
+        beauty = [r for r in rs if r["pass"] == "beauty"]
+        failed = len([r for r in records if r["method"] == m and r["status"] != "ok"])
+
+        def avg(rows, k):
+            v = [r[k] for r in rows if r.get(k) is not None]
+            return float(np.mean(v)) if v else None
+
+        out.append({
+            "method": m, "scenes": len({r["scene"] for r in rs}), "failed": failed,
+            "mean_abs": avg(spec, "mean_abs"), "max_abs": max((r["max_abs"] for r in spec), default=None),
+            "p99_abs": avg(spec, "p99_abs"), "fail_fraction": avg(beauty, "fail_fraction"),
+            "flip_mean": avg(beauty, "flip_mean"), "predicted_mean_abs": avg(spec, "predicted_mean_abs"),
+            "blender_s": avg(beauty, "blender_s"),
+        })
+    out.sort(key=lambda r: (r["mean_abs"] is None, r["mean_abs"] if r["mean_abs"] is not None else 0))
+    for i, r in enumerate(out):
+        r["rank"] = i + 1
+    return out
+
+
+def thresholds(limits: dict, records: list[dict]) -> list[str]:
+    """What exceeds ``--fail-mean`` / ``--fail-max`` / ``--fail-flip`` (``limits``: option → value or None)."""
+    bad = []
+    checks = (("fail_mean", "mean_abs", "mean abs"), ("fail_max", "max_abs", "max abs"),
+              ("fail_flip", "flip_mean", "mean FLIP"))
+    for opt, key, label in checks:
+        limit = limits.get(opt)
+        if limit is None:
+            continue
+        for r in records:
+            if r["status"] != "ok" or r.get(key) is None or (key == "flip_mean" and r["pass"] != "beauty"):
+                continue
+            if r[key] > limit:
+                bad.append(f"{r['method']} on {r['scene']} ({r['pass']}): {label} {r[key]:.3g} > "
+                           f"--{opt.replace('_', '-')} {limit:g}")
+    return bad
+
+
+def csv_text(records: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=RECORD_FIELDS, extrasaction="ignore")
+    w.writeheader()
+    for r in records:
+        w.writerow({k: ("" if r.get(k) is None else r[k]) for k in RECORD_FIELDS})
+    return buf.getvalue()
+
+
+def build(records: list[dict], methods: list[str], scenes: list[dict], method_info: list[dict], settings: dict,
+          provenance: dict, limits: dict) -> dict:
+    """The content of results.json (records without their cache folders)."""
+    base = baseline(records)
+    over = thresholds(limits, records)
+    errors = sorted({r["message"] for r in records if r["status"] != "ok" and r["message"]}
+                    | {s["error"] for s in scenes if s.get("error")})
+    return {
+        "baseline_ok": base["ok"], "baseline": base, "ok": base["ok"] and not over and not errors,
+        "thresholds_exceeded": over, "errors": errors, "ranking": ranking(records, methods),
+        "records": [{k: v for k, v in r.items() if k not in EXTRA} for r in records],
+        "scenes": scenes, "methods": method_info, "settings": settings, "provenance": provenance,
+    }
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "–"
+    if v == 0:
+        return "0"
+    return f"{v:.2e}" if abs(v) < 1e-2 else f"{v:.4f}"
+
+
+def print_summary(results: dict, quiet: bool, file=None):
+    from rich.console import Console
+    from rich.table import Table
+
+    f = file or sys.stdout
+    # a log or pipe gets 120 columns (rich would assume 80 and cut the numbers)
+    con = Console(file=f, width=None if f.isatty() and not quiet else 120, no_color=quiet)
+    b = results["baseline"]
+    verdict = "PASSED" if b["ok"] else "FAILED"
+    con.print(f"[bold]Baseline (Blender exact vs POV-Ray, mean abs ≤ {BASELINE_MEAN_ABS:g}, "
+              f"fail_fraction ≤ {BASELINE_FAIL_FRACTION:g}): "
+              f"[{'green' if b['ok'] else 'red'}]{verdict}[/]")
+    t = Table(show_edge=False, pad_edge=False)
+    for c in ("scene", "pass", "mean abs", "fail frac", "max abs", ""):
+        t.add_column(c, justify="left" if c in ("scene", "pass", "") else "right")
+    for row in b["rows"]:
+        t.add_row(row["scene"], row["pass"], _fmt(row["mean_abs"]), _fmt(row["fail_fraction"]),
+                  _fmt(row["max_abs"]), "ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70],
+                  style=None if row["ok"] else "red")
+    con.print(t)
+    t = Table(title="Methods ranked by specular mean abs error across scenes", show_edge=False, pad_edge=False)
+    for c in ("#", "method", "mean abs", "max abs", "p99 abs", "fail frac", "FLIP", "predicted", "failed"):
+        t.add_column(c, justify="left" if c == "method" else "right")
+    for r in results["ranking"]:
+        t.add_row(str(r["rank"]), r["method"], _fmt(r["mean_abs"]), _fmt(r["max_abs"]), _fmt(r["p99_abs"]),
+                  _fmt(r["fail_fraction"]), _fmt(r["flip_mean"]), _fmt(r["predicted_mean_abs"]),
+                  str(r["failed"]) if r["failed"] else "")
+    con.print(t)
+    for e in results.get("errors", []):
+        con.print(f"[red]error:[/] {e}", markup=True, highlight=False)

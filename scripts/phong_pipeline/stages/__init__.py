@@ -1,0 +1,73 @@
+"""The pipeline's stages as pure tasks: plain data and bytes in, plain data and bytes out.
+
+One module per stage: :mod:`.scenes` (build a built-in scene's .blend), :mod:`.extract` (a .blend's
+scene data), :mod:`.povray` (export and render the exact reference), :mod:`.blender` (Cycles with
+the node groups) and :mod:`.compare` (metrics, heatmaps, predicted error). A task gets no path on the
+client's disk and touches no shared state: it runs in a temporary folder of whatever worker it
+lands on and returns its files as bytes (``{"files": {name: bytes}, ...}``). The client alone
+writes the cache and the output folder.
+
+A task that cannot produce its result raises :class:`TaskFailed` with a message a user can act on
+(it names the scene, the pass or method, and the renderer's own words); Dask then fails the tasks
+that depend on it with the same error, without running them. bpy never runs in a worker's own
+process: :mod:`.bpy_host` keeps it in a child, so a file that crashes Blender costs one task.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+
+
+class TaskFailed(Exception):
+    """A task's expected failure (bad input, a renderer's error, a crash): the message says why."""
+
+
+def worker_name() -> str:
+    """The Dask worker this runs on (its address), or ``this process`` outside a worker."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "this process"
+
+
+def abilities() -> dict:
+    """What this machine can run, without importing bpy: bpy's version, POV-Ray's path and version."""
+    from importlib import metadata
+
+    out = {"bpy": None, "povray": None, "povray_version": None, "pid": os.getpid()}
+    if importlib.util.find_spec("bpy") is not None:
+        try:
+            out["bpy"] = metadata.version("bpy")
+        except metadata.PackageNotFoundError:
+            out["bpy"] = "unknown"
+    exe = os.environ.get("PHONG_APPROX_POVRAY") or "povray"
+    out["povray"] = shutil.which(exe)
+    if out["povray"]:
+        from .. import render_povray
+
+        try:
+            out["povray_version"] = render_povray.povray_version()
+        except (OSError, render_povray.PovrayMissing) as e:
+            out["povray"], out["povray_error"] = None, str(e)
+    return out
+
+
+def lacks(needs: str) -> str | None:
+    """What this worker lacks to run a task that needs ``needs`` ("bpy" or "povray"), or None."""
+    a = abilities()
+    if needs == "bpy" and not a["bpy"]:
+        return "the bpy module (Blender as a Python module) is not installed in its Python"
+    if needs == "povray" and not a["povray"]:
+        return a.get("povray_error") or "povray is not on its PATH"
+    return None
+
+
+def require(needs: str, what: str) -> None:
+    """Fail a task that landed on a worker unable to run it, naming the worker and what it lacks."""
+    why = lacks(needs)
+    if why:
+        raise TaskFailed(f"worker {worker_name()} cannot run {what}: {why}")

@@ -1,0 +1,160 @@
+"""bpy in a child process of the worker: crash isolation without paying Blender's start-up per task.
+
+:func:`call` ``(op, args, what)`` sends one request to this process' *host*, a long-lived child
+``python -m phong_pipeline.stages.bpy_host`` that imported bpy once and serves requests one at a
+time. If Blender crashes (a SIGSEGV inside a user's file), the child dies, the request raises
+:class:`~phong_pipeline.stages.TaskFailed` "Blender crashed (signal 11) while <what>" with Blender's
+last messages, and the next request starts a new child. The worker itself never imports bpy, so
+it stays up and Dask never retries the task on another worker (which would crash it too).
+
+Protocol: one JSON line per request on the child's stdin, one JSON line per answer on the file
+descriptor that was the child's stdout; the child moves its fd 1 onto stderr first, so Blender's
+own chatter (which C code writes to fd 1) lands in the log, not in the answers. Requests name
+files in the calling task's temporary folder (worker and child share its disk).
+
+Ops (run in the child): ``build`` (a built-in scene → .blend), ``extract`` (a .blend → scene.json +
+arrays.npz) and ``render`` (render_blender jobs in this bpy).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+
+from . import TaskFailed
+
+_LOCK = threading.Lock()
+_HOST: dict = {}
+
+
+def _tail(f, n=12) -> str:
+    try:
+        f.flush()
+        f.seek(0)
+        lines = f.read().decode(errors="replace").splitlines()
+    except (OSError, ValueError):
+        return ""
+    keep = [ln for ln in lines if ln.strip()][-n:]
+    return "\n".join(keep)
+
+
+def _start() -> dict:
+    log = tempfile.TemporaryFile()
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    proc = subprocess.Popen([sys.executable, "-m", "phong_pipeline.stages.bpy_host"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=log, env=env, text=True, bufsize=1)
+    return {"proc": proc, "log": log}
+
+
+def _stop(host: dict) -> None:
+    p = host.get("proc")
+    if p is not None and p.poll() is None:
+        p.kill()
+        p.wait()
+    host.get("log") and host["log"].close()
+
+
+def call(op: str, args: dict, what: str) -> dict:
+    """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc."""
+    with _LOCK:  # one worker thread per worker, but be safe: the child serves one request at a time
+        host = _HOST.get("host")
+        if host is None or host["proc"].poll() is not None:
+            if host is not None:
+                _stop(host)
+            host = _HOST["host"] = _start()
+        proc = host["proc"]
+        host["log"].seek(0)
+        host["log"].truncate()
+        try:
+            proc.stdin.write(json.dumps({"op": op, "args": args}) + "\n")
+            proc.stdin.flush()
+            line = proc.stdout.readline()
+        except (BrokenPipeError, OSError):
+            line = ""
+        if not line:  # the child died: Blender crashed (or was killed) during this request
+            rc = proc.wait()
+            tail = _tail(host["log"])
+            _stop(host)
+            _HOST.pop("host", None)
+            how = f"crashed (signal {-rc})" if rc < 0 else f"exited with status {rc}"
+            raise TaskFailed(f"Blender {how} while {what}" + (f"; its last messages:\n{tail}" if tail else ""))
+    answer = json.loads(line)
+    if not answer.get("ok"):
+        raise TaskFailed(answer.get("message") or f"Blender failed while {what}")
+    return answer["result"]
+
+
+def shutdown() -> None:
+    with _LOCK:
+        host = _HOST.pop("host", None)
+        if host is not None:
+            _stop(host)
+
+
+# --- the child ---------------------------------------------------------------------------------
+
+def _op_build(name: str, blend: str) -> dict:
+    import bpy
+
+    from .. import scene_data, scenes
+
+    with scene_data.blender_quiet():
+        scenes.build_scene(name)
+        bpy.ops.wm.save_as_mainfile(filepath=blend, check_existing=False, compress=False, copy=True)
+    return {}
+
+
+def _op_extract(blend: str, out_dir: str, source: str) -> dict:
+    from .. import scene_data
+
+    scene_data.open_blend(blend)
+    data = scene_data.extract_current(source)
+    scene_data.save(data, out_dir)
+    return {"warnings": list(data.get("warnings", []))}
+
+
+def _op_render(jobs: list) -> dict:
+    from .. import render_blender
+
+    return {"results": render_blender.render_batch(jobs)}
+
+
+OPS = {"build": _op_build, "extract": _op_extract, "render": _op_render}
+
+
+def _watch_parent(ppid: int) -> None:
+    """End this child when the worker that started it is gone (killed workers leave no orphans)."""
+    import time
+
+    while os.getppid() == ppid:
+        time.sleep(0.5)
+    os._exit(3)
+
+
+def child_main() -> int:
+    answers = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)  # Blender's console output to the log, never into the answers
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
+    for line in sys.stdin:
+        req = json.loads(line)
+        try:
+            res = {"ok": True, "result": OPS[req["op"]](**req["args"])}
+        except Exception as e:  # an expected failure: a message, and the child serves the next request
+            from ..scene_data import SceneDataError
+
+            msg = str(e) if isinstance(e, SceneDataError) else f"{type(e).__name__}: {e}"
+            res = {"ok": False, "message": msg}
+        answers.write(json.dumps(res, default=str) + "\n")
+        answers.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    code = child_main()
+    sys.stdout.flush()
+    os._exit(code)  # bpy's atexit handlers are slow and can crash at exit

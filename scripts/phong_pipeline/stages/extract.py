@@ -1,0 +1,84 @@
+"""Stage 2, extract: a .blend (bytes) → its scene data (scene.json + arrays.npz, as bytes).
+
+Runs :func:`phong_pipeline.scene_data.extract` in the worker's bpy host: the file is opened without
+its UI and without running embedded scripts. Also the small, bpy-free facts the later stages need
+from scene data: the frame size of a run and the scene's phong exponents.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from . import bpy_host, require
+
+DATA_FILES = ("scene.json", "arrays.npz")
+
+
+def write_files(files: dict, folder) -> Path:
+    """Put a task input's ``{name: bytes}`` into ``folder`` (a task's own temporary folder)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        if "/" in name or name.startswith("."):
+            raise ValueError(f"bad file name in a task input: {name!r}")
+        (folder / name).write_bytes(data)
+    return folder
+
+
+def extract_task(blend: dict, source: str) -> dict:
+    """``{"files": {scene.json, arrays.npz}, "warnings", "seconds"}`` of ``blend["files"]["scene.blend"]``.
+
+    ``source`` is how messages name the file (the user's path, or the built-in scene's name).
+    """
+    require("bpy", f"reading {source}")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="pa-extract-") as tmp:
+        tmp = Path(tmp)
+        path = tmp / "scene.blend"
+        path.write_bytes(blend["files"]["scene.blend"])
+        out = tmp / "data"
+        try:
+            got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source},
+                                f"reading {source}")
+        except Exception as e:
+            from . import TaskFailed
+
+            raise TaskFailed(f"reading {source} failed: {str(e).replace(str(path), source)}") from None
+        files = {name: (out / name).read_bytes() for name in DATA_FILES}
+    return {"files": files, "warnings": got.get("warnings", []), "seconds": time.perf_counter() - t0}
+
+
+def load_data(data: dict) -> dict:
+    """Scene data (with numpy arrays) from an extract result's files."""
+    from .. import scene_data
+
+    with tempfile.TemporaryDirectory(prefix="pa-data-") as tmp:
+        return scene_data.load(write_files(data["files"], tmp))
+
+
+def scene_meta(data: dict) -> dict:
+    """The parts of scene data that are small (no meshes): render settings, camera, lights, warnings."""
+    import json
+
+    return json.loads(data["files"]["scene.json"])
+
+
+def exponents(meta: dict) -> list[float]:
+    """Every phong_size of the scene's materials, sorted, once each."""
+    return sorted({float(m["phong_size"]) for m in meta.get("materials", [])})
+
+
+def exponents_of(data: dict) -> list[float]:
+    """:func:`exponents` of an extract result (a task: the compare tasks need it)."""
+    return exponents(scene_meta(data))
+
+
+def frame_size(meta: dict, width: int, height: int | None) -> tuple[int, int]:
+    """The run's render size: ``width`` × ``height``, or the scene's frame shape when height is None."""
+    from .. import scene_data
+
+    if height:
+        return int(width), int(height)
+    return scene_data.frame_size(meta, width)

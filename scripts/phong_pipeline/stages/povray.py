@@ -1,0 +1,43 @@
+"""Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact reference (bytes).
+
+Export (:mod:`phong_pipeline.export_pov`) and render (:mod:`phong_pipeline.render_povray`, confined
+to the job folder by bubblewrap where available) share one temporary job folder on the worker; the
+result carries every file of the job, so that the client's copy is runnable again with
+``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from . import TaskFailed, require
+from .extract import frame_size, load_data, scene_meta
+
+
+def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
+                timeout_s: float) -> dict:
+    """``{"files", "seconds", "scale", "pov", "ini", "confined", "size"}`` of one pass of one scene."""
+    from .. import export_pov, metrics, render_povray
+
+    require("povray", f"POV-Ray jobs ({scene!r}, {pass_name})")
+    w, h = frame_size(scene_meta(data), width, height)
+    with tempfile.TemporaryDirectory(prefix="pa-povray-") as tmp:
+        job = Path(tmp) / "job"
+        try:
+            res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)
+        except Exception as e:
+            raise TaskFailed(f"export of {scene!r} ({pass_name}) failed: {type(e).__name__}: {e}") from None
+        r = render_povray.render(str(res["ini"]), timeout_s, pass_name=pass_name)
+        if not r.get("ok"):
+            msg = (r.get("message") or "no message").replace(str(job), "<job>")
+            raise TaskFailed(f"POV-Ray failed on {scene!r} ({pass_name}): {msg}")
+        t0 = time.perf_counter()
+        img = render_povray.load_image(r["image"])
+        metrics.write_exr(job / f"{pass_name}.exr", img)
+        metrics.write_preview(job / "preview.png", img)
+        files = {p.name: p.read_bytes() for p in sorted(job.iterdir()) if p.is_file()}
+        return {"files": files, "seconds": r.get("seconds"), "convert_s": time.perf_counter() - t0,
+                "scale": res.get("scale", 1.0), "pov": Path(res["pov"]).name, "ini": Path(res["ini"]).name,
+                "confined": r.get("confined", False), "size": [w, h]}
