@@ -2,30 +2,18 @@
 
 import math
 import re
-import types
 
 import numpy as np
-from phong_pipeline import cache, metrics, report, run
+from phong_pipeline import cache, metrics, report
 
 from tests.run import browser, report_fixture
 
 
-def _ctx(tmp_path, store):
-    args = types.SimpleNamespace(timeout=60, fail_mean=None, fail_max=None, fail_flip=None, blender=None)
-    ctx = run.Ctx(args, tmp_path, store, 48, 32, False, 2, run.Progress(True),
-                  {"povray": "test", "blender": "test", "openimageio": "x"}, {"compare": "c1"})
-    return ctx
-
-
 def test_report_renders_in_chromium(tmp_path):
     methods = ["exact", "paper-quadratic", "schlick"]
-    scenes, store = report_fixture.build(tmp_path, methods)
-    ctx = _ctx(tmp_path, store)
-    bl = {k: v for s in scenes for k, v in s.bl.items()}
-    records = run.stage_compare(ctx, scenes, methods, bl)
+    scenes, store, records, res = report_fixture.build(tmp_path, methods)
     assert all(r["status"] == "ok" for r in records)
     # the synthetic "Blender exact" equals the reference: the baseline holds, approximations differ
-    res = run.build_results(ctx, scenes, methods, bl, records)
     assert res["baseline_ok"]
     rank = [r["method"] for r in res["ranking"]]
     assert rank[0] == "exact"
@@ -41,6 +29,10 @@ def test_report_renders_in_chromium(tmp_path):
     assert "http://" not in text and "https://" not in text
     assert report_fixture.EVIL not in text
     assert "&lt;script&gt;document.title" in text
+    # each scene's warnings are shown (escaped like every name from a file)
+    assert text.count("<div class=\"warnbox\">warning: light ") == 2
+    assert "warning: light &#39;&lt;script&gt;" in text or "warning: light &#34;&lt;script&gt;" in text, \
+        re.findall(r"warning: light[^<]{0,60}", text)
     for m in re.finditer(r'src="([^"]+)"', text):
         assert (html.parent / m.group(1)).is_file(), m.group(1)
     assert list((tmp_path / "report" / "plots").glob("*.png"))

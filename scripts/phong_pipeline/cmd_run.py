@@ -63,7 +63,7 @@ class Run:
         t["result_bytes"] += _nbytes(result)
         for k in spec.nodes:
             n = self.plan.nodes[k]
-            meta = {"scene": n.scene, "seconds": result.get("seconds")}
+            meta = {"scene": n.scene, "seconds": result.get("seconds"), "worker": result.get("worker")}
             if n.stage == "blender":
                 entry = result["methods"][n.method]
                 if not entry["ok"]:

@@ -194,7 +194,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     scene_views = []
     for s in scenes:
         sv = {"name": s.name, "slug": s.slug, "description": s.description, "builtin": s.builtin,
-              "error": s.error, "exponents": s.exponents, "povray": {}, "methods": {}}
+              "error": s.error, "exponents": s.exponents, "warnings": list(getattr(s, "warnings", []) or []),
+              "povray": {}, "methods": {}}
         for p in PASSES:
             pov = (s.pov or {}).get(p) or {}
             if pov.get("ok") and (Path(pov["dir"]) / "preview.png").exists():

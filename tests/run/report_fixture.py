@@ -1,4 +1,8 @@
-"""A small synthetic run (real images, real metrics) for the report test: no renderer involved."""
+"""A small synthetic run (real images, real metrics) for the report tests: no renderer involved.
+
+Two scenes (one with a hostile name) × methods: synthetic POV-Ray and Blender images go through the
+pipeline's own compare task (stages.compare), records and results (results.py) and the cache.
+"""
 
 from __future__ import annotations
 
@@ -6,46 +10,66 @@ from pathlib import Path
 
 import numpy as np
 from phong_approx.core import models
-from phong_pipeline import cache, metrics, run
+from phong_pipeline import cache, cmd_run, metrics, plan, provenance, results
+from phong_pipeline.stages import compare
 
 EVIL = '<script>document.title="pwned"</script>&"\''
 
 
+def _exr_bytes(tmp: Path, img: np.ndarray) -> bytes:
+    p = metrics.write_exr(tmp / "img.exr", img.astype(np.float32))
+    return Path(p).read_bytes()
+
+
 def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
-    """Two scenes (one with a hostile name) × methods, through run.py's own compare job and report."""
+    """→ (scene items, store, records, results): what cmd_run hands to report.write_report."""
     out = Path(out)
     store = cache.Store(out / "cache")
+    tmp = out / "fixture-tmp"
+    tmp.mkdir(parents=True, exist_ok=True)
     h, w = 32, 48
     yy, xx = np.mgrid[0:h, 0:w]
-    scenes = []
+    scenes, records = [], []
     for si, name in enumerate(["spheres", EVIL]):
         n = 20.0 * (si + 1)
-        s = run.Scene(name, run.slug(name), Path(f"/nowhere/{si}.blend"), si == 0, f"synthetic {name}")
+        s = plan.SceneItem(name, plan.slug(name), si == 0, f"synthetic {name}")
         s.exponents = [n]
         s.size = (w, h)
+        s.warnings = [f"light {name!r} is a SPOT light: not supported, skipped"]
         r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / (0.4 * h) ** 2
         t = np.clip(1 - 0.5 * r2, 0, 1)
         k = np.array([1.0, 0.9, 0.8])
         inside = (r2 < 1)[:, :, None]
         base = 0.1 + 0.5 * np.clip(1 - r2, 0, 1)[:, :, None] * np.array([0.8, 0.3, 0.2])
-        for p in run.PASSES:
-            key = cache.make_key("povray", scene=name, pass_name=p)
-            d = store.begin("povray", key)
+        pov_files = {}
+        for p in plan.PASSES:
             spec = k * (t ** n)[:, :, None]
-            img = (inside * (spec + (base if p == "beauty" else 0))).astype(np.float32)
-            metrics.write_exr(d / f"{p}.exr", img)
-            metrics.write_preview(d / "preview.png", img)
-            s.pov[p] = {"ok": True, "seconds": 0.1, **store.commit("povray", key, [f"{p}.exr", "preview.png"])}
-        bl = {}
+            img = inside * (spec + (base if p == "beauty" else 0))
+            metrics.write_preview(tmp / "preview.png", img.astype(np.float32))
+            files = {f"{p}.exr": _exr_bytes(tmp, img), "preview.png": (tmp / "preview.png").read_bytes()}
+            key = cache.make_key("povray", scene=name, pass_name=p)
+            s.pov[p] = {"ok": True, "seconds": 0.1, **store.put("povray", key, files, {"seconds": 0.1})}
+            pov_files[p] = files
+        renders = {}
         for m in methods:
-            key = cache.make_key("blender", scene=name, method=m)
-            d = store.begin("blender", key)
             spec = k * np.asarray(models.evaluate(m, t, n))[:, :, None]
-            for p in run.PASSES:
-                img = (inside * (spec + (base if p == "beauty" else 0))).astype(np.float32)
-                metrics.write_exr(d / f"{p}.exr", img)
-            metrics.write_exr(d / "x.exr", (models.x_of(t, n) * inside[:, :, 0]).astype(np.float32)[:, :, None])
-            bl[(name, m)] = {"ok": True, "seconds": 0.2, **store.commit("blender", key, run.BLENDER_FILES)}
-        s.bl = bl
+            files = {f"{p}.exr": _exr_bytes(tmp, inside * (spec + (base if p == "beauty" else 0)))
+                     for p in plan.PASSES}
+            files["x.exr"] = _exr_bytes(tmp, (models.x_of(t, n) * inside[:, :, 0])[:, :, None])
+            renders[m] = {"methods": {m: {"ok": True, "files": files}}}
+        for m in methods:
+            for p in plan.PASSES:
+                got = compare.compare_task({"files": pov_files[p]}, renders[m], renders["exact"], p, m, s.exponents)
+                key = cache.make_key("compare", scene=name, method=m, pass_name=p)
+                man = store.put("compare", key, got["files"])
+                records.append(results.record(name, m, p, blender_s=0.2, povray_s=0.1, cached=False,
+                                              **got["metrics"], dir=man["dir"]))
         scenes.append(s)
-    return scenes, store
+    scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
+                    "exponents": s.exponents, "error": s.error, "warnings": s.warnings, "size": list(s.size)}
+                   for s in scenes]
+    res = results.build(records, list(methods), scenes_json, cmd_run._method_info(methods),
+                        {"width": w, "height": h, "antialias": False, "jobs": 1, "scheduler": None,
+                         "timeout_s": 60.0, "thresholds": {}},
+                        provenance.record({"povray": "test", "blender": "test"}, None, {}, {}, {}, {}), {})
+    return scenes, store, records, res

@@ -59,4 +59,4 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
             out[m] = entry
     if not any(e["ok"] for e in out.values()):
         raise TaskFailed("; ".join(dict.fromkeys(e["message"] for e in out.values())))
-    return {"methods": out, "size": [w, h]}
+    return {"methods": out, "size": [w, h], "worker": worker_name()}

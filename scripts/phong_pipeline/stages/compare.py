@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import worker_name
 from .extract import write_files
 
 
@@ -64,7 +65,7 @@ def compare_task(ref: dict, render: dict, exact: dict | None, pass_name: str, me
         res["compare_s"] = time.process_time() - t_start
         files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
     files["metrics.json"] = (json.dumps(cache.clean_json(res), indent=1) + "\n").encode()
-    return {"metrics": res, "files": files}
+    return {"metrics": res, "files": files, "worker": worker_name()}
 
 
 def _predicted(method, x: np.ndarray, exact_dir: Path, test_dir: Path, exponents: list) -> dict:

@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import bpy_host, require
+from . import TaskFailed, bpy_host, require, worker_name
 
 DATA_FILES = ("scene.json", "arrays.npz")
 
@@ -43,11 +43,10 @@ def extract_task(blend: dict, source: str) -> dict:
             got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source},
                                 f"reading {source}")
         except Exception as e:
-            from . import TaskFailed
-
             raise TaskFailed(f"reading {source} failed: {str(e).replace(str(path), source)}") from None
         files = {name: (out / name).read_bytes() for name in DATA_FILES}
-    return {"files": files, "warnings": got.get("warnings", []), "seconds": time.perf_counter() - t0}
+    return {"files": files, "warnings": got.get("warnings", []), "seconds": time.perf_counter() - t0,
+            "worker": worker_name()}
 
 
 def load_data(data: dict) -> dict:

@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import TaskFailed, require
+from . import TaskFailed, require, worker_name
 from .extract import frame_size, load_data, scene_meta
 
 
@@ -40,4 +40,4 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
         files = {p.name: p.read_bytes() for p in sorted(job.iterdir()) if p.is_file()}
         return {"files": files, "seconds": r.get("seconds"), "convert_s": time.perf_counter() - t0,
                 "scale": res.get("scale", 1.0), "pov": Path(res["pov"]).name, "ini": Path(res["ini"]).name,
-                "confined": r.get("confined", False), "size": [w, h]}
+                "confined": r.get("confined", False), "size": [w, h], "worker": worker_name()}

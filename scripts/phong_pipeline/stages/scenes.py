@@ -6,7 +6,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import TaskFailed, bpy_host, require
+from . import TaskFailed, bpy_host, require, worker_name
 
 
 def build_task(name: str) -> dict:
@@ -21,4 +21,5 @@ def build_task(name: str) -> dict:
             raise TaskFailed(f"building scene {name!r} failed: {e}") from None
         if not blend.is_file():
             raise TaskFailed(f"building scene {name!r} wrote no .blend")
-        return {"files": {"scene.blend": blend.read_bytes()}, "seconds": time.perf_counter() - t0}
+        return {"files": {"scene.blend": blend.read_bytes()}, "seconds": time.perf_counter() - t0,
+                "worker": worker_name()}

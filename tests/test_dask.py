@@ -1,0 +1,158 @@
+"""`phong-approx run --scheduler`: a real `dask scheduler` and plain `dask worker` processes on 127.0.0.1.
+
+* a --scheduler run gives the same records, metric for metric, as the embedded cluster;
+* a worker SIGKILLed while it runs a task: Dask reschedules, the run completes, records equal;
+* a worker without POV-Ray on its PATH gets no POV-Ray task (and one forced onto it fails with a
+  message naming the worker and what it lacks: the guard's positive control);
+* an unreachable scheduler: exit 2 within 30 s, a message naming the address, no traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.run.cluster import Cluster
+
+REPO = Path(__file__).resolve().parents[1]
+EXE = REPO / ".venv" / "bin" / "phong-approx"
+ARGS = ["--scenes", "spheres", "two-lights", "--methods", "exact", "schlick", "refit-3", "--resolution", "40x30",
+        "--quiet"]
+TIMES = {"blender_s", "povray_s", "compare_s", "flip_s", "cached"}
+
+
+def run(args, env=None, timeout=600):
+    e = dict(os.environ, **(env or {}))
+    e.pop("PHONG_APPROX_SCHEDULER", None)
+    return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=e, timeout=timeout, cwd=REPO)
+
+
+def records(out: Path) -> dict:
+    r = json.loads((out / "results.json").read_text())
+    return {(x["scene"], x["method"], x["pass"]): {k: v for k, v in x.items() if k not in TIMES}
+            for x in r["records"]}
+
+
+def workers_of(cache: Path, kind: str) -> set:
+    return {json.loads(m.read_text()).get("worker") for m in (cache / kind).rglob("manifest.json")}
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("dask")
+    c = Cluster(tmp)
+    try:
+        c.start_scheduler()
+        c.start_worker("w1")
+        c.start_worker("w2")
+        c.names = c.wait_workers(2)
+        yield c
+    finally:
+        c.stop()
+
+
+@pytest.fixture(scope="module")
+def embedded(tmp_path_factory):
+    out = tmp_path_factory.mktemp("embedded") / "out"
+    p = run([*ARGS, "--out", str(out)])
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return out
+
+
+def test_scheduler_run_equals_embedded(cluster, embedded, tmp_path):
+    out = tmp_path / "out"
+    p = run([*ARGS, "--out", str(out), "--scheduler", cluster.address])
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert f"scheduler {cluster.address}: 2 workers" in p.stderr.splitlines()[0]
+    a, b = records(embedded), records(out)
+    assert a.keys() == b.keys() and len(a) == 2 * 3 * 2
+    assert a == b
+    assert all(r["status"] == "ok" for r in b.values())
+    # the work really ran on the cluster's workers, both of them
+    used = workers_of(out / "cache", "blender") | workers_of(out / "cache", "compare")
+    assert used == set(cluster.names.values()), used
+    prov = json.loads((out / "results.json").read_text())["provenance"]
+    assert prov["cluster"]["scheduler"] == cluster.address and prov["cluster"]["workers"] == 2
+    # the environment variable does the same as the option
+    out2 = tmp_path / "env"
+    p = subprocess.run([str(EXE), "run", *ARGS, "--out", str(out2), "--cache", str(out / "cache")],
+                       capture_output=True, text=True, cwd=REPO,
+                       env=dict(os.environ, PHONG_APPROX_SCHEDULER=cluster.address), timeout=300)
+    assert p.returncode == 0 and records(out2) == b
+
+
+def test_worker_without_povray_gets_no_povray_task(cluster, embedded, tmp_path):
+    env = dict(os.environ, PATH=str(REPO / ".venv" / "bin"))  # no /usr/bin: no povray
+    cluster.start_worker("nopov", env=env)
+    names = cluster.wait_workers(3)
+    nopov = names["nopov"]
+    try:
+        out = tmp_path / "out"
+        p = run([*ARGS, "--out", str(out), "--scheduler", cluster.address])
+        assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+        assert records(out) == records(embedded)
+        pov_workers = workers_of(out / "cache", "povray")
+        assert pov_workers and nopov not in pov_workers
+        # …while it did take other work (so it was really part of the cluster)
+        assert nopov in workers_of(out / "cache", "blender") | workers_of(out / "cache", "compare")
+        # positive control: a POV-Ray task forced onto it fails, naming the worker and what it lacks
+        from phong_pipeline.stages import TaskFailed, povray
+
+        with cluster.client() as c:
+            f = c.submit(povray.povray_task, {"files": {}}, "spheres", "beauty", 8, 8, False, 10.0,
+                         workers=[nopov], allow_other_workers=False, pure=False)
+            with pytest.raises(TaskFailed) as e:
+                f.result(timeout=60)
+        assert nopov in str(e.value) and "povray is not on its PATH" in str(e.value)
+    finally:
+        cluster.kill("nopov")
+
+
+def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
+    victim = cluster.start_worker("victim")
+    names = cluster.wait_workers(3)
+    out = tmp_path / "out"
+    e = dict(os.environ)
+    e.pop("PHONG_APPROX_SCHEDULER", None)
+    proc = subprocess.Popen([str(EXE), "run", *ARGS, "--out", str(out), "--scheduler", cluster.address],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=e, cwd=REPO)
+    killed = False
+    try:
+        with cluster.client() as c:
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and proc.poll() is None:
+                if c.processing(workers=[names["victim"]]).get(names["victim"]):
+                    time.sleep(0.3)  # well inside its task
+                    cluster.kill("victim")
+                    killed = True
+                    break
+                time.sleep(0.05)
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert killed, "the victim worker never got a task"
+    assert victim.returncode == -9
+    assert proc.returncode == 0, stdout[-3000:] + stderr[-3000:]
+    assert records(out) == records(embedded)
+
+
+def test_unreachable_scheduler_exits_2(tmp_path):
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # nothing listens there now
+    addr = f"tcp://127.0.0.1:{port}"
+    t0 = time.monotonic()
+    p = run([*ARGS, "--out", str(tmp_path / "out"), "--scheduler", addr], timeout=120)
+    assert time.monotonic() - t0 < 30
+    assert p.returncode == 2, p.stdout[-2000:] + p.stderr[-2000:]
+    assert addr in p.stderr and "--scheduler" in p.stderr
+    assert "Traceback" not in p.stderr + p.stdout
