@@ -19,24 +19,18 @@ from pathlib import Path
 import pytest
 
 from tests.run.cluster import Cluster
+from tests.run.records import differences, records
 
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
 ARGS = ["--scenes", "spheres", "two-lights", "--methods", "exact", "schlick", "refit-3", "--resolution", "40x30",
         "--quiet"]
-TIMES = {"blender_s", "povray_s", "compare_s", "flip_s", "cached"}
 
 
 def run(args, env=None, timeout=600):
     e = dict(os.environ, **(env or {}))
     e.pop("PHONG_APPROX_SCHEDULER", None)
     return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=e, timeout=timeout, cwd=REPO)
-
-
-def records(out: Path) -> dict:
-    r = json.loads((out / "results.json").read_text())
-    return {(x["scene"], x["method"], x["pass"]): {k: v for k, v in x.items() if k not in TIMES}
-            for x in r["records"]}
 
 
 def workers_of(cache: Path, kind: str) -> set:
@@ -72,7 +66,7 @@ def test_scheduler_run_equals_embedded(cluster, embedded, tmp_path):
     assert f"scheduler {cluster.address}: 2 workers" in p.stderr.splitlines()[0]
     a, b = records(embedded), records(out)
     assert a.keys() == b.keys() and len(a) == 2 * 3 * 2
-    assert a == b
+    assert not differences(a, b)
     assert all(r["status"] == "ok" for r in b.values())
     # the work really ran on the cluster's workers, both of them
     used = workers_of(out / "cache", "blender") | workers_of(out / "cache", "compare")
@@ -84,7 +78,7 @@ def test_scheduler_run_equals_embedded(cluster, embedded, tmp_path):
     p = subprocess.run([str(EXE), "run", *ARGS, "--out", str(out2), "--cache", str(out / "cache")],
                        capture_output=True, text=True, cwd=REPO,
                        env=dict(os.environ, PHONG_APPROX_SCHEDULER=cluster.address), timeout=300)
-    assert p.returncode == 0 and records(out2) == b
+    assert p.returncode == 0 and not differences(records(out2), b)
 
 
 def test_worker_without_povray_gets_no_povray_task(cluster, embedded, tmp_path):
@@ -96,7 +90,7 @@ def test_worker_without_povray_gets_no_povray_task(cluster, embedded, tmp_path):
         out = tmp_path / "out"
         p = run([*ARGS, "--out", str(out), "--scheduler", cluster.address])
         assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-        assert records(out) == records(embedded)
+        assert not differences(records(out), records(embedded))
         pov_workers = workers_of(out / "cache", "povray")
         assert pov_workers and nopov not in pov_workers
         # …while it did take other work (so it was really part of the cluster)
@@ -141,7 +135,7 @@ def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
     assert killed, "the victim worker never got a task"
     assert victim.returncode == -9
     assert proc.returncode == 0, stdout[-3000:] + stderr[-3000:]
-    assert records(out) == records(embedded)
+    assert not differences(records(out), records(embedded))
 
 
 def test_unreachable_scheduler_exits_2(tmp_path):

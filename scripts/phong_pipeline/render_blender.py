@@ -335,8 +335,9 @@ def _run_subprocess(jobs, blender, progress):
                     if progress is not None:
                         progress(i, results[i])
                 break
+            how = f"crashed (signal {-rc})" if rc < 0 else f"died (status {rc})"
             results[current] = {"ok": False, "seconds": 0.0, "warnings": [],
-                                "message": f"Blender {blender} died (status {rc}) rendering "
+                                "message": f"Blender {blender} {how} rendering "
                                            f"{jobs[current]['blend']} ({jobs[current]['method']}):\n{msg}"}
             pending.remove(current)
             if progress is not None:

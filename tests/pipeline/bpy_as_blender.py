@@ -3,6 +3,8 @@
 This machine has Blender as the bpy wheel, not as a binary; this lets the tests drive render_blender's
 `blender=PATH` mode (one subprocess per batch, its stdout protocol) with the real Blender inside.
 Each invocation appends a line to $PA_BLENDER_LOG, so the tests can count processes.
+$PA_BLENDER_CRASH_METHOD=ID: the process dies of SIGSEGV when it starts rendering a job of that
+method (as a Blender binary does on some files), so the tests see the "Blender died" path.
 """
 
 import os
@@ -22,4 +24,22 @@ if "--version" in argv:
 script = argv[argv.index("--python") + 1]
 rest = argv[argv.index("--") + 1:] if "--" in argv else []
 sys.argv = ["blender", *argv[:argv.index("--") + 1], *rest] if "--" in argv else ["blender", *argv]
+crash = os.environ.get("PA_BLENDER_CRASH_METHOD")
+if crash:
+    import signal
+
+    from phong_pipeline import render_blender
+
+    original = render_blender.render_job_bpy
+
+    def render_job_bpy(job):
+        if job["method"] == crash:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return original(job)
+
+    render_blender.render_job_bpy = render_job_bpy
+    sys.path.insert(0, os.path.dirname(script))
+    render_blender._script_main(rest)
+    sys.stdout.flush()
+    os._exit(0)
 runpy.run_path(script, run_name="__main__")

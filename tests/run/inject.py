@@ -7,6 +7,8 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   by +1e-3 (its definition changes, its name does not);
 * ``PHONG_APPROX_TEST_BREAK_POV=scene_name``: after the exporter writes that scene's .pov,
   append a syntax error, so that the real POV-Ray fails to parse it.
+* ``PHONG_APPROX_TEST_CRASH=name``: the bpy process that extracts a scene whose source contains
+  ``name`` dies of SIGSEGV inside the extraction, as Blender does on some real files.
 """
 
 from __future__ import annotations
@@ -42,8 +44,29 @@ def _break_pov(scene_name: str):
     export_pov.write_pov = write_pov
 
 
+def _crash(name: str):
+    import signal
+
+    from phong_pipeline import scene_data
+
+    original = scene_data.extract_current
+
+    def extract_current(source="<current>"):
+        if name in str(source):
+            log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
+            if log:
+                with open(log, "a") as f:
+                    f.write(f"crash {source}\n")
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return original(source)
+
+    scene_data.extract_current = extract_current
+
+
 def install():
     if os.environ.get("PHONG_APPROX_TEST_PERTURB"):
         _perturb(os.environ["PHONG_APPROX_TEST_PERTURB"])
     if os.environ.get("PHONG_APPROX_TEST_BREAK_POV"):
         _break_pov(os.environ["PHONG_APPROX_TEST_BREAK_POV"])
+    if os.environ.get("PHONG_APPROX_TEST_CRASH"):
+        _crash(os.environ["PHONG_APPROX_TEST_CRASH"])

@@ -1,0 +1,150 @@
+"""`phong-approx run` under bad input and bad conditions: one bad member costs only itself.
+
+Real runs (bpy, povray, the embedded Dask cluster) at tiny sizes. Faults are real: a truncated
+.blend, a bpy process that dies of SIGSEGV while extracting (tests/run/inject.py), a Blender binary
+that segfaults on one job, a full disk (a tmpfs), two runs at once on one folder.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.pipeline import suite
+from tests.run.records import differences, records
+from tests.test_run import EXE, REPO, _env, results, run
+
+RES = "40x30"
+
+
+@pytest.fixture(scope="module")
+def user_blend(tmp_path_factory):
+    d = tmp_path_factory.mktemp("user")
+    p = d / "good.blend"
+    suite.run_script(REPO / "tests" / "pipeline" / "make_user_blend.py", p)
+    return p
+
+
+def _by(out):
+    return {(x["scene"], x["method"], x["pass"]): x for x in results(out)["records"]}
+
+
+def test_bad_members_cost_only_themselves(tmp_path, user_blend):
+    trunc = tmp_path / "truncated.blend"
+    trunc.write_bytes(user_blend.read_bytes()[:4096])  # a broken download: header, then nothing
+    crash = tmp_path / "crashme.blend"
+    shutil.copy(user_blend, crash)
+    marker = tmp_path / "crashes.log"
+    out = tmp_path / "out"
+    env = _env(tmp_path, crash="crashme")
+    env["PHONG_APPROX_TEST_CRASH_LOG"] = str(marker)
+    p = run(["--scenes", "spheres", "--blend", str(user_blend), str(trunc), str(crash), "--methods", "exact",
+             "schlick", "--resolution", RES, "--quiet", "--out", str(out)], env=env)
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    assert "Traceback" not in p.stderr
+    r = results(out)
+    scenes = {s["name"]: s for s in r["scenes"]}
+    assert scenes["truncated.blend"]["error"] and str(trunc) in scenes["truncated.blend"]["error"]
+    assert "Blender crashed (signal 11) while reading" in scenes["crashme.blend"]["error"]
+    assert str(crash) in scenes["crashme.blend"]["error"]
+    # the crash happened once: no retry on other workers (the worker itself did not die)
+    assert marker.read_text().count("crash") == 1
+    by = _by(out)
+    for s in ("spheres", "good.blend"):
+        for m in ("exact", "schlick"):
+            for ps in ("beauty", "specular"):
+                assert by[(s, m, ps)]["status"] == "ok" and by[(s, m, ps)]["mean_abs"] is not None
+    for s in ("truncated.blend", "crashme.blend"):
+        assert all(by[(s, m, ps)]["status"] == "error" for m in ("exact", "schlick") for ps in ("beauty", "specular"))
+    assert r["baseline"]["rows"] and not r["baseline_ok"]
+    html = (out / "report" / "index.html").read_text()
+    assert "Blender crashed (signal 11)" in html and "truncated.blend" in html
+    # warnings of the good file (its spot light) reach results.json
+    assert any("'Spot'" in w and "skipped" in w for w in scenes["good.blend"]["warnings"])
+
+
+def test_unwritable_out_and_cache_exit_2(tmp_path):
+    f = tmp_path / "a-file"
+    f.write_text("x")
+    p = run(["--scenes", "spheres", "--out", str(f / "out")])
+    assert p.returncode == 2 and "--out" in p.stderr and str(f / "out") in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    p = run(["--scenes", "spheres", "--out", str(tmp_path / "o"), "--cache", str(f / "c")])
+    assert p.returncode == 2 and "--cache" in p.stderr and str(f / "c") in p.stderr, p.stderr
+
+
+def _entries_complete(cache: Path) -> list:
+    """Cache folders that are not whole entries (no manifest) or leftover temporary folders."""
+    bad = []
+    for kind in cache.iterdir() if cache.is_dir() else []:
+        for d in kind.glob("*/*"):
+            if d.name.endswith(".tmp") or not (d / "manifest.json").is_file():
+                bad.append(d)
+    return bad
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root (CI runs as root)")
+def test_disk_full_mid_run_then_resume(tmp_path):
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(disk)], check=True)
+    try:
+        args = ["--scenes", "spheres", "--methods", "exact", "schlick", "--resolution", RES, "--quiet",
+                "--out", str(disk / "out")]
+        p = run(args)
+        assert p.returncode == 1, p.stdout[-2000:] + p.stderr[-2000:]
+        assert "no space left on the device" in p.stderr and "Traceback" not in p.stderr
+        assert "run the same command again" in p.stderr
+        assert not _entries_complete(disk / "out" / "cache")
+        assert not (disk / "out" / "results.json").exists()
+        subprocess.run(["mount", "-o", "remount,size=64m", str(disk)], check=True)
+        p = run(args)
+        assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+        clean = tmp_path / "clean"
+        p = run([*args[:-1], str(clean)])
+        assert p.returncode == 0
+        assert not differences(records(disk / "out"), records(clean))
+    finally:
+        subprocess.run(["umount", "-l", str(disk)])
+
+
+def test_two_runs_at_once_on_one_folder(tmp_path):
+    out = tmp_path / "out"
+    args = ["--scenes", "spheres", "torus", "--methods", "exact", "paper-quadratic", "--resolution", RES,
+            "--quiet", "--out", str(out), "--jobs", "1"]
+    env = _env(tmp_path)
+    procs = [subprocess.Popen([str(EXE), "run", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env, cwd=REPO) for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (o, e) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, o[-2000:] + e[-2000:]
+    assert not _entries_complete(out / "cache")
+    clean = tmp_path / "clean"
+    assert run([*args[:-3], str(clean)]).returncode == 0
+    assert not differences(records(out), records(clean))
+
+
+def test_blender_binary_that_dies_costs_one_job(tmp_path):
+    """--blender PATH: Blender segfaults on one job; that job fails, a new process renders the rest."""
+    shim = tmp_path / "blender"
+    log = tmp_path / "invocations.log"
+    shim.write_text(f"#!/bin/sh\nexec {sys.executable} {REPO / 'tests' / 'pipeline' / 'bpy_as_blender.py'} \"$@\"\n")
+    shim.chmod(shim.stat().st_mode | stat.S_IEXEC)
+    env = _env(tmp_path)
+    env.update(PA_BLENDER_LOG=str(log), PA_BLENDER_CRASH_METHOD="schlick")
+    out = tmp_path / "out"
+    p = run(["--scenes", "spheres", "--methods", "exact", "schlick", "paper-quadratic", "--resolution", RES,
+             "--quiet", "--out", str(out), "--blender", str(shim), "--jobs", "1"], env=env)
+    assert p.returncode == 1, p.stdout[-2000:] + p.stderr[-2000:]
+    by = _by(out)
+    bad = [by[("spheres", "schlick", ps)] for ps in ("beauty", "specular")]
+    assert all(b["status"] == "error" and "signal 11" in b["message"] for b in bad), bad
+    for m in ("exact", "paper-quadratic"):
+        assert all(by[("spheres", m, ps)]["status"] == "ok" for ps in ("beauty", "specular"))
+    assert results(out)["baseline_ok"]
