@@ -54,7 +54,7 @@ def test_bad_members_cost_only_themselves(tmp_path, user_blend):
     assert "Blender crashed (signal 11) while reading" in scenes["crashme.blend"]["error"]
     assert str(crash) in scenes["crashme.blend"]["error"]
     # the crash happened once: no retry on other workers (the worker itself did not die)
-    assert marker.read_text().count("crash") == 1
+    assert len(marker.read_text().splitlines()) == 1
     by = _by(out)
     for s in ("spheres", "good.blend"):
         for m in ("exact", "schlick"):

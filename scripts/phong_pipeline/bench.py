@@ -2,17 +2,19 @@
 
 Runs `phong-approx run` twice as subprocesses on a fresh cache — every built-in scene × every
 method — and prints: the total wall time of the first run; the pure render time of each renderer
-(the sum of its jobs' own times as the render stages measured them: one POV-Ray process per
-scene and pass, Blender's per-job time inside its one batch); the pipeline's overhead, i.e. wall
-time not spent rendering, as a ratio to the pure render time; and the wall time of the unchanged
-re-run, as a ratio to the first. POV-Ray jobs run in parallel (--jobs) and beside the Blender
-batch, so their summed time can exceed the wall time they take: the overhead figure includes that
-gain, and the renderers' own times include what they lose to each other on a shared machine.
+(the sum of its tasks' own times: one POV-Ray process per scene and pass, one Cycles render per
+scene and method in the workers' bpy hosts); the pipeline's overhead, i.e. wall time not spent
+rendering, as a ratio to the pure render time; the wall time of the unchanged re-run, as a ratio
+to the first; the Dask scheduler's own cost per task (no-op tasks through an embedded cluster like
+run's); and the bytes each kind of task sends back to the client. Tasks run ``--jobs`` at a time,
+so the renderers' summed time can exceed the wall time they take: the overhead figure includes
+that gain, and the renderers' own times include what they lose to each other on a shared machine.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -36,6 +38,29 @@ def _run(cmd) -> tuple[float, subprocess.CompletedProcess]:
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True)
     return time.perf_counter() - t0, p
+
+
+def _noop(i):
+    return i
+
+
+def dask_overhead(jobs: int, n: int = 400) -> dict:
+    """The scheduler's own cost per task: ``n`` trivial tasks through an embedded cluster like run's."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as cluster, Client(cluster, set_as_default=False) as client:
+        client.submit(_noop, -1, pure=False).result()  # workers up and warm
+        t0 = time.perf_counter()
+        client.gather([client.submit(_noop, i, pure=False) for i in range(n)])
+        batch = (time.perf_counter() - t0) / n
+        t0 = time.perf_counter()
+        for i in range(n // 4):
+            client.submit(_noop, i, pure=False).result()
+        serial = (time.perf_counter() - t0) / (n // 4)
+    return {"per_task_s": batch, "round_trip_s": serial, "tasks": n}
 
 
 def _total(results: dict, field: str) -> float:
@@ -73,6 +98,7 @@ def main(args) -> int:
     finally:
         if not keep:
             shutil.rmtree(root, ignore_errors=True)
+    over = dask_overhead(args.jobs or os.cpu_count() or 1)
     prov = r1["provenance"]
     pov, bl = prov["render_s"]["povray"], prov["render_s"]["blender"]
     pure = pov + bl
@@ -91,6 +117,8 @@ def main(args) -> int:
         "compare_cpu_s": _total(r1, "compare_s"), "flip_cpu_s": _total(r1, "flip_s"),
         "rerun_wall_s": t2, "rerun_ratio": t2 / t1 if t1 > 0 else None,
         "rerun_rendered": sum(c.get("rendered", 0) for c in r2["provenance"]["counts"].values()),
+        "dask_per_task_s": over["per_task_s"], "dask_round_trip_s": over["round_trip_s"],
+        "transfer_bytes": prov.get("transfer_bytes"),
         "first_exit": p1.returncode, "rerun_exit": p2.returncode, "baseline_ok": r1["baseline_ok"],
     }
     if args.json:
@@ -109,6 +137,12 @@ def main(args) -> int:
           f"{fig['flip_cpu_s']:.2f} s")
     print(f"unchanged re-run               {t2:8.2f} s = {100 * fig['rerun_ratio']:.1f} % of the first run "
           f"(target ≤ 5 %), {fig['rerun_rendered']} renders")
+    print(f"Dask scheduler overhead         {1e3 * over['per_task_s']:7.2f} ms per task in a batch, "
+          f"{1e3 * over['round_trip_s']:.2f} ms for one task's round trip ({over['tasks']} no-op tasks)")
+    for stage, t in (fig["transfer_bytes"] or {}).items():
+        if t.get("tasks"):
+            print(f"  bytes back per {stage:<8} task {t['result_bytes'] / t['tasks'] / 1e3:10.1f} kB "
+                  f"({t['tasks']} tasks)")
     st = fig["stage_s"]
     print("stages (first run): " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
     return 0

@@ -152,8 +152,10 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             sn = node("scene", "scenes", cache.make_key("scene", name=s.name, scene=scenes_mod.scene_key(s.name),
                                                          code=codes["scene"]), s.name)
             s.blend_id = sn.key
-        ex = node("extract", "scene_data", cache.make_key("scene_data", blend=s.blend_id, code=codes["scene_data"],
-                                                          blender=versions.get("bpy")), s.name)
+        source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
+        ex = node("extract", "scene_data", cache.make_key("scene_data", blend=s.blend_id, source=source,
+                                                          code=codes["scene_data"], blender=versions.get("bpy")),
+                  s.name)
         pov = {p: node("povray", "povray", cache.make_key(
             "povray", data=ex.key, pass_name=p, **size, export_code=codes["export_pov"],
             version=versions["povray"], code=codes["render_povray"]), s.name, pass_name=p) for p in PASSES}
@@ -183,7 +185,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             if sn.needed:
                 tasks.append(TaskSpec("scene", [sn.key], "scenes:build_task", (s.name,), "bpy", s.name))
         if ex.needed:
-            tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task", (blend_ref, s.name), "bpy", s.name))
+            tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task", (blend_ref, source), "bpy", s.name))
         for p, n in pov.items():
             if n.needed:
                 tasks.append(TaskSpec("povray", [n.key], "povray:povray_task",

@@ -7,6 +7,8 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   by +1e-3 (its definition changes, its name does not);
 * ``PHONG_APPROX_TEST_BREAK_POV=scene_name``: after the exporter writes that scene's .pov,
   append a syntax error, so that the real POV-Ray fails to parse it.
+* ``PHONG_APPROX_TEST_DIM_POV=scene_name``: the exporter's sidecar records a scale 1 % off, so
+  that scene's POV-Ray reference is 1 % too bright: a baseline that fails numerically.
 * ``PHONG_APPROX_TEST_CRASH=name``: the bpy process that extracts a scene whose source contains
   ``name`` dies of SIGSEGV inside the extraction, as Blender does on some real files.
 """
@@ -44,6 +46,25 @@ def _break_pov(scene_name: str):
     export_pov.write_pov = write_pov
 
 
+def _dim_pov(scene_name: str):
+    import json
+
+    from phong_pipeline import export_pov
+
+    original = export_pov.write_pov
+
+    def write_pov(scene_data, out_dir, pass_name, *a, **kw):
+        res = original(scene_data, out_dir, pass_name, *a, **kw)
+        if scene_name in Path(str(scene_data.get("source"))).name:
+            side = Path(res["ini"]).with_suffix(".json")
+            meta = json.loads(side.read_text())
+            meta["scale"] *= 1.01
+            side.write_text(json.dumps(meta))
+        return res
+
+    export_pov.write_pov = write_pov
+
+
 def _crash(name: str):
     import signal
 
@@ -68,5 +89,7 @@ def install():
         _perturb(os.environ["PHONG_APPROX_TEST_PERTURB"])
     if os.environ.get("PHONG_APPROX_TEST_BREAK_POV"):
         _break_pov(os.environ["PHONG_APPROX_TEST_BREAK_POV"])
+    if os.environ.get("PHONG_APPROX_TEST_DIM_POV"):
+        _dim_pov(os.environ["PHONG_APPROX_TEST_DIM_POV"])
     if os.environ.get("PHONG_APPROX_TEST_CRASH"):
         _crash(os.environ["PHONG_APPROX_TEST_CRASH"])

@@ -1,8 +1,9 @@
 """Records of two runs compared metric for metric.
 
 Cycles is not bit-reproducible run to run: a handful of pixels differ by one float32 ulp (seen:
-≤ 3.6e-7 on ≤ 19 of 3,600 pixels for the same cache key), so metrics agree to ~1e-6 relative, not
-to the last bit. Everything that is not a float must be equal; floats to rel 1e-4 or abs 1e-7.
+≤ 3.6e-7 on ≤ 19 of 3,600 pixels for the same cache key). Metrics of tiny differences move with
+them (seen: a weighted FLIP median 1.546e-4 vs 1.540e-4, the PSNR of `exact` 122.49 vs 122.44 dB),
+so everything that is not a float must be equal, and floats agree to abs 2e-6 or rel 1e-3.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ def records(out: Path) -> dict:
             for x in r["records"]}
 
 
-def differences(a: dict, b: dict, rel=1e-4, abs_=1e-7) -> list:
+def differences(a: dict, b: dict, rel=1e-3, abs_=2e-6) -> list:
     out = []
     if a.keys() != b.keys():
         return [("keys", sorted(set(a) ^ set(b)))]

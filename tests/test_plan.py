@@ -1,0 +1,103 @@
+"""plan.py: every result's key covers exactly the code and versions that make it (no bpy, no renders)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pytest
+from phong_pipeline import cache, config, plan
+
+PIPE = Path(plan.__file__).resolve().parent
+
+
+def _cfg(tmp_path, *extra):
+    p = argparse.ArgumentParser()
+    config.add_arguments(p)
+    return config.from_args(p.parse_args(["--scenes", "spheres", "--methods", "exact", "schlick", "--out",
+                                          str(tmp_path / "out"), *extra]))
+
+
+VERSIONS = {"bpy": "5.0.1", "blender": "5.0.1", "povray": "3.7.0.10"}
+
+
+def _keys(tmp_path, versions=VERSIONS, codes=None, *extra) -> dict:
+    cfg = _cfg(tmp_path, *extra)
+    p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), versions, codes or plan.code_versions())
+    return {(n.stage, n.method, n.pass_name): k for k, n in p.nodes.items()}
+
+
+def _codes_with_edited(monkeypatch, *files) -> dict:
+    """code_versions() as if ``files`` had been edited (their content hash changed)."""
+    real = cache.hash_file
+    edited = {str(Path(f).resolve()) for f in files}
+
+    def fake(path):
+        h = real(path)
+        return ("edited" + h)[:64] if str(Path(path).resolve()) in edited else h
+
+    monkeypatch.setattr(cache, "hash_file", fake)
+    try:
+        return plan.code_versions()
+    finally:
+        monkeypatch.setattr(cache, "hash_file", real)
+
+
+def _changed(a: dict, b: dict) -> set:
+    return {k[0] if k[0] in ("scene", "extract") else k for k in a if a[k] != b[k]}
+
+
+def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_path):
+    cfg = _cfg(tmp_path)
+    p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
+    stages = sorted(t.stage for t in p.tasks)
+    assert stages == sorted(["scene", "extract", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
+    # tasks come in dependency order (an input's task before its consumers)
+    seen = set()
+    for t in p.tasks:
+        for a in t.args:
+            if isinstance(a, plan.Ref) and a.key in p.nodes and p.nodes[a.key].needed:
+                assert a.key in seen, (t.stage, p.nodes[a.key].stage)
+        seen.update(t.nodes)
+
+
+def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
+    base = _keys(tmp_path)
+    codes = _codes_with_edited(monkeypatch, PIPE / "results.py", PIPE / "report.py", PIPE / "cmd_run.py",
+                               PIPE / "executor.py", PIPE / "templates" / "report.html.j2")
+    assert _keys(tmp_path, VERSIONS, codes) == base
+
+
+@pytest.mark.parametrize("edited, changes", [
+    ("scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("blender", "exact", None),
+                       ("blender", "schlick", None)}),
+    ("render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
+    ("export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
+    ("metrics.py", set()),
+])
+def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
+    base = _keys(tmp_path)
+    new = _keys(tmp_path, VERSIONS, _codes_with_edited(monkeypatch, PIPE / edited))
+    got = _changed(base, new)
+    compares = {k for k in got if isinstance(k, tuple) and k[0] == "compare"}
+    assert got - compares == changes
+    # comparisons follow their inputs, and metrics.py is theirs alone
+    assert compares == {k for k in base if k[0] == "compare"}
+
+
+def test_blender_version_invalidates_extraction_and_renders_not_povray_code(tmp_path):
+    base = _keys(tmp_path)
+    new = _keys(tmp_path, {**VERSIONS, "bpy": "5.0.2", "blender": "5.0.2"})
+    got = _changed(base, new)
+    assert {"extract", ("blender", "exact", None), ("blender", "schlick", None)} <= got
+    pov = _keys(tmp_path, {**VERSIONS, "povray": "3.8"})
+    assert _changed(base, pov) - {k for k in base if k[0] == "compare"} == {("povray", None, "beauty"),
+                                                                            ("povray", None, "specular")}
+
+
+def test_slug_is_safe_for_hostile_names():
+    for name in ("../../etc/passwd", "a/b", "x" * 1000, "名前.blend", "\x01\x02", ".hidden", ""):
+        s = plan.slug(name)
+        assert "/" not in s and not s.startswith(".") and len(s) <= 90 and s
+    assert plan.slug("spheres") == "spheres"
+    assert plan.slug("a/b") != plan.slug("a_b")

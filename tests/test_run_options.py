@@ -1,0 +1,100 @@
+"""`phong-approx run`'s options, each seen doing what it says (real runs, tiny renders), and `bench`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import OpenImageIO as oiio
+import pytest
+
+from tests.test_run import EXE, REPO, _env, results, run
+
+ARGS = ["--scenes", "spheres", "--methods", "exact", "schlick", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("opts")
+    out = tmp / "base"
+    p = run([*ARGS, "--resolution", "48x32", "--out", str(out), "--cache", str(tmp / "cache")])
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    return {"tmp": tmp, "out": out, "cache": tmp / "cache", "results": results(out)}
+
+
+def _rec(res, method, pass_name):
+    return next(r for r in res["records"] if r["method"] == method and r["pass"] == pass_name)
+
+
+def test_fail_max_and_fail_flip(base):
+    sch = _rec(base["results"], "schlick", "specular")
+    beauty = _rec(base["results"], "schlick", "beauty")
+    common = [*ARGS, "--resolution", "48x32", "--cache", str(base["cache"])]
+    # a limit just above every value passes, just below the largest fails: the option reads the value
+    worst_max = max(r["max_abs"] for r in base["results"]["records"])
+    p = run([*common, "--out", str(base["tmp"] / "m1"), "--fail-max", f"{worst_max * 1.001:.9g}"])
+    assert p.returncode == 0, p.stderr[-2000:]
+    p = run([*common, "--out", str(base["tmp"] / "m2"), "--fail-max", f"{worst_max * 0.999:.9g}"])
+    assert p.returncode == 1 and "max abs" in p.stderr and "--fail-max" in p.stderr
+    assert sch["max_abs"] <= worst_max
+    p = run([*common, "--out", str(base["tmp"] / "f1"), "--fail-flip", f"{beauty['flip_mean'] * 0.99:.9g}"])
+    assert p.returncode == 1 and "mean FLIP" in p.stderr and "schlick on spheres (beauty)" in p.stderr
+    over = results(base["tmp"] / "f1")["thresholds_exceeded"]
+    assert over and all("(beauty)" in o for o in over)  # FLIP is a beauty-pass figure only
+    p = run([*common, "--out", str(base["tmp"] / "f2"), "--fail-flip", f"{beauty['flip_mean'] * 1.01:.9g}"])
+    assert p.returncode == 0
+
+
+def test_no_report(base):
+    out = base["tmp"] / "norep"
+    p = run([*ARGS, "--resolution", "48x32", "--cache", str(base["cache"]), "--out", str(out), "--no-report"])
+    assert p.returncode == 0
+    assert (out / "results.json").is_file() and (out / "results.csv").is_file()
+    assert not (out / "report").exists()
+    assert (base["out"] / "report" / "index.html").is_file()  # the positive control: without the option
+
+
+def test_resolution_width_keeps_the_frame_shape(base):
+    out = base["tmp"] / "w64"
+    p = run([*ARGS, "--resolution", "64", "--cache", str(base["cache"]), "--out", str(out)])
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = results(out)
+    assert r["scenes"][0]["size"] == [64, 36]  # spheres is 640×360
+    spec = oiio.ImageInput.open(str(out / "renders" / "spheres" / "schlick" / "beauty.exr")).spec()
+    assert (spec.width, spec.height) == (64, 36)
+    assert r["baseline_ok"]
+
+
+def test_antialias_renders_differently(base):
+    out = base["tmp"] / "aa"
+    p = run([*ARGS, "--resolution", "48x32", "--cache", str(base["cache"]), "--out", str(out), "--antialias"])
+    assert p.returncode in (0, 1), p.stderr[-2000:]
+    r = results(out)
+    assert r["settings"]["antialias"] is True
+    assert r["provenance"]["counts"]["blender"]["rendered"] == 2  # not the pixel-centre renders from the cache
+    assert _rec(r, "schlick", "beauty")["mean_abs"] != _rec(base["results"], "schlick", "beauty")["mean_abs"]
+
+
+def test_baseline_that_fails_numerically(tmp_path):
+    out = tmp_path / "out"
+    p = run([*ARGS, "--resolution", "40x30", "--out", str(out)], env=_env(tmp_path, dim_pov="spheres"))
+    assert p.returncode == 1
+    assert "BASELINE FAILED" in p.stderr
+    r = results(out)
+    rows = r["baseline"]["rows"]
+    assert rows and all(x["status"] == "ok" for x in rows)  # every job ran: the numbers fail, not a job
+    assert any(not x["ok"] and x["mean_abs"] > 1e-4 for x in rows)
+    assert r["errors"] == []
+
+
+def test_bench_json(tmp_path):
+    p = subprocess.run([str(EXE), "bench", "--scenes", "spheres", "--methods", "exact", "schlick",
+                        "--resolution", "32x24", "--json"], capture_output=True, text=True, cwd=REPO, timeout=600,
+                       env=_env(tmp_path))
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    fig = json.loads(p.stdout)
+    assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]
+    assert fig["povray_jobs"] == 2 and fig["blender_jobs"] == 2
+    assert fig["rerun_rendered"] == 0
+    assert fig["pure_render_s"] > 0 and fig["total_wall_s"] > fig["rerun_wall_s"] > 0
+    assert fig["overhead_ratio"] is not None
