@@ -138,6 +138,15 @@ def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
     assert not differences(records(out), records(embedded))
 
 
+def test_embedded_cluster_is_silent_unless_verbose(tmp_path):
+    args = ["--scenes", "spheres", "--methods", "exact", "--resolution", "24x16", "--quiet"]
+    quiet = run([*args, "--out", str(tmp_path / "q")])
+    loud = run([*args, "--out", str(tmp_path / "v"), "--verbose"])
+    assert quiet.returncode == 0 and loud.returncode == 0, quiet.stderr[-2000:] + loud.stderr[-2000:]
+    assert "distributed." not in quiet.stderr and quiet.stderr.strip() == ""
+    assert "distributed." in loud.stderr  # the positive control: Dask's own log lines, asked for
+
+
 def test_unreachable_scheduler_exits_2(tmp_path):
     s = socket.socket()
     s.bind(("127.0.0.1", 0))

@@ -122,6 +122,10 @@ def test_unchanged_rerun_renders_nothing_and_threshold_exits_1(shared):
         assert c["rendered"] == 0 and c["failed"] == 0 and c["cached"] == n, (stage, c)
     assert results(out)["baseline_ok"] is True
     assert results(out)["thresholds_exceeded"]
+    # everything cached: no cluster was started (the first run had the embedded one)
+    assert results(out)["provenance"]["cluster"] is None
+    first = results(shared["out"])["provenance"]["cluster"]
+    assert first["scheduler"] == "embedded LocalCluster" and first["workers"] == os.cpu_count()
     # same numbers as the first run
     a = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(shared["out"])["records"]}
     b = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(out)["records"]}
