@@ -19,6 +19,19 @@ apt_install() {
   fi
 }
 
+# apt_install_lib PACKAGE WHY: the same for a library (no command to look for): checked with dpkg.
+apt_install_lib() {
+  dpkg -s "$1" 2>/dev/null | grep -q '^Status: install ok installed' && return 0
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "setup: installing $1 from Debian's packages ($2)" >&2
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$1" >/dev/null
+  else
+    echo "error: the library package $1 is not installed ($2). Install it: sudo apt-get install $1" >&2
+    exit 2
+  fi
+}
+
 if [ "${1:-}" = "--browser" ]; then
   apt_install chromium chromium "for the report's browser test"
   exit 0
@@ -36,6 +49,11 @@ fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 
 apt_install povray povray "POV-Ray 3.7, the exact reference renderer"
+# shader exports and `phong-approx cost`: compile GLSL/HLSL to SPIR-V, optimise and count it, run GL headless
+apt_install glslangValidator glslang-tools "to compile the GLSL and HLSL exports"
+apt_install spirv-opt spirv-tools "to optimise and count the exports' SPIR-V"
+apt_install_lib libegl1 "headless EGL for the GLSL exports' GL harness"
+apt_install_lib libgl1-mesa-dri "Mesa's llvmpipe, the GL device without a GPU"
 # bubblewrap confines each POV-Ray job to its folder (POV-Ray 3.7's own restrictions are not
 # enforced by Debian's build); without it jobs run unconfined, so a non-root user is only told.
 if ! command -v bwrap >/dev/null 2>&1; then

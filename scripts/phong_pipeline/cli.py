@@ -20,6 +20,8 @@ COMMANDS = {
     "scenes": "phong_pipeline.scenes",
     "run": "phong_pipeline.run",
     "bench": "phong_pipeline.bench",
+    "export": "phong_pipeline.shader_export.cmd",
+    "cost": "phong_pipeline.cost",
 }
 
 # one-line help, kept here so that `--help` imports nothing heavy
@@ -30,6 +32,8 @@ HELPS = {
     "scenes": "list the built-in scenes",
     "run": "render scenes in Blender and POV-Ray, compare, write results and report",
     "bench": "benchmark the pipeline: render time, overhead, unchanged re-run",
+    "export": "the methods as GLSL, HLSL, C or MaterialX, generated from their definitions",
+    "cost": "benchmark every method against exact: GLSL on the GL device, C, SPIR-V, Cycles",
 }
 
 

@@ -182,8 +182,11 @@ def _num(v, digits=3):
     return f"{v:.{digits}e}" if abs(v) < 1e-2 or abs(v) >= 1e4 else f"{v:.{digits + 1}g}"
 
 
-def write_report(out: Path, results: dict, records: list[dict], scenes, paths: dict) -> Path:
-    """Render ``out/report/index.html`` (plus img/ and plots/ beside it); returns its path."""
+def write_report(out: Path, results: dict, records: list[dict], scenes, paths: dict, cost_json=None) -> Path:
+    """Render ``out/report/index.html`` (plus img/ and plots/ beside it); returns its path.
+
+    ``cost_json``: a `phong-approx cost --out` result (default: ``out/cost.json`` when it exists)
+    adds the cost-versus-error chart to the plots."""
     import jinja2
 
     out = Path(out)
@@ -224,6 +227,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
         scene_views.append(sv)
 
     plots = cached_plots(rep / "plots", results, records)
+    plots = plots + cost_plot(rep / "plots", Path(cost_json) if cost_json else out / "cost.json")
     (out / "plots").mkdir(parents=True, exist_ok=True)
     for p in plots:
         shutil.copy2(rep / "plots" / p["file"], out / "plots" / p["file"])
@@ -242,3 +246,76 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     html = tpl.render(results=results, scenes=scene_views, table=table, plots=plots, data=data,
                       gains=metrics.HEATMAP_GAINS, passes=PASSES)
     return cache.atomic_write_text(rep / "index.html", html)
+
+
+# --- cost against error (`phong-approx cost`) ----------------------------------------------------
+
+COST_AXES = (("glsl_ns", "GLSL ns/eval"), ("c_ns", "C ns/eval (-O2)"), ("spirv_ops", "SPIR-V instructions"),
+             ("cycles_s", "Cycles render time of the group"))
+
+
+def pareto_front(points: list[tuple[str, float, float]]) -> list[str]:
+    """Names of the (name, cost, error) points no other point beats on both (≤ both, < one)."""
+    front = []
+    for name, c, e in points:
+        if not any((c2 <= c and e2 <= e) and (c2 < c or e2 < e) for _, c2, e2 in points):
+            front.append(name)
+    return front
+
+
+def cost_chart(cost: dict, path: Path) -> Path:
+    """Max abs error (models core) against each measured cost ratio to exact, Pareto front marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = cost["methods"]
+    floor = 0.5 * min([r["max_abs_error"] for r in rows if r["max_abs_error"]] or [1e-3])
+    fig, axes = plt.subplots(2, 2, figsize=(9.6, 7.0), dpi=110)
+    for ax, (key, label) in zip(axes.ravel(), COST_AXES, strict=True):
+        pts = [(r["id"], r["ratio_to_exact"][key], r["max_abs_error"]) for r in rows
+               if r["ratio_to_exact"].get(key) is not None and r["max_abs_error"] is not None]
+        front = set(pareto_front(pts))
+        for name, c, e in pts:
+            on = name in front
+            ax.scatter([c], [max(e, floor)], s=46 if on else 22, color="C3" if on else "C0",
+                       edgecolor="black" if on else "none", zorder=3, marker="*" if e == 0 else "o")
+            ax.annotate(name + (" (error 0)" if e == 0 else ""), (c, max(e, floor)), fontsize=7,
+                        xytext=(4, 3), textcoords="offset points")
+        fp = sorted((c, max(e, floor)) for name, c, e in pts if name in front)
+        if fp:
+            ax.step([p[0] for p in fp], [p[1] for p in fp], where="post", color="C3", lw=1, alpha=0.7,
+                    label="Pareto front")
+            ax.legend(fontsize=7, frameon=False)
+        ax.axvline(1.0, color="grey", lw=0.8, ls=":")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{label}, ratio to exact")
+        ax.set_ylabel("max abs error")
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Cost against error, measured on {cost['device']}", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def cost_plot(plot_dir: Path, cost_json: Path) -> list[dict]:
+    """The report's entry for the cost chart, made from ``cost_json``; none when there is no such file."""
+    import sys
+
+    if not cost_json.is_file():
+        return []
+    try:
+        cost = json.loads(cost_json.read_text())
+        cost_chart(cost, plot_dir / "cost_error.png")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        print(f"report: warning: {cost_json} is not a `phong-approx cost` result ({e}); no cost chart",
+              file=sys.stderr)
+        return []
+    return [{"file": "cost_error.png", "title": "Cost against error",
+             "caption": f"From {cost_json.name} (phong-approx cost, measured on {cost['device']}): each method's "
+                        "max abs error (models core) against its cost as a ratio to exact; the Pareto front "
+                        "in red."}]
