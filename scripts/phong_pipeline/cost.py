@@ -7,8 +7,9 @@ built from the exports, see ``cost_kernels`` and ``shader_export.gl``):
   EGL: Mesa's llvmpipe without a GPU), median of the repeats, each over ≥ ``--evaluations`` points;
 * ``c_ns``: ns per evaluation of the exported C function at ``-O2`` in an auto-vectorisable loop;
 * ``spirv_ops`` / ``spirv_transcendental``: SPIR-V instructions after ``spirv-opt -O``;
-* ``cycles_s``: the render time the method's node group adds in Cycles (median over the repeats,
-  the same scene without the groups subtracted) on a plane of ``--cycles-size``² pixels with
+* ``cycles_s``: the render time the method's node group adds in Cycles: CPU seconds of the
+  render (the least over the repeats: the run least disturbed by other work on the machine) less
+  those of the same scene with a one-node group, on a plane of ``--cycles-size``² pixels with
   ``--cycles-lights`` evaluations per pixel, 1 sample; ``cycles_extra_s`` is that minus exact's.
 
 ``ratio_to_exact`` divides each by exact's figure from the same run. The exports keep Cycles' safe
@@ -46,7 +47,8 @@ def add_arguments(p):
     p.add_argument("--cycles-size", type=int, default=1024, metavar="PX", help="Cycles render size (default 1024)")
     p.add_argument("--cycles-lights", type=int, default=8, metavar="L",
                    help="group evaluations per pixel in Cycles (default 8)")
-    p.add_argument("--cycles-repeats", type=int, default=3, metavar="R", help="Cycles repeats (default 3)")
+    p.add_argument("--cycles-repeats", type=int, default=3, metavar="R",
+                   help="Cycles repeats, least CPU time taken (default 3)")
 
 
 def _methods(ids) -> list[models.Method]:
@@ -116,19 +118,20 @@ def measure(args) -> dict:
     spv_plain = cost_kernels.spirv_counts(methods, safe=False)
     cy = cycles_times(methods, args.cycles_size, args.cycles_lights, args.cycles_repeats)
     med = statistics.median
-    base_cy = med(cy["times"]["baseline"])
+    base_cy = min(cy["cpu"]["baseline"])
     rows = []
     for m in methods:
-        total = med(cy["times"][m.id])
+        total = min(cy["cpu"][m.id])
         rows.append({
             "id": m.id, "title": m.title, "max_abs_error": errors[m.id],
             "glsl_ns": med(g[m.id]), "c_ns": med(c[m.id]),
             "spirv_ops": spv[m.id]["total"], "spirv_transcendental": spv[m.id]["transcendental"],
             "spirv_division": spv[m.id]["division"],
-            "cycles_s": total - base_cy, "cycles_render_s": total,
+            "cycles_s": total - base_cy, "cycles_render_cpu_s": total,
             "unguarded": {"glsl_ns": med(g_plain[m.id]), "c_ns": med(c_plain[m.id]),
                           "spirv_ops": spv_plain[m.id]["total"]},
-            "repeats": {"glsl_ns": g[m.id], "c_ns": c[m.id], "cycles_render_s": cy["times"][m.id]},
+            "repeats": {"glsl_ns": g[m.id], "c_ns": c[m.id], "cycles_cpu_s": cy["cpu"][m.id],
+                        "cycles_wall_s": cy["wall"][m.id]},
         })
     ex = rows[0]
     for r in rows:
@@ -141,7 +144,7 @@ def measure(args) -> dict:
         "settings": {"evaluations": args.evaluations, "repeats": args.repeats, "cflags": list(tools.CFLAGS),
                      "cycles_size": args.cycles_size, "cycles_lights": args.cycles_lights,
                      "cycles_repeats": args.cycles_repeats, "blender": cy["blender"], "cpus": os.cpu_count()},
-        "glsl_harness_ns": med(harness), "cycles_baseline_s": base_cy,
+        "glsl_harness_ns": med(harness), "cycles_baseline_cpu_s": base_cy,
         "methods": rows,
     }
 

@@ -6,10 +6,12 @@ A camera-filling plane whose material evaluates the add-on's specular group (``P
 Specular: <id>``, one node per op of the method's program) once per "light": L cosines made from the
 UV (two math nodes each, so Cycles cannot fold them into constants), n from the UV too (1 to 1000),
 the L results summed into an Emission. The *baseline* material is the same without the groups (it
-sums the cosines). Cycles CPU, 1 sample, no bounces. Every variant is rendered once to warm up,
+evaluates a one-node group instead). Cycles CPU, 1 sample, no bounces. Every variant is rendered once to warm up,
 then the repeats go round-robin over the variants so that drift on a shared machine hits all
-alike. Prints JSON: ``{"blender", "size", "lights", "repeats", "times": {variant: [s, ...]}}``
-with the variants ``"baseline"`` and each method id.
+alike. Each render's CPU time (all of Blender's threads, ``time.process_time``) is recorded beside
+its wall time: on a machine shared with other work, CPU time is what the render itself consumed.
+Prints JSON: ``{"blender", "size", "lights", "repeats", "cpu": {variant: [s, ...]}, "wall": {...}}``
+with the variants ``"baseline"`` (a one-node group: Cos·N) and each method id.
 """
 
 from __future__ import annotations
@@ -35,8 +37,21 @@ def _math(nt, op, a, b=None, c=None):
     return m.outputs[0]
 
 
+def _baseline_group():
+    """The harness's stand-in for a method: Cos, N -> Specular = Cos * N (one node)."""
+    import bpy
+
+    tree = bpy.data.node_groups.new("cost baseline", "ShaderNodeTree")
+    tree.interface.new_socket("Cos", in_out="INPUT", socket_type="NodeSocketFloat")
+    tree.interface.new_socket("N", in_out="INPUT", socket_type="NodeSocketFloat")
+    tree.interface.new_socket("Specular", in_out="OUTPUT", socket_type="NodeSocketFloat")
+    gi, go = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    tree.links.new(_math(tree, "MULTIPLY", gi.outputs["Cos"], gi.outputs["N"]), go.inputs["Specular"])
+    return tree
+
+
 def _material(name: str, lights: int, group_tree):
-    """The shading-heavy material; ``group_tree`` None gives the baseline. Returns (material, groups)."""
+    """The shading-heavy material, one group node per light. Returns (material, group nodes)."""
     import bpy
 
     mat = bpy.data.materials.new(name)
@@ -53,15 +68,12 @@ def _material(name: str, lights: int, group_tree):
     for k in range(lights):
         a, b = 0.05 + 0.5 * k / max(lights - 1, 1), 0.55 - 0.5 * k / max(lights - 1, 1)
         cos = _math(nt, "MULTIPLY_ADD", u, -a, _math(nt, "MULTIPLY_ADD", v, -b, 1.0))  # 1 − a·u − b·v
-        if group_tree is not None:
-            g = nt.nodes.new("ShaderNodeGroup")
-            g.node_tree = group_tree
-            nt.links.new(cos, g.inputs["Cos"])
-            nt.links.new(n, g.inputs["N"])
-            groups.append(g)
-            val = g.outputs["Specular"]
-        else:
-            val = _math(nt, "MULTIPLY", cos, n)  # the inputs used as the groups use them
+        g = nt.nodes.new("ShaderNodeGroup")
+        g.node_tree = group_tree
+        nt.links.new(cos, g.inputs["Cos"])
+        nt.links.new(n, g.inputs["N"])
+        groups.append(g)
+        val = g.outputs["Specular"]
         acc = val if acc is None else _math(nt, "ADD", acc, val)
     em = nt.nodes.new("ShaderNodeEmission")
     nt.links.new(acc, em.inputs["Strength"])
@@ -100,30 +112,30 @@ def measure(methods, size: int, lights: int, repeats: int) -> dict:
     from phong_approx.blender import nodes
 
     scene, plane = _scene(size)
-    base, _ = _material("baseline", lights, None)
-    mat, groups = _material("method", lights, nodes.ensure_specular_group(methods[0]))
-    plane.data.materials.append(base)
+    trees = {"baseline": _baseline_group()}
+    trees.update({m: nodes.ensure_specular_group(m) for m in methods})
+    mat, groups = _material("cost", lights, trees["baseline"])
+    plane.data.materials.append(mat)
 
-    def render(variant: str) -> float:
-        if variant == "baseline":
-            plane.material_slots[0].material = base
-        else:
-            plane.material_slots[0].material = mat
-            tree = nodes.ensure_specular_group(variant)
-            for g in groups:
-                g.node_tree = tree
-        t0 = time.perf_counter()
+    def render(variant: str) -> tuple[float, float]:
+        for g in groups:  # every variant is a swap of the same group nodes' tree: the same sync work
+            g.node_tree = trees[variant]
+        w0, c0 = time.perf_counter(), time.process_time()
         bpy.ops.render.render(write_still=False)
-        return time.perf_counter() - t0
+        return time.process_time() - c0, time.perf_counter() - w0
 
-    variants = ["baseline", *methods]
+    variants = list(trees)
     for v in variants:
         render(v)  # warm-up: kernels and the variant's shader
-    times = {v: [] for v in variants}
+    cpu = {v: [] for v in variants}
+    wall = {v: [] for v in variants}
     for _ in range(repeats):
         for v in variants:
-            times[v].append(render(v))
-    return {"blender": bpy.app.version_string, "size": size, "lights": lights, "repeats": repeats, "times": times}
+            c, w = render(v)
+            cpu[v].append(c)
+            wall[v].append(w)
+    return {"blender": bpy.app.version_string, "size": size, "lights": lights, "repeats": repeats,
+            "cpu": cpu, "wall": wall}
 
 
 def main(argv=None) -> int:

@@ -152,6 +152,11 @@ def export(methods=None, max_errors=None) -> str:
     return mx.writeToXmlString(document(methods, max_errors))
 
 
+def own_nodedefs(doc) -> list:
+    """The nodedefs of ``doc`` itself (``getNodeDefs()`` also lists the data library's)."""
+    return [c for c in doc.getChildren() if c.getCategory() == "nodedef"]
+
+
 def stdlib():
     """MaterialX's standard data libraries, as shipped in the pinned wheel."""
     import MaterialX as mx
@@ -167,7 +172,7 @@ def check(doc, lib=None) -> list[str]:
     doc.setDataLibrary(lib)
     ok, msg = doc.validate()
     problems = [] if ok else [msg.strip()]
-    for ng in doc.getNodeGraphs():
+    for ng in [c for c in doc.getChildren() if c.getCategory() == "nodegraph"]:
         for node in ng.getNodes():
             if node.getNodeDef() is None:
                 problems.append(f"{ng.getName()}/{node.getName()}: no stdlib nodedef for <{node.getCategory()}>")
@@ -195,7 +200,7 @@ def generate(doc, target: str, lib=None) -> dict[str, str]:
     ctx = mx_gen.GenContext(gen)
     ctx.registerSourceCodeSearchPath(mx.getDefaultDataSearchPath())
     out = {}
-    for nd in doc.getNodeDefs():
+    for nd in own_nodedefs(doc):
         inst = doc.addNode(nd.getNodeString(), "inst_" + nd.getName(), "float")
         inst.setNodeDefString(nd.getName())
         try:
