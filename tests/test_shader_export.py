@@ -177,22 +177,24 @@ def mx_glsl_function(pixel_source: str) -> str:
     return "\n".join(keep) + "\n"
 
 
-def six_decimals(m: models.Method) -> models.Method:
-    """``m`` with its constants as MaterialX 1.39.5's GLSL generator writes them: "%f", 6 decimals."""
-    ops = tuple(models.Op(o.out, o.op, tuple(a if isinstance(a, str) else float(f"{common.f32(a):.6f}") for a in o.args))
-                for o in m.ops)
-    return models.Method(m.id, m.title, ops, m.output)
+def test_materialx_constants_survive_its_generators_six_decimals():
+    # MaterialX's generators print constants as "%f": 2^-100 (eq. (2)'s clamp) would become 0.000000
+    assert f"{models.T_MIN:.6f}" == "0.000000" and not mtlx.printable(models.T_MIN)
+    consts = {a for m in models.METHODS.values() for o in m.ops for a in o.args if not isinstance(a, str)}
+    consts |= {mtlx.LOG2E, mtlx.LN2, mtlx.FLT_MAX}
+    assert any(not mtlx.printable(c) for c in consts)
+    for c in consts:
+        num, den = mtlx.exact_ratio(c)
+        assert mtlx.printable(num) and mtlx.printable(den), c
+        assert np.float32(num) / np.float32(den) == np.float32(c), c
 
 
 def test_materialx_generated_glsl_matches_numpy_on_llvmpipe(ctx):
-    # MaterialX's GLSL generator prints every constant input with 6 decimals (T_MIN = 2^-100 becomes
-    # 0.000000, the refits' coefficients lose digits): its code is held to numpy evaluating the
-    # same program with those printed constants; the .mtlx document itself keeps them exactly
     lib = mtlx.stdlib()
     doc = mtlx.document()
     code = mtlx.generate(doc, "glsl", lib)
-    assert "0.000000" in code[mtlx.nodedef_name("refit-3")]  # the rounding this test accounts for
-    t, n = grid(32)
+    assert "1267650600228229401496703205376.0" in code[mtlx.nodedef_name("refit-3")]  # 2^100: T_MIN = 1 / 2^100
+    t, n = grid()
     worst = {}
     for m in IDS:
         nd = mtlx.nodedef_name(m)
@@ -200,14 +202,12 @@ def test_materialx_generated_glsl_matches_numpy_on_llvmpipe(ctx):
         funcs = mx_glsl_function(code[nd])
         funcs += f"float call_{fn}(float c, float k) {{ float r; {fn}(c, k, r); return r; }}\n"
         got = gl.evaluate(ctx, funcs, f"call_{fn}", t, n)
-        printed = six_decimals(models.get(m))
-        err = np.abs(got - models.evaluate(printed, t.astype(np.float64), n.astype(np.float64)))
-        # ln(a)*1.442695 and exp(a*0.693147) stand for log2 and exp2: their error is log2's bound again
-        # plus the printed log2(e) (rel. 3e-7) times |x|
-        tol = 2 * precision.allowed_error(printed, t, n) + 1e-6
+        err = np.abs(got - ref64(m, t, n))
+        # ln(a)*log2(e) and exp(a*ln 2) stand for log2 and exp2: log2's bound again, and a rounding more
+        tol = 2 * precision.allowed_error(m, t, n) + 1e-6
         worst[m] = float(err.max())
         assert np.all(err <= tol), (m, float(err.max()))
-    print("\nMaterialX GLSL (6-decimal constants) on llvmpipe, max |GLSL − numpy|:", worst)
+    print("\nMaterialX's generated GLSL on llvmpipe, max |GLSL - numpy|:", worst)
 
 
 def test_cli_export_writes_each_language(tmp_path):

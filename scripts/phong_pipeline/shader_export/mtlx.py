@@ -7,6 +7,8 @@ stdlib nodes only, one small group of nodes per ``Op`` of the method's program:
 * ``fma`` is ``multiply`` then ``add``; ``lt`` and ``select`` are ``ifgreater``;
 * ``log2(a)`` is ``ln(a > 0 ? a : 1)·log2(e)`` and ``exp2(a)`` is ``exp(a·ln 2)`` (MaterialX has
   neither), which keeps Cycles' safe log2 (0 for a ≤ 0) and rounds within float32 precision;
+* constants that MaterialX's generators would print inexactly (see :func:`printable`) are a
+  ``divide`` of two exactly printed numbers;
 * ``div``, ``sqrt``, ``acos`` and ``pow`` keep their safe semantics with ``ifequal``/``max``/``clamp``,
   and for ``pow`` the sign and zero cases computed as in the GLSL export (``pow`` of a negative
   base is undefined in GLSL, one of MaterialX's targets).
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from phong_approx.core import models
 
 from . import clike, common
@@ -37,6 +40,28 @@ def nodegraph_name(method_id: str) -> str:
     return f"NG_{common.function_name(method_id)}_float"
 
 
+def printable(v: float) -> bool:
+    """Whether "%f" (6 decimals) gives back the float32 constant ``v``.
+
+    MaterialX 1.39.5's shader generators print every constant input that way: 2^-100 (the x
+    prologue's clamp, eq. (2)) would become 0 and most coefficients would lose digits. A constant
+    that does not survive it is written as ``divide(C, 2^k)``, C an integer below 2^24: both print
+    exactly and the quotient is the float32 constant exactly.
+    """
+    return float(np.float32(f"{common.f32(v):.6f}")) == common.f32(v)
+
+
+def exact_ratio(v: float) -> tuple[float, float]:
+    """(C, 2^k) with C an integer, |C| < 2^24, and C / 2^k == v in float32 exactly."""
+    m, e = math.frexp(common.f32(v))  # v = m·2^e, 0.5 <= |m| < 1, 24 significant bits
+    num, k = m * 2.0**24, 24 - e
+    while k > 0 and num == int(num) and int(num) % 2 == 0:
+        num, k = num / 2, k - 1
+    if k < 0:  # |v| >= 2^24: an integer, which printable() accepts; kept for completeness
+        return v, 1.0
+    return num, 2.0**k
+
+
 class _Graph:
     """Adds stdlib nodes to one nodegraph; operands are node names, interface names or constants."""
 
@@ -49,8 +74,12 @@ class _Graph:
             inp.setInterfaceName(a[1])
         elif isinstance(a, str):
             inp.setNodeName(a)
-        else:
+        elif printable(a):
             inp.setValueString(common.literal(a))
+        else:  # see printable(): an integer over a power of two, both printed exactly
+            num, den = exact_ratio(a)
+            c = self.node("divide", f"{node.getName()}_{port}_c", in1=num, in2=den)
+            inp.setNodeName(c)
 
     def node(self, category: str, name: str, **ports) -> str:
         n = self.ng.addNode(category, name, "float")
