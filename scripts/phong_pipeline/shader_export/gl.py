@@ -2,7 +2,7 @@
 
 Without a GPU this is Mesa's llvmpipe (Debian ``libegl1`` + ``libgl1-mesa-dri``); on a machine with
 one, the same code runs on it. :func:`evaluate` runs a function over given float32 inputs (the
-numbers check); :func:`time_function` measures ns per evaluation (the cost benchmark). A dispatch is
+numbers check); :class:`TimedKernel` measures ns per evaluation (the cost benchmark). A dispatch is
 limited to 65,535 groups per dimension, so work is laid out in two dimensions.
 """
 
@@ -95,7 +95,8 @@ def evaluate_methods(ctx, methods, t, n, max_errors=None) -> dict[str, np.ndarra
 
 # Each invocation evaluates PER_INVOCATION points: its own n (log-spaced over [1, 1000], as materials
 # differ between pixels) and cosines stepping through [0.5, 1] (the lit part of a highlight). The
-# harness adds one add for the cosine and one for the sum per evaluation, the same for every method.
+# harness adds, per evaluation, the cosine's step (an add, a fract, a multiply-add) and the sum's add,
+# the same for every method; `phong-approx cost` times it alone as ``glsl_harness_ns``.
 TIME_MAIN = """
 layout(local_size_x = {local}) in;
 layout(std430, binding = 0) writeonly buffer Out {{ float v_out[]; }};

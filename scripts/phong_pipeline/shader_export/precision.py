@@ -5,8 +5,9 @@ them, e.g. ``log2`` to an absolute 2^-21 on [0.5, 2] and ``cos`` to an absolute 
 and llvmpipe uses that freedom. x = n*log2(cos gamma) (eq. (2)) multiplies log2's error by n, so
 for large n a conforming driver may differ from numpy by far more than a float32 rounding. This
 module computes, from a method's ``Op`` program, the bound a conforming implementation keeps to:
-for each transcendental op, its allowed error times the sensitivity of the output to its value
-(a central difference in float64), plus float32 rounding of the result. The tests hold the GL
+for each transcendental op, how far the output moves (float64) when that op's value moves by its
+allowed error either way, summed, plus float32 rounding of the result. ``acos`` is held to the
+same absolute 2^-11 as ``cos`` (the spec lets it inherit its error from ``atan``'s, which is looser). The tests hold the GL
 results to that bound and show that it still catches a wrong coefficient.
 """
 
