@@ -140,6 +140,26 @@ def test_hlsl_compiles_to_spirv_with_glslang_hlsl_front_end(tmp_path):
         tools.glslang(src.replace("fmod(b, 2.0)", "mod(b, 2.0)"), "frag", hlsl_front_end=True)
 
 
+def test_hlsl_through_spirv_matches_numpy_on_llvmpipe(ctx):
+    # the HLSL export, compiled by glslang's HLSL front end, run as SPIR-V (GL_ARB_gl_spirv) on the GL device
+    t, n = grid()
+    worst = {}
+    for m in IDS:
+        got = gl.evaluate_spirv(ctx, tools.hlsl_spirv([m], common.function_name(m)), t, n)
+        err = np.abs(got - ref64(m, t, n))
+        worst[m] = float(err.max())
+        assert np.all(err <= precision.allowed_error(m, t, n)), (m, worst[m])
+    print(f"\nHLSL (SPIR-V) on {gl.renderer(ctx)}: max |HLSL − numpy|:", worst)
+    # the safe semantics survive the HLSL spelling too (fmod, asfloat)
+    for m in SAFE_PROBES:
+        got = gl.evaluate_spirv(ctx, tools.hlsl_spirv([m], common.function_name(m.id)), PROBE_T, PROBE_N)
+        w = models.evaluate(m, PROBE_T, PROBE_N)
+        assert np.array_equal(np.isinf(got), np.isinf(w)) and not np.isnan(got).any(), (m.id, got, w)
+        fin = np.isfinite(w)
+        tol = precision.allowed_error(m, PROBE_T, PROBE_N)[fin] + 1e-5 * np.abs(w[fin])
+        assert np.all(np.abs(got[fin] - w[fin]) <= tol), (m.id, got, w)
+
+
 def test_materialx_validates_and_generates_glsl_and_osl():
     lib = mtlx.stdlib()
     doc = mtlx.document()

@@ -146,3 +146,91 @@ class TimedKernel:
     def release(self) -> None:
         self.out.release()
         self.cs.release()
+
+
+# --- SPIR-V (e.g. the HLSL export compiled by glslang) through GL_ARB_gl_spirv -----------------
+
+HLSL_EVAL_MAIN = """
+[[vk::binding(0)]] StructuredBuffer<float> t_in;
+[[vk::binding(1)]] StructuredBuffer<float> n_in;
+[[vk::binding(2)]] RWStructuredBuffer<float> v_out;
+[numthreads({local}, 1, 1)]
+void main(uint3 id : SV_DispatchThreadID)
+{{
+    v_out[id.x] = {call}(t_in[id.x], n_in[id.x]);
+}}
+"""
+
+
+def _gl_functions():
+    """The few GL 4.6 / ARB_gl_spirv entry points moderngl does not wrap, from EGL."""
+    import ctypes
+
+    egl = ctypes.CDLL("libEGL.so.1")
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    u, i, vp = ctypes.c_uint, ctypes.c_int, ctypes.c_void_p
+    sig = {
+        "glCreateShader": (u, u), "glShaderBinary": (None, i, ctypes.POINTER(u), u, vp, i),
+        "glSpecializeShaderARB": (None, u, ctypes.c_char_p, u, vp, vp),
+        "glGetShaderiv": (None, u, u, ctypes.POINTER(i)), "glGetShaderInfoLog": (None, u, i, vp, ctypes.c_char_p),
+        "glCreateProgram": (u,), "glAttachShader": (None, u, u), "glLinkProgram": (None, u),
+        "glGetProgramiv": (None, u, u, ctypes.POINTER(i)), "glUseProgram": (None, u),
+        "glDispatchCompute": (None, u, u, u), "glMemoryBarrier": (None, u),
+        "glDeleteShader": (None, u), "glDeleteProgram": (None, u),
+    }
+    out = {}
+    for name, (res, *args) in sig.items():
+        p = egl.eglGetProcAddress(name.encode())
+        if not p:
+            raise GLError(f"the GL driver has no {name}")
+        out[name] = ctypes.CFUNCTYPE(res, *args)(p)
+    return out
+
+
+def evaluate_spirv(ctx, spirv: bytes, t, n) -> np.ndarray:
+    """Run a SPIR-V compute module (entry ``main``, local size LOCAL; float buffers at bindings 0 = t,
+    1 = n, 2 = result) on the GL device through GL_ARB_gl_spirv, at every float32 pair."""
+    import ctypes
+
+    if "GL_ARB_gl_spirv" not in ctx.extensions:
+        raise GLError(f"{renderer(ctx)} does not load SPIR-V (no GL_ARB_gl_spirv)")
+    f = _gl_functions()
+    t = np.ascontiguousarray(t, dtype=np.float32).ravel()
+    n = np.ascontiguousarray(n, dtype=np.float32).ravel()
+    groups = -(-t.size // LOCAL)
+    if groups > MAX_GROUPS:
+        raise ValueError(f"at most {MAX_GROUPS * LOCAL} points per call")
+    pad = groups * LOCAL - t.size
+    tp, np_ = np.pad(t, (0, pad), constant_values=1.0), np.pad(n, (0, pad), constant_values=1.0)
+    status = ctypes.c_int()
+    sh = f["glCreateShader"](0x91B9)  # GL_COMPUTE_SHADER
+    f["glShaderBinary"](1, (ctypes.c_uint * 1)(sh), 0x9551, spirv, len(spirv))  # SHADER_BINARY_FORMAT_SPIR_V
+    f["glSpecializeShaderARB"](sh, b"main", 0, None, None)
+    f["glGetShaderiv"](sh, 0x8B81, ctypes.byref(status))  # GL_COMPILE_STATUS
+    if not status.value:
+        log = ctypes.create_string_buffer(4096)
+        f["glGetShaderInfoLog"](sh, 4096, None, log)
+        f["glDeleteShader"](sh)
+        raise GLError(f"the GL driver rejected the SPIR-V module: {log.value.decode(errors='replace')}")
+    prog = f["glCreateProgram"]()
+    f["glAttachShader"](prog, sh)
+    f["glLinkProgram"](prog)
+    f["glGetProgramiv"](prog, 0x8B82, ctypes.byref(status))  # GL_LINK_STATUS
+    bufs = [ctx.buffer(tp.tobytes()), ctx.buffer(np_.tobytes()), ctx.buffer(reserve=tp.nbytes)]
+    try:
+        if not status.value:
+            raise GLError("the GL driver could not link the SPIR-V module")
+        for k, b in enumerate(bufs):
+            b.bind_to_storage_buffer(k)
+        f["glUseProgram"](prog)
+        f["glDispatchCompute"](groups, 1, 1)
+        f["glMemoryBarrier"](0xFFFFFFFF)
+        f["glUseProgram"](0)
+        ctx.finish()
+        return np.frombuffer(bufs[2].read(), dtype=np.float32)[: t.size].copy()
+    finally:
+        for b in bufs:
+            b.release()
+        f["glDeleteProgram"](prog)
+        f["glDeleteShader"](sh)

@@ -122,6 +122,22 @@ def glslang(source: str, stage: str, out_spv: Path | None = None, hlsl_front_end
     return out_spv
 
 
+def hlsl_spirv(methods, call: str, max_errors=None) -> bytes:
+    """The HLSL export around a compute entry point (gl.HLSL_EVAL_MAIN) calling ``call``, compiled by
+    glslang's HLSL front end to SPIR-V: the module gl.evaluate_spirv runs."""
+    from . import gl
+
+    methods = common.resolve(methods)
+    src = hlsl.export(methods, max_errors or dict.fromkeys((m.id for m in methods), None))
+    src += gl.HLSL_EVAL_MAIN.format(local=gl.LOCAL, call=call)
+    with tempfile.TemporaryDirectory(prefix="phong-hlsl-") as d:
+        src_path, spv = Path(d) / "eval.hlsl", Path(d) / "eval.spv"
+        src_path.write_text(src)
+        _run([tool("glslangValidator"), "-D", "-e", "main", "-S", "comp", "-V", "-o", str(spv), str(src_path)],
+             "glslangValidator -D on the HLSL export")
+        return spv.read_bytes()
+
+
 def spirv_opt(spv: Path, out: Path) -> Path:
     _run([tool("spirv-opt"), "-O", str(spv), "-o", str(out)], "spirv-opt -O")
     _run([tool("spirv-val"), str(out)], "spirv-val")
