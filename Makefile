@@ -7,7 +7,7 @@ PYBIN   := $(VENV)/bin
 OUT     ?= out
 JOBS    ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: setup compare test lint addon bench clean
+.PHONY: setup compare test lint addon bench cost clean
 
 $(STAMP): requirements.lock pyproject.toml scripts/setup.sh
 	scripts/setup.sh
@@ -38,6 +38,10 @@ test: setup $(BSTAMP) $(BPYLTS)
 
 bench: setup
 	$(PYBIN)/phong-approx bench --jobs $(JOBS)
+
+# what each method costs here (GLSL, C, SPIR-V, Cycles): $(OUT)/cost.json, which `make compare`'s report charts
+cost: setup
+	$(PYBIN)/phong-approx cost --out $(OUT)
 
 addon: setup
 	$(PYBIN)/python scripts/build_addon.py --out dist

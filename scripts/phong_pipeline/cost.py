@@ -104,7 +104,8 @@ def cycles_times(methods, size: int, lights: int, repeats: int) -> dict:
 
 
 def _ratio(v, ref):
-    return None if v is None or ref in (None, 0) else v / ref
+    """v / ref; None when exact's own figure is not positive (a net Cycles time lost in noise)."""
+    return None if v is None or ref is None or ref <= 0 else v / ref
 
 
 def measure(args) -> dict:

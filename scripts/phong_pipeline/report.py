@@ -309,8 +309,14 @@ def cost_plot(plot_dir: Path, cost_json: Path) -> list[dict]:
     if not cost_json.is_file():
         return []
     try:
-        cost = json.loads(cost_json.read_text())
-        cost_chart(cost, plot_dir / "cost_error.png")
+        text = cost_json.read_text()
+        cost = json.loads(text)
+        # redrawn only when the cost result or this code changed (an unchanged re-run stays fast)
+        key = cache.hash_obj({"cost": text, "code": Path(__file__).read_text()})
+        stamp = plot_dir / "cost_error.key"
+        if not ((plot_dir / "cost_error.png").is_file() and stamp.is_file() and stamp.read_text() == key):
+            cost_chart(cost, plot_dir / "cost_error.png")
+            cache.atomic_write_text(stamp, key)
     except (OSError, ValueError, KeyError, TypeError) as e:
         print(f"report: warning: {cost_json} is not a `phong-approx cost` result ({e}); no cost chart",
               file=sys.stderr)
