@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import errno
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -252,7 +253,7 @@ def main(args) -> int:
             raise _disk_error(e, f"the renders under --out {str(cfg.out)!r}") from None
         timings["publish"] = time.perf_counter() - t0
     except DiskError as e:
-        print(f"phong-approx run: error: {e}", file=__import__("sys").stderr)
+        print(f"phong-approx run: error: {e}", file=sys.stderr)
         return 1
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
@@ -269,8 +270,6 @@ def main(args) -> int:
 
 
 def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
-    import sys
-
     results = build()
     report_error = None
     try:

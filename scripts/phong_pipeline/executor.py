@@ -48,7 +48,8 @@ class Executor:
         from distributed import Client
 
         _quiet_dask(self.cfg.verbose)
-        dask.config.set({"distributed.admin.tick.limit": "1h", "distributed.worker.daemon": False})
+        # a long Cycles render keeps a worker's thread busy: not a reason for Dask to complain
+        dask.config.set({"distributed.admin.tick.limit": "1h"})
         t0 = time.perf_counter()
         if self.cfg.scheduler:
             addr = self.cfg.scheduler
@@ -146,6 +147,7 @@ class Executor:
             workers, why = self.route(spec.needs)
             if workers is not None and not workers:
                 on_done(spec, None, f"no worker can run {spec.stage} tasks: {why}")
+                self.progress.advance(_STAGE_LABEL[spec.stage], note=spec.label)
                 continue
             args = [resolve(a) for a in spec.args]
             fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
