@@ -335,17 +335,21 @@ def set_params(material, **kw) -> None:
 
 
 def material_lights(material) -> list:
-    """The light objects driving a Phong Approx material, in light order."""
+    """The light objects driving a Phong Approx material, in light order.
+
+    Read from the "Light Vector" driver, whose target is the light *object* (several objects may
+    share one light datablock, so the colour driver's Light target cannot tell them apart).
+    """
     nt = _require(material)
     out = []
     for g in _light_nodes(nt, LIGHT_NODE):
-        path = g.inputs["Light Color"].path_from_id() + ".default_value"
+        path = g.inputs["Light Vector"].path_from_id() + ".default_value"
         ob = None
         if nt.animation_data is not None:
             fc = nt.animation_data.drivers.find(path, index=0)
             if fc is not None and fc.driver.variables:
-                light = fc.driver.variables[0].targets[0].id
-                ob = next((o for o in bpy.data.objects if o.data == light), None)
+                target = fc.driver.variables[0].targets[0].id
+                ob = target if isinstance(target, bpy.types.Object) else None
         out.append(ob)
     return out
 

@@ -167,8 +167,12 @@ def _ensure(name: str, kind: str, method: models.Method, spec, build) -> bpy.typ
         return tree
     if tree is None:
         tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    else:
-        tree.nodes.clear()  # rebuild in place: same datablock, users keep pointing at it
+    return _rebuild(tree, kind, method, spec, build, digest)
+
+
+def _rebuild(tree, kind, method, spec, build, digest) -> bpy.types.ShaderNodeTree:
+    """Regenerate ``tree`` in place: same datablock, users keep pointing at it."""
+    tree.nodes.clear()
     _sync_interface(tree, spec)
     build(tree, method)
     tree[PROP_VERSION] = GROUP_VERSION
@@ -417,16 +421,20 @@ def upgrade_groups() -> list[str]:
     """Rebuild in place every outdated Phong Approx group of the file; returns their names.
 
     Groups of methods this add-on does not know are left as they are (they still render).
+    Every tree is rebuilt itself, whatever its name: copies such as ``"Phong Approx: exact.001"``
+    (appended or duplicated groups) included.
     """
-    ensure = {"specular": ensure_specular_group, "specular-vector": ensure_specular_vector_group,
-              "phong": ensure_phong_group}
+    how = {"specular": (SPECULAR_INTERFACE, _build_specular),
+           "specular-vector": (SPECULAR_VECTOR_INTERFACE, _build_specular_vector),
+           "phong": (PHONG_INTERFACE, _build_phong)}
     done = []
     for tree in list(bpy.data.node_groups):
         kind, mid = tree.get(PROP_KIND), tree.get(PROP_METHOD)
-        if kind not in ensure or mid not in models.METHODS or tree.library is not None:
+        if kind not in how or mid not in models.METHODS or tree.library is not None \
+                or tree.bl_idname != "ShaderNodeTree":
             continue
         digest = method_digest(models.METHODS[mid], kind)
         if needs_rebuild(tree.get(PROP_VERSION), tree.get(PROP_DIGEST), digest):
-            ensure[kind](mid)
+            _rebuild(tree, kind, models.METHODS[mid], *how[kind], digest)
             done.append(tree.name)
     return done

@@ -34,6 +34,12 @@ Conventions (see also ``povray/README.md``):
   (max over materials of ambient·max(pigment) + Σ lights max(colour)·(diffuse·max(pigment) + phong),
   or Σ max(colour)·phong for the specular pass). Every light and the ambient light are divided by S,
   and :func:`phong_pipeline.render_povray.load_image` multiplies back.
+* Untrusted input (:func:`check_scene`, run first): names reach the SDL only as one-line ``//``
+  comment bodies encoded by :func:`phong_pipeline.untrusted.sdl_comment`, never as identifiers or
+  strings, so no name can add to or change the scene. A value that is not finite (camera, light,
+  material, vertex, normal), a zero normal, an index out of range or a scale that overflows is an
+  :class:`ExportError` naming the object; zero-area triangles (invisible in both renderers) and objects
+  without triangles are left out; phong_size is clamped to N_MIN = 2^-10 as the node groups do.
 """
 
 from __future__ import annotations
@@ -43,8 +49,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .untrusted import display_name, sdl_comment
+
 PASSES = ("beauty", "specular")
 ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
+N_MIN = 2.0**-10  # the node groups' clamp of n (addon/blender/nodes.py N_MIN): same highlight for n <= 0
 
 
 class ExportError(Exception):
@@ -159,13 +168,14 @@ def lights_sdl(scene_data: dict, scale: float) -> str:
     for li in scene_data["lights"]:
         col = np.asarray(li["color"], dtype=np.float64) / scale
         if li["type"] == "POINT":
-            out.append(f"light_source {{ {_vec(b2p(li['location']))} color rgb {_vec(col)} }}  // {li['name']}")
+            out.append(f"light_source {{ {_vec(b2p(li['location']))} color rgb {_vec(col)} }}"
+                       f"  // {sdl_comment(li['name'])}")
         elif li["type"] == "SUN":
             d = np.asarray(li["direction"], dtype=np.float64)
             out.append(f"light_source {{ {_vec(b2p(d * 1000.0))} color rgb {_vec(col)} parallel "
-                       f"point_at <0, 0, 0> }}  // {li['name']} (sun)")
+                       f"point_at <0, 0, 0> }}  // {sdl_comment(li['name'])} (sun)")
         else:
-            raise ExportError(f"light {li['name']!r}: unsupported type {li['type']}")
+            raise ExportError(f"light {display_name(li['name'])}: unsupported type {display_name(li['type'])}")
     return "\n".join(out) + "\n"
 
 
@@ -173,7 +183,7 @@ def finish_sdl(m: dict, pass_name: str) -> str:
     amb, dif = (0.0, 0.0) if pass_name == "specular" else (m["ambient"], m["diffuse"])
     return (
         f"finish {{ ambient rgb <{amb:.9g}, {amb:.9g}, {amb:.9g}> emission rgb <0, 0, 0> "
-        f"diffuse {dif:.9g} brilliance 1 phong {m['phong']:.9g} phong_size {m['phong_size']:.9g} "
+        f"diffuse {dif:.9g} brilliance 1 phong {m['phong']:.9g} phong_size {max(m['phong_size'], N_MIN):.9g} "
         f"specular 0 roughness {ROUGHNESS} metallic 0 reflection {{ 0 }} crand 0 }}"
     )
 
@@ -235,17 +245,20 @@ def keep_smooth_normals(verts, faces, normals, nidx):
 def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
     """One object as mesh2 (world space; per-face texture from the texture_list)."""
     faces = np.asarray(obj["faces"])
-    normals, nidx = keep_smooth_normals(np.asarray(obj["vertices"], dtype=np.float64), faces,
-                                        obj["normals"], obj["normal_indices"])
-    verts = b2p(obj["vertices"])
-    norms = b2p(normals)
+    vco = np.asarray(obj["vertices"], dtype=np.float64)
     mats = np.asarray(obj["material"])
+    nidx = np.asarray(obj["normal_indices"])
+    keep = _nonzero_area(vco, faces)
+    faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
+    normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
+    verts = b2p(vco)
+    norms = b2p(normals)
     used = sorted(set(int(i) for i in np.unique(mats)))
     local = {g: k for k, g in enumerate(used)}
     tex = ",\n    ".join(texture_sdl(scene_data["materials"][g], pass_name) for g in used)
     fi = np.column_stack([faces, [local[int(g)] for g in mats]])
     return (
-        f"// object {obj['name']}\nmesh2 {{\n"
+        f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
         f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
         f"  normal_vectors {{ {len(norms)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
         f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
@@ -254,6 +267,74 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
         f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
         f"  no_shadow\n}}\n"
     )
+
+
+def _nonzero_area(verts, faces) -> np.ndarray:
+    """Triangles with an area (POV-Ray drops the others itself; extraction already does)."""
+    if len(faces) == 0:
+        return np.zeros(0, dtype=bool)
+    p = verts[faces]
+    area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
+    return area2 > 1e-14 * max(1.0, float(np.max(np.abs(verts))) ** 2)
+
+
+# --- untrusted input -------------------------------------------------------------------------
+
+def _finite(what: str, values) -> None:
+    try:
+        a = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ExportError(f"{what}: not a number ({display_name(values)})") from None
+    if not np.all(np.isfinite(a)):
+        raise ExportError(f"{what}: value not finite (NaN or infinite)")
+
+
+def _indices(what: str, idx, shape_tail, bound: int) -> np.ndarray:
+    a = np.asarray(idx)
+    if a.size and (a.dtype.kind not in "iu" or a.shape[1:] != shape_tail):
+        raise ExportError(f"{what}: expected integer indices of shape (N, {', '.join(map(str, shape_tail))})")
+    if a.size and (a.min() < 0 or a.max() >= bound):
+        raise ExportError(f"{what}: index out of range [0, {bound})")
+    return a
+
+
+def check_scene(scene_data: dict) -> None:
+    """Refuse what POV-Ray would misread or Blender would render differently (module doc)."""
+    cam = scene_data["camera"]
+    cname = f"camera {display_name(cam.get('name', '?'))}"
+    for k in ("matrix", "lens", "sensor_width", "sensor_height", "shift_x", "shift_y", "ortho_scale",
+              "clip_start"):
+        if k in cam:
+            _finite(f"{cname} {k}", cam[k])
+    f = cam["ortho_scale"] if cam["type"] == "ORTHO" else cam["lens"]
+    if not f > 0:
+        raise ExportError(f"{cname}: {'ortho_scale' if cam['type'] == 'ORTHO' else 'lens'} must be positive")
+    for li in scene_data["lights"]:
+        lname = f"light {display_name(li.get('name', '?'))}"
+        _finite(f"{lname} color", li["color"])
+        _finite(f"{lname} position", li.get("location", li.get("direction")))
+    for m in scene_data["materials"]:
+        mname = f"material {display_name(m.get('name'))}"
+        for k in ("pigment", "ambient", "diffuse", "phong", "phong_size"):
+            _finite(f"{mname} {k}", m[k])
+    n_mat = len(scene_data["materials"])
+    for o in scene_data["objects"]:
+        oname = f"object {display_name(o.get('name', '?'))}"
+        v = np.asarray(o["vertices"], dtype=np.float64).reshape(-1, 3) if len(o["vertices"]) else np.zeros((0, 3))
+        _finite(f"{oname} vertices", v)
+        faces = _indices(f"{oname} faces", o["faces"], (3,), len(v))
+        n = np.asarray(o["normals"], dtype=np.float64)
+        _finite(f"{oname} normals", n)
+        nidx = _indices(f"{oname} normal_indices", o["normal_indices"], (3,), len(n))
+        mats = _indices(f"{oname} material", np.asarray(o["material"]).reshape(-1, 1), (1,), n_mat)
+        if not (len(faces) == len(nidx) == len(mats)):
+            raise ExportError(f"{oname}: {len(faces)} faces, {len(nidx)} normal triples, {len(mats)} materials")
+        if len(faces) and np.any(np.linalg.norm(n[np.unique(nidx)], axis=-1) < 1e-12):
+            raise ExportError(f"{oname}: a zero-length normal")
+    for p in PASSES:
+        if not np.isfinite(pass_scale(scene_data, p)):
+            raise ExportError(f"scene {display_name(scene_data.get('scene', '?'))}: values too large to "
+                              f"export (the {p} pass' scale overflows)")
 
 
 # --- files -----------------------------------------------------------------------------------
@@ -299,12 +380,14 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
     width, height = int(width), int(height)
     if width < 1 or height < 1:
         raise ValueError(f"image size {width}x{height}: must be positive")
+    check_scene(scene_data)
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     scale = pass_scale(scene_data, pass_name)
     src = scene_data.get("source", "?")
     parts = [
-        f"// phong-approx export of {src} (scene {scene_data.get('scene', '?')}), pass {pass_name}\n"
+        f"// phong-approx export of {sdl_comment(src)} (scene {sdl_comment(scene_data.get('scene', '?'))}), "
+        f"pass {pass_name}\n"
         f"// Blender (x, y, z) -> POV-Ray <x, z, y>; values scaled by 1/{scale:.9g} (multiply back on load)\n",
         "#version 3.7;\n",
         f"global_settings {{ assumed_gamma 1.0 ambient_light rgb {_vec([1.0 / scale] * 3)} }}\n",
@@ -313,7 +396,9 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
         lights_sdl(scene_data, scale),
     ]
     for obj in scene_data["objects"]:
-        parts.append(mesh_sdl(obj, scene_data, pass_name))
+        if np.any(_nonzero_area(np.asarray(obj["vertices"], dtype=np.float64).reshape(-1, 3),
+                                np.asarray(obj["faces"]).reshape(-1, 3))):
+            parts.append(mesh_sdl(obj, scene_data, pass_name))
     pov = out / f"{pass_name}.pov"
     ini = out / f"{pass_name}.ini"
     pov.write_text("".join(parts))

@@ -16,7 +16,10 @@
   ``res["confined"]`` says whether it was). The exported SDL reads and writes no file besides its
   output image anyway.
 * :func:`load_image` ``(path)`` → float32 (H, W, 3): the 16-bit PNG through OpenImageIO, times the
-  scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535).
+  scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535). A missing
+  or unreadable sidecar, or a scale that is not a finite number ≥ 1, is a :class:`SidecarError`
+  naming the file (without it the image's values are unknown; it never defaults to 1).
+* Messages name the scene through :func:`phong_pipeline.untrusted.display_name` (one line, quoted).
 * :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
 """
 
@@ -34,9 +37,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .untrusted import display_name
+
 
 class PovrayMissing(Exception):
     """No povray executable (message says how to install it)."""
+
+
+class SidecarError(OSError):
+    """A POV-Ray image without a usable ``<stem>.json`` (its scale): the message names the file."""
 
 
 def povray_exe() -> str:
@@ -98,9 +107,9 @@ def _scene_name(job: Path, ini: Path) -> str:
     meta = ini.with_suffix(".json")
     try:
         d = json.loads(meta.read_text())
-        return str(d.get("scene") or d.get("source") or job.name)
+        return display_name(d.get("scene") or d.get("source") or job.name)
     except (OSError, ValueError):
-        return job.name
+        return display_name(job.name)
 
 
 def _bwrap_args(job: Path, exe: str) -> list[str]:
@@ -183,14 +192,26 @@ def load_image(path) -> np.ndarray:
     if inp is None:
         raise OSError(f"{p}: cannot read image: {oiio.geterror()}")
     try:
+        spec = inp.spec()  # read while the file is open: the spec belongs to the ImageInput
+        height, width = spec.height, spec.width
         px = inp.read_image(0, 0, 0, 3, "float")
     finally:
         inp.close()
     if px is None:
         raise OSError(f"{p}: cannot read pixels")
-    img = np.asarray(px, dtype=np.float32).reshape(inp.spec().height, inp.spec().width, -1)[..., :3]
-    scale = 1.0
-    meta = p.with_suffix(".json")
-    if meta.is_file():
-        scale = float(json.loads(meta.read_text()).get("scale", 1.0))
-    return (img * np.float32(scale)).astype(np.float32)
+    img = np.asarray(px, dtype=np.float32).reshape(height, width, -1)[..., :3]
+    return (img * np.float32(image_scale(p))).astype(np.float32)
+
+
+def image_scale(png) -> float:
+    """The scale S of a POV-Ray image, from its sidecar ``<stem>.json`` (module doc)."""
+    meta = Path(png).with_suffix(".json")
+    try:
+        scale = json.loads(meta.read_text())["scale"]
+    except FileNotFoundError:
+        raise SidecarError(f"{meta}: missing (the scale of {Path(png).name} is recorded there)") from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SidecarError(f"{meta}: no readable scale ({type(e).__name__}: {e})") from None
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not np.isfinite(scale) or scale < 1:
+        raise SidecarError(f"{meta}: scale {scale!r} is not a finite number >= 1")
+    return float(scale)
