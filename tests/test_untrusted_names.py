@@ -49,7 +49,7 @@ def test_blender_keeps_the_hostile_names():
 @pytest.mark.parametrize("pass_name", export_pov.PASSES)
 def test_hostile_names_render_the_users_scene(pass_name):
     out, res = hostile_run()
-    plain, hostile = res["files"]["plain"], res["files"]["hostile"]
+    hostile = res["files"]["hostile"]
     assert hostile["povray"][pass_name]["ok"], hostile["povray"][pass_name]["message"]
     assert hostile["blender"]["ok"], hostile["blender"]["message"]
     assert len(hostile["objects"]) == 2 and len(hostile["lights"]) == 2 and len(hostile["materials"]) == 2

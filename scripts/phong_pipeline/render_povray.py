@@ -212,6 +212,6 @@ def image_scale(png) -> float:
         raise SidecarError(f"{meta}: missing (the scale of {Path(png).name} is recorded there)") from None
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise SidecarError(f"{meta}: no readable scale ({type(e).__name__}: {e})") from None
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not np.isfinite(scale) or scale < 1:
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not np.isfinite(scale) or scale < 1:
         raise SidecarError(f"{meta}: scale {scale!r} is not a finite number >= 1")
     return float(scale)
