@@ -188,6 +188,7 @@ def test_phong_group_matches_povray_formula(version, tmp_path_factory, addon_zip
     f = facts(out, "shade.json")
     assert f["light_names"] == ["Point", "Sun"]  # the area light was skipped …
     assert len(f["warnings"]) == 1 and "'Area'" in f["warnings"][0]  # … with a warning naming it
+    assert f["shaded"] == list(models.METHODS)  # the full group of every method, not a sample
     for mid in f["shaded"]:
         ch = read_exr(out / f"shade_{mid}.exr")
         P, N = rgb(ch, "P").astype(np.float64), rgb(ch, "N").astype(np.float64)
@@ -267,7 +268,11 @@ def test_assign_material(version, tmp_path_factory, addon_zip):
     assert f["assign"] == ["FINISHED"]
     m = f["material"]
     assert m["is_phong"] and m["name"] == "Phong Approx Paint" and m["lights"] == ["Lamp"]
-    assert m["camera_materials"] == []  # the selected camera was skipped
+    # the selected camera and curve were skipped, and a warning names them
+    assert m["curve_materials"] == [] and m["curve_data_materials"] == 0
+    warn = [r for r in f["assign_reports"] if r.startswith("Warning:")]
+    assert len(warn) == 1 and "skipped non-mesh: " in warn[0], f["assign_reports"]
+    assert sorted(warn[0].split("skipped non-mesh: ")[1].split(", ")) == ["Path", "cam"]
     assert m["params"]["method"] == "schlick"
     assert np.allclose(m["params"]["pigment"], (0.7, 0.3, 0.2), atol=1e-6)
     assert m["params"]["phong_size"] == pytest.approx(mapping.roughness_to_phong_size(0.3), rel=1e-6)

@@ -95,16 +95,26 @@ def main():
     light = bpy.data.objects.new("Lamp", light_data)
     light.location = (2.0, 1.0, 5.0)
     scene.collection.objects.link(light)
+    # a curve (it can hold materials, unlike the camera) is selected too: both must be skipped, named
+    path = bpy.data.objects.new("Path", bpy.data.curves.new("Path", "CURVE"))  # no bevel: renders nothing
+    scene.collection.objects.link(path)
     for ob in scene.objects:
-        ob.select_set(ob in (sphere, cam))
+        ob.select_set(ob in (sphere, cam, path))
     bpy.context.view_layer.objects.active = sphere
-    facts["assign"] = op_result(bpy.ops.phong_approx.assign_material, method="schlick")
+    import contextlib
+    import io
+
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):  # Blender prints an operator's reports there
+        facts["assign"] = op_result(bpy.ops.phong_approx.assign_material, method="schlick")
+    facts["assign_reports"] = [ln for ln in printed.getvalue().splitlines() if ln.strip()]
     mat = sphere.active_material
     facts["material"] = {
         "name": mat.name, "is_phong": materials.is_phong_material(mat),
         "params": materials.material_params(mat), "lights": [o.name for o in materials.material_lights(mat)],
         "expected_phong_size": mapping.roughness_to_phong_size(0.3), "preview": materials.get_preview(mat),
-        "camera_materials": [s.material.name for s in cam.material_slots] if hasattr(cam, "material_slots") else [],
+        "curve_materials": [s.material.name if s.material else None for s in path.material_slots],
+        "curve_data_materials": len(path.data.materials),
     }
     facts["groups_after_assign"] = group_census()
     common.render_to(scene, os.path.join(a.out, "approx.exr"))

@@ -3,7 +3,7 @@
 usage: python scenario_shading.py --zip ZIP --out DIR [--eevee]
 Scene: a smooth sphere and a back-facing plane (its normal points away from the camera), an
 orthographic camera, a point light and a sun, one material built by build_material. Renders
-<out>/shade_<method>.exr (Combined + AOVs P, N, specular, x) for two methods, and with
+<out>/shade_<method>.exr (Combined + AOVs P, N, specular, x) for every method, and with
 --eevee the same scene in EEVEE (<out>/shade_eevee.exr). Then degenerate inputs for every
 method (<out>/edge_<method>.exr): light at the shaded point, n = −3 and n = 0, zero-length sun
 vector, light from behind (cos γ ≤ 0). <out>/shade.json holds the light and camera data the
@@ -139,10 +139,11 @@ def main():
     add_aov_taps(mat)
     sphere.data.materials.append(mat)
     plane.data.materials.append(mat)
-    shaded = ["schlick", "exact"]
+    shaded = list(importlib.import_module(pkg.__name__ + ".core.models").METHODS)
     for mid in shaded:
         materials.set_method(mat, mid)
         common.render_to(scene, os.path.join(a.out, f"shade_{mid}.exr"))
+    materials.set_method(mat, "exact")  # EEVEE is compared with Cycles' exact render
     if a.eevee:
         scene.render.engine = common.engine_eevee()
         scene.eevee.taa_render_samples = 1
