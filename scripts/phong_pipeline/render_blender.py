@@ -128,6 +128,19 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
         r.filepath = str(output)
 
 
+def _rendered_objects(scene) -> list:
+    """scene.objects and the originals of every instance the depsgraph makes (instanced collections,
+    particles, geometry nodes): extraction walks those instances, so Cycles must see them converted."""
+    import bpy
+
+    out = {ob.as_pointer(): ob for ob in scene.objects}
+    for inst in bpy.context.evaluated_depsgraph_get().object_instances:
+        ob = inst.object.original
+        if inst.is_instance and ob.as_pointer() not in out:
+            out[ob.as_pointer()] = ob
+    return list(out.values())
+
+
 def prepare_scene(method_id: str, warnings: list) -> list:
     """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
     import bpy
@@ -157,7 +170,7 @@ def prepare_scene(method_id: str, warnings: list) -> list:
         converted[key] = out
         return out
 
-    for ob in scene.objects:
+    for ob in _rendered_objects(scene):
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
