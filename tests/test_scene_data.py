@@ -149,6 +149,15 @@ def test_embedded_scripts_do_not_run_when_a_file_is_opened():
     assert res["embedded_script_ran"] is False
 
 
+@pytest.mark.parametrize("mode,ran", [("plain", True), ("guarded", False)])
+def test_embedded_scripts_do_not_run_even_with_auto_run_enabled(tmp_path, mode, ran):
+    """With the user's preference "Auto Run Python Scripts" ON, a plain open runs the file's registered
+    script (the positive control: the threat is real here) and ``scene_data.open_blend`` does not."""
+    p = suite.run_script(suite.HERE / "autorun_check.py", mode, tmp_path)
+    assert f"ran={ran}" in p.stdout.splitlines(), p.stdout[-2000:]
+    assert (tmp_path / "user.blend.script-ran").exists() is ran
+
+
 def test_objects_crossing_the_clip_range_are_warned_about(user):
     near = dict(user, camera=dict(user["camera"], clip_start=9.0))
     msgs = scene_data.clip_warnings(near)
