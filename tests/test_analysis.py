@@ -50,9 +50,42 @@ EXPECTED_HOLDS = {
 def test_claim_shape_and_verdicts(claims):
     assert set(claims) == set(EXPECTED_HOLDS)
     for cid, c in claims.items():
-        assert set(c) == {"id", "paper", "recomputed", "holds", "note"}
+        assert set(c) == {"id", "paper", "recomputed", "tolerance", "relation", "holds", "note"}
         assert isinstance(c["holds"], bool) and c["note"]
         assert c["holds"] is EXPECTED_HOLDS[cid], cid
+
+
+def _leaves(v):
+    if isinstance(v, dict):
+        return [x for k in v for x in _leaves(v[k])]
+    if isinstance(v, list | tuple):
+        return [x for e in v for x in _leaves(e)]
+    return [v]
+
+
+def test_every_verdict_comes_from_paper_recomputed_and_tolerance(claims):
+    """One rule for all: the verdict is recomputed here from the three values, and it moves with them."""
+    for cid, c in claims.items():
+        assert all(isinstance(x, int | float) for x in _leaves(c["paper"])), cid  # numbers, not prose
+        assert analysis.verdict(c["paper"], c["recomputed"], c["tolerance"], c["relation"]) is c["holds"], cid
+        # the paper's own value always agrees with itself; a tolerance covering the gap flips a "no"
+        assert analysis.verdict(c["paper"], c["paper"], 0.0, c["relation"]), cid
+        if not c["holds"] and not any(isinstance(x, bool) for x in _leaves(c["paper"])):
+            assert analysis.verdict(c["paper"], c["recomputed"], 1e12, c["relation"]), cid
+
+
+def test_verdict_rule():
+    v = analysis.verdict
+    assert v(0.0154, 0.01545, 1e-4) and not v(0.0154, 0.0156, 1e-4)
+    assert v(0.05, 0.04, 0.0, "<=") and not v(0.05, 0.1, 0.0, "<=")
+    assert v(1000.0, 2000.0, 0.0, ">=") and not v(1000.0, 13.7, 0.0, ">=")
+    assert v({"a": 1.0}, {"a": 1.0, "extra": 99.0}, 0.0)  # only the paper's statements are judged
+    assert not v({"a": 1.0, "b": 2.0}, {"a": 1.0, "b": 2.5}, {"a": 0.0, "b": 0.1})
+    assert v([1.0, 2.0], [1.0, 2.05], [0.0, 0.1]) and not v([1.0, 2.0], [1.1, 2.0], [0.0, 0.1])
+    assert v(True, True, 0) and not v(True, False, 0)
+    assert not v(1.0, float("nan"), 1.0)
+    with pytest.raises(ValueError):
+        v(1.0, 1.0, 0.0, "~")
 
 
 def test_x_edge():
@@ -180,8 +213,9 @@ def test_chebyshev_claims(claims):
 
 def test_other_claims(claims):
     assert claims["blooming-edge"]["recomputed"] == pytest.approx(-8.0, abs=1e-9)
-    assert claims["second-derivatives"]["recomputed"] == {"f1''": 2 * F1[2], "f2''": 2 * F2[2]}
-    assert claims["omega-fit"]["recomputed"] == {"Omega(0)": 1.0, "Omega(-1)": 0.5}
+    assert claims["second-derivatives"]["recomputed"] == {"f1''": 2 * F1[2], "f2''": 2 * F2[2],
+                                                          "f1'' - f2''": 2 * F1[2] - 2 * F2[2]}
+    assert claims["omega-fit"]["recomputed"] == {"A": -0.5, "B": 1.0, "Omega(0)": 1.0, "Omega(-1)": 0.5}
 
 
 def test_method_table(table):

@@ -73,9 +73,36 @@ def _argmax(fun, lo: float, hi: float, points: int = 200_001) -> tuple[float, fl
     return best_v, best_x
 
 
-def _agrees(paper: float, ours: float, unit: float) -> bool:
-    """The paper's printed value agrees with ours to within one unit of its last printed digit."""
-    return abs(paper - ours) <= unit * (1 + 1e-9)
+RELATIONS = ("=", "<=", ">=")
+
+
+def verdict(paper, recomputed, tolerance, relation: str = "=") -> bool:
+    """Whether a claim holds, the same rule for every claim.
+
+    ``paper`` is what the paper states, as numbers (a number, a list, or a dict of them; a bool for a
+    yes/no statement); every one of its leaves is checked against the leaf of ``recomputed`` at the
+    same place (``recomputed`` may hold more, shown but not judged): ``=`` |r − p| ≤ tol, ``<=`` (the
+    paper gives a bound) r ≤ p + tol, ``>=`` r ≥ p − tol; bools must be equal. ``tolerance`` is one
+    number or the structure of ``paper`` (one per leaf), usually one unit of the last printed digit.
+    """
+    if relation not in RELATIONS:
+        raise ValueError(f"relation {relation!r}: expected one of {RELATIONS}")
+    if isinstance(paper, dict):
+        return all(verdict(v, recomputed[k], tolerance[k] if isinstance(tolerance, dict) else tolerance,
+                           relation) for k, v in paper.items())
+    if isinstance(paper, list | tuple):
+        if len(paper) != len(recomputed):
+            raise ValueError(f"claim compares {len(paper)} values with {len(recomputed)}")
+        tols = tolerance if isinstance(tolerance, list | tuple) else [tolerance] * len(paper)
+        return all(verdict(p, r, t, relation) for p, r, t in zip(paper, recomputed, tols, strict=True))
+    if isinstance(paper, bool) or isinstance(recomputed, bool):
+        return bool(paper) == bool(recomputed) and isinstance(recomputed, bool)
+    p, r, t = float(paper), float(recomputed), float(tolerance) * (1 + 1e-9)
+    if not (math.isfinite(p) and math.isfinite(r)):
+        return False
+    if relation == "=":
+        return abs(r - p) <= t
+    return r <= p + t if relation == "<=" else r >= p - t
 
 
 def method_value(method_id: str, x, n) -> np.ndarray:
@@ -91,8 +118,10 @@ def error_curve(method_id: str, x, n: float) -> np.ndarray:
 
 # --- the paper's claims ------------------------------------------------------------------------
 
-def _claim(cid, paper, recomputed, holds, note) -> dict:
-    return {"id": cid, "paper": paper, "recomputed": recomputed, "holds": bool(holds), "note": note}
+def _claim(cid, paper, recomputed, tolerance, note, relation: str = "=") -> dict:
+    """One claim; its verdict by :func:`verdict` from the paper's value, ours and the tolerance."""
+    return {"id": cid, "paper": paper, "recomputed": recomputed, "tolerance": tolerance, "relation": relation,
+            "holds": verdict(paper, recomputed, tolerance, relation), "note": note}
 
 
 def _lambert():
@@ -116,7 +145,7 @@ def claims() -> list[dict]:
 
     # n's range
     out.append(_claim(
-        "n-range", [0.0, 1.0], [1.0, 1000.0], False,
+        "n-range", [0.0, 1.0], [1.0, 1000.0], 0.0,
         "The paper says n 'varies in diapason from 0 to 1', then 'the maximal value of n is 1000' and uses "
         "n ≥ 2; it is cos γ that lies in [0, 1]. We use n ∈ [1, 1000] (epicentre claims: n ∈ [2, 1000]).",
     ))
@@ -129,35 +158,33 @@ def claims() -> list[dict]:
                      for n in ns])
     xe_direct = ns * np.log2(np.cos(g_edge))
     out.append(_claim(
-        "epicentre-edge", "x_edge = log2(((n−1)/n)^(n/2)) at γ = arctg(1/√(n−1))",
+        # the paper: the edge is at γ = arctg(1/√(n−1)) with x_edge = log2(((n−1)/n)^(n/2)), i.e. no difference
+        "epicentre-edge", {"max_angle_diff": 0.0, "max_x_diff": 0.0},
         {"max_angle_diff": float(np.max(np.abs(infl - g_edge))),
-         "max_x_diff": float(np.max(np.abs(xe_direct - x_edge(ns))))},
-        np.max(np.abs(infl - g_edge)) < 1e-9 and np.max(np.abs(xe_direct - x_edge(ns))) < 1e-9,
+         "max_x_diff": float(np.max(np.abs(xe_direct - x_edge(ns))))}, 1e-9,
         "Holds for every n in 2..1000 (the derivation via cos(arctg a) = 1/√(1+a²) is right). The paper calls "
         "this γ a 'cusp'; it is the inflection point of cos^n γ. We define the epicentre as x ∈ [x_edge(n), 0].",
     ))
     out.append(_claim(
-        "edge-n2", -1.0, float(x_edge(2.0)), _agrees(-1.0, float(x_edge(2.0)), 1e-12),
+        "edge-n2", -1.0, float(x_edge(2.0)), 1e-12,
         "x_edge(2) = log2(1/2) = −1 exactly.",
     ))
     e1000 = float(x_edge(1000.0))
     out.append(_claim(
-        "edge-n1000", -0.722, e1000, _agrees(-0.722, e1000, 0.001),
+        "edge-n1000", -0.722, e1000, 0.001,
         f"x_edge(1000) = 500·log2(0.999) = {e1000:.5f}, which rounds to −0.722.",
     ))
     lim = -1.0 / (2.0 * LN2)
     big = float(x_edge(1e9))
     out.append(_claim(
-        "edge-limit", 0.0, float(0.5 * np.log2((1e9 - 1) / 1e9)), True,
+        "edge-limit", 0.0, float(0.5 * np.log2((1e9 - 1) / 1e9)), 1e-8,
         "The paper's limit (log2 cos γ_edge → 0 as n → ∞) is true but beside the point: the quantity that "
         f"matters, n·log2 cos γ_edge, tends to −1/(2 ln 2) = {lim:.5f} (x_edge(1e9) = {big:.6f}), not 0. "
         "So the edge never passes −0.7213.",
     ))
     xe = x_edge(ns)
-    monotone = bool(np.all(np.diff(xe) > 0))
     out.append(_claim(
-        "epicentre-interval", [-1.0, -0.722], [float(xe.min()), float(xe.max())],
-        monotone and _agrees(-1.0, float(xe.min()), 1e-12) and _agrees(-0.722, float(xe.max()), 0.001),
+        "epicentre-interval", [-1.0, -0.722], [float(xe.min()), float(xe.max())], [1e-12, 0.001],
         "Holds for the edge: x_edge(n) increases with n from −1 (n = 2) to −0.72171 (n = 1000). The wording "
         "'values of n·log2 cos γ for the highlight epicenter are placed on [−1, −0.722]' is wrong as stated: "
         "it is the epicentre's edge that lies there; the epicentre is [x_edge(n), 0], and over n ∈ [2, 1000] "
@@ -166,8 +193,10 @@ def claims() -> list[dict]:
 
     # Ω: its fit, its derivative, its extrema
     out.append(_claim(
-        "omega-fit", {"A": -0.5, "B": 1.0}, {"Omega(0)": float(omega(0.0)), "Omega(-1)": float(omega(-1.0))},
-        omega(0.0) == 1.0 and omega(-1.0) == 0.5,
+        # through (0, 1) and (−1, ½): B = Ω(0), A = (Ω(−1) − B)/log2(2)
+        "omega-fit", {"A": -0.5, "B": 1.0},
+        {"A": float(omega(-1.0) - omega(0.0)), "B": float(omega(0.0)),
+         "Omega(0)": float(omega(0.0)), "Omega(-1)": float(omega(-1.0))}, 0.0,
         "A·log2(1−x) + B through (0, 1) and (−1, ½) gives B = 1, A = −½ exactly. Outside [−1, 0] Ω keeps "
         "falling and reaches 0 at x = −3 (then negative); the paper-log method clamps it there.",
     ))
@@ -179,20 +208,22 @@ def claims() -> list[dict]:
     paper_second = nn * np.sin(gs) / (np.cos(gs) * LN2**2 * (1 - nn * np.log(np.cos(gs)) / LN2))
     ratio = float(np.mean(paper_second / true_second))
     out.append(_claim(
-        "omega-derivative", "∂Δ/∂γ = −n·cos^(n−1)γ·sin γ + n·sin γ / (cos γ·ln²2·(1 − n·ln cos γ / ln 2))",
-        {"printed_second_term_over_true": ratio}, abs(ratio - 1.0) < 1e-9,
+        # printed: ∂Δ/∂γ = −n·cos^(n−1)γ·sin γ + n·sin γ / (cos γ·ln²2·(1 − n·ln cos γ / ln 2)), i.e. its
+        # second term is the true one (ratio 1)
+        "omega-derivative", {"printed_second_term_over_true": 1.0},
+        {"printed_second_term_over_true": ratio}, 1e-9,
         "The printed derivative drops the ½ of Ω: its second term is twice the true one, "
         "n·tan γ / (2·ln²2·(1 − x)). Taken as printed, ∂Δ/∂γ = 0 would need W(−1/(2 ln 2)), which has no real "
         "value (−1/(2 ln 2) = −0.721 < −1/e), so no extremum besides γ = 0. The W argument the paper then "
         "uses, −1/(4 ln 2), is the one the correct derivative gives: 2^x·(1 − x) = 1/(2 ln²2).",
     ))
     out.append(_claim(
-        "W-principal", -0.814, w0, _agrees(-0.814, w0, 0.001),
+        "W-principal", -0.814, w0, 0.001,
         f"W0(−1/(4 ln 2)) = W0({W_ARG:.5f}) = {w0:.6f}, principal branch. The paper's series for W is the "
         "principal branch's Taylor series; it converges only for |z| ≤ 1/e.",
     ))
     out.append(_claim(
-        "W-second", -1.23, wm1, False,
+        "W-second", -1.23, wm1, 0.01,
         f"'W(−1) = −1.23' does not exist: −1 < −1/e, so W(−1) has no real value (its principal complex value "
         f"is {w_minus1.real:.4f}{w_minus1.imag:+.4f}i) and the paper's series diverges there. The second "
         f"extremum needs the other real branch at the same argument: W₋₁(−1/(4 ln 2)) = {wm1:.5f}; the paper "
@@ -204,9 +235,8 @@ def claims() -> list[dict]:
     x1_paper = 1.0 + (-0.814) / LN2          # γ = arccos(exp((−0.814 + ln 2)/n)) in x
     inside_all = bool(x_abs >= float(x_edge(lo_n)) and x_abs >= lim)
     out.append(_claim(
-        "omega-max-abs", {"value": 2.098e-3, "x": x1_paper},
-        {"value": v_abs, "x": x_abs},
-        _agrees(2.098e-3, v_abs, 1e-6) and abs(x_abs - x1_paper) < 1e-3 and inside_all,
+        "omega-max-abs", {"value": 2.098e-3, "x": x1_paper, "inside_epicentre": True},
+        {"value": v_abs, "x": x_abs, "inside_epicentre": inside_all}, {"value": 1e-6, "x": 1e-3, "inside_epicentre": 0},
         f"Max |Δ| over the epicentre is {v_abs:.4e} at x = {x_abs:.5f} = 1 + W0/ln 2 "
         f"(γ = arccos(exp((W0 + ln 2)/n))), inside the epicentre for every n ≥ 2 (edge ≤ {lim:.4f}); it is "
         "also Ω's maximum on all of [−1, 0]. Labels in the paper are inconsistent: the roots are listed as "
@@ -222,17 +252,19 @@ def claims() -> list[dict]:
     n_star = brentq(lambda n: float(x_edge(n)) - x2_true, 2.0, 1000.0)
     out.append(_claim(
         "omega-second-extremum", {"value": 1.703e-3, "x": x2_paper}, {"value": d2_true, "x": x2_true},
-        _agrees(1.703e-3, d2_true, 1e-6),
+        {"value": 1e-6, "x": 1e-3},
         f"The true second extremum (W₋₁ = {wm1:.5f}) is |Δ| = {d2_true:.4e} at x = {x2_true:.5f}. The paper's "
         f"1.703e-3 is |Δ| at its own point x = {x2_paper:.4f} (from W = −1.23): {d2_paper_pt:.4e} — not an "
         "extremum (Δ′ ≠ 0 there).",
     ))
     out.append(_claim(
-        "omega-extrema-inside", "all critical points inside [0, arctg(1/√(n−1))]",
-        {"second_extremum_inside_for_n_up_to": n_star}, False,
+        # the paper: all critical points inside [0, arctg(1/√(n−1))], for every n up to its 1000
+        "omega-extrema-inside", {"second_extremum_inside_for_n_up_to": 1000.0},
+        {"second_extremum_inside_for_n_up_to": n_star}, 0.0,
         f"Only the first extremum (x = {x_abs:.4f}) always lies in the epicentre. The second (x = {x2_true:.4f}) "
         f"lies beyond the edge once n > {n_star:.2f} (x_edge(n) > {x2_true:.4f}), i.e. for most of the "
         "paper's n range it is in the fading zone.",
+        relation=">=",
     ))
 
     # Ω's maximum relative error on the epicentre
@@ -241,7 +273,7 @@ def claims() -> list[dict]:
     n_rel = brentq(lambda n: float(x_edge(n)) - x_rel, 2.0, 1000.0)
     out.append(_claim(
         "omega-max-rel", {"value": 0.0029, "x": x_rel_formula}, {"value": v_rel, "x": x_rel},
-        _agrees(0.0029, v_rel, 1e-4) and abs(x_rel - x_rel_formula) < 1e-4,
+        {"value": 1e-4, "x": 1e-4},
         f"Max |Δ|/cos^n γ over the epicentre is {100 * v_rel:.4f}% at x = {x_rel:.5f}; the paper's point "
         "arccos(exp((1 + ln2·W)/(n·W))) is x = 1 + 1/(W·ln 2) and matches with the principal W0 = −0.814 "
         "(the same W as for the absolute maximum, although this point sits near the second absolute "
@@ -255,15 +287,16 @@ def claims() -> list[dict]:
     f1_rel_all, f1_rel_all_x = _argmax(lambda x: np.abs(np.exp2(x) - poly(f1, x)) / np.exp2(x),
                                        models.PAPER_SWITCH, 0.0)
     out.append(_claim(
-        "f1-max-abs", 0.0154, {"value": f1_abs, "x": f1_x}, _agrees(0.0154, f1_abs, 1e-4),
+        "f1-max-abs", {"value": 0.0154}, {"value": f1_abs, "x": f1_x}, 1e-4,
         f"max |2^x − f1| on [−2, 0] = {f1_abs:.5f} at x = {f1_x:.4f} (Fig. 2).",
     ))
     out.append(_claim(
-        "f1-max-rel", 0.023, {"epicentre": f1_rel_epi, "x": f1_rel_x, "on_[-2,0]": f1_rel_all},
-        f1_rel_epi <= 0.023,
+        "f1-max-rel", {"epicentre": 0.023}, {"epicentre": f1_rel_epi, "x": f1_rel_x, "on_[-2,0]": f1_rel_all},
+        0.0,
         f"On the epicentre [−1, 0] f1's relative error peaks at {100 * f1_rel_epi:.2f}% (x = {f1_rel_x:.3f}), "
         f"within the paper's 2.3%; over f1's own interval [−2, 0] it reaches {100 * f1_rel_all:.1f}% "
         f"(at x = {f1_rel_all_x:g}), which the paper does not say.",
+        relation="<=",
     ))
 
     # f2 in the blooming zone
@@ -271,10 +304,11 @@ def claims() -> list[dict]:
     vertex = -f2[1] / (2 * f2[2])
     x05 = brentq(lambda x: float(poly(f2, x) - np.exp2(x)) - 0.05, models.PAPER_CUTOFF, vertex)
     out.append(_claim(
-        "f2-blooming", 0.05, {"value": f2_abs, "x": f2_x}, f2_abs <= 0.05,
+        "f2-blooming", {"value": 0.05}, {"value": f2_abs, "x": f2_x}, 0.0,
         f"max |2^x − f2| on [−8, −2] = {f2_abs:.4f} at x = {f2_x:g}, twice the claimed 0.05: below its vertex "
         f"(x = {vertex:.3f}) f2 turns upward, to {float(poly(f2, -8.0)):.4f} at x = −8 where 2^x = 0.0039. "
         f"The error stays ≤ 0.05 only for x ≥ {x05:.3f}.",
+        relation="<=",
     ))
 
     # eq. (5): the adherent point, and where the derivatives match
@@ -286,7 +320,7 @@ def claims() -> list[dict]:
     r_printed = roots(f1, f2)
     adh = max(r_eq5)  # the one nearer the epicentre
     out.append(_claim(
-        "adherent-point", -1.205, adh * LN2, _agrees(-1.205, adh * LN2, 0.001),
+        "adherent-point", -1.205, adh * LN2, 0.001,
         f"Eq. (5) (with its 0.645, 0.232) has roots x = {r_eq5[1]:.4f} and {r_eq5[0]:.4f}; the first is the "
         f"paper's γ = arccos(exp(−1.205/n)), since n·ln cos γ = x·ln 2 = {adh * LN2:.4f}. But eq. (5) contradicts "
         f"the printed f2 (0.64, 0.227): the printed f1 and f2 cross at x = {r_printed[1]:.4f} and "
@@ -298,15 +332,15 @@ def claims() -> list[dict]:
     dm_printed = -(f1[1] - f2[1]) / (2 * (f1[2] - f2[2]))
     gap = float(poly(f1, dm_eq5) - poly(f2_eq5, dm_eq5))
     out.append(_claim(
-        "derivative-match", -1.282, dm_eq5 * LN2, _agrees(-1.282, dm_eq5 * LN2, 0.0015),
+        "derivative-match", -1.282, dm_eq5 * LN2, 0.0015,
         f"The printed derivative of (5) is −(n·tan γ/ln 2)·(0.385 + 0.208·x), zero at x = −0.385/0.208 = "
         f"{dm_eq5:.4f}, i.e. n·ln cos γ = {dm_eq5 * LN2:.4f} (the paper's −1.282 is one unit off in the last "
         f"digit). There f1 − f2 = {gap:+.4f}, so the curves nearly touch, as the paper says. With the printed "
         f"f2 the derivatives match at x = {dm_printed:.4f} instead.",
     ))
     out.append(_claim(
-        "second-derivatives", "f1'' = f2'' at the adherent point",
-        {"f1''": 2 * f1[2], "f2''": 2 * f2[2]}, math.isclose(f1[2], f2[2]),
+        "second-derivatives", {"f1'' - f2''": 0.0},
+        {"f1''": 2 * f1[2], "f2''": 2 * f2[2], "f1'' - f2''": 2 * f1[2] - 2 * f2[2]}, 1e-9,
         "The paper requires 'equal 2-order derivatives at the adherent point'; f1'' = 0.248 and f2'' = 0.04 "
         "(printed and eq. (5) alike), so neither pair satisfies it.",
     ))
@@ -315,7 +349,7 @@ def claims() -> list[dict]:
     q = 8.0
     xq = float(10.0 * np.log2(np.cos(np.arccos(np.exp(-LN2 * q / 10.0)))))
     out.append(_claim(
-        "blooming-edge", 8.0, xq, False,
+        "blooming-edge", 8.0, xq, 1e-9,
         f"n·log2 cos(arccos(exp(−ln 2·q/n))) = −q = {xq:.6g} (any n; n = 10 shown): the printed '8' lost its "
         "sign. −8 is the end of f2's interval, where cos^n γ = 2^−8.",
     ))
@@ -328,7 +362,7 @@ def claims() -> list[dict]:
         a, b = row["interval"]
         name = row["name"]
         out.append(_claim(
-            f"chebyshev-{name}", row["printed"], row["chebyshev"], diff <= 0.0005,
+            f"chebyshev-{name}", list(row["printed"]), list(row["chebyshev"]), 0.0005,
             f"The paper's formula (K = 3, with the −c0/2 term) on [{a:g}, {b:g}] gives "
             + ", ".join(f"{c:.4f}" for c in row["chebyshev"])
             + f" (max error {row['chebyshev_max_abs_error']:.4f}) against the printed "
