@@ -38,7 +38,10 @@ def test_compare_known_values():
     # 6 pixels have a channel off by more than 0.01; OpenImageIO's own count agrees
     assert m["fail_fraction"] == pytest.approx(6 / (H * W))
     assert m["n_fail"] == 6
-    assert m["n_warn"] >= 9 - 6
+    # OpenImageIO counts every pixel over the warn threshold, failing ones included: 5 + 3 + 1
+    assert metrics.WARN_THRESHOLD < 0.005
+    assert m["n_warn"] == 9
+    assert metrics.compare(ref, test, warnthresh=0.1)["n_warn"] == 6  # the 0.2 and 0.6 pixels only
     # p99 over the per-pixel max error: 9 of 1536 pixels nonzero (< 1 %), so p99 is 0
     assert m["p99_abs"] == 0.0
 
@@ -185,3 +188,23 @@ def test_hdr_exposures_ignore_a_black_background():
     assert metrics.hdr_exposures(img) == pytest.approx(metrics.hdr_exposures(obj))
     assert metrics.hdr_exposures(img)["numExposures"] <= 4
     assert metrics.hdr_exposures(np.zeros((4, 4, 3), np.float32)) == {}
+
+
+def test_flip_uses_the_lit_pixels_exposures():
+    """metrics.flip passes hdr_exposures to FLIP: its result is FLIP's with those parameters, and on a
+    black-background image that differs from FLIP's own choice (the positive control)."""
+    import flip_evaluator
+
+    rng = np.random.default_rng(5)
+    ref = np.zeros((40, 40, 3), np.float32)
+    ref[10:22, 12:26] = rng.uniform(0.05, 0.9, (12, 14, 3))
+    test = ref * np.float32(1.03)
+    test[0, 0] = 1e-6  # a whisper in the black background
+    ours = metrics.flip(ref, test, hdr=True)
+    params = metrics.hdr_exposures(ref)
+    _m, want, _p = flip_evaluator.evaluate(ref, test, "HDR", inputsRGB=False, applyMagma=False,
+                                           parameters=params)
+    _m, auto, auto_p = flip_evaluator.evaluate(ref, test, "HDR", inputsRGB=False, applyMagma=False)
+    assert ours["flip_mean"] == pytest.approx(float(want), rel=1e-6)
+    assert auto_p["numExposures"] > params["numExposures"] + 5  # FLIP's own range: many more exposures
+    assert abs(float(auto) - float(want)) > 0.05 * float(want)  # … and another answer
