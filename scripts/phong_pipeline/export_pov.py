@@ -37,7 +37,8 @@ Conventions (see also ``povray/README.md``):
 * Untrusted input (:func:`check_scene`, run first): names reach the SDL only as one-line ``//``
   comment bodies encoded by :func:`phong_pipeline.untrusted.sdl_comment`, never as identifiers or
   strings, so no name can add to or change the scene. A value that is not finite (camera, light,
-  material, vertex, normal), a zero normal, an index out of range or a scale that overflows is an
+  material, vertex, normal), a negative colour or finish value (POV-Ray's PNG cannot hold what it
+  would give), a zero normal, an index out of range or a scale that overflows is an
   :class:`ExportError` naming the object; zero-area triangles (invisible in both renderers) and objects
   without triangles are left out; phong_size is clamped to N_MIN = 2^-10 as the node groups do.
 """
@@ -53,6 +54,8 @@ from .untrusted import display_name, sdl_comment
 
 PASSES = ("beauty", "specular")
 ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
+# images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
+MAX_SCALE = 1e30
 N_MIN = 2.0**-10  # the node groups' clamp of n (addon/blender/nodes.py N_MIN): same highlight for n <= 0
 
 
@@ -289,6 +292,13 @@ def _finite(what: str, values) -> None:
         raise ExportError(f"{what}: value not finite (NaN or infinite)")
 
 
+def _non_negative(what: str, values) -> None:
+    # POV-Ray's 16-bit PNG holds [0, 1] only: a negative term would be clipped where Blender keeps it
+    if np.any(np.asarray(values, dtype=np.float64) < 0):
+        raise ExportError(f"{what}: negative values cannot be compared (POV-Ray's image holds no "
+                          "negative numbers)")
+
+
 def _indices(what: str, idx, shape_tail, bound: int) -> np.ndarray:
     a = np.asarray(idx)
     if a.size and (a.dtype.kind not in "iu" or a.shape[1:] != shape_tail):
@@ -312,11 +322,14 @@ def check_scene(scene_data: dict) -> None:
     for li in scene_data["lights"]:
         lname = f"light {display_name(li.get('name', '?'))}"
         _finite(f"{lname} color", li["color"])
+        _non_negative(f"{lname} color", li["color"])
         _finite(f"{lname} position", li.get("location", li.get("direction")))
     for m in scene_data["materials"]:
         mname = f"material {display_name(m.get('name'))}"
         for k in ("pigment", "ambient", "diffuse", "phong", "phong_size"):
             _finite(f"{mname} {k}", m[k])
+        for k in ("pigment", "ambient", "diffuse", "phong"):
+            _non_negative(f"{mname} {k}", m[k])
     n_mat = len(scene_data["materials"])
     for o in scene_data["objects"]:
         oname = f"object {display_name(o.get('name', '?'))}"
@@ -332,7 +345,7 @@ def check_scene(scene_data: dict) -> None:
         if len(faces) and np.any(np.linalg.norm(n[np.unique(nidx)], axis=-1) < 1e-12):
             raise ExportError(f"{oname}: a zero-length normal")
     for p in PASSES:
-        if not np.isfinite(pass_scale(scene_data, p)):
+        if not pass_scale(scene_data, p) <= MAX_SCALE:
             raise ExportError(f"scene {display_name(scene_data.get('scene', '?'))}: values too large to "
                               f"export (the {p} pass' scale overflows)")
 
