@@ -124,7 +124,8 @@ def test_models_json_and_plots(tmp_path):
     d = json.loads(p.stdout)
     assert set(d) == {"claims", "methods"}
     for c in d["claims"]:
-        assert set(c) == {"id", "paper", "recomputed", "holds", "note"} and isinstance(c["holds"], bool)
+        assert set(c) == {"id", "paper", "recomputed", "tolerance", "relation", "holds", "note"} \
+            and isinstance(c["holds"], bool)
     assert [m["id"] for m in d["methods"]] == list(models.METHODS)
     for m in d["methods"]:
         assert set(m) == {"id", "max_abs_error", "max_rel_error_epicentre", "ops", "division", "angle"}

@@ -189,3 +189,32 @@ def cli_exe():
     from tests.test_cli_eval import EXE
 
     return EXE
+
+
+@pytest.mark.parametrize("where,value,needle", [
+    ("material phong", float("nan"), "material 'Quad' phong"),
+    ("material ambient", -0.1, "material 'Quad' ambient"),
+    ("light color", float("inf"), "light 'Key' color"),
+    ("object vertex", float("nan"), "object 'Quad' vertices"),
+    ("object normal", 0.0, "object 'Quad': a zero-length normal"),
+    ("camera lens", 0.0, "camera 'Camera': lens must be positive"),
+])
+def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needle):
+    d = synthetic.quad_scene()
+    if where == "material phong":
+        d["materials"][0]["phong"] = value
+    elif where == "material ambient":
+        d["materials"][0]["ambient"] = value
+    elif where == "light color":
+        d["lights"][0]["color"] = [1.0, value, 1.0]
+    elif where == "object vertex":
+        d["objects"][0]["vertices"] = np.array(d["objects"][0]["vertices"], dtype=np.float64)
+        d["objects"][0]["vertices"][2, 0] = value
+    elif where == "object normal":
+        d["objects"][0]["normals"] = np.zeros((1, 3))
+    else:
+        d["camera"]["lens"] = value
+    with pytest.raises(export_pov.ExportError) as e:
+        export_pov.write_pov(d, tmp_path, "beauty", W, H)
+    assert needle in str(e.value)
+    assert not (tmp_path / "beauty.pov").exists()  # nothing half-written
