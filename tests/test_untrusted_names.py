@@ -120,3 +120,17 @@ def test_sdl_comment_encoding():
     assert untrusted.sdl_comment(long) != untrusted.sdl_comment(long[:-1] + "x")  # cut names stay distinct
     d = untrusted.display_name("a\nb\x1b[31m" + "x" * 500)
     assert "\n" not in d and "\x1b" not in d and len(d) < 140
+
+
+def test_csv_cells_are_never_formulas():
+    import csv
+    import io
+
+    names = ['=HYPERLINK("http://x","y")', "+1", "-2+3", "@SUM(A1)", "\t=1", "\r=1", "plain, \"quoted\"\nline"]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow([untrusted.csv_cell(n) for n in names] + [untrusted.csv_cell(-0.5)])
+    row = next(csv.reader(io.StringIO(buf.getvalue())))
+    assert row[:6] == ["'" + n for n in names[:6]]  # shown as text by spreadsheets
+    assert row[6] == names[6]  # the csv module's quoting keeps commas, quotes and newlines
+    assert row[7] == "-0.5"  # numbers stay numbers

@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .untrusted import display_name
+
 FORMAT_VERSION = 1
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
@@ -161,7 +163,7 @@ def supported_lights(scene, warnings: list | None = None) -> list:
         if obj.data.type in ("POINT", "SUN"):
             out.append(obj)
         elif warnings is not None:
-            warnings.append(f"light {obj.name!r} is a {obj.data.type} light: not supported, skipped "
+            warnings.append(f"light {display_name(obj.name)} is a {obj.data.type} light: not supported, skipped "
                             "(only POINT and SUN lights are compared)")
     return out
 
@@ -171,7 +173,7 @@ def supported_lights(scene, warnings: list | None = None) -> list:
 def camera_record(cam_obj, scene) -> dict:
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
-        raise SceneDataError(f"camera {cam_obj.name!r} is {cam.type}: only perspective and orthographic "
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {cam.type}: only perspective and orthographic "
                              "cameras can be exported to POV-Ray")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
@@ -250,7 +252,7 @@ def mesh_arrays(mesh, matrix) -> dict:
 def _collect(depsgraph, scene, source: str) -> dict:
     warnings: list[str] = []
     if scene.camera is None:
-        raise SceneDataError(f"{source}: scene {scene.name!r} has no camera")
+        raise SceneDataError(f"{source}: scene {display_name(scene.name)} has no camera")
     cam_eval = scene.camera.evaluated_get(depsgraph)
     data = {
         "version": FORMAT_VERSION, "source": source, "scene": scene.name,
@@ -281,7 +283,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
         obj = inst.object
         if obj.type not in MESH_TYPES:
             if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
-                warnings.append(f"object {obj.name!r} is a {obj.type}: not exported, skipped")
+                warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
             continue
         if not getattr(obj, "visible_camera", True):
             continue
@@ -323,7 +325,7 @@ def clip_warnings(data: dict) -> list[str]:
     for o in data["objects"]:
         depth = (np.asarray(o["vertices"]) - loc) @ fwd
         if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
-            out.append(f"object {o['name']!r} crosses camera {cam['name']!r}'s clip range "
+            out.append(f"object {display_name(o['name'])} crosses camera {display_name(cam['name'])}'s clip range "
                        f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
                        "so the renders differ there")
     return out

@@ -10,6 +10,9 @@ the body of a one-line ``//`` comment, through :func:`sdl_comment`.
   else as ``\\uXXXX`` / ``\\UXXXXXXXX``; long text cut with a hash of the whole (still unique).
 * :func:`display_name` ``(text, limit=80)``: one line for messages and logs (Python ``repr`` escapes,
   so no newline or control character can forge a log line), cut the same way.
+* :func:`csv_cell` ``(value)``: a CSV field a spreadsheet shows as text: a string starting with ``=``,
+  ``+``, ``-``, ``@``, tab or CR (a formula to Excel/LibreOffice) gets a leading ``'``; numbers pass.
+  (The csv module's quoting already takes care of commas, quotes and newlines.)
 """
 
 from __future__ import annotations
@@ -53,3 +56,13 @@ def display_name(text, limit: int = 80) -> str:
     if len(r) <= limit + 2:
         return r
     return _cut(r, s, limit)
+
+
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(value):
+    """``value`` for a CSV cell that no spreadsheet evaluates (module doc)."""
+    if isinstance(value, str) and value.startswith(FORMULA_START):
+        return "'" + value
+    return value
