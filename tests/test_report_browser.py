@@ -198,3 +198,19 @@ def test_no_console_errors(page):
     errors = [c for c in page.console if c.startswith(("error", "exception"))]
     assert not errors, errors
     assert np.isfinite(page.js("document.body.scrollHeight"))
+
+
+def test_positive_control_an_unescaped_name_runs_its_script(built, tmp_path):
+    """The same page with the hostile scene name written unescaped (what autoescape prevents): the
+    name's script runs, so the escaping test above can tell."""
+    from markupsafe import escape
+
+    html, _res = built
+    text = html.read_text()
+    assert f"<h3>{escape(report_fixture.EVIL)} " in text
+    raw = html.parent / "unescaped.html"
+    raw.write_text(text.replace(f"<h3>{escape(report_fixture.EVIL)} ", f"<h3>{report_fixture.EVIL} ", 1))
+    with Page(raw.resolve().as_uri()) as p:
+        p.wait('document.body && document.body.dataset.ready === "1"')
+        assert "pwned" in p.js("document.title")
+        assert p.js("document.querySelectorAll('script').length") == 3
