@@ -218,3 +218,19 @@ def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needl
         export_pov.write_pov(d, tmp_path, "beauty", W, H)
     assert needle in str(e.value)
     assert not (tmp_path / "beauty.pov").exists()  # nothing half-written
+
+
+@pytest.mark.parametrize("kind", ["no vertices", "only zero-area triangles"])
+def test_objects_with_nothing_to_draw_are_left_out(tmp_path, kind):
+    d = synthetic.quad_scene()
+    o = d["objects"][0]
+    if kind == "no vertices":
+        o.update(vertices=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int32),
+                 normal_indices=np.zeros((0, 3), np.int32), material=np.zeros(0, np.int32))
+    else:
+        o["faces"] = np.array([[0, 0, 1], [2, 2, 2]], np.int32)
+    export_pov.write_pov(d, tmp_path, "beauty", W, H)
+    assert "mesh2" not in (tmp_path / "beauty.pov").read_text()
+    r = render_povray.render(tmp_path / "beauty.ini")
+    assert r["ok"], r["message"]
+    assert np.all(render_povray.load_image(r["image"]) == 0)
