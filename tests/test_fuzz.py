@@ -198,6 +198,8 @@ def cli_exe():
     ("object vertex", float("nan"), "object 'Quad' vertices"),
     ("object normal", 0.0, "object 'Quad': a zero-length normal"),
     ("camera lens", 0.0, "camera 'Camera': lens must be positive"),
+    ("camera sensor_width", 0.0, "camera 'Camera': sensor_width must be positive"),
+    ("camera pixel_aspect_y", -1.0, "camera 'Camera': pixel_aspect_y must be positive"),
 ])
 def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needle):
     d = synthetic.quad_scene()
@@ -213,7 +215,7 @@ def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needl
     elif where == "object normal":
         d["objects"][0]["normals"] = np.zeros((1, 3))
     else:
-        d["camera"]["lens"] = value
+        d["camera"][where.split()[1]] = value
     with pytest.raises(export_pov.ExportError) as e:
         export_pov.write_pov(d, tmp_path, "beauty", W, H)
     assert needle in str(e.value)

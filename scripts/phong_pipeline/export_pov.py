@@ -316,9 +316,10 @@ def check_scene(scene_data: dict) -> None:
               "clip_start"):
         if k in cam:
             _finite(f"{cname} {k}", cam[k])
-    f = cam["ortho_scale"] if cam["type"] == "ORTHO" else cam["lens"]
-    if not f > 0:
-        raise ExportError(f"{cname}: {'ortho_scale' if cam['type'] == 'ORTHO' else 'lens'} must be positive")
+    must = ["ortho_scale"] if cam["type"] == "ORTHO" else ["lens", "sensor_width", "sensor_height"]
+    for k in [*must, "pixel_aspect_x", "pixel_aspect_y"]:
+        if not cam.get(k, 1.0) > 0:  # a zero would make the view plane degenerate (or divide by zero)
+            raise ExportError(f"{cname}: {k} must be positive")
     for li in scene_data["lights"]:
         lname = f"light {display_name(li.get('name', '?'))}"
         _finite(f"{lname} color", li["color"])
