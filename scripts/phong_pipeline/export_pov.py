@@ -44,6 +44,8 @@ from pathlib import Path
 import numpy as np
 
 PASSES = ("beauty", "specular")
+ID_PASS = "id"  # object ids for the coverage comparison (phong_pipeline.coverage), not a shading pass
+ID_SCALE = 65535.0  # the id pass stores id/ID_SCALE: 16-bit PNG, exact integers back
 ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
 
 
@@ -55,6 +57,12 @@ def b2p(v) -> np.ndarray:
     """Blender (x, y, z) → POV-Ray (x, z, y)."""
     v = np.asarray(v, dtype=np.float64)
     return v[..., [0, 2, 1]]
+
+
+def comment(text) -> str:
+    """``text`` (a name from the .blend) safe inside a ``//`` comment: control characters (a newline
+    would end the comment and let the name write SDL) become "?"."""
+    return "".join("?" if (ord(c) < 32 or 0x7f <= ord(c) < 0xa0 or c in "\u2028\u2029") else c for c in str(text))
 
 
 def _vec(v) -> str:
@@ -159,11 +167,11 @@ def lights_sdl(scene_data: dict, scale: float) -> str:
     for li in scene_data["lights"]:
         col = np.asarray(li["color"], dtype=np.float64) / scale
         if li["type"] == "POINT":
-            out.append(f"light_source {{ {_vec(b2p(li['location']))} color rgb {_vec(col)} }}  // {li['name']}")
+            out.append(f"light_source {{ {_vec(b2p(li['location']))} color rgb {_vec(col)} }}  // {comment(li['name'])}")
         elif li["type"] == "SUN":
             d = np.asarray(li["direction"], dtype=np.float64)
             out.append(f"light_source {{ {_vec(b2p(d * 1000.0))} color rgb {_vec(col)} parallel "
-                       f"point_at <0, 0, 0> }}  // {li['name']} (sun)")
+                       f"point_at <0, 0, 0> }}  // {comment(li['name'])} (sun)")
         else:
             raise ExportError(f"light {li['name']!r}: unsupported type {li['type']}")
     return "\n".join(out) + "\n"
@@ -176,6 +184,15 @@ def finish_sdl(m: dict, pass_name: str) -> str:
         f"diffuse {dif:.9g} brilliance 1 phong {m['phong']:.9g} phong_size {m['phong_size']:.9g} "
         f"specular 0 roughness {ROUGHNESS} metallic 0 reflection {{ 0 }} crand 0 }}"
     )
+
+
+def id_texture_sdl(object_id: int) -> str:
+    """Flat colour id/65535 on all channels: ambient 1 under ambient_light 1, nothing else, no
+    lights, so the 16-bit PNG holds exactly ``object_id`` (decoded by phong_pipeline.coverage)."""
+    v = f"{int(object_id) / ID_SCALE:.12g}"
+    return (f"texture {{ pigment {{ rgb <{v}, {v}, {v}> }} finish {{ ambient rgb <1, 1, 1> emission rgb <0, 0, 0> "
+            f"diffuse 0 brilliance 1 phong 0 phong_size 1 specular 0 roughness {ROUGHNESS} metallic 0 "
+            f"reflection {{ 0 }} crand 0 }} }}")
 
 
 def texture_sdl(m: dict, pass_name: str) -> str:
@@ -239,13 +256,20 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
                                         obj["normals"], obj["normal_indices"])
     verts = b2p(obj["vertices"])
     norms = b2p(normals)
+    if pass_name == ID_PASS:  # one flat colour per object: no texture_list
+        return (
+            f"// object {comment(obj['name'])}\nmesh2 {{\n"
+            f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
+            f"  face_indices {{ {len(faces)},\n    {_rows('<{}, {}, {}>', faces)}\n  }}\n"
+            f"  {id_texture_sdl(obj.get('object_id', 0))}\n  no_shadow\n}}\n"
+        )
     mats = np.asarray(obj["material"])
     used = sorted(set(int(i) for i in np.unique(mats)))
     local = {g: k for k, g in enumerate(used)}
     tex = ",\n    ".join(texture_sdl(scene_data["materials"][g], pass_name) for g in used)
     fi = np.column_stack([faces, [local[int(g)] for g in mats]])
     return (
-        f"// object {obj['name']}\nmesh2 {{\n"
+        f"// object {comment(obj['name'])}\nmesh2 {{\n"
         f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
         f"  normal_vectors {{ {len(norms)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
         f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
@@ -294,23 +318,24 @@ def ini_text(pov_name: str, png_name: str, width: int, height: int, antialias: b
 def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int,
               antialias: bool = False) -> dict:
     """Write the POV-Ray job for one pass (module doc); returns dict(pov, ini, scale)."""
-    if pass_name not in PASSES:
-        raise ValueError(f"pass {pass_name!r}: expected one of {', '.join(PASSES)}")
+    if pass_name not in (*PASSES, ID_PASS):
+        raise ValueError(f"pass {pass_name!r}: expected one of {', '.join((*PASSES, ID_PASS))}")
     width, height = int(width), int(height)
     if width < 1 or height < 1:
         raise ValueError(f"image size {width}x{height}: must be positive")
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    scale = pass_scale(scene_data, pass_name)
+    scale = 1.0 if pass_name == ID_PASS else pass_scale(scene_data, pass_name)
     src = scene_data.get("source", "?")
     parts = [
-        f"// phong-approx export of {src} (scene {scene_data.get('scene', '?')}), pass {pass_name}\n"
+        f"// phong-approx export of {comment(src)} (scene {comment(scene_data.get('scene', '?'))}), "
+        f"pass {pass_name}\n"
         f"// Blender (x, y, z) -> POV-Ray <x, z, y>; values scaled by 1/{scale:.9g} (multiply back on load)\n",
         "#version 3.7;\n",
         f"global_settings {{ assumed_gamma 1.0 ambient_light rgb {_vec([1.0 / scale] * 3)} }}\n",
         "background { rgb <0, 0, 0> }\n",
         camera_sdl(scene_data["camera"], width, height),
-        lights_sdl(scene_data, scale),
+        "" if pass_name == ID_PASS else lights_sdl(scene_data, scale),
     ]
     for obj in scene_data["objects"]:
         parts.append(mesh_sdl(obj, scene_data, pass_name))

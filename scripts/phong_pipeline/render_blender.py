@@ -96,6 +96,7 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
     cy.sample_clamp_indirect = 0.0
     cy.filter_width = 1.5 if antialias else 0.01
     r.film_transparent = False
+    r.use_freestyle = False  # strokes are not part of the comparison (and POV-Ray has none)
     r.use_motion_blur = False
     r.use_border = False
     r.use_compositing = False
@@ -177,16 +178,19 @@ def render_job_bpy(job: dict) -> dict:
     """Open, convert, render one job in this process' bpy; writes out_dir/render.exr."""
     import bpy
 
-    from phong_pipeline import scene_data
+    from phong_pipeline import auto_frame, object_id, scene_data
 
     out_dir = Path(job["out_dir"])
     out_dir.mkdir(parents=True, exist_ok=True)
     warnings: list = []
     scene_data.open_blend(job["blend"])
     scene = bpy.context.scene
-    if scene.camera is None:
-        raise scene_data.SceneDataError(f"{job['blend']}: scene {scene.name!r} has no camera")
-    prepare_scene(job["method"], warnings)
+    try:  # the same automatic camera/light as the extraction (same file, same arguments)
+        warnings += auto_frame.prepare_file(job.get("auto_camera", True), job.get("aspect"))
+    except scene_data.SceneDataError as e:
+        raise scene_data.SceneDataError(f"{job['blend']}: {e}") from None
+    mats = prepare_scene(job["method"], warnings)
+    object_id.add_pass(mats, bpy.context.view_layer)
     exr = out_dir / "render.exr"
     if exr.exists():
         exr.unlink()
@@ -201,7 +205,7 @@ def render_job_bpy(job: dict) -> dict:
 # --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
 
 def split_exr(exr_path, out_dir) -> None:
-    """render.exr (multilayer) → beauty.exr, specular.exr (RGB) and x.exr (1 channel), float32."""
+    """render.exr (multilayer) → beauty.exr, specular.exr (RGB), x.exr and objid.exr (1 channel), float32."""
     import numpy as np
     import OpenImageIO as oiio
 
@@ -216,7 +220,8 @@ def split_exr(exr_path, out_dir) -> None:
             spec = inp.spec()
             px = None
             for c, name in enumerate(spec.channelnames):
-                for key, suffix in (("beauty", ".Combined."), ("specular", ".specular."), ("x", ".x.")):
+                for key, suffix in (("beauty", ".Combined."), ("specular", ".specular."), ("x", ".x."),
+                                    ("objid", ".objid.")):
                     if suffix in "." + name:
                         if px is None:
                             px = np.asarray(inp.read_image(sub, 0, 0, spec.nchannels, "float"), dtype=np.float32)
@@ -225,9 +230,11 @@ def split_exr(exr_path, out_dir) -> None:
             sub += 1
     finally:
         inp.close()
-    plan = (("beauty", "RGB"), ("specular", "RGB"), ("x", None))
+    plan = (("beauty", "RGB"), ("specular", "RGB"), ("x", None), ("objid", None))
     for key, chans in plan:
         got = found.get(key)
+        if not got and key == "objid":  # optional: the coverage pass (phong_pipeline.object_id)
+            continue
         if not got:
             raise OSError(f"{exr_path}: no {key} pass (channels found: {sorted(found)})")
         if chans:
@@ -235,7 +242,7 @@ def split_exr(exr_path, out_dir) -> None:
             names = list(chans)
         else:
             img = next(iter(got.values()))[:, :, None]
-            names = ["X"]
+            names = ["ID" if key == "objid" else "X"]
         spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], "float")
         spec.channelnames = names
         spec.attribute("compression", "zip")
@@ -266,7 +273,8 @@ def _finish_job(job: dict, res: dict) -> dict:
 def _norm_job(j: dict) -> dict:
     return {"blend": str(j["blend"]), "method": str(j["method"]), "width": int(j["width"]),
             "height": int(j["height"]), "out_dir": str(Path(j["out_dir"]).resolve()),
-            "antialias": bool(j.get("antialias", False))}
+            "antialias": bool(j.get("antialias", False)), "auto_camera": bool(j.get("auto_camera", True)),
+            "aspect": None if j.get("aspect") is None else float(j["aspect"])}
 
 
 def _run_inprocess(jobs, progress):

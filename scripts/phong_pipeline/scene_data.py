@@ -152,11 +152,36 @@ def light_record(obj) -> dict | None:
     return {"name": obj.name, "type": "SUN", "direction": (z / np.linalg.norm(z)).tolist(), "color": col}
 
 
-def supported_lights(scene, warnings: list | None = None) -> list:
-    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render."""
+def render_visible_objects(view_layer) -> set:
+    """Names of the objects a render of ``view_layer`` includes: not ``hide_render`` and in at least
+    one collection reached through layer collections that are neither excluded nor ``hide_render``.
+
+    Files from Blender 2.7x keep their hidden scene layers as collections hidden for render; the
+    objects there (lights too) are not rendered, and their ``matrix_world`` is never evaluated.
+    """
+    out: set = set()
+
+    def walk(lc):
+        if lc.exclude or lc.collection.hide_render:
+            return
+        out.update(o.name for o in lc.collection.objects if not o.hide_render)
+        for child in lc.children:
+            walk(child)
+
+    walk(view_layer.layer_collection)
+    return out
+
+
+def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
+    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render
+    (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""
+    import bpy
+
+    vl = view_layer if view_layer is not None else bpy.context.view_layer
+    visible = render_visible_objects(vl)
     out = []
     for obj in scene.objects:
-        if obj.type != "LIGHT" or obj.hide_render:
+        if obj.type != "LIGHT" or obj.name not in visible:
             continue
         if obj.data.type in ("POINT", "SUN"):
             out.append(obj)
@@ -191,6 +216,28 @@ def camera_record(cam_obj, scene) -> dict:
 
 # --- geometry --------------------------------------------------------------------------------
 
+def cycles_uses_vertex_normals(mesh) -> bool:
+    """True when Cycles shades the smooth faces of ``mesh`` with its VERTEX normals.
+
+    Cycles asks for the mesh's normal domain with sharp faces supported (``normals_domain(true)``
+    in intern/cycles/blender/mesh.cpp, Blender 4.1 to 5.0): a mesh that mixes flat and smooth faces
+    but has no custom normals and no sharp edge is POINT for Cycles (flat faces use their own normal
+    anyway), although ``Mesh.normals_domain`` (asked without that support) says CORNER. The vertex
+    normals then average over the flat neighbours too, where ``corner_normals`` stop at them: on a
+    smooth face next to a flat one the two differ by tens of degrees.
+    """
+    # POINT: corner_normals are the vertex normals already (custom point normals included)
+    if mesh.normals_domain != "CORNER" or mesh.has_custom_normals:
+        return False
+    attr = mesh.attributes.get("sharp_edge")
+    if attr is not None and attr.domain == "EDGE" and len(mesh.edges):
+        sharp = np.empty(len(mesh.edges), dtype=bool)
+        attr.data.foreach_get("value", sharp)
+        if sharp.any():
+            return False
+    return True
+
+
 def mesh_arrays(mesh, matrix) -> dict:
     """World-space triangles of an evaluated mesh with the normals Blender shades with.
 
@@ -217,7 +264,14 @@ def mesh_arrays(mesh, matrix) -> dict:
     tri_l = tri_l.reshape(-1, 3)
     nl = len(mesh.loops)
     cn = np.empty(nl * 3, dtype=np.float32)
-    mesh.corner_normals.foreach_get("vector", cn)
+    if cycles_uses_vertex_normals(mesh):
+        vn = np.empty(nv * 3, dtype=np.float32)
+        mesh.vertex_normals.foreach_get("vector", vn)
+        corner_vert = np.empty(nl, dtype=np.int32)
+        mesh.loops.foreach_get("vertex_index", corner_vert)
+        cn = vn.reshape(-1, 3)[corner_vert].reshape(-1)
+    else:
+        mesh.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3).astype(np.float64)
     # normals transform with the inverse transpose (right for negative scale too)
     nmat = np.linalg.inv(m[:3, :3]).T
@@ -273,9 +327,10 @@ def _collect(depsgraph, scene, source: str) -> dict:
             data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
 
-    for obj in supported_lights(scene, warnings):
+    for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
         rec = light_record(obj.evaluated_get(depsgraph))
         data["lights"].append(rec)
+    ids = object_ids()
 
     for inst in depsgraph.object_instances:
         obj = inst.object
@@ -284,6 +339,8 @@ def _collect(depsgraph, scene, source: str) -> dict:
                 warnings.append(f"object {obj.name!r} is a {obj.type}: not exported, skipped")
             continue
         if not getattr(obj, "visible_camera", True):
+            continue
+        if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
             continue
         matrix = np.array(inst.matrix_world, dtype=np.float64)
         mesh = obj.to_mesh()
@@ -304,14 +361,36 @@ def _collect(depsgraph, scene, source: str) -> dict:
             continue
         name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
         data["objects"].append({
-            "name": name, "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
+            "name": name, "object_id": ids.get(obj.original.name_full, OBJECT_ID_MAX),
+            "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
             "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
             "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
         })
     if not data["objects"]:
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
+    data["same_geometry"] = same_geometry(data["objects"])
     return data
+
+
+def same_geometry(objects) -> dict:
+    """{object id: smallest id with identical world-space triangles} for ids that are duplicates.
+
+    Duplicated objects lying on top of each other are common in user files; which one a ray hits
+    is arbitrary in each renderer, so the coverage comparison counts them as one object.
+    """
+    import hashlib
+
+    first: dict = {}
+    out: dict = {}
+    for o in objects:
+        h = hashlib.sha256(np.round(np.asarray(o["vertices"], np.float64), 6).tobytes()
+                           + np.asarray(o["faces"], np.int64).tobytes()).hexdigest()
+        oid = int(o["object_id"])
+        keep = first.setdefault(h, oid)
+        if keep != oid:
+            out[str(oid)] = min(keep, out.get(str(oid), keep))
+    return out
 
 
 def clip_warnings(data: dict) -> list[str]:
@@ -327,6 +406,24 @@ def clip_warnings(data: dict) -> list[str]:
                        f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
                        "so the renders differ there")
     return out
+
+
+# --- object ids (the coverage pass) -----------------------------------------------------------
+
+OBJECT_ID_MAX = 32767  # Object.pass_index's range; 0 is "no object" (background)
+
+
+def object_ids() -> dict:
+    """{object name_full: id ≥ 1} for every mesh-like object of the open file, by sorted name.
+
+    The same file gives the same ids in every process: extraction records them per object, the
+    Blender stage writes them into ``pass_index`` (read by the "objid" AOV), POV-Ray's "id" pass
+    paints them. Instances share their source object's id. Ids past OBJECT_ID_MAX are clamped.
+    """
+    import bpy
+
+    names = sorted({o.name_full for o in bpy.data.objects if o.type in MESH_TYPES})
+    return {n: min(i + 1, OBJECT_ID_MAX) for i, n in enumerate(names)}
 
 
 _RESULT: dict = {}
@@ -359,15 +456,21 @@ def extract_current(source: str = "<current>") -> dict:
 
     _ensure_engine()
     scene = bpy.context.scene
-    engine = scene.render.engine
+    r = scene.render
+    # Freestyle: after an external engine's render Blender draws the strokes itself, which crashes
+    # (SIGSEGV) headless; the sequencer would render strips instead of the scene; one view layer,
+    # the one the Blender stage renders. Restored afterwards.
+    saved = {k: getattr(r, k) for k in ("engine", "use_freestyle", "use_sequencer", "use_single_layer")}
     _RESULT.clear()
     _RESULT["source"] = source
-    scene.render.engine = ENGINE_ID
+    r.engine = ENGINE_ID
+    r.use_freestyle, r.use_sequencer, r.use_single_layer = False, False, True
     try:
         with blender_quiet():
             bpy.ops.render.render(write_still=False)
     finally:
-        scene.render.engine = engine
+        for k, v in saved.items():
+            setattr(r, k, v)
     if "error" in _RESULT:
         raise _RESULT["error"]
     if "data" not in _RESULT:
@@ -375,10 +478,23 @@ def extract_current(source: str = "<current>") -> dict:
     return _RESULT["data"]
 
 
-def extract(blend_path) -> dict:
-    """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data."""
+def extract(blend_path, auto_camera: bool = True, aspect: float | None = None) -> dict:
+    """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data.
+
+    A file without a camera or light gets them from :func:`phong_pipeline.auto_frame.prepare_file`
+    (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
+    ``warnings``.
+    """
+    from phong_pipeline import auto_frame
+
     open_blend(blend_path)
-    return extract_current(str(Path(blend_path)))
+    try:
+        framing = auto_frame.prepare_file(auto_camera, aspect)
+    except SceneDataError as e:
+        raise SceneDataError(f"{Path(blend_path)}: {e}") from None
+    data = extract_current(str(Path(blend_path)))
+    data["warnings"][:0] = framing
+    return data
 
 
 # --- persistence -----------------------------------------------------------------------------

@@ -1,0 +1,111 @@
+"""Geometry the renderers disagree on, measured as geometry: the coverage comparison. Pure numpy.
+
+Both renderers write which object each pixel-centre ray hits: Cycles the "objid" AOV
+(:mod:`phong_pipeline.object_id`, ``objid.exr``), POV-Ray the "id" pass (:mod:`phong_pipeline.export_pov`,
+``id.png``: id/65535 in 16 bits), 0 where the ray misses. Where they disagree — one hits and the
+other misses (the horizon of a huge ground plane beyond Blender's clip_end, which POV-Ray does not
+have; a grazing silhouette), or they hit different objects — the two images cannot be compared as
+shading: those pixels are counted as ``coverage_mismatch`` (a fraction of the frame) and left out
+of the shading numbers, which are computed on the pixels where both ids agree (background, 0 = 0,
+included, so on a frame without mismatch they are exactly the full-frame numbers).
+
+* :func:`decode_ids` — an id image (either renderer's) → int array (H, W);
+* :func:`coverage` ``(ref_ids, test_ids)`` → the mask of agreeing pixels and the counts;
+* :func:`shading_on` ``(ref, test, mask)`` → mean_abs, max_abs, fail_fraction on the mask;
+* :func:`baseline_parts` → both parts with their verdicts (shading ≤ 1e-4 mean abs on agreeing
+  pixels, coverage ≤ 0.5 % of the frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ID_SCALE = 65535.0  # export_pov.ID_SCALE
+COVERAGE_MAX = 0.005
+SHADING_MEAN_MAX = 1e-4
+FAIL_THRESHOLD = 0.01
+
+
+def decode_ids(img, scale: float = 1.0) -> np.ndarray:
+    """Object ids (H, W) int from an id image: channel 0 times ``scale``, rounded.
+
+    Blender's objid.exr holds the ids themselves (``scale`` 1); POV-Ray's id.png read as floats in
+    [0, 1] holds id/65535 (``scale`` = ID_SCALE; :func:`phong_pipeline.render_povray.load_image`
+    already multiplies by the pass scale 1). Values more than 0.25 from an integer mean the image is
+    not an id pass (filtered or anti-aliased): ValueError.
+    """
+    a = np.asarray(img, dtype=np.float64)
+    if a.ndim == 3:
+        a = a[:, :, 0]
+    v = a * scale
+    r = np.rint(v)
+    if a.size and np.max(np.abs(v - r)) > 0.25:
+        raise ValueError(f"not an id image: values up to {np.max(np.abs(v - r)):.3g} from an integer "
+                         "(rendered with anti-aliasing or a pixel filter?)")
+    return r.astype(np.int64)
+
+
+def canonical(ids, same: dict | None) -> np.ndarray:
+    """``ids`` with every duplicate object's id replaced by its group's (``same``: {id: canonical},
+    keys may be strings, as in scene data saved as JSON: scene_data.same_geometry)."""
+    ids = np.asarray(ids)
+    if not same:
+        return ids
+    lut_from = np.array([int(k) for k in same], dtype=np.int64)
+    lut_to = np.array([int(v) for v in same.values()], dtype=np.int64)
+    out = ids.copy()
+    for a, b in zip(lut_from, lut_to, strict=True):
+        out[ids == a] = b
+    return out
+
+
+def coverage(ref_ids, test_ids, same: dict | None = None) -> dict:
+    """Agreement of two id images (H, W); ``same`` merges duplicate objects (:func:`canonical`).
+
+    Returns ``mask`` (bool, ids equal), ``coverage_mismatch`` (fraction of pixels where they differ),
+    ``pixels``, ``hit_fraction`` (pixels where the reference hits an object), ``n_mismatch`` and its
+    three kinds: ``ref_only`` (reference hits, test misses),
+    ``test_only`` (the other way) and ``different`` (both hit, different objects).
+    """
+    ref = canonical(ref_ids, same)
+    test = canonical(test_ids, same)
+    if ref.shape != test.shape:
+        raise ValueError(f"id image sizes differ: reference {ref.shape[::-1]}, test {test.shape[::-1]}")
+    mask = ref == test
+    n = int(mask.size)
+    bad = ~mask
+    return {
+        "mask": mask, "pixels": n, "n_mismatch": int(bad.sum()),
+        "coverage_mismatch": float(bad.sum()) / n if n else 0.0,
+        "hit_fraction": float(np.mean(ref != 0)) if n else 0.0,  # 0: the frame shows no object at all
+        "ref_only": int(np.sum(bad & (ref != 0) & (test == 0))),
+        "test_only": int(np.sum(bad & (ref == 0) & (test != 0))),
+        "different": int(np.sum(bad & (ref != 0) & (test != 0))),
+    }
+
+
+def shading_on(ref, test, mask, failthresh: float = FAIL_THRESHOLD) -> dict:
+    """mean_abs (over every channel value of the masked pixels), max_abs and fail_fraction (masked
+    pixels with any channel off by more than ``failthresh``, over the masked pixels)."""
+    ref = np.asarray(ref, dtype=np.float64)
+    test = np.asarray(test, dtype=np.float64)
+    if ref.ndim == 2:
+        ref, test = ref[:, :, None], test[:, :, None]
+    c = min(ref.shape[2], test.shape[2], 3)
+    d = np.abs(test[:, :, :c] - ref[:, :, :c])[np.asarray(mask, dtype=bool)]
+    if d.size == 0:
+        return {"mean_abs": 0.0, "max_abs": 0.0, "fail_fraction": 0.0, "pixels": 0}
+    return {"mean_abs": float(d.mean()), "max_abs": float(d.max()),
+            "fail_fraction": float(np.mean(d.max(axis=1) > failthresh)), "pixels": int(d.shape[0])}
+
+
+def baseline_parts(ref, test, ref_ids, test_ids, same: dict | None = None,
+                   shading_max: float = SHADING_MEAN_MAX, coverage_max: float = COVERAGE_MAX) -> dict:
+    """The baseline's two parts for one pass: ``shading`` (on agreeing pixels) and ``coverage``,
+    each with ``ok``; ``ok`` when both hold. ``same``: the scene data's ``same_geometry``."""
+    cov = coverage(ref_ids, test_ids, same)
+    sh = shading_on(ref, test, cov["mask"])
+    sh["ok"] = sh["mean_abs"] <= shading_max
+    cv = {k: v for k, v in cov.items() if k != "mask"}
+    cv["ok"] = cov["coverage_mismatch"] <= coverage_max
+    return {"shading": sh, "coverage": cv, "ok": sh["ok"] and cv["ok"]}

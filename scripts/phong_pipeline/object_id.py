@@ -1,0 +1,57 @@
+"""The object-ID pass of the Blender stage: which object each pixel's camera ray hits, in Cycles.
+
+:func:`add_pass` ``(materials, view_layer)`` (bpy), called by the Blender stage after the scene's
+materials are converted: every mesh-like object's ``pass_index`` becomes its id of
+:func:`phong_pipeline.scene_data.object_ids` (the same ids the extraction records and POV-Ray's
+"id" pass paints), each material gets an AOV Output "objid" fed by Object Info's Object Index, and
+the view layer gets the VALUE AOV "objid". Rendered with the contract's settings (1 sample at the
+pixel centre, no filter) a pixel holds exactly the id of the object hit, 0 where the ray misses;
+the stage writes it as ``objid.exr`` (one channel "ID"). :mod:`phong_pipeline.coverage` compares
+it with POV-Ray's. Kept apart from the shading AOVs so it changes nothing they compute.
+"""
+
+from __future__ import annotations
+
+AOV_NAME = "objid"
+NODE_PREFIX = "PA objid"
+
+
+def assign_object_ids() -> dict:
+    """Set ``pass_index`` of every mesh-like object of the open file to its id; returns the ids."""
+    import bpy
+
+    from phong_pipeline import scene_data
+
+    ids = scene_data.object_ids()
+    for ob in bpy.data.objects:
+        i = ids.get(ob.name_full)
+        if i is not None and ob.library is None and ob.pass_index != i:
+            ob.pass_index = i
+    return ids
+
+
+def add_material_output(mat) -> None:
+    """An AOV Output "objid" = Object Info's Object Index in ``mat`` (once)."""
+    nt = mat.node_tree
+    if nt is None or nt.nodes.get(NODE_PREFIX + " output") is not None:
+        return
+    info = nt.nodes.new("ShaderNodeObjectInfo")
+    info.name = info.label = NODE_PREFIX + " info"
+    out = nt.nodes.new("ShaderNodeOutputAOV")
+    out.name = out.label = NODE_PREFIX + " output"
+    out.aov_name = AOV_NAME
+    info.location, out.location = (600.0, -700.0), (800.0, -700.0)
+    nt.links.new(info.outputs["Object Index"], out.inputs["Value"])
+
+
+def add_pass(materials, view_layer) -> dict:
+    """The whole pass (module doc): ids on objects, outputs in ``materials``, the view layer's AOV."""
+    ids = assign_object_ids()
+    for mat in materials:
+        add_material_output(mat)
+    aov = next((a for a in view_layer.aovs if a.name == AOV_NAME), None)
+    if aov is None:
+        aov = view_layer.aovs.add()
+        aov.name = AOV_NAME
+    aov.type = "VALUE"
+    return ids

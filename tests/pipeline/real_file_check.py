@@ -1,0 +1,65 @@
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera]`: one user file through every stage.
+
+Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
+POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
+objid AOV), and prints one JSON line: the warnings, the full-frame baseline numbers per pass, the
+coverage comparison and the shading numbers on the pixels where both renderers see the same
+object (phong_pipeline.coverage). A file that fails prints {"error": ...} and exits 3. One file per
+process: a file that crashes Blender costs only its own process. Asserts nothing.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from phong_pipeline import coverage, export_pov, metrics, render_blender, render_povray, scene_data
+
+
+def main(argv):
+    flags = [a for a in argv if a.startswith("--")]
+    args = [a for a in argv if not a.startswith("--")]
+    blend, out = Path(args[0]), Path(args[1])
+    width = int(args[2]) if len(args) > 2 else 96
+    auto = "--no-auto-camera" not in flags
+    try:
+        data = scene_data.extract(blend, auto_camera=auto)
+    except scene_data.SceneDataError as e:
+        print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
+        return 3
+    w, h = scene_data.frame_size(data, width)
+    res = {"warnings": data["warnings"], "size": [w, h], "objects": len(data["objects"]),
+           "lights": [{k: li[k] for k in ("name", "type", "color")} for li in data["lights"]],
+           "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
+           "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
+    pov = {}
+    for p in (*export_pov.PASSES, export_pov.ID_PASS):
+        job = export_pov.write_pov(data, out / "pov", p, w, h)
+        r = render_povray.render(job["ini"], pass_name=p)
+        if not r["ok"]:
+            print(json.dumps({"error": f"POV-Ray {p}: {r['message']}", "kind": "povray"}))
+            return 3
+        pov[p] = render_povray.load_image(out / "pov" / f"{p}.png")
+    bl = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
+                                       "out_dir": str(out / "blender"), "auto_camera": auto}])[0]
+    if not bl["ok"]:
+        print(json.dumps({"error": f"Blender: {bl['message']}", "kind": "blender"}))
+        return 3
+    res["blender_warnings"] = bl["warnings"]
+    ref_ids = coverage.decode_ids(pov[export_pov.ID_PASS], coverage.ID_SCALE)
+    test_ids = coverage.decode_ids(metrics.read_image(out / "blender" / "objid.exr"))
+    res["ids_seen"] = {"povray": sorted(int(i) for i in np.unique(ref_ids)),
+                       "blender": sorted(int(i) for i in np.unique(test_ids))}
+    res["passes"] = {}
+    for p in export_pov.PASSES:
+        ref, test = pov[p], metrics.read_image(out / "blender" / f"{p}.exr")[:, :, :3]
+        full = metrics.compare(ref, test)
+        parts = coverage.baseline_parts(ref, test, ref_ids, test_ids, data.get("same_geometry"))
+        res["passes"][p] = {"full": {k: full[k] for k in ("mean_abs", "max_abs", "fail_fraction")},
+                            "ref_max": float(ref.max()), "ref_mean": float(ref.mean()), **parts}
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
