@@ -194,3 +194,19 @@ def load_image(path) -> np.ndarray:
     if meta.is_file():
         scale = float(json.loads(meta.read_text()).get("scale", 1.0))
     return (img * np.float32(scale)).astype(np.float32)
+
+
+def quantisation_floor(ref: np.ndarray, scale: float) -> float:
+    """The mean abs difference POV-Ray's 16-bit output alone adds to any comparison with it.
+
+    A value v in (0, S) is stored as round(v/S·65535): an error uniform on ±½ step, step =
+    S/65535, whose mean magnitude is step/4; exact zeros (the black background) are stored exactly.
+    So over all channel values the expected mean abs is (S/65535/4) × (fraction of values > 0).
+    Bright scenes (strong suns: S of 20 to 30) reach 1e-4 with no pixel off by more than a step,
+    the near-threshold files of issue 9; a measured mean abs this close to the floor is the
+    reference's precision, not a shading difference.
+    """
+    ref = np.asarray(ref)
+    if ref.size == 0:
+        return 0.0
+    return float(scale) / 65535.0 / 4.0 * float(np.count_nonzero(ref > 0)) / ref.size

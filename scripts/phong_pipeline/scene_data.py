@@ -36,6 +36,7 @@ import numpy as np
 
 FORMAT_VERSION = 1
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 
 
@@ -332,6 +333,12 @@ def _collect(depsgraph, scene, source: str) -> dict:
         data["lights"].append(rec)
     ids = object_ids()
 
+    # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
+    realized: dict = {}
+    for inst in depsgraph.object_instances:
+        if inst.is_instance and inst.parent is not None and inst.object.type == "MESH" \
+                and inst.parent.type in CURVE_TYPES:
+            realized.setdefault(inst.parent.original.name, set()).add(len(inst.object.data.polygons))
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type not in MESH_TYPES:
@@ -346,6 +353,9 @@ def _collect(depsgraph, scene, source: str) -> dict:
         mesh = obj.to_mesh()
         try:
             if mesh is None or len(mesh.polygons) == 0:
+                continue
+            if obj.type in CURVE_TYPES and not inst.is_instance \
+                    and len(mesh.polygons) in realized.get(obj.original.name, ()):
                 continue
             arr = mesh_arrays(mesh, matrix)
             slots = [s.material for s in obj.material_slots]
@@ -369,6 +379,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
     if not data["objects"]:
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
+    warnings.extend(font_warnings(depsgraph.scene))
     data["same_geometry"] = same_geometry(data["objects"])
     return data
 
@@ -390,6 +401,22 @@ def same_geometry(objects) -> dict:
         keep = first.setdefault(h, oid)
         if keep != oid:
             out[str(oid)] = min(keep, out.get(str(oid), keep))
+    return out
+
+
+def font_warnings(scene) -> list[str]:
+    """Text objects whose font file is missing: Blender draws them with its built-in font (both
+    renderers get that geometry, so nothing differs, but the user sees other letters than designed)."""
+    import bpy
+
+    out = []
+    for ob in scene.objects:
+        if ob.type != "FONT":
+            continue
+        for f in {ob.data.font, ob.data.font_bold, ob.data.font_italic, ob.data.font_bold_italic} - {None}:
+            if f.filepath != "<builtin>" and f.packed_file is None and not os.path.exists(bpy.path.abspath(f.filepath)):
+                out.append(f"text {ob.name!r}: font file {f.filepath!r} is missing; Blender's built-in font "
+                           "is used instead (the same in both renderers)")
     return out
 
 

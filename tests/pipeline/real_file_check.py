@@ -1,4 +1,5 @@
-"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera]`: one user file through every stage.
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals]`: one user file
+through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -22,6 +23,8 @@ def main(argv):
     blend, out = Path(args[0]), Path(args[1])
     width = int(args[2]) if len(args) > 2 else 96
     auto = "--no-auto-camera" not in flags
+    if "--corner-normals" in flags:  # positive control: the extraction as it was before issue 9
+        scene_data.cycles_uses_vertex_normals = lambda mesh: False
     try:
         data = scene_data.extract(blend, auto_camera=auto)
     except scene_data.SceneDataError as e:
@@ -29,12 +32,14 @@ def main(argv):
         return 3
     w, h = scene_data.frame_size(data, width)
     res = {"warnings": data["warnings"], "size": [w, h], "objects": len(data["objects"]),
+           "object_names": sorted(o["name"] for o in data["objects"]),
            "lights": [{k: li[k] for k in ("name", "type", "color")} for li in data["lights"]],
            "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
            "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
-    pov = {}
+    pov, scales = {}, {}
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
         job = export_pov.write_pov(data, out / "pov", p, w, h)
+        scales[p] = job["scale"]
         r = render_povray.render(job["ini"], pass_name=p)
         if not r["ok"]:
             print(json.dumps({"error": f"POV-Ray {p}: {r['message']}", "kind": "povray"}))
@@ -56,7 +61,8 @@ def main(argv):
         full = metrics.compare(ref, test)
         parts = coverage.baseline_parts(ref, test, ref_ids, test_ids, data.get("same_geometry"))
         res["passes"][p] = {"full": {k: full[k] for k in ("mean_abs", "max_abs", "fail_fraction")},
-                            "ref_max": float(ref.max()), "ref_mean": float(ref.mean()), **parts}
+                            "ref_max": float(ref.max()), "ref_mean": float(ref.mean()), "scale": scales[p],
+                            "quantisation_floor": render_povray.quantisation_floor(ref, scales[p]), **parts}
     print(json.dumps(res))
     return 0
 

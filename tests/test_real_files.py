@@ -1,0 +1,148 @@
+"""Issue 9: each failure class of real user files, as a small synthetic .blend (make_real_blends.py),
+through every stage (real bpy/Cycles, POV-Ray, OpenImageIO) by real_file_check.py, one process per
+file: a file that crashes Blender costs only its own process.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.pipeline import suite
+
+WIDTH = 64
+SHADING_MAX = 1e-4
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          env=suite.child_env(), cwd=suite.REPO)
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    """{name: result} for every synthetic file, plus the controls; results are real_file_check's JSON."""
+    d = tmp_path_factory.mktemp("real-files")
+    files = {}
+    for kind in ("freestyle", "multi-material", "hidden-layer", "no-camera", "huge-plane", "near-threshold",
+                 "near-threshold-bright"):
+        files[kind] = d / f"{kind}.blend"
+        suite.run_script(suite.HERE / "make_real_blends.py", kind, files[kind])
+    runs = {k: (files[k], []) for k in files}
+    runs["multi-material/corner-normals"] = (files["multi-material"], ["--corner-normals"])
+    runs["no-camera/no-auto"] = (files["no-camera"], ["--no-auto-camera"])
+    out = {"files": files}
+    for name, (blend, flags) in runs.items():
+        p = _run(suite.HERE / "real_file_check.py", blend, d / name, WIDTH, *flags)
+        lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+        out[name] = {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+    return out
+
+
+def _ok(res):
+    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    return res
+
+
+def _shows_something(res):
+    b = res["passes"]["beauty"]
+    assert b["ref_max"] > 0.05 and b["ref_mean"] > 1e-3
+
+
+def test_freestyle_no_longer_crashes_the_extraction(corpus):
+    """Positive control: the extraction engine's render with Freestyle on dies by SIGSEGV (headless,
+    Blender draws the strokes after an external engine); with the guard the file passes the baseline."""
+    crash = _run(suite.HERE / "freestyle_crash.py", corpus["files"]["freestyle"])
+    assert crash.returncode == -11, (crash.returncode, crash.stdout[-500:], crash.stderr[-500:])
+    res = _ok(corpus["freestyle"])
+    _shows_something(res)
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["full"]["mean_abs"] <= SHADING_MAX
+        assert res["passes"][p]["coverage"]["coverage_mismatch"] == 0
+
+
+def test_multi_material_mesh_is_shaded_per_face(corpus):
+    """Two slots per face on a backdrop mixing flat and smooth faces: ≤ 1e-5 mean abs on both passes.
+    Positive control: Blender's corner normals (what the extraction used) put it at > 1e-3."""
+    res = _ok(corpus["multi-material"])
+    _shows_something(res)
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["full"]["mean_abs"] <= 1e-5, p
+        assert res["passes"][p]["full"]["fail_fraction"] == 0
+    assert res["object_ids"] == res["ids_seen"]["povray"] == res["ids_seen"]["blender"] == [1, 2]  # backdrop, ball
+    bad = _ok(corpus["multi-material/corner-normals"])
+    assert bad["passes"]["beauty"]["full"]["mean_abs"] > 1e-3
+    assert bad["passes"]["beauty"]["full"]["fail_fraction"] > 0.01
+
+
+def test_lights_hidden_for_render_are_not_used(corpus):
+    """A 2.7x-style hidden layer: its light is not rendered by Cycles and its matrix_world was never
+    evaluated (stale, at the origin); only the visible sun lights the scene, in both renderers."""
+    res = _ok(corpus["hidden-layer"])
+    assert [li["name"] for li in res["lights"]] == ["Sun"]
+    assert res["objects"] == 1  # the hidden ball is not exported either
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["full"]["mean_abs"] <= SHADING_MAX
+    probe = _run("-c", "import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
+                 "o = bpy.data.objects['Hidden lamp']; print(tuple(o.matrix_world.translation), tuple(o.location))",
+                 corpus["files"]["hidden-layer"])
+    stale, loc = _two_tuples(probe.stdout)
+    assert stale == (0.0, 0.0, 0.0) and loc != stale  # the condition that misled the extraction
+
+
+def _two_tuples(text):
+    line = [ln for ln in text.splitlines() if ln.startswith("(")][-1]
+    a, b = line.split(") (")
+    return (tuple(float(v) for v in a.strip("() ").split(",")), tuple(float(v) for v in b.strip("() ").split(",")))
+
+
+def test_file_without_camera_is_framed_automatically(corpus):
+    """An asset file (no camera, no light): automatic camera and key light, the same in both stages,
+    reported; the objects fill the frame without touching its border; --no-auto-camera refuses it."""
+    res = _ok(corpus["no-camera"])
+    assert res["warnings"][0].startswith("camera: automatic")
+    assert res["warnings"][1].startswith("light: automatic key light")
+    assert res["blender_warnings"][:2] == res["warnings"][:2]
+    _shows_something(res)
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["full"]["mean_abs"] <= SHADING_MAX
+        assert res["passes"][p]["coverage"]["coverage_mismatch"] == 0
+    cov = res["passes"]["beauty"]["coverage"]
+    assert cov["hit_fraction"] > 0.15
+    refused = corpus["no-camera/no-auto"]
+    assert refused["rc"] == 3 and "no-camera.blend" in refused["error"] and "no camera" in refused["error"]
+    assert "--no-auto-camera" in refused["error"]
+
+
+def test_huge_ground_plane_is_a_coverage_difference(corpus):
+    """A plane scaled by −3162 at a grazing angle, clip_end 100: Blender clips the far plane, POV-Ray
+    does not. The full-frame baseline fails; shading on the pixels where both see the same object
+    passes, and the difference is reported as coverage_mismatch (POV-Ray hits, Blender misses)."""
+    res = _ok(corpus["huge-plane"])
+    b = res["passes"]["beauty"]
+    assert b["full"]["fail_fraction"] > 0.002
+    assert b["shading"]["ok"] and b["shading"]["mean_abs"] <= SHADING_MAX and b["shading"]["fail_fraction"] == 0
+    cov = b["coverage"]
+    assert cov["coverage_mismatch"] > 0.005 and not cov["ok"]
+    assert cov["ref_only"] == cov["n_mismatch"] and cov["test_only"] == 0
+    assert any("clip range" in w for w in res["warnings"])
+
+
+def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
+    """Ortho camera, Emission materials, subdivided armature-deformed mesh, array/displace/shrinkwrap,
+    a text object with a missing font: no difference beyond POV-Ray's 16-bit steps. Under strong
+    lights (scale S ≈ 21) the mean abs is what the quantisation floor S/65535/4 predicts."""
+    res = _ok(corpus["near-threshold"])
+    _shows_something(res)
+    assert res["objects"] == 5
+    assert any("font file" in w and "missing" in w for w in res["warnings"])
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["full"]["mean_abs"] <= 1e-5
+    bright = _ok(corpus["near-threshold-bright"])
+    b = bright["passes"]["beauty"]
+    assert b["scale"] > 15
+    assert b["full"]["mean_abs"] == pytest.approx(b["quantisation_floor"], rel=0.35)
+    assert b["full"]["mean_abs"] > 5 * res["passes"]["beauty"]["full"]["mean_abs"]
