@@ -18,6 +18,8 @@ included, so on a frame without mismatch they are exactly the full-frame numbers
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 ID_SCALE = 65535.0  # export_pov.ID_SCALE
@@ -47,7 +49,7 @@ def decode_ids(img, scale: float = 1.0) -> np.ndarray:
 
 def canonical(ids, same: dict | None) -> np.ndarray:
     """``ids`` with every duplicate object's id replaced by its group's (``same``: {id: canonical},
-    keys may be strings, as in scene data saved as JSON: scene_data.same_geometry)."""
+    keys may be strings, as in scene data saved as JSON: same_geometry)."""
     ids = np.asarray(ids)
     if not same:
         return ids
@@ -109,3 +111,21 @@ def baseline_parts(ref, test, ref_ids, test_ids, same: dict | None = None,
     cv = {k: v for k, v in cov.items() if k != "mask"}
     cv["ok"] = cov["coverage_mismatch"] <= coverage_max
     return {"shading": sh, "coverage": cv, "ok": sh["ok"] and cv["ok"]}
+
+
+def same_geometry(objects) -> dict:
+    """{object id: smallest id with identical world-space triangles} for ids that are duplicates.
+
+    Duplicated objects lying on top of each other are common in user files; which one a ray hits
+    is arbitrary in each renderer, so the coverage comparison counts them as one object.
+    """
+    first: dict = {}
+    out: dict = {}
+    for o in objects:
+        h = hashlib.sha256(np.round(np.asarray(o["vertices"], np.float64), 6).tobytes()
+                           + np.asarray(o["faces"], np.int64).tobytes()).hexdigest()
+        oid = int(o["object_id"])
+        keep = first.setdefault(h, oid)
+        if keep != oid:
+            out[str(oid)] = min(keep, out.get(str(oid), keep))
+    return out

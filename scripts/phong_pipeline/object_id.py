@@ -2,7 +2,7 @@
 
 :func:`add_pass` ``(materials, view_layer)`` (bpy), called by the Blender stage after the scene's
 materials are converted: every mesh-like object's ``pass_index`` becomes its id of
-:func:`phong_pipeline.scene_data.object_ids` (the same ids the extraction records and POV-Ray's
+:func:`object_ids` (the same ids the extraction records and POV-Ray's
 "id" pass paints), each material gets an AOV Output "objid" fed by Object Info's Object Index, and
 the view layer gets the VALUE AOV "objid". Rendered with the contract's settings (1 sample at the
 pixel centre, no filter) a pixel holds exactly the id of the object hit, 0 where the ray misses;
@@ -14,15 +14,29 @@ from __future__ import annotations
 
 AOV_NAME = "objid"
 NODE_PREFIX = "PA objid"
+OBJECT_ID_MAX = 32767  # Object.pass_index's range; 0 is "no object" (background)
+
+
+def object_ids() -> dict:
+    """{object name_full: id ≥ 1} for every mesh-like object of the open file, by sorted name.
+
+    The same file gives the same ids in every process: extraction records them per object, the
+    Blender stage writes them into ``pass_index`` (read by the "objid" AOV), POV-Ray's "id" pass
+    paints them. Instances share their source object's id. Ids past OBJECT_ID_MAX are clamped.
+    """
+    import bpy
+
+    from phong_pipeline.scene_data import MESH_TYPES
+
+    names = sorted({o.name_full for o in bpy.data.objects if o.type in MESH_TYPES})
+    return {n: min(i + 1, OBJECT_ID_MAX) for i, n in enumerate(names)}
 
 
 def assign_object_ids() -> dict:
     """Set ``pass_index`` of every mesh-like object of the open file to its id; returns the ids."""
     import bpy
 
-    from phong_pipeline import scene_data
-
-    ids = scene_data.object_ids()
+    ids = object_ids()
     for ob in bpy.data.objects:
         i = ids.get(ob.name_full)
         if i is not None and ob.library is None and ob.pass_index != i:

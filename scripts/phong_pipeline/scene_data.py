@@ -303,6 +303,8 @@ def mesh_arrays(mesh, matrix) -> dict:
 
 
 def _collect(depsgraph, scene, source: str) -> dict:
+    from phong_pipeline import coverage, object_id, scene_warnings
+
     warnings: list[str] = []
     if scene.camera is None:
         raise SceneDataError(f"{source}: scene {scene.name!r} has no camera")
@@ -324,6 +326,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
         key = "\x00default" if mat is None else mat.name
         if key not in mat_index:
             params, src = params_for_material(mat)
+            warnings.extend(scene_warnings.material_warnings(mat, src))
             mat_index[key] = len(data["materials"])
             data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
@@ -331,7 +334,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
         rec = light_record(obj.evaluated_get(depsgraph))
         data["lights"].append(rec)
-    ids = object_ids()
+    ids = object_id.object_ids()
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
     realized: dict = {}
@@ -371,7 +374,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
             continue
         name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
         data["objects"].append({
-            "name": name, "object_id": ids.get(obj.original.name_full, OBJECT_ID_MAX),
+            "name": name, "object_id": ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX),
             "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
             "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
             "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
@@ -379,45 +382,10 @@ def _collect(depsgraph, scene, source: str) -> dict:
     if not data["objects"]:
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
-    warnings.extend(font_warnings(depsgraph.scene))
-    data["same_geometry"] = same_geometry(data["objects"])
+    warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
+    data["same_geometry"] = coverage.same_geometry(data["objects"])
     return data
 
-
-def same_geometry(objects) -> dict:
-    """{object id: smallest id with identical world-space triangles} for ids that are duplicates.
-
-    Duplicated objects lying on top of each other are common in user files; which one a ray hits
-    is arbitrary in each renderer, so the coverage comparison counts them as one object.
-    """
-    import hashlib
-
-    first: dict = {}
-    out: dict = {}
-    for o in objects:
-        h = hashlib.sha256(np.round(np.asarray(o["vertices"], np.float64), 6).tobytes()
-                           + np.asarray(o["faces"], np.int64).tobytes()).hexdigest()
-        oid = int(o["object_id"])
-        keep = first.setdefault(h, oid)
-        if keep != oid:
-            out[str(oid)] = min(keep, out.get(str(oid), keep))
-    return out
-
-
-def font_warnings(scene) -> list[str]:
-    """Text objects whose font file is missing: Blender draws them with its built-in font (both
-    renderers get that geometry, so nothing differs, but the user sees other letters than designed)."""
-    import bpy
-
-    out = []
-    for ob in scene.objects:
-        if ob.type != "FONT":
-            continue
-        for f in {ob.data.font, ob.data.font_bold, ob.data.font_italic, ob.data.font_bold_italic} - {None}:
-            if f.filepath != "<builtin>" and f.packed_file is None and not os.path.exists(bpy.path.abspath(f.filepath)):
-                out.append(f"text {ob.name!r}: font file {f.filepath!r} is missing; Blender's built-in font "
-                           "is used instead (the same in both renderers)")
-    return out
 
 
 def clip_warnings(data: dict) -> list[str]:
@@ -433,24 +401,6 @@ def clip_warnings(data: dict) -> list[str]:
                        f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
                        "so the renders differ there")
     return out
-
-
-# --- object ids (the coverage pass) -----------------------------------------------------------
-
-OBJECT_ID_MAX = 32767  # Object.pass_index's range; 0 is "no object" (background)
-
-
-def object_ids() -> dict:
-    """{object name_full: id ≥ 1} for every mesh-like object of the open file, by sorted name.
-
-    The same file gives the same ids in every process: extraction records them per object, the
-    Blender stage writes them into ``pass_index`` (read by the "objid" AOV), POV-Ray's "id" pass
-    paints them. Instances share their source object's id. Ids past OBJECT_ID_MAX are clamped.
-    """
-    import bpy
-
-    names = sorted({o.name_full for o in bpy.data.objects if o.type in MESH_TYPES})
-    return {n: min(i + 1, OBJECT_ID_MAX) for i, n in enumerate(names)}
 
 
 _RESULT: dict = {}

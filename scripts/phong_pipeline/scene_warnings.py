@@ -1,0 +1,47 @@
+"""What the comparison leaves out of a user's file, said to the user (bpy; called by the extraction).
+
+* :func:`material_warnings` — a material without a Principled BSDF (Emission, Diffuse, Glass…) gets
+  the default Principled BSDF's finish; a Principled input fed by a texture or node gives its
+  socket's own value;
+* :func:`font_warnings` — a text object whose font file is missing is drawn (by Blender, so in
+  both renderers) with Blender's built-in font.
+"""
+
+from __future__ import annotations
+
+import os
+
+
+def material_warnings(mat, source: str) -> list[str]:
+    """What the mapping of ``mat`` leaves out, for the user: no Principled BSDF (Emission, Diffuse,
+    Glass… → the default Principled's finish), inputs fed by textures or nodes (their socket's own
+    value is used)."""
+    from phong_approx.blender import materials
+
+    if mat is None or source == "phong_approx":
+        return []
+    if source == "default":
+        return [f"material {mat.name!r} has no Principled BSDF: the default Principled BSDF's finish is used "
+                "(pigment 0.8 grey, phong_size 7.5)"]
+    node = materials.find_principled(mat)
+    linked = [n for n in ("Base Color", "Roughness") if node is not None and node.inputs[n].is_linked]
+    if linked:
+        return [f"material {mat.name!r}: {' and '.join(linked)} come{'s' if len(linked) == 1 else ''} from "
+                "a texture or node: the socket's own value is used"]
+    return []
+
+
+def font_warnings(scene) -> list[str]:
+    """Text objects whose font file is missing: Blender draws them with its built-in font (both
+    renderers get that geometry, so nothing differs, but the user sees other letters than designed)."""
+    import bpy
+
+    out = []
+    for ob in scene.objects:
+        if ob.type != "FONT":
+            continue
+        for f in {ob.data.font, ob.data.font_bold, ob.data.font_italic, ob.data.font_bold_italic} - {None}:
+            if f.filepath != "<builtin>" and f.packed_file is None and not os.path.exists(bpy.path.abspath(f.filepath)):
+                out.append(f"text {ob.name!r}: font file {f.filepath!r} is missing; Blender's built-in font "
+                           "is used instead (the same in both renderers)")
+    return out
