@@ -34,6 +34,10 @@ Conventions (see also ``povray/README.md``):
   (max over materials of ambient·max(pigment) + Σ lights max(colour)·(diffuse·max(pigment) + phong),
   or Σ max(colour)·phong for the specular pass). Every light and the ambient light are divided by S,
   and :func:`phong_pipeline.render_povray.load_image` multiplies back.
+* Pass ``id`` (:data:`ID_PASS`, for :mod:`phong_pipeline.coverage`): each object one flat unlit
+  colour id/65535 (its ``object_id``), no lights, scale 1, so the 16-bit PNG decodes to exact ids.
+* Names from the .blend only ever appear in ``//`` comments, stripped of control characters
+  (:func:`comment`): they cannot write SDL.
 """
 
 from __future__ import annotations

@@ -2,9 +2,12 @@
 
 :func:`render_batch` ``(jobs, blender=None, progress=None)`` → one result dict per job,
 ``{ok, seconds, message, warnings}``. A job is ``{"blend": path, "method": id, "width": W,
-"height": H, "out_dir": dir, "antialias": False}``; it writes ``out_dir/beauty.exr`` (the Emission
+"height": H, "out_dir": dir, "antialias": False, "auto_camera": True, "aspect": None}`` (the last two
+as given to the extraction: :func:`phong_pipeline.auto_frame.prepare_file`); it writes
+``out_dir/beauty.exr`` (the Emission
 colour), ``specular.exr`` (the "specular" AOV) — float32 RGB — and ``x.exr`` (the "x" AOV, one
-float32 channel). ``progress(index, result)`` is called as each job finishes.
+float32 channel), and ``objid.exr`` (the object-ID pass of :mod:`phong_pipeline.object_id`, one
+channel "ID"). ``progress(index, result)`` is called as each job finishes.
 
 ONE Blender process renders the whole batch:
 
@@ -25,7 +28,7 @@ warning, skipped); Phong Approx materials driven by other lights are rebuilt ove
 then ``materials.set_method`` on all of them. Render settings (the contract): Cycles CPU, 1 sample,
 no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like POV-Ray
 without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film opaque,
-black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer, lights
+black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer / Freestyle, lights
 invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE); multilayer 32-bit EXR.
 ``antialias=True`` (for viewing only): 64 samples, filter width 1.5 px.
 

@@ -18,6 +18,7 @@
 * :func:`load_image` ``(path)`` → float32 (H, W, 3): the 16-bit PNG through OpenImageIO, times the
   scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535).
 * :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
+* :func:`quantisation_floor` ``(ref, scale)`` → the mean abs the 16-bit output alone adds.
 """
 
 from __future__ import annotations

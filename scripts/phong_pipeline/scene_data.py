@@ -1,19 +1,26 @@
 """What Blender renders, as plain data: the exporter's and the comparison's single view of a scene.
 
-:func:`extract` opens a .blend (``load_ui=False``, embedded scripts NOT run) and reads, through the
+:func:`extract` opens a .blend (``load_ui=False``, embedded scripts NOT run), gives it a camera and a
+light if it lacks them (:mod:`phong_pipeline.auto_frame`), and reads, through the
 *render* depsgraph (a tiny Python render engine receives it, so modifiers use their render settings,
 subdivision its render levels, and objects hidden for render are left out):
 
 * ``objects``: every mesh-like evaluated object instance, world space, triangulated exactly as Cycles
-  triangulates it (``loop_triangles``), with the normals Blender shades with: for smooth faces the
-  corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), for flat faces the
-  triangle's own normal (Cycles uses the triangle's geometric normal Ng for flat faces). Normals go
-  to world space with the inverse transpose, so mirrored (negative-scale) objects are right.
-  Degenerate (zero-area) triangles are dropped (neither renderer shows them).
+  triangulates it (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
+  corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), or the vertex
+  normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
+  nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
+  normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
+  (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
+  shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
+  own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
+  (:func:`phong_pipeline.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
 * ``materials``: Phong parameters per material (:func:`params_for_material`): Phong Approx materials
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
-* ``lights``: POINT (world position) and SUN (unit vector towards the sun, the light's +Z axis) with
+* ``lights``: those visible for render (:func:`render_visible_objects`; a 2.7x hidden layer's are
+  not, and their matrix_world is never evaluated): POINT (world position) and SUN (unit vector
+  towards the sun, the light's +Z axis) with
   the contract's colour (``color·energy/1000`` point, ``color·energy`` sun). Other types: a warning
   naming the light, skipped (recorded in ``warnings``).
 * ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
