@@ -117,3 +117,29 @@ def test_names_cannot_write_sdl(tmp_path):
                                           and "//" not in ln)
         assert not any(ln.startswith("#include") or ln.startswith("sphere") for ln in sdl.splitlines())
     assert "\n" in evil and export_pov.comment(evil).count("\n") == 0
+
+
+def test_merge_exposures_keeps_clipped_pixels_from_the_base(tmp_path):
+    """The k-times-brighter job has scale S/k and its own files; merged, unclipped pixels come from
+    it and clipped ones (saturated at S/k) from the base render."""
+    data = synthetic.quad_scene(cam=synthetic.camera(lens=20.0))
+    base = export_pov.write_pov(data, tmp_path, "beauty", 8, 8)
+    bright = export_pov.write_pov(data, tmp_path, "beauty", 8, 8, exposure=4)
+    assert bright["ini"].name == "beauty-x4.ini" and bright["scale"] == pytest.approx(base["scale"] / 4)
+    s = bright["scale"]
+    hi = np.array([[[0.2, 0.2, 0.2], [3.0 * s, 0.1, 0.1]]], np.float32)
+    lo = np.array([[[0.2001, 0.2001, 0.2001], [s, 0.1001, 0.1001]]], np.float32)  # second pixel clipped
+    m = render_povray.merge_exposures(hi, lo, s)
+    assert m[0, 0].tolist() == pytest.approx(lo[0, 0].tolist()) and m[0, 1].tolist() == pytest.approx(hi[0, 1].tolist())
+    with pytest.raises(ValueError):
+        export_pov.write_pov(data, tmp_path, export_pov.ID_PASS, 8, 8, exposure=2)
+
+
+def test_quantisation_floor_is_what_rounding_adds():
+    """A random image stored as POV-Ray stores it (round(v/S·65535)) differs from itself by the floor."""
+    rng = np.random.default_rng(1)
+    s = 20.0
+    v = rng.uniform(0, s, (64, 64, 3))
+    v[:16] = 0.0  # a black quarter: exact
+    q = np.round(v / s * 65535) / 65535 * s
+    assert np.mean(np.abs(q - v)) == pytest.approx(render_povray.quantisation_floor(v, s), rel=0.03)

@@ -34,6 +34,7 @@ def corpus(tmp_path_factory):
     runs = {k: (files[k], []) for k in files}
     runs["multi-material/corner-normals"] = (files["multi-material"], ["--corner-normals"])
     runs["no-camera/no-auto"] = (files["no-camera"], ["--no-auto-camera"])
+    runs["near-threshold-bright"] = (files["near-threshold-bright"], ["--bracket"])
     out = {"files": files}
     for name, (blend, flags) in runs.items():
         p = _run(suite.HERE / "real_file_check.py", blend, d / name, WIDTH, *flags)
@@ -134,7 +135,8 @@ def test_huge_ground_plane_is_a_coverage_difference(corpus):
 def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
     """Ortho camera, Emission materials, subdivided armature-deformed mesh, array/displace/shrinkwrap,
     a text object with a missing font: no difference beyond POV-Ray's 16-bit steps. Under strong
-    lights (scale S ≈ 21) the mean abs is what the quantisation floor S/65535/4 predicts."""
+    lights (scale S ≈ 21) the mean abs is what the quantisation floor S/65535/4 predicts, and a
+    second POV-Ray render 4 times brighter, merged (render_povray.merge_exposures), removes most of it."""
     res = _ok(corpus["near-threshold"])
     _shows_something(res)
     assert res["objects"] == 5
@@ -146,3 +148,6 @@ def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
     assert b["scale"] > 15
     assert b["full"]["mean_abs"] == pytest.approx(b["quantisation_floor"], rel=0.35)
     assert b["full"]["mean_abs"] > 5 * res["passes"]["beauty"]["full"]["mean_abs"]
+    # the fix: a second render 4 times brighter, merged, removes most of it
+    assert bright["bracketed"]["beauty"]["mean_abs"] < 0.5 * b["full"]["mean_abs"]
+    assert 0.5 < bright["bracketed"]["beauty"]["fraction_from_bright"] < 1.0

@@ -320,8 +320,13 @@ def ini_text(pov_name: str, png_name: str, width: int, height: int, antialias: b
 
 
 def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int,
-              antialias: bool = False) -> dict:
-    """Write the POV-Ray job for one pass (module doc); returns dict(pov, ini, scale)."""
+              antialias: bool = False, exposure: int = 1) -> dict:
+    """Write the POV-Ray job for one pass (module doc); returns dict(pov, ini, scale).
+
+    ``exposure`` k > 1: the same pass k times brighter (scale S/k), as ``<pass>-x<k>.*``: values
+    above S/k clip, those below get k times finer steps (merged by
+    :func:`phong_pipeline.render_povray.merge_exposures`).
+    """
     if pass_name not in (*PASSES, ID_PASS):
         raise ValueError(f"pass {pass_name!r}: expected one of {', '.join((*PASSES, ID_PASS))}")
     width, height = int(width), int(height)
@@ -329,7 +334,11 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
         raise ValueError(f"image size {width}x{height}: must be positive")
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    scale = 1.0 if pass_name == ID_PASS else pass_scale(scene_data, pass_name)
+    exposure = int(exposure)
+    if exposure < 1 or (exposure > 1 and pass_name == ID_PASS):
+        raise ValueError(f"exposure {exposure}: must be ≥ 1, and 1 for the id pass")
+    scale = 1.0 if pass_name == ID_PASS else pass_scale(scene_data, pass_name) / exposure
+    stem = pass_name if exposure == 1 else f"{pass_name}-x{exposure}"
     src = scene_data.get("source", "?")
     parts = [
         f"// phong-approx export of {comment(src)} (scene {comment(scene_data.get('scene', '?'))}), "
@@ -343,13 +352,13 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
     ]
     for obj in scene_data["objects"]:
         parts.append(mesh_sdl(obj, scene_data, pass_name))
-    pov = out / f"{pass_name}.pov"
-    ini = out / f"{pass_name}.ini"
+    pov = out / f"{stem}.pov"
+    ini = out / f"{stem}.ini"
     pov.write_text("".join(parts))
-    ini.write_text(ini_text(pov.name, f"{pass_name}.png", width, height, antialias))
-    (out / f"{pass_name}.json").write_text(json.dumps({
+    ini.write_text(ini_text(pov.name, f"{stem}.png", width, height, antialias))
+    (out / f"{stem}.json").write_text(json.dumps({
         "pass": pass_name, "scale": scale, "width": width, "height": height, "antialias": bool(antialias),
-        "source": src, "scene": scene_data.get("scene"), "image": f"{pass_name}.png",
+        "source": src, "scene": scene_data.get("scene"), "image": f"{stem}.png",
     }, indent=1))
     conf = out / ".povray" / "3.7" / "povray.conf"
     conf.parent.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,8 @@
 * :func:`load_image` ``(path)`` → float32 (H, W, 3): the 16-bit PNG through OpenImageIO, times the
   scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535).
 * :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
-* :func:`quantisation_floor` ``(ref, scale)`` → the mean abs the 16-bit output alone adds.
+* :func:`quantisation_floor` ``(ref, scale)`` → the mean abs the 16-bit output alone adds;
+  :func:`merge_exposures` lowers it with a second, k times brighter render of the pass.
 """
 
 from __future__ import annotations
@@ -211,3 +212,17 @@ def quantisation_floor(ref: np.ndarray, scale: float) -> float:
     if ref.size == 0:
         return 0.0
     return float(scale) / 65535.0 / 4.0 * float(np.count_nonzero(ref > 0)) / ref.size
+
+
+def merge_exposures(base: np.ndarray, bright: np.ndarray, bright_scale: float) -> np.ndarray:
+    """One image from a pass rendered at scale S (``base``) and at S/k (``bright``, from
+    ``export_pov.write_pov(..., exposure=k)``), both as :func:`load_image` returns them: ``bright``
+    where none of the pixel's channels clipped (below S/k by more than a step and a half), else
+    ``base``. The result's quantisation floor drops k-fold on the pixels below S/k.
+    """
+    base = np.asarray(base, dtype=np.float32)
+    bright = np.asarray(bright, dtype=np.float32)
+    if base.shape != bright.shape:
+        raise ValueError(f"exposures differ in size: {base.shape} and {bright.shape}")
+    ok = np.all(bright < bright_scale * (1.0 - 1.5 / 65535.0), axis=-1, keepdims=True)
+    return np.where(ok, bright, base)

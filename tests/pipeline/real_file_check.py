@@ -1,5 +1,6 @@
-"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals]`: one user file
-through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before).
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]`: one user file
+through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
+--bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -15,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 from phong_pipeline import coverage, export_pov, metrics, render_blender, render_povray, scene_data
+
+BRACKET = 4  # 2× the POV-Ray time; 16 leaves the brightest 13 % of pixels at the coarse step
 
 
 def main(argv):
@@ -60,6 +63,16 @@ def main(argv):
         ref, test = pov[p], metrics.read_image(out / "blender" / f"{p}.exr")[:, :, :3]
         full = metrics.compare(ref, test)
         parts = coverage.baseline_parts(ref, test, ref_ids, test_ids, data.get("same_geometry"))
+        if "--bracket" in flags:  # a second POV-Ray render BRACKET times brighter, merged
+            job = export_pov.write_pov(data, out / "pov", p, w, h, exposure=BRACKET)
+            r = render_povray.render(job["ini"], pass_name=p)
+            assert r["ok"], r["message"]
+            bright = render_povray.load_image(r["image"])
+            merged = render_povray.merge_exposures(ref, bright, job["scale"])
+            res.setdefault("bracketed", {})[p] = {
+                "mean_abs": metrics.compare(merged, test)["mean_abs"],
+                "fraction_from_bright": float(np.mean(np.all(merged == bright, axis=-1))),
+                }
         res["passes"][p] = {"full": {k: full[k] for k in ("mean_abs", "max_abs", "fail_fraction")},
                             "ref_max": float(ref.max()), "ref_mean": float(ref.mean()), "scale": scales[p],
                             "quantisation_floor": render_povray.quantisation_floor(ref, scales[p]), **parts}
