@@ -41,6 +41,8 @@ Conventions (see also ``povray/README.md``):
   would give), a zero normal, an index out of range or a scale that overflows is an
   :class:`ExportError` naming the object; zero-area triangles (invisible in both renderers) and objects
   without triangles are left out; phong_size is clamped to N_MIN = 2^-10 as the node groups do.
+* Pass ``id`` (:data:`ID_PASS`, for :mod:`phong_pipeline.coverage`): each object one flat unlit
+  colour id/65535 (its ``object_id``), no lights, scale 1, so the 16-bit PNG decodes to exact ids.
 """
 
 from __future__ import annotations
@@ -53,6 +55,8 @@ import numpy as np
 from .untrusted import display_name, sdl_comment
 
 PASSES = ("beauty", "specular")
+ID_PASS = "id"  # object ids for the coverage comparison (phong_pipeline.coverage), not a shading pass
+ID_SCALE = 65535.0  # the id pass stores id/ID_SCALE: 16-bit PNG, exact integers back
 ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
 # images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
 MAX_SCALE = 1e30
@@ -191,6 +195,15 @@ def finish_sdl(m: dict, pass_name: str) -> str:
     )
 
 
+def id_texture_sdl(object_id: int) -> str:
+    """Flat colour id/65535 on all channels: ambient 1 under ambient_light 1, nothing else, no
+    lights, so the 16-bit PNG holds exactly ``object_id`` (decoded by phong_pipeline.coverage)."""
+    v = f"{int(object_id) / ID_SCALE:.12g}"
+    return (f"texture {{ pigment {{ rgb <{v}, {v}, {v}> }} finish {{ ambient rgb <1, 1, 1> emission rgb <0, 0, 0> "
+            f"diffuse 0 brilliance 1 phong 0 phong_size 1 specular 0 roughness {ROUGHNESS} metallic 0 "
+            f"reflection {{ 0 }} crand 0 }} }}")
+
+
 def texture_sdl(m: dict, pass_name: str) -> str:
     pig = m["pigment"] if pass_name == "beauty" else (1.0, 1.0, 1.0)
     return f"texture {{ pigment {{ rgb {_vec(pig)} }} {finish_sdl(m, pass_name)} }}"
@@ -253,8 +266,15 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
     nidx = np.asarray(obj["normal_indices"])
     keep = _nonzero_area(vco, faces)
     faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
-    normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
     verts = b2p(vco)
+    if pass_name == ID_PASS:  # one flat colour per object: no texture_list
+        return (
+            f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
+            f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
+            f"  face_indices {{ {len(faces)},\n    {_rows('<{}, {}, {}>', faces)}\n  }}\n"
+            f"  {id_texture_sdl(obj.get('object_id', 0))}\n  no_shadow\n}}\n"
+        )
+    normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
     norms = b2p(normals)
     used = sorted(set(int(i) for i in np.unique(mats)))
     local = {g: k for k, g in enumerate(used)}
@@ -387,17 +407,26 @@ def ini_text(pov_name: str, png_name: str, width: int, height: int, antialias: b
 
 
 def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int,
-              antialias: bool = False) -> dict:
-    """Write the POV-Ray job for one pass (module doc); returns dict(pov, ini, scale)."""
-    if pass_name not in PASSES:
-        raise ValueError(f"pass {pass_name!r}: expected one of {', '.join(PASSES)}")
+              antialias: bool = False, exposure: int = 1) -> dict:
+    """Write the POV-Ray job for one pass (module doc); returns dict(pov, ini, scale).
+
+    ``exposure`` k > 1: the same pass k times brighter (scale S/k), as ``<pass>-x<k>.*``: values
+    above S/k clip, those below get k times finer steps (merged by
+    :func:`phong_pipeline.render_povray.merge_exposures`).
+    """
+    if pass_name not in (*PASSES, ID_PASS):
+        raise ValueError(f"pass {pass_name!r}: expected one of {', '.join((*PASSES, ID_PASS))}")
     width, height = int(width), int(height)
     if width < 1 or height < 1:
         raise ValueError(f"image size {width}x{height}: must be positive")
     check_scene(scene_data)
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    scale = pass_scale(scene_data, pass_name)
+    exposure = int(exposure)
+    if exposure < 1 or (exposure > 1 and pass_name == ID_PASS):
+        raise ValueError(f"exposure {exposure}: must be ≥ 1, and 1 for the id pass")
+    scale = 1.0 if pass_name == ID_PASS else pass_scale(scene_data, pass_name) / exposure
+    stem = pass_name if exposure == 1 else f"{pass_name}-x{exposure}"
     src = scene_data.get("source", "?")
     parts = [
         f"// phong-approx export of {sdl_comment(src)} (scene {sdl_comment(scene_data.get('scene', '?'))}), "
@@ -407,19 +436,19 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
         f"global_settings {{ assumed_gamma 1.0 ambient_light rgb {_vec([1.0 / scale] * 3)} }}\n",
         "background { rgb <0, 0, 0> }\n",
         camera_sdl(scene_data["camera"], width, height),
-        lights_sdl(scene_data, scale),
+        "" if pass_name == ID_PASS else lights_sdl(scene_data, scale),
     ]
     for obj in scene_data["objects"]:
         if np.any(_nonzero_area(np.asarray(obj["vertices"], dtype=np.float64).reshape(-1, 3),
                                 np.asarray(obj["faces"]).reshape(-1, 3))):
             parts.append(mesh_sdl(obj, scene_data, pass_name))
-    pov = out / f"{pass_name}.pov"
-    ini = out / f"{pass_name}.ini"
+    pov = out / f"{stem}.pov"
+    ini = out / f"{stem}.ini"
     pov.write_text("".join(parts))
-    ini.write_text(ini_text(pov.name, f"{pass_name}.png", width, height, antialias))
-    (out / f"{pass_name}.json").write_text(json.dumps({
+    ini.write_text(ini_text(pov.name, f"{stem}.png", width, height, antialias))
+    (out / f"{stem}.json").write_text(json.dumps({
         "pass": pass_name, "scale": scale, "width": width, "height": height, "antialias": bool(antialias),
-        "source": src, "scene": scene_data.get("scene"), "image": f"{pass_name}.png",
+        "source": src, "scene": scene_data.get("scene"), "image": f"{stem}.png",
     }, indent=1))
     conf = out / ".povray" / "3.7" / "povray.conf"
     conf.parent.mkdir(parents=True, exist_ok=True)
