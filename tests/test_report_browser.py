@@ -10,11 +10,10 @@ from __future__ import annotations
 import json
 import math
 import time
-import types
 
 import numpy as np
 import pytest
-from phong_pipeline import cache, metrics, report, run
+from phong_pipeline import cache, metrics, report
 
 from tests.run import report_fixture
 from tests.run.cdp import Page
@@ -29,13 +28,7 @@ def built(tmp_path_factory):
     """(index.html, results.json as read back) of the fixture's run. The orchestration calls are kept
     here, in one place (the same as tests/test_report.py makes)."""
     out = tmp_path_factory.mktemp("report-browser")
-    scenes, store = report_fixture.build(out, METHODS)
-    args = types.SimpleNamespace(timeout=60, fail_mean=None, fail_max=None, fail_flip=None, blender=None)
-    ctx = run.Ctx(args, out, store, 48, 32, False, 2, run.Progress(True),
-                  {"povray": "test", "blender": "test", "openimageio": "x"}, {"compare": "c1"})
-    bl = {k: v for s in scenes for k, v in s.bl.items()}
-    records = run.stage_compare(ctx, scenes, METHODS, bl)
-    res = run.build_results(ctx, scenes, METHODS, bl, records)
+    scenes, store, records, res = report_fixture.build(out, METHODS)
     cache.atomic_write_json(out / "results.json", res)
     html = report.write_report(out, res, records, scenes, {})
     return html, json.loads((out / "results.json").read_text())

@@ -116,7 +116,7 @@ def test_unchanged_rerun_renders_nothing_and_threshold_exits_1(shared):
     p = run([*shared["args"], "--out", str(out), "--fail-mean", "1e-9"])
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
     assert "threshold exceeded" in p.stderr and "mean abs" in p.stderr
-    for stage, n in (("blender", len(SCENES) * len(METHODS)), ("povray", len(SCENES) * 2),
+    for stage, n in (("blender", len(SCENES) * len(METHODS)), ("povray", len(SCENES) * 3),
                      ("compare", len(SCENES) * len(METHODS) * 2)):
         c = counts(out, stage)
         assert c["rendered"] == 0 and c["failed"] == 0 and c["cached"] == n, (stage, c)

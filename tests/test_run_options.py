@@ -94,7 +94,7 @@ def test_bench_json(tmp_path):
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     fig = json.loads(p.stdout)
     assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]
-    assert fig["povray_jobs"] == 2 and fig["blender_jobs"] == 2
+    assert fig["povray_jobs"] == 3 and fig["blender_jobs"] == 2  # beauty, specular and the id pass
     assert fig["rerun_rendered"] == 0
     assert fig["pure_render_s"] > 0 and fig["total_wall_s"] > fig["rerun_wall_s"] > 0
     assert fig["overhead_ratio"] is not None

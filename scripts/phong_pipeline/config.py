@@ -50,6 +50,8 @@ def add_arguments(p):
                    help=f"time limit of one POV-Ray render in seconds (default {DEFAULT_TIMEOUT:g})")
     p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
+    p.add_argument("--no-auto-camera", action="store_true",
+                   help="a file without a camera is a failed scene (default: framed automatically)")
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,7 @@ class RunConfig:
     quiet: bool
     verbose: bool
     report: bool
+    auto_camera: bool = True
 
     def thresholds(self) -> dict:
         return {"fail_mean": self.fail_mean, "fail_max": self.fail_max, "fail_flip": self.fail_flip}
@@ -168,4 +171,5 @@ def from_args(args) -> RunConfig:
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
                      bool(args.antialias), float(args.timeout), args.blender, fail["fail_mean"], fail["fail_max"],
-                     fail["fail_flip"], bool(args.quiet), bool(args.verbose), not args.no_report)
+                     fail["fail_flip"], bool(args.quiet), bool(args.verbose), not args.no_report,
+                     not args.no_auto_camera)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import time
 import uuid
+import warnings
 
 from .cli import UsageError
 from .plan import Ref, TaskSpec, load_input, task_function
@@ -30,6 +31,8 @@ def _quiet_dask(verbose: bool):
     level = logging.INFO if verbose else logging.CRITICAL
     for name in ("distributed", "dask", "tornado", "bokeh"):
         logging.getLogger(name).setLevel(level)
+    if not verbose:  # e.g. "Port 8787 is already in use" when another cluster runs on the machine
+        warnings.filterwarnings("ignore", module=r"distributed(\.|$)")
 
 
 class Executor:
@@ -62,7 +65,7 @@ class Executor:
             from distributed import LocalCluster
 
             self.cluster = LocalCluster(n_workers=self.cfg.jobs, threads_per_worker=1, processes=True,
-                                        dashboard_address=None,
+                                        dashboard_address=":0",  # any free port: never a clash
                                         silence_logs=logging.INFO if self.cfg.verbose else logging.CRITICAL)
             self.client = Client(self.cluster, set_as_default=False)
         workers = self.client.scheduler_info()["workers"]

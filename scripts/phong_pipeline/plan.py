@@ -22,6 +22,7 @@ from pathlib import Path
 from . import cache
 
 PASSES = ("beauty", "specular")
+ID_PASS = "id"  # export_pov.ID_PASS: which object each pixel shows, for the coverage comparison
 HERE = Path(__file__).resolve().parent
 ADDON = HERE.parent.parent / "addon"
 
@@ -114,19 +115,32 @@ def scene_items(cfg) -> list[SceneItem]:
 
 def code_versions() -> dict:
     """The source each stage's results depend on (see the module doc)."""
-    from . import export_pov, metrics, render_blender, render_povray, scene_data, scenes
+    from . import (
+        auto_frame,
+        coverage,
+        export_pov,
+        metrics,
+        object_id,
+        render_blender,
+        render_povray,
+        scene_data,
+        scene_warnings,
+        scenes,
+        untrusted,
+    )
     from .stages import blender, bpy_host, compare, extract, povray
 
     stages_init = HERE / "stages" / "__init__.py"
-    bpy_side = (bpy_host, stages_init, ADDON / "blender", ADDON / "core")
+    # what runs in the bpy host on every file: framing, object ids, the add-on's materials
+    bpy_side = (bpy_host, stages_init, auto_frame, object_id, ADDON / "blender", ADDON / "core")
     return {
         "scene": cache.code_version(scenes, *bpy_side, HERE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(scene_data, extract, *bpy_side),
-        "export_pov": cache.code_version(export_pov, povray, extract, stages_init),
+        "scene_data": cache.code_version(scene_data, extract, scene_warnings, coverage, *bpy_side),
+        "export_pov": cache.code_version(export_pov, untrusted, povray, extract, stages_init),
         "render_povray": cache.code_version(render_povray),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, blender, scene_data, *bpy_side),
-        "compare": cache.code_version(metrics, compare, ADDON / "core" / "models.py"),
+        "compare": cache.code_version(metrics, coverage, render_povray, compare, ADDON / "core" / "models.py"),
     }
 
 
@@ -140,6 +154,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
     by: dict = {}
     tasks: list = []
     size = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias}
+    # a file without camera or light is framed automatically, fitted to the run's frame shape
+    framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None}
 
     def node(stage, kind, key, scene, method=None, pass_name=None) -> Node:
         n = Node(stage, kind, key, scene, method, pass_name, manifest=store.get(kind, key))
@@ -154,11 +170,12 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             s.blend_id = sn.key
         source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
         ex = node("extract", "scene_data", cache.make_key("scene_data", blend=s.blend_id, source=source,
-                                                          code=codes["scene_data"], blender=versions.get("bpy")),
-                  s.name)
+                                                          code=codes["scene_data"], blender=versions.get("bpy"),
+                                                          **framing), s.name)
         pov = {p: node("povray", "povray", cache.make_key(
-            "povray", data=ex.key, pass_name=p, **size, export_code=codes["export_pov"],
-            version=versions["povray"], code=codes["render_povray"]), s.name, pass_name=p) for p in PASSES}
+            "povray", data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
+            export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
+            s.name, pass_name=p) for p in (*PASSES, ID_PASS)}
         bl = {m: node("blender", "blender", cache.make_key(
             "blender", data=ex.key, blend=s.blend_id, method=cache.method_fingerprint(models.get(m)), **size,
             version=versions["blender"], blender=cfg.blender or "bpy", code=codes["render_blender"]),
@@ -166,7 +183,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
         for m in cfg.methods:
             for p in PASSES:
                 node("compare", "compare", cache.make_key(
-                    "compare", ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, pass_name=p,
+                    "compare", ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, ids=pov[ID_PASS].key, pass_name=p,
                     method=cache.method_fingerprint(models.get(m)), code=codes["compare"]),
                     s.name, method=m, pass_name=p)
 
@@ -185,24 +202,27 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             if sn.needed:
                 tasks.append(TaskSpec("scene", [sn.key], "scenes:build_task", (s.name,), "bpy", s.name))
         if ex.needed:
-            tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task", (blend_ref, source), "bpy", s.name))
+            tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task",
+                                  (blend_ref, source, framing["auto_camera"], framing["aspect"]), "bpy", s.name))
         for p, n in pov.items():
             if n.needed:
                 tasks.append(TaskSpec("povray", [n.key], "povray:povray_task",
-                                      (Ref(ex.key), s.name, p, cfg.width, cfg.height, cfg.antialias, cfg.timeout),
-                                      "povray", f"{s.name}/{p}"))
+                                      (Ref(ex.key), s.name, p, cfg.width, cfg.height, cfg.antialias and p != ID_PASS,
+                                       cfg.timeout), "povray", f"{s.name}/{p}"))
         for m, n in bl.items():
             if n.needed:
                 tasks.append(TaskSpec("blender", [n.key], "blender:render_task",
                                       (blend_ref, Ref(ex.key), s.name, [m], cfg.width, cfg.height, cfg.antialias,
-                                       cfg.blender), "bpy", f"{s.name}/{m}"))
+                                       cfg.blender, framing["auto_camera"], framing["aspect"]), "bpy",
+                                      f"{s.name}/{m}"))
         for m in cfg.methods:
             for p in PASSES:
                 n = nodes[by[("compare", s.name, m, p)]]
                 if n.needed:
                     tasks.append(TaskSpec("compare", [n.key], "compare:compare_task",
                                           (Ref(pov[p].key), Ref(bl[m].key), Ref(bl["exact"].key), p, m,
-                                           Ref(ex.key, via="extract:exponents_of")), None, f"{s.name}/{m}/{p}"))
+                                           Ref(ex.key, via="extract:compare_facts"), Ref(pov[ID_PASS].key)),
+                                          None, f"{s.name}/{m}/{p}"))
     return Plan(nodes, tasks, by)
 
 
@@ -230,6 +250,7 @@ def load_input(plan: Plan, ref: Ref):
         return task_function(ref.via)({"files": _files(n.manifest, ["scene.json"])})
     if n.stage == "blender":
         return {"methods": {n.method: {"ok": True, "files": _files(n.manifest)}}}
-    if n.stage == "povray":  # a compare needs only the pass's image
-        return {"files": _files(n.manifest, [f"{n.pass_name}.exr"])}
+    if n.stage == "povray":  # a compare needs only the pass's image (the id pass: the PNG and its scale)
+        names = [f"{n.pass_name}.png", f"{n.pass_name}.json"] if n.pass_name == ID_PASS else [f"{n.pass_name}.exr"]
+        return {"files": _files(n.manifest, names)}
     return {"files": _files(n.manifest)}

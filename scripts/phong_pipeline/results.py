@@ -13,6 +13,8 @@ import sys
 
 import numpy as np
 
+from .untrusted import csv_cell
+
 BASELINE_MEAN_ABS = 1e-4
 BASELINE_FAIL_FRACTION = 0.002
 EXTRA = ("dir", "by_x", "predicted_by_x")  # carried for the report, not written to results.json
@@ -21,8 +23,10 @@ RECORD_FIELDS = (
     "scene", "method", "pass", "status", "mean_abs", "rmse", "max_abs", "p99_abs", "psnr", "fail_fraction",
     "flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median",
     "predicted_mean_abs", "predicted_max_abs", "blender_vs_exact_mean_abs", "predicted_basis",
+    "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction",
     "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
 )
+BASELINE_COVERAGE = 0.005
 
 
 def record(scene: str, method: str, pass_name: str, status="ok", message="", **kw) -> dict:
@@ -32,19 +36,34 @@ def record(scene: str, method: str, pass_name: str, status="ok", message="", **k
     return r
 
 
+def _or(v, default):
+    return default if v is None else v
+
+
 def baseline(records: list[dict]) -> dict:
-    """Blender exact vs POV-Ray: mean abs ≤ 1e-4 and fail_fraction ≤ 0.002 on both passes of every scene."""
+    """Blender exact vs POV-Ray on both passes of every scene, in two parts.
+
+    Shading: mean abs ≤ 1e-4 and fail_fraction ≤ 0.002 on the pixels where both renderers see the
+    same object; coverage: those where they do not (a huge plane's horizon, a grazing silhouette)
+    ≤ 0.5 % of the frame. Without an id pass (anti-aliased runs) shading is the whole frame.
+    """
     rows = []
     for r in records:
         if r["method"] != "exact":
             continue
-        ok = (r["status"] == "ok" and r["mean_abs"] is not None and r["mean_abs"] <= BASELINE_MEAN_ABS
-              and r["fail_fraction"] <= BASELINE_FAIL_FRACTION)
+        ok = r["status"] == "ok" and r["mean_abs"] is not None
+        if ok:
+            shading = _or(r.get("shading_mean_abs"), r["mean_abs"])
+            ff = _or(r.get("shading_fail_fraction"), r["fail_fraction"])
+            ok = (shading <= BASELINE_MEAN_ABS and ff <= BASELINE_FAIL_FRACTION
+                  and _or(r.get("coverage_mismatch"), 0.0) <= BASELINE_COVERAGE)
         rows.append({"scene": r["scene"], "pass": r["pass"], "ok": ok, "mean_abs": r["mean_abs"],
+                     "shading_mean_abs": r.get("shading_mean_abs"), "coverage_mismatch": r.get("coverage_mismatch"),
                      "fail_fraction": r["fail_fraction"], "max_abs": r["max_abs"], "status": r["status"],
                      "message": r["message"]})
     return {"ok": bool(rows) and all(x["ok"] for x in rows), "rows": rows,
-            "limits": {"mean_abs": BASELINE_MEAN_ABS, "fail_fraction": BASELINE_FAIL_FRACTION}}
+            "limits": {"mean_abs": BASELINE_MEAN_ABS, "fail_fraction": BASELINE_FAIL_FRACTION,
+                       "coverage_mismatch": BASELINE_COVERAGE}}
 
 
 def ranking(records: list[dict], methods: list[str]) -> list[dict]:
@@ -96,7 +115,8 @@ def csv_text(records: list[dict]) -> str:
     w = csv.DictWriter(buf, fieldnames=RECORD_FIELDS, extrasaction="ignore")
     w.writeheader()
     for r in records:
-        w.writerow({k: ("" if r.get(k) is None else r[k]) for k in RECORD_FIELDS})
+        # names from users' files could start a spreadsheet formula (untrusted.csv_cell)
+        w.writerow({k: ("" if r.get(k) is None else csv_cell(r[k])) for k in RECORD_FIELDS})
     return buf.getvalue()
 
 
@@ -132,14 +152,16 @@ def print_summary(results: dict, quiet: bool, file=None):
     con = Console(file=f, width=None if f.isatty() and not quiet else 120, no_color=quiet)
     b = results["baseline"]
     verdict = "PASSED" if b["ok"] else "FAILED"
-    con.print(f"[bold]Baseline (Blender exact vs POV-Ray, mean abs ≤ {BASELINE_MEAN_ABS:g}, "
-              f"fail_fraction ≤ {BASELINE_FAIL_FRACTION:g}): "
+    con.print(f"[bold]Baseline (Blender exact vs POV-Ray: shading mean abs ≤ {BASELINE_MEAN_ABS:g} and "
+              f"fail_fraction ≤ {BASELINE_FAIL_FRACTION:g} where both see the same object, coverage ≤ "
+              f"{BASELINE_COVERAGE:.1%}): "
               f"[{'green' if b['ok'] else 'red'}]{verdict}[/]")
     t = Table(show_edge=False, pad_edge=False)
-    for c in ("scene", "pass", "mean abs", "fail frac", "max abs", ""):
+    for c in ("scene", "pass", "mean abs", "shading", "coverage", "fail frac", "max abs", ""):
         t.add_column(c, justify="left" if c in ("scene", "pass", "") else "right")
     for row in b["rows"]:
-        t.add_row(row["scene"], row["pass"], _fmt(row["mean_abs"]), _fmt(row["fail_fraction"]),
+        t.add_row(row["scene"], row["pass"], _fmt(row["mean_abs"]), _fmt(row.get("shading_mean_abs")),
+                  _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
                   _fmt(row["max_abs"]), "ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70],
                   style=None if row["ok"] else "red")
     con.print(t)

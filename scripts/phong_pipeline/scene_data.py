@@ -464,21 +464,22 @@ def extract_current(source: str = "<current>") -> dict:
     return _RESULT["data"]
 
 
-def extract(blend_path, auto_camera: bool = True, aspect: float | None = None) -> dict:
+def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None) -> dict:
     """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data.
 
     A file without a camera or light gets them from :func:`phong_pipeline.auto_frame.prepare_file`
     (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
-    ``warnings``.
+    ``warnings``. ``source``: how the data and messages name the file (default: its path).
     """
     from phong_pipeline import auto_frame
 
+    source = str(Path(blend_path)) if source is None else source
     open_blend(blend_path)
     try:
         framing = auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:
-        raise SceneDataError(f"{Path(blend_path)}: {e}") from None
-    data = extract_current(str(Path(blend_path)))
+        raise SceneDataError(f"{source}: {e}") from None
+    data = extract_current(source)
     data["warnings"][:0] = framing
     return data
 

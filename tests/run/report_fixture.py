@@ -59,7 +59,8 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
             renders[m] = {"methods": {m: {"ok": True, "files": files}}}
         for m in methods:
             for p in plan.PASSES:
-                got = compare.compare_task({"files": pov_files[p]}, renders[m], renders["exact"], p, m, s.exponents)
+                got = compare.compare_task({"files": pov_files[p]}, renders[m], renders["exact"], p, m,
+                                           {"exponents": s.exponents, "same_geometry": {}})
                 key = cache.make_key("compare", scene=name, method=m, pass_name=p)
                 man = store.put("compare", key, got["files"])
                 records.append(results.record(name, m, p, blender_s=0.2, povray_s=0.1, cached=False,

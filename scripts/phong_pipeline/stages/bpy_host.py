@@ -109,11 +109,10 @@ def _op_build(name: str, blend: str) -> dict:
     return {}
 
 
-def _op_extract(blend: str, out_dir: str, source: str) -> dict:
+def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect: float | None) -> dict:
     from .. import scene_data
 
-    scene_data.open_blend(blend)
-    data = scene_data.extract_current(source)
+    data = scene_data.extract(blend, auto_camera=auto_camera, aspect=aspect, source=source)
     scene_data.save(data, out_dir)
     return {"warnings": list(data.get("warnings", []))}
 

@@ -26,8 +26,12 @@ def method_files(render: dict, method: str) -> dict:
 
 
 def compare_task(ref: dict, render: dict, exact: dict | None, pass_name: str, method_id: str,
-                 exponents: list) -> dict:
-    """``{"metrics": {...}, "files": {heat_g*.png, test.png, flip.png?, metrics.json}}`` (module doc)."""
+                 facts: dict, ids: dict | None = None) -> dict:
+    """``{"metrics": {...}, "files": {heat_g*.png, test.png, flip.png?, metrics.json}}`` (module doc).
+
+    ``facts``: :func:`.extract.compare_facts` of the scene; ``ids``: the POV-Ray id pass (its PNG and
+    sidecar), for the coverage comparison against the render's ``objid.exr``.
+    """
     from phong_approx.core import models
 
     from .. import cache, metrics
@@ -42,6 +46,8 @@ def compare_task(ref: dict, render: dict, exact: dict | None, pass_name: str, me
                                                  tmp / "ref") / f"{pass_name}.exr")
         test = metrics.read_image(test_dir / f"{pass_name}.exr")
         res = metrics.compare(ref_img, test)
+        if ids is not None:
+            res.update(_coverage(ref_img, test, ids, test_dir, facts.get("same_geometry"), tmp / "ids"))
         if pass_name == "beauty":
             t_flip = time.process_time()
             hdr = metrics.flip(ref_img, test, hdr=True)
@@ -61,11 +67,33 @@ def compare_task(ref: dict, render: dict, exact: dict | None, pass_name: str, me
         res["by_x"] = metrics.error_by_x(x, err)
         if exact is not None:
             exact_dir = write_files(method_files(exact, "exact"), tmp / "exact")
-            res.update(_predicted(models.get(method_id), x, exact_dir, test_dir, exponents))
+            res.update(_predicted(models.get(method_id), x, exact_dir, test_dir, facts["exponents"]))
         res["compare_s"] = time.process_time() - t_start
         files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
     files["metrics.json"] = (json.dumps(cache.clean_json(res), indent=1) + "\n").encode()
     return {"metrics": res, "files": files, "worker": worker_name()}
+
+
+def _coverage(ref_img, test, ids: dict, test_dir: Path, same: dict | None, folder: Path) -> dict:
+    """Coverage (pixels where the renderers see different objects) and shading on the others."""
+    from .. import coverage, render_povray
+
+    if not (test_dir / "objid.exr").is_file():
+        return {"coverage_note": "no object-id pass in the Blender render"}
+    from .. import metrics
+
+    png = write_files(ids["files"], folder) / "id.png"
+    try:
+        ref_ids = coverage.decode_ids(render_povray.load_image(png), coverage.ID_SCALE)
+        test_ids = coverage.decode_ids(metrics.read_image(test_dir / "objid.exr"))
+        parts = coverage.baseline_parts(ref_img, test, ref_ids, test_ids, same)
+    except ValueError as e:  # anti-aliased ids cannot be decoded: no coverage figure, said so
+        return {"coverage_note": str(e)}
+    cov, sh = parts["coverage"], parts["shading"]
+    return {"coverage_mismatch": cov["coverage_mismatch"], "hit_fraction": cov["hit_fraction"],
+            "coverage_kinds": {k: cov[k] for k in ("ref_only", "test_only", "different")},
+            "shading_mean_abs": sh["mean_abs"], "shading_max_abs": sh["max_abs"],
+            "shading_fail_fraction": sh["fail_fraction"]}
 
 
 def _predicted(method, x: np.ndarray, exact_dir: Path, test_dir: Path, exponents: list) -> dict:

@@ -11,6 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..untrusted import display_name
 from . import TaskFailed, bpy_host, require, worker_name
 
 DATA_FILES = ("scene.json", "arrays.npz")
@@ -27,12 +28,14 @@ def write_files(files: dict, folder) -> Path:
     return folder
 
 
-def extract_task(blend: dict, source: str) -> dict:
+def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None) -> dict:
     """``{"files": {scene.json, arrays.npz}, "warnings", "seconds"}`` of ``blend["files"]["scene.blend"]``.
 
-    ``source`` is how messages name the file (the user's path, or the built-in scene's name).
+    ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
+    without a camera or light is framed automatically (:mod:`phong_pipeline.auto_frame`) unless
+    ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
     """
-    require("bpy", f"reading {source}")
+    require("bpy", f"reading {display_name(source)}")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="pa-extract-") as tmp:
         tmp = Path(tmp)
@@ -40,10 +43,11 @@ def extract_task(blend: dict, source: str) -> dict:
         path.write_bytes(blend["files"]["scene.blend"])
         out = tmp / "data"
         try:
-            got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source},
-                                f"reading {source}")
+            got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source,
+                                            "auto_camera": bool(auto_camera), "aspect": aspect},
+                                f"reading {display_name(source)}")
         except Exception as e:
-            raise TaskFailed(f"reading {source} failed: {str(e).replace(str(path), source)}") from None
+            raise TaskFailed(f"reading {display_name(source)} failed: {str(e).replace(str(path), source)}") from None
         files = {name: (out / name).read_bytes() for name in DATA_FILES}
     return {"files": files, "warnings": got.get("warnings", []), "seconds": time.perf_counter() - t0,
             "worker": worker_name()}
@@ -69,9 +73,10 @@ def exponents(meta: dict) -> list[float]:
     return sorted({float(m["phong_size"]) for m in meta.get("materials", [])})
 
 
-def exponents_of(data: dict) -> list[float]:
-    """:func:`exponents` of an extract result (a task: the compare tasks need it)."""
-    return exponents(scene_meta(data))
+def compare_facts(data: dict) -> dict:
+    """What the compare tasks need of the scene data (a task of its own: small, sent to each)."""
+    meta = scene_meta(data)
+    return {"exponents": exponents(meta), "same_geometry": meta.get("same_geometry") or {}}
 
 
 def frame_size(meta: dict, width: int, height: int | None) -> tuple[int, int]:

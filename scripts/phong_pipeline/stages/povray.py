@@ -12,6 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..untrusted import display_name
 from . import TaskFailed, require, worker_name
 from .extract import frame_size, load_data, scene_meta
 
@@ -21,20 +22,24 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
     """``{"files", "seconds", "scale", "pov", "ini", "confined", "size"}`` of one pass of one scene."""
     from .. import export_pov, metrics, render_povray
 
-    require("povray", f"POV-Ray jobs ({scene!r}, {pass_name})")
+    require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
     w, h = frame_size(scene_meta(data), width, height)
     with tempfile.TemporaryDirectory(prefix="pa-povray-") as tmp:
         job = Path(tmp) / "job"
         try:
             res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)
         except Exception as e:
-            raise TaskFailed(f"export of {scene!r} ({pass_name}) failed: {type(e).__name__}: {e}") from None
+            raise TaskFailed(f"export of {display_name(scene)} ({pass_name}) failed: {type(e).__name__}: {e}") from None
         r = render_povray.render(str(res["ini"]), timeout_s, pass_name=pass_name)
         if not r.get("ok"):
             msg = (r.get("message") or "no message").replace(str(job), "<job>")
-            raise TaskFailed(f"POV-Ray failed on {scene!r} ({pass_name}): {msg}")
+            raise TaskFailed(f"POV-Ray failed on {display_name(scene)} ({pass_name}): {msg}")
         t0 = time.perf_counter()
-        img = render_povray.load_image(r["image"])
+        try:
+            img = render_povray.load_image(r["image"])
+        except OSError as e:  # an unreadable image or sidecar (render_povray.SidecarError)
+            raise TaskFailed(f"POV-Ray's image of {display_name(scene)} ({pass_name}) cannot be read: "
+                             f"{str(e).replace(str(job), '<job>')}") from None
         metrics.write_exr(job / f"{pass_name}.exr", img)
         metrics.write_preview(job / "preview.png", img)
         files = {p.name: p.read_bytes() for p in sorted(job.iterdir()) if p.is_file()}
