@@ -51,7 +51,8 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
     cfg = _cfg(tmp_path)
     p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
     stages = sorted(t.stage for t in p.tasks)
-    assert stages == sorted(["scene", "extract", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
+    # POV-Ray: beauty, specular and the id pass (coverage)
+    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
     # tasks come in dependency order (an input's task before its consumers)
     seen = set()
     for t in p.tasks:
@@ -69,10 +70,10 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("edited, changes", [
-    ("scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("blender", "exact", None),
-                       ("blender", "schlick", None)}),
+    ("scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                       ("blender", "exact", None), ("blender", "schlick", None)}),
     ("render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
-    ("export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
+    ("export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     ("metrics.py", set()),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
@@ -91,8 +92,8 @@ def test_blender_version_invalidates_extraction_and_renders_not_povray_code(tmp_
     got = _changed(base, new)
     assert {"extract", ("blender", "exact", None), ("blender", "schlick", None)} <= got
     pov = _keys(tmp_path, {**VERSIONS, "povray": "3.8"})
-    assert _changed(base, pov) - {k for k in base if k[0] == "compare"} == {("povray", None, "beauty"),
-                                                                            ("povray", None, "specular")}
+    assert _changed(base, pov) - {k for k in base if k[0] == "compare"} == {
+        ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}
 
 
 def test_slug_is_safe_for_hostile_names():

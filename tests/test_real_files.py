@@ -151,3 +151,29 @@ def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
     # the fix: a second render 4 times brighter, merged, removes most of it
     assert bright["bracketed"]["beauty"]["mean_abs"] < 0.5 * b["full"]["mean_abs"]
     assert 0.5 < bright["bracketed"]["beauty"]["fraction_from_bright"] < 1.0
+
+
+def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
+    """`phong-approx run --blend` over every class at once, plus a broken download: each file is judged
+    on its own (shading and coverage), and the broken one costs only itself."""
+    from tests.test_run import results, run
+
+    files = [f for k, f in corpus["files"].items() if k != "near-threshold-bright"]  # needs --bracket
+    broken = tmp_path / "broken.blend"
+    broken.write_bytes(corpus["files"]["no-camera"].read_bytes()[:2048])
+    out = tmp_path / "out"
+    p = run(["--blend", *map(str, files), str(broken), "--methods", "exact", "--resolution", str(WIDTH),
+             "--quiet", "--out", str(out)])
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    r = results(out)
+    scenes = {s["name"]: s for s in r["scenes"]}
+    assert scenes["broken.blend"]["error"] and str(broken) in scenes["broken.blend"]["error"]
+    rows = [x for x in r["baseline"]["rows"] if x["scene"] != "broken.blend"]
+    assert len(rows) == 2 * len(files)
+    bad = [x for x in rows if not x["ok"] and x["scene"] != "huge-plane.blend"]
+    assert not bad, bad
+    assert any("camera: automatic" in w for w in scenes["no-camera.blend"]["warnings"])
+    # the exaggerated plane fails on coverage alone (over 0.5 % of the frame), its shading holds
+    plane = [x for x in rows if x["scene"] == "huge-plane.blend"]
+    assert plane and all(not x["ok"] and x["coverage_mismatch"] > 0.005 and x["shading_mean_abs"] <= 1e-4
+                         for x in plane), plane

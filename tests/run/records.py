@@ -3,7 +3,8 @@
 Cycles is not bit-reproducible run to run: a handful of pixels differ by one float32 ulp (seen:
 ≤ 3.6e-7 on ≤ 19 of 3,600 pixels for the same cache key). Metrics of tiny differences move with
 them (seen: a weighted FLIP median 1.546e-4 vs 1.540e-4, the PSNR of `exact` 122.49 vs 122.44 dB),
-so everything that is not a float must be equal, and floats agree to abs 2e-6 or rel 1e-3.
+so everything that is not a float must be equal, and floats agree to abs 1e-5 or rel 1e-3 (seen: the
+weighted FLIP median of `exact`, 4.28e-4 vs 4.26e-4).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def records(out: Path) -> dict:
             for x in r["records"]}
 
 
-def differences(a: dict, b: dict, rel=1e-3, abs_=2e-6) -> list:
+def differences(a: dict, b: dict, rel=1e-3, abs_=1e-5) -> list:
     out = []
     if a.keys() != b.keys():
         return [("keys", sorted(set(a) ^ set(b)))]
