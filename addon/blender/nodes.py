@@ -99,6 +99,21 @@ PHONG_INTERFACE = (
     ("OUTPUT", "Specular", _COLOR, None),
     ("OUTPUT", "X", _FLOAT, None),
 )
+LIGHT_TERMS_INTERFACE = (
+    ("INPUT", "Pigment", _COLOR, (0.8, 0.8, 0.8, 1.0)),
+    ("INPUT", "Ambient", _FLOAT, 0.1),
+    ("INPUT", "Diffuse", _FLOAT, 0.6),
+    ("INPUT", "Phong", _FLOAT, 1.0),
+    ("INPUT", "Light Type", _FLOAT, 0.0),
+    ("INPUT", "Light Vector", _VECTOR, (0.0, 0.0, 10.0)),
+    ("INPUT", "Light Color", _COLOR, (1.0, 1.0, 1.0, 1.0)),
+    ("OUTPUT", "Cos", _FLOAT, None),
+    ("OUTPUT", "Lit", _FLOAT, None),
+    ("OUTPUT", "Base", _COLOR, None),
+    ("OUTPUT", "Light Color", _COLOR, None),
+    ("OUTPUT", "K", _COLOR, None),
+)
+LIGHT_TERMS_GROUP = "Phong Approx Light Terms"
 
 
 # --- names and versions (plain functions) --------------------------------------------------
@@ -115,8 +130,10 @@ def phong_group_name(method_id: str) -> str:
     return PHONG_PREFIX + method_id
 
 
-def method_digest(method: models.Method, kind: str) -> str:
+def method_digest(method: models.Method | None, kind: str) -> str:
     """Hash of everything a group is generated from: the program, the clamps, the kind."""
+    if method is None:  # a method-free group (the light terms)
+        return hashlib.sha1(repr((kind, LIGHT_EPSILON)).encode()).hexdigest()[:16]
     text = repr((kind, method.ops, method.output, N_MIN, models.T_MIN))
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
@@ -158,7 +175,7 @@ def _sync_interface(tree, spec) -> None:
             by_name[(io, name)].default_value = default
 
 
-def _ensure(name: str, kind: str, method: models.Method, spec, build) -> bpy.types.ShaderNodeTree:
+def _ensure(name: str, kind: str, method: models.Method | None, spec, build) -> bpy.types.ShaderNodeTree:
     digest = method_digest(method, kind)
     tree = bpy.data.node_groups.get(name)
     if tree is not None and tree.bl_idname != "ShaderNodeTree":
@@ -173,7 +190,8 @@ def _ensure(name: str, kind: str, method: models.Method, spec, build) -> bpy.typ
     build(tree, method)
     tree[PROP_VERSION] = GROUP_VERSION
     tree[PROP_DIGEST] = digest
-    tree[PROP_METHOD] = method.id
+    if method is not None:
+        tree[PROP_METHOD] = method.id
     tree[PROP_KIND] = kind
     return tree
 
@@ -349,17 +367,19 @@ def _build_specular_vector(tree, method):
     gout.location = (180.0 * (b.col + 1), 0.0)
 
 
-def _build_phong(tree, method):
-    gin, gout = _io_nodes(tree)
-    gin.location = (-300.0, 0.0)
-    b = _Builder(tree)
-    geo = b._place(tree.nodes.new("ShaderNodeNewGeometry"))
+def _light_geometry(b: _Builder, light_type, light_vector):
+    """cos γ = R·L, max(N·L, 0) and the "light in front" gate for one light (the per-light geometry).
+
+    Shared by the Phong group and the comparison render's light-terms group, so both compute the
+    same float32 operations in the same order.
+    """
+    geo = b._place(b.tree.nodes.new("ShaderNodeNewGeometry"))
     # Incoming points from the shaded point towards the camera (perspective and orthographic)
     nf, r = _flip_and_reflect(b, geo.outputs["Normal"], geo.outputs["Incoming"])
-    to_point = b.vmath("SUBTRACT", gin.outputs["Light Vector"], geo.outputs["Position"])
+    to_point = b.vmath("SUBTRACT", light_vector, geo.outputs["Position"])
     l_point = b.vmath("NORMALIZE", to_point, label="L (point)")  # safe: zero stays zero
-    l_sun = b.vmath("NORMALIZE", gin.outputs["Light Vector"], label="L (sun)")
-    lv = b.mix("VECTOR", gin.outputs["Light Type"], l_point, l_sun, label="L")
+    l_sun = b.vmath("NORMALIZE", light_vector, label="L (sun)")
+    lv = b.mix("VECTOR", light_type, l_point, l_sun, label="L")
     cos = b.vmath("DOT_PRODUCT", r, lv, label="cos γ = R·L")
     nl = b.vmath("DOT_PRODUCT", nf, lv, label="N·L")
     nl0 = b.math("MAXIMUM", nl, 0.0, label="max(N·L, 0)")
@@ -367,17 +387,37 @@ def _build_phong(tree, method):
     # included (Trace::ComputeOneDiffuseLight: N·L < EPSILON → return): gate the specular term
     behind = b.math("LESS_THAN", nl, LIGHT_EPSILON, label="light behind")
     lit = b.math("SUBTRACT", 1.0, behind, label="lit")
+    return cos, nl0, lit
+
+
+def _ambient_diffuse(b: _Builder, pigment, ambient, diffuse, light_color, nl0):
+    """ambient·pigment and light·diffuse·pigment·max(N·L, 0), eq. (1) without its highlight."""
+    amb = b.vmath("SCALE", pigment, ambient, label="ambient·pigment")
+    lp = b.vmath("MULTIPLY", pigment, light_color, label="light·pigment")
+    dnl = b.math("MULTIPLY", diffuse, nl0)
+    dif = b.vmath("SCALE", lp, dnl, label="diffuse term")
+    return amb, dif
+
+
+def specular_term(b: _Builder, phong, s, lit, light_color):
+    """light·(phong·S)·lit: the highlight of one light, in this order (the pipeline relies on it)."""
+    ps0 = b.math("MULTIPLY", phong, s)
+    ps = b.math("MULTIPLY", ps0, lit)
+    return b.vmath("SCALE", light_color, ps, label="specular term")
+
+
+def _build_phong(tree, method):
+    gin, gout = _io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = _Builder(tree)
+    cos, nl0, lit = _light_geometry(b, gin.outputs["Light Type"], gin.outputs["Light Vector"])
     spec = b.group(ensure_specular_group(method.id))
     b.link(cos, spec.inputs["Cos"])
     b.link(gin.outputs["Phong Size"], spec.inputs["N"])
     # colour = ambient·pigment + light·(diffuse·pigment·max(N·L, 0) + phong·S)
-    amb = b.vmath("SCALE", gin.outputs["Pigment"], gin.outputs["Ambient"], label="ambient·pigment")
-    lp = b.vmath("MULTIPLY", gin.outputs["Pigment"], gin.outputs["Light Color"], label="light·pigment")
-    dnl = b.math("MULTIPLY", gin.outputs["Diffuse"], nl0)
-    dif = b.vmath("SCALE", lp, dnl, label="diffuse term")
-    ps0 = b.math("MULTIPLY", gin.outputs["Phong"], spec.outputs["Specular"])
-    ps = b.math("MULTIPLY", ps0, lit)
-    spc = b.vmath("SCALE", gin.outputs["Light Color"], ps, label="specular term")
+    amb, dif = _ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
+                                gin.outputs["Light Color"], nl0)
+    spc = specular_term(b, gin.outputs["Phong"], spec.outputs["Specular"], lit, gin.outputs["Light Color"])
     c1 = b.vmath("ADD", amb, dif)
     col = b.vmath("ADD", c1, spc, label="colour")
     em = b._place(tree.nodes.new("ShaderNodeEmission"))
@@ -387,6 +427,26 @@ def _build_phong(tree, method):
     b.link(col, gout.inputs["Color"])
     b.link(spc, gout.inputs["Specular"])
     b.link(spec.outputs["X"], gout.inputs["X"])
+    gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+def _build_light_terms(tree, _method):
+    """Everything of eq. (1) for one light that does not depend on the method (comparison render)."""
+    gin, gout = _io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = _Builder(tree)
+    cos, nl0, lit = _light_geometry(b, gin.outputs["Light Type"], gin.outputs["Light Vector"])
+    amb, dif = _ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
+                                gin.outputs["Light Color"], nl0)
+    c1 = b.vmath("ADD", amb, dif, label="ambient + diffuse")
+    # K = light·(phong·lit): the weight of S in the specular term, gated as the term is
+    pl = b.math("MULTIPLY", gin.outputs["Phong"], lit, label="phong·lit")
+    k = b.vmath("SCALE", gin.outputs["Light Color"], pl, label="K")
+    b.link(cos, gout.inputs["Cos"])
+    b.link(lit, gout.inputs["Lit"])
+    b.link(c1, gout.inputs["Base"])
+    b.link(gin.outputs["Light Color"], gout.inputs["Light Color"])
+    b.link(k, gout.inputs["K"])
     gout.location = (180.0 * (b.col + 1), 0.0)
 
 
@@ -411,6 +471,17 @@ def ensure_phong_group(method_id: str) -> bpy.types.ShaderNodeTree:
     """``"Phong Approx: <id>"``: POV-Ray's finish for one light (eq. (1) with the method's S)."""
     method = models.get(method_id)
     return _ensure(phong_group_name(method_id), "phong", method, PHONG_INTERFACE, _build_phong)
+
+
+def ensure_light_terms_group() -> bpy.types.ShaderNodeTree:
+    """``"Phong Approx Light Terms"``: one light's method-free part of eq. (1) (comparison render).
+
+    Inputs as the Phong group's minus Phong Size; outputs Cos (R·L), Lit (1, or 0 when the light
+    is behind the surface), Base (ambient·pigment + light·diffuse·pigment·max(N·L, 0)), Light
+    Color (passed through) and K = light·(phong·Lit), so that Base + :func:`specular_term` of a
+    method's S equals the Phong group's Color operation for operation.
+    """
+    return _ensure(LIGHT_TERMS_GROUP, "light-terms", None, LIGHT_TERMS_INTERFACE, _build_light_terms)
 
 
 def upgrade_groups() -> list[str]:

@@ -4,8 +4,10 @@ and the error the models core *predicts* at each pixel from the x AOV.
 Everything here is pure (numpy / OpenImageIO / flip_evaluator, no bpy) and works on float32
 arrays of shape (H, W, C). The reference is always POV-Ray's exact render, the test a Blender render.
 
-The predicted error: the Blender side writes x = n·log2(max(cos γ, 2^-100)) per pixel (eq. (2)),
-for the first light. The exact specular term is K·2^x with K = light colour·phong, so a Blender
+The predicted error of a several-method render (:func:`predicted_error`) comes from its per-light
+AOVs x, t, K and the per-pixel n: every method, every scene, every light. The older form
+(:func:`predicted_specular`, single-method renders): the Blender side writes
+x = n·log2(max(cos γ, 2^-100)) per pixel (eq. (2)), for the first light only. The exact specular term is K·2^x with K = light colour·phong, so a Blender
 `exact` specular pass gives K per pixel (K = spec / 2^x); the method's specular pass is then
 predicted as K·S_method. For methods whose program reads t and n only through x (the paper's
 log form eq. (3), its quadratics eq. (5), the refits) this needs x alone; for the others it
@@ -305,6 +307,49 @@ def predicted_specular(method, x: np.ndarray, spec_exact: np.ndarray, n: float |
     else:
         return None
     return (k * np.asarray(s, dtype=np.float64)[:, :, None]).astype(np.float32)
+
+
+N_MIN = 2.0**-10  # the node groups' clamp of the exponent (phong_approx.blender.nodes.N_MIN)
+
+
+def predicted_error(method, lights: dict, blender_specular: np.ndarray | None = None) -> dict:
+    """The error the models core predicts for ``method``, from a comparison render's per-light AOVs.
+
+    ``lights`` is ``aov_files.read_light_aovs``: per light i of each pixel's material xᵢ (eq. (2)),
+    tᵢ = cos γᵢ, Kᵢ = lightᵢ·phong·litᵢ (RGB), and the pixel's n. The specular pass of a method is
+    Σᵢ Kᵢ·S(tᵢ, n), the exact one Σᵢ Kᵢ·2^xᵢ (eq. (2): 2^x = max(t, 2^-100)^n), so the predicted
+    error per pixel and channel is |Σᵢ Kᵢ·(S(tᵢ, n) − 2^xᵢ)|, evaluated in float64 by the models
+    core with the groups' clamps (t ≤ 1, n ≥ N_MIN). S is taken at tᵢ rather than at 2^(xᵢ/n):
+    the same wherever tᵢ > 2^-100, and right where it is not (Romanyuk's S for n < 2 depends on
+    t < 0, which x cannot tell apart).
+
+    Returns ``predicted_mean_abs`` / ``predicted_max_abs`` (mean / max over pixels and channels,
+    as ``compare`` counts them), ``predicted_basis`` and ``predicted_map`` (H, W: the largest
+    channel); with ``blender_specular`` (the method's Blender specular pass of the same render)
+    also ``predicted_vs_blender_max_abs``, the largest per-pixel difference between the predicted
+    and the rendered specular pass.
+    """
+    from phong_approx.core import models
+
+    m = method if isinstance(method, models.Method) else models.get(method)
+    x = np.asarray(lights["x"], dtype=np.float64)
+    t = np.minimum(np.asarray(lights["t"], dtype=np.float64), 1.0)
+    k = np.asarray(lights["K"], dtype=np.float64)
+    n = np.maximum(np.asarray(lights["n"], dtype=np.float64), N_MIN)
+    diff = np.zeros(n.shape + (3,), np.float64)
+    spec = np.zeros_like(diff)
+    for i in range(x.shape[0]):
+        s = models.evaluate(m, t[i], n)
+        diff += k[i] * (s - np.exp2(x[i]))[..., None]
+        spec += k[i] * s[..., None]
+    err = np.abs(diff)
+    out = {"predicted_mean_abs": float(err.mean()), "predicted_max_abs": float(err.max()),
+           "predicted_basis": f"per-light t, x, K and per-pixel n AOVs ({x.shape[0]} "
+                              f"light{'s' if x.shape[0] != 1 else ''}): |Σ K·(S(t, n) − 2^x)|",
+           "predicted_map": err.max(axis=2).astype(np.float32)}
+    if blender_specular is not None:
+        out["predicted_vs_blender_max_abs"] = float(np.abs(spec - rgb(blender_specular)).max())
+    return out
 
 
 def error_by_x(x: np.ndarray, err: np.ndarray, lo: float = -16.0, bins: int = 32) -> dict:

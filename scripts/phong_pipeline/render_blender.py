@@ -76,8 +76,9 @@ def _ensure_aov(view_layer, name, kind):
     aov.type = kind
 
 
-def apply_render_settings(scene, width, height, antialias=False, output=None):
-    """The contract's render settings on ``scene`` (module doc)."""
+def apply_render_settings(scene, width, height, antialias=False, output=None, aovs=None):
+    """The contract's render settings on ``scene`` (module doc); ``aovs``: the view layer's AOVs as
+    (name, "COLOR" | "VALUE"), default the single-method render's "specular" and "x"."""
     import bpy
 
     r = scene.render
@@ -115,8 +116,8 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
         if ob.type == "LIGHT":
             ob.visible_camera = False
     vl = bpy.context.view_layer
-    _ensure_aov(vl, "specular", "COLOR")
-    _ensure_aov(vl, "x", "VALUE")
+    for name, kind in aovs or (("specular", "COLOR"), ("x", "VALUE")):
+        _ensure_aov(vl, name, kind)
     if output is not None:
         ims = r.image_settings
         if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
@@ -128,36 +129,24 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
         r.filepath = str(output)
 
 
-def prepare_scene(method_id: str, warnings: list) -> list:
-    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+def _convert_materials(warnings: list, make) -> list:
+    """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
+    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
+    materials now in use. Each source material is converted once (keyed by its name)."""
     import bpy
-    from phong_approx.blender import materials
 
     from phong_pipeline import scene_data
 
-    scene = bpy.context.scene
-    lights = scene_data.supported_lights(scene, warnings)
-    light_names = sorted(o.name for o in lights)
+    lights = scene_data.supported_lights(bpy.context.scene, warnings)
     converted: dict = {}
-
-    def build(name, params):
-        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-        return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
 
     def convert(mat):
         key = None if mat is None else mat.name
-        if key in converted:
-            return converted[key]
-        if materials.is_phong_material(mat):
-            have = sorted(o.name for o in materials.material_lights(mat) if o is not None)
-            out = mat if have == light_names else build(mat.name, materials.material_params(mat))
-        else:
-            params, _src = scene_data.params_for_material(mat)
-            out = build("PA:" + ("<default>" if mat is None else mat.name), params)
-        converted[key] = out
-        return out
+        if key not in converted:
+            converted[key] = make(mat, lights)
+        return converted[key]
 
-    for ob in scene.objects:
+    for ob in bpy.context.scene.objects:
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
@@ -167,15 +156,77 @@ def prepare_scene(method_id: str, warnings: list) -> list:
             new = convert(slot.material)
             if slot.material is not new:
                 slot.material = new
-    used = {m.name: m for m in converted.values()}
-    for mat in used.values():
+    return list({m.name: m for m in converted.values()}.values())
+
+
+def _same_lights(mat, lights) -> list | None:
+    """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
+    from phong_approx.blender import materials
+
+    own = [o for o in materials.material_lights(mat) if o is not None]
+    return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
+
+
+def prepare_scene(method_id: str, warnings: list) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+    from phong_approx.blender import materials
+
+    from phong_pipeline import scene_data
+
+    def make(mat, lights):
+        def build(name, params):
+            p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+
+        if materials.is_phong_material(mat):
+            return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
+        params, _src = scene_data.params_for_material(mat)
+        return build("PA:" + ("<default>" if mat is None else mat.name), params)
+
+    used = _convert_materials(warnings, make)
+    for mat in used:
         materials.set_method(mat, method_id)
-    return list(used.values())
+    return used
+
+
+def prepare_comparison(method_ids: list, warnings: list) -> list:
+    """Comparison materials (phong_approx.blender.comparison) for ``method_ids`` on everything the
+    scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
+    uses, so each method's pixels are those of its single-method render."""
+    import bpy
+    from phong_approx.blender import comparison, materials
+
+    from phong_pipeline import scene_data
+
+    def fresh(base):  # never rebuild a user's material that happens to have our name
+        name, k = base, 0
+        while name in bpy.data.materials:
+            k += 1
+            name = f"{base}.{k:03d}"
+        return name
+
+    def make(mat, lights):
+        order = lights
+        if materials.is_phong_material(mat):
+            params = materials.material_params(mat)
+            order = _same_lights(mat, lights) or lights
+        else:
+            params, _src = scene_data.params_for_material(mat)
+        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+        name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
+        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
+
+    return _convert_materials(warnings, make)
 
 
 def render_job_bpy(job: dict) -> dict:
-    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr."""
+    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
+
+    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's POINT and
+    SUN lights, whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
+    """
     import bpy
+    from phong_approx.core import passes
 
     from phong_pipeline import scene_data
 
@@ -186,16 +237,26 @@ def render_job_bpy(job: dict) -> dict:
     scene = bpy.context.scene
     if scene.camera is None:
         raise scene_data.SceneDataError(f"{job['blend']}: scene {scene.name!r} has no camera")
-    prepare_scene(job["method"], warnings)
+    extra: dict = {}
+    aovs = None
+    if "methods" in job:
+        prepare_comparison(job["methods"], warnings)
+        lights = scene_data.supported_lights(scene)
+        aovs = passes.comparison_aovs(job["methods"], len(lights))
+        vl = bpy.context.view_layer
+        vl.name = passes.LAYER  # keeps "<layer>.<pass>.<channel>" within Blender's 63 characters
+        extra = {"lights": [o.name for o in lights], "layer": vl.name}
+    else:
+        prepare_scene(job["method"], warnings)
     exr = out_dir / "render.exr"
     if exr.exists():
         exr.unlink()
-    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr)
+    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr, aovs=aovs)
     with scene_data.blender_quiet() as q:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
-    return {"warnings": warnings}
+    return {"warnings": warnings, **extra}
 
 
 # --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
@@ -254,19 +315,41 @@ def _finish_job(job: dict, res: dict) -> dict:
         return res
     exr = Path(job["out_dir"]) / "render.exr"
     try:
-        split_exr(exr, job["out_dir"])
+        if "methods" in job:
+            from . import aov_files
+
+            aov_files.split_comparison_exr(exr, job["out_dir"], job["methods"], len(res.get("lights", [])))
+        else:
+            split_exr(exr, job["out_dir"])
         exr.unlink()
     except OSError as e:
-        res.update(ok=False, message=f"{job['blend']} ({job['method']}): {e}")
+        res.update(ok=False, message=f"{_what(job)}: {e}")
     return res
 
 
 # --- the batch -------------------------------------------------------------------------------
 
+_METHOD_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")  # a folder name of out_dir in several-method jobs
+
+
+def _what(job: dict) -> str:
+    """The job in a message: its file and its method(s)."""
+    return f"{job['blend']} ({', '.join(job['methods']) if 'methods' in job else job['method']})"
+
+
 def _norm_job(j: dict) -> dict:
-    return {"blend": str(j["blend"]), "method": str(j["method"]), "width": int(j["width"]),
-            "height": int(j["height"]), "out_dir": str(Path(j["out_dir"]).resolve()),
-            "antialias": bool(j.get("antialias", False))}
+    out = {"blend": str(j["blend"]), "width": int(j["width"]), "height": int(j["height"]),
+           "out_dir": str(Path(j["out_dir"]).resolve()), "antialias": bool(j.get("antialias", False))}
+    if "methods" in j:
+        methods = list(dict.fromkeys(str(m) for m in j["methods"]))
+        bad = [m for m in methods if not _METHOD_ID.match(m)]
+        if not methods or bad:
+            raise ValueError(f"job for {j['blend']}: 'methods' must be a non-empty list of method ids"
+                             + (f" (not a method id: {bad[0]!r})" if bad else ""))
+        out["methods"] = methods
+    else:
+        out["method"] = str(j["method"])
+    return out
 
 
 def _run_inprocess(jobs, progress):
@@ -277,7 +360,7 @@ def _run_inprocess(jobs, progress):
             extra = render_job_bpy(job)
             res = {"ok": True, "message": "ok", **extra}
         except Exception as e:  # one bad file must not stop the batch
-            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+            res = {"ok": False, "message": f"{_what(job)}: {type(e).__name__}: {e}",
                    "warnings": []}
         res["seconds"] = time.perf_counter() - t0
         res = _finish_job(job, res)
@@ -337,7 +420,7 @@ def _run_subprocess(jobs, blender, progress):
                 break
             results[current] = {"ok": False, "seconds": 0.0, "warnings": [],
                                 "message": f"Blender {blender} died (status {rc}) rendering "
-                                           f"{jobs[current]['blend']} ({jobs[current]['method']}):\n{msg}"}
+                                           f"{_what(jobs[current])}:\n{msg}"}
             pending.remove(current)
             if progress is not None:
                 progress(current, results[current])
@@ -406,7 +489,7 @@ def _script_main(argv) -> int:
             res = {"ok": True, "message": "ok", **extra}
         except Exception as e:
             traceback.print_exc()
-            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+            res = {"ok": False, "message": f"{_what(job)}: {type(e).__name__}: {e}",
                    "warnings": []}
         res["seconds"] = time.perf_counter() - t0
         res["index"] = i

@@ -1,0 +1,193 @@
+"""The comparison material: every method of a run in ONE material, hence one Cycles render.
+
+The pipeline's Blender stage renders a scene once for all the methods it needs (instead of once
+per method, which paid scene loading, sync and BVH building per method for the same pixels). The
+artist's material (``materials.build_material``: one method, previews, drivers) is not touched.
+
+A material made by :func:`build_comparison_material` (node names are part of the design) holds:
+
+* the parameter nodes of the artist material (``PA Pigment``, ``PA Ambient``, ``PA Diffuse``,
+  ``PA Phong``, ``PA Phong Size``);
+* per light *i*: ``PA Terms i``, the group ``"Phong Approx Light Terms"`` (the light's geometry,
+  ambient + diffuse, the gate and K; ``nodes.ensure_light_terms_group``), driven by the light as
+  the artist material's groups are (``materials._drive_light``); ambient goes to light 0 only;
+* ``PA Compare``: the group of :func:`ensure_compare_group`, one per (methods, number of lights),
+  shared by every comparison material of the file. For each method *m* and light *i* it runs the
+  specular group of *m* on Cos *i* and the phong size, then ``nodes.specular_term``
+  light·(phong·S)·lit and Base + that term: the float32 operations of the artist material's Phong
+  group in the same order, so each method's colour is its single-method render's, bit for bit;
+  it sums them over the lights in light order and writes the AOVs of ``phong_approx.core.passes``
+  itself (Cycles evaluates AOV Output nodes inside groups): ``beauty_<m>``, ``specular_<m>``,
+  per light ``x_<i>`` (X of an ``exact`` specular group, eq. (2)), ``t_<i>`` (Cos), ``K_<i>``,
+  and ``n``; its Color output (the first method's) feeds the Emission, what a viewer sees.
+
+Building the per-method part once per file, not once per material, keeps the Python side of a
+10-method job short (node creation and links cost ~0.2 ms each).
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import bpy
+
+from ..core import models, passes
+from . import materials, nodes
+
+PROP_COMPARISON = "phong_approx_comparison"  # layout version of a comparison material
+PROP_METHODS = "phong_approx_methods"
+COMPARISON_VERSION = 1
+TERMS_NODE, COMPARE_NODE = "PA Terms {}", "PA Compare"
+COMPARE_PREFIX = "Phong Approx Compare: "
+_FLOAT, _COLOR = "NodeSocketFloat", "NodeSocketColor"
+
+
+def is_comparison_material(material) -> bool:
+    return material is not None and material.get(PROP_COMPARISON) is not None
+
+
+def _compare_interface(n_lights: int) -> list:
+    spec = [("INPUT", "Pigment", _COLOR), ("INPUT", "Ambient", _FLOAT), ("INPUT", "Phong", _FLOAT),
+            ("INPUT", "Phong Size", _FLOAT)]
+    for i in range(n_lights):
+        spec += [("INPUT", f"{name} {i}", kind) for name, kind in
+                 (("Cos", _FLOAT), ("Lit", _FLOAT), ("Base", _COLOR), ("Light Color", _COLOR), ("K", _COLOR))]
+    return spec + [("OUTPUT", "Color", _COLOR)]
+
+
+def _build_compare(tree, methods: list, n_lights: int) -> None:
+    """Per method and light: S, light·(phong·S)·lit and Base + that; sums; every AOV output."""
+    for io, name, kind in _compare_interface(n_lights):
+        tree.interface.new_socket(name, in_out=io, socket_type=kind)
+    gin, gout = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    gin.location = (-300.0, 0.0)
+    b = nodes._Builder(tree)
+    i_ = gin.outputs
+    outputs: dict = {}
+    exact_nodes = []
+    for i in range(n_lights):
+        e = b.group(nodes.ensure_specular_group("exact"), label=f"exact, light {i}")
+        b.link(i_[f"Cos {i}"], e.inputs["Cos"])
+        b.link(i_["Phong Size"], e.inputs["N"])
+        exact_nodes.append(e)
+        outputs[passes.x(i)] = e.outputs["X"]
+        outputs[passes.t(i)] = i_[f"Cos {i}"]
+        outputs[passes.k(i)] = i_[f"K {i}"]
+    for m in methods:
+        col = spc_sum = None
+        for i in range(n_lights):
+            if m == "exact":
+                s = exact_nodes[i]
+            else:
+                s = b.group(nodes.ensure_specular_group(m), label=f"{m}, light {i}")
+                b.link(i_[f"Cos {i}"], s.inputs["Cos"])
+                b.link(i_["Phong Size"], s.inputs["N"])
+            spc = nodes.specular_term(b, i_["Phong"], s.outputs["Specular"], i_[f"Lit {i}"], i_[f"Light Color {i}"])
+            c = b.vmath("ADD", i_[f"Base {i}"], spc, label=f"colour ({m}, light {i})")
+            col = c if col is None else b.vmath("ADD", col, c)
+            spc_sum = spc if spc_sum is None else b.vmath("ADD", spc_sum, spc)
+        if col is None:  # no light: ambient·pigment, no highlight (as the artist material)
+            col = b.vmath("SCALE", i_["Pigment"], i_["Ambient"], label="ambient·pigment")
+        outputs[passes.beauty(m)] = col
+        outputs[passes.specular(m)] = spc_sum
+    outputs[passes.N] = i_["Phong Size"]
+    x_out = 180.0 * (b.col + 2)
+    for row, (aname, kind) in enumerate(passes.comparison_aovs(methods, n_lights)):
+        aov = tree.nodes.new("ShaderNodeOutputAOV")
+        aov.name = aov.label = f"AOV {aname}"
+        aov.location = (x_out, -120.0 * row)
+        aov.aov_name = aname
+        sock = outputs.get(aname)
+        if sock is not None:
+            tree.links.new(sock, aov.inputs["Color" if kind == "COLOR" else "Value"])
+        elif kind == "COLOR":
+            aov.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    tree.links.new(outputs[passes.beauty(methods[0])], gout.inputs["Color"])
+    gout.location = (x_out + 300.0, 0.0)
+
+
+def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
+    """The group computing every method's colour and highlight and writing every AOV, for
+    ``n_lights`` lights: one per (methods, light count), shared by all comparison materials."""
+    methods = list(dict.fromkeys(method_ids))
+    digest = hashlib.sha1(repr((COMPARISON_VERSION, n_lights, [nodes.method_digest(models.get(m), "specular")
+                                                             for m in methods], methods)).encode()).hexdigest()[:12]
+    name = f"{COMPARE_PREFIX}{n_lights} lights {digest}"
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None and tree.get(nodes.PROP_DIGEST) == digest:
+        return tree
+    if tree is None:
+        tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    else:
+        tree.nodes.clear()
+        tree.interface.clear()
+    _build_compare(tree, methods, n_lights)
+    tree[nodes.PROP_DIGEST] = digest
+    tree[nodes.PROP_KIND] = "compare"
+    return tree
+
+
+def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong, phong_size,
+                              light_objects, *, warn=None) -> bpy.types.Material:
+    """Create (or rebuild) the comparison material ``name`` for ``method_ids`` (module doc).
+
+    Parameters as ``materials.build_material``; ``method_ids``: one or more method ids (duplicates
+    dropped, order kept). Raises KeyError for an unknown method before anything changes.
+    """
+    methods = list(dict.fromkeys(method_ids))
+    if not methods:
+        raise ValueError("build_comparison_material needs at least one method")
+    for m in methods:
+        models.get(m)
+    lights = materials.usable_lights(light_objects, warn)
+    compare_tree = ensure_compare_group(methods, len(lights))
+    terms_tree = nodes.ensure_light_terms_group()
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    nt = mat.node_tree
+    if nt.animation_data is not None:
+        nt.animation_data_clear()
+    nt.nodes.clear()
+
+    def new(kind, nname, label, loc):
+        n = nt.nodes.new(kind)
+        n.name, n.label, n.location = nname, label, loc
+        return n
+
+    pig = new("ShaderNodeRGB", materials.N_PIGMENT, "Pigment", (-900, 300))
+    rgba = tuple(pigment) + (1.0,) * (4 - len(pigment))
+    pig.outputs[0].default_value = rgba[:4]
+    params = {"Pigment": pig.outputs[0]}
+    for k, (nname, label, v) in enumerate(((materials.N_AMBIENT, "Ambient", ambient),
+                                           (materials.N_DIFFUSE, "Diffuse", diffuse),
+                                           (materials.N_PHONG, "Phong", phong),
+                                           (materials.N_SIZE, "Phong Size", phong_size))):
+        node = new("ShaderNodeValue", nname, label, (-900, 100 - 100 * k))
+        node.outputs[0].default_value = float(v)
+        params[label] = node.outputs[0]
+    cmp_node = new("ShaderNodeGroup", COMPARE_NODE, "Compare", (0, 300))
+    cmp_node.node_tree = compare_tree
+    for label in ("Pigment", "Ambient", "Phong", "Phong Size"):
+        nt.links.new(params[label], cmp_node.inputs[label])
+    for i, (ob, lt) in enumerate(lights):
+        g = new("ShaderNodeGroup", TERMS_NODE.format(i), f"{ob.name} (terms)", (-500, 300 - 250 * i))
+        g.node_tree = terms_tree
+        for label in ("Pigment", "Diffuse", "Phong"):
+            nt.links.new(params[label], g.inputs[label])
+        if i == 0:
+            nt.links.new(params["Ambient"], g.inputs["Ambient"])
+        else:
+            g.inputs["Ambient"].default_value = 0.0  # POV-Ray adds the ambient term once
+        materials._drive_light(nt, g, ob, lt)
+        for out in ("Cos", "Lit", "Base", "Light Color", "K"):
+            nt.links.new(g.outputs[out], cmp_node.inputs[f"{out} {i}"])
+    em = new("ShaderNodeEmission", "PA Emission", "Emission", (300, 300))
+    em.inputs["Strength"].default_value = 1.0
+    nt.links.new(cmp_node.outputs["Color"], em.inputs["Color"])
+    out = new("ShaderNodeOutputMaterial", "PA Output", "Material Output", (500, 300))
+    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+    mat[PROP_COMPARISON] = COMPARISON_VERSION
+    mat[PROP_METHODS] = methods
+    mat.diffuse_color = rgba[:4]
+    return mat

@@ -1,0 +1,149 @@
+"""The files of a several-method Blender render (no bpy): splitting its EXR, reading them back.
+
+A several-method job (``render_blender``: ``{"blend", "methods": [...], ...}``) renders ONE
+multilayer EXR with the AOVs of ``phong_approx.core.passes`` (``beauty_<method>``, ``x_<i>``, …:
+Blender allows no dot in an AOV name); :func:`split_comparison_exr`
+turns it into (all float32 OpenEXR, zip-compressed, written atomically)::
+
+    out_dir/<method>/beauty.exr     R, G, B   the method's colour (the "beauty.<method>" AOV)
+    out_dir/<method>/specular.exr   R, G, B   its highlight alone ("specular.<method>")
+    out_dir/x.exr                   x.0 … x.<L-1>   xᵢ = n·log2(max(cos γᵢ, 2^-100)), eq. (2)
+    out_dir/t.exr                   t.0 … t.<L-1>   tᵢ = cos γᵢ = R·Lᵢ
+    out_dir/K.exr                   K.0.R, K.0.G, K.0.B, … K.<L-1>.B   Kᵢ = lightᵢ·(phong·litᵢ)
+    out_dir/n.exr                   n         the material's phong_size
+
+Light i is the i-th light of the pixel's material (all materials have the scene's POINT and SUN
+lights; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
+the methods rendered (they come from the light-terms and exact groups), so any render of the
+scene gives them bit for bit. With no supported light (L = 0) x.exr and t.exr hold one channel
+``none`` and K.exr ``none.R/G/B``, all 0: no highlight anywhere.
+OpenEXR stores channels sorted by name, so :func:`read_channels` returns them by name.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
+SHARED_FILES = (X, T, K, N)
+METHOD_FILES = (BEAUTY, SPECULAR)
+
+
+def _read_multilayer(exr_path: Path) -> tuple[dict, str]:
+    """{channel name: (H, W) float32} of a Blender multilayer EXR, and its view layer prefix."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(exr_path))
+    if inp is None:
+        raise OSError(f"cannot read {exr_path}: {oiio.geterror()}")
+    chans: dict = {}
+    try:
+        sub = 0
+        while inp.seek_subimage(sub, 0):
+            spec = inp.spec()
+            px = np.asarray(inp.read_image(sub, 0, 0, spec.nchannels, "float"), dtype=np.float32)
+            px = px.reshape(spec.height, spec.width, spec.nchannels)
+            for c, name in enumerate(spec.channelnames):
+                chans[name] = px[:, :, c]
+            sub += 1
+    finally:
+        inp.close()
+    combined = [n for n in chans if n.endswith(".Combined.R")]
+    if len(combined) != 1:
+        raise OSError(f"{exr_path}: expected one Combined pass, found {len(combined)} "
+                      f"(channels: {sorted(chans)[:12]})")
+    return chans, combined[0][: -len("Combined.R")]
+
+
+def write_channels(path, names: list, planes: list) -> Path:
+    """float32 EXR with the given channel names (one (H, W) plane each), atomically."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    img = np.ascontiguousarray(np.stack(planes, axis=-1), dtype=np.float32)
+    spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], "float")
+    spec.channelnames = list(names)
+    spec.attribute("compression", "zip")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.exr")
+    try:
+        o = oiio.ImageOutput.create(str(tmp))
+        if o is None or not o.open(str(tmp), spec) or not o.write_image(img) or not o.close():
+            raise OSError(f"cannot write {path}: {oiio.geterror()}")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def split_comparison_exr(exr_path, out_dir, method_ids, n_lights: int) -> None:
+    """render.exr of a several-method job → the files of the module doc."""
+    import numpy as np
+    from phong_approx.core import passes
+
+    exr_path, out_dir = Path(exr_path), Path(out_dir)
+    chans, layer = _read_multilayer(exr_path)
+
+    def plane(pass_name, chan):
+        got = chans.get(f"{layer}{pass_name}.{chan}")
+        if got is None:
+            raise OSError(f"{exr_path}: no {pass_name!r} pass (channel {layer}{pass_name}.{chan} missing)")
+        return got
+
+    for m in method_ids:
+        for fname, pass_name in ((BEAUTY, passes.beauty(m)), (SPECULAR, passes.specular(m))):
+            write_channels(out_dir / m / fname, ["R", "G", "B"], [plane(pass_name, c) for c in "RGB"])
+    if n_lights:
+        for fname, prefix, aov in ((X, "x", passes.x), (T, "t", passes.t)):
+            write_channels(out_dir / fname, [f"{prefix}.{i}" for i in range(n_lights)],
+                           [plane(aov(i), "X") for i in range(n_lights)])
+        write_channels(out_dir / K, [f"K.{i}.{c}" for i in range(n_lights) for c in "RGB"],
+                       [plane(passes.k(i), c) for i in range(n_lights) for c in "RGB"])
+    else:
+        zero = np.zeros_like(chans[f"{layer}Combined.R"])
+        write_channels(out_dir / X, ["none"], [zero])
+        write_channels(out_dir / T, ["none"], [zero])
+        write_channels(out_dir / K, ["none.R", "none.G", "none.B"], [zero] * 3)
+    write_channels(out_dir / N, [passes.N], [plane(passes.N, "X")])
+
+
+def read_channels(path) -> dict:
+    """{channel name: (H, W) float32} of an EXR (any channel order); OSError naming the file."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    buf = oiio.ImageBuf(str(path))
+    px = None if buf.has_error else buf.get_pixels(oiio.FLOAT)
+    if px is None or buf.has_error:
+        raise OSError(f"cannot read image {path}: {buf.geterror()}")
+    px = np.asarray(px, dtype=np.float32)
+    if px.ndim == 2:
+        px = px[:, :, None]
+    return {name: px[:, :, c] for c, name in enumerate(buf.spec().channelnames)}
+
+
+def read_light_aovs(shared_dir) -> dict:
+    """x.exr, t.exr, K.exr, n.exr of a comparison render as ``{"x": (L, H, W), "t": (L, H, W),
+    "K": (L, H, W, 3), "n": (H, W)}`` (float32; L = 0 when the scene has no supported light)."""
+    import numpy as np
+
+    shared_dir = Path(shared_dir)
+    xs, ts, ks, ns = (read_channels(shared_dir / f) for f in (X, T, K, N))
+    n = ns.get("n")
+    if n is None:
+        raise OSError(f"{shared_dir / N}: no channel 'n' (channels: {sorted(ns)})")
+    idx = sorted(int(name[2:]) for name in xs if name.startswith("x.") and name[2:].isdigit())
+    if idx != list(range(len(idx))):
+        raise OSError(f"{shared_dir / X}: lights are not numbered 0…L-1 (channels: {sorted(xs)})")
+    try:
+        x = np.stack([xs[f"x.{i}"] for i in idx]) if idx else np.zeros((0, *n.shape), np.float32)
+        t = np.stack([ts[f"t.{i}"] for i in idx]) if idx else np.zeros((0, *n.shape), np.float32)
+        k = (np.stack([np.stack([ks[f"K.{i}.{c}"] for c in "RGB"], axis=-1) for i in idx]) if idx
+             else np.zeros((0, *n.shape, 3), np.float32))
+    except KeyError as e:
+        raise OSError(f"{shared_dir}: x.exr, t.exr and K.exr do not match (missing {e.args[0]})") from None
+    return {"x": x, "t": t, "K": k, "n": n}
