@@ -155,10 +155,14 @@ def compare(ref: np.ndarray, test: np.ndarray, failthresh: float = FAIL_THRESHOL
 
 
 def weighted_median(values: np.ndarray) -> float:
-    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile)."""
-    v = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile).
+
+    Zeros weigh nothing, so only the positive values are sorted (the same result, cheaper: most of
+    a FLIP map of our scenes is the black background)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = np.sort(v[v != 0])
     total = v.sum()
-    if total <= 0:
+    if not total > 0:
         return 0.0
     idx = int(np.searchsorted(np.cumsum(v), 0.5 * total, side="right"))
     return float(v[min(idx, v.size - 1)])
@@ -203,32 +207,76 @@ def hdr_exposures(ref: np.ndarray) -> dict:
     return {"startExposure": start, "stopExposure": stop, "numExposures": max(2, math.ceil(stop - start))}
 
 
-def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
-    """NVIDIA FLIP (flip_evaluator): HDR-FLIP on linear images, LDR-FLIP on sRGB images in [0, 1].
+def _flip_one(ref, test, hdr: bool, rects=None, prepare=None) -> dict:
+    from . import flip_eval
 
-    HDR-FLIP's exposure range comes from :func:`hdr_exposures` (lit pixels' median).
-
-    Returns ``flip_mean``, ``flip_median`` (weighted median) and the error map (H, W) in [0, 1].
-    """
-    import flip_evaluator
-
-    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
-    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
     if hdr:
         ref, test = np.maximum(ref, 0), np.maximum(test, 0)
         if not np.any(ref > 0) and not np.any(test > 0):
             # HDR-FLIP picks its exposures from the reference's luminance: all-black has none
             z = np.zeros(ref.shape[:2], np.float32)
             return {"flip_mean": 0.0, "flip_median": 0.0, "map": z}
+        params = hdr_exposures(ref)
+        if not params:  # black reference, lit test: FLIP's own range, from the whole frame
+            rects = [(0, ref.shape[0], 0, ref.shape[1])]
     else:
-        ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
-    params = hdr_exposures(ref) if hdr else {}
-    fmap, mean, _params = flip_evaluator.evaluate(ref, test, "HDR" if hdr else "LDR",
-                                                  inputsRGB=not hdr, applyMagma=False, parameters=params)
-    fmap = np.asarray(fmap, dtype=np.float32).reshape(ref.shape[:2])
+        params = {}
+        if prepare is None:
+            ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
+    fmap = flip_eval.evaluate(ref, test, hdr, params, prepare=prepare, rects=rects)
+    mean = flip_eval.mean(fmap)
     fmap = np.nan_to_num(fmap, nan=0.0)
-    mean = float(mean) if math.isfinite(mean) else float(np.mean(fmap))
+    mean = mean if math.isfinite(mean) else float(np.mean(fmap))
     return {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
+
+
+def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
+    """NVIDIA FLIP (flip_evaluator): HDR-FLIP on linear images, LDR-FLIP on sRGB images in [0, 1].
+
+    HDR-FLIP's exposure range comes from :func:`hdr_exposures` (lit pixels' median). FLIP runs only
+    where the images differ (:mod:`phong_pipeline.flip_eval`): the same map and mean as
+    ``flip_evaluator.evaluate`` on the whole frame, at a fraction of the cost.
+
+    Returns ``flip_mean``, ``flip_median`` (weighted median) and the error map (H, W) in [0, 1].
+    """
+    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
+    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
+    return _flip_one(ref, test, hdr)
+
+
+def _srgb01(linear: np.ndarray) -> np.ndarray:
+    return np.clip(linear_to_srgb(linear), 0, 1)
+
+
+def flip_pair(ref: np.ndarray, test: np.ndarray, passes=("hdr", "ldr"), threads: int | None = 1) -> dict:
+    """The beauty comparison's FLIP: HDR-FLIP of the linear pair and LDR-FLIP of its sRGB version.
+
+    ``passes``: what ``--flip`` chose (``flip_eval.parse_choice``: ("hdr", "ldr"), ("ldr",), ());
+    the crops are found once for both, and the sRGB conversion is done on them only. ``threads``:
+    FLIP's OpenMP threads (1: on this 2-core machine its threads cost CPU without saving any, and
+    comparisons run in parallel processes; None leaves them). Values are those of :func:`flip` on
+    the linear pair and on ``linear_to_srgb`` of it.
+
+    Returns ``flip_mean``, ``flip_median``, ``flip_ldr_mean``, ``flip_ldr_median`` (None for a pass
+    not computed), ``map`` (HDR) and ``ldr_map`` (None when not computed).
+    """
+    from . import flip_eval
+
+    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
+    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
+    out = dict.fromkeys(("flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median", "map", "ldr_map"))
+    if not passes:
+        return out
+    if threads is not None:
+        flip_eval.set_threads(threads)
+    rects = flip_eval.regions(np.any(ref != test, axis=2), flip_eval.radius())
+    if "hdr" in passes:
+        h = _flip_one(ref, test, True, rects=rects)
+        out.update(flip_mean=h["flip_mean"], flip_median=h["flip_median"], map=h["map"])
+    if "ldr" in passes:
+        ldr = _flip_one(ref, test, False, rects=rects, prepare=_srgb01)
+        out.update(flip_ldr_mean=ldr["flip_mean"], flip_ldr_median=ldr["flip_median"], ldr_map=ldr["map"])
+    return out
 
 
 # --- heatmaps --------------------------------------------------------------------------------
