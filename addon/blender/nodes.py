@@ -1,6 +1,6 @@
 """Node groups generated from the models core: one Blender node per :class:`~phong_approx.core.models.Op`.
 
-Three kinds of group, all plain ``ShaderNodeTree`` data (a .blend keeps rendering them without
+Four kinds of group, all plain ``ShaderNodeTree`` data (a .blend keeps rendering them without
 the add-on):
 
 * ``"Phong Approx Specular: <id>"`` (:func:`ensure_specular_group`): inputs "Cos" (cos γ = R·L)
@@ -17,6 +17,11 @@ the add-on):
 
   with N facing the viewer, R the mirrored eye ray and [N·L ≥ ε] POV-Ray's own test that skips
   a light behind the surface, highlight included (``Trace::ComputeOneDiffuseLight``, ε = 1e-10).
+* ``"Phong Approx Light Terms"`` (:func:`ensure_light_terms_group`, for the pipeline's comparison
+  material, ``comparison.py``): the method-free part of the Phong group for one light (Cos, Lit,
+  ambient + diffuse, K = light·phong·Lit), built by the same helpers (``_light_geometry``,
+  ``_ambient_diffuse``, :func:`specular_term`), so a method's colour computed from it is the Phong
+  group's, operation for operation.
 
 Robustness (outputs are finite for every input):
 

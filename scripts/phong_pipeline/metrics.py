@@ -414,3 +414,39 @@ def error_by_x(x: np.ndarray, err: np.ndarray, lo: float = -16.0, bins: int = 32
     mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
     return {"x": centres.tolist(), "mean_abs": [None if not math.isfinite(v) else float(v) for v in mean],
             "count": counts.astype(int).tolist()}
+
+
+def error_by_n(n: np.ndarray, err: np.ndarray) -> dict:
+    """Mean per-pixel error per phong_size n (the per-pixel n AOV; pixels with n ≤ 0 are the background).
+
+    For the report's error-against-n plot, now measurable on every scene: ``{"n": [...],
+    "mean_abs": [...], "count": [...]}``, one entry per distinct n, ascending."""
+    n = np.asarray(n, dtype=np.float64)
+    sel = n > 0
+    values, inv = np.unique(n[sel], return_inverse=True)
+    sums = np.bincount(inv, weights=np.asarray(err, dtype=np.float64)[sel], minlength=values.size)
+    counts = np.bincount(inv, minlength=values.size)
+    return {"n": values.tolist(), "mean_abs": (sums / np.maximum(counts, 1)).tolist(), "count": counts.tolist()}
+
+
+def prediction_record(method_id: str, shared_dir, method_dir, exact_dir) -> dict:
+    """The record fields of a method's predicted error, from the files of a comparison render.
+
+    ``shared_dir``: the scene's x.exr, t.exr, K.exr, n.exr (``aov_files``); ``method_dir`` and
+    ``exact_dir``: the method's and exact's specular.exr of the same render. Gives
+    ``predicted_mean_abs``, ``predicted_max_abs``, ``predicted_basis``, ``blender_vs_exact_mean_abs``
+    (mean |specular_method − specular_exact|), ``predicted_by_x`` (binned by the first light's x,
+    as :func:`error_by_x`) and ``predicted_by_n`` (:func:`error_by_n`).
+    """
+    from . import aov_files
+
+    lights = aov_files.read_light_aovs(shared_dir)
+    spec_m = rgb(read_image(Path(method_dir) / "specular.exr")).astype(np.float64)
+    spec_e = rgb(read_image(Path(exact_dir) / "specular.exr")).astype(np.float64)
+    pred = predicted_error(method_id, lights)
+    err = pred.pop("predicted_map")
+    pred["blender_vs_exact_mean_abs"] = float(np.abs(spec_m - spec_e).mean())
+    x0 = lights["x"][0] if lights["x"].shape[0] else np.zeros_like(lights["n"])
+    pred["predicted_by_x"] = error_by_x(x0, err)
+    pred["predicted_by_n"] = error_by_n(lights["n"], err)
+    return pred

@@ -1,10 +1,22 @@
-"""The Blender stage: render (scene, method) jobs with the Phong Approx node groups in Cycles.
+"""The Blender stage: render jobs with the Phong Approx node groups in Cycles.
 
 :func:`render_batch` ``(jobs, blender=None, progress=None)`` → one result dict per job,
-``{ok, seconds, message, warnings}``. A job is ``{"blend": path, "method": id, "width": W,
-"height": H, "out_dir": dir, "antialias": False}``; it writes ``out_dir/beauty.exr`` (the Emission
-colour), ``specular.exr`` (the "specular" AOV) — float32 RGB — and ``x.exr`` (the "x" AOV, one
-float32 channel). ``progress(index, result)`` is called as each job finishes.
+``{ok, seconds, message, warnings}``; ``progress(index, result)`` is called as each job finishes.
+A job is one of two forms (same keys otherwise; ``antialias`` optional, default False):
+
+* **one method** ``{"blend": path, "method": id, "width": W, "height": H, "out_dir": dir,
+  "antialias": False}`` (:func:`prepare_scene`, the add-on's own material with ``set_method``):
+  writes ``out_dir/beauty.exr`` (the Emission colour), ``specular.exr`` (the "specular" AOV) —
+  float32 RGB — and ``x.exr`` (the "x" AOV of the first light, one float32 channel);
+* **several methods** ``{"blend", "methods": [id, ...], "width", "height", "out_dir",
+  "antialias"}`` (:func:`prepare_comparison`, ``phong_approx.blender.comparison``): ONE Cycles
+  render for all of them, split by ``aov_files.split_comparison_exr`` into
+  ``out_dir/<method>/beauty.exr`` and ``out_dir/<method>/specular.exr`` per method (the same pixels
+  as the one-method job of that method, bit for bit) and the method-independent per-light AOVs
+  ``out_dir/x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (layout: ``aov_files``). Its result also has
+  ``lights`` (the scene's POINT and SUN light names: x/t/K hold one channel set per light) and
+  ``layer``. Method ids must match ``[A-Za-z0-9][A-Za-z0-9_-]*`` (they name folders): anything
+  else, or an empty list, is a ValueError before any rendering; an unknown id fails its job only.
 
 ONE Blender process renders the whole batch:
 
@@ -17,17 +29,22 @@ ONE Blender process renders the whole batch:
 
 The multilayer EXR Blender writes is split with OpenImageIO in the calling process.
 
-Per job (:func:`prepare_scene`): user materials that are not Phong Approx materials are replaced by
-Phong Approx ones built with ``materials.build_material`` from
-:func:`phong_pipeline.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
-material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
-warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
-then ``materials.set_method`` on all of them. Render settings (the contract): Cycles CPU, 1 sample,
-no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like POV-Ray
-without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film opaque,
-black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer, lights
-invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE); multilayer 32-bit EXR.
-``antialias=True`` (for viewing only): 64 samples, filter width 1.5 px.
+Materials, per job: user materials that are not Phong Approx materials are replaced by Phong Approx
+ones built from :func:`phong_pipeline.scene_data.params_for_material` (Principled BSDF mapping;
+empty slots and material-less objects get the default Principled's), over the scene's POINT and
+SUN lights (others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
+over the scene's lights, those driven by exactly the scene's lights keep their own light order
+(the order of the sums, hence of the rounding). One-method jobs then ``materials.set_method`` them;
+several-method jobs build a comparison material from the same parameters and light order.
+
+Render settings (the contract): Cycles CPU, 1 sample, no denoising, no adaptive sampling, filter
+width 0.01 px (samples at pixel centres, like POV-Ray without anti-aliasing), view transform
+Standard, look None, exposure 0, gamma 1, film opaque, black world, 0 bounces, no clamping, no
+motion blur / depth of field / compositor / sequencer, lights invisible to the camera; view-layer
+AOVs "specular" (COLOR) and "x" (VALUE), or for several methods those of ``phong_approx.core.passes``
+with the view layer renamed "PA" (Blender caps an EXR channel name at 63 characters and allows no
+dot in an AOV name); multilayer 32-bit EXR. ``antialias=True`` (for viewing only): 64 samples,
+filter width 1.5 px.
 
 :func:`blender_version` ``(blender=None)`` → e.g. ``"5.0.1"``.
 """
