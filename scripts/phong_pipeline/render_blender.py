@@ -269,6 +269,8 @@ def render_job_bpy(job: dict) -> dict:
     if exr.exists():
         exr.unlink()
     apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr, aovs=aovs)
+    if aovs is not None:  # a temporary file, read once: uncompressed is faster to write and to read
+        scene.render.image_settings.exr_codec = "NONE"
     with scene_data.blender_quiet() as q:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():
