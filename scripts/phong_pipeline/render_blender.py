@@ -1,13 +1,27 @@
-"""The Blender stage: render (scene, method) jobs with the Phong Approx node groups in Cycles.
+"""The Blender stage: render jobs with the Phong Approx node groups in Cycles.
 
 :func:`render_batch` ``(jobs, blender=None, progress=None)`` → one result dict per job,
-``{ok, seconds, message, warnings}``. A job is ``{"blend": path, "method": id, "width": W,
-"height": H, "out_dir": dir, "antialias": False, "auto_camera": True, "aspect": None}`` (the last two
-as given to the extraction: :func:`phong_pipeline.auto_frame.prepare_file`); it writes
-``out_dir/beauty.exr`` (the Emission
-colour), ``specular.exr`` (the "specular" AOV) — float32 RGB — and ``x.exr`` (the "x" AOV, one
-float32 channel), and ``objid.exr`` (the object-ID pass of :mod:`phong_pipeline.object_id`, one
-channel "ID"). ``progress(index, result)`` is called as each job finishes.
+``{ok, seconds, message, warnings}``; ``progress(index, result)`` is called as each job finishes.
+A job is one of two forms (same keys otherwise; ``antialias`` optional, default False):
+
+* **one method** ``{"blend": path, "method": id, "width": W, "height": H, "out_dir": dir,
+  "antialias": False}`` (:func:`prepare_scene`, the add-on's own material with ``set_method``):
+  writes ``out_dir/beauty.exr`` (the Emission colour), ``specular.exr`` (the "specular" AOV) —
+  float32 RGB — and ``x.exr`` (the "x" AOV of the first light, one float32 channel);
+* **several methods** ``{"blend", "methods": [id, ...], "width", "height", "out_dir",
+  "antialias"}`` (:func:`prepare_comparison`, ``phong_approx.blender.comparison``): ONE Cycles
+  render for all of them, split by ``aov_files.split_comparison_exr`` into
+  ``out_dir/<method>/beauty.exr`` and ``out_dir/<method>/specular.exr`` per method (the same pixels
+  as the one-method job of that method, bit for bit) and the method-independent per-light AOVs
+  ``out_dir/x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (layout: ``aov_files``). Its result also has
+  ``lights`` (the scene's POINT and SUN light names: x/t/K hold one channel set per light) and
+  ``layer``. Method ids must match ``[A-Za-z0-9][A-Za-z0-9_-]*`` (they name folders): anything
+  else, or an empty list, is a ValueError before any rendering; an unknown id fails its job only.
+
+Both forms take ``"auto_camera": True, "aspect": None`` too (as given to the extraction:
+:func:`phong_pipeline.auto_frame.prepare_file`, so both renderers see the same automatic camera),
+and also write ``out_dir/objid.exr`` (the object-ID pass of :mod:`phong_pipeline.object_id`, one
+channel "ID"; for the coverage comparison).
 
 ONE Blender process renders the whole batch:
 
@@ -20,17 +34,22 @@ ONE Blender process renders the whole batch:
 
 The multilayer EXR Blender writes is split with OpenImageIO in the calling process.
 
-Per job (:func:`prepare_scene`): user materials that are not Phong Approx materials are replaced by
-Phong Approx ones built with ``materials.build_material`` from
-:func:`phong_pipeline.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
-material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
-warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
-then ``materials.set_method`` on all of them. Render settings (the contract): Cycles CPU, 1 sample,
-no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like POV-Ray
-without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film opaque,
-black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer / Freestyle, lights
-invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE); multilayer 32-bit EXR.
-``antialias=True`` (for viewing only): 64 samples, filter width 1.5 px.
+Materials, per job: user materials that are not Phong Approx materials are replaced by Phong Approx
+ones built from :func:`phong_pipeline.scene_data.params_for_material` (Principled BSDF mapping;
+empty slots and material-less objects get the default Principled's), over the scene's POINT and
+SUN lights (others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
+over the scene's lights, those driven by exactly the scene's lights keep their own light order
+(the order of the sums, hence of the rounding). One-method jobs then ``materials.set_method`` them;
+several-method jobs build a comparison material from the same parameters and light order.
+
+Render settings (the contract): Cycles CPU, 1 sample, no denoising, no adaptive sampling, filter
+width 0.01 px (samples at pixel centres, like POV-Ray without anti-aliasing), view transform
+Standard, look None, exposure 0, gamma 1, film opaque, black world, 0 bounces, no clamping, no
+motion blur / depth of field / compositor / sequencer / Freestyle, lights invisible to the camera; view-layer
+AOVs "specular" (COLOR) and "x" (VALUE), or for several methods those of ``phong_approx.core.passes``
+with the view layer renamed "PA" (Blender caps an EXR channel name at 63 characters and allows no
+dot in an AOV name); multilayer 32-bit EXR. ``antialias=True`` (for viewing only): 64 samples,
+filter width 1.5 px.
 
 :func:`blender_version` ``(blender=None)`` → e.g. ``"5.0.1"``.
 """
@@ -79,8 +98,9 @@ def _ensure_aov(view_layer, name, kind):
     aov.type = kind
 
 
-def apply_render_settings(scene, width, height, antialias=False, output=None):
-    """The contract's render settings on ``scene`` (module doc)."""
+def apply_render_settings(scene, width, height, antialias=False, output=None, aovs=None):
+    """The contract's render settings on ``scene`` (module doc); ``aovs``: the view layer's AOVs as
+    (name, "COLOR" | "VALUE"), default the single-method render's "specular" and "x"."""
     import bpy
 
     r = scene.render
@@ -119,8 +139,8 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
         if ob.type == "LIGHT":
             ob.visible_camera = False
     vl = bpy.context.view_layer
-    _ensure_aov(vl, "specular", "COLOR")
-    _ensure_aov(vl, "x", "VALUE")
+    for name, kind in aovs or (("specular", "COLOR"), ("x", "VALUE")):
+        _ensure_aov(vl, name, kind)
     if output is not None:
         ims = r.image_settings
         if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
@@ -145,36 +165,24 @@ def _rendered_objects(scene) -> list:
     return list(out.values())
 
 
-def prepare_scene(method_id: str, warnings: list) -> list:
-    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+def _convert_materials(warnings: list, make) -> list:
+    """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
+    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
+    materials now in use. Each source material is converted once (keyed by its name)."""
     import bpy
-    from phong_approx.blender import materials
 
     from phong_pipeline import scene_data
 
-    scene = bpy.context.scene
-    lights = scene_data.supported_lights(scene, warnings)
-    light_names = sorted(o.name for o in lights)
+    lights = scene_data.supported_lights(bpy.context.scene, warnings)
     converted: dict = {}
-
-    def build(name, params):
-        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-        return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
 
     def convert(mat):
         key = None if mat is None else mat.name
-        if key in converted:
-            return converted[key]
-        if materials.is_phong_material(mat):
-            have = sorted(o.name for o in materials.material_lights(mat) if o is not None)
-            out = mat if have == light_names else build(mat.name, materials.material_params(mat))
-        else:
-            params, _src = scene_data.params_for_material(mat)
-            out = build("PA:" + ("<default>" if mat is None else mat.name), params)
-        converted[key] = out
-        return out
+        if key not in converted:
+            converted[key] = make(mat, lights)
+        return converted[key]
 
-    for ob in _rendered_objects(scene):
+    for ob in _rendered_objects(bpy.context.scene):
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
@@ -184,15 +192,77 @@ def prepare_scene(method_id: str, warnings: list) -> list:
             new = convert(slot.material)
             if slot.material is not new:
                 slot.material = new
-    used = {m.name: m for m in converted.values()}
-    for mat in used.values():
+    return list({m.name: m for m in converted.values()}.values())
+
+
+def _same_lights(mat, lights) -> list | None:
+    """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
+    from phong_approx.blender import materials
+
+    own = [o for o in materials.material_lights(mat) if o is not None]
+    return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
+
+
+def prepare_scene(method_id: str, warnings: list) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+    from phong_approx.blender import materials
+
+    from phong_pipeline import scene_data
+
+    def make(mat, lights):
+        def build(name, params):
+            p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+
+        if materials.is_phong_material(mat):
+            return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
+        params, _src = scene_data.params_for_material(mat)
+        return build("PA:" + ("<default>" if mat is None else mat.name), params)
+
+    used = _convert_materials(warnings, make)
+    for mat in used:
         materials.set_method(mat, method_id)
-    return list(used.values())
+    return used
+
+
+def prepare_comparison(method_ids: list, warnings: list) -> list:
+    """Comparison materials (phong_approx.blender.comparison) for ``method_ids`` on everything the
+    scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
+    uses, so each method's pixels are those of its single-method render."""
+    import bpy
+    from phong_approx.blender import comparison, materials
+
+    from phong_pipeline import scene_data
+
+    def fresh(base):  # never rebuild a user's material that happens to have our name
+        name, k = base, 0
+        while name in bpy.data.materials:
+            k += 1
+            name = f"{base}.{k:03d}"
+        return name
+
+    def make(mat, lights):
+        order = lights
+        if materials.is_phong_material(mat):
+            params = materials.material_params(mat)
+            order = _same_lights(mat, lights) or lights
+        else:
+            params, _src = scene_data.params_for_material(mat)
+        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+        name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
+        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
+
+    return _convert_materials(warnings, make)
 
 
 def render_job_bpy(job: dict) -> dict:
-    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr."""
+    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
+
+    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's POINT and
+    SUN lights, whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
+    """
     import bpy
+    from phong_approx.core import passes
 
     from phong_pipeline import auto_frame, object_id, scene_data
 
@@ -205,17 +275,31 @@ def render_job_bpy(job: dict) -> dict:
         warnings += auto_frame.prepare_file(job.get("auto_camera", True), job.get("aspect"))
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{job['blend']}: {e}") from None
-    mats = prepare_scene(job["method"], warnings)
-    object_id.add_pass(mats, bpy.context.view_layer)
+    extra: dict = {}
+    aovs = None
+    if "methods" in job:
+        mats = prepare_comparison(job["methods"], warnings)
+        lights = scene_data.supported_lights(scene)
+        aovs = passes.comparison_aovs(job["methods"], len(lights))
+        extra = {"lights": [o.name for o in lights]}
+    else:
+        mats = prepare_scene(job["method"], warnings)
+    vl = bpy.context.view_layer
+    object_id.add_pass(mats, vl)
+    if aovs is not None:
+        vl.name = passes.LAYER  # keeps "<layer>.<pass>.<channel>" within Blender's 63 characters
+        extra["layer"] = vl.name
     exr = out_dir / "render.exr"
     if exr.exists():
         exr.unlink()
-    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr)
+    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr, aovs=aovs)
+    if aovs is not None:  # a temporary file, read once: uncompressed is faster to write and to read
+        scene.render.image_settings.exr_codec = "NONE"
     with scene_data.blender_quiet() as q:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
-    return {"warnings": warnings}
+    return {"warnings": warnings, **extra}
 
 
 # --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
@@ -277,20 +361,43 @@ def _finish_job(job: dict, res: dict) -> dict:
         return res
     exr = Path(job["out_dir"]) / "render.exr"
     try:
-        split_exr(exr, job["out_dir"])
+        if "methods" in job:
+            from . import aov_files
+
+            aov_files.split_comparison_exr(exr, job["out_dir"], job["methods"], len(res.get("lights", [])))
+        else:
+            split_exr(exr, job["out_dir"])
         exr.unlink()
     except OSError as e:
-        res.update(ok=False, message=f"{job['blend']} ({job['method']}): {e}")
+        res.update(ok=False, message=f"{_what(job)}: {e}")
     return res
 
 
 # --- the batch -------------------------------------------------------------------------------
 
+_METHOD_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")  # a folder name of out_dir in several-method jobs
+
+
+def _what(job: dict) -> str:
+    """The job in a message: its file and its method(s)."""
+    return f"{job['blend']} ({', '.join(job['methods']) if 'methods' in job else job['method']})"
+
+
 def _norm_job(j: dict) -> dict:
-    return {"blend": str(j["blend"]), "method": str(j["method"]), "width": int(j["width"]),
-            "height": int(j["height"]), "out_dir": str(Path(j["out_dir"]).resolve()),
-            "antialias": bool(j.get("antialias", False)), "auto_camera": bool(j.get("auto_camera", True)),
-            "aspect": None if j.get("aspect") is None else float(j["aspect"])}
+    out = {"blend": str(j["blend"]), "width": int(j["width"]), "height": int(j["height"]),
+           "out_dir": str(Path(j["out_dir"]).resolve()), "antialias": bool(j.get("antialias", False)),
+           "auto_camera": bool(j.get("auto_camera", True)),
+           "aspect": None if j.get("aspect") is None else float(j["aspect"])}
+    if "methods" in j:
+        methods = list(dict.fromkeys(str(m) for m in j["methods"]))
+        bad = [m for m in methods if not _METHOD_ID.match(m)]
+        if not methods or bad:
+            raise ValueError(f"job for {j['blend']}: 'methods' must be a non-empty list of method ids"
+                             + (f" (not a method id: {bad[0]!r})" if bad else ""))
+        out["methods"] = methods
+    else:
+        out["method"] = str(j["method"])
+    return out
 
 
 def _run_inprocess(jobs, progress):
@@ -301,7 +408,7 @@ def _run_inprocess(jobs, progress):
             extra = render_job_bpy(job)
             res = {"ok": True, "message": "ok", **extra}
         except Exception as e:  # one bad file must not stop the batch
-            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+            res = {"ok": False, "message": f"{_what(job)}: {type(e).__name__}: {e}",
                    "warnings": []}
         res["seconds"] = time.perf_counter() - t0
         res = _finish_job(job, res)
@@ -362,7 +469,7 @@ def _run_subprocess(jobs, blender, progress):
             how = f"crashed (signal {-rc})" if rc < 0 else f"died (status {rc})"
             results[current] = {"ok": False, "seconds": 0.0, "warnings": [],
                                 "message": f"Blender {blender} {how} rendering "
-                                           f"{jobs[current]['blend']} ({jobs[current]['method']}):\n{msg}"}
+                                           f"{_what(jobs[current])}:\n{msg}"}
             pending.remove(current)
             if progress is not None:
                 progress(current, results[current])
@@ -431,7 +538,7 @@ def _script_main(argv) -> int:
             res = {"ok": True, "message": "ok", **extra}
         except Exception as e:
             traceback.print_exc()
-            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+            res = {"ok": False, "message": f"{_what(job)}: {type(e).__name__}: {e}",
                    "warnings": []}
         res["seconds"] = time.perf_counter() - t0
         res["index"] = i
