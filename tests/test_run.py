@@ -84,11 +84,14 @@ def test_first_run_outputs(shared):
             assert by[(s, "exact", ps)]["mean_abs"] <= 1e-4
         # an approximation differs from the reference more than exact does
         assert by[(s, "schlick", "specular")]["mean_abs"] > by[(s, "exact", "specular")]["mean_abs"]
-    # measured against predicted: paper-quadratic is a function of x alone, so it is always predicted,
-    # and on the one-light sphere row the prediction must be near the measured error
-    pq = by[("spheres", "paper-quadratic", "specular")]
-    assert pq["predicted_mean_abs"] is not None
-    assert pq["predicted_mean_abs"] == pytest.approx(pq["mean_abs"], rel=0.5, abs=2e-4)
+    # measured against predicted (per light and per-pixel n, eq. (2)): every record of every method,
+    # within 5 % of the Blender-vs-exact error of the same renders (or 1e-7)
+    for rec in recs:
+        pred, meas = rec["predicted_mean_abs"], rec["blender_vs_exact_mean_abs"]
+        assert pred is not None and meas is not None, rec
+        assert abs(pred - meas) <= max(0.05 * meas, 1e-7), rec
+        assert "per-pixel n" in rec["predicted_basis"]
+    assert by[("spheres", "schlick", "specular")]["blender_vs_exact_mean_abs"] > 1e-4  # not trivially 0
     # the terminal summary: baseline first, then the ranking
     assert p.stdout.index("Baseline") < p.stdout.index("Methods ranked")
     assert (out / "results.csv").read_text().count("\n") == len(recs) + 1
@@ -141,11 +144,24 @@ def test_changed_method_rerenders_only_that_method(shared):
     assert counts(out, "blender") == {"rendered": len(SCENES), "cached": len(SCENES) * (len(METHODS) - 1),
                                       "failed": 0}
     assert counts(out, "povray")["rendered"] == 0
+    assert counts(out, "aovs")["rendered"] == 0  # the shared per-light AOVs came from the cache
     assert counts(out, "compare")["rendered"] == len(SCENES) * 2  # paper-quadratic's two passes per scene
     a = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(shared["out"])["records"]}
     b = {(x["scene"], x["method"], x["pass"]): x["mean_abs"] for x in results(out)["records"]}
     changed = {k for k in a if a[k] != b[k]}
     assert changed and all(k[1] == "paper-quadratic" for k in changed)
+
+
+def test_missing_methods_render_together(shared):
+    """Three methods the cache lacks: one Cycles render per scene for the three, the rest reused."""
+    out = shared["tmp"] / "more"
+    more = ["lyon", "romanyuk", "refit-3"]
+    p = run([*shared["args"][:-2], "--methods", *METHODS, *more, "--cache", str(shared["cache"]), "--out", str(out)])
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert counts(out, "blender") == {"rendered": len(SCENES) * 3, "cached": len(SCENES) * len(METHODS), "failed": 0}
+    prov = results(out)["provenance"]
+    assert prov["transfer_bytes"]["blender"]["tasks"] == len(SCENES)  # one render per scene
+    assert counts(out, "povray")["rendered"] == 0
 
 
 def test_report_of_a_real_run_in_chromium(shared):
@@ -183,11 +199,13 @@ def _manifests(cache: Path) -> dict:
 
 
 def test_resume_after_kill(tmp_path):
+    """Killed after some scenes' renders (one Cycles render per scene for all its methods) are stored."""
     cache = tmp_path / "cache"
     out = tmp_path / "out"
-    methods = ["exact", "paper-log", "paper-quadratic", "schlick", "lyon", "romanyuk", "spherical-gaussian"]
-    args = ["--scenes", "spheres", "--methods", *methods, "--resolution", RES, "--quiet", "--out", str(out),
-            "--cache", str(cache)]
+    methods = ["exact", "schlick"]
+    scenes = ["spheres", "torus", "suzanne", "two-lights", "closeup", "backlit"]
+    args = ["--scenes", *scenes, "--methods", *methods, "--resolution", RES, "--quiet", "--out", str(out),
+            "--cache", str(cache), "--jobs", "1"]
     proc = subprocess.Popen([str(EXE), "run", *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env=_env(tmp_path), cwd=REPO, start_new_session=True)
     try:
@@ -200,17 +218,18 @@ def test_resume_after_kill(tmp_path):
         proc.wait()
     assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
     seen = _manifests(cache)
-    assert 2 <= len(seen) < len(methods)
+    total = len(scenes) * len(methods)
+    assert 2 <= len(seen) < total
     assert not (out / "results.json").exists()
 
     p = run(args, env=_env(tmp_path))
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     c = counts(out, "blender")
-    assert c["cached"] >= len(seen) and c["rendered"] == len(methods) - c["cached"] and c["failed"] == 0
+    assert c["cached"] >= len(seen) and c["rendered"] == total - c["cached"] and c["failed"] == 0
     # the finished results were reused as they were, not redone
     for m, mtime in seen.items():
         assert m.stat().st_mtime_ns == mtime
-    assert len(results(out)["records"]) == len(methods) * 2
+    assert len(results(out)["records"]) == total * 2
 
 
 def test_usage_errors_exit_2(tmp_path):

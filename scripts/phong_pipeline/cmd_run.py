@@ -62,17 +62,16 @@ class Run:
                 self.plan.nodes[k].error = error
             return
         t["result_bytes"] += _nbytes(result)
+        if spec.stage == "blender":  # one render for all its methods
+            self.render_s["blender"] += float(result.get("seconds") or 0)
         for k in spec.nodes:
             n = self.plan.nodes[k]
             meta = {"scene": n.scene, "seconds": result.get("seconds"), "worker": result.get("worker")}
-            if n.stage == "blender":
-                entry = result["methods"][n.method]
-                if not entry["ok"]:
-                    n.error = entry["message"]
-                    continue
-                self.render_s["blender"] += float(entry.get("seconds") or 0)
-                self._put(n, entry["files"], {**meta, "seconds": entry.get("seconds"), "method": n.method,
-                                              "warnings": entry.get("warnings", []), "size": result["size"]})
+            if n.stage in ("blender", "aovs"):
+                files = result["methods"][n.method]["files"] if n.method else result["shared"]["files"]
+                self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
+                                     "warnings": result.get("warnings", []), "size": result["size"],
+                                     "lights": result.get("lights", [])})
                 continue
             if n.stage == "povray":
                 self.render_s["povray"] += float(result.get("seconds") or 0)
@@ -185,8 +184,10 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
         base = cfg.out / "renders" / slugs[r["scene"]] / r["method"]
         cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
         cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}_srgb.png")
-        if r["pass"] == "specular":
-            cache.link_or_copy(Path(b["dir"]) / "x.exr", base / "x.exr")
+        if r["pass"] == "specular":  # the scene's per-light x, eq. (2), and n beside each method
+            aovs = run.plan.get("aovs", r["scene"]).manifest
+            for name in ("x.exr", "n.exr"):
+                cache.link_or_copy(Path(aovs["dir"]) / name, base / name)
         hb = cfg.out / "heatmaps" / slugs[r["scene"]] / r["method"]
         for g in metrics.HEATMAP_GAINS:
             cache.link_or_copy(Path(r["dir"]) / f"heat_g{g}.png", hb / f"{r['pass']}_g{g}.png")
@@ -258,7 +259,7 @@ def main(args) -> int:
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
                     "warnings": s.warnings, "size": list(s.size)} for s in items]
-    settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs,
+    settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds()}
 
     def build():

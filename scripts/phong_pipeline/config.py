@@ -50,6 +50,8 @@ def add_arguments(p):
                    help=f"time limit of one POV-Ray render in seconds (default {DEFAULT_TIMEOUT:g})")
     p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
+    p.add_argument("--flip", default="hdr,ldr", metavar="PASSES",
+                   help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (see the README for its cost)")
     p.add_argument("--no-auto-camera", action="store_true",
                    help="a file without a camera is a failed scene (default: framed automatically)")
 
@@ -75,6 +77,7 @@ class RunConfig:
     verbose: bool
     report: bool
     auto_camera: bool = True
+    flip: str = "hdr,ldr"
 
     def thresholds(self) -> dict:
         return {"fail_mean": self.fail_mean, "fail_max": self.fail_max, "fail_flip": self.fail_flip}
@@ -167,9 +170,15 @@ def from_args(args) -> RunConfig:
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
         raise UsageError(f"--blender {args.blender!r} is not an executable file")
     scheduler = (args.scheduler or "").strip() or None
+    from . import flip_eval
+
+    try:
+        flip = ",".join(flip_eval.parse_choice(args.flip)) or "off"
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
                      bool(args.antialias), float(args.timeout), args.blender, fail["fail_mean"], fail["fail_max"],
                      fail["fail_flip"], bool(args.quiet), bool(args.verbose), not args.no_report,
-                     not args.no_auto_camera)
+                     not args.no_auto_camera, flip)

@@ -46,7 +46,7 @@ class SceneItem:
 
 @dataclass
 class Node:
-    stage: str  # scene, extract, povray, blender, compare
+    stage: str  # scene, extract, povray, blender (per method), aovs (per scene), compare
     kind: str  # the cache's folder for it
     key: str
     scene: str
@@ -116,9 +116,11 @@ def scene_items(cfg) -> list[SceneItem]:
 def code_versions() -> dict:
     """The source each stage's results depend on (see the module doc)."""
     from . import (
+        aov_files,
         auto_frame,
         coverage,
         export_pov,
+        flip_eval,
         metrics,
         object_id,
         render_blender,
@@ -139,8 +141,9 @@ def code_versions() -> dict:
         "export_pov": cache.code_version(export_pov, untrusted, povray, extract, stages_init),
         "render_povray": cache.code_version(render_povray),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
-        "render_blender": cache.code_version(render_blender, blender, scene_data, *bpy_side),
-        "compare": cache.code_version(metrics, coverage, render_povray, compare, ADDON / "core" / "models.py"),
+        "render_blender": cache.code_version(render_blender, aov_files, blender, scene_data, *bpy_side),
+        "compare": cache.code_version(metrics, coverage, flip_eval, aov_files, render_povray, compare,
+                                      ADDON / "core" / "models.py"),
     }
 
 
@@ -176,19 +179,23 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             "povray", data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
             s.name, pass_name=p) for p in (*PASSES, ID_PASS)}
+        render = {"data": ex.key, "blend": s.blend_id, **size, "version": versions["blender"],
+                  "blender": cfg.blender or "bpy", "code": codes["render_blender"]}
         bl = {m: node("blender", "blender", cache.make_key(
-            "blender", data=ex.key, blend=s.blend_id, method=cache.method_fingerprint(models.get(m)), **size,
-            version=versions["blender"], blender=cfg.blender or "bpy", code=codes["render_blender"]),
-            s.name, method=m) for m in cfg.methods}
+            "blender", method=cache.method_fingerprint(models.get(m)), **render), s.name, method=m)
+            for m in cfg.methods}
+        # the per-light AOVs and object ids: the same pixels whatever methods a render holds
+        aov = node("aovs", "blender_aovs", cache.make_key("blender_aovs", **render), s.name)
         for m in cfg.methods:
             for p in PASSES:
                 node("compare", "compare", cache.make_key(
-                    "compare", ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, ids=pov[ID_PASS].key, pass_name=p,
+                    "compare", ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, aovs=aov.key,
+                    ids=pov[ID_PASS].key, pass_name=p, flip=cfg.flip,
                     method=cache.method_fingerprint(models.get(m)), code=codes["compare"]),
                     s.name, method=m, pass_name=p)
 
         # what must run: every missing result, and the inputs those need that are missing too
-        want = [n for n in (*pov.values(), *bl.values()) if n.manifest is None]
+        want = [n for n in (*pov.values(), *bl.values(), aov) if n.manifest is None]
         want += [nodes[by[("compare", s.name, m, p)]] for m in cfg.methods for p in PASSES
                  if nodes[by[("compare", s.name, m, p)]].manifest is None]
         if ex.manifest is None:
@@ -198,7 +205,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
         blend_ref = Ref(by[("scene", s.name, None, None)]) if s.builtin else Ref("file:" + str(s.blend))
         if s.builtin:
             sn = nodes[blend_ref.key]
-            sn.needed = sn.manifest is None and (ex.needed or any(n.needed for n in bl.values()))
+            sn.needed = sn.manifest is None and (ex.needed or aov.needed or any(n.needed for n in bl.values()))
             if sn.needed:
                 tasks.append(TaskSpec("scene", [sn.key], "scenes:build_task", (s.name,), "bpy", s.name))
         if ex.needed:
@@ -209,20 +216,22 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                 tasks.append(TaskSpec("povray", [n.key], "povray:povray_task",
                                       (Ref(ex.key), s.name, p, cfg.width, cfg.height, cfg.antialias and p != ID_PASS,
                                        cfg.timeout), "povray", f"{s.name}/{p}"))
-        for m, n in bl.items():
-            if n.needed:
-                tasks.append(TaskSpec("blender", [n.key], "blender:render_task",
-                                      (blend_ref, Ref(ex.key), s.name, [m], cfg.width, cfg.height, cfg.antialias,
-                                       cfg.blender, framing["auto_camera"], framing["aspect"]), "bpy",
-                                      f"{s.name}/{m}"))
+        # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
+        missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
+        if missing:
+            tasks.append(TaskSpec("blender", [bl[m].key for m in missing if bl[m].needed] +
+                                  ([aov.key] if aov.needed else []), "blender:render_task",
+                                  (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
+                                   cfg.blender, framing["auto_camera"], framing["aspect"]), "bpy",
+                                  f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         for m in cfg.methods:
             for p in PASSES:
                 n = nodes[by[("compare", s.name, m, p)]]
                 if n.needed:
                     tasks.append(TaskSpec("compare", [n.key], "compare:compare_task",
-                                          (Ref(pov[p].key), Ref(bl[m].key), Ref(bl["exact"].key), p, m,
-                                           Ref(ex.key, via="extract:compare_facts"), Ref(pov[ID_PASS].key)),
-                                          None, f"{s.name}/{m}/{p}"))
+                                          (Ref(pov[p].key), Ref(bl[m].key), Ref(bl["exact"].key), Ref(aov.key), p,
+                                           m, Ref(ex.key, via="extract:compare_facts"), Ref(pov[ID_PASS].key),
+                                           cfg.flip), None, f"{s.name}/{m}/{p}"))
     return Plan(nodes, tasks, by)
 
 
@@ -250,6 +259,8 @@ def load_input(plan: Plan, ref: Ref):
         return task_function(ref.via)({"files": _files(n.manifest, ["scene.json"])})
     if n.stage == "blender":
         return {"methods": {n.method: {"ok": True, "files": _files(n.manifest)}}}
+    if n.stage == "aovs":
+        return {"shared": {"files": _files(n.manifest)}}
     if n.stage == "povray":  # a compare needs only the pass's image (the id pass: the PNG and its scale)
         names = [f"{n.pass_name}.png", f"{n.pass_name}.json"] if n.pass_name == ID_PASS else [f"{n.pass_name}.exr"]
         return {"files": _files(n.manifest, names)}
