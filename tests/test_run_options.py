@@ -89,8 +89,9 @@ def test_baseline_that_fails_numerically(tmp_path):
 
 def test_bench_json(tmp_path):
     p = subprocess.run([str(EXE), "bench", "--scenes", "spheres", "--methods", "exact", "schlick",
-                        "--resolution", "32x24", "--json"], capture_output=True, text=True, cwd=REPO, timeout=600,
-                       env=_env(tmp_path))
+                        "--resolution", "32x24", "--hires-resolution", "64x48", "--hires-scenes", "torus",
+                        "--hires-methods", "exact", "--json"], capture_output=True, text=True, cwd=REPO,
+                       timeout=900, env=_env(tmp_path))
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     fig = json.loads(p.stdout)
     assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]
@@ -98,3 +99,10 @@ def test_bench_json(tmp_path):
     assert fig["rerun_rendered"] == 0
     assert fig["pure_render_s"] > 0 and fig["total_wall_s"] > fig["rerun_wall_s"] > 0
     assert fig["overhead_ratio"] is not None
+    # the side-by-side ratios are figures of real runs, not constants
+    assert fig["exact_wall_s"] > 0 and fig["all_vs_exact_wall"] == pytest.approx(fig["total_wall_s"] / fig["exact_wall_s"])
+    assert fig["all_vs_exact_blender"] > 0 and fig["exact_blender_s"] > 0
+    h = fig["hires"]
+    assert h["resolution"] == "64x48" and h["scenes"] == 1 and h["methods"] == 1
+    assert h["compare_vs_render"] == pytest.approx(h["compare_cpu_s"] / h["render_s"])
+    assert fig["transfer_bytes"]["povray"]["result_bytes"] > 0 and fig["dask_per_task_s"] > 0

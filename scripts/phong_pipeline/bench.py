@@ -1,14 +1,16 @@
 """`phong-approx bench`: the pipeline's speed on the default suite (a benchmark, not a test).
 
-Runs `phong-approx run` twice as subprocesses on a fresh cache — every built-in scene × every
-method — and prints: the total wall time of the first run; the pure render time of each renderer
-(the sum of its tasks' own times: one POV-Ray process per scene and pass, one Cycles render per
-scene and method in the workers' bpy hosts); the pipeline's overhead, i.e. wall time not spent
-rendering, as a ratio to the pure render time; the wall time of the unchanged re-run, as a ratio
-to the first; the Dask scheduler's own cost per task (no-op tasks through an embedded cluster like
-run's); and the bytes each kind of task sends back to the client. Tasks run ``--jobs`` at a time,
-so the renderers' summed time can exceed the wall time they take: the overhead figure includes
-that gain, and the renderers' own times include what they lose to each other on a shared machine.
+Runs `phong-approx run` as subprocesses, side by side in one invocation, each on a fresh cache:
+every built-in scene × every method, then the same again (the unchanged re-run), then ``exact``
+alone, then a small suite at ``--hires-resolution`` (default 1280 px). It prints: the total wall
+time of the first run; the pure render time of each renderer (the sum of its tasks' own times:
+one POV-Ray process per scene and pass, one Cycles render per scene for all its methods); the
+pipeline's overhead, i.e. wall time not spent rendering, as a ratio to the pure render time; the
+unchanged re-run as a ratio to the first; all methods against exact alone, end to end and for the
+Blender stage; the comparisons' CPU time against the renders' at the high resolution; the Dask
+scheduler's own cost per task (no-op tasks through an embedded cluster like run's); and the bytes
+each kind of task sends back to the client. Tasks run ``--jobs`` at a time, so the renderers'
+summed time can exceed the wall time they take: the overhead figure includes that gain.
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ def add_arguments(p):
     p.add_argument("--resolution", default=None, metavar="WxH", help="render size (default: run's default)")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="passed to run (default: run's default)")
     p.add_argument("--out", metavar="DIR", help="keep the runs' output here (default: a temporary folder)")
+    p.add_argument("--hires-resolution", default="1280", metavar="WxH",
+                   help="size of the run that weighs comparisons against renders (default 1280)")
+    p.add_argument("--hires-scenes", nargs="+", default=["spheres", "torus"], metavar="NAME",
+                   help="its scenes (default: spheres torus)")
+    p.add_argument("--hires-methods", nargs="+", default=["exact", "schlick"], metavar="ID",
+                   help="its methods (default: exact schlick)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -67,6 +75,25 @@ def _total(results: dict, field: str) -> float:
     return float(sum(r.get(field) or 0.0 for r in results["records"]))
 
 
+def _fresh_run(base: list, root: Path, name: str, scenes, methods, resolution, jobs) -> tuple[float, dict, int]:
+    """One `phong-approx run` with the cache under ``root/name`` (fresh the first time): (wall s, results, exit)."""
+    out = root / name
+    cmd = [*base, "run", "--scenes", *scenes, "--methods", *methods, "--out", str(out), "--quiet"]
+    if resolution:
+        cmd += ["--resolution", resolution]
+    if jobs is not None:
+        cmd += ["--jobs", str(jobs)]
+    t, p = _run(cmd)
+    if p.returncode == 2 or not (out / "results.json").is_file():
+        sys.stderr.write(p.stdout[-4000:] + p.stderr[-8000:])
+        raise UsageError(f"the {name} run exited {p.returncode} without {out / 'results.json'}")
+    return t, json.loads((out / "results.json").read_text()), p.returncode
+
+
+def _ratio(a, b):
+    return a / b if a is not None and b else None
+
+
 def main(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
@@ -76,25 +103,14 @@ def main(args) -> int:
     root = Path(args.out) if keep else Path(tempfile.mkdtemp(prefix="phong-bench-"))
     if keep and root.exists() and any(root.iterdir()):
         raise UsageError(f"--out {root} is not empty: the benchmark needs a fresh cache")
-    out = root / "out"
-    cmd = [*base, "run", "--scenes", *args.scenes, "--methods", *args.methods, "--out", str(out), "--quiet"]
-    if args.resolution:
-        cmd += ["--resolution", args.resolution]
-    if args.jobs is not None:
-        cmd += ["--jobs", str(args.jobs)]
     try:
-        t1, p1 = _run(cmd)
-        if p1.returncode == 2:
-            sys.stderr.write(p1.stderr)
-            return 2
-        if not (out / "results.json").is_file():
-            sys.stderr.write(p1.stdout[-4000:] + p1.stderr[-8000:])
-            print(f"phong-approx bench: error: the run exited {p1.returncode} without {out / 'results.json'}",
-                  file=sys.stderr)
-            return 1
-        r1 = json.loads((out / "results.json").read_text())
-        t2, p2 = _run(cmd)
-        r2 = json.loads((out / "results.json").read_text())
+        # side by side, each on a fresh cache: every method, the same again (unchanged re-run), exact
+        # alone, and the hi-res pair that weighs the comparisons against the renders
+        t1, r1, e1 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs)
+        t2, r2, e2 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs)
+        te, re_, _ = _fresh_run(base, root, "exact", args.scenes, ["exact"], args.resolution, args.jobs)
+        th, rh, _ = _fresh_run(base, root, "hires", args.hires_scenes, args.hires_methods, args.hires_resolution,
+                               args.jobs)
     finally:
         if not keep:
             shutil.rmtree(root, ignore_errors=True)
@@ -103,6 +119,7 @@ def main(args) -> int:
     pov, bl = prov["render_s"]["povray"], prov["render_s"]["blender"]
     pure = pov + bl
     counts = prov["counts"]
+    hp = rh["provenance"]["render_s"]
     fig = {
         "scenes": len(r1["scenes"]), "methods": len(r1["methods"]),
         "resolution": f"{r1['settings']['width']}x{r1['settings']['height'] or 'auto'}",
@@ -117,19 +134,26 @@ def main(args) -> int:
         "compare_cpu_s": _total(r1, "compare_s"), "flip_cpu_s": _total(r1, "flip_s"),
         "rerun_wall_s": t2, "rerun_ratio": t2 / t1 if t1 > 0 else None,
         "rerun_rendered": sum(c.get("rendered", 0) for c in r2["provenance"]["counts"].values()),
+        "exact_wall_s": te, "all_vs_exact_wall": _ratio(t1, te),
+        "exact_blender_s": re_["provenance"]["render_s"]["blender"],
+        "all_vs_exact_blender": _ratio(bl, re_["provenance"]["render_s"]["blender"]),
+        "hires": {"resolution": args.hires_resolution, "scenes": len(rh["scenes"]), "methods": len(rh["methods"]),
+                  "compare_cpu_s": _total(rh, "compare_s"), "flip_cpu_s": _total(rh, "flip_s"),
+                  "render_s": hp["povray"] + hp["blender"]},
         "dask_per_task_s": over["per_task_s"], "dask_round_trip_s": over["round_trip_s"],
-        "transfer_bytes": prov.get("transfer_bytes"),
-        "first_exit": p1.returncode, "rerun_exit": p2.returncode, "baseline_ok": r1["baseline_ok"],
+        "transfer_bytes": prov.get("transfer_bytes"), "hires_transfer_bytes": rh["provenance"].get("transfer_bytes"),
+        "first_exit": e1, "rerun_exit": e2, "baseline_ok": r1["baseline_ok"],
     }
+    fig["hires"]["compare_vs_render"] = _ratio(fig["hires"]["compare_cpu_s"], fig["hires"]["render_s"])
     if args.json:
         print(json.dumps(fig, indent=1))
         return 0
     print(f"suite: {fig['scenes']} scenes × {fig['methods']} methods at {fig['resolution']}, --jobs {fig['jobs']}"
-          f" ({fig['povray_jobs']} POV-Ray + {fig['blender_jobs']} Blender renders)")
-    print(f"total wall time, first run     {t1:8.2f} s   (exit {p1.returncode}, baseline "
+          f" ({fig['povray_jobs']} POV-Ray + {fig['blender_jobs']} Blender method renders)")
+    print(f"total wall time, first run     {t1:8.2f} s   (exit {e1}, baseline "
           f"{'ok' if fig['baseline_ok'] else 'FAILED'})")
     print(f"pure render time, POV-Ray      {pov:8.2f} s   (sum of job times)")
-    print(f"pure render time, Blender      {bl:8.2f} s   (sum of job times in one batch)")
+    print(f"pure render time, Blender      {bl:8.2f} s   (sum of render times: one per scene for all methods)")
     if fig["overhead_ratio"] is not None:
         print(f"pipeline overhead              {t1 - pure:8.2f} s = {100 * fig['overhead_ratio']:.1f} % of pure "
               f"render time (target ≤ 15 %)")
@@ -137,12 +161,20 @@ def main(args) -> int:
           f"{fig['flip_cpu_s']:.2f} s")
     print(f"unchanged re-run               {t2:8.2f} s = {100 * fig['rerun_ratio']:.1f} % of the first run "
           f"(target ≤ 5 %), {fig['rerun_rendered']} renders")
+    print(f"--methods all vs exact alone   {fig['all_vs_exact_wall']:8.2f} × end to end ({t1:.2f} s vs {te:.2f} s; "
+          "target ≤ 1.6 ×)")
+    print(f"  Blender stage, all vs one    {fig['all_vs_exact_blender']:8.2f} × ({bl:.2f} s vs "
+          f"{fig['exact_blender_s']:.2f} s; target ≤ 2 ×)")
+    h = fig["hires"]
+    print(f"compare vs renders at {h['resolution']:<8} {h['compare_vs_render']:8.2f} × ({h['compare_cpu_s']:.2f} s CPU vs "
+          f"{h['render_s']:.2f} s of renders, {h['scenes']} scenes × {h['methods']} methods; target ≤ 0.5 ×)")
     print(f"Dask scheduler overhead         {1e3 * over['per_task_s']:7.2f} ms per task in a batch, "
           f"{1e3 * over['round_trip_s']:.2f} ms for one task's round trip ({over['tasks']} no-op tasks)")
-    for stage, t in (fig["transfer_bytes"] or {}).items():
-        if t.get("tasks"):
-            print(f"  bytes back per {stage:<8} task {t['result_bytes'] / t['tasks'] / 1e3:10.1f} kB "
-                  f"({t['tasks']} tasks)")
+    for label, tb in ((fig["resolution"], fig["transfer_bytes"]), (h["resolution"], fig["hires_transfer_bytes"])):
+        for stage, t in (tb or {}).items():
+            if t.get("tasks"):
+                print(f"  bytes back per {stage:<8} task at {label:<9} {t['result_bytes'] / t['tasks'] / 1e3:10.1f} kB "
+                      f"({t['tasks']} tasks)")
     st = fig["stage_s"]
     print("stages (first run): " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
     return 0
