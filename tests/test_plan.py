@@ -47,12 +47,28 @@ def _changed(a: dict, b: dict) -> set:
     return {k[0] if k[0] in ("scene", "extract") else k for k in a if a[k] != b[k]}
 
 
+def test_shared_aovs_alone_missing_renders_exact(tmp_path):
+    """Every method cached but the scene's shared AOVs: one render of exact, for the AOVs alone."""
+    cfg = _cfg(tmp_path)
+    store = cache.Store(cfg.cache)
+    p = plan.make_plan(cfg, plan.scene_items(cfg), store, VERSIONS, plan.code_versions())
+    for n in p.nodes.values():
+        if n.stage != "aovs":
+            store.put(n.kind, n.key, {"f": b"x"})
+    p = plan.make_plan(cfg, plan.scene_items(cfg), store, VERSIONS, plan.code_versions())
+    assert [(t.stage, t.args[3]) for t in p.tasks if t.stage == "blender"] == [("blender", ["exact"])]
+    (render,) = [t for t in p.tasks if t.stage == "blender"]
+    assert [p.nodes[k].stage for k in render.nodes] == ["aovs"]
+
+
 def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_path):
     cfg = _cfg(tmp_path)
     p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
     stages = sorted(t.stage for t in p.tasks)
-    # POV-Ray: beauty, specular and the id pass (coverage)
-    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
+    # POV-Ray: beauty, specular and the id pass (coverage); ONE Blender render for both methods
+    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender"] + ["compare"] * 4)
+    render = next(t for t in p.tasks if t.stage == "blender")
+    assert render.args[3] == ["exact", "schlick"] and len(render.nodes) == 3  # two methods and the shared AOVs
     # tasks come in dependency order (an input's task before its consumers)
     seen = set()
     for t in p.tasks:
@@ -71,8 +87,8 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("edited, changes", [
     ("scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                       ("blender", "exact", None), ("blender", "schlick", None)}),
-    ("render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
+                       ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    ("render_blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     ("export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     ("metrics.py", set()),
 ])

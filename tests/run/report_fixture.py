@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 from phong_approx.core import models
-from phong_pipeline import cache, cmd_run, metrics, plan, provenance, results
+from phong_pipeline import aov_files, cache, cmd_run, metrics, plan, provenance, results
 from phong_pipeline.stages import compare
 
 EVIL = '<script>document.title="pwned"</script>&"\''
@@ -55,11 +55,20 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
             spec = k * np.asarray(models.evaluate(m, t, n))[:, :, None]
             files = {f"{p}.exr": _exr_bytes(tmp, inside * (spec + (base if p == "beauty" else 0)))
                      for p in plan.PASSES}
-            files["x.exr"] = _exr_bytes(tmp, (models.x_of(t, n) * inside[:, :, 0])[:, :, None])
             renders[m] = {"methods": {m: {"ok": True, "files": files}}}
+        # the scene's per-light AOVs (aov_files' layout): one light, K = k inside the disc
+        lit = inside[:, :, 0].astype(np.float64)
+        planes = {"x.exr": (["x.0"], [models.x_of(t, n) * lit]), "t.exr": (["t.0"], [t * lit]),
+                  "K.exr": ([f"K.0.{c}" for c in "RGB"], [k[i] * lit for i in range(3)]),
+                  "n.exr": (["n"], [n * lit])}
+        shared = {}
+        for name, (chans, data) in planes.items():
+            aov_files.write_channels(tmp / name, chans, data)
+            shared[name] = (tmp / name).read_bytes()
+        aovs = {"shared": {"files": shared}}
         for m in methods:
             for p in plan.PASSES:
-                got = compare.compare_task({"files": pov_files[p]}, renders[m], renders["exact"], p, m,
+                got = compare.compare_task({"files": pov_files[p]}, renders[m], renders["exact"], aovs, p, m,
                                            {"exponents": s.exponents, "same_geometry": {}})
                 key = cache.make_key("compare", scene=name, method=m, pass_name=p)
                 man = store.put("compare", key, got["files"])
