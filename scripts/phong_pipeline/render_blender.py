@@ -175,11 +175,17 @@ def _convert_materials(warnings: list, make) -> list:
 
     lights = scene_data.supported_lights(bpy.context.scene, warnings)
     converted: dict = {}
+    made: dict = {}  # pointer → a material this conversion produced
 
     def convert(mat):
+        # objects sharing a mesh share its DATA slots: the second one already shows the converted
+        # material, which must stay (converting it again gave the default Principled's finish)
+        if mat is not None and mat.as_pointer() in made:
+            return mat
         key = None if mat is None else mat.name
         if key not in converted:
             converted[key] = make(mat, lights)
+            made[converted[key].as_pointer()] = converted[key]
         return converted[key]
 
     for ob in _rendered_objects(bpy.context.scene):
