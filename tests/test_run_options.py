@@ -106,3 +106,18 @@ def test_bench_json(tmp_path):
     assert h["resolution"] == "64x48" and h["scenes"] == 1 and h["methods"] == 1
     assert h["compare_vs_render"] == pytest.approx(h["compare_cpu_s"] / h["render_s"])
     assert fig["transfer_bytes"]["povray"]["result_bytes"] > 0 and fig["dask_per_task_s"] > 0
+
+
+def test_flip_choice(base):
+    common = [*ARGS, "--resolution", "48x32", "--cache", str(base["cache"])]
+    p = run([*common, "--out", str(base["tmp"] / "off"), "--flip", "off"])
+    assert p.returncode == 0, p.stderr[-2000:]
+    off = _rec(results(base["tmp"] / "off"), "schlick", "beauty")
+    assert off["flip_mean"] is None and off["flip_ldr_mean"] is None and off["mean_abs"] is not None
+    p = run([*common, "--out", str(base["tmp"] / "ldr"), "--flip", "ldr"])
+    ldr = _rec(results(base["tmp"] / "ldr"), "schlick", "beauty")
+    both = _rec(base["results"], "schlick", "beauty")
+    assert ldr["flip_mean"] is None and ldr["flip_ldr_mean"] == both["flip_ldr_mean"]  # same LDR-FLIP, no HDR
+    assert both["flip_mean"] is not None
+    p = run([*common, "--out", str(base["tmp"] / "bad"), "--flip", "hdr+ldr"])
+    assert p.returncode == 2 and "--flip" in p.stderr

@@ -62,9 +62,9 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
                   "K.exr": ([f"K.0.{c}" for c in "RGB"], [k[i] * lit for i in range(3)]),
                   "n.exr": (["n"], [n * lit])}
         shared = {}
-        for name, (chans, data) in planes.items():
-            aov_files.write_channels(tmp / name, chans, data)
-            shared[name] = (tmp / name).read_bytes()
+        for fname, (chans, data) in planes.items():
+            aov_files.write_channels(tmp / fname, chans, data)
+            shared[fname] = (tmp / fname).read_bytes()
         aovs = {"shared": {"files": shared}}
         for m in methods:
             for p in plan.PASSES:
