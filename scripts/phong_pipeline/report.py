@@ -100,20 +100,20 @@ def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]
     for m in methods:
         if m != "exact":
             ax.plot(ns, np.maximum(worst[m], 1e-9), label=m, color=colours[m], lw=1.4, marker=".", ms=3)
-    pts = [(s["exponents"][0], r) for s in results["scenes"] if len(s["exponents"]) == 1
-           for r in records if r["scene"] == s["name"] and r["pass"] == "specular" and r["status"] == "ok"
-           and r["method"] != "exact" and r["max_abs"] is not None]
-    for n, r in pts:
-        ax.scatter([n], [max(r["max_abs"], 1e-9)], color=colours[r["method"]], marker="x", s=18)
+    # every scene: the per-pixel n AOV bins each record's error by the n of the pixel's material
+    for r in records:
+        by_n = r.get("by_n") or {}
+        if r["pass"] == "specular" and r["status"] == "ok" and r["method"] != "exact" and by_n.get("n"):
+            ax.scatter(by_n["n"], np.maximum(by_n["max_abs"], 1e-9), color=colours[r["method"]], marker="x", s=18)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("n (phong_size)")
     ax.set_ylabel("max |S − cosⁿ γ|")
-    ax.set_title("Error against n: models (lines), renders (×, max abs, one-n scenes)")
+    ax.set_title("Error against n: models (lines), renders (×, max abs per n)")
     _legend(ax)
     out.append(_save(fig, plot_dir, "error_n.png") | {"title": "Error against n",
                 "caption": "Lines: worst error over γ from the models core. Crosses: max abs error measured in "
-                           "the specular pass of scenes whose materials share one n."})
+                           "the specular pass of every scene, per n (the pixels whose material has that n)."})
 
     # measured (POV-Ray vs Blender, specular pass) and predicted error against x, pooled over scenes
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)

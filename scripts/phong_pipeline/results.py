@@ -17,7 +17,7 @@ from .untrusted import csv_cell
 
 BASELINE_MEAN_ABS = 1e-4
 BASELINE_FAIL_FRACTION = 0.002
-EXTRA = ("dir", "by_x", "predicted_by_x")  # carried for the report, not written to results.json
+EXTRA = ("dir", "by_x", "predicted_by_x", "by_n")  # carried for the report, not written to results.json
 
 RECORD_FIELDS = (
     "scene", "method", "pass", "status", "mean_abs", "rmse", "max_abs", "p99_abs", "psnr", "fail_fraction",

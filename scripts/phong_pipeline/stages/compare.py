@@ -65,11 +65,24 @@ def compare_task(ref: dict, render: dict, exact: dict, aovs: dict, pass_name: st
         # measured against predicted: the models core at every light's x and the pixel's n, eq. (2)
         x = metrics.read_image(shared / "x.exr")[:, :, 0]  # the first light's x, for the error-by-x plot
         res["by_x"] = metrics.error_by_x(x, err)
+        res["by_n"] = _max_by_n(metrics.read_image(shared / "n.exr")[:, :, 0], err)
         res.update(metrics.prediction_record(method_id, shared, test_dir, exact_dir))
         res["compare_s"] = time.process_time() - t_start
         files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
     files["metrics.json"] = (json.dumps(cache.clean_json(res), indent=1) + "\n").encode()
     return {"metrics": res, "files": files, "worker": worker_name()}
+
+
+def _max_by_n(n, err) -> dict:
+    """The largest per-pixel error per phong_size n (the per-pixel n AOV; n ≤ 0 is the background),
+    for the report's error-against-n plot on every scene, whatever mix of n it has."""
+    import numpy as np
+
+    sel = n > 0
+    values, inv = np.unique(n[sel], return_inverse=True)
+    worst = np.zeros(values.size)
+    np.maximum.at(worst, inv, np.asarray(err, dtype=np.float64)[sel])
+    return {"n": values.tolist(), "max_abs": worst.tolist()}
 
 
 def _coverage(ref_img, test, ids: dict, shared: Path, same: dict | None, folder: Path) -> dict:
