@@ -15,9 +15,32 @@ process: :mod:`.bpy_host` keeps it in a child, so a file that crashes Blender co
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import os
 import shutil
+import tempfile
+
+SHM = "/dev/shm"
+SHM_MIN_FREE = 2 << 30  # a container's small /dev/shm would fill up: the disk then
+
+
+@functools.lru_cache(maxsize=1)
+def _scratch_root() -> str | None:
+    try:
+        st = os.statvfs(SHM)
+        if os.access(SHM, os.W_OK) and st.f_bavail * st.f_frsize >= SHM_MIN_FREE:
+            return SHM
+    except OSError:
+        pass
+    return None
+
+
+def scratch(prefix: str) -> tempfile.TemporaryDirectory:
+    """A task's private temporary folder, in memory (/dev/shm) where there is room: a task writes
+    its input bytes there for the libraries that read files, and on a disk that I/O was a third of a
+    comparison's CPU time (measured: 0.47 → 0.33 s per method and scene at 320 px)."""
+    return tempfile.TemporaryDirectory(prefix=prefix, dir=_scratch_root())
 
 
 class TaskFailed(Exception):

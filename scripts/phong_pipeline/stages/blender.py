@@ -14,12 +14,11 @@ pixels as a single-method render of that method, bit for bit). Shared by all met
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from .. import aov_files
 from ..untrusted import display_name
-from . import TaskFailed, bpy_host, require, worker_name
+from . import TaskFailed, bpy_host, require, scratch, worker_name
 from .extract import frame_size, scene_meta
 
 METHOD_FILES = aov_files.METHOD_FILES
@@ -38,7 +37,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         raise TaskFailed(f"worker {worker_name()} cannot run {what}: --blender {blender!r} is not an "
                          "executable file there")
     w, h = frame_size(scene_meta(data), width, height)
-    with tempfile.TemporaryDirectory(prefix="pa-blender-") as tmp:
+    with scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])

@@ -12,11 +12,10 @@ x = n·log2(cos γ), eq. (2), weight K and the per-pixel n, beside the measured 
 from __future__ import annotations
 
 import json
-import tempfile
 import time
 from pathlib import Path
 
-from . import worker_name
+from . import scratch, worker_name
 from .extract import write_files
 
 
@@ -37,7 +36,7 @@ def compare_task(ref: dict, render: dict, exact: dict, aovs: dict, pass_name: st
     from .. import cache, flip_eval, metrics
 
     t_start = time.process_time()  # CPU time of this worker (FLIP's own threads included)
-    with tempfile.TemporaryDirectory(prefix="pa-compare-") as tmp:
+    with scratch("pa-compare-") as tmp:
         tmp = Path(tmp)
         out = tmp / "out"
         out.mkdir()

@@ -7,12 +7,11 @@ from scene data: the frame size of a run and the scene's phong exponents.
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 
 from ..untrusted import display_name
-from . import TaskFailed, bpy_host, require, worker_name
+from . import TaskFailed, bpy_host, require, scratch, worker_name
 
 DATA_FILES = ("scene.json", "arrays.npz")
 
@@ -37,7 +36,7 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
     """
     require("bpy", f"reading {display_name(source)}")
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="pa-extract-") as tmp:
+    with scratch("pa-extract-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])
@@ -57,7 +56,7 @@ def load_data(data: dict) -> dict:
     """Scene data (with numpy arrays) from an extract result's files."""
     from .. import scene_data
 
-    with tempfile.TemporaryDirectory(prefix="pa-data-") as tmp:
+    with scratch("pa-data-") as tmp:
         return scene_data.load(write_files(data["files"], tmp))
 
 

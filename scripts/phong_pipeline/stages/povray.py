@@ -8,12 +8,11 @@ result carries every file of the job, so that the client's copy is runnable agai
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 
 from ..untrusted import display_name
-from . import TaskFailed, require, worker_name
+from . import TaskFailed, require, scratch, worker_name
 from .extract import frame_size, load_data, scene_meta
 
 
@@ -24,7 +23,7 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
 
     require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
     w, h = frame_size(scene_meta(data), width, height)
-    with tempfile.TemporaryDirectory(prefix="pa-povray-") as tmp:
+    with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
         try:
             res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 
-from . import TaskFailed, bpy_host, require, worker_name
+from . import TaskFailed, bpy_host, require, scratch, worker_name
 
 
 def build_task(name: str) -> dict:
     """``{"files": {"scene.blend": bytes}, "seconds"}`` of built-in scene ``name`` (phong_pipeline.scenes)."""
     require("bpy", f"building scene {name!r}")
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="pa-scene-") as tmp:
+    with scratch("pa-scene-") as tmp:
         blend = Path(tmp) / "scene.blend"
         try:
             bpy_host.call("build", {"name": name, "blend": str(blend)}, f"building scene {name!r}")
