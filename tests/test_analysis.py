@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from phong_approx.core import models
-from phong_pipeline import analysis
+from phong_pipeline import analysis, cmd_models
 from scipy.optimize import brentq
 from scipy.special import lambertw
 
@@ -262,7 +262,7 @@ def test_error_curve():
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # matplotlib's mathtext on pyparsing 3.2
 def test_plots(tmp_path):
-    written = analysis.write_plots(tmp_path / "plots")
+    written = cmd_models.write_plots(tmp_path / "plots")
     names = sorted(p.name for p in written)
     assert names == ["errors_n10.png", "errors_n100.png", "fig1_paper_n10.png", "fig2_f1_error_n10.png"]
     for p in written:

@@ -15,7 +15,7 @@ import sys
 # name -> module; the order is the order of `--help`
 COMMANDS = {
     "eval": "phong_pipeline.cmd_eval",
-    "models": "phong_pipeline.analysis",
+    "models": "phong_pipeline.cmd_models",
     "fit": "phong_pipeline.fit",
     "scenes": "phong_pipeline.scenes",
     "run": "phong_pipeline.cmd_run",
