@@ -130,21 +130,25 @@ def test_two_runs_at_once_on_one_folder(tmp_path):
     assert not differences(records(out), records(clean))
 
 
-def test_blender_binary_that_dies_costs_one_job(tmp_path):
-    """--blender PATH: Blender segfaults on one job; that job fails, a new process renders the rest."""
+def test_blender_binary_that_dies_costs_one_scene(tmp_path):
+    """--blender PATH: Blender segfaults rendering one scene; that scene fails, the other is complete."""
     shim = tmp_path / "blender"
     log = tmp_path / "invocations.log"
     shim.write_text(f"#!/bin/sh\nexec {sys.executable} {REPO / 'tests' / 'pipeline' / 'bpy_as_blender.py'} \"$@\"\n")
     shim.chmod(shim.stat().st_mode | stat.S_IEXEC)
     env = _env(tmp_path)
-    env.update(PA_BLENDER_LOG=str(log), PA_BLENDER_CRASH_METHOD="schlick")
+    env.update(PA_BLENDER_LOG=str(log), PA_BLENDER_CRASH_ONCE=str(tmp_path / "crashed"))
     out = tmp_path / "out"
-    p = run(["--scenes", "spheres", "--methods", "exact", "schlick", "paper-quadratic", "--resolution", RES,
+    p = run(["--scenes", "spheres", "torus", "--methods", "exact", "schlick", "--resolution", RES,
              "--quiet", "--out", str(out), "--blender", str(shim), "--jobs", "1"], env=env)
     assert p.returncode == 1, p.stdout[-2000:] + p.stderr[-2000:]
+    assert (tmp_path / "crashed").is_file()  # the crash happened
     by = _by(out)
-    bad = [by[("spheres", "schlick", ps)] for ps in ("beauty", "specular")]
-    assert all(b["status"] == "error" and "signal 11" in b["message"] for b in bad), bad
-    for m in ("exact", "paper-quadratic"):
-        assert all(by[("spheres", m, ps)]["status"] == "ok" for ps in ("beauty", "specular"))
-    assert results(out)["baseline_ok"]
+    state = {s: {by[(s, m, ps)]["status"] for m in ("exact", "schlick") for ps in ("beauty", "specular")}
+             for s in ("spheres", "torus")}
+    assert sorted(state.values(), key=sorted) == [{"error"}, {"ok"}], state
+    bad = next(s for s, v in state.items() if v == {"error"})
+    msgs = {by[(bad, m, ps)]["message"] for m in ("exact", "schlick") for ps in ("beauty", "specular")}
+    assert all("crashed (signal 11)" in m and repr(bad) in m for m in msgs), msgs
+    rows = [r for r in results(out)["baseline"]["rows"] if r["scene"] != bad]
+    assert rows and all(r["ok"] for r in rows)

@@ -3,8 +3,8 @@
 This machine has Blender as the bpy wheel, not as a binary; this lets the tests drive render_blender's
 `blender=PATH` mode (one subprocess per batch, its stdout protocol) with the real Blender inside.
 Each invocation appends a line to $PA_BLENDER_LOG, so the tests can count processes.
-$PA_BLENDER_CRASH_METHOD=ID: the process dies of SIGSEGV when it starts rendering a job of that
-method (as a Blender binary does on some files), so the tests see the "Blender died" path.
+$PA_BLENDER_CRASH_ONCE=FILE: the first job to start rendering (in any process: FILE marks it done)
+dies of SIGSEGV, as a Blender binary does on some files, so the tests see the "Blender died" path.
 """
 
 import os
@@ -24,7 +24,7 @@ if "--version" in argv:
 script = argv[argv.index("--python") + 1]
 rest = argv[argv.index("--") + 1:] if "--" in argv else []
 sys.argv = ["blender", *argv[:argv.index("--") + 1], *rest] if "--" in argv else ["blender", *argv]
-crash = os.environ.get("PA_BLENDER_CRASH_METHOD")
+crash = os.environ.get("PA_BLENDER_CRASH_ONCE")
 if crash:
     import signal
 
@@ -33,9 +33,13 @@ if crash:
     original = render_blender.render_job_bpy
 
     def render_job_bpy(job):
-        if job["method"] == crash:
-            os.kill(os.getpid(), signal.SIGSEGV)
-        return original(job)
+        try:
+            fd = os.open(crash, os.O_CREAT | os.O_EXCL | os.O_WRONLY)  # only the first job ever
+        except FileExistsError:
+            return original(job)
+        os.write(fd, job["blend"].encode())
+        os.close(fd)
+        os.kill(os.getpid(), signal.SIGSEGV)
 
     render_blender.render_job_bpy = render_job_bpy
     sys.path.insert(0, os.path.dirname(script))
