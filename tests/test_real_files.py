@@ -177,3 +177,15 @@ def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
     plane = [x for x in rows if x["scene"] == "huge-plane.blend"]
     assert plane and all(not x["ok"] and x["coverage_mismatch"] > 0.005 and x["shading_mean_abs"] <= 1e-4
                          for x in plane), plane
+
+
+def test_no_auto_camera_makes_a_failed_scene(corpus, tmp_path):
+    from tests.test_run import results, run
+
+    out = tmp_path / "out"
+    p = run(["--blend", str(corpus["files"]["no-camera"]), "--methods", "exact", "--resolution", "32",
+             "--quiet", "--out", str(out), "--no-auto-camera"])
+    assert p.returncode == 1, p.stdout[-2000:] + p.stderr[-2000:]
+    (scene,) = results(out)["scenes"]
+    assert "no camera" in scene["error"] and "--no-auto-camera" in scene["error"]
+    assert str(corpus["files"]["no-camera"]) in scene["error"]
