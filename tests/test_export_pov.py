@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from phong_pipeline import export_pov, render_povray
+from phong_approx.core import export_pov
+from phong_pipeline import render_povray
 
 from tests.pipeline import suite, synthetic
 

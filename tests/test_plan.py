@@ -9,6 +9,7 @@ import pytest
 from phong_pipeline import cache, config, plan
 
 PIPE = Path(plan.__file__).resolve().parent
+ADDON = PIPE.parent.parent / "addon"
 
 
 def _cfg(tmp_path, *extra):
@@ -69,15 +70,17 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("edited, changes", [
-    ("scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("blender", "exact", None),
+    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("blender", "exact", None),
                        ("blender", "schlick", None)}),
-    ("render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
-    ("export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
-    ("metrics.py", set()),
+    (PIPE / "render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
+    (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None)}),
+    (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
+    (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
+    (PIPE / "metrics.py", set()),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
     base = _keys(tmp_path)
-    new = _keys(tmp_path, VERSIONS, _codes_with_edited(monkeypatch, PIPE / edited))
+    new = _keys(tmp_path, VERSIONS, _codes_with_edited(monkeypatch, edited))
     got = _changed(base, new)
     compares = {k for k in got if isinstance(k, tuple) and k[0] == "compare"}
     assert got - compares == changes

@@ -8,8 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from phong_approx.blender import mapping
-from phong_pipeline import scene_data
+from phong_approx.blender import mapping, scene_data
 
 from tests.pipeline import suite
 

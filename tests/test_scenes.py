@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from phong_pipeline import scene_data, scenes
+from phong_approx.blender import scene_data
+from phong_pipeline import scenes
 
 from tests.pipeline import suite
 

@@ -21,26 +21,32 @@ subdivision its render levels, and objects hidden for render are left out):
   does); ``render``: resolution, percentage and pixel aspect.
 
 Big arrays are kept as numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
-and :func:`load` reads them back. Missing or unreadable .blend → :class:`SceneDataError` naming it.
-Needs ``bpy`` (imported lazily; the rest of the pipeline imports this module without it).
+and :func:`load` reads them back (both in the bpy-free :mod:`phong_approx.core.scene_desc`, with the
+types, and re-exported here). Missing or unreadable .blend → :class:`SceneDataError` naming it.
+Needs ``bpy`` (imported lazily; the pipeline imports this module without it). Used by the comparison
+pipeline and by the extension's Compare with POV-Ray / POV-Ray export.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
-FORMAT_VERSION = 1
+# the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
+from ..core.scene_desc import (  # noqa: F401
+    ARRAY_KEYS,
+    FORMAT_VERSION,
+    SceneDataError,
+    clip_warnings,
+    frame_size,
+    load,
+    save,
+)
+
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
-
-
-class SceneDataError(Exception):
-    """A scene that cannot be read or described (the message names the file/object)."""
 
 
 # --- Blender's console chatter -----------------------------------------------------------------
@@ -108,7 +114,7 @@ def params_for_material(mat) -> tuple[dict, str]:
     they have none (and for empty slots). The render stage converts user materials with exactly this
     function, so extraction and rendering agree.
     """
-    from phong_approx.blender import materials
+    from . import materials
 
     if materials.is_phong_material(mat):
         return _clean_params(materials.material_params(mat)), "phong_approx"
@@ -138,7 +144,7 @@ def light_record(obj) -> dict | None:
     Colour by ``phong_approx.blender.mapping.light_intensity`` (point: colour·energy/1000,
     sun: colour·energy), the same the node groups' drivers use.
     """
-    from phong_approx.blender import mapping
+    from . import mapping
 
     light = obj.data
     m = np.array(obj.matrix_world, dtype=np.float64)
@@ -314,21 +320,6 @@ def _collect(depsgraph, scene, source: str) -> dict:
     return data
 
 
-def clip_warnings(data: dict) -> list[str]:
-    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
-    cam = data["camera"]
-    m = np.asarray(cam["matrix"], dtype=np.float64)
-    fwd, loc = -m[:3, 2], m[:3, 3]
-    out = []
-    for o in data["objects"]:
-        depth = (np.asarray(o["vertices"]) - loc) @ fwd
-        if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
-            out.append(f"object {o['name']!r} crosses camera {cam['name']!r}'s clip range "
-                       f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
-                       "so the renders differ there")
-    return out
-
-
 _RESULT: dict = {}
 
 
@@ -381,47 +372,3 @@ def extract(blend_path) -> dict:
     return extract_current(str(Path(blend_path)))
 
 
-# --- persistence -----------------------------------------------------------------------------
-
-ARRAY_KEYS = ("vertices", "normals", "faces", "normal_indices", "material", "smooth")
-
-
-def save(data: dict, out_dir) -> Path:
-    """Write ``scene.json`` (everything but big arrays) and ``arrays.npz`` in ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {k: v for k, v in data.items() if k != "objects"}
-    meta["objects"] = []
-    arrays = {}
-    for i, o in enumerate(data["objects"]):
-        meta["objects"].append({k: v for k, v in o.items() if k not in ARRAY_KEYS})
-        for k in ARRAY_KEYS:
-            arrays[f"o{i}_{k}"] = np.asarray(o[k])
-    np.savez_compressed(out / "arrays.npz", **arrays)
-    (out / "scene.json").write_text(json.dumps(meta, indent=1))
-    return out
-
-
-def load(in_dir) -> dict:
-    d = Path(in_dir)
-    try:
-        meta = json.loads((d / "scene.json").read_text())
-        arrays = np.load(d / "arrays.npz")
-    except (OSError, ValueError) as e:
-        raise SceneDataError(f"{d}: cannot read scene data: {e}") from None
-    for i, o in enumerate(meta["objects"]):
-        for k in ARRAY_KEYS:
-            o[k] = arrays[f"o{i}_{k}"]
-    return meta
-
-
-# --- frame size ------------------------------------------------------------------------------
-
-def frame_size(data: dict, width: int | None = None) -> tuple[int, int]:
-    """(W, H) for a render ``width`` pixels wide keeping the scene's frame shape (resolution × %)."""
-    r = data["render"]
-    w0 = r["resolution_x"] * r["resolution_percentage"] / 100.0
-    h0 = r["resolution_y"] * r["resolution_percentage"] / 100.0
-    if width is None:
-        return max(1, round(w0)), max(1, round(h0))
-    return int(width), max(1, int(math.floor(width * h0 / w0 + 0.5)))

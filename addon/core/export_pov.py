@@ -1,9 +1,9 @@
-"""Scene data (:mod:`phong_pipeline.scene_data`) → POV-Ray 3.7 SDL + .ini. Pure Python, no bpy.
+"""Scene data (:mod:`phong_approx.blender.scene_data`) → POV-Ray 3.7 SDL + .ini. Pure Python, no bpy.
 
 :func:`write_pov` ``(scene_data, out_dir, pass_name, width, height, antialias=False)`` writes
 ``<pass>.pov``, ``<pass>.ini`` and ``<pass>.json`` (the scale S and the settings) into ``out_dir``, plus
 ``.povray/3.7/povray.conf`` (I/O confined to the folder when POV-Ray is run with ``HOME`` set to it, as
-:mod:`phong_pipeline.render_povray` does), and returns ``dict(pov=Path, ini=Path, scale=float)``.
+:mod:`phong_approx.core.povray_run` does), and returns ``dict(pov=Path, ini=Path, scale=float)``.
 The job runs with plain ``povray <pass>.ini`` from that folder.
 
 Conventions (see also ``povray/README.md``):
@@ -33,7 +33,7 @@ Conventions (see also ``povray/README.md``):
 * Scale: 16-bit PNG holds [0, 1]; S ≥ 1 is an upper bound of the pass's values
   (max over materials of ambient·max(pigment) + Σ lights max(colour)·(diffuse·max(pigment) + phong),
   or Σ max(colour)·phong for the specular pass). Every light and the ambient light are divided by S,
-  and :func:`phong_pipeline.render_povray.load_image` multiplies back.
+  and the reader (the pipeline's ``render_povray.load_image``, the extension's compare) multiplies back.
 """
 
 from __future__ import annotations
@@ -259,7 +259,7 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
 # --- files -----------------------------------------------------------------------------------
 
 POVRAY_CONF = """; Written by phong-approx: POV-Ray's file I/O confined to this job folder.
-; Read when POV-Ray runs with HOME set to this folder (phong_pipeline.render_povray does).
+; Read when POV-Ray runs with HOME set to this folder (phong_approx.core.povray_run does).
 [File I/O Security]
 restricted
 [Shellout Security]

@@ -4,7 +4,7 @@ Every result has a cache key computed up front from its inputs' keys (not from t
 whole plan is known before anything runs, and a run whose results are all cached starts no cluster.
 A key covers exactly what makes that result (:func:`code_versions`): the stage's own modules and the
 add-on code it runs, the renderer's version, the inputs' keys and the settings. So editing the
-summary (results.py) or the report re-uses every comparison; editing scene_data.py or changing
+summary (results.py) or the report re-uses every comparison; editing addon/blender/scene_data.py or changing
 Blender re-extracts and re-renders; a changed method definition re-renders that method only.
 
 :func:`make_plan` → :class:`Plan`: one :class:`Node` per result (with its cache manifest when
@@ -113,20 +113,30 @@ def scene_items(cfg) -> list[SceneItem]:
 
 
 def code_versions() -> dict:
-    """The source each stage's results depend on (see the module doc)."""
-    from . import export_pov, metrics, render_blender, render_povray, scene_data, scenes
+    """The source each stage's results depend on (see the module doc).
+
+    The scene gather, the SDL writer, the POV-Ray runner and the render contract live in the
+    extension (addon/blender/scene_data.py, addon/core/export_pov.py, povray_run.py, scene_desc.py,
+    addon/blender/render_contract.py); everything bpy runs is addon/blender plus the core modules it
+    reads, but not the SDL writer, the POV-Ray runner or the extension's numpy metrics, which only
+    the POV-Ray stage (or nothing in the pipeline) uses.
+    """
+    from . import metrics, render_blender, render_povray, scenes
     from .stages import blender, bpy_host, compare, extract, povray
 
+    core = ADDON / "core"
     stages_init = HERE / "stages" / "__init__.py"
-    bpy_side = (bpy_host, stages_init, ADDON / "blender", ADDON / "core")
+    bpy_core = (core / "__init__.py", core / "models.py", core / "scene_desc.py")
+    bpy_side = (bpy_host, stages_init, ADDON / "blender", *bpy_core)
     return {
         "scene": cache.code_version(scenes, *bpy_side, HERE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(scene_data, extract, *bpy_side),
-        "export_pov": cache.code_version(export_pov, povray, extract, stages_init),
-        "render_povray": cache.code_version(render_povray),
+        "scene_data": cache.code_version(extract, *bpy_side),
+        "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", povray, extract,
+                                         stages_init),
+        "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
-        "render_blender": cache.code_version(render_blender, blender, scene_data, *bpy_side),
-        "compare": cache.code_version(metrics, compare, ADDON / "core" / "models.py"),
+        "render_blender": cache.code_version(render_blender, blender, *bpy_side),
+        "compare": cache.code_version(metrics, compare, core / "models.py"),
     }
 
 

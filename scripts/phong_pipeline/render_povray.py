@@ -1,7 +1,8 @@
-"""The POV-Ray stage: run a job written by :mod:`phong_pipeline.export_pov`, read its image.
+"""The POV-Ray stage: run a job written by :mod:`phong_approx.core.export_pov`, read its image.
 
 * :func:`render` ``(job_dir_or_ini, timeout_s=120, pass_name="beauty")`` → ``dict(ok, image, seconds,
-  message, log)``. Runs ``povray <pass>.ini`` in the job folder (a subprocess with a time limit) with
+  message, log)``: :mod:`phong_approx.core.povray_run` (shared with the extension) with
+  :func:`povray_exe`. It runs ``povray <pass>.ini`` in the job folder (a subprocess with a time limit) with
   ``HOME`` set to that folder, so POV-Ray reads the folder's ``.povray/3.7/povray.conf`` (file I/O
   confined to the folder, shell-outs forbidden), and captures all its messages in ``<pass>.log``.
   A parse error, a crash, a missing image or the time limit → ``ok`` False and ``message`` carrying
@@ -27,16 +28,17 @@ import os
 import re
 import shutil
 import subprocess
-import tempfile
-import time
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-
-
-class PovrayMissing(Exception):
-    """No povray executable (message says how to install it)."""
+from phong_approx.core import povray_run
+from phong_approx.core.povray_run import (  # noqa: F401  (the pipeline's names for them)
+    PovrayMissing,
+    error_lines,
+    sandbox_available,
+    sandbox_prefix,
+)
 
 
 def povray_exe() -> str:
@@ -47,10 +49,7 @@ def povray_exe() -> str:
         if not exe:
             raise PovrayMissing(f"PHONG_APPROX_POVRAY={env}: no such executable")
         return exe
-    exe = shutil.which("povray")
-    if not exe:
-        raise PovrayMissing("povray not found on PATH (install POV-Ray 3.7: `apt-get install povray`)")
-    return exe
+    return povray_run.find_povray()
 
 
 @lru_cache(maxsize=1)
@@ -61,117 +60,9 @@ def povray_version() -> str:
     return m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
 
 
-def _job_paths(job_dir_or_ini, pass_name: str) -> tuple[Path, Path]:
-    p = Path(job_dir_or_ini)
-    if p.suffix == ".ini":
-        return p.resolve().parent, p.resolve()
-    return p.resolve(), (p / f"{pass_name}.ini").resolve()
-
-
-def _ini_value(ini: Path, key: str) -> str | None:
-    for line in ini.read_text().splitlines():
-        k, _, v = line.partition("=")
-        if k.strip().lower() == key.lower():
-            return v.strip()
-    return None
-
-
-def error_lines(log: str) -> str:
-    """POV-Ray's own error message from its console output (the parse/render error block)."""
-    lines = log.splitlines()
-    keep = []
-    for i, line in enumerate(lines):
-        if re.search(r"(Parse Error|Fatal error|Error:|error:|Render failed|Segmentation|terminated)", line) \
-                and "Possible Parse Error" not in line:
-            keep.extend(lines[max(0, i - 1):i + 3])
-    if not keep:  # the last lines are the best we have
-        keep = [ln for ln in lines if ln.strip()][-6:]
-    out, seen = [], set()
-    for ln in keep:
-        if ln not in seen:
-            seen.add(ln)
-            out.append(ln.rstrip())
-    return "\n".join(out)
-
-
-def _scene_name(job: Path, ini: Path) -> str:
-    meta = ini.with_suffix(".json")
-    try:
-        d = json.loads(meta.read_text())
-        return str(d.get("scene") or d.get("source") or job.name)
-    except (OSError, ValueError):
-        return job.name
-
-
-def _bwrap_args(job: Path, exe: str) -> list[str]:
-    exe_dir = str(Path(exe).resolve().parent)
-    args = [shutil.which("bwrap") or "bwrap", "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
-    for d in ("/bin", "/lib", "/lib64", "/sbin"):  # symlinks into /usr on merged-/usr systems
-        args += ["--ro-bind-try", d, d]
-    if not exe_dir.startswith("/usr/"):
-        args += ["--ro-bind", exe_dir, exe_dir]
-    return args + ["--dev", "/dev", "--proc", "/proc", "--tmpfs", "/tmp", "--bind", str(job), str(job),
-                   "--chdir", str(job), "--unshare-all", "--die-with-parent"]
-
-
-@lru_cache(maxsize=1)
-def sandbox_available() -> bool:
-    """True if bubblewrap is installed and may create namespaces here (some containers forbid it)."""
-    if not shutil.which("bwrap"):
-        return False
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            p = subprocess.run([*_bwrap_args(Path(tmp), "/usr/bin/true"), "/usr/bin/true"],
-                               capture_output=True, timeout=30)
-        except (OSError, subprocess.TimeoutExpired):
-            return False
-        return p.returncode == 0
-
-
-def sandbox_prefix(job: Path, exe: str) -> list[str]:
-    """The bubblewrap command that confines a POV-Ray job to its folder, or [] where there is none."""
-    return _bwrap_args(job, exe) if sandbox_available() else []
-
-
 def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> dict:
-    """Run one POV-Ray job; see the module doc. Raises only :class:`PovrayMissing`."""
-    exe = povray_exe()
-    job, ini = _job_paths(job_dir_or_ini, pass_name)
-    log_path = ini.with_suffix(".log")
-    scene = _scene_name(job, ini)
-    res = {"ok": False, "image": None, "seconds": 0.0, "message": "", "log": log_path}
-    if not ini.is_file():
-        res["message"] = f"scene {scene}: POV-Ray job {ini} does not exist"
-        return res
-    out_name = _ini_value(ini, "Output_File_Name") or ini.with_suffix(".png").name
-    image = job / out_name
-    if image.exists():
-        image.unlink()  # a stale image must not pass for a new one
-    env = dict(os.environ, HOME=str(job))
-    env.pop("POVINI", None)
-    sandbox = sandbox_prefix(job, exe)
-    res["confined"] = bool(sandbox)
-    t0 = time.perf_counter()
-    try:
-        p = subprocess.run([*sandbox, exe, ini.name], cwd=job, env=env, capture_output=True, text=True,
-                           errors="replace", timeout=timeout_s)
-        out, rc = (p.stdout or "") + (p.stderr or ""), p.returncode
-        timed_out = False
-    except subprocess.TimeoutExpired as e:
-        out = ((e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")) + \
-              ((e.stderr or b"").decode(errors="replace") if isinstance(e.stderr, bytes) else (e.stderr or ""))
-        rc, timed_out = None, True
-    res["seconds"] = time.perf_counter() - t0
-    log_path.write_text(out)
-    if timed_out:
-        res["message"] = f"scene {scene}: POV-Ray exceeded the time limit of {timeout_s:g} s ({ini})"
-    elif rc != 0:
-        res["message"] = f"scene {scene}: POV-Ray failed (exit {rc}) on {ini}:\n{error_lines(out)}"
-    elif not image.is_file():
-        res["message"] = f"scene {scene}: POV-Ray wrote no image {image}:\n{error_lines(out)}"
-    else:
-        res.update(ok=True, image=image, message="ok")
-    return res
+    """Run one POV-Ray job (:func:`phong_approx.core.povray_run.render` with :func:`povray_exe`)."""
+    return povray_run.render(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe())
 
 
 def load_image(path) -> np.ndarray:

@@ -343,7 +343,7 @@ def ensure_scene_blend(name: str, cache_dir) -> Path:
     path = cache / f"{name}-{scene_key(name)}.blend"
     if path.is_file():
         return path
-    from .scene_data import blender_quiet
+    from phong_approx.blender.scene_data import blender_quiet
 
     tmp = path.with_suffix(".blend.tmp")
     with blender_quiet():

@@ -20,7 +20,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import make_user_blend  # noqa: E402
-from phong_pipeline import export_pov, render_blender, render_povray, scene_data, scenes  # noqa: E402
+from phong_approx.blender import scene_data  # noqa: E402
+from phong_approx.core import export_pov  # noqa: E402
+from phong_pipeline import render_blender, render_povray, scenes  # noqa: E402
 
 WIDTH = 160
 

@@ -32,7 +32,7 @@ def _perturb(method_id: str):
 
 
 def _break_pov(scene_name: str):
-    from phong_pipeline import export_pov
+    from phong_approx.core import export_pov
 
     original = export_pov.write_pov
 
@@ -49,7 +49,7 @@ def _break_pov(scene_name: str):
 def _dim_pov(scene_name: str):
     import json
 
-    from phong_pipeline import export_pov
+    from phong_approx.core import export_pov
 
     original = export_pov.write_pov
 
@@ -68,7 +68,7 @@ def _dim_pov(scene_name: str):
 def _crash(name: str):
     import signal
 
-    from phong_pipeline import scene_data
+    from phong_approx.blender import scene_data
 
     original = scene_data.extract_current
 

@@ -100,8 +100,9 @@ def shutdown() -> None:
 
 def _op_build(name: str, blend: str) -> dict:
     import bpy
+    from phong_approx.blender import scene_data
 
-    from .. import scene_data, scenes
+    from .. import scenes
 
     with scene_data.blender_quiet():
         scenes.build_scene(name)
@@ -110,7 +111,7 @@ def _op_build(name: str, blend: str) -> dict:
 
 
 def _op_extract(blend: str, out_dir: str, source: str) -> dict:
-    from .. import scene_data
+    from phong_approx.blender import scene_data
 
     scene_data.open_blend(blend)
     data = scene_data.extract_current(source)
@@ -145,7 +146,7 @@ def child_main() -> int:
         try:
             res = {"ok": True, "result": OPS[req["op"]](**req["args"])}
         except Exception as e:  # an expected failure: a message, and the child serves the next request
-            from ..scene_data import SceneDataError
+            from phong_approx.core.scene_desc import SceneDataError
 
             msg = str(e) if isinstance(e, SceneDataError) else f"{type(e).__name__}: {e}"
             res = {"ok": False, "message": msg}

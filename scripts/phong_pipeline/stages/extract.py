@@ -1,6 +1,6 @@
 """Stage 2, extract: a .blend (bytes) → its scene data (scene.json + arrays.npz, as bytes).
 
-Runs :func:`phong_pipeline.scene_data.extract` in the worker's bpy host: the file is opened without
+Runs :func:`phong_approx.blender.scene_data.extract` in the worker's bpy host: the file is opened without
 its UI and without running embedded scripts. Also the small, bpy-free facts the later stages need
 from scene data: the frame size of a run and the scene's phong exponents.
 """
@@ -51,10 +51,10 @@ def extract_task(blend: dict, source: str) -> dict:
 
 def load_data(data: dict) -> dict:
     """Scene data (with numpy arrays) from an extract result's files."""
-    from .. import scene_data
+    from phong_approx.core import scene_desc
 
     with tempfile.TemporaryDirectory(prefix="pa-data-") as tmp:
-        return scene_data.load(write_files(data["files"], tmp))
+        return scene_desc.load(write_files(data["files"], tmp))
 
 
 def scene_meta(data: dict) -> dict:
@@ -76,8 +76,8 @@ def exponents_of(data: dict) -> list[float]:
 
 def frame_size(meta: dict, width: int, height: int | None) -> tuple[int, int]:
     """The run's render size: ``width`` × ``height``, or the scene's frame shape when height is None."""
-    from .. import scene_data
+    from phong_approx.core import scene_desc
 
     if height:
         return int(width), int(height)
-    return scene_data.frame_size(meta, width)
+    return scene_desc.frame_size(meta, width)

@@ -1,6 +1,6 @@
 """Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact reference (bytes).
 
-Export (:mod:`phong_pipeline.export_pov`) and render (:mod:`phong_pipeline.render_povray`, confined
+Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.render_povray`, confined
 to the job folder by bubblewrap where available) share one temporary job folder on the worker; the
 result carries every file of the job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
@@ -19,7 +19,9 @@ from .extract import frame_size, load_data, scene_meta
 def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
                 timeout_s: float) -> dict:
     """``{"files", "seconds", "scale", "pov", "ini", "confined", "size"}`` of one pass of one scene."""
-    from .. import export_pov, metrics, render_povray
+    from phong_approx.core import export_pov
+
+    from .. import metrics, render_povray
 
     require("povray", f"POV-Ray jobs ({scene!r}, {pass_name})")
     w, h = frame_size(scene_meta(data), width, height)

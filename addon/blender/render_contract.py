@@ -1,0 +1,141 @@
+"""The pipeline's Cycles render contract, in the extension: settings and materials of a render.
+
+Shared by the comparison pipeline (``phong_pipeline.render_blender``) and the extension's Compare
+with POV-Ray, so both render the same pixels from the same file.
+
+:func:`prepare_scene` ``(method_id, warnings)``: user materials that are not Phong Approx materials
+are replaced by Phong Approx ones built with ``materials.build_material`` from
+:func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
+material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
+warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
+then ``materials.set_method`` on all of them. It changes the open file: callers run it on a copy.
+
+:func:`apply_render_settings` ``(scene, width, height, antialias=False, output=None)``: Cycles CPU,
+1 sample, no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like
+POV-Ray without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film
+opaque, black world, 0 bounces, no clamping, no motion blur / depth of field / compositor /
+sequencer, lights invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE);
+multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 samples, 1.5 px filter.
+"""
+
+from __future__ import annotations
+
+MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+AA_SAMPLES = 64
+
+
+def _black_world():
+    import bpy
+
+    w = bpy.data.worlds.get("Phong Approx black") or bpy.data.worlds.new("Phong Approx black")
+    w.color = (0.0, 0.0, 0.0)
+    if w.node_tree is not None:  # worlds with nodes render their Background node
+        for n in w.node_tree.nodes:
+            if n.type == "BACKGROUND":
+                n.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+                n.inputs["Strength"].default_value = 0.0
+    return w
+
+
+def _ensure_aov(view_layer, name, kind):
+    aov = next((a for a in view_layer.aovs if a.name == name), None)
+    if aov is None:
+        aov = view_layer.aovs.add()
+        aov.name = name
+    aov.type = kind
+
+
+def apply_render_settings(scene, width, height, antialias=False, output=None):
+    """The contract's render settings on ``scene`` (module doc)."""
+    import bpy
+
+    r = scene.render
+    r.engine = "CYCLES"
+    cy = scene.cycles
+    cy.device = "CPU"
+    cy.samples = AA_SAMPLES if antialias else 1
+    cy.use_adaptive_sampling = False
+    cy.use_denoising = False
+    cy.seed = 0
+    cy.use_animated_seed = False
+    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
+                 "volume_bounces", "transparent_max_bounces"):
+        setattr(cy, attr, 0)
+    cy.sample_clamp_direct = 0.0
+    cy.sample_clamp_indirect = 0.0
+    cy.filter_width = 1.5 if antialias else 0.01
+    r.film_transparent = False
+    r.use_motion_blur = False
+    r.use_border = False
+    r.use_compositing = False
+    r.use_sequencer = False
+    r.resolution_x, r.resolution_y, r.resolution_percentage = int(width), int(height), 100
+    r.use_single_layer = True
+    vs = scene.view_settings
+    vs.view_transform = "Standard"
+    vs.look = "None"
+    vs.exposure = 0.0
+    vs.gamma = 1.0
+    vs.use_curve_mapping = False
+    scene.world = _black_world()
+    if scene.camera is not None and scene.camera.type == "CAMERA":
+        scene.camera.data.dof.use_dof = False
+    for ob in scene.objects:
+        if ob.type == "LIGHT":
+            ob.visible_camera = False
+    vl = bpy.context.view_layer
+    _ensure_aov(vl, "specular", "COLOR")
+    _ensure_aov(vl, "x", "VALUE")
+    if output is not None:
+        ims = r.image_settings
+        if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
+            ims.media_type = "MULTI_LAYER_IMAGE"
+        ims.file_format = "OPEN_EXR_MULTILAYER"
+        ims.color_depth = "32"
+        ims.exr_codec = "ZIP"
+        r.use_file_extension = False
+        r.filepath = str(output)
+
+
+def prepare_scene(method_id: str, warnings: list) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+    import bpy
+
+    from . import materials, scene_data
+
+    scene = bpy.context.scene
+    lights = scene_data.supported_lights(scene, warnings)
+    light_names = sorted(o.name for o in lights)
+    converted: dict = {}
+
+    def build(name, params):
+        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+        return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+
+    def convert(mat):
+        key = None if mat is None else mat.name
+        if key in converted:
+            return converted[key]
+        if materials.is_phong_material(mat):
+            have = sorted(o.name for o in materials.material_lights(mat) if o is not None)
+            out = mat if have == light_names else build(mat.name, materials.material_params(mat))
+        else:
+            params, _src = scene_data.params_for_material(mat)
+            out = build("PA:" + ("<default>" if mat is None else mat.name), params)
+        converted[key] = out
+        return out
+
+    for ob in scene.objects:
+        if ob.type not in MESH_TYPES or ob.data is None:
+            continue
+        if len(ob.material_slots) == 0:
+            ob.data.materials.append(convert(None))
+            continue
+        for slot in ob.material_slots:
+            new = convert(slot.material)
+            if slot.material is not new:
+                slot.material = new
+    used = {m.name: m for m in converted.values()}
+    for mat in used.values():
+        materials.set_method(mat, method_id)
+    return list(used.values())

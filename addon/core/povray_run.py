@@ -1,0 +1,202 @@
+"""Run a POV-Ray job written by :mod:`phong_approx.core.export_pov`, confined to its folder. No bpy.
+
+Shared by the comparison pipeline (``phong_pipeline.render_povray``) and the extension's Compare
+with POV-Ray. :func:`render` ``(job_dir_or_ini, timeout_s=120, pass_name="beauty", exe=None)`` →
+``dict(ok, image, seconds, message, log, confined)``; :class:`PovrayJob` is the same run started in
+the background (``poll()`` / ``kill()`` / ``result()``), for a caller that must stay responsive.
+
+The job runs ``povray <pass>.ini`` in the job folder with ``HOME`` set to that folder, so POV-Ray reads
+the folder's ``.povray/3.7/povray.conf`` (file I/O confined to the folder, shell-outs forbidden); all
+its messages go to ``<pass>.log``. A parse error, a crash, a missing image or the time limit → ``ok``
+False and ``message`` carrying POV-Ray's own error lines and the scene's name; it never raises for a
+failing job. Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O Security]`` level of
+any povray.conf (its parser compares the wrong way), which leaves I/O restrictions *off* whatever the
+conf says. So the job is confined from outside: where bubblewrap (``bwrap``) can make a namespace,
+POV-Ray runs in one that sees only the read-only system (/usr, /etc), a private /tmp and the job
+folder, the only writable place (:func:`sandbox_prefix`; ``res["confined"]``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from functools import lru_cache
+from pathlib import Path
+
+
+class PovrayMissing(Exception):
+    """No povray executable (the message says what to install or set)."""
+
+
+def find_povray(path: str = "") -> str:
+    """The POV-Ray executable: ``path`` if given (a file or a name on PATH), else `povray` on PATH."""
+    if path:
+        exe = shutil.which(os.path.expanduser(path))
+        if not exe:
+            raise PovrayMissing(f"POV-Ray: {path!r} is not an executable")
+        return exe
+    exe = shutil.which("povray")
+    if not exe:
+        raise PovrayMissing("povray not found on PATH (install POV-Ray 3.7: `apt-get install povray`)")
+    return exe
+
+
+def job_paths(job_dir_or_ini, pass_name: str) -> tuple[Path, Path]:
+    p = Path(job_dir_or_ini)
+    if p.suffix == ".ini":
+        return p.resolve().parent, p.resolve()
+    return p.resolve(), (p / f"{pass_name}.ini").resolve()
+
+
+def _ini_value(ini: Path, key: str) -> str | None:
+    for line in ini.read_text().splitlines():
+        k, _, v = line.partition("=")
+        if k.strip().lower() == key.lower():
+            return v.strip()
+    return None
+
+
+def error_lines(log: str) -> str:
+    """POV-Ray's own error message from its console output (the parse/render error block)."""
+    lines = log.splitlines()
+    keep = []
+    for i, line in enumerate(lines):
+        if re.search(r"(Parse Error|Fatal error|Error:|error:|Render failed|Segmentation|terminated)", line) \
+                and "Possible Parse Error" not in line:
+            keep.extend(lines[max(0, i - 1):i + 3])
+    if not keep:  # the last lines are the best we have
+        keep = [ln for ln in lines if ln.strip()][-6:]
+    out, seen = [], set()
+    for ln in keep:
+        if ln not in seen:
+            seen.add(ln)
+            out.append(ln.rstrip())
+    return "\n".join(out)
+
+
+def _scene_name(job: Path, ini: Path) -> str:
+    meta = ini.with_suffix(".json")
+    try:
+        d = json.loads(meta.read_text())
+        return str(d.get("scene") or d.get("source") or job.name)
+    except (OSError, ValueError):
+        return job.name
+
+
+def _bwrap_args(job: Path, exe: str) -> list[str]:
+    exe_dir = str(Path(exe).resolve().parent)
+    args = [shutil.which("bwrap") or "bwrap", "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
+    for d in ("/bin", "/lib", "/lib64", "/sbin"):  # symlinks into /usr on merged-/usr systems
+        args += ["--ro-bind-try", d, d]
+    if not exe_dir.startswith("/usr/"):
+        args += ["--ro-bind", exe_dir, exe_dir]
+    return args + ["--dev", "/dev", "--proc", "/proc", "--tmpfs", "/tmp", "--bind", str(job), str(job),
+                   "--chdir", str(job), "--unshare-all", "--die-with-parent"]
+
+
+@lru_cache(maxsize=1)
+def sandbox_available() -> bool:
+    """True if bubblewrap is installed and may create namespaces here (some containers forbid it)."""
+    if not shutil.which("bwrap"):
+        return False
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            p = subprocess.run([*_bwrap_args(Path(tmp), "/usr/bin/true"), "/usr/bin/true"],
+                               capture_output=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return False
+        return p.returncode == 0
+
+
+def sandbox_prefix(job: Path, exe: str) -> list[str]:
+    """The bubblewrap command that confines a POV-Ray job to its folder, or [] where there is none."""
+    return _bwrap_args(job, exe) if sandbox_available() else []
+
+
+class PovrayJob:
+    """One POV-Ray run in the background: ``poll()`` → result dict or None while running; ``kill()``."""
+
+    def __init__(self, job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", exe=None):
+        exe = exe or find_povray()
+        self.job, self.ini = job_paths(job_dir_or_ini, pass_name)
+        self.timeout_s = float(timeout_s)
+        self.res = {"ok": False, "image": None, "seconds": 0.0, "message": "", "log": self.ini.with_suffix(".log"),
+                    "confined": False}
+        self.scene = _scene_name(self.job, self.ini)
+        self.proc = None
+        self.done = False
+        if not self.ini.is_file():
+            self._finish(f"scene {self.scene}: POV-Ray job {self.ini} does not exist")
+            return
+        self.image = self.job / (_ini_value(self.ini, "Output_File_Name") or self.ini.with_suffix(".png").name)
+        if self.image.exists():
+            self.image.unlink()  # a stale image must not pass for a new one
+        env = dict(os.environ, HOME=str(self.job))
+        env.pop("POVINI", None)
+        sandbox = sandbox_prefix(self.job, exe)
+        self.res["confined"] = bool(sandbox)
+        self._log = open(self.res["log"], "w+b")
+        self.t0 = time.perf_counter()
+        self.proc = subprocess.Popen([*sandbox, exe, self.ini.name], cwd=self.job, env=env,
+                                     stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+    def _finish(self, message: str, ok: bool = False) -> dict:
+        self.res.update(ok=ok, message=message, image=self.image if ok else None)
+        self.done = True
+        return self.res
+
+    def _output(self) -> str:
+        self._log.flush()
+        self._log.seek(0)
+        out = self._log.read().decode(errors="replace")
+        self._log.close()
+        return out
+
+    def kill(self) -> None:
+        """Stop POV-Ray (and its sandbox) now; the job fails and its image, if any, is removed."""
+        if self.proc is not None and not self.done:
+            self.proc.kill()
+            self.proc.wait()
+            self._output()
+            if self.image.exists():
+                self.image.unlink()
+            self._finish(f"scene {self.scene}: POV-Ray cancelled")
+
+    def poll(self) -> dict | None:
+        if self.done:
+            return self.res
+        rc = self.proc.poll()
+        self.res["seconds"] = time.perf_counter() - self.t0
+        if rc is None:
+            if self.res["seconds"] <= self.timeout_s:
+                return None
+            self.proc.kill()
+            self.proc.wait()
+            self._output()
+            return self._finish(f"scene {self.scene}: POV-Ray exceeded the time limit of {self.timeout_s:g} s "
+                                f"({self.ini})")
+        out = self._output()
+        if rc != 0:
+            return self._finish(f"scene {self.scene}: POV-Ray failed (exit {rc}) on {self.ini}:\n{error_lines(out)}")
+        if not self.image.is_file():
+            return self._finish(f"scene {self.scene}: POV-Ray wrote no image {self.image}:\n{error_lines(out)}")
+        return self._finish("ok", ok=True)
+
+    def result(self, interval: float = 0.01) -> dict:
+        """Wait for the end (or the time limit) and return the result dict."""
+        while (res := self.poll()) is None:
+            try:
+                self.proc.wait(timeout=max(interval, min(0.5, self.timeout_s - self.res["seconds"])))
+            except subprocess.TimeoutExpired:
+                pass
+        return res
+
+
+def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", exe=None) -> dict:
+    """Run one POV-Ray job to its end; see the module doc. Raises only :class:`PovrayMissing`."""
+    return PovrayJob(job_dir_or_ini, timeout_s, pass_name, exe).result()
