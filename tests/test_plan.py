@@ -77,6 +77,7 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
     (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
     (PIPE / "metrics.py", set()),
+    (ADDON / "core" / "compare_metrics.py", set()),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
     base = _keys(tmp_path)

@@ -1,4 +1,4 @@
-"""Add-on preferences: default method and heatmap gain."""
+"""Add-on preferences: default method, heatmap gain, POV-Ray path and time limit."""
 
 from __future__ import annotations
 
@@ -32,10 +32,21 @@ class PhongApproxPreferences(bpy.types.AddonPreferences):
         description="|approximation − exact| is multiplied by this before the false-colour ramp (red = 1)",
     )
 
+    povray_path: bpy.props.StringProperty(
+        name="POV-Ray Path", subtype="FILE_PATH", default="",
+        description="The POV-Ray 3.7 executable for Compare with POV-Ray (empty: `povray` on PATH)",
+    )
+    povray_timeout: bpy.props.FloatProperty(
+        name="POV-Ray Time Limit", default=120.0, min=1.0, soft_max=3600.0, unit="TIME_ABSOLUTE",
+        description="Compare with POV-Ray stops POV-Ray after this many seconds",
+    )
+
     def draw(self, _context):
         col = self.layout.column()
         col.prop(self, "default_method")
         col.prop(self, "heatmap_gain")
+        col.prop(self, "povray_path")
+        col.prop(self, "povray_timeout")
 
 
 def get(context=None):
@@ -48,6 +59,8 @@ def get(context=None):
     class _Defaults:
         default_method = "refit-3" if "refit-3" in models.METHODS else next(iter(models.METHODS))
         heatmap_gain = materials.DEFAULT_GAIN
+        povray_path = ""
+        povray_timeout = 120.0
 
     return _Defaults()
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+from phong_approx.core.compare_metrics import flip, hdr_exposures, weighted_median  # noqa: F401
 
 from . import cache
 
@@ -152,81 +153,7 @@ def compare(ref: np.ndarray, test: np.ndarray, failthresh: float = FAIL_THRESHOL
     }
 
 
-def weighted_median(values: np.ndarray) -> float:
-    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile)."""
-    v = np.sort(np.asarray(values, dtype=np.float64).ravel())
-    total = v.sum()
-    if total <= 0:
-        return 0.0
-    idx = int(np.searchsorted(np.cumsum(v), 0.5 * total, side="right"))
-    return float(v[min(idx, v.size - 1)])
-
-
-_FLIP_LOG2_X: tuple[float, float] | None = None
-
-
-def _flip_log2_x() -> tuple[float, float]:
-    """log2 of the tone-mapper values FLIP solves for (x_max, x_min), read off FLIP itself.
-
-    FLIP's exposures are start = log2(x_max / Y_max), stop = log2(x_min / Y_median) (HDR-FLIP,
-    Andersson et al. 2021): on a grey image of luminance 1 they are log2 x_max and log2 x_min.
-    """
-    global _FLIP_LOG2_X
-    if _FLIP_LOG2_X is None:
-        import flip_evaluator
-
-        grey = np.ones((8, 8, 3), np.float32)
-        _m, _e, p = flip_evaluator.evaluate(grey, grey, "HDR", inputsRGB=False, applyMagma=False)
-        _FLIP_LOG2_X = (float(p["startExposure"]), float(p["stopExposure"]))
-    return _FLIP_LOG2_X
-
-
-def hdr_exposures(ref: np.ndarray) -> dict:
-    """HDR-FLIP's exposure range, with the median luminance taken over the lit pixels only.
-
-    FLIP's own stop exposure uses the median luminance of the whole reference. Our scenes have a
-    black background, so that median is 0 and FLIP would sweep ~23 exposures up to 2^24, making
-    1e-7 differences in black pixels look like visible errors (and costing 20× the time). The lit
-    pixels' median gives the range a viewer of the objects would use; the start exposure and the
-    number of exposures (⌈stop − start⌉, at least 2) follow FLIP's rules.
-    """
-    y = (0.2126 * ref[..., 0] + 0.7152 * ref[..., 1] + 0.0722 * ref[..., 2]).astype(np.float64)
-    lit = y[y > 0]
-    if lit.size == 0:
-        return {}
-    log2_xmax, log2_xmin = _flip_log2_x()
-    start = log2_xmax - math.log2(float(lit.max()))
-    median = float(np.partition(lit, lit.size // 2)[lit.size // 2])  # FLIP's median: the upper middle
-    stop = max(start, log2_xmin - math.log2(median))
-    return {"startExposure": start, "stopExposure": stop, "numExposures": max(2, math.ceil(stop - start))}
-
-
-def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
-    """NVIDIA FLIP (flip_evaluator): HDR-FLIP on linear images, LDR-FLIP on sRGB images in [0, 1].
-
-    HDR-FLIP's exposure range comes from :func:`hdr_exposures` (lit pixels' median).
-
-    Returns ``flip_mean``, ``flip_median`` (weighted median) and the error map (H, W) in [0, 1].
-    """
-    import flip_evaluator
-
-    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
-    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
-    if hdr:
-        ref, test = np.maximum(ref, 0), np.maximum(test, 0)
-        if not np.any(ref > 0) and not np.any(test > 0):
-            # HDR-FLIP picks its exposures from the reference's luminance: all-black has none
-            z = np.zeros(ref.shape[:2], np.float32)
-            return {"flip_mean": 0.0, "flip_median": 0.0, "map": z}
-    else:
-        ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
-    params = hdr_exposures(ref) if hdr else {}
-    fmap, mean, _params = flip_evaluator.evaluate(ref, test, "HDR" if hdr else "LDR",
-                                                  inputsRGB=not hdr, applyMagma=False, parameters=params)
-    fmap = np.asarray(fmap, dtype=np.float32).reshape(ref.shape[:2])
-    fmap = np.nan_to_num(fmap, nan=0.0)
-    mean = float(mean) if math.isfinite(mean) else float(np.mean(fmap))
-    return {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
+# weighted_median, hdr_exposures and flip: one definition, shared with the extension
 
 
 # --- heatmaps --------------------------------------------------------------------------------

@@ -127,16 +127,21 @@ def code_versions() -> dict:
     core = ADDON / "core"
     stages_init = HERE / "stages" / "__init__.py"
     bpy_core = (core / "__init__.py", core / "models.py", core / "scene_desc.py")
-    bpy_side = (bpy_host, stages_init, ADDON / "blender", *bpy_core)
+    def addon_blender(*but):  # addon/blender's modules but the given ones
+        return sorted(f for f in (ADDON / "blender").glob("*.py") if f.name not in but)
+
+    bpy_side = (bpy_host, stages_init, *bpy_core)
     return {
-        "scene": cache.code_version(scenes, *bpy_side, HERE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(extract, *bpy_side),
+        # building a built-in scene runs the add-on but not the gather (only its quiet block) or the contract
+        "scene": cache.code_version(scenes, *bpy_side, *addon_blender("scene_data.py", "render_contract.py"),
+                                    HERE / "stages" / "scenes.py"),
+        "scene_data": cache.code_version(extract, *bpy_side, *addon_blender("render_contract.py")),
         "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", povray, extract,
                                          stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
-        "render_blender": cache.code_version(render_blender, blender, *bpy_side),
-        "compare": cache.code_version(metrics, compare, core / "models.py"),
+        "render_blender": cache.code_version(render_blender, blender, *bpy_side, *addon_blender()),
+        "compare": cache.code_version(metrics, compare, core / "models.py", core / "compare_metrics.py"),
     }
 
 

@@ -1,0 +1,237 @@
+"""Compare with POV-Ray (operator, sidebar panels) and File → Export → POV-Ray for Phong Approx (.pov).
+
+The work is :mod:`compare` (bpy at the edge, the rest in the core); this module is the UI: a modal
+operator with a UI (progress in the status bar, Esc cancels), synchronous in background mode.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+from bpy_extras.io_utils import ExportHelper
+
+from ..core import models
+from . import compare, prefs
+
+FIGURES = (("mean_abs", "Mean |error|"), ("max_abs", "Max |error|"), ("p99_abs", "99th pct |error|"),
+           ("fail_fraction", "Pixels > 0.01"), ("flip_mean", "FLIP (mean)"))
+
+
+def _method_ok(op, method):
+    if method and method not in models.METHODS:
+        op.report({"ERROR"}, f"Method {method!r} unknown (known: {', '.join(models.METHODS)})")
+        return False
+    return True
+
+
+class PHONG_APPROX_OT_compare_povray(bpy.types.Operator):
+    """Render the scene's camera view with POV-Ray's exact Phong and in Cycles with a method, and compare"""
+
+    bl_idname = "phong_approx.compare_povray"
+    bl_label = "Compare with POV-Ray"
+    bl_options = {"REGISTER"}
+
+    method: bpy.props.StringProperty(name="Method", default="",
+                                     description="Method id (empty: the preferences' default method)")
+
+    _run = None
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        if context.scene is None or context.scene.camera is None:
+            cls.poll_message_set("The scene needs a camera")
+            return False
+        return True
+
+    def _report_warnings(self, run):
+        for w in run.warnings:
+            self.report({"WARNING"}, w)
+
+    def execute(self, context):
+        """Synchronous: the whole comparison, then the images and figures (background, scripts)."""
+        if not _method_ok(self, self.method):
+            return {"CANCELLED"}
+        run = compare.CompareRun(context, self.method)
+        try:
+            run.run()
+        except RuntimeError as e:
+            self._report_warnings(run)
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        self._report_warnings(run)
+        self.report({"INFO"}, run.message)
+        return {"FINISHED"}
+
+    def invoke(self, context, _event):
+        if bpy.app.background or context.window_manager is None or context.window is None:
+            return self.execute(context)
+        if not _method_ok(self, self.method):
+            return {"CANCELLED"}
+        self._run = compare.CompareRun(context, self.method)
+        try:
+            self._run.start()
+        except RuntimeError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.2, window=context.window)
+        wm.modal_handler_add(self)
+        context.workspace.status_text_set(self._run.progress() + "  (Esc cancels)")
+        return {"RUNNING_MODAL"}
+
+    def _end(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        run = self._run
+        if event.type == "ESC":
+            run.cancel()
+            self._end(context)
+            self.report({"WARNING"}, run.message)
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            over = run.step()
+        except Exception as e:  # never leave a modal handler behind
+            run.cancel()
+            self._end(context)
+            self.report({"ERROR"}, f"Compare with POV-Ray: {type(e).__name__}: {e}")
+            return {"CANCELLED"}
+        if not over:
+            context.workspace.status_text_set(run.progress() + "  (Esc cancels)")
+            return {"PASS_THROUGH"}
+        self._end(context)
+        self._report_warnings(run)
+        if run.state != "done":
+            self.report({"ERROR"}, run.message)
+            return {"CANCELLED"}
+        self.report({"INFO"}, run.message)
+        show_images(context)
+        for area in context.screen.areas:
+            area.tag_redraw()
+        return {"FINISHED"}
+
+
+def show_images(context):
+    """Open the results in an Image Editor: an existing one, else the largest 3D View becomes one."""
+    screen = context.screen
+    if screen is None:
+        return
+    areas = [a for a in screen.areas if a.type == "IMAGE_EDITOR"]
+    if not areas:
+        views = sorted((a for a in screen.areas if a.type == "VIEW_3D"), key=lambda a: a.width * a.height)
+        if not views:
+            return
+        views[-1].type = "IMAGE_EDITOR"
+        areas = [views[-1]]
+    img = bpy.data.images.get(compare.IMAGE_ERROR)
+    for area in areas[:1]:
+        area.spaces.active.image = img
+
+
+class PHONG_APPROX_OT_export_povray(bpy.types.Operator, ExportHelper):
+    """Write the scene as a runnable POV-Ray job (beauty and specular passes, .ini, README) for Phong Approx"""
+
+    bl_idname = "phong_approx.export_povray"
+    bl_label = "Export POV-Ray for Phong Approx"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".pov"
+    filter_glob: bpy.props.StringProperty(default="*.pov", options={"HIDDEN"})
+    method: bpy.props.StringProperty(name="Method", default="",
+                                     description="Method the job is the reference for (empty: the preferences' default)")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and context.scene.camera is not None
+
+    def execute(self, context):
+        if not _method_ok(self, self.method):
+            return {"CANCELLED"}
+        p = Path(self.filepath)
+        folder = p.with_suffix("") if p.suffix.lower() == ".pov" else p
+        folder = folder.with_name(folder.name + "_povray")
+        try:
+            res = compare.export_job(context, folder, self.method)
+        except (RuntimeError, OSError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        for w in res.get("warnings", []):
+            self.report({"WARNING"}, w)
+        self.report({"INFO"}, f"POV-Ray job written to {folder} (run `povray beauty.ini` there)")
+        return {"FINISHED"}
+
+
+def menu_export(self, _context):
+    self.layout.operator(PHONG_APPROX_OT_export_povray.bl_idname, text="POV-Ray for Phong Approx (.pov)")
+
+
+def draw_compare(layout, context):
+    """The Compare button and the last figures (shared by the sidebar panels)."""
+    p = prefs.get(context)
+    layout.operator(PHONG_APPROX_OT_compare_povray.bl_idname, icon="RENDER_STILL").method = ""
+    res = compare.last_result(context.scene)
+    if not res:
+        layout.label(text=f"Method: {p.default_method} (preferences)")
+        return
+    box = layout.box()
+    box.label(text=f"{res['method']} vs POV-Ray, {res['width']}×{res['height']}")
+    for key, label in FIGURES:
+        v = res.get(key)
+        if v is None:
+            box.label(text=f"{label}: n/a (no flip_evaluator)")
+        elif key == "fail_fraction":
+            box.label(text=f"{label}: {100 * v:.2f} %")
+        else:
+            box.label(text=f"{label}: {v:.4g}")
+    box.label(text=f"POV-Ray {res['povray_s']:.2f} s, Cycles {res['blender_s']:.2f} s")
+    for w in res.get("warnings", [])[:4]:
+        box.label(text=w, icon="ERROR")
+
+
+class VIEW3D_PT_phong_approx_compare(bpy.types.Panel):
+    bl_idname = "VIEW3D_PT_phong_approx_compare"
+    bl_label = "Phong Approx: Compare"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Phong Approx"
+
+    def draw(self, context):
+        draw_compare(self.layout, context)
+
+
+class NODE_PT_phong_approx_compare(bpy.types.Panel):
+    bl_idname = "NODE_PT_phong_approx_compare"
+    bl_label = "Compare with POV-Ray"
+    bl_space_type = "NODE_EDITOR"
+    bl_region_type = "UI"
+    bl_category = "Phong Approx"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        space = context.space_data
+        return space is not None and space.tree_type == "ShaderNodeTree"
+
+    def draw(self, context):
+        draw_compare(self.layout, context)
+
+
+classes = (PHONG_APPROX_OT_compare_povray, PHONG_APPROX_OT_export_povray, VIEW3D_PT_phong_approx_compare,
+           NODE_PT_phong_approx_compare)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+    bpy.types.TOPBAR_MT_file_export.append(menu_export)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_file_export.remove(menu_export)
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)
