@@ -25,6 +25,8 @@ EXPECTED_TYPES = {
     "NODE_MT_phong_approx_add", "NODE_MT_phong_approx_add_phong", "NODE_MT_phong_approx_add_specular",
     "NODE_MT_phong_approx_add_specular_vector", "NODE_PT_phong_approx", "PHONG_APPROX_OT_add_group",
     "PHONG_APPROX_OT_assign_material", "PHONG_APPROX_OT_set_method", "PHONG_APPROX_OT_set_preview",
+    "PHONG_APPROX_OT_compare_povray", "PHONG_APPROX_OT_export_povray", "VIEW3D_PT_phong_approx_compare",
+    "NODE_PT_phong_approx_compare",
 }
 N_MIN = 2.0**-10  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
 
@@ -249,7 +251,8 @@ def test_enable_disable_leaves_nothing(version, tmp_path_factory, addon_zip):
     assert set(en["types"]) == EXPECTED_TYPES
     assert set(en["material_props"]) == {"phong_approx_method", "phong_approx_preview",
                                          "phong_approx_heatmap_gain", "phong_approx_phong_size"}
-    assert len(en["menu_draw"]) == 1 and len(en["handlers"]) == 1
+    # the Shader Editor's Add menu and File → Export
+    assert len(en["menu_draw"]) == 2 and len(en["handlers"]) == 1
     assert en["addons"] == ["bl_ext.user_default.phong_approx"]
     assert _ours_left(f["disabled"]) == {}
     assert f["reenabled"] == en
