@@ -251,8 +251,8 @@ def test_enable_disable_leaves_nothing(version, tmp_path_factory, addon_zip):
     assert set(en["types"]) == EXPECTED_TYPES
     assert set(en["material_props"]) == {"phong_approx_method", "phong_approx_preview",
                                          "phong_approx_heatmap_gain", "phong_approx_phong_size"}
-    # the Shader Editor's Add menu and File → Export
-    assert len(en["menu_draw"]) == 2 and len(en["handlers"]) == 1
+    # the Shader Editor's Add menu, File → Export and Render → Compare with POV-Ray
+    assert len(en["menu_draw"]) == 3 and len(en["handlers"]) == 1
     assert en["addons"] == ["bl_ext.user_default.phong_approx"]
     assert _ours_left(f["disabled"]) == {}
     assert f["reenabled"] == en

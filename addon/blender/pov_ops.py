@@ -1,4 +1,4 @@
-"""Compare with POV-Ray (operator, sidebar panels) and File → Export → POV-Ray for Phong Approx (.pov).
+"""Compare with POV-Ray (operator, sidebar panels, Render menu: F3 finds it) and File → Export → POV-Ray for Phong Approx (.pov).
 
 The work is :mod:`compare` (bpy at the edge, the rest in the core); this module is the UI: a modal
 operator with a UI (progress in the status bar, Esc cancels), synchronous in background mode.
@@ -117,19 +117,26 @@ class PHONG_APPROX_OT_compare_povray(bpy.types.Operator):
 
 
 def show_images(context):
-    """Open the results in an Image Editor: an existing one, else the largest 3D View becomes one."""
-    screen = context.screen
-    if screen is None:
-        return
-    areas = [a for a in screen.areas if a.type == "IMAGE_EDITOR"]
-    if not areas:
-        views = sorted((a for a in screen.areas if a.type == "VIEW_3D"), key=lambda a: a.width * a.height)
-        if not views:
-            return
-        views[-1].type = "IMAGE_EDITOR"
-        areas = [views[-1]]
+    """Show the error heatmap in an Image Editor: one already open, else a new window holding one
+    (the user's own areas keep their editors). The other two images are in its image menu."""
     img = bpy.data.images.get(compare.IMAGE_ERROR)
-    for area in areas[:1]:
+    wm = context.window_manager
+    for win in wm.windows:
+        for area in win.screen.areas:
+            if area.type == "IMAGE_EDITOR":
+                area.spaces.active.image = img
+                return
+    area = next((a for a in context.window.screen.areas if a.type == "VIEW_3D"), None) or context.window.screen.areas[0]
+    before = set(wm.windows[:])
+    try:
+        with context.temp_override(window=context.window, area=area):
+            bpy.ops.wm.window_new()
+    except RuntimeError:
+        return  # no new window possible here: the images are still in every Image Editor's menu
+    new = [w for w in wm.windows if w not in before]
+    if new:
+        area = new[0].screen.areas[0]
+        area.type = "IMAGE_EDITOR"
         area.spaces.active.image = img
 
 
@@ -164,6 +171,12 @@ class PHONG_APPROX_OT_export_povray(bpy.types.Operator, ExportHelper):
             self.report({"WARNING"}, w)
         self.report({"INFO"}, f"POV-Ray job written to {folder} (run `povray beauty.ini` there)")
         return {"FINISHED"}
+
+
+def menu_render(self, _context):
+    """Render → Compare with POV-Ray (a menu entry is what F3 search finds)."""
+    self.layout.separator()
+    self.layout.operator(PHONG_APPROX_OT_compare_povray.bl_idname, icon="RENDER_STILL").method = ""
 
 
 def menu_export(self, _context):
@@ -229,9 +242,11 @@ def register():
     for c in classes:
         bpy.utils.register_class(c)
     bpy.types.TOPBAR_MT_file_export.append(menu_export)
+    bpy.types.TOPBAR_MT_render.append(menu_render)
 
 
 def unregister():
+    bpy.types.TOPBAR_MT_render.remove(menu_render)
     bpy.types.TOPBAR_MT_file_export.remove(menu_export)
     for c in reversed(classes):
         bpy.utils.unregister_class(c)
