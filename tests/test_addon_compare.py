@@ -88,6 +88,21 @@ def test_compare_gives_the_pipelines_figures(version, tmp_path_factory, addon_zi
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+def test_panel_and_menus_show_the_button_and_the_figures(version, tmp_path_factory, addon_zip):
+    f = facts(scenario(version, tmp_path_factory, addon_zip))
+    assert ["operator", "phong_approx.compare_povray", ""] in f["panel_before"]
+    assert ["label", f"Method: {METHOD} (preferences)"] in f["panel_before"]
+    assert ["operator", "phong_approx.compare_povray", ""] in f["menus"]  # Render menu: F3 finds it
+    assert ["operator", "phong_approx.export_povray", "POV-Ray for Phong Approx (.pov)"] in f["menus"]
+    labels = [i[1] for i in f["panel_after"] if i[0] == "label"]
+    assert f"{METHOD} vs POV-Ray, {SIZE[0]}×{SIZE[1]}" in labels
+    assert f"Mean |error|: {f['result']['mean_abs']:.4g}" in labels
+    flip = f["result"]["flip_mean"]
+    assert (f"FLIP (mean): {flip:.4g}" if flip is not None else "FLIP (mean): n/a (no flip_evaluator)") in labels
+    assert any("Spot" in t for t in labels)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_images_are_the_renders_and_the_heatmap(version, tmp_path_factory, addon_zip):
     out = scenario(version, tmp_path_factory, addon_zip)
     pov, bl, err = (np.load(out / f"{n}.npy") for n in ("povray", "blender", "error"))

@@ -58,6 +58,33 @@ def pixels(name):
     return px.reshape(h, w, img.channels)[::-1, :, :3]
 
 
+class Layout:
+    """Records what a panel or menu draws (the draw functions run for real, on this recorder)."""
+
+    def __init__(self):
+        self.items = []
+        self.layout = self
+
+    def operator(self, idname, text="", icon=""):
+        self.items.append(["operator", idname, text])
+        return type("Props", (), {})()
+
+    def label(self, text="", icon=""):
+        self.items.append(["label", text])
+
+    def box(self):
+        return self
+
+    def separator(self):
+        pass
+
+
+def drawn(ops):
+    lay = Layout()
+    ops.draw_compare(lay, bpy.context)
+    return lay.items
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--zip", required=True)
@@ -77,10 +104,16 @@ def main():
     bpy.ops.wm.save_mainfile()
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     sc = bpy.context.scene
-    from bl_ext.user_default.phong_approx.blender import compare
+    from bl_ext.user_default.phong_approx.blender import compare, pov_ops
 
     facts = {"before": state(), "types": sorted(n for n in dir(bpy.types) if "phong_approx" in n.lower())}
     prefs = bpy.context.preferences.addons["bl_ext.user_default.phong_approx"].preferences
+
+    facts["panel_before"] = drawn(pov_ops)
+    menus = Layout()
+    pov_ops.menu_render(menus, bpy.context)
+    pov_ops.menu_export(menus, bpy.context)
+    facts["menus"] = menus.items
 
     # POV-Ray missing
     prefs.povray_path = str(out / "no-such-povray")
@@ -99,6 +132,7 @@ def main():
     facts["result"] = json.loads(sc["phong_approx_compare"])
     facts["after"] = state()
     facts["images"] = {n: list(bpy.data.images[n].size) for n in images()}
+    facts["panel_after"] = drawn(pov_ops)
     for n, f in zip(IMAGES, ("povray", "blender", "error"), strict=True):
         np.save(out / f"{f}.npy", pixels(n))
     ptr = {n: bpy.data.images[n].as_pointer() for n in images()}
