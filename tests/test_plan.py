@@ -52,7 +52,7 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
     cfg = _cfg(tmp_path)
     p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
     stages = sorted(t.stage for t in p.tasks)
-    assert stages == sorted(["scene", "extract", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
+    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
     # tasks come in dependency order (an input's task before its consumers)
     seen = set()
     for t in p.tasks:
@@ -70,14 +70,18 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("edited, changes", [
-    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("blender", "exact", None),
+    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"), ("blender", "exact", None),
                        ("blender", "schlick", None)}),
     (PIPE / "render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
     (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None)}),
-    (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
-    (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular")}),
+    (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
+    (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     (PIPE / "metrics.py", set()),
     (ADDON / "core" / "compare_metrics.py", set()),
+    (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                                      ("blender", "exact", None), ("blender", "schlick", None)}),
+    (ADDON / "blender" / "auto_frame.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                                           ("blender", "exact", None), ("blender", "schlick", None)}),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
     base = _keys(tmp_path)
@@ -96,7 +100,7 @@ def test_blender_version_invalidates_extraction_and_renders_not_povray_code(tmp_
     assert {"extract", ("blender", "exact", None), ("blender", "schlick", None)} <= got
     pov = _keys(tmp_path, {**VERSIONS, "povray": "3.8"})
     assert _changed(base, pov) - {k for k in base if k[0] == "compare"} == {("povray", None, "beauty"),
-                                                                            ("povray", None, "specular")}
+                                                                            ("povray", None, "specular"), ("povray", None, "id")}
 
 
 def test_slug_is_safe_for_hostile_names():

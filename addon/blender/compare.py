@@ -44,6 +44,15 @@ JOB_SCRIPT = Path(__file__).resolve().with_name("compare_job.py")
 CHILD_TIMEOUT_S = 3600.0
 
 
+def frame_size(scene) -> tuple[int, int]:
+    """The scene's output size: resolution × percentage (:func:`phong_approx.core.scene_desc.frame_size`)."""
+    from ..core import scene_desc
+
+    r = scene.render
+    return scene_desc.frame_size({"render": {"resolution_x": r.resolution_x, "resolution_y": r.resolution_y,
+                                             "resolution_percentage": r.resolution_percentage}})
+
+
 def child_command(job_json: Path) -> list[str]:
     """Blender itself in background mode, or this Python when Blender is the bpy module."""
     binary = bpy.app.binary_path
@@ -131,8 +140,9 @@ class CompareRun:
             raise RuntimeError(f"scene {self.scene.name!r} has no camera: set one to compare its view")
         self.tmp = Path(tempfile.mkdtemp(prefix="phong-approx-compare-"))
         self.t0 = time.perf_counter()
+        w, h = frame_size(self.scene)
         self.child = _start_child(self.tmp, {"scene": self.scene.name, "method": self.method,
-                                             "width": None, "height": None, "export_only": False})
+                                             "width": w, "height": h, "export_only": False})
         self.state = "blender"
 
     def progress(self) -> str:
@@ -251,8 +261,9 @@ def export_job(context, directory, method: str = "") -> dict:
     directory = Path(directory)
     tmp = Path(tempfile.mkdtemp(prefix="phong-approx-export-"))
     try:
-        child = _start_child(tmp, {"scene": context.scene.name, "method": method, "width": None,
-                                   "height": None, "export_only": True})
+        w, h = frame_size(context.scene)
+        child = _start_child(tmp, {"scene": context.scene.name, "method": method, "width": w,
+                                   "height": h, "export_only": True})
         child.wait()
         answer = tmp / "child.json"
         if not answer.is_file():

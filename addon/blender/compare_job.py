@@ -2,14 +2,15 @@
 
 ``blender -b --factory-startup --python compare_job.py -- job.json`` (Blender), or
 ``python compare_job.py job.json`` where Blender is the ``bpy`` module. It does what the comparison
-pipeline does to a ``--blend`` file, with the same code: opens the copy (no UI, no embedded scripts),
-gathers the scene (:func:`scene_data.extract_current`), writes the POV-Ray jobs
-(:func:`phong_approx.core.export_pov.write_pov`), and unless ``export_only`` converts the materials
-and renders with the pipeline's Cycles contract (:mod:`render_contract`) into ``blender.exr``
+pipeline does to a ``--blend`` file, with the same code: gathers the copy (:func:`scene_data.extract`:
+no UI, no embedded scripts, a camera/light added where it has none), writes the POV-Ray jobs
+(:func:`phong_approx.core.export_pov.write_pov`), and unless ``export_only`` opens it afresh,
+converts the materials and renders with the pipeline's Cycles contract
+(:func:`render_contract.open_and_prepare`, :func:`render_contract.apply_render_settings`) into ``blender.exr``
 (single-layer float RGB: the pixels of the multilayer EXR's Combined pass). The user's open file is
 never touched: everything happens to the copy, in another process. ``job.json``: ``blend``,
-``scene``, ``method``, ``width``/``height`` (None: the scene's resolution × percentage),
-``out_dir``, ``export_only``; the answer is ``out_dir/child.json`` (``ok``, ``message``,
+``scene``, ``method``, ``width``/``height`` (the scene's resolution × percentage), ``out_dir``,
+``export_only``; the answer is ``out_dir/child.json`` (``ok``, ``message``,
 ``warnings``, ``width``, ``height``, ``blender_s``).
 """
 
@@ -40,25 +41,21 @@ def run(job: dict) -> dict:
     from phong_approx.core import export_pov, scene_desc
 
     out = Path(job["out_dir"])
-    scene_data.open_blend(job["blend"])
-    scene = bpy.context.scene
-    if job.get("scene") and scene.name != job["scene"]:
-        want = bpy.data.scenes.get(job["scene"])
-        if want is None or bpy.context.window is None:
-            raise scene_desc.SceneDataError(f"scene {job['scene']!r}: not the file's active scene here")
-        bpy.context.window.scene = want
-        scene = want
-    data = scene_data.extract_current(job.get("source") or job["blend"])
-    w, h = scene_desc.frame_size(data) if not job.get("width") else (int(job["width"]), int(job["height"]))
+    w, h = int(job["width"]), int(job["height"])
+    aspect = w / h  # as `phong-approx run --resolution WxH` frames a file without camera or light
+    # the pipeline's extraction: open (no UI, no scripts), frame, gather through the render depsgraph
+    data = scene_data.extract(job["blend"], auto_camera=True, aspect=aspect, source=job.get("source"))
+    if job.get("scene") and data.get("scene") != job["scene"]:
+        raise scene_desc.SceneDataError(f"scene {job['scene']!r} is not the file's active scene")
     res = {"ok": True, "message": "ok", "warnings": list(data.get("warnings", [])), "width": w, "height": h}
     passes = export_pov.PASSES if job.get("export_only") else ("beauty",)
     for p in passes:
         export_pov.write_pov(data, out / "povray", p, w, h)
     if job.get("export_only"):
         return res
+    # the pipeline's Blender stage: the file opened afresh, framed alike, converted, the contract
     t0 = time.perf_counter()
-    warnings: list = []
-    render_contract.prepare_scene(job["method"], warnings)
+    scene, warnings = render_contract.open_and_prepare(job["blend"], job["method"], True, aspect)
     exr = out / "blender.exr"
     render_contract.apply_render_settings(scene, w, h, output=exr)
     ims = scene.render.image_settings

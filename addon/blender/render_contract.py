@@ -1,7 +1,8 @@
 """The pipeline's Cycles render contract, in the extension: settings and materials of a render.
 
 Shared by the comparison pipeline (``phong_pipeline.render_blender``) and the extension's Compare
-with POV-Ray, so both render the same pixels from the same file.
+with POV-Ray, so both render the same pixels from the same file: :func:`open_and_prepare` then
+:func:`apply_render_settings`.
 
 :func:`prepare_scene` ``(method_id, warnings)``: user materials that are not Phong Approx materials
 are replaced by Phong Approx ones built with ``materials.build_material`` from
@@ -14,7 +15,7 @@ then ``materials.set_method`` on all of them. It changes the open file: callers 
 1 sample, no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like
 POV-Ray without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film
 opaque, black world, 0 bounces, no clamping, no motion blur / depth of field / compositor /
-sequencer, lights invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE);
+sequencer / Freestyle, lights invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE);
 multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 samples, 1.5 px filter.
 """
 
@@ -65,6 +66,7 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
     cy.sample_clamp_indirect = 0.0
     cy.filter_width = 1.5 if antialias else 0.01
     r.film_transparent = False
+    r.use_freestyle = False  # strokes are not part of the comparison (and POV-Ray has none)
     r.use_motion_blur = False
     r.use_border = False
     r.use_compositing = False
@@ -97,6 +99,19 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
         r.filepath = str(output)
 
 
+def _rendered_objects(scene) -> list:
+    """scene.objects and the originals of every instance the depsgraph makes (instanced collections,
+    particles, geometry nodes): extraction walks those instances, so Cycles must see them converted."""
+    import bpy
+
+    out = {ob.as_pointer(): ob for ob in scene.objects}
+    for inst in bpy.context.evaluated_depsgraph_get().object_instances:
+        ob = inst.object.original
+        if inst.is_instance and ob.as_pointer() not in out:
+            out[ob.as_pointer()] = ob
+    return list(out.values())
+
+
 def prepare_scene(method_id: str, warnings: list) -> list:
     """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
     import bpy
@@ -125,7 +140,7 @@ def prepare_scene(method_id: str, warnings: list) -> list:
         converted[key] = out
         return out
 
-    for ob in scene.objects:
+    for ob in _rendered_objects(scene):
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
@@ -139,3 +154,22 @@ def prepare_scene(method_id: str, warnings: list) -> list:
     for mat in used.values():
         materials.set_method(mat, method_id)
     return list(used.values())
+
+
+def open_and_prepare(blend, method_id: str, auto_camera: bool = True, aspect: float | None = None):
+    """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
+    same arguments), convert its materials (:func:`prepare_scene`) and add the object-ID pass;
+    returns (scene, warnings). What the pipeline's Blender stage and Compare with POV-Ray both render."""
+    import bpy
+
+    from . import auto_frame, object_id, scene_data
+
+    scene_data.open_blend(blend)
+    scene = bpy.context.scene
+    try:  # the same automatic camera/light as the extraction (same file, same arguments)
+        warnings = auto_frame.prepare_file(auto_camera, aspect)
+    except scene_data.SceneDataError as e:
+        raise scene_data.SceneDataError(f"{blend}: {e}") from None
+    mats = prepare_scene(method_id, warnings)
+    object_id.add_pass(mats, bpy.context.view_layer)
+    return scene, warnings

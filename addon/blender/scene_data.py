@@ -1,19 +1,26 @@
 """What Blender renders, as plain data: the exporter's and the comparison's single view of a scene.
 
-:func:`extract` opens a .blend (``load_ui=False``, embedded scripts NOT run) and reads, through the
+:func:`extract` opens a .blend (``load_ui=False``, embedded scripts NOT run), gives it a camera and a
+light if it lacks them (:mod:`phong_approx.blender.auto_frame`), and reads, through the
 *render* depsgraph (a tiny Python render engine receives it, so modifiers use their render settings,
 subdivision its render levels, and objects hidden for render are left out):
 
 * ``objects``: every mesh-like evaluated object instance, world space, triangulated exactly as Cycles
-  triangulates it (``loop_triangles``), with the normals Blender shades with: for smooth faces the
-  corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), for flat faces the
-  triangle's own normal (Cycles uses the triangle's geometric normal Ng for flat faces). Normals go
-  to world space with the inverse transpose, so mirrored (negative-scale) objects are right.
-  Degenerate (zero-area) triangles are dropped (neither renderer shows them).
+  triangulates it (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
+  corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), or the vertex
+  normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
+  nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
+  normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
+  (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
+  shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
+  own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
+  (:func:`phong_approx.blender.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
 * ``materials``: Phong parameters per material (:func:`params_for_material`): Phong Approx materials
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
-* ``lights``: POINT (world position) and SUN (unit vector towards the sun, the light's +Z axis) with
+* ``lights``: those visible for render (:func:`render_visible_objects`; a 2.7x hidden layer's are
+  not, and their matrix_world is never evaluated): POINT (world position) and SUN (unit vector
+  towards the sun, the light's +Z axis) with
   the contract's colour (``color·energy/1000`` point, ``color·energy`` sun). Other types: a warning
   naming the light, skipped (recorded in ``warnings``).
 * ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
@@ -44,8 +51,10 @@ from ..core.scene_desc import (  # noqa: F401
     load,
     save,
 )
+from ..core.untrusted import display_name
 
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 
 
@@ -158,16 +167,41 @@ def light_record(obj) -> dict | None:
     return {"name": obj.name, "type": "SUN", "direction": (z / np.linalg.norm(z)).tolist(), "color": col}
 
 
-def supported_lights(scene, warnings: list | None = None) -> list:
-    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render."""
+def render_visible_objects(view_layer) -> set:
+    """Names of the objects a render of ``view_layer`` includes: not ``hide_render`` and in at least
+    one collection reached through layer collections that are neither excluded nor ``hide_render``.
+
+    Files from Blender 2.7x keep their hidden scene layers as collections hidden for render; the
+    objects there (lights too) are not rendered, and their ``matrix_world`` is never evaluated.
+    """
+    out: set = set()
+
+    def walk(lc):
+        if lc.exclude or lc.collection.hide_render:
+            return
+        out.update(o.name for o in lc.collection.objects if not o.hide_render)
+        for child in lc.children:
+            walk(child)
+
+    walk(view_layer.layer_collection)
+    return out
+
+
+def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
+    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render
+    (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""
+    import bpy
+
+    vl = view_layer if view_layer is not None else bpy.context.view_layer
+    visible = render_visible_objects(vl)
     out = []
     for obj in scene.objects:
-        if obj.type != "LIGHT" or obj.hide_render:
+        if obj.type != "LIGHT" or obj.name not in visible:
             continue
         if obj.data.type in ("POINT", "SUN"):
             out.append(obj)
         elif warnings is not None:
-            warnings.append(f"light {obj.name!r} is a {obj.data.type} light: not supported, skipped "
+            warnings.append(f"light {display_name(obj.name)} is a {obj.data.type} light: not supported, skipped "
                             "(only POINT and SUN lights are compared)")
     return out
 
@@ -177,7 +211,7 @@ def supported_lights(scene, warnings: list | None = None) -> list:
 def camera_record(cam_obj, scene) -> dict:
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
-        raise SceneDataError(f"camera {cam_obj.name!r} is {cam.type}: only perspective and orthographic "
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {cam.type}: only perspective and orthographic "
                              "cameras can be exported to POV-Ray")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
@@ -196,6 +230,28 @@ def camera_record(cam_obj, scene) -> dict:
 
 
 # --- geometry --------------------------------------------------------------------------------
+
+def cycles_uses_vertex_normals(mesh) -> bool:
+    """True when Cycles shades the smooth faces of ``mesh`` with its VERTEX normals.
+
+    Cycles asks for the mesh's normal domain with sharp faces supported (``normals_domain(true)``
+    in intern/cycles/blender/mesh.cpp, Blender 4.1 to 5.0): a mesh that mixes flat and smooth faces
+    but has no custom normals and no sharp edge is POINT for Cycles (flat faces use their own normal
+    anyway), although ``Mesh.normals_domain`` (asked without that support) says CORNER. The vertex
+    normals then average over the flat neighbours too, where ``corner_normals`` stop at them: on a
+    smooth face next to a flat one the two differ by tens of degrees.
+    """
+    # POINT: corner_normals are the vertex normals already (custom point normals included)
+    if mesh.normals_domain != "CORNER" or mesh.has_custom_normals:
+        return False
+    attr = mesh.attributes.get("sharp_edge")
+    if attr is not None and attr.domain == "EDGE" and len(mesh.edges):
+        sharp = np.empty(len(mesh.edges), dtype=bool)
+        attr.data.foreach_get("value", sharp)
+        if sharp.any():
+            return False
+    return True
+
 
 def mesh_arrays(mesh, matrix) -> dict:
     """World-space triangles of an evaluated mesh with the normals Blender shades with.
@@ -223,7 +279,14 @@ def mesh_arrays(mesh, matrix) -> dict:
     tri_l = tri_l.reshape(-1, 3)
     nl = len(mesh.loops)
     cn = np.empty(nl * 3, dtype=np.float32)
-    mesh.corner_normals.foreach_get("vector", cn)
+    if cycles_uses_vertex_normals(mesh):
+        vn = np.empty(nv * 3, dtype=np.float32)
+        mesh.vertex_normals.foreach_get("vector", vn)
+        corner_vert = np.empty(nl, dtype=np.int32)
+        mesh.loops.foreach_get("vertex_index", corner_vert)
+        cn = vn.reshape(-1, 3)[corner_vert].reshape(-1)
+    else:
+        mesh.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3).astype(np.float64)
     # normals transform with the inverse transpose (right for negative scale too)
     nmat = np.linalg.inv(m[:3, :3]).T
@@ -254,9 +317,12 @@ def mesh_arrays(mesh, matrix) -> dict:
 
 
 def _collect(depsgraph, scene, source: str) -> dict:
+    from ..core import coverage
+    from . import object_id, scene_warnings
+
     warnings: list[str] = []
     if scene.camera is None:
-        raise SceneDataError(f"{source}: scene {scene.name!r} has no camera")
+        raise SceneDataError(f"{source}: scene {display_name(scene.name)} has no camera")
     cam_eval = scene.camera.evaluated_get(depsgraph)
     data = {
         "version": FORMAT_VERSION, "source": source, "scene": scene.name,
@@ -275,26 +341,39 @@ def _collect(depsgraph, scene, source: str) -> dict:
         key = "\x00default" if mat is None else mat.name
         if key not in mat_index:
             params, src = params_for_material(mat)
+            warnings.extend(scene_warnings.material_warnings(mat, src))
             mat_index[key] = len(data["materials"])
             data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
 
-    for obj in supported_lights(scene, warnings):
+    for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
         rec = light_record(obj.evaluated_get(depsgraph))
         data["lights"].append(rec)
+    ids = object_id.object_ids()
 
+    # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
+    realized: dict = {}
+    for inst in depsgraph.object_instances:
+        if inst.is_instance and inst.parent is not None and inst.object.type == "MESH" \
+                and inst.parent.type in CURVE_TYPES:
+            realized.setdefault(inst.parent.original.name, set()).add(len(inst.object.data.polygons))
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type not in MESH_TYPES:
             if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
-                warnings.append(f"object {obj.name!r} is a {obj.type}: not exported, skipped")
+                warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
             continue
         if not getattr(obj, "visible_camera", True):
+            continue
+        if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
             continue
         matrix = np.array(inst.matrix_world, dtype=np.float64)
         mesh = obj.to_mesh()
         try:
             if mesh is None or len(mesh.polygons) == 0:
+                continue
+            if obj.type in CURVE_TYPES and not inst.is_instance \
+                    and len(mesh.polygons) in realized.get(obj.original.name, ()):
                 continue
             arr = mesh_arrays(mesh, matrix)
             slots = [s.material for s in obj.material_slots]
@@ -310,13 +389,16 @@ def _collect(depsgraph, scene, source: str) -> dict:
             continue
         name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
         data["objects"].append({
-            "name": name, "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
+            "name": name, "object_id": ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX),
+            "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
             "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
             "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
         })
     if not data["objects"]:
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
+    warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
+    data["same_geometry"] = coverage.same_geometry(data["objects"])
     return data
 
 
@@ -350,15 +432,21 @@ def extract_current(source: str = "<current>") -> dict:
 
     _ensure_engine()
     scene = bpy.context.scene
-    engine = scene.render.engine
+    r = scene.render
+    # Freestyle: after an external engine's render Blender draws the strokes itself, which crashes
+    # (SIGSEGV) headless; the sequencer would render strips instead of the scene; one view layer,
+    # the one the Blender stage renders. Restored afterwards.
+    saved = {k: getattr(r, k) for k in ("engine", "use_freestyle", "use_sequencer", "use_single_layer")}
     _RESULT.clear()
     _RESULT["source"] = source
-    scene.render.engine = ENGINE_ID
+    r.engine = ENGINE_ID
+    r.use_freestyle, r.use_sequencer, r.use_single_layer = False, False, True
     try:
         with blender_quiet():
             bpy.ops.render.render(write_still=False)
     finally:
-        scene.render.engine = engine
+        for k, v in saved.items():
+            setattr(r, k, v)
     if "error" in _RESULT:
         raise _RESULT["error"]
     if "data" not in _RESULT:
@@ -366,9 +454,23 @@ def extract_current(source: str = "<current>") -> dict:
     return _RESULT["data"]
 
 
-def extract(blend_path) -> dict:
-    """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data."""
+def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None) -> dict:
+    """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data.
+
+    A file without a camera or light gets them from :func:`phong_approx.blender.auto_frame.prepare_file`
+    (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
+    ``warnings``. ``source``: how the data and messages name the file (default: its path).
+    """
+    from . import auto_frame
+
+    source = str(Path(blend_path)) if source is None else source
     open_blend(blend_path)
-    return extract_current(str(Path(blend_path)))
+    try:
+        framing = auto_frame.prepare_file(auto_camera, aspect)
+    except SceneDataError as e:
+        raise SceneDataError(f"{source}: {e}") from None
+    data = extract_current(source)
+    data["warnings"][:0] = framing
+    return data
 
 

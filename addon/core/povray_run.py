@@ -28,6 +28,8 @@ import time
 from functools import lru_cache
 from pathlib import Path
 
+from .untrusted import display_name
+
 
 class PovrayMissing(Exception):
     """No povray executable (the message says what to install or set)."""
@@ -83,9 +85,9 @@ def _scene_name(job: Path, ini: Path) -> str:
     meta = ini.with_suffix(".json")
     try:
         d = json.loads(meta.read_text())
-        return str(d.get("scene") or d.get("source") or job.name)
+        return display_name(d.get("scene") or d.get("source") or job.name)
     except (OSError, ValueError):
-        return job.name
+        return display_name(job.name)
 
 
 def _bwrap_args(job: Path, exe: str) -> list[str]:

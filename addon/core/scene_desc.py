@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .untrusted import display_name
+
 FORMAT_VERSION = 1
 
 
@@ -29,7 +31,7 @@ def clip_warnings(data: dict) -> list[str]:
     for o in data["objects"]:
         depth = (np.asarray(o["vertices"]) - loc) @ fwd
         if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
-            out.append(f"object {o['name']!r} crosses camera {cam['name']!r}'s clip range "
+            out.append(f"object {display_name(o['name'])} crosses camera {display_name(cam['name'])}'s clip range "
                        f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
                        "so the renders differ there")
     return out

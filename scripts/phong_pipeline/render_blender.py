@@ -2,9 +2,12 @@
 
 :func:`render_batch` ``(jobs, blender=None, progress=None)`` → one result dict per job,
 ``{ok, seconds, message, warnings}``. A job is ``{"blend": path, "method": id, "width": W,
-"height": H, "out_dir": dir, "antialias": False}``; it writes ``out_dir/beauty.exr`` (the Emission
+"height": H, "out_dir": dir, "antialias": False, "auto_camera": True, "aspect": None}`` (the last two
+as given to the extraction: :func:`phong_approx.blender.auto_frame.prepare_file`); it writes
+``out_dir/beauty.exr`` (the Emission
 colour), ``specular.exr`` (the "specular" AOV) — float32 RGB — and ``x.exr`` (the "x" AOV, one
-float32 channel). ``progress(index, result)`` is called as each job finishes.
+float32 channel), and ``objid.exr`` (the object-ID pass of :mod:`phong_approx.blender.object_id`, one
+channel "ID"). ``progress(index, result)`` is called as each job finishes.
 
 ONE Blender process renders the whole batch:
 
@@ -26,7 +29,7 @@ warning, skipped); Phong Approx materials driven by other lights are rebuilt ove
 then ``materials.set_method`` on all of them. Render settings (the contract): Cycles CPU, 1 sample,
 no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like POV-Ray
 without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film opaque,
-black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer, lights
+black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer / Freestyle, lights
 invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE); multilayer 32-bit EXR.
 ``antialias=True`` (for viewing only): 64 samples, filter width 1.5 px.
 
@@ -71,16 +74,12 @@ def prepare_scene(method_id: str, warnings: list) -> list:
 def render_job_bpy(job: dict) -> dict:
     """Open, convert, render one job in this process' bpy; writes out_dir/render.exr."""
     import bpy
-    from phong_approx.blender import scene_data
+    from phong_approx.blender import render_contract, scene_data
 
     out_dir = Path(job["out_dir"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    warnings: list = []
-    scene_data.open_blend(job["blend"])
-    scene = bpy.context.scene
-    if scene.camera is None:
-        raise scene_data.SceneDataError(f"{job['blend']}: scene {scene.name!r} has no camera")
-    prepare_scene(job["method"], warnings)
+    scene, warnings = render_contract.open_and_prepare(job["blend"], job["method"], job.get("auto_camera", True),
+                                                       job.get("aspect"))
     exr = out_dir / "render.exr"
     if exr.exists():
         exr.unlink()
@@ -95,7 +94,7 @@ def render_job_bpy(job: dict) -> dict:
 # --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
 
 def split_exr(exr_path, out_dir) -> None:
-    """render.exr (multilayer) → beauty.exr, specular.exr (RGB) and x.exr (1 channel), float32."""
+    """render.exr (multilayer) → beauty.exr, specular.exr (RGB), x.exr and objid.exr (1 channel), float32."""
     import numpy as np
     import OpenImageIO as oiio
 
@@ -110,7 +109,8 @@ def split_exr(exr_path, out_dir) -> None:
             spec = inp.spec()
             px = None
             for c, name in enumerate(spec.channelnames):
-                for key, suffix in (("beauty", ".Combined."), ("specular", ".specular."), ("x", ".x.")):
+                for key, suffix in (("beauty", ".Combined."), ("specular", ".specular."), ("x", ".x."),
+                                    ("objid", ".objid.")):
                     if suffix in "." + name:
                         if px is None:
                             px = np.asarray(inp.read_image(sub, 0, 0, spec.nchannels, "float"), dtype=np.float32)
@@ -119,9 +119,11 @@ def split_exr(exr_path, out_dir) -> None:
             sub += 1
     finally:
         inp.close()
-    plan = (("beauty", "RGB"), ("specular", "RGB"), ("x", None))
+    plan = (("beauty", "RGB"), ("specular", "RGB"), ("x", None), ("objid", None))
     for key, chans in plan:
         got = found.get(key)
+        if not got and key == "objid":  # optional: the coverage pass (phong_approx.blender.object_id)
+            continue
         if not got:
             raise OSError(f"{exr_path}: no {key} pass (channels found: {sorted(found)})")
         if chans:
@@ -129,7 +131,7 @@ def split_exr(exr_path, out_dir) -> None:
             names = list(chans)
         else:
             img = next(iter(got.values()))[:, :, None]
-            names = ["X"]
+            names = ["ID" if key == "objid" else "X"]
         spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], "float")
         spec.channelnames = names
         spec.attribute("compression", "zip")
@@ -160,7 +162,8 @@ def _finish_job(job: dict, res: dict) -> dict:
 def _norm_job(j: dict) -> dict:
     return {"blend": str(j["blend"]), "method": str(j["method"]), "width": int(j["width"]),
             "height": int(j["height"]), "out_dir": str(Path(j["out_dir"]).resolve()),
-            "antialias": bool(j.get("antialias", False))}
+            "antialias": bool(j.get("antialias", False)), "auto_camera": bool(j.get("auto_camera", True)),
+            "aspect": None if j.get("aspect") is None else float(j["aspect"])}
 
 
 def _run_inprocess(jobs, progress):

@@ -17,8 +17,13 @@
   ``res["confined"]`` says whether it was). The exported SDL reads and writes no file besides its
   output image anyway.
 * :func:`load_image` ``(path)`` → float32 (H, W, 3): the 16-bit PNG through OpenImageIO, times the
-  scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535).
+  scale S recorded by the exporter in ``<pass>.json`` beside it (quantisation step S/65535). A missing
+  or unreadable sidecar, or a scale that is not a finite number > 0, is a :class:`SidecarError`
+  naming the file (without it the image's values are unknown; it never defaults to 1).
+* Messages name the scene through :func:`phong_approx.core.untrusted.display_name` (one line, quoted).
 * :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
+* :func:`quantisation_floor` ``(ref, scale)`` → the mean abs the 16-bit output alone adds;
+  :func:`merge_exposures` lowers it with a second, k times brighter render of the pass.
 """
 
 from __future__ import annotations
@@ -39,6 +44,10 @@ from phong_approx.core.povray_run import (  # noqa: F401  (the pipeline's names 
     sandbox_available,
     sandbox_prefix,
 )
+
+
+class SidecarError(OSError):
+    """A POV-Ray image without a usable ``<stem>.json`` (its scale): the message names the file."""
 
 
 def povray_exe() -> str:
@@ -74,14 +83,56 @@ def load_image(path) -> np.ndarray:
     if inp is None:
         raise OSError(f"{p}: cannot read image: {oiio.geterror()}")
     try:
+        spec = inp.spec()  # read while the file is open: the spec belongs to the ImageInput
+        height, width = spec.height, spec.width
         px = inp.read_image(0, 0, 0, 3, "float")
     finally:
         inp.close()
     if px is None:
         raise OSError(f"{p}: cannot read pixels")
-    img = np.asarray(px, dtype=np.float32).reshape(inp.spec().height, inp.spec().width, -1)[..., :3]
-    scale = 1.0
-    meta = p.with_suffix(".json")
-    if meta.is_file():
-        scale = float(json.loads(meta.read_text()).get("scale", 1.0))
-    return (img * np.float32(scale)).astype(np.float32)
+    img = np.asarray(px, dtype=np.float32).reshape(height, width, -1)[..., :3]
+    return (img * np.float32(image_scale(p))).astype(np.float32)
+
+
+def image_scale(png) -> float:
+    """The scale S of a POV-Ray image, from its sidecar ``<stem>.json`` (module doc)."""
+    meta = Path(png).with_suffix(".json")
+    try:
+        scale = json.loads(meta.read_text())["scale"]
+    except FileNotFoundError:
+        raise SidecarError(f"{meta}: missing (the scale of {Path(png).name} is recorded there)") from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SidecarError(f"{meta}: no readable scale ({type(e).__name__}: {e})") from None
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not np.isfinite(scale) or scale <= 0:
+        raise SidecarError(f"{meta}: scale {scale!r} is not a finite number > 0")
+    return float(scale)
+
+
+def quantisation_floor(ref: np.ndarray, scale: float) -> float:
+    """The mean abs difference POV-Ray's 16-bit output alone adds to any comparison with it.
+
+    A value v in (0, S) is stored as round(v/S·65535): an error uniform on ±½ step, step =
+    S/65535, whose mean magnitude is step/4; exact zeros (the black background) are stored exactly.
+    So over all channel values the expected mean abs is (S/65535/4) × (fraction of values > 0).
+    Bright scenes (strong suns: S of 20 to 30) reach 1e-4 with no pixel off by more than a step,
+    the near-threshold files of issue 9; a measured mean abs this close to the floor is the
+    reference's precision, not a shading difference.
+    """
+    ref = np.asarray(ref)
+    if ref.size == 0:
+        return 0.0
+    return float(scale) / 65535.0 / 4.0 * float(np.count_nonzero(ref > 0)) / ref.size
+
+
+def merge_exposures(base: np.ndarray, bright: np.ndarray, bright_scale: float) -> np.ndarray:
+    """One image from a pass rendered at scale S (``base``) and at S/k (``bright``, from
+    ``export_pov.write_pov(..., exposure=k)``), both as :func:`load_image` returns them: ``bright``
+    where none of the pixel's channels clipped (below S/k by more than a step and a half), else
+    ``base``. The result's quantisation floor drops k-fold on the pixels below S/k.
+    """
+    base = np.asarray(base, dtype=np.float32)
+    bright = np.asarray(bright, dtype=np.float32)
+    if base.shape != bright.shape:
+        raise ValueError(f"exposures differ in size: {base.shape} and {bright.shape}")
+    ok = np.all(bright < bright_scale * (1.0 - 1.5 / 65535.0), axis=-1, keepdims=True)
+    return np.where(ok, bright, base)

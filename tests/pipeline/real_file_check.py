@@ -1,0 +1,86 @@
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]`: one user file
+through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
+--bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
+
+Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
+POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
+objid AOV), and prints one JSON line: the warnings, the full-frame baseline numbers per pass, the
+coverage comparison and the shading numbers on the pixels where both renderers see the same
+object (phong_approx.core.coverage). A file that fails prints {"error": ...} and exits 3. One file per
+process: a file that crashes Blender costs only its own process. Asserts nothing.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from phong_approx.blender import scene_data
+from phong_approx.core import coverage, export_pov
+from phong_pipeline import metrics, render_blender, render_povray
+
+BRACKET = 4  # 2× the POV-Ray time; 16 leaves the brightest 13 % of pixels at the coarse step
+
+
+def main(argv):
+    flags = [a for a in argv if a.startswith("--")]
+    args = [a for a in argv if not a.startswith("--")]
+    blend, out = Path(args[0]), Path(args[1])
+    width = int(args[2]) if len(args) > 2 else 96
+    auto = "--no-auto-camera" not in flags
+    if "--corner-normals" in flags:  # positive control: the extraction as it was before issue 9
+        scene_data.cycles_uses_vertex_normals = lambda mesh: False
+    try:
+        data = scene_data.extract(blend, auto_camera=auto)
+    except scene_data.SceneDataError as e:
+        print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
+        return 3
+    w, h = scene_data.frame_size(data, width)
+    res = {"warnings": data["warnings"], "size": [w, h], "objects": len(data["objects"]),
+           "object_names": sorted(o["name"] for o in data["objects"]),
+           "lights": [{k: li[k] for k in ("name", "type", "color")} for li in data["lights"]],
+           "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
+           "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
+    pov, scales = {}, {}
+    for p in (*export_pov.PASSES, export_pov.ID_PASS):
+        job = export_pov.write_pov(data, out / "pov", p, w, h)
+        scales[p] = job["scale"]
+        r = render_povray.render(job["ini"], pass_name=p)
+        if not r["ok"]:
+            print(json.dumps({"error": f"POV-Ray {p}: {r['message']}", "kind": "povray"}))
+            return 3
+        pov[p] = render_povray.load_image(out / "pov" / f"{p}.png")
+    bl = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
+                                       "out_dir": str(out / "blender"), "auto_camera": auto}])[0]
+    if not bl["ok"]:
+        print(json.dumps({"error": f"Blender: {bl['message']}", "kind": "blender"}))
+        return 3
+    res["blender_warnings"] = bl["warnings"]
+    ref_ids = coverage.decode_ids(pov[export_pov.ID_PASS], coverage.ID_SCALE)
+    test_ids = coverage.decode_ids(metrics.read_image(out / "blender" / "objid.exr"))
+    res["ids_seen"] = {"povray": sorted(int(i) for i in np.unique(ref_ids)),
+                       "blender": sorted(int(i) for i in np.unique(test_ids))}
+    res["passes"] = {}
+    for p in export_pov.PASSES:
+        ref, test = pov[p], metrics.read_image(out / "blender" / f"{p}.exr")[:, :, :3]
+        full = metrics.compare(ref, test)
+        parts = coverage.baseline_parts(ref, test, ref_ids, test_ids, data.get("same_geometry"))
+        if "--bracket" in flags:  # a second POV-Ray render BRACKET times brighter, merged
+            job = export_pov.write_pov(data, out / "pov", p, w, h, exposure=BRACKET)
+            r = render_povray.render(job["ini"], pass_name=p)
+            assert r["ok"], r["message"]
+            bright = render_povray.load_image(r["image"])
+            merged = render_povray.merge_exposures(ref, bright, job["scale"])
+            res.setdefault("bracketed", {})[p] = {
+                "mean_abs": metrics.compare(merged, test)["mean_abs"],
+                "fraction_from_bright": float(np.mean(np.all(merged == bright, axis=-1))),
+                }
+        res["passes"][p] = {"full": {k: full[k] for k in ("mean_abs", "max_abs", "fail_fraction")},
+                            "ref_max": float(ref.max()), "ref_mean": float(ref.mean()), "scale": scales[p],
+                            "quantisation_floor": render_povray.quantisation_floor(ref, scales[p]), **parts}
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
