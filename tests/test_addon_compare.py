@@ -182,13 +182,15 @@ def test_one_exporter_in_the_zip_none_in_scripts(addon_zip):
     with zipfile.ZipFile(addon_zip) as z:
         names = set(z.namelist())
     for required in ("core/export_pov.py", "core/scene_desc.py", "core/povray_run.py", "core/compare_metrics.py",
-                     "blender/scene_data.py", "blender/render_contract.py", "blender/compare.py",
-                     "blender/compare_job.py", "blender/pov_ops.py"):
+                     "core/untrusted.py", "core/coverage.py", "blender/scene_data.py", "blender/render_contract.py",
+                     "blender/auto_frame.py", "blender/object_id.py", "blender/scene_warnings.py",
+                     "blender/compare.py", "blender/compare_job.py", "blender/pov_ops.py"):
         assert required in names
     assert not any(n.startswith(("tests/", "scripts/", "phong_pipeline")) for n in names)
-    assert addon_zip.stat().st_size < 150_000  # measured 60 kB
+    assert addon_zip.stat().st_size < 150_000  # measured 75 kB
     pipe = ROOT / "scripts" / "phong_pipeline"
-    assert not (pipe / "export_pov.py").exists() and not (pipe / "scene_data.py").exists()
+    for moved in ("export_pov", "scene_data", "untrusted", "coverage", "auto_frame", "object_id", "scene_warnings"):
+        assert not (pipe / f"{moved}.py").exists(), moved
     for py in pipe.rglob("*.py"):
         text = py.read_text()
         assert "def write_pov(" not in text and "def mesh_arrays(" not in text and "def _bwrap_args(" not in text, py
