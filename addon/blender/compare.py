@@ -78,7 +78,10 @@ def _start_child(tmp: Path, job: dict) -> subprocess.Popen:
 
 
 def read_pixels(path, non_color: bool) -> np.ndarray:
-    """float32 (H, W, 3) of an image file through Blender's reader, top row first; leaves no image."""
+    """float32 (H, W, 3) of an image file through Blender's reader, top row first; leaves no image.
+
+    ``non_color``: the file's values as stored (no colour-space conversion into the working space,
+    which a file's colour management could change), as the pipeline's OpenImageIO reads them."""
     img = bpy.data.images.load(str(path), check_existing=False)
     try:
         if non_color:
@@ -217,7 +220,7 @@ class CompareRun:
     def _finish(self, pov: dict) -> None:
         meta = json.loads((self.tmp / "povray" / "beauty.json").read_text())
         ref = read_pixels(pov["image"], non_color=True) * np.float32(meta["scale"])
-        test = read_pixels(self.tmp / "blender.exr", non_color=False)
+        test = read_pixels(self.tmp / "blender.exr", non_color=True)  # the raw floats, as OpenImageIO reads them
         figs = compare_metrics.compare(ref, test)
         flip, note = compare_metrics.flip_mean(ref, test)
         w, h = int(self.child_res["width"]), int(self.child_res["height"])
