@@ -65,7 +65,10 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
 def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     base = _keys(tmp_path)
     codes = _codes_with_edited(monkeypatch, PIPE / "results.py", PIPE / "report.py", PIPE / "cmd_run.py",
-                               PIPE / "executor.py", PIPE / "templates" / "report.html.j2")
+                               PIPE / "executor.py", PIPE / "templates" / "report.html.j2",
+                               # the extension's Compare with POV-Ray: no stage runs it
+                               ADDON / "blender" / "compare.py", ADDON / "blender" / "compare_job.py",
+                               ADDON / "blender" / "pov_ops.py")
     assert _keys(tmp_path, VERSIONS, codes) == base
 
 

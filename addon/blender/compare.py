@@ -281,13 +281,13 @@ def export_job(context, directory, method: str = "") -> dict:
             if f.is_file():
                 shutil.copy2(f, directory / f.name)
         # the jobs' povray.conf names their folder: write it for the new one
-        from ..core import export_pov
+        from ..core import export_pov, untrusted
 
         conf = directory / ".povray" / "3.7" / "povray.conf"
         conf.parent.mkdir(parents=True, exist_ok=True)
         conf.write_text(export_pov.POVRAY_CONF.format(folder=str(directory.resolve())))
         (directory / "README.txt").write_text(
-            f"POV-Ray 3.7 job of scene {context.scene.name!r} by Phong Approx (method {method} in Blender): "
+            f"POV-Ray 3.7 job of scene {untrusted.display_name(context.scene.name)} by Phong Approx (method {method} in Blender): "
             f"run `povray beauty.ini` (or specular.ini) in this folder; it writes beauty.png, 16-bit linear, "
             f"to multiply by the scale in beauty.json.\n")
         res["directory"] = str(directory)

@@ -130,7 +130,9 @@ def code_versions() -> dict:
     # everything of the add-on a bpy host runs on every file: framing, object ids, the add-on's
     # materials, nodes, operators (not the gather, the contract or the warnings: their stages' own)
     own = {"scene_data.py", "render_contract.py", "scene_warnings.py"}
-    addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own)
+    # Compare with POV-Ray and the export (the extension's own use of the same code) run in no stage
+    not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
+    addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
