@@ -48,11 +48,28 @@ def _changed(a: dict, b: dict) -> set:
     return {k[0] if k[0] in ("scene", "extract") else k for k in a if a[k] != b[k]}
 
 
+def test_shared_aovs_alone_missing_renders_exact(tmp_path):
+    """Every method cached but the scene's shared AOVs: one render of exact, for the AOVs alone."""
+    cfg = _cfg(tmp_path)
+    store = cache.Store(cfg.cache)
+    p = plan.make_plan(cfg, plan.scene_items(cfg), store, VERSIONS, plan.code_versions())
+    for n in p.nodes.values():
+        if n.stage != "aovs":
+            store.put(n.kind, n.key, {"f": b"x"})
+    p = plan.make_plan(cfg, plan.scene_items(cfg), store, VERSIONS, plan.code_versions())
+    assert [(t.stage, t.args[3]) for t in p.tasks if t.stage == "blender"] == [("blender", ["exact"])]
+    (render,) = [t for t in p.tasks if t.stage == "blender"]
+    assert [p.nodes[k].stage for k in render.nodes] == ["aovs"]
+
+
 def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_path):
     cfg = _cfg(tmp_path)
     p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
     stages = sorted(t.stage for t in p.tasks)
-    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender", "blender"] + ["compare"] * 4)
+    # POV-Ray: beauty, specular and the id pass (coverage); ONE Blender render for both methods
+    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender"] + ["compare"] * 4)
+    render = next(t for t in p.tasks if t.stage == "blender")
+    assert render.args[3] == ["exact", "schlick"] and len(render.nodes) == 3  # two methods and the shared AOVs
     # tasks come in dependency order (an input's task before its consumers)
     seen = set()
     for t in p.tasks:
@@ -73,18 +90,18 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("edited, changes", [
-    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"), ("blender", "exact", None),
-                       ("blender", "schlick", None)}),
-    (PIPE / "render_blender.py", {("blender", "exact", None), ("blender", "schlick", None)}),
-    (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None)}),
+    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                                           ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (PIPE / "render_blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     (PIPE / "metrics.py", set()),
     (ADDON / "core" / "compare_metrics.py", set()),
     (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                                      ("blender", "exact", None), ("blender", "schlick", None)}),
+                                      ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     (ADDON / "blender" / "auto_frame.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                                           ("blender", "exact", None), ("blender", "schlick", None)}),
+                                           ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
     base = _keys(tmp_path)
@@ -102,8 +119,8 @@ def test_blender_version_invalidates_extraction_and_renders_not_povray_code(tmp_
     got = _changed(base, new)
     assert {"extract", ("blender", "exact", None), ("blender", "schlick", None)} <= got
     pov = _keys(tmp_path, {**VERSIONS, "povray": "3.8"})
-    assert _changed(base, pov) - {k for k in base if k[0] == "compare"} == {("povray", None, "beauty"),
-                                                                            ("povray", None, "specular"), ("povray", None, "id")}
+    assert _changed(base, pov) - {k for k in base if k[0] == "compare"} == {
+        ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}
 
 
 def test_slug_is_safe_for_hostile_names():

@@ -46,8 +46,9 @@ def _ensure_aov(view_layer, name, kind):
     aov.type = kind
 
 
-def apply_render_settings(scene, width, height, antialias=False, output=None):
-    """The contract's render settings on ``scene`` (module doc)."""
+def apply_render_settings(scene, width, height, antialias=False, output=None, aovs=None):
+    """The contract's render settings on ``scene`` (module doc); ``aovs``: the view layer's AOVs as
+    (name, "COLOR" | "VALUE"), default the single-method render's "specular" and "x"."""
     import bpy
 
     r = scene.render
@@ -86,8 +87,8 @@ def apply_render_settings(scene, width, height, antialias=False, output=None):
         if ob.type == "LIGHT":
             ob.visible_camera = False
     vl = bpy.context.view_layer
-    _ensure_aov(vl, "specular", "COLOR")
-    _ensure_aov(vl, "x", "VALUE")
+    for name, kind in aovs or (("specular", "COLOR"), ("x", "VALUE")):
+        _ensure_aov(vl, name, kind)
     if output is not None:
         ims = r.image_settings
         if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
@@ -112,35 +113,30 @@ def _rendered_objects(scene) -> list:
     return list(out.values())
 
 
-def prepare_scene(method_id: str, warnings: list) -> list:
-    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+def _convert_materials(warnings: list, make) -> list:
+    """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
+    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
+    materials now in use. Each source material is converted once (keyed by its name)."""
     import bpy
 
-    from . import materials, scene_data
+    from . import scene_data
 
-    scene = bpy.context.scene
-    lights = scene_data.supported_lights(scene, warnings)
-    light_names = sorted(o.name for o in lights)
+    lights = scene_data.supported_lights(bpy.context.scene, warnings)
     converted: dict = {}
-
-    def build(name, params):
-        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-        return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+    made: dict = {}  # pointer → a material this conversion produced
 
     def convert(mat):
+        # objects sharing a mesh share its DATA slots: the second one already shows the converted
+        # material, which must stay (converting it again gave the default Principled's finish)
+        if mat is not None and mat.as_pointer() in made:
+            return mat
         key = None if mat is None else mat.name
-        if key in converted:
-            return converted[key]
-        if materials.is_phong_material(mat):
-            have = sorted(o.name for o in materials.material_lights(mat) if o is not None)
-            out = mat if have == light_names else build(mat.name, materials.material_params(mat))
-        else:
-            params, _src = scene_data.params_for_material(mat)
-            out = build("PA:" + ("<default>" if mat is None else mat.name), params)
-        converted[key] = out
-        return out
+        if key not in converted:
+            converted[key] = make(mat, lights)
+            made[converted[key].as_pointer()] = converted[key]
+        return converted[key]
 
-    for ob in _rendered_objects(scene):
+    for ob in _rendered_objects(bpy.context.scene):
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
@@ -150,16 +146,71 @@ def prepare_scene(method_id: str, warnings: list) -> list:
             new = convert(slot.material)
             if slot.material is not new:
                 slot.material = new
-    used = {m.name: m for m in converted.values()}
-    for mat in used.values():
+    return list({m.name: m for m in converted.values()}.values())
+
+
+def _same_lights(mat, lights) -> list | None:
+    """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
+    from . import materials
+
+    own = [o for o in materials.material_lights(mat) if o is not None]
+    return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
+
+
+def prepare_scene(method_id: str, warnings: list) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+    from . import materials, scene_data
+
+    def make(mat, lights):
+        def build(name, params):
+            p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+
+        if materials.is_phong_material(mat):
+            return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
+        params, _src = scene_data.params_for_material(mat)
+        return build("PA:" + ("<default>" if mat is None else mat.name), params)
+
+    used = _convert_materials(warnings, make)
+    for mat in used:
         materials.set_method(mat, method_id)
-    return list(used.values())
+    return used
 
 
-def open_and_prepare(blend, method_id: str, auto_camera: bool = True, aspect: float | None = None):
+def prepare_comparison(method_ids: list, warnings: list) -> list:
+    """Comparison materials (:mod:`comparison`) for ``method_ids`` on everything the
+    scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
+    uses, so each method's pixels are those of its single-method render."""
+    import bpy
+
+    from . import comparison, materials, scene_data
+
+    def fresh(base):  # never rebuild a user's material that happens to have our name
+        name, k = base, 0
+        while name in bpy.data.materials:
+            k += 1
+            name = f"{base}.{k:03d}"
+        return name
+
+    def make(mat, lights):
+        order = lights
+        if materials.is_phong_material(mat):
+            params = materials.material_params(mat)
+            order = _same_lights(mat, lights) or lights
+        else:
+            params, _src = scene_data.params_for_material(mat)
+        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+        name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
+        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
+
+    return _convert_materials(warnings, make)
+
+
+def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
-    same arguments), convert its materials (:func:`prepare_scene`) and add the object-ID pass;
-    returns (scene, warnings). What the pipeline's Blender stage and Compare with POV-Ray both render."""
+    same arguments), convert its materials (:func:`prepare_scene` for one method id, or
+    :func:`prepare_comparison` for a list of them) and add the object-ID pass; returns
+    (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
     from . import auto_frame, object_id, scene_data
@@ -170,6 +221,9 @@ def open_and_prepare(blend, method_id: str, auto_camera: bool = True, aspect: fl
         warnings = auto_frame.prepare_file(auto_camera, aspect)
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
-    mats = prepare_scene(method_id, warnings)
+    if isinstance(method_id, list | tuple):
+        mats = prepare_comparison(list(method_id), warnings)
+    else:
+        mats = prepare_scene(method_id, warnings)
     object_id.add_pass(mats, bpy.context.view_layer)
-    return scene, warnings
+    return scene, warnings, mats

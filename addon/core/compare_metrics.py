@@ -11,7 +11,8 @@ follows the same definitions (the tests check both give the same numbers on the 
 
 The reference is POV-Ray's exact render, the test Blender's, both linear float (H, W, ≥3).
 ``flip_mean`` is HDR-FLIP (NVIDIA's ``flip_evaluator``) with the pipeline's exposure range
-(:func:`hdr_exposures`); the pipeline's ``metrics.flip`` is this function. When ``flip_evaluator``
+(:func:`hdr_exposures`, which the pipeline's ``metrics.flip`` uses too; the pipeline evaluates FLIP
+on crops, ``flip_eval``, which gives flip_evaluator's whole-frame map and mean, what :func:`flip` does). When ``flip_evaluator``
 cannot be imported (Blender's own Python has none) :func:`flip_mean` returns None and says why.
 """
 
@@ -71,10 +72,14 @@ def ramp(values01, stops) -> np.ndarray:
 # --- FLIP (optional: flip_evaluator) ----------------------------------------------------------
 
 def weighted_median(values) -> float:
-    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile)."""
-    v = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile).
+
+    Zeros weigh nothing, so only the positive values are sorted (the same result, cheaper: most of
+    a FLIP map of our scenes is the black background)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = np.sort(v[v != 0])
     total = v.sum()
-    if total <= 0:
+    if not total > 0:
         return 0.0
     idx = int(np.searchsorted(np.cumsum(v), 0.5 * total, side="right"))
     return float(v[min(idx, v.size - 1)])

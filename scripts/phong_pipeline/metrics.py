@@ -4,8 +4,10 @@ and the error the models core *predicts* at each pixel from the x AOV.
 Everything here is pure (numpy / OpenImageIO / flip_evaluator, no bpy) and works on float32
 arrays of shape (H, W, C). The reference is always POV-Ray's exact render, the test a Blender render.
 
-The predicted error: the Blender side writes x = n·log2(max(cos γ, 2^-100)) per pixel (eq. (2)),
-for the first light. The exact specular term is K·2^x with K = light colour·phong, so a Blender
+The predicted error of a several-method render (:func:`predicted_error`) comes from its per-light
+AOVs x, t, K and the per-pixel n: every method, every scene, every light. The older form
+(:func:`predicted_specular`, single-method renders): the Blender side writes
+x = n·log2(max(cos γ, 2^-100)) per pixel (eq. (2)), for the first light only. The exact specular term is K·2^x with K = light colour·phong, so a Blender
 `exact` specular pass gives K per pixel (K = spec / 2^x); the method's specular pass is then
 predicted as K·S_method. For methods whose program reads t and n only through x (the paper's
 log form eq. (3), its quadratics eq. (5), the refits) this needs x alone; for the others it
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
-from phong_approx.core.compare_metrics import flip, hdr_exposures, weighted_median  # noqa: F401
+from phong_approx.core.compare_metrics import _flip_log2_x, hdr_exposures, weighted_median  # noqa: F401
 
 from . import cache
 
@@ -153,7 +155,79 @@ def compare(ref: np.ndarray, test: np.ndarray, failthresh: float = FAIL_THRESHOL
     }
 
 
-# weighted_median, hdr_exposures and flip: one definition, shared with the extension
+# weighted_median and hdr_exposures: one definition, shared with the extension (core.compare_metrics)
+
+
+def _flip_one(ref, test, hdr: bool, rects=None, prepare=None) -> dict:
+    from . import flip_eval
+
+    if hdr:
+        ref, test = np.maximum(ref, 0), np.maximum(test, 0)
+        if not np.any(ref > 0) and not np.any(test > 0):
+            # HDR-FLIP picks its exposures from the reference's luminance: all-black has none
+            z = np.zeros(ref.shape[:2], np.float32)
+            return {"flip_mean": 0.0, "flip_median": 0.0, "map": z}
+        params = hdr_exposures(ref)
+        if not params:  # black reference, lit test: FLIP's own range, from the whole frame
+            rects = [(0, ref.shape[0], 0, ref.shape[1])]
+    else:
+        params = {}
+        if prepare is None:
+            ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
+    fmap = flip_eval.evaluate(ref, test, hdr, params, prepare=prepare, rects=rects)
+    mean = flip_eval.mean(fmap)
+    fmap = np.nan_to_num(fmap, nan=0.0)
+    mean = mean if math.isfinite(mean) else float(np.mean(fmap))
+    return {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
+
+
+def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
+    """NVIDIA FLIP (flip_evaluator): HDR-FLIP on linear images, LDR-FLIP on sRGB images in [0, 1].
+
+    HDR-FLIP's exposure range comes from :func:`hdr_exposures` (lit pixels' median). FLIP runs only
+    where the images differ (:mod:`phong_pipeline.flip_eval`): the same map and mean as
+    ``flip_evaluator.evaluate`` on the whole frame, at a fraction of the cost.
+
+    Returns ``flip_mean``, ``flip_median`` (weighted median) and the error map (H, W) in [0, 1].
+    """
+    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
+    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
+    return _flip_one(ref, test, hdr)
+
+
+def _srgb01(linear: np.ndarray) -> np.ndarray:
+    return np.clip(linear_to_srgb(linear), 0, 1)
+
+
+def flip_pair(ref: np.ndarray, test: np.ndarray, passes=("hdr", "ldr"), threads: int | None = 1) -> dict:
+    """The beauty comparison's FLIP: HDR-FLIP of the linear pair and LDR-FLIP of its sRGB version.
+
+    ``passes``: what ``--flip`` chose (``flip_eval.parse_choice``: ("hdr", "ldr"), ("ldr",), ());
+    the crops are found once for both, and the sRGB conversion is done on them only. ``threads``:
+    FLIP's OpenMP threads (1: on this 2-core machine its threads cost CPU without saving any, and
+    comparisons run in parallel processes; None leaves them). Values are those of :func:`flip` on
+    the linear pair and on ``linear_to_srgb`` of it.
+
+    Returns ``flip_mean``, ``flip_median``, ``flip_ldr_mean``, ``flip_ldr_median`` (None for a pass
+    not computed), ``map`` (HDR) and ``ldr_map`` (None when not computed).
+    """
+    from . import flip_eval
+
+    ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
+    test = np.ascontiguousarray(rgb(test), dtype=np.float32)
+    out = dict.fromkeys(("flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median", "map", "ldr_map"))
+    if not passes:
+        return out
+    if threads is not None:
+        flip_eval.set_threads(threads)
+    rects = flip_eval.regions(np.any(ref != test, axis=2), flip_eval.radius())
+    if "hdr" in passes:
+        h = _flip_one(ref, test, True, rects=rects)
+        out.update(flip_mean=h["flip_mean"], flip_median=h["flip_median"], map=h["map"])
+    if "ldr" in passes:
+        ldr = _flip_one(ref, test, False, rects=rects, prepare=_srgb01)
+        out.update(flip_ldr_mean=ldr["flip_mean"], flip_ldr_median=ldr["flip_median"], ldr_map=ldr["map"])
+    return out
 
 
 # --- heatmaps --------------------------------------------------------------------------------
@@ -234,6 +308,49 @@ def predicted_specular(method, x: np.ndarray, spec_exact: np.ndarray, n: float |
     return (k * np.asarray(s, dtype=np.float64)[:, :, None]).astype(np.float32)
 
 
+N_MIN = 2.0**-10  # the node groups' clamp of the exponent (phong_approx.blender.nodes.N_MIN)
+
+
+def predicted_error(method, lights: dict, blender_specular: np.ndarray | None = None) -> dict:
+    """The error the models core predicts for ``method``, from a comparison render's per-light AOVs.
+
+    ``lights`` is ``aov_files.read_light_aovs``: per light i of each pixel's material xᵢ (eq. (2)),
+    tᵢ = cos γᵢ, Kᵢ = lightᵢ·phong·litᵢ (RGB), and the pixel's n. The specular pass of a method is
+    Σᵢ Kᵢ·S(tᵢ, n), the exact one Σᵢ Kᵢ·2^xᵢ (eq. (2): 2^x = max(t, 2^-100)^n), so the predicted
+    error per pixel and channel is |Σᵢ Kᵢ·(S(tᵢ, n) − 2^xᵢ)|, evaluated in float64 by the models
+    core with the groups' clamps (t ≤ 1, n ≥ N_MIN). S is taken at tᵢ rather than at 2^(xᵢ/n):
+    the same wherever tᵢ > 2^-100, and right where it is not (Romanyuk's S for n < 2 depends on
+    t < 0, which x cannot tell apart).
+
+    Returns ``predicted_mean_abs`` / ``predicted_max_abs`` (mean / max over pixels and channels,
+    as ``compare`` counts them), ``predicted_basis`` and ``predicted_map`` (H, W: the largest
+    channel); with ``blender_specular`` (the method's Blender specular pass of the same render)
+    also ``predicted_vs_blender_max_abs``, the largest per-pixel difference between the predicted
+    and the rendered specular pass.
+    """
+    from phong_approx.core import models
+
+    m = method if isinstance(method, models.Method) else models.get(method)
+    x = np.asarray(lights["x"], dtype=np.float64)
+    t = np.minimum(np.asarray(lights["t"], dtype=np.float64), 1.0)
+    k = np.asarray(lights["K"], dtype=np.float64)
+    n = np.maximum(np.asarray(lights["n"], dtype=np.float64), N_MIN)
+    diff = np.zeros(n.shape + (3,), np.float64)
+    spec = np.zeros_like(diff)
+    for i in range(x.shape[0]):
+        s = models.evaluate(m, t[i], n)
+        diff += k[i] * (s - np.exp2(x[i]))[..., None]
+        spec += k[i] * s[..., None]
+    err = np.abs(diff)
+    out = {"predicted_mean_abs": float(err.mean()), "predicted_max_abs": float(err.max()),
+           "predicted_basis": f"per-light t, x, K and per-pixel n AOVs ({x.shape[0]} "
+                              f"light{'s' if x.shape[0] != 1 else ''}): |Σ K·(S(t, n) − 2^x)|",
+           "predicted_map": err.max(axis=2).astype(np.float32)}
+    if blender_specular is not None:
+        out["predicted_vs_blender_max_abs"] = float(np.abs(spec - rgb(blender_specular)).max())
+    return out
+
+
 def error_by_x(x: np.ndarray, err: np.ndarray, lo: float = -16.0, bins: int = 32) -> dict:
     """Mean per-pixel error binned by x in [lo, 0] (for the report's error-against-x plot)."""
     x = np.asarray(x, dtype=np.float64)
@@ -248,3 +365,39 @@ def error_by_x(x: np.ndarray, err: np.ndarray, lo: float = -16.0, bins: int = 32
     mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
     return {"x": centres.tolist(), "mean_abs": [None if not math.isfinite(v) else float(v) for v in mean],
             "count": counts.astype(int).tolist()}
+
+
+def error_by_n(n: np.ndarray, err: np.ndarray) -> dict:
+    """Mean per-pixel error per phong_size n (the per-pixel n AOV; pixels with n ≤ 0 are the background).
+
+    For the report's error-against-n plot, now measurable on every scene: ``{"n": [...],
+    "mean_abs": [...], "count": [...]}``, one entry per distinct n, ascending."""
+    n = np.asarray(n, dtype=np.float64)
+    sel = n > 0
+    values, inv = np.unique(n[sel], return_inverse=True)
+    sums = np.bincount(inv, weights=np.asarray(err, dtype=np.float64)[sel], minlength=values.size)
+    counts = np.bincount(inv, minlength=values.size)
+    return {"n": values.tolist(), "mean_abs": (sums / np.maximum(counts, 1)).tolist(), "count": counts.tolist()}
+
+
+def prediction_record(method_id: str, shared_dir, method_dir, exact_dir) -> dict:
+    """The record fields of a method's predicted error, from the files of a comparison render.
+
+    ``shared_dir``: the scene's x.exr, t.exr, K.exr, n.exr (``aov_files``); ``method_dir`` and
+    ``exact_dir``: the method's and exact's specular.exr of the same render. Gives
+    ``predicted_mean_abs``, ``predicted_max_abs``, ``predicted_basis``, ``blender_vs_exact_mean_abs``
+    (mean |specular_method − specular_exact|), ``predicted_by_x`` (binned by the first light's x,
+    as :func:`error_by_x`) and ``predicted_by_n`` (:func:`error_by_n`).
+    """
+    from . import aov_files
+
+    lights = aov_files.read_light_aovs(shared_dir)
+    spec_m = rgb(read_image(Path(method_dir) / "specular.exr")).astype(np.float64)
+    spec_e = rgb(read_image(Path(exact_dir) / "specular.exr")).astype(np.float64)
+    pred = predicted_error(method_id, lights)
+    err = pred.pop("predicted_map")
+    pred["blender_vs_exact_mean_abs"] = float(np.abs(spec_m - spec_e).mean())
+    x0 = lights["x"][0] if lights["x"].shape[0] else np.zeros_like(lights["n"])
+    pred["predicted_by_x"] = error_by_x(x0, err)
+    pred["predicted_by_n"] = error_by_n(lights["n"], err)
+    return pred

@@ -1,13 +1,27 @@
-"""The Blender stage: render (scene, method) jobs with the Phong Approx node groups in Cycles.
+"""The Blender stage: render jobs with the Phong Approx node groups in Cycles.
 
 :func:`render_batch` ``(jobs, blender=None, progress=None)`` → one result dict per job,
-``{ok, seconds, message, warnings}``. A job is ``{"blend": path, "method": id, "width": W,
-"height": H, "out_dir": dir, "antialias": False, "auto_camera": True, "aspect": None}`` (the last two
-as given to the extraction: :func:`phong_approx.blender.auto_frame.prepare_file`); it writes
-``out_dir/beauty.exr`` (the Emission
-colour), ``specular.exr`` (the "specular" AOV) — float32 RGB — and ``x.exr`` (the "x" AOV, one
-float32 channel), and ``objid.exr`` (the object-ID pass of :mod:`phong_approx.blender.object_id`, one
-channel "ID"). ``progress(index, result)`` is called as each job finishes.
+``{ok, seconds, message, warnings}``; ``progress(index, result)`` is called as each job finishes.
+A job is one of two forms (same keys otherwise; ``antialias`` optional, default False):
+
+* **one method** ``{"blend": path, "method": id, "width": W, "height": H, "out_dir": dir,
+  "antialias": False}`` (:func:`prepare_scene`, the add-on's own material with ``set_method``):
+  writes ``out_dir/beauty.exr`` (the Emission colour), ``specular.exr`` (the "specular" AOV) —
+  float32 RGB — and ``x.exr`` (the "x" AOV of the first light, one float32 channel);
+* **several methods** ``{"blend", "methods": [id, ...], "width", "height", "out_dir",
+  "antialias"}`` (:func:`prepare_comparison`, ``phong_approx.blender.comparison``): ONE Cycles
+  render for all of them, split by ``aov_files.split_comparison_exr`` into
+  ``out_dir/<method>/beauty.exr`` and ``out_dir/<method>/specular.exr`` per method (the same pixels
+  as the one-method job of that method, bit for bit) and the method-independent per-light AOVs
+  ``out_dir/x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (layout: ``aov_files``). Its result also has
+  ``lights`` (the scene's POINT and SUN light names: x/t/K hold one channel set per light) and
+  ``layer``. Method ids must match ``[A-Za-z0-9][A-Za-z0-9_-]*`` (they name folders): anything
+  else, or an empty list, is a ValueError before any rendering; an unknown id fails its job only.
+
+Both forms take ``"auto_camera": True, "aspect": None`` too (as given to the extraction:
+:func:`phong_approx.blender.auto_frame.prepare_file`, so both renderers see the same automatic camera),
+and also write ``out_dir/objid.exr`` (the object-ID pass of :mod:`phong_approx.blender.object_id`, one
+channel "ID"; for the coverage comparison).
 
 ONE Blender process renders the whole batch:
 
@@ -20,18 +34,24 @@ ONE Blender process renders the whole batch:
 
 The multilayer EXR Blender writes is split with OpenImageIO in the calling process.
 
-Per job (:func:`prepare_scene`, and :func:`apply_render_settings`: both in
-:mod:`phong_approx.blender.render_contract`, which the extension's Compare with POV-Ray uses too): user materials that are not Phong Approx materials are replaced by
-Phong Approx ones built with ``materials.build_material`` from
-:func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
-material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
-warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
-then ``materials.set_method`` on all of them. Render settings (the contract): Cycles CPU, 1 sample,
-no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like POV-Ray
-without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film opaque,
-black world, 0 bounces, no clamping, no motion blur / depth of field / compositor / sequencer / Freestyle, lights
-invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE); multilayer 32-bit EXR.
-``antialias=True`` (for viewing only): 64 samples, filter width 1.5 px.
+Materials and settings (:func:`prepare_scene`, :func:`prepare_comparison`, :func:`apply_render_settings`:
+all in :mod:`phong_approx.blender.render_contract`, which the extension's Compare with POV-Ray uses too),
+per job: user materials that are not Phong Approx materials are replaced by Phong Approx
+ones built from :func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping;
+empty slots and material-less objects get the default Principled's), over the scene's POINT and
+SUN lights (others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
+over the scene's lights, those driven by exactly the scene's lights keep their own light order
+(the order of the sums, hence of the rounding). One-method jobs then ``materials.set_method`` them;
+several-method jobs build a comparison material from the same parameters and light order.
+
+Render settings (the contract): Cycles CPU, 1 sample, no denoising, no adaptive sampling, filter
+width 0.01 px (samples at pixel centres, like POV-Ray without anti-aliasing), view transform
+Standard, look None, exposure 0, gamma 1, film opaque, black world, 0 bounces, no clamping, no
+motion blur / depth of field / compositor / sequencer / Freestyle, lights invisible to the camera; view-layer
+AOVs "specular" (COLOR) and "x" (VALUE), or for several methods those of ``phong_approx.core.passes``
+with the view layer renamed "PA" (Blender caps an EXR channel name at 63 characters and allows no
+dot in an AOV name); multilayer 32-bit EXR. ``antialias=True`` (for viewing only): 64 samples,
+filter width 1.5 px.
 
 :func:`blender_version` ``(blender=None)`` → e.g. ``"5.0.1"``.
 """
@@ -55,40 +75,66 @@ class BlenderMissing(Exception):
     """The given Blender binary cannot be run."""
 
 
-# --- bpy side --------------------------------------------------------------------------------
+# --- bpy side (the contract lives in the extension: phong_approx.blender.render_contract) ------
 
-def apply_render_settings(scene, width, height, antialias=False, output=None):
-    """The contract's render settings on ``scene``: :func:`phong_approx.blender.render_contract.apply_render_settings`."""
+def apply_render_settings(scene, width, height, antialias=False, output=None, aovs=None):
+    """The contract's render settings: :func:`phong_approx.blender.render_contract.apply_render_settings`."""
     from phong_approx.blender import render_contract
 
-    return render_contract.apply_render_settings(scene, width, height, antialias, output)
+    return render_contract.apply_render_settings(scene, width, height, antialias, output, aovs)
 
 
 def prepare_scene(method_id: str, warnings: list) -> list:
-    """Phong Approx materials with ``method_id`` on everything: :func:`phong_approx.blender.render_contract.prepare_scene`."""
+    """Phong Approx materials with ``method_id``: :func:`phong_approx.blender.render_contract.prepare_scene`."""
     from phong_approx.blender import render_contract
 
     return render_contract.prepare_scene(method_id, warnings)
 
 
+def prepare_comparison(method_ids: list, warnings: list) -> list:
+    """Comparison materials: :func:`phong_approx.blender.render_contract.prepare_comparison`."""
+    from phong_approx.blender import render_contract
+
+    return render_contract.prepare_comparison(method_ids, warnings)
+
+
 def render_job_bpy(job: dict) -> dict:
-    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr."""
+    """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
+
+    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's POINT and
+    SUN lights, whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
+    """
     import bpy
     from phong_approx.blender import render_contract, scene_data
+    from phong_approx.core import passes
 
     out_dir = Path(job["out_dir"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    scene, warnings = render_contract.open_and_prepare(job["blend"], job["method"], job.get("auto_camera", True),
-                                                       job.get("aspect"))
+    # open, frame as the extraction did, convert (one method, or the comparison material), object ids
+    scene, warnings, _mats = render_contract.open_and_prepare(
+        job["blend"], list(job["methods"]) if "methods" in job else job["method"], job.get("auto_camera", True),
+        job.get("aspect"))
+    extra: dict = {}
+    aovs = None
+    if "methods" in job:
+        lights = scene_data.supported_lights(scene)
+        aovs = passes.comparison_aovs(job["methods"], len(lights))
+        extra = {"lights": [o.name for o in lights]}
+    vl = bpy.context.view_layer
+    if aovs is not None:
+        vl.name = passes.LAYER  # keeps "<layer>.<pass>.<channel>" within Blender's 63 characters
+        extra["layer"] = vl.name
     exr = out_dir / "render.exr"
     if exr.exists():
         exr.unlink()
-    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr)
+    apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr, aovs=aovs)
+    if aovs is not None:  # a temporary file, read once: uncompressed is faster to write and to read
+        scene.render.image_settings.exr_codec = "NONE"
     with scene_data.blender_quiet() as q:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
-    return {"warnings": warnings}
+    return {"warnings": warnings, **extra}
 
 
 # --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
@@ -150,20 +196,43 @@ def _finish_job(job: dict, res: dict) -> dict:
         return res
     exr = Path(job["out_dir"]) / "render.exr"
     try:
-        split_exr(exr, job["out_dir"])
+        if "methods" in job:
+            from . import aov_files
+
+            aov_files.split_comparison_exr(exr, job["out_dir"], job["methods"], len(res.get("lights", [])))
+        else:
+            split_exr(exr, job["out_dir"])
         exr.unlink()
     except OSError as e:
-        res.update(ok=False, message=f"{job['blend']} ({job['method']}): {e}")
+        res.update(ok=False, message=f"{_what(job)}: {e}")
     return res
 
 
 # --- the batch -------------------------------------------------------------------------------
 
+_METHOD_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")  # a folder name of out_dir in several-method jobs
+
+
+def _what(job: dict) -> str:
+    """The job in a message: its file and its method(s)."""
+    return f"{job['blend']} ({', '.join(job['methods']) if 'methods' in job else job['method']})"
+
+
 def _norm_job(j: dict) -> dict:
-    return {"blend": str(j["blend"]), "method": str(j["method"]), "width": int(j["width"]),
-            "height": int(j["height"]), "out_dir": str(Path(j["out_dir"]).resolve()),
-            "antialias": bool(j.get("antialias", False)), "auto_camera": bool(j.get("auto_camera", True)),
-            "aspect": None if j.get("aspect") is None else float(j["aspect"])}
+    out = {"blend": str(j["blend"]), "width": int(j["width"]), "height": int(j["height"]),
+           "out_dir": str(Path(j["out_dir"]).resolve()), "antialias": bool(j.get("antialias", False)),
+           "auto_camera": bool(j.get("auto_camera", True)),
+           "aspect": None if j.get("aspect") is None else float(j["aspect"])}
+    if "methods" in j:
+        methods = list(dict.fromkeys(str(m) for m in j["methods"]))
+        bad = [m for m in methods if not _METHOD_ID.match(m)]
+        if not methods or bad:
+            raise ValueError(f"job for {j['blend']}: 'methods' must be a non-empty list of method ids"
+                             + (f" (not a method id: {bad[0]!r})" if bad else ""))
+        out["methods"] = methods
+    else:
+        out["method"] = str(j["method"])
+    return out
 
 
 def _run_inprocess(jobs, progress):
@@ -174,7 +243,7 @@ def _run_inprocess(jobs, progress):
             extra = render_job_bpy(job)
             res = {"ok": True, "message": "ok", **extra}
         except Exception as e:  # one bad file must not stop the batch
-            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+            res = {"ok": False, "message": f"{_what(job)}: {type(e).__name__}: {e}",
                    "warnings": []}
         res["seconds"] = time.perf_counter() - t0
         res = _finish_job(job, res)
@@ -235,7 +304,7 @@ def _run_subprocess(jobs, blender, progress):
             how = f"crashed (signal {-rc})" if rc < 0 else f"died (status {rc})"
             results[current] = {"ok": False, "seconds": 0.0, "warnings": [],
                                 "message": f"Blender {blender} {how} rendering "
-                                           f"{jobs[current]['blend']} ({jobs[current]['method']}):\n{msg}"}
+                                           f"{_what(jobs[current])}:\n{msg}"}
             pending.remove(current)
             if progress is not None:
                 progress(current, results[current])
@@ -304,7 +373,7 @@ def _script_main(argv) -> int:
             res = {"ok": True, "message": "ok", **extra}
         except Exception as e:
             traceback.print_exc()
-            res = {"ok": False, "message": f"{job['blend']} ({job['method']}): {type(e).__name__}: {e}",
+            res = {"ok": False, "message": f"{_what(job)}: {type(e).__name__}: {e}",
                    "warnings": []}
         res["seconds"] = time.perf_counter() - t0
         res["index"] = i
