@@ -55,7 +55,7 @@ def run(job: dict) -> dict:
         return res
     # the pipeline's Blender stage: the file opened afresh, framed alike, converted, the contract
     t0 = time.perf_counter()
-    scene, warnings = render_contract.open_and_prepare(job["blend"], job["method"], True, aspect)
+    scene, warnings, _mats = render_contract.open_and_prepare(job["blend"], job["method"], True, aspect)
     exr = out / "blender.exr"
     render_contract.apply_render_settings(scene, w, h, output=exr)
     ims = scene.render.image_settings
