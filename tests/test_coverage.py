@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from phong_pipeline import auto_frame, coverage, export_pov, render_povray
+from phong_approx.blender import auto_frame
+from phong_approx.core import coverage, export_pov
+from phong_pipeline import render_povray
 
 from tests.pipeline import synthetic
 

@@ -22,8 +22,8 @@ import subprocess
 
 import numpy as np
 import pytest
-from phong_approx.core import models
-from phong_pipeline import cli, export_pov, render_povray
+from phong_approx.core import export_pov, models
+from phong_pipeline import cli, render_povray
 
 from tests.pipeline import synthetic
 

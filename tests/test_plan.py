@@ -9,6 +9,7 @@ import pytest
 from phong_pipeline import cache, config, plan
 
 PIPE = Path(plan.__file__).resolve().parent
+ADDON = PIPE.parent.parent / "addon"
 
 
 def _cfg(tmp_path, *extra):
@@ -81,20 +82,30 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
 def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     base = _keys(tmp_path)
     codes = _codes_with_edited(monkeypatch, PIPE / "results.py", PIPE / "report.py", PIPE / "cmd_run.py",
-                               PIPE / "executor.py", PIPE / "templates" / "report.html.j2")
+                               PIPE / "executor.py", PIPE / "templates" / "report.html.j2",
+                               # the extension's Compare with POV-Ray: no stage runs it
+                               ADDON / "blender" / "compare.py", ADDON / "blender" / "compare_job.py",
+                               ADDON / "blender" / "pov_ops.py")
     assert _keys(tmp_path, VERSIONS, codes) == base
 
 
 @pytest.mark.parametrize("edited, changes", [
-    ("scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                       ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
-    ("render_blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
-    ("export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
-    ("metrics.py", set()),
+    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                                           ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (PIPE / "render_blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
+    (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
+    (PIPE / "metrics.py", set()),
+    (ADDON / "core" / "compare_metrics.py", set()),
+    (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                                      ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (ADDON / "blender" / "auto_frame.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
+                                           ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
     base = _keys(tmp_path)
-    new = _keys(tmp_path, VERSIONS, _codes_with_edited(monkeypatch, PIPE / edited))
+    new = _keys(tmp_path, VERSIONS, _codes_with_edited(monkeypatch, edited))
     got = _changed(base, new)
     compares = {k for k in got if isinstance(k, tuple) and k[0] == "compare"}
     assert got - compares == changes

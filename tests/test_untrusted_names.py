@@ -14,7 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from phong_pipeline import export_pov, render_povray, scene_data, untrusted
+from phong_approx.blender import scene_data
+from phong_approx.core import export_pov, untrusted
+from phong_pipeline import render_povray
 
 from tests.pipeline import hostile_suite, suite
 

@@ -11,7 +11,7 @@ turns it into (all float32 OpenEXR, zip-compressed, written atomically)::
     out_dir/t.exr                   t.0 … t.<L-1>   tᵢ = cos γᵢ = R·Lᵢ
     out_dir/K.exr                   K.0.R, K.0.G, K.0.B, … K.<L-1>.B   Kᵢ = lightᵢ·(phong·litᵢ)
     out_dir/n.exr                   n         the material's phong_size
-    out_dir/objid.exr               ID        the object each pixel shows (phong_pipeline.object_id)
+    out_dir/objid.exr               ID        the object each pixel shows (phong_approx.blender.object_id)
 
 Light i is the i-th light of the pixel's material (all materials have the scene's POINT and SUN
 lights; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
@@ -27,7 +27,7 @@ import os
 from pathlib import Path
 
 BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
-OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_pipeline.object_id's pass: which object each pixel shows
+OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_approx.blender.object_id's pass: which object each pixel shows
 SHARED_FILES = (X, T, K, N)
 METHOD_FILES = (BEAUTY, SPECULAR)
 
@@ -111,7 +111,7 @@ def split_comparison_exr(exr_path, out_dir, method_ids, n_lights: int) -> None:
         write_channels(out_dir / T, ["none"], [zero])
         write_channels(out_dir / K, ["none.R", "none.G", "none.B"], [zero] * 3)
     write_channels(out_dir / N, [passes.N], [plane(passes.N, "X")])
-    ids = chans.get(f"{layer}{OBJID_AOV}.X")  # the coverage pass (phong_pipeline.object_id), when rendered
+    ids = chans.get(f"{layer}{OBJID_AOV}.X")  # the coverage pass (phong_approx.blender.object_id), when rendered
     if ids is not None:
         write_channels(out_dir / OBJID, ["ID"], [ids])
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+from phong_approx.core.compare_metrics import _flip_log2_x, hdr_exposures, weighted_median  # noqa: F401
 
 from . import cache
 
@@ -154,57 +155,7 @@ def compare(ref: np.ndarray, test: np.ndarray, failthresh: float = FAIL_THRESHOL
     }
 
 
-def weighted_median(values: np.ndarray) -> float:
-    """FLIP's weighted median: each value weighted by itself (FLIP tool, pooling.h getPercentile).
-
-    Zeros weigh nothing, so only the positive values are sorted (the same result, cheaper: most of
-    a FLIP map of our scenes is the black background)."""
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = np.sort(v[v != 0])
-    total = v.sum()
-    if not total > 0:
-        return 0.0
-    idx = int(np.searchsorted(np.cumsum(v), 0.5 * total, side="right"))
-    return float(v[min(idx, v.size - 1)])
-
-
-_FLIP_LOG2_X: tuple[float, float] | None = None
-
-
-def _flip_log2_x() -> tuple[float, float]:
-    """log2 of the tone-mapper values FLIP solves for (x_max, x_min), read off FLIP itself.
-
-    FLIP's exposures are start = log2(x_max / Y_max), stop = log2(x_min / Y_median) (HDR-FLIP,
-    Andersson et al. 2021): on a grey image of luminance 1 they are log2 x_max and log2 x_min.
-    """
-    global _FLIP_LOG2_X
-    if _FLIP_LOG2_X is None:
-        import flip_evaluator
-
-        grey = np.ones((8, 8, 3), np.float32)
-        _m, _e, p = flip_evaluator.evaluate(grey, grey, "HDR", inputsRGB=False, applyMagma=False)
-        _FLIP_LOG2_X = (float(p["startExposure"]), float(p["stopExposure"]))
-    return _FLIP_LOG2_X
-
-
-def hdr_exposures(ref: np.ndarray) -> dict:
-    """HDR-FLIP's exposure range, with the median luminance taken over the lit pixels only.
-
-    FLIP's own stop exposure uses the median luminance of the whole reference. Our scenes have a
-    black background, so that median is 0 and FLIP would sweep ~23 exposures up to 2^24, making
-    1e-7 differences in black pixels look like visible errors (and costing 20× the time). The lit
-    pixels' median gives the range a viewer of the objects would use; the start exposure and the
-    number of exposures (⌈stop − start⌉, at least 2) follow FLIP's rules.
-    """
-    y = (0.2126 * ref[..., 0] + 0.7152 * ref[..., 1] + 0.0722 * ref[..., 2]).astype(np.float64)
-    lit = y[y > 0]
-    if lit.size == 0:
-        return {}
-    log2_xmax, log2_xmin = _flip_log2_x()
-    start = log2_xmax - math.log2(float(lit.max()))
-    median = float(np.partition(lit, lit.size // 2)[lit.size // 2])  # FLIP's median: the upper middle
-    stop = max(start, log2_xmin - math.log2(median))
-    return {"startExposure": start, "stopExposure": stop, "numExposures": max(2, math.ceil(stop - start))}
+# weighted_median and hdr_exposures: one definition, shared with the extension (core.compare_metrics)
 
 
 def _flip_one(ref, test, hdr: bool, rects=None, prepare=None) -> dict:

@@ -4,7 +4,7 @@ Every result has a cache key computed up front from its inputs' keys (not from t
 whole plan is known before anything runs, and a run whose results are all cached starts no cluster.
 A key covers exactly what makes that result (:func:`code_versions`): the stage's own modules and the
 add-on code it runs, the renderer's version, the inputs' keys and the settings. So editing the
-summary (results.py) or the report re-uses every comparison; editing scene_data.py or changing
+summary (results.py) or the report re-uses every comparison; editing addon/blender/scene_data.py or changing
 Blender re-extracts and re-renders; a changed method definition re-renders that method only.
 
 :func:`make_plan` → :class:`Plan`: one :class:`Node` per result (with its cache manifest when
@@ -114,36 +114,39 @@ def scene_items(cfg) -> list[SceneItem]:
 
 
 def code_versions() -> dict:
-    """The source each stage's results depend on (see the module doc)."""
-    from . import (
-        aov_files,
-        auto_frame,
-        coverage,
-        export_pov,
-        flip_eval,
-        metrics,
-        object_id,
-        render_blender,
-        render_povray,
-        scene_data,
-        scene_warnings,
-        scenes,
-        untrusted,
-    )
+    """The source each stage's results depend on (see the module doc).
+
+    The scene gather, the SDL writer, the POV-Ray runner, the render contract and their helpers live
+    in the extension (addon/blender: scene_data, render_contract, auto_frame, object_id,
+    scene_warnings; addon/core: export_pov, scene_desc, povray_run, untrusted, coverage); each key
+    covers those its stage runs, as it did when they were in scripts/.
+    """
+    from . import aov_files, flip_eval, metrics, render_blender, render_povray, scenes
     from .stages import blender, bpy_host, compare, extract, povray
 
+    core = ADDON / "core"
     stages_init = HERE / "stages" / "__init__.py"
-    # what runs in the bpy host on every file: framing, object ids, the add-on's materials
-    bpy_side = (bpy_host, stages_init, auto_frame, object_id, ADDON / "blender", ADDON / "core")
+    bl = ADDON / "blender"
+    # everything of the add-on a bpy host runs on every file: framing, object ids, the add-on's
+    # materials, nodes, operators (not the gather, the contract or the warnings: their stages' own)
+    own = {"scene_data.py", "render_contract.py", "scene_warnings.py"}
+    # Compare with POV-Ray and the export (the extension's own use of the same code) run in no stage
+    not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
+    addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
+    bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py")
+    gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, HERE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(scene_data, extract, scene_warnings, coverage, *bpy_side),
-        "export_pov": cache.code_version(export_pov, untrusted, povray, extract, stages_init),
-        "render_povray": cache.code_version(render_povray),
+        "scene_data": cache.code_version(*gather, extract, bl / "scene_warnings.py", core / "coverage.py",
+                                         core / "untrusted.py", *bpy_side),
+        "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", core / "untrusted.py",
+                                         povray, extract, stages_init),
+        "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
-        "render_blender": cache.code_version(render_blender, aov_files, blender, scene_data, *bpy_side),
-        "compare": cache.code_version(metrics, coverage, flip_eval, aov_files, render_povray, compare,
-                                      ADDON / "core" / "models.py"),
+        "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
+                                             *bpy_side),
+        "compare": cache.code_version(metrics, core / "coverage.py", flip_eval, aov_files, render_povray, compare,
+                                      core / "models.py", core / "compare_metrics.py"),
     }
 
 

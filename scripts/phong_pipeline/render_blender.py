@@ -19,8 +19,8 @@ A job is one of two forms (same keys otherwise; ``antialias`` optional, default 
   else, or an empty list, is a ValueError before any rendering; an unknown id fails its job only.
 
 Both forms take ``"auto_camera": True, "aspect": None`` too (as given to the extraction:
-:func:`phong_pipeline.auto_frame.prepare_file`, so both renderers see the same automatic camera),
-and also write ``out_dir/objid.exr`` (the object-ID pass of :mod:`phong_pipeline.object_id`, one
+:func:`phong_approx.blender.auto_frame.prepare_file`, so both renderers see the same automatic camera),
+and also write ``out_dir/objid.exr`` (the object-ID pass of :mod:`phong_approx.blender.object_id`, one
 channel "ID"; for the coverage comparison).
 
 ONE Blender process renders the whole batch:
@@ -34,8 +34,10 @@ ONE Blender process renders the whole batch:
 
 The multilayer EXR Blender writes is split with OpenImageIO in the calling process.
 
-Materials, per job: user materials that are not Phong Approx materials are replaced by Phong Approx
-ones built from :func:`phong_pipeline.scene_data.params_for_material` (Principled BSDF mapping;
+Materials and settings (:func:`prepare_scene`, :func:`prepare_comparison`, :func:`apply_render_settings`:
+all in :mod:`phong_approx.blender.render_contract`, which the extension's Compare with POV-Ray uses too),
+per job: user materials that are not Phong Approx materials are replaced by Phong Approx
+ones built from :func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping;
 empty slots and material-less objects get the default Principled's), over the scene's POINT and
 SUN lights (others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
 over the scene's lights, those driven by exactly the scene's lights keep their own light order
@@ -67,198 +69,33 @@ import traceback
 from pathlib import Path
 
 MARK = "PHONG_APPROX_JOB"
-MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
-AA_SAMPLES = 64
 
 
 class BlenderMissing(Exception):
     """The given Blender binary cannot be run."""
 
 
-# --- bpy side --------------------------------------------------------------------------------
-
-def _black_world():
-    import bpy
-
-    w = bpy.data.worlds.get("Phong Approx black") or bpy.data.worlds.new("Phong Approx black")
-    w.color = (0.0, 0.0, 0.0)
-    if w.node_tree is not None:  # worlds with nodes render their Background node
-        for n in w.node_tree.nodes:
-            if n.type == "BACKGROUND":
-                n.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
-                n.inputs["Strength"].default_value = 0.0
-    return w
-
-
-def _ensure_aov(view_layer, name, kind):
-    aov = next((a for a in view_layer.aovs if a.name == name), None)
-    if aov is None:
-        aov = view_layer.aovs.add()
-        aov.name = name
-    aov.type = kind
-
+# --- bpy side (the contract lives in the extension: phong_approx.blender.render_contract) ------
 
 def apply_render_settings(scene, width, height, antialias=False, output=None, aovs=None):
-    """The contract's render settings on ``scene`` (module doc); ``aovs``: the view layer's AOVs as
-    (name, "COLOR" | "VALUE"), default the single-method render's "specular" and "x"."""
-    import bpy
+    """The contract's render settings: :func:`phong_approx.blender.render_contract.apply_render_settings`."""
+    from phong_approx.blender import render_contract
 
-    r = scene.render
-    r.engine = "CYCLES"
-    cy = scene.cycles
-    cy.device = "CPU"
-    cy.samples = AA_SAMPLES if antialias else 1
-    cy.use_adaptive_sampling = False
-    cy.use_denoising = False
-    cy.seed = 0
-    cy.use_animated_seed = False
-    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
-                 "volume_bounces", "transparent_max_bounces"):
-        setattr(cy, attr, 0)
-    cy.sample_clamp_direct = 0.0
-    cy.sample_clamp_indirect = 0.0
-    cy.filter_width = 1.5 if antialias else 0.01
-    r.film_transparent = False
-    r.use_freestyle = False  # strokes are not part of the comparison (and POV-Ray has none)
-    r.use_motion_blur = False
-    r.use_border = False
-    r.use_compositing = False
-    r.use_sequencer = False
-    r.resolution_x, r.resolution_y, r.resolution_percentage = int(width), int(height), 100
-    r.use_single_layer = True
-    vs = scene.view_settings
-    vs.view_transform = "Standard"
-    vs.look = "None"
-    vs.exposure = 0.0
-    vs.gamma = 1.0
-    vs.use_curve_mapping = False
-    scene.world = _black_world()
-    if scene.camera is not None and scene.camera.type == "CAMERA":
-        scene.camera.data.dof.use_dof = False
-    for ob in scene.objects:
-        if ob.type == "LIGHT":
-            ob.visible_camera = False
-    vl = bpy.context.view_layer
-    for name, kind in aovs or (("specular", "COLOR"), ("x", "VALUE")):
-        _ensure_aov(vl, name, kind)
-    if output is not None:
-        ims = r.image_settings
-        if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
-            ims.media_type = "MULTI_LAYER_IMAGE"
-        ims.file_format = "OPEN_EXR_MULTILAYER"
-        ims.color_depth = "32"
-        ims.exr_codec = "ZIP"
-        r.use_file_extension = False
-        r.filepath = str(output)
-
-
-def _rendered_objects(scene) -> list:
-    """scene.objects and the originals of every instance the depsgraph makes (instanced collections,
-    particles, geometry nodes): extraction walks those instances, so Cycles must see them converted."""
-    import bpy
-
-    out = {ob.as_pointer(): ob for ob in scene.objects}
-    for inst in bpy.context.evaluated_depsgraph_get().object_instances:
-        ob = inst.object.original
-        if inst.is_instance and ob.as_pointer() not in out:
-            out[ob.as_pointer()] = ob
-    return list(out.values())
-
-
-def _convert_materials(warnings: list, make) -> list:
-    """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
-    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
-    materials now in use. Each source material is converted once (keyed by its name)."""
-    import bpy
-
-    from phong_pipeline import scene_data
-
-    lights = scene_data.supported_lights(bpy.context.scene, warnings)
-    converted: dict = {}
-    made: dict = {}  # pointer → a material this conversion produced
-
-    def convert(mat):
-        # objects sharing a mesh share its DATA slots: the second one already shows the converted
-        # material, which must stay (converting it again gave the default Principled's finish)
-        if mat is not None and mat.as_pointer() in made:
-            return mat
-        key = None if mat is None else mat.name
-        if key not in converted:
-            converted[key] = make(mat, lights)
-            made[converted[key].as_pointer()] = converted[key]
-        return converted[key]
-
-    for ob in _rendered_objects(bpy.context.scene):
-        if ob.type not in MESH_TYPES or ob.data is None:
-            continue
-        if len(ob.material_slots) == 0:
-            ob.data.materials.append(convert(None))
-            continue
-        for slot in ob.material_slots:
-            new = convert(slot.material)
-            if slot.material is not new:
-                slot.material = new
-    return list({m.name: m for m in converted.values()}.values())
-
-
-def _same_lights(mat, lights) -> list | None:
-    """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
-    from phong_approx.blender import materials
-
-    own = [o for o in materials.material_lights(mat) if o is not None]
-    return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
+    return render_contract.apply_render_settings(scene, width, height, antialias, output, aovs)
 
 
 def prepare_scene(method_id: str, warnings: list) -> list:
-    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
-    from phong_approx.blender import materials
+    """Phong Approx materials with ``method_id``: :func:`phong_approx.blender.render_contract.prepare_scene`."""
+    from phong_approx.blender import render_contract
 
-    from phong_pipeline import scene_data
-
-    def make(mat, lights):
-        def build(name, params):
-            p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
-
-        if materials.is_phong_material(mat):
-            return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
-        params, _src = scene_data.params_for_material(mat)
-        return build("PA:" + ("<default>" if mat is None else mat.name), params)
-
-    used = _convert_materials(warnings, make)
-    for mat in used:
-        materials.set_method(mat, method_id)
-    return used
+    return render_contract.prepare_scene(method_id, warnings)
 
 
 def prepare_comparison(method_ids: list, warnings: list) -> list:
-    """Comparison materials (phong_approx.blender.comparison) for ``method_ids`` on everything the
-    scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
-    uses, so each method's pixels are those of its single-method render."""
-    import bpy
-    from phong_approx.blender import comparison, materials
+    """Comparison materials: :func:`phong_approx.blender.render_contract.prepare_comparison`."""
+    from phong_approx.blender import render_contract
 
-    from phong_pipeline import scene_data
-
-    def fresh(base):  # never rebuild a user's material that happens to have our name
-        name, k = base, 0
-        while name in bpy.data.materials:
-            k += 1
-            name = f"{base}.{k:03d}"
-        return name
-
-    def make(mat, lights):
-        order = lights
-        if materials.is_phong_material(mat):
-            params = materials.material_params(mat)
-            order = _same_lights(mat, lights) or lights
-        else:
-            params, _src = scene_data.params_for_material(mat)
-        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-        name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
-        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
-
-    return _convert_materials(warnings, make)
+    return render_contract.prepare_comparison(method_ids, warnings)
 
 
 def render_job_bpy(job: dict) -> dict:
@@ -268,30 +105,22 @@ def render_job_bpy(job: dict) -> dict:
     SUN lights, whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
     """
     import bpy
+    from phong_approx.blender import render_contract, scene_data
     from phong_approx.core import passes
-
-    from phong_pipeline import auto_frame, object_id, scene_data
 
     out_dir = Path(job["out_dir"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    warnings: list = []
-    scene_data.open_blend(job["blend"])
-    scene = bpy.context.scene
-    try:  # the same automatic camera/light as the extraction (same file, same arguments)
-        warnings += auto_frame.prepare_file(job.get("auto_camera", True), job.get("aspect"))
-    except scene_data.SceneDataError as e:
-        raise scene_data.SceneDataError(f"{job['blend']}: {e}") from None
+    # open, frame as the extraction did, convert (one method, or the comparison material), object ids
+    scene, warnings, _mats = render_contract.open_and_prepare(
+        job["blend"], list(job["methods"]) if "methods" in job else job["method"], job.get("auto_camera", True),
+        job.get("aspect"))
     extra: dict = {}
     aovs = None
     if "methods" in job:
-        mats = prepare_comparison(job["methods"], warnings)
         lights = scene_data.supported_lights(scene)
         aovs = passes.comparison_aovs(job["methods"], len(lights))
         extra = {"lights": [o.name for o in lights]}
-    else:
-        mats = prepare_scene(job["method"], warnings)
     vl = bpy.context.view_layer
-    object_id.add_pass(mats, vl)
     if aovs is not None:
         vl.name = passes.LAYER  # keeps "<layer>.<pass>.<channel>" within Blender's 63 characters
         extra["layer"] = vl.name
@@ -339,7 +168,7 @@ def split_exr(exr_path, out_dir) -> None:
     plan = (("beauty", "RGB"), ("specular", "RGB"), ("x", None), ("objid", None))
     for key, chans in plan:
         got = found.get(key)
-        if not got and key == "objid":  # optional: the coverage pass (phong_pipeline.object_id)
+        if not got and key == "objid":  # optional: the coverage pass (phong_approx.blender.object_id)
             continue
         if not got:
             raise OSError(f"{exr_path}: no {key} pass (channels found: {sorted(found)})")

@@ -12,8 +12,7 @@ import io
 import sys
 
 import numpy as np
-
-from .untrusted import csv_cell
+from phong_approx.core.untrusted import csv_cell
 
 BASELINE_MEAN_ABS = 1e-4
 BASELINE_FAIL_FRACTION = 0.002

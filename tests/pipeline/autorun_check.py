@@ -17,7 +17,7 @@ sys.path.insert(0, str(HERE))
 def main(mode, out):
     import bpy
     import make_user_blend
-    from phong_pipeline import scene_data
+    from phong_approx.blender import scene_data
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """`python freestyle_crash.py BLEND`: the positive control of the extraction's Freestyle guard.
 
-Renders BLEND with the extraction engine of phong_pipeline.scene_data but Freestyle left ON (what
+Renders BLEND with the extraction engine of phong_approx.blender.scene_data but Freestyle left ON (what
 extract_current did before issue 9). Headless, Blender then crashes drawing the strokes (SIGSEGV):
 the test expects this process to die by signal 11, and scene_data.extract to succeed on the file.
 """
@@ -8,7 +8,7 @@ the test expects this process to die by signal 11, and scene_data.extract to suc
 import sys
 
 import bpy
-from phong_pipeline import scene_data
+from phong_approx.blender import scene_data
 
 scene_data.open_blend(sys.argv[1])
 scene = bpy.context.scene

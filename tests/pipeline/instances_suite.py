@@ -79,7 +79,9 @@ def main(out):
     out.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(HERE))
     from baseline_suite import metrics_of, read_exr  # imports bpy: only in this child process
-    from phong_pipeline import export_pov, render_blender, render_povray, scene_data
+    from phong_approx.blender import scene_data
+    from phong_approx.core import export_pov
+    from phong_pipeline import render_blender, render_povray
 
     blend = out / "instances.blend"
     build(blend)

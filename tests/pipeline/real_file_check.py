@@ -6,7 +6,7 @@ Extracts the scene data (automatic camera/light unless --no-auto-camera), writes
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
 objid AOV), and prints one JSON line: the warnings, the full-frame baseline numbers per pass, the
 coverage comparison and the shading numbers on the pixels where both renderers see the same
-object (phong_pipeline.coverage). A file that fails prints {"error": ...} and exits 3. One file per
+object (phong_approx.core.coverage). A file that fails prints {"error": ...} and exits 3. One file per
 process: a file that crashes Blender costs only its own process. Asserts nothing.
 """
 
@@ -15,7 +15,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from phong_pipeline import coverage, export_pov, metrics, render_blender, render_povray, scene_data
+from phong_approx.blender import scene_data
+from phong_approx.core import coverage, export_pov
+from phong_pipeline import metrics, render_blender, render_povray
 
 BRACKET = 4  # 2× the POV-Ray time; 16 leaves the brightest 13 % of pixels at the coarse step
 

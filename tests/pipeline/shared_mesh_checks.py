@@ -17,7 +17,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import make_shared_mesh_blend  # noqa: E402
-from phong_pipeline import metrics, render_blender, scene_data  # noqa: E402
+from phong_approx.blender import scene_data  # noqa: E402
+from phong_pipeline import metrics, render_blender  # noqa: E402
 
 out = Path(sys.argv[1])
 W, H = 48, 32

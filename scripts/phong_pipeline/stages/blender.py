@@ -7,8 +7,8 @@ several-method jobs), under the render contract, in the worker's bpy host — or
 pixels as a single-method render of that method, bit for bit). Shared by all methods of the scene:
 ``x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (per-light AOVs for the predicted error, see
 :mod:`phong_pipeline.aov_files`) and ``objid.exr`` (which object each pixel shows:
-:mod:`phong_pipeline.object_id`). The camera and light of a file without them come from
-:mod:`phong_pipeline.auto_frame` with the same ``auto_camera`` and ``aspect`` as its extraction.
+:mod:`phong_approx.blender.object_id`). The camera and light of a file without them come from
+:mod:`phong_approx.blender.auto_frame` with the same ``auto_camera`` and ``aspect`` as its extraction.
 """
 
 from __future__ import annotations
@@ -16,8 +16,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from phong_approx.core.untrusted import display_name
+
 from .. import aov_files
-from ..untrusted import display_name
 from . import TaskFailed, bpy_host, require, scratch, worker_name
 from .extract import frame_size, scene_meta
 

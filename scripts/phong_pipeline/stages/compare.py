@@ -2,7 +2,7 @@
 
 Per (scene, method, pass): OpenImageIO's comparison with p99 and fail_fraction
 (:func:`phong_pipeline.metrics.compare`); the coverage comparison (pixels where the renderers see
-different objects, :mod:`phong_pipeline.coverage`) and shading on the others; HDR-FLIP on the
+different objects, :mod:`phong_approx.core.coverage`) and shading on the others; HDR-FLIP on the
 linear beauty pass and LDR-FLIP on its sRGB version (the specular pass alone is not an image anyone
 looks at; ``--flip`` chooses); heatmaps at every gain; and the models' *predicted* error
 (:func:`phong_pipeline.metrics.prediction_record`): |Σᵢ Kᵢ·(S(xᵢ, n) − 2^xᵢ)| from every light's
@@ -86,7 +86,9 @@ def _max_by_n(n, err) -> dict:
 
 def _coverage(ref_img, test, ids: dict, shared: Path, same: dict | None, folder: Path) -> dict:
     """Coverage (pixels where the renderers see different objects) and shading on the others."""
-    from .. import coverage, metrics, render_povray
+    from phong_approx.core import coverage
+
+    from .. import metrics, render_povray
 
     if not (shared / "objid.exr").is_file():
         return {"coverage_note": "no object-id pass in the Blender render"}

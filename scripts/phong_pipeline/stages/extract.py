@@ -1,6 +1,6 @@
 """Stage 2, extract: a .blend (bytes) → its scene data (scene.json + arrays.npz, as bytes).
 
-Runs :func:`phong_pipeline.scene_data.extract` in the worker's bpy host: the file is opened without
+Runs :func:`phong_approx.blender.scene_data.extract` in the worker's bpy host: the file is opened without
 its UI and without running embedded scripts. Also the small, bpy-free facts the later stages need
 from scene data: the frame size of a run and the scene's phong exponents.
 """
@@ -10,7 +10,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ..untrusted import display_name
+from phong_approx.core.untrusted import display_name
+
 from . import TaskFailed, bpy_host, require, scratch, worker_name
 
 DATA_FILES = ("scene.json", "arrays.npz")
@@ -31,7 +32,7 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
     """``{"files": {scene.json, arrays.npz}, "warnings", "seconds"}`` of ``blend["files"]["scene.blend"]``.
 
     ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
-    without a camera or light is framed automatically (:mod:`phong_pipeline.auto_frame`) unless
+    without a camera or light is framed automatically (:mod:`phong_approx.blender.auto_frame`) unless
     ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
     """
     require("bpy", f"reading {display_name(source)}")
@@ -54,10 +55,10 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
 
 def load_data(data: dict) -> dict:
     """Scene data (with numpy arrays) from an extract result's files."""
-    from .. import scene_data
+    from phong_approx.core import scene_desc
 
     with scratch("pa-data-") as tmp:
-        return scene_data.load(write_files(data["files"], tmp))
+        return scene_desc.load(write_files(data["files"], tmp))
 
 
 def scene_meta(data: dict) -> dict:
@@ -80,8 +81,8 @@ def compare_facts(data: dict) -> dict:
 
 def frame_size(meta: dict, width: int, height: int | None) -> tuple[int, int]:
     """The run's render size: ``width`` × ``height``, or the scene's frame shape when height is None."""
-    from .. import scene_data
+    from phong_approx.core import scene_desc
 
     if height:
         return int(width), int(height)
-    return scene_data.frame_size(meta, width)
+    return scene_desc.frame_size(meta, width)

@@ -16,7 +16,7 @@ def material_warnings(mat, source: str) -> list[str]:
     """What the mapping of ``mat`` leaves out, for the user: no Principled BSDF (Emission, Diffuse,
     Glass… → the default Principled's finish), inputs fed by textures or nodes (their socket's own
     value is used)."""
-    from phong_approx.blender import materials
+    from . import materials
 
     if mat is None or source == "phong_approx":
         return []

@@ -6,7 +6,7 @@ materials are converted: every mesh-like object's ``pass_index`` becomes its id 
 "id" pass paints), each material gets an AOV Output "objid" fed by Object Info's Object Index, and
 the view layer gets the VALUE AOV "objid". Rendered with the contract's settings (1 sample at the
 pixel centre, no filter) a pixel holds exactly the id of the object hit, 0 where the ray misses;
-the stage writes it as ``objid.exr`` (one channel "ID"). :mod:`phong_pipeline.coverage` compares
+the stage writes it as ``objid.exr`` (one channel "ID"). :mod:`phong_approx.core.coverage` compares
 it with POV-Ray's. Kept apart from the shading AOVs so it changes nothing they compute.
 """
 
@@ -26,7 +26,7 @@ def object_ids() -> dict:
     """
     import bpy
 
-    from phong_pipeline.scene_data import MESH_TYPES
+    from .scene_data import MESH_TYPES
 
     names = sorted({o.name_full for o in bpy.data.objects if o.type in MESH_TYPES})
     return {n: min(i + 1, OBJECT_ID_MAX) for i, n in enumerate(names)}

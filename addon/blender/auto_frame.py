@@ -1,7 +1,7 @@
 """Files without a camera or without a usable light, framed as an asset preview would frame them.
 
 Asset files (food, props, plates) often have no camera and no light. Right after a file is opened,
-BOTH the extraction (:func:`phong_pipeline.scene_data.extract`) and the Blender stage
+BOTH the extraction (:func:`phong_approx.blender.scene_data.extract`) and the Blender stage
 (:func:`phong_pipeline.render_blender.render_job_bpy`) call :func:`prepare_file`, so the two
 renderers see the same camera and the same light (the function is deterministic: same file, same
 ``aspect``, same objects):
@@ -15,7 +15,7 @@ renderers see the same camera and the same light (the function is deterministic:
   "key light" of strength 1 from :data:`KEY_DIRECTION` (upper left, in front).
 
 Each is reported as a warning ("camera: automatic …", "light: automatic key light …"). With
-``auto=False`` a file without a camera raises :class:`~phong_pipeline.scene_data.SceneDataError`
+``auto=False`` a file without a camera raises :class:`~phong_approx.core.scene_desc.SceneDataError`
 instead (the run's ``--no-auto-camera``), and no light is added.
 
 :func:`fit_camera` is pure numpy (tested without Blender); the rest needs ``bpy``.
@@ -92,7 +92,7 @@ def renderable_corners(scene, view_layer) -> np.ndarray:
     """World-space bounding-box corners (N, 3) of the mesh-like objects a render shows."""
     import bpy
 
-    from phong_pipeline import scene_data
+    from . import scene_data
 
     visible = scene_data.render_visible_objects(view_layer)
     dg = bpy.context.evaluated_depsgraph_get()
@@ -119,7 +119,7 @@ def _add_camera(scene, view_layer, aspect: float) -> str:
     import bpy
     from mathutils import Matrix
 
-    from phong_pipeline import scene_data
+    from . import scene_data
 
     corners = renderable_corners(scene, view_layer)
     if len(corners) == 0:
@@ -155,7 +155,7 @@ def prepare_file(auto: bool = True, aspect: float | None = None) -> list[str]:
     """Give the open file's scene a camera and a light if it lacks them (module doc); warnings."""
     import bpy
 
-    from phong_pipeline import scene_data
+    from . import scene_data
 
     scene, vl = bpy.context.scene, bpy.context.view_layer
     warnings: list[str] = []

@@ -1,7 +1,7 @@
 """Geometry the renderers disagree on, measured as geometry: the coverage comparison. Pure numpy.
 
 Both renderers write which object each pixel-centre ray hits: Cycles the "objid" AOV
-(:mod:`phong_pipeline.object_id`, ``objid.exr``), POV-Ray the "id" pass (:mod:`phong_pipeline.export_pov`,
+(:mod:`phong_approx.blender.object_id`, ``objid.exr``), POV-Ray the "id" pass (:mod:`phong_approx.core.export_pov`,
 ``id.png``: id/65535 in 16 bits), 0 where the ray misses. Where they disagree — one hits and the
 other misses (the horizon of a huge ground plane beyond Blender's clip_end, which POV-Ray does not
 have; a grazing silhouette), or they hit different objects — the two images cannot be compared as

@@ -1,7 +1,7 @@
 """What Blender renders, as plain data: the exporter's and the comparison's single view of a scene.
 
 :func:`extract` opens a .blend (``load_ui=False``, embedded scripts NOT run), gives it a camera and a
-light if it lacks them (:mod:`phong_pipeline.auto_frame`), and reads, through the
+light if it lacks them (:mod:`phong_approx.blender.auto_frame`), and reads, through the
 *render* depsgraph (a tiny Python render engine receives it, so modifiers use their render settings,
 subdivision its render levels, and objects hidden for render are left out):
 
@@ -14,7 +14,7 @@ subdivision its render levels, and objects hidden for render are left out):
   (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
   own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
-  (:func:`phong_pipeline.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
+  (:func:`phong_approx.blender.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
 * ``materials``: Phong parameters per material (:func:`params_for_material`): Phong Approx materials
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
@@ -28,29 +28,34 @@ subdivision its render levels, and objects hidden for render are left out):
   does); ``render``: resolution, percentage and pixel aspect.
 
 Big arrays are kept as numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
-and :func:`load` reads them back. Missing or unreadable .blend → :class:`SceneDataError` naming it.
-Needs ``bpy`` (imported lazily; the rest of the pipeline imports this module without it).
+and :func:`load` reads them back (both in the bpy-free :mod:`phong_approx.core.scene_desc`, with the
+types, and re-exported here). Missing or unreadable .blend → :class:`SceneDataError` naming it.
+Needs ``bpy`` (imported lazily; the pipeline imports this module without it). Used by the comparison
+pipeline and by the extension's Compare with POV-Ray / POV-Ray export.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
-from .untrusted import display_name
+# the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
+from ..core.scene_desc import (  # noqa: F401
+    ARRAY_KEYS,
+    FORMAT_VERSION,
+    SceneDataError,
+    clip_warnings,
+    frame_size,
+    load,
+    save,
+)
+from ..core.untrusted import display_name
 
-FORMAT_VERSION = 1
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
-
-
-class SceneDataError(Exception):
-    """A scene that cannot be read or described (the message names the file/object)."""
 
 
 # --- Blender's console chatter -----------------------------------------------------------------
@@ -118,7 +123,7 @@ def params_for_material(mat) -> tuple[dict, str]:
     they have none (and for empty slots). The render stage converts user materials with exactly this
     function, so extraction and rendering agree.
     """
-    from phong_approx.blender import materials
+    from . import materials
 
     if materials.is_phong_material(mat):
         return _clean_params(materials.material_params(mat)), "phong_approx"
@@ -148,7 +153,7 @@ def light_record(obj) -> dict | None:
     Colour by ``phong_approx.blender.mapping.light_intensity`` (point: colour·energy/1000,
     sun: colour·energy), the same the node groups' drivers use.
     """
-    from phong_approx.blender import mapping
+    from . import mapping
 
     light = obj.data
     m = np.array(obj.matrix_world, dtype=np.float64)
@@ -312,7 +317,8 @@ def mesh_arrays(mesh, matrix) -> dict:
 
 
 def _collect(depsgraph, scene, source: str) -> dict:
-    from phong_pipeline import coverage, object_id, scene_warnings
+    from ..core import coverage
+    from . import object_id, scene_warnings
 
     warnings: list[str] = []
     if scene.camera is None:
@@ -396,22 +402,6 @@ def _collect(depsgraph, scene, source: str) -> dict:
     return data
 
 
-
-def clip_warnings(data: dict) -> list[str]:
-    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
-    cam = data["camera"]
-    m = np.asarray(cam["matrix"], dtype=np.float64)
-    fwd, loc = -m[:3, 2], m[:3, 3]
-    out = []
-    for o in data["objects"]:
-        depth = (np.asarray(o["vertices"]) - loc) @ fwd
-        if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
-            out.append(f"object {display_name(o['name'])} crosses camera {display_name(cam['name'])}'s clip range "
-                       f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
-                       "so the renders differ there")
-    return out
-
-
 _RESULT: dict = {}
 
 
@@ -467,11 +457,11 @@ def extract_current(source: str = "<current>") -> dict:
 def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None) -> dict:
     """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data.
 
-    A file without a camera or light gets them from :func:`phong_pipeline.auto_frame.prepare_file`
+    A file without a camera or light gets them from :func:`phong_approx.blender.auto_frame.prepare_file`
     (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
     ``warnings``. ``source``: how the data and messages name the file (default: its path).
     """
-    from phong_pipeline import auto_frame
+    from . import auto_frame
 
     source = str(Path(blend_path)) if source is None else source
     open_blend(blend_path)
@@ -484,47 +474,3 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     return data
 
 
-# --- persistence -----------------------------------------------------------------------------
-
-ARRAY_KEYS = ("vertices", "normals", "faces", "normal_indices", "material", "smooth")
-
-
-def save(data: dict, out_dir) -> Path:
-    """Write ``scene.json`` (everything but big arrays) and ``arrays.npz`` in ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {k: v for k, v in data.items() if k != "objects"}
-    meta["objects"] = []
-    arrays = {}
-    for i, o in enumerate(data["objects"]):
-        meta["objects"].append({k: v for k, v in o.items() if k not in ARRAY_KEYS})
-        for k in ARRAY_KEYS:
-            arrays[f"o{i}_{k}"] = np.asarray(o[k])
-    np.savez_compressed(out / "arrays.npz", **arrays)
-    (out / "scene.json").write_text(json.dumps(meta, indent=1))
-    return out
-
-
-def load(in_dir) -> dict:
-    d = Path(in_dir)
-    try:
-        meta = json.loads((d / "scene.json").read_text())
-        arrays = np.load(d / "arrays.npz")
-    except (OSError, ValueError) as e:
-        raise SceneDataError(f"{d}: cannot read scene data: {e}") from None
-    for i, o in enumerate(meta["objects"]):
-        for k in ARRAY_KEYS:
-            o[k] = arrays[f"o{i}_{k}"]
-    return meta
-
-
-# --- frame size ------------------------------------------------------------------------------
-
-def frame_size(data: dict, width: int | None = None) -> tuple[int, int]:
-    """(W, H) for a render ``width`` pixels wide keeping the scene's frame shape (resolution × %)."""
-    r = data["render"]
-    w0 = r["resolution_x"] * r["resolution_percentage"] / 100.0
-    h0 = r["resolution_y"] * r["resolution_percentage"] / 100.0
-    if width is None:
-        return max(1, round(w0)), max(1, round(h0))
-    return int(width), max(1, int(math.floor(width * h0 / w0 + 0.5)))

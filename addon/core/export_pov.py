@@ -1,9 +1,9 @@
-"""Scene data (:mod:`phong_pipeline.scene_data`) → POV-Ray 3.7 SDL + .ini. Pure Python, no bpy.
+"""Scene data (:mod:`phong_approx.blender.scene_data`) → POV-Ray 3.7 SDL + .ini. Pure Python, no bpy.
 
 :func:`write_pov` ``(scene_data, out_dir, pass_name, width, height, antialias=False)`` writes
 ``<pass>.pov``, ``<pass>.ini`` and ``<pass>.json`` (the scale S and the settings) into ``out_dir``, plus
 ``.povray/3.7/povray.conf`` (I/O confined to the folder when POV-Ray is run with ``HOME`` set to it, as
-:mod:`phong_pipeline.render_povray` does), and returns ``dict(pov=Path, ini=Path, scale=float)``.
+:mod:`phong_approx.core.povray_run` does), and returns ``dict(pov=Path, ini=Path, scale=float)``.
 The job runs with plain ``povray <pass>.ini`` from that folder.
 
 Conventions (see also ``povray/README.md``):
@@ -33,15 +33,15 @@ Conventions (see also ``povray/README.md``):
 * Scale: 16-bit PNG holds [0, 1]; S ≥ 1 is an upper bound of the pass's values
   (max over materials of ambient·max(pigment) + Σ lights max(colour)·(diffuse·max(pigment) + phong),
   or Σ max(colour)·phong for the specular pass). Every light and the ambient light are divided by S,
-  and :func:`phong_pipeline.render_povray.load_image` multiplies back.
+  and the reader (the pipeline's ``render_povray.load_image``, the extension's compare) multiplies back.
 * Untrusted input (:func:`check_scene`, run first): names reach the SDL only as one-line ``//``
-  comment bodies encoded by :func:`phong_pipeline.untrusted.sdl_comment`, never as identifiers or
+  comment bodies encoded by :func:`phong_approx.core.untrusted.sdl_comment`, never as identifiers or
   strings, so no name can add to or change the scene. A value that is not finite (camera, light,
   material, vertex, normal), a negative colour or finish value (POV-Ray's PNG cannot hold what it
   would give), a zero normal, an index out of range or a scale that overflows is an
   :class:`ExportError` naming the object; zero-area triangles (invisible in both renderers) and objects
   without triangles are left out; phong_size is clamped to N_MIN = 2^-10 as the node groups do.
-* Pass ``id`` (:data:`ID_PASS`, for :mod:`phong_pipeline.coverage`): each object one flat unlit
+* Pass ``id`` (:data:`ID_PASS`, for :mod:`phong_approx.core.coverage`): each object one flat unlit
   colour id/65535 (its ``object_id``), no lights, scale 1, so the 16-bit PNG decodes to exact ids.
 """
 
@@ -55,7 +55,7 @@ import numpy as np
 from .untrusted import display_name, sdl_comment
 
 PASSES = ("beauty", "specular")
-ID_PASS = "id"  # object ids for the coverage comparison (phong_pipeline.coverage), not a shading pass
+ID_PASS = "id"  # object ids for the coverage comparison (phong_approx.core.coverage), not a shading pass
 ID_SCALE = 65535.0  # the id pass stores id/ID_SCALE: 16-bit PNG, exact integers back
 ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
 # images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
@@ -197,7 +197,7 @@ def finish_sdl(m: dict, pass_name: str) -> str:
 
 def id_texture_sdl(object_id: int) -> str:
     """Flat colour id/65535 on all channels: ambient 1 under ambient_light 1, nothing else, no
-    lights, so the 16-bit PNG holds exactly ``object_id`` (decoded by phong_pipeline.coverage)."""
+    lights, so the 16-bit PNG holds exactly ``object_id`` (decoded by phong_approx.core.coverage)."""
     v = f"{int(object_id) / ID_SCALE:.12g}"
     return (f"texture {{ pigment {{ rgb <{v}, {v}, {v}> }} finish {{ ambient rgb <1, 1, 1> emission rgb <0, 0, 0> "
             f"diffuse 0 brilliance 1 phong 0 phong_size 1 specular 0 roughness {ROUGHNESS} metallic 0 "
@@ -374,7 +374,7 @@ def check_scene(scene_data: dict) -> None:
 # --- files -----------------------------------------------------------------------------------
 
 POVRAY_CONF = """; Written by phong-approx: POV-Ray's file I/O confined to this job folder.
-; Read when POV-Ray runs with HOME set to this folder (phong_pipeline.render_povray does).
+; Read when POV-Ray runs with HOME set to this folder (phong_approx.core.povray_run does).
 [File I/O Security]
 restricted
 [Shellout Security]

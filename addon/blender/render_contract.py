@@ -1,0 +1,229 @@
+"""The pipeline's Cycles render contract, in the extension: settings and materials of a render.
+
+Shared by the comparison pipeline (``phong_pipeline.render_blender``) and the extension's Compare
+with POV-Ray, so both render the same pixels from the same file: :func:`open_and_prepare` then
+:func:`apply_render_settings`.
+
+:func:`prepare_scene` ``(method_id, warnings)``: user materials that are not Phong Approx materials
+are replaced by Phong Approx ones built with ``materials.build_material`` from
+:func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
+material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
+warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
+then ``materials.set_method`` on all of them. It changes the open file: callers run it on a copy.
+
+:func:`apply_render_settings` ``(scene, width, height, antialias=False, output=None)``: Cycles CPU,
+1 sample, no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like
+POV-Ray without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film
+opaque, black world, 0 bounces, no clamping, no motion blur / depth of field / compositor /
+sequencer / Freestyle, lights invisible to the camera; view-layer AOVs "specular" (COLOR) and "x" (VALUE);
+multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 samples, 1.5 px filter.
+"""
+
+from __future__ import annotations
+
+MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+AA_SAMPLES = 64
+
+
+def _black_world():
+    import bpy
+
+    w = bpy.data.worlds.get("Phong Approx black") or bpy.data.worlds.new("Phong Approx black")
+    w.color = (0.0, 0.0, 0.0)
+    if w.node_tree is not None:  # worlds with nodes render their Background node
+        for n in w.node_tree.nodes:
+            if n.type == "BACKGROUND":
+                n.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+                n.inputs["Strength"].default_value = 0.0
+    return w
+
+
+def _ensure_aov(view_layer, name, kind):
+    aov = next((a for a in view_layer.aovs if a.name == name), None)
+    if aov is None:
+        aov = view_layer.aovs.add()
+        aov.name = name
+    aov.type = kind
+
+
+def apply_render_settings(scene, width, height, antialias=False, output=None, aovs=None):
+    """The contract's render settings on ``scene`` (module doc); ``aovs``: the view layer's AOVs as
+    (name, "COLOR" | "VALUE"), default the single-method render's "specular" and "x"."""
+    import bpy
+
+    r = scene.render
+    r.engine = "CYCLES"
+    cy = scene.cycles
+    cy.device = "CPU"
+    cy.samples = AA_SAMPLES if antialias else 1
+    cy.use_adaptive_sampling = False
+    cy.use_denoising = False
+    cy.seed = 0
+    cy.use_animated_seed = False
+    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
+                 "volume_bounces", "transparent_max_bounces"):
+        setattr(cy, attr, 0)
+    cy.sample_clamp_direct = 0.0
+    cy.sample_clamp_indirect = 0.0
+    cy.filter_width = 1.5 if antialias else 0.01
+    r.film_transparent = False
+    r.use_freestyle = False  # strokes are not part of the comparison (and POV-Ray has none)
+    r.use_motion_blur = False
+    r.use_border = False
+    r.use_compositing = False
+    r.use_sequencer = False
+    r.resolution_x, r.resolution_y, r.resolution_percentage = int(width), int(height), 100
+    r.use_single_layer = True
+    vs = scene.view_settings
+    vs.view_transform = "Standard"
+    vs.look = "None"
+    vs.exposure = 0.0
+    vs.gamma = 1.0
+    vs.use_curve_mapping = False
+    scene.world = _black_world()
+    if scene.camera is not None and scene.camera.type == "CAMERA":
+        scene.camera.data.dof.use_dof = False
+    for ob in scene.objects:
+        if ob.type == "LIGHT":
+            ob.visible_camera = False
+    vl = bpy.context.view_layer
+    for name, kind in aovs or (("specular", "COLOR"), ("x", "VALUE")):
+        _ensure_aov(vl, name, kind)
+    if output is not None:
+        ims = r.image_settings
+        if hasattr(ims, "media_type"):  # Blender 5.0: choose the media type before the format
+            ims.media_type = "MULTI_LAYER_IMAGE"
+        ims.file_format = "OPEN_EXR_MULTILAYER"
+        ims.color_depth = "32"
+        ims.exr_codec = "ZIP"
+        r.use_file_extension = False
+        r.filepath = str(output)
+
+
+def _rendered_objects(scene) -> list:
+    """scene.objects and the originals of every instance the depsgraph makes (instanced collections,
+    particles, geometry nodes): extraction walks those instances, so Cycles must see them converted."""
+    import bpy
+
+    out = {ob.as_pointer(): ob for ob in scene.objects}
+    for inst in bpy.context.evaluated_depsgraph_get().object_instances:
+        ob = inst.object.original
+        if inst.is_instance and ob.as_pointer() not in out:
+            out[ob.as_pointer()] = ob
+    return list(out.values())
+
+
+def _convert_materials(warnings: list, make) -> list:
+    """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
+    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
+    materials now in use. Each source material is converted once (keyed by its name)."""
+    import bpy
+
+    from . import scene_data
+
+    lights = scene_data.supported_lights(bpy.context.scene, warnings)
+    converted: dict = {}
+    made: dict = {}  # pointer → a material this conversion produced
+
+    def convert(mat):
+        # objects sharing a mesh share its DATA slots: the second one already shows the converted
+        # material, which must stay (converting it again gave the default Principled's finish)
+        if mat is not None and mat.as_pointer() in made:
+            return mat
+        key = None if mat is None else mat.name
+        if key not in converted:
+            converted[key] = make(mat, lights)
+            made[converted[key].as_pointer()] = converted[key]
+        return converted[key]
+
+    for ob in _rendered_objects(bpy.context.scene):
+        if ob.type not in MESH_TYPES or ob.data is None:
+            continue
+        if len(ob.material_slots) == 0:
+            ob.data.materials.append(convert(None))
+            continue
+        for slot in ob.material_slots:
+            new = convert(slot.material)
+            if slot.material is not new:
+                slot.material = new
+    return list({m.name: m for m in converted.values()}.values())
+
+
+def _same_lights(mat, lights) -> list | None:
+    """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
+    from . import materials
+
+    own = [o for o in materials.material_lights(mat) if o is not None]
+    return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
+
+
+def prepare_scene(method_id: str, warnings: list) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+    from . import materials, scene_data
+
+    def make(mat, lights):
+        def build(name, params):
+            p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+
+        if materials.is_phong_material(mat):
+            return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
+        params, _src = scene_data.params_for_material(mat)
+        return build("PA:" + ("<default>" if mat is None else mat.name), params)
+
+    used = _convert_materials(warnings, make)
+    for mat in used:
+        materials.set_method(mat, method_id)
+    return used
+
+
+def prepare_comparison(method_ids: list, warnings: list) -> list:
+    """Comparison materials (:mod:`comparison`) for ``method_ids`` on everything the
+    scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
+    uses, so each method's pixels are those of its single-method render."""
+    import bpy
+
+    from . import comparison, materials, scene_data
+
+    def fresh(base):  # never rebuild a user's material that happens to have our name
+        name, k = base, 0
+        while name in bpy.data.materials:
+            k += 1
+            name = f"{base}.{k:03d}"
+        return name
+
+    def make(mat, lights):
+        order = lights
+        if materials.is_phong_material(mat):
+            params = materials.material_params(mat)
+            order = _same_lights(mat, lights) or lights
+        else:
+            params, _src = scene_data.params_for_material(mat)
+        p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
+        name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
+        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
+
+    return _convert_materials(warnings, make)
+
+
+def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None):
+    """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
+    same arguments), convert its materials (:func:`prepare_scene` for one method id, or
+    :func:`prepare_comparison` for a list of them) and add the object-ID pass; returns
+    (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
+    import bpy
+
+    from . import auto_frame, object_id, scene_data
+
+    scene_data.open_blend(blend)
+    scene = bpy.context.scene
+    try:  # the same automatic camera/light as the extraction (same file, same arguments)
+        warnings = auto_frame.prepare_file(auto_camera, aspect)
+    except scene_data.SceneDataError as e:
+        raise scene_data.SceneDataError(f"{blend}: {e}") from None
+    if isinstance(method_id, list | tuple):
+        mats = prepare_comparison(list(method_id), warnings)
+    else:
+        mats = prepare_scene(method_id, warnings)
+    object_id.add_pass(mats, bpy.context.view_layer)
+    return scene, warnings, mats
