@@ -4,6 +4,8 @@ Blender batch (in-process and through a Blender command line, one process per ba
 from __future__ import annotations
 
 import json
+import time
+from pathlib import Path
 
 import pytest
 from phong_approx.core import export_pov
@@ -55,11 +57,29 @@ def test_povray_job_is_confined_to_its_folder(tmp_path):
     assert r["ok"] and r["image"].parent == job["pov"].parent
 
 
+def _running_in(folder) -> list:
+    """Processes whose command line names ``folder`` (a POV-Ray job's sandbox binds it)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and str(folder) in (d / "cmdline").read_bytes().decode(errors="replace"):
+                out.append(int(d.name))
+        except OSError:
+            pass
+    return out
+
+
 def test_time_limit_and_missing_job(tmp_path):
     data = synthetic.quad_scene()
     job = export_pov.write_pov(data, tmp_path, "specular", 64, 64)
     r = render_povray.render(job["ini"], timeout_s=0.001)
     assert not r["ok"] and "time limit" in r["message"]
+    # nothing of the job is left running: neither POV-Ray nor its sandbox (bwrap's inner process
+    # outlived a kill of the outer one and rendered on, orphaned, before the whole group was killed)
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and _running_in(tmp_path):
+        time.sleep(0.1)
+    assert not _running_in(tmp_path)
     r = render_povray.render(tmp_path / "nothing.ini")
     assert not r["ok"] and "does not exist" in r["message"]
 

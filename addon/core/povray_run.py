@@ -22,6 +22,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -144,8 +145,11 @@ class PovrayJob:
         self.res["confined"] = bool(sandbox)
         self._log = open(self.res["log"], "w+b")
         self.t0 = time.perf_counter()
+        # its own process group: a kill must reach bubblewrap's inner process and POV-Ray too (killed
+        # early, the outer bwrap alone left the inner one blocked, orphaned, for good)
         self.proc = subprocess.Popen([*sandbox, exe, self.ini.name], cwd=self.job, env=env,
-                                     stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                                     stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     start_new_session=True)
 
     def _finish(self, message: str, ok: bool = False) -> dict:
         self.res.update(ok=ok, message=message, image=self.image if ok else None)
@@ -159,11 +163,17 @@ class PovrayJob:
         self._log.close()
         return out
 
+    def _kill_group(self) -> None:
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:  # already gone
+            pass
+        self.proc.wait()
+
     def kill(self) -> None:
         """Stop POV-Ray (and its sandbox) now; the job fails and its image, if any, is removed."""
         if self.proc is not None and not self.done:
-            self.proc.kill()
-            self.proc.wait()
+            self._kill_group()
             self._output()
             if self.image.exists():
                 self.image.unlink()
@@ -177,8 +187,7 @@ class PovrayJob:
         if rc is None:
             if self.res["seconds"] <= self.timeout_s:
                 return None
-            self.proc.kill()
-            self.proc.wait()
+            self._kill_group()
             self._output()
             return self._finish(f"scene {self.scene}: POV-Ray exceeded the time limit of {self.timeout_s:g} s "
                                 f"({self.ini})")
