@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from phong_approx.core.untrusted import display_name
+
 from . import cache, config, metrics
 from . import plan as plan_mod
 from . import results as res_mod
@@ -52,7 +54,7 @@ class Run:
         try:
             node.manifest = self.store.put(node.kind, node.key, files, meta)
         except OSError as e:
-            raise _disk_error(e, f"the cache entry {node.kind}/{node.key[:12]} of {node.scene!r}") from None
+            raise _disk_error(e, f"the cache entry {node.kind}/{node.key[:12]} of {display_name(node.scene)}") from None
 
     def on_done(self, spec, result, error):
         t = self.transfer.setdefault(spec.stage, {"tasks": 0, "result_bytes": 0})
