@@ -9,7 +9,7 @@ A material made by :func:`build_comparison_material` (node names are part of the
 * the parameter nodes of the artist material (``PA Pigment``, ``PA Ambient``, ``PA Diffuse``,
   ``PA Phong``, ``PA Phong Size``);
 * per light *i*: ``PA Terms i``, the group ``"Phong Approx Light Terms"`` (the light's geometry,
-  ambient + diffuse, the gate and K; ``nodes.ensure_light_terms_group``), driven by the light as
+  ambient + diffuse, the gate and K; ``ensure_light_terms_group``), driven by the light as
   the artist material's groups are (``materials._drive_light``); ambient goes to light 0 only;
 * ``PA Compare``: the group of :func:`ensure_compare_group`, one per (methods, number of lights),
   shared by every comparison material of the file. For each method *m* and light *i* it runs the
@@ -39,7 +39,57 @@ PROP_METHODS = "phong_approx_methods"
 COMPARISON_VERSION = 1
 TERMS_NODE, COMPARE_NODE = "PA Terms {}", "PA Compare"
 COMPARE_PREFIX = "Phong Approx Compare: "
-_FLOAT, _COLOR = "NodeSocketFloat", "NodeSocketColor"
+_FLOAT, _COLOR, _VECTOR = nodes._FLOAT, nodes._COLOR, nodes._VECTOR
+
+
+# --- the method-free part of one light (nodes' builders, used by the comparison only) ----------
+
+LIGHT_TERMS_INTERFACE = (
+    ("INPUT", "Pigment", _COLOR, (0.8, 0.8, 0.8, 1.0)),
+    ("INPUT", "Ambient", _FLOAT, 0.1),
+    ("INPUT", "Diffuse", _FLOAT, 0.6),
+    ("INPUT", "Phong", _FLOAT, 1.0),
+    ("INPUT", "Light Type", _FLOAT, 0.0),
+    ("INPUT", "Light Vector", _VECTOR, (0.0, 0.0, 10.0)),
+    ("INPUT", "Light Color", _COLOR, (1.0, 1.0, 1.0, 1.0)),
+    ("OUTPUT", "Cos", _FLOAT, None),
+    ("OUTPUT", "Lit", _FLOAT, None),
+    ("OUTPUT", "Base", _COLOR, None),
+    ("OUTPUT", "Light Color", _COLOR, None),
+    ("OUTPUT", "K", _COLOR, None),
+)
+LIGHT_TERMS_GROUP = "Phong Approx Light Terms"
+
+
+def _build_light_terms(tree, _method):
+    """Everything of eq. (1) for one light that does not depend on the method (comparison render)."""
+    gin, gout = nodes._io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = nodes._Builder(tree)
+    cos, nl0, lit = nodes._light_geometry(b, gin.outputs["Light Type"], gin.outputs["Light Vector"])
+    amb, dif = nodes._ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
+                                      gin.outputs["Light Color"], nl0)
+    c1 = b.vmath("ADD", amb, dif, label="ambient + diffuse")
+    # K = light·(phong·lit): the weight of S in the specular term, gated as the term is
+    pl = b.math("MULTIPLY", gin.outputs["Phong"], lit, label="phong·lit")
+    k = b.vmath("SCALE", gin.outputs["Light Color"], pl, label="K")
+    b.link(cos, gout.inputs["Cos"])
+    b.link(lit, gout.inputs["Lit"])
+    b.link(c1, gout.inputs["Base"])
+    b.link(gin.outputs["Light Color"], gout.inputs["Light Color"])
+    b.link(k, gout.inputs["K"])
+    gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+def ensure_light_terms_group() -> bpy.types.ShaderNodeTree:
+    """``"Phong Approx Light Terms"``: one light's method-free part of eq. (1) (comparison render).
+
+    Inputs as the Phong group's minus Phong Size; outputs Cos (R·L), Lit (1, or 0 when the light
+    is behind the surface), Base (ambient·pigment + light·diffuse·pigment·max(N·L, 0)), Light
+    Color (passed through) and K = light·(phong·Lit), so that Base + ``nodes.specular_term`` of a
+    method's S equals the Phong group's Color operation for operation.
+    """
+    return nodes._ensure(LIGHT_TERMS_GROUP, "light-terms", None, LIGHT_TERMS_INTERFACE, _build_light_terms)
 
 
 def is_comparison_material(material) -> bool:
@@ -141,7 +191,7 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
         models.get(m)
     lights = materials.usable_lights(light_objects, warn)
     compare_tree = ensure_compare_group(methods, len(lights))
-    terms_tree = nodes.ensure_light_terms_group()
+    terms_tree = ensure_light_terms_group()
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     if mat.node_tree is None:
         mat.use_nodes = True

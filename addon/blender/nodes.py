@@ -104,21 +104,6 @@ PHONG_INTERFACE = (
     ("OUTPUT", "Specular", _COLOR, None),
     ("OUTPUT", "X", _FLOAT, None),
 )
-LIGHT_TERMS_INTERFACE = (
-    ("INPUT", "Pigment", _COLOR, (0.8, 0.8, 0.8, 1.0)),
-    ("INPUT", "Ambient", _FLOAT, 0.1),
-    ("INPUT", "Diffuse", _FLOAT, 0.6),
-    ("INPUT", "Phong", _FLOAT, 1.0),
-    ("INPUT", "Light Type", _FLOAT, 0.0),
-    ("INPUT", "Light Vector", _VECTOR, (0.0, 0.0, 10.0)),
-    ("INPUT", "Light Color", _COLOR, (1.0, 1.0, 1.0, 1.0)),
-    ("OUTPUT", "Cos", _FLOAT, None),
-    ("OUTPUT", "Lit", _FLOAT, None),
-    ("OUTPUT", "Base", _COLOR, None),
-    ("OUTPUT", "Light Color", _COLOR, None),
-    ("OUTPUT", "K", _COLOR, None),
-)
-LIGHT_TERMS_GROUP = "Phong Approx Light Terms"
 
 
 # --- names and versions (plain functions) --------------------------------------------------
@@ -439,26 +424,6 @@ def _build_phong(tree, method):
     gout.location = (180.0 * (b.col + 1), 0.0)
 
 
-def _build_light_terms(tree, _method):
-    """Everything of eq. (1) for one light that does not depend on the method (comparison render)."""
-    gin, gout = _io_nodes(tree)
-    gin.location = (-300.0, 0.0)
-    b = _Builder(tree)
-    cos, nl0, lit = _light_geometry(b, gin.outputs["Light Type"], gin.outputs["Light Vector"])
-    amb, dif = _ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
-                                gin.outputs["Light Color"], nl0)
-    c1 = b.vmath("ADD", amb, dif, label="ambient + diffuse")
-    # K = light·(phong·lit): the weight of S in the specular term, gated as the term is
-    pl = b.math("MULTIPLY", gin.outputs["Phong"], lit, label="phong·lit")
-    k = b.vmath("SCALE", gin.outputs["Light Color"], pl, label="K")
-    b.link(cos, gout.inputs["Cos"])
-    b.link(lit, gout.inputs["Lit"])
-    b.link(c1, gout.inputs["Base"])
-    b.link(gin.outputs["Light Color"], gout.inputs["Light Color"])
-    b.link(k, gout.inputs["K"])
-    gout.location = (180.0 * (b.col + 1), 0.0)
-
-
 # --- the contract ---------------------------------------------------------------------------
 
 def ensure_specular_group(method_id: str) -> bpy.types.ShaderNodeTree:
@@ -480,17 +445,6 @@ def ensure_phong_group(method_id: str) -> bpy.types.ShaderNodeTree:
     """``"Phong Approx: <id>"``: POV-Ray's finish for one light (eq. (1) with the method's S)."""
     method = models.get(method_id)
     return _ensure(phong_group_name(method_id), "phong", method, PHONG_INTERFACE, _build_phong)
-
-
-def ensure_light_terms_group() -> bpy.types.ShaderNodeTree:
-    """``"Phong Approx Light Terms"``: one light's method-free part of eq. (1) (comparison render).
-
-    Inputs as the Phong group's minus Phong Size; outputs Cos (R·L), Lit (1, or 0 when the light
-    is behind the surface), Base (ambient·pigment + light·diffuse·pigment·max(N·L, 0)), Light
-    Color (passed through) and K = light·(phong·Lit), so that Base + :func:`specular_term` of a
-    method's S equals the Phong group's Color operation for operation.
-    """
-    return _ensure(LIGHT_TERMS_GROUP, "light-terms", None, LIGHT_TERMS_INTERFACE, _build_light_terms)
 
 
 def upgrade_groups() -> list[str]:
