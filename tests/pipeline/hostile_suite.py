@@ -38,16 +38,12 @@ def build(out: Path, names: dict) -> None:
 
     import bmesh
     import bpy
-    from mathutils import Vector
+    from blendkit import aim, principled
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     scene.name = names["scene"]
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 160, 120, 100
-
-    def aim(ob, target):
-        ob.rotation_mode = "QUATERNION"
-        ob.rotation_quaternion = (Vector(target) - ob.location).to_track_quat("-Z", "Y")
 
     def mesh(name, make, loc, smooth, mat):
         me = bpy.data.meshes.new("mesh")
@@ -62,14 +58,6 @@ def build(out: Path, names: dict) -> None:
         ob.location = loc
         me.materials.append(mat)
         return ob
-
-    def principled(name, colour, rough):
-        m = bpy.data.materials.new(name)
-        m.use_nodes = True
-        node = next(n for n in m.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-        node.inputs["Base Color"].default_value = (*colour, 1.0)
-        node.inputs["Roughness"].default_value = rough
-        return m
 
     cam = bpy.data.objects.new(names["camera"], bpy.data.cameras.new("cam"))
     scene.collection.objects.link(cam)

@@ -20,19 +20,12 @@ WIDTH = 64
 def build(path):
     import bmesh
     import bpy
+    from blendkit import principled
     from mathutils import Vector
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 160, 100, 100
-
-    def principled(name, colour, rough):
-        m = bpy.data.materials.new(name)
-        m.use_nodes = True
-        node = next(n for n in m.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-        node.inputs["Base Color"].default_value = (*colour, 1.0)
-        node.inputs["Roughness"].default_value = rough
-        return m
 
     def mesh(name, make, loc, smooth, mat, collection):
         me = bpy.data.meshes.new(name)

@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 import bpy
-from mathutils import Vector
+from blendkit import aim, principled
 
 KINDS = ("freestyle", "multi-material", "hidden-layer", "no-camera", "huge-plane", "near-threshold",
          "near-threshold-bright")
@@ -37,11 +37,6 @@ def reset(res=(160, 90)):
 def link(ob, coll=None):
     (coll or bpy.context.scene.collection).objects.link(ob)
     return ob
-
-
-def aim(ob, target):
-    ob.rotation_mode = "QUATERNION"
-    ob.rotation_quaternion = (Vector(target) - ob.location).to_track_quat("-Z", "Y")
 
 
 def camera(location, target, ortho_scale=None, clip_end=100.0):
@@ -63,15 +58,6 @@ def light(name, kind, energy, location, target=(0, 0, 0), coll=None):
     ob.location = location
     aim(ob, target)
     return ob
-
-
-def principled(name, colour, roughness=0.4):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    node = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-    node.inputs["Base Color"].default_value = (*colour, 1.0)
-    node.inputs["Roughness"].default_value = roughness
-    return mat
 
 
 def emission(name, colour):

@@ -9,21 +9,7 @@ keep that order: it is the order of its sums).
 import sys
 
 import bpy
-from mathutils import Vector
-
-
-def aim(ob, target):
-    ob.rotation_mode = "QUATERNION"
-    ob.rotation_quaternion = (Vector(target) - ob.location).to_track_quat("-Z", "Y")
-
-
-def principled(name, colour, roughness):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    node = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-    node.inputs["Base Color"].default_value = (*colour, 1.0)
-    node.inputs["Roughness"].default_value = roughness
-    return mat
+from blendkit import aim, principled
 
 
 def main(out):

@@ -12,6 +12,7 @@ import math
 import sys
 
 import bpy
+from blendkit import aim, principled
 from mathutils import Vector
 
 
@@ -29,20 +30,6 @@ def mesh_object(name, make, location, smooth):
     bpy.context.scene.collection.objects.link(ob)
     ob.location = location
     return ob
-
-
-def principled(name, colour, roughness):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    node = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
-    node.inputs["Base Color"].default_value = (*colour, 1.0)
-    node.inputs["Roughness"].default_value = roughness
-    return mat
-
-
-def aim(ob, target):
-    ob.rotation_mode = "QUATERNION"
-    ob.rotation_quaternion = (Vector(target) - ob.location).to_track_quat("-Z", "Y")
 
 
 def main(out):

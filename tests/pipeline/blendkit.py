@@ -1,0 +1,24 @@
+"""Small helpers shared by the scripts that build test .blend files (run in a bpy child, imported
+as ``blendkit`` from this folder): a Principled material and aiming an object at a point."""
+
+from __future__ import annotations
+
+
+def principled(name, colour, roughness=0.4):
+    """A new Principled BSDF material with this base colour (RGB) and roughness."""
+    import bpy
+
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    node = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+    node.inputs["Base Color"].default_value = (*colour, 1.0)
+    node.inputs["Roughness"].default_value = roughness
+    return mat
+
+
+def aim(ob, target):
+    """Point a camera or light (its −Z, up +Y) at ``target``."""
+    from mathutils import Vector
+
+    ob.rotation_mode = "QUATERNION"
+    ob.rotation_quaternion = (Vector(target) - ob.location).to_track_quat("-Z", "Y")
