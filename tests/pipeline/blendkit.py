@@ -1,5 +1,6 @@
 """Small helpers shared by the scripts that build test .blend files (run in a bpy child, imported
-as ``blendkit`` from this folder): a Principled material and aiming an object at a point."""
+as ``blendkit`` from this folder): a Principled material, aiming an object at a point, and a mesh
+object built with bmesh."""
 
 from __future__ import annotations
 
@@ -22,3 +23,25 @@ def aim(ob, target):
 
     ob.rotation_mode = "QUATERNION"
     ob.rotation_quaternion = (Vector(target) - ob.location).to_track_quat("-Z", "Y")
+
+
+def mesh_object(name, make, location=(0.0, 0.0, 0.0), smooth=True, material=None, collection=None,
+                mesh_name=None):
+    """An object of a new mesh that ``make(bm)`` fills (bmesh), shaded smooth or flat, with
+    ``material`` in its one slot, linked to ``collection`` (default: the scene's)."""
+    import bmesh  # after bpy
+    import bpy
+
+    me = bpy.data.meshes.new(mesh_name or name)
+    bm = bmesh.new()
+    make(bm)
+    bm.to_mesh(me)
+    bm.free()
+    for p in me.polygons:
+        p.use_smooth = smooth
+    if material is not None:
+        me.materials.append(material)
+    ob = bpy.data.objects.new(name, me)
+    (collection or bpy.context.scene.collection).objects.link(ob)
+    ob.location = location
+    return ob

@@ -38,7 +38,7 @@ def build(out: Path, names: dict) -> None:
 
     import bmesh
     import bpy
-    from blendkit import aim, principled
+    from blendkit import aim, mesh_object, principled
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -46,18 +46,7 @@ def build(out: Path, names: dict) -> None:
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 160, 120, 100
 
     def mesh(name, make, loc, smooth, mat):
-        me = bpy.data.meshes.new("mesh")
-        bm = bmesh.new()
-        make(bm)
-        bm.to_mesh(me)
-        bm.free()
-        for p in me.polygons:
-            p.use_smooth = smooth
-        ob = bpy.data.objects.new(name, me)
-        scene.collection.objects.link(ob)
-        ob.location = loc
-        me.materials.append(mat)
-        return ob
+        return mesh_object(name, make, loc, smooth, mat, mesh_name="mesh")
 
     cam = bpy.data.objects.new(names["camera"], bpy.data.cameras.new("cam"))
     scene.collection.objects.link(cam)

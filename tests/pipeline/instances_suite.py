@@ -20,7 +20,7 @@ WIDTH = 64
 def build(path):
     import bmesh
     import bpy
-    from blendkit import principled
+    from blendkit import mesh_object, principled
     from mathutils import Vector
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -28,18 +28,7 @@ def build(path):
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 160, 100, 100
 
     def mesh(name, make, loc, smooth, mat, collection):
-        me = bpy.data.meshes.new(name)
-        bm = bmesh.new()
-        make(bm)
-        bm.to_mesh(me)
-        bm.free()
-        for p in me.polygons:
-            p.use_smooth = smooth
-        me.materials.append(mat)
-        ob = bpy.data.objects.new(name, me)
-        ob.location = loc
-        collection.objects.link(ob)
-        return ob
+        return mesh_object(name, make, loc, smooth, mat, collection)
 
     props = bpy.data.collections.new("Props")  # not linked to the scene: only instanced
     mesh("Ball", lambda bm: bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=0.7),

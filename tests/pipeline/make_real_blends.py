@@ -22,6 +22,7 @@ from pathlib import Path
 
 import bpy
 from blendkit import aim, principled
+from blendkit import mesh_object as _mesh_object
 
 KINDS = ("freestyle", "multi-material", "hidden-layer", "no-camera", "huge-plane", "near-threshold",
          "near-threshold-bright")
@@ -73,18 +74,7 @@ def emission(name, colour):
 
 
 def mesh(name, make, location=(0, 0, 0), smooth=True, coll=None):
-    import bmesh
-
-    me = bpy.data.meshes.new(name)
-    bm = bmesh.new()
-    make(bm)
-    bm.to_mesh(me)
-    bm.free()
-    for p in me.polygons:
-        p.use_smooth = smooth
-    ob = link(bpy.data.objects.new(name, me), coll)
-    ob.location = location
-    return ob
+    return _mesh_object(name, make, location, smooth, collection=coll)
 
 
 def sphere(name, location, radius=1.0, smooth=True, coll=None):

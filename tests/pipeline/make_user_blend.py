@@ -12,24 +12,8 @@ import math
 import sys
 
 import bpy
-from blendkit import aim, principled
+from blendkit import aim, mesh_object, principled
 from mathutils import Vector
-
-
-def mesh_object(name, make, location, smooth):
-    import bmesh  # after bpy
-
-    me = bpy.data.meshes.new(name)
-    bm = bmesh.new()
-    make(bm)
-    bm.to_mesh(me)
-    bm.free()
-    for p in me.polygons:
-        p.use_smooth = smooth
-    ob = bpy.data.objects.new(name, me)
-    bpy.context.scene.collection.objects.link(ob)
-    ob.location = location
-    return ob
 
 
 def main(out):
