@@ -44,13 +44,13 @@ fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r requirements.lock
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 
-# our FLIP kernel (scripts/phong_pipeline/flipcore.c), built now rather than by the first comparison
+# our FLIP kernel (scripts/phong_pipeline/compare/flipcore.c), built now rather than by the first comparison
 # and checked against flip_evaluator; should either fail, FLIP is computed by flip_evaluator itself
 if ! command -v cc >/dev/null 2>&1; then  # optional: without a compiler FLIP is flip_evaluator's own
   if [ "$(id -u)" = 0 ]; then apt_install cc gcc "to build the FLIP kernel"
   else echo "note: no C compiler: FLIP will run through flip_evaluator (slower; sudo apt-get install gcc)" >&2; fi
 fi
-"$VENV/bin/python" -c 'from phong_pipeline import flip_fast as f; why = f.why_not()  # builds, loads, checks
+"$VENV/bin/python" -c 'from phong_pipeline.compare import flip_kernel as f; why = f.why_not()  # builds, loads, checks
 print("setup: FLIP kernel " + ("built and checked" if not why else "not used (FLIP via flip_evaluator): " + why))' >&2 \
   || echo "setup: the FLIP kernel could not be built; FLIP is computed by flip_evaluator" >&2
 

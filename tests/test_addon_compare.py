@@ -17,7 +17,8 @@ import pytest
 from addon_helpers import ROOT, run_scenario
 from phong_approx.blender import mapping
 from phong_approx.core import compare_metrics
-from phong_pipeline import metrics, render_povray
+from phong_pipeline.compare import metrics
+from phong_pipeline.workers import povray
 
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
@@ -148,9 +149,9 @@ def test_export_is_a_job_povray_renders(version, tmp_path_factory, addon_zip):
             ".povray/3.7/povray.conf"} <= set(f["export"])
     folder = out / "export" / "shot_povray"
     assert str(folder.resolve()) in (folder / ".povray" / "3.7" / "povray.conf").read_text()
-    r = render_povray.render(folder / "beauty.ini")
+    r = povray.render(folder / "beauty.ini")
     assert r["ok"], r["message"]
-    img = render_povray.load_image(r["image"])
+    img = povray.load_image(r["image"])
     assert img.shape == (SIZE[1], SIZE[0], 3)
     # the same picture the comparison's POV-Ray image holds
     assert np.abs(img - np.load(out / "povray.npy")).max() <= 1e-6

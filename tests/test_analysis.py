@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 from phong_approx.core import models
-from phong_pipeline import analysis, cmd_models
+from phong_pipeline.commands import models as cmd_models
+from phong_pipeline.study import analysis
 from scipy.optimize import brentq
 from scipy.special import lambertw
 

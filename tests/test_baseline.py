@@ -8,7 +8,7 @@ Issue 4: mean absolute difference ≤ 1e-4 and fraction of pixels with any chann
 from __future__ import annotations
 
 import pytest
-from phong_pipeline import scenes
+from phong_pipeline.workers import scenes
 
 from tests.pipeline import suite
 

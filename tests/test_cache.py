@@ -4,7 +4,7 @@ import dataclasses
 import json
 
 from phong_approx.core import models
-from phong_pipeline import cache
+from phong_pipeline.client import cache
 
 
 def test_method_fingerprint_follows_definition_not_name():

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from phong_pipeline import plan
+from phong_pipeline.client import plan
 from phong_pipeline.stages import compare
 
 from tests.run import report_fixture

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 from phong_approx.core import models
-from phong_pipeline import analysis, report
+from phong_pipeline.client import report
+from phong_pipeline.study import analysis
 
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"

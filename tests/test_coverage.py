@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from phong_approx.blender import auto_frame
 from phong_approx.core import coverage, export_pov
-from phong_pipeline import render_povray
+from phong_pipeline.workers import povray
 
 from tests.pipeline import synthetic
 
@@ -96,9 +96,9 @@ def test_povray_id_pass_holds_exact_ids(tmp_path):
     assert job["scale"] == 1.0
     sdl = job["pov"].read_text()
     assert "light_source" not in sdl and "texture_list" not in sdl
-    r = render_povray.render(job["ini"], pass_name=export_pov.ID_PASS)
+    r = povray.render(job["ini"], pass_name=export_pov.ID_PASS)
     assert r["ok"], r["message"]
-    ids = coverage.decode_ids(render_povray.load_image(r["image"]), coverage.ID_SCALE)
+    ids = coverage.decode_ids(povray.load_image(r["image"]), coverage.ID_SCALE)
     org, dirs = export_pov.pixel_rays(data["camera"], 40, 30)
     _val, inside = synthetic.analytic(data, org, dirs)
     assert set(np.unique(ids)) == {0, 12345}
@@ -131,7 +131,7 @@ def test_merge_exposures_keeps_clipped_pixels_from_the_base(tmp_path):
     s = bright["scale"]
     hi = np.array([[[0.2, 0.2, 0.2], [3.0 * s, 0.1, 0.1]]], np.float32)
     lo = np.array([[[0.2001, 0.2001, 0.2001], [s, 0.1001, 0.1001]]], np.float32)  # second pixel clipped
-    m = render_povray.merge_exposures(hi, lo, s)
+    m = povray.merge_exposures(hi, lo, s)
     assert m[0, 0].tolist() == pytest.approx(lo[0, 0].tolist()) and m[0, 1].tolist() == pytest.approx(hi[0, 1].tolist())
     with pytest.raises(ValueError):
         export_pov.write_pov(data, tmp_path, export_pov.ID_PASS, 8, 8, exposure=2)
@@ -144,4 +144,4 @@ def test_quantisation_floor_is_what_rounding_adds():
     v = rng.uniform(0, s, (64, 64, 3))
     v[:16] = 0.0  # a black quarter: exact
     q = np.round(v / s * 65535) / 65535 * s
-    assert np.mean(np.abs(q - v)) == pytest.approx(render_povray.quantisation_floor(v, s), rel=0.03)
+    assert np.mean(np.abs(q - v)) == pytest.approx(povray.quantisation_floor(v, s), rel=0.03)

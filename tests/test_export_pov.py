@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from phong_approx.core import export_pov
-from phong_pipeline import render_povray
+from phong_pipeline.workers import povray
 
 from tests.pipeline import suite, synthetic
 
 
 def _render(data, tmp_path, pass_name, w, h):
     job = export_pov.write_pov(data, tmp_path, pass_name, w, h)
-    r = render_povray.render(job["ini"], pass_name=pass_name)
+    r = povray.render(job["ini"], pass_name=pass_name)
     assert r["ok"], r["message"]
-    return job, render_povray.load_image(r["image"])
+    return job, povray.load_image(r["image"])
 
 
 def test_pixel_rays_match_blenders_own_projection():

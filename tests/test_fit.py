@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from phong_approx.core import models
-from phong_pipeline import fit
+from phong_pipeline.study import fit
 
 # Reproduction tolerance: knots are shipped rounded to 4 decimals, so one unit there; coefficients
 # within 1e-4 (a one-unit knot shift moves them by about that much). The run is deterministic, so on

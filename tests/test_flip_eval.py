@@ -1,4 +1,4 @@
-"""FLIP on crops (phong_pipeline.flip_eval) gives flip_evaluator.evaluate's values on whole frames.
+"""FLIP on crops (phong_pipeline.compare.flip) gives flip_evaluator.evaluate's values on whole frames.
 
 Real pairs: POV-Ray's beauty render against Blender's (the baseline suite's, every scene and the
 user files), and the same with a method-like change of the highlights (test × 1.25 where the
@@ -10,7 +10,9 @@ from __future__ import annotations
 import flip_evaluator
 import numpy as np
 import pytest
-from phong_pipeline import flip_eval, metrics, render_povray
+from phong_pipeline.compare import flip as flip_eval
+from phong_pipeline.compare import metrics
+from phong_pipeline.workers import povray
 
 from tests.pipeline import suite
 
@@ -20,7 +22,7 @@ TOL = 1e-6
 def _pairs():
     out, res = suite.baseline_results()
     for name in res["scenes"]:
-        ref = metrics.rgb(render_povray.load_image(out / name / "pov" / "beauty.png"))
+        ref = metrics.rgb(povray.load_image(out / name / "pov" / "beauty.png"))
         test = metrics.rgb(metrics.read_image(out / name / "blender" / "beauty.exr"))
         yield name, ref, test
         bright = np.max(ref, axis=2) > 0.3

@@ -1,4 +1,4 @@
-"""Our FLIP kernel (phong_pipeline.flip_fast, flipcore.c) gives flip_evaluator.evaluate's maps.
+"""Our FLIP kernel (phong_pipeline.compare.flip_kernel, flipcore.c) gives flip_evaluator.evaluate's maps.
 
 Everything here runs the real flip_evaluator on whole frames beside the kernel: the baseline suite's
 render pairs, synthetic pairs with edges on the image border, images smaller than FLIP's filters,
@@ -19,7 +19,9 @@ import flip_evaluator
 import numpy as np
 import pytest
 from phong_approx.core import compare_metrics
-from phong_pipeline import flip_eval, flip_fast, metrics, render_povray
+from phong_pipeline.compare import flip as flip_eval
+from phong_pipeline.compare import flip_kernel, metrics
+from phong_pipeline.workers import povray
 
 from tests.pipeline import suite
 
@@ -28,8 +30,8 @@ TOL = 1e-6
 
 @pytest.fixture(scope="module")
 def kernel():
-    k = flip_fast.kernel()
-    assert k is not None, flip_fast.why_not()
+    k = flip_kernel.kernel()
+    assert k is not None, flip_kernel.why_not()
     return k
 
 
@@ -60,7 +62,7 @@ def test_real_render_pairs(kernel):
     out, res = suite.baseline_results()
     n = 0
     for name in res["scenes"]:
-        ref = metrics.rgb(render_povray.load_image(out / name / "pov" / "beauty.png"))
+        ref = metrics.rgb(povray.load_image(out / name / "pov" / "beauty.png"))
         test = metrics.rgb(metrics.read_image(out / name / "blender" / "beauty.exr"))
         # the pipeline's passes: LDR-FLIP of the sRGB pair, HDR-FLIP at the lit pixels' exposures
         _same(kernel, ref, test, name, counts=None, linear=False)
@@ -109,7 +111,7 @@ def test_black_frames(kernel):
 def test_exposures_are_flips(kernel):
     """FLIP's float32 exposure steps, read back from FLIP's own parameters on a grey image."""
     for start, stop, n in ((-1.3, 2.9, 2), (0.1, 0.7, 3), (1.874305060159228, 4.145693726130812, 3), (-5.0, 1.0, 5)):
-        got = flip_fast.exposures({"startExposure": start, "stopExposure": stop, "numExposures": n})
+        got = flip_kernel.exposures({"startExposure": start, "stopExposure": stop, "numExposures": n})
         assert len(got) == n and got[0] == np.float32(start)
         step = np.float32(np.float32(stop) - np.float32(start)) / np.float32(n - 1)
         assert got[-1] == np.float32(np.float32(start) + np.float32(n - 1) * step)
@@ -126,7 +128,7 @@ def _tests_of(ref, test):
 def test_flip_pairs_equals_flip_pair(kernel):
     out, res = suite.baseline_results()
     name = next(iter(res["scenes"]))
-    ref = metrics.rgb(render_povray.load_image(out / name / "pov" / "beauty.png"))
+    ref = metrics.rgb(povray.load_image(out / name / "pov" / "beauty.png"))
     tests = _tests_of(ref, metrics.rgb(metrics.read_image(out / name / "blender" / "beauty.exr")))
     for passes in (("hdr", "ldr"), ("ldr",), ()):
         many = metrics.flip_pairs(ref, tests, passes)
@@ -158,11 +160,11 @@ def test_forced_nvidia_gives_the_same_values(monkeypatch, kernel):
         return real(*a, **kw)
 
     monkeypatch.setattr(flip_evaluator, "evaluate", counted)
-    assert flip_fast.available()
+    assert flip_kernel.available()
     metrics.flip_pair(ref, test)
     assert calls == []  # the kernel computed it
-    monkeypatch.setenv(flip_fast.ENV_KERNEL, "nvidia")
-    assert not flip_fast.available() and "nvidia" in flip_fast.why_not()
+    monkeypatch.setenv(flip_kernel.ENV_KERNEL, "nvidia")
+    assert not flip_kernel.available() and "nvidia" in flip_kernel.why_not()
     theirs = metrics.flip_pair(ref, test)
     assert "HDR" in calls and "LDR" in calls
     for key in ("flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median"):
@@ -174,51 +176,51 @@ def test_forced_nvidia_gives_the_same_values(monkeypatch, kernel):
 def test_self_check_rejects_a_wrong_kernel(monkeypatch, tmp_path):
     """Positive control: the kernel built with another colour exponent (0.7001 for FLIP's 0.7) is
     refused by the self-check, and callers fall back to flip_evaluator."""
-    monkeypatch.setenv(flip_fast.ENV_BUILD_DIR, str(tmp_path))
+    monkeypatch.setenv(flip_kernel.ENV_BUILD_DIR, str(tmp_path))
     wrong = ("FLIPCORE_QC=0.7001f",)
-    flip_fast._LOADED.pop(wrong, None)
-    lib = tmp_path / f"flipcore-{flip_fast.build_key(wrong)}.so"
+    flip_kernel._LOADED.pop(wrong, None)
+    lib = tmp_path / f"flipcore-{flip_kernel.build_key(wrong)}.so"
     lib.write_bytes(b"not a library")  # a damaged file is built again (else: an OSError reason)
-    assert not flip_fast.available(wrong)
-    assert flip_fast.why_not(wrong).startswith("self-check: the LDR map differs")
+    assert not flip_kernel.available(wrong)
+    assert flip_kernel.why_not(wrong).startswith("self-check: the LDR map differs")
     assert lib.read_bytes()[:4] == b"\x7fELF"
-    assert [p.name for p in tmp_path.iterdir()] == [f"flipcore-{flip_fast.build_key(wrong)}.so"]  # no temporaries
+    assert [p.name for p in tmp_path.iterdir()] == [f"flipcore-{flip_kernel.build_key(wrong)}.so"]  # no temporaries
 
 
 def test_why_not_a_compiler_or_a_compile_error(monkeypatch, tmp_path):
-    monkeypatch.setenv(flip_fast.ENV_BUILD_DIR, str(tmp_path))
+    monkeypatch.setenv(flip_kernel.ENV_BUILD_DIR, str(tmp_path))
     broken = ("FLIPCORE_QC=)",)
-    flip_fast._LOADED.pop(broken, None)
-    assert not flip_fast.available(broken)
-    assert "compiling flipcore.c failed" in flip_fast.why_not(broken) and "error" in flip_fast.why_not(broken)
+    flip_kernel._LOADED.pop(broken, None)
+    assert not flip_kernel.available(broken)
+    assert "compiling flipcore.c failed" in flip_kernel.why_not(broken) and "error" in flip_kernel.why_not(broken)
     assert list(tmp_path.iterdir()) == []  # the temporary output is removed
     nocc = ("FLIPCORE_UNUSED=1",)
-    flip_fast._LOADED.pop(nocc, None)
+    flip_kernel._LOADED.pop(nocc, None)
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
-    assert not flip_fast.available(nocc) and flip_fast.why_not(nocc).startswith("no C compiler")
+    assert not flip_kernel.available(nocc) and flip_kernel.why_not(nocc).startswith("no C compiler")
 
 
 def test_unwritable_build_folder_falls_back_to_a_user_temp_folder(monkeypatch, tmp_path, kernel):
-    monkeypatch.delenv(flip_fast.ENV_BUILD_DIR, raising=False)
+    monkeypatch.delenv(flip_kernel.ENV_BUILD_DIR, raising=False)
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setattr(sys, "prefix", str(blocker / "venv"))  # var/ cannot be made under a file
     monkeypatch.setattr("tempfile.tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
-    dirs = flip_fast.build_dirs()
+    dirs = flip_kernel.build_dirs()
     assert dirs[0] == blocker / "venv" / "var" / "phong-approx" and len(dirs) == 2
     assert dirs[1].parent == tmp_path / "tmp" and not dirs[1].exists()  # made only when needed
     # the library this process uses, placed where the fallback looks: found without compiling
     dirs[1].mkdir(mode=0o700)
     shutil.copy(kernel.path, dirs[1] / kernel.path.name)
-    assert flip_fast.build() == dirs[1] / kernel.path.name
+    assert flip_kernel.build() == dirs[1] / kernel.path.name
     dirs[1].chmod(0o777)  # a folder others may write to is not used
-    with pytest.raises(flip_fast.BuildError, match="not this user's alone"):
-        flip_fast.build()
+    with pytest.raises(flip_kernel.BuildError, match="not this user's alone"):
+        flip_kernel.build()
 
 
 def test_two_processes_building_at_once(tmp_path):
-    env = {**os.environ, flip_fast.ENV_BUILD_DIR: str(tmp_path)}
+    env = {**os.environ, flip_kernel.ENV_BUILD_DIR: str(tmp_path)}
     code = "from phong_pipeline import flip_fast; print(flip_fast.build())"
     procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
              for _ in range(2)]
@@ -227,7 +229,7 @@ def test_two_processes_building_at_once(tmp_path):
     assert len(paths) == 1
     lib = Path(paths.pop())
     assert [p.name for p in tmp_path.iterdir()] == [lib.name]
-    assert flip_fast.self_check(flip_fast.Kernel(lib)) == ""
+    assert flip_kernel.self_check(flip_kernel.Kernel(lib)) == ""
 
 
 def test_cropped_kernel_flip_equals_whole_frame_on_several_crops(kernel):

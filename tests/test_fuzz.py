@@ -23,7 +23,8 @@ import subprocess
 import numpy as np
 import pytest
 from phong_approx.core import export_pov, models
-from phong_pipeline import cli, render_povray
+from phong_pipeline import cli
+from phong_pipeline.workers import povray
 
 from tests.pipeline import synthetic
 
@@ -117,9 +118,9 @@ def test_fuzz_the_exporter(tmp_path):
             continue
         sdl = (job / "beauty.pov").read_text()
         assert sdl.isascii(), did
-        r = render_povray.render(job / "beauty.ini")
+        r = povray.render(job / "beauty.ini")
         assert r["ok"], (did, r["message"])
-        img = render_povray.load_image(r["image"])
+        img = povray.load_image(r["image"])
         assert np.isfinite(img).all(), did
         o = d["objects"][0]
         if len(o["vertices"]) == 0:  # nothing left to draw: black
@@ -233,6 +234,6 @@ def test_objects_with_nothing_to_draw_are_left_out(tmp_path, kind):
         o["faces"] = np.array([[0, 0, 1], [2, 2, 2]], np.int32)
     export_pov.write_pov(d, tmp_path, "beauty", W, H)
     assert "mesh2" not in (tmp_path / "beauty.pov").read_text()
-    r = render_povray.render(tmp_path / "beauty.ini")
+    r = povray.render(tmp_path / "beauty.ini")
     assert r["ok"], r["message"]
-    assert np.all(render_povray.load_image(r["image"]) == 0)
+    assert np.all(povray.load_image(r["image"]) == 0)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from phong_approx.core import models
-from phong_pipeline import metrics, prediction
+from phong_pipeline.compare import metrics, prediction
 
 H, W = 32, 48
 

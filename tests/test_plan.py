@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 
 import pytest
-from phong_pipeline import cache, config, plan
+from phong_pipeline.client import cache, config, plan
 
-PIPE = Path(plan.__file__).resolve().parent
+PIPE = Path(plan.__file__).resolve().parents[1]
 ADDON = PIPE.parent.parent / "addon"
 
 
@@ -89,8 +89,8 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
 
 def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     base = _keys(tmp_path)
-    codes = _codes_with_edited(monkeypatch, PIPE / "results.py", PIPE / "report.py", PIPE / "cmd_run.py",
-                               PIPE / "executor.py", PIPE / "templates" / "report.html.j2",
+    codes = _codes_with_edited(monkeypatch, PIPE / "client" / "results.py", PIPE / "client" / "report.py", PIPE / "commands" / "run.py",
+                               PIPE / "client" / "executor.py", PIPE / "client" / "templates" / "report.html.j2",
                                # the extension's Compare with POV-Ray: no stage runs it
                                ADDON / "blender" / "compare.py", ADDON / "blender" / "compare_job.py",
                                ADDON / "blender" / "pov_ops.py")
@@ -100,13 +100,13 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
 @pytest.mark.parametrize("edited, changes", [
     (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
                                            ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
-    (PIPE / "render_blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (PIPE / "workers" / "blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
-    (PIPE / "metrics.py", set()),
-    (PIPE / "prediction.py", set()),
-    (PIPE / "flipcore.c", set()),
+    (PIPE / "compare" / "metrics.py", set()),
+    (PIPE / "compare" / "prediction.py", set()),
+    (PIPE / "compare" / "flipcore.c", set()),
     (ADDON / "core" / "compare_metrics.py", set()),
     (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
                                       ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from phong_approx.core import models
-from phong_pipeline import aov_files, prediction
+from phong_pipeline.compare import prediction
+from phong_pipeline.workers import aov_files
 
 
 def _aovs():

@@ -8,7 +8,7 @@ import json
 
 import pytest
 from phong_approx.core import models, passes
-from phong_pipeline import aov_files, render_blender, scenes
+from phong_pipeline.workers import aov_files, blender, scenes
 
 from tests.pipeline import suite
 
@@ -106,7 +106,7 @@ def test_several_method_job_through_a_blender_binary(batch):
 def test_bad_method_ids_are_refused_before_rendering(tmp_path):
     for methods in ([], ["../../etc"], ["exact", "a/b"]):
         with pytest.raises(ValueError, match="method id|non-empty"):
-            render_blender.render_batch([{"blend": "x.blend", "methods": methods, "width": 4, "height": 4,
+            blender.render_batch([{"blend": "x.blend", "methods": methods, "width": 4, "height": 4,
                                           "out_dir": str(tmp_path)}])
 
 

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 from phong_approx.core import export_pov
-from phong_pipeline import render_povray
+from phong_pipeline.workers import povray
 
 from tests.pipeline import suite, synthetic
 
@@ -37,18 +37,18 @@ def test_instanced_collections_render_the_extracted_materials(pass_name):
 
 def _job(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path, "beauty", 12, 8)
-    r = render_povray.render(job["ini"])
+    r = povray.render(job["ini"])
     assert r["ok"], r["message"]
     return job, r["image"]
 
 
 def test_load_image_applies_the_sidecar_scale(tmp_path):
     job, png = _job(tmp_path)
-    img = render_povray.load_image(png)
+    img = povray.load_image(png)
     assert img.shape == (8, 12, 3)
     meta = json.loads(png.with_suffix(".json").read_text())
     assert meta["scale"] == job["scale"] >= 1
-    raw = render_povray.load_image  # the same image with twice the recorded scale: twice the values
+    raw = povray.load_image  # the same image with twice the recorded scale: twice the values
     png.with_suffix(".json").write_text(json.dumps(dict(meta, scale=2 * meta["scale"])))
     assert np.allclose(raw(png), 2 * img, rtol=1e-6)
 
@@ -65,5 +65,5 @@ def test_a_bad_sidecar_is_an_error_naming_it(tmp_path, sidecar):
         meta.write_text(json.dumps({"pass": "beauty"}))
     else:
         meta.write_text(json.dumps({"scale": {"NaN": float("nan"), "zero": 0, "string": "2"}[sidecar]}))
-    with pytest.raises(render_povray.SidecarError, match=str(meta).replace(".", r"\.")):
-        render_povray.load_image(png)
+    with pytest.raises(povray.SidecarError, match=str(meta).replace(".", r"\.")):
+        povray.load_image(png)

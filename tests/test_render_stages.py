@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 from phong_approx.core import export_pov
-from phong_pipeline import render_povray
+from phong_pipeline.workers import povray
 
 from tests.pipeline import suite, synthetic
 
 
 def test_povray_version():
-    assert render_povray.povray_version().startswith("3.7")
+    assert povray.povray_version().startswith("3.7")
 
 
 def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(tmp_path):
@@ -25,35 +25,35 @@ def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(t
     bad["pov"].write_text(bad["pov"].read_text() + "\nsphere { <0, 0, 0>, 1 pigment { rgb <1, 0, 0> \n")
     data2 = synthetic.quad_scene()
     good = export_pov.write_pov(data2, tmp_path / "good", "beauty", 9, 9)
-    r_bad = render_povray.render(bad["ini"])
-    r_good = render_povray.render(good["ini"])
+    r_bad = povray.render(bad["ini"])
+    r_good = povray.render(good["ini"])
     assert not r_bad["ok"] and r_bad["image"] is None
     assert "broken-quad" in r_bad["message"]
     assert "Parse Error" in r_bad["message"]  # POV-Ray's own words
     assert "Parse Error" in r_bad["log"].read_text()
     assert r_good["ok"] and r_good["image"].is_file()
     # a job folder can be given instead of the .ini
-    assert render_povray.render(tmp_path / "good", pass_name="beauty")["ok"]
+    assert povray.render(tmp_path / "good", pass_name="beauty")["ok"]
 
 
 def test_povray_job_is_confined_to_its_folder(tmp_path):
     # POV-Ray 3.7's own I/O restrictions are not enforced by Debian's build: the sandbox must be there
-    assert render_povray.sandbox_available(), "bwrap missing or unable to create namespaces"
+    assert povray.sandbox_available(), "bwrap missing or unable to create namespaces"
     outside = tmp_path / "outside"
     outside.mkdir()
     (outside / "secret.inc").write_text("#declare Secret = 1;\n")
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
     pov = job["pov"].read_text()
     job["pov"].write_text(pov + f'\n#fopen F "{outside / "written.txt"}" write\n#write (F, "x")\n#fclose F\n')
-    r = render_povray.render(job["ini"])
+    r = povray.render(job["ini"])
     assert r["confined"]
     assert not (outside / "written.txt").exists()
     job["pov"].write_text(pov + f'\n#include "{outside / "secret.inc"}"\n')
-    r = render_povray.render(job["ini"])
+    r = povray.render(job["ini"])
     assert r["confined"] and not r["ok"]
     assert "Cannot open include file" in r["message"]
     job["pov"].write_text(pov)  # the job itself still renders, writing inside its folder
-    r = render_povray.render(job["ini"])
+    r = povray.render(job["ini"])
     assert r["ok"] and r["image"].parent == job["pov"].parent
 
 
@@ -72,7 +72,7 @@ def _running_in(folder) -> list:
 def test_time_limit_and_missing_job(tmp_path):
     data = synthetic.quad_scene()
     job = export_pov.write_pov(data, tmp_path, "specular", 64, 64)
-    r = render_povray.render(job["ini"], timeout_s=0.001)
+    r = povray.render(job["ini"], timeout_s=0.001)
     assert not r["ok"] and "time limit" in r["message"]
     # nothing of the job is left running: neither POV-Ray nor its sandbox (bwrap's inner process
     # outlived a kill of the outer one and rendered on, orphaned, before the whole group was killed)
@@ -80,15 +80,15 @@ def test_time_limit_and_missing_job(tmp_path):
     while time.monotonic() < deadline and _running_in(tmp_path):
         time.sleep(0.1)
     assert not _running_in(tmp_path)
-    r = render_povray.render(tmp_path / "nothing.ini")
+    r = povray.render(tmp_path / "nothing.ini")
     assert not r["ok"] and "does not exist" in r["message"]
 
 
 def test_missing_povray_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.delenv("PHONG_APPROX_POVRAY", raising=False)
-    with pytest.raises(render_povray.PovrayMissing, match="povray not found"):
-        render_povray.render(tmp_path / "x.ini")
+    with pytest.raises(povray.PovrayMissing, match="povray not found"):
+        povray.render(tmp_path / "x.ini")
 
 
 @pytest.fixture(scope="module")

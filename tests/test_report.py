@@ -4,7 +4,8 @@ import math
 import re
 
 import numpy as np
-from phong_pipeline import cache, metrics, report
+from phong_pipeline.client import cache, report
+from phong_pipeline.compare import metrics
 
 from tests.run import browser, report_fixture
 

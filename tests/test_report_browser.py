@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 import pytest
-from phong_pipeline import cache, metrics, report
+from phong_pipeline.client import cache, report
+from phong_pipeline.compare import metrics
 
 from tests.run import report_fixture
 from tests.run.cdp import Page

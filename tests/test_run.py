@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from phong_pipeline import cache
+from phong_pipeline.client import cache
 
 from tests.run import browser
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from phong_approx.blender import scene_data
-from phong_pipeline import scenes
+from phong_pipeline.workers import scenes
 
 from tests.pipeline import suite
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from phong_approx.blender import scene_data
 from phong_approx.core import export_pov, untrusted
-from phong_pipeline import render_povray
+from phong_pipeline.workers import povray
 
 from tests.pipeline import hostile_suite, suite
 
@@ -68,8 +68,8 @@ def test_hostile_names_render_the_users_scene(pass_name):
             body = line.split("//", 1)[1]
             assert set(body) <= untrusted.SAFE | set("\\<>;/*#") and body.isascii(), line
     # and POV-Ray's image is the plain file's image
-    a = render_povray.load_image(out / "hostile" / "pov" / f"{pass_name}.png")
-    p = render_povray.load_image(out / "plain" / "pov" / f"{pass_name}.png")
+    a = povray.load_image(out / "hostile" / "pov" / f"{pass_name}.png")
+    p = povray.load_image(out / "plain" / "pov" / f"{pass_name}.png")
     assert np.abs(a - p).max() <= 1e-4
 
 
@@ -93,20 +93,20 @@ def test_positive_control_unencoded_name_injects_geometry(tmp_path, monkeypatch)
     out, res = hostile_run()
     d = _control_scene(out)
     w, h = res["files"]["hostile"]["size"]
-    ref = render_povray.load_image(out / "plain" / "pov" / "beauty.png")
+    ref = povray.load_image(out / "plain" / "pov" / "beauty.png")
     # with the encoding: the user's scene
     export_pov.write_pov(d, tmp_path / "encoded", "beauty", w, h)
-    r = render_povray.render(tmp_path / "encoded" / "beauty.ini")
+    r = povray.render(tmp_path / "encoded" / "beauty.ini")
     assert r["ok"], r["message"]
-    assert np.abs(render_povray.load_image(r["image"]) - ref).max() <= 1e-4
+    assert np.abs(povray.load_image(r["image"]) - ref).max() <= 1e-4
     # the old formatting (the name written into the comment as it is): a sphere appears
     monkeypatch.setattr(export_pov, "sdl_comment", lambda text, limit=0: str(text))
     export_pov.write_pov(d, tmp_path / "raw", "beauty", w, h)
     sdl = (tmp_path / "raw" / "beauty.pov").read_text()
     assert re.search(r"^sphere \{ <0, 0, 0>, 50", sdl, re.M)
-    r = render_povray.render(tmp_path / "raw" / "beauty.ini")
+    r = povray.render(tmp_path / "raw" / "beauty.ini")
     assert r["ok"], r["message"]
-    img = render_povray.load_image(r["image"])
+    img = povray.load_image(r["image"])
     assert np.mean(np.abs(img - ref).max(axis=-1) > 0.5) > 0.5  # most of the frame is now the intruder
 
 

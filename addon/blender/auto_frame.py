@@ -2,7 +2,7 @@
 
 Asset files (food, props, plates) often have no camera and no light. Right after a file is opened,
 BOTH the extraction (:func:`phong_approx.blender.scene_data.extract`) and the Blender stage
-(:func:`phong_pipeline.render_blender.render_job_bpy`) call :func:`prepare_file`, so the two
+(:func:`phong_pipeline.workers.blender.render_job_bpy`) call :func:`prepare_file`, so the two
 renderers see the same camera and the same light (the function is deterministic: same file, same
 ``aspect``, same objects):
 

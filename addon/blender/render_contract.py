@@ -1,6 +1,6 @@
 """The pipeline's Cycles render contract, in the extension: settings and materials of a render.
 
-Shared by the comparison pipeline (``phong_pipeline.render_blender``) and the extension's Compare
+Shared by the comparison pipeline (``phong_pipeline.workers.blender``) and the extension's Compare
 with POV-Ray, so both render the same pixels from the same file: :func:`open_and_prepare` then
 :func:`apply_render_settings`.
 

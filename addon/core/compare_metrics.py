@@ -1,6 +1,6 @@
 """The comparison's figures in numpy alone (no OpenImageIO, no bpy): what Blender's Python can compute.
 
-The pipeline computes its figures with OpenImageIO (``phong_pipeline.metrics.compare``); Blender's
+The pipeline computes its figures with OpenImageIO (``phong_pipeline.compare.metrics.compare``); Blender's
 Python has no OpenImageIO, so the extension's Compare with POV-Ray uses :func:`compare` here, which
 follows the same definitions (the tests check both give the same numbers on the same images):
 

@@ -32,7 +32,7 @@ def decode_ids(img, scale: float = 1.0) -> np.ndarray:
     """Object ids (H, W) int from an id image: channel 0 times ``scale``, rounded.
 
     Blender's objid.exr holds the ids themselves (``scale`` 1); POV-Ray's id.png read as floats in
-    [0, 1] holds id/65535 (``scale`` = ID_SCALE; :func:`phong_pipeline.render_povray.load_image`
+    [0, 1] holds id/65535 (``scale`` = ID_SCALE; :func:`phong_pipeline.workers.povray.load_image`
     already multiplies by the pass scale 1). Values more than 0.25 from an integer mean the image is
     not an id pass (filtered or anti-aliased): ValueError.
     """

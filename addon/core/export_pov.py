@@ -412,7 +412,7 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
 
     ``exposure`` k > 1: the same pass k times brighter (scale S/k), as ``<pass>-x<k>.*``: values
     above S/k clip, those below get k times finer steps (merged by
-    :func:`phong_pipeline.render_povray.merge_exposures`).
+    :func:`phong_pipeline.workers.povray.merge_exposures`).
     """
     if pass_name not in (*PASSES, ID_PASS):
         raise ValueError(f"pass {pass_name!r}: expected one of {', '.join((*PASSES, ID_PASS))}")

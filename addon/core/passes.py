@@ -1,7 +1,7 @@
 """Names of the comparison render's AOVs: one Cycles image for several methods (no bpy here).
 
 Written by ``phong_approx.blender.comparison`` (the pipeline's comparison material) and read back
-by the pipeline's EXR splitter (``phong_pipeline.render_blender``), so both take them from here:
+by the pipeline's EXR splitter (``phong_pipeline.workers.blender``), so both take them from here:
 
 * ``beauty_<method>`` (colour): the method's colour, eq. (1) summed over the lights — except with
   exactly one light, where it is ``base_0`` + ``specular_<method>`` (the shader's own float32 sum,

@@ -1,6 +1,6 @@
 """Run a POV-Ray job written by :mod:`phong_approx.core.export_pov`, confined to its folder. No bpy.
 
-Shared by the comparison pipeline (``phong_pipeline.render_povray``) and the extension's Compare
+Shared by the comparison pipeline (``phong_pipeline.workers.povray``) and the extension's Compare
 with POV-Ray. :func:`render` ``(job_dir_or_ini, timeout_s=120, pass_name="beauty", exe=None)`` →
 ``dict(ok, image, seconds, message, log, confined)``; :class:`PovrayJob` is the same run started in
 the background (``poll()`` / ``kill()`` / ``result()``), for a caller that must stay responsive.

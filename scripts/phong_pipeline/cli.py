@@ -14,14 +14,14 @@ import sys
 
 # name -> module; the order is the order of `--help`
 COMMANDS = {
-    "eval": "phong_pipeline.cmd_eval",
-    "models": "phong_pipeline.cmd_models",
-    "fit": "phong_pipeline.fit",
-    "scenes": "phong_pipeline.scenes",
-    "run": "phong_pipeline.cmd_run",
-    "bench": "phong_pipeline.bench",
-    "export": "phong_pipeline.shader_export.cmd",
-    "cost": "phong_pipeline.cost",
+    "eval": "phong_pipeline.commands.eval",
+    "models": "phong_pipeline.commands.models",
+    "fit": "phong_pipeline.study.fit",
+    "scenes": "phong_pipeline.workers.scenes",
+    "run": "phong_pipeline.commands.run",
+    "bench": "phong_pipeline.bench.pipeline",
+    "export": "phong_pipeline.commands.export",
+    "cost": "phong_pipeline.bench.cost",
 }
 
 # one-line help, kept here so that `--help` imports nothing heavy

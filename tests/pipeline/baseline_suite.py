@@ -22,7 +22,8 @@ sys.path.insert(0, str(HERE))
 import make_user_blend  # noqa: E402
 from phong_approx.blender import scene_data  # noqa: E402
 from phong_approx.core import export_pov  # noqa: E402
-from phong_pipeline import render_blender, render_povray, scenes  # noqa: E402
+from phong_pipeline.workers import blender as render_blender  # noqa: E402
+from phong_pipeline.workers import povray, scenes  # noqa: E402
 
 WIDTH = 160
 
@@ -156,7 +157,7 @@ def main(out):
     res["timing"]["extract_export"] = time.perf_counter() - t0
 
     with ThreadPoolExecutor(2) as ex:
-        pov = list(ex.map(lambda j: render_povray.render(j[2]["ini"], pass_name=j[1]), pov_jobs))
+        pov = list(ex.map(lambda j: povray.render(j[2]["ini"], pass_name=j[1]), pov_jobs))
     res["timing"]["povray"] = time.perf_counter() - t0
     for (name, p, w), r in zip(pov_jobs, pov, strict=False):
         res["scenes"][name].setdefault("povray", {})[p] = {"ok": r["ok"], "message": r["message"],
@@ -174,7 +175,7 @@ def main(out):
             sc = res["scenes"][name]
             if not (sc["povray"][p]["ok"] and sc["blender"]["ok"]):
                 continue
-            ref = render_povray.load_image(out / name / "pov" / f"{p}.png")
+            ref = povray.load_image(out / name / "pov" / f"{p}.png")
             test, chans = read_exr(out / name / "blender" / f"{p}.exr")
             base[p] = metrics_of(ref, test[..., :3])
             base[p]["channels"] = chans

@@ -22,7 +22,9 @@ sys.path.insert(0, str(HERE))
 
 import make_two_light_blend  # noqa: E402
 from phong_approx.core import models  # noqa: E402
-from phong_pipeline import aov_files, metrics, prediction, render_blender, scenes  # noqa: E402
+from phong_pipeline.compare import metrics, prediction  # noqa: E402
+from phong_pipeline.workers import aov_files, scenes  # noqa: E402
+from phong_pipeline.workers import blender as render_blender  # noqa: E402
 
 out, blend_dir, user_blend = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
 W, H = 40, 24

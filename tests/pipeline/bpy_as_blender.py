@@ -28,9 +28,9 @@ crash = os.environ.get("PA_BLENDER_CRASH_ONCE")
 if crash:
     import signal
 
-    from phong_pipeline import render_blender
+    from phong_pipeline.workers import blender
 
-    original = render_blender.render_job_bpy
+    original = blender.render_job_bpy
 
     def render_job_bpy(job):
         try:
@@ -41,9 +41,9 @@ if crash:
         os.close(fd)
         os.kill(os.getpid(), signal.SIGSEGV)
 
-    render_blender.render_job_bpy = render_job_bpy
+    blender.render_job_bpy = render_job_bpy
     sys.path.insert(0, os.path.dirname(script))
-    render_blender._script_main(rest)
+    blender._script_main(rest)
     sys.stdout.flush()
     os._exit(0)
 runpy.run_path(script, run_name="__main__")

@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from phong_pipeline import scenes
+from phong_pipeline.workers import scenes
 
 cache = Path(sys.argv[1])
 a = scenes.ensure_scene_blend("torus", cache)

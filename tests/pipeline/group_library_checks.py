@@ -16,7 +16,9 @@ import bpy
 import numpy as np
 from phong_approx.blender import comparison, nodes
 from phong_approx.core import models
-from phong_pipeline import metrics, render_blender, scenes
+from phong_pipeline.compare import metrics
+from phong_pipeline.workers import blender as render_blender
+from phong_pipeline.workers import scenes
 
 out, blend_dir = Path(sys.argv[1]), Path(sys.argv[2])
 METHODS = list(models.METHODS)

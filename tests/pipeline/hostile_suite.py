@@ -76,7 +76,8 @@ def main(out):
     from baseline_suite import metrics_of, read_exr  # imports bpy: only in this child process
     from phong_approx.blender import scene_data
     from phong_approx.core import export_pov
-    from phong_pipeline import render_blender, render_povray
+    from phong_pipeline.workers import blender as render_blender
+    from phong_pipeline.workers import povray
 
     res = {"files": {}}
     blends = {"plain": out / "plain.blend", "hostile": out / FILE_NAME}
@@ -94,7 +95,7 @@ def main(out):
         w, h = scene_data.frame_size(d, WIDTH)
         for p in export_pov.PASSES:
             export_pov.write_pov(d, out / key / "pov", p, w, h)
-            r = render_povray.render(out / key / "pov" / f"{p}.ini", pass_name=p)
+            r = povray.render(out / key / "pov" / f"{p}.ini", pass_name=p)
             pov[(key, p)] = r
         jobs.append({"blend": str(blend), "method": "exact", "width": w, "height": h,
                      "out_dir": str(out / key / "blender")})
@@ -110,7 +111,7 @@ def main(out):
         f["baseline"] = {}
         for p in export_pov.PASSES:
             if b["ok"] and pov[(key, p)]["ok"]:
-                ref = render_povray.load_image(out / key / "pov" / f"{p}.png")
+                ref = povray.load_image(out / key / "pov" / f"{p}.png")
                 test, _ = read_exr(out / key / "blender" / f"{p}.exr")
                 f["baseline"][p] = metrics_of(ref, test[..., :3])
                 f["baseline"][p]["lit_fraction"] = float(np.mean(ref.max(axis=-1) > 0.01))

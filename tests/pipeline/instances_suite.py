@@ -63,7 +63,8 @@ def main(out):
     from baseline_suite import metrics_of, read_exr  # imports bpy: only in this child process
     from phong_approx.blender import scene_data
     from phong_approx.core import export_pov
-    from phong_pipeline import render_blender, render_povray
+    from phong_pipeline.workers import blender as render_blender
+    from phong_pipeline.workers import povray
 
     blend = out / "instances.blend"
     build(blend)
@@ -73,14 +74,14 @@ def main(out):
            "materials": [m["name"] for m in d["materials"]], "baseline": {}, "povray": {}}
     for p in export_pov.PASSES:
         export_pov.write_pov(d, out / "pov", p, w, h)
-        r = render_povray.render(out / "pov" / f"{p}.ini", pass_name=p)
+        r = povray.render(out / "pov" / f"{p}.ini", pass_name=p)
         res["povray"][p] = {"ok": r["ok"], "message": r["message"]}
     b = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
                                       "out_dir": str(out / "blender")}])[0]
     res["blender"] = {"ok": b["ok"], "message": b["message"]}
     for p in export_pov.PASSES:
         if b["ok"] and res["povray"][p]["ok"]:
-            ref = render_povray.load_image(out / "pov" / f"{p}.png")
+            ref = povray.load_image(out / "pov" / f"{p}.png")
             test, _ = read_exr(out / "blender" / f"{p}.exr")
             res["baseline"][p] = metrics_of(ref, test[..., :3])
             res["baseline"][p]["lit_fraction"] = float(np.mean(ref.max(axis=-1) > 0.01))

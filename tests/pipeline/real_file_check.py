@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 from phong_approx.blender import scene_data
 from phong_approx.core import coverage, export_pov
-from phong_pipeline import metrics, render_blender, render_povray
+from phong_pipeline.compare import metrics
+from phong_pipeline.workers import blender as render_blender
+from phong_pipeline.workers import povray
 
 BRACKET = 4  # 2× the POV-Ray time; 16 leaves the brightest 13 % of pixels at the coarse step
 
@@ -45,11 +47,11 @@ def main(argv):
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
         job = export_pov.write_pov(data, out / "pov", p, w, h)
         scales[p] = job["scale"]
-        r = render_povray.render(job["ini"], pass_name=p)
+        r = povray.render(job["ini"], pass_name=p)
         if not r["ok"]:
             print(json.dumps({"error": f"POV-Ray {p}: {r['message']}", "kind": "povray"}))
             return 3
-        pov[p] = render_povray.load_image(out / "pov" / f"{p}.png")
+        pov[p] = povray.load_image(out / "pov" / f"{p}.png")
     bl = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
                                        "out_dir": str(out / "blender"), "auto_camera": auto}])[0]
     if not bl["ok"]:
@@ -67,17 +69,17 @@ def main(argv):
         parts = coverage.baseline_parts(ref, test, ref_ids, test_ids, data.get("same_geometry"))
         if "--bracket" in flags:  # a second POV-Ray render BRACKET times brighter, merged
             job = export_pov.write_pov(data, out / "pov", p, w, h, exposure=BRACKET)
-            r = render_povray.render(job["ini"], pass_name=p)
+            r = povray.render(job["ini"], pass_name=p)
             assert r["ok"], r["message"]
-            bright = render_povray.load_image(r["image"])
-            merged = render_povray.merge_exposures(ref, bright, job["scale"])
+            bright = povray.load_image(r["image"])
+            merged = povray.merge_exposures(ref, bright, job["scale"])
             res.setdefault("bracketed", {})[p] = {
                 "mean_abs": metrics.compare(merged, test)["mean_abs"],
                 "fraction_from_bright": float(np.mean(np.all(merged == bright, axis=-1))),
                 }
         res["passes"][p] = {"full": {k: full[k] for k in ("mean_abs", "max_abs", "fail_fraction")},
                             "ref_max": float(ref.max()), "ref_mean": float(ref.mean()), "scale": scales[p],
-                            "quantisation_floor": render_povray.quantisation_floor(ref, scales[p]), **parts}
+                            "quantisation_floor": povray.quantisation_floor(ref, scales[p]), **parts}
     print(json.dumps(res))
     return 0
 

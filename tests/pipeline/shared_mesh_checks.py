@@ -18,7 +18,8 @@ sys.path.insert(0, str(HERE))
 
 import make_shared_mesh_blend  # noqa: E402
 from phong_approx.blender import scene_data  # noqa: E402
-from phong_pipeline import metrics, render_blender  # noqa: E402
+from phong_pipeline.compare import metrics  # noqa: E402
+from phong_pipeline.workers import blender as render_blender  # noqa: E402
 
 out = Path(sys.argv[1])
 W, H = 48, 32

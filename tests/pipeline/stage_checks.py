@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
-from phong_pipeline import render_blender
+from phong_pipeline.workers import blender as render_blender
 
 out, blends = Path(sys.argv[1]), Path(sys.argv[2])
 torus = next(blends.glob("torus-*.blend"))

@@ -10,8 +10,11 @@ from pathlib import Path
 
 import numpy as np
 from phong_approx.core import models
-from phong_pipeline import aov_files, cache, cmd_run, metrics, plan, provenance, results
+from phong_pipeline.client import cache, plan, provenance, results
+from phong_pipeline.commands import run
+from phong_pipeline.compare import metrics
 from phong_pipeline.stages import compare
+from phong_pipeline.workers import aov_files
 
 EVIL = '<script>document.title="pwned"</script>&"\''
 
@@ -83,7 +86,7 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "exponents": s.exponents, "error": s.error, "warnings": s.warnings, "size": list(s.size)}
                    for s in scenes]
-    res = results.build(records, list(methods), scenes_json, cmd_run._method_info(methods),
+    res = results.build(records, list(methods), scenes_json, run._method_info(methods),
                         {"width": w, "height": h, "antialias": False, "jobs": 1, "scheduler": None,
                          "timeout_s": 60.0, "thresholds": {}},
                         provenance.record({"povray": "test", "blender": "test"}, None, {}, {}, {}, {}), {})

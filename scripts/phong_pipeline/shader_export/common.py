@@ -74,7 +74,7 @@ def literal(v: float) -> str:
 
 def max_errors(methods) -> dict[str, float | None]:
     """The measured max abs error of each method of models.METHODS (phong-approx models)."""
-    from .. import analysis
+    from ..study import analysis
 
     return {m.id: (analysis.max_abs_error(m.id)[0] if models.METHODS.get(m.id) is m else None) for m in methods}
 

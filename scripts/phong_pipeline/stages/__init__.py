@@ -79,11 +79,11 @@ def abilities() -> dict:
     exe = os.environ.get("PHONG_APPROX_POVRAY") or "povray"
     out["povray"] = shutil.which(exe)
     if out["povray"]:
-        from .. import render_povray
+        from ..workers import povray
 
         try:
-            out["povray_version"] = render_povray.povray_version()
-        except (OSError, render_povray.PovrayMissing) as e:
+            out["povray_version"] = povray.povray_version()
+        except (OSError, povray.PovrayMissing) as e:
             out["povray"], out["povray_error"] = None, str(e)
     return out
 

@@ -1,12 +1,12 @@
 """Stage 4, Blender: a .blend (bytes) → ONE Cycles render for several methods (bytes per method).
 
 :func:`render_task` renders the scene once with a comparison material that holds every asked
-method's node group, fed from one per-light geometry (:mod:`phong_pipeline.render_blender`,
+method's node group, fed from one per-light geometry (:mod:`phong_pipeline.workers.blender`,
 several-method jobs), under the render contract, in the worker's bpy host — or, with
 ``blender=PATH``, in that Blender binary. Per method: ``beauty.exr`` and ``specular.exr`` (the same
 pixels as a single-method render of that method, bit for bit). Shared by all methods of the scene:
 ``x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (per-light AOVs for the predicted error, see
-:mod:`phong_pipeline.aov_files`) and ``objid.exr`` (which object each pixel shows:
+:mod:`phong_pipeline.workers.aov_files`) and ``objid.exr`` (which object each pixel shows:
 :mod:`phong_approx.blender.object_id`). The camera and light of a file without them come from
 :mod:`phong_approx.blender.auto_frame` with the same ``auto_camera`` and ``aspect`` as its extraction.
 """
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from .. import aov_files
+from ..workers import aov_files
 from . import TaskFailed, bpy_host, require, scratch, worker_name
 from .extract import frame_size, scene_meta
 
@@ -30,7 +30,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                 antialias: bool, blender: str | None = None, auto_camera: bool = True,
                 aspect: float | None = None) -> dict:
     """``{"methods": {id: {"ok", "files"}}, "shared": {"files"}, "seconds", "warnings", "size"}``."""
-    from .. import render_blender
+    from ..workers import blender as render_blender
 
     what = f"rendering {display_name(scene)} in Blender ({', '.join(methods)})"
     require("bpy", what)

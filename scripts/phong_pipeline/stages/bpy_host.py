@@ -112,7 +112,7 @@ def _op_build(name: str, blend: str) -> dict:
     import bpy
     from phong_approx.blender import scene_data
 
-    from .. import scenes
+    from ..workers import scenes
 
     with scene_data.blender_quiet():
         scenes.build_scene(name)
@@ -131,7 +131,7 @@ def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect
 def _op_render(jobs: list) -> dict:
     from phong_approx.blender import comparison
 
-    from .. import render_blender
+    from ..workers import blender as render_blender
 
     if "groups" not in _CHILD:  # this host's compare groups, built once and appended in later files
         _CHILD["groups"] = _group_library()

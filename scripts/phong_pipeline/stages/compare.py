@@ -4,11 +4,11 @@ One task compares several (method, pass) items of ONE scene (:func:`compare_scen
 they share is read and computed once: the references, the object ids and the coverage mask, the
 per-light AOVs, exact's specular pass, each method's predicted error (the same for both passes)
 and the reference's half of FLIP. Per item: OpenImageIO's comparison with p99 and fail_fraction
-(:func:`phong_pipeline.metrics.compare`); the coverage comparison (pixels where the renderers see
+(:func:`phong_pipeline.compare.metrics.compare`); the coverage comparison (pixels where the renderers see
 different objects, :mod:`phong_approx.core.coverage`) and shading on the others; HDR-FLIP on the
 linear beauty pass and LDR-FLIP on its sRGB version (the specular pass alone is not an image anyone
 looks at; ``--flip`` chooses); heatmaps at every gain; and the models' *predicted* error
-(:func:`phong_pipeline.prediction.prediction_from`): |Σᵢ Kᵢ·(S(xᵢ, n) − 2^xᵢ)| from every light's
+(:func:`phong_pipeline.compare.prediction.prediction_from`): |Σᵢ Kᵢ·(S(xᵢ, n) − 2^xᵢ)| from every light's
 x = n·log2(cos γ), eq. (2), weight K and the per-pixel n, beside the measured Blender-vs-exact error.
 An item that cannot be compared (an unreadable input) is an error of its own; the others go on.
 """
@@ -59,13 +59,13 @@ class _Scene:
         return self._memo[key]
 
     def ref(self, p):
-        from .. import metrics
+        from ..compare import metrics
 
         return self._once(("ref", p), lambda: metrics.read_image(write_files(
             {f"{p}.exr": self.refs[p]["files"][f"{p}.exr"]}, self.tmp / f"ref-{p}") / f"{p}.exr"))
 
     def test(self, m, p):
-        from .. import metrics
+        from ..compare import metrics
 
         def read():
             folder = self.tmp / "test" / m
@@ -76,12 +76,12 @@ class _Scene:
         return self._once(("test", m, p), read)
 
     def lights(self):
-        from .. import aov_files
+        from ..workers import aov_files
 
         return self._once("lights", lambda: aov_files.read_light_aovs(self.shared))
 
     def prediction(self, m):
-        from .. import prediction
+        from ..compare import prediction
 
         return self._once(("pred", m), lambda: prediction.prediction_from(
             m, self.lights(), self.test(m, "specular"), self.test("exact", "specular")))
@@ -93,7 +93,8 @@ class _Scene:
     def _coverage(self):
         from phong_approx.core import coverage
 
-        from .. import metrics, render_povray
+        from ..compare import metrics
+        from ..workers import povray
 
         if self.ids is None:
             return None
@@ -101,7 +102,7 @@ class _Scene:
             return {"coverage_note": "no object-id pass in the Blender render"}
         png = write_files(self.ids["files"], self.tmp / "ids") / "id.png"
         try:
-            ref_ids = coverage.decode_ids(render_povray.load_image(png), coverage.ID_SCALE)
+            ref_ids = coverage.decode_ids(povray.load_image(png), coverage.ID_SCALE)
             test_ids = coverage.decode_ids(metrics.read_image(self.shared / "objid.exr"))
             return coverage.coverage(ref_ids, test_ids, self.facts.get("same_geometry"))
         except ValueError as e:  # anti-aliased ids cannot be decoded: no coverage figure, said so
@@ -116,13 +117,15 @@ def compare_scene_task(refs: dict, renders: list, exact: dict, aovs: dict, facts
     methods (one render or several: the pixels are the same); ``exact``: one holding exact;
     ``aovs``: the scene's per-light AOVs and object ids (``{"shared": {"files"}}``); ``facts``:
     :func:`.extract.compare_facts`; ``ids``: the POV-Ray id pass (PNG and sidecar); ``items``:
-    ``[[method, pass], …]``; ``flip``: the ``--flip`` choice (:mod:`phong_pipeline.flip_eval`).
+    ``[[method, pass], …]``; ``flip``: the ``--flip`` choice (:mod:`phong_pipeline.compare.flip`).
     Each item's ``compare_s`` is its own CPU time plus an equal share of the shared work, so they
     add up to the task's; a beauty item's ``flip_s`` is its share of the one FLIP call. What a
-    worker process does once before its first comparison (:func:`phong_pipeline.metrics.warm_up`:
+    worker process does once before its first comparison (:func:`phong_pipeline.compare.metrics.warm_up`:
     loading the libraries, the colour maps and the FLIP kernel) is the result's ``warmup_s``.
     """
-    from .. import cache, flip_eval, metrics
+    from ..client import cache
+    from ..compare import flip as flip_eval
+    from ..compare import metrics
 
     t_warm = _cpu()
     metrics.warm_up()  # once per process: not the comparisons' work, reported apart
@@ -171,7 +174,7 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
     import numpy as np
     from phong_approx.core import coverage
 
-    from .. import metrics, prediction
+    from ..compare import metrics, prediction
 
     out = sc.tmp / "out" / m / p
     out.mkdir(parents=True)

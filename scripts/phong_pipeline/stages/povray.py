@@ -1,6 +1,6 @@
 """Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact reference (bytes).
 
-Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.render_povray`, confined
+Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.workers.povray`, confined
 to the job folder by bubblewrap where available) share one temporary job folder on the worker; the
 result carries every file of the job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
@@ -23,7 +23,8 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
     (``seconds``: POV-Ray's wall time; ``cpu_s``: its CPU time, every thread)."""
     from phong_approx.core import export_pov
 
-    from .. import metrics, render_povray
+    from ..compare import metrics
+    from ..workers import povray
 
     require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
     w, h = frame_size(scene_meta(data), width, height)
@@ -34,14 +35,14 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
         except Exception as e:
             raise TaskFailed(f"export of {display_name(scene)} ({pass_name}) failed: {type(e).__name__}: {e}") from None
         cpu0 = children_cpu()
-        r = render_povray.render(str(res["ini"]), timeout_s, pass_name=pass_name)
+        r = povray.render(str(res["ini"]), timeout_s, pass_name=pass_name)
         cpu = max(children_cpu() - cpu0, _logged_cpu(r.get("log")))
         if not r.get("ok"):
             msg = (r.get("message") or "no message").replace(str(job), "<job>")
             raise TaskFailed(f"POV-Ray failed on {display_name(scene)} ({pass_name}): {msg}")
         t0 = time.perf_counter()
         try:
-            img = render_povray.load_image(r["image"])
+            img = povray.load_image(r["image"])
         except OSError as e:  # an unreadable image or sidecar (render_povray.SidecarError)
             raise TaskFailed(f"POV-Ray's image of {display_name(scene)} ({pass_name}) cannot be read: "
                              f"{str(e).replace(str(job), '<job>')}") from None

@@ -9,7 +9,7 @@ from . import TaskFailed, bpy_host, require, scratch, worker_name
 
 
 def build_task(name: str) -> dict:
-    """``{"files": {"scene.blend": bytes}, "seconds"}`` of built-in scene ``name`` (phong_pipeline.scenes)."""
+    """``{"files": {"scene.blend": bytes}, "seconds"}`` of built-in scene ``name`` (phong_pipeline.workers.scenes)."""
     require("bpy", f"building scene {name!r}")
     t0 = time.perf_counter()
     with scratch("pa-scene-") as tmp:

@@ -8,7 +8,7 @@ from pathlib import Path
 from phong_approx.core import models
 
 from ..cli import UsageError
-from . import LANGS, export, file_name
+from ..shader_export import LANGS, export, file_name
 
 
 def add_arguments(p):

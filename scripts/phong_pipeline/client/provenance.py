@@ -16,7 +16,7 @@ def versions(blender_path: str | None) -> dict:
 
     import OpenImageIO as oiio
 
-    from . import render_blender, render_povray
+    from ..workers import blender, povray
 
     v = {"python": platform.python_version(), "openimageio": oiio.VERSION_STRING}
     for dist in ("flip-evaluator", "bpy", "numpy", "rich", "jinja2", "matplotlib", "dask", "distributed"):
@@ -24,9 +24,9 @@ def versions(blender_path: str | None) -> dict:
             v[dist.replace("-", "_")] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             v[dist.replace("-", "_")] = None
-    v["povray"] = render_povray.povray_version()
-    v["povray_sandbox"] = "bubblewrap (job folder only)" if render_povray.sandbox_available() else "none"
-    v["blender"] = render_blender.blender_version(blender_path)
+    v["povray"] = povray.povray_version()
+    v["povray_sandbox"] = "bubblewrap (job folder only)" if povray.sandbox_available() else "none"
+    v["blender"] = blender.blender_version(blender_path)
     return v
 
 

@@ -159,7 +159,7 @@ def prediction_record(method_id: str, shared_dir, method_dir, exact_dir) -> dict
     (mean |specular_method − specular_exact|), ``predicted_by_x`` (binned by the first light's x,
     as :func:`error_by_x`) and ``predicted_by_n`` (:func:`error_by_n`).
     """
-    from . import aov_files
+    from ..workers import aov_files
 
     return prediction_from(method_id, aov_files.read_light_aovs(shared_dir),
                            read_image(Path(method_dir) / "specular.exr"), read_image(Path(exact_dir) / "specular.exr"))

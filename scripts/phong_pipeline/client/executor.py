@@ -21,7 +21,7 @@ import time
 import uuid
 import warnings
 
-from .cli import UsageError
+from ..cli import UsageError
 from .plan import Ref, TaskSpec, load_input, task_function
 
 CONNECT_TIMEOUT_S = 15
@@ -73,7 +73,7 @@ class Executor:
             self.__exit__(None, None, None)
             raise UsageError(f"the Dask scheduler at {self.cfg.scheduler!r} has no workers: start some with "
                              f"`.venv/bin/dask worker {self.cfg.scheduler} --nthreads 1`")
-        from .stages import abilities
+        from ..stages import abilities
 
         self.info = self.client.run(abilities)
         self.start_s = time.perf_counter() - t0
@@ -177,7 +177,7 @@ _STAGE_LABEL = {"scene": "scenes", "extract": "extract", "povray": "POV-Ray", "b
 
 
 def _message(spec: TaskSpec, fut) -> str:
-    from .stages import TaskFailed
+    from ..stages import TaskFailed
 
     try:
         e = fut.exception()

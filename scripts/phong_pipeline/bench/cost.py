@@ -29,9 +29,9 @@ from pathlib import Path
 
 from phong_approx.core import models
 
+from ..cli import UsageError
+from ..shader_export import common, glsl, tools
 from . import cost_kernels
-from .cli import UsageError
-from .shader_export import common, glsl, tools
 
 FIGURES = ("glsl_ns", "c_ns", "spirv_ops", "cycles_s")
 
@@ -71,7 +71,7 @@ def _check_args(args) -> None:
 
 def glsl_times(methods, evaluations: int, repeats: int, safe: bool = True) -> tuple[str, dict, list]:
     """(GL renderer, {id: [ns, ...]}, harness ns) with the repeats round-robin over the methods."""
-    from .shader_export import gl
+    from ..shader_export import gl
 
     ctx = gl.context()
     try:
@@ -93,7 +93,7 @@ def glsl_times(methods, evaluations: int, repeats: int, safe: bool = True) -> tu
 
 def cycles_times(methods, size: int, lights: int, repeats: int) -> dict:
     """Run ``cost_cycles`` in a child Python (bpy is imported there only); its JSON."""
-    cmd = [sys.executable, "-m", "phong_pipeline.cost_cycles", "--methods", *[m.id for m in methods],
+    cmd = [sys.executable, "-m", "phong_pipeline.bench.cost_cycles", "--methods", *[m.id for m in methods],
            "--size", str(size), "--lights", str(lights), "--repeats", str(repeats)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=3600, env={**os.environ, "PYTHONNOUSERSITE": "1"})
     line = next((s for s in p.stdout.splitlines() if s.startswith("COST_CYCLES_JSON ")), None)
@@ -158,14 +158,14 @@ def main(args) -> int:
         print(f"phong-approx cost: error: {e}", file=sys.stderr)
         return 1
     except Exception as e:  # the GL context: named in the message
-        from .shader_export.gl import GLError
+        from ..shader_export.gl import GLError
 
         if isinstance(e, GLError):
             print(f"phong-approx cost: error: {e}", file=sys.stderr)
             return 1
         raise
     if args.out is not None:
-        from . import report
+        from ..client import report
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -21,11 +21,12 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import cache, config, metrics
-from . import plan as plan_mod
-from . import results as res_mod
-from .cli import UsageError
-from .stages import compare as compare_stage
+from ..cli import UsageError
+from ..client import cache, config
+from ..client import plan as plan_mod
+from ..client import results as res_mod
+from ..compare import metrics
+from ..stages import compare as compare_stage
 
 add_arguments = config.add_arguments
 PASSES = plan_mod.PASSES
@@ -132,7 +133,7 @@ def _nbytes(o) -> int:
 
 def _scene_facts(run: Run, s: plan_mod.SceneItem):
     """Fill a scene item from its cached results: size, exponents, warnings, per-pass POV-Ray entries."""
-    from .stages.extract import exponents, frame_size
+    from ..stages.extract import exponents, frame_size
 
     ex = run.plan.get("extract", s.name)
     if ex.manifest is None:
@@ -220,19 +221,19 @@ def _method_info(methods) -> list[dict]:
 def _check_povray():
     import os
 
-    from . import render_povray
+    from ..workers import povray
 
     try:
-        exe = render_povray.povray_exe()
-    except render_povray.PovrayMissing as e:
+        exe = povray.povray_exe()
+    except povray.PovrayMissing as e:
         raise UsageError(f"POV-Ray is missing: {e}") from None
     if not (Path(exe).is_file() and os.access(exe, os.X_OK)):
         raise UsageError(f"POV-Ray is missing: {exe!r} is not an executable file")
 
 
 def main(args) -> int:
-    from . import provenance
-    from .progress import Progress
+    from ..client import provenance
+    from ..client.progress import Progress
 
     t_start = time.perf_counter()
     cfg = config.from_args(args)
@@ -249,7 +250,7 @@ def main(args) -> int:
     cluster = None
     try:
         if plan.tasks:
-            from .executor import Executor
+            from ..client.executor import Executor
 
             t0 = time.perf_counter()
             with progress, Executor(cfg, versions, progress) as ex:
@@ -293,7 +294,7 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
         cache.atomic_write_json(cfg.out / "results.json", results)
         cache.atomic_write_text(cfg.out / "results.csv", res_mod.csv_text(results["records"]))
         if cfg.report:
-            from . import report
+            from ..client import report
 
             t0 = time.perf_counter()
             try:

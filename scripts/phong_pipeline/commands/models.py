@@ -1,4 +1,4 @@
-"""`phong-approx models`: the command, its plots and its printout, over :mod:`phong_pipeline.analysis`.
+"""`phong-approx models`: the command, its plots and its printout, over :mod:`phong_pipeline.study.analysis`.
 
 The paper's claims recomputed and every method's error and cost are computed in ``analysis``
 (eq. (2) to (5) there); this module draws them (``--plots``) and prints or dumps them (``--json``).
@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 from phong_approx.core import models
 
-from .analysis import PLOT_NS, claims, error_curve, method_table, poly, x_edge
-from .cli import UsageError
+from ..cli import UsageError
+from ..study.analysis import PLOT_NS, claims, error_curve, method_table, poly, x_edge
 
 # --- plots -------------------------------------------------------------------------------------
 

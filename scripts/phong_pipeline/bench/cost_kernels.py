@@ -16,8 +16,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from .shader_export import c as c_lang
-from .shader_export import common, glsl, tools
+from ..shader_export import c as c_lang
+from ..shader_export import common, glsl, tools
 
 CHUNK = 4096
 

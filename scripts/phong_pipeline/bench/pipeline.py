@@ -27,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from .cli import UsageError
+from ..cli import UsageError
 
 
 def add_arguments(p):

@@ -1,6 +1,6 @@
 """The Cycles part of `phong-approx cost`, run in a child Python that imports bpy.
 
-usage: python -m phong_pipeline.cost_cycles --methods ID ... --size PX --lights L --repeats R
+usage: python -m phong_pipeline.bench.cost_cycles --methods ID ... --size PX --lights L --repeats R
 
 A camera-filling plane whose material evaluates the add-on's specular group (``Phong Approx
 Specular: <id>``, one node per op of the method's program) once per "light": L cosines made from the
@@ -139,7 +139,7 @@ def measure(methods, size: int, lights: int, repeats: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="phong_pipeline.cost_cycles")
+    ap = argparse.ArgumentParser(prog="phong_pipeline.bench.cost_cycles")
     ap.add_argument("--methods", nargs="+", required=True)
     ap.add_argument("--size", type=int, required=True)
     ap.add_argument("--lights", type=int, required=True)

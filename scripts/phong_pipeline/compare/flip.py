@@ -1,5 +1,5 @@
 """FLIP (Andersson et al. 2020; HDR-FLIP, 2021) at its real cost: computed only where the two images
-differ, by our own kernel (:mod:`phong_pipeline.flip_fast`) when it is available, else by NVIDIA's
+differ, by our own kernel (:mod:`phong_pipeline.compare.flip_kernel`) when it is available, else by NVIDIA's
 flip_evaluator; the values are flip_evaluator's either way.
 
 Where the time goes (measured on this 2-core machine, 1280×720 beauty pairs of the built-in spheres
@@ -10,10 +10,10 @@ per full-frame pass; the kernel 0.065–0.11 s for the same map bit for bit (11�
 crops below 0.027 s against 0.26 s (spheres: 25% of the frame) and 0.08 s against 0.9 s (torus:
 73%). What is left in a pass is mostly glibc's powf, called where FLIP calls it (three per pixel
 in each image's CIELab, three per pixel of the error): another function, however close, would not
-give FLIP's bits. The beauty comparison (:func:`phong_pipeline.metrics.flip_pair`, hdr+ldr) went
+give FLIP's bits. The beauty comparison (:func:`phong_pipeline.compare.metrics.flip_pair`, hdr+ldr) went
 from 1.15–2.4 s to 0.18–0.35 s, half of it now numpy around FLIP (crops, the sRGB conversion, the
 exposures, mean and median). Ten methods against one reference
-(:func:`phong_pipeline.metrics.flip_pairs`: the reference's features once per exposure) take
+(:func:`phong_pipeline.compare.metrics.flip_pairs`: the reference's features once per exposure) take
 1.1–2.3 s instead of 11–24 s. The kernel's build check and self-check cost ~25 ms once per
 process. flip_evaluator's OpenMP threads save no CPU here and cost ~15–20 ms per call to start on
 a busy machine (:func:`set_threads`).
@@ -26,7 +26,7 @@ feature differences of exactly 0). Our scenes have a black background that both 
 at exactly 0, so FLIP is run on crops: the pixels within R of a differing pixel, grouped in bands
 of rows, each crop extended by R more (so every pasted pixel sees its full neighbourhood, or the
 true image border, which FLIP clamps as before); the rest of the map is 0. The exposure range is
-always taken from the whole reference (:func:`phong_pipeline.metrics.pair_exposures`), the mean is
+always taken from the whole reference (:func:`phong_pipeline.compare.metrics.pair_exposures`), the mean is
 summed in float32 in FLIP's own order (row by row), so the map and the mean are FLIP's bit for bit
 (tests/test_flip_eval.py and tests/test_flip_fast.py compare them with ``flip_evaluator.evaluate``
 on whole frames). The kernel runs on the same crops (cheaper than whole frames on both scenes);
@@ -164,22 +164,22 @@ def evaluate_many(ref: np.ndarray, tests: list, hdr: bool, parameters: dict | No
                   margin: int | None = None, rects: list | None = None, threads: int = 1) -> list:
     """:func:`evaluate` for several test images against one reference: [map (H, W)] per test.
 
-    With our kernel (:mod:`phong_pipeline.flip_fast`) the reference's features are computed once
+    With our kernel (:mod:`phong_pipeline.compare.flip_kernel`) the reference's features are computed once
     (per exposure) on the union of the tests' crops and each test's on its own; without it, each
     pair goes to flip_evaluator. ``rects``: per test, its crops or None (found from the pair);
     ``threads``: the kernel's threads over the tests.
     """
-    from . import flip_fast
+    from . import flip_kernel
 
     h, w = ref.shape[:2]
     r = radius() if margin is None else int(margin)
     rects = [regions(np.any(ref != t, axis=2), r) if rc is None else list(rc)
              for t, rc in zip(tests, rects or [None] * len(tests), strict=True)]
-    if not (_kernel_fits(hdr, parameters) and flip_fast.available()):
+    if not (_kernel_fits(hdr, parameters) and flip_kernel.available()):
         return [_evaluate_nvidia(ref, t, hdr, parameters, prepare, r, rc) for t, rc in zip(tests, rects, strict=True)]
-    k = flip_fast.kernel()
+    k = flip_kernel.kernel()
     kind = "hdr" if hdr else "srgb"
-    exps = flip_fast.exposures(parameters) if hdr else [0.0]
+    exps = flip_kernel.exposures(parameters) if hdr else [0.0]
 
     def crop(img, rect):
         ca, cb, cc, cd = _extend(rect, r, h, w)

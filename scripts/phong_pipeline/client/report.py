@@ -6,7 +6,7 @@ external URL anywhere. Names from scenes and user files reach the page only thro
 autoescape (HTML) and ``tojson`` (the embedded data), never as raw markup.
 
 Plots: the models' error curves |S(x) − 2^x| against x (eq. (2)) and their worst error against n,
-from ``phong_pipeline.analysis`` when it provides ``error_curve`` or else from the models core;
+from ``phong_pipeline.study.analysis`` when it provides ``error_curve`` or else from the models core;
 and the measured error in the renders against x (from the x AOV) beside the predicted one.
 """
 
@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cache, metrics
+from ..compare import metrics
+from . import cache
 
 PASSES = ("beauty", "specular")
 
@@ -33,7 +34,7 @@ def _models_curves(method_ids, xs, n_values):
     """|S_m − exact| on an x grid (at n = 50) and the worst |S_m − t^n| over t for each n."""
     from phong_approx.core import models
 
-    from . import analysis
+    from ..study import analysis
 
     n0 = 50.0
     curves, worst = {}, {}
@@ -233,7 +234,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     for p in plots:
         shutil.copy2(rep / "plots" / p["file"], out / "plots" / p["file"])
 
-    env = jinja2.Environment(loader=jinja2.PackageLoader("phong_pipeline", "templates"),
+    env = jinja2.Environment(loader=jinja2.PackageLoader("phong_pipeline.client", "templates"),
                              autoescape=jinja2.select_autoescape(["html", "j2"], default=True),
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
     env.filters["num"] = _num

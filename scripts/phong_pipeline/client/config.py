@@ -15,7 +15,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .cli import UsageError
+from ..cli import UsageError
 
 DEFAULT_RESOLUTION = "320"
 DEFAULT_TIMEOUT = 600.0
@@ -154,7 +154,7 @@ def from_args(args) -> RunConfig:
     """Validate the arguments (module doc); folders are created and checked last."""
     from phong_approx.core import models
 
-    from . import scenes as scenes_mod
+    from ..workers import scenes as scenes_mod
 
     width, height = parse_resolution(args.resolution)
     if args.jobs < 1:
@@ -170,7 +170,7 @@ def from_args(args) -> RunConfig:
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
         raise UsageError(f"--blender {args.blender!r} is not an executable file")
     scheduler = (args.scheduler or "").strip() or None
-    from . import flip_eval
+    from ..compare import flip as flip_eval
 
     try:
         flip = ",".join(flip_eval.parse_choice(args.flip)) or "off"

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import cache
+from ..client import cache
 
 BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
 OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_approx.blender.object_id's pass: which object each pixel shows

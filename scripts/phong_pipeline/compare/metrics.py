@@ -2,7 +2,7 @@
 
 Everything here is pure (numpy / OpenImageIO / flip_evaluator, no bpy) and works on float32
 arrays of shape (H, W, C). The reference is always POV-Ray's exact render, the test a Blender render.
-The error the models core *predicts* at each pixel is :mod:`phong_pipeline.prediction`'s.
+The error the models core *predicts* at each pixel is :mod:`phong_pipeline.compare.prediction`'s.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from phong_approx.core.compare_metrics import (  # noqa: F401
     weighted_median,
 )
 
-from . import aov_files, cache
+from ..client import cache
+from ..workers import aov_files
 
 oiio = aov_files.single_threaded_oiio()  # workers run one task per core
 
@@ -46,7 +47,7 @@ def read_image(path) -> np.ndarray:
 
 
 def write_exr(path, img: np.ndarray) -> Path:
-    """float32 OpenEXR, atomically (:func:`phong_pipeline.cache.replacing`)."""
+    """float32 OpenEXR, atomically (:func:`phong_pipeline.client.cache.replacing`)."""
     path = Path(path)
     arr = np.ascontiguousarray(np.asarray(img, dtype=np.float32))
     if arr.ndim == 2:
@@ -172,7 +173,7 @@ def _flip_one(ref, test, hdr: bool, rects=None, prepare=None) -> dict:
 
 def _flip_many(ref, tests: list, hdr: bool, rects: list | None = None, prepare=None, threads: int = 1) -> list:
     """:func:`_flip_one` for several tests against one reference (its FLIP work shared)."""
-    from . import flip_eval
+    from . import flip as flip_eval
 
     h, w = ref.shape[:2]
     rects = list(rects) if rects is not None else [None] * len(tests)
@@ -206,7 +207,7 @@ def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
     images in [0, 1].
 
     HDR-FLIP's exposure range comes from :func:`pair_exposures` (lit pixels' median). FLIP runs only
-    where the images differ (:mod:`phong_pipeline.flip_eval`): the same map and mean as
+    where the images differ (:mod:`phong_pipeline.compare.flip`): the same map and mean as
     ``flip_evaluator.evaluate`` on the whole frame, at a fraction of the cost.
 
     Returns ``flip_mean``, ``flip_median`` (weighted median) and the error map (H, W) in [0, 1].
@@ -228,7 +229,7 @@ def flip_pair(ref: np.ndarray, test: np.ndarray, passes=("hdr", "ldr"), threads:
 
     ``passes``: what ``--flip`` chose (``flip_eval.parse_choice``: ("hdr", "ldr"), ("ldr",), ());
     the crops are found once for both, and the sRGB conversion is done on them only. FLIP is our
-    kernel (:mod:`phong_pipeline.flip_fast`) when it is available, else flip_evaluator; ``threads``:
+    kernel (:mod:`phong_pipeline.compare.flip_kernel`) when it is available, else flip_evaluator; ``threads``:
     flip_evaluator's OpenMP threads (1: on this 2-core machine its threads cost CPU without saving
     any, and comparisons run in parallel processes; None leaves them). Values are those of
     :func:`flip` on the linear pair and on ``linear_to_srgb`` of it.
@@ -247,7 +248,7 @@ def flip_pairs(ref: np.ndarray, tests: dict, passes=("hdr", "ldr"), threads: int
     ``threads``: with the kernel, threads over the tests (1: none); without it, flip_evaluator's
     OpenMP threads as in :func:`flip_pair`.
     """
-    from . import flip_eval
+    from . import flip as flip_eval
 
     ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
     tests = {k: np.ascontiguousarray(rgb(t), dtype=np.float32) for k, t in tests.items()}
@@ -291,12 +292,12 @@ def warm_up() -> None:
 
     from PIL import PngImagePlugin  # noqa: F401
 
-    from . import flip_fast
+    from . import flip_kernel
 
     for cmap in ("inferno", "magma"):
         if cmap not in _LUTS:
             _LUTS[cmap] = _lut(cmap)
-    flip_fast.available()
+    flip_kernel.available()
     with tempfile.TemporaryDirectory(prefix="pa-warm-") as d:
         for name in ("w.exr", "w.png"):
             p = write_exr(Path(d) / name, np.zeros((2, 2, 3), np.float32)) if name.endswith(".exr") else \

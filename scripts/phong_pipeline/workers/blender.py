@@ -321,7 +321,7 @@ def _bootstrap_packages():
     import importlib.util
 
     here = Path(__file__).resolve()
-    scripts_dir, repo = here.parents[1], here.parents[2]
+    scripts_dir, repo = here.parents[2], here.parents[3]
     if str(scripts_dir) not in sys.path:
         sys.path.insert(0, str(scripts_dir))
     if "phong_approx" not in sys.modules:

@@ -7,7 +7,7 @@ import math
 
 from phong_approx.core import models
 
-from .cli import UsageError
+from ..cli import UsageError
 
 
 def add_arguments(p):

@@ -23,8 +23,8 @@ from . import cache
 
 PASSES = ("beauty", "specular")
 ID_PASS = "id"  # export_pov.ID_PASS: which object each pixel shows, for the coverage comparison
-HERE = Path(__file__).resolve().parent
-ADDON = HERE.parent.parent / "addon"
+PIPELINE = Path(__file__).resolve().parents[1]  # scripts/phong_pipeline
+ADDON = PIPELINE.parent.parent / "addon"
 
 
 @dataclass
@@ -96,7 +96,7 @@ def slug(name: str) -> str:
 
 def scene_items(cfg) -> list[SceneItem]:
     """The built-in scenes, then the user's files (two files of one name get distinct names)."""
-    from . import scenes as scenes_mod
+    from ..workers import scenes as scenes_mod
 
     out = [SceneItem(n, slug(n), True, getattr(scenes_mod.SCENES[n], "description", "")) for n in cfg.scenes]
     used = {s.name for s in out}
@@ -121,11 +121,15 @@ def code_versions() -> dict:
     scene_warnings; addon/core: export_pov, scene_desc, povray_run, untrusted, coverage); each key
     covers those its stage runs, as it did when they were in scripts/.
     """
-    from . import aov_files, flip_eval, metrics, prediction, render_blender, render_povray, scenes
-    from .stages import blender, bpy_host, compare, extract, povray
+    from ..compare import flip as flip_eval
+    from ..compare import metrics, prediction
+    from ..stages import blender, bpy_host, compare, extract, povray
+    from ..workers import aov_files, scenes
+    from ..workers import blender as render_blender
+    from ..workers import povray as render_povray
 
     core = ADDON / "core"
-    stages_init = HERE / "stages" / "__init__.py"
+    stages_init = PIPELINE / "stages" / "__init__.py"
     bl = ADDON / "blender"
     # everything of the add-on a bpy host runs on every file: framing, object ids, the add-on's
     # materials, nodes, operators (not the gather, the contract or the warnings: their stages' own)
@@ -136,7 +140,7 @@ def code_versions() -> dict:
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
-        "scene": cache.code_version(scenes, *bpy_side, HERE / "stages" / "scenes.py"),
+        "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, extract, bl / "scene_warnings.py", core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", core / "untrusted.py",
@@ -146,8 +150,8 @@ def code_versions() -> dict:
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
                                              *bpy_side),
         "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
-                                      compare, core / "models.py", core / "compare_metrics.py", HERE / "flip_fast.py",
-                                      HERE / "flipcore.c"),
+                                      compare, core / "models.py", core / "compare_metrics.py", PIPELINE / "compare" / "flip_kernel.py",
+                                      PIPELINE / "compare" / "flipcore.c"),
     }
 
 
@@ -155,7 +159,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
     """Every node of the run with its key and cache state, and the tasks for the missing ones."""
     from phong_approx.core import models
 
-    from . import scenes as scenes_mod
+    from ..workers import scenes as scenes_mod
 
     nodes: dict = {}
     by: dict = {}

@@ -8,7 +8,7 @@
  *   Dynamic Range Images", Eurographics 2021 (HDR-FLIP: exposures, tone mapping).
  * It is computed here with the float32 operations, constants and operation order of NVIDIA's
  * reference implementation (flip_evaluator 1.7), so that the error maps agree with it to the bit on
- * the same C library (phong_pipeline.flip_fast checks that before using this code).
+ * the same C library (phong_pipeline.compare.flip_kernel checks that before using this code).
  *
  * Per image, after the colour transform to YCxCz (opponent space, D65):
  *   - the spatial (contrast sensitivity) filters: separable Gaussians for Y and Cx, and for Cz a sum

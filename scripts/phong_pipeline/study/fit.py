@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from phong_approx.core import models
 
-from .cli import UsageError
+from ..cli import UsageError
 
 SUPPORTED_DEGREES = (1, 2)
 KNOT_DECIMALS = 4          # knots and cut-off as shipped

@@ -1,0 +1,1 @@
+"""The `run` client: options, plan, cache, executor, records and report (it alone owns cache and output)."""
