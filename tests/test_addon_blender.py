@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from addon_helpers import ROOT, read_exr, rgb, run_scenario, value
 from phong_approx.blender import mapping
-from phong_approx.core import models
+from phong_approx.core import models, palette
 
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
@@ -328,7 +328,7 @@ def test_set_method_and_previews(version, tmp_path_factory, addon_zip):
     assert f["preview_prop"] == "heatmap"
     heat = rgb(read_exr(out / "heatmap.exr"), "Combined")
     err = np.abs(approx - exact).max(axis=-1) * f["gain"]
-    want = np.array([mapping.heatmap_colour(v)[:3] for v in err.ravel()]).reshape(heat.shape)
+    want = palette.ramp(err)  # the one palette (the report's heatmaps: test_palette.py)
     assert np.abs(heat - want).max() <= 0.02
     assert (err > 0.5).any() and (heat.max(axis=-1) > 0.5).any()
     assert np.all(heat[err == 0] == 0)

@@ -15,8 +15,7 @@ import zipfile
 import numpy as np
 import pytest
 from addon_helpers import ROOT, run_scenario
-from phong_approx.blender import mapping
-from phong_approx.core import compare_metrics
+from phong_approx.core import compare_metrics, palette
 from phong_pipeline.compare import metrics
 from phong_pipeline.workers import povray
 
@@ -100,6 +99,8 @@ def test_panel_and_menus_show_the_button_and_the_figures(version, tmp_path_facto
     assert f"Mean |error|: {f['result']['mean_abs']:.4g}" in labels
     flip = f["result"]["flip_mean"]
     assert (f"FLIP (mean): {flip:.4g}" if flip is not None else "FLIP (mean): n/a (no flip_evaluator)") in labels
+    # the error image's scale: the gain and the error at the top of the palette
+    assert "Error image: |error| × 10: black = 0, pale yellow ≥ 0.1" in labels
     assert any("Spot" in t for t in labels)
 
 
@@ -110,8 +111,10 @@ def test_images_are_the_renders_and_the_heatmap(version, tmp_path_factory, addon
     res = facts(out)["result"]
     # the stored figures are those of the images the user sees
     assert compare_metrics.compare(pov, bl)["mean_abs"] == pytest.approx(res["mean_abs"], rel=1e-6)
-    heat = compare_metrics.ramp(compare_metrics.abs_error(pov, bl) * 10.0, mapping.HEATMAP_STOPS)[..., :3]
-    assert np.abs(err - heat).max() <= 1e-6  # the preferences' gain (10) through the material's ramp
+    heat = palette.ramp(compare_metrics.abs_error(pov, bl) * 10.0)
+    assert np.abs(err - heat).max() <= 1e-6  # the preferences' gain (10) through the one palette
+    assert res["heatmap_gain"] == 10.0 and res["heatmap_top"] == pytest.approx(0.1)
+    assert res["legend"] == palette.legend(10.0) and facts(out)["error_image"]["legend"] == res["legend"]
     assert err.max() > 0.05 and pov.max() > 0.1
 
 

@@ -35,10 +35,3 @@ def test_preview_values():
         "approximation", "exact", "heatmap", "heatmap", "approximation"]
     with pytest.raises(ValueError, match="unknown preview mode 'fancy'"):
         mapping.preview_value("fancy")
-
-
-def test_heatmap_ramp():
-    assert mapping.heatmap_colour(0) == (0, 0, 0, 1)
-    assert mapping.heatmap_colour(5) == (1, 0, 0, 1)  # clamped: red = error·gain ≥ 1
-    assert mapping.heatmap_colour(0.1) == pytest.approx((0, 0, 0.5, 1))
-    assert mapping.heatmap_colour(0.7) == pytest.approx((0.5, 1, 0, 1))

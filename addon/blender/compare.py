@@ -32,8 +32,8 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import compare_metrics, povray_run
-from . import mapping, prefs
+from ..core import compare_metrics, palette, povray_run
+from . import prefs
 
 IMAGE_POVRAY = "Phong Approx: POV-Ray"
 IMAGE_BLENDER = "Phong Approx: Blender"
@@ -232,12 +232,15 @@ class CompareRun:
             "confined": bool(pov.get("confined")), "warnings": self.warnings,
         }
         gain = float(getattr(self.p, "heatmap_gain", 10.0))
-        err = compare_metrics.abs_error(ref, test) * gain
-        heat = compare_metrics.ramp(err, mapping.HEATMAP_STOPS)[..., :3]
+        # the error image's scale, stated with the figures (sidebar) and on the image itself
+        self.result.update(heatmap_gain=gain, heatmap_top=palette.value_at_top(gain) if gain > 0 else None, legend=palette.legend(gain))
+        heat = palette.ramp(compare_metrics.abs_error(ref, test) * gain)
         # all images at once, at the end: a cancelled or failed run leaves none behind
         set_image(IMAGE_POVRAY, ref)
         set_image(IMAGE_BLENDER, test)
-        set_image(IMAGE_ERROR, heat)
+        err_img = set_image(IMAGE_ERROR, heat)
+        err_img["phong_approx_gain"] = gain
+        err_img["phong_approx_legend"] = self.result["legend"]
         self.scene[PROP] = json.dumps(self.result)
         self.state = "done"
         self.message = (f"Phong Approx {self.method} vs POV-Ray: mean {figs['mean_abs']:.3g}, "

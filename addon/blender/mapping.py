@@ -62,24 +62,3 @@ def preview_value(mode: str) -> float:
 def preview_mode(value: float) -> str:
     k = int(round(value))
     return PREVIEW_MODES[min(max(k, 0), len(PREVIEW_MODES) - 1)]
-
-
-def heatmap_colour(v: float):
-    """The false-colour ramp used for the error heatmap (same stops as the material's ColorRamp)."""
-    v = min(max(v, 0.0), 1.0)
-    for (p0, c0), (p1, c1) in zip(HEATMAP_STOPS, HEATMAP_STOPS[1:], strict=False):
-        if v <= p1:
-            f = 0.0 if p1 == p0 else (v - p0) / (p1 - p0)
-            return tuple(a + (b - a) * f for a, b in zip(c0, c1, strict=True))
-    return HEATMAP_STOPS[-1][1]
-
-
-# black (no error) → blue → cyan → green → yellow → red (error·gain ≥ 1)
-HEATMAP_STOPS = (
-    (0.0, (0.0, 0.0, 0.0, 1.0)),
-    (0.2, (0.0, 0.0, 1.0, 1.0)),
-    (0.4, (0.0, 1.0, 1.0, 1.0)),
-    (0.6, (0.0, 1.0, 0.0, 1.0)),
-    (0.8, (1.0, 1.0, 0.0, 1.0)),
-    (1.0, (1.0, 0.0, 0.0, 1.0)),
-)

@@ -17,8 +17,8 @@ Layout of a material made by :func:`build_material` (node names are part of the 
   the first light's method group);
 * previews: ``PA Preview`` (Value: 0 approximation, 1 exact, 2 error heatmap) and
   ``PA Heatmap Gain``. The heatmap is max over RGB of |approximation − exact| (the full colours)
-  times the gain, through a false-colour ColorRamp (black → blue → cyan → green → yellow → red,
-  red = error·gain ≥ 1). The switch is two Mix nodes whose factors are clamp(P, 0, 1) and
+  times the gain, through a ColorRamp holding the one error palette (``core.palette``: inferno,
+  black = 0, pale yellow = error·gain ≥ 1; the report's heatmaps use the same). The switch is two Mix nodes whose factors are clamp(P, 0, 1) and
   clamp(P − 1, 0, 1): exactly 0 in the default mode, so the approximation passes through
   bit-exact, and since P is a constant Cycles folds the unused branches away. **The default,
   approximation, is what the pipeline renders**; the AOVs always carry the method's values.
@@ -30,6 +30,7 @@ import warnings
 
 import bpy
 
+from ..core import palette
 from . import mapping, nodes
 
 PROP_MATERIAL = "phong_approx_material"  # custom property marking our materials (value: layout version)
@@ -37,7 +38,7 @@ PROP_METHOD = "phong_approx_method"
 MATERIAL_VERSION = 1
 
 N_PIGMENT, N_AMBIENT, N_DIFFUSE, N_PHONG, N_SIZE = "PA Pigment", "PA Ambient", "PA Diffuse", "PA Phong", "PA Phong Size"
-N_PREVIEW, N_GAIN = "PA Preview", "PA Heatmap Gain"
+N_PREVIEW, N_GAIN, N_RAMP = "PA Preview", "PA Heatmap Gain", "PA Heatmap Ramp"
 LIGHT_NODE, EXACT_NODE = "PA Light {}", "PA Exact {}"
 DEFAULT_GAIN = 10.0
 
@@ -244,10 +245,10 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     mx = math("MAXIMUM", math("MAXIMUM", sep.outputs[0], sep.outputs[1], (650, -300)), sep.outputs[2], (800, -300))
     heat = math("MULTIPLY", mx, gain.outputs[0], (950, -300))
     ramp = nt.nodes.new("ShaderNodeValToRGB")
-    ramp.name = ramp.label = "PA Heatmap Ramp"
+    ramp.name = ramp.label = N_RAMP
     ramp.location = (1100, -300)
     els = ramp.color_ramp.elements
-    stops = mapping.HEATMAP_STOPS
+    stops = palette.STOPS
     while len(els) < len(stops):
         els.new(0.5)
     for el, (pos, col) in zip(els, stops, strict=True):

@@ -202,6 +202,8 @@ def draw_compare(layout, context):
         else:
             box.label(text=f"{label}: {v:.4g}")
     box.label(text=f"POV-Ray {res['povray_s']:.2f} s, Cycles {res['blender_s']:.2f} s")
+    if res.get("legend"):  # the error image's scale (core.palette)
+        box.label(text=f"Error image: {res['legend']}", icon="IMAGE_DATA")
     for w in res.get("warnings", [])[:4]:
         box.label(text=w, icon="ERROR")
 

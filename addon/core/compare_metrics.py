@@ -60,15 +60,6 @@ def abs_error(ref, test) -> np.ndarray:
     return np.max(np.abs(rgb(test).astype(np.float64) - rgb(ref)), axis=2).astype(np.float32)
 
 
-def ramp(values01, stops) -> np.ndarray:
-    """float32 RGBA (…, 4) of values through a linear colour ramp ``stops`` = ((pos, rgba), …)."""
-    v = np.clip(np.asarray(values01, dtype=np.float64), 0.0, 1.0)
-    pos = np.array([p for p, _c in stops], dtype=np.float64)
-    cols = np.array([c for _p, c in stops], dtype=np.float64)
-    out = np.stack([np.interp(v, pos, cols[:, k]) for k in range(cols.shape[1])], axis=-1)
-    return out.astype(np.float32)
-
-
 # --- FLIP (optional: flip_evaluator) ----------------------------------------------------------
 
 def weighted_median(values) -> float:

@@ -137,7 +137,8 @@ def code_versions() -> dict:
     # Compare with POV-Ray and the export (the extension's own use of the same code) run in no stage
     not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
-    bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py")
+    bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
+                core / "palette.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
@@ -150,7 +151,8 @@ def code_versions() -> dict:
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
                                              *bpy_side),
         "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
-                                      compare, core / "models.py", core / "compare_metrics.py", PIPELINE / "compare" / "flip_kernel.py",
+                                      compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
+                                      PIPELINE / "compare" / "flip_kernel.py",
                                       PIPELINE / "compare" / "flipcore.c"),
     }
 

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from phong_approx.core import palette
 from phong_approx.core.compare_metrics import (  # noqa: F401
     _flip_log2_x,
     hdr_exposures,
@@ -27,6 +28,8 @@ oiio = aov_files.single_threaded_oiio()  # workers run one task per core
 FAIL_THRESHOLD = 0.01  # fail_fraction: any channel off by more than this (issue 4)
 WARN_THRESHOLD = 1e-4
 HEATMAP_GAINS = (1, 10, 100, 1000)
+ERROR_PALETTE = "error"  # core.palette: the heatmaps, the same ramp as the add-on's
+FLIP_PALETTE = "magma"  # FLIP maps, as FLIP's own tool draws them
 
 
 # --- image I/O -------------------------------------------------------------------------------
@@ -82,7 +85,7 @@ def write_png(path, img8: np.ndarray) -> Path:
     return _save_pil(path, Image.fromarray(arr))
 
 
-def write_colour_map(path, values01: np.ndarray, cmap: str = "inferno") -> Path:
+def write_colour_map(path, values01: np.ndarray, cmap: str = ERROR_PALETTE) -> Path:
     """What ``write_png(path, false_colour(values01, cmap))`` shows, as a palette PNG: the colour
     map is the palette, so there is a third of the bytes to compress (10× faster at 1280×720; any
     reader, OpenImageIO included, expands it to the same RGB)."""
@@ -276,7 +279,11 @@ def flip_pairs(ref: np.ndarray, tests: dict, passes=("hdr", "ldr"), threads: int
 
 # --- heatmaps --------------------------------------------------------------------------------
 
-def _lut(name: str = "inferno") -> np.ndarray:
+def _lut(name: str = ERROR_PALETTE) -> np.ndarray:
+    """256 sRGB entries: the error palette (``phong_approx.core.palette``, the add-on's too) or a
+    matplotlib colour map by name (FLIP's maps: magma, as FLIP's own tool shows them)."""
+    if name == ERROR_PALETTE:
+        return palette.lut8()
     from matplotlib import colormaps
 
     return (colormaps[name](np.linspace(0, 1, 256))[:, :3] * 255 + 0.5).astype(np.uint8)
@@ -294,7 +301,7 @@ def warm_up() -> None:
 
     from . import flip_kernel
 
-    for cmap in ("inferno", "magma"):
+    for cmap in (ERROR_PALETTE, FLIP_PALETTE):
         if cmap not in _LUTS:
             _LUTS[cmap] = _lut(cmap)
     flip_kernel.available()
@@ -305,8 +312,8 @@ def warm_up() -> None:
             read_image(p)
 
 
-def false_colour(values01: np.ndarray, cmap: str = "inferno") -> np.ndarray:
-    """uint8 RGB of values in [0, 1] through a perceptual colour map."""
+def false_colour(values01: np.ndarray, cmap: str = ERROR_PALETTE) -> np.ndarray:
+    """uint8 RGB of values in [0, 1] through a colour map (default: the error palette)."""
     if cmap not in _LUTS:
         _LUTS[cmap] = _lut(cmap)
     return _LUTS[cmap][_lut_index(values01)]

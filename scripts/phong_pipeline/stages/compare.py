@@ -194,7 +194,7 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
             raise TaskFailed(f"FLIP: {flip['error']}")
         res.update({k: flip[k] for k in ("flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median", "flip_s")})
         if flip.get("map") is not None:
-            metrics.write_colour_map(out / "flip.png", flip["map"], "magma")
+            metrics.write_colour_map(out / "flip.png", flip["map"], metrics.FLIP_PALETTE)
     for g in metrics.HEATMAP_GAINS:
         metrics.write_colour_map(out / f"heat_g{g}.png", err * g)
     metrics.write_preview(out / "test.png", test)
