@@ -26,7 +26,7 @@ EXPECTED_TYPES = {
     "NODE_MT_phong_approx_add_specular_vector", "NODE_PT_phong_approx", "PHONG_APPROX_OT_add_group",
     "PHONG_APPROX_OT_assign_material", "PHONG_APPROX_OT_set_method", "PHONG_APPROX_OT_set_preview",
     "PHONG_APPROX_OT_compare_povray", "PHONG_APPROX_OT_export_povray", "VIEW3D_PT_phong_approx_compare",
-    "NODE_PT_phong_approx_compare",
+    "NODE_PT_phong_approx_compare", "MATERIAL_PT_phong_approx", "VIEW3D_MT_phong_approx",
 }
 N_MIN = 2.0**-10  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
 
@@ -252,8 +252,8 @@ def test_enable_disable_leaves_nothing(version, tmp_path_factory, addon_zip):
     assert set(en["types"]) == EXPECTED_TYPES
     assert set(en["material_props"]) == {"phong_approx_method", "phong_approx_preview",
                                          "phong_approx_heatmap_gain", "phong_approx_phong_size"}
-    # the Shader Editor's Add menu, File → Export and Render → Compare with POV-Ray
-    assert len(en["menu_draw"]) == 3 and len(en["handlers"]) == 1
+    # the Shader Editor's Add menu, File → Export, Render → Compare with POV-Ray, Object → Phong Approx
+    assert len(en["menu_draw"]) == 4 and len(en["handlers"]) == 1
     assert en["addons"] == ["bl_ext.user_default.phong_approx"]
     assert _ours_left(f["disabled"]) == {}
     assert f["reenabled"] == en

@@ -1,11 +1,12 @@
-"""Shader Editor UI: a "Phong Approx" category in the Add menu and a sidebar panel."""
+"""Shader Editor UI: a "Phong Approx" category in the Add menu and a sidebar panel (the material's
+settings as Material Properties shows them: ``panels``)."""
 
 from __future__ import annotations
 
 import bpy
 
 from ..core import models
-from . import materials, operators
+from . import operators, panels
 
 PANEL_CATEGORY = "Phong Approx"
 
@@ -61,36 +62,7 @@ class NODE_PT_phong_approx(bpy.types.Panel):
         return space is not None and space.tree_type == "ShaderNodeTree" and context.object is not None
 
     def draw(self, context):
-        layout = self.layout
-        ob = context.object
-        mat = ob.active_material
-        if not materials.is_phong_material(mat):
-            layout.label(text="Not a Phong Approx material")
-            layout.operator("phong_approx.assign_material", icon="MATERIAL")
-            return
-        col = layout.column()
-        col.prop(mat, "phong_approx_method")
-        col.prop(mat, "phong_approx_phong_size")
-        col.prop(mat, "phong_approx_preview")
-        sub = col.column()
-        sub.active = mat.phong_approx_preview == "heatmap"
-        sub.prop(mat, "phong_approx_heatmap_gain")
-        box = layout.box()
-        lights = materials.material_lights(mat)
-        if not lights:
-            box.label(text="No light linked (ambient only)", icon="ERROR")
-        for light in lights:
-            box.label(text=light.name if light is not None else "(missing light)", icon="LIGHT")
-        nt = mat.node_tree
-        for nname, label in ((materials.N_PIGMENT, "Pigment"), (materials.N_AMBIENT, "Ambient"),
-                             (materials.N_DIFFUSE, "Diffuse"), (materials.N_PHONG, "Phong")):
-            node = nt.nodes.get(nname)
-            if node is not None:
-                layout.prop(node.outputs[0], "default_value", text=label)
-        row = layout.row(align=True)
-        row.operator("phong_approx.assign_material", text="Re-link Light", icon="LIGHT")
-        op = row.operator("phong_approx.set_method", text="Method to All")
-        op.method, op.all_materials = materials.material_method(mat), True
+        panels.draw_panel(self.layout, context.object.active_material)
 
 
 classes = (

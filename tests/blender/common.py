@@ -103,3 +103,81 @@ def ortho_camera(scene, location=(0.0, 0.0, 5.0), scale=2.0):
 def write_json(path, obj):
     with open(path, "w") as f:
         json.dump(obj, f, indent=1)
+
+
+class Layout:
+    """Records what a panel or menu draws: the add-on's draw functions run for real on this recorder
+    (bpy has no window, so no UILayout, in background mode). Each call is checked against Blender's
+    RNA as a real layout would check it: the operator exists, the property is one of the data's,
+    the icon is one of Blender's.
+
+    ``items``: ["operator", idname, text], ["menu_enum", idname, prop], ["prop", type, name],
+    ["label", text], ["menu", idname], ["ramp", node name]; ``ops``: each operator button's
+    properties as the draw function set them, {"idname", "text", "props"}."""
+
+    ICONS = set(bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items.keys())
+
+    def __init__(self):
+        self.items, self.ops = [], []
+        self.layout = self  # drawn as a panel's or menu's `self`
+
+    def _icon(self, icon):
+        if icon and icon not in self.ICONS:
+            raise ValueError(f"icon {icon!r} is not one of Blender's")
+
+    @staticmethod
+    def _op(idname):
+        mod, name = idname.split(".")
+        op = getattr(getattr(bpy.ops, mod), name)
+        op.get_rna_type()  # KeyError/RuntimeError for an operator that does not exist
+        return op
+
+    def operator(self, idname, text="", icon="", **_kw):
+        self._icon(icon)
+        rna = self._op(idname).get_rna_type().properties
+        self.items.append(["operator", idname, text])
+        rec = {"idname": idname, "text": text, "props": {}}
+        self.ops.append(rec)
+
+        class Props:
+            def __setattr__(self, k, v):
+                if k not in rna:
+                    raise AttributeError(f"{idname} has no property {k!r}")
+                rec["props"][k] = v
+
+        return Props()
+
+    def operator_menu_enum(self, idname, prop, text="", icon=""):
+        self._icon(icon)
+        if prop not in self._op(idname).get_rna_type().properties:
+            raise AttributeError(f"{idname} has no property {prop!r}")
+        self.items.append(["menu_enum", idname, prop])
+
+    def prop(self, data, name, text="", icon="", **_kw):
+        self._icon(icon)
+        if name not in data.bl_rna.properties:
+            raise AttributeError(f"{data!r} has no property {name!r}")
+        self.items.append(["prop", type(data).__name__, name])
+
+    def template_color_ramp(self, data, name, **_kw):
+        if name not in data.bl_rna.properties:
+            raise AttributeError(f"{data!r} has no property {name!r}")
+        self.items.append(["ramp", data.name])
+
+    def label(self, text="", icon=""):
+        self._icon(icon)
+        self.items.append(["label", text])
+
+    def menu(self, idname, text="", icon=""):
+        self._icon(icon)
+        if not hasattr(bpy.types, idname):
+            raise AttributeError(f"no menu {idname!r}")
+        self.items.append(["menu", idname])
+
+    def box(self):
+        return self
+
+    row = column = split = lambda self, **_kw: self
+
+    def separator(self, **_kw):
+        pass

@@ -58,29 +58,8 @@ def pixels(name):
     return px.reshape(h, w, img.channels)[::-1, :, :3]
 
 
-class Layout:
-    """Records what a panel or menu draws (the draw functions run for real, on this recorder)."""
-
-    def __init__(self):
-        self.items = []
-        self.layout = self
-
-    def operator(self, idname, text="", icon=""):
-        self.items.append(["operator", idname, text])
-        return type("Props", (), {})()
-
-    def label(self, text="", icon=""):
-        self.items.append(["label", text])
-
-    def box(self):
-        return self
-
-    def separator(self):
-        pass
-
-
 def drawn(ops):
-    lay = Layout()
+    lay = common.Layout()
     ops.draw_compare(lay, bpy.context)
     return lay.items
 
@@ -110,7 +89,7 @@ def main():
     prefs = bpy.context.preferences.addons["bl_ext.user_default.phong_approx"].preferences
 
     facts["panel_before"] = drawn(pov_ops)
-    menus = Layout()
+    menus = common.Layout()
     pov_ops.menu_render(menus, bpy.context)
     pov_ops.menu_export(menus, bpy.context)
     facts["menus"] = menus.items

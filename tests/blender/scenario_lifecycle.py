@@ -25,7 +25,8 @@ def registered_names():
     props = sorted(n for n in dir(bpy.types.Material) if n.startswith("phong_approx"))
     menu = getattr(bpy.types, "NODE_MT_shader_node_add_all", None) or bpy.types.NODE_MT_add
     draw_funcs = []
-    for cls in {menu, bpy.types.NODE_MT_add, bpy.types.TOPBAR_MT_file_export, bpy.types.TOPBAR_MT_render}:
+    for cls in {menu, bpy.types.NODE_MT_add, bpy.types.TOPBAR_MT_file_export, bpy.types.TOPBAR_MT_render,
+                bpy.types.VIEW3D_MT_object}:
         funcs = getattr(cls.draw, "_draw_funcs", [])
         draw_funcs += [f"{f.__module__}.{f.__name__}" for f in funcs if "phong_approx" in f.__module__]
     handlers = [f"{f.__module__}.{f.__name__}" for hs in (bpy.app.handlers.load_post, bpy.app.handlers.depsgraph_update_post,
