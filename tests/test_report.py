@@ -12,7 +12,7 @@ from tests.run import browser, report_fixture
 
 def test_report_renders_in_chromium(tmp_path):
     methods = ["exact", "paper-quadratic", "schlick"]
-    scenes, store, records, res = report_fixture.build(tmp_path, methods)
+    scenes, store, records, res, paths = report_fixture.build(tmp_path, methods)
     assert all(r["status"] == "ok" for r in records)
     # the synthetic "Blender exact" equals the reference: the baseline holds, approximations differ
     assert res["baseline_ok"]
@@ -23,7 +23,7 @@ def test_report_renders_in_chromium(tmp_path):
     assert sch["predicted_mean_abs"] is not None and math.isfinite(sch["predicted_mean_abs"])
     assert abs(sch["predicted_mean_abs"] - sch["mean_abs"]) < 0.05 * sch["mean_abs"] + 1e-6
 
-    html = report.write_report(tmp_path, res, records, scenes, {})
+    html = report.write_report(tmp_path, res, records, scenes, paths)
     text = html.read_text()
     # self-contained: no external URL, and the hostile scene name only in escaped form
     assert not re.search(r"(src|href)\s*=\s*[\"']?(https?:|//)", text)

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from phong_approx.core import palette
 from phong_pipeline.client import cache, report
 from phong_pipeline.compare import metrics
 
@@ -29,9 +30,9 @@ def built(tmp_path_factory):
     """(index.html, results.json as read back) of the fixture's run. The orchestration calls are kept
     here, in one place (the same as tests/test_report.py makes)."""
     out = tmp_path_factory.mktemp("report-browser")
-    scenes, store, records, res = report_fixture.build(out, METHODS)
+    scenes, store, records, res, paths = report_fixture.build(out, METHODS)
     cache.atomic_write_json(out / "results.json", res)
-    html = report.write_report(out, res, records, scenes, {})
+    html = report.write_report(out, res, records, scenes, paths)
     return html, json.loads((out / "results.json").read_text())
 
 
@@ -62,7 +63,7 @@ def test_scene_names_are_shown_as_text(page, built):
         function (h) { return h.firstChild.textContent.trim(); })""")
     assert shown == [s["name"] for s in res["scenes"]]
     assert report_fixture.EVIL in shown  # the hostile name, literally, as text
-    assert page.js("document.querySelectorAll('script').length") == 2  # it added no script element
+    assert page.js("document.querySelectorAll('script:not(.px)').length") == 2  # it added no script element
     assert "pwned" not in page.js("document.title") and page.js("document.title").endswith("[ready]")
 
 
@@ -208,3 +209,165 @@ def test_positive_control_an_unescaped_name_runs_its_script(built, tmp_path):
         p.wait('document.body && document.body.dataset.ready === "1"')
         assert "pwned" in p.js("document.title")
         assert p.js("document.querySelectorAll('script').length") == 3
+
+
+# --- the viewer: zoom, pan, pixel readout, keyboard, EXR links, legend (real input events) -------
+
+W, H = 48, 32  # report_fixture's frame
+SCENE = "#scene-0"
+
+
+@pytest.fixture(scope="module")
+def viewer(built):
+    """A page of its own: these tests zoom, pan and press keys."""
+    html, _res = built
+    with Page(html.resolve().as_uri(), size=(1280, 1400)) as p:
+        p.wait('document.body && document.body.dataset.ready === "1"')
+        _set(p, 0, "m-sel", "schlick", "change")
+        _set(p, 0, "p-sel", "beauty", "change")
+        p.wait(f'document.querySelector("{SCENE} .imgbox[data-slot=\\"2\\"] img").naturalWidth > 0')
+        yield p
+
+
+def _at(page, selector, fx, fy):
+    """The viewport point at fractions (fx, fy) of an element's box."""
+    r = page.rect(selector)
+    return r["left"] + fx * r["width"], r["top"] + fy * r["height"]
+
+
+def _pixel_point(page, slot, ix, iy):
+    """The viewport point of image pixel (ix, iy)'s centre in a panel, at zoom 1."""
+    return _at(page, f'{SCENE} .imgbox[data-slot="{slot}"]', (ix + 0.5) / W, (iy + 0.5) / H)
+
+
+def _readout(page):
+    """{label: text} of the pixel readout, once every value is loaded."""
+    page.wait(f'document.querySelector("{SCENE}").dataset.readout === "1"')
+    return page.js(f"""(function () {{ var o = {{}};
+        document.querySelectorAll("{SCENE} .readout tr").forEach(function (tr) {{
+            o[tr.cells[0].textContent] = tr.cells[1].textContent; }}); return o; }})()""")
+
+
+def _hover(page, x, y):
+    page.mouse("mouseMoved", x, y)
+    r = _readout(page)
+    return tuple(int(v) for v in r["pixel"].strip("()").split(",")), r
+
+
+def _values(text):
+    return [float(v) for v in text.split()]
+
+
+def test_readout_is_the_exrs_at_known_pixels(viewer, built):
+    html, res = built
+    n = res["scenes"][0]["exponents"][0]
+    want = {"POV-Ray exact": report_fixture.disc_image(H, W, n, None, "beauty"),
+            "Blender exact": report_fixture.disc_image(H, W, n, "exact", "beauty"),
+            "Blender approximation (schlick)": report_fixture.disc_image(H, W, n, "schlick", "beauty")}
+    exr = metrics.read_image(html.parent.parent / "renders" / "spheres" / "schlick" / "beauty.exr")
+    for ix, iy in ((30, 18), (24, 16), (5, 3), (20, 25)):
+        got, r = _hover(viewer, *_pixel_point(viewer, 2, ix, iy))
+        assert got == (ix, iy)
+        for label, img in want.items():
+            shown = _values(r[label])
+            assert all(_close(t, v) for t, v in zip(r[label].split(), img[iy, ix], strict=True)), (label, ix, iy, shown)
+        assert np.allclose(_values(r["Blender approximation (schlick)"]), exr[iy, ix, :3], rtol=2e-3, atol=1e-6)
+        err = float(np.max(np.abs(want["Blender approximation (schlick)"][iy, ix] - want["POV-Ray exact"][iy, ix])))
+        words = r["Error heatmap"].split()
+        assert _close(words[2], err) and words[4] == "10" and _close(words[6].rstrip(")"), 10 * err), r["Error heatmap"]
+    # at (30, 18) the three differ (t^20 = 0.074, Schlick 0.26): a readout of the wrong image would fail
+    _got, r = _hover(viewer, *_pixel_point(viewer, 0, 30, 18))
+    assert _values(r["POV-Ray exact"]) != _values(r["Blender approximation (schlick)"])
+
+
+def _scales(page):
+    return page.js(f"""Array.from(document.querySelectorAll("{SCENE} .imgbox img, {SCENE} .stage img")).map(
+        function (im) {{ var m = /scale\\(([0-9.e+-]+)\\)/.exec(im.style.transform); return m ? Number(m[1]) : null; }})""")
+
+
+def test_wheel_zoom_and_drag_pan_are_synchronised(viewer):
+    box = f'{SCENE} .imgbox[data-slot="0"]'
+    x, y = _at(viewer, box, 0.3, 0.4)
+    a, _ = _hover(viewer, x, y)
+    assert a == (int(0.3 * W), int(0.4 * H))
+    viewer.mouse("mouseWheel", x, y, deltaX=0, deltaY=-600)  # zoom in about the cursor: × e^1.2
+    z = math.exp(1.2)
+    assert viewer.js(f'document.querySelector("{SCENE} .zoom").textContent') == f"×{z:.3g}"
+    assert all(s == pytest.approx(z) for s in _scales(viewer)) and len(_scales(viewer)) == 6  # 4 panels + A, B
+    assert _hover(viewer, x, y)[0] == a  # the pixel under the cursor stayed there
+    s0 = viewer.rect(box)["width"] / W
+    b, _ = _hover(viewer, x + 30, y)
+    assert abs(b[0] - (a[0] + 30 / (s0 * z))) <= 1 and b[1] == a[1]  # 30 px are 30 / (s0·z) pixels now
+    for other in (f'{SCENE} .imgbox[data-slot="2"]', f'{SCENE} .imgbox[data-slot="3"]', f"{SCENE} .stage"):
+        assert _hover(viewer, *_at(viewer, other, 0.3, 0.4))[0] == a, other  # every panel shows the same view
+    x, y = _at(viewer, box, 0.3, 0.4)
+    labels = viewer.js(f'[document.querySelector("{SCENE} .la").textContent, document.querySelector("{SCENE} .lb").textContent]')
+    viewer.drag(x, y, x - 40, y - 20)  # pan: the image follows the pointer
+    c, _ = _hover(viewer, x, y)
+    assert abs(c[0] - (a[0] + 40 / (s0 * z))) <= 1 and abs(c[1] - (a[1] + 20 / (s0 * z))) <= 1, (a, c)
+    assert _hover(viewer, *_at(viewer, f'{SCENE} .imgbox[data-slot="3"]', 0.3, 0.4))[0] == c
+    assert labels == viewer.js(f'[document.querySelector("{SCENE} .la").textContent, '
+                               f'document.querySelector("{SCENE} .lb").textContent]')  # a drag is no panel choice
+    viewer.key("0", "Digit0", 48)  # back to the whole frame
+    assert viewer.js(f'document.querySelector("{SCENE} .zoom").textContent') == "×1"
+    assert _hover(viewer, *_at(viewer, box, 0.3, 0.4))[0] == a
+    for _ in range(3):  # zooming out stops at the whole frame
+        viewer.mouse("mouseWheel", x, y, deltaX=0, deltaY=500)
+    assert all(s == 1 for s in _scales(viewer))
+
+
+def test_keys_step_methods_and_flicker(viewer):
+    sel = f'document.querySelector("{SCENE} .m-sel")'
+    opts = viewer.js(f"Array.from({sel}.options).map(function (o) {{ return o.value; }})")
+    assert opts == ["paper-quadratic", "schlick"]
+    viewer.mouse("mouseMoved", *_at(viewer, f'{SCENE} .imgbox[data-slot="1"]', 0.5, 0.5))  # this scene is active
+    img = f'document.querySelector("{SCENE} .imgbox[data-slot=\\"2\\"] img").getAttribute("src")'
+    viewer.key("ArrowLeft", "ArrowLeft", 37)
+    assert viewer.js(f"{sel}.value") == "paper-quadratic" and "/paper-quadratic/" in viewer.js(img)
+    assert "Blender approximation (paper-quadratic)" in _readout(viewer)
+    viewer.key("ArrowLeft", "ArrowLeft", 37)  # the first stays the first
+    assert viewer.js(f"{sel}.value") == "paper-quadratic"
+    viewer.key("ArrowRight", "ArrowRight", 39)
+    assert viewer.js(f"{sel}.value") == "schlick" and "/schlick/" in viewer.js(img)
+    flick = f'document.querySelector("{SCENE} .flick").classList.contains("on")'
+    viewer.key("f", "KeyF", 70)
+    assert viewer.js(flick)
+    viewer.key("f", "KeyF", 70)
+    assert not viewer.js(flick)
+    assert viewer.js('document.querySelector("#scene-1 .m-sel").value') == "paper-quadratic"  # only the active scene
+
+
+def test_panels_link_their_exrs(viewer, built):
+    html, res = built
+    n = res["scenes"][0]["exponents"][0]
+    for pass_name in ("specular", "beauty"):
+        _set(viewer, 0, "p-sel", pass_name, "change")
+        hrefs = viewer.js(f"""Array.from(document.querySelectorAll("{SCENE} .panel a.exr")).map(
+            function (a) {{ return a.hidden ? null : a.getAttribute("href"); }})""")
+        assert hrefs == [f"../renders/spheres/{w}/{pass_name}.exr" for w in ("povray", "exact", "schlick")]
+        for href, method in zip(hrefs, (None, "exact", "schlick"), strict=True):
+            img = metrics.read_image(html.parent / href)[..., :3]
+            assert np.allclose(img, report_fixture.disc_image(H, W, n, method, pass_name), atol=1e-6), href
+
+
+def test_legend_states_the_gain(viewer, built):
+    html, _res = built
+    ticks = f"""Array.from(document.querySelectorAll("{SCENE} .legend .ticks span")).map(
+        function (t) {{ return t.textContent; }})"""
+    bar = f'document.querySelector("{SCENE} .legend img.bar").getAttribute("src")'
+    for g in (1, 10, 100, 1000):
+        _set(viewer, 0, "g-sel", str(g), "change")
+        t = viewer.js(ticks)
+        assert t[0] == "0" and t[4].startswith("≥ ") and t[4].endswith(" |error|")
+        assert [_close(v.removeprefix("≥ ").removesuffix(" |error|"), k / 4 / g) for k, v in enumerate(t)] == [True] * 5
+        px = metrics.read_image(html.parent / viewer.js(bar))[0, :, :3]
+        assert np.array_equal(np.round(px * 255).astype(np.uint8), palette.lut8())  # the heatmaps' own palette
+    _set(viewer, 0, "g-sel", "flip", "change")
+    assert viewer.js(ticks) == ["0", "0.25", "0.5", "0.75", "1 FLIP"]
+    px = metrics.read_image(html.parent / viewer.js(bar))[0, :, :3]
+    assert np.array_equal(np.round(px * 255).astype(np.uint8), metrics._lut(metrics.FLIP_PALETTE))
+    _set(viewer, 0, "g-sel", "10", "change")
+
+
+def test_viewer_raised_no_errors(viewer):
+    assert not [c for c in viewer.console if c.startswith(("error", "exception"))], viewer.console

@@ -3,7 +3,8 @@
 ``with Page(url) as page:`` starts ``chromium --remote-debugging-pipe`` (commands on fd 3, replies
 on fd 4, NUL-terminated JSON), attaches to its page and offers ``js(expr)`` (the value of a
 JavaScript expression, awaited if it is a promise), ``click(selector)`` (a real mouse press and release
-at the element's centre, after scrolling it into view), ``wait(expr)`` and ``console`` (messages and
+at the element's centre, after scrolling it into view), real input events (``mouse`` moves and wheel,
+``drag``, ``key``) at viewport points (``rect(selector)``), ``wait(expr)`` and ``console`` (messages and
 exceptions the page raised).
 """
 
@@ -122,16 +123,39 @@ class Page:
             time.sleep(0.05)
         raise CdpError(f"timed out waiting for {expr}")
 
-    def click(self, selector: str) -> None:
+    def rect(self, selector: str) -> dict:
+        """The element's box in the viewport (left, top, width, height), after scrolling it into view."""
         box = self.js(f"""(function () {{
             var e = document.querySelector({json.dumps(selector)});
             if (!e) return null;
             e.scrollIntoView({{block: "center"}});
             var r = e.getBoundingClientRect();
-            return [r.left + r.width / 2, r.top + r.height / 2];
+            return {{left: r.left, top: r.top, width: r.width, height: r.height}};
         }})()""")
         if box is None:
             raise CdpError(f"no element {selector!r}")
+        return box
+
+    def mouse(self, kind: str, x: float, y: float, **kw) -> None:
+        """One real mouse event: mousePressed, mouseReleased, mouseMoved, mouseWheel (deltaY=…)."""
+        self._send("Input.dispatchMouseEvent", session=True, type=kind, x=x, y=y, **kw)
+
+    def click(self, selector: str) -> None:
+        r = self.rect(selector)
+        x, y = r["left"] + r["width"] / 2, r["top"] + r["height"] / 2
         for kind in ("mousePressed", "mouseReleased"):
-            self._send("Input.dispatchMouseEvent", session=True, type=kind, x=box[0], y=box[1],
-                       button="left", clickCount=1)
+            self.mouse(kind, x, y, button="left", clickCount=1)
+
+    def drag(self, x0: float, y0: float, x1: float, y1: float, steps: int = 6) -> None:
+        """Press the left button at (x0, y0), move to (x1, y1) in steps, release."""
+        self.mouse("mousePressed", x0, y0, button="left", buttons=1, clickCount=1)
+        for k in range(1, steps + 1):
+            self.mouse("mouseMoved", x0 + (x1 - x0) * k / steps, y0 + (y1 - y0) * k / steps, button="left", buttons=1)
+        self.mouse("mouseReleased", x1, y1, button="left", buttons=0, clickCount=1)
+
+    def key(self, key: str, code: str, vk: int) -> None:
+        """A real key press (keyDown, keyUp) as the keyboard gives it: e.g. ("ArrowRight", "ArrowRight", 39)."""
+        text = key if len(key) == 1 else ""
+        self._send("Input.dispatchKeyEvent", session=True, type="keyDown" if text else "rawKeyDown", key=key,
+                   code=code, windowsVirtualKeyCode=vk, text=text)
+        self._send("Input.dispatchKeyEvent", session=True, type="keyUp", key=key, code=code, windowsVirtualKeyCode=vk)

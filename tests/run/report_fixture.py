@@ -24,25 +24,37 @@ def _exr_bytes(tmp: Path, img: np.ndarray) -> bytes:
     return Path(p).read_bytes()
 
 
-def scene_inputs(tmp: Path, n: float, methods, h: int = 32, w: int = 48) -> tuple[dict, dict, dict]:
-    """One synthetic disc scene's compare inputs: (POV-Ray files per pass, Blender results per
-    method, the shared AOVs), as the compare task gets them."""
+def disc(h: int, w: int, n: float):
+    """The synthetic disc's (t, inside, base, k): cos γ per pixel, the disc's mask, its diffuse part and
+    the light colour."""
     yy, xx = np.mgrid[0:h, 0:w]
     r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / (0.4 * h) ** 2
     t = np.clip(1 - 0.5 * r2, 0, 1)
     k = np.array([1.0, 0.9, 0.8])
     inside = (r2 < 1)[:, :, None]
     base = 0.1 + 0.5 * np.clip(1 - r2, 0, 1)[:, :, None] * np.array([0.8, 0.3, 0.2])
+    return t, inside, base, k
+
+
+def disc_image(h: int, w: int, n: float, method: str | None, pass_name: str) -> np.ndarray:
+    """The disc as POV-Ray renders it (``method`` None: t^n) or as a method's group does, one pass."""
+    t, inside, base, k = disc(h, w, n)
+    s = t ** n if method is None else np.asarray(models.evaluate(method, t, n))
+    return inside * (k * s[:, :, None] + (base if pass_name == "beauty" else 0))
+
+
+def scene_inputs(tmp: Path, n: float, methods, h: int = 32, w: int = 48) -> tuple[dict, dict, dict]:
+    """One synthetic disc scene's compare inputs: (POV-Ray files per pass, Blender results per
+    method, the shared AOVs), as the compare task gets them."""
+    t, inside, _base, k = disc(h, w, n)
     pov_files = {}
     for p in plan.PASSES:
-        spec = k * (t ** n)[:, :, None]
-        img = inside * (spec + (base if p == "beauty" else 0))
+        img = disc_image(h, w, n, None, p)
         metrics.write_preview(tmp / "preview.png", img.astype(np.float32))
         pov_files[p] = {f"{p}.exr": _exr_bytes(tmp, img), "preview.png": (tmp / "preview.png").read_bytes()}
     renders = {}
     for m in methods:
-        spec = k * np.asarray(models.evaluate(m, t, n))[:, :, None]
-        files = {f"{p}.exr": _exr_bytes(tmp, inside * (spec + (base if p == "beauty" else 0))) for p in plan.PASSES}
+        files = {f"{p}.exr": _exr_bytes(tmp, disc_image(h, w, n, m, p)) for p in plan.PASSES}
         renders[m] = {"methods": {m: {"ok": True, "files": files}}}
     # the scene's per-light AOVs (aov_files' layout): one light, K = k inside the disc
     lit = inside[:, :, 0].astype(np.float64)
@@ -57,13 +69,14 @@ def scene_inputs(tmp: Path, n: float, methods, h: int = 32, w: int = 48) -> tupl
 
 
 def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
-    """→ (scene items, store, records, results): what cmd_run hands to report.write_report."""
+    """→ (scene items, store, records, results, paths): what cmd_run hands to report.write_report; the
+    EXRs are published under ``out/renders`` as cmd_run.publish does (``paths`` names them)."""
     out = Path(out)
     store = cache.Store(out / "cache")
     tmp = out / "fixture-tmp"
     tmp.mkdir(parents=True, exist_ok=True)
     h, w = 32, 48
-    scenes, records = [], []
+    scenes, records, paths = [], [], {}
     for si, name in enumerate(["spheres", EVIL]):
         n = 20.0 * (si + 1)
         s = plan.SceneItem(name, plan.slug(name), si == 0, f"synthetic {name}")
@@ -71,6 +84,13 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
         s.size = (w, h)
         s.warnings = [f"light {name!r} is a SPOT light: not supported, skipped"]
         pov_files, renders, aovs = scene_inputs(tmp, n, methods, h, w)
+        for who, files in [("povray", {k: v for f in pov_files.values() for k, v in f.items()}),
+                           *((m, renders[m]["methods"][m]["files"]) for m in methods)]:
+            for p in plan.PASSES:
+                rel = f"renders/{s.slug}/{who}/{p}.exr"
+                (out / rel).parent.mkdir(parents=True, exist_ok=True)
+                (out / rel).write_bytes(files[f"{p}.exr"])
+                paths[("exr", name, who, p)] = rel
         for p in plan.PASSES:
             key = cache.make_key("povray", scene=name, pass_name=p)
             s.pov[p] = {"ok": True, "seconds": 0.1, **store.put("povray", key, pov_files[p], {"seconds": 0.1})}
@@ -90,4 +110,4 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
                         {"width": w, "height": h, "antialias": False, "jobs": 1, "scheduler": None,
                          "timeout_s": 60.0, "thresholds": {}},
                         provenance.record({"povray": "test", "blender": "test"}, None, {}, {}, {}, {}), {})
-    return scenes, store, records, res
+    return scenes, store, records, res, paths

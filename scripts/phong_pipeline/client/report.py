@@ -21,13 +21,20 @@ from pathlib import Path
 import numpy as np
 
 from ..compare import metrics
-from . import cache
+from . import cache, report_pixels
 
 PASSES = ("beauty", "specular")
 
 
 def _rel_link(src: Path, dst: Path) -> str:
     return cache.link_or_copy(src, dst).as_posix()
+
+
+def _rel_link_palette(img: Path, name: str, rep: Path) -> str:
+    """The colour bar of a palette (256 × 1, the heatmaps' own entries), relative to the report."""
+    path = metrics.write_colour_map(img / f"palette_{name}.png", np.linspace(0, 1, 256, dtype=np.float32)[None, :],
+                                    name)
+    return Path(os.path.relpath(path, rep)).as_posix()
 
 
 def _models_curves(method_ids, xs, n_values):
@@ -199,6 +206,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     for s in scenes:
         sv = {"name": s.name, "slug": s.slug, "description": s.description, "builtin": s.builtin,
               "error": s.error, "exponents": s.exponents, "warnings": list(getattr(s, "warnings", []) or []),
+              "size": [int(v) for v in (getattr(s, "size", None) or ())],
               "povray": {}, "methods": {}}
         for p in PASSES:
             pov = (s.pov or {}).get(p) or {}
@@ -228,6 +236,21 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
             mv[r["pass"]] = entry
         scene_views.append(sv)
 
+    # the EXRs each panel shows: links, and the floats of the pixel readout (report_pixels)
+    exrs = {(k[1], k[2], k[3]): out / v for k, v in (paths or {}).items() if len(k) == 4 and k[0] == "exr"}
+    slugs = {s.name: s.slug for s in scenes}
+    scripts = report_pixels.write_pixel_scripts(
+        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs})
+    for sv in scene_views:
+        sv["exr"], sv["px"] = {}, {}
+        for (sc, who, p), f in exrs.items():
+            if sc == sv["name"]:
+                sv["exr"].setdefault(who, {})[p] = Path(os.path.relpath(f, rep)).as_posix()
+                if (src := scripts.get(f"{sv['slug']}/{who}/{p}")) is not None:
+                    sv["px"].setdefault(who, {})[p] = src
+    legend = {"error": _rel_link_palette(img, metrics.ERROR_PALETTE, rep),
+              "flip": _rel_link_palette(img, metrics.FLIP_PALETTE, rep)}
+
     plots = cached_plots(rep / "plots", results, records)
     plots = plots + cost_plot(rep / "plots", Path(cost_json) if cost_json else out / "cost.json")
     (out / "plots").mkdir(parents=True, exist_ok=True)
@@ -244,7 +267,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                                     "predicted_mean_abs", "blender_s", "povray_s", "message")}
              for r in records]
     data = {"scenes": scene_views, "gains": list(metrics.HEATMAP_GAINS),
-            "methods": [m["id"] for m in results["methods"]]}
+            "methods": [m["id"] for m in results["methods"]], "legend": legend}
     html = tpl.render(results=results, scenes=scene_views, table=table, plots=plots, data=data,
                       gains=metrics.HEATMAP_GAINS, passes=PASSES)
     return cache.atomic_write_text(rep / "index.html", html)

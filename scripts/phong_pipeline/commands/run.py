@@ -191,6 +191,8 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
                 if name and (d / name).exists():
                     cache.link_or_copy(d / name, base / as_name, link=False)
             paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}_srgb.png"
+            if (base / f"{p}.exr").is_file():
+                paths[("exr", s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}.exr"  # the report's links, readout
     slugs = {s.name: s.slug for s in run.items}
     for r in records:
         if r["status"] != "ok" or not r.get("dir"):
@@ -198,6 +200,7 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
         b = run.plan.get("blender", r["scene"], r["method"]).manifest
         base = cfg.out / "renders" / slugs[r["scene"]] / r["method"]
         cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
+        paths[("exr", r["scene"], r["method"], r["pass"])] = f"renders/{slugs[r['scene']]}/{r['method']}/{r['pass']}.exr"
         cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}_srgb.png")
         if r["pass"] == "specular":  # the scene's per-light x, eq. (2), and n beside each method
             aovs = run.plan.get("aovs", r["scene"]).manifest

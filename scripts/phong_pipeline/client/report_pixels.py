@@ -1,0 +1,75 @@
+"""The report viewer's pixel values: each EXR the report shows, as a small script beside the page.
+
+The readout under the cursor shows the floats the comparison measured (linear RGB of the POV-Ray
+reference and of each Blender render; the heatmap's value is max over RGB of |Blender − POV-Ray|,
+computed in the page from those two), not the 8-bit previews. A page opened from disk may not read
+files (file:// fetches are blocked, and images drawn on a canvas taint it), but it may load scripts:
+``report/px/<hash>.js`` calls ``PA_PX({"key", "w", "h", "c", "z"})`` with the float32 pixels, top row
+first, zlib-compressed (``DecompressionStream("deflate")`` in the page) and base64-encoded. The page
+loads a scene's files the first time the cursor enters it.
+
+An unchanged re-run writes nothing: each file is remade only when its EXR's (inode, size, mtime)
+changed (the published EXRs are hard links into the content-addressed cache).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ..compare import metrics
+from . import cache
+
+INDEX = "index.json"
+
+
+def _stamp(path: Path) -> list:
+    st = path.stat()
+    return [st.st_ino, st.st_size, st.st_mtime_ns]
+
+
+def script_text(key: str, rgb: np.ndarray) -> str:
+    """The script for one image (H, W, 3) float32."""
+    h, w, c = rgb.shape
+    z = base64.b64encode(zlib.compress(np.ascontiguousarray(rgb, dtype="<f4").tobytes(), 6)).decode("ascii")
+    return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "z": z}) + ");\n"
+
+
+def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:
+    """``sources``: key → EXR. Writes ``rep/px/*.js`` (reusing unchanged ones, removing stale ones);
+    returns key → the script's path relative to ``rep``. A file that cannot be read is left out (the
+    readout then says so) with a warning on stderr: the report is still written."""
+    import sys
+
+    px = Path(rep) / "px"
+    px.mkdir(parents=True, exist_ok=True)
+    try:
+        old = json.loads((px / INDEX).read_text())
+    except (OSError, ValueError):
+        old = {}
+    index, out = {}, {}
+    for key, src in sources.items():
+        src = Path(src)
+        name = cache.hash_obj(key)[:20] + ".js"
+        try:
+            stamp = _stamp(src)
+            prev = old.get(key)
+            if not (prev and prev["stamp"] == stamp and prev["file"] == name and (px / name).is_file()):
+                img = metrics.read_image(src)
+                cache.atomic_write_text(px / name, script_text(key, metrics.rgb(img).astype(np.float32)))
+        except OSError as e:
+            print(f"report: warning: no pixel readout for {src}: {e}", file=sys.stderr)
+            continue
+        index[key] = {"stamp": stamp, "file": name}
+        out[key] = f"px/{name}"
+    keep = {v["file"] for v in index.values()} | {INDEX}
+    for f in px.iterdir():
+        if f.name not in keep:
+            os.unlink(f)
+    cache.atomic_write_json(px / INDEX, index)
+    return out
