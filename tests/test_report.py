@@ -2,6 +2,7 @@
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 from phong_pipeline.client import cache, report
@@ -54,3 +55,35 @@ def test_report_renders_in_chromium(tmp_path):
     # the viewer's images are loaded (relative files inside report/)
     assert re.search(r'<img class="base"[^>]*src="img/', page["dom"])
     cache.atomic_write_text(tmp_path / "done", "1")
+
+
+def test_pixel_scripts_are_the_exrs_and_remade_only_when_they_change(tmp_path, capsys):
+    """report_pixels: each script decodes to the EXR's float32 RGB; an unchanged EXR is not rewritten,
+    a changed one is (the positive control), a stale script is removed, an unreadable EXR is a warning."""
+    import base64
+    import json
+    import zlib
+
+    from phong_pipeline import report_pixels
+
+    rng = np.random.default_rng(5)
+    a = rng.uniform(0, 4, (6, 9, 3)).astype(np.float32)
+    src = {"s/povray/beauty": metrics.write_exr(tmp_path / "a.exr", a),
+           "s/exact/beauty": metrics.write_exr(tmp_path / "b.exr", a * 0.5)}
+    rep = tmp_path / "report"
+    got = report_pixels.write_pixel_scripts(rep, src)
+    text = (rep / got["s/povray/beauty"]).read_text()
+    d = json.loads(text[len("PA_PX("):-len(");\n")])
+    assert (d["key"], d["w"], d["h"], d["c"]) == ("s/povray/beauty", 9, 6, 3)
+    assert np.array_equal(np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), "<f4").reshape(6, 9, 3), a)
+    before = {k: (rep / v).stat().st_mtime_ns for k, v in got.items()}
+    assert report_pixels.write_pixel_scripts(rep, src) == got
+    assert {k: (rep / v).stat().st_mtime_ns for k, v in got.items()} == before  # nothing rewritten
+    metrics.write_exr(tmp_path / "a.exr", a + 1)  # changed: remade
+    report_pixels.write_pixel_scripts(rep, src)
+    d = json.loads((rep / got["s/povray/beauty"]).read_text()[6:-3])
+    assert np.array_equal(np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), "<f4").reshape(6, 9, 3), a + 1)
+    (tmp_path / "b.exr").write_bytes(b"not an EXR")
+    got2 = report_pixels.write_pixel_scripts(rep, src)
+    assert list(got2) == ["s/povray/beauty"] and "b.exr" in capsys.readouterr().err
+    assert sorted(f.name for f in (rep / "px").iterdir()) == sorted([Path(got2["s/povray/beauty"]).name, "index.json"])

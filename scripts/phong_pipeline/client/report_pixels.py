@@ -8,13 +8,14 @@ files (file:// fetches are blocked, and images drawn on a canvas taint it), but 
 first, zlib-compressed (``DecompressionStream("deflate")`` in the page) and base64-encoded. The page
 loads a scene's files the first time the cursor enters it.
 
-An unchanged re-run writes nothing: each file is remade only when its EXR's (inode, size, mtime)
-changed (the published EXRs are hard links into the content-addressed cache).
+An unchanged re-run writes nothing: each file is remade only when its EXR's content (SHA-256)
+changed (hashing is a few milliseconds per EXR; decoding and compressing one is ten times that).
 """
 
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 import os
 import zlib
@@ -28,9 +29,8 @@ from . import cache
 INDEX = "index.json"
 
 
-def _stamp(path: Path) -> list:
-    st = path.stat()
-    return [st.st_ino, st.st_size, st.st_mtime_ns]
+def _stamp(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def script_text(key: str, rgb: np.ndarray) -> str:
