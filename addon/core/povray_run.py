@@ -14,16 +14,26 @@ any povray.conf (its parser compares the wrong way), which leaves I/O restrictio
 conf says. So the job is confined from outside: where bubblewrap (``bwrap``) can make a namespace,
 POV-Ray runs in one that sees only the read-only system (/usr, /etc), a private /tmp and the job
 folder, the only writable place (:func:`sandbox_prefix`; ``res["confined"]``).
+
+Portability: every POSIX-only call sits behind :data:`POSIX` or :data:`LINUX` with a portable path
+beside it (tests/test_portability.py lists them): the run's own process group (``setsid``, killed
+with ``killpg``/SIGKILL so that bubblewrap's inner process goes too) is, elsewhere, a new process
+group killed with ``Popen.kill``; bubblewrap (Linux only) is, elsewhere, no confinement
+(``confined`` False). :func:`find_povray` also looks where POV-Ray is installed on macOS (Homebrew)
+and Windows (POV-Ray for Windows' ``pvengine64.exe``, run as ``pvengine64.exe /EXIT /RENDER
+<pass>.ini``: :func:`povray_command`). Tested on Linux only.
 """
 
 from __future__ import annotations
 
 import json
+import ntpath
 import os
 import re
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from functools import lru_cache
@@ -31,22 +41,76 @@ from pathlib import Path
 
 from .untrusted import display_name
 
+POSIX = os.name == "posix"  # process groups and signals
+LINUX = sys.platform.startswith("linux")  # bubblewrap
+
 
 class PovrayMissing(Exception):
     """No povray executable (the message says what to install or set)."""
 
 
-def find_povray(path: str = "") -> str:
-    """The POV-Ray executable: ``path`` if given (a file or a name on PATH), else `povray` on PATH."""
+INSTALL_HINT = {
+    "linux": "install POV-Ray 3.7: `apt-get install povray`",
+    "darwin": "install POV-Ray 3.7: `brew install povray`",
+    "win32": "install POV-Ray for Windows 3.7 (povray.org) or set the POV-Ray path to its pvengine64.exe",
+}
+
+
+def povray_candidates(platform: str = sys.platform, environ=None) -> tuple[list[str], list[str]]:
+    """(names, folders) where POV-Ray is looked for beyond PATH: a Blender started from the macOS
+    Dock or the Windows Start menu does not see a shell's PATH."""
+    environ = os.environ if environ is None else environ
+    if platform == "darwin":  # Homebrew on Apple silicon, then on Intel
+        return ["povray"], ["/opt/homebrew/bin", "/usr/local/bin"]
+    if platform == "win32":
+        roots = [environ.get(k) for k in ("ProgramFiles", "ProgramW6432", "ProgramFiles(x86)")]
+        return (["pvengine64.exe", "pvengine.exe", "povray.exe"],
+                [str(Path(r) / "POV-Ray" / "v3.7" / "bin") for r in roots if r])
+    return ["povray"], []
+
+
+def find_povray(path: str = "", platform: str = sys.platform, environ=None) -> str:
+    """The POV-Ray executable: ``path`` if given (a file or a name on PATH), else the platform's
+    names on PATH, then in its usual folders (:func:`povray_candidates`)."""
     if path:
         exe = shutil.which(os.path.expanduser(path))
         if not exe:
             raise PovrayMissing(f"POV-Ray: {path!r} is not an executable")
         return exe
-    exe = shutil.which("povray")
-    if not exe:
-        raise PovrayMissing("povray not found on PATH (install POV-Ray 3.7: `apt-get install povray`)")
-    return exe
+    names, folders = povray_candidates(platform, environ)
+    for where in (None, os.pathsep.join(folders)):
+        for name in names:
+            if where != "" and (exe := shutil.which(name, path=where)):
+                return exe
+    hint = INSTALL_HINT.get(platform, INSTALL_HINT["linux"])
+    raise PovrayMissing(f"{names[0]} not found on PATH{' or in ' + ', '.join(folders) if folders else ''} ({hint})")
+
+
+def povray_command(exe: str, ini_name: str) -> list[str]:
+    """The command rendering ``ini_name``: POV-Ray for Windows' GUI engine needs /EXIT /RENDER to
+    render a file and quit (its console use); POV-Ray for Unix and macOS takes the INI file."""
+    if ntpath.basename(exe).lower().startswith("pvengine"):  # ntpath: splits at \\ and / alike
+        return [exe, "/EXIT", "/RENDER", ini_name]
+    return [exe, ini_name]
+
+
+def group_kwargs() -> dict:
+    """Popen arguments that start the run in a process group of its own."""
+    if POSIX:
+        return {"start_new_session": True}  # setsid: killpg reaches bubblewrap's inner process too
+    return {"creationflags": getattr(subprocess, "CREATE_NEW_PROCESS_GROUP", 0)}
+
+
+def kill_group(proc: subprocess.Popen) -> None:
+    """Kill ``proc`` and its process group (started with :func:`group_kwargs`) and reap it."""
+    if POSIX:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:  # already gone
+            pass
+    else:  # no bubblewrap there: POV-Ray is the only process (TerminateProcess)
+        proc.kill()
+    proc.wait()
 
 
 def job_paths(job_dir_or_ini, pass_name: str) -> tuple[Path, Path]:
@@ -104,21 +168,26 @@ def _bwrap_args(job: Path, exe: str) -> list[str]:
 
 @lru_cache(maxsize=1)
 def sandbox_available() -> bool:
-    """True if bubblewrap is installed and may create namespaces here (some containers forbid it)."""
-    if not shutil.which("bwrap"):
-        return False
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            p = subprocess.run([*_bwrap_args(Path(tmp), "/usr/bin/true"), "/usr/bin/true"],
-                               capture_output=True, timeout=30)
-        except (OSError, subprocess.TimeoutExpired):
+    """True if bubblewrap is installed and may create namespaces here (some containers forbid it);
+    False off Linux (bubblewrap is Linux's)."""
+    if LINUX:
+        if not shutil.which("bwrap"):
             return False
-        return p.returncode == 0
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                p = subprocess.run([*_bwrap_args(Path(tmp), "/usr/bin/true"), "/usr/bin/true"],
+                                   capture_output=True, timeout=30)
+            except (OSError, subprocess.TimeoutExpired):
+                return False
+            return p.returncode == 0
+    return False
 
 
 def sandbox_prefix(job: Path, exe: str) -> list[str]:
     """The bubblewrap command that confines a POV-Ray job to its folder, or [] where there is none."""
-    return _bwrap_args(job, exe) if sandbox_available() else []
+    if LINUX and sandbox_available():
+        return _bwrap_args(job, exe)
+    return []
 
 
 class PovrayJob:
@@ -147,9 +216,9 @@ class PovrayJob:
         self.t0 = time.perf_counter()
         # its own process group: a kill must reach bubblewrap's inner process and POV-Ray too (killed
         # early, the outer bwrap alone left the inner one blocked, orphaned, for good)
-        self.proc = subprocess.Popen([*sandbox, exe, self.ini.name], cwd=self.job, env=env,
+        self.proc = subprocess.Popen([*sandbox, *povray_command(exe, self.ini.name)], cwd=self.job, env=env,
                                      stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True)
+                                     **group_kwargs())
 
     def _finish(self, message: str, ok: bool = False) -> dict:
         self.res.update(ok=ok, message=message, image=self.image if ok else None)
@@ -164,11 +233,7 @@ class PovrayJob:
         return out
 
     def _kill_group(self) -> None:
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except ProcessLookupError:  # already gone
-            pass
-        self.proc.wait()
+        kill_group(self.proc)
 
     def kill(self) -> None:
         """Stop POV-Ray (and its sandbox) now; the job fails and its image, if any, is removed."""
