@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ def _stamp(path: Path) -> str:
 def script_text(key: str, rgb: np.ndarray) -> str:
     """The script for one image (H, W, 3) float32."""
     h, w, c = rgb.shape
-    z = base64.b64encode(zlib.compress(np.ascontiguousarray(rgb, dtype="<f4").tobytes(), 6)).decode("ascii")
+    z = base64.b64encode(zlib.compress(np.ascontiguousarray(rgb, dtype="<f4").tobytes(), 1)).decode("ascii")
     return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "z": z}) + ");\n"
 
 
@@ -53,17 +54,25 @@ def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:
     except (OSError, ValueError):
         old = {}
     index, out = {}, {}
-    for key, src in sources.items():
+
+    def one(key, src):
         src = Path(src)
         name = cache.hash_obj(key)[:20] + ".js"
+        stamp = _stamp(src)
+        prev = old.get(key)
+        if not (prev and prev["stamp"] == stamp and prev["file"] == name and (px / name).is_file()):
+            img = metrics.read_image(src)
+            cache.atomic_write_text(px / name, script_text(key, metrics.rgb(img).astype(np.float32)))
+        return name, stamp
+
+    # reading and compressing release the GIL: ~18 ms per 320×180 EXR, most of a first report's time
+    with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
+        done = {key: pool.submit(one, key, src) for key, src in sources.items()}
+    for key, fut in done.items():
         try:
-            stamp = _stamp(src)
-            prev = old.get(key)
-            if not (prev and prev["stamp"] == stamp and prev["file"] == name and (px / name).is_file()):
-                img = metrics.read_image(src)
-                cache.atomic_write_text(px / name, script_text(key, metrics.rgb(img).astype(np.float32)))
+            name, stamp = fut.result()
         except OSError as e:
-            print(f"report: warning: no pixel readout for {src}: {e}", file=sys.stderr)
+            print(f"report: warning: no pixel readout for {sources[key]}: {e}", file=sys.stderr)
             continue
         index[key] = {"stamp": stamp, "file": name}
         out[key] = f"px/{name}"
