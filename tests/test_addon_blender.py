@@ -27,6 +27,7 @@ EXPECTED_TYPES = {
     "PHONG_APPROX_OT_assign_material", "PHONG_APPROX_OT_set_method", "PHONG_APPROX_OT_set_preview",
     "PHONG_APPROX_OT_compare_povray", "PHONG_APPROX_OT_export_povray", "VIEW3D_PT_phong_approx_compare",
     "NODE_PT_phong_approx_compare", "MATERIAL_PT_phong_approx", "VIEW3D_MT_phong_approx",
+    "IMAGE_PT_phong_approx_error",
 }
 N_MIN = 2.0**-10  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
 

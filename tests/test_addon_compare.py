@@ -114,7 +114,9 @@ def test_images_are_the_renders_and_the_heatmap(version, tmp_path_factory, addon
     heat = palette.ramp(compare_metrics.abs_error(pov, bl) * 10.0)
     assert np.abs(err - heat).max() <= 1e-6  # the preferences' gain (10) through the one palette
     assert res["heatmap_gain"] == 10.0 and res["heatmap_top"] == pytest.approx(0.1)
-    assert res["legend"] == palette.legend(10.0) and facts(out)["error_image"]["legend"] == res["legend"]
+    img = facts(out)["error_image"]
+    assert res["legend"] == palette.legend(10.0) and img["legend"] == res["legend"] and img["gain"] == 10.0
+    assert ["label", res["legend"]] in img["panel"]  # the Image Editor's sidebar states the scale
     assert (err.max(axis=-1) > 0).mean() > 0.01 and pov.max() > 0.1  # the error shows (inferno is dark low down)
 
 

@@ -208,6 +208,29 @@ def draw_compare(layout, context):
         box.label(text=w, icon="ERROR")
 
 
+def draw_error_legend(layout, image) -> None:
+    """The error image's scale, where the image is looked at (the Image Editor's sidebar)."""
+    legend = image.get("phong_approx_legend") if image is not None else None
+    layout.label(text="|Blender − POV-Ray|, max over RGB", icon="IMAGE_DATA")
+    layout.label(text=legend or "scale unknown (made by an older Phong Approx)")
+
+
+class IMAGE_PT_phong_approx_error(bpy.types.Panel):
+    bl_idname = "IMAGE_PT_phong_approx_error"
+    bl_label = "Phong Approx: Error Image"
+    bl_space_type = "IMAGE_EDITOR"
+    bl_region_type = "UI"
+    bl_category = "Phong Approx"
+
+    @classmethod
+    def poll(cls, context):
+        image = getattr(context.space_data, "image", None)
+        return image is not None and image.name == compare.IMAGE_ERROR
+
+    def draw(self, context):
+        draw_error_legend(self.layout, context.space_data.image)
+
+
 class VIEW3D_PT_phong_approx_compare(bpy.types.Panel):
     bl_idname = "VIEW3D_PT_phong_approx_compare"
     bl_label = "Phong Approx: Compare"
@@ -237,7 +260,7 @@ class NODE_PT_phong_approx_compare(bpy.types.Panel):
 
 
 classes = (PHONG_APPROX_OT_compare_povray, PHONG_APPROX_OT_export_povray, VIEW3D_PT_phong_approx_compare,
-           NODE_PT_phong_approx_compare)
+           NODE_PT_phong_approx_compare, IMAGE_PT_phong_approx_error)
 
 
 def register():

@@ -113,7 +113,10 @@ def main():
     facts["images"] = {n: list(bpy.data.images[n].size) for n in images()}
     facts["panel_after"] = drawn(pov_ops)
     err_img = bpy.data.images["Phong Approx: Error"]
-    facts["error_image"] = {"gain": err_img.get("phong_approx_gain"), "legend": err_img.get("phong_approx_legend")}
+    lay = common.Layout()
+    pov_ops.draw_error_legend(lay, err_img)  # the Image Editor's sidebar, where the image is looked at
+    facts["error_image"] = {"gain": err_img.get("phong_approx_gain"), "legend": err_img.get("phong_approx_legend"),
+                            "panel": lay.items}
     for n, f in zip(IMAGES, ("povray", "blender", "error"), strict=True):
         np.save(out / f"{f}.npy", pixels(n))
     ptr = {n: bpy.data.images[n].as_pointer() for n in images()}
