@@ -181,3 +181,15 @@ class Layout:
 
     def separator(self, **_kw):
         pass
+
+
+def zip_out_args():
+    """The scenarios' usual arguments: --zip ZIP (the built extension) and --out DIR (made)."""
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--zip", required=True)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    return a

@@ -12,7 +12,6 @@ usage: python scenario_contracts.py --zip ZIP --out DIR   (BLENDER_USER_RESOURCE
 * two light objects sharing one light datablock: material_lights names the one assigned.
 """
 
-import argparse
 import contextlib
 import importlib
 import io
@@ -102,11 +101,7 @@ def census(nodes_mod):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--zip", required=True)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
-    os.makedirs(a.out, exist_ok=True)
+    a = common.zip_out_args()
     common.reset()
     pkg = common.install_addon(a.zip)
     materials = importlib.import_module(pkg.__name__ + ".blender.materials")

@@ -6,7 +6,6 @@ usage: python scenario_lifecycle.py --zip ZIP --out DIR
 tests/test_addon_blender.py.
 """
 
-import argparse
 import os
 import sys
 
@@ -50,11 +49,7 @@ def group_census():
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--zip", required=True)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
-    os.makedirs(a.out, exist_ok=True)
+    a = common.zip_out_args()
     facts = {"blender": bpy.app.version_string}
     common.reset()
     facts["before_install"] = registered_names()

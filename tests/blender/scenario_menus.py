@@ -8,7 +8,6 @@ property the panel shows is set through the panel's own (data, name). Writes <ou
 assertions are in tests/test_addon_menus.py.
 """
 
-import argparse
 import json
 import os
 import sys
@@ -42,11 +41,7 @@ def appended(menu_cls):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--zip", required=True)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
-    os.makedirs(a.out, exist_ok=True)
+    a = common.zip_out_args()
     common.reset()
     common.install_addon(a.zip)
     import importlib
