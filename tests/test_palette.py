@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from matplotlib import colormaps
 from phong_approx.core import palette
-from phong_pipeline import metrics
+from phong_pipeline.compare import metrics
 
 
 def test_the_palette_is_inferno_black_to_pale_yellow():

@@ -64,7 +64,7 @@ def test_pixel_scripts_are_the_exrs_and_remade_only_when_they_change(tmp_path, c
     import json
     import zlib
 
-    from phong_pipeline import report_pixels
+    from phong_pipeline.client import report_pixels
 
     rng = np.random.default_rng(5)
     a = rng.uniform(0, 4, (6, 9, 3)).astype(np.float32)
