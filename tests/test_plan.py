@@ -91,6 +91,7 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     base = _keys(tmp_path)
     codes = _codes_with_edited(monkeypatch, PIPE / "client" / "results.py", PIPE / "client" / "report.py", PIPE / "commands" / "run.py",
                                PIPE / "client" / "executor.py", PIPE / "client" / "templates" / "report.html.j2",
+                               PIPE / "client" / "report_pixels.py",
                                # the extension's Compare with POV-Ray: no stage runs it
                                ADDON / "blender" / "compare.py", ADDON / "blender" / "compare_job.py",
                                ADDON / "blender" / "pov_ops.py")
@@ -110,6 +111,10 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     (ADDON / "core" / "compare_metrics.py", set()),
     (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
                                       ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    # the error palette: the material's ramp (every bpy host builds it) and the heatmaps
+    (ADDON / "core" / "palette.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"),
+                                     ("povray", None, "id"), ("blender", "exact", None), ("blender", "schlick", None),
+                                     ("aovs", None, None)}),
     (ADDON / "blender" / "auto_frame.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
                                            ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
 ])
