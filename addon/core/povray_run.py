@@ -78,9 +78,9 @@ def find_povray(path: str = "", platform: str = sys.platform, environ=None) -> s
             raise PovrayMissing(f"POV-Ray: {path!r} is not an executable")
         return exe
     names, folders = povray_candidates(platform, environ)
-    for where in (None, os.pathsep.join(folders)):
+    for where in (None, *([os.pathsep.join(folders)] if folders else [])):  # PATH first
         for name in names:
-            if where != "" and (exe := shutil.which(name, path=where)):
+            if exe := shutil.which(name, path=where):
                 return exe
     hint = INSTALL_HINT.get(platform, INSTALL_HINT["linux"])
     raise PovrayMissing(f"{names[0]} not found on PATH{' or in ' + ', '.join(folders) if folders else ''} ({hint})")
