@@ -30,7 +30,7 @@ def _rel_link(src: Path, dst: Path) -> str:
     return cache.link_or_copy(src, dst).as_posix()
 
 
-def _rel_link_palette(img: Path, name: str, rep: Path) -> str:
+def _palette_bar(img: Path, name: str, rep: Path) -> str:
     """The colour bar of a palette (256 × 1, the heatmaps' own entries), relative to the report."""
     path = metrics.write_colour_map(img / f"palette_{name}.png", np.linspace(0, 1, 256, dtype=np.float32)[None, :],
                                     name)
@@ -248,8 +248,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                 sv["exr"].setdefault(who, {})[p] = Path(os.path.relpath(f, rep)).as_posix()
                 if (src := scripts.get(f"{sv['slug']}/{who}/{p}")) is not None:
                     sv["px"].setdefault(who, {})[p] = src
-    legend = {"error": _rel_link_palette(img, metrics.ERROR_PALETTE, rep),
-              "flip": _rel_link_palette(img, metrics.FLIP_PALETTE, rep)}
+    legend = {"error": _palette_bar(img, metrics.ERROR_PALETTE, rep),
+              "flip": _palette_bar(img, metrics.FLIP_PALETTE, rep)}
 
     plots = cached_plots(rep / "plots", results, records)
     plots = plots + cost_plot(rep / "plots", Path(cost_json) if cost_json else out / "cost.json")
