@@ -91,7 +91,7 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     base = _keys(tmp_path)
     codes = _codes_with_edited(monkeypatch, PIPE / "client" / "results.py", PIPE / "client" / "report.py", PIPE / "commands" / "run.py",
                                PIPE / "client" / "executor.py", PIPE / "client" / "templates" / "report.html.j2",
-                               PIPE / "client" / "report_pixels.py",
+                               PIPE / "client" / "report_pixels.py", PIPE / "client" / "templates" / "report.js",
                                # the extension's Compare with POV-Ray: no stage runs it
                                ADDON / "blender" / "compare.py", ADDON / "blender" / "compare_job.py",
                                ADDON / "blender" / "pov_ops.py")
