@@ -89,3 +89,12 @@ def test_material_properties_panel_shows_method_preview_gain_and_legend(version,
 def test_disable_removes_menu_and_panel(version, tmp_path_factory, addon_zip):
     d = facts(version, tmp_path_factory, addon_zip)["disabled"]
     assert d == {"object_menu_appended": [], "panel": False, "submenu": False}
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_an_older_files_heatmap_ramp_becomes_the_palette(version, tmp_path_factory, addon_zip):
+    f = facts(version, tmp_path_factory, addon_zip)
+    flat = [[p, *c] for p, c in f["ramp_loaded"]]
+    want = [[p, *col] for p, col in palette.STOPS]
+    assert len(f["ramp_saved"]) == 2  # the file as an older add-on left it
+    assert len(flat) == len(want) and all(g == pytest.approx(w, abs=2e-6) for g, w in zip(flat, want, strict=True))

@@ -1,11 +1,12 @@
 """A load_post handler: files saved by an older add-on get their Phong Approx groups rebuilt in
-place (nodes.GROUP_VERSION / the method digests), so they render with the current definitions."""
+place (nodes.GROUP_VERSION / the method digests), so they render with the current definitions, and
+their materials' heatmap ramps made the current palette (materials.upgrade_ramps)."""
 
 from __future__ import annotations
 
 import bpy
 
-from . import nodes
+from . import materials, nodes
 
 classes = ()
 
@@ -13,6 +14,7 @@ classes = ()
 @bpy.app.handlers.persistent
 def upgrade_groups_on_load(_dummy=None):
     nodes.upgrade_groups()
+    materials.upgrade_ramps()
 
 
 def register():

@@ -247,13 +247,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     ramp = nt.nodes.new("ShaderNodeValToRGB")
     ramp.name = ramp.label = N_RAMP
     ramp.location = (1100, -300)
-    els = ramp.color_ramp.elements
-    stops = palette.STOPS
-    while len(els) < len(stops):
-        els.new(0.5)
-    for el, (pos, col) in zip(els, stops, strict=True):
-        el.position = pos
-        el.color = col
+    set_ramp(ramp)
     nt.links.new(heat, ramp.inputs["Fac"])
 
     f_exact = math("SUBTRACT", prev.outputs[0], 0.0, (200, -500), clamp=True)   # clamp(P, 0, 1)
@@ -371,6 +365,37 @@ def set_preview(material, mode: str) -> None:
     """Preview ``mode``: "approximation" (default, what the pipeline renders), "exact", "heatmap"."""
     nt = _require(material)
     nt.nodes[N_PREVIEW].outputs[0].default_value = mapping.preview_value(mode)
+
+
+def set_ramp(ramp) -> bool:
+    """Make a ColorRamp node the error palette (``core.palette.STOPS``); False if it already was."""
+    els, stops = ramp.color_ramp.elements, palette.STOPS
+    same = len(els) == len(stops) and all(
+        abs(el.position - pos) < 1e-6 and all(abs(a - b) < 1e-6 for a, b in zip(el.color, col, strict=True))
+        for el, (pos, col) in zip(els, stops, strict=True))
+    if same:
+        return False
+    while len(els) > len(stops):
+        els.remove(els[-1])
+    while len(els) < len(stops):
+        els.new(0.5)
+    ramp.color_ramp.interpolation = "LINEAR"
+    for el, (pos, col) in zip(els, stops, strict=True):
+        el.position = pos
+        el.color = col
+    return True
+
+
+def upgrade_ramps() -> list[str]:
+    """The heatmap ramp of every Phong Approx material of the file made the current palette (a file
+    saved by an older add-on had another); returns the materials changed."""
+    done = []
+    for mat in bpy.data.materials:
+        if mat.library is None and is_phong_material(mat):
+            ramp = mat.node_tree.nodes.get(N_RAMP)
+            if ramp is not None and ramp.bl_idname == "ShaderNodeValToRGB" and set_ramp(ramp):
+                done.append(mat.name)
+    return done
 
 
 def get_heatmap_gain(material) -> float:

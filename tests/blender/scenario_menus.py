@@ -119,6 +119,23 @@ def main():
     ball.material_slots[ball.active_material_index].material = plain
     facts["panel_plain"] = pick(pt, as_menu=True).items
 
+    # a file saved by an older add-on (its rainbow heatmap ramp): opening it makes the ramp the palette
+    mat = next(m for m in bpy.data.materials if materials.is_phong_material(m))
+    mat.use_fake_user = True  # no object uses it any more (Plain took its slot): keep it in the file
+    els = mat.node_tree.nodes[materials.N_RAMP].color_ramp.elements
+    while len(els) > 2:
+        els.remove(els[-1])
+    els[0].color, els[1].color = (0.0, 0.0, 1.0, 1.0), (1.0, 0.0, 0.0, 1.0)
+    path = os.path.join(a.out, "old_ramp.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+
+    def ramp_of(m):
+        return [[round(e.position, 6), [round(c, 6) for c in e.color]]
+                for e in m.node_tree.nodes[materials.N_RAMP].color_ramp.elements]
+    facts["ramp_saved"], name = ramp_of(mat), mat.name
+    bpy.ops.wm.open_mainfile(filepath=path)
+    facts["ramp_loaded"] = ramp_of(bpy.data.materials[name])
+
     # disabled: nothing left in the Object menu, no panel
     bpy.ops.preferences.addon_disable(module=MODULE)
     facts["disabled"] = {"object_menu_appended": appended(obj_menu),
