@@ -121,7 +121,7 @@
     // zoom and pan: one view (zoom z, centre cx, cy in image pixels) for every panel and the viewer
     function dims() {
       if (s.size && s.size[0] > 0 && s.size[1] > 0) return s.size;
-      var imgs = root.querySelectorAll("img");
+      var imgs = root.querySelectorAll(".imgbox img, .stage img");  // not the colour bar
       for (var i = 0; i < imgs.length; i++) if (imgs[i].naturalWidth) return [imgs[i].naturalWidth, imgs[i].naturalHeight];
       return null;
     }
