@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -173,6 +174,15 @@ def test_report_of_a_real_run_in_chromium(shared):
     assert not errors, errors
     text = html.read_text()
     assert "https://" not in text and "http://" not in text
+    # the viewer's EXR links and pixel data are the run's own renders
+    data = json.loads(re.search(r'<script type="application/json" id="report-data">(.*?)</script>', text, re.S).group(1))
+    for sv in data["scenes"]:
+        assert set(sv["exr"]) == set(sv["px"]) == {"povray", *METHODS} and sv["size"][0] > 0
+        for who, by_pass in sv["exr"].items():
+            for p, href in by_pass.items():
+                exr = (html.parent / href).resolve()
+                assert exr == (shared["out"] / "renders" / sv["slug"] / who / f"{p}.exr").resolve() and exr.is_file()
+                assert (html.parent / sv["px"][who][p]).is_file()
 
 
 def test_failing_job_keeps_the_others(tmp_path):
