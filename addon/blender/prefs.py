@@ -29,7 +29,7 @@ class PhongApproxPreferences(bpy.types.AddonPreferences):
     )
     heatmap_gain: bpy.props.FloatProperty(
         name="Heatmap Gain", default=materials.DEFAULT_GAIN, min=0.0, soft_max=1000.0,
-        description="|approximation − exact| is multiplied by this before the false-colour ramp (red = 1)",
+        description="|approximation − exact| is multiplied by this before the error palette (pale yellow = 1)",
     )
 
     povray_path: bpy.props.StringProperty(

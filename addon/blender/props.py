@@ -13,7 +13,7 @@ METHOD_IDS = list(models.METHODS)
 PREVIEW_ITEMS = [
     ("approximation", "Approximation", "The selected method (what the pipeline renders)"),
     ("exact", "Exact", "The exact cos^n highlight"),
-    ("heatmap", "Error Heatmap", "|approximation − exact| × gain in false colour (red = 1)"),
+    ("heatmap", "Error Heatmap", "|approximation − exact| × gain through the error palette (pale yellow = 1)"),
 ]
 
 

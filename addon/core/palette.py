@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 
-NAME = "inferno"
 TOP_NAME = "pale yellow"
 BOTTOM_NAME = "black"
 
