@@ -280,6 +280,29 @@ def test_readout_is_the_exrs_at_known_pixels(viewer, built):
     assert _values(r["POV-Ray exact"]) != _values(r["Blender approximation (schlick)"])
 
 
+def test_readout_gives_the_flip_maps_value(viewer, built):
+    """FLIP mode (beauty pass): the heatmap row is the FLIP map's value at the pixel, which is the
+    record's FLIP map (its mean is the record's flip_mean within the PNG's 1/510)."""
+    from PIL import Image
+
+    html, res = built
+    _set(viewer, 0, "p-sel", "beauty", "change")
+    _set(viewer, 0, "g-sel", "flip", "change")
+    src = viewer.js(f'document.querySelector("{SCENE} .imgbox[data-slot=\\"3\\"] img").getAttribute("src")')
+    with Image.open(html.parent / src) as im:
+        assert im.mode == "P"
+        flip = np.asarray(im, dtype=np.float64) / 255
+    rec = next(r for r in res["records"] if (r["scene"], r["method"], r["pass"]) == ("spheres", "schlick", "beauty"))
+    assert abs(flip.mean() - rec["flip_mean"]) <= 1 / 510 and flip.max() > 0.1
+    iy, ix = np.unravel_index(np.argmax(flip), flip.shape)
+    for x, y in ((ix, iy), (3, 3)):
+        got, r = _hover(viewer, *_pixel_point(viewer, 3, x, y))
+        words = r["Error heatmap"].split()
+        assert got == (x, y) and words[0] == "FLIP" and _close(words[1], flip[y, x]), r["Error heatmap"]
+    _set(viewer, 0, "g-sel", "10", "change")
+    assert not _readout(viewer)["Error heatmap"].startswith("FLIP")
+
+
 def _scales(page):
     return page.js(f"""Array.from(document.querySelectorAll("{SCENE} .imgbox img, {SCENE} .stage img")).map(
         function (im) {{ var m = /scale\\(([0-9.e+-]+)\\)/.exec(im.style.transform); return m ? Number(m[1]) : null; }})""")

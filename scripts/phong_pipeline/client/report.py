@@ -239,9 +239,15 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     # the EXRs each panel shows: links, and the floats of the pixel readout (report_pixels)
     exrs = {(k[1], k[2], k[3]): out / v for k, v in (paths or {}).items() if len(k) == 4 and k[0] == "exr"}
     slugs = {s.name: s.slug for s in scenes}
+    flips = {f"{sv['slug']}/{m}/{p}/flip": rep / e["flip"] for sv in scene_views
+             for m, by_pass in sv["methods"].items() for p, e in by_pass.items() if e.get("flip")}
     scripts = report_pixels.write_pixel_scripts(
-        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs})
+        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs} | flips)
     for sv in scene_views:
+        for m, by_pass in sv["methods"].items():
+            for p, e in by_pass.items():
+                if (src := scripts.get(f"{sv['slug']}/{m}/{p}/flip")) is not None:
+                    e["flip_px"] = src
         sv["exr"], sv["px"] = {}, {}
         for (sc, who, p), f in exrs.items():
             if sc == sv["name"]:

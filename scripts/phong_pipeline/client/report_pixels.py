@@ -2,7 +2,8 @@
 
 The readout under the cursor shows the floats the comparison measured (linear RGB of the POV-Ray
 reference and of each Blender render; the heatmap's value is max over RGB of |Blender − POV-Ray|,
-computed in the page from those two), not the 8-bit previews. A page opened from disk may not read
+computed in the page from those two; the FLIP map's value to 1/255, from its palette PNG), not the
+8-bit previews. A page opened from disk may not read
 files (file:// fetches are blocked, and images drawn on a canvas taint it), but it may load scripts:
 ``report/px/<hash>.js`` calls ``PA_PX({"key", "w", "h", "c", "z"})`` with the float32 pixels, top row
 first, zlib-compressed (``DecompressionStream("deflate")`` in the page) and base64-encoded. The page
@@ -34,15 +35,31 @@ def _stamp(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def read_values(path: Path) -> np.ndarray:
+    """(H, W, C) float32: an EXR's RGB; a palette PNG's entry index / 255 (C = 1: the FLIP maps, written
+    by ``metrics.write_colour_map``, hold FLIP's value to 1/255 so)."""
+    if path.suffix.lower() == ".png":
+        from PIL import Image
+
+        try:
+            with Image.open(path) as im:
+                if im.mode != "P":
+                    raise OSError(f"{path} is not a palette PNG")
+                return (np.asarray(im, dtype=np.float32) / 255.0)[:, :, None]
+        except (ValueError, Image.UnidentifiedImageError) as e:
+            raise OSError(f"cannot read {path}: {e}") from None
+    return metrics.rgb(metrics.read_image(path)).astype(np.float32)
+
+
 def script_text(key: str, rgb: np.ndarray) -> str:
-    """The script for one image (H, W, 3) float32."""
+    """The script for one image (H, W, C) float32."""
     h, w, c = rgb.shape
     z = base64.b64encode(zlib.compress(np.ascontiguousarray(rgb, dtype="<f4").tobytes(), 1)).decode("ascii")
     return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "z": z}) + ");\n"
 
 
 def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:
-    """``sources``: key → EXR. Writes ``rep/px/*.js`` (reusing unchanged ones, removing stale ones);
+    """``sources``: key → EXR (or FLIP map, :func:`read_values`). Writes ``rep/px/*.js`` (reusing unchanged ones, removing stale ones);
     returns key → the script's path relative to ``rep``. A file that cannot be read is left out (the
     readout then says so) with a warning on stderr: the report is still written."""
     import sys
@@ -61,8 +78,7 @@ def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:
         stamp = _stamp(src)
         prev = old.get(key)
         if not (prev and prev["stamp"] == stamp and prev["file"] == name and (px / name).is_file()):
-            img = metrics.read_image(src)
-            cache.atomic_write_text(px / name, script_text(key, metrics.rgb(img).astype(np.float32)))
+            cache.atomic_write_text(px / name, script_text(key, read_values(src)))
         return name, stamp
 
     # reading and compressing release the GIL: ~18 ms per 320×180 EXR, most of a first report's time

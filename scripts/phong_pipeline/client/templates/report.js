@@ -31,7 +31,7 @@
       });
   };
   function loadPx(key, src, cb) {
-    if (PX[key]) return;
+    if (PX[key] || typeof DecompressionStream === "undefined") return;
     if (PXWAIT[key]) { PXWAIT[key].push(cb); return; }
     PXWAIT[key] = [cb];
     var el = document.createElement("script");
@@ -170,13 +170,19 @@
         }
         row(LABELS[i] + (i === 2 ? " (" + name + ")" : ""), txt);
       });
-      var g = q(".g-sel").value, e = "–";
+      var g = q(".g-sel").value, e = "–", ready = vals.every(function (v) { return v !== null; });
       if (vals[0] && vals[2]) {
         var m = Math.max(Math.abs(vals[2][0] - vals[0][0]), Math.abs(vals[2][1] - vals[0][1]), Math.abs(vals[2][2] - vals[0][2]));
         e = "max |Δ| " + fmt(m) + (g === "flip" ? "" : "  (× " + g + " = " + fmt(m * Number(g)) + ")");
       } else if (vals.indexOf(null) >= 0 && (s.px || {}).povray) e = "loading…";
+      var ap = entry(w[2], p);
+      if (g === "flip" && ap && ap.flip_px) {  // the FLIP map's own value (its PNG holds it to 1/255)
+        var fkey = s.slug + "/" + w[2] + "/" + p + "/flip", fd = PX[fkey];
+        if (fd) e = "FLIP " + fmt(fd.a[hover[1] * fd.w + hover[0]]) + " (±1/510) · " + e;
+        else { ready = false; loadPx(fkey, ap.flip_px, readout); }
+      }
       row(LABELS[3], e);
-      root.dataset.readout = vals.every(function (v) { return v !== null; }) ? "1" : "0";
+      root.dataset.readout = ready ? "1" : "0";
       function row(label, text) {
         var tr = tb.insertRow(), a = document.createElement("th"), b = document.createElement("td");
         a.className = "l"; b.className = "l"; a.textContent = label; b.textContent = text;
