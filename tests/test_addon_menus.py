@@ -1,4 +1,4 @@
-"""The add-on where artists look (bpy 5.0 and 4.2 LTS, from the built zip): a Phong Approx panel in
+"""The add-on where artists look (bpy 5.0, 4.2 and 4.5 LTS, from the built zip): a Phong Approx panel in
 Material Properties (method, preview, gain with its legend, assign) and Object → Phong Approx in the
 3D Viewport (the entries F3's menu search finds), both running the operators they show.
 
@@ -18,7 +18,7 @@ from phong_approx.core import palette
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
 
-VERSIONS = ["5.0", "4.2"]
+VERSIONS = ["5.0", "4.2", "4.5"]
 ASSIGN = "phong_approx.assign_material"
 
 
