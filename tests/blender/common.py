@@ -107,7 +107,7 @@ def write_json(path, obj):
 
 class Layout:
     """Records what a panel or menu draws: the add-on's draw functions run for real on this recorder
-    (bpy has no window, so no UILayout, in background mode). Each call is checked against Blender's
+    (background bpy draws no UI, so no UILayout exists). Each call is checked against Blender's
     RNA as a real layout would check it: the operator exists, the property is one of the data's,
     the icon is one of Blender's.
 
