@@ -12,6 +12,8 @@ import importlib
 import os
 import sys
 
+from . import about
+
 # name -> module; the order is the order of `--help`
 COMMANDS = {
     "eval": "phong_pipeline.commands.eval",
@@ -27,7 +29,7 @@ COMMANDS = {
 # one-line help, kept here so that `--help` imports nothing heavy
 HELPS = {
     "eval": "evaluate one method at given cosines, print JSON",
-    "models": "the paper's claims recomputed, and every method's error and cost",
+    "models": "every method's error and cost, then the paper's claims recomputed",
     "fit": "fit piecewise quadratics in x (the refits) minimax under constraints",
     "scenes": "list the built-in scenes",
     "run": "render scenes in Blender and POV-Ray, compare, write results and report",
@@ -41,8 +43,28 @@ class UsageError(Exception):
     """Bad input from the user: printed as `phong-approx CMD: error: ...`, exit status 2."""
 
 
+class CommaList(argparse.Action):
+    """A list option (``nargs="+"``) whose items may also be comma-separated: ``--methods exact,refit-3
+    schlick`` is ``["exact", "refit-3", "schlick"]``. Given twice, the last one wins (as ``store``)."""
+
+    def __init__(self, option_strings, dest, nargs="+", **kw):
+        super().__init__(option_strings, dest, nargs=nargs, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        items = split_list(values)
+        if not items:
+            parser.error(f"argument {option_string}: expected at least one name")
+        setattr(namespace, self.dest, items)
+
+
+def split_list(values) -> list[str]:
+    """``["a,b", "c", ","]`` → ``["a", "b", "c"]``: commas and separate words alike, empty items dropped."""
+    return [v.strip() for value in values for v in value.split(",") if v.strip()]
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="phong-approx", description="Phong Approx: cheap Phong highlights, measured.")
+    p.add_argument("--version", action="version", version=f"phong-approx {about.version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         sub.add_parser(name, help=HELPS[name], add_help=False)
@@ -52,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     top = build_parser()
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+    if not argv or argv[0] in ("-h", "--help", "--version") or argv[0] not in COMMANDS:
         top.parse_args(argv)  # prints help or the usage error (exit 2)
         return 2
     name = argv[0]

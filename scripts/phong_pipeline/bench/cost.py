@@ -29,7 +29,7 @@ from pathlib import Path
 
 from phong_approx.core import models
 
-from ..cli import UsageError
+from ..cli import CommaList, UsageError
 from ..shader_export import common, glsl, tools
 from . import cost_kernels
 
@@ -37,8 +37,8 @@ FIGURES = ("glsl_ns", "c_ns", "spirv_ops", "cycles_s")
 
 
 def add_arguments(p):
-    p.add_argument("--methods", nargs="+", default=["all"], metavar="ID",
-                   help=f"methods (default: all; exact is always measured): {', '.join(models.METHODS)}")
+    p.add_argument("--methods", action=CommaList, default=["all"], metavar="ID",
+                   help=f"methods, spaces or commas (default: all; exact is always measured): {', '.join(models.METHODS)}")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--out", metavar="DIR", help="write DIR/cost.json and the cost-versus-error chart DIR/cost_error.png")
     p.add_argument("--evaluations", type=int, default=1 << 22, metavar="N",

@@ -27,20 +27,22 @@ import tempfile
 import time
 from pathlib import Path
 
-from ..cli import UsageError
+from ..cli import CommaList, UsageError
 
 
 def add_arguments(p):
-    p.add_argument("--scenes", nargs="+", default=["all"], metavar="NAME", help="scenes (default: all)")
-    p.add_argument("--methods", nargs="+", default=["all"], metavar="ID", help="methods (default: all)")
+    p.add_argument("--scenes", action=CommaList, default=["all"], metavar="NAME",
+                   help="scenes, spaces or commas (default: all)")
+    p.add_argument("--methods", action=CommaList, default=["all"], metavar="ID",
+                   help="methods, spaces or commas (default: all)")
     p.add_argument("--resolution", default=None, metavar="WxH", help="render size (default: run's default)")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="passed to run (default: run's default)")
     p.add_argument("--out", metavar="DIR", help="keep the runs' output here (default: a temporary folder)")
     p.add_argument("--hires-resolution", default="1280", metavar="WxH",
                    help="size of the run that weighs comparisons against renders (default 1280)")
-    p.add_argument("--hires-scenes", nargs="+", default=["spheres", "torus"], metavar="NAME",
+    p.add_argument("--hires-scenes", action=CommaList, default=["spheres", "torus"], metavar="NAME",
                    help="its scenes (default: spheres torus)")
-    p.add_argument("--hires-methods", nargs="+", default=["exact", "schlick"], metavar="ID",
+    p.add_argument("--hires-methods", action=CommaList, default=["exact", "schlick"], metavar="ID",
                    help="its methods (default: exact schlick)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 

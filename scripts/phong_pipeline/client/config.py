@@ -15,7 +15,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cli import UsageError
+from ..cli import CommaList, UsageError
+from . import gates
 
 DEFAULT_RESOLUTION = "320"
 DEFAULT_TIMEOUT = 600.0
@@ -24,10 +25,10 @@ BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzi
 
 
 def add_arguments(p):
-    p.add_argument("--scenes", nargs="+", metavar="NAME",
-                   help="built-in scenes by name, or 'all' (default: all, or none when --blend is given)")
-    p.add_argument("--methods", nargs="+", metavar="ID", default=["all"],
-                   help="method ids, or 'all' (default); 'exact' is always included for the baseline")
+    p.add_argument("--scenes", action=CommaList, metavar="NAME",
+                   help="built-in scenes by name (spaces or commas), or 'all' (default: all, or none when --blend is given)")
+    p.add_argument("--methods", action=CommaList, metavar="ID", default=["all"],
+                   help="method ids (spaces or commas), or 'all' (default); 'exact' is always included for the baseline")
     p.add_argument("--blend", nargs="+", metavar="FILE", default=[], action="extend",
                    help="your own .blend files, rendered like the built-in scenes")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
@@ -38,9 +39,9 @@ def add_arguments(p):
     p.add_argument("--scheduler", metavar="ADDRESS", default=os.environ.get(SCHEDULER_ENV),
                    help=f"run on this Dask cluster, e.g. tcp://host:8786 (default: ${SCHEDULER_ENV}, "
                         "else an embedded cluster of --jobs workers)")
-    p.add_argument("--fail-mean", type=float, metavar="X", help="exit 1 if any method's mean abs error > X")
-    p.add_argument("--fail-max", type=float, metavar="Y", help="exit 1 if any method's max abs error > Y")
-    p.add_argument("--fail-flip", type=float, metavar="Z", help="exit 1 if any method's mean FLIP (beauty) > Z")
+    gates.add_arguments(p)
+    p.add_argument("--json", action="store_true",
+                   help="print the verdicts and the ranking as JSON on stdout (the summary goes to stderr)")
     p.add_argument("--quiet", action="store_true", help="no progress display; summary and errors only")
     p.add_argument("--verbose", action="store_true", help="show Dask's own log messages")
     p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary (run with -b) instead of the bpy module")
@@ -70,17 +71,19 @@ class RunConfig:
     antialias: bool
     timeout: float
     blender: str | None
-    fail_mean: float | None
-    fail_max: float | None
-    fail_flip: float | None
+    limits: dict  # gates.cli_limits: record key → --fail-* limit or None
     quiet: bool
     verbose: bool
     report: bool
     auto_camera: bool = True
     flip: str = "hdr,ldr"
+    gate_file: dict | None = None  # gates.load of --thresholds
+    json: bool = False
 
     def thresholds(self) -> dict:
-        return {"fail_mean": self.fail_mean, "fail_max": self.fail_max, "fail_flip": self.fail_flip}
+        """The gates as results.json's settings record them."""
+        out = {f"fail_{m.option}": self.limits.get(k) for k, m in gates.METRICS.items()}
+        return {**out, "file": self.gate_file["file"] if self.gate_file else None}
 
 
 def parse_resolution(text: str) -> tuple[int, int | None]:
@@ -141,15 +144,6 @@ def check_folder(path: Path, option: str) -> Path:
     return path
 
 
-def _finite(name: str, v, minimum_exclusive: bool = False):
-    if v is None:
-        return None
-    ok = math.isfinite(v) and (v > 0 if minimum_exclusive else v >= 0)
-    if not ok:
-        raise UsageError(f"--{name} must be a finite number {'>' if minimum_exclusive else '≥'} 0, got {v:g}")
-    return float(v)
-
-
 def from_args(args) -> RunConfig:
     """Validate the arguments (module doc); folders are created and checked last."""
     from phong_approx.core import models
@@ -161,10 +155,11 @@ def from_args(args) -> RunConfig:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout must be a number of seconds > 0, got {args.timeout:g}")
-    fail = {k: _finite(k.replace("_", "-"), getattr(args, k)) for k in ("fail_mean", "fail_max", "fail_flip")}
+    limits = gates.cli_limits(args)
     blends = [check_blend(b) for b in args.blend]
     names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(blends))
     methods = select_methods(args.methods, list(models.METHODS))
+    gate_file = gates.load(args.thresholds, list(models.METHODS)) if args.thresholds else None
     if not names and not blends:
         raise UsageError("nothing to render: give --scenes and/or --blend")
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
@@ -179,6 +174,5 @@ def from_args(args) -> RunConfig:
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
-                     bool(args.antialias), float(args.timeout), args.blender, fail["fail_mean"], fail["fail_max"],
-                     fail["fail_flip"], bool(args.quiet), bool(args.verbose), not args.no_report,
-                     not args.no_auto_camera, flip)
+                     bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet), bool(args.verbose), not args.no_report,
+                     not args.no_auto_camera, flip, gate_file, bool(args.json))

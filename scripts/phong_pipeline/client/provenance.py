@@ -1,4 +1,5 @@
-"""Where a run's numbers come from: tool versions, the machine, the command, the cluster."""
+"""Where a run's numbers come from: phong-approx's version and commit, tool versions, the machine, the command,
+the cluster."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+from .. import about
+
 
 def versions(blender_path: str | None) -> dict:
     """Versions of everything that makes a result (the renderers' enter the cache keys)."""
@@ -18,7 +21,7 @@ def versions(blender_path: str | None) -> dict:
 
     from ..workers import blender, povray
 
-    v = {"python": platform.python_version(), "openimageio": oiio.VERSION_STRING}
+    v = {"phong_approx": about.version(), "python": platform.python_version(), "openimageio": oiio.VERSION_STRING}
     for dist in ("flip-evaluator", "bpy", "numpy", "rich", "jinja2", "matplotlib", "dask", "distributed"):
         try:
             v[dist.replace("-", "_")] = metadata.version(dist)
@@ -54,7 +57,7 @@ def machine() -> dict:
 
 def record(versions_: dict, cluster: dict | None, timings: dict, counts: dict, render_s: dict,
            transfer: dict, render_cpu_s: dict | None = None, compare_warmup_s: float = 0.0) -> dict:
-    return {"versions": versions_, "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+    return {"phong_approx": about.source(), "versions": versions_, "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
             "cwd": os.getcwd(), "machine": machine(), "started": time.strftime("%Y-%m-%d %H:%M:%S"),
             "cluster": cluster, "stage_s": timings, "counts": counts, "render_s": render_s,
             "render_cpu_s": render_cpu_s or {}, "compare_warmup_s": compare_warmup_s,

@@ -1,4 +1,4 @@
-"""A run's verdicts and tables as pure functions over records: baseline, ranking, thresholds, CSV.
+"""A run's verdicts and tables as pure functions over records: baseline, ranking, CSV (gates: :mod:`.gates`).
 
 A record is one (scene, method, pass) with the keys of :data:`RECORD_FIELDS` (``None`` where not
 measured). The baseline is the pipeline's self-check: Blender `exact` against POV-Ray on every
@@ -13,6 +13,9 @@ import sys
 
 import numpy as np
 from phong_approx.core.untrusted import csv_cell
+
+from .. import about
+from . import gates
 
 BASELINE_MEAN_ABS = 1e-4
 BASELINE_FAIL_FRACTION = 0.002
@@ -91,24 +94,6 @@ def ranking(records: list[dict], methods: list[str]) -> list[dict]:
     return out
 
 
-def thresholds(limits: dict, records: list[dict]) -> list[str]:
-    """What exceeds ``--fail-mean`` / ``--fail-max`` / ``--fail-flip`` (``limits``: option → value or None)."""
-    bad = []
-    checks = (("fail_mean", "mean_abs", "mean abs"), ("fail_max", "max_abs", "max abs"),
-              ("fail_flip", "flip_mean", "mean FLIP"))
-    for opt, key, label in checks:
-        limit = limits.get(opt)
-        if limit is None:
-            continue
-        for r in records:
-            if r["status"] != "ok" or r.get(key) is None or (key == "flip_mean" and r["pass"] != "beauty"):
-                continue
-            if r[key] > limit:
-                bad.append(f"{r['method']} on {r['scene']} ({r['pass']}): {label} {r[key]:.3g} > "
-                           f"--{opt.replace('_', '-')} {limit:g}")
-    return bad
-
-
 def csv_text(records: list[dict]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=RECORD_FIELDS, extrasaction="ignore")
@@ -120,15 +105,20 @@ def csv_text(records: list[dict]) -> str:
 
 
 def build(records: list[dict], methods: list[str], scenes: list[dict], method_info: list[dict], settings: dict,
-          provenance: dict, limits: dict) -> dict:
-    """The content of results.json (records without their cache folders)."""
+          provenance: dict, limits: dict, gate_file: dict | None = None) -> dict:
+    """The content of results.json (records without their cache folders).
+
+    ``limits``: the ``--fail-*`` gates (:func:`gates.cli_limits`), ``gate_file`` the ``--thresholds`` file's.
+    """
     base = baseline(records)
-    over = thresholds(limits, records)
+    verdicts = gates.check(records, limits, gate_file)
+    over = gates.exceeded(verdicts)
     errors = sorted({r["message"] for r in records if r["status"] != "ok" and r["message"]}
                     | {s["error"] for s in scenes if s.get("error")})
     return {
+        "schema_version": about.SCHEMA_VERSION,
         "baseline_ok": base["ok"], "baseline": base, "ok": base["ok"] and not over and not errors,
-        "thresholds_exceeded": over, "errors": errors, "ranking": ranking(records, methods),
+        "thresholds_exceeded": over, "gates": verdicts, "errors": errors, "ranking": ranking(records, methods),
         "records": [{k: v for k, v in r.items() if k not in EXTRA} for r in records],
         "scenes": scenes, "methods": method_info, "settings": settings, "provenance": provenance,
     }

@@ -7,14 +7,14 @@ from pathlib import Path
 
 from phong_approx.core import models
 
-from ..cli import UsageError
+from ..cli import CommaList, UsageError
 from ..shader_export import LANGS, export, file_name
 
 
 def add_arguments(p):
     p.add_argument("--lang", required=True, choices=LANGS, help="the language of the file")
-    p.add_argument("--methods", nargs="+", default=["all"], metavar="ID",
-                   help=f"methods (default: all): {', '.join(models.METHODS)}")
+    p.add_argument("--methods", action=CommaList, default=["all"], metavar="ID",
+                   help=f"methods, spaces or commas (default: all): {', '.join(models.METHODS)}")
     p.add_argument("--out", metavar="DIR", help="write DIR/phong_approx.<glsl|hlsl|h|mtlx> (default: stdout)")
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -144,33 +145,63 @@ def _cost(ops: dict) -> str:
     return " ".join(f"{k}×{v}" for k, v in ops.items() if v)
 
 
-def _print_human(result: dict) -> None:
+METHOD_COLUMNS = ("method", "max |error|", "rel. (epicentre)", "operations", "div", "angle")
+CLAIM_COLUMNS = ("#", "claim", "paper", "recomputed", "holds")
+METHODS_TITLE = "Every method: max error over all x ≤ 0, max relative error on the epicentre, cost"
+CLAIMS_TITLE = "The paper's claims, recomputed (notes below)"
+
+
+def _method_rows(result: dict) -> list[tuple[str, ...]]:
+    return [(m["id"], f"{m['max_abs_error']:.4g}", f"{100 * m['max_rel_error_epicentre']:.3g}%", _cost(m["ops"]),
+             "yes" if m["division"] else "no", "yes" if m["angle"] else "no") for m in result["methods"]]
+
+
+def _claim_rows(result: dict) -> list[tuple[str, ...]]:
+    return [(str(i), c["id"], _fmt(c["paper"]), _fmt(c["recomputed"]), "yes" if c["holds"] else "no")
+            for i, c in enumerate(result["claims"], 1)]
+
+
+def _print_human(result: dict, file=None) -> None:
+    """The method table first, then the claims, then their notes.
+
+    On a terminal through rich; piped or redirected as plain text (:func:`plain_table`), nothing
+    cut or wrapped, whatever the width (rich would cut cells to 80 columns).
+    """
+    f = file or sys.stdout
+    notes = [(f"{i}. {c['id']}", c["note"]) for i, c in enumerate(result["claims"], 1)]
+    if not f.isatty():
+        f.write(f"{METHODS_TITLE}\n{plain_table(METHOD_COLUMNS, _method_rows(result), right={1, 2})}\n\n")
+        f.write(f"{CLAIMS_TITLE}\n{plain_table(CLAIM_COLUMNS, _claim_rows(result), right={0})}\n\n")
+        f.write("".join(f"{head}: {note}\n" for head, note in notes))
+        return
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
-    con = Console()
-    t = Table(title="The paper's claims, recomputed (notes below)")
-    t.add_column("#", justify="right")
-    t.add_column("claim", no_wrap=True)
-    t.add_column("paper")
-    t.add_column("recomputed")
-    t.add_column("holds", no_wrap=True)
-    for i, c in enumerate(result["claims"], 1):
-        t.add_row(str(i), c["id"], escape(_fmt(c["paper"])), escape(_fmt(c["recomputed"])),
-                  "[green]yes[/]" if c["holds"] else "[red]no[/]")
+    con = Console(file=f)
+    t = Table(title=METHODS_TITLE)
+    for i, c in enumerate(METHOD_COLUMNS):
+        t.add_column(c, justify="right" if i in (1, 2) else "left", no_wrap=c != "operations")
+    for row in _method_rows(result):
+        t.add_row(*map(escape, row))
     con.print(t)
-    for i, c in enumerate(result["claims"], 1):
-        con.print(f"[bold]{i}. {c['id']}[/]: {escape(c['note'])}", highlight=False)
     con.print()
-    t = Table(title="Every method: max error over all x ≤ 0, max relative error on the epicentre, cost")
-    t.add_column("method", no_wrap=True)
-    t.add_column("max |error|", justify="right")
-    t.add_column("rel. (epicentre)", justify="right")
-    t.add_column("operations")
-    t.add_column("div", no_wrap=True)
-    t.add_column("angle", no_wrap=True)
-    for m in result["methods"]:
-        t.add_row(m["id"], f"{m['max_abs_error']:.4g}", f"{100 * m['max_rel_error_epicentre']:.3g}%",
-                  _cost(m["ops"]), "yes" if m["division"] else "no", "yes" if m["angle"] else "no")
+    t = Table(title=CLAIMS_TITLE)
+    for i, c in enumerate(CLAIM_COLUMNS):
+        t.add_column(c, justify="right" if i == 0 else "left", no_wrap=c in ("claim", "holds"))
+    for row in _claim_rows(result):
+        t.add_row(*map(escape, row[:4]), "[green]yes[/]" if row[4] == "yes" else "[red]no[/]")
     con.print(t)
+    for head, note in notes:
+        con.print(f"[bold]{escape(head)}[/]: {escape(note)}", highlight=False)
+
+
+def plain_table(headers, rows, right=frozenset()) -> str:
+    """Columns padded to their widest cell, two spaces apart; ``right``: indices aligned right."""
+    cells = [tuple(headers), *(tuple(r) for r in rows)]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(headers))]
+
+    def line(row):
+        return "  ".join(c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip()
+
+    return "\n".join([line(cells[0]), "  ".join("-" * w for w in widths), *map(line, cells[1:])])

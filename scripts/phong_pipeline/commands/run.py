@@ -22,7 +22,7 @@ from pathlib import Path
 from phong_approx.core.untrusted import display_name
 
 from ..cli import UsageError
-from ..client import cache, config
+from ..client import cache, config, gates
 from ..client import plan as plan_mod
 from ..client import results as res_mod
 from ..compare import metrics
@@ -238,11 +238,14 @@ def main(args) -> int:
     t_start = time.perf_counter()
     cfg = config.from_args(args)
     _check_povray()
+    items = plan_mod.scene_items(cfg)
+    for what in gates.unused(cfg.gate_file, [s.name for s in items], cfg.methods):
+        print(f"phong-approx run: note: --thresholds {cfg.gate_file['file']} names {what}, which this run "
+              "does not compare: its limits check nothing here", file=sys.stderr)
     timings: dict = {}
     t0 = time.perf_counter()
     versions = provenance.versions(cfg.blender)
     store = cache.Store(cfg.cache)
-    items = plan_mod.scene_items(cfg)
     plan = plan_mod.make_plan(cfg, items, store, versions, plan_mod.code_versions())
     timings["plan"] = time.perf_counter() - t0
     progress = Progress(cfg.quiet)
@@ -281,7 +284,7 @@ def main(args) -> int:
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,
                                  run.render_cpu_s, run.warmup_s)
         return res_mod.build(records, list(cfg.methods), scenes_json, _method_info(cfg.methods), settings, prov,
-                             cfg.thresholds())
+                             cfg.limits, cfg.gate_file)
 
     return _write_outputs(cfg, build, records, items, paths, t_start, timings)
 
@@ -312,7 +315,9 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
         print(f"phong-approx run: error: {_disk_error(e, f'the results under --out {str(cfg.out)!r}')}",
               file=sys.stderr)
         return 1
-    res_mod.print_summary(results, cfg.quiet)
+    # with --json, stdout is the JSON alone: the summary and the paths go to stderr
+    human = sys.stderr if cfg.json else sys.stdout
+    res_mod.print_summary(results, cfg.quiet, file=human)
     if report_error:
         print(f"phong-approx run: error: {report_error}", file=sys.stderr)
     if not results["baseline"]["ok"]:
@@ -321,5 +326,13 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
     for o in results["thresholds_exceeded"]:
         print(f"phong-approx run: threshold exceeded: {o}", file=sys.stderr)
     print(f"results: {cfg.out / 'results.json'}   report: {cfg.out / 'report' / 'index.html'}"
-          f"   ({timings['total']:.1f} s)")
+          f"   ({timings['total']:.1f} s)", file=human)
+    if cfg.json:
+        print(json.dumps(verdicts(results), indent=2, ensure_ascii=False))
     return 0 if results["ok"] and not report_error else 1
+
+
+def verdicts(results: dict) -> dict:
+    """What ``run --json`` prints: the verdicts, the gates and the ranking (results.json has the records)."""
+    keys = ("schema_version", "ok", "baseline_ok", "baseline", "thresholds_exceeded", "gates", "errors", "ranking")
+    return {k: results[k] for k in keys} | {"version": results["provenance"]["phong_approx"]["version"]}
