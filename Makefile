@@ -43,8 +43,9 @@ bench: setup
 cost: setup
 	$(PYBIN)/phong-approx cost --out $(OUT)
 
-addon: setup
-	$(PYBIN)/python scripts/build_addon.py --out dist
+# plain Python 3.11+, no bpy and no set-up: the zip in under a second (the tests validate it with Blender's tools)
+addon:
+	$${PYTHON:-python3} scripts/build_addon.py --out dist
 
 clean:
 	rm -rf $(OUT) dist build .pytest_cache

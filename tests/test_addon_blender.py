@@ -33,7 +33,7 @@ N_MIN = 2.0**-10  # nodes.N_MIN (nodes.py imports bpy, so it is not imported her
 
 @pytest.fixture(scope="session")
 def addon_zip(tmp_path_factory):
-    return build_addon.build(tmp_path_factory.mktemp("dist"))
+    return build_addon.build(tmp_path_factory.mktemp("dist"), validate=True)
 
 
 _runs: dict = {}
@@ -94,7 +94,7 @@ def test_bad_tag_is_rejected_by_blenders_validator(tmp_path):
     assert "Shiny Things" in text
     bad.write_text(text)
     with pytest.raises(SystemExit) as e:
-        build_addon.build(tmp_path / "dist", manifest=bad)
+        build_addon.build(tmp_path / "dist", manifest=bad, validate=True)
     assert e.value.code == 1
 
 

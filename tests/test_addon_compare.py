@@ -31,7 +31,7 @@ FIGURES = ("mean_abs", "max_abs", "p99_abs", "fail_fraction")
 
 @pytest.fixture(scope="module")
 def addon_zip(tmp_path_factory):
-    return build_addon.build(tmp_path_factory.mktemp("dist"))
+    return build_addon.build(tmp_path_factory.mktemp("dist"), validate=True)
 
 
 _runs: dict = {}

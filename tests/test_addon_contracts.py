@@ -25,7 +25,7 @@ _runs: dict = {}
 
 @pytest.fixture(scope="module")
 def addon_zip(tmp_path_factory):
-    return build_addon.build(tmp_path_factory.mktemp("dist-contracts"))
+    return build_addon.build(tmp_path_factory.mktemp("dist-contracts"), validate=True)
 
 
 def contracts(version, tmp_path_factory, zip_path):
