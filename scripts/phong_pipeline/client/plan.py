@@ -19,12 +19,15 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import phong_approx
+
 from . import cache
 
 PASSES = ("beauty", "specular")
 ID_PASS = "id"  # export_pov.ID_PASS: which object each pixel shows, for the coverage comparison
 PIPELINE = Path(__file__).resolve().parents[1]  # scripts/phong_pipeline
-ADDON = PIPELINE.parent.parent / "addon"
+# the extension package: addon/ in a checkout, site-packages/phong_approx when installed from a wheel
+ADDON = Path(phong_approx.__file__).resolve().parent
 
 
 @dataclass

@@ -326,6 +326,8 @@ def _bootstrap_packages():
         sys.path.insert(0, str(scripts_dir))
     if "phong_approx" not in sys.modules:
         addon = repo / "addon"
+        if not (addon / "__init__.py").is_file():  # installed from a wheel: beside phong_pipeline
+            addon = scripts_dir / "phong_approx"
         spec = importlib.util.spec_from_file_location("phong_approx", addon / "__init__.py",
                                                       submodule_search_locations=[str(addon)])
         mod = importlib.util.module_from_spec(spec)
