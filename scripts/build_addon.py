@@ -126,6 +126,9 @@ def build(out_dir: Path, manifest: Path = ROOT / MANIFEST, addon_dir: Path = ROO
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
                 z.writestr(info, path.read_bytes())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide the zip from other users
         os.replace(tmp, zip_path)
     finally:
         if os.path.exists(tmp):

@@ -146,7 +146,7 @@ def test_fresh_venv_runs_a_small_comparison(fresh):
     p = subprocess.run([fresh["exe"], "run", "--scenes", "spheres", "--methods", "exact,refit-3", "--resolution", "48",
                         "--jobs", "1", "--quiet", "--json", "--out", str(out)],
                        capture_output=True, text=True, cwd=fresh["tmp"], env=fresh["env"], timeout=900)
-    assert p.returncode == 0, p.stderr[-4000:]
+    assert p.returncode == 0, p.stderr[:6000]
     printed = json.loads(p.stdout)
     results = json.loads((out / "results.json").read_text())
     assert printed["ok"] and printed["baseline_ok"]

@@ -151,12 +151,12 @@ METHODS_TITLE = "Every method: max error over all x ≤ 0, max relative error on
 CLAIMS_TITLE = "The paper's claims, recomputed (notes below)"
 
 
-def _method_rows(result: dict) -> list[tuple[str, ...]]:
+def method_rows(result: dict) -> list[tuple[str, ...]]:
     return [(m["id"], f"{m['max_abs_error']:.4g}", f"{100 * m['max_rel_error_epicentre']:.3g}%", _cost(m["ops"]),
              "yes" if m["division"] else "no", "yes" if m["angle"] else "no") for m in result["methods"]]
 
 
-def _claim_rows(result: dict) -> list[tuple[str, ...]]:
+def claim_rows(result: dict) -> list[tuple[str, ...]]:
     return [(str(i), c["id"], _fmt(c["paper"]), _fmt(c["recomputed"]), "yes" if c["holds"] else "no")
             for i, c in enumerate(result["claims"], 1)]
 
@@ -170,8 +170,8 @@ def _print_human(result: dict, file=None) -> None:
     f = file or sys.stdout
     notes = [(f"{i}. {c['id']}", c["note"]) for i, c in enumerate(result["claims"], 1)]
     if not f.isatty():
-        f.write(f"{METHODS_TITLE}\n{plain_table(METHOD_COLUMNS, _method_rows(result), right={1, 2})}\n\n")
-        f.write(f"{CLAIMS_TITLE}\n{plain_table(CLAIM_COLUMNS, _claim_rows(result), right={0})}\n\n")
+        f.write(f"{METHODS_TITLE}\n{plain_table(METHOD_COLUMNS, method_rows(result), right={1, 2})}\n\n")
+        f.write(f"{CLAIMS_TITLE}\n{plain_table(CLAIM_COLUMNS, claim_rows(result), right={0})}\n\n")
         f.write("".join(f"{head}: {note}\n" for head, note in notes))
         return
     from rich.console import Console
@@ -182,14 +182,14 @@ def _print_human(result: dict, file=None) -> None:
     t = Table(title=METHODS_TITLE)
     for i, c in enumerate(METHOD_COLUMNS):
         t.add_column(c, justify="right" if i in (1, 2) else "left", no_wrap=c != "operations")
-    for row in _method_rows(result):
+    for row in method_rows(result):
         t.add_row(*map(escape, row))
     con.print(t)
     con.print()
     t = Table(title=CLAIMS_TITLE)
     for i, c in enumerate(CLAIM_COLUMNS):
         t.add_column(c, justify="right" if i == 0 else "left", no_wrap=c in ("claim", "holds"))
-    for row in _claim_rows(result):
+    for row in claim_rows(result):
         t.add_row(*map(escape, row[:4]), "[green]yes[/]" if row[4] == "yes" else "[red]no[/]")
     con.print(t)
     for head, note in notes:
