@@ -11,9 +11,14 @@ from pathlib import Path
 
 import pytest
 from phong_approx.core import models
-from phong_pipeline import about, analysis, bench, cmd_models, config, cost
+from phong_pipeline import about
+from phong_pipeline.bench import cost
+from phong_pipeline.bench import pipeline as bench
 from phong_pipeline.cli import UsageError
-from phong_pipeline.shader_export import cmd as export_cmd
+from phong_pipeline.client import config
+from phong_pipeline.commands import export as export_cmd
+from phong_pipeline.commands import models as cmd_models
+from phong_pipeline.study import analysis
 
 ROOT = Path(__file__).resolve().parents[1]
 EXE = ROOT / ".venv" / "bin" / "phong-approx"

@@ -11,8 +11,8 @@ import json
 
 import pytest
 from phong_approx.core import models
-from phong_pipeline import gates, results
 from phong_pipeline.cli import UsageError
+from phong_pipeline.client import gates, results
 
 from tests.test_run import results as read_results
 from tests.test_run import run
