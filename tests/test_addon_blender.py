@@ -74,7 +74,7 @@ def test_zip_layout_and_manifest(addon_zip):
         names = set(z.namelist())
         manifest = z.read("blender_manifest.toml").decode()
     # __init__.py beside the manifest; the models core travels with the extension
-    for required in ("blender_manifest.toml", "__init__.py", "core/models.py", "blender/nodes.py",
+    for required in ("blender_manifest.toml", "LICENSE", "__init__.py", "core/models.py", "blender/nodes.py",
                      "blender/materials.py", "blender/operators.py", "blender/ui.py", "blender/prefs.py"):
         assert required in names
     assert not any("__pycache__" in n for n in names)

@@ -162,6 +162,7 @@ def test_thresholds_file_and_json_on_a_run(base):
     assert printed["ranking"] == res["ranking"] and printed["gates"] == res["gates"]
     assert {g["method"] for g in printed["gates"]} == {"schlick"} and len(printed["gates"]) == 4
     assert res["settings"]["thresholds"]["file"] == str(f)
+    assert res["settings"]["thresholds"]["file_limits"]["scenes"]["spheres"]["methods"]["schlick"]["mean_abs"] == 1
     assert printed["version"] == res["provenance"]["phong_approx"]["version"]
     # just below the larger pass's: exit 1, named in the JSON and on stderr
     limit = float(f"{max(schlick.values()) * 0.999:.9g}")

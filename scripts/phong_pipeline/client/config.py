@@ -83,7 +83,7 @@ class RunConfig:
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
         out = {f"fail_{m.option}": self.limits.get(k) for k, m in gates.METRICS.items()}
-        return {**out, "file": self.gate_file["file"] if self.gate_file else None}
+        return {**out, "file": self.gate_file["file"] if self.gate_file else None, "file_limits": self.gate_file}
 
 
 def parse_resolution(text: str) -> tuple[int, int | None]:
