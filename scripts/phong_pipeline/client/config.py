@@ -26,9 +26,11 @@ BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzi
 
 def add_arguments(p):
     p.add_argument("--scenes", action=CommaList, metavar="NAME",
-                   help="built-in scenes by name (spaces or commas), or 'all' (default: all, or none when --blend is given)")
+                   help="built-in scenes by name (spaces or commas), or 'all' "
+                        "(default: all, or none when --blend is given)")
     p.add_argument("--methods", action=CommaList, metavar="ID", default=["all"],
-                   help="method ids (spaces or commas), or 'all' (default); 'exact' is always included for the baseline")
+                   help="method ids (spaces or commas), or 'all' (default); "
+                        "'exact' is always included for the baseline")
     p.add_argument("--blend", nargs="+", metavar="FILE", default=[], action="extend",
                    help="your own .blend files, rendered like the built-in scenes")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
@@ -174,5 +176,5 @@ def from_args(args) -> RunConfig:
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
-                     bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet), bool(args.verbose), not args.no_report,
-                     not args.no_auto_camera, flip, gate_file, bool(args.json))
+                     bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
+                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json))

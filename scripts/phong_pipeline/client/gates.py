@@ -72,7 +72,8 @@ def _limits(table: dict, where: str, path: str) -> dict[str, float]:
     for k, v in table.items():
         if k not in METRICS:
             raise UsageError(f"--thresholds {path}: unknown key {k!r} in {where}; the metrics are "
-                             f"{', '.join(METRICS)}, the tables [methods.ID], [scenes.NAME], [scenes.NAME.methods.ID]")
+                             f"{', '.join(METRICS)}, the tables [methods.ID], [scenes.NAME], "
+                             "[scenes.NAME.methods.ID]")
         if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v >= 0):
             raise UsageError(f"--thresholds {path}: {where}{'.' if where != 'the top level' else ' '}{k} "
                              f"must be a finite number ≥ 0, got {v!r}")

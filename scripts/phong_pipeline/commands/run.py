@@ -328,7 +328,7 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
     print(f"results: {cfg.out / 'results.json'}   report: {cfg.out / 'report' / 'index.html'}"
           f"   ({timings['total']:.1f} s)", file=human)
     if cfg.json:
-        print(json.dumps(verdicts(results), indent=2, ensure_ascii=False))
+        print(json.dumps(verdicts(results) | {"report_error": report_error}, indent=2, ensure_ascii=False))
     return 0 if results["ok"] and not report_error else 1
 
 
