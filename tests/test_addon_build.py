@@ -114,3 +114,18 @@ def test_missing_key_is_named(tmp_path, capsys):
         build_addon.build(tmp_path / "dist", manifest=bad)
     assert e.value.code == 2
     assert "'maintainer'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("venv", [".venv-bpy42", ".venv-bpy45", ".venv"])
+def test_each_blender_line_validates_it(tmp_path, venv):
+    """Blender 4.2's, 4.5's and 5.0's own validators (and tag lists) accept the zip, and refuse a bad tag."""
+    (scripts,) = (ROOT / venv / "lib" / "python3.11" / "site-packages" / "bpy").glob("*/scripts")
+    tool = scripts / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
+    tags = scripts / "modules" / "_bpy_internal" / "extensions" / "tags.py"
+    assert tool.is_file() and tags.is_file()
+    build_addon.validate_zip(build_addon.build(tmp_path / "good"), tool, tags)
+    bad = tmp_path / "blender_manifest.toml"
+    bad.write_text((ROOT / "blender_manifest.toml").read_text().replace('"Material"', '"Shiny Things"'))
+    with pytest.raises(SystemExit) as e:
+        build_addon.validate_zip(build_addon.build(tmp_path / "bad", manifest=bad), tool, tags)
+    assert e.value.code == 1
