@@ -34,7 +34,7 @@ N_MIN = 2.0**-10  # nodes.N_MIN (nodes.py imports bpy, so it is not imported her
 
 @pytest.fixture(scope="session")
 def addon_zip(tmp_path_factory):
-    return build_addon.build(tmp_path_factory.mktemp("dist"))
+    return build_addon.build(tmp_path_factory.mktemp("dist"), validate=True)
 
 
 _runs: dict = {}
@@ -75,7 +75,7 @@ def test_zip_layout_and_manifest(addon_zip):
         names = set(z.namelist())
         manifest = z.read("blender_manifest.toml").decode()
     # __init__.py beside the manifest; the models core travels with the extension
-    for required in ("blender_manifest.toml", "__init__.py", "core/models.py", "blender/nodes.py",
+    for required in ("blender_manifest.toml", "LICENSE", "__init__.py", "core/models.py", "blender/nodes.py",
                      "blender/materials.py", "blender/operators.py", "blender/ui.py", "blender/prefs.py"):
         assert required in names
     assert not any("__pycache__" in n for n in names)
@@ -95,7 +95,7 @@ def test_bad_tag_is_rejected_by_blenders_validator(tmp_path):
     assert "Shiny Things" in text
     bad.write_text(text)
     with pytest.raises(SystemExit) as e:
-        build_addon.build(tmp_path / "dist", manifest=bad)
+        build_addon.build(tmp_path / "dist", manifest=bad, validate=True)
     assert e.value.code == 1
 
 
