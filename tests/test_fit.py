@@ -134,3 +134,51 @@ def test_paper_construction_rows():
     assert rows["f2"]["printed_max_abs_error"] == pytest.approx(0.104 - 2.0**-8, abs=1e-9)
     assert rows["f2"]["chebyshev_max_abs_error"] < rows["f2"]["printed_max_abs_error"] / 3
     assert math.isclose(rows["f1"]["chebyshev"][0], 0.9915, abs_tol=1e-4)
+
+
+# --- cubic-pow4: 2^x ≈ p(x)^4 (fit_power) ------------------------------------------------------
+
+def test_fit_power_reproduces_shipped_cubic_pow4():
+    from phong_pipeline import fit_power
+
+    got = fit_power.fit(4, 3)
+    pp = models.POW_POLY
+    assert (got["power"], got["degree"]) == (pp["power"], pp["degree"]) == (4, 3)
+    assert abs(got["cutoff"] - pp["cutoff"]) <= KNOT_TOL
+    assert np.max(np.abs(np.array(got["coeffs"]) - np.array(pp["coeffs"]))) <= COEFF_TOL
+    ch = got["check"]
+    assert ch["value_at_0"] == 1.0 and abs(ch["value_at_cutoff"]) < 1e-12 and ch["min_slope"] > 0
+    # the fitter's own check agrees with the shipped program's error over all x (independent grid)
+    assert ch["max_abs_error"] == pytest.approx(_max_error_all_x("cubic-pow4"), abs=2e-6)
+
+
+def test_cubic_pow4_target_against_double_pow():
+    """The issue's target: max abs error ≤ 1e-3 for all n in [1, 1000] and cos γ in [0, 1], on a grid
+    that is not the fitter's (random cosines and exponents, plus the epicentre of every n), against
+    float64 pow, with the program run in float32 as a shader runs it."""
+    rng = np.random.default_rng(22)
+    n = np.concatenate([np.geomspace(1.0, 1000.0, 400), rng.uniform(1.0, 1000.0, 200)])[:, None]
+    t = np.concatenate([np.linspace(0.0, 1.0, 2001), rng.uniform(0.0, 1.0, 2000), 1.0 - np.geomspace(1e-7, 0.5, 500)])
+    ref = np.power(t[None, :].astype(np.float64), n)
+    got = models.evaluate("cubic-pow4", t[None, :].astype(np.float32), n.astype(np.float32), np.float32)
+    err = np.abs(got.astype(np.float64) - ref)
+    assert err.max() <= 1e-3, err.max()
+    assert err.max() > 3e-4  # the fitted minimax level (4.8e-4) is reached: the grid does see it
+    assert got[:, 0].max() < 1e-15 and np.all(got[:, 2000] == 1.0)  # 0 at cos γ = 0, 1 at cos γ = 1
+    # positive control: a coefficient off by 1% breaks the target
+    pp = dict(models.POW_POLY)
+    c = list(pp["coeffs"])
+    c[2] *= 1.01
+    ops, out = models.power_poly_ops(pp["power"], pp["cutoff"], c)
+    bad = models.Method("bad", "bad", tuple(ops), out)
+    assert np.abs(models.evaluate(bad, t[None, :], n) - ref).max() > 1e-3
+
+
+def test_fit_power_cli_errors(capsys):
+    from phong_pipeline import cli
+
+    assert cli.main(["fit", "--power", "3"]) == 2
+    assert "--power must be 2, 4, 8 or 16" in capsys.readouterr().err
+    assert cli.main(["fit"]) == 2
+    assert "--segments K" in capsys.readouterr().err
+    assert cli.main(["fit", "--power", "4", "--segments", "2"]) == 2

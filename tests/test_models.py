@@ -62,6 +62,10 @@ def closed_form(mid, t, n):
         return np.exp((n + 0.775) * (tp - 1.0))
     if mid.startswith("refit-"):
         return _piecewise(models.REFIT_PIECES[int(mid.split("-")[1])], x)
+    if mid == "cubic-pow4":
+        c, cut = models.POW_POLY["coeffs"], models.POW_POLY["cutoff"]
+        xc = np.maximum(x, -cut)
+        return (c[0] + c[1] * xc + c[2] * xc**2 + c[3] * xc**3) ** 4
     raise AssertionError(f"no closed form for {mid}")
 
 
@@ -69,7 +73,8 @@ def test_every_method_has_a_closed_form_here():
     for mid in models.METHODS:
         closed_form(mid, [0.5], 2.0)
     # the refits the issue asks for are present
-    assert {"refit-2", "refit-3", "refit-4"} <= set(models.METHODS)
+    assert {"refit-2", "refit-3", "refit-4", "cubic-pow4"} <= set(models.METHODS)
+    assert {m.id for m in models.METHODS.values() if m.ours} == {"refit-2", "refit-3", "refit-4", "cubic-pow4"}
 
 
 @pytest.mark.parametrize("mid", list(models.METHODS))
@@ -117,6 +122,9 @@ def test_t_not_positive_gives_zero(dtype):
     for mid in ["exact", "paper-log", "paper-quadratic", "schlick"] + [m for m in models.METHODS if "refit" in m]:
         for n in NS:
             np.testing.assert_array_equal(models.evaluate(mid, t, n, dtype), 0.0, err_msg=f"{mid} n={n}")
+    # cubic-pow4: p(cut-off)^4 with p(cut-off) = 0 up to the rounding of its coefficients
+    for n in NS:
+        assert np.all(np.abs(models.evaluate("cubic-pow4", t, n, dtype)) < 1e-20), n
     # these are not zero there by their formulas (t is clamped at 0 first)
     n = 2.0
     assert models.evaluate("spherical-gaussian", [-0.5], n, dtype)[0] == pytest.approx(math.exp(-2.775), rel=1e-6)

@@ -85,6 +85,8 @@ class Method:
     # Coefficients of piecewise quadratics in x, for the analysis and the fitter:
     # ((x_lo, x_hi, (c0, c1, c2)), ...), value 0 below the last x_lo.
     pieces: tuple = ()
+    # True for the methods of this project (the refits, cubic-pow4), False for the literature's
+    ours: bool = False
 
     @property
     def uses_x(self) -> bool:
@@ -301,12 +303,59 @@ def _refit(k: int) -> Method:
         ),
         reference="this project (phong-approx fit)",
         pieces=pieces,
+        ours=True,
+    )
+
+
+# Ours without the second transcendental: 2^x = (p(x))^POWER with a cubic p, fitted minimax under
+# p(0) = 1, p(-cutoff) = 0, p monotone, by `phong-approx fit --power 4 --degree 3` (which reproduces
+# these numbers; tests/test_fit.py checks it). coeffs: lowest power first.
+POW_POLY = {
+    "power": 4, "degree": 3, "cutoff": 12.5542,
+    "coeffs": (1.0, 0.17258234328165098, 0.01404173, 0.0005288754),
+}
+
+
+def power_poly_ops(power: int, cutoff: float, coeffs) -> tuple[list[Op], str]:
+    """y = p(max(x, -cutoff))^power, eq. (2)'s 2^x as (2^(x/power))^power: one log2 (in the x
+    prologue), Horner's fused multiply-adds and log2(power) squarings; no exp2, no pow."""
+    ops = x_prologue() + [Op("xc", "max", ("x", -float(cutoff)))]
+    acc: Arg = float(coeffs[-1])
+    for j in range(len(coeffs) - 2, -1, -1):
+        ops.append(Op(f"h{j}", "fma", (acc, "xc", float(coeffs[j]))))
+        acc = f"h{j}"
+    k = 0
+    while 2**k < power:
+        ops.append(Op(f"p{k + 1}", "mul", (acc, acc)))
+        acc = f"p{k + 1}"
+        k += 1
+    if 2**k != power:
+        raise ValueError(f"power {power} is not a power of two")
+    return ops, str(acc)
+
+
+def _power_poly() -> Method:
+    pp = POW_POLY
+    ops, out = power_poly_ops(pp["power"], pp["cutoff"], pp["coeffs"])
+    return Method(
+        "cubic-pow4", "Ours: a cubic in x, to the 4th",
+        tuple(ops), out,
+        doc=(
+            f"p(x)^{pp['power']} with p a minimax cubic in x = n·log2 cos γ, eq. (2): 2^x = (2^(x/4))^4, "
+            f"and 2^(x/4) is smooth enough on [-{pp['cutoff']:g}, 0] for a cubic. One log2, three fused "
+            "multiply-adds, two squarings: no exp2 or pow, so on a GPU one MUFU instruction instead of "
+            f"pow's two. p(0) = 1, p = 0 at the cut-off x = -{pp['cutoff']:g} (clamped there), monotone."
+        ),
+        reference="this project (phong-approx fit --power 4)",
+        params=dict(pp),
+        ours=True,
     )
 
 
 def _build() -> dict[str, Method]:
     ms = [_exact(), _paper_log(), _paper_quadratic(), _schlick(), _lyon(), _romanyuk(), _spherical_gaussian()]
     ms += [_refit(k) for k in sorted(REFIT_PIECES)]
+    ms.append(_power_poly())
     return {m.id: m for m in ms}
 
 

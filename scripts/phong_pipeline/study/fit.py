@@ -148,7 +148,7 @@ def optimise_knots(k: int, degree: int = 2, cutoff: float | None = None) -> list
     return [float(b) for b in to_bounds(z)]
 
 
-def _round_sig(v: float, digits: int = COEFF_DIGITS) -> float:
+def round_sig(v: float, digits: int = COEFF_DIGITS) -> float:
     return float(f"{v:.{digits - 1}e}") if v != 0 else 0.0
 
 
@@ -168,7 +168,7 @@ def round_pieces(bounds, coeffs) -> list[tuple[float, float, tuple[float, ...]]]
     v = 1.0  # value to match at the upper end of the current piece (1 at x = 0)
     for i in range(k):
         hi, lo = bounds[i], bounds[i + 1]
-        c = [_round_sig(cj) for cj in coeffs[i]]
+        c = [round_sig(cj) for cj in coeffs[i]]
         if i < k - 1 or len(c) < 2:
             c[0] = v - _poly([0.0] + c[1:], hi)
         else:
@@ -299,16 +299,25 @@ def paper_construction() -> list[dict]:
 # --- command -----------------------------------------------------------------------------------
 
 def add_arguments(p):
-    p.add_argument("--segments", required=True, type=int, metavar="K",
-                   help=f"number of polynomial pieces (1..{MAX_SEGMENTS})")
-    p.add_argument("--degree", type=int, default=2, metavar="D",
-                   help="degree of each piece: 2 (quadratics, the shipped refits) or 1")
+    p.add_argument("--segments", type=int, metavar="K",
+                   help=f"number of polynomial pieces (1..{MAX_SEGMENTS}); this or --power")
+    p.add_argument("--power", type=int, metavar="M",
+                   help="fit 2^x ≈ p(x)^M instead (M a power of two, 2..16), as cubic-pow4 (M = 4, --degree 3)")
+    p.add_argument("--degree", type=int, metavar="D",
+                   help="degree of each piece: 2 (quadratics, the shipped refits; default) or 1; "
+                   "with --power, of p: 2..5 (default 3)")
     p.add_argument("--cutoff", type=float, metavar="X",
                    help="fix the cut-off x (< 0) instead of optimising it")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def main(args) -> int:
+    if args.power is not None:
+        return _main_power(args)
+    if args.segments is None:
+        raise UsageError("give --segments K (piecewise quadratics) or --power M (a polynomial to the M-th)")
+    if args.degree is None:
+        args.degree = 2
     if not 1 <= args.segments <= MAX_SEGMENTS:
         raise UsageError(f"--segments must be between 1 and {MAX_SEGMENTS}, got {args.segments}")
     if args.degree not in SUPPORTED_DEGREES:
@@ -322,6 +331,30 @@ def main(args) -> int:
         print(json.dumps({"fit": res.to_json(), "paper_chebyshev": paper}, indent=2))
         return 0
     _print_human(res, paper)
+    return 0
+
+
+def _main_power(args) -> int:
+    from . import fit_power
+
+    if args.segments is not None or args.cutoff is not None:
+        raise UsageError("--power fits one polynomial with its own cut-off: --segments and --cutoff do not apply")
+    if args.power not in (2, 4, 8, 16):
+        raise UsageError(f"--power must be 2, 4, 8 or 16 (squarings), got {args.power}")
+    degree = 3 if args.degree is None else args.degree
+    if not 2 <= degree <= 5:
+        raise UsageError(f"--degree with --power must be between 2 and 5, got {degree}")
+    res = fit_power.fit(args.power, degree)
+    if args.json:
+        print(json.dumps({"fit_power": res}, indent=2))
+        return 0
+    ch = res["check"]
+    print(f"Minimax fit of 2^x ≈ p(max(x, -X))^{res['power']}, p of degree {res['degree']}: cut-off X = "
+          f"{res['cutoff']:g}\ncoefficients (lowest power first): {', '.join(repr(c) for c in res['coeffs'])}\n"
+          f"max |error| over all x ≤ 0: {ch['max_abs_error']:.6g} at x = {ch['argmax_x']:.4f} "
+          f"(LP grid: {res['lp_error']:.6g}); p(0) = {ch['value_at_0']!r}; p(-X) = {ch['value_at_cutoff']:.2e}; "
+          f"least slope {ch['min_slope']:.3g}")
+    print("models.POW_POLY:\n" + repr({k: res[k] for k in ("power", "degree", "cutoff", "coeffs")}))
     return 0
 
 
