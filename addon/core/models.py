@@ -346,7 +346,7 @@ def _power_poly() -> Method:
             "multiply-adds, two squarings: no exp2 or pow, so on a GPU one MUFU instruction instead of "
             f"pow's two. p(0) = 1, p = 0 at the cut-off x = -{pp['cutoff']:g} (clamped there), monotone."
         ),
-        reference="this project (phong-approx fit --power 4)",
+        reference="this project (phong-approx fit, power 4)",
         params=dict(pp),
         ours=True,
     )

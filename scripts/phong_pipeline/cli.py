@@ -34,7 +34,7 @@ HELPS = {
     "scenes": "list the built-in scenes",
     "run": "render scenes in Blender and POV-Ray, compare, write results and report",
     "bench": "benchmark the pipeline: render time, overhead, unchanged re-run",
-    "export": "the methods as GLSL, HLSL, C or MaterialX, generated from their definitions",
+    "export": "the methods as GLSL, HLSL, C, CUDA or MaterialX, generated from their definitions",
     "cost": "benchmark every method against exact: GLSL on the GL device, C, SPIR-V, Cycles",
 }
 

@@ -1,4 +1,4 @@
-"""`phong-approx export`: the methods as GLSL, HLSL, C or MaterialX, to stdout or ``DIR/phong_approx.<ext>``."""
+"""`phong-approx export`: the methods as GLSL, HLSL, C, CUDA or MaterialX, to stdout or ``DIR/phong_approx.<ext>``."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ def add_arguments(p):
     p.add_argument("--lang", required=True, choices=LANGS, help="the language of the file")
     p.add_argument("--methods", action=CommaList, default=["all"], metavar="ID",
                    help=f"methods, spaces or commas (default: all): {', '.join(models.METHODS)}")
-    p.add_argument("--out", metavar="DIR", help="write DIR/phong_approx.<glsl|hlsl|h|mtlx> (default: stdout)")
+    p.add_argument("--out", metavar="DIR", help="write DIR/phong_approx.<glsl|hlsl|h|cuh|mtlx> (default: stdout)")
 
 
 def main(args) -> int:

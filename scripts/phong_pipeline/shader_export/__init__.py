@@ -1,12 +1,12 @@
-"""The methods outside Blender: GLSL, HLSL, C and MaterialX generated from the ``Op`` programs.
+"""The methods outside Blender: GLSL, HLSL, C, CUDA and MaterialX generated from the ``Op`` programs.
 
 ``export(lang, methods)`` returns the source of one file; nothing is written by hand per method.
 """
 
 from __future__ import annotations
 
-LANGS = ("glsl", "hlsl", "c", "mtlx")
-EXTENSIONS = {"glsl": "glsl", "hlsl": "hlsl", "c": "h", "mtlx": "mtlx"}
+LANGS = ("glsl", "hlsl", "c", "cuda", "mtlx")
+EXTENSIONS = {"glsl": "glsl", "hlsl": "hlsl", "c": "h", "cuda": "cuh", "mtlx": "mtlx"}
 
 
 def export(lang: str, methods=None, max_errors=None) -> str:

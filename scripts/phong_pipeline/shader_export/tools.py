@@ -33,7 +33,7 @@ def tool(name: str) -> str:
     return path
 
 
-def _run(cmd, what: str, timeout=300, **kw) -> subprocess.CompletedProcess:
+def run(cmd, what: str, timeout=300, **kw) -> subprocess.CompletedProcess:
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)
     if p.returncode != 0:
         raise ToolError(f"{what} failed (exit {p.returncode}):\n{(p.stdout + p.stderr).strip()[-4000:]}")
@@ -43,11 +43,11 @@ def _run(cmd, what: str, timeout=300, **kw) -> subprocess.CompletedProcess:
 def compile_c(source: str, exe: Path, flags=CFLAGS) -> Path:
     src = exe.with_suffix(".c")
     src.write_text(source)
-    _run([tool("cc"), *flags, "-o", str(exe), str(src), "-lm"], f"cc {' '.join(flags)} {src.name}")
+    run([tool("cc"), *flags, "-o", str(exe), str(src), "-lm"], f"cc {' '.join(flags)} {src.name}")
     return exe
 
 
-def _c_eval_main(methods) -> str:
+def c_eval_main(methods) -> str:
     calls = "\n".join(f"    for (long i = 0; i < count; ++i) out[i] = {common.function_name(m.id)}(t[i], n[i]);\n"
                       "    fwrite(out, sizeof(float), (size_t)count, stdout);" for m in methods)
     return f"""
@@ -76,7 +76,7 @@ def c_eval(methods, t, n, max_errors=None) -> dict[str, np.ndarray]:
     n = np.ascontiguousarray(n, dtype=np.float32).ravel()
     if t.shape != n.shape:
         raise ValueError("t and n must have the same number of values")
-    src = c_lang.export(methods, max_errors or dict.fromkeys((m.id for m in methods), None)) + _c_eval_main(methods)
+    src = c_lang.export(methods, max_errors or dict.fromkeys((m.id for m in methods), None)) + c_eval_main(methods)
     with tempfile.TemporaryDirectory(prefix="phong-c-") as d:
         exe = compile_c(src, Path(d) / "eval")
         payload = np.int64(t.size).tobytes() + t.tobytes() + n.tobytes()
@@ -118,7 +118,7 @@ def glslang(source: str, stage: str, out_spv: Path | None = None, hlsl_front_end
             cmd += ["-V", "--target-env", "vulkan1.0", "-o", str(out_spv)]
         elif hlsl_front_end:
             cmd += ["-V", "-o", str(Path(d) / "out.spv")]  # the HLSL front end needs a target
-        _run(cmd + [str(src)], f"glslangValidator on the {'HLSL' if hlsl_front_end else 'GLSL'} export")
+        run(cmd + [str(src)], f"glslangValidator on the {'HLSL' if hlsl_front_end else 'GLSL'} export")
     return out_spv
 
 
@@ -133,14 +133,14 @@ def hlsl_spirv(methods, call: str, max_errors=None) -> bytes:
     with tempfile.TemporaryDirectory(prefix="phong-hlsl-") as d:
         src_path, spv = Path(d) / "eval.hlsl", Path(d) / "eval.spv"
         src_path.write_text(src)
-        _run([tool("glslangValidator"), "-D", "-e", "main", "-S", "comp", "-V", "-o", str(spv), str(src_path)],
+        run([tool("glslangValidator"), "-D", "-e", "main", "-S", "comp", "-V", "-o", str(spv), str(src_path)],
              "glslangValidator -D on the HLSL export")
         return spv.read_bytes()
 
 
 def spirv_opt(spv: Path, out: Path) -> Path:
-    _run([tool("spirv-opt"), "-O", str(spv), "-o", str(out)], "spirv-opt -O")
-    _run([tool("spirv-val"), str(out)], "spirv-val")
+    run([tool("spirv-opt"), "-O", str(spv), "-o", str(out)], "spirv-opt -O")
+    run([tool("spirv-val"), str(out)], "spirv-val")
     return out
 
 
@@ -155,7 +155,7 @@ _NOT_COUNTED = re.compile(r"^(OpFunction|OpFunctionEnd|OpFunctionParameter|OpLab
 
 def spirv_function_counts(spv: Path) -> dict:
     """Instructions inside the function bodies of a SPIR-V module, by kind (after spirv-dis)."""
-    p = _run([tool("spirv-dis"), "--raw-id", str(spv)], "spirv-dis")
+    p = run([tool("spirv-dis"), "--raw-id", str(spv)], "spirv-dis")
     total = trans = division = 0
     inside = False
     for line in p.stdout.splitlines():
