@@ -179,5 +179,6 @@ def measure(methods, archs=None) -> dict:
                 fns = parsed[mode][arch]
                 res[m.id][arch][mode] = function_row(fns[k], fns[kernel_name("harness")], arch)
     version = cuda_tools.run([str(cuda_tools.bin_dir() / "nvcc"), "--version"], "nvcc --version").stdout
-    return {"targets": archs, "modes": list(MODES), "nvcc": version.strip().splitlines()[-1],
+    release = next((x.strip() for x in version.splitlines() if "release" in x), version.strip())
+    return {"targets": archs, "modes": list(MODES), "nvcc": release,
             "flags": {mode: ["-O3", *flags] for mode, flags in cuda_tools.MODES.items()}, "methods": res}

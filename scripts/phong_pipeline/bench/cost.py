@@ -12,6 +12,11 @@ built from the exports, see ``cost_kernels`` and ``shader_export.gl``):
   those of the same scene with a one-node group, on a plane of ``--cycles-size``² pixels with
   ``--cycles-lights`` evaluations per pixel, 1 sample; ``cycles_extra_s`` is that minus exact's.
 
+* ``gpu_isa``: NVIDIA SASS per target and maths mode (instructions, MUFU, … and a throughput-model
+  ``cycles``), from nvcc without a GPU (``cost_gpu_isa``); ``--gpu-isa`` gives these alone, fast;
+* ``gpu_timing``: ns per evaluation on a CUDA device when there is one (``cost_gpu_timing``), else
+  ``null`` and ``gpu_timing_reason``.
+
 ``ratio_to_exact`` divides each by exact's figure from the same run. The exports keep Cycles' safe
 semantics (guards on log2, div, sqrt, acos and pow), and so do these figures; ``unguarded`` gives
 the same GLSL/C/SPIR-V figures with the bare built-ins, for reading how much the guards cost.
@@ -31,7 +36,7 @@ from phong_approx.core import models
 
 from ..cli import CommaList, UsageError
 from ..shader_export import common, glsl, tools
-from . import cost_kernels
+from . import cost_gpu_isa, cost_gpu_timing, cost_kernels
 
 FIGURES = ("glsl_ns", "c_ns", "spirv_ops", "cycles_s")
 
@@ -40,6 +45,9 @@ def add_arguments(p):
     p.add_argument("--methods", action=CommaList, default=["all"], metavar="ID",
                    help=f"methods, spaces or commas (default: all; exact is always measured): {', '.join(models.METHODS)}")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--gpu-isa", action="store_true",
+                   help="only the cost in NVIDIA's instruction set (SASS) for every GPU target and maths mode: "
+                   "counts and modelled cycles, no timing runs, no GPU needed")
     p.add_argument("--out", metavar="DIR", help="write DIR/cost.json and the cost-versus-error chart DIR/cost_error.png")
     p.add_argument("--evaluations", type=int, default=1 << 22, metavar="N",
                    help="GLSL and C evaluations per repeat (default 4194304)")
@@ -108,6 +116,37 @@ def _ratio(v, ref):
     return None if v is None or ref is None or ref <= 0 else v / ref
 
 
+def gpu(methods, rows: list[dict], repeats: int, timing: bool = True) -> dict:
+    """Adds ``ours`` and ``gpu_isa`` (with ``ratio_to_exact`` of the cycles) to each row (in
+    ``methods``' order, exact first); the result's ``gpu_isa``, ``gpu_timing`` and ``gpu_timing_reason``."""
+    isa = cost_gpu_isa.measure(methods)
+    for m, r in zip(methods, rows, strict=True):
+        r["ours"] = m.ours
+        r["gpu_isa"] = isa["methods"][m.id]
+        for arch, modes in r["gpu_isa"].items():
+            for mode, row in modes.items():
+                row["ratio_to_exact"] = row["cycles"] / isa["methods"]["exact"][arch][mode]["cycles"]
+    info = {k: v for k, v in isa.items() if k != "methods"}
+    info["model"] = "cycles per warp on one SM sub-partition: max(issue slots, each pipe's load) (cost_gpu_isa)"
+    out = {"gpu_isa": info, "gpu_timing": None, "gpu_timing_reason": "--gpu-isa runs no timing (plain `cost` does)"}
+    if timing:
+        runs, reason = {}, None
+        for mode in cost_gpu_isa.MODES:
+            res, reason = cost_gpu_timing.measure(methods, mode, repeats)
+            if res is None:
+                break
+            runs[mode] = res
+        out["gpu_timing"], out["gpu_timing_reason"] = (runs, None) if reason is None else (None, reason)
+    return out
+
+
+def measure_gpu_isa(args) -> dict:
+    methods = _methods(args.methods)
+    errors = common.max_errors(methods)
+    rows = [{"id": m.id, "title": m.title, "max_abs_error": errors[m.id]} for m in methods]
+    return {**gpu(methods, rows, args.repeats, timing=False), "methods": rows}
+
+
 def measure(args) -> dict:
     methods = _methods(args.methods)
     errors = common.max_errors(methods)
@@ -141,6 +180,7 @@ def measure(args) -> dict:
         r["unguarded"]["ratio_to_exact"] = {k: _ratio(r["unguarded"][k], ex["unguarded"][k])
                                             for k in ("glsl_ns", "c_ns", "spirv_ops")}
     return {
+        **gpu(methods, rows, args.repeats),
         "device": renderer,
         "settings": {"evaluations": args.evaluations, "repeats": args.repeats, "cflags": list(tools.CFLAGS),
                      "cycles_size": args.cycles_size, "cycles_lights": args.cycles_lights,
@@ -153,7 +193,7 @@ def measure(args) -> dict:
 def main(args) -> int:
     _check_args(args)
     try:
-        result = measure(args)
+        result = measure_gpu_isa(args) if args.gpu_isa else measure(args)
     except tools.ToolError as e:
         print(f"phong-approx cost: error: {e}", file=sys.stderr)
         return 1
@@ -170,12 +210,30 @@ def main(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "cost.json").write_text(json.dumps(result, indent=1) + "\n")
-        report.cost_chart(result, out / "cost_error.png")
+        if not args.gpu_isa:
+            report.cost_chart(result, out / "cost_error.png")
     if args.json:
         print(json.dumps(result, indent=1))
     else:
-        _print_human(result)
+        if not args.gpu_isa:
+            _print_human(result)
+        print_gpu_isa(result)
     return 0
+
+
+def print_gpu_isa(res: dict) -> None:
+    info = res["gpu_isa"]
+    print(f"NVIDIA SASS ({info['nvcc']}): instructions / MUFU / modelled cycles per warp (x exact), "
+          "fast_math | ieee")
+    print(f"{'method':20} " + " ".join(f"{a:>27}" for a in info["targets"]))
+    for r in res["methods"]:
+        cells = []
+        for a in info["targets"]:
+            f, i = r["gpu_isa"][a]["fast_math"], r["gpu_isa"][a]["ieee"]
+            cells.append(f"{f['instructions']:3d}/{f['mufu']}/{f['cycles']:3.0f} ({f['ratio_to_exact']:.2f}) | "
+                         f"{i['instructions']:3d}")
+        print(f"{r['id'] + ('*' if r['ours'] else ''):20} " + " ".join(f"{c:>27}" for c in cells))
+    print("* ours. GPU timing: " + ("measured, see --json" if res["gpu_timing"] else f"none ({res['gpu_timing_reason']})"))
 
 
 def _print_human(res: dict) -> None:
