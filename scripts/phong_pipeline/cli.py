@@ -24,6 +24,7 @@ COMMANDS = {
     "bench": "phong_pipeline.bench.pipeline",
     "export": "phong_pipeline.commands.export",
     "cost": "phong_pipeline.bench.cost",
+    "choose": "phong_pipeline.commands.choose",
 }
 
 # one-line help, kept here so that `--help` imports nothing heavy
@@ -35,7 +36,8 @@ HELPS = {
     "run": "render scenes in Blender and POV-Ray, compare, write results and report",
     "bench": "benchmark the pipeline: render time, overhead, unchanged re-run",
     "export": "the methods as GLSL, HLSL, C, CUDA or MaterialX, generated from their definitions",
-    "cost": "benchmark every method against exact: GLSL on the GL device, C, SPIR-V, Cycles",
+    "cost": "benchmark every method against exact: GLSL on the GL device, C, SPIR-V, Cycles, NVIDIA SASS",
+    "choose": "the cheapest method on a target (sm_XX, llvmpipe, c) within a max abs error",
 }
 
 

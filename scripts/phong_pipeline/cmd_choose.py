@@ -1,0 +1,104 @@
+"""`phong-approx choose`: the cheapest method on a target whose max abs error is within a budget.
+
+The error is each method's max abs error over all n ∈ [1, 1000] and cos γ (the models core,
+``analysis``). The cost is the target's own figure from the project's cost table:
+
+* ``sm_XX``: the modelled cycles per warp of the method's SASS (``cost --gpu-isa``, compiled now for
+  that target; ``--mode fast_math`` or ``ieee``);
+* ``llvmpipe``: GLSL ns per evaluation on Mesa's llvmpipe, and ``c``: C ns per evaluation at -O2, both
+  from a ``phong-approx cost`` result (``--cost FILE``, default the measured ``docs/cost.json``).
+
+Ties in cost go to the more accurate method. ``--max-error 0`` gives exact (the only method with error 0).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+from phong_approx.core import models
+
+from .cli import UsageError
+
+DEFAULT_COST = Path(__file__).resolve().parents[2] / "docs" / "cost.json"
+FILE_TARGETS = {"llvmpipe": ("glsl_ns", "ns per evaluation (GLSL on llvmpipe)"), "c": ("c_ns", "ns per evaluation (C, -O2)")}
+
+
+def add_arguments(p):
+    p.add_argument("--max-error", required=True, type=float, metavar="E",
+                   help="the largest max abs error allowed (0 gives exact)")
+    p.add_argument("--target", required=True, metavar="T",
+                   help="sm_XX (an NVIDIA GPU target nvcc compiles for, e.g. sm_90), llvmpipe or c")
+    p.add_argument("--mode", choices=("fast_math", "ieee"), default="fast_math",
+                   help="maths mode for an sm_XX target (default fast_math, as shader compilers treat pow)")
+    p.add_argument("--cost", metavar="FILE", help=f"a `phong-approx cost` result for llvmpipe and c (default {DEFAULT_COST})")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, float], str, str]:
+    """({method id: cost}, unit, source) on ``target``."""
+    if re.fullmatch(r"sm_\d+", target):
+        from . import cost_gpu_isa
+        from .shader_export import cuda_tools, tools
+
+        try:
+            have = cuda_tools.nvcc_archs()
+            if target not in have:
+                raise UsageError(f"--target {target}: this nvcc does not compile for it; it has {', '.join(have)}")
+            isa = cost_gpu_isa.measure(list(models.METHODS.values()), [target])
+        except tools.ToolError as e:
+            raise UsageError(f"--target {target}: {e}") from None
+        return ({m: a[target][mode]["cycles"] for m, a in isa["methods"].items()},
+                "modelled cycles per warp (SASS)", f"cost --gpu-isa, {isa['nvcc']}, {mode}")
+    if target not in FILE_TARGETS:
+        raise UsageError(f"--target {target!r}: use sm_XX (e.g. sm_90), llvmpipe or c")
+    path = Path(cost_file) if cost_file else DEFAULT_COST
+    try:
+        table = json.loads(path.read_text())
+        rows = {r["id"]: r for r in table["methods"]}
+        device = str(table["device"])
+    except FileNotFoundError:
+        raise UsageError(f"--cost {path}: no such file (`phong-approx cost --out DIR` writes DIR/cost.json)") from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise UsageError(f"--cost {path}: not a `phong-approx cost` result ({e})") from None
+    if target == "llvmpipe" and "llvmpipe" not in device:
+        raise UsageError(f"--cost {path}: its GLSL figures are from {device!r}, not llvmpipe")
+    key, unit = FILE_TARGETS[target]
+    out = {}
+    for mid in models.METHODS:
+        v = rows.get(mid, {}).get(key)
+        if isinstance(v, int | float) and math.isfinite(v):
+            out[mid] = float(v)
+    if "exact" not in out:
+        raise UsageError(f"--cost {path}: has no {key} for exact")
+    return out, unit, f"{path.name} ({device})" if target == "llvmpipe" else path.name
+
+
+def choose(max_error: float, target: str, mode: str = "fast_math", cost_file: str | None = None) -> dict:
+    from .shader_export import common
+
+    cost, unit, source = costs(target, mode, cost_file)
+    errors = common.max_errors(list(models.METHODS.values()))
+    ok = [m for m in cost if errors[m] is not None and errors[m] <= max_error]
+    best = min(ok, key=lambda m: (cost[m], errors[m]))  # exact (error 0) is always within the budget
+    return {"method": best, "max_abs_error": errors[best], "cost": cost[best],
+            "ratio_to_exact": cost[best] / cost["exact"], "target": target, "unit": unit, "source": source,
+            **({"mode": mode} if target.startswith("sm_") else {}),
+            "not_in_table": [m for m in models.METHODS if m not in cost]}
+
+
+def main(args) -> int:
+    if not (math.isfinite(args.max_error) and args.max_error >= 0):
+        raise UsageError(f"--max-error must be a number ≥ 0, got {args.max_error}")
+    res = choose(args.max_error, args.target, args.mode, args.cost)
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return 0
+    print(f"{res['method']}: max abs error {res['max_abs_error']:.4g}, {res['cost']:.4g} {res['unit']} "
+          f"({res['ratio_to_exact']:.2f}× exact) on {res['target']} [{res['source']}]")
+    if res["not_in_table"]:
+        print(f"not in the cost table (not considered): {', '.join(res['not_in_table'])}", file=sys.stderr)
+    return 0
