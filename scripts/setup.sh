@@ -60,6 +60,8 @@ apt_install glslangValidator glslang-tools "to compile the GLSL and HLSL exports
 apt_install spirv-opt spirv-tools "to optimise and count the exports' SPIR-V"
 apt_install_lib libegl1 "headless EGL for the GLSL exports' GL harness"
 apt_install_lib libgl1-mesa-dri "Mesa's llvmpipe, the GL device without a GPU"
+# the CUDA export and `cost --gpu-isa`: NVIDIA's nvcc (pinned wheels, above) needs a host C++ compiler
+apt_install g++ g++ "nvcc's host compiler, for the CUDA export and cost --gpu-isa"
 # bubblewrap confines each POV-Ray job to its folder (POV-Ray 3.7's own restrictions are not
 # enforced by Debian's build); without it jobs run unconfined, so a non-root user is only told.
 if ! command -v bwrap >/dev/null 2>&1; then
