@@ -54,6 +54,14 @@ def test_cost_json_structure_and_values(cost):
     assert by["refit-2"]["spirv_ops"] < by["refit-3"]["spirv_ops"] < by["refit-4"]["spirv_ops"]
     assert by["exact"]["unguarded"]["spirv_ops"] == 2
     assert (out / "cost_error.png").stat().st_size > 10_000
+    # the GPU instruction-set cost is part of the full cost (tests/test_cuda.py checks its figures)
+    assert res["gpu_timing"] is None and res["gpu_timing_reason"]  # no GPU on this machine: the reason
+    for r in res["methods"]:
+        assert r["ours"] is models.get(r["id"]).ours
+        assert set(r["gpu_isa"]) == set(res["gpu_isa"]["targets"]) >= {"sm_75", "sm_86", "sm_89", "sm_90"}
+        assert all(set(v) == {"fast_math", "ieee"} for v in r["gpu_isa"].values())
+    labels = [label for label, _ in report.cost_panels(res)]
+    assert len(labels) == 4 + len(res["gpu_isa"]["targets"]) and "sm_90 SASS cycles (fast math)" in labels
 
 
 def test_cost_bad_options():

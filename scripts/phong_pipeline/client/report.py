@@ -294,8 +294,20 @@ def pareto_front(points: list[tuple[str, float, float]]) -> list[str]:
     return front
 
 
+def cost_panels(cost: dict) -> list[tuple[str, dict]]:
+    """(axis label, {method id: cost ratio to exact or None}) of each chart panel: the measured axes,
+    then one per GPU target (modelled SASS cycles in fast math, `cost --gpu-isa`)."""
+    rows = cost["methods"]
+    panels = [(label, {r["id"]: r["ratio_to_exact"].get(key) for r in rows}) for key, label in COST_AXES]
+    for arch in cost.get("gpu_isa", {}).get("targets", []):
+        panels.append((f"{arch} SASS cycles (fast math)",
+                       {r["id"]: r.get("gpu_isa", {}).get(arch, {}).get("fast_math", {}).get("ratio_to_exact")
+                        for r in rows}))
+    return panels
+
+
 def cost_chart(cost: dict, path: Path) -> Path:
-    """Max abs error (models core) against each measured cost ratio to exact, Pareto front marked."""
+    """Max abs error (models core) against each cost ratio to exact (:func:`cost_panels`), Pareto front marked."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -303,10 +315,15 @@ def cost_chart(cost: dict, path: Path) -> Path:
 
     rows = cost["methods"]
     floor = 0.5 * min([r["max_abs_error"] for r in rows if r["max_abs_error"]] or [1e-3])
-    fig, axes = plt.subplots(2, 2, figsize=(9.6, 7.0), dpi=110)
-    for ax, (key, label) in zip(axes.ravel(), COST_AXES, strict=True):
-        pts = [(r["id"], r["ratio_to_exact"][key], r["max_abs_error"]) for r in rows
-               if r["ratio_to_exact"].get(key) is not None and r["max_abs_error"] is not None]
+    panels = cost_panels(cost)
+    ncols = 2 if len(panels) <= 4 else 3
+    nrows = -(-len(panels) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.8 * ncols, 3.5 * nrows), dpi=110, squeeze=False)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax, (label, ratios) in zip(axes.ravel(), panels, strict=False):
+        pts = [(r["id"], ratios[r["id"]], r["max_abs_error"]) for r in rows
+               if ratios[r["id"]] is not None and r["max_abs_error"] is not None]
         front = set(pareto_front(pts))
         for name, c, e in pts:
             on = name in front
@@ -324,7 +341,8 @@ def cost_chart(cost: dict, path: Path) -> Path:
         ax.set_xlabel(f"{label}, ratio to exact")
         ax.set_ylabel("max abs error")
         ax.grid(True, alpha=0.3)
-    fig.suptitle(f"Cost against error, measured on {cost['device']}", fontsize=9)
+    gpu = f"; GPU panels: {cost['gpu_isa']['nvcc']} SASS, modelled" if "gpu_isa" in cost else ""
+    fig.suptitle(f"Cost against error, measured on {cost['device']}{gpu}", fontsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
