@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import common, cuda
-from .tools import ToolError, run
+from .tools import ToolError, float32_inputs, run, run_evaluator
 
 WHEELS = "nvidia-cuda-nvcc nvidia-nvvm nvidia-cuda-crt nvidia-cuda-runtime nvidia-cuda-cuobjdump nvidia-cuda-nvdisasm"
 # the CUDA export's contract: these targets, both maths modes (gpu_isa measures the same)
@@ -86,8 +86,7 @@ def host_eval(methods, t, n, compiler: str = "g++") -> dict[str, np.ndarray]:
     """The CUDA export's functions run on the host: ``compiler`` "g++" (plain C++17) or "nvcc" (a .cu,
     the functions as ``__host__`` code, nvcc's host pass)."""
     methods = common.resolve(methods)
-    t = np.ascontiguousarray(t, dtype=np.float32).ravel()
-    n = np.ascontiguousarray(n, dtype=np.float32).ravel()
+    t, n = float32_inputs(t, n)
     src = cuda.export(methods, dict.fromkeys((m.id for m in methods), None)) + _host_main(methods)
     with tempfile.TemporaryDirectory(prefix="phong-cuda-") as d:
         exe = Path(d) / "eval"
@@ -100,9 +99,4 @@ def host_eval(methods, t, n, compiler: str = "g++") -> dict[str, np.ndarray]:
             nvcc(["-O2", "-Werror", "all-warnings", "-o", str(exe), str(Path(d) / "eval.cu")], "nvcc (host) on the CUDA export")
         else:
             raise ValueError(compiler)
-        payload = np.int64(t.size).tobytes() + t.tobytes() + n.tobytes()
-        p = subprocess.run([str(exe)], input=payload, capture_output=True, timeout=300)
-        if p.returncode != 0:
-            raise ToolError(f"the compiled CUDA host evaluator exited {p.returncode}")
-    vals = np.frombuffer(p.stdout, dtype=np.float32).reshape(len(methods), t.size)
-    return {m.id: vals[i].copy() for i, m in enumerate(methods)}
+        return run_evaluator(exe, methods, t, n, f"CUDA host ({compiler})")

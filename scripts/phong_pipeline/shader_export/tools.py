@@ -69,22 +69,31 @@ int main(void)
 """
 
 
-def c_eval(methods, t, n, max_errors=None) -> dict[str, np.ndarray]:
-    """Every method's exported C function at float32 (t, n), compiled with CFLAGS and run."""
-    methods = common.resolve(methods)
+def float32_inputs(t, n) -> tuple[np.ndarray, np.ndarray]:
     t = np.ascontiguousarray(t, dtype=np.float32).ravel()
     n = np.ascontiguousarray(n, dtype=np.float32).ravel()
     if t.shape != n.shape:
         raise ValueError("t and n must have the same number of values")
-    src = c_lang.export(methods, max_errors or dict.fromkeys((m.id for m in methods), None)) + c_eval_main(methods)
-    with tempfile.TemporaryDirectory(prefix="phong-c-") as d:
-        exe = compile_c(src, Path(d) / "eval")
-        payload = np.int64(t.size).tobytes() + t.tobytes() + n.tobytes()
-        p = subprocess.run([str(exe)], input=payload, capture_output=True, timeout=300)
-        if p.returncode != 0:
-            raise ToolError(f"the compiled C evaluator exited {p.returncode}")
+    return t, n
+
+
+def run_evaluator(exe: Path, methods, t, n, what: str) -> dict[str, np.ndarray]:
+    """Run a compiled evaluator (``c_eval_main``'s protocol: count, t[], n[] in; each method's values out)."""
+    payload = np.int64(t.size).tobytes() + t.tobytes() + n.tobytes()
+    p = subprocess.run([str(exe)], input=payload, capture_output=True, timeout=300)
+    if p.returncode != 0:
+        raise ToolError(f"the compiled {what} evaluator exited {p.returncode}")
     vals = np.frombuffer(p.stdout, dtype=np.float32).reshape(len(methods), t.size)
     return {m.id: vals[i].copy() for i, m in enumerate(methods)}
+
+
+def c_eval(methods, t, n, max_errors=None) -> dict[str, np.ndarray]:
+    """Every method's exported C function at float32 (t, n), compiled with CFLAGS and run."""
+    methods = common.resolve(methods)
+    t, n = float32_inputs(t, n)
+    src = c_lang.export(methods, max_errors or dict.fromkeys((m.id for m in methods), None)) + c_eval_main(methods)
+    with tempfile.TemporaryDirectory(prefix="phong-c-") as d:
+        return run_evaluator(compile_c(src, Path(d) / "eval"), methods, t, n, "C")
 
 
 def shader_using_all(lang: str, methods, max_errors=None, version: int = 330) -> str:
