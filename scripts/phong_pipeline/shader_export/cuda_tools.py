@@ -66,7 +66,7 @@ def fatbin(source: str, archs, mode: str, out: Path) -> Path:
     src = out.with_suffix(".cu")
     src.write_text(source)
     gencode = [a for arch in archs for a in ("-gencode", f"arch=compute_{arch[3:]},code={arch}")]
-    nvcc(["-fatbin", "-O3", *MODES[mode], *gencode, "-o", str(out), str(src)],
+    nvcc(["-fatbin", "-O3", "-Werror", "all-warnings", *MODES[mode], *gencode, "-o", str(out), str(src)],
          f"nvcc {' '.join(MODES[mode])} for {', '.join(archs)}")
     return out
 
