@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 from phong_approx.core import models
-from phong_pipeline import analysis, cmd_choose, cost_gpu_isa
+from phong_pipeline.bench import cost_gpu_isa
+from phong_pipeline.commands import choose as cmd_choose
+from phong_pipeline.study import analysis
 
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"

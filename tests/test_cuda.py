@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from phong_approx.core import models
-from phong_pipeline import cost_gpu_isa, cost_gpu_timing
+from phong_pipeline.bench import cost_gpu_isa, cost_gpu_timing
 from phong_pipeline.shader_export import common, cuda, cuda_tools, tools
 from test_shader_export import PROBE_N, PROBE_T, SAFE_PROBES, grid
 

@@ -139,7 +139,7 @@ def test_paper_construction_rows():
 # --- cubic-pow4: 2^x ≈ p(x)^4 (fit_power) ------------------------------------------------------
 
 def test_fit_power_reproduces_shipped_cubic_pow4():
-    from phong_pipeline import fit_power
+    from phong_pipeline.study import fit_power
 
     got = fit_power.fit(4, 3)
     pp = models.POW_POLY

@@ -20,7 +20,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from .shader_export import common, cuda, cuda_tools
+from ..shader_export import common, cuda, cuda_tools
 
 PER_THREAD = 64
 BLOCK = 256

@@ -21,9 +21,9 @@ from pathlib import Path
 
 from phong_approx.core import models
 
-from .cli import UsageError
+from ..cli import UsageError
 
-DEFAULT_COST = Path(__file__).resolve().parents[2] / "docs" / "cost.json"
+DEFAULT_COST = Path(__file__).resolve().parents[3] / "docs" / "cost.json"
 FILE_TARGETS = {"llvmpipe": ("glsl_ns", "ns per evaluation (GLSL on llvmpipe)"), "c": ("c_ns", "ns per evaluation (C, -O2)")}
 
 
@@ -41,8 +41,8 @@ def add_arguments(p):
 def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, float], str, str]:
     """({method id: cost}, unit, source) on ``target``."""
     if re.fullmatch(r"sm_\d+", target):
-        from . import cost_gpu_isa
-        from .shader_export import cuda_tools, tools
+        from ..bench import cost_gpu_isa
+        from ..shader_export import cuda_tools, tools
 
         try:
             have = cuda_tools.nvcc_archs()
@@ -78,7 +78,7 @@ def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, floa
 
 
 def choose(max_error: float, target: str, mode: str = "fast_math", cost_file: str | None = None) -> dict:
-    from .shader_export import common
+    from ..shader_export import common
 
     cost, unit, source = costs(target, mode, cost_file)
     errors = common.max_errors(list(models.METHODS.values()))

@@ -28,7 +28,7 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from .shader_export import common, cuda, cuda_tools
+from ..shader_export import common, cuda, cuda_tools
 
 MODES = tuple(cuda_tools.MODES)
 
