@@ -86,10 +86,16 @@ def test_cuda_host_eval_sees_a_wrong_coefficient():
 
 
 @pytest.fixture(scope="module")
-def isa():
-    p = subprocess.run([str(EXE), "cost", "--gpu-isa", "--json"], capture_output=True, text=True, timeout=900)
+def isa(tmp_path_factory):
+    out = tmp_path_factory.mktemp("isa")
+    (out / "cost.json").write_text("{}")  # a full cost result there is not overwritten by --gpu-isa
+    p = subprocess.run([str(EXE), "cost", "--gpu-isa", "--json", "--out", str(out)], capture_output=True, text=True,
+                       timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads(p.stdout)
+    res = json.loads(p.stdout)
+    assert json.loads((out / "gpu_isa.json").read_text()) == res and (out / "cost.json").read_text() == "{}"
+    assert not (out / "cost_error.png").exists()
+    return res
 
 
 def test_gpu_isa_json_has_every_method_target_and_mode(isa):

@@ -48,7 +48,8 @@ def add_arguments(p):
     p.add_argument("--gpu-isa", action="store_true",
                    help="only the cost in NVIDIA's instruction set (SASS) for every GPU target and maths mode: "
                    "counts and modelled cycles, no timing runs, no GPU needed")
-    p.add_argument("--out", metavar="DIR", help="write DIR/cost.json and the cost-versus-error chart DIR/cost_error.png")
+    p.add_argument("--out", metavar="DIR", help="write DIR/cost.json and the cost-versus-error chart DIR/cost_error.png "
+                   "(with --gpu-isa: DIR/gpu_isa.json)")
     p.add_argument("--evaluations", type=int, default=1 << 22, metavar="N",
                    help="GLSL and C evaluations per repeat (default 4194304)")
     p.add_argument("--repeats", type=int, default=7, metavar="R", help="GLSL and C repeats, median taken (default 7)")
@@ -209,7 +210,8 @@ def main(args) -> int:
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "cost.json").write_text(json.dumps(result, indent=1) + "\n")
+        # --gpu-isa alone is not a full cost result: its own file, so a cost.json (and its chart) stays
+        (out / ("gpu_isa.json" if args.gpu_isa else "cost.json")).write_text(json.dumps(result, indent=1) + "\n")
         if not args.gpu_isa:
             report.cost_chart(result, out / "cost_error.png")
     if args.json:

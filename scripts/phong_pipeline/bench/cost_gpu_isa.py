@@ -159,26 +159,27 @@ def function_row(kernel_ops: list[str], harness_ops: list[str], arch: str) -> di
     return row
 
 
-def measure(methods, archs=None) -> dict:
+def measure(methods, archs=None, modes=MODES) -> dict:
     """``{"targets", "modes", "nvcc", "methods": {id: {arch: {mode: row}}}}`` (rows: module doc)."""
     archs = list(archs or targets())
+    modes = tuple(modes)
     src = kernels_source(methods)
     with tempfile.TemporaryDirectory(prefix="phong-sass-") as d:
         def one(mode):
             return mode, parse_sass(cuda_tools.sass(cuda_tools.fatbin(src, archs, mode, Path(d) / f"{mode}.fatbin")))
 
-        with ThreadPoolExecutor(len(MODES)) as pool:
-            parsed = dict(pool.map(one, MODES))
+        with ThreadPoolExecutor(len(modes)) as pool:
+            parsed = dict(pool.map(one, modes))
     res: dict = {}
     for m in methods:
         k = kernel_name(common.function_name(m.id))
         res[m.id] = {}
         for arch in archs:
             res[m.id][arch] = {}
-            for mode in MODES:
+            for mode in modes:
                 fns = parsed[mode][arch]
                 res[m.id][arch][mode] = function_row(fns[k], fns[kernel_name("harness")], arch)
     version = cuda_tools.run([str(cuda_tools.bin_dir() / "nvcc"), "--version"], "nvcc --version").stdout
     release = next((x.strip() for x in version.splitlines() if "release" in x), version.strip())
-    return {"targets": archs, "modes": list(MODES), "nvcc": release,
-            "flags": {mode: ["-O3", *flags] for mode, flags in cuda_tools.MODES.items()}, "methods": res}
+    return {"targets": archs, "modes": list(modes), "nvcc": release,
+            "flags": {mode: ["-O3", *cuda_tools.MODES[mode]] for mode in modes}, "methods": res}

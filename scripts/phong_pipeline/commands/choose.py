@@ -48,7 +48,7 @@ def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, floa
             have = cuda_tools.nvcc_archs()
             if target not in have:
                 raise UsageError(f"--target {target}: this nvcc does not compile for it; it has {', '.join(have)}")
-            isa = cost_gpu_isa.measure(list(models.METHODS.values()), [target])
+            isa = cost_gpu_isa.measure(list(models.METHODS.values()), [target], [mode])
         except tools.ToolError as e:
             raise UsageError(f"--target {target}: {e}") from None
         return ({m: a[target][mode]["cycles"] for m, a in isa["methods"].items()},
