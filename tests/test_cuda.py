@@ -156,6 +156,9 @@ def test_ours_cubic_pow4_beats_exact_on_sm90_fast_math(isa):
     f, ex = ours["gpu_isa"]["sm_90"]["fast_math"], by["exact"]["gpu_isa"]["sm_90"]["fast_math"]
     assert f["mufu"] == 1 and ex["mufu"] == 2 and ex["bottleneck"] == "mufu"
     assert f["cycles"] <= 0.75 * ex["cycles"], (f, ex)
+    assert f["cycles"] <= 0.6 * ex["cycles"], (f, ex)  # the stretch target too
+    # its clamp is the last multiply's .SAT: no instruction of its own
+    assert "FMNMX" not in f["opcodes"] or f["opcodes"]["FMNMX"] == 1, f["opcodes"]
     # and of the accurate methods (≤ 1e-2) it is the cheapest on every target in fast math
     for arch in TARGETS:
         acc = {r["id"]: r["gpu_isa"][arch]["fast_math"]["cycles"] for r in isa["methods"]

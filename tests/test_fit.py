@@ -147,7 +147,9 @@ def test_fit_power_reproduces_shipped_cubic_pow4():
     assert abs(got["cutoff"] - pp["cutoff"]) <= KNOT_TOL
     assert np.max(np.abs(np.array(got["coeffs"]) - np.array(pp["coeffs"]))) <= COEFF_TOL
     ch = got["check"]
-    assert ch["value_at_0"] == 1.0 and abs(ch["value_at_cutoff"]) < 1e-12 and ch["min_slope"] > 0
+    # 1 (a hair above, clamped to 1) at x = 0, exactly 0 at the cut-off, monotone, negative below it
+    assert ch["value_at_0"] == pytest.approx(fit_power.TOP, abs=1e-15) and ch["value_at_cutoff"] == 0.0 and ch["min_slope"] > 0
+    assert ch["sign_change_below_cutoff"] == []
     # the fitter's own check agrees with the shipped program's error over all x (independent grid)
     assert ch["max_abs_error"] == pytest.approx(_max_error_all_x("cubic-pow4"), abs=2e-6)
 

@@ -64,8 +64,8 @@ def closed_form(mid, t, n):
         return _piecewise(models.REFIT_PIECES[int(mid.split("-")[1])], x)
     if mid == "cubic-pow4":
         c, cut = models.POW_POLY["coeffs"], models.POW_POLY["cutoff"]
-        xc = np.maximum(x, -cut)
-        return (c[0] + c[1] * xc + c[2] * xc**2 + c[3] * xc**3) ** 4
+        d = x + cut
+        return np.clip(c[0] * d + c[1] * d**2 + c[2] * d**3, 0.0, 1.0) ** 4
     raise AssertionError(f"no closed form for {mid}")
 
 
@@ -119,12 +119,13 @@ def test_value_one_at_t_one(mid, dtype):
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_t_not_positive_gives_zero(dtype):
     t = np.array([-1.0, -0.3, -1e-6, 0.0])
-    for mid in ["exact", "paper-log", "paper-quadratic", "schlick"] + [m for m in models.METHODS if "refit" in m]:
+    for mid in ["exact", "paper-log", "paper-quadratic", "schlick", "cubic-pow4"] + [m for m in models.METHODS if "refit" in m]:
         for n in NS:
             np.testing.assert_array_equal(models.evaluate(mid, t, n, dtype), 0.0, err_msg=f"{mid} n={n}")
-    # cubic-pow4: p(cut-off)^4 with p(cut-off) = 0 up to the rounding of its coefficients
-    for n in NS:
-        assert np.all(np.abs(models.evaluate("cubic-pow4", t, n, dtype)) < 1e-20), n
+    # cubic-pow4's clamp at the cut-off is what gives it: without it p(x + cut-off) < 0 below it
+    x = models.x_of(t, 10.0, dtype)
+    assert np.all(models.evaluate(models.Method("pd", "", models.get("cubic-pow4").ops, "pd"), t, 10.0, dtype) < 0)
+    assert np.all(x < -models.POW_POLY["cutoff"])
     # these are not zero there by their formulas (t is clamped at 0 first)
     n = 2.0
     assert models.evaluate("spherical-gaussian", [-0.5], n, dtype)[0] == pytest.approx(math.exp(-2.775), rel=1e-6)

@@ -299,6 +299,10 @@ def emit_program(b: _Builder, method: models.Method, t, n) -> dict:
                 cond = b.math("GREATER_THAN", cond, 0.5, label=f"{o.out}: c > 0.5")
             env[o.out] = b.mix("FLOAT", cond, a[2], a[1], label=f"{o.out} = select")
             continue
+        if o.op == "clamp":  # max(a, 0) with the Math node's Clamp: min(max(a, 0), 1), exactly
+            env[o.out] = b.math("MAXIMUM", a[0], 0.0, label=f"{o.out} = clamp")
+            env[o.out].node.use_clamp = True
+            continue
         if o.op == "log2":
             a = [a[0], 2.0]
         elif o.op == "exp2":

@@ -37,7 +37,7 @@ HALF_PI = math.pi / 2.0
 # kind of every op, for the cost table (analysis) and for readers of the definitions
 OP_KIND = {
     "add": "mad", "sub": "mad", "mul": "mad", "fma": "mad",
-    "max": "select", "min": "select", "lt": "select", "select": "select",
+    "max": "select", "min": "select", "lt": "select", "select": "select", "clamp": "select",
     "div": "division",
     "log2": "log2", "exp2": "exp2", "pow": "pow",
     "sqrt": "sqrt",
@@ -45,7 +45,7 @@ OP_KIND = {
 }
 # number of operands of each op
 OP_ARITY = {
-    "add": 2, "sub": 2, "mul": 2, "fma": 3, "max": 2, "min": 2, "lt": 2, "select": 3,
+    "add": 2, "sub": 2, "mul": 2, "fma": 3, "max": 2, "min": 2, "lt": 2, "select": 3, "clamp": 1,
     "div": 2, "log2": 1, "exp2": 1, "pow": 2, "sqrt": 1, "cos": 1, "acos": 1,
 }
 COST_KINDS = ("log2", "exp2", "pow", "mad", "select", "division", "sqrt", "trig")
@@ -57,7 +57,8 @@ class Op:
     """``out = op(*args)``; an arg is the name of an input or earlier op, or a constant.
 
     Semantics (``fma(a, b, c) = a·b + c``; ``lt(a, b) = 1 if a < b else 0``;
-    ``select(c, a, b) = a if c > 0.5 else b``): see :func:`_apply`.
+    ``select(c, a, b) = a if c > 0.5 else b``; ``clamp(a) = min(max(a, 0), 1)``, a Math node's
+    Clamp, GLSL's ``clamp(a, 0, 1)``, a GPU's ``.SAT``): see :func:`_apply`.
     """
 
     out: str
@@ -307,31 +308,36 @@ def _refit(k: int) -> Method:
     )
 
 
-# Ours without the second transcendental: 2^x = (p(x))^POWER with a cubic p, fitted minimax under
-# p(0) = 1, p(-cutoff) = 0, p monotone, by `phong-approx fit --power 4 --degree 3` (which reproduces
-# these numbers; tests/test_fit.py checks it). coeffs: lowest power first.
+# Ours without the second transcendental: 2^x = p(x)^POWER with a cubic p, written in d = x + cutoff
+# (coeffs: of d^1, d^2, d^3; no constant term, so p = 0 exactly at the cut-off), fitted minimax under
+# p(cutoff) = 1 (x = 0), p(0) = 0, p monotone, by `phong-approx fit --power 4 --degree 3`, which
+# reproduces these numbers (tests/test_fit.py checks it).
 POW_POLY = {
     "power": 4, "degree": 3, "cutoff": 12.5542,
-    "coeffs": (1.0, 0.17258234328165098, 0.01404173, 0.0005288754),
+    "coeffs": (0.07008208966787627, -0.005877118, 0.0005288764),
 }
 
 
 def power_poly_ops(power: int, cutoff: float, coeffs) -> tuple[list[Op], str]:
-    """y = p(max(x, -cutoff))^power, eq. (2)'s 2^x as (2^(x/power))^power: one log2 (in the x
-    prologue), Horner's fused multiply-adds and log2(power) squarings; no exp2, no pow."""
-    ops = x_prologue() + [Op("xc", "max", ("x", -float(cutoff)))]
+    """y = clamp(p(x + cutoff))^power, eq. (2)'s 2^x as (2^(x/power))^power with p(d) = Σ c_j d^j
+    (j ≥ 1): one log2 (in the x prologue), Horner's multiply-adds, log2(power) squarings; no exp2,
+    no pow. p < 0 for d < 0 (below the cut-off) and p ≤ 1 up to x = 0, so the clamp to [0, 1] is
+    the cut-off, and on a GPU it is free (the last multiply's ``.SAT``); x + cutoff is one FFMA with
+    the x prologue's multiply."""
+    ops = x_prologue() + [Op("d", "add", ("x", float(cutoff)))]
     acc: Arg = float(coeffs[-1])
-    for j in range(len(coeffs) - 2, -1, -1):
-        ops.append(Op(f"h{j}", "fma", (acc, "xc", float(coeffs[j]))))
+    for j in range(len(coeffs) - 1, 0, -1):
+        ops.append(Op(f"h{j}", "fma", (acc, "d", float(coeffs[j - 1]))))
         acc = f"h{j}"
-    k = 0
+    ops += [Op("pd", "mul", (acc, "d")), Op("p0", "clamp", ("pd",))]
+    acc, k = "p0", 0
     while 2**k < power:
         ops.append(Op(f"p{k + 1}", "mul", (acc, acc)))
         acc = f"p{k + 1}"
         k += 1
     if 2**k != power:
         raise ValueError(f"power {power} is not a power of two")
-    return ops, str(acc)
+    return ops, acc
 
 
 def _power_poly() -> Method:
@@ -343,8 +349,9 @@ def _power_poly() -> Method:
         doc=(
             f"p(x)^{pp['power']} with p a minimax cubic in x = n·log2 cos γ, eq. (2): 2^x = (2^(x/4))^4, "
             f"and 2^(x/4) is smooth enough on [-{pp['cutoff']:g}, 0] for a cubic. One log2, three fused "
-            "multiply-adds, two squarings: no exp2 or pow, so on a GPU one MUFU instruction instead of "
-            f"pow's two. p(0) = 1, p = 0 at the cut-off x = -{pp['cutoff']:g} (clamped there), monotone."
+            "multiply-adds, a multiply, a clamp to [0, 1] and two squarings: no exp2 or pow, so on a GPU "
+            f"one MUFU instruction instead of pow's two. p = 1 at x = 0, 0 at the cut-off x = -{pp['cutoff']:g} "
+            "and below (the clamp), monotone."
         ),
         reference="this project (phong-approx fit, power 4)",
         params=dict(pp),
@@ -387,6 +394,8 @@ def _apply(op: str, a, dtype):
             return np.maximum(a[0], a[1])
         if op == "min":
             return np.minimum(a[0], a[1])
+        if op == "clamp":
+            return np.minimum(np.maximum(a[0], dtype(0)), dtype(1))
         if op == "lt":
             return (a[0] < a[1]).astype(dtype)
         if op == "select":

@@ -25,7 +25,7 @@ DIALECT = clike.Dialect(
     lang="c",
     ops={
         "add": "{0} + {1}", "sub": "{0} - {1}", "mul": "{0} * {1}", "fma": "{0} * {1} + {2}",
-        "max": "fmaxf({0}, {1})", "min": "fminf({0}, {1})",
+        "max": "fmaxf({0}, {1})", "min": "fminf({0}, {1})", "clamp": "fminf(fmaxf({0}, 0.0f), 1.0f)",
         "lt": "({0} < {1}) ? 1.0f : 0.0f", "select": "({0} > 0.5f) ? {1} : {2}",
         "div": "phong_approx_safe_div({0}, {1})", "log2": "phong_approx_safe_log2({0})",
         "exp2": "exp2f({0})", "pow": "phong_approx_safe_pow({0}, {1})",

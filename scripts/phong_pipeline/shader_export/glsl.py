@@ -27,7 +27,7 @@ HELPERS = {
 
 OPS = {
     "add": "{0} + {1}", "sub": "{0} - {1}", "mul": "{0} * {1}", "fma": "{0} * {1} + {2}",
-    "max": "max({0}, {1})", "min": "min({0}, {1})",
+    "max": "max({0}, {1})", "min": "min({0}, {1})", "clamp": "clamp({0}, 0.0, 1.0)",
     "lt": "({0} < {1}) ? 1.0 : 0.0", "select": "({0} > 0.5) ? {1} : {2}",
     "div": "phong_approx_safe_div({0}, {1})", "log2": "phong_approx_safe_log2({0})",
     "exp2": "exp2({0})", "pow": "phong_approx_safe_pow({0}, {1})",

@@ -12,7 +12,7 @@ HELPERS["pow"] = (glsl.POW.replace("uintBitsToFloat(0x7f800000u)", "asfloat(0x7f
                   .replace("mod(b, 2.0)", "fmod(b, 2.0)"))
 
 DIALECT = clike.Dialect(
-    lang="hlsl", ops=dict(glsl.OPS), helpers=HELPERS, plain=dict(glsl.PLAIN), guard="PHONG_APPROX_HLSL",
+    lang="hlsl", ops={**glsl.OPS, "clamp": "saturate({0})"}, helpers=HELPERS, plain=dict(glsl.PLAIN), guard="PHONG_APPROX_HLSL",
     notes=("HLSL (Shader Model 5 and later); include it in your shader.",),
 )
 

@@ -119,6 +119,8 @@ class _Graph:
             return self.node("acos", out, **{"in": c})
         if o.op == "cos":
             return self.node("cos", out, **{"in": a[0]})
+        if o.op == "clamp":
+            return self.node("clamp", out, **{"in": a[0], "low": 0.0, "high": 1.0})
         if o.op == "pow":
             return self._pow(out, a[0], a[1])
         raise ValueError(f"op {o.op!r} has no MaterialX form")

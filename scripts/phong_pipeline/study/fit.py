@@ -349,11 +349,13 @@ def _main_power(args) -> int:
         print(json.dumps({"fit_power": res}, indent=2))
         return 0
     ch = res["check"]
-    print(f"Minimax fit of 2^x ≈ p(max(x, -X))^{res['power']}, p of degree {res['degree']}: cut-off X = "
-          f"{res['cutoff']:g}\ncoefficients (lowest power first): {', '.join(repr(c) for c in res['coeffs'])}\n"
+    print(f"Minimax fit of 2^x ≈ clamp(p(x + X), 0, 1)^{res['power']}, p of degree {res['degree']} in d = x + X, "
+          f"no constant term: cut-off X = {res['cutoff']:g}\ncoefficients of d, d², …: "
+          f"{', '.join(repr(c) for c in res['coeffs'])}\n"
           f"max |error| over all x ≤ 0: {ch['max_abs_error']:.6g} at x = {ch['argmax_x']:.4f} "
-          f"(LP grid: {res['lp_error']:.6g}); p(0) = {ch['value_at_0']!r}; p(-X) = {ch['value_at_cutoff']:.2e}; "
-          f"least slope {ch['min_slope']:.3g}")
+          f"(LP grid: {res['lp_error']:.6g}); p at x = 0: {ch['value_at_0']!r}; at the cut-off: "
+          f"{ch['value_at_cutoff']:g}; least slope {ch['min_slope']:.3g}; sign changes below the cut-off: "
+          f"{ch['sign_change_below_cutoff'] or 'none'}")
     print("models.POW_POLY:\n" + repr({k: res[k] for k in ("power", "degree", "cutoff", "coeffs")}))
     return 0
 
