@@ -6,7 +6,10 @@ and llvmpipe uses that freedom. x = n*log2(cos gamma) (eq. (2)) multiplies log2'
 for large n a conforming driver may differ from numpy by far more than a float32 rounding. This
 module computes, from a method's ``Op`` program, the bound a conforming implementation keeps to:
 for each transcendental op, how far the output moves (float64) when that op's value moves by its
-allowed error either way, summed, plus float32 rounding of the result. ``acos`` is held to the
+allowed error either way, summed, plus float32 rounding: of the result, and of every rounding op
+(add, sub, mul, fma: one ulp of its value either way, propagated the same way, since a later op can
+amplify it: cubic-pow4's two squarings multiply the relative rounding error of p by 4; one ulp also
+covers a driver contracting a * b + c into one fma). ``acos`` is held to the
 same absolute 2^-11 as ``cos`` (the spec lets it inherit its error from ``atan``'s, which is looser). The tests hold the GL
 results to that bound and show that it still catches a wrong coefficient.
 """
@@ -17,6 +20,7 @@ import numpy as np
 from phong_approx.core import models
 
 ULP1 = 2.0**-23  # ulp of 1.0 in float32
+ROUNDING = ("add", "sub", "mul", "fma")  # the exact ops (max, min, lt, select, clamp) do not round
 
 
 def _ulp(v) -> np.ndarray:
@@ -64,6 +68,8 @@ def allowed_error(method_id, t, n) -> np.ndarray:
     for o in m.ops:
         args = [env[a] if isinstance(a, str) else a for a in o.args]
         b = _op_bound(o.op, args, env[o.out])
+        if b is None and o.op in ROUNDING and o.out != m.output:
+            b = _ulp(env[o.out])
         if b is None:
             continue
         # how far the output moves when this op's value moves by its allowed error, either way
