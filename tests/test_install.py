@@ -64,7 +64,11 @@ def undeclared(dependencies: list[str]) -> set[str]:
 
 
 def test_every_import_is_declared():
-    assert undeclared(PYPROJECT["project"]["dependencies"]) == set()
+    # the GPU figures' NVIDIA compiler (the `nvidia` namespace) is the optional extra [gpu]
+    gpu = PYPROJECT["project"]["optional-dependencies"]["gpu"]
+    assert undeclared(PYPROJECT["project"]["dependencies"]) == {"nvidia"}
+    assert undeclared(PYPROJECT["project"]["dependencies"] + gpu) - {"nvidia"} == set()
+    assert any(g.startswith("nvidia-cuda-nvcc") for g in gpu)
     # the positive control: what the old `dependencies = []` left out
     assert {"numpy", "bpy", "openimageio", "dask", "distributed", "rich"} <= undeclared([])
 
@@ -72,7 +76,7 @@ def test_every_import_is_declared():
 def test_ranges_hold_the_pins():
     pins = lock_pins()
     project = PYPROJECT["project"]
-    reqs = [Requirement(d) for d in project["dependencies"] + project["optional-dependencies"]["test"]]
+    reqs = [Requirement(d) for d in project["dependencies"] + sum(project["optional-dependencies"].values(), [])]
     for r in reqs:
         name = canonicalize_name(r.name)
         assert name in pins, f"{r.name} is not pinned in requirements.lock"

@@ -39,7 +39,8 @@ def bin_dir() -> Path:
         if (c / "nvcc").is_file() and (c / "cuobjdump").is_file():
             return c
     raise ToolError(f"NVIDIA's nvcc and cuobjdump were not found (looked in {', '.join(map(str, cands)) or 'no nvidia package'}): "
-                    f"install the pinned wheels {WHEELS} into this venv (scripts/setup.sh does)")
+                    f"install the pinned wheels {WHEELS} into this venv (scripts/setup.sh does; "
+                    "or pip install 'phong-approx[gpu]')")
 
 
 def nvcc_archs() -> list[str]:
