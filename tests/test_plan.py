@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 from phong_pipeline.client import cache, config, plan
+from phong_pipeline.commands import run as run_cmd
+from phong_pipeline.stages import registry
 
 PIPE = Path(plan.__file__).resolve().parents[1]
 ADDON = PIPE.parent.parent / "addon"
@@ -31,6 +33,8 @@ def _keys(tmp_path, versions=VERSIONS, codes=None, *extra) -> dict:
 def _codes_with_edited(monkeypatch, *files) -> dict:
     """code_versions() as if ``files`` had been edited (their content hash changed)."""
     real = cache.hash_file
+    missing = [str(f) for f in files if not Path(f).is_file()]
+    assert not missing, f"no such files (the layout moved them?): {missing}"  # else the test proves nothing
     edited = {str(Path(f).resolve()) for f in files}
 
     def fake(path):
@@ -144,3 +148,23 @@ def test_slug_is_safe_for_hostile_names():
         assert "/" not in s and not s.startswith(".") and len(s) <= 90 and s
     assert plan.slug("spheres") == "spheres"
     assert plan.slug("a/b") != plan.slug("a_b")
+
+
+def test_stage_registry_is_what_plan_executor_and_run_read(tmp_path):
+    """Every node and task of a plan takes its cache kind, task function and worker needs from its
+    stages.registry entry; every entry's code names are code_versions' and its ingest is the client's."""
+    cfg = _cfg(tmp_path)
+    p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
+    assert {n.stage for n in p.nodes.values()} == set(registry.STAGES)
+    for n in p.nodes.values():
+        assert n.kind == registry.get(n.stage).kind
+    for t in p.tasks:
+        s = registry.get(t.stage)
+        assert (t.fn, t.needs) == (s.task, s.needs) and callable(plan.task_function(t.fn))
+    assert {c for s in registry.STAGES.values() for c in s.code} == set(plan.code_versions())
+    assert len({s.kind for s in registry.STAGES.values()}) == len(registry.STAGES)
+    for s in registry.STAGES.values():
+        assert callable(getattr(run_cmd.Run, f"ingest_{s.ingest}")), s
+    # a stage no entry has: a message naming the known ones (was a bare KeyError in the executor)
+    with pytest.raises(KeyError, match="no stage 'bogus' in stages.registry.*scene, extract"):
+        registry.get("bogus")

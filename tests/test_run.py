@@ -136,6 +136,20 @@ def test_unchanged_rerun_renders_nothing_and_threshold_exits_1(shared):
     assert a == b
 
 
+def test_fully_cached_rerun_never_imports_bpy(shared):
+    """The client of a run whose results are all cached does not load bpy (nor look for it)."""
+    tmp = shared["tmp"] / "no-bpy"
+    tmp.mkdir()
+    env = _env(tmp, no_bpy="1")
+    # positive control: in this environment a process that imports bpy fails
+    p = subprocess.run([str(EXE.with_name("python")), "-c", "import bpy"], capture_output=True, text=True, env=env)
+    assert p.returncode != 0 and "PHONG_APPROX_TEST_NO_BPY: bpy looked up" in p.stderr, p.stderr[-2000:]
+    p = run([*shared["args"], "--out", str(tmp / "out")], env=env)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert results(tmp / "out")["provenance"]["cluster"] is None
+    assert counts(tmp / "out", "compare") == {"rendered": 0, "cached": len(SCENES) * len(METHODS) * 2, "failed": 0}
+
+
 def test_changed_method_rerenders_only_that_method(shared):
     tmp = shared["tmp"] / "perturbed"
     tmp.mkdir()

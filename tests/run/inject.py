@@ -11,6 +11,7 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   that scene's POV-Ray reference is 1 % too bright: a baseline that fails numerically.
 * ``PHONG_APPROX_TEST_CRASH=name``: the bpy process that extracts a scene whose source contains
   ``name`` dies of SIGSEGV inside the extraction, as Blender does on some real files.
+* ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
 """
 
 from __future__ import annotations
@@ -84,7 +85,20 @@ def _crash(name: str):
     scene_data.extract_current = extract_current
 
 
+class _NoBpy:
+    """A meta-path finder ahead of all others: bpy cannot be found, let alone imported."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "bpy" or name.startswith("bpy."):
+            raise ImportError(f"PHONG_APPROX_TEST_NO_BPY: {name} looked up in process {os.getpid()}")
+        return None
+
+
 def install():
+    if os.environ.get("PHONG_APPROX_TEST_NO_BPY"):
+        import sys
+
+        sys.meta_path.insert(0, _NoBpy())
     if os.environ.get("PHONG_APPROX_TEST_PERTURB"):
         _perturb(os.environ["PHONG_APPROX_TEST_PERTURB"])
     if os.environ.get("PHONG_APPROX_TEST_BREAK_POV"):

@@ -22,6 +22,7 @@ import uuid
 import warnings
 
 from ..cli import UsageError
+from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
 
 CONNECT_TIMEOUT_S = 15
@@ -149,12 +150,12 @@ class Executor:
             return scattered[a]
 
         for spec in plan.tasks:
-            self.progress.stage(_STAGE_LABEL[spec.stage], sum(1 for t in plan.tasks if t.stage == spec.stage))
+            self.progress.stage(stage(spec.stage).label, sum(1 for t in plan.tasks if t.stage == spec.stage))
         for spec in plan.tasks:
             workers, why = self.route(spec.needs)
             if workers is not None and not workers:
                 on_done(spec, None, f"no worker can run {spec.stage} tasks: {why}")
-                self.progress.advance(_STAGE_LABEL[spec.stage], note=spec.label)
+                self.progress.advance(stage(spec.stage).label, note=spec.label)
                 continue
             args = [resolve(a) for a in spec.args]
             fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
@@ -168,12 +169,8 @@ class Executor:
                 on_done(spec, fut.result(), None)
             else:
                 on_done(spec, None, _message(spec, fut))
-            self.progress.advance(_STAGE_LABEL[spec.stage], note=spec.label)
+            self.progress.advance(stage(spec.stage).label, note=spec.label)
         scattered.clear()
-
-
-_STAGE_LABEL = {"scene": "scenes", "extract": "extract", "povray": "POV-Ray", "blender": "Blender",
-                "compare": "compare"}
 
 
 def _message(spec: TaskSpec, fut) -> str:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import phong_approx
 
+from ..stages.registry import get as stage
 from . import cache
 
 PASSES = ("beauty", "specular")
@@ -49,8 +50,8 @@ class SceneItem:
 
 @dataclass
 class Node:
-    stage: str  # scene, extract, povray, blender (per method), aovs (per scene), compare
-    kind: str  # the cache's folder for it
+    stage: str  # its stages.registry name: scene, extract, povray, blender (per method), aovs (per scene), compare
+    kind: str  # the cache's folder for it (the stage's)
     key: str
     scene: str
     method: str | None = None
@@ -72,9 +73,9 @@ class Ref:
 class TaskSpec:
     stage: str
     nodes: list  # keys of the nodes this task produces
-    fn: str  # "module:function" under phong_pipeline.stages
+    fn: str  # "module:function" under phong_pipeline.stages (the stage's)
     args: tuple
-    needs: str | None  # "bpy", "povray" or None (any worker)
+    needs: str | None  # "bpy", "povray" or None (any worker): the stage's
     label: str
 
 
@@ -174,39 +175,42 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
     # a file without camera or light is framed automatically, fitted to the run's frame shape
     framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None}
 
-    def node(stage, kind, key, scene, method=None, pass_name=None) -> Node:
-        n = Node(stage, kind, key, scene, method, pass_name, manifest=store.get(kind, key))
+    def node(name, scene, inputs: dict, method=None, pass_name=None) -> Node:
+        """The result of stage ``name`` whose key is made of ``inputs`` (and the stage's cache kind)."""
+        kind = stage(name).kind
+        key = cache.make_key(kind, **inputs)
+        n = Node(name, kind, key, scene, method, pass_name, manifest=store.get(kind, key))
         nodes[key] = n
-        by[(stage, scene, method, pass_name)] = key
+        by[(name, scene, method, pass_name)] = key
         return n
+
+    def task(name, produces, args, label) -> TaskSpec:
+        s = stage(name)
+        return TaskSpec(name, produces, s.task, args, s.needs, label)
 
     for s in items:
         if s.builtin:
-            sn = node("scene", "scenes", cache.make_key("scene", name=s.name, scene=scenes_mod.scene_key(s.name),
-                                                         code=codes["scene"]), s.name)
+            sn = node("scene", s.name, dict(name=s.name, scene=scenes_mod.scene_key(s.name), code=codes["scene"]))
             s.blend_id = sn.key
         source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
-        ex = node("extract", "scene_data", cache.make_key("scene_data", blend=s.blend_id, source=source,
-                                                          code=codes["scene_data"], blender=versions.get("bpy"),
-                                                          **framing), s.name)
-        pov = {p: node("povray", "povray", cache.make_key(
-            "povray", data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
+        ex = node("extract", s.name, dict(blend=s.blend_id, source=source, code=codes["scene_data"],
+                                          blender=versions.get("bpy"), **framing))
+        pov = {p: node("povray", s.name, dict(
+            data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
-            s.name, pass_name=p) for p in (*PASSES, ID_PASS)}
+            pass_name=p) for p in (*PASSES, ID_PASS)}
         render = {"data": ex.key, "blend": s.blend_id, **size, "version": versions["blender"],
                   "blender": cfg.blender or "bpy", "code": codes["render_blender"]}
-        bl = {m: node("blender", "blender", cache.make_key(
-            "blender", method=cache.method_fingerprint(models.get(m)), **render), s.name, method=m)
-            for m in cfg.methods}
+        bl = {m: node("blender", s.name, dict(method=cache.method_fingerprint(models.get(m)), **render), method=m)
+              for m in cfg.methods}
         # the per-light AOVs and object ids: the same pixels whatever methods a render holds
-        aov = node("aovs", "blender_aovs", cache.make_key("blender_aovs", **render), s.name)
+        aov = node("aovs", s.name, render)
         for m in cfg.methods:
             for p in PASSES:
-                node("compare", "compare", cache.make_key(
-                    "compare", ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, aovs=aov.key,
-                    ids=pov[ID_PASS].key, pass_name=p, flip=cfg.flip,
-                    method=cache.method_fingerprint(models.get(m)), code=codes["compare"]),
-                    s.name, method=m, pass_name=p)
+                node("compare", s.name, dict(
+                    ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, aovs=aov.key, ids=pov[ID_PASS].key,
+                    pass_name=p, flip=cfg.flip, method=cache.method_fingerprint(models.get(m)),
+                    code=codes["compare"]), m, p)
 
         # what must run: every missing result, and the inputs those need that are missing too
         want = [n for n in (*pov.values(), *bl.values(), aov) if n.manifest is None]
@@ -221,23 +225,21 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             sn = nodes[blend_ref.key]
             sn.needed = sn.manifest is None and (ex.needed or aov.needed or any(n.needed for n in bl.values()))
             if sn.needed:
-                tasks.append(TaskSpec("scene", [sn.key], "scenes:build_task", (s.name,), "bpy", s.name))
+                tasks.append(task("scene", [sn.key], (s.name,), s.name))
         if ex.needed:
-            tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task",
-                                  (blend_ref, source, framing["auto_camera"], framing["aspect"]), "bpy", s.name))
+            tasks.append(task("extract", [ex.key], (blend_ref, source, framing["auto_camera"], framing["aspect"]),
+                              s.name))
         for p, n in pov.items():
             if n.needed:
-                tasks.append(TaskSpec("povray", [n.key], "povray:povray_task",
-                                      (Ref(ex.key), s.name, p, cfg.width, cfg.height, cfg.antialias and p != ID_PASS,
-                                       cfg.timeout), "povray", f"{s.name}/{p}"))
+                tasks.append(task("povray", [n.key], (Ref(ex.key), s.name, p, cfg.width, cfg.height,
+                                                      cfg.antialias and p != ID_PASS, cfg.timeout), f"{s.name}/{p}"))
         # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
         missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
         if missing:
-            tasks.append(TaskSpec("blender", [bl[m].key for m in missing if bl[m].needed] +
-                                  ([aov.key] if aov.needed else []), "blender:render_task",
-                                  (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
-                                   cfg.blender, framing["auto_camera"], framing["aspect"]), "bpy",
-                                  f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
+            tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
+                              (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
+                               cfg.blender, framing["auto_camera"], framing["aspect"]),
+                              f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:
             compares.append((s, items, pov, bl, aov, ex))
@@ -250,12 +252,12 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
         for c in range(k):
             part = methods[c * len(methods) // k:(c + 1) * len(methods) // k]
             mine = [[m, p] for m, p in items if m in part]
-            tasks.append(TaskSpec(
-                "compare", [by[("compare", s.name, m, p)] for m, p in mine], "compare:compare_scene_task",
+            tasks.append(task(
+                "compare", [by[("compare", s.name, m, p)] for m, p in mine],
                 ({p: Ref(pov[p].key) for p in PASSES if any(q == p for _, q in mine)},
                  [Ref(bl[m].key) for m in part], Ref(bl["exact"].key), Ref(aov.key),
                  Ref(ex.key, via="extract:compare_facts"), Ref(pov[ID_PASS].key), mine, cfg.flip, s.name),
-                None, f"{s.name} ({', '.join(part)})"))
+                f"{s.name} ({', '.join(part)})"))
     return Plan(nodes, tasks, by)
 
 

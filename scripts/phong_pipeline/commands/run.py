@@ -27,6 +27,7 @@ from ..client import plan as plan_mod
 from ..client import results as res_mod
 from ..compare import metrics
 from ..stages import compare as compare_stage
+from ..stages.registry import get as stage
 
 add_arguments = config.add_arguments
 PASSES = plan_mod.PASSES
@@ -67,36 +68,43 @@ class Run:
                 self.plan.nodes[k].error = error
             return
         t["result_bytes"] += _nbytes(result)
-        if spec.stage == "blender":  # one render for all its methods
-            self.render_s["blender"] += float(result.get("seconds") or 0)
-            self.render_cpu_s["blender"] += float(result.get("cpu_s") or 0)
+        if spec.stage in self.render_s:  # a renderer's task: its time (a Blender task: all its methods')
+            self.render_s[spec.stage] += float(result.get("seconds") or 0)
+            self.render_cpu_s[spec.stage] += float(result.get("cpu_s") or 0)
         for k in spec.nodes:
             n = self.plan.nodes[k]
             meta = {"scene": n.scene, "seconds": result.get("seconds"), "worker": result.get("worker")}
-            if n.stage in ("blender", "aovs"):
-                files = result["methods"][n.method]["files"] if n.method else result["shared"]["files"]
-                self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
-                                     "warnings": result.get("warnings", []), "size": result["size"],
-                                     "lights": result.get("lights", [])})
-                continue
-            if n.stage == "povray":
-                self.render_s["povray"] += float(result.get("seconds") or 0)
-                self.render_cpu_s["povray"] += float(result.get("cpu_s") or 0)
-                meta.update({k: result.get(k) for k in ("scale", "pov", "ini", "size", "confined")},
-                            **{"pass": n.pass_name})
-            elif n.stage == "extract":
-                meta["warnings"] = result.get("warnings", [])
-            elif n.stage == "compare":  # one task, several (method, pass) items of a scene
-                if k == spec.nodes[0]:
-                    self.warmup_s += float(result.get("warmup_s") or 0.0)
-                item = result["results"][compare_stage.item_key(n.method, n.pass_name)]
-                if "error" in item:
-                    n.error = item["error"]
-                    continue
-                meta.update(method=n.method, **{"pass": n.pass_name})
-                self._put(n, item["files"], meta)
-                continue
-            self._put(n, result["files"], meta)
+            getattr(self, f"ingest_{stage(n.stage).ingest}")(spec, n, result, meta)
+
+    # how each stage's result goes into the cache (stages.registry's ``ingest``)
+
+    def ingest_files(self, spec, n, result, meta):
+        self._put(n, result["files"], meta)
+
+    def ingest_extract(self, spec, n, result, meta):
+        self._put(n, result["files"], {**meta, "warnings": result.get("warnings", [])})
+
+    def ingest_povray(self, spec, n, result, meta):
+        meta.update({k: result.get(k) for k in ("scale", "pov", "ini", "size", "confined")}, **{"pass": n.pass_name})
+        self._put(n, result["files"], meta)
+
+    def ingest_render(self, spec, n, result, meta):
+        """One Cycles render: every method's images, and the scene's shared AOVs."""
+        files = result["methods"][n.method]["files"] if n.method else result["shared"]["files"]
+        self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
+                             "warnings": result.get("warnings", []), "size": result["size"],
+                             "lights": result.get("lights", [])})
+
+    def ingest_items(self, spec, n, result, meta):
+        """One compare task: several (method, pass) items of a scene."""
+        if n.key == spec.nodes[0]:
+            self.warmup_s += float(result.get("warmup_s") or 0.0)
+        item = result["results"][compare_stage.item_key(n.method, n.pass_name)]
+        if "error" in item:
+            n.error = item["error"]
+            return
+        meta.update(method=n.method, **{"pass": n.pass_name})
+        self._put(n, item["files"], meta)
 
     def failure(self, key) -> str | None:
         """Why a result is missing: its own error, or the first failed input's (upstream first)."""
@@ -111,8 +119,7 @@ class Run:
     def counts(self) -> dict:
         out: dict = {}
         for k, n in self.plan.nodes.items():
-            c = out.setdefault(n.stage if n.stage != "scene" else "scenes",
-                               {"rendered": 0, "cached": 0, "failed": 0})
+            c = out.setdefault(stage(n.stage).counted_as, {"rendered": 0, "cached": 0, "failed": 0})
             if n.manifest is not None:
                 c["rendered" if n.needed else "cached"] += 1
             elif n.error and not any(self.plan.nodes[i].manifest is None and self.plan.nodes[i].error
