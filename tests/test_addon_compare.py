@@ -163,17 +163,26 @@ def test_export_is_a_job_povray_renders(version, tmp_path_factory, addon_zip):
 
 
 def test_numpy_figures_equal_openimageio(tmp_path_factory, addon_zip):
-    """The extension's numpy figures are metrics.compare's (OpenImageIO) on the same images."""
+    """The metrics both comparison paths compute (core.compare_metrics, numpy) are OpenImageIO's
+    ImageBufAlgo.compare where it has them, on the extension's own renders and synthetic pairs."""
     out = scenario("5.0", tmp_path_factory, addon_zip)
     rng = np.random.default_rng(7)
     pairs = [(np.load(out / "povray.npy"), np.load(out / "blender.npy"))]
     a = rng.random((9, 13, 3), dtype=np.float32)
     pairs.append((a, a + rng.normal(0, 0.02, a.shape).astype(np.float32)))
     pairs.append((a[..., :1], (a[..., :1] * 1.5)))  # one channel, repeated
+    pairs.append((a * 3, a * 3 + 0.25))  # values over 1: PSNR's peak is the images' largest value
     for ref, test in pairs:
-        ours, oiio = compare_metrics.compare(ref, test), metrics.compare(ref, test)
-        for k in (*FIGURES, "rmse", "max_x", "max_y", "max_c", "pixels"):
-            assert ours[k] == pytest.approx(oiio[k], rel=1e-6, abs=1e-9), k
+        ours = compare_metrics.compare(ref, test)
+        assert metrics.compare(ref, test) == ours  # the pipeline's path: the same definitions
+        r = metrics.oiio.ImageBufAlgo.compare(metrics.oiio.ImageBuf(compare_metrics.rgb(ref)),
+                                              metrics.oiio.ImageBuf(compare_metrics.rgb(test)),
+                                              compare_metrics.FAIL_THRESHOLD, compare_metrics.WARN_THRESHOLD)
+        theirs = {"mean_abs": r.meanerror, "rmse": r.rms_error, "max_abs": r.maxerror, "psnr": r.PSNR,
+                  "max_x": r.maxx, "max_y": r.maxy, "max_c": r.maxc, "n_fail": r.nfail, "n_warn": r.nwarn}
+        for k, v in theirs.items():
+            assert ours[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+        assert ours["fail_fraction"] == r.nfail / ours["pixels"]
     # a positive control: the figures see a one-pixel change
     ref, test = pairs[0]
     bad = test.copy()

@@ -221,7 +221,7 @@ def test_unwritable_build_folder_falls_back_to_a_user_temp_folder(monkeypatch, t
 
 def test_two_processes_building_at_once(tmp_path):
     env = {**os.environ, flip_kernel.ENV_BUILD_DIR: str(tmp_path)}
-    code = "from phong_pipeline import flip_fast; print(flip_fast.build())"
+    code = "from phong_pipeline.compare import flip_kernel; print(flip_kernel.build())"
     procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
              for _ in range(2)]
     paths = {p.communicate(timeout=300)[0].strip() for p in procs}

@@ -208,3 +208,33 @@ def test_flip_uses_the_lit_pixels_exposures():
     assert ours["flip_mean"] == pytest.approx(float(want), rel=1e-6)
     assert auto_p["numExposures"] > params["numExposures"] + 5  # FLIP's own range: many more exposures
     assert abs(float(auto) - float(want)) > 0.05 * float(want)  # … and another answer
+
+
+def test_metric_registry_is_what_records_ranking_summary_and_report_use():
+    """core.compare_metrics.METRICS: each metric once; the pipeline's figures, the records' (CSV)
+    columns, the ranking, the summary and the report's tables all follow it."""
+    import io
+
+    from phong_approx.core import compare_metrics as cm
+    from phong_pipeline.client import report, results
+
+    assert len(cm.NAMES) == len(set(cm.NAMES))
+    ref, test = _pair()
+    got = metrics.compare(ref, test)
+    assert {m.name for m in cm.METRICS if m.fn} <= set(got) and not {m.name for m in cm.METRICS if m.flip} & set(got)
+    fields = results.RECORD_FIELDS
+    assert [f for f in fields if f in cm.BY_NAME] == list(cm.NAMES)  # every metric a column, in the registry's order
+    assert results.csv_text([]).splitlines()[0].split(",")[4:4 + len(cm.NAMES)] == list(cm.NAMES)
+    recs = [results.record("s", "m", p, **{k: 0.5 for k in cm.NAMES}, blender_s=1.0) for p in ("beauty", "specular")]
+    recs[1]["max_abs"] = 0.75
+    row = results.ranking(recs, ["m"])[0]
+    assert {x.name for x in cm.RANKED} <= set(row) and row["max_abs"] == 0.75 and row["mean_abs"] == 0.5
+    out = io.StringIO()
+    res = results.build(recs, ["m"], [], [], {}, {}, {})
+    results.print_summary(res, quiet=True, file=out)
+    header = next(line for line in out.getvalue().splitlines() if " method " in line)
+    assert all(x.label in header for x in cm.RANKED)
+    assert report.TABLE_EXTRA and not set(report.TABLE_EXTRA) & set(cm.NAMES)
+    # direction: the worst of a "higher is better" metric is its smallest value
+    psnr = cm.BY_NAME["psnr"]
+    assert psnr.better == "higher" and results.worst_of([{"psnr": 30.0}, {"psnr": 20.0}], psnr) == 20.0

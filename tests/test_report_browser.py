@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from phong_approx.core import palette
+from phong_approx.core import compare_metrics, palette
 from phong_pipeline.client import cache, report
 from phong_pipeline.compare import metrics
 
@@ -21,8 +21,8 @@ from tests.run import report_fixture
 from tests.run.cdp import Page
 
 METHODS = ["exact", "paper-quadratic", "schlick"]
-NUMERIC = ["mean_abs", "rmse", "max_abs", "p99_abs", "psnr", "fail_fraction", "flip_mean", "flip_median",
-           "predicted_mean_abs", "blender_s", "povray_s"]
+# the all-metrics table's numbers: every metric of the registry, then the report's others
+NUMERIC = [*compare_metrics.NAMES, *report.TABLE_EXTRA]
 
 
 @pytest.fixture(scope="module")

@@ -224,9 +224,9 @@ class CompareRun:
         figs = compare_metrics.compare(ref, test)
         flip, note = compare_metrics.flip_mean(ref, test)
         w, h = int(self.child_res["width"]), int(self.child_res["height"])
+        shown = [m.name for m in compare_metrics.METRICS if m.extension and not m.flip]
         self.result = {
-            "mean_abs": figs["mean_abs"], "max_abs": figs["max_abs"], "p99_abs": figs["p99_abs"],
-            "fail_fraction": figs["fail_fraction"], "flip_mean": flip, "flip_note": note,
+            **{k: figs[k] for k in shown}, "flip_mean": flip, "flip_note": note,
             "method": self.method, "width": w, "height": h,
             "povray_s": float(pov["seconds"]), "blender_s": float(self.child_res.get("blender_s", 0.0)),
             "confined": bool(pov.get("confined")), "warnings": self.warnings,

@@ -11,11 +11,11 @@ from pathlib import Path
 import bpy
 from bpy_extras.io_utils import ExportHelper
 
-from ..core import models
+from ..core import compare_metrics, models
 from . import compare, prefs
 
-FIGURES = (("mean_abs", "Mean |error|"), ("max_abs", "Max |error|"), ("p99_abs", "99th pct |error|"),
-           ("fail_fraction", "Pixels > 0.01"), ("flip_mean", "FLIP (mean)"))
+# the panel's figures: the metrics the extension shows (core.compare_metrics.METRICS), in its order
+FIGURES = tuple(m for m in compare_metrics.METRICS if m.extension)
 
 
 def _method_ok(op, method):
@@ -193,14 +193,14 @@ def draw_compare(layout, context):
         return
     box = layout.box()
     box.label(text=f"{res['method']} vs POV-Ray, {res['width']}×{res['height']}")
-    for key, label in FIGURES:
-        v = res.get(key)
+    for m in FIGURES:
+        v = res.get(m.name)
         if v is None:
-            box.label(text=f"{label}: n/a (no flip_evaluator)")
-        elif key == "fail_fraction":
-            box.label(text=f"{label}: {100 * v:.2f} %")
+            box.label(text=f"{m.title}: n/a (no flip_evaluator)")
+        elif m.fmt == "percent":
+            box.label(text=f"{m.title}: {100 * v:.2f} %")
         else:
-            box.label(text=f"{label}: {v:.4g}")
+            box.label(text=f"{m.title}: {v:.4g}")
     box.label(text=f"POV-Ray {res['povray_s']:.2f} s, Cycles {res['blender_s']:.2f} s")
     if res.get("legend"):  # the error image's scale (core.palette)
         box.label(text=f"Error image: {res['legend']}", icon="IMAGE_DATA")

@@ -1,28 +1,36 @@
-"""The comparison's figures in numpy alone (no OpenImageIO, no bpy): what Blender's Python can compute.
+"""The comparison's figures, each defined once (:data:`METRICS`), in numpy alone (no OpenImageIO, no bpy).
 
-The pipeline computes its figures with OpenImageIO (``phong_pipeline.compare.metrics.compare``); Blender's
-Python has no OpenImageIO, so the extension's Compare with POV-Ray uses :func:`compare` here, which
-follows the same definitions (the tests check both give the same numbers on the same images):
+Both comparison paths compute them here: the pipeline's compare stage
+(``phong_pipeline.compare.metrics.compare_and_error``) and the extension's Compare with POV-Ray,
+which runs in Blender's Python (no OpenImageIO there). The results' records and CSV columns, the
+run's summary, the ranking and the report iterate :data:`METRICS` too, so adding a metric is one
+:class:`Metric` entry. The reference is POV-Ray's exact render, the test Blender's, both linear
+float (H, W, ≥3); d = |test − ref| per channel value, in float64 (the difference of two float32s):
 
-* ``mean_abs``: mean of |test − ref| over every channel value (OpenImageIO's ``meanerror``);
-* ``max_abs``: the largest |test − ref| of any channel value (``maxerror``), with its pixel;
+* ``mean_abs``: mean of d over every channel value; ``rmse``: its root mean square;
+* ``max_abs``: the largest d (its pixel: ``max_x``, ``max_y``, ``max_c``);
+* ``psnr``: 20·log10(peak / rmse), peak = max(1, the images' largest value) (OpenImageIO's rule),
+  None for identical images;
 * ``p99_abs``: the 99th percentile over pixels of the largest channel error;
-* ``fail_fraction``: the fraction of pixels with any channel off by more than 0.01 (issue 4).
+* ``fail_fraction``: the fraction of pixels with any channel off by more than 0.01 (issue 4);
+* ``flip_mean``/``flip_median``: HDR-FLIP on the linear beauty pair, ``flip_ldr_*``: LDR-FLIP on its
+  sRGB version (computed by FLIP, :func:`flip_figures`; the pipeline on crops, ``compare.flip``).
 
-The reference is POV-Ray's exact render, the test Blender's, both linear float (H, W, ≥3).
-``flip_mean`` is HDR-FLIP (NVIDIA's ``flip_evaluator``) with the pipeline's exposure range
-(:func:`hdr_exposures`, which the pipeline's ``metrics.flip`` uses too; the pipeline evaluates FLIP
-on crops, ``flip_eval``, which gives flip_evaluator's whole-frame map and mean, what :func:`flip` does). When ``flip_evaluator``
-cannot be imported (Blender's own Python has none) :func:`flip_mean` returns None and says why.
+HDR-FLIP's exposure range is :func:`hdr_exposures` (the lit pixels' median), in both paths. When
+``flip_evaluator`` cannot be imported (Blender's own Python has none) :func:`flip_mean` returns None
+and says why.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
-FAIL_THRESHOLD = 0.01
+FAIL_THRESHOLD = 0.01  # fail_fraction: any channel off by more than this (issue 4)
+WARN_THRESHOLD = 1e-4  # n_warn
 
 
 def rgb(img) -> np.ndarray:
@@ -35,24 +43,79 @@ def rgb(img) -> np.ndarray:
     return img[:, :, :3]
 
 
+class Diff:
+    """|test − ref| of one pair, float64 per channel value (``d``) and per pixel (``per_pixel``: the
+    largest channel's), and the images' peak: what every pixel metric is computed from."""
+
+    def __init__(self, ref, test, failthresh: float = FAIL_THRESHOLD):
+        ref, test = rgb(ref), rgb(test)
+        if ref.shape != test.shape:
+            raise ValueError(f"image sizes differ: reference {ref.shape[1]}×{ref.shape[0]}, "
+                             f"test {test.shape[1]}×{test.shape[0]}")
+        d = np.subtract(test, ref, dtype=np.float64)  # exact: the difference of two float32 fits a float64
+        np.abs(d, out=d)
+        self.d, self.failthresh = d, failthresh
+        self.per_pixel = np.maximum(np.maximum(d[:, :, 0], d[:, :, 1]), d[:, :, 2])
+        self.peak = max(1.0, float(ref.max(initial=0.0)), float(test.max(initial=0.0)))
+        self.mse = float(np.mean(d * d))
+
+
+def _psnr(x: Diff):
+    return 20.0 * math.log10(x.peak / math.sqrt(x.mse)) if x.mse > 0 else None
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One figure of a comparison: how it is computed, read, printed and ranked."""
+
+    name: str  # its key in records, metrics.json, results.csv and the report's data
+    label: str  # its column heading (summary, report)
+    title: str  # its long name (the extension's panel)
+    better: str  # "lower" or "higher": the direction in which a method is better
+    fmt: str  # "g": a number; "percent": a fraction shown as a percentage (the extension)
+    flip: bool = False  # computed by FLIP (the beauty pass only), not by ``fn``
+    fn: Callable | None = None  # Diff -> float | None (pixel metrics)
+    rank: tuple | None = None  # the ranking's column: (pass, "mean" | "max" over the scenes), or None
+    extension: bool = False  # shown by the extension's Compare with POV-Ray
+
+
+METRICS = (
+    Metric("mean_abs", "mean abs", "Mean |error|", "lower", "g", fn=lambda x: float(x.d.mean()),
+           rank=("specular", "mean"), extension=True),
+    Metric("rmse", "RMSE", "RMS error", "lower", "g", fn=lambda x: math.sqrt(x.mse)),
+    Metric("max_abs", "max abs", "Max |error|", "lower", "g", fn=lambda x: float(x.d.max(initial=0.0)),
+           rank=("specular", "max"), extension=True),
+    Metric("p99_abs", "p99 abs", "99th pct |error|", "lower", "g",
+           fn=lambda x: float(np.percentile(x.per_pixel, 99.0)), rank=("specular", "mean"), extension=True),
+    Metric("psnr", "PSNR dB", "PSNR (dB)", "higher", "g", fn=_psnr),
+    Metric("fail_fraction", "fail fraction", "Pixels > 0.01", "lower", "percent",
+           fn=lambda x: float(np.count_nonzero(x.per_pixel > x.failthresh)) / x.per_pixel.size,
+           rank=("beauty", "mean"), extension=True),
+    Metric("flip_mean", "HDR-FLIP mean", "FLIP (mean)", "lower", "g", flip=True, rank=("beauty", "mean"),
+           extension=True),
+    Metric("flip_median", "HDR-FLIP w. median", "HDR-FLIP (weighted median)", "lower", "g", flip=True),
+    Metric("flip_ldr_mean", "LDR-FLIP mean", "LDR-FLIP (mean)", "lower", "g", flip=True),
+    Metric("flip_ldr_median", "LDR-FLIP w. median", "LDR-FLIP (weighted median)", "lower", "g", flip=True),
+)
+BY_NAME = {m.name: m for m in METRICS}
+NAMES = tuple(m.name for m in METRICS)
+RANKED = tuple(m for m in METRICS if m.rank)
+
+
+def figures(x: Diff, warnthresh: float = WARN_THRESHOLD) -> dict:
+    """Every pixel metric of :data:`METRICS` (FLIP's are FLIP's), the largest error's pixel, and the
+    counts of pixels over the fail and warn thresholds (``n_fail``, ``n_warn``)."""
+    out = {m.name: m.fn(x) for m in METRICS if m.fn is not None}
+    y, xx, c = np.unravel_index(int(np.argmax(x.d)), x.d.shape)
+    out.update(max_x=int(xx), max_y=int(y), max_c=int(c), pixels=int(x.per_pixel.size),
+               n_fail=int(np.count_nonzero(x.per_pixel > x.failthresh)),
+               n_warn=int(np.count_nonzero(x.per_pixel > warnthresh)))
+    return out
+
+
 def compare(ref, test, failthresh: float = FAIL_THRESHOLD) -> dict:
-    """mean_abs, max_abs (+ max_x, max_y, max_c), rmse, p99_abs, fail_fraction, pixels (module doc)."""
-    ref, test = rgb(ref), rgb(test)
-    if ref.shape != test.shape:
-        raise ValueError(f"image sizes differ: reference {ref.shape[1]}×{ref.shape[0]}, "
-                         f"test {test.shape[1]}×{test.shape[0]}")
-    diff = np.abs(test.astype(np.float64) - ref.astype(np.float64))
-    per_pixel = diff.max(axis=2)
-    y, x, c = np.unravel_index(int(np.argmax(diff)), diff.shape)
-    return {
-        "mean_abs": float(diff.mean()),
-        "rmse": float(np.sqrt(np.mean(diff * diff))),
-        "max_abs": float(diff.max()),
-        "max_x": int(x), "max_y": int(y), "max_c": int(c),
-        "p99_abs": float(np.percentile(per_pixel, 99.0)),
-        "fail_fraction": float(np.count_nonzero(per_pixel > failthresh)) / per_pixel.size,
-        "pixels": int(per_pixel.size),
-    }
+    """:func:`figures` of the pair (the module doc)."""
+    return figures(Diff(ref, test, failthresh))
 
 
 def abs_error(ref, test) -> np.ndarray:
@@ -79,7 +142,7 @@ def weighted_median(values) -> float:
 _FLIP_LOG2_X: tuple[float, float] | None = None
 
 
-def _flip_log2_x() -> tuple[float, float]:
+def flip_log2_x() -> tuple[float, float]:
     """log2 of the tone-mapper values FLIP solves for (x_max, x_min), read off FLIP itself.
 
     FLIP's exposures are start = log2(x_max / Y_max), stop = log2(x_min / Y_median) (HDR-FLIP,
@@ -108,7 +171,7 @@ def hdr_exposures(ref: np.ndarray) -> dict:
     lit = y[y > 0]
     if lit.size == 0:
         return {}
-    log2_xmax, log2_xmin = _flip_log2_x()
+    log2_xmax, log2_xmin = flip_log2_x()
     start = log2_xmax - math.log2(float(lit.max()))
     median = float(np.partition(lit, lit.size // 2)[lit.size // 2])  # FLIP's median: the upper middle
     stop = max(start, log2_xmin - math.log2(median))
@@ -120,6 +183,20 @@ def pair_exposures(ref: np.ndarray, tests) -> dict:
     the reference, or, when it is black, of the lit tests taken together. FLIP's own range is
     undefined there (its start exposure is log2 of 0) and flip_evaluator then exits the process."""
     return hdr_exposures(ref) or (hdr_exposures(np.maximum.reduce(list(tests))) if len(tests) else {})
+
+
+def black_flip(shape) -> dict:
+    """HDR-FLIP of a pair that is black in both images: none (FLIP picks its exposures from the
+    reference's luminance, and all-black has none; flip_evaluator would exit the process)."""
+    return {"flip_mean": 0.0, "flip_median": 0.0, "map": np.zeros(shape[:2], np.float32)}
+
+
+def flip_figures(fmap, mean: float) -> dict:
+    """``flip_mean``, ``flip_median`` and the map of one FLIP evaluation: NaNs of the map are 0,
+    and a mean that is not finite is the mean of that map."""
+    fmap = np.nan_to_num(np.asarray(fmap, dtype=np.float32), nan=0.0)
+    mean = float(mean) if math.isfinite(mean) else float(np.mean(fmap))
+    return {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
 
 
 def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
@@ -136,18 +213,13 @@ def flip(ref: np.ndarray, test: np.ndarray, hdr: bool) -> dict:
     if hdr:
         ref, test = np.maximum(ref, 0), np.maximum(test, 0)
         if not np.any(ref > 0) and not np.any(test > 0):
-            # HDR-FLIP picks its exposures from the reference's luminance: all-black has none
-            z = np.zeros(ref.shape[:2], np.float32)
-            return {"flip_mean": 0.0, "flip_median": 0.0, "map": z}
+            return black_flip(ref.shape)
     else:
         ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
     params = pair_exposures(ref, [test]) if hdr else {}
     fmap, mean, _params = flip_evaluator.evaluate(ref, test, "HDR" if hdr else "LDR",
                                                   inputsRGB=not hdr, applyMagma=False, parameters=params)
-    fmap = np.asarray(fmap, dtype=np.float32).reshape(ref.shape[:2])
-    fmap = np.nan_to_num(fmap, nan=0.0)
-    mean = float(mean) if math.isfinite(mean) else float(np.mean(fmap))
-    return {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
+    return flip_figures(np.asarray(fmap, dtype=np.float32).reshape(ref.shape[:2]), mean)
 
 
 FLIP_MISSING = ("flip_mean not computed: NVIDIA's flip_evaluator is not installed in this Python "

@@ -19,11 +19,16 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from phong_approx.core.compare_metrics import METRICS, NAMES, RANKED
 
 from ..compare import metrics
 from . import cache, report_pixels
 
 PASSES = ("beauty", "specular")
+# beside the metrics: the all-metrics table's other columns, and the scene view's (with headings)
+TABLE_EXTRA = ("predicted_mean_abs", "blender_s", "povray_s")
+SCENE_VIEW_EXTRA = {"predicted_mean_abs": "predicted mean abs", "blender_vs_exact_mean_abs": "Blender vs exact",
+                    "blender_s": "Blender s", "povray_s": "POV-Ray s"}
 
 
 def _rel_link(src: Path, dst: Path) -> str:
@@ -218,11 +223,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                 continue
             mv = sv["methods"].setdefault(r["method"], {})
             entry = {"status": r["status"], "message": r["message"],
-                     "numbers": {k: r.get(k) for k in ("mean_abs", "rmse", "max_abs", "p99_abs", "psnr",
-                                                       "fail_fraction", "flip_mean", "flip_median",
-                                                       "flip_ldr_mean", "predicted_mean_abs",
-                                                       "blender_vs_exact_mean_abs", "max_x", "max_y",
-                                                       "blender_s", "povray_s")},
+                     "numbers": {k: r.get(k) for k in (*NAMES, *SCENE_VIEW_EXTRA, "max_x", "max_y")},
                      "predicted_basis": r.get("predicted_basis")}
             if r["status"] == "ok" and r.get("dir"):
                 d = Path(r["dir"])
@@ -268,14 +269,14 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
     env.filters["num"] = _num
     tpl = env.get_template("report.html.j2")
-    table = [{k: r.get(k) for k in ("scene", "method", "pass", "status", "mean_abs", "rmse", "max_abs",
-                                    "p99_abs", "psnr", "fail_fraction", "flip_mean", "flip_median",
-                                    "predicted_mean_abs", "blender_s", "povray_s", "message")}
-             for r in records]
+    numbers = [*NAMES, *TABLE_EXTRA]
+    table = [{k: r.get(k) for k in ("scene", "method", "pass", "status", *numbers, "message")} for r in records]
     data = {"scenes": scene_views, "gains": list(metrics.HEATMAP_GAINS),
-            "methods": [m["id"] for m in results["methods"]], "legend": legend}
-    html = tpl.render(results=results, scenes=scene_views, table=table, plots=plots, data=data,
-                      gains=metrics.HEATMAP_GAINS, passes=PASSES)
+            "methods": [m["id"] for m in results["methods"]], "legend": legend,
+            # the scene view's figures: every metric, then the rest, with their headings
+            "nums": [[m.name, m.label] for m in METRICS] + [[k, SCENE_VIEW_EXTRA[k]] for k in SCENE_VIEW_EXTRA]}
+    html = tpl.render(results=results, scenes=scene_views, table=table, numbers=numbers, ranked=RANKED, plots=plots,
+                      data=data, gains=metrics.HEATMAP_GAINS, passes=PASSES)
     return cache.atomic_write_text(rep / "index.html", html)
 
 

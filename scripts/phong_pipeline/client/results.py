@@ -12,6 +12,7 @@ import io
 import sys
 
 import numpy as np
+from phong_approx.core.compare_metrics import NAMES, RANKED
 from phong_approx.core.untrusted import csv_cell
 
 from .. import about
@@ -22,8 +23,7 @@ BASELINE_FAIL_FRACTION = 0.002
 EXTRA = ("dir", "by_x", "predicted_by_x", "by_n")  # carried for the report, not written to results.json
 
 RECORD_FIELDS = (
-    "scene", "method", "pass", "status", "mean_abs", "rmse", "max_abs", "p99_abs", "psnr", "fail_fraction",
-    "flip_mean", "flip_median", "flip_ldr_mean", "flip_ldr_median",
+    "scene", "method", "pass", "status", *NAMES,  # the metrics (core.compare_metrics.METRICS), in its order
     "predicted_mean_abs", "predicted_max_abs", "blender_vs_exact_mean_abs", "predicted_basis",
     "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction",
     "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
@@ -81,17 +81,25 @@ def ranking(records: list[dict], methods: list[str]) -> list[dict]:
             v = [r[k] for r in rows if r.get(k) is not None]
             return float(np.mean(v)) if v else None
 
-        out.append({
-            "method": m, "scenes": len({r["scene"] for r in rs}), "failed": failed,
-            "mean_abs": avg(spec, "mean_abs"), "max_abs": max((r["max_abs"] for r in spec), default=None),
-            "p99_abs": avg(spec, "p99_abs"), "fail_fraction": avg(beauty, "fail_fraction"),
-            "flip_mean": avg(beauty, "flip_mean"), "predicted_mean_abs": avg(spec, "predicted_mean_abs"),
-            "blender_s": avg(beauty, "blender_s"),
-        })
+        by_pass = {"specular": spec, "beauty": beauty}
+        row = {"method": m, "scenes": len({r["scene"] for r in rs}), "failed": failed}
+        for x in RANKED:  # each ranked metric over the scenes, on its pass: their mean or the worst
+            rows, how = by_pass[x.rank[0]], x.rank[1]
+            row[x.name] = avg(rows, x.name) if how == "mean" else worst_of(rows, x)
+        row.update(predicted_mean_abs=avg(spec, "predicted_mean_abs"), blender_s=avg(beauty, "blender_s"))
+        out.append(row)
     out.sort(key=lambda r: (r["mean_abs"] is None, r["mean_abs"] if r["mean_abs"] is not None else 0))
     for i, r in enumerate(out):
         r["rank"] = i + 1
     return out
+
+
+def worst_of(rows, metric):
+    """The worst value of ``metric`` over ``rows`` (its direction decides), or None."""
+    v = [r[metric.name] for r in rows if r.get(metric.name) is not None]
+    if not v:
+        return None
+    return max(v) if metric.better == "lower" else min(v)
 
 
 def csv_text(records: list[dict]) -> str:
@@ -155,11 +163,10 @@ def print_summary(results: dict, quiet: bool, file=None):
                   style=None if row["ok"] else "red")
     con.print(t)
     t = Table(title="Methods ranked by specular mean abs error across scenes", show_edge=False, pad_edge=False)
-    for c in ("#", "method", "mean abs", "max abs", "p99 abs", "fail frac", "FLIP", "predicted", "failed"):
+    for c in ("#", "method", *[x.label for x in RANKED], "predicted", "failed"):
         t.add_column(c, justify="left" if c == "method" else "right")
     for r in results["ranking"]:
-        t.add_row(str(r["rank"]), r["method"], _fmt(r["mean_abs"]), _fmt(r["max_abs"]), _fmt(r["p99_abs"]),
-                  _fmt(r["fail_fraction"]), _fmt(r["flip_mean"]), _fmt(r["predicted_mean_abs"]),
+        t.add_row(str(r["rank"]), r["method"], *[_fmt(r[x.name]) for x in RANKED], _fmt(r["predicted_mean_abs"]),
                   str(r["failed"]) if r["failed"] else "")
     con.print(t)
     for e in results.get("errors", []):

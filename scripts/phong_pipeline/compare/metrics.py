@@ -1,4 +1,4 @@
-"""Image metrics for the comparison: OpenImageIO's compare, percentiles, FLIP, heatmaps, previews.
+"""Image metrics for the comparison: the figures (core.compare_metrics' METRICS), FLIP, heatmaps, previews.
 
 Everything here is pure (numpy / OpenImageIO / flip_evaluator, no bpy) and works on float32
 arrays of shape (H, W, C). The reference is always POV-Ray's exact render, the test a Blender render.
@@ -7,13 +7,14 @@ The error the models core *predicts* at each pixel is :mod:`phong_pipeline.compa
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
-from phong_approx.core import palette
-from phong_approx.core.compare_metrics import (  # noqa: F401
-    _flip_log2_x,
+from phong_approx.core import compare_metrics, palette
+from phong_approx.core.compare_metrics import (  # noqa: F401  (the pipeline's names for them)
+    FAIL_THRESHOLD,
+    WARN_THRESHOLD,
+    abs_error,
     hdr_exposures,
     pair_exposures,
     rgb,
@@ -25,8 +26,6 @@ from ..workers import aov_files
 
 oiio = aov_files.single_threaded_oiio()  # workers run one task per core
 
-FAIL_THRESHOLD = 0.01  # fail_fraction: any channel off by more than this (issue 4)
-WARN_THRESHOLD = 1e-4
 HEATMAP_GAINS = (1, 10, 100, 1000)
 ERROR_PALETTE = "error"  # core.palette: the heatmaps, the same ramp as the add-on's
 FLIP_PALETTE = "magma"  # FLIP maps, as FLIP's own tool draws them
@@ -118,21 +117,11 @@ def write_preview(path, linear: np.ndarray) -> Path:
 
 # --- comparison ------------------------------------------------------------------------------
 
-def _finite_or_none(v):
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 def compare(ref: np.ndarray, test: np.ndarray, failthresh: float = FAIL_THRESHOLD,
             warnthresh: float = WARN_THRESHOLD) -> dict:
-    """OpenImageIO ImageBufAlgo.compare plus p99 and fail_fraction.
-
-    ``mean_abs``, ``rmse`` and ``psnr`` are OpenImageIO's (over every channel value; PSNR with peak 1,
-    None when the images are identical); ``max_abs`` with its pixel (``max_x``, ``max_y``, ``max_c``);
-    ``n_fail``/``n_warn`` are OpenImageIO's pixel counts over the thresholds. ``p99_abs`` is the 99th
-    percentile over pixels of the largest channel error, ``fail_fraction`` the fraction of pixels with
-    any channel off by more than ``failthresh`` (issue 4's definition).
-    """
+    """Every pixel metric of ``core.compare_metrics.METRICS`` (mean_abs, rmse, max_abs, p99_abs, psnr,
+    fail_fraction, the definitions there), the largest error's pixel (``max_x``, ``max_y``, ``max_c``)
+    and ``n_fail``/``n_warn``, the counts of pixels with a channel off by more than the thresholds."""
     return compare_and_error(ref, test, failthresh, warnthresh)[0]
 
 
@@ -140,34 +129,12 @@ def compare_and_error(ref: np.ndarray, test: np.ndarray, failthresh: float = FAI
                       warnthresh: float = WARN_THRESHOLD) -> tuple[dict, np.ndarray, np.ndarray]:
     """:func:`compare`, the per-pixel error :func:`abs_error` gives and the float64 |test − ref|
     per channel (H, W, 3), computed once for all three."""
-    ref = np.ascontiguousarray(rgb(ref))
-    test = np.ascontiguousarray(rgb(test))
-    if ref.shape != test.shape:
-        raise ValueError(f"image sizes differ: reference {ref.shape[1]}×{ref.shape[0]}, "
-                         f"test {test.shape[1]}×{test.shape[0]}")
-    r = oiio.ImageBufAlgo.compare(oiio.ImageBuf(ref), oiio.ImageBuf(test), failthresh, warnthresh, nthreads=1)
-    diff = np.subtract(test, ref, dtype=np.float64)  # exact: the difference of two float32 fits a float64
-    np.abs(diff, out=diff)
-    per_pixel = np.maximum(np.maximum(diff[:, :, 0], diff[:, :, 1]), diff[:, :, 2])
-    npix = per_pixel.size
-    return {
-        "mean_abs": float(r.meanerror),
-        "rmse": float(r.rms_error),
-        "psnr": _finite_or_none(r.PSNR),
-        "max_abs": float(r.maxerror),
-        "max_x": int(r.maxx),
-        "max_y": int(r.maxy),
-        "max_c": int(r.maxc),
-        "n_fail": int(r.nfail),
-        "n_warn": int(r.nwarn),
-        "p99_abs": float(np.percentile(per_pixel, 99.0)),
-        "fail_fraction": float(np.count_nonzero(per_pixel > failthresh)) / npix,
-        "pixels": int(npix),
-    }, per_pixel.astype(np.float32), diff
+    x = compare_metrics.Diff(ref, test, failthresh)
+    return compare_metrics.figures(x, warnthresh), x.per_pixel.astype(np.float32), x.d
 
 
-# rgb, weighted_median, hdr_exposures, pair_exposures: one definition, shared with the extension
-# (core.compare_metrics)
+# rgb, abs_error, hdr_exposures, pair_exposures, the metrics and FLIP's black-frame and NaN rules:
+# one definition, shared with the extension (core.compare_metrics)
 
 
 def _flip_one(ref, test, hdr: bool, rects=None, prepare=None) -> dict:
@@ -186,8 +153,7 @@ def _flip_many(ref, tests: list, hdr: bool, rects: list | None = None, prepare=N
         ref_lit = bool(np.any(ref > 0))
         for i, t in enumerate(tests):
             if not ref_lit and not np.any(t > 0):
-                # HDR-FLIP picks its exposures from the reference's luminance: all-black has none
-                out[i] = {"flip_mean": 0.0, "flip_median": 0.0, "map": np.zeros((h, w), np.float32)}
+                out[i] = compare_metrics.black_flip((h, w))
         lit = [t for t, o in zip(tests, out, strict=True) if o is None]
         params = pair_exposures(ref, lit) if lit else {}
     else:
@@ -198,10 +164,7 @@ def _flip_many(ref, tests: list, hdr: bool, rects: list | None = None, prepare=N
     maps = flip_eval.evaluate_many(ref, [tests[i] for i in todo], hdr, params, prepare=prepare,
                                    rects=[rects[i] for i in todo], threads=threads)
     for i, fmap in zip(todo, maps, strict=True):
-        mean = flip_eval.mean(fmap)
-        fmap = np.nan_to_num(fmap, nan=0.0)
-        mean = mean if math.isfinite(mean) else float(np.mean(fmap))
-        out[i] = {"flip_mean": mean, "flip_median": weighted_median(fmap), "map": fmap}
+        out[i] = compare_metrics.flip_figures(fmap, flip_eval.mean(fmap))
     return out
 
 
@@ -326,11 +289,6 @@ def _lut_index(values01: np.ndarray) -> np.ndarray:
     v *= 255
     v += 0.5
     return v.astype(np.uint8)
-
-
-def abs_error(ref: np.ndarray, test: np.ndarray) -> np.ndarray:
-    """Per-pixel largest channel |test − ref|, (H, W) float32."""
-    return np.max(np.abs(rgb(test).astype(np.float64) - rgb(ref)), axis=2).astype(np.float32)
 
 
 def heatmap(ref: np.ndarray, test: np.ndarray, gain: float) -> np.ndarray:

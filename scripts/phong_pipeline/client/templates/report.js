@@ -5,11 +5,7 @@
   "use strict";
   var DATA = JSON.parse(document.getElementById("report-data").textContent);
   var LABELS = ["POV-Ray exact", "Blender exact", "Blender approximation", "Error heatmap"];
-  var NUMS = [["mean_abs", "mean abs"], ["rmse", "RMSE"], ["max_abs", "max abs"], ["p99_abs", "p99 abs"],
-              ["psnr", "PSNR dB"], ["fail_fraction", "fail fraction"], ["flip_mean", "HDR-FLIP mean"],
-              ["flip_median", "HDR-FLIP w. median"], ["flip_ldr_mean", "LDR-FLIP mean"],
-              ["predicted_mean_abs", "predicted mean abs"], ["blender_vs_exact_mean_abs", "Blender vs exact"],
-              ["blender_s", "Blender s"], ["povray_s", "POV-Ray s"]];
+  var NUMS = DATA.nums;  // [key, heading]: core.compare_metrics.METRICS, then the report's others
 
   function fmt(v) {
     if (v === null || v === undefined || (typeof v === "number" && !isFinite(v))) return "–";
