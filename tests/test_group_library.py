@@ -30,7 +30,7 @@ def test_appended_groups_render_the_built_groups_pixels(tmp_path):
 def test_host_folder_sweeps_dead_hosts_folders_only(tmp_path, monkeypatch):
     from phong_pipeline import stages
 
-    monkeypatch.setattr(stages, "_scratch_root", lambda: str(tmp_path))
+    monkeypatch.setattr(stages, "scratch_root", lambda: str(tmp_path))
     dead = subprocess.Popen(["true"])
     dead.wait()
     (tmp_path / f"{bpy_host.GROUPS_PREFIX}{dead.pid}").mkdir()

@@ -112,6 +112,7 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     (PIPE / "compare" / "metrics.py", set()),
     (PIPE / "compare" / "prediction.py", set()),
     (PIPE / "compare" / "flipcore.c", set()),
+    (PIPE / "compare" / "flip_setup.py", set()),
     (ADDON / "core" / "compare_metrics.py", set()),
     (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
                                       ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),

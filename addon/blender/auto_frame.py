@@ -25,6 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.scene_desc import SceneDataError
+from .visible import MESH_TYPES, render_visible_objects, supported_lights
+
 VIEW_DIRECTION = (1.0, -1.25, 0.8)   # from the target towards the camera (Blender's front is −Y)
 KEY_DIRECTION = (-0.45, -0.8, 1.0)   # towards the key light (a sun's +Z axis)
 LENS_MM, SENSOR_MM = 50.0, 36.0
@@ -92,14 +95,12 @@ def renderable_corners(scene, view_layer) -> np.ndarray:
     """World-space bounding-box corners (N, 3) of the mesh-like objects a render shows."""
     import bpy
 
-    from . import scene_data
-
-    visible = scene_data.render_visible_objects(view_layer)
+    visible = render_visible_objects(view_layer)
     dg = bpy.context.evaluated_depsgraph_get()
     out = []
     for inst in dg.object_instances:
         ob = inst.object
-        if ob.type not in scene_data.MESH_TYPES or not getattr(ob, "visible_camera", True) or not inst.show_self:
+        if ob.type not in MESH_TYPES or not getattr(ob, "visible_camera", True) or not inst.show_self:
             continue
         owner = inst.parent if inst.is_instance and inst.parent is not None else ob
         if owner.original.name not in visible:
@@ -119,11 +120,9 @@ def _add_camera(scene, view_layer, aspect: float) -> str:
     import bpy
     from mathutils import Matrix
 
-    from . import scene_data
-
     corners = renderable_corners(scene, view_layer)
     if len(corners) == 0:
-        raise scene_data.SceneDataError(f"scene {scene.name!r} has no camera and nothing to frame "
+        raise SceneDataError(f"scene {scene.name!r} has no camera and nothing to frame "
                                         "(no mesh, curve or text object visible for render)")
     fit = fit_camera(corners, aspect)
     cam = bpy.data.cameras.new(CAMERA_NAME)
@@ -155,15 +154,13 @@ def prepare_file(auto: bool = True, aspect: float | None = None) -> list[str]:
     """Give the open file's scene a camera and a light if it lacks them (module doc); warnings."""
     import bpy
 
-    from . import scene_data
-
     scene, vl = bpy.context.scene, bpy.context.view_layer
     warnings: list[str] = []
     if scene.camera is None:
         cams = sorted((o for o in scene.objects if o.type == "CAMERA" and o.data.type in ("PERSP", "ORTHO")),
                       key=lambda o: o.name)
         if not auto:
-            raise scene_data.SceneDataError(f"scene {scene.name!r} has no camera (the automatic camera is "
+            raise SceneDataError(f"scene {scene.name!r} has no camera (the automatic camera is "
                                             "off: --no-auto-camera)")
         if cams:
             scene.camera = cams[0]
@@ -171,7 +168,7 @@ def prepare_file(auto: bool = True, aspect: float | None = None) -> list[str]:
         else:
             warnings.append(_add_camera(scene, vl, float(aspect) if aspect else scene_aspect(scene)))
     if auto:
-        lights = scene_data.supported_lights(scene, None, vl)
+        lights = supported_lights(scene, None, vl)
         if not any(max(tuple(o.data.color)) * o.data.energy > 0 for o in lights):
             warnings.append(_add_key_light(scene))
     bpy.context.view_layer.update()

@@ -26,7 +26,7 @@ def object_ids() -> dict:
     """
     import bpy
 
-    from .scene_data import MESH_TYPES
+    from .visible import MESH_TYPES
 
     names = sorted({o.name_full for o in bpy.data.objects if o.type in MESH_TYPES})
     return {n: min(i + 1, OBJECT_ID_MAX) for i, n in enumerate(names)}

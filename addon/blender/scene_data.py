@@ -53,7 +53,9 @@ from ..core.scene_desc import (  # noqa: F401
 )
 from ..core.untrusted import display_name
 
-MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+# what a render sees, in a leaf module (auto_frame and object_id need it, and scene_data them)
+from .visible import MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
+
 CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 
@@ -165,45 +167,6 @@ def light_record(obj) -> dict | None:
         return {"name": obj.name, "type": "POINT", "location": m[:3, 3].tolist(), "color": col}
     z = m[:3, 2]
     return {"name": obj.name, "type": "SUN", "direction": (z / np.linalg.norm(z)).tolist(), "color": col}
-
-
-def render_visible_objects(view_layer) -> set:
-    """Names of the objects a render of ``view_layer`` includes: not ``hide_render`` and in at least
-    one collection reached through layer collections that are neither excluded nor ``hide_render``.
-
-    Files from Blender 2.7x keep their hidden scene layers as collections hidden for render; the
-    objects there (lights too) are not rendered, and their ``matrix_world`` is never evaluated.
-    """
-    out: set = set()
-
-    def walk(lc):
-        if lc.exclude or lc.collection.hide_render:
-            return
-        out.update(o.name for o in lc.collection.objects if not o.hide_render)
-        for child in lc.children:
-            walk(child)
-
-    walk(view_layer.layer_collection)
-    return out
-
-
-def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
-    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render
-    (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""
-    import bpy
-
-    vl = view_layer if view_layer is not None else bpy.context.view_layer
-    visible = render_visible_objects(vl)
-    out = []
-    for obj in scene.objects:
-        if obj.type != "LIGHT" or obj.name not in visible:
-            continue
-        if obj.data.type in ("POINT", "SUN"):
-            out.append(obj)
-        elif warnings is not None:
-            warnings.append(f"light {display_name(obj.name)} is a {obj.data.type} light: not supported, skipped "
-                            "(only POINT and SUN lights are compared)")
-    return out
 
 
 # --- camera ----------------------------------------------------------------------------------

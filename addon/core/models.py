@@ -58,7 +58,7 @@ class Op:
 
     Semantics (``fma(a, b, c) = a·b + c``; ``lt(a, b) = 1 if a < b else 0``;
     ``select(c, a, b) = a if c > 0.5 else b``; ``clamp(a) = min(max(a, 0), 1)``, a Math node's
-    Clamp, GLSL's ``clamp(a, 0, 1)``, a GPU's ``.SAT``): see :func:`_apply`.
+    Clamp, GLSL's ``clamp(a, 0, 1)``, a GPU's ``.SAT``): see :func:`apply_op`.
     """
 
     out: str
@@ -379,7 +379,7 @@ def get(method_id: str) -> Method:
 
 # --- numpy evaluation ------------------------------------------------------------------------
 
-def _apply(op: str, a, dtype):
+def apply_op(op: str, a, dtype):
     """One op with Cycles' safe semantics (svm_math_util.h), in ``dtype``."""
     with np.errstate(all="ignore"):
         if op == "add":
@@ -427,7 +427,7 @@ def run_program(method: Method, t, n, dtype=np.float64, outputs=None) -> dict:
     env = {"t": np.asarray(t, dtype=dtype), "n": np.asarray(n, dtype=dtype)}
     for o in method.ops:
         args = [env[a] if isinstance(a, str) else dtype(a) for a in o.args]
-        env[o.out] = np.asarray(_apply(o.op, args, dtype), dtype=dtype)
+        env[o.out] = np.asarray(apply_op(o.op, args, dtype), dtype=dtype)
     if outputs is None:
         return env
     return {k: env[k] for k in outputs}
@@ -476,4 +476,3 @@ def piecewise_eval(pieces, x) -> np.ndarray:
 METHODS.update(_build())
 # The x output of every node group, for methods whose program does not compute x itself.
 X_PROGRAM = Method("x", "x = n·log2(cos γ)", tuple(x_prologue()), "x")
-_x_prologue = x_prologue  # old name, still read by the metrics module

@@ -156,8 +156,7 @@ def code_versions() -> dict:
                                              *bpy_side),
         "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
                                       compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
-                                      PIPELINE / "compare" / "flip_kernel.py",
-                                      PIPELINE / "compare" / "flipcore.c"),
+                                      *(PIPELINE / "compare" / f for f in ("flip_setup.py", "flip_kernel.py", "flipcore.c"))),
     }
 
 

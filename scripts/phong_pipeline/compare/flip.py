@@ -16,7 +16,7 @@ exposures, mean and median). Ten methods against one reference
 (:func:`phong_pipeline.compare.metrics.flip_pairs`: the reference's features once per exposure) take
 1.1–2.3 s instead of 11–24 s. The kernel's build check and self-check cost ~25 ms once per
 process. flip_evaluator's OpenMP threads save no CPU here and cost ~15–20 ms per call to start on
-a busy machine (:func:`set_threads`).
+a busy machine (:func:`.flip_setup.set_threads`).
 
 What is cheaper without changing a value: FLIP's error at a pixel depends only on the two images
 within FLIP's filter radius R of it (R = 10 px at FLIP's default 67 pixels per degree: the
@@ -37,15 +37,10 @@ with several tests, the reference's features are computed on the union of their 
 
 from __future__ import annotations
 
-import ctypes
-import glob
-import math
-import os
-
 import numpy as np
 
-# FLIP's default pixels per degree: 0.7 m from a 0.7 m wide, 3840-pixel display (FLIP.h, calculatePPD)
-PPD = 0.7 * (3840.0 / 0.7) * (math.pi / 180.0)
+from .flip_setup import radius
+
 BAND = 240  # rows per band: fewer, larger crops (each FLIP call has a fixed cost) against a tighter fit
 CHOICES = {"hdr,ldr": ("hdr", "ldr"), "ldr": ("ldr",), "off": ()}
 DEFAULT_CHOICE = "hdr,ldr"
@@ -59,42 +54,6 @@ def parse_choice(text: str) -> tuple:
     if key not in CHOICES:
         raise ValueError(f"--flip {text!r}: choose one of {', '.join(CHOICES)}")
     return CHOICES[key]
-
-
-def radius(ppd: float = PPD) -> int:
-    """FLIP's filter radius in pixels: the larger of its spatial and feature filters' (FLIP.h)."""
-    spatial = math.ceil(3.0 * math.sqrt(0.04 / (2.0 * math.pi**2)) * ppd)  # largest b of the CSF Gaussians
-    feature = math.ceil(3.0 * 0.5 * 0.082 * ppd)  # 3σ, σ = ½·gw·ppd
-    return max(spatial, feature)
-
-
-_GOMP = None
-
-
-def _gomp():
-    """The libgomp the flip_evaluator wheel bundles (False when not found)."""
-    global _GOMP
-    if _GOMP is None:
-        import flip_evaluator
-
-        libs = os.path.join(os.path.dirname(flip_evaluator.__file__), os.pardir, "flip_evaluator.libs")
-        found = sorted(glob.glob(os.path.join(libs, "libgomp*.so*")))
-        _GOMP = ctypes.CDLL(found[0]) if found else False
-    return _GOMP
-
-
-def set_threads(n: int) -> bool:
-    """Threads of FLIP's OpenMP loops in this thread (omp_set_num_threads of the libgomp the
-    flip_evaluator wheel bundles); False when that library is not found. Values do not change."""
-    if not _gomp():
-        return False
-    _GOMP.omp_set_num_threads(int(n))
-    return True
-
-
-def threads() -> int | None:
-    """FLIP's OpenMP threads in this thread (omp_get_max_threads), None when unknown."""
-    return int(_GOMP.omp_get_max_threads()) if _gomp() else None
 
 
 def _dilate(v: np.ndarray, r: int) -> np.ndarray:

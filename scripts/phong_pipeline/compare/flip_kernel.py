@@ -249,16 +249,16 @@ def self_check(k: Kernel) -> str:
     """'' when the kernel's maps are flip_evaluator's (within 1e-6), else what differs."""
     import flip_evaluator
 
-    from . import flip
+    from . import flip_setup
 
-    if k.radius != flip.radius():
-        return f"the kernel's filter radius {k.radius} is not flip.radius() {flip.radius()}"
+    if k.radius != flip_setup.radius():
+        return f"the kernel's filter radius {k.radius} is not flip_setup.radius() {flip_setup.radius()}"
     (lr, lt), (tr, tt), (hr, ht) = _self_check_pairs()
     params = {"startExposure": -2.5, "stopExposure": 1.5, "numExposures": 3}
     cases = [("LDR", lr, lt, False, {}), ("LDR (sRGB)", lr, lt, True, {}), ("LDR (tiny)", tr, tt, True, {}),
              ("HDR", hr, ht, False, params)]
-    prev = flip.threads()  # flip_evaluator single-threaded: its OpenMP start costs more than the check
-    flip.set_threads(1)
+    prev = flip_setup.threads()  # flip_evaluator single-threaded: its OpenMP start costs more than the check
+    flip_setup.set_threads(1)
     try:
         for name, a, b, srgb, p in cases:
             want, _mean, _p = flip_evaluator.evaluate(a, b, "HDR" if p else "LDR", inputsRGB=srgb,
@@ -270,7 +270,7 @@ def self_check(k: Kernel) -> str:
                 return f"self-check: the {name} map differs from flip_evaluator's by up to {float(np.nanmax(d)):.3g}"
     finally:
         if prev is not None:
-            flip.set_threads(prev)
+            flip_setup.set_threads(prev)
     return ""
 
 

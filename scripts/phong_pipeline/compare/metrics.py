@@ -215,6 +215,7 @@ def flip_pairs(ref: np.ndarray, tests: dict, passes=("hdr", "ldr"), threads: int
     OpenMP threads as in :func:`flip_pair`.
     """
     from . import flip as flip_eval
+    from . import flip_setup
 
     ref = np.ascontiguousarray(rgb(ref), dtype=np.float32)
     tests = {k: np.ascontiguousarray(rgb(t), dtype=np.float32) for k, t in tests.items()}
@@ -226,7 +227,7 @@ def flip_pairs(ref: np.ndarray, tests: dict, passes=("hdr", "ldr"), threads: int
     if not passes or not tests:
         return out
     if threads is not None:
-        flip_eval.set_threads(threads)
+        flip_setup.set_threads(threads)
     keys, imgs = list(tests), list(tests.values())
     rects = [flip_eval.regions(np.any(ref != t, axis=2), flip_eval.radius()) for t in imgs]
     workers = max(1, int(threads or 1))

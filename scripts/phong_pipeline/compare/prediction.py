@@ -25,7 +25,7 @@ def x_only(method) -> bool:
     """True when the program reads t and n only through x = n·log2(max(t, T_MIN)) (eq. (2))."""
     from phong_approx.core import models
 
-    prologue = {(o.out, o.op, o.args) for o in models._x_prologue()}
+    prologue = {(o.out, o.op, o.args) for o in models.x_prologue()}
     for o in method.ops:
         if (o.out, o.op, o.args) in prologue:
             continue

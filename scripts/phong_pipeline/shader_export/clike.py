@@ -2,7 +2,7 @@
 
 Each op becomes one local ``float v_<name> = <expr>;`` in the program's order (SSA, as in
 ``models``); ops whose value the output never reads are left out (they are pure). The ops with
-Cycles' *safe* semantics (``div``, ``log2``, ``sqrt``, ``acos``, ``pow``; see ``models._apply``)
+Cycles' *safe* semantics (``div``, ``log2``, ``sqrt``, ``acos``, ``pow``; see ``models.apply_op``)
 call small helper functions emitted once per file, so that each language returns numpy's value
 for every finite input, not only where the guards never decide. A guard that cannot decide is left
 out: ``log2`` of a ``max(·, c)`` with a constant c > 0 (every x prologue, eq. (2)) is the bare

@@ -48,12 +48,12 @@ def _op_bound(op: str, args: list, value) -> np.ndarray | None:
 
 
 def _values(m: models.Method, t, n, name: str | None = None, delta=0.0) -> dict:
-    """Every value of the program in float64 with the models' own op semantics (``models._apply``),
+    """Every value of the program in float64 with the models' own op semantics (``models.apply_op``),
     with ``delta`` (per point) added to the value of op ``name``."""
     env = {"t": t, "n": n}
     for o in m.ops:
         args = [env[a] if isinstance(a, str) else np.float64(a) for a in o.args]
-        v = np.asarray(models._apply(o.op, args, np.float64), dtype=np.float64)
+        v = np.asarray(models.apply_op(o.op, args, np.float64), dtype=np.float64)
         env[o.out] = v + delta if o.out == name else v
     return env
 

@@ -26,7 +26,7 @@ SHM_MIN_FREE = 2 << 30  # a container's small /dev/shm would fill up: the disk t
 
 
 @functools.lru_cache(maxsize=1)
-def _scratch_root() -> str | None:
+def scratch_root() -> str | None:
     try:
         st = os.statvfs(SHM)
         if os.access(SHM, os.W_OK) and st.f_bavail * st.f_frsize >= SHM_MIN_FREE:
@@ -40,7 +40,7 @@ def scratch(prefix: str) -> tempfile.TemporaryDirectory:
     """A task's private temporary folder, in memory (/dev/shm) where there is room: a task writes
     its input bytes there for the libraries that read files, and on a disk that I/O was a third of a
     comparison's CPU time (measured: 0.47 → 0.33 s per method and scene at 320 px)."""
-    return tempfile.TemporaryDirectory(prefix=prefix, dir=_scratch_root())
+    return tempfile.TemporaryDirectory(prefix=prefix, dir=scratch_root())
 
 
 def children_cpu() -> float:

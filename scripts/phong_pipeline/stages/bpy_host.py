@@ -147,9 +147,9 @@ def _group_library() -> str:
     the folders of hosts that died without removing theirs (a killed worker) are removed first."""
     import shutil
 
-    from . import _scratch_root
+    from . import scratch_root
 
-    root = _scratch_root() or tempfile.gettempdir()
+    root = scratch_root() or tempfile.gettempdir()
     for d in os.listdir(root):
         pid = d[len(GROUPS_PREFIX):]
         if d.startswith(GROUPS_PREFIX) and pid.isdigit() and not _alive(int(pid)):

@@ -1,0 +1,50 @@
+"""What a render of the open file sees: its mesh-like objects, the objects it includes, its lights.
+
+A leaf (bpy only, lazily): the gather (:mod:`.scene_data`), the automatic camera and light
+(:mod:`.auto_frame`) and the object ids (:mod:`.object_id`) all need it, and scene_data needs those two.
+"""
+
+from __future__ import annotations
+
+from ..core.untrusted import display_name
+
+MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+
+
+def render_visible_objects(view_layer) -> set:
+    """Names of the objects a render of ``view_layer`` includes: not ``hide_render`` and in at least
+    one collection reached through layer collections that are neither excluded nor ``hide_render``.
+
+    Files from Blender 2.7x keep their hidden scene layers as collections hidden for render; the
+    objects there (lights too) are not rendered, and their ``matrix_world`` is never evaluated.
+    """
+    out: set = set()
+
+    def walk(lc):
+        if lc.exclude or lc.collection.hide_render:
+            return
+        out.update(o.name for o in lc.collection.objects if not o.hide_render)
+        for child in lc.children:
+            walk(child)
+
+    walk(view_layer.layer_collection)
+    return out
+
+
+def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
+    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render
+    (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""
+    import bpy
+
+    vl = view_layer if view_layer is not None else bpy.context.view_layer
+    visible = render_visible_objects(vl)
+    out = []
+    for obj in scene.objects:
+        if obj.type != "LIGHT" or obj.name not in visible:
+            continue
+        if obj.data.type in ("POINT", "SUN"):
+            out.append(obj)
+        elif warnings is not None:
+            warnings.append(f"light {display_name(obj.name)} is a {obj.data.type} light: not supported, skipped "
+                            "(only POINT and SUN lights are compared)")
+    return out

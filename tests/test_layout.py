@@ -1,0 +1,46 @@
+"""The layout's rules (issue 17): few modules at the pipeline's top, none over 500 lines, no import
+cycles, no module using another's private names. Checked on the source with ast (layout_checks)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import layout_checks as L
+
+REPO = Path(__file__).resolve().parents[1]
+ROOTS = {"phong_approx": REPO / "addon", "phong_pipeline": REPO / "scripts" / "phong_pipeline"}
+# the node builder's private names the comparison material and the artist material still reach
+# into: item 4 of issue 17 (the light-type spec) makes the builder public (blender/nodekit.py)
+NODE_BUILDER = ("phong_approx.blender.nodes._", "phong_approx.blender.materials._drive_light")
+
+
+def _package(tmp: Path, files: dict) -> dict:
+    for name, text in files.items():
+        (tmp / "pkg" / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp / "pkg" / name).write_text(text)
+    return {"pkg": tmp / "pkg"}
+
+
+def test_at_most_8_modules_at_the_pipelines_top_and_none_over_500_lines():
+    top = sorted(p.name for p in ROOTS["phong_pipeline"].glob("*.py"))
+    assert len(top) <= 8, top
+    long = {str(p.relative_to(REPO)): n for root in ROOTS.values() for p in root.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 500}
+    assert not long, long
+
+
+def test_no_import_cycles(tmp_path):
+    assert L.cycles(L.import_graph(ROOTS)) == []
+    # positive control: a cycle through a function's import, and a package's own __init__ is no edge
+    roots = _package(tmp_path, {"__init__.py": "from . import a\n", "a.py": "from . import b\n",
+                                "b.py": "def f():\n    from . import c\n", "c.py": "from .a import x\n",
+                                "d.py": "from . import a\n"})
+    assert L.cycles(L.import_graph(roots)) == [["pkg.a", "pkg.b", "pkg.c"]]
+
+
+def test_no_module_uses_another_modules_private_names(tmp_path):
+    uses = [u for u in L.private_uses(ROOTS) if not any(f" {n}" in u for n in NODE_BUILDER)]
+    assert uses == []
+    roots = _package(tmp_path, {"__init__.py": "", "a.py": "_x = 1\ndef _f(): pass\n",
+                                "b.py": "from . import a\nfrom .a import _x\nprint(a._f, a.__name__, _x)\n"})
+    assert L.private_uses(roots) == ["pkg.b:2: pkg.a._x", "pkg.b:3: pkg.a._f"]
