@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from addon_helpers import ROOT, read_exr, rgb, run_scenario, value
 from phong_approx.blender import mapping
-from phong_approx.core import models, palette
+from phong_approx.core import contract, models, palette
 
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
@@ -29,7 +29,7 @@ EXPECTED_TYPES = {
     "NODE_PT_phong_approx_compare", "MATERIAL_PT_phong_approx", "VIEW3D_MT_phong_approx",
     "IMAGE_PT_phong_approx_error",
 }
-N_MIN = 2.0**-10  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
+N_MIN = contract.N_MIN  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
 
 
 @pytest.fixture(scope="session")

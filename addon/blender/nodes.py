@@ -49,10 +49,10 @@ import hashlib
 
 import bpy
 
-from ..core import models
+from ..core import contract, models
 
 GROUP_VERSION = 2
-N_MIN = 2.0**-10  # exact in float32
+N_MIN = contract.N_MIN  # exact in float32
 LIGHT_EPSILON = 1e-10  # POV-Ray's EPSILON in its "light behind the surface" test
 
 SPECULAR_PREFIX = "Phong Approx Specular: "

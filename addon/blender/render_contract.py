@@ -21,7 +21,8 @@ multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 s
 
 from __future__ import annotations
 
-MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+from .visible import MESH_TYPES
+
 AA_SAMPLES = 64
 
 

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-FAIL_THRESHOLD = 0.01  # fail_fraction: any channel off by more than this (issue 4)
+from .contract import FAIL_THRESHOLD  # fail_fraction: any channel off by more than this
+
 WARN_THRESHOLD = 1e-4  # n_warn
 
 

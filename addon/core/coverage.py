@@ -22,10 +22,11 @@ import hashlib
 
 import numpy as np
 
+from .contract import FAIL_THRESHOLD
+
 ID_SCALE = 65535.0  # export_pov.ID_SCALE
 COVERAGE_MAX = 0.005
 SHADING_MEAN_MAX = 1e-4
-FAIL_THRESHOLD = 0.01
 
 
 def decode_ids(img, scale: float = 1.0) -> np.ndarray:

@@ -52,15 +52,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
 from .untrusted import display_name, sdl_comment
 
-PASSES = ("beauty", "specular")
-ID_PASS = "id"  # object ids for the coverage comparison (phong_approx.core.coverage), not a shading pass
 ID_SCALE = 65535.0  # the id pass stores id/ID_SCALE: 16-bit PNG, exact integers back
 ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
 # images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
 MAX_SCALE = 1e30
-N_MIN = 2.0**-10  # the node groups' clamp of n (addon/blender/nodes.py N_MIN): same highlight for n <= 0
 
 
 class ExportError(Exception):

@@ -20,12 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import phong_approx
+from phong_approx.core.contract import ID_PASS, PASSES
 
 from ..stages.registry import get as stage
 from . import cache
 
-PASSES = ("beauty", "specular")
-ID_PASS = "id"  # export_pov.ID_PASS: which object each pixel shows, for the coverage comparison
 PIPELINE = Path(__file__).resolve().parents[1]  # scripts/phong_pipeline
 # the extension package: addon/ in a checkout, site-packages/phong_approx when installed from a wheel
 ADDON = Path(phong_approx.__file__).resolve().parent
@@ -142,20 +141,21 @@ def code_versions() -> dict:
     not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
-                core / "palette.py")
+                core / "palette.py", core / "contract.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, extract, bl / "scene_warnings.py", core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", core / "untrusted.py",
-                                         povray, extract, stages_init),
+                                         core / "contract.py", povray, extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
                                              *bpy_side),
         "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
                                       compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
+                                      core / "contract.py",
                                       *(PIPELINE / "compare" / f for f in ("flip_setup.py", "flip_kernel.py", "flipcore.c"))),
     }
 

@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 from phong_approx.core.compare_metrics import METRICS, NAMES, RANKED
+from phong_approx.core.contract import PASSES
 
 from ..compare import metrics
 from . import cache, report_pixels
 
-PASSES = ("beauty", "specular")
 # beside the metrics: the all-metrics table's other columns, and the scene view's (with headings)
 TABLE_EXTRA = ("predicted_mean_abs", "blender_s", "povray_s")
 SCENE_VIEW_EXTRA = {"predicted_mean_abs": "predicted mean abs", "blender_vs_exact_mean_abs": "Blender vs exact",

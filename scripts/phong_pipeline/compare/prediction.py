@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from phong_approx.core.contract import N_MIN  # the node groups' clamp of the exponent
 
 from .metrics import read_image, rgb
 
@@ -68,7 +69,6 @@ def predicted_specular(method, x: np.ndarray, spec_exact: np.ndarray, n: float |
     return (k * np.asarray(s, dtype=np.float64)[:, :, None]).astype(np.float32)
 
 
-N_MIN = 2.0**-10  # the node groups' clamp of the exponent (phong_approx.blender.nodes.N_MIN)
 
 
 def predicted_error(method, lights: dict, blender_specular: np.ndarray | None = None) -> dict:
