@@ -82,7 +82,7 @@ def test_solve_lp_equalities_and_single_linear_piece():
     for c in (-3.0, -5.5):
         err, coeffs = fit.solve_lp([0.0, c], degree=1)
         np.testing.assert_allclose(coeffs[0], [1.0, -1.0 / c], atol=1e-9)
-        xs = fit._cheb_grid(c, 0.0, fit.SEARCH_GRID)
+        xs = fit.cheb_grid(c, 0.0, fit.SEARCH_GRID)
         assert err == pytest.approx(np.max(np.abs(1 - xs / c - np.exp2(xs))), abs=1e-9)
     # quadratic pieces on fixed knots: constraints hold, slopes at the ends ≥ the margin
     b = [0.0, -1.5, -4.0, -8.0]

@@ -178,7 +178,7 @@ def test_self_check_rejects_a_wrong_kernel(monkeypatch, tmp_path):
     refused by the self-check, and callers fall back to flip_evaluator."""
     monkeypatch.setenv(flip_kernel.ENV_BUILD_DIR, str(tmp_path))
     wrong = ("FLIPCORE_QC=0.7001f",)
-    flip_kernel._LOADED.pop(wrong, None)
+    flip_kernel.forget(wrong)
     lib = tmp_path / f"flipcore-{flip_kernel.build_key(wrong)}.so"
     lib.write_bytes(b"not a library")  # a damaged file is built again (else: an OSError reason)
     assert not flip_kernel.available(wrong)
@@ -190,12 +190,12 @@ def test_self_check_rejects_a_wrong_kernel(monkeypatch, tmp_path):
 def test_why_not_a_compiler_or_a_compile_error(monkeypatch, tmp_path):
     monkeypatch.setenv(flip_kernel.ENV_BUILD_DIR, str(tmp_path))
     broken = ("FLIPCORE_QC=)",)
-    flip_kernel._LOADED.pop(broken, None)
+    flip_kernel.forget(broken)
     assert not flip_kernel.available(broken)
     assert "compiling flipcore.c failed" in flip_kernel.why_not(broken) and "error" in flip_kernel.why_not(broken)
     assert list(tmp_path.iterdir()) == []  # the temporary output is removed
     nocc = ("FLIPCORE_UNUSED=1",)
-    flip_kernel._LOADED.pop(nocc, None)
+    flip_kernel.forget(nocc)
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     assert not flip_kernel.available(nocc) and flip_kernel.why_not(nocc).startswith("no C compiler")
 

@@ -36,7 +36,7 @@ def test_host_folder_sweeps_dead_hosts_folders_only(tmp_path, monkeypatch):
     (tmp_path / f"{bpy_host.GROUPS_PREFIX}{dead.pid}").mkdir()
     (tmp_path / f"{bpy_host.GROUPS_PREFIX}{os.getppid()}").mkdir()  # a live process' folder
     (tmp_path / "pa-compare-x").mkdir()  # not a group folder
-    path = bpy_host._group_library()
+    path = bpy_host.group_library()
     assert path == str(tmp_path / f"{bpy_host.GROUPS_PREFIX}{os.getpid()}") and os.path.isdir(path)
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left == sorted([f"{bpy_host.GROUPS_PREFIX}{os.getppid()}", f"{bpy_host.GROUPS_PREFIX}{os.getpid()}",

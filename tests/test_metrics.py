@@ -101,7 +101,7 @@ def test_heatmap_gain():
     test = ref.copy()
     test[0, 0] = 0.001
     test[1, 1] = 0.5
-    lut = metrics._lut()  # the error palette
+    lut = metrics.colour_lut()  # the error palette
     h1 = metrics.heatmap(ref, test, 1)
     h1000 = metrics.heatmap(ref, test, 1000)
     assert (h1[0, 1] == lut[0]).all()  # no error: the colour map's first entry

@@ -51,4 +51,4 @@ def test_report_heatmaps_are_the_addons_ramp_as_displayed(tmp_path):
 
 
 def test_flip_maps_keep_flips_own_colour_map():
-    assert metrics.FLIP_PALETTE == "magma" and not np.array_equal(metrics._lut("magma"), palette.lut8())
+    assert metrics.FLIP_PALETTE == "magma" and not np.array_equal(metrics.colour_lut("magma"), palette.lut8())

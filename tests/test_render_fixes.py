@@ -17,7 +17,7 @@ _RUN: dict = {}
 
 def instances_run() -> dict:
     if "res" not in _RUN:
-        out = suite._tmpdir("pa-instances-")
+        out = suite.temp_folder("pa-instances-")
         suite.run_script(suite.HERE / "instances_suite.py", out)
         _RUN["res"] = json.loads((out / "results.json").read_text())
     return _RUN["res"]

@@ -388,7 +388,7 @@ def test_legend_states_the_gain(viewer, built):
     _set(viewer, 0, "g-sel", "flip", "change")
     assert viewer.js(ticks) == ["0", "0.25", "0.5", "0.75", "1 FLIP"]
     px = metrics.read_image(html.parent / viewer.js(bar))[0, :, :3]
-    assert np.array_equal(np.round(px * 255).astype(np.uint8), metrics._lut(metrics.FLIP_PALETTE))
+    assert np.array_equal(np.round(px * 255).astype(np.uint8), metrics.colour_lut(metrics.FLIP_PALETTE))
     _set(viewer, 0, "g-sel", "10", "change")
 
 

@@ -27,7 +27,7 @@ SCENES = ["spheres", "torus"]
 METHODS = ["exact", "paper-quadratic", "schlick"]
 
 
-def _env(tmp: Path, **inject) -> dict:
+def run_env(tmp: Path, **inject) -> dict:
     """The environment for a run; ``inject`` puts tests/run/inject.py in every Python it starts."""
     env = dict(os.environ)
     env.pop("PHONG_APPROX_POVRAY", None)
@@ -43,7 +43,7 @@ def _env(tmp: Path, **inject) -> dict:
 
 
 def run(args, env=None, timeout=600) -> subprocess.CompletedProcess:
-    return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=env or _env(Path("/")),
+    return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=env or run_env(Path("/")),
                           timeout=timeout, cwd=REPO)
 
 
@@ -140,7 +140,7 @@ def test_fully_cached_rerun_never_imports_bpy(shared):
     """The client of a run whose results are all cached does not load bpy (nor look for it)."""
     tmp = shared["tmp"] / "no-bpy"
     tmp.mkdir()
-    env = _env(tmp, no_bpy="1")
+    env = run_env(tmp, no_bpy="1")
     # positive control: in this environment a process that imports bpy fails
     p = subprocess.run([str(EXE.with_name("python")), "-c", "import bpy"], capture_output=True, text=True, env=env)
     assert p.returncode != 0 and "PHONG_APPROX_TEST_NO_BPY: bpy looked up" in p.stderr, p.stderr[-2000:]
@@ -154,7 +154,7 @@ def test_changed_method_rerenders_only_that_method(shared):
     tmp = shared["tmp"] / "perturbed"
     tmp.mkdir()
     out = tmp / "out"
-    p = run([*shared["args"], "--out", str(out)], env=_env(tmp, perturb="paper-quadratic"))
+    p = run([*shared["args"], "--out", str(out)], env=run_env(tmp, perturb="paper-quadratic"))
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     assert counts(out, "blender") == {"rendered": len(SCENES), "cached": len(SCENES) * (len(METHODS) - 1),
                                       "failed": 0}
@@ -202,7 +202,7 @@ def test_report_of_a_real_run_in_chromium(shared):
 def test_failing_job_keeps_the_others(tmp_path):
     out = tmp_path / "out"
     p = run(["--scenes", *SCENES, "--methods", "exact", "schlick", "--resolution", "40x30", "--quiet",
-             "--out", str(out)], env=_env(tmp_path, break_pov="torus"))
+             "--out", str(out)], env=run_env(tmp_path, break_pov="torus"))
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
     r = results(out)
     bad = [x for x in r["records"] if x["scene"] == "torus"]
@@ -231,7 +231,7 @@ def test_resume_after_kill(tmp_path):
     args = ["--scenes", *scenes, "--methods", *methods, "--resolution", RES, "--quiet", "--out", str(out),
             "--cache", str(cache), "--jobs", "1"]
     proc = subprocess.Popen([str(EXE), "run", *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=_env(tmp_path), cwd=REPO, start_new_session=True)
+                            env=run_env(tmp_path), cwd=REPO, start_new_session=True)
     try:
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline and proc.poll() is None and len(_manifests(cache)) < 2:
@@ -246,7 +246,7 @@ def test_resume_after_kill(tmp_path):
     assert 2 <= len(seen) < total
     assert not (out / "results.json").exists()
 
-    p = run(args, env=_env(tmp_path))
+    p = run(args, env=run_env(tmp_path))
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     c = counts(out, "blender")
     assert c["cached"] >= len(seen) and c["rendered"] == total - c["cached"] and c["failed"] == 0
@@ -257,7 +257,7 @@ def test_resume_after_kill(tmp_path):
 
 
 def test_usage_errors_exit_2(tmp_path):
-    env = _env(tmp_path)
+    env = run_env(tmp_path)
     p = run(["--scenes", "no-such-scene", "--out", str(tmp_path / "o")], env=env)
     assert p.returncode == 2 and "no-such-scene" in p.stderr
     p = run(["--scenes", "spheres", "--methods", "exact", "cos-wrong", "--out", str(tmp_path / "o")], env=env)

@@ -18,7 +18,7 @@ import pytest
 
 from tests.pipeline import suite
 from tests.run.records import differences, records
-from tests.test_run import EXE, REPO, _env, results, run
+from tests.test_run import EXE, REPO, results, run, run_env
 
 RES = "40x30"
 
@@ -42,7 +42,7 @@ def test_bad_members_cost_only_themselves(tmp_path, user_blend):
     shutil.copy(user_blend, crash)
     marker = tmp_path / "crashes.log"
     out = tmp_path / "out"
-    env = _env(tmp_path, crash="crashme")
+    env = run_env(tmp_path, crash="crashme")
     env["PHONG_APPROX_TEST_CRASH_LOG"] = str(marker)
     p = run(["--scenes", "spheres", "--blend", str(user_blend), str(trunc), str(crash), "--methods", "exact",
              "schlick", "--resolution", RES, "--quiet", "--out", str(out)], env=env)
@@ -118,7 +118,7 @@ def test_two_runs_at_once_on_one_folder(tmp_path):
     out = tmp_path / "out"
     args = ["--scenes", "spheres", "torus", "--methods", "exact", "paper-quadratic", "--resolution", RES,
             "--quiet", "--out", str(out), "--jobs", "1"]
-    env = _env(tmp_path)
+    env = run_env(tmp_path)
     procs = [subprocess.Popen([str(EXE), "run", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               env=env, cwd=REPO) for _ in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
@@ -136,7 +136,7 @@ def test_blender_binary_that_dies_costs_one_scene(tmp_path):
     log = tmp_path / "invocations.log"
     shim.write_text(f"#!/bin/sh\nexec {sys.executable} {REPO / 'tests' / 'pipeline' / 'bpy_as_blender.py'} \"$@\"\n")
     shim.chmod(shim.stat().st_mode | stat.S_IEXEC)
-    env = _env(tmp_path)
+    env = run_env(tmp_path)
     env.update(PA_BLENDER_LOG=str(log), PA_BLENDER_CRASH_ONCE=str(tmp_path / "crashed"))
     out = tmp_path / "out"
     p = run(["--scenes", "spheres", "torus", "--methods", "exact", "schlick", "--resolution", RES,

@@ -8,7 +8,7 @@ import subprocess
 import OpenImageIO as oiio
 import pytest
 
-from tests.test_run import EXE, REPO, _env, results, run
+from tests.test_run import EXE, REPO, results, run, run_env
 
 ARGS = ["--scenes", "spheres", "--methods", "exact", "schlick", "--quiet"]
 
@@ -77,7 +77,7 @@ def test_antialias_renders_differently(base):
 
 def test_baseline_that_fails_numerically(tmp_path):
     out = tmp_path / "out"
-    p = run([*ARGS, "--resolution", "40x30", "--out", str(out)], env=_env(tmp_path, dim_pov="spheres"))
+    p = run([*ARGS, "--resolution", "40x30", "--out", str(out)], env=run_env(tmp_path, dim_pov="spheres"))
     assert p.returncode == 1
     assert "BASELINE FAILED" in p.stderr
     r = results(out)
@@ -91,7 +91,7 @@ def test_bench_json(tmp_path):
     p = subprocess.run([str(EXE), "bench", "--scenes", "spheres", "--methods", "exact", "schlick",
                         "--resolution", "32x24", "--hires-resolution", "64x48", "--hires-scenes", "torus",
                         "--hires-methods", "exact", "--json"], capture_output=True, text=True, cwd=REPO,
-                       timeout=900, env=_env(tmp_path))
+                       timeout=900, env=run_env(tmp_path))
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     fig = json.loads(p.stdout)
     assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]

@@ -25,7 +25,7 @@ _RUN: dict = {}
 
 def hostile_run() -> tuple[Path, dict]:
     if "out" not in _RUN:
-        out = suite._tmpdir("pa-hostile-")
+        out = suite.temp_folder("pa-hostile-")
         suite.run_script(suite.HERE / "hostile_suite.py", out)
         import json
 

@@ -43,7 +43,7 @@ if crash:
 
     blender.render_job_bpy = render_job_bpy
     sys.path.insert(0, os.path.dirname(script))
-    blender._script_main(rest)
+    blender.script_main(rest)
     sys.stdout.flush()
     os._exit(0)
 runpy.run_path(script, run_name="__main__")

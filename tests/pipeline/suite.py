@@ -21,7 +21,7 @@ REPO = HERE.parents[1]
 _CACHE: dict = {}
 
 
-def _tmpdir(prefix: str) -> Path:
+def temp_folder(prefix: str) -> Path:
     d = Path(tempfile.mkdtemp(prefix=prefix))
     atexit.register(shutil.rmtree, d, True)
     return d
@@ -29,7 +29,7 @@ def _tmpdir(prefix: str) -> Path:
 
 def child_env() -> dict:
     env = dict(os.environ)
-    env.setdefault("BLENDER_USER_RESOURCES", str(_tmpdir("pa-blender-user-")))
+    env.setdefault("BLENDER_USER_RESOURCES", str(temp_folder("pa-blender-user-")))
     return env
 
 
@@ -45,7 +45,7 @@ def run_script(script, *args, timeout=300) -> subprocess.CompletedProcess:
 def baseline_results() -> tuple[Path, dict]:
     """(folder, results.json) of one run of baseline_suite.py (see its docstring)."""
     if "baseline" not in _CACHE:
-        out = _tmpdir("pa-baseline-")
+        out = temp_folder("pa-baseline-")
         run_script(HERE / "baseline_suite.py", out)
         _CACHE["baseline"] = (out, json.loads((out / "results.json").read_text()))
     return _CACHE["baseline"]

@@ -106,7 +106,7 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "exponents": s.exponents, "error": s.error, "warnings": s.warnings, "size": list(s.size)}
                    for s in scenes]
-    res = results.build(records, list(methods), scenes_json, run._method_info(methods),
+    res = results.build(records, list(methods), scenes_json, run.method_info(methods),
                         {"width": w, "height": h, "antialias": False, "jobs": 1, "scheduler": None,
                          "timeout_s": 60.0, "thresholds": {}},
                         provenance.record({"povray": "test", "blender": "test"}, None, {}, {}, {}, {}), {})

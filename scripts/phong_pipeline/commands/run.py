@@ -221,7 +221,7 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
     return paths
 
 
-def _method_info(methods) -> list[dict]:
+def method_info(methods) -> list[dict]:
     from phong_approx.core import models
 
     return [{"id": m, "title": models.get(m).title, "doc": models.get(m).doc, "ops": models.op_counts(m),
@@ -293,7 +293,7 @@ def main(args) -> int:
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,
                                  run.render_cpu_s, run.warmup_s)
-        return res_mod.build(records, list(cfg.methods), scenes_json, _method_info(cfg.methods), settings, prov,
+        return res_mod.build(records, list(cfg.methods), scenes_json, method_info(cfg.methods), settings, prov,
                              cfg.limits, cfg.gate_file)
 
     return _write_outputs(cfg, build, records, items, paths, t_start, timings)

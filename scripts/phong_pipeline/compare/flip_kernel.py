@@ -307,3 +307,8 @@ def why_not(defines=()) -> str:
 def available(defines=()) -> bool:
     """True when FLIP is computed by our kernel (not forced off, built, and the self-check passed)."""
     return not why_not(defines)
+
+
+def forget(defines=()) -> None:
+    """Forget what this process found for a build (``defines``): its next use loads or builds again."""
+    _LOADED.pop(tuple(defines), None)

@@ -91,7 +91,7 @@ def write_colour_map(path, values01: np.ndarray, cmap: str = ERROR_PALETTE) -> P
     from PIL import Image
 
     if cmap not in _LUTS:
-        _LUTS[cmap] = _lut(cmap)
+        _LUTS[cmap] = colour_lut(cmap)
     im = Image.fromarray(_lut_index(values01), mode="P")
     im.putpalette(_LUTS[cmap].tobytes())
     return _save_pil(path, im)
@@ -243,7 +243,7 @@ def flip_pairs(ref: np.ndarray, tests: dict, passes=("hdr", "ldr"), threads: int
 
 # --- heatmaps --------------------------------------------------------------------------------
 
-def _lut(name: str = ERROR_PALETTE) -> np.ndarray:
+def colour_lut(name: str = ERROR_PALETTE) -> np.ndarray:
     """256 sRGB entries: the error palette (``phong_approx.core.palette``, the add-on's too) or a
     matplotlib colour map by name (FLIP's maps: magma, as FLIP's own tool shows them)."""
     if name == ERROR_PALETTE:
@@ -267,7 +267,7 @@ def warm_up() -> None:
 
     for cmap in (ERROR_PALETTE, FLIP_PALETTE):
         if cmap not in _LUTS:
-            _LUTS[cmap] = _lut(cmap)
+            _LUTS[cmap] = colour_lut(cmap)
     flip_kernel.available()
     with tempfile.TemporaryDirectory(prefix="pa-warm-") as d:
         for name in ("w.exr", "w.png"):
@@ -279,7 +279,7 @@ def warm_up() -> None:
 def false_colour(values01: np.ndarray, cmap: str = ERROR_PALETTE) -> np.ndarray:
     """uint8 RGB of values in [0, 1] through a colour map (default: the error palette)."""
     if cmap not in _LUTS:
-        _LUTS[cmap] = _lut(cmap)
+        _LUTS[cmap] = colour_lut(cmap)
     return _LUTS[cmap][_lut_index(values01)]
 
 

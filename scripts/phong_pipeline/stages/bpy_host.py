@@ -134,7 +134,7 @@ def _op_render(jobs: list) -> dict:
     from ..workers import blender as render_blender
 
     if "groups" not in _CHILD:  # this host's compare groups, built once and appended in later files
-        _CHILD["groups"] = _group_library()
+        _CHILD["groups"] = group_library()
         comparison.use_group_library(_CHILD["groups"])
     return {"results": render_blender.render_batch(jobs)}
 
@@ -142,7 +142,7 @@ def _op_render(jobs: list) -> dict:
 GROUPS_PREFIX = "pa-groups-"
 
 
-def _group_library() -> str:
+def group_library() -> str:
     """A folder of this host's own for the compare groups it builds (``comparison.use_group_library``);
     the folders of hosts that died without removing theirs (a killed worker) are removed first."""
     import shutil

@@ -44,7 +44,7 @@ MAX_SEGMENTS = 8
 RESTARTS = 3               # Nelder–Mead runs, each from where the last stopped
 
 
-def _cheb_grid(lo: float, hi: float, m: int) -> np.ndarray:
+def cheb_grid(lo: float, hi: float, m: int) -> np.ndarray:
     """Chebyshev extrema on [lo, hi], endpoints included: where minimax errors concentrate."""
     u = np.cos(np.pi * np.arange(m) / (m - 1))
     return 0.5 * (hi + lo) + 0.5 * (hi - lo) * u
@@ -73,7 +73,7 @@ def solve_lp(bounds, degree: int = 2, m: int = SEARCH_GRID, margin: float = DERI
     a_ub, b_ub, a_eq, b_eq = [], [], [], []
     for i in range(k):
         hi, lo = bounds[i], bounds[i + 1]
-        xs = _cheb_grid(lo, hi, m)
+        xs = cheb_grid(lo, hi, m)
         p = np.zeros((m, nv))
         p[:, i * w:(i + 1) * w] = _powers(xs, degree)
         f = np.exp2(xs)

@@ -335,7 +335,7 @@ def _bootstrap_packages():
         spec.loader.exec_module(mod)
 
 
-def _script_main(argv) -> int:
+def script_main(argv) -> int:
     _bootstrap_packages()
     jobs = json.loads(Path(argv[0]).read_text())
     from phong_approx.blender import comparison
@@ -362,6 +362,6 @@ def _script_main(argv) -> int:
 
 if __name__ == "__main__":
     args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
-    code = _script_main(args)
+    code = script_main(args)
     sys.stdout.flush()
     os._exit(code)  # Blender would otherwise go on parsing its own command line
