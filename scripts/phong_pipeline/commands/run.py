@@ -1,10 +1,12 @@
 """`phong-approx run`: scenes → extract → POV-Ray / Blender → compare → results → report.
 
-The client (this process) validates the options (:mod:`.config`), plans every result with its cache
-key (:mod:`.plan`), runs the missing ones as pure tasks on Dask (:mod:`.executor`, stage tasks in
-:mod:`.stages`), and alone writes the cache and ``--out``: results.json, results.csv, renders/,
-heatmaps/ and the report. It never imports bpy. An unchanged re-run finds every result cached and
-starts no cluster.
+The client (this process) validates the options (:mod:`..client.config`), plans every result with
+its cache key (:mod:`..client.plan`), runs the missing ones as pure tasks on Dask
+(:mod:`..client.executor`; the stages are :mod:`..stages.registry`'s, their tasks in :mod:`..stages`),
+stores each result as its stage's ``ingest`` says (:meth:`Run.ingest_files` and the others), and
+alone writes the cache and ``--out``: results.json, results.csv, renders/, heatmaps/ and the report.
+It never imports bpy (tests/test_run.py checks it). An unchanged re-run finds every result cached
+and starts no cluster.
 
 Exit status: 0 all good; 1 a threshold exceeded, the baseline failed, a scene or job failed (the
 others are complete), or the disk filled up (every finished result stays cached: free space and
