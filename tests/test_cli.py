@@ -96,7 +96,7 @@ def test_an_unknown_name_in_a_list_is_named(tmp_path):
 
 
 def test_cost_bench_export_take_commas():
-    assert [m.id for m in cost._methods(parse(cost, ["--methods", "schlick,refit-3"]).methods)] == [
+    assert [m.id for m in cost.chosen_methods(parse(cost, ["--methods", "schlick,refit-3"]).methods)] == [
         "exact", "schlick", "refit-3"]
     b = parse(bench, ["--scenes", "spheres,torus", "--methods", "exact,lyon", "--hires-scenes", "torus,spheres",
                       "--hires-methods", "exact,schlick"])

@@ -60,7 +60,7 @@ def add_arguments(p):
                    help="Cycles repeats, least CPU time taken (default 3)")
 
 
-def _methods(ids) -> list[models.Method]:
+def chosen_methods(ids) -> list[models.Method]:
     if "all" in ids:
         ids = list(models.METHODS)
     bad = [m for m in ids if m not in models.METHODS]
@@ -149,7 +149,7 @@ def measure_gpu_isa(args) -> dict:
 
 
 def measure(args) -> dict:
-    methods = _methods(args.methods)
+    methods = chosen_methods(args.methods)
     errors = common.max_errors(methods)
     renderer, g, harness = glsl_times(methods, args.evaluations, args.repeats)
     _, g_plain, _ = glsl_times(methods, args.evaluations, args.repeats, safe=False)
