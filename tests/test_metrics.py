@@ -235,6 +235,11 @@ def test_metric_registry_is_what_records_ranking_summary_and_report_use():
     header = next(line for line in out.getvalue().splitlines() if " method " in line)
     assert all(x.label in header for x in cm.RANKED)
     assert report.TABLE_EXTRA and not set(report.TABLE_EXTRA) & set(cm.NAMES)
+    # the CI gates (--fail-*, --thresholds keys) are the registry's gated metrics, each "lower is better"
+    from phong_pipeline.client import gates
+
+    assert list(gates.METRICS) == [m.name for m in cm.METRICS if m.gate]
+    assert all(cm.BY_NAME[k].better == "lower" and g.label == cm.BY_NAME[k].label for k, g in gates.METRICS.items())
     # direction: the worst of a "higher is better" metric is its smallest value
     psnr = cm.BY_NAME["psnr"]
     assert psnr.better == "higher" and results.worst_of([{"psnr": 30.0}, {"psnr": 20.0}], psnr) == 20.0

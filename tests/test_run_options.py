@@ -38,7 +38,7 @@ def test_fail_max_and_fail_flip(base):
     assert p.returncode == 1 and "max abs" in p.stderr and "--fail-max" in p.stderr
     assert sch["max_abs"] <= worst_max
     p = run([*common, "--out", str(base["tmp"] / "f1"), "--fail-flip", f"{beauty['flip_mean'] * 0.99:.9g}"])
-    assert p.returncode == 1 and "mean FLIP" in p.stderr and "schlick on spheres (beauty)" in p.stderr
+    assert p.returncode == 1 and "HDR-FLIP mean" in p.stderr and "schlick on spheres (beauty)" in p.stderr
     over = results(base["tmp"] / "f1")["thresholds_exceeded"]
     assert over and all("(beauty)" in o for o in over)  # FLIP is a beauty-pass figure only
     p = run([*common, "--out", str(base["tmp"] / "f2"), "--fail-flip", f"{beauty['flip_mean'] * 1.01:.9g}"])

@@ -78,22 +78,24 @@ class Metric:
     fn: Callable | None = None  # Diff -> float | None (pixel metrics)
     rank: tuple | None = None  # the ranking's column: (pass, "mean" | "max" over the scenes), or None
     extension: bool = False  # shown by the extension's Compare with POV-Ray
+    gate: str | None = None  # its CI gate, ``--fail-<gate>`` and a --thresholds key (a "lower" metric)
 
 
 METRICS = (
     Metric("mean_abs", "mean abs", "Mean |error|", "lower", "g", fn=lambda x: float(x.d.mean()),
-           rank=("specular", "mean"), extension=True),
+           rank=("specular", "mean"), extension=True, gate="mean"),
     Metric("rmse", "RMSE", "RMS error", "lower", "g", fn=lambda x: math.sqrt(x.mse)),
     Metric("max_abs", "max abs", "Max |error|", "lower", "g", fn=lambda x: float(x.d.max(initial=0.0)),
-           rank=("specular", "max"), extension=True),
+           rank=("specular", "max"), extension=True, gate="max"),
     Metric("p99_abs", "p99 abs", "99th pct |error|", "lower", "g",
-           fn=lambda x: float(np.percentile(x.per_pixel, 99.0)), rank=("specular", "mean"), extension=True),
+           fn=lambda x: float(np.percentile(x.per_pixel, 99.0)), rank=("specular", "mean"), extension=True,
+           gate="p99"),
     Metric("psnr", "PSNR dB", "PSNR (dB)", "higher", "g", fn=_psnr),
     Metric("fail_fraction", "fail fraction", "Pixels > 0.01", "lower", "percent",
            fn=lambda x: float(np.count_nonzero(x.per_pixel > x.failthresh)) / x.per_pixel.size,
            rank=("beauty", "mean"), extension=True),
     Metric("flip_mean", "HDR-FLIP mean", "FLIP (mean)", "lower", "g", flip=True, rank=("beauty", "mean"),
-           extension=True),
+           extension=True, gate="flip"),
     Metric("flip_median", "HDR-FLIP w. median", "HDR-FLIP (weighted median)", "lower", "g", flip=True),
     Metric("flip_ldr_mean", "LDR-FLIP mean", "LDR-FLIP (mean)", "lower", "g", flip=True),
     Metric("flip_ldr_median", "LDR-FLIP w. median", "LDR-FLIP (weighted median)", "lower", "g", flip=True),

@@ -25,6 +25,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from phong_approx.core import compare_metrics
+
 from ..cli import UsageError
 
 
@@ -35,13 +37,9 @@ class Metric:
     passes: tuple[str, ...] | None = None  # None: every pass
 
 
-# record key → its gate; a metric registry (addon/core) can feed this table
-METRICS = {
-    "mean_abs": Metric("mean", "mean abs"),
-    "max_abs": Metric("max", "max abs"),
-    "p99_abs": Metric("p99", "p99 abs"),
-    "flip_mean": Metric("flip", "mean FLIP", ("beauty",)),
-}
+# record key → its gate: the metrics of core.compare_metrics.METRICS that have one (FLIP's: the beauty pass)
+METRICS = {m.name: Metric(m.gate, m.label, ("beauty",) if m.flip else None)
+           for m in compare_metrics.METRICS if m.gate}
 BASELINE_METHOD = "exact"
 
 
