@@ -18,8 +18,8 @@ from . import about
 COMMANDS = {
     "eval": "phong_pipeline.commands.eval",
     "models": "phong_pipeline.commands.models",
-    "fit": "phong_pipeline.study.fit",
-    "scenes": "phong_pipeline.workers.scenes",
+    "fit": "phong_pipeline.commands.fit",
+    "scenes": "phong_pipeline.commands.scenes",
     "run": "phong_pipeline.commands.run",
     "bench": "phong_pipeline.bench.pipeline",
     "export": "phong_pipeline.commands.export",

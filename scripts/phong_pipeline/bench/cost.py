@@ -142,7 +142,7 @@ def gpu(methods, rows: list[dict], repeats: int, timing: bool = True) -> dict:
 
 
 def measure_gpu_isa(args) -> dict:
-    methods = _methods(args.methods)
+    methods = chosen_methods(args.methods)
     errors = common.max_errors(methods)
     rows = [{"id": m.id, "title": m.title, "max_abs_error": errors[m.id]} for m in methods]
     return {**gpu(methods, rows, args.repeats, timing=False), "methods": rows}

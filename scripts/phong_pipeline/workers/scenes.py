@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-import json
 import math
 from collections import OrderedDict
 from collections.abc import Callable
@@ -357,18 +356,3 @@ def ensure_scene_blend(name: str, cache_dir) -> Path:
 
 
 # --- the command -----------------------------------------------------------------------------
-
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--json", action="store_true", help="print a JSON list instead of text lines")
-
-
-def main(args) -> int:
-    if args.json:
-        print(json.dumps([{"name": s.name, "description": s.description} for s in SCENES.values()], indent=1))
-    else:
-        width = max(len(n) for n in SCENES)
-        for s in SCENES.values():
-            print(f"{s.name:<{width}}  {s.description}")
-    return 0
