@@ -34,8 +34,8 @@ def test_predicted_error_is_the_sum_over_lights(method):
     assert "2 lights" in got["predicted_basis"]
     if method == "exact":
         assert got["predicted_max_abs"] < 1e-6
-    else:
-        assert got["predicted_mean_abs"] > 1e-4
+    else:  # every approximation is visibly off (cubic-pow4, the most accurate, by ~8e-5; exact ~1e-8)
+        assert got["predicted_mean_abs"] > 1e-5
     # the Blender pass it predicts: Σ K·S
     spec = sum(k[i] * models.evaluate(method, t[i], n)[..., None] for i in range(2))
     assert prediction.predicted_error(method, a, spec)["predicted_vs_blender_max_abs"] < 1e-6
