@@ -88,12 +88,27 @@ def test_baseline_that_fails_numerically(tmp_path):
 
 
 def test_bench_json(tmp_path):
+    keep = tmp_path / "bench"
     p = subprocess.run([str(EXE), "bench", "--scenes", "spheres", "--methods", "exact", "schlick",
                         "--resolution", "32x24", "--hires-resolution", "64x48", "--hires-scenes", "torus",
-                        "--hires-methods", "exact", "--json"], capture_output=True, text=True, cwd=REPO,
-                       timeout=900, env=run_env(tmp_path))
+                        "--hires-methods", "exact", "--peer", "--out", str(keep), "--json"], capture_output=True,
+                       text=True, cwd=REPO, timeout=900, env=run_env(tmp_path))
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     fig = json.loads(p.stdout)
+    # the naive peer: one fresh bpy render per (scene, method) and one idiff each, timed beside the run
+    peer = fig["peer"]
+    assert peer["renders"] == peer["idiffs"] == 2 and peer["jobs"] == fig["jobs"]
+    assert peer["vs_pipeline"] == pytest.approx(peer["wall_s"] / fig["total_wall_s"])
+    for m in ("exact", "schlick"):  # it rendered what the pipeline renders for that method, bit for bit
+        mine = oiio.ImageBuf(str(keep / "peer" / f"spheres-{m}.exr")).get_pixels(oiio.FLOAT)
+        run_s = oiio.ImageBuf(str(keep / "all" / "renders" / "spheres" / m / "beauty.exr")).get_pixels(oiio.FLOAT)
+        assert mine.shape == run_s.shape and (mine == run_s).all(), m
+    assert not (oiio.ImageBuf(str(keep / "peer" / "spheres-exact.exr")).get_pixels(oiio.FLOAT) ==
+                oiio.ImageBuf(str(keep / "peer" / "spheres-schlick.exr")).get_pixels(oiio.FLOAT)).all()
+    # the POV-Ray stage's busy time (its jobs overlap) against its CPU time
+    assert 0 < fig["povray_busy_s"] and fig["povray_cpu_s"] > 0
+    assert fig["povray_busy_vs_cpu"] == pytest.approx(fig["povray_busy_s"] / fig["povray_cpu_s"])
+    assert 0 < fig["povray_thread_s"] and fig["povray_thread_vs_cpu"] == pytest.approx(fig["povray_thread_s"] / fig["povray_cpu_s"])
     assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]
     assert fig["povray_jobs"] == 3 and fig["blender_jobs"] == 2  # beauty, specular and the id pass
     assert fig["rerun_rendered"] == 0

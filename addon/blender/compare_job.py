@@ -58,12 +58,7 @@ def run(job: dict) -> dict:
     scene, warnings, _mats = render_contract.open_and_prepare(job["blend"], job["method"], True, aspect)
     exr = out / "blender.exr"
     render_contract.apply_render_settings(scene, w, h, output=exr)
-    ims = scene.render.image_settings
-    if hasattr(ims, "media_type"):  # Blender 5.0: the media type before the format
-        ims.media_type = "IMAGE"
-    ims.file_format = "OPEN_EXR"
-    ims.color_mode = "RGB"
-    ims.color_depth = "32"
+    render_contract.rgb_exr_output(scene, exr)
     with scene_data.blender_quiet() as q:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():

@@ -158,6 +158,19 @@ def _same_lights(mat, lights) -> list | None:
     return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
 
 
+def rgb_exr_output(scene, path) -> None:
+    """Write the render to ``path`` as one plain RGB float32 EXR (no layers: what a viewer or
+    ``idiff`` reads), instead of the contract's multilayer file."""
+    ims = scene.render.image_settings
+    if hasattr(ims, "media_type"):  # Blender 5.0: the media type before the format
+        ims.media_type = "IMAGE"
+    ims.file_format = "OPEN_EXR"
+    ims.color_mode = "RGB"
+    ims.color_depth = "32"
+    scene.render.use_file_extension = False
+    scene.render.filepath = str(path)
+
+
 def prepare_scene(method_id: str, warnings: list) -> list:
     """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
     from . import materials, scene_data

@@ -210,7 +210,9 @@ def texture_sdl(m: dict, pass_name: str) -> str:
 # --- meshes ----------------------------------------------------------------------------------
 
 def _rows(fmt: str, arr, per_line: int = 4) -> str:
-    items = [fmt.format(*r) for r in arr]
+    # Python numbers: str.format on numpy scalars is twice as slow and gives the same text (the
+    # mesh data is most of an export's time)
+    items = [fmt.format(*r) for r in np.asarray(arr).tolist()]
     lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
     return ",\n    ".join(lines)
 

@@ -2,8 +2,17 @@
 
 Shared by the comparison pipeline (``phong_pipeline.workers.povray``) and the extension's Compare
 with POV-Ray. :func:`render` ``(job_dir_or_ini, timeout_s=120, pass_name="beauty", exe=None)`` →
-``dict(ok, image, seconds, message, log, confined)``; :class:`PovrayJob` is the same run started in
-the background (``poll()`` / ``kill()`` / ``result()``), for a caller that must stay responsive.
+``dict(ok, image, seconds, cpu_s, message, log, confined)``; :class:`PovrayJob` is the same run started in
+the background (``poll()`` / ``kill()`` / ``result()``), for a caller that must stay responsive or
+that runs several jobs at once.
+
+Most of a small job's wall time is POV-Ray 3.7 waiting, not working: its front end and back end
+hand messages to each other through queues polled every 50 ms, so even a 64×64 sphere takes
+~0.6 s of which ~0.01 s is CPU (measured: ``strace -f`` shows a dozen 50 ms timed waits that
+expire, in every run, confined or not). That idle cannot be removed from outside, so callers
+overlap jobs instead (the pipeline's POV-Ray stage runs many at once). ``cpu_s`` is the process'
+own CPU time (``wait4``): a confined job's POV-Ray runs in a PID namespace of its own whose CPU
+never reaches us, and there it is only bubblewrap's.
 
 The job runs ``povray <pass>.ini`` in the job folder with ``HOME`` set to that folder, so POV-Ray reads
 the folder's ``.povray/3.7/povray.conf`` (file I/O confined to the folder, shell-outs forbidden); all
@@ -30,6 +39,7 @@ import json
 import ntpath
 import os
 import re
+import select
 import shutil
 import signal
 import subprocess
@@ -197,8 +207,8 @@ class PovrayJob:
         exe = exe or find_povray()
         self.job, self.ini = job_paths(job_dir_or_ini, pass_name)
         self.timeout_s = float(timeout_s)
-        self.res = {"ok": False, "image": None, "seconds": 0.0, "message": "", "log": self.ini.with_suffix(".log"),
-                    "confined": False}
+        self.res = {"ok": False, "image": None, "seconds": 0.0, "cpu_s": 0.0, "message": "",
+                    "log": self.ini.with_suffix(".log"), "confined": False}
         self.scene = _scene_name(self.job, self.ini)
         self.proc = None
         self.done = False
@@ -211,19 +221,46 @@ class PovrayJob:
         env = dict(os.environ, HOME=str(self.job))
         env.pop("POVINI", None)
         sandbox = sandbox_prefix(self.job, exe)
-        self.res["confined"] = bool(sandbox)
+        cmd = self.command(sandbox, exe)
+        self.res["confined"] = bool(sandbox) and cmd[:len(sandbox)] == sandbox
         self._log = open(self.res["log"], "w+b")
         self.t0 = time.perf_counter()
         # its own process group: a kill must reach bubblewrap's inner process and POV-Ray too (killed
         # early, the outer bwrap alone left the inner one blocked, orphaned, for good)
-        self.proc = subprocess.Popen([*sandbox, *povray_command(exe, self.ini.name)], cwd=self.job, env=env,
-                                     stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     **group_kwargs())
+        self.proc = subprocess.Popen(cmd, cwd=self.job, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, **group_kwargs())
+        self._pidfd = None
+        if LINUX:  # a descriptor that becomes readable when the process ends: wait for that, not in steps
+            try:
+                self._pidfd = os.pidfd_open(self.proc.pid)
+            except (AttributeError, OSError):  # Python built without it, or a kernel before 5.3
+                pass
+
+    def command(self, sandbox: list, exe: str) -> list:
+        """The command line: the sandbox's prefix (:func:`sandbox_prefix`), POV-Ray and its job."""
+        return [*sandbox, *povray_command(exe, self.ini.name)]
 
     def _finish(self, message: str, ok: bool = False) -> dict:
         self.res.update(ok=ok, message=message, image=self.image if ok else None)
         self.done = True
+        if getattr(self, "_pidfd", None) is not None:
+            os.close(self._pidfd)
+            self._pidfd = None
         return self.res
+
+    def _reap(self) -> int | None:
+        """The exit status once the process has ended, else None; on POSIX reaped with ``wait4``, for
+        its CPU time (``cpu_s`` stays 0 elsewhere)."""
+        if POSIX and self.proc.returncode is None:
+            try:
+                pid, status, usage = os.wait4(self.proc.pid, os.WNOHANG)
+            except ChildProcessError:  # already reaped
+                return self.proc.poll()
+            if pid == 0:
+                return None
+            self.proc.returncode = os.waitstatus_to_exitcode(status)
+            self.res["cpu_s"] = usage.ru_utime + usage.ru_stime
+        return self.proc.poll()
 
     def _output(self) -> str:
         self._log.flush()
@@ -247,7 +284,7 @@ class PovrayJob:
     def poll(self) -> dict | None:
         if self.done:
             return self.res
-        rc = self.proc.poll()
+        rc = self._reap()
         self.res["seconds"] = time.perf_counter() - self.t0
         if rc is None:
             if self.res["seconds"] <= self.timeout_s:
@@ -266,10 +303,11 @@ class PovrayJob:
     def result(self, interval: float = 0.01) -> dict:
         """Wait for the end (or the time limit) and return the result dict."""
         while (res := self.poll()) is None:
-            try:
-                self.proc.wait(timeout=max(interval, min(0.5, self.timeout_s - self.res["seconds"])))
-            except subprocess.TimeoutExpired:
-                pass
+            wait = max(interval, min(0.5, self.timeout_s - self.res["seconds"]))
+            if self._pidfd is not None:
+                select.select([self._pidfd], [], [], wait)
+            else:
+                time.sleep(interval)
         return res
 
 

@@ -13,7 +13,11 @@ time against the render tasks' wall time at the high resolution (and against the
 time: Cycles' own, POV-Ray's as its log counts it); the Dask
 scheduler's own cost per task (no-op tasks through an embedded cluster like run's); and the bytes
 each kind of task sends back to the client. Tasks run ``--jobs`` at a time, so the renderers'
-summed time can exceed the wall time they take: the overhead figure includes that gain.
+summed time can exceed the wall time they take: the overhead figure includes that gain. The
+POV-Ray stage's busy time (during which at least one POV-Ray ran: its jobs overlap) is weighed
+against its CPU time. ``--peer``: right after the first run, the naive peer of :mod:`.peer`
+on the same scenes, methods and size, ``--jobs`` at a time, and its time as a ratio to the first
+run's.
 """
 
 from __future__ import annotations
@@ -44,6 +48,8 @@ def add_arguments(p):
                    help="its scenes (default: spheres torus)")
     p.add_argument("--hires-methods", action=CommaList, default=["exact", "schlick"], metavar="ID",
                    help="its methods (default: exact schlick)")
+    p.add_argument("--peer", action="store_true",
+                   help="also time the naive peer (a fresh bpy process per scene and method, idiff) beside the first run")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -95,6 +101,27 @@ def _fresh_run(base: list, root: Path, name: str, scenes, methods, resolution, j
     return t, json.loads((out / "results.json").read_text()), p.returncode
 
 
+def _peer(root: Path, r1: dict) -> dict:
+    """The naive peer (:mod:`.peer`) on the first run's scenes and methods, its size and --jobs."""
+    from . import peer as bench_peer
+
+    sizes = {s["name"]: s["size"] for s in r1["scenes"]}
+    jobs = r1["settings"]["jobs"]
+    t0 = time.perf_counter()
+    done = {"renders": 0, "idiffs": 0}
+    # one size per call: the scenes' frames differ in height (their aspect)
+    for size in sorted({tuple(v) for v in sizes.values()}):
+        names = [n for n in sizes if tuple(sizes[n]) == size]
+        try:
+            got = bench_peer.run_peer(root / "all", names, [m["id"] for m in r1["methods"]], size[0], size[1], jobs,
+                                      root / "peer")
+        except bench_peer.PeerError as e:
+            raise UsageError(f"the peer: {e}") from None
+        done["renders"] += got["renders"]
+        done["idiffs"] += got["idiffs"]
+    return {"wall_s": time.perf_counter() - t0, "jobs": jobs, **done}
+
+
 def _ratio(a, b):
     return a / b if a is not None and b else None
 
@@ -112,6 +139,7 @@ def main(args) -> int:
         # side by side, each on a fresh cache: every method, the same again (unchanged re-run), exact
         # alone, and the hi-res pair that weighs the comparisons against the renders
         t1, r1, e1 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs)
+        peer = _peer(root, r1) if args.peer else None
         t2, r2, e2 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs)
         te, re_, _ = _fresh_run(base, root, "exact", args.scenes, ["exact"], args.resolution, args.jobs)
         th, rh, _ = _fresh_run(base, root, "hires", args.hires_scenes, args.hires_methods, args.hires_resolution,
@@ -155,7 +183,15 @@ def main(args) -> int:
         "dask_per_task_s": over["per_task_s"], "dask_round_trip_s": over["round_trip_s"],
         "transfer_bytes": prov.get("transfer_bytes"), "hires_transfer_bytes": rh["provenance"].get("transfer_bytes"),
         "first_exit": e1, "rerun_exit": e2, "baseline_ok": r1["baseline_ok"],
+        # the POV-Ray stage against its CPU time: the time its tasks held workers' threads (the
+        # stage's cost to the run), and the time during which at least one POV-Ray ran
+        "povray_thread_s": (prov.get("povray_stage") or {}).get("thread_s"),
+        "povray_busy_s": (prov.get("povray_stage") or {}).get("busy_s"), "povray_cpu_s": cpu.get("povray"),
     }
+    fig["povray_thread_vs_cpu"] = _ratio(fig["povray_thread_s"], fig["povray_cpu_s"])
+    fig["povray_busy_vs_cpu"] = _ratio(fig["povray_busy_s"], fig["povray_cpu_s"])
+    if peer is not None:
+        fig["peer"] = {**peer, "vs_pipeline": _ratio(peer["wall_s"], t1)}
     # the issue's measure: a comparison's time (one thread: its CPU time is its time) against the
     # renders' (their tasks' wall time, as a user waits for them); and CPU against CPU beside it
     fig["hires"]["compare_vs_render"] = _ratio(fig["hires"]["compare_cpu_s"], fig["hires"]["render_s"])
@@ -168,7 +204,15 @@ def main(args) -> int:
     print(f"total wall time, first run     {t1:8.2f} s   (exit {e1}, baseline "
           f"{'ok' if fig['baseline_ok'] else 'FAILED'})")
     print(f"pure render time, POV-Ray      {pov:8.2f} s   (sum of job times)")
+    if fig["povray_thread_s"] is not None:
+        print(f"  POV-Ray stage, threads held  {fig['povray_thread_s']:8.2f} s = {fig['povray_thread_vs_cpu'] or 0:.2f} × "
+              f"its CPU time ({fig['povray_cpu_s'] or 0:.2f} s, as its logs count it; target ≤ 1.5 ×); some POV-Ray "
+              f"ran during {fig['povray_busy_s'] or 0:.2f} s = {fig['povray_busy_vs_cpu'] or 0:.2f} ×")
     print(f"pure render time, Blender      {bl:8.2f} s   (sum of task times: one render per scene for all methods, and its EXR split)")
+    if peer is not None:
+        print(f"naive peer                     {peer['wall_s']:8.2f} s = {fig['peer']['vs_pipeline'] or 0:.2f} × the first "
+              f"run (target ≥ 3 ×): {peer['renders']} fresh bpy renders, {peer['jobs']} at a time, "
+              f"{peer['idiffs']} idiffs")
     if fig["overhead_ratio"] is not None:
         print(f"pipeline overhead              {t1 - pure:8.2f} s = {100 * fig['overhead_ratio']:.1f} % of pure "
               f"render time (target ≤ 15 %)")

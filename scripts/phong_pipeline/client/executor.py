@@ -65,6 +65,12 @@ class Executor:
         else:
             from distributed import LocalCluster
 
+            # every task straight to a worker, which runs its ready tasks by priority (the stages' ``priority``):
+            # with Dask's default queuing, the scene builds (tasks without inputs) waited at the
+            # scheduler behind whole comparisons already on the workers, and the last scene's
+            # chain started at the end (measured: its build 12 s before a 94 s run's end)
+            dask.config.set({"distributed.scheduler.worker-saturation": "inf"})
+
             self.cluster = LocalCluster(n_workers=self.cfg.jobs, threads_per_worker=1, processes=True,
                                         dashboard_address=":0",  # any free port: never a clash
                                         silence_logs=logging.INFO if self.cfg.verbose else logging.CRITICAL)
@@ -159,7 +165,8 @@ class Executor:
                 continue
             args = [resolve(a) for a in spec.args]
             fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
-                                     f"{self.token}", workers=workers, allow_other_workers=False, pure=False)
+                                     f"{self.token}", workers=workers, allow_other_workers=False, pure=False,
+                                     priority=stage(spec.stage).priority)
             for k in spec.nodes:
                 running[k] = fut
             futs[fut] = spec

@@ -56,9 +56,13 @@ def machine() -> dict:
 
 
 def record(versions_: dict, cluster: dict | None, timings: dict, counts: dict, render_s: dict,
-           transfer: dict, render_cpu_s: dict | None = None, compare_warmup_s: float = 0.0) -> dict:
+           transfer: dict, render_cpu_s: dict | None = None, compare_warmup_s: float = 0.0,
+           povray_stage: dict | None = None) -> dict:
+    """``povray_stage``: ``busy_s``, the time during which at least one POV-Ray ran (its jobs
+    overlap), and ``thread_s``, how long its tasks held workers' threads."""
     return {"phong_approx": about.source(), "versions": versions_, "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
             "cwd": os.getcwd(), "machine": machine(), "started": time.strftime("%Y-%m-%d %H:%M:%S"),
             "cluster": cluster, "stage_s": timings, "counts": counts, "render_s": render_s,
-            "render_cpu_s": render_cpu_s or {}, "compare_warmup_s": compare_warmup_s,
+            "render_cpu_s": render_cpu_s or {}, "povray_stage": povray_stage or {},
+            "compare_warmup_s": compare_warmup_s,
             "transfer_bytes": transfer}

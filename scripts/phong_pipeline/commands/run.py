@@ -53,6 +53,8 @@ class Run:
         self.render_s = {"povray": 0.0, "blender": 0.0}  # wall time of each renderer's tasks
         self.render_cpu_s = {"povray": 0.0, "blender": 0.0}  # their CPU time, every thread
         self.warmup_s = 0.0  # comparison workers' one-off start (compare_scene_task's warmup_s)
+        self.spans: list = []  # (start, end) of each POV-Ray process: the stage's busy time
+        self.povray_thread_s = 0.0  # how long POV-Ray tasks held their workers' threads
         self.transfer: dict = {}
         self.inputs = {k: [a.key for a in plan_mod.refs_in(spec.args)] for spec in plan.tasks for k in spec.nodes}
 
@@ -87,7 +89,11 @@ class Run:
         self._put(n, result["files"], {**meta, "warnings": result.get("warnings", [])})
 
     def ingest_povray(self, spec, n, result, meta):
-        meta.update({k: result.get(k) for k in ("scale", "pov", "ini", "size", "confined")}, **{"pass": n.pass_name})
+        if result.get("span"):  # the stage's busy time, and the time its tasks held threads
+            self.spans.append(tuple(result["span"]))
+        self.povray_thread_s += float(result.get("thread_s") or 0)
+        meta.update({k: result.get(k) for k in ("scale", "pov", "ini", "size", "confined", "cpu_s", "span",
+                                                 "thread_s")}, **{"pass": n.pass_name})
         self._put(n, result["files"], meta)
 
     def ingest_render(self, spec, n, result, meta):
@@ -128,6 +134,19 @@ class Run:
                                      for i in self.inputs.get(k, []) if i in self.plan.nodes):
                 c["failed"] += 1
         return out
+
+
+def busy_time(spans) -> float:
+    """Seconds during which at least one of the ``(start, end)`` intervals was running (their union)."""
+    total, end = 0.0, None
+    for a, b in sorted(spans):
+        if end is None or a > end:
+            total += b - a
+            end = b
+        elif b > end:
+            total += b - end
+            end = b
+    return total
 
 
 def _nbytes(o) -> int:
@@ -233,7 +252,14 @@ def method_info(methods) -> list[dict]:
 def _check_povray():
     import os
 
+    from ..stages import TaskFailed
+    from ..stages import povray as povray_stage
     from ..workers import povray
+
+    try:  # the embedded cluster's workers read it from this environment
+        povray_stage.in_flight()
+    except TaskFailed as e:
+        raise UsageError(str(e).replace(" on worker this process", "")) from None
 
     try:
         exe = povray.povray_exe()
@@ -294,7 +320,8 @@ def main(args) -> int:
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,
-                                 run.render_cpu_s, run.warmup_s)
+                                 run.render_cpu_s, run.warmup_s,
+                                 {"busy_s": busy_time(run.spans), "thread_s": run.povray_thread_s})
         return res_mod.build(records, list(cfg.methods), scenes_json, method_info(cfg.methods), settings, prov,
                              cfg.limits, cfg.gate_file)
 

@@ -4,29 +4,82 @@ Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.wo
 to the job folder by bubblewrap where available) share one temporary job folder on the worker; the
 result carries every file of the job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
+
+POV-Ray mostly waits (:mod:`phong_approx.core.povray_run`: ~0.6 s of a 320 px pass is its own
+message polling, ~0.1 s CPU), so a task does not hold its worker's thread while it waits: once
+POV-Ray runs, the task *secedes* from the worker's thread pool (``distributed.secede``) and the
+worker takes its next task, another pass or a Blender render, at once. Up to :func:`in_flight`
+POV-Ray processes run at a time per worker process (a task beyond that waits in its thread, as
+before). The images are those of one job at a time, bit for bit (tested).
 """
 
 from __future__ import annotations
 
+import functools
+import os
+import threading
 import time
 from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, children_cpu, require, scratch, worker_name
+from . import TaskFailed, require, scratch, worker_name
 from .extract import frame_size, load_data, scene_meta
+
+# POV-Ray processes at once per worker process: 12 start all of the default suite's 24 passes at
+# once on 2 workers (each ~85 % idle at 320 px; 16 passes took 16.2 s one at a time, 5.3 s four at
+# a time, 3.2 s eight, 2.5 s sixteen, measured here); larger jobs are CPU-bound and share the
+# cores, and the bound keeps the memory of many big scenes' POV-Rays in check.
+IN_FLIGHT = 12
+IN_FLIGHT_ENV = "PHONG_APPROX_POVRAY_IN_FLIGHT"
+
+
+def in_flight() -> int:
+    """POV-Ray processes at once per worker: $PHONG_APPROX_POVRAY_IN_FLIGHT (an integer ≥ 1), else 12."""
+    v = os.environ.get(IN_FLIGHT_ENV, "").strip()
+    if not v:
+        return IN_FLIGHT
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise TaskFailed(f"{IN_FLIGHT_ENV}={v!r} on worker {worker_name()}: expected an integer ≥ 1")
+    return n
+
+
+@functools.cache
+def _slots(n: int) -> threading.BoundedSemaphore:
+    return threading.BoundedSemaphore(n)
+
+
+def _secede() -> bool:
+    """Leave the Dask worker's thread pool (True), or False outside a worker's task (a direct call)."""
+    try:
+        from distributed import get_worker, secede
+
+        get_worker()
+        secede()
+        return True
+    except (ImportError, ValueError):
+        return False
 
 
 def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
                 timeout_s: float) -> dict:
-    """``{"files", "seconds", "cpu_s", "scale", "pov", "ini", "confined", "size"}`` of one pass of one scene
-    (``seconds``: POV-Ray's wall time; ``cpu_s``: its CPU time, every thread)."""
+    """``{"files", "seconds", "cpu_s", "span", "thread_s", "scale", "pov", "ini", "confined", "size"}`` of one
+    pass of one scene (``seconds``: POV-Ray's wall time; ``cpu_s``: its CPU time, every thread; ``span``:
+    when it started and ended, epoch seconds; ``thread_s``: how long the task held its worker's thread:
+    all of it but POV-Ray's run, once it seceded)."""
     from phong_approx.core import export_pov
+
+    t_enter = time.perf_counter()
 
     from ..compare import metrics
     from ..workers import povray
 
     require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
+    slots = _slots(in_flight())
     w, h = frame_size(scene_meta(data), width, height)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
@@ -34,9 +87,18 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
             res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)
         except Exception as e:
             raise TaskFailed(f"export of {display_name(scene)} ({pass_name}) failed: {type(e).__name__}: {e}") from None
-        cpu0 = children_cpu()
-        r = povray.render(str(res["ini"]), timeout_s, pass_name=pass_name)
-        cpu = max(children_cpu() - cpu0, _logged_cpu(r.get("log")))
+        with slots:
+            start = time.time()
+            pov = povray.start(str(res["ini"]), timeout_s, pass_name=pass_name)
+            # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
+            # took this one's (a comparison), and would hold back this result and those waiting for
+            # it; what remains (reading one image, writing two) is small next to a render
+            seceded = _secede()
+            t_left = time.perf_counter()
+            r = pov.result()
+            span = [start, time.time()]
+            t_back = time.perf_counter()
+        cpu = max(r.get("cpu_s") or 0.0, _logged_cpu(r.get("log")))
         if not r.get("ok"):
             msg = (r.get("message") or "no message").replace(str(job), "<job>")
             raise TaskFailed(f"POV-Ray failed on {display_name(scene)} ({pass_name}): {msg}")
@@ -49,7 +111,9 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
         metrics.write_exr(job / f"{pass_name}.exr", img)
         metrics.write_preview(job / "preview.png", img)
         files = {p.name: p.read_bytes() for p in sorted(job.iterdir()) if p.is_file()}
-        return {"files": files, "seconds": r.get("seconds"), "cpu_s": cpu, "convert_s": time.perf_counter() - t0,
+        held = time.perf_counter() - t_enter - ((t_back - t_left) if seceded else 0.0)
+        return {"files": files, "seconds": r.get("seconds"), "cpu_s": cpu, "span": span, "thread_s": held,
+                "convert_s": time.perf_counter() - t0,
                 "scale": res.get("scale", 1.0), "pov": Path(res["pov"]).name, "ini": Path(res["ini"]).name,
                 "confined": r.get("confined", False), "size": [w, h], "worker": worker_name()}
 

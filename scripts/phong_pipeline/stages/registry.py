@@ -20,17 +20,22 @@ class Stage:
     task: str | None  # "module:function" under phong_pipeline.stages; None: another stage's task makes it
     ingest: str  # how the client stores a finished task's result: Run.ingest_<ingest>
     counted_as: str  # its name in the provenance's counts (rendered / cached / failed)
+    # its tasks' Dask priority (higher first, plan order within): what feeds the most work first,
+    # builds and extractions (every other task needs them), POV-Ray (its tasks leave their thread
+    # once POV-Ray runs: started together, their waits overlap each other and the Blender renders
+    # that follow), then Blender, and the comparisons last
+    priority: int = 0
 
 
 STAGES = {s.name: s for s in (
-    Stage("scene", "scenes", "bpy", "scenes", ("scene",), "scenes:build_task", "files", "scenes"),
-    Stage("extract", "extract", "bpy", "scene_data", ("scene_data",), "extract:extract_task", "extract", "extract"),
+    Stage("scene", "scenes", "bpy", "scenes", ("scene",), "scenes:build_task", "files", "scenes", 4),
+    Stage("extract", "extract", "bpy", "scene_data", ("scene_data",), "extract:extract_task", "extract", "extract", 3),
     Stage("povray", "POV-Ray", "povray", "povray", ("export_pov", "render_povray"), "povray:povray_task",
-          "povray", "povray"),
+          "povray", "povray", 2),
     # ONE Cycles render gives the methods' images and the scene's shared AOVs (per-light x, n, ids)
-    Stage("blender", "Blender", "bpy", "blender", ("render_blender",), "blender:render_task", "render", "blender"),
-    Stage("aovs", "Blender", "bpy", "blender_aovs", ("render_blender",), None, "render", "aovs"),
-    Stage("compare", "compare", None, "compare", ("compare",), "compare:compare_scene_task", "items", "compare"),
+    Stage("blender", "Blender", "bpy", "blender", ("render_blender",), "blender:render_task", "render", "blender", 1),
+    Stage("aovs", "Blender", "bpy", "blender_aovs", ("render_blender",), None, "render", "aovs", 1),
+    Stage("compare", "compare", None, "compare", ("compare",), "compare:compare_scene_task", "items", "compare", 0),
 )}
 
 

@@ -1,7 +1,7 @@
 """The POV-Ray stage: run a job written by :mod:`phong_approx.core.export_pov`, read its image.
 
 * :func:`render` ``(job_dir_or_ini, timeout_s=120, pass_name="beauty")`` → ``dict(ok, image, seconds,
-  message, log)``: :mod:`phong_approx.core.povray_run` (shared with the extension) with
+  cpu_s, message, log)`` (:func:`start`: the same in the background): :mod:`phong_approx.core.povray_run` (shared with the extension) with
   :func:`povray_exe`. It runs ``povray <pass>.ini`` in the job folder (a subprocess with a time limit) with
   ``HOME`` set to that folder, so POV-Ray reads the folder's ``.povray/3.7/povray.conf`` (file I/O
   confined to the folder, shell-outs forbidden), and captures all its messages in ``<pass>.log``.
@@ -71,7 +71,12 @@ def povray_version() -> str:
 
 def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> dict:
     """Run one POV-Ray job (:func:`phong_approx.core.povray_run.render` with :func:`povray_exe`)."""
-    return povray_run.render(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe())
+    return start(job_dir_or_ini, timeout_s, pass_name).result()
+
+
+def start(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> povray_run.PovrayJob:
+    """The same job started in the background (:class:`phong_approx.core.povray_run.PovrayJob`)."""
+    return povray_run.PovrayJob(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe())
 
 
 def load_image(path) -> np.ndarray:
