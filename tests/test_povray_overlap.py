@@ -165,9 +165,9 @@ def test_faster_mesh_rows_write_the_same_sdl(tmp_path, monkeypatch):
     for k in ("normal_indices", "material", "smooth"):
         obj[k] = np.concatenate([np.asarray(obj[k])] * n)
     written = {}
-    for how, rows in (("new", export_pov._rows), ("old", _rows_numpy_scalars),
+    for how, rows in (("new", export_pov.rows_sdl), ("old", _rows_numpy_scalars),
                       ("control", lambda f, a, k=4: _rows_numpy_scalars(f.replace(".9g", ".8g"), a, k))):
-        monkeypatch.setattr(export_pov, "_rows", rows)
+        monkeypatch.setattr(export_pov, "rows_sdl", rows)
         for p in ("beauty", "id"):
             written[how, p] = export_pov.write_pov(data, tmp_path / how / p, p, 16, 16)["pov"].read_bytes()
     for p in ("beauty", "id"):

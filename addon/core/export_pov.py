@@ -209,7 +209,8 @@ def texture_sdl(m: dict, pass_name: str) -> str:
 
 # --- meshes ----------------------------------------------------------------------------------
 
-def _rows(fmt: str, arr, per_line: int = 4) -> str:
+def rows_sdl(fmt: str, arr, per_line: int = 4) -> str:
+    """``per_line`` rows of ``arr`` per line, each through ``fmt`` (a mesh2 block's vectors or indices)."""
     # Python numbers: str.format on numpy scalars is twice as slow and gives the same text (the
     # mesh data is most of an export's time)
     items = [fmt.format(*r) for r in np.asarray(arr).tolist()]
@@ -270,8 +271,8 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
     if pass_name == ID_PASS:  # one flat colour per object: no texture_list
         return (
             f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
-            f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-            f"  face_indices {{ {len(faces)},\n    {_rows('<{}, {}, {}>', faces)}\n  }}\n"
+            f"  vertex_vectors {{ {len(verts)},\n    {rows_sdl('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
+            f"  face_indices {{ {len(faces)},\n    {rows_sdl('<{}, {}, {}>', faces)}\n  }}\n"
             f"  {id_texture_sdl(obj.get('object_id', 0))}\n  no_shadow\n}}\n"
         )
     normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
@@ -282,11 +283,11 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
     fi = np.column_stack([faces, [local[int(g)] for g in mats]])
     return (
         f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
-        f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-        f"  normal_vectors {{ {len(norms)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
+        f"  vertex_vectors {{ {len(verts)},\n    {rows_sdl('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
+        f"  normal_vectors {{ {len(norms)},\n    {rows_sdl('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
         f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
-        f"  face_indices {{ {len(fi)},\n    {_rows('<{}, {}, {}>, {}', fi)}\n  }}\n"
-        f"  normal_indices {{ {len(nidx)},\n    {_rows('<{}, {}, {}>', nidx)}\n  }}\n"
+        f"  face_indices {{ {len(fi)},\n    {rows_sdl('<{}, {}, {}>, {}', fi)}\n  }}\n"
+        f"  normal_indices {{ {len(nidx)},\n    {rows_sdl('<{}, {}, {}>', nidx)}\n  }}\n"
         f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
         f"  no_shadow\n}}\n"
     )
