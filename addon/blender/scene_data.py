@@ -43,12 +43,15 @@ import numpy as np
 
 # the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
 from ..core.scene_desc import (  # noqa: F401
-    ARRAY_KEYS,
     FORMAT_VERSION,
+    SCHEMA_VERSION,
+    SceneBuilder,
     SceneDataError,
+    bake,
     clip_warnings,
     frame_size,
     load,
+    objects,
     save,
 )
 from ..core.untrusted import display_name
@@ -216,20 +219,19 @@ def cycles_uses_vertex_normals(mesh) -> bool:
     return True
 
 
-def mesh_arrays(mesh, matrix) -> dict:
-    """World-space triangles of an evaluated mesh with the normals Blender shades with.
+def mesh_arrays(mesh) -> dict:
+    """Triangles of an evaluated mesh in its own space, with the normals Blender shades with.
 
-    Returns vertices (V,3), normals (N,3), faces (T,3) and normal_indices (T,3) into them, and
-    material_index (T,) (slot index) — all numpy.
+    Returns vertices (V,3), normals (N,3, unit), faces (T,3) and normal_indices (T,3) into them,
+    material_index (T,) (slot index) and smooth (T,) — all numpy. World space is
+    :func:`phong_approx.core.scene_desc.bake` (normals through the inverse transpose).
     """
     mesh.calc_loop_triangles()
     nt = len(mesh.loop_triangles)
     nv = len(mesh.vertices)
-    m = np.asarray(matrix, dtype=np.float64)
     co = np.empty(nv * 3, dtype=np.float32)
     mesh.vertices.foreach_get("co", co)
-    co = co.reshape(-1, 3).astype(np.float64)
-    verts = co @ m[:3, :3].T + m[:3, 3]
+    verts = co.reshape(-1, 3).astype(np.float64)
     tri_v = np.empty(nt * 3, dtype=np.int32)
     tri_l = np.empty(nt * 3, dtype=np.int32)
     smooth = np.empty(nt, dtype=bool)
@@ -251,10 +253,7 @@ def mesh_arrays(mesh, matrix) -> dict:
     else:
         mesh.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3).astype(np.float64)
-    # normals transform with the inverse transpose (right for negative scale too)
-    nmat = np.linalg.inv(m[:3, :3]).T
-    cn_w = cn @ nmat.T
-    cn_w /= np.maximum(np.linalg.norm(cn_w, axis=1, keepdims=True), 1e-300)
+    cn /= np.maximum(np.linalg.norm(cn, axis=1, keepdims=True), 1e-300)
 
     p0, p1, p2 = verts[tri_v[:, 0]], verts[tri_v[:, 1]], verts[tri_v[:, 2]]
     ng = np.cross(p1 - p0, p2 - p0)
@@ -263,11 +262,11 @@ def mesh_arrays(mesh, matrix) -> dict:
     ng = ng / np.maximum(area2[:, None], 1e-300)
     # orient each flat normal like the corner normals of its face (sign is irrelevant to both
     # renderers, which flip towards the viewer, but keep it tidy)
-    flip = np.sum(ng * cn_w[tri_l[:, 0]], axis=1) < 0
+    flip = np.sum(ng * cn[tri_l[:, 0]], axis=1) < 0
     ng[flip] *= -1
 
     # one normal per corner: corner normal when smooth, the triangle's own normal when flat
-    corner_n = np.where(smooth[:, None, None], cn_w[tri_l], ng[:, None, :])
+    corner_n = np.where(smooth[:, None, None], cn[tri_l], ng[:, None, :])
     corner_n = corner_n[keep]
     faces = tri_v[keep]
     normals, inv = np.unique(corner_n.reshape(-1, 3), axis=0, return_inverse=True)
@@ -287,8 +286,8 @@ def _collect(depsgraph, scene, source: str) -> dict:
     if scene.camera is None:
         raise SceneDataError(f"{source}: scene {display_name(scene.name)} has no camera")
     cam_eval = scene.camera.evaluated_get(depsgraph)
-    data = {
-        "version": FORMAT_VERSION, "source": source, "scene": scene.name,
+    meta = {
+        "source": source, "scene": scene.name,
         "render": {
             "resolution_x": int(scene.render.resolution_x), "resolution_y": int(scene.render.resolution_y),
             "resolution_percentage": int(scene.render.resolution_percentage),
@@ -296,7 +295,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
             "pixel_aspect_y": float(scene.render.pixel_aspect_y),
         },
         "camera": camera_record(cam_eval, scene),
-        "lights": [], "materials": [], "objects": [], "warnings": warnings,
+        "lights": [], "materials": [], "warnings": warnings,
     }
     mat_index: dict[str, int] = {}
 
@@ -305,13 +304,12 @@ def _collect(depsgraph, scene, source: str) -> dict:
         if key not in mat_index:
             params, src = params_for_material(mat)
             warnings.extend(scene_warnings.material_warnings(mat, src))
-            mat_index[key] = len(data["materials"])
-            data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
+            mat_index[key] = len(meta["materials"])
+            meta["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        rec = light_record(obj.evaluated_get(depsgraph))
-        data["lights"].append(rec)
+        meta["lights"].append(light_record(obj.evaluated_get(depsgraph)))
     ids = object_id.object_ids()
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
@@ -320,6 +318,12 @@ def _collect(depsgraph, scene, source: str) -> dict:
         if inst.is_instance and inst.parent is not None and inst.object.type == "MESH" \
                 and inst.parent.type in CURVE_TYPES:
             realized.setdefault(inst.parent.original.name, set()).add(len(inst.object.data.polygons))
+    # instances stay instances: each distinct evaluated mesh is read once (keyed by its datablock),
+    # each instance is (mesh, matrix, source object, material binding)
+    b = SceneBuilder()
+    local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
+    binding_of: dict = {}
+    inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type not in MESH_TYPES:
@@ -330,38 +334,47 @@ def _collect(depsgraph, scene, source: str) -> dict:
             continue
         if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
             continue
-        matrix = np.array(inst.matrix_world, dtype=np.float64)
-        mesh = obj.to_mesh()
-        try:
-            if mesh is None or len(mesh.polygons) == 0:
-                continue
-            if obj.type in CURVE_TYPES and not inst.is_instance \
-                    and len(mesh.polygons) in realized.get(obj.original.name, ()):
-                continue
-            arr = mesh_arrays(mesh, matrix)
-            slots = [s.material for s in obj.material_slots]
-            if slots:
-                idx = np.clip(arr["material_index"], 0, len(slots) - 1)
-                lut = np.array([material_slot_index(m) for m in slots], dtype=np.int32)
-                arr["material"] = lut[idx]
-            else:
-                arr["material"] = np.full(len(arr["faces"]), material_slot_index(None), dtype=np.int32)
-        finally:
-            obj.to_mesh_clear()
-        if len(arr["faces"]) == 0:
+        data_ptr = obj.data.as_pointer() if obj.data is not None else 0
+        curve_self = obj.type in CURVE_TYPES and not inst.is_instance
+        key = ("mesh", data_ptr) if obj.type == "MESH" and data_ptr else ("object", obj.as_pointer(), data_ptr)
+        if key not in local or curve_self:
+            mesh = obj.to_mesh()
+            try:
+                drop = mesh is None or len(mesh.polygons) == 0 or \
+                    (curve_self and len(mesh.polygons) in realized.get(obj.original.name, ()))
+                local[key] = None if drop else mesh_arrays(mesh)
+            finally:
+                obj.to_mesh_clear()
+        if local[key] is None or len(local[key]["faces"]) == 0:
             continue
-        name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
-        data["objects"].append({
-            "name": name, "object_id": ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX),
-            "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
-            "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
-            "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
-        })
-    if not data["objects"]:
+        bkey = (obj.as_pointer(), obj.original.as_pointer(), data_ptr)
+        if bkey not in binding_of:
+            slots = [s.material for s in obj.material_slots] or [None]
+            binding_of[bkey] = b.binding(material_slot_index(m) for m in slots)
+        inst_key.append(key)
+        inst_matrix.append(np.array(inst.matrix_world, dtype=np.float64))
+        inst_source.append(b.source(obj.name, ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX)))
+        inst_binding.append(binding_of[bkey])
+    users: dict = {}
+    for k in inst_key:
+        users[k] = users.get(k, 0) + 1
+    mesh_index: dict = {}
+    matrices = np.asarray(inst_matrix, dtype=np.float64).reshape(-1, 4, 4)
+    for i, k in enumerate(inst_key):
+        if k in mesh_index:
+            continue
+        arr = local[k]
+        if users[k] == 1:  # a single-user mesh in world space, as Cycles applies its transform
+            arr, matrices[i] = bake(arr, matrices[i]), np.eye(4)
+        mesh_index[k] = b.add_mesh(f"{len(mesh_index)}", arr["vertices"], arr["normals"], arr["faces"],
+                                   arr["normal_indices"], arr["material_index"], arr["smooth"])
+    b.add_instances([mesh_index[k] for k in inst_key], matrices, inst_source, inst_binding)
+    data = b.document(meta)
+    if not len(data["instance_mesh"]):
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
-    data["same_geometry"] = coverage.same_geometry(data["objects"])
+    data["same_geometry"] = coverage.same_geometry(data)
     return data
 
 

@@ -126,19 +126,27 @@ def baseline_parts(ref, test, ref_ids, test_ids, same: dict | None = None,
     return {"shading": sh, "coverage": cv, "ok": sh["ok"] and cv["ok"]}
 
 
-def same_geometry(objects) -> dict:
+def same_geometry(doc: dict) -> dict:
     """{object id: smallest id with identical world-space triangles} for ids that are duplicates.
 
     Duplicated objects lying on top of each other are common in user files; which one a ray hits
-    is arbitrary in each renderer, so the coverage comparison counts them as one object.
+    is arbitrary in each renderer, so the coverage comparison counts them as one object. Two
+    instances coincide when their meshes hold the same triangles and their matrices are equal
+    (a mesh used once is stored in world space, under an identity matrix: scene_desc's doc).
     """
+    from .scene_desc import mesh
+
+    mesh_hash = []
+    for m in range(len(doc["meshes"])):
+        g = mesh(doc, m)
+        mesh_hash.append(hashlib.sha256(np.round(np.asarray(g["vertices"], np.float64), 6).tobytes()
+                                        + np.asarray(g["faces"], np.int64).tobytes()).digest())
+    mats = np.round(np.asarray(doc["instance_matrix"], np.float64), 6)
+    ids = [int(doc["sources"][s]["object_id"]) for s in np.asarray(doc["instance_source"]).tolist()]
     first: dict = {}
     out: dict = {}
-    for o in objects:
-        h = hashlib.sha256(np.round(np.asarray(o["vertices"], np.float64), 6).tobytes()
-                           + np.asarray(o["faces"], np.int64).tobytes()).hexdigest()
-        oid = int(o["object_id"])
-        keep = first.setdefault(h, oid)
-        if keep != oid:
-            out[str(oid)] = min(keep, out.get(str(oid), keep))
+    for i, k in enumerate(np.asarray(doc["instance_mesh"]).tolist()):
+        keep = first.setdefault(mesh_hash[k] + mats[i].tobytes(), ids[i])
+        if keep != ids[i]:
+            out[str(ids[i])] = min(keep, out.get(str(ids[i]), keep))
     return out

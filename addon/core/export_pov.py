@@ -19,9 +19,12 @@ Conventions (see also ``povray/README.md``):
   The fitted dimension spans F, the other F·(ratio), and the shift offsets the view plane by
   (shift_x·F, shift_y·F): an off-axis direction (perspective) or a moved location (orthographic,
   which also starts its rays at clip_start, as Blender does).
-* Geometry: one ``mesh2`` per object with vertex_vectors / normal_vectors / face_indices /
-  normal_indices (POV-Ray interpolates mesh normals barycentrically, Mesh::Smooth_Mesh_Normal, like
-  Cycles), a texture_list with one texture per material, ``no_shadow``. POV-Ray turns a triangle
+* Geometry: instances stay instances (:mod:`phong_approx.core.scene_desc`): one ``#declare`` of a
+  ``mesh2`` per mesh (per mesh and material binding in the shading passes) with vertex_vectors /
+  normal_vectors / face_indices / normal_indices (POV-Ray interpolates mesh normals
+  barycentrically, Mesh::Smooth_Mesh_Normal, like Cycles), a texture_list with one texture per
+  material, ``no_shadow``; one ``object { PA_M… matrix <…> }`` per instance (none for a mesh stored
+  in world space). POV-Ray shares a declared mesh2's data between its objects, as Cycles does. POV-Ray turns a triangle
   with three equal normals into a flat one (its geometric normal): where those normals are not the
   geometric normal (custom normals) :func:`keep_smooth_normals` spreads them by 2e-5 rad.
 * Shading, eq. (1) as POV-Ray computes it: finish with every value explicit — ambient a, emission 0,
@@ -52,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import scene_desc
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
 from .untrusted import display_name, sdl_comment
 
@@ -256,38 +260,96 @@ def keep_smooth_normals(verts, faces, normals, nidx):
     return np.concatenate([normals, extra]), nidx
 
 
-def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
-    """One object as mesh2 (world space; per-face texture from the texture_list)."""
-    faces = np.asarray(obj["faces"])
-    vco = np.asarray(obj["vertices"], dtype=np.float64)
-    mats = np.asarray(obj["material"])
-    nidx = np.asarray(obj["normal_indices"])
+def mesh_sdl(g: dict, materials, scene_data: dict, pass_name: str) -> str:
+    """One mesh as mesh2 in its own space (``g``: :func:`phong_approx.core.scene_desc.mesh`'s
+    arrays); ``materials`` its faces' global material indices (their texture_list). The id pass
+    has no textures: its instances carry their own."""
+    faces = np.asarray(g["faces"])
+    vco = np.asarray(g["vertices"], dtype=np.float64)
+    mats = np.asarray(materials)
+    nidx = np.asarray(g["normal_indices"])
     keep = _nonzero_area(vco, faces)
     faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
     verts = b2p(vco)
-    if pass_name == ID_PASS:  # one flat colour per object: no texture_list
+    if pass_name == ID_PASS:
         return (
-            f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
+            f"mesh2 {{\n"
             f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
             f"  face_indices {{ {len(faces)},\n    {_rows('<{}, {}, {}>', faces)}\n  }}\n"
-            f"  {id_texture_sdl(obj.get('object_id', 0))}\n  no_shadow\n}}\n"
+            f"  no_shadow\n}}"
         )
-    normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
+    normals, nidx = keep_smooth_normals(vco, faces, g["normals"], nidx)
     norms = b2p(normals)
     used = sorted(set(int(i) for i in np.unique(mats)))
-    local = {g: k for k, g in enumerate(used)}
-    tex = ",\n    ".join(texture_sdl(scene_data["materials"][g], pass_name) for g in used)
-    fi = np.column_stack([faces, [local[int(g)] for g in mats]])
+    local = {gi: k for k, gi in enumerate(used)}
+    tex = ",\n    ".join(texture_sdl(scene_data["materials"][gi], pass_name) for gi in used)
+    fi = np.column_stack([faces, [local[int(gi)] for gi in mats]])
     return (
-        f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
+        f"mesh2 {{\n"
         f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
         f"  normal_vectors {{ {len(norms)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
         f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
         f"  face_indices {{ {len(fi)},\n    {_rows('<{}, {}, {}>, {}', fi)}\n  }}\n"
         f"  normal_indices {{ {len(nidx)},\n    {_rows('<{}, {}, {}>', nidx)}\n  }}\n"
         f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
-        f"  no_shadow\n}}\n"
+        f"  no_shadow\n}}"
     )
+
+
+def matrix_sdl(m34) -> str:
+    """POV-Ray's ``matrix`` for a Blender object-to-world (3, 4) matrix, axes swapped (b2p on both
+    sides). POV-Ray's rows are the images of its x, y, z axes, then the translation."""
+    m = np.asarray(m34, dtype=np.float64)
+    a = m[[0, 2, 1]][:, [0, 2, 1, 3]]  # P·M·P on the 3×3 part, P·t on the translation
+    vals = [*a[:, 0], *a[:, 1], *a[:, 2], *a[:, 3]]
+    return "matrix <" + ", ".join(f"{v:.9g}" for v in vals) + ">"
+
+
+def instances_sdl(scene_data: dict, pass_name: str):
+    """The scene's geometry: one ``#declare`` per mesh (per mesh and material binding in the
+    shading passes), one ``object { … matrix }`` per instance. Yields SDL pieces."""
+    d = scene_data
+    inst_mesh = np.asarray(d["instance_mesh"], dtype=np.int64)
+    inst_bind = np.asarray(d["instance_binding"], dtype=np.int64)
+    inst_src = np.asarray(d["instance_source"], dtype=np.int64)
+    mats = np.asarray(d["instance_matrix"], dtype=np.float64)
+    ident = np.all(np.abs(mats - scene_desc.IDENTITY) == 0, axis=(1, 2))
+    det = np.linalg.det(mats[:, :, :3]) if len(mats) else np.zeros(0)
+    scale = np.max(np.abs(mats[:, :, :3]), axis=(1, 2)) if len(mats) else np.zeros(0)
+    # a flattened instance (scale 0 on an axis) has no inverse for POV-Ray: it gets its own mesh
+    singular = ~ident & (np.abs(det) <= 1e-12 * np.maximum(scale, 1e-300) ** 3)
+    shading = pass_name != ID_PASS
+    key = inst_mesh * (len(d["bindings"]) if shading else 1) + (inst_bind if shading else 0)
+    drawn = {int(m) for m in np.unique(inst_mesh) if np.any(_nonzero_area(
+        np.asarray(scene_desc.mesh(d, int(m))["vertices"], np.float64), scene_desc.mesh(d, int(m))["faces"]))}
+    if shading:
+        declared: dict = {}
+    else:
+        declared = {}
+        for s in np.unique(inst_src):
+            yield f"#declare PA_ID{int(s)} = {id_texture_sdl(d['sources'][int(s)]['object_id'])}\n"
+    for i in np.nonzero(~singular)[0]:
+        m = int(inst_mesh[i])
+        if m not in drawn:
+            continue
+        k = int(key[i])
+        if k not in declared:
+            g = scene_desc.mesh(d, m)
+            mat = scene_desc.face_materials(d, g["slots"], int(inst_bind[i])) if shading else g["slots"]
+            declared[k] = f"PA_M{m}" + (f"_{int(inst_bind[i])}" if shading else "")
+            yield (f"// mesh {m}, first of {sdl_comment(d['sources'][int(inst_src[i])]['name'])}\n"
+                   f"#declare {declared[k]} = {mesh_sdl(g, mat, d, pass_name)}\n")
+        tex = "" if shading else f" texture {{ PA_ID{int(inst_src[i])} }}"
+        yield f"object {{ {declared[k]}{tex}{'' if ident[i] else ' ' + matrix_sdl(mats[i])} }}\n"
+    for i in np.nonzero(singular)[0]:
+        m = int(inst_mesh[i])
+        if m not in drawn:
+            continue
+        g = scene_desc.bake(scene_desc.mesh(d, m), scene_desc.matrix4(mats[i]))
+        mat = scene_desc.face_materials(d, g["slots"], int(inst_bind[i])) if shading else g["slots"]
+        if np.any(_nonzero_area(g["vertices"], g["faces"])):
+            tex = "" if shading else f" texture {{ PA_ID{int(inst_src[i])} }}"
+            yield f"object {{ {mesh_sdl(g, mat, d, pass_name)}{tex} }}\n"
 
 
 def _nonzero_area(verts, faces) -> np.ndarray:
@@ -317,13 +379,38 @@ def _non_negative(what: str, values) -> None:
                           "negative numbers)")
 
 
-def _indices(what: str, idx, shape_tail, bound: int) -> np.ndarray:
-    a = np.asarray(idx)
-    if a.size and (a.dtype.kind not in "iu" or a.shape[1:] != shape_tail):
-        raise ExportError(f"{what}: expected integer indices of shape (N, {', '.join(map(str, shape_tail))})")
-    if a.size and (a.min() < 0 or a.max() >= bound):
-        raise ExportError(f"{what}: index out of range [0, {bound})")
-    return a
+def _check_geometry(d: dict) -> None:
+    """The meshes and instances, whole arrays at a time; a fault names an object showing the mesh."""
+    try:
+        scene_desc.validate(d, f"scene {display_name(d.get('scene', '?'))}")
+    except scene_desc.SceneDataError as e:
+        raise ExportError(str(e)) from None
+    inst_mesh = np.asarray(d["instance_mesh"], dtype=np.int64)
+
+    def culprit(mesh_ids) -> str:
+        bad = np.nonzero(np.isin(inst_mesh, np.asarray(mesh_ids)))[0]
+        i = int(bad[0]) if len(bad) else None
+        name = d["sources"][int(d["instance_source"][i])]["name"] if i is not None else "?"
+        return f"object {display_name(name)}"
+
+    off = np.asarray(d["mesh_offsets"])
+    for k, col in (("vertices", 0), ("normals", 1)):
+        a = np.asarray(d[f"mesh_{k}"], dtype=np.float64)
+        rows = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]
+        if len(rows):
+            raise ExportError(f"{culprit(np.searchsorted(off[:, col], rows, side='right') - 1)} {k}: value not "
+                              "finite (NaN or infinite)")
+    m = np.asarray(d["instance_matrix"], dtype=np.float64)
+    bad = np.nonzero(~np.all(np.isfinite(m), axis=(1, 2)))[0]
+    if len(bad):
+        raise ExportError(f"object {display_name(scene_desc.instance_names(d)[int(bad[0])])} matrix: value not "
+                          "finite (NaN or infinite)")
+    used = np.asarray(d["mesh_normal_indices"]).reshape(-1) + np.repeat(off[:-1, 1], 3 * np.diff(off[:, 2]))
+    n = np.asarray(d["mesh_normals"], dtype=np.float64)
+    zero = np.nonzero(np.linalg.norm(n[np.unique(used)], axis=-1) < 1e-12)[0] if len(used) else []
+    if len(zero):
+        row = np.unique(used)[zero[0]]
+        raise ExportError(f"{culprit([np.searchsorted(off[:, 1], row, side='right') - 1])}: a zero-length normal")
 
 
 def check_scene(scene_data: dict) -> None:
@@ -349,20 +436,7 @@ def check_scene(scene_data: dict) -> None:
             _finite(f"{mname} {k}", m[k])
         for k in ("pigment", "ambient", "diffuse", "phong"):
             _non_negative(f"{mname} {k}", m[k])
-    n_mat = len(scene_data["materials"])
-    for o in scene_data["objects"]:
-        oname = f"object {display_name(o.get('name', '?'))}"
-        v = np.asarray(o["vertices"], dtype=np.float64).reshape(-1, 3) if len(o["vertices"]) else np.zeros((0, 3))
-        _finite(f"{oname} vertices", v)
-        faces = _indices(f"{oname} faces", o["faces"], (3,), len(v))
-        n = np.asarray(o["normals"], dtype=np.float64)
-        _finite(f"{oname} normals", n)
-        nidx = _indices(f"{oname} normal_indices", o["normal_indices"], (3,), len(n))
-        mats = _indices(f"{oname} material", np.asarray(o["material"]).reshape(-1, 1), (1,), n_mat)
-        if not (len(faces) == len(nidx) == len(mats)):
-            raise ExportError(f"{oname}: {len(faces)} faces, {len(nidx)} normal triples, {len(mats)} materials")
-        if len(faces) and np.any(np.linalg.norm(n[np.unique(nidx)], axis=-1) < 1e-12):
-            raise ExportError(f"{oname}: a zero-length normal")
+    _check_geometry(scene_data)
     for p in PASSES:
         if not pass_scale(scene_data, p) <= MAX_SCALE:
             raise ExportError(f"scene {display_name(scene_data.get('scene', '?'))}: values too large to "
@@ -436,10 +510,7 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
         camera_sdl(scene_data["camera"], width, height),
         "" if pass_name == ID_PASS else lights_sdl(scene_data, scale),
     ]
-    for obj in scene_data["objects"]:
-        if np.any(_nonzero_area(np.asarray(obj["vertices"], dtype=np.float64).reshape(-1, 3),
-                                np.asarray(obj["faces"]).reshape(-1, 3))):
-            parts.append(mesh_sdl(obj, scene_data, pass_name))
+    parts.extend(instances_sdl(scene_data, pass_name))
     pov = out / f"{stem}.pov"
     ini = out / f"{stem}.ini"
     pov.write_text("".join(parts))

@@ -1,8 +1,30 @@
-"""The scene description as plain data, without bpy: its types, save/load, frame size, clip check.
+"""The scene document as plain data, without bpy: its schema, builder, save/load, frame size, checks.
 
-The description itself is gathered from Blender by :mod:`phong_approx.blender.scene_data` (see its
-module doc for the keys) and written as POV-Ray SDL by :mod:`phong_approx.core.export_pov`; the
-comparison pipeline and the extension's operators share both.
+The document is gathered from Blender by :mod:`phong_approx.blender.scene_data` (the only writer),
+and read by :mod:`phong_approx.core.export_pov`, the pipeline's stages and the checks. It is a dict
+whose keys :data:`META` and :data:`ARRAYS` declare (name → kind, required or optional); the
+document's ``version`` is :data:`SCHEMA_VERSION`, and :func:`validate` refuses another version with
+a message naming both. New optional keys are one line in those tables: readers use ``doc.get``.
+
+Instances stay instances: each distinct mesh is stored once, and each instance as (mesh, matrix,
+source object, material binding). Every kind of data is ONE array for the whole scene, so size and
+load time grow linearly with meshes, instances and vertices (no key per object):
+
+* meshes: ``mesh_vertices`` (V, 3), ``mesh_normals`` (N, 3) — the normals the renderers shade with
+  —, ``mesh_faces`` (T, 3) and ``mesh_normal_indices`` (T, 3) indexing *their mesh's* rows,
+  ``mesh_slots`` (T,) the face's material slot, ``mesh_smooth`` (T,); ``mesh_offsets`` (M + 1, 3):
+  where mesh m's vertices, normals and faces start (cumulative; the last row holds the totals).
+  A mesh used by one instance only is stored in world space with an identity matrix (Cycles
+  bakes a single-user mesh's transform the same way); a shared mesh in its own space.
+* instances: ``instance_mesh`` (I,), ``instance_matrix`` (I, 3, 4) float32 (Blender's own
+  precision: the object-to-world transform's first three rows), ``instance_source`` (I,) into
+  ``sources`` (``[{"name", "object_id"}]``: the object a render's id pass shows),
+  ``instance_binding`` (I,) into ``bindings`` (per binding, slot → index into ``materials``; a
+  slot past the binding's end takes its last, as Blender clamps).
+
+:class:`SceneBuilder` assembles a document; :func:`objects` realises it as one world-space dict per
+instance (tests, small files); :func:`triangle_count` is the triangles after instancing (the
+budget, :data:`TRIANGLE_BUDGET`).
 """
 
 from __future__ import annotations
@@ -15,60 +37,328 @@ import numpy as np
 
 from .untrusted import display_name
 
-FORMAT_VERSION = 1
+SCHEMA_VERSION = 2
+FORMAT_VERSION = SCHEMA_VERSION  # the name used before the schema had one
+META_FILE, ARRAYS_FILE = "scene.json", "arrays.npz"
+DATA_FILES = (META_FILE, ARRAYS_FILE)
+
+# key → (type, required). Types: a Python type of the JSON value.
+META: dict[str, tuple[type, bool]] = {
+    "version": (int, True), "source": (str, True), "scene": (str, True), "render": (dict, True),
+    "camera": (dict, True), "lights": (list, True), "materials": (list, True), "warnings": (list, True),
+    "sources": (list, True), "bindings": (list, True), "meshes": (list, True), "same_geometry": (dict, False),
+}
+# key → (dtype kinds allowed, shape after the first axis, required); dtype is what save() writes
+ARRAYS: dict[str, tuple[str, tuple, bool, str]] = {
+    "mesh_vertices": ("f", (3,), True, "f8"), "mesh_normals": ("f", (3,), True, "f8"),
+    "mesh_faces": ("iu", (3,), True, "i4"), "mesh_normal_indices": ("iu", (3,), True, "i4"),
+    "mesh_slots": ("iu", (), True, "i4"), "mesh_smooth": ("b", (), True, "?"),
+    "mesh_offsets": ("iu", (3,), True, "i8"),
+    "instance_mesh": ("iu", (), True, "i4"), "instance_matrix": ("f", (3, 4), True, "f4"),
+    "instance_source": ("iu", (), True, "i4"), "instance_binding": ("iu", (), True, "i4"),
+}
+# per-face arrays (same length as mesh_faces) and per-instance ones (same length as instance_mesh)
+FACE_ARRAYS = ("mesh_faces", "mesh_normal_indices", "mesh_slots", "mesh_smooth")
+INSTANCE_ARRAYS = ("instance_mesh", "instance_matrix", "instance_source", "instance_binding")
+# triangles after instancing that a scene may have by default (--max-triangles raises it): ~5 GB
+# of POV-Ray memory for a scene without instancing; a 2-core machine renders it in minutes
+TRIANGLE_BUDGET = 20_000_000
 
 
 class SceneDataError(Exception):
     """A scene that cannot be read or described (the message names the file/object)."""
 
 
-def clip_warnings(data: dict) -> list[str]:
+# --- schema ----------------------------------------------------------------------------------
+
+def validate(doc: dict, where: str = "scene data") -> dict:
+    """Refuse a document this code cannot read (another version, a missing or mistyped key, arrays
+    that do not fit together); returns ``doc``. Optional keys may be absent; unknown keys pass."""
+    v = doc.get("version")
+    if v != SCHEMA_VERSION:
+        raise SceneDataError(f"{where}: scene data of version {display_name(v)}; this Phong Approx reads version "
+                             f"{SCHEMA_VERSION} (extract the .blend again)")
+    for k, (typ, required) in META.items():
+        if k not in doc:
+            if required:
+                raise SceneDataError(f"{where}: scene data lacks {k!r}")
+            continue
+        if not isinstance(doc[k], typ):
+            raise SceneDataError(f"{where}: scene data's {k!r} is a {type(doc[k]).__name__}, not a {typ.__name__}")
+    for k, (kinds, tail, required, _dt) in ARRAYS.items():
+        if k not in doc:
+            if required:
+                raise SceneDataError(f"{where}: scene data lacks the array {k!r}")
+            continue
+        a = doc[k] = np.asarray(doc[k])
+        if a.dtype.kind not in kinds or a.shape[1:] != tail or a.ndim != 1 + len(tail):
+            raise SceneDataError(f"{where}: scene data's {k!r} is {a.dtype} {a.shape}, expected shape (N"
+                                 f"{''.join(', ' + str(t) for t in tail)})")
+    n_faces, n_inst = len(doc["mesh_faces"]), len(doc["instance_mesh"])
+    for k in (*FACE_ARRAYS, *INSTANCE_ARRAYS):
+        if k in doc and len(doc[k]) != (n_faces if k in FACE_ARRAYS else n_inst):
+            raise SceneDataError(f"{where}: scene data's {k!r} has {len(doc[k])} rows, expected "
+                                 f"{n_faces if k in FACE_ARRAYS else n_inst}")
+    off = doc["mesh_offsets"]
+    totals = [len(doc["mesh_vertices"]), len(doc["mesh_normals"]), n_faces]
+    if len(off) != len(doc["meshes"]) + 1 or np.any(off[0] != 0) or np.any(np.diff(off, axis=0) < 0) \
+            or list(off[-1]) != totals:
+        raise SceneDataError(f"{where}: scene data's mesh_offsets do not fit its {len(doc['meshes'])} meshes")
+    fm = face_mesh(doc)
+    nv, nn = np.diff(off[:, 0]), np.diff(off[:, 1])
+    for k, bound in (("mesh_faces", nv[fm]), ("mesh_normal_indices", nn[fm])):
+        a = doc[k]
+        if a.size and (a.min() < 0 or np.any(a.max(axis=1) >= bound)):
+            raise SceneDataError(f"{where}: scene data's {k!r} index past their mesh's rows")
+    for k, n in (("instance_mesh", len(doc["meshes"])), ("instance_source", len(doc["sources"])),
+                 ("instance_binding", len(doc["bindings"]))):
+        a = doc[k]
+        if a.size and (a.min() < 0 or a.max() >= n):
+            raise SceneDataError(f"{where}: scene data's {k!r} index out of range [0, {n})")
+    n_mat = len(doc["materials"])
+    for b in doc["bindings"]:
+        if not b or any(not isinstance(i, int) or not 0 <= i < n_mat for i in b):
+            raise SceneDataError(f"{where}: a material binding {display_name(b)} is not a list of material indices")
+    return doc
+
+
+def face_mesh(doc: dict) -> np.ndarray:
+    """The mesh of every face (T,)."""
+    off = np.asarray(doc["mesh_offsets"])
+    return np.repeat(np.arange(len(off) - 1), np.diff(off[:, 2]))
+
+
+# --- building --------------------------------------------------------------------------------
+
+class SceneBuilder:
+    """Collects meshes and instances; :meth:`document` concatenates them into one array per kind."""
+
+    def __init__(self):
+        self.meshes: list[dict] = []
+        self.parts: dict[str, list] = {k: [] for k in ("mesh_vertices", "mesh_normals", *FACE_ARRAYS)}
+        self.inst: dict[str, list] = {k: [] for k in INSTANCE_ARRAYS}
+        self.sources: dict[tuple, int] = {}
+        self.bindings: dict[tuple, int] = {}
+
+    def add_mesh(self, name: str, vertices, normals, faces, normal_indices, slots, smooth) -> int:
+        for k, a in zip(self.parts, (vertices, normals, faces, normal_indices, slots, smooth), strict=True):
+            self.parts[k].append(np.asarray(a))
+        self.meshes.append({"name": str(name)})
+        return len(self.meshes) - 1
+
+    def source(self, name: str, object_id: int) -> int:
+        return self.sources.setdefault((str(name), int(object_id)), len(self.sources))
+
+    def binding(self, materials) -> int:
+        return self.bindings.setdefault(tuple(int(m) for m in materials), len(self.bindings))
+
+    def add_instances(self, mesh, matrices, source, binding) -> None:
+        """One instance per matrix (K, 3+, 4) of ``mesh`` (an int or K ints)."""
+        m = np.asarray(matrices, dtype=np.float64).reshape(-1, *np.shape(matrices)[-2:])[:, :3, :4]
+        k = len(m)
+        self.inst["instance_matrix"].append(m.astype(np.float32))
+        for key, v in (("instance_mesh", mesh), ("instance_source", source), ("instance_binding", binding)):
+            self.inst[key].append(np.broadcast_to(np.asarray(v, dtype=np.int32), (k,)))
+
+    def document(self, meta: dict) -> dict:
+        def cat(parts, tail, dt):
+            return np.concatenate(parts).astype(dt) if parts else np.zeros((0, *tail), dtype=dt)
+
+        doc = {**meta, "version": SCHEMA_VERSION, "meshes": self.meshes,
+               "sources": [{"name": n, "object_id": i} for (n, i) in self.sources],
+               "bindings": [list(b) for b in self.bindings]}
+        for k, parts in {**self.parts, **self.inst}.items():
+            _kinds, tail, _req, dt = ARRAYS[k]
+            doc[k] = cat([p.reshape(-1, *tail) for p in parts], tail, dt)
+        counts = np.array([[len(v), len(n), len(f)] for v, n, f in
+                           zip(self.parts["mesh_vertices"], self.parts["mesh_normals"], self.parts["mesh_faces"],
+                               strict=True)], dtype=np.int64).reshape(-1, 3)
+        doc["mesh_offsets"] = np.vstack([np.zeros((1, 3), np.int64), np.cumsum(counts, axis=0)])
+        return doc
+
+
+IDENTITY = np.eye(4)[:3]
+
+
+def world_normals(normals, matrix) -> np.ndarray:
+    """Unit normals through ``matrix``'s inverse transpose (right for negative scale too)."""
+    m3 = np.asarray(matrix, np.float64)[:3, :3]
+    # a flattened instance (a zero scale) has no inverse: the pseudo-inverse keeps its other normals
+    nmat = (np.linalg.inv(m3) if abs(np.linalg.det(m3)) > 1e-300 else np.linalg.pinv(m3)).T
+    n = np.asarray(normals, np.float64) @ nmat.T
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def bake(arrays: dict, matrix) -> dict:
+    """A mesh's ``vertices`` and ``normals`` in world space under ``matrix`` (4×4 or 3×4); the rest
+    (faces, indices, per-face values) is unchanged."""
+    m = np.asarray(matrix, np.float64)
+    return {**arrays, "vertices": np.asarray(arrays["vertices"], np.float64) @ m[:3, :3].T + m[:3, 3],
+            "normals": world_normals(arrays["normals"], m)}
+
+
+def from_objects(meta: dict, objects: list[dict]) -> dict:
+    """A document from world-space objects (``vertices``, ``normals``, ``faces``, ``normal_indices``,
+    ``material`` (global material index per face), ``smooth``, ``name``, ``object_id``): each one
+    mesh and one instance with an identity matrix. For hand-made scenes (tests, tools)."""
+    b = SceneBuilder()
+    every = b.binding(range(max(1, len(meta["materials"]))))
+    for o in objects:
+        m = b.add_mesh(o["name"], np.asarray(o["vertices"], np.float64).reshape(-1, 3),
+                       np.asarray(o["normals"], np.float64).reshape(-1, 3), np.asarray(o["faces"]).reshape(-1, 3),
+                       np.asarray(o["normal_indices"]).reshape(-1, 3), np.asarray(o["material"]).reshape(-1),
+                       np.asarray(o["smooth"], bool).reshape(-1))
+        b.add_instances(m, IDENTITY, b.source(o["name"], o.get("object_id", 1)), every)
+    rest = {k: v for k, v in meta.items() if k != "objects"}
+    return b.document(rest)
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+def mesh(doc: dict, m: int) -> dict:
+    """Mesh ``m``'s own arrays: vertices, normals, faces, normal_indices, slots, smooth."""
+    (v0, n0, f0), (v1, n1, f1) = doc["mesh_offsets"][m], doc["mesh_offsets"][m + 1]
+    return {"vertices": doc["mesh_vertices"][v0:v1], "normals": doc["mesh_normals"][n0:n1],
+            "faces": doc["mesh_faces"][f0:f1], "normal_indices": doc["mesh_normal_indices"][f0:f1],
+            "slots": doc["mesh_slots"][f0:f1], "smooth": doc["mesh_smooth"][f0:f1]}
+
+
+def matrix4(m34) -> np.ndarray:
+    """A (…, 3, 4) matrix as (…, 4, 4) float64."""
+    m34 = np.asarray(m34, dtype=np.float64)
+    out = np.zeros((*m34.shape[:-2], 4, 4))
+    out[..., :3, :] = m34
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def face_materials(doc: dict, slots, binding: int) -> np.ndarray:
+    """Global material index of faces with these ``slots`` under ``binding`` (clamped to its last)."""
+    lut = np.asarray(doc["bindings"][binding], dtype=np.int32)
+    return lut[np.clip(np.asarray(slots), 0, len(lut) - 1)]
+
+
+def instance_names(doc: dict) -> list[str]:
+    """How messages and SDL comments name each instance: its object's name, with ``#i`` (its index)
+    when the object has several instances."""
+    src = np.asarray(doc["instance_source"], dtype=np.int64)
+    many = np.bincount(src, minlength=len(doc["sources"])) > 1
+    return [doc["sources"][s]["name"] + (f"#{i}" if many[s] else "") for i, s in enumerate(src.tolist())]
+
+
+def objects(doc: dict) -> list[dict]:
+    """One world-space dict per instance (name, object_id, vertices, normals, faces, normal_indices,
+    material, smooth, negative_scale): the document as it was before instancing. Linear in the
+    realised size: for tests and small files, not for the pipeline's stages."""
+    out = []
+    names = instance_names(doc)
+    for i in range(len(doc["instance_mesh"])):
+        g = mesh(doc, int(doc["instance_mesh"][i]))
+        m = matrix4(doc["instance_matrix"][i])
+        w = bake(g, m)
+        out.append({"name": names[i], "object_id": doc["sources"][int(doc["instance_source"][i])]["object_id"],
+                    "vertices": w["vertices"], "normals": w["normals"],
+                    "faces": g["faces"], "normal_indices": g["normal_indices"],
+                    "material": face_materials(doc, g["slots"], int(doc["instance_binding"][i])),
+                    "smooth": g["smooth"], "negative_scale": bool(np.linalg.det(m[:3, :3]) < 0)})
+    return out
+
+
+def triangle_count(doc: dict) -> int:
+    """Triangles after instancing: what the renderers trace."""
+    per_mesh = np.diff(np.asarray(doc["mesh_offsets"])[:, 2])
+    return int(per_mesh[np.asarray(doc["instance_mesh"], dtype=np.int64)].sum()) if len(per_mesh) else 0
+
+
+def world_bounds(doc: dict, along=None):
+    """Per instance (min, max) of its vertices projected on the unit vector ``along`` (world space),
+    or the (I, 3) world bounding boxes' min and max when ``along`` is None. Exact: a linear function's
+    extremes over a mesh are found per mesh in its own space, one product per instance."""
+    inst_mesh = np.asarray(doc["instance_mesh"], dtype=np.int64)
+    m = np.asarray(doc["instance_matrix"], dtype=np.float64)
+    dirs = np.eye(3) if along is None else np.asarray(along, np.float64).reshape(1, 3)
+    lo = np.full((len(inst_mesh), len(dirs)), np.inf)
+    hi = np.full((len(inst_mesh), len(dirs)), -np.inf)
+    for k in np.unique(inst_mesh):
+        sel = np.nonzero(inst_mesh == k)[0]
+        v = np.asarray(mesh(doc, int(k))["vertices"], np.float64)
+        if not len(v):
+            continue
+        # d·(R v + t) = (Rᵀ d)·v + d·t: each instance's direction in the mesh's space
+        a = np.einsum("kd,ido->iko", dirs, m[sel, :, :3])  # (n, D, 3)
+        if len(sel) * len(v) <= 4_000_000:
+            p = np.einsum("iko,vo->ikv", a, v)
+            plo, phi = p.min(axis=2), p.max(axis=2)
+        else:  # many instances of a big mesh: a chunk at a time
+            plo, phi = np.empty(a.shape[:2]), np.empty(a.shape[:2])
+            step = max(1, 4_000_000 // len(v))
+            for s in range(0, len(sel), step):
+                p = np.einsum("iko,vo->ikv", a[s:s + step], v)
+                plo[s:s + step], phi[s:s + step] = p.min(axis=2), p.max(axis=2)
+        t = m[sel, :, 3] @ dirs.T
+        lo[sel], hi[sel] = plo + t, phi + t
+    return (lo[:, 0], hi[:, 0]) if along is not None else (lo, hi)
+
+
+def clip_warnings(doc: dict, limit: int = 20) -> list[str]:
     """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
-    cam = data["camera"]
+    cam = doc["camera"]
     m = np.asarray(cam["matrix"], dtype=np.float64)
     fwd, loc = -m[:3, 2], m[:3, 3]
+    lo, hi = world_bounds(doc, fwd)
+    depth0 = float(loc @ fwd)
+    bad = np.nonzero((lo - depth0 < cam["clip_start"]) | (hi - depth0 > cam["clip_end"]))[0]
+    by_source = dict.fromkeys(int(doc["instance_source"][i]) for i in bad)
     out = []
-    for o in data["objects"]:
-        depth = (np.asarray(o["vertices"]) - loc) @ fwd
-        if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
-            out.append(f"object {display_name(o['name'])} crosses camera {display_name(cam['name'])}'s clip range "
-                       f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
-                       "so the renders differ there")
+    for s in list(by_source)[:limit]:
+        out.append(f"object {display_name(doc['sources'][s]['name'])} crosses camera {display_name(cam['name'])}'s "
+                   f"clip range [{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
+                   "so the renders differ there")
+    if len(by_source) > limit:
+        out.append(f"… and {len(by_source) - limit} more objects cross the clip range")
     return out
 
 
 # --- persistence -----------------------------------------------------------------------------
 
-ARRAY_KEYS = ("vertices", "normals", "faces", "normal_indices", "material", "smooth")
-
-
-def save(data: dict, out_dir) -> Path:
-    """Write ``scene.json`` (everything but big arrays) and ``arrays.npz`` in ``out_dir``."""
+def save(doc: dict, out_dir) -> Path:
+    """Write ``scene.json`` (everything but the arrays) and ``arrays.npz`` (one member per array
+    kind, whatever the scene's size) in ``out_dir``."""
+    validate(doc)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {k: v for k, v in data.items() if k != "objects"}
-    meta["objects"] = []
-    arrays = {}
-    for i, o in enumerate(data["objects"]):
-        meta["objects"].append({k: v for k, v in o.items() if k not in ARRAY_KEYS})
-        for k in ARRAY_KEYS:
-            arrays[f"o{i}_{k}"] = np.asarray(o[k])
-    np.savez_compressed(out / "arrays.npz", **arrays)
-    (out / "scene.json").write_text(json.dumps(meta, indent=1))
+    arrays = {k: np.asarray(v) for k, v in doc.items() if isinstance(v, np.ndarray)}
+    meta = {k: v for k, v in doc.items() if k not in arrays}
+    np.savez_compressed(out / ARRAYS_FILE, **arrays)
+    (out / META_FILE).write_text(json.dumps(meta, indent=1))
     return out
+
+
+def load_meta(in_dir_or_text, where: str = "scene data") -> dict:
+    """``scene.json`` alone (no arrays), version checked: what needs no geometry reads this."""
+    try:
+        text = in_dir_or_text if isinstance(in_dir_or_text, str | bytes) else \
+            (Path(in_dir_or_text) / META_FILE).read_text()
+        meta = json.loads(text)
+    except (OSError, ValueError) as e:
+        raise SceneDataError(f"{where}: cannot read scene data: {e}") from None
+    if not isinstance(meta, dict) or meta.get("version") != SCHEMA_VERSION:
+        v = meta.get("version") if isinstance(meta, dict) else None
+        raise SceneDataError(f"{where}: scene data of version {display_name(v)}; this Phong Approx reads version "
+                             f"{SCHEMA_VERSION} (extract the .blend again)")
+    return meta
 
 
 def load(in_dir) -> dict:
     d = Path(in_dir)
+    meta = load_meta(d, str(d))
     try:
-        meta = json.loads((d / "scene.json").read_text())
-        arrays = np.load(d / "arrays.npz")
+        with np.load(d / ARRAYS_FILE) as z:
+            for k in z.files:  # one read per array kind: the member list is a handful of names
+                meta[k] = z[k]
     except (OSError, ValueError) as e:
         raise SceneDataError(f"{d}: cannot read scene data: {e}") from None
-    for i, o in enumerate(meta["objects"]):
-        for k in ARRAY_KEYS:
-            o[k] = arrays[f"o{i}_{k}"]
-    return meta
+    return validate(meta, str(d))
 
 
 # --- frame size ------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 from phong_approx.blender import scene_data
-from phong_approx.core import coverage, export_pov
+from phong_approx.core import coverage, export_pov, scene_desc
 from phong_pipeline.compare import metrics
 from phong_pipeline.workers import blender as render_blender
 from phong_pipeline.workers import povray
@@ -38,11 +38,18 @@ def main(argv):
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
     w, h = scene_data.frame_size(data, width)
-    res = {"warnings": data["warnings"], "size": [w, h], "objects": len(data["objects"]),
-           "object_names": sorted(o["name"] for o in data["objects"]),
+    names = scene_desc.instance_names(data)
+    res = {"warnings": data["warnings"], "size": [w, h], "objects": len(names),
+           "object_names": sorted(names), "meshes": len(data["meshes"]),
+           "triangles": scene_desc.triangle_count(data),
+           # per instance: its object, mesh and material binding (materials by name)
+           "instances": [{"name": d_src["name"], "object_id": d_src["object_id"], "mesh": int(m),
+                          "materials": [data["materials"][k]["name"] for k in data["bindings"][int(b)]]}
+                         for d_src, m, b in zip((data["sources"][int(s)] for s in data["instance_source"]),
+                                                data["instance_mesh"], data["instance_binding"], strict=True)],
            "lights": [{k: li[k] for k in ("name", "type", "color")} for li in data["lights"]],
            "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
-           "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
+           "object_ids": sorted({int(o["object_id"]) for o in data["sources"]})}
     pov, scales = {}, {}
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
         job = export_pov.write_pov(data, out / "pov", p, w, h)
@@ -62,6 +69,9 @@ def main(argv):
     test_ids = coverage.decode_ids(metrics.read_image(out / "blender" / "objid.exr"))
     res["ids_seen"] = {"povray": sorted(int(i) for i in np.unique(ref_ids)),
                        "blender": sorted(int(i) for i in np.unique(test_ids))}
+    # coverage per object: the pixels each renderer shows of every object id
+    res["per_object"] = {str(int(i)): [int(np.sum(ref_ids == i)), int(np.sum(test_ids == i))]
+                         for i in np.union1d(np.unique(ref_ids), np.unique(test_ids))}
     res["passes"] = {}
     for p in export_pov.PASSES:
         ref, test = pov[p], metrics.read_image(out / "blender" / f"{p}.exr")[:, :, :3]

@@ -148,7 +148,9 @@ def _scene_facts(run: Run, s: plan_mod.SceneItem):
     if ex.manifest is None:
         s.error = run.failure(ex.key) or f"reading {s.name!r} gave no scene data"
         return
-    meta = json.loads((Path(ex.manifest["dir"]) / "scene.json").read_text())
+    from phong_approx.core import scene_desc
+
+    meta = scene_desc.load_meta(Path(ex.manifest["dir"]), s.name)
     s.exponents = exponents(meta)
     s.size = frame_size(meta, run.cfg.width, run.cfg.height)
     warns = list(meta.get("warnings") or [])

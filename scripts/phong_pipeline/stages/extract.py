@@ -10,11 +10,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from phong_approx.core.scene_desc import DATA_FILES
 from phong_approx.core.untrusted import display_name
 
 from . import TaskFailed, bpy_host, require, scratch, worker_name
-
-DATA_FILES = ("scene.json", "arrays.npz")
 
 
 def write_files(files: dict, folder) -> Path:
@@ -62,10 +61,11 @@ def load_data(data: dict) -> dict:
 
 
 def scene_meta(data: dict) -> dict:
-    """The parts of scene data that are small (no meshes): render settings, camera, lights, warnings."""
-    import json
+    """The parts of scene data that are small (no meshes): render settings, camera, lights, warnings
+    (the document's version checked: :func:`phong_approx.core.scene_desc.load_meta`)."""
+    from phong_approx.core import scene_desc
 
-    return json.loads(data["files"]["scene.json"])
+    return scene_desc.load_meta(data["files"][scene_desc.META_FILE])
 
 
 def exponents(meta: dict) -> list[float]:
