@@ -296,13 +296,15 @@ def mesh_sdl(g: dict, materials, scene_data: dict, pass_name: str) -> str:
     )
 
 
-def matrix_sdl(m34) -> str:
-    """POV-Ray's ``matrix`` for a Blender object-to-world (3, 4) matrix, axes swapped (b2p on both
-    sides). POV-Ray's rows are the images of its x, y, z axes, then the translation."""
+def pov_matrices(m34) -> np.ndarray:
+    """POV-Ray's ``matrix`` values (…, 12) for Blender object-to-world (…, 3, 4) matrices, axes
+    swapped (b2p on both sides): POV-Ray lists the images of its x, y, z axes, then the translation."""
     m = np.asarray(m34, dtype=np.float64)
-    a = m[[0, 2, 1]][:, [0, 2, 1, 3]]  # P·M·P on the 3×3 part, P·t on the translation
-    vals = [*a[:, 0], *a[:, 1], *a[:, 2], *a[:, 3]]
-    return "matrix <" + ", ".join(f"{v:.9g}" for v in vals) + ">"
+    a = m[..., [0, 2, 1], :][..., [0, 2, 1, 3]]  # P·M·P on the 3×3 part, P·t on the translation
+    return np.swapaxes(a, -1, -2).reshape(*a.shape[:-2], 12)
+
+
+MATRIX_FMT = "matrix <" + ", ".join(["%.9g"] * 12) + ">"
 
 
 def instances_sdl(scene_data: dict, pass_name: str):
@@ -313,43 +315,42 @@ def instances_sdl(scene_data: dict, pass_name: str):
     inst_bind = np.asarray(d["instance_binding"], dtype=np.int64)
     inst_src = np.asarray(d["instance_source"], dtype=np.int64)
     mats = np.asarray(d["instance_matrix"], dtype=np.float64)
-    ident = np.all(np.abs(mats - scene_desc.IDENTITY) == 0, axis=(1, 2))
+    ident = np.all(mats == scene_desc.IDENTITY, axis=(1, 2))
     det = np.linalg.det(mats[:, :, :3]) if len(mats) else np.zeros(0)
     scale = np.max(np.abs(mats[:, :, :3]), axis=(1, 2)) if len(mats) else np.zeros(0)
     # a flattened instance (scale 0 on an axis) has no inverse for POV-Ray: it gets its own mesh
     singular = ~ident & (np.abs(det) <= 1e-12 * np.maximum(scale, 1e-300) ** 3)
+    drawn = np.zeros(len(d["meshes"]), dtype=bool)
+    for m in np.unique(inst_mesh):
+        g = scene_desc.mesh(d, int(m))
+        drawn[m] = bool(np.any(_nonzero_area(np.asarray(g["vertices"], np.float64), g["faces"])))
     shading = pass_name != ID_PASS
-    key = inst_mesh * (len(d["bindings"]) if shading else 1) + (inst_bind if shading else 0)
-    drawn = {int(m) for m in np.unique(inst_mesh) if np.any(_nonzero_area(
-        np.asarray(scene_desc.mesh(d, int(m))["vertices"], np.float64), scene_desc.mesh(d, int(m))["faces"]))}
-    if shading:
-        declared: dict = {}
-    else:
-        declared = {}
+    if not shading:
         for s in np.unique(inst_src):
             yield f"#declare PA_ID{int(s)} = {id_texture_sdl(d['sources'][int(s)]['object_id'])}\n"
-    for i in np.nonzero(~singular)[0]:
-        m = int(inst_mesh[i])
-        if m not in drawn:
-            continue
-        k = int(key[i])
-        if k not in declared:
-            g = scene_desc.mesh(d, m)
-            mat = scene_desc.face_materials(d, g["slots"], int(inst_bind[i])) if shading else g["slots"]
-            declared[k] = f"PA_M{m}" + (f"_{int(inst_bind[i])}" if shading else "")
-            yield (f"// mesh {m}, first of {sdl_comment(d['sources'][int(inst_src[i])]['name'])}\n"
-                   f"#declare {declared[k]} = {mesh_sdl(g, mat, d, pass_name)}\n")
-        tex = "" if shading else f" texture {{ PA_ID{int(inst_src[i])} }}"
-        yield f"object {{ {declared[k]}{tex}{'' if ident[i] else ' ' + matrix_sdl(mats[i])} }}\n"
-    for i in np.nonzero(singular)[0]:
-        m = int(inst_mesh[i])
-        if m not in drawn:
-            continue
-        g = scene_desc.bake(scene_desc.mesh(d, m), scene_desc.matrix4(mats[i]))
+    # declared meshes: per (mesh, binding) for the shading passes' texture_lists, per mesh for the id pass
+    key = inst_mesh * (len(d["bindings"]) if shading else 1) + (inst_bind if shading else 0)
+    todo = drawn[inst_mesh] & ~singular
+    keys, first = np.unique(key[todo], return_index=True)
+    where = np.nonzero(todo)[0]
+    for k, i in sorted(zip(keys.tolist(), where[first].tolist(), strict=True), key=lambda t: t[1]):
+        m, b = int(inst_mesh[i]), int(inst_bind[i])
+        g = scene_desc.mesh(d, m)
+        mat = scene_desc.face_materials(d, g["slots"], b) if shading else g["slots"]
+        yield (f"// mesh {m}, first shown by {sdl_comment(d['sources'][int(inst_src[i])]['name'])}\n"
+               f"#declare PA_K{k} = {mesh_sdl(g, mat, d, pass_name)}\n")
+    vals = pov_matrices(mats[where]).tolist()
+    idents = ident[where].tolist()
+    tex = (lambda i: "") if shading else (lambda i: f" texture {{ PA_ID{i} }}")
+    lines = [f"object {{ PA_K{k}{tex(s)} }}" if e else f"object {{ PA_K{k}{tex(s)} {MATRIX_FMT % tuple(v)} }}"
+             for k, s, e, v in zip(key[where].tolist(), inst_src[where].tolist(), idents, vals, strict=True)]
+    if lines:
+        yield "\n".join(lines) + "\n"
+    for i in np.nonzero(singular & drawn[inst_mesh])[0]:
+        g = scene_desc.bake(scene_desc.mesh(d, int(inst_mesh[i])), scene_desc.matrix4(mats[i]))
         mat = scene_desc.face_materials(d, g["slots"], int(inst_bind[i])) if shading else g["slots"]
         if np.any(_nonzero_area(g["vertices"], g["faces"])):
-            tex = "" if shading else f" texture {{ PA_ID{int(inst_src[i])} }}"
-            yield f"object {{ {mesh_sdl(g, mat, d, pass_name)}{tex} }}\n"
+            yield f"object {{ {mesh_sdl(g, mat, d, pass_name)}{tex(int(inst_src[i]))} }}\n"
 
 
 def _nonzero_area(verts, faces) -> np.ndarray:

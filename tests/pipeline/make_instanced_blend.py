@@ -44,8 +44,7 @@ def _camera_and_light(scene, cam_loc, target, light_loc, energy=1000.0):
 
 
 def _ico(bm, radius, subdivisions=1):
-    import bpy  # noqa: F401  (bmesh needs it first)
-    import bmesh
+    import bmesh  # bpy is imported already (_base)
 
     bmesh.ops.create_icosphere(bm, subdivisions=subdivisions, radius=radius)
 
@@ -91,9 +90,8 @@ def scatter(path, n):
     from blendkit import mesh_object, principled
 
     scene = _base()
-    nx = max(1, int(round(math.sqrt(n * 1.6))))
-    ny = max(1, n // nx)
-    assert nx * ny == n, f"{n} points do not make a {nx} × {ny} grid; pick N = k·m with k/m ≈ 1.6"
+    nx = min((d for d in range(1, n + 1) if n % d == 0), key=lambda d: abs(d - math.sqrt(1.6 * n)))
+    ny = n // nx
     size = (0.25 * nx, 0.25 * ny)
     leaf = mesh_object("Leaf", lambda bm: _ico(bm, 0.09), material=principled("Leaf green", (0.2, 0.6, 0.15), 0.35))
     leaf.hide_render = True  # only its instances show
@@ -107,11 +105,11 @@ def scatter(path, n):
 
 
 def mixed(path):
-    import bpy  # before bmesh
-    import bmesh
+    scene = _base()
+    import bmesh  # after bpy (_base)
+    import bpy
     from blendkit import mesh_object, principled
 
-    scene = _base()
     red, green, yellow = (principled("Red", (0.8, 0.15, 0.1), 0.3), principled("Green", (0.2, 0.7, 0.2), 0.4),
                           principled("Yellow", (0.8, 0.7, 0.1), 0.5))
     grey, blue, orange, purple = (principled("Grey", (0.5, 0.5, 0.5), 0.45), principled("Blue", (0.1, 0.2, 0.8), 0.3),

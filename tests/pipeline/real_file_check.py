@@ -1,6 +1,8 @@
-"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]`: one user file
-through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
---bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]
+[--one-binding-per-mesh]`: one user file through every stage (--corner-normals: extract with Blender's
+corner normals everywhere, as before; --bracket: also render each shading pass 4 times brighter and
+merge, render_povray.merge_exposures; --one-binding-per-mesh: every instance of a mesh exported with
+the first instance's materials and object id, the positive control of per-instance bindings).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -37,6 +39,12 @@ def main(argv):
     except scene_data.SceneDataError as e:
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
+    if "--one-binding-per-mesh" in flags:  # positive control: every instance of a mesh as its first
+        first = {}
+        for i, m in enumerate(data["instance_mesh"].tolist()):
+            j = first.setdefault(m, i)
+            data["instance_binding"][i] = data["instance_binding"][j]
+            data["instance_source"][i] = data["instance_source"][j]
     w, h = scene_data.frame_size(data, width)
     names = scene_desc.instance_names(data)
     res = {"warnings": data["warnings"], "size": [w, h], "objects": len(names),
