@@ -90,8 +90,9 @@ def test_decode_refuses_filtered_ids():
 def test_povray_id_pass_holds_exact_ids(tmp_path):
     """POV-Ray's id pass: the object's id exactly (16-bit PNG) where the quad is, 0 elsewhere;
     lights and finish do not leak into it."""
-    data = synthetic.quad_scene(cam=synthetic.camera(lens=20.0, tilt_deg=10.0))
+    data = synthetic.quad_objects(cam=synthetic.camera(lens=20.0, tilt_deg=10.0))
     data["objects"][0]["object_id"] = 12345
+    data = synthetic.doc(data)
     job = export_pov.write_pov(data, tmp_path, export_pov.ID_PASS, 40, 30)
     assert job["scale"] == 1.0
     sdl = job["pov"].read_text()
@@ -109,8 +110,9 @@ def test_names_cannot_write_sdl(tmp_path):
     """A name with a newline stays inside its // comment (positive control: the raw name would
     start a new SDL line)."""
     evil = "Quad\n#include \"/etc/passwd\"\nsphere { 0, 1 }"
-    data = synthetic.quad_scene()
+    data = synthetic.quad_objects()
     data["objects"][0]["name"] = evil
+    data = synthetic.doc(data)
     data["lights"][0]["name"] = evil
     data["source"] = evil
     for p in (*export_pov.PASSES, export_pov.ID_PASS):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from phong_approx.core import export_pov
+from phong_approx.core import export_pov, scene_desc
 from phong_pipeline.workers import povray
 
 from tests.pipeline import suite, synthetic
@@ -65,13 +65,13 @@ def test_custom_normals_survive_povrays_equal_normal_rule(tmp_path):
     flat, _ = synthetic.analytic(synthetic.quad_scene(material={"phong": 0.0}), org, d)
     assert np.max(np.abs(want[inside] - flat[inside])) > 0.02  # the lean matters
     assert np.max(np.abs(img[inside] - want[inside])) < 5e-5
-    o = data["objects"][0]
+    o = scene_desc.objects(data)[0]
     normals, nidx = export_pov.keep_smooth_normals(o["vertices"], o["faces"], o["normals"], o["normal_indices"])
     n = normals[nidx]
     assert np.all(np.sum((n[:, 0] - n[:, 1]) ** 2, -1) > export_pov.POV_EPSILON)
     assert np.allclose(n.mean(axis=1), o["normals"][0], atol=1e-9)
     # untouched when the equal normals ARE the flat normal
-    flat_o = synthetic.quad_scene()["objects"][0]
+    flat_o = synthetic.quad_objects()["objects"][0]
     same = export_pov.keep_smooth_normals(flat_o["vertices"], flat_o["faces"], flat_o["normals"],
                                           flat_o["normal_indices"])
     assert len(same[0]) == 1

@@ -42,7 +42,7 @@ def _name(rng) -> str:
 
 def _case(rng) -> tuple[dict, list[str]]:
     """A mutated quad scene and what was done to it."""
-    d = synthetic.quad_scene(lights=[
+    d = synthetic.quad_objects(lights=[
         {"name": "Key", "type": "POINT", "location": [0.6, 0.4, 3.0], "color": [0.6, 0.5, 0.4]},
         {"name": "Sun", "type": "SUN", "direction": (np.array([-0.3, 0.2, 1.0]) / np.linalg.norm([-0.3, 0.2, 1.0])).tolist(),
          "color": [0.2, 0.3, 0.35]}])
@@ -72,6 +72,7 @@ def _case(rng) -> tuple[dict, list[str]]:
                 o["faces"] = np.vstack([o["faces"], [[0, 0, 1]]]).astype(np.int32)
                 o["normal_indices"] = np.vstack([o["normal_indices"], [[0, 0, 0]]]).astype(np.int32)
                 o["material"] = np.append(o["material"], 0).astype(np.int32)
+                o["smooth"] = np.append(o["smooth"], False)
             elif kind == "zero normal":
                 o["normals"] = np.zeros((1, 3))
             elif kind == "nan normal":
@@ -82,6 +83,7 @@ def _case(rng) -> tuple[dict, list[str]]:
                     o["faces"] = np.zeros((0, 3), np.int32)
                     o["normal_indices"] = np.zeros((0, 3), np.int32)
                     o["material"] = np.zeros(0, np.int32)
+                    o["smooth"] = np.zeros(0, bool)
             elif kind == "bad index":
                 o["faces"] = o["faces"].copy()
                 o["faces"][0, 0] = 7
@@ -110,7 +112,7 @@ def test_fuzz_the_exporter(tmp_path):
         d, did = _case(rng)
         job = tmp_path / f"case{i}"
         try:
-            export_pov.write_pov(d, job, "beauty", W, H)
+            export_pov.write_pov(synthetic.doc(d), job, "beauty", W, H)
         except export_pov.ExportError as e:
             msg = str(e)
             assert "\n" not in msg and len(msg) < 400, (did, msg)  # one readable line
@@ -203,7 +205,7 @@ def cli_exe():
     ("camera pixel_aspect_y", -1.0, "camera 'Camera': pixel_aspect_y must be positive"),
 ])
 def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needle):
-    d = synthetic.quad_scene()
+    d = synthetic.quad_objects()
     if where == "material phong":
         d["materials"][0]["phong"] = value
     elif where == "material ambient":
@@ -218,21 +220,21 @@ def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needl
     else:
         d["camera"][where.split()[1]] = value
     with pytest.raises(export_pov.ExportError) as e:
-        export_pov.write_pov(d, tmp_path, "beauty", W, H)
+        export_pov.write_pov(synthetic.doc(d), tmp_path, "beauty", W, H)
     assert needle in str(e.value)
     assert not (tmp_path / "beauty.pov").exists()  # nothing half-written
 
 
 @pytest.mark.parametrize("kind", ["no vertices", "only zero-area triangles"])
 def test_objects_with_nothing_to_draw_are_left_out(tmp_path, kind):
-    d = synthetic.quad_scene()
+    d = synthetic.quad_objects()
     o = d["objects"][0]
     if kind == "no vertices":
         o.update(vertices=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int32),
-                 normal_indices=np.zeros((0, 3), np.int32), material=np.zeros(0, np.int32))
+                 normal_indices=np.zeros((0, 3), np.int32), material=np.zeros(0, np.int32), smooth=np.zeros(0, bool))
     else:
         o["faces"] = np.array([[0, 0, 1], [2, 2, 2]], np.int32)
-    export_pov.write_pov(d, tmp_path, "beauty", W, H)
+    export_pov.write_pov(synthetic.doc(d), tmp_path, "beauty", W, H)
     assert "mesh2" not in (tmp_path / "beauty.pov").read_text()
     r = povray.render(tmp_path / "beauty.ini")
     assert r["ok"], r["message"]

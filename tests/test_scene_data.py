@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from phong_approx.blender import mapping, scene_data
+from phong_approx.core import scene_desc
 
 from tests.pipeline import suite
 
@@ -20,7 +21,7 @@ def user():
 
 
 def _obj(data, name):
-    return next(o for o in data["objects"] if o["name"] == name)
+    return next(o for o in scene_desc.objects(data) if o["name"] == name)
 
 
 def _corner_normals(o):
@@ -122,9 +123,9 @@ def test_save_load_round_trip(user, tmp_path):
     scene_data.save(user, tmp_path / "again")
     back = scene_data.load(tmp_path / "again")
     assert back["camera"] == user["camera"] and back["lights"] == user["lights"]
-    for a, b in zip(user["objects"], back["objects"], strict=False):
-        for k in scene_data.ARRAY_KEYS:
-            assert np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype
+    assert back["sources"] == user["sources"] and back["bindings"] == user["bindings"]
+    for k in scene_desc.ARRAYS:
+        assert np.array_equal(user[k], back[k]) and user[k].dtype == back[k].dtype, k
     with pytest.raises(scene_data.SceneDataError, match="nowhere"):
         scene_data.load(tmp_path / "nowhere")
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from phong_approx.blender import scene_data
+from phong_approx.core import scene_desc
 from phong_pipeline.workers import scenes
 
 from tests.pipeline import suite
@@ -56,9 +57,9 @@ def test_sphere_row_sweeps_n_from_1_to_1000():
     sc, data = _facts("spheres")
     ns = sorted(m["phong_size"] for m in sc["materials"])
     assert ns[0] == 1 and ns[-1] == 1000 and len(ns) >= 5
-    assert len(data["objects"]) == len(ns)
+    assert len(scene_desc.objects(data)) == len(ns)
     # a row: the sphere centres lie on a line, in order of n
-    centres = np.array([o["vertices"].mean(axis=0) for o in data["objects"]])
+    centres = np.array([o["vertices"].mean(axis=0) for o in scene_desc.objects(data)])
     assert np.ptp(centres[:, 1]) < 1e-6 and np.ptp(centres[:, 2]) < 1e-6
     assert np.all(np.diff(centres[:, 0]) > 0)
 
@@ -81,7 +82,7 @@ def test_closeup_has_a_tight_highlight_and_the_others_what_the_issue_names():
 
 def test_grazing_plane_light_skims_the_plane():
     _sc, data = _facts("grazing-plane")
-    (obj,) = data["objects"]
+    (obj,) = scene_desc.objects(data)
     light = data["lights"][0]
     centre = obj["vertices"].mean(axis=0)
     n = obj["normals"][0]
@@ -108,7 +109,7 @@ def test_backlit_scene_has_rims_where_povray_drops_the_light():
     cam = np.asarray(data["camera"]["matrix"])[:3, 3]
     light = np.asarray(data["lights"][0]["location"])
     count = 0
-    for o in data["objects"]:
+    for o in scene_desc.objects(data):
         p = o["vertices"][o["faces"]].mean(axis=1)
         n = o["normals"][o["normal_indices"]].mean(axis=1)
         n /= np.linalg.norm(n, axis=1, keepdims=True)

@@ -81,9 +81,9 @@ def _control_scene(out: Path) -> dict:
         li["name"] = f"light {i}"
     for i, m in enumerate(d["materials"]):
         m["name"] = f"material {i}"
-    inject = [o for o in d["objects"] if o["name"] == hostile_suite.INJECT]
+    inject = [o for o in d["sources"] if o["name"] == hostile_suite.INJECT]
     assert len(inject) == 1
-    for o in d["objects"]:
+    for o in d["sources"]:
         if o is not inject[0]:
             o["name"] = "box"
     return d

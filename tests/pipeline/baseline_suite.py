@@ -152,7 +152,7 @@ def main(out):
             "materials": [{k: m[k] for k in ("name", "source", "phong_size", "phong", "pigment")}
                           for m in d["materials"]],
             "lights": [{"type": li["type"], "color": li["color"]} for li in d["lights"]],
-            "objects": [{"name": o["name"], "triangles": int(len(o["faces"]))} for o in d["objects"]],
+            "objects": [{"name": o["name"], "triangles": int(len(o["faces"]))} for o in scene_data.objects(d)],
         }
     res["timing"]["extract_export"] = time.perf_counter() - t0
 

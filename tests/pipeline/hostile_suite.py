@@ -100,7 +100,7 @@ def main(out):
         jobs.append({"blend": str(blend), "method": "exact", "width": w, "height": h,
                      "out_dir": str(out / key / "blender")})
         res["files"][key] = {"blend": str(blend), "size": [w, h], "warnings": d["warnings"],
-                             "objects": [o["name"] for o in d["objects"]],
+                             "objects": [o["name"] for o in scene_data.objects(d)],
                              "lights": [li["name"] for li in d["lights"]],
                              "materials": [m["name"] for m in d["materials"]]}
     bl = render_blender.render_batch(jobs)

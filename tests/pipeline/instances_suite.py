@@ -70,7 +70,7 @@ def main(out):
     build(blend)
     d = scene_data.extract(blend)
     w, h = scene_data.frame_size(d, WIDTH)
-    res = {"objects": [o["name"] for o in d["objects"]],
+    res = {"objects": [o["name"] for o in scene_data.objects(d)],
            "materials": [m["name"] for m in d["materials"]], "baseline": {}, "povray": {}}
     for p in export_pov.PASSES:
         export_pov.write_pov(d, out / "pov", p, w, h)

@@ -1,10 +1,15 @@
-"""Plain scene data (no bpy) for exporter and POV-Ray stage tests: one quad under a camera."""
+"""Plain scene data (no bpy) for exporter and POV-Ray stage tests: one quad under a camera.
+
+:func:`quad_objects` gives it as one world-space object (``objects``: easy to spoil in a test),
+:func:`doc` turns that into a scene document (:mod:`phong_approx.core.scene_desc`), and
+:func:`quad_scene` is both steps."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from phong_approx.core import scene_desc
 
 
 def camera(location=(0.0, 0.0, 5.0), lens=120.0, sensor_fit="AUTO", shift=(0.0, 0.0), kind="PERSP",
@@ -21,7 +26,17 @@ def camera(location=(0.0, 0.0, 5.0), lens=120.0, sensor_fit="AUTO", shift=(0.0, 
             "pixel_aspect_x": aspect[0], "pixel_aspect_y": aspect[1]}
 
 
-def quad_scene(material=None, lights=None, cam=None, size=2.0, normal=(0.0, 0.0, 1.0)):
+def quad_scene(**kw) -> dict:
+    """The quad as a scene document (see :func:`quad_objects` for the arguments)."""
+    return doc(quad_objects(**kw))
+
+
+def doc(draft: dict) -> dict:
+    """A scene document from a draft with world-space ``objects`` (scene_desc.from_objects)."""
+    return scene_desc.from_objects(draft, draft["objects"])
+
+
+def quad_objects(material=None, lights=None, cam=None, size=2.0, normal=(0.0, 0.0, 1.0)):
     """A flat quad of half-size ``size`` in the z = 0 plane, two triangles, all corners shaded with
     ``normal`` (+Z: a plain flat quad; anything else: custom normals on a smooth quad)."""
     s = size
@@ -38,7 +53,7 @@ def quad_scene(material=None, lights=None, cam=None, size=2.0, normal=(0.0, 0.0,
         "lights": lights if lights is not None else
         [{"name": "Key", "type": "POINT", "location": [0.6, 0.4, 3.0], "color": [0.9, 0.8, 0.7]}],
         "materials": [mat],
-        "objects": [{"name": "Quad", "negative_scale": False, "vertices": verts,
+        "objects": [{"name": "Quad", "object_id": 1, "vertices": verts,
                      "normals": np.array([normal]) / np.linalg.norm(normal), "faces": faces,
                      "normal_indices": np.zeros((2, 3), dtype=np.int32),
                      "material": np.zeros(2, dtype=np.int32),
@@ -52,7 +67,8 @@ def analytic(data, origins, dirs, pass_name="beauty"):
     m = data["materials"][0]
     t = -origins[..., 2] / dirs[..., 2]
     p = origins + t[..., None] * dirs
-    n = np.asarray(data["objects"][0]["normals"][0], dtype=np.float64)
+    first = data["objects"][0] if "objects" in data else scene_desc.objects(data)[0]
+    n = np.asarray(first["normals"][0], dtype=np.float64)
     nd = dirs @ n
     n_f = np.where(nd[..., None] > 0, -n, n)  # facing the viewer
     r = dirs - 2 * np.sum(dirs * n_f, -1, keepdims=True) * n_f
