@@ -363,11 +363,12 @@ def _collect(depsgraph, scene, source: str) -> dict:
     for i, k in enumerate(inst_key):
         if k in mesh_index:
             continue
-        arr = local[k]
+        arr, mirrored = local[k], False
         if users[k] == 1:  # a single-user mesh in world space, as Cycles applies its transform
+            mirrored = bool(np.linalg.det(matrices[i][:3, :3]) < 0)
             arr, matrices[i] = bake(arr, matrices[i]), np.eye(4)
         mesh_index[k] = b.add_mesh(f"{len(mesh_index)}", arr["vertices"], arr["normals"], arr["faces"],
-                                   arr["normal_indices"], arr["material_index"], arr["smooth"])
+                                   arr["normal_indices"], arr["material_index"], arr["smooth"], mirrored)
     b.add_instances([mesh_index[k] for k in inst_key], matrices, inst_source, inst_binding)
     data = b.document(meta)
     if not len(data["instance_mesh"]):

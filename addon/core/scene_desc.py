@@ -47,6 +47,7 @@ META: dict[str, tuple[type, bool]] = {
     "version": (int, True), "source": (str, True), "scene": (str, True), "render": (dict, True),
     "camera": (dict, True), "lights": (list, True), "materials": (list, True), "warnings": (list, True),
     "sources": (list, True), "bindings": (list, True), "meshes": (list, True), "same_geometry": (dict, False),
+    "triangles": (int, False),  # triangle_count(): the budget, readable without the arrays
 }
 # key → (dtype kinds allowed, shape after the first axis, required); dtype is what save() writes
 ARRAYS: dict[str, tuple[str, tuple, bool, str]] = {
@@ -140,10 +141,12 @@ class SceneBuilder:
         self.sources: dict[tuple, int] = {}
         self.bindings: dict[tuple, int] = {}
 
-    def add_mesh(self, name: str, vertices, normals, faces, normal_indices, slots, smooth) -> int:
+    def add_mesh(self, name: str, vertices, normals, faces, normal_indices, slots, smooth,
+                 mirrored: bool = False) -> int:
+        """``mirrored``: the mesh was baked into world space from a negative-scale matrix."""
         for k, a in zip(self.parts, (vertices, normals, faces, normal_indices, slots, smooth), strict=True):
             self.parts[k].append(np.asarray(a))
-        self.meshes.append({"name": str(name)})
+        self.meshes.append({"name": str(name), "mirrored": bool(mirrored)})
         return len(self.meshes) - 1
 
     def source(self, name: str, object_id: int) -> int:
@@ -174,6 +177,7 @@ class SceneBuilder:
                            zip(self.parts["mesh_vertices"], self.parts["mesh_normals"], self.parts["mesh_faces"],
                                strict=True)], dtype=np.int64).reshape(-1, 3)
         doc["mesh_offsets"] = np.vstack([np.zeros((1, 3), np.int64), np.cumsum(counts, axis=0)])
+        doc["triangles"] = triangle_count(doc)
         return doc
 
 
@@ -254,13 +258,15 @@ def objects(doc: dict) -> list[dict]:
     names = instance_names(doc)
     for i in range(len(doc["instance_mesh"])):
         g = mesh(doc, int(doc["instance_mesh"][i]))
+        d_mesh = doc["meshes"][int(doc["instance_mesh"][i])]
         m = matrix4(doc["instance_matrix"][i])
         w = bake(g, m)
         out.append({"name": names[i], "object_id": doc["sources"][int(doc["instance_source"][i])]["object_id"],
                     "vertices": w["vertices"], "normals": w["normals"],
                     "faces": g["faces"], "normal_indices": g["normal_indices"],
                     "material": face_materials(doc, g["slots"], int(doc["instance_binding"][i])),
-                    "smooth": g["smooth"], "negative_scale": bool(np.linalg.det(m[:3, :3]) < 0)})
+                    "smooth": g["smooth"],
+                    "negative_scale": bool(np.linalg.det(m[:3, :3]) < 0) != bool(d_mesh.get("mirrored"))})
     return out
 
 

@@ -12,10 +12,11 @@ import math
 import os
 import re
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cli import CommaList, UsageError
+from ..stages import limits as limits_mod
 from . import gates
 
 DEFAULT_RESOLUTION = "320"
@@ -57,6 +58,9 @@ def add_arguments(p):
                    help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (see the README for its cost)")
     p.add_argument("--no-auto-camera", action="store_true",
                    help="a file without a camera is a failed scene (default: framed automatically)")
+    for lim in limits_mod.LIMITS.values():  # the scene budget (limits.py): one option per limit
+        p.add_argument(lim.option, dest=f"limit_{lim.key}", type=float, default=lim.default,
+                       metavar="N" if lim.integer else "S" if lim.unit == "s" else "X", help=lim.help)
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,7 @@ class RunConfig:
     flip: str = "hdr,ldr"
     gate_file: dict | None = None  # gates.load of --thresholds
     json: bool = False
+    budget: dict = field(default_factory=limits_mod.default_limits)  # the scene budget: stages.limits {key: value}
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -146,6 +151,17 @@ def check_folder(path: Path, option: str) -> Path:
     return path
 
 
+def parse_budget(args) -> dict:
+    """Every limit of :data:`stages.limits.LIMITS` from its option: a finite number > 0 (integers whole)."""
+    out = {}
+    for key, lim in limits_mod.LIMITS.items():
+        v = getattr(args, f"limit_{key}", lim.default)
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0) or (lim.integer and v != int(v)):
+            raise UsageError(f"{lim.option} must be a {'whole ' if lim.integer else ''}number > 0, got {v!r}")
+        out[key] = int(v) if lim.integer else float(v)
+    return out
+
+
 def from_args(args) -> RunConfig:
     """Validate the arguments (module doc); folders are created and checked last."""
     from phong_approx.core import models
@@ -173,8 +189,10 @@ def from_args(args) -> RunConfig:
         flip = ",".join(flip_eval.parse_choice(args.flip)) or "off"
     except ValueError as e:
         raise UsageError(str(e)) from None
+    budget = parse_budget(args)
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
                      bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
-                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json))
+                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
+                     budget)

@@ -226,18 +226,19 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             if sn.needed:
                 tasks.append(task("scene", [sn.key], (s.name,), s.name))
         if ex.needed:
-            tasks.append(task("extract", [ex.key], (blend_ref, source, framing["auto_camera"], framing["aspect"]),
-                              s.name))
+            tasks.append(task("extract", [ex.key], (blend_ref, source, framing["auto_camera"], framing["aspect"],
+                                                    cfg.budget), s.name))
         for p, n in pov.items():
             if n.needed:
                 tasks.append(task("povray", [n.key], (Ref(ex.key), s.name, p, cfg.width, cfg.height,
-                                                      cfg.antialias and p != ID_PASS, cfg.timeout), f"{s.name}/{p}"))
+                                                      cfg.antialias and p != ID_PASS, cfg.timeout, cfg.budget),
+                                  f"{s.name}/{p}"))
         # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
         missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
         if missing:
             tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
                               (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
-                               cfg.blender, framing["auto_camera"], framing["aspect"]),
+                               cfg.blender, framing["auto_camera"], framing["aspect"], cfg.budget, cfg.timeout),
                               f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:

@@ -20,7 +20,7 @@ from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
 from . import TaskFailed, bpy_host, require, scratch, worker_name
-from .extract import frame_size, scene_meta
+from .extract import check_budget, frame_size, scene_meta
 
 METHOD_FILES = aov_files.METHOD_FILES
 SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
@@ -28,8 +28,11 @@ SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
 
 def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: int, height: int | None,
                 antialias: bool, blender: str | None = None, auto_camera: bool = True,
-                aspect: float | None = None) -> dict:
-    """``{"methods": {id: {"ok", "files"}}, "shared": {"files"}, "seconds", "warnings", "size"}``."""
+                aspect: float | None = None, limits: dict | None = None, timeout_s: float | None = None) -> dict:
+    """``{"methods": {id: {"ok", "files"}}, "shared": {"files"}, "seconds", "warnings", "size"}``.
+
+    A scene over the triangle budget (``limits``) fails before Blender opens it; the render in the
+    bpy host is stopped after ``timeout_s`` (the run's --timeout, as POV-Ray's)."""
     from ..workers import blender as render_blender
 
     what = f"rendering {display_name(scene)} in Blender ({', '.join(methods)})"
@@ -37,7 +40,9 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
     if blender and not (Path(blender).is_file() and os.access(blender, os.X_OK)):
         raise TaskFailed(f"worker {worker_name()} cannot run {what}: --blender {blender!r} is not an "
                          "executable file there")
-    w, h = frame_size(scene_meta(data), width, height)
+    meta = scene_meta(data)
+    check_budget(meta, scene, limits)
+    w, h = frame_size(meta, width, height)
     with scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
@@ -48,7 +53,11 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         if blender:
             r = render_blender.render_batch([job], blender=blender)[0]
         else:
-            r = bpy_host.call("render", {"jobs": [job]}, what)["results"][0]
+            try:
+                r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s)["results"][0]
+            except bpy_host.HostTimeout:
+                raise TaskFailed(f"{display_name(scene)}: Blender's render: more than {timeout_s:g} s, over the "
+                                 "time limit (--timeout; raise it to render this scene)") from None
         if not r.get("ok"):
             msg = str(r.get("message") or "no message").replace(str(path), scene)
             raise TaskFailed(f"Blender failed on {display_name(scene)} ({', '.join(methods)}): {msg}")

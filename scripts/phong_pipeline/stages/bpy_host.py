@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import sys
 import tempfile
@@ -69,8 +70,15 @@ def _stop(host: dict) -> None:
     host.get("log") and host["log"].close()
 
 
-def call(op: str, args: dict, what: str) -> dict:
-    """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc."""
+class HostTimeout(TaskFailed):
+    """The host gave no answer within the call's time limit: it was stopped (the next call starts a new one)."""
+
+
+def call(op: str, args: dict, what: str, timeout: float | None = None) -> dict:
+    """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc.
+
+    ``timeout`` (seconds): a request that gets no answer by then kills the host (a file that makes
+    Blender hang costs that request only) and raises :class:`HostTimeout`."""
     with _LOCK:  # one worker thread per worker, but be safe: the child serves one request at a time
         host = _HOST.get("host")
         if host is None or host["proc"].poll() is not None:
@@ -83,6 +91,12 @@ def call(op: str, args: dict, what: str) -> dict:
         try:
             proc.stdin.write(json.dumps({"op": op, "args": args}) + "\n")
             proc.stdin.flush()
+            if timeout is not None and not select.select([proc.stdout], [], [], timeout)[0]:
+                proc.kill()  # hung (or just too slow): this request's time is up
+                proc.wait()
+                _stop(host)
+                _HOST.pop("host", None)
+                raise HostTimeout(f"Blender gave no answer within {timeout:g} s while {what}; stopped")
             line = proc.stdout.readline()
         except (BrokenPipeError, OSError):
             line = ""

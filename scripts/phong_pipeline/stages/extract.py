@@ -27,13 +27,17 @@ def write_files(files: dict, folder) -> Path:
     return folder
 
 
-def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None) -> dict:
+def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None,
+                 limits: dict | None = None) -> dict:
     """``{"files": {scene.json, arrays.npz}, "warnings", "seconds"}`` of ``blend["files"]["scene.blend"]``.
 
     ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
     without a camera or light is framed automatically (:mod:`phong_approx.blender.auto_frame`) unless
     ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
+    ``limits`` (:mod:`phong_pipeline.limits`): Blender's reading is stopped after ``read_timeout``.
     """
+    from . import limits as limits_mod
+
     require("bpy", f"reading {display_name(source)}")
     t0 = time.perf_counter()
     with scratch("pa-extract-") as tmp:
@@ -41,10 +45,14 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])
         out = tmp / "data"
+        read_timeout = limits_mod.value(limits, "read_timeout")
         try:
             got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source,
                                             "auto_camera": bool(auto_camera), "aspect": aspect},
-                                f"reading {display_name(source)}")
+                                f"reading {display_name(source)}", timeout=read_timeout)
+        except bpy_host.HostTimeout:
+            raise TaskFailed(limits_mod.message("read_timeout", read_timeout, read_timeout,
+                                                display_name(source))) from None
         except Exception as e:
             raise TaskFailed(f"reading {display_name(source)} failed: {str(e).replace(str(path), source)}") from None
         files = {name: (out / name).read_bytes() for name in DATA_FILES}
@@ -66,6 +74,15 @@ def scene_meta(data: dict) -> dict:
     from phong_approx.core import scene_desc
 
     return scene_desc.load_meta(data["files"][scene_desc.META_FILE])
+
+
+def check_budget(meta: dict, scene: str, limits: dict | None) -> None:
+    """Fail a render task of a scene over the run's triangle budget (before any work)."""
+    from . import limits as limits_mod
+
+    why = limits_mod.over("max_triangles", int(meta.get("triangles") or 0), limits, display_name(scene))
+    if why:
+        raise TaskFailed(why)
 
 
 def exponents(meta: dict) -> list[float]:

@@ -14,11 +14,11 @@ from pathlib import Path
 from phong_approx.core.untrusted import display_name
 
 from . import TaskFailed, children_cpu, require, scratch, worker_name
-from .extract import frame_size, load_data, scene_meta
+from .extract import check_budget, frame_size, load_data, scene_meta
 
 
 def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
-                timeout_s: float) -> dict:
+                timeout_s: float, limits: dict | None = None) -> dict:
     """``{"files", "seconds", "cpu_s", "scale", "pov", "ini", "confined", "size"}`` of one pass of one scene
     (``seconds``: POV-Ray's wall time; ``cpu_s``: its CPU time, every thread)."""
     from phong_approx.core import export_pov
@@ -27,7 +27,9 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
     from ..workers import povray
 
     require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
-    w, h = frame_size(scene_meta(data), width, height)
+    meta = scene_meta(data)
+    check_budget(meta, scene, limits)
+    w, h = frame_size(meta, width, height)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
         try:
