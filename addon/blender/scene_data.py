@@ -324,7 +324,9 @@ def _collect(depsgraph, scene, source: str) -> dict:
     local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
     binding_of: dict = {}
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
-    for inst in depsgraph.object_instances:
+    tick = _progress_ticker()
+    for n_seen, inst in enumerate(depsgraph.object_instances):
+        tick(n_seen, "instances read")
         obj = inst.object
         if obj.type not in MESH_TYPES:
             if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
@@ -380,6 +382,24 @@ def _collect(depsgraph, scene, source: str) -> dict:
 
 
 _RESULT: dict = {}
+# progress(done: int, what: str): set by a caller that shows long extractions (the bpy host does)
+PROGRESS: dict = {"report": None, "every_s": 1.0}
+
+
+def _progress_ticker():
+    """A function of the number done that calls PROGRESS["report"] at most every ``every_s`` seconds."""
+    import time
+
+    report = PROGRESS.get("report")
+    if report is None:
+        return lambda done, what: None
+    state = {"next": time.monotonic() + PROGRESS["every_s"]}
+
+    def tick(done, what):
+        if (done & 255) == 0 and time.monotonic() >= state["next"]:
+            report(done, what)
+            state["next"] = time.monotonic() + PROGRESS["every_s"]
+    return tick
 
 
 def _ensure_engine():

@@ -48,6 +48,7 @@ META: dict[str, tuple[type, bool]] = {
     "camera": (dict, True), "lights": (list, True), "materials": (list, True), "warnings": (list, True),
     "sources": (list, True), "bindings": (list, True), "meshes": (list, True), "same_geometry": (dict, False),
     "triangles": (int, False),  # triangle_count(): the budget, readable without the arrays
+    "instances": (int, False),
 }
 # key → (dtype kinds allowed, shape after the first axis, required); dtype is what save() writes
 ARRAYS: dict[str, tuple[str, tuple, bool, str]] = {
@@ -177,7 +178,7 @@ class SceneBuilder:
                            zip(self.parts["mesh_vertices"], self.parts["mesh_normals"], self.parts["mesh_faces"],
                                strict=True)], dtype=np.int64).reshape(-1, 3)
         doc["mesh_offsets"] = np.vstack([np.zeros((1, 3), np.int64), np.cumsum(counts, axis=0)])
-        doc["triangles"] = triangle_count(doc)
+        doc["triangles"], doc["instances"] = triangle_count(doc), len(doc["instance_mesh"])
         return doc
 
 

@@ -99,7 +99,7 @@ def scatter(path, n):
     _instance_on_points(field, leaf, nx, ny, size)
     far = max(size)
     _camera_and_light(scene, (0.0, -0.62 * far, 0.5 * far), (0.0, 0.0, 0.0), (-0.2 * far, -0.3 * far, 0.4 * far),
-                      energy=1000.0 * far * far / 30.0)
+                      energy=1000.0)  # the contract has no falloff: colour 1 at any distance
     scene.camera.data.clip_end = 10 * far
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
 

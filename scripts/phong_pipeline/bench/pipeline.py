@@ -45,6 +45,9 @@ def add_arguments(p):
     p.add_argument("--hires-methods", action=CommaList, default=["exact", "schlick"], metavar="ID",
                    help="its methods (default: exact schlick)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--scene-data", action="store_true",
+                   help="only the scene data's growth: write, load and export at 1k, 10k and 100k instances, "
+                        "the growth factors and each size's peak memory (quick; see bench_scene_data)")
 
 
 def _run(cmd) -> tuple[float, subprocess.CompletedProcess]:
@@ -100,6 +103,12 @@ def _ratio(a, b):
 
 
 def main(args) -> int:
+    if getattr(args, "scene_data", False):
+        from . import bench_scene_data
+
+        fig = bench_scene_data.run()
+        print(json.dumps(fig, indent=1)) if args.json else bench_scene_data.report(fig)
+        return 0
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     exe = Path(sys.executable).with_name("phong-approx")

@@ -151,6 +151,7 @@ class Executor:
 
         for spec in plan.tasks:
             self.progress.stage(stage(spec.stage).label, sum(1 for t in plan.tasks if t.stage == spec.stage))
+        self._follow_progress()
         for spec in plan.tasks:
             workers, why = self.route(spec.needs)
             if workers is not None and not workers:
@@ -171,6 +172,18 @@ class Executor:
                 on_done(spec, None, _message(spec, fut))
             self.progress.advance(stage(spec.stage).label, note=spec.label)
         scattered.clear()
+
+
+    def _follow_progress(self) -> None:
+        """Show the long tasks' own progress (stages.publish_progress) beside their stage's bar."""
+        from ..stages import PROGRESS_TOPIC
+
+        def show(event):
+            msg = event[1] if isinstance(event, tuple | list) and len(event) == 2 else {}
+            if isinstance(msg, dict) and msg.get("note"):
+                self.progress.note(str(msg["note"]))
+
+        self.client.subscribe_topic(PROGRESS_TOPIC, show)
 
 
 def _message(spec: TaskSpec, fut) -> str:

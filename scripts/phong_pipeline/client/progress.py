@@ -44,6 +44,15 @@ class Progress:
         if self._p and name in self._tasks:
             self._p.update(self._tasks[name], advance=n, note=note)
 
+    def note(self, text: str):
+        """A long task's progress (one line, shown as text): below the bars, at most every few seconds."""
+        import time
+
+        now = time.monotonic()
+        if self._p is not None and now - getattr(self, "_last_note", 0.0) >= 2.0:
+            self._last_note = now
+            self._p.console.print(f"  … {text}", markup=False, highlight=False)
+
     def log(self, text: str):
         if self._p:
             self._p.console.print(text, markup=False, highlight=False)

@@ -66,6 +66,20 @@ def worker_name() -> str:
         return "this process"
 
 
+PROGRESS_TOPIC = "phong-approx-progress"
+
+
+def publish_progress(label: str, note: str) -> None:
+    """Tell the client how far a long task is (``label``: the task's, ``note``: e.g. "45,000 instances
+    read"); nothing outside a Dask worker. The client shows it beside the stage's bar."""
+    try:
+        from distributed import get_worker
+
+        get_worker().log_event(PROGRESS_TOPIC, {"label": str(label), "note": str(note)})
+    except (ImportError, ValueError):
+        pass
+
+
 def abilities() -> dict:
     """What this machine can run, without importing bpy: bpy's version, POV-Ray's path and version."""
     from importlib import metadata

@@ -74,11 +74,15 @@ class HostTimeout(TaskFailed):
     """The host gave no answer within the call's time limit: it was stopped (the next call starts a new one)."""
 
 
-def call(op: str, args: dict, what: str, timeout: float | None = None) -> dict:
+def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None) -> dict:
     """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc.
 
     ``timeout`` (seconds): a request that gets no answer by then kills the host (a file that makes
-    Blender hang costs that request only) and raises :class:`HostTimeout`."""
+    Blender hang costs that request only) and raises :class:`HostTimeout`. ``on_progress(msg)``
+    gets the progress lines the request sends before its answer (``{"done", "what"}``)."""
+    import time
+
+    deadline = None if timeout is None else time.monotonic() + timeout
     with _LOCK:  # one worker thread per worker, but be safe: the child serves one request at a time
         host = _HOST.get("host")
         if host is None or host["proc"].poll() is not None:
@@ -91,13 +95,19 @@ def call(op: str, args: dict, what: str, timeout: float | None = None) -> dict:
         try:
             proc.stdin.write(json.dumps({"op": op, "args": args}) + "\n")
             proc.stdin.flush()
-            if timeout is not None and not select.select([proc.stdout], [], [], timeout)[0]:
-                proc.kill()  # hung (or just too slow): this request's time is up
-                proc.wait()
-                _stop(host)
-                _HOST.pop("host", None)
-                raise HostTimeout(f"Blender gave no answer within {timeout:g} s while {what}; stopped")
-            line = proc.stdout.readline()
+            while True:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                if left is not None and not select.select([proc.stdout], [], [], left)[0]:
+                    proc.kill()  # hung (or just too slow): this request's time is up
+                    proc.wait()
+                    _stop(host)
+                    _HOST.pop("host", None)
+                    raise HostTimeout(f"Blender gave no answer within {timeout:g} s while {what}; stopped")
+                line = proc.stdout.readline()
+                if not line.startswith('{"progress"'):
+                    break
+                if on_progress is not None:
+                    on_progress(json.loads(line)["progress"])
         except (BrokenPipeError, OSError):
             line = ""
         if not line:  # the child died: Blender crashed (or was killed) during this request
@@ -136,6 +146,8 @@ def _op_build(name: str, blend: str) -> dict:
 
 def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect: float | None) -> dict:
     from phong_approx.blender import scene_data
+
+    scene_data.PROGRESS["report"] = _CHILD.get("progress")
 
     data = scene_data.extract(blend, auto_camera=auto_camera, aspect=aspect, source=source)
     scene_data.save(data, out_dir)
@@ -206,6 +218,12 @@ def _remove_groups() -> None:
 def child_main() -> int:
     answers = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)  # Blender's console output to the log, never into the answers
+
+    def progress(done: int, what: str) -> None:  # a line before the answer (call() relays it)
+        answers.write(json.dumps({"progress": {"done": int(done), "what": str(what)}}) + "\n")
+        answers.flush()
+
+    _CHILD["progress"] = progress
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     for line in sys.stdin:
         req = json.loads(line)

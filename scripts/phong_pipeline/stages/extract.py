@@ -13,7 +13,7 @@ from pathlib import Path
 from phong_approx.core.scene_desc import DATA_FILES
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, bpy_host, require, scratch, worker_name
+from . import TaskFailed, bpy_host, publish_progress, require, scratch, worker_name
 
 
 def write_files(files: dict, folder) -> Path:
@@ -49,7 +49,9 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
         try:
             got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source,
                                             "auto_camera": bool(auto_camera), "aspect": aspect},
-                                f"reading {display_name(source)}", timeout=read_timeout)
+                                f"reading {display_name(source)}", timeout=read_timeout,
+                                on_progress=lambda m: publish_progress(
+                                    source, f"{display_name(source)}: {m['done']:,} {m['what']}"))
         except bpy_host.HostTimeout:
             raise TaskFailed(limits_mod.message("read_timeout", read_timeout, read_timeout,
                                                 display_name(source))) from None

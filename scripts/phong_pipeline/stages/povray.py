@@ -13,7 +13,7 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, children_cpu, require, scratch, worker_name
+from . import TaskFailed, children_cpu, publish_progress, require, scratch, worker_name
 from .extract import check_budget, frame_size, load_data, scene_meta
 
 
@@ -32,6 +32,9 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
     w, h = frame_size(meta, width, height)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
+        n_inst = int(meta.get("instances") or 0)
+        if n_inst >= 10_000:  # a big file: say what the worker is doing
+            publish_progress(scene, f"{display_name(scene)} ({pass_name}): exporting {n_inst:,} instances")
         try:
             res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)
         except Exception as e:
