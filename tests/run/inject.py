@@ -11,6 +11,9 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   that scene's POV-Ray reference is 1 % too bright: a baseline that fails numerically.
 * ``PHONG_APPROX_TEST_CRASH=name``: the bpy process that extracts a scene whose source contains
   ``name`` dies of SIGSEGV inside the extraction, as Blender does on some real files.
+* ``PHONG_APPROX_TEST_HANG=name``: that process hangs instead (sleeps an hour inside the
+  extraction, as Blender does on some files), after writing ``hang <source>`` to
+  ``PHONG_APPROX_TEST_CRASH_LOG``.
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
 """
 
@@ -85,6 +88,25 @@ def _crash(name: str):
     scene_data.extract_current = extract_current
 
 
+def _hang(name: str):
+    import time
+
+    from phong_approx.blender import scene_data
+
+    original = scene_data.extract_current
+
+    def extract_current(source="<current>"):
+        if name in str(source):
+            log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
+            if log:
+                with open(log, "a") as f:
+                    f.write(f"hang {source}\n")
+            time.sleep(3600)
+        return original(source)
+
+    scene_data.extract_current = extract_current
+
+
 class _NoBpy:
     """A meta-path finder ahead of all others: bpy cannot be found, let alone imported."""
 
@@ -107,3 +129,5 @@ def install():
         _dim_pov(os.environ["PHONG_APPROX_TEST_DIM_POV"])
     if os.environ.get("PHONG_APPROX_TEST_CRASH"):
         _crash(os.environ["PHONG_APPROX_TEST_CRASH"])
+    if os.environ.get("PHONG_APPROX_TEST_HANG"):
+        _hang(os.environ["PHONG_APPROX_TEST_HANG"])

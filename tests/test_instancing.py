@@ -1,0 +1,154 @@
+"""Big scenes (issue 19): instances stay instances end to end, scene data that grows linearly, and a
+budget per scene.
+
+Real files made by tests/pipeline/make_instanced_blend.py: ``mixed`` (every way Blender instances,
+beside non-instanced duplicates) and ``scatter`` (geometry-nodes Instance on Points of one small
+mesh, 100,000 times: the synthetic stand-in of a scattered forest). Real bpy, POV-Ray and Dask.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.pipeline import suite
+from tests.test_run import _env, results, run
+
+HERE = suite.HERE
+N_BIG = 100_000
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("instanced")
+    out = {"mixed": d / "mixed.blend", "scatter": d / "scatter100k.blend"}
+    suite.run_script(HERE / "make_instanced_blend.py", "mixed", out["mixed"])
+    suite.run_script(HERE / "make_instanced_blend.py", "scatter", out["scatter"], N_BIG)
+    return out
+
+
+def _check(blend, out, *flags) -> dict:
+    p = suite.run_script(HERE / "real_file_check.py", blend, out, 160, *flags, timeout=600)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_each_instance_has_its_own_id_and_materials_as_in_blenders_render(files, tmp_path):
+    """Collection, geometry-nodes and particle instances, linked duplicates with their own object
+    materials and an Array modifier: one mesh each stored once, and per instance the object id and
+    materials Blender renders, pixel for pixel (coverage per object against Cycles' id pass)."""
+    r = _check(files["mixed"], tmp_path / "ok")
+    count: dict = {}
+    mats: dict = {}
+    meshes: dict = {}
+    for i in r["instances"]:
+        count[i["name"]] = count.get(i["name"], 0) + 1
+        mats.setdefault(i["name"], set()).add(tuple(i["materials"]))
+        meshes.setdefault(i["name"], set()).add(i["mesh"])
+    # collection instances (2 empties + particles picking from the collection), GN (3×3), particles (7)
+    assert count == {"Ball": 4, "Block": 3, "Twin A": 1, "Twin B": 1, "Bed": 9, "Seed": 7, "Rail": 1}, count
+    assert r["meshes"] == 6 < r["objects"] == 26  # each distinct mesh once
+    assert meshes["Twin A"] == meshes["Twin B"]  # one mesh, two objects …
+    assert mats["Twin A"] == {("Grey",)} and mats["Twin B"] == {("Blue",)}  # … each with its own material
+    assert mats["Block"] == {("Green",)}  # the object's slot, not the mesh's Yellow
+    assert mats["Ball"] == {("Red",)} and mats["Bed"] == {("Orange",)} and mats["Seed"] == {("Purple",)}
+    assert len(meshes["Bed"]) == len(meshes["Seed"]) == 1
+    # against Blender's own render: every object covers the same pixels in both renderers
+    assert r["ids_seen"]["povray"] == r["ids_seen"]["blender"]
+    shown = {i["object_id"] for i in r["instances"]}
+    assert shown <= set(int(k) for k in r["per_object"]), (shown, r["per_object"])
+    for oid, (pov, cycles) in r["per_object"].items():
+        assert pov == cycles, (oid, pov, cycles)
+        assert oid == "0" or pov > 10, (oid, pov)  # each object is really on screen
+    for p, v in r["passes"].items():
+        assert v["coverage"]["coverage_mismatch"] == 0 and v["shading"]["mean_abs"] <= 1e-4, (p, v)
+        assert v["full"]["fail_fraction"] == 0, (p, v)
+    # positive control: every instance of a mesh exported with its first instance's binding
+    bad = _check(files["mixed"], tmp_path / "bad", "--one-binding-per-mesh")
+    twin_b = str(next(i["object_id"] for i in r["instances"] if i["name"] == "Twin B"))
+    assert bad["per_object"].get(twin_b, [0, 0])[0] == 0 < bad["per_object"][twin_b][1]
+    assert bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.005
+    assert bad["passes"]["beauty"]["full"]["mean_abs"] > 1e-4  # Blue drawn Grey
+
+
+@pytest.fixture(scope="module")
+def big_batch(files, tmp_path_factory):
+    """The issue's batch: the 100,000-instance file and the mixed one, every method, default size."""
+    d = tmp_path_factory.mktemp("big-batch")
+    t0 = time.perf_counter()
+    p = run(["--blend", str(files["scatter"]), str(files["mixed"]), "--out", str(d / "out"), "--quiet"],
+            env=_env(d), timeout=900)
+    return {"out": d / "out", "proc": p, "seconds": time.perf_counter() - t0, "dir": d}
+
+
+def test_100k_instances_complete_and_pass_the_baseline_in_one_batch(big_batch):
+    p, out = big_batch["proc"], big_batch["out"]
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    r = results(out)
+    assert r["baseline_ok"]
+    assert {x["scene"] for x in r["records"]} == {"scatter100k.blend", "mixed.blend"}
+    assert all(x["status"] == "ok" for x in r["records"])
+    # the cached scene data is a few MB, not a copy of the mesh per instance (20 triangles × 100k)
+    entries = [e for e in (out / "cache" / "scene_data").glob("*/*") if e.is_dir()]
+    sizes = sorted(sum(f.stat().st_size for f in e.rglob("*") if f.is_file()) for e in entries)
+    assert len(sizes) == 2 and sizes[-1] < 8e6, sizes
+    print(f"100k-instance batch, every method at the default size: {big_batch['seconds']:.1f} s; "
+          f"scene data {sizes[-1] / 1e6:.1f} MB")
+
+
+def test_a_scene_over_the_triangle_budget_fails_alone_with_the_limit_named(big_batch, files):
+    d = big_batch["dir"]
+    cache = big_batch["out"] / "cache"
+    out = d / "budget"
+    t0 = time.perf_counter()
+    p = run(["--blend", str(files["scatter"]), str(files["mixed"]), "--methods", "exact", "--out", str(out),
+             "--cache", str(cache), "--quiet", "--max-triangles", "1000000", "--resolution", "321"], env=_env(d))
+    took = time.perf_counter() - t0
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    by = {(x["scene"], x["pass"]): x for x in results(out)["records"]}
+    for ps in ("beauty", "specular"):
+        assert by[("mixed.blend", ps)]["status"] == "ok"  # the batch goes on
+        msg = by[("scatter100k.blend", ps)]["message"]
+        assert by[("scatter100k.blend", ps)]["status"] == "error"
+        for needle in ("triangles after instancing", "2,000,000", "1,000,000", "--max-triangles"):
+            assert needle in msg, msg
+    assert "Traceback" not in p.stderr
+    # positive control: the same scene without that budget, under a 1 s time limit, runs past it
+    out2 = d / "no-budget"
+    p = run(["--blend", str(files["scatter"]), "--methods", "exact", "--out", str(out2), "--cache", str(cache),
+             "--quiet", "--resolution", "321", "--timeout", "1"], env=_env(d))
+    assert p.returncode == 1
+    msgs = {x["message"] for x in results(out2)["records"]}
+    assert any("time limit of 1 s" in m or "time limit (--timeout" in m for m in msgs), msgs
+    print(f"over budget: the run took {took:.1f} s")
+
+
+def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
+    marker = tmp_path / "hangs.log"
+    env = _env(tmp_path, hang="hangme")
+    env["PHONG_APPROX_TEST_CRASH_LOG"] = str(marker)
+    hang = tmp_path / "hangme.blend"
+    hang.write_bytes(files["mixed"].read_bytes())
+    out = tmp_path / "out"
+    p = run(["--blend", str(files["mixed"]), str(hang), "--methods", "exact", "--resolution", "48", "--out",
+             str(out), "--quiet", "--read-timeout", "8"], env=env, timeout=300)
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    r = results(out)
+    scenes = {s["name"]: s for s in r["scenes"]}
+    err = scenes["hangme.blend"]["error"]
+    for needle in ("Blender's reading of the file", "8 s", "--read-timeout"):
+        assert needle in err, err
+    assert all(x["status"] == "ok" for x in r["records"] if x["scene"] == "mixed.blend")
+    assert marker.read_text().startswith("hang ")  # the hang really happened
+    # positive control: the same request without a time limit does not come back
+    probe = (f"import sys; sys.path.insert(0, {str(suite.REPO)!r})\n"
+             "from phong_pipeline.stages import bpy_host\n"
+             f"bpy_host.call('extract', {{'blend': {str(hang)!r}, 'out_dir': {str(tmp_path / 'x')!r}, "
+             f"'source': {str(hang)!r}, 'auto_camera': True, 'aspect': None}}, 'reading')\n")
+    with pytest.raises(subprocess.TimeoutExpired):
+        subprocess.run([sys.executable, "-c", probe], env=env, timeout=30, capture_output=True)
+    Path(tmp_path / "x").mkdir(exist_ok=True)
