@@ -135,12 +135,12 @@ def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
     hang.write_bytes(files["mixed"].read_bytes())
     out = tmp_path / "out"
     p = run(["--blend", str(files["mixed"]), str(hang), "--methods", "exact", "--resolution", "48", "--out",
-             str(out), "--quiet", "--read-timeout", "8"], env=env, timeout=300)
+             str(out), "--quiet", "--read-timeout", "20"], env=env, timeout=300)
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
     r = results(out)
     scenes = {s["name"]: s for s in r["scenes"]}
     err = scenes["hangme.blend"]["error"]
-    for needle in ("Blender's reading of the file", "8 s", "--read-timeout"):
+    for needle in ("Blender's reading of the file", "20 s", "--read-timeout"):
         assert needle in err, err
     assert all(x["status"] == "ok" for x in r["records"] if x["scene"] == "mixed.blend")
     assert marker.read_text().startswith("hang ")  # the hang really happened

@@ -5,16 +5,21 @@ light if it lacks them (:mod:`phong_approx.blender.auto_frame`), and reads, thro
 *render* depsgraph (a tiny Python render engine receives it, so modifiers use their render settings,
 subdivision its render levels, and objects hidden for render are left out):
 
-* ``objects``: every mesh-like evaluated object instance, world space, triangulated exactly as Cycles
-  triangulates it (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
+* geometry, as the scene document of :mod:`phong_approx.core.scene_desc` (its schema): every
+  distinct evaluated mesh once (keyed by its datablock: instances and linked duplicates share it),
+  and every mesh-like evaluated object instance as (mesh, matrix, object, material binding); a
+  mesh used once is stored in world space. Meshes are triangulated exactly as Cycles
+  triangulates them (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
   corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), or the vertex
   normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
   nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
   normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
   (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
-  own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
-  (:func:`phong_approx.blender.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
+  own mesh when its geometry set also yields it as an instance. Each instance's object (``sources``)
+  carries ``object_id`` (:func:`phong_approx.blender.object_id.object_ids`), its binding the
+  materials of its object's slots; ``same_geometry`` groups coincident duplicates. Progress
+  (instances read) goes to ``PROGRESS["report"]`` when a caller sets it.
 * ``materials``: Phong parameters per material (:func:`params_for_material`): Phong Approx materials
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
@@ -27,7 +32,7 @@ subdivision its render levels, and objects hidden for render are left out):
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
 
-Big arrays are kept as numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
+Arrays (one per kind) are numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
 and :func:`load` reads them back (both in the bpy-free :mod:`phong_approx.core.scene_desc`, with the
 types, and re-exported here). Missing or unreadable .blend → :class:`SceneDataError` naming it.
 Needs ``bpy`` (imported lazily; the pipeline imports this module without it). Used by the comparison

@@ -51,7 +51,8 @@ def add_arguments(p):
     p.add_argument("--antialias", action="store_true",
                    help="anti-aliased renders, for viewing (the registered comparison samples pixel centres)")
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
-                   help=f"time limit of one POV-Ray render in seconds (default {DEFAULT_TIMEOUT:g})")
+                   help=f"time limit of one POV-Ray render, and of one Blender render, in seconds "
+                        f"(default {DEFAULT_TIMEOUT:g})")
     p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.add_argument("--flip", default="hdr,ldr", metavar="PASSES",
