@@ -47,7 +47,7 @@ def add_arguments(p):
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--scene-data", action="store_true",
                    help="only the scene data's growth: write, load and export at 1k, 10k and 100k instances, "
-                        "the growth factors and each size's peak memory (quick; see bench_scene_data)")
+                        "the growth factors and each size's peak memory (quick; see bench/scene_data.py)")
 
 
 def _run(cmd) -> tuple[float, subprocess.CompletedProcess]:
@@ -104,7 +104,7 @@ def _ratio(a, b):
 
 def main(args) -> int:
     if getattr(args, "scene_data", False):
-        from . import bench_scene_data
+        from . import scene_data as bench_scene_data
 
         fig = bench_scene_data.run()
         print(json.dumps(fig, indent=1)) if args.json else bench_scene_data.report(fig)

@@ -34,7 +34,7 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
     ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
     without a camera or light is framed automatically (:mod:`phong_approx.blender.auto_frame`) unless
     ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
-    ``limits`` (:mod:`phong_pipeline.limits`): Blender's reading is stopped after ``read_timeout``.
+    ``limits`` (:mod:`phong_pipeline.stages.limits`): Blender's reading is stopped after ``read_timeout``.
     """
     from . import limits as limits_mod
 

@@ -4,8 +4,8 @@ For 1,000, 10,000 and 100,000 instances of one small mesh (an icosahedron, 20 tr
 instance turned, scaled and placed at random, as a scattered forest is), each size in a fresh
 process, as a worker runs it: the document built (:class:`phong_approx.core.scene_desc.SceneBuilder`),
 written (``save``: scene.json + arrays.npz), read back (``load``, what every POV-Ray task does),
-and exported (``export_pov.write_pov``, one pass); each step's time, the files' size and the
-process' peak resident memory. Then the growth factors from 10k to 100k (linear growth: 10×; the
+and exported (``export_pov.write_pov``, one pass); each step's time (the best of :data:`REPEATS`),
+the files' size and the process' peak resident memory. Then the growth factors from 10k to 100k (linear growth: 10×; the
 issue's bound for loading: ≤ 12×).
 """
 
@@ -70,27 +70,33 @@ def scattered(n: int, seed: int = 0) -> dict:
     return b.document(meta)
 
 
+REPEATS = 5  # each step's best of 5: the small sizes' times are milliseconds, noise on a shared machine
+
+
+def _best(fn, repeats=REPEATS):
+    """(least wall time of ``repeats`` calls, the last call's value)."""
+    best, value = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        value = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, value
+
+
 def one_size(n: int) -> dict:
-    """The steps for ``n`` instances in this process (module doc)."""
+    """The steps for ``n`` instances in this process (module doc), each the best of :data:`REPEATS`."""
     import resource
 
     from phong_approx.core import export_pov, scene_desc
 
-    out: dict = {"instances": n}
+    out: dict = {"instances": n, "repeats": REPEATS}
     with tempfile.TemporaryDirectory(prefix="pa-bench-data-") as tmp:
-        t0 = time.perf_counter()
-        doc = scattered(n)
-        out["build_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        scene_desc.save(doc, Path(tmp) / "data")
-        out["write_s"] = time.perf_counter() - t0
-        out["bytes"] = sum(p.stat().st_size for p in (Path(tmp) / "data").iterdir())
-        t0 = time.perf_counter()
-        back = scene_desc.load(Path(tmp) / "data")
-        out["load_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        job = export_pov.write_pov(back, Path(tmp) / "job", "beauty", 320, 200)
-        out["export_s"] = time.perf_counter() - t0
+        data = Path(tmp) / "data"
+        out["build_s"], doc = _best(lambda: scattered(n))
+        out["write_s"], _ = _best(lambda: scene_desc.save(doc, data))
+        out["bytes"] = sum(p.stat().st_size for p in data.iterdir())
+        out["load_s"], back = _best(lambda: scene_desc.load(data))
+        out["export_s"], job = _best(lambda: export_pov.write_pov(back, Path(tmp) / "job", "beauty", 320, 200))
         out["sdl_bytes"] = job["pov"].stat().st_size
     out["triangles"] = int(doc["triangles"])
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -100,7 +106,7 @@ def one_size(n: int) -> dict:
 def run(sizes=SIZES) -> dict:
     rows = []
     for n in sizes:  # a fresh process per size: its peak memory is that size's
-        p = subprocess.run([sys.executable, "-m", "phong_pipeline.bench_scene_data", str(n)], capture_output=True,
+        p = subprocess.run([sys.executable, "-m", "phong_pipeline.bench.scene_data", str(n)], capture_output=True,
                            text=True, check=True)
         rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
     by = {r["instances"]: r for r in rows}
@@ -112,7 +118,8 @@ def run(sizes=SIZES) -> dict:
 
 
 def report(fig: dict) -> None:
-    print("scene data, instances of one 20-triangle mesh (each size in a fresh process):")
+    print("scene data, instances of one 20-triangle mesh (each size in a fresh process; each step the best "
+          f"of {REPEATS}):")
     print(f"  {'instances':>10} {'build s':>8} {'write s':>8} {'load s':>8} {'export s':>9} {'files MB':>9} "
           f"{'SDL MB':>7} {'peak RSS MB':>12}")
     for r in fig["sizes"]:
