@@ -154,3 +154,24 @@ def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
     with pytest.raises(subprocess.TimeoutExpired):
         subprocess.run([sys.executable, "-c", probe], env=env, timeout=30, capture_output=True)
     Path(tmp_path / "x").mkdir(exist_ok=True)
+
+
+def test_a_long_extraction_reports_its_progress(files, tmp_path):
+    """The bpy host relays the gather's progress (instances read, about every second) before its
+    answer; the run prints it under the bars (stages.publish_progress → Progress.note)."""
+    probe = (f"import json, sys; sys.path.insert(0, {str(suite.REPO)!r})\n"
+             "from phong_pipeline.stages import bpy_host\n"
+             "seen = []\n"
+             f"got = bpy_host.call('extract', {{'blend': {str(files['scatter'])!r}, 'out_dir': {str(tmp_path / 'x')!r}, "
+             f"'source': 'scatter', 'auto_camera': True, 'aspect': None}}, 'reading', timeout=600, "
+             "on_progress=seen.append)\n"
+             "bpy_host.shutdown()\n"
+             "print(json.dumps(seen))\n")
+    p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600,
+                       env=suite.child_env())
+    assert p.returncode == 0, p.stderr[-3000:]
+    seen = json.loads(p.stdout.strip().splitlines()[-1])
+    assert seen, "no progress from a 100,000-instance extraction"
+    done = [m["done"] for m in seen]
+    assert all(m["what"] == "instances read" for m in seen)
+    assert done == sorted(done) and 0 < done[-1] <= N_BIG + 10

@@ -388,11 +388,12 @@ def _collect(depsgraph, scene, source: str) -> dict:
 
 _RESULT: dict = {}
 # progress(done: int, what: str): set by a caller that shows long extractions (the bpy host does)
-PROGRESS: dict = {"report": None, "every_s": 1.0}
+PROGRESS: dict = {"report": None, "every_s": 1.0, "every_n": 10_000}
 
 
 def _progress_ticker():
-    """A function of the number done that calls PROGRESS["report"] at most every ``every_s`` seconds."""
+    """A function of the number done that calls PROGRESS["report"] every ``every_n`` done, or after
+    ``every_s`` seconds when that comes first."""
     import time
 
     report = PROGRESS.get("report")
@@ -401,7 +402,7 @@ def _progress_ticker():
     state = {"next": time.monotonic() + PROGRESS["every_s"]}
 
     def tick(done, what):
-        if (done & 255) == 0 and time.monotonic() >= state["next"]:
+        if done and (done % PROGRESS["every_n"] == 0 or ((done & 255) == 0 and time.monotonic() >= state["next"])):
             report(done, what)
             state["next"] = time.monotonic() + PROGRESS["every_s"]
     return tick
