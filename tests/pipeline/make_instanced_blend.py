@@ -66,20 +66,23 @@ def _instance_on_points(ob, instanced, nx, ny, size, seed=0, scale=(0.6, 1.4)):
     iop = n.new("GeometryNodeInstanceOnPoints")
     link(grid.outputs["Mesh"], iop.inputs["Points"])
     link(info.outputs["Geometry"], iop.inputs["Instance"])
-    turn = n.new("FunctionNodeRandomValue")
-    turn.data_type = "FLOAT_VECTOR"
-    turn.inputs["Max"].default_value = (math.pi, math.pi, math.pi)
-    turn.inputs["Seed"].default_value = seed
+
+    def random(kind, lo_hi, k):  # a Random Value node; its Min/Max inputs differ per data type
+        r = n.new("FunctionNodeRandomValue")
+        r.data_type = kind
+        lo, hi = [i for i in r.inputs if i.enabled and i.name in ("Min", "Max")]
+        lo.default_value, hi.default_value = lo_hi
+        r.inputs["Seed"].default_value = seed + k
+        return next(o for o in r.outputs if o.enabled)
+
+    turn = random("FLOAT_VECTOR", ((0.0, 0.0, 0.0), (math.pi, math.pi, math.pi)), 0)
     rot = n.new("GeometryNodeRotateInstances")
     link(iop.outputs["Instances"], rot.inputs["Instances"])
-    link(turn.outputs["Value"], rot.inputs["Rotation"])
-    big = n.new("FunctionNodeRandomValue")
-    big.data_type = "FLOAT"
-    big.inputs[2].default_value, big.inputs[3].default_value = scale  # Min, Max of the FLOAT variant
-    big.inputs["Seed"].default_value = seed + 1
+    link(turn, rot.inputs["Rotation"])
+    big = random("FLOAT", scale, 1)
     sc = n.new("GeometryNodeScaleInstances")
     link(rot.outputs["Instances"], sc.inputs["Instances"])
-    link(big.outputs[1], sc.inputs["Scale"])
+    link(big, sc.inputs["Scale"])
     link(sc.outputs["Instances"], out.inputs[0])
     mod = ob.modifiers.new("Scatter", "NODES")
     mod.node_group = ng

@@ -69,9 +69,9 @@ def _dim_pov(scene_name: str):
     export_pov.write_pov = write_pov
 
 
-def _crash(name: str):
-    import signal
-
+def _during_extraction(name: str, kind: str, fault) -> None:
+    """Run ``fault()`` inside the extraction of a scene whose source contains ``name``, after writing
+    ``<kind> <source>`` to PHONG_APPROX_TEST_CRASH_LOG."""
     from phong_approx.blender import scene_data
 
     original = scene_data.extract_current
@@ -81,30 +81,23 @@ def _crash(name: str):
             log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
             if log:
                 with open(log, "a") as f:
-                    f.write(f"crash {source}\n")
-            os.kill(os.getpid(), signal.SIGSEGV)
+                    f.write(f"{kind} {source}\n")
+            fault()
         return original(source)
 
     scene_data.extract_current = extract_current
+
+
+def _crash(name: str):
+    import signal
+
+    _during_extraction(name, "crash", lambda: os.kill(os.getpid(), signal.SIGSEGV))
 
 
 def _hang(name: str):
     import time
 
-    from phong_approx.blender import scene_data
-
-    original = scene_data.extract_current
-
-    def extract_current(source="<current>"):
-        if name in str(source):
-            log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
-            if log:
-                with open(log, "a") as f:
-                    f.write(f"hang {source}\n")
-            time.sleep(3600)
-        return original(source)
-
-    scene_data.extract_current = extract_current
+    _during_extraction(name, "hang", lambda: time.sleep(3600))
 
 
 class _NoBpy:
