@@ -56,6 +56,27 @@ def _start() -> dict:
     return {"proc": proc, "log": log}
 
 
+def _read_line(host: dict, deadline: float | None) -> str | None:
+    """The child's next answer line ("" at its end, None when ``deadline`` passes first). Read from
+    the file descriptor with a buffer of our own: a buffered reader could hold the answer already
+    while ``select`` waits for more."""
+    import time
+
+    fd = host["proc"].stdout.fileno()
+    buf = host.setdefault("buf", b"")
+    while b"\n" not in buf:
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        if left is not None and not select.select([fd], [], [], left)[0]:
+            return None
+        chunk = os.read(fd, 1 << 16)
+        if not chunk:
+            host["buf"] = b""
+            return buf.decode(errors="replace")
+        buf += chunk
+    line, host["buf"] = buf.split(b"\n", 1)
+    return line.decode(errors="replace") + "\n"
+
+
 def _stop(host: dict) -> None:
     p = host.get("proc")
     if p is not None and p.poll() is None:
@@ -96,14 +117,13 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             proc.stdin.write(json.dumps({"op": op, "args": args}) + "\n")
             proc.stdin.flush()
             while True:
-                left = None if deadline is None else max(0.0, deadline - time.monotonic())
-                if left is not None and not select.select([proc.stdout], [], [], left)[0]:
+                line = _read_line(host, deadline)
+                if line is None:
                     proc.kill()  # hung (or just too slow): this request's time is up
                     proc.wait()
                     _stop(host)
                     _HOST.pop("host", None)
                     raise HostTimeout(f"Blender gave no answer within {timeout:g} s while {what}; stopped")
-                line = proc.stdout.readline()
                 if not line.startswith('{"progress"'):
                     break
                 if on_progress is not None:
