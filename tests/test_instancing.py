@@ -175,3 +175,18 @@ def test_a_long_extraction_reports_its_progress(files, tmp_path):
     done = [m["done"] for m in seen]
     assert all(m["what"] == "instances read" for m in seen)
     assert done == sorted(done) and 0 < done[-1] <= N_BIG + 10
+
+
+def test_a_blender_binary_is_held_to_the_time_limit(files, tmp_path):
+    """--blender PATH renders in a Blender process of its own: killed at the run's --timeout, with a
+    message naming the limit; the same job without the limit renders (positive control)."""
+    from phong_pipeline.workers import blender as render_blender
+
+    shim = tmp_path / "blender"
+    shim.write_text(f"#!/bin/sh\nexec {sys.executable} {HERE / 'bpy_as_blender.py'} \"$@\"\n")
+    shim.chmod(0o755)
+    job = {"blend": str(files["mixed"]), "method": "exact", "width": 32, "height": 20}
+    (r,) = render_blender.render_batch([dict(job, out_dir=str(tmp_path / "a"))], blender=str(shim), timeout=0.5)
+    assert not r["ok"] and "over the time limit (--timeout" in r["message"] and "0.5 s" in r["message"], r
+    (r,) = render_blender.render_batch([dict(job, out_dir=str(tmp_path / "b"))], blender=str(shim))
+    assert r["ok"], r["message"]

@@ -51,7 +51,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         job = {"blend": str(path), "methods": list(methods), "width": w, "height": h, "out_dir": str(out),
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect}
         if blender:
-            r = render_blender.render_batch([job], blender=blender)[0]
+            r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
         else:
             try:
                 r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s)["results"][0]

@@ -230,7 +230,9 @@ def _blender_cmd(blender, jobs_json: Path) -> list:
             str(jobs_json)]
 
 
-def _run_subprocess(jobs, blender, progress):
+def _run_subprocess(jobs, blender, progress, timeout=None):
+    import threading
+
     results: list = [None] * len(jobs)
     pending = list(range(len(jobs)))
     with tempfile.TemporaryDirectory(prefix="phong-approx-blender-") as tmp:
@@ -243,6 +245,9 @@ def _run_subprocess(jobs, blender, progress):
                                         stderr=subprocess.STDOUT, text=True, errors="replace")
             except OSError as e:
                 raise BlenderMissing(f"cannot run Blender {blender!r}: {e}") from None
+            # the whole batch's time limit (the run's --timeout): a hung Blender is killed
+            timer = threading.Timer(timeout, proc.kill) if timeout else None
+            timer and timer.start()
             tail: list = []
             current = None
             for line in proc.stdout:
@@ -262,9 +267,20 @@ def _run_subprocess(jobs, blender, progress):
                 if progress is not None:
                     progress(i, res)
             rc = proc.wait()
+            timed_out = bool(timer) and not timer.is_alive() and rc < 0
+            timer and timer.cancel()
             if not pending:
                 break
             msg = "\n".join(tail[-12:])
+            if timed_out:  # the batch's time is spent: nothing is started again
+                what = _what(jobs[current]) if current is not None else "its jobs"
+                for i in pending:
+                    results[i] = {"ok": False, "seconds": 0.0, "warnings": [],
+                                  "message": f"Blender {blender} took more than {timeout:g} s rendering {what}, "
+                                             "over the time limit (--timeout; raise it to render this scene)"}
+                    if progress is not None:
+                        progress(i, results[i])
+                break
             if current is None:  # died before or between jobs: nothing to retry safely
                 for i in list(pending):
                     results[i] = {"ok": False, "seconds": 0.0, "warnings": [],
@@ -283,14 +299,16 @@ def _run_subprocess(jobs, blender, progress):
     return results
 
 
-def render_batch(jobs, blender=None, progress=None) -> list[dict]:
-    """Render every job in one Blender process (module doc); never raises for a failing job."""
+def render_batch(jobs, blender=None, progress=None, timeout=None) -> list[dict]:
+    """Render every job in one Blender process (module doc); never raises for a failing job.
+    ``timeout`` (seconds, a ``blender`` binary only): the batch's time limit; the bpy module's
+    renders are time-limited by their bpy host (:func:`phong_pipeline.stages.bpy_host.call`)."""
     jobs = [_norm_job(j) for j in jobs]
     if not jobs:
         return []
     if blender is None:
         return _run_inprocess(jobs, progress)
-    return _run_subprocess(jobs, blender, progress)
+    return _run_subprocess(jobs, blender, progress, timeout)
 
 
 def blender_version(blender=None) -> str:
