@@ -76,10 +76,7 @@ class SceneDataError(Exception):
 def validate(doc: dict, where: str = "scene data") -> dict:
     """Refuse a document this code cannot read (another version, a missing or mistyped key, arrays
     that do not fit together); returns ``doc``. Optional keys may be absent; unknown keys pass."""
-    v = doc.get("version")
-    if v != SCHEMA_VERSION:
-        raise SceneDataError(f"{where}: scene data of version {display_name(v)}; this Phong Approx reads version "
-                             f"{SCHEMA_VERSION} (extract the .blend again)")
+    _check_version(doc.get("version"), where)
     for k, (typ, required) in META.items():
         if k not in doc:
             if required:
@@ -111,7 +108,8 @@ def validate(doc: dict, where: str = "scene data") -> dict:
     for k, bound in (("mesh_faces", nv[fm]), ("mesh_normal_indices", nn[fm])):
         a = doc[k]
         if a.size and (a.min() < 0 or np.any(a.max(axis=1) >= bound)):
-            raise SceneDataError(f"{where}: scene data's {k!r} index past their mesh's rows")
+            bad = int(fm[np.nonzero((a.min(axis=1) < 0) | (a.max(axis=1) >= bound))[0][0]])
+            raise SceneDataError(f"{where}: {_mesh_user(doc, bad)}: {k[5:]} index out of range of its mesh")
     for k, n in (("instance_mesh", len(doc["meshes"])), ("instance_source", len(doc["sources"])),
                  ("instance_binding", len(doc["bindings"]))):
         a = doc[k]
@@ -122,6 +120,22 @@ def validate(doc: dict, where: str = "scene data") -> dict:
         if not b or any(not isinstance(i, int) or not 0 <= i < n_mat for i in b):
             raise SceneDataError(f"{where}: a material binding {display_name(b)} is not a list of material indices")
     return doc
+
+
+def _mesh_user(doc: dict, m: int) -> str:
+    """"object 'name'" of the first instance showing mesh ``m`` (for messages), else "mesh m"."""
+    try:
+        i = int(np.nonzero(np.asarray(doc["instance_mesh"]) == m)[0][0])
+        return f"object {display_name(doc['sources'][int(doc['instance_source'][i])]['name'])}"
+    except (IndexError, KeyError, TypeError, ValueError):
+        return f"mesh {m}"
+
+
+def _check_version(v, where: str) -> None:
+    if v != SCHEMA_VERSION or isinstance(v, bool):
+        shown = str(v) if isinstance(v, int) and not isinstance(v, bool) else display_name(v)
+        raise SceneDataError(f"{where}: scene data of version {shown}; this Phong Approx reads version "
+                             f"{SCHEMA_VERSION} (extract the .blend again)")
 
 
 def face_mesh(doc: dict) -> np.ndarray:
@@ -349,10 +363,7 @@ def load_meta(in_dir_or_text, where: str = "scene data") -> dict:
         meta = json.loads(text)
     except (OSError, ValueError) as e:
         raise SceneDataError(f"{where}: cannot read scene data: {e}") from None
-    if not isinstance(meta, dict) or meta.get("version") != SCHEMA_VERSION:
-        v = meta.get("version") if isinstance(meta, dict) else None
-        raise SceneDataError(f"{where}: scene data of version {display_name(v)}; this Phong Approx reads version "
-                             f"{SCHEMA_VERSION} (extract the .blend again)")
+    _check_version(meta.get("version") if isinstance(meta, dict) else None, where)
     return meta
 
 
