@@ -106,3 +106,32 @@ def test_clip_warnings_are_exact_per_instance():
     d["instance_matrix"][0, 2, 3] = 4.95  # 0.05 in front of the camera: inside clip_start
     (w,) = scene_desc.clip_warnings(d)
     assert "object 'Quad' crosses camera 'Camera'" in w
+
+
+def test_a_flattened_instance_renders_as_the_limit_of_a_shrinking_scale(tmp_path):
+    """A zero scale (a particle at size 0 on one axis) has no inverse, and POV-Ray replaces such a
+    `matrix` column by its own: the exporter writes 1e-6 of the largest scale instead, which renders
+    as an almost-flat instance does (scale 2e-6: POV-Ray inverts it as it is)."""
+    from phong_pipeline.workers import povray
+
+    def render(name, z_scale, raw=False):
+        d = bench_scene_data.scattered(1)
+        d["instance_matrix"] = np.diag([1.0, 1.0, z_scale, 1.0])[None, :3].astype(np.float32)
+        job = export_pov.write_pov(d, tmp_path / name, "beauty", 24, 16)
+        sdl = job["pov"].read_text()
+        if raw:  # the instance's own singular matrix, as it came
+            written = export_pov.MATRIX_FMT % tuple(export_pov.pov_matrices(export_pov.unflatten(d["instance_matrix"])[0]))
+            assert written in sdl
+            sdl = sdl.replace(written, export_pov.MATRIX_FMT % tuple(export_pov.pov_matrices(d["instance_matrix"][0])))
+            job["pov"].write_text(sdl)
+        r = povray.render(job["ini"])
+        assert r["ok"], r["message"]
+        return povray.load_image(r["image"]), sdl
+
+    flat, sdl = render("flat", 0.0)
+    assert "1e-06" in sdl
+    almost, _ = render("almost", 2e-6)
+    assert flat.max() > 0.1 and np.abs(flat - almost).max() <= 1e-3
+    # positive control: POV-Ray given the singular `matrix` as it is draws something else
+    raw, sdl = render("raw", 0.0, raw=True)
+    assert np.abs(raw - almost).max() > 0.01

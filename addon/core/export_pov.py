@@ -305,6 +305,22 @@ def pov_matrices(m34) -> np.ndarray:
 
 
 MATRIX_FMT = "matrix <" + ", ".join(["%.9g"] * 12) + ">"
+FLAT_SCALE = 1e-6  # a zero scale becomes this fraction of the instance's largest
+
+
+def unflatten(m34) -> np.ndarray:
+    """Instance matrices with every zero scale (a flattened instance: no inverse, and POV-Ray would
+    replace such a ``matrix`` column by its own) set to FLAT_SCALE of the largest: the same flat
+    shape to 1e-6, and normals as the limit of a shrinking scale gives them."""
+    m = np.array(m34, dtype=np.float64)
+    if not len(m):
+        return m
+    s_all = np.linalg.svd(m[:, :, :3], compute_uv=False)
+    bad = np.nonzero(s_all[:, -1] <= FLAT_SCALE * np.maximum(s_all[:, 0], 1e-300))[0]
+    for i in bad:
+        u, s, vt = np.linalg.svd(m[i, :, :3])
+        m[i, :, :3] = (u * np.maximum(s, FLAT_SCALE * max(s[0], 1e-300))) @ vt
+    return m
 
 
 def instances_sdl(scene_data: dict, pass_name: str):
@@ -314,12 +330,8 @@ def instances_sdl(scene_data: dict, pass_name: str):
     inst_mesh = np.asarray(d["instance_mesh"], dtype=np.int64)
     inst_bind = np.asarray(d["instance_binding"], dtype=np.int64)
     inst_src = np.asarray(d["instance_source"], dtype=np.int64)
-    mats = np.asarray(d["instance_matrix"], dtype=np.float64)
+    mats = unflatten(np.asarray(d["instance_matrix"], dtype=np.float64))
     ident = np.all(mats == scene_desc.IDENTITY, axis=(1, 2))
-    det = np.linalg.det(mats[:, :, :3]) if len(mats) else np.zeros(0)
-    scale = np.max(np.abs(mats[:, :, :3]), axis=(1, 2)) if len(mats) else np.zeros(0)
-    # a flattened instance (scale 0 on an axis) has no inverse for POV-Ray: it gets its own mesh
-    singular = ~ident & (np.abs(det) <= 1e-12 * np.maximum(scale, 1e-300) ** 3)
     drawn = np.zeros(len(d["meshes"]), dtype=bool)
     for m in np.unique(inst_mesh):
         g = scene_desc.mesh(d, int(m))
@@ -330,7 +342,7 @@ def instances_sdl(scene_data: dict, pass_name: str):
             yield f"#declare PA_ID{int(s)} = {id_texture_sdl(d['sources'][int(s)]['object_id'])}\n"
     # declared meshes: per (mesh, binding) for the shading passes' texture_lists, per mesh for the id pass
     key = inst_mesh * (len(d["bindings"]) if shading else 1) + (inst_bind if shading else 0)
-    todo = drawn[inst_mesh] & ~singular
+    todo = drawn[inst_mesh]
     keys, first = np.unique(key[todo], return_index=True)
     where = np.nonzero(todo)[0]
     for k, i in sorted(zip(keys.tolist(), where[first].tolist(), strict=True), key=lambda t: t[1]):
@@ -346,11 +358,6 @@ def instances_sdl(scene_data: dict, pass_name: str):
              for k, s, e, v in zip(key[where].tolist(), inst_src[where].tolist(), idents, vals, strict=True)]
     if lines:
         yield "\n".join(lines) + "\n"
-    for i in np.nonzero(singular & drawn[inst_mesh])[0]:
-        g = scene_desc.bake(scene_desc.mesh(d, int(inst_mesh[i])), scene_desc.matrix4(mats[i]))
-        mat = scene_desc.face_materials(d, g["slots"], int(inst_bind[i])) if shading else g["slots"]
-        if np.any(_nonzero_area(g["vertices"], g["faces"])):
-            yield f"object {{ {mesh_sdl(g, mat, d, pass_name)}{tex(int(inst_src[i]))} }}\n"
 
 
 def _nonzero_area(verts, faces) -> np.ndarray:

@@ -202,8 +202,11 @@ IDENTITY = np.eye(4)[:3]
 def world_normals(normals, matrix) -> np.ndarray:
     """Unit normals through ``matrix``'s inverse transpose (right for negative scale too)."""
     m3 = np.asarray(matrix, np.float64)[:3, :3]
-    # a flattened instance (a zero scale) has no inverse: the pseudo-inverse keeps its other normals
-    nmat = (np.linalg.inv(m3) if abs(np.linalg.det(m3)) > 1e-300 else np.linalg.pinv(m3)).T
+    if abs(np.linalg.det(m3)) > 1e-300:
+        nmat = np.linalg.inv(m3).T
+    else:  # flattened (a zero scale): the cofactor matrix, det·M⁻ᵀ's limit, turns normals to the flat axis
+        c0, c1, c2 = m3.T
+        nmat = np.column_stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)])
     n = np.asarray(normals, np.float64) @ nmat.T
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
