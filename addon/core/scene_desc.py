@@ -324,14 +324,21 @@ def world_bounds(doc: dict, along=None):
     return (lo[:, 0], hi[:, 0]) if along is not None else (lo, hi)
 
 
-def clip_warnings(doc: dict, limit: int = 20) -> list[str]:
-    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
+def crossing_clip(doc: dict) -> np.ndarray:
+    """Per instance (I,) bool: its vertices reach past the camera's clip range (depth along the view
+    axis below clip_start or above clip_end), exactly (:func:`world_bounds`)."""
     cam = doc["camera"]
     m = np.asarray(cam["matrix"], dtype=np.float64)
     fwd, loc = -m[:3, 2], m[:3, 3]
     lo, hi = world_bounds(doc, fwd)
     depth0 = float(loc @ fwd)
-    bad = np.nonzero((lo - depth0 < cam["clip_start"]) | (hi - depth0 > cam["clip_end"]))[0]
+    return (lo - depth0 < cam["clip_start"]) | (hi - depth0 > cam["clip_end"])
+
+
+def clip_warnings(doc: dict, limit: int = 20) -> list[str]:
+    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
+    cam = doc["camera"]
+    bad = np.nonzero(crossing_clip(doc))[0]
     by_source = dict.fromkeys(int(doc["instance_source"][i]) for i in bad)
     out = []
     for s in list(by_source)[:limit]:
