@@ -125,9 +125,10 @@ def mixed(path):
                         props)
     block.material_slots[0].link = "OBJECT"  # the object's own material, not the mesh's
     block.material_slots[0].material = green
-    for name, loc in (("Props A", (-2.6, 0.0, 0.0)), ("Props B", (-1.4, 0.9, -0.2))):
+    for name, loc, scale in (("Props A", (-2.6, 0.0, 0.0), (1.0, 1.0, 1.0)),
+                             ("Props B", (-1.4, 0.9, -0.2), (1.3, 0.8, 1.1))):  # B: non-uniform scale
         e = bpy.data.objects.new(name, None)
-        e.instance_type, e.instance_collection, e.location = "COLLECTION", props, loc
+        e.instance_type, e.instance_collection, e.location, e.scale = "COLLECTION", props, loc, scale
         scene.collection.objects.link(e)
     # linked duplicates (not instances in the file): one mesh, two objects, two bindings
     twin = mesh_object("Twin A", lambda bm: bmesh.ops.create_cube(bm, size=0.6), (0.0, -0.5, 0.0), False, grey)
