@@ -190,3 +190,23 @@ def test_a_blender_binary_is_held_to_the_time_limit(files, tmp_path):
     assert not r["ok"] and "over the time limit (--timeout" in r["message"] and "0.5 s" in r["message"], r
     (r,) = render_blender.render_batch([dict(job, out_dir=str(tmp_path / "b"))], blender=str(shim))
     assert r["ok"], r["message"]
+
+
+def test_materials_set_by_geometry_nodes_are_compared(tmp_path):
+    """Cones made and painted inside a geometry node tree (Set Material) on an object without
+    material: the Blender stage converts the tree's material as it converts slots, so the instances
+    match (positive control: slots only, Cycles renders the file's own shader and no id). Cones with
+    no material at all get Cycles' built-in surface, which cannot be compared: a warning names them."""
+    files = {}
+    for kind in ("painted-cones", "cones"):
+        files[kind] = tmp_path / f"{kind}.blend"
+        suite.run_script(HERE / "make_instanced_blend.py", kind, files[kind])
+    r = _check(files["painted-cones"], tmp_path / "ok")
+    assert r["warnings"] == [] and r["objects"] == 12 and r["meshes"] == 1
+    assert all(pov == cycles for pov, cycles in r["per_object"].values()) and len(r["per_object"]) == 2
+    for v in r["passes"].values():
+        assert v["coverage"]["coverage_mismatch"] == 0 and v["shading"]["mean_abs"] <= 1e-4, v
+    bad = _check(files["painted-cones"], tmp_path / "bad", "--slots-only")
+    assert bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.1
+    bare = _check(files["cones"], tmp_path / "bare")
+    assert any("'Field': geometry made by its modifiers has no material" in w for w in bare["warnings"])

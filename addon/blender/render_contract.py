@@ -114,10 +114,15 @@ def _rendered_objects(scene) -> list:
     return list(out.values())
 
 
+CONVERT_NODE_MATERIALS = True  # False: slots only, as before issue 19 (the tests' positive control)
+
+
 def _convert_materials(warnings: list, make) -> list:
     """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
     slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
-    materials now in use. Each source material is converted once (keyed by its name)."""
+    materials now in use. Each source material is converted once (keyed by its name). Materials
+    that geometry nodes set (a Set Material node's, any material input of a geometry node tree) are
+    replaced there too (:data:`CONVERT_NODE_MATERIALS`): instanced geometry carries them."""
     import bpy
 
     from . import scene_data
@@ -147,6 +152,16 @@ def _convert_materials(warnings: list, make) -> list:
             new = convert(slot.material)
             if slot.material is not new:
                 slot.material = new
+    # materials that geometry nodes set (Set Material, a material input): converted there too
+    for tree in bpy.data.node_groups if CONVERT_NODE_MATERIALS else ():
+        if tree.bl_idname != "GeometryNodeTree" or tree.library is not None:
+            continue
+        for node in tree.nodes:
+            for sock in node.inputs:
+                if sock.bl_idname == "NodeSocketMaterial" and sock.default_value is not None:
+                    new = convert(sock.default_value)
+                    if sock.default_value is not new:
+                        sock.default_value = new
     return list({m.name: m for m in converted.values()}.values())
 
 

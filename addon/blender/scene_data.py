@@ -328,6 +328,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
     b = SceneBuilder()
     local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
     binding_of: dict = {}
+    no_material: set = set()
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
     tick = _progress_ticker()
     for n_seen, inst in enumerate(depsgraph.object_instances):
@@ -356,6 +357,12 @@ def _collect(depsgraph, scene, source: str) -> dict:
             continue
         bkey = (obj.as_pointer(), obj.original.as_pointer(), data_ptr)
         if bkey not in binding_of:
+            made = inst.is_instance and obj.data is not None and obj.data.original != obj.original.data
+            if made and not any(s.material for s in obj.material_slots) and obj.original.name not in no_material:
+                no_material.add(obj.original.name)  # geometry its modifiers made, with no material
+                warnings.append(f"object {display_name(obj.original.name)}: geometry made by its modifiers has no "
+                                "material: Cycles shades it with its own default surface, which the comparison "
+                                "cannot reproduce, so the renders differ there (give it a material)")
             slots = [s.material for s in obj.material_slots] or [None]
             binding_of[bkey] = b.binding(material_slot_index(m) for m in slots)
         inst_key.append(key)

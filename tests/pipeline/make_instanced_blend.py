@@ -4,6 +4,8 @@
   mesh (an icosphere, 20 triangles) on a grid of N points, each instance turned and scaled at
   random, as scattering add-ons and the public forest files make them; a camera over the field
   and a point light. The 100,000-instance file of the issue is ``scatter 100000``.
+* ``cones`` / ``painted-cones``: geometry-nodes cones (a primitive of the tree) on an object without
+  material, the cones without any material / with one (Set Material).
 * ``mixed``: every way Blender makes instances, beside non-instanced duplicates, each with its own
   material binding: collection instances (a mesh-linked and an object-linked material slot),
   linked duplicates of one mesh with different object-linked materials, geometry nodes instances,
@@ -50,7 +52,8 @@ def _ico(bm, radius, subdivisions=1):
 
 
 def _instance_on_points(ob, instanced, nx, ny, size, seed=0, scale=(0.6, 1.4)):
-    """Geometry nodes on ``ob``: a grid of nx × ny points, ``instanced`` on each, random turn and scale."""
+    """Geometry nodes on ``ob``: a grid of nx × ny points, ``instanced`` (an object, or a material or
+    None: a cone primitive with that material) on each, random turn and scale."""
     import bpy
 
     ng = bpy.data.node_groups.new(f"Scatter {ob.name}", "GeometryNodeTree")
@@ -61,11 +64,17 @@ def _instance_on_points(ob, instanced, nx, ny, size, seed=0, scale=(0.6, 1.4)):
     grid = n.new("GeometryNodeMeshGrid")
     grid.inputs["Vertices X"].default_value, grid.inputs["Vertices Y"].default_value = nx, ny
     grid.inputs["Size X"].default_value, grid.inputs["Size Y"].default_value = size
-    info = n.new("GeometryNodeObjectInfo")
-    info.inputs["Object"].default_value = instanced
     iop = n.new("GeometryNodeInstanceOnPoints")
     link(grid.outputs["Mesh"], iop.inputs["Points"])
-    link(info.outputs["Geometry"], iop.inputs["Instance"])
+    if isinstance(instanced, bpy.types.Object):
+        info = n.new("GeometryNodeObjectInfo")
+        info.inputs["Object"].default_value = instanced
+        link(info.outputs["Geometry"], iop.inputs["Instance"])
+    else:  # a cone primitive of the tree, with this material (None: none at all)
+        cone, paint = n.new("GeometryNodeMeshCone"), n.new("GeometryNodeSetMaterial")
+        paint.inputs["Material"].default_value = instanced
+        link(cone.outputs["Mesh"], paint.inputs["Geometry"])
+        link(paint.outputs["Geometry"], iop.inputs["Instance"])
 
     def random(kind, lo_hi, k):  # a Random Value node; its Min/Max inputs differ per data type
         r = n.new("FunctionNodeRandomValue")
@@ -166,6 +175,24 @@ def mixed(path):
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
 
 
+def cones(path, painted):
+    """Geometry nodes cones on a material-less object: with a material (``painted``) or none at all."""
+    import bpy
+    from blendkit import mesh_object, principled
+
+    scene = _base()
+    field = mesh_object("Field", lambda bm: None)
+    _instance_on_points(field, principled("Cone red", (0.8, 0.2, 0.1), 0.3) if painted else None, 4, 3,
+                        (3.0, 2.0), scale=(0.5, 0.7))
+    _camera_and_light(scene, (0.0, -6.0, 4.0), (0.0, 0.0, 0.0), (-2.0, -4.0, 4.0))
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+
 if __name__ == "__main__":
     kind, out = sys.argv[1], sys.argv[2]
-    scatter(out, int(sys.argv[3])) if kind == "scatter" else mixed(out)
+    if kind == "scatter":
+        scatter(out, int(sys.argv[3]))
+    elif kind in ("cones", "painted-cones"):
+        cones(out, kind == "painted-cones")
+    else:
+        mixed(out)

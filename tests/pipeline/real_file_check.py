@@ -1,8 +1,9 @@
 """`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]
-[--one-binding-per-mesh]`: one user file through every stage (--corner-normals: extract with Blender's
+[--one-binding-per-mesh] [--slots-only]`: one user file through every stage (--corner-normals: extract with Blender's
 corner normals everywhere, as before; --bracket: also render each shading pass 4 times brighter and
 merge, render_povray.merge_exposures; --one-binding-per-mesh: every instance of a mesh exported with
-the first instance's materials and object id, the positive control of per-instance bindings).
+the first instance's materials and object id, the positive control of per-instance bindings;
+--slots-only: the Blender stage converts slot materials only, not those geometry nodes set).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -39,6 +40,10 @@ def main(argv):
     except scene_data.SceneDataError as e:
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
+    if "--slots-only" in flags:  # positive control: geometry nodes' own materials left unconverted
+        from phong_approx.blender import render_contract
+
+        render_contract.CONVERT_NODE_MATERIALS = False
     if "--one-binding-per-mesh" in flags:  # positive control: every instance of a mesh as its first
         first = {}
         for i, m in enumerate(data["instance_mesh"].tolist()):
