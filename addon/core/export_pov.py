@@ -57,26 +57,33 @@ import numpy as np
 
 from . import scene_desc
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
+from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the split)
+    FLAT_SCALE,
+    ID_SCALE,
+    MATRIX_FMT,
+    NORMAL_SPREAD,
+    POV_EPSILON,
+    ROUGHNESS,
+    b2p,
+    finish_sdl,
+    id_texture_sdl,
+    instances_sdl,
+    keep_smooth_normals,
+    mesh_sdl,
+    nonzero_area,
+    pov_matrices,
+    texture_sdl,
+    unflatten,
+)
+from .pov_mesh import vec as _vec
 from .untrusted import display_name, sdl_comment
 
-ID_SCALE = 65535.0  # the id pass stores id/ID_SCALE: 16-bit PNG, exact integers back
-ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
 # images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
 MAX_SCALE = 1e30
 
 
 class ExportError(Exception):
     """The scene cannot be written as POV-Ray SDL (message names the scene and the reason)."""
-
-
-def b2p(v) -> np.ndarray:
-    """Blender (x, y, z) → POV-Ray (x, z, y)."""
-    v = np.asarray(v, dtype=np.float64)
-    return v[..., [0, 2, 1]]
-
-
-def _vec(v) -> str:
-    return "<{:.9g}, {:.9g}, {:.9g}>".format(*(float(c) for c in v))
 
 
 # --- camera ----------------------------------------------------------------------------------
@@ -186,187 +193,6 @@ def lights_sdl(scene_data: dict, scale: float) -> str:
         else:
             raise ExportError(f"light {display_name(li['name'])}: unsupported type {display_name(li['type'])}")
     return "\n".join(out) + "\n"
-
-
-def finish_sdl(m: dict, pass_name: str) -> str:
-    amb, dif = (0.0, 0.0) if pass_name == "specular" else (m["ambient"], m["diffuse"])
-    return (
-        f"finish {{ ambient rgb <{amb:.9g}, {amb:.9g}, {amb:.9g}> emission rgb <0, 0, 0> "
-        f"diffuse {dif:.9g} brilliance 1 phong {m['phong']:.9g} phong_size {max(m['phong_size'], N_MIN):.9g} "
-        f"specular 0 roughness {ROUGHNESS} metallic 0 reflection {{ 0 }} crand 0 }}"
-    )
-
-
-def id_texture_sdl(object_id: int) -> str:
-    """Flat colour id/65535 on all channels: ambient 1 under ambient_light 1, nothing else, no
-    lights, so the 16-bit PNG holds exactly ``object_id`` (decoded by phong_approx.core.coverage)."""
-    v = f"{int(object_id) / ID_SCALE:.12g}"
-    return (f"texture {{ pigment {{ rgb <{v}, {v}, {v}> }} finish {{ ambient rgb <1, 1, 1> emission rgb <0, 0, 0> "
-            f"diffuse 0 brilliance 1 phong 0 phong_size 1 specular 0 roughness {ROUGHNESS} metallic 0 "
-            f"reflection {{ 0 }} crand 0 }} }}")
-
-
-def texture_sdl(m: dict, pass_name: str) -> str:
-    pig = m["pigment"] if pass_name == "beauty" else (1.0, 1.0, 1.0)
-    return f"texture {{ pigment {{ rgb {_vec(pig)} }} {finish_sdl(m, pass_name)} }}"
-
-
-# --- meshes ----------------------------------------------------------------------------------
-
-def _rows(fmt: str, arr, per_line: int = 4) -> str:
-    items = [fmt.format(*r) for r in arr]
-    lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
-    return ",\n    ".join(lines)
-
-
-# POV-Ray's mesh2 parser makes a triangle FLAT (its own geometric normal) when its corner normals
-# are equal: |N1 − N2|² ≤ EPSILON and |N1 − N3|² ≤ EPSILON, EPSILON = 1e-10 (parse.cpp, Parse_Mesh2).
-POV_EPSILON = 1e-10
-# spread given to such corners when their normal is NOT the geometric one (custom normals): a
-# direction error ≤ NORMAL_SPREAD rad inside the triangle, none at its centre line
-NORMAL_SPREAD = 2e-5
-
-
-def keep_smooth_normals(verts, faces, normals, nidx):
-    """(normals, normal_indices) so that POV-Ray keeps every intended normal.
-
-    Triangles whose three corner normals are equal (POV-Ray would drop them for the flat normal)
-    but differ from the triangle's own normal get two new corner normals N ± δ·t (t ⟂ N, δ =
-    NORMAL_SPREAD): barycentric interpolation then stays within δ of N everywhere.
-    """
-    normals = np.asarray(normals, dtype=np.float64)
-    nidx = np.asarray(nidx)
-    if len(nidx) == 0:
-        return normals, nidx
-    n = normals[nidx]  # (T, 3, 3)
-    same = (np.sum((n[:, 0] - n[:, 1]) ** 2, -1) <= 4 * POV_EPSILON) & \
-           (np.sum((n[:, 0] - n[:, 2]) ** 2, -1) <= 4 * POV_EPSILON)
-    p = verts[faces]
-    g = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
-    off = np.abs(np.sum(g * n[:, 0], -1)) < 1 - 1e-12
-    fix = np.nonzero(same & off)[0]
-    if len(fix) == 0:
-        return normals, nidx
-    base = n[fix, 0]
-    t = np.cross(base, g[fix])
-    t /= np.linalg.norm(t, axis=-1, keepdims=True)
-    extra = np.concatenate([base + NORMAL_SPREAD * t, base - NORMAL_SPREAD * t])
-    extra /= np.linalg.norm(extra, axis=-1, keepdims=True)
-    k = len(normals)
-    nidx = nidx.copy()
-    nidx[fix, 0] = k + np.arange(len(fix))
-    nidx[fix, 1] = k + len(fix) + np.arange(len(fix))
-    return np.concatenate([normals, extra]), nidx
-
-
-def mesh_sdl(g: dict, materials, scene_data: dict, pass_name: str) -> str:
-    """One mesh as mesh2 in its own space (``g``: :func:`phong_approx.core.scene_desc.mesh`'s
-    arrays); ``materials`` its faces' global material indices (their texture_list). The id pass
-    has no textures: its instances carry their own."""
-    faces = np.asarray(g["faces"])
-    vco = np.asarray(g["vertices"], dtype=np.float64)
-    mats = np.asarray(materials)
-    nidx = np.asarray(g["normal_indices"])
-    keep = _nonzero_area(vco, faces)
-    faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
-    verts = b2p(vco)
-    if pass_name == ID_PASS:
-        return (
-            f"mesh2 {{\n"
-            f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-            f"  face_indices {{ {len(faces)},\n    {_rows('<{}, {}, {}>', faces)}\n  }}\n"
-            f"  no_shadow\n}}"
-        )
-    normals, nidx = keep_smooth_normals(vco, faces, g["normals"], nidx)
-    norms = b2p(normals)
-    used = sorted(set(int(i) for i in np.unique(mats)))
-    local = {gi: k for k, gi in enumerate(used)}
-    tex = ",\n    ".join(texture_sdl(scene_data["materials"][gi], pass_name) for gi in used)
-    fi = np.column_stack([faces, [local[int(gi)] for gi in mats]])
-    return (
-        f"mesh2 {{\n"
-        f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-        f"  normal_vectors {{ {len(norms)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
-        f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
-        f"  face_indices {{ {len(fi)},\n    {_rows('<{}, {}, {}>, {}', fi)}\n  }}\n"
-        f"  normal_indices {{ {len(nidx)},\n    {_rows('<{}, {}, {}>', nidx)}\n  }}\n"
-        f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
-        f"  no_shadow\n}}"
-    )
-
-
-def pov_matrices(m34) -> np.ndarray:
-    """POV-Ray's ``matrix`` values (…, 12) for Blender object-to-world (…, 3, 4) matrices, axes
-    swapped (b2p on both sides): POV-Ray lists the images of its x, y, z axes, then the translation."""
-    m = np.asarray(m34, dtype=np.float64)
-    a = m[..., [0, 2, 1], :][..., [0, 2, 1, 3]]  # P·M·P on the 3×3 part, P·t on the translation
-    return np.swapaxes(a, -1, -2).reshape(*a.shape[:-2], 12)
-
-
-MATRIX_FMT = "matrix <" + ", ".join(["%.9g"] * 12) + ">"
-FLAT_SCALE = 1e-6  # a zero scale becomes this fraction of the instance's largest
-
-
-def unflatten(m34) -> np.ndarray:
-    """Instance matrices with every zero scale (a flattened instance: no inverse, and POV-Ray would
-    replace such a ``matrix`` column by its own) set to FLAT_SCALE of the largest: the same flat
-    shape to 1e-6, and normals as the limit of a shrinking scale gives them."""
-    m = np.array(m34, dtype=np.float64)
-    if not len(m):
-        return m
-    s_all = np.linalg.svd(m[:, :, :3], compute_uv=False)
-    bad = np.nonzero(s_all[:, -1] <= FLAT_SCALE * np.maximum(s_all[:, 0], 1e-300))[0]
-    for i in bad:
-        u, s, vt = np.linalg.svd(m[i, :, :3])
-        m[i, :, :3] = (u * np.maximum(s, FLAT_SCALE * max(s[0], 1e-300))) @ vt
-    return m
-
-
-def instances_sdl(scene_data: dict, pass_name: str):
-    """The scene's geometry: one ``#declare`` per mesh (per mesh and material binding in the
-    shading passes), one ``object { … matrix }`` per instance. Yields SDL pieces."""
-    d = scene_data
-    inst_mesh = np.asarray(d["instance_mesh"], dtype=np.int64)
-    inst_bind = np.asarray(d["instance_binding"], dtype=np.int64)
-    inst_src = np.asarray(d["instance_source"], dtype=np.int64)
-    mats = unflatten(np.asarray(d["instance_matrix"], dtype=np.float64))
-    ident = np.all(mats == scene_desc.IDENTITY, axis=(1, 2))
-    drawn = np.zeros(len(d["meshes"]), dtype=bool)
-    for m in np.unique(inst_mesh):
-        g = scene_desc.mesh(d, int(m))
-        drawn[m] = bool(np.any(_nonzero_area(np.asarray(g["vertices"], np.float64), g["faces"])))
-    shading = pass_name != ID_PASS
-    if not shading:
-        for s in np.unique(inst_src):
-            yield f"#declare PA_ID{int(s)} = {id_texture_sdl(d['sources'][int(s)]['object_id'])}\n"
-    # declared meshes: per (mesh, binding) for the shading passes' texture_lists, per mesh for the id pass
-    key = inst_mesh * (len(d["bindings"]) if shading else 1) + (inst_bind if shading else 0)
-    todo = drawn[inst_mesh]
-    keys, first = np.unique(key[todo], return_index=True)
-    where = np.nonzero(todo)[0]
-    for k, i in sorted(zip(keys.tolist(), where[first].tolist(), strict=True), key=lambda t: t[1]):
-        m, b = int(inst_mesh[i]), int(inst_bind[i])
-        g = scene_desc.mesh(d, m)
-        mat = scene_desc.face_materials(d, g["slots"], b) if shading else g["slots"]
-        yield (f"// mesh {m}, first shown by {sdl_comment(d['sources'][int(inst_src[i])]['name'])}\n"
-               f"#declare PA_K{k} = {mesh_sdl(g, mat, d, pass_name)}\n")
-    vals = pov_matrices(mats[where]).tolist()
-    idents = ident[where].tolist()
-    tex = (lambda i: "") if shading else (lambda i: f" texture {{ PA_ID{i} }}")
-    lines = [f"object {{ PA_K{k}{tex(s)} }}" if e else f"object {{ PA_K{k}{tex(s)} {MATRIX_FMT % tuple(v)} }}"
-             for k, s, e, v in zip(key[where].tolist(), inst_src[where].tolist(), idents, vals, strict=True)]
-    if lines:
-        yield "\n".join(lines) + "\n"
-
-
-def _nonzero_area(verts, faces) -> np.ndarray:
-    """Triangles with an area (POV-Ray drops the others itself; extraction already does)."""
-    if len(faces) == 0:
-        return np.zeros(0, dtype=bool)
-    p = verts[faces]
-    area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
-    return area2 > 1e-14 * max(1.0, float(np.max(np.abs(verts))) ** 2)
 
 
 # --- untrusted input -------------------------------------------------------------------------

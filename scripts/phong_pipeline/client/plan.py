@@ -147,8 +147,8 @@ def code_versions() -> dict:
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, extract, bl / "scene_warnings.py", core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
-        "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", core / "untrusted.py",
-                                         core / "contract.py", povray, extract, stages_init),
+        "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
+                                         core / "untrusted.py", core / "contract.py", povray, extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",

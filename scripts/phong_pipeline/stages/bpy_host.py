@@ -165,9 +165,9 @@ def _op_build(name: str, blend: str) -> dict:
 
 
 def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect: float | None) -> dict:
-    from phong_approx.blender import scene_data
+    from phong_approx.blender import instances, scene_data
 
-    scene_data.PROGRESS["report"] = _CHILD.get("progress")
+    instances.PROGRESS["report"] = _CHILD.get("progress")
 
     data = scene_data.extract(blend, auto_camera=auto_camera, aspect=aspect, source=source)
     scene_data.save(data, out_dir)

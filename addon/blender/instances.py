@@ -1,0 +1,111 @@
+"""The scene's instances, gathered once per distinct mesh (bpy; used by :mod:`.scene_data`).
+
+:func:`gather` walks the render depsgraph's object instances and adds to a
+:class:`phong_approx.core.scene_desc.SceneBuilder` each distinct evaluated mesh ONCE (keyed by its
+datablock: geometry-nodes, collection and particle instances and linked duplicates share it) and
+each instance as (mesh, matrix, object, material binding); a mesh with one user is stored in world
+space, as Cycles applies a single user's transform. Long walks report their progress through
+:data:`PROGRESS` (the bpy host sets ``PROGRESS["report"]``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.scene_desc import bake
+from ..core.untrusted import display_name
+
+# progress(done: int, what: str): set by a caller that shows long extractions (the bpy host does)
+PROGRESS: dict = {"report": None, "every_s": 1.0, "every_n": 10_000}
+
+
+def _progress_ticker():
+    """A function of the number done that calls PROGRESS["report"] every ``every_n`` done, or after
+    ``every_s`` seconds when that comes first."""
+    import time
+
+    report = PROGRESS.get("report")
+    if report is None:
+        return lambda done, what: None
+    state = {"next": time.monotonic() + PROGRESS["every_s"]}
+
+    def tick(done, what):
+        if done and (done % PROGRESS["every_n"] == 0 or ((done & 255) == 0 and time.monotonic() >= state["next"])):
+            report(done, what)
+            state["next"] = time.monotonic() + PROGRESS["every_s"]
+    return tick
+
+
+def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list) -> None:
+    """Every mesh-like object instance of ``depsgraph`` into the builder ``b`` (module doc).
+    ``material_slot_index(material)``: the document's index of a material (None: the default);
+    ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`)."""
+    from . import object_id
+    from .scene_data import CURVE_TYPES, MESH_TYPES, mesh_arrays
+
+    # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
+    realized: dict = {}
+    for inst in depsgraph.object_instances:
+        if inst.is_instance and inst.parent is not None and inst.object.type == "MESH" \
+                and inst.parent.type in CURVE_TYPES:
+            realized.setdefault(inst.parent.original.name, set()).add(len(inst.object.data.polygons))
+    # instances stay instances: each distinct evaluated mesh is read once (keyed by its datablock),
+    # each instance is (mesh, matrix, source object, material binding)
+    local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
+    binding_of: dict = {}
+    no_material: set = set()
+    inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
+    tick = _progress_ticker()
+    for n_seen, inst in enumerate(depsgraph.object_instances):
+        tick(n_seen, "instances read")
+        obj = inst.object
+        if obj.type not in MESH_TYPES:
+            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
+                warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
+            continue
+        if not getattr(obj, "visible_camera", True):
+            continue
+        if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
+            continue
+        data_ptr = obj.data.as_pointer() if obj.data is not None else 0
+        curve_self = obj.type in CURVE_TYPES and not inst.is_instance
+        key = ("mesh", data_ptr) if obj.type == "MESH" and data_ptr else ("object", obj.as_pointer(), data_ptr)
+        if key not in local or curve_self:
+            mesh = obj.to_mesh()
+            try:
+                drop = mesh is None or len(mesh.polygons) == 0 or \
+                    (curve_self and len(mesh.polygons) in realized.get(obj.original.name, ()))
+                local[key] = None if drop else mesh_arrays(mesh)
+            finally:
+                obj.to_mesh_clear()
+        if local[key] is None or len(local[key]["faces"]) == 0:
+            continue
+        bkey = (obj.as_pointer(), obj.original.as_pointer(), data_ptr)
+        if bkey not in binding_of:
+            made = inst.is_instance and obj.data is not None and obj.data.original != obj.original.data
+            if made and not any(s.material for s in obj.material_slots) and obj.original.name not in no_material:
+                no_material.add(obj.original.name)  # geometry its modifiers made, with no material
+                warnings.append(f"object {display_name(obj.original.name)}: geometry made by its modifiers has no "
+                                "material: Cycles shades it with its own default surface, which the comparison "
+                                "cannot reproduce, so the renders differ there (give it a material)")
+            slots = [s.material for s in obj.material_slots] or [None]
+            binding_of[bkey] = b.binding(material_slot_index(m) for m in slots)
+        inst_key.append(key)
+        inst_matrix.append(np.array(inst.matrix_world, dtype=np.float64))
+        inst_source.append(b.source(obj.name, ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX)))
+        inst_binding.append(binding_of[bkey])
+    users: dict = {}
+    for k in inst_key:
+        users[k] = users.get(k, 0) + 1
+    mesh_index: dict = {}
+    matrices = np.asarray(inst_matrix, dtype=np.float64).reshape(-1, 4, 4)
+    for i, k in enumerate(inst_key):
+        if k in mesh_index:
+            continue
+        arr, mirrored = local[k], False
+        if users[k] == 1:  # a single-user mesh in world space, as Cycles applies its transform
+            mirrored = bool(np.linalg.det(matrices[i][:3, :3]) < 0)
+            arr, matrices[i] = bake(arr, matrices[i]), np.eye(4)
+        mesh_index[k] = b.add_mesh(f"{len(mesh_index)}", arr["vertices"], arr["normals"], arr["faces"],
+                                   arr["normal_indices"], arr["material_index"], arr["smooth"], mirrored)
+    b.add_instances([mesh_index[k] for k in inst_key], matrices, inst_source, inst_binding)
