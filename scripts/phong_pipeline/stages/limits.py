@@ -2,7 +2,7 @@
 
 One table, :data:`LIMITS`: each limit has its option, a default that fits a 2-core, 24 GB machine
 running ``--jobs 2``, and what it measures. :mod:`.config` turns the table into options (checked
-once, into ``RunConfig.limits``: ``{key: value}``); the stages get that dict as plain data and
+once, into ``RunConfig.budget``: ``{key: value}``); the stages get that dict as plain data and
 call :func:`message` when a scene is over a limit, so every such failure names the limit, the
 measured size and the option, and costs that scene alone (a failed task; the batch goes on).
 Adding a limit is one row here and the check where it is measured.
