@@ -199,7 +199,8 @@ def test_one_exporter_in_the_zip_none_in_scripts(addon_zip):
     for required in ("core/export_pov.py", "core/scene_desc.py", "core/povray_run.py", "core/compare_metrics.py",
                      "core/untrusted.py", "core/coverage.py", "blender/scene_data.py", "blender/render_contract.py",
                      "blender/auto_frame.py", "blender/object_id.py", "blender/scene_warnings.py",
-                     "blender/compare.py", "blender/compare_job.py", "blender/pov_ops.py"):
+                     "blender/compare.py", "blender/compare_job.py", "blender/pov_ops.py", "core/pov_mesh.py",
+                     "blender/instances.py"):
         assert required in names
     assert not any(n.startswith(("tests/", "scripts/", "phong_pipeline")) for n in names)
     assert addon_zip.stat().st_size < 150_000  # measured 75 kB
