@@ -136,7 +136,7 @@ def code_versions() -> dict:
     bl = ADDON / "blender"
     # everything of the add-on a bpy host runs on every file: framing, object ids, the add-on's
     # materials, nodes, operators (not the gather, the contract or the warnings: their stages' own)
-    own = {"scene_data.py", "render_contract.py", "scene_warnings.py"}
+    own = {"scene_data.py", "instances.py", "render_contract.py", "scene_warnings.py"}
     # Compare with POV-Ray and the export (the extension's own use of the same code) run in no stage
     not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
@@ -145,7 +145,8 @@ def code_versions() -> dict:
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(*gather, extract, bl / "scene_warnings.py", core / "coverage.py",
+        "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
+                                         core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
                                          core / "untrusted.py", core / "contract.py", povray, extract, stages_init),

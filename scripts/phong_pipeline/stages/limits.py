@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Limit:
-    key: str  # RunConfig.limits key, and the stages' argument
+    key: str  # RunConfig.budget key, and the stages' argument
     option: str
     default: float
     what: str  # what is measured, as the message names it
