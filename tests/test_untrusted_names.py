@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from phong_approx.blender import scene_data
-from phong_approx.core import export_pov, untrusted
+from phong_approx.core import export_pov, pov_mesh, untrusted
 from phong_pipeline.workers import povray
 
 from tests.pipeline import hostile_suite, suite
@@ -100,7 +100,8 @@ def test_positive_control_unencoded_name_injects_geometry(tmp_path, monkeypatch)
     assert r["ok"], r["message"]
     assert np.abs(povray.load_image(r["image"]) - ref).max() <= 1e-4
     # the old formatting (the name written into the comment as it is): a sphere appears
-    monkeypatch.setattr(export_pov, "sdl_comment", lambda text, limit=0: str(text))
+    for writer in (export_pov, pov_mesh):  # the job's writer and its meshes' (the names' comments)
+        monkeypatch.setattr(writer, "sdl_comment", lambda text, limit=0: str(text))
     export_pov.write_pov(d, tmp_path / "raw", "beauty", w, h)
     sdl = (tmp_path / "raw" / "beauty.pov").read_text()
     assert re.search(r"^sphere \{ <0, 0, 0>, 50", sdl, re.M)
