@@ -81,7 +81,7 @@ def big_batch(files, tmp_path_factory):
     """The issue's batch: the 100,000-instance file and the mixed one, every method, default size."""
     d = tmp_path_factory.mktemp("big-batch")
     t0 = time.perf_counter()
-    p = run(["--blend", str(files["scatter"]), str(files["mixed"]), "--out", str(d / "out"), "--quiet"],
+    p = run(["--blend", str(files["scatter"]), str(files["mixed"]), "--out", str(d / "out")],  # progress shown
             env=_env(d), timeout=900)
     return {"out": d / "out", "proc": p, "seconds": time.perf_counter() - t0, "dir": d}
 
@@ -97,6 +97,9 @@ def test_100k_instances_complete_and_pass_the_baseline_in_one_batch(big_batch):
     entries = [e for e in (out / "cache" / "scene_data").glob("*/*") if e.is_dir()]
     sizes = sorted(sum(f.stat().st_size for f in e.rglob("*") if f.is_file()) for e in entries)
     assert len(sizes) == 2 and sizes[-1] < 8e6, sizes
+    # the long extraction's progress reached the client's display (stages.publish_progress)
+    assert re.search(r"scatter100k\.blend'?: [0-9,]+ instances read", p.stderr), p.stderr[-3000:]
+    assert "exporting 100,000 instances" in p.stderr
     print(f"100k-instance batch, every method at the default size: {big_batch['seconds']:.1f} s; "
           f"scene data {sizes[-1] / 1e6:.1f} MB")
 

@@ -51,7 +51,7 @@ class Progress:
         now = time.monotonic()
         if self._p is not None and now - getattr(self, "_last_note", 0.0) >= 2.0:
             self._last_note = now
-            self._p.console.print(f"  … {text}", markup=False, highlight=False)
+            self._p.console.print(f"  … {text}", markup=False, highlight=False, soft_wrap=True)
 
     def log(self, text: str):
         if self._p:
