@@ -103,18 +103,73 @@ def one_size(n: int) -> dict:
     return out
 
 
+def build_blend(n: int, path: str) -> None:
+    """(bpy) A file of ``n`` instances of one 20-triangle icosphere: vertex instancing on a grid
+    of n points, the instancer itself not rendered."""
+    import bpy
+    import numpy as np
+
+    bmesh = __import__("bmesh")  # importable once bpy is
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    leaf_mesh = bpy.data.meshes.new("Leaf")
+    bm = bmesh.new()
+    bmesh.ops.create_icosphere(bm, subdivisions=1, radius=0.09)
+    bm.to_mesh(leaf_mesh)
+    bm.free()
+    side = int(round(n ** 0.5))
+    grid = bpy.data.meshes.new("Field")
+    k = np.arange(n)
+    grid.vertices.add(n)
+    grid.vertices.foreach_set("co", np.column_stack([k % side, k // side, np.zeros(n)]).ravel() * 0.25)
+    field = bpy.data.objects.new("Field", grid)
+    field.instance_type, field.show_instancer_for_render = "VERTS", False
+    leaf = bpy.data.objects.new("Leaf", leaf_mesh)
+    leaf.parent = field
+    for ob in (field, leaf):
+        scene.collection.objects.link(ob)
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+
+
+def extraction(path: str) -> dict:
+    """(bpy) What a bpy host does with the file: open, gather, save; its time and peak memory."""
+    import resource
+
+    from phong_approx.blender import scene_data
+
+    with tempfile.TemporaryDirectory(prefix="pa-bench-extract-") as tmp:
+        t0 = time.perf_counter()
+        doc = scene_data.extract(path)
+        scene_data.save(doc, Path(tmp) / "data")
+        out = {"extract_s": time.perf_counter() - t0, "instances": int(doc["instances"]),
+               "bytes": sum(p.stat().st_size for p in (Path(tmp) / "data").iterdir())}
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def _child(*args) -> dict:
+    p = subprocess.run([sys.executable, "-m", "phong_pipeline.bench.scene_data", *map(str, args)], capture_output=True,
+                       text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
 def run(sizes=SIZES) -> dict:
-    rows = []
-    for n in sizes:  # a fresh process per size: its peak memory is that size's
-        p = subprocess.run([sys.executable, "-m", "phong_pipeline.bench.scene_data", str(n)], capture_output=True,
-                           text=True, check=True)
-        rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
+    import importlib.util
+
+    rows = [_child(n) for n in sizes]  # a fresh process per size: its peak memory is that size's
+    fig: dict = {"sizes": rows}
+    if importlib.util.find_spec("bpy") is not None:  # the bpy host's part, on the largest size
+        with tempfile.TemporaryDirectory(prefix="pa-bench-blend-") as tmp:
+            blend = str(Path(tmp) / "instances.blend")
+            _child("build", max(sizes), blend)
+            fig["extraction"] = _child("extract", blend)
     by = {r["instances"]: r for r in rows}
     growth = {}
     if 10_000 in by and 100_000 in by:
         growth = {s: by[100_000][f"{s}_s"] / max(by[10_000][f"{s}_s"], 1e-9) for s in STEPS}
         growth["bytes"] = by[100_000]["bytes"] / by[10_000]["bytes"]
-    return {"sizes": rows, "growth_10k_to_100k": growth}
+    fig["growth_10k_to_100k"] = growth
+    return fig
 
 
 def report(fig: dict) -> None:
@@ -129,7 +184,17 @@ def report(fig: dict) -> None:
     if g:
         print("  growth 10k → 100k: " + ", ".join(f"{k} {v:.1f}×" for k, v in g.items())
               + f" (linear: 10×; load target ≤ 12×: {'✓' if g['load'] <= 12 else '✗'})")
+    e = fig.get("extraction")
+    if e:
+        print(f"  extraction in a bpy process (a bpy host's work: open, gather, save) of {e['instances']:,} "
+              f"instances: {e['extract_s']:.2f} s, {e['bytes'] / 1e6:.2f} MB, peak RSS {e['peak_rss_mb']:.0f} MB")
 
 
 if __name__ == "__main__":
-    print(json.dumps(one_size(int(sys.argv[1]))))
+    if sys.argv[1] == "build":
+        build_blend(int(sys.argv[2]), sys.argv[3])
+        print("{}")
+    elif sys.argv[1] == "extract":
+        print(json.dumps(extraction(sys.argv[2])))
+    else:
+        print(json.dumps(one_size(int(sys.argv[1]))))
