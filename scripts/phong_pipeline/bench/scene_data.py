@@ -5,8 +5,10 @@ instance turned, scaled and placed at random, as a scattered forest is), each si
 process, as a worker runs it: the document built (:class:`phong_approx.core.scene_desc.SceneBuilder`),
 written (``save``: scene.json + arrays.npz), read back (``load``, what every POV-Ray task does),
 and exported (``export_pov.write_pov``, one pass); each step's time (the best of :data:`REPEATS`),
-the files' size and the process' peak resident memory. Then the growth factors from 10k to 100k (linear growth: 10×; the
-issue's bound for loading: ≤ 12×).
+the files' size and the process' peak resident memory. Then the growth factors from 10k to 100k
+(linear growth: 10×; the issue's bound for loading: ≤ 12×). Where bpy is installed, also a bpy
+host's part on the largest size: a file of that many instances built (:func:`build_blend`), then
+extracted and saved in a fresh bpy process (:func:`extraction`), with its time and peak memory.
 """
 
 from __future__ import annotations
