@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.pipeline import suite
-from tests.test_run import _env, results, run
+from tests.test_run import results, run, run_env
 
 HERE = suite.HERE
 N_BIG = 100_000
@@ -82,7 +82,7 @@ def big_batch(files, tmp_path_factory):
     d = tmp_path_factory.mktemp("big-batch")
     t0 = time.perf_counter()
     p = run(["--blend", str(files["scatter"]), str(files["mixed"]), "--out", str(d / "out")],  # progress shown
-            env=_env(d), timeout=900)
+            env=run_env(d), timeout=900)
     return {"out": d / "out", "proc": p, "seconds": time.perf_counter() - t0, "dir": d}
 
 
@@ -110,7 +110,7 @@ def test_a_scene_over_the_triangle_budget_fails_alone_with_the_limit_named(big_b
     out = d / "budget"
     t0 = time.perf_counter()
     p = run(["--blend", str(files["scatter"]), str(files["mixed"]), "--methods", "exact", "--out", str(out),
-             "--cache", str(cache), "--quiet", "--max-triangles", "1000000", "--resolution", "321"], env=_env(d))
+             "--cache", str(cache), "--quiet", "--max-triangles", "1000000", "--resolution", "321"], env=run_env(d))
     took = time.perf_counter() - t0
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
     by = {(x["scene"], x["pass"]): x for x in results(out)["records"]}
@@ -125,7 +125,7 @@ def test_a_scene_over_the_triangle_budget_fails_alone_with_the_limit_named(big_b
     # positive control: the same scene without that budget, under a 1 s time limit, runs past it
     out2 = d / "no-budget"
     p = run(["--blend", str(files["scatter"]), "--methods", "exact", "--out", str(out2), "--cache", str(cache),
-             "--quiet", "--resolution", "321", "--timeout", "1"], env=_env(d))
+             "--quiet", "--resolution", "321", "--timeout", "1"], env=run_env(d))
     assert p.returncode == 1
     msgs = {x["message"] for x in results(out2)["records"]}
     assert any("time limit of 1 s" in m or "time limit (--timeout" in m for m in msgs), msgs
@@ -134,7 +134,7 @@ def test_a_scene_over_the_triangle_budget_fails_alone_with_the_limit_named(big_b
 
 def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
     marker = tmp_path / "hangs.log"
-    env = _env(tmp_path, hang="hangme")
+    env = run_env(tmp_path, hang="hangme")
     env["PHONG_APPROX_TEST_CRASH_LOG"] = str(marker)
     hang = tmp_path / "hangme.blend"
     hang.write_bytes(files["mixed"].read_bytes())

@@ -36,12 +36,13 @@ def _progress_ticker():
     return tick
 
 
-def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list) -> None:
+def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_arrays) -> None:
     """Every mesh-like object instance of ``depsgraph`` into the builder ``b`` (module doc).
     ``material_slot_index(material)``: the document's index of a material (None: the default);
-    ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`)."""
+    ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`);
+    ``mesh_arrays(mesh)``: a mesh's own arrays (:func:`phong_approx.blender.scene_data.mesh_arrays`)."""
     from . import object_id
-    from .scene_data import CURVE_TYPES, MESH_TYPES, mesh_arrays
+    from .visible import CURVE_TYPES, MESH_TYPES
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
     realized: dict = {}

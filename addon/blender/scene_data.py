@@ -62,9 +62,8 @@ from ..core.scene_desc import (  # noqa: F401
 from ..core.untrusted import display_name
 
 # what a render sees, in a leaf module (auto_frame and object_id need it, and scene_data them)
-from .visible import MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
+from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
 
-CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 
 
@@ -318,7 +317,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
     ids = object_id.object_ids()
 
     b = SceneBuilder()
-    instances.gather(depsgraph, b, material_slot_index, ids, warnings)
+    instances.gather(depsgraph, b, material_slot_index, ids, warnings, mesh_arrays)
     data = b.document(meta)
     if not len(data["instance_mesh"]):
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")

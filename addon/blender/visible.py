@@ -9,6 +9,7 @@ from __future__ import annotations
 from ..core.untrusted import display_name
 
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}  # their geometry set may also yield their mesh as an instance
 
 
 def render_visible_objects(view_layer) -> set:
