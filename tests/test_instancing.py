@@ -141,7 +141,7 @@ def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
     out = tmp_path / "out"
     p = run(["--blend", str(files["mixed"]), str(hang), "--methods", "exact", "--resolution", "48", "--out",
              str(out), "--quiet", "--read-timeout", "20"], env=env, timeout=300)
-    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    assert p.returncode == 1 and (out / "results.json").is_file(), p.stdout[-3000:] + p.stderr[-3000:]
     r = results(out)
     scenes = {s["name"]: s for s in r["scenes"]}
     err = scenes["hangme.blend"]["error"]
