@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from phong_approx.core import export_pov, povray_run
+from phong_approx.core import export_pov, pov_mesh, povray_run
 from phong_pipeline.commands.run import busy_time
 from phong_pipeline.workers import povray as render_povray
 
@@ -152,8 +152,8 @@ def _rows_numpy_scalars(fmt, arr, per_line=4):
 
 def test_faster_mesh_rows_write_the_same_sdl(tmp_path, monkeypatch):
     rng = np.random.default_rng(23)
-    data = synthetic.quad_scene()
-    obj = data["objects"][0]
+    draft = synthetic.quad_objects()
+    obj = draft["objects"][0]
     # 1000 copies of the quad, moved and scaled over a wide range of magnitudes and signs
     n = 1000
     quad = np.asarray(obj["vertices"], dtype=np.float64)
@@ -163,11 +163,13 @@ def test_faster_mesh_rows_write_the_same_sdl(tmp_path, monkeypatch):
     faces = np.asarray(obj["faces"])
     obj["faces"] = (faces[None] + 4 * np.arange(n)[:, None, None]).reshape(-1, 3)
     for k in ("normal_indices", "material", "smooth"):
-        obj[k] = np.concatenate([np.asarray(obj[k])] * n)
+        if k in obj:
+            obj[k] = np.concatenate([np.asarray(obj[k])] * n)
+    data = synthetic.doc(draft)
     written = {}
-    for how, rows in (("new", export_pov.rows_sdl), ("old", _rows_numpy_scalars),
+    for how, rows in (("new", pov_mesh.rows), ("old", _rows_numpy_scalars),
                       ("control", lambda f, a, k=4: _rows_numpy_scalars(f.replace(".9g", ".8g"), a, k))):
-        monkeypatch.setattr(export_pov, "rows_sdl", rows)
+        monkeypatch.setattr(pov_mesh, "rows", rows)
         for p in ("beauty", "id"):
             written[how, p] = export_pov.write_pov(data, tmp_path / how / p, p, 16, 16)["pov"].read_bytes()
     for p in ("beauty", "id"):

@@ -5,16 +5,21 @@ light if it lacks them (:mod:`phong_approx.blender.auto_frame`), and reads, thro
 *render* depsgraph (a tiny Python render engine receives it, so modifiers use their render settings,
 subdivision its render levels, and objects hidden for render are left out):
 
-* ``objects``: every mesh-like evaluated object instance, world space, triangulated exactly as Cycles
-  triangulates it (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
+* geometry, as the scene document of :mod:`phong_approx.core.scene_desc` (its schema): every
+  distinct evaluated mesh once (keyed by its datablock: instances and linked duplicates share it),
+  and every mesh-like evaluated object instance as (mesh, matrix, object, material binding); a
+  mesh used once is stored in world space. Meshes are triangulated exactly as Cycles
+  triangulates them (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
   corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), or the vertex
   normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
   nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
   normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
   (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
-  own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
-  (:func:`phong_approx.blender.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
+  own mesh when its geometry set also yields it as an instance. Each instance's object (``sources``)
+  carries ``object_id`` (:func:`phong_approx.blender.object_id.object_ids`), its binding the
+  materials of its object's slots; ``same_geometry`` groups coincident duplicates. Progress
+  (instances read) goes to ``PROGRESS["report"]`` when a caller sets it.
 * ``materials``: Phong parameters per material (:func:`params_for_material`): Phong Approx materials
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
@@ -27,7 +32,7 @@ subdivision its render levels, and objects hidden for render are left out):
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
 
-Big arrays are kept as numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
+Arrays (one per kind) are numpy arrays in the dict; :func:`save` writes ``scene.json`` + ``arrays.npz``
 and :func:`load` reads them back (both in the bpy-free :mod:`phong_approx.core.scene_desc`, with the
 types, and re-exported here). Missing or unreadable .blend → :class:`SceneDataError` naming it.
 Needs ``bpy`` (imported lazily; the pipeline imports this module without it). Used by the comparison
@@ -43,20 +48,22 @@ import numpy as np
 
 # the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
 from ..core.scene_desc import (  # noqa: F401
-    ARRAY_KEYS,
     FORMAT_VERSION,
+    SCHEMA_VERSION,
+    SceneBuilder,
     SceneDataError,
+    bake,
     clip_warnings,
     frame_size,
     load,
+    objects,
     save,
 )
 from ..core.untrusted import display_name
 
 # what a render sees, in a leaf module (auto_frame and object_id need it, and scene_data them)
-from .visible import MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
+from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
 
-CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 
 
@@ -216,20 +223,19 @@ def cycles_uses_vertex_normals(mesh) -> bool:
     return True
 
 
-def mesh_arrays(mesh, matrix) -> dict:
-    """World-space triangles of an evaluated mesh with the normals Blender shades with.
+def mesh_arrays(mesh) -> dict:
+    """Triangles of an evaluated mesh in its own space, with the normals Blender shades with.
 
-    Returns vertices (V,3), normals (N,3), faces (T,3) and normal_indices (T,3) into them, and
-    material_index (T,) (slot index) — all numpy.
+    Returns vertices (V,3), normals (N,3, unit), faces (T,3) and normal_indices (T,3) into them,
+    material_index (T,) (slot index) and smooth (T,) — all numpy. World space is
+    :func:`phong_approx.core.scene_desc.bake` (normals through the inverse transpose).
     """
     mesh.calc_loop_triangles()
     nt = len(mesh.loop_triangles)
     nv = len(mesh.vertices)
-    m = np.asarray(matrix, dtype=np.float64)
     co = np.empty(nv * 3, dtype=np.float32)
     mesh.vertices.foreach_get("co", co)
-    co = co.reshape(-1, 3).astype(np.float64)
-    verts = co @ m[:3, :3].T + m[:3, 3]
+    verts = co.reshape(-1, 3).astype(np.float64)
     tri_v = np.empty(nt * 3, dtype=np.int32)
     tri_l = np.empty(nt * 3, dtype=np.int32)
     smooth = np.empty(nt, dtype=bool)
@@ -251,10 +257,7 @@ def mesh_arrays(mesh, matrix) -> dict:
     else:
         mesh.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3).astype(np.float64)
-    # normals transform with the inverse transpose (right for negative scale too)
-    nmat = np.linalg.inv(m[:3, :3]).T
-    cn_w = cn @ nmat.T
-    cn_w /= np.maximum(np.linalg.norm(cn_w, axis=1, keepdims=True), 1e-300)
+    cn /= np.maximum(np.linalg.norm(cn, axis=1, keepdims=True), 1e-300)
 
     p0, p1, p2 = verts[tri_v[:, 0]], verts[tri_v[:, 1]], verts[tri_v[:, 2]]
     ng = np.cross(p1 - p0, p2 - p0)
@@ -263,11 +266,11 @@ def mesh_arrays(mesh, matrix) -> dict:
     ng = ng / np.maximum(area2[:, None], 1e-300)
     # orient each flat normal like the corner normals of its face (sign is irrelevant to both
     # renderers, which flip towards the viewer, but keep it tidy)
-    flip = np.sum(ng * cn_w[tri_l[:, 0]], axis=1) < 0
+    flip = np.sum(ng * cn[tri_l[:, 0]], axis=1) < 0
     ng[flip] *= -1
 
     # one normal per corner: corner normal when smooth, the triangle's own normal when flat
-    corner_n = np.where(smooth[:, None, None], cn_w[tri_l], ng[:, None, :])
+    corner_n = np.where(smooth[:, None, None], cn[tri_l], ng[:, None, :])
     corner_n = corner_n[keep]
     faces = tri_v[keep]
     normals, inv = np.unique(corner_n.reshape(-1, 3), axis=0, return_inverse=True)
@@ -281,14 +284,14 @@ def mesh_arrays(mesh, matrix) -> dict:
 
 def _collect(depsgraph, scene, source: str) -> dict:
     from ..core import coverage
-    from . import object_id, scene_warnings
+    from . import instances, object_id, scene_warnings
 
     warnings: list[str] = []
     if scene.camera is None:
         raise SceneDataError(f"{source}: scene {display_name(scene.name)} has no camera")
     cam_eval = scene.camera.evaluated_get(depsgraph)
-    data = {
-        "version": FORMAT_VERSION, "source": source, "scene": scene.name,
+    meta = {
+        "source": source, "scene": scene.name,
         "render": {
             "resolution_x": int(scene.render.resolution_x), "resolution_y": int(scene.render.resolution_y),
             "resolution_percentage": int(scene.render.resolution_percentage),
@@ -296,7 +299,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
             "pixel_aspect_y": float(scene.render.pixel_aspect_y),
         },
         "camera": camera_record(cam_eval, scene),
-        "lights": [], "materials": [], "objects": [], "warnings": warnings,
+        "lights": [], "materials": [], "warnings": warnings,
     }
     mat_index: dict[str, int] = {}
 
@@ -305,69 +308,26 @@ def _collect(depsgraph, scene, source: str) -> dict:
         if key not in mat_index:
             params, src = params_for_material(mat)
             warnings.extend(scene_warnings.material_warnings(mat, src))
-            mat_index[key] = len(data["materials"])
-            data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
+            mat_index[key] = len(meta["materials"])
+            meta["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        rec = light_record(obj.evaluated_get(depsgraph))
-        data["lights"].append(rec)
+        meta["lights"].append(light_record(obj.evaluated_get(depsgraph)))
     ids = object_id.object_ids()
 
-    # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
-    realized: dict = {}
-    for inst in depsgraph.object_instances:
-        if inst.is_instance and inst.parent is not None and inst.object.type == "MESH" \
-                and inst.parent.type in CURVE_TYPES:
-            realized.setdefault(inst.parent.original.name, set()).add(len(inst.object.data.polygons))
-    for inst in depsgraph.object_instances:
-        obj = inst.object
-        if obj.type not in MESH_TYPES:
-            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
-                warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
-            continue
-        if not getattr(obj, "visible_camera", True):
-            continue
-        if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
-            continue
-        matrix = np.array(inst.matrix_world, dtype=np.float64)
-        mesh = obj.to_mesh()
-        try:
-            if mesh is None or len(mesh.polygons) == 0:
-                continue
-            if obj.type in CURVE_TYPES and not inst.is_instance \
-                    and len(mesh.polygons) in realized.get(obj.original.name, ()):
-                continue
-            arr = mesh_arrays(mesh, matrix)
-            slots = [s.material for s in obj.material_slots]
-            if slots:
-                idx = np.clip(arr["material_index"], 0, len(slots) - 1)
-                lut = np.array([material_slot_index(m) for m in slots], dtype=np.int32)
-                arr["material"] = lut[idx]
-            else:
-                arr["material"] = np.full(len(arr["faces"]), material_slot_index(None), dtype=np.int32)
-        finally:
-            obj.to_mesh_clear()
-        if len(arr["faces"]) == 0:
-            continue
-        name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
-        data["objects"].append({
-            "name": name, "object_id": ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX),
-            "negative_scale": bool(np.linalg.det(matrix[:3, :3]) < 0),
-            "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
-            "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
-        })
-    if not data["objects"]:
+    b = SceneBuilder()
+    instances.gather(depsgraph, b, material_slot_index, ids, warnings, mesh_arrays)
+    data = b.document(meta)
+    if not len(data["instance_mesh"]):
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
-    data["same_geometry"] = coverage.same_geometry(data["objects"])
+    data["same_geometry"] = coverage.same_geometry(data)
     return data
 
 
 _RESULT: dict = {}
-
-
 def _ensure_engine():
     """Register the extraction engine once: its render() receives Blender's render depsgraph."""
     import bpy

@@ -19,9 +19,12 @@ Conventions (see also ``povray/README.md``):
   The fitted dimension spans F, the other F·(ratio), and the shift offsets the view plane by
   (shift_x·F, shift_y·F): an off-axis direction (perspective) or a moved location (orthographic,
   which also starts its rays at clip_start, as Blender does).
-* Geometry: one ``mesh2`` per object with vertex_vectors / normal_vectors / face_indices /
-  normal_indices (POV-Ray interpolates mesh normals barycentrically, Mesh::Smooth_Mesh_Normal, like
-  Cycles), a texture_list with one texture per material, ``no_shadow``. POV-Ray turns a triangle
+* Geometry: instances stay instances (:mod:`phong_approx.core.scene_desc`): one ``#declare`` of a
+  ``mesh2`` per mesh (per mesh and material binding in the shading passes) with vertex_vectors /
+  normal_vectors / face_indices / normal_indices (POV-Ray interpolates mesh normals
+  barycentrically, Mesh::Smooth_Mesh_Normal, like Cycles), a texture_list with one texture per
+  material, ``no_shadow``; one ``object { PA_M… matrix <…> }`` per instance (none for a mesh stored
+  in world space). POV-Ray shares a declared mesh2's data between its objects, as Cycles does. POV-Ray turns a triangle
   with three equal normals into a flat one (its geometric normal): where those normals are not the
   geometric normal (custom normals) :func:`keep_smooth_normals` spreads them by 2e-5 rad.
 * Shading, eq. (1) as POV-Ray computes it: finish with every value explicit — ambient a, emission 0,
@@ -52,27 +55,35 @@ from pathlib import Path
 
 import numpy as np
 
+from . import scene_desc
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
+from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the split)
+    FLAT_SCALE,
+    ID_SCALE,
+    MATRIX_FMT,
+    NORMAL_SPREAD,
+    POV_EPSILON,
+    ROUGHNESS,
+    b2p,
+    finish_sdl,
+    id_texture_sdl,
+    instances_sdl,
+    keep_smooth_normals,
+    mesh_sdl,
+    nonzero_area,
+    pov_matrices,
+    texture_sdl,
+    unflatten,
+)
+from .pov_mesh import vec as _vec
 from .untrusted import display_name, sdl_comment
 
-ID_SCALE = 65535.0  # the id pass stores id/ID_SCALE: 16-bit PNG, exact integers back
-ROUGHNESS = 0.05  # unused while specular is 0; written so nothing is left to defaults
 # images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
 MAX_SCALE = 1e30
 
 
 class ExportError(Exception):
     """The scene cannot be written as POV-Ray SDL (message names the scene and the reason)."""
-
-
-def b2p(v) -> np.ndarray:
-    """Blender (x, y, z) → POV-Ray (x, z, y)."""
-    v = np.asarray(v, dtype=np.float64)
-    return v[..., [0, 2, 1]]
-
-
-def _vec(v) -> str:
-    return "<{:.9g}, {:.9g}, {:.9g}>".format(*(float(c) for c in v))
 
 
 # --- camera ----------------------------------------------------------------------------------
@@ -184,124 +195,6 @@ def lights_sdl(scene_data: dict, scale: float) -> str:
     return "\n".join(out) + "\n"
 
 
-def finish_sdl(m: dict, pass_name: str) -> str:
-    amb, dif = (0.0, 0.0) if pass_name == "specular" else (m["ambient"], m["diffuse"])
-    return (
-        f"finish {{ ambient rgb <{amb:.9g}, {amb:.9g}, {amb:.9g}> emission rgb <0, 0, 0> "
-        f"diffuse {dif:.9g} brilliance 1 phong {m['phong']:.9g} phong_size {max(m['phong_size'], N_MIN):.9g} "
-        f"specular 0 roughness {ROUGHNESS} metallic 0 reflection {{ 0 }} crand 0 }}"
-    )
-
-
-def id_texture_sdl(object_id: int) -> str:
-    """Flat colour id/65535 on all channels: ambient 1 under ambient_light 1, nothing else, no
-    lights, so the 16-bit PNG holds exactly ``object_id`` (decoded by phong_approx.core.coverage)."""
-    v = f"{int(object_id) / ID_SCALE:.12g}"
-    return (f"texture {{ pigment {{ rgb <{v}, {v}, {v}> }} finish {{ ambient rgb <1, 1, 1> emission rgb <0, 0, 0> "
-            f"diffuse 0 brilliance 1 phong 0 phong_size 1 specular 0 roughness {ROUGHNESS} metallic 0 "
-            f"reflection {{ 0 }} crand 0 }} }}")
-
-
-def texture_sdl(m: dict, pass_name: str) -> str:
-    pig = m["pigment"] if pass_name == "beauty" else (1.0, 1.0, 1.0)
-    return f"texture {{ pigment {{ rgb {_vec(pig)} }} {finish_sdl(m, pass_name)} }}"
-
-
-# --- meshes ----------------------------------------------------------------------------------
-
-def rows_sdl(fmt: str, arr, per_line: int = 4) -> str:
-    """``per_line`` rows of ``arr`` per line, each through ``fmt`` (a mesh2 block's vectors or indices)."""
-    # Python numbers: str.format on numpy scalars is twice as slow and gives the same text (the
-    # mesh data is most of an export's time)
-    items = [fmt.format(*r) for r in np.asarray(arr).tolist()]
-    lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
-    return ",\n    ".join(lines)
-
-
-# POV-Ray's mesh2 parser makes a triangle FLAT (its own geometric normal) when its corner normals
-# are equal: |N1 − N2|² ≤ EPSILON and |N1 − N3|² ≤ EPSILON, EPSILON = 1e-10 (parse.cpp, Parse_Mesh2).
-POV_EPSILON = 1e-10
-# spread given to such corners when their normal is NOT the geometric one (custom normals): a
-# direction error ≤ NORMAL_SPREAD rad inside the triangle, none at its centre line
-NORMAL_SPREAD = 2e-5
-
-
-def keep_smooth_normals(verts, faces, normals, nidx):
-    """(normals, normal_indices) so that POV-Ray keeps every intended normal.
-
-    Triangles whose three corner normals are equal (POV-Ray would drop them for the flat normal)
-    but differ from the triangle's own normal get two new corner normals N ± δ·t (t ⟂ N, δ =
-    NORMAL_SPREAD): barycentric interpolation then stays within δ of N everywhere.
-    """
-    normals = np.asarray(normals, dtype=np.float64)
-    nidx = np.asarray(nidx)
-    if len(nidx) == 0:
-        return normals, nidx
-    n = normals[nidx]  # (T, 3, 3)
-    same = (np.sum((n[:, 0] - n[:, 1]) ** 2, -1) <= 4 * POV_EPSILON) & \
-           (np.sum((n[:, 0] - n[:, 2]) ** 2, -1) <= 4 * POV_EPSILON)
-    p = verts[faces]
-    g = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-300)
-    off = np.abs(np.sum(g * n[:, 0], -1)) < 1 - 1e-12
-    fix = np.nonzero(same & off)[0]
-    if len(fix) == 0:
-        return normals, nidx
-    base = n[fix, 0]
-    t = np.cross(base, g[fix])
-    t /= np.linalg.norm(t, axis=-1, keepdims=True)
-    extra = np.concatenate([base + NORMAL_SPREAD * t, base - NORMAL_SPREAD * t])
-    extra /= np.linalg.norm(extra, axis=-1, keepdims=True)
-    k = len(normals)
-    nidx = nidx.copy()
-    nidx[fix, 0] = k + np.arange(len(fix))
-    nidx[fix, 1] = k + len(fix) + np.arange(len(fix))
-    return np.concatenate([normals, extra]), nidx
-
-
-def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
-    """One object as mesh2 (world space; per-face texture from the texture_list)."""
-    faces = np.asarray(obj["faces"])
-    vco = np.asarray(obj["vertices"], dtype=np.float64)
-    mats = np.asarray(obj["material"])
-    nidx = np.asarray(obj["normal_indices"])
-    keep = _nonzero_area(vco, faces)
-    faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
-    verts = b2p(vco)
-    if pass_name == ID_PASS:  # one flat colour per object: no texture_list
-        return (
-            f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
-            f"  vertex_vectors {{ {len(verts)},\n    {rows_sdl('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-            f"  face_indices {{ {len(faces)},\n    {rows_sdl('<{}, {}, {}>', faces)}\n  }}\n"
-            f"  {id_texture_sdl(obj.get('object_id', 0))}\n  no_shadow\n}}\n"
-        )
-    normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
-    norms = b2p(normals)
-    used = sorted(set(int(i) for i in np.unique(mats)))
-    local = {g: k for k, g in enumerate(used)}
-    tex = ",\n    ".join(texture_sdl(scene_data["materials"][g], pass_name) for g in used)
-    fi = np.column_stack([faces, [local[int(g)] for g in mats]])
-    return (
-        f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
-        f"  vertex_vectors {{ {len(verts)},\n    {rows_sdl('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-        f"  normal_vectors {{ {len(norms)},\n    {rows_sdl('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
-        f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
-        f"  face_indices {{ {len(fi)},\n    {rows_sdl('<{}, {}, {}>, {}', fi)}\n  }}\n"
-        f"  normal_indices {{ {len(nidx)},\n    {rows_sdl('<{}, {}, {}>', nidx)}\n  }}\n"
-        f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
-        f"  no_shadow\n}}\n"
-    )
-
-
-def _nonzero_area(verts, faces) -> np.ndarray:
-    """Triangles with an area (POV-Ray drops the others itself; extraction already does)."""
-    if len(faces) == 0:
-        return np.zeros(0, dtype=bool)
-    p = verts[faces]
-    area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
-    return area2 > 1e-14 * max(1.0, float(np.max(np.abs(verts))) ** 2)
-
-
 # --- untrusted input -------------------------------------------------------------------------
 
 def _finite(what: str, values) -> None:
@@ -320,13 +213,38 @@ def _non_negative(what: str, values) -> None:
                           "negative numbers)")
 
 
-def _indices(what: str, idx, shape_tail, bound: int) -> np.ndarray:
-    a = np.asarray(idx)
-    if a.size and (a.dtype.kind not in "iu" or a.shape[1:] != shape_tail):
-        raise ExportError(f"{what}: expected integer indices of shape (N, {', '.join(map(str, shape_tail))})")
-    if a.size and (a.min() < 0 or a.max() >= bound):
-        raise ExportError(f"{what}: index out of range [0, {bound})")
-    return a
+def _check_geometry(d: dict) -> None:
+    """The meshes and instances, whole arrays at a time; a fault names an object showing the mesh."""
+    try:
+        scene_desc.validate(d, f"scene {display_name(d.get('scene', '?'))}")
+    except scene_desc.SceneDataError as e:
+        raise ExportError(str(e)) from None
+    inst_mesh = np.asarray(d["instance_mesh"], dtype=np.int64)
+
+    def culprit(mesh_ids) -> str:
+        bad = np.nonzero(np.isin(inst_mesh, np.asarray(mesh_ids)))[0]
+        i = int(bad[0]) if len(bad) else None
+        name = d["sources"][int(d["instance_source"][i])]["name"] if i is not None else "?"
+        return f"object {display_name(name)}"
+
+    off = np.asarray(d["mesh_offsets"])
+    for k, col in (("vertices", 0), ("normals", 1)):
+        a = np.asarray(d[f"mesh_{k}"], dtype=np.float64)
+        rows = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]
+        if len(rows):
+            raise ExportError(f"{culprit(np.searchsorted(off[:, col], rows, side='right') - 1)} {k}: value not "
+                              "finite (NaN or infinite)")
+    m = np.asarray(d["instance_matrix"], dtype=np.float64)
+    bad = np.nonzero(~np.all(np.isfinite(m), axis=(1, 2)))[0]
+    if len(bad):
+        raise ExportError(f"object {display_name(scene_desc.instance_names(d)[int(bad[0])])} matrix: value not "
+                          "finite (NaN or infinite)")
+    used = np.asarray(d["mesh_normal_indices"]).reshape(-1) + np.repeat(off[:-1, 1], 3 * np.diff(off[:, 2]))
+    n = np.asarray(d["mesh_normals"], dtype=np.float64)
+    zero = np.nonzero(np.linalg.norm(n[np.unique(used)], axis=-1) < 1e-12)[0] if len(used) else []
+    if len(zero):
+        row = np.unique(used)[zero[0]]
+        raise ExportError(f"{culprit([np.searchsorted(off[:, 1], row, side='right') - 1])}: a zero-length normal")
 
 
 def check_scene(scene_data: dict) -> None:
@@ -352,20 +270,7 @@ def check_scene(scene_data: dict) -> None:
             _finite(f"{mname} {k}", m[k])
         for k in ("pigment", "ambient", "diffuse", "phong"):
             _non_negative(f"{mname} {k}", m[k])
-    n_mat = len(scene_data["materials"])
-    for o in scene_data["objects"]:
-        oname = f"object {display_name(o.get('name', '?'))}"
-        v = np.asarray(o["vertices"], dtype=np.float64).reshape(-1, 3) if len(o["vertices"]) else np.zeros((0, 3))
-        _finite(f"{oname} vertices", v)
-        faces = _indices(f"{oname} faces", o["faces"], (3,), len(v))
-        n = np.asarray(o["normals"], dtype=np.float64)
-        _finite(f"{oname} normals", n)
-        nidx = _indices(f"{oname} normal_indices", o["normal_indices"], (3,), len(n))
-        mats = _indices(f"{oname} material", np.asarray(o["material"]).reshape(-1, 1), (1,), n_mat)
-        if not (len(faces) == len(nidx) == len(mats)):
-            raise ExportError(f"{oname}: {len(faces)} faces, {len(nidx)} normal triples, {len(mats)} materials")
-        if len(faces) and np.any(np.linalg.norm(n[np.unique(nidx)], axis=-1) < 1e-12):
-            raise ExportError(f"{oname}: a zero-length normal")
+    _check_geometry(scene_data)
     for p in PASSES:
         if not pass_scale(scene_data, p) <= MAX_SCALE:
             raise ExportError(f"scene {display_name(scene_data.get('scene', '?'))}: values too large to "
@@ -439,10 +344,7 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
         camera_sdl(scene_data["camera"], width, height),
         "" if pass_name == ID_PASS else lights_sdl(scene_data, scale),
     ]
-    for obj in scene_data["objects"]:
-        if np.any(_nonzero_area(np.asarray(obj["vertices"], dtype=np.float64).reshape(-1, 3),
-                                np.asarray(obj["faces"]).reshape(-1, 3))):
-            parts.append(mesh_sdl(obj, scene_data, pass_name))
+    parts.extend(instances_sdl(scene_data, pass_name))
     pov = out / f"{stem}.pov"
     ini = out / f"{stem}.ini"
     pov.write_text("".join(parts))

@@ -11,6 +11,9 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   that scene's POV-Ray reference is 1 % too bright: a baseline that fails numerically.
 * ``PHONG_APPROX_TEST_CRASH=name``: the bpy process that extracts a scene whose source contains
   ``name`` dies of SIGSEGV inside the extraction, as Blender does on some real files.
+* ``PHONG_APPROX_TEST_HANG=name``: that process hangs instead (sleeps an hour inside the
+  extraction, as Blender does on some files), after writing ``hang <source>`` to
+  ``PHONG_APPROX_TEST_CRASH_LOG``.
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
 """
 
@@ -66,9 +69,9 @@ def _dim_pov(scene_name: str):
     export_pov.write_pov = write_pov
 
 
-def _crash(name: str):
-    import signal
-
+def _during_extraction(name: str, kind: str, fault) -> None:
+    """Run ``fault()`` inside the extraction of a scene whose source contains ``name``, after writing
+    ``<kind> <source>`` to PHONG_APPROX_TEST_CRASH_LOG."""
     from phong_approx.blender import scene_data
 
     original = scene_data.extract_current
@@ -78,11 +81,23 @@ def _crash(name: str):
             log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
             if log:
                 with open(log, "a") as f:
-                    f.write(f"crash {source}\n")
-            os.kill(os.getpid(), signal.SIGSEGV)
+                    f.write(f"{kind} {source}\n")
+            fault()
         return original(source)
 
     scene_data.extract_current = extract_current
+
+
+def _crash(name: str):
+    import signal
+
+    _during_extraction(name, "crash", lambda: os.kill(os.getpid(), signal.SIGSEGV))
+
+
+def _hang(name: str):
+    import time
+
+    _during_extraction(name, "hang", lambda: time.sleep(3600))
 
 
 class _NoBpy:
@@ -107,3 +122,5 @@ def install():
         _dim_pov(os.environ["PHONG_APPROX_TEST_DIM_POV"])
     if os.environ.get("PHONG_APPROX_TEST_CRASH"):
         _crash(os.environ["PHONG_APPROX_TEST_CRASH"])
+    if os.environ.get("PHONG_APPROX_TEST_HANG"):
+        _hang(os.environ["PHONG_APPROX_TEST_HANG"])

@@ -136,7 +136,7 @@ def code_versions() -> dict:
     bl = ADDON / "blender"
     # everything of the add-on a bpy host runs on every file: framing, object ids, the add-on's
     # materials, nodes, operators (not the gather, the contract or the warnings: their stages' own)
-    own = {"scene_data.py", "render_contract.py", "scene_warnings.py"}
+    own = {"scene_data.py", "instances.py", "render_contract.py", "scene_warnings.py"}
     # Compare with POV-Ray and the export (the extension's own use of the same code) run in no stage
     not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
@@ -145,10 +145,11 @@ def code_versions() -> dict:
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(*gather, extract, bl / "scene_warnings.py", core / "coverage.py",
+        "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
+                                         core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
-        "export_pov": cache.code_version(core / "export_pov.py", core / "scene_desc.py", core / "untrusted.py",
-                                         core / "contract.py", povray, extract, stages_init),
+        "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
+                                         core / "untrusted.py", core / "contract.py", povray, extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
@@ -226,18 +227,19 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             if sn.needed:
                 tasks.append(task("scene", [sn.key], (s.name,), s.name))
         if ex.needed:
-            tasks.append(task("extract", [ex.key], (blend_ref, source, framing["auto_camera"], framing["aspect"]),
-                              s.name))
+            tasks.append(task("extract", [ex.key], (blend_ref, source, framing["auto_camera"], framing["aspect"],
+                                                    cfg.budget), s.name))
         for p, n in pov.items():
             if n.needed:
                 tasks.append(task("povray", [n.key], (Ref(ex.key), s.name, p, cfg.width, cfg.height,
-                                                      cfg.antialias and p != ID_PASS, cfg.timeout), f"{s.name}/{p}"))
+                                                      cfg.antialias and p != ID_PASS, cfg.timeout, cfg.budget),
+                                  f"{s.name}/{p}"))
         # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
         missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
         if missing:
             tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
                               (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
-                               cfg.blender, framing["auto_camera"], framing["aspect"]),
+                               cfg.blender, framing["auto_camera"], framing["aspect"], cfg.budget, cfg.timeout),
                               f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:

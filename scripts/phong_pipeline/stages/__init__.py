@@ -43,15 +43,6 @@ def scratch(prefix: str) -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix=prefix, dir=scratch_root())
 
 
-def children_cpu() -> float:
-    """CPU seconds (user + system, all threads) of this process' children that have ended and been
-    waited for: a renderer run as a subprocess costs the delta around it (the benchmark's figures)."""
-    import resource
-
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
-
-
 class TaskFailed(Exception):
     """A task's expected failure (bad input, a renderer's error, a crash): the message says why."""
 
@@ -64,6 +55,20 @@ def worker_name() -> str:
         return get_worker().address
     except (ImportError, ValueError):
         return "this process"
+
+
+PROGRESS_TOPIC = "phong-approx-progress"
+
+
+def publish_progress(label: str, note: str) -> None:
+    """Tell the client how far a long task is (``label``: the task's, ``note``: e.g. "45,000 instances
+    read"); nothing outside a Dask worker. The client shows it beside the stage's bar."""
+    try:
+        from distributed import get_worker
+
+        get_worker().log_event(PROGRESS_TOPIC, {"label": str(label), "note": str(note)})
+    except (ImportError, ValueError):
+        pass
 
 
 def abilities() -> dict:

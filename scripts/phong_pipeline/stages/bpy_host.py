@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import sys
 import tempfile
@@ -55,6 +56,27 @@ def _start() -> dict:
     return {"proc": proc, "log": log}
 
 
+def _read_line(host: dict, deadline: float | None) -> str | None:
+    """The child's next answer line ("" at its end, None when ``deadline`` passes first). Read from
+    the file descriptor with a buffer of our own: a buffered reader could hold the answer already
+    while ``select`` waits for more."""
+    import time
+
+    fd = host["proc"].stdout.fileno()
+    buf = host.setdefault("buf", b"")
+    while b"\n" not in buf:
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        if left is not None and not select.select([fd], [], [], left)[0]:
+            return None
+        chunk = os.read(fd, 1 << 16)
+        if not chunk:
+            host["buf"] = b""
+            return buf.decode(errors="replace")
+        buf += chunk
+    line, host["buf"] = buf.split(b"\n", 1)
+    return line.decode(errors="replace") + "\n"
+
+
 def _stop(host: dict) -> None:
     p = host.get("proc")
     if p is not None and p.poll() is None:
@@ -69,8 +91,19 @@ def _stop(host: dict) -> None:
     host.get("log") and host["log"].close()
 
 
-def call(op: str, args: dict, what: str) -> dict:
-    """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc."""
+class HostTimeout(TaskFailed):
+    """The host gave no answer within the call's time limit: it was stopped (the next call starts a new one)."""
+
+
+def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None) -> dict:
+    """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc.
+
+    ``timeout`` (seconds): a request that gets no answer by then kills the host (a file that makes
+    Blender hang costs that request only) and raises :class:`HostTimeout`. ``on_progress(msg)``
+    gets the progress lines the request sends before its answer (``{"done", "what"}``)."""
+    import time
+
+    deadline = None if timeout is None else time.monotonic() + timeout
     with _LOCK:  # one worker thread per worker, but be safe: the child serves one request at a time
         host = _HOST.get("host")
         if host is None or host["proc"].poll() is not None:
@@ -83,7 +116,18 @@ def call(op: str, args: dict, what: str) -> dict:
         try:
             proc.stdin.write(json.dumps({"op": op, "args": args}) + "\n")
             proc.stdin.flush()
-            line = proc.stdout.readline()
+            while True:
+                line = _read_line(host, deadline)
+                if line is None:
+                    proc.kill()  # hung (or just too slow): this request's time is up
+                    proc.wait()
+                    _stop(host)
+                    _HOST.pop("host", None)
+                    raise HostTimeout(f"Blender gave no answer within {timeout:g} s while {what}; stopped")
+                if not line.startswith('{"progress"'):
+                    break
+                if on_progress is not None:
+                    on_progress(json.loads(line)["progress"])
         except (BrokenPipeError, OSError):
             line = ""
         if not line:  # the child died: Blender crashed (or was killed) during this request
@@ -121,7 +165,9 @@ def _op_build(name: str, blend: str) -> dict:
 
 
 def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect: float | None) -> dict:
-    from phong_approx.blender import scene_data
+    from phong_approx.blender import instances, scene_data
+
+    instances.PROGRESS["report"] = _CHILD.get("progress")
 
     data = scene_data.extract(blend, auto_camera=auto_camera, aspect=aspect, source=source)
     scene_data.save(data, out_dir)
@@ -192,6 +238,12 @@ def _remove_groups() -> None:
 def child_main() -> int:
     answers = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)  # Blender's console output to the log, never into the answers
+
+    def progress(done: int, what: str) -> None:  # a line before the answer (call() relays it)
+        answers.write(json.dumps({"progress": {"done": int(done), "what": str(what)}}) + "\n")
+        answers.flush()
+
+    _CHILD["progress"] = progress
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     for line in sys.stdin:
         req = json.loads(line)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, require, scratch, worker_name
-from .extract import frame_size, load_data, scene_meta
+from . import TaskFailed, publish_progress, require, scratch, worker_name
+from .extract import check_budget, frame_size, load_data, scene_meta
 
 # POV-Ray processes at once per worker process: 12 start all of the default suite's 24 passes at
 # once on 2 workers (each ~85 % idle at 320 px; 16 passes took 16.2 s one at a time, 5.3 s four at
@@ -66,11 +66,11 @@ def _secede() -> bool:
 
 
 def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
-                timeout_s: float) -> dict:
+                timeout_s: float, limits: dict | None = None) -> dict:
     """``{"files", "seconds", "cpu_s", "span", "thread_s", "scale", "pov", "ini", "confined", "size"}`` of one
     pass of one scene (``seconds``: POV-Ray's wall time; ``cpu_s``: its CPU time, every thread; ``span``:
     when it started and ended, epoch seconds; ``thread_s``: how long the task held its worker's thread:
-    all of it but POV-Ray's run, once it seceded)."""
+    all of it but POV-Ray's run, once it seceded); ``limits``: the scene's budget (stages.limits)."""
     from phong_approx.core import export_pov
 
     t_enter = time.perf_counter()
@@ -80,9 +80,14 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
 
     require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
     slots = _slots(in_flight())
-    w, h = frame_size(scene_meta(data), width, height)
+    meta = scene_meta(data)
+    check_budget(meta, scene, limits)
+    w, h = frame_size(meta, width, height)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
+        n_inst = int(meta.get("instances") or 0)
+        if n_inst >= 10_000:  # a big file: say what the worker is doing
+            publish_progress(scene, f"{display_name(scene)} ({pass_name}): exporting {n_inst:,} instances")
         try:
             res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)
         except Exception as e:
