@@ -148,7 +148,7 @@ def _add_key_light(scene) -> str:
     scene.collection.objects.link(ob)
     ob.rotation_mode = "QUATERNION"
     ob.rotation_quaternion = Vector(KEY_DIRECTION).normalized().to_track_quat("Z", "Y")
-    return "light: automatic key light (the file has no usable point or sun light; a sun of strength 1 added)"
+    return "light: automatic key light (the file has no light; a sun of strength 1 added)"
 
 
 def prepare_file(auto: bool = True, aspect: float | None = None) -> list[str]:

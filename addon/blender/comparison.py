@@ -10,10 +10,10 @@ A material made by :func:`build_comparison_material` (node names are part of the
   ``PA Phong``, ``PA Phong Size``);
 * per light *i*: ``PA Terms i``, the group ``"Phong Approx Light Terms"`` (the light's geometry,
   ambient + diffuse, the gate and K; ``ensure_light_terms_group``), driven by the light as
-  the artist material's groups are (``materials._drive_light``); ambient goes to light 0 only;
+  the artist material's groups are (``materials.drive_light``; an area light is several sub-lights); ambient goes to light 0 only;
 * ``PA Compare``: the group of :func:`ensure_compare_group`, one per (methods, number of lights),
   shared by every comparison material of the file. For each method *m* and light *i* it runs the
-  specular group of *m* on Cos *i* and the phong size, then ``nodes.specular_term``
+  specular group of *m* on Cos *i* and the phong size, then ``nodekit.specular_term``
   light·(phong·S)·lit and Base + that term: the float32 operations of the artist material's Phong
   group in the same order, so each method's colour is its single-method render's, bit for bit;
   it sums them over the lights in light order and writes the AOVs of ``phong_approx.core.passes``
@@ -33,14 +33,14 @@ import hashlib
 import bpy
 
 from ..core import models, passes
-from . import materials, nodes
+from . import materials, nodekit, nodes
 
 PROP_COMPARISON = "phong_approx_comparison"  # layout version of a comparison material
 PROP_METHODS = "phong_approx_methods"
 COMPARISON_VERSION = 2  # 2: one light writes base_0, not every method's beauty
 TERMS_NODE, COMPARE_NODE = "PA Terms {}", "PA Compare"
 COMPARE_PREFIX = "Phong Approx Compare: "
-_FLOAT, _COLOR, _VECTOR = nodes._FLOAT, nodes._COLOR, nodes._VECTOR
+_FLOAT, _COLOR = nodekit.FLOAT, nodekit.COLOR
 
 
 # --- the method-free part of one light (nodes' builders, used by the comparison only) ----------
@@ -50,9 +50,7 @@ LIGHT_TERMS_INTERFACE = (
     ("INPUT", "Ambient", _FLOAT, 0.1),
     ("INPUT", "Diffuse", _FLOAT, 0.6),
     ("INPUT", "Phong", _FLOAT, 1.0),
-    ("INPUT", "Light Type", _FLOAT, 0.0),
-    ("INPUT", "Light Vector", _VECTOR, (0.0, 0.0, 10.0)),
-    ("INPUT", "Light Color", _COLOR, (1.0, 1.0, 1.0, 1.0)),
+    *nodekit.LIGHT_INPUTS,
     ("OUTPUT", "Cos", _FLOAT, None),
     ("OUTPUT", "Lit", _FLOAT, None),
     ("OUTPUT", "Base", _COLOR, None),
@@ -64,20 +62,20 @@ LIGHT_TERMS_GROUP = "Phong Approx Light Terms"
 
 def _build_light_terms(tree, _method):
     """Everything of eq. (1) for one light that does not depend on the method (comparison render)."""
-    gin, gout = nodes._io_nodes(tree)
+    gin, gout = nodekit.io_nodes(tree)
     gin.location = (-300.0, 0.0)
-    b = nodes._Builder(tree)
-    cos, nl0, lit = nodes._light_geometry(b, gin.outputs["Light Type"], gin.outputs["Light Vector"])
-    amb, dif = nodes._ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
-                                      gin.outputs["Light Color"], nl0)
+    b = nodekit.Builder(tree)
+    cos, nl0, lit, light = nodekit.light_geometry(b, gin.outputs)
+    amb, dif = nodekit.ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
+                                       light, nl0)
     c1 = b.vmath("ADD", amb, dif, label="ambient + diffuse")
     # K = light·(phong·lit): the weight of S in the specular term, gated as the term is
     pl = b.math("MULTIPLY", gin.outputs["Phong"], lit, label="phong·lit")
-    k = b.vmath("SCALE", gin.outputs["Light Color"], pl, label="K")
+    k = b.vmath("SCALE", light, pl, label="K")
     b.link(cos, gout.inputs["Cos"])
     b.link(lit, gout.inputs["Lit"])
     b.link(c1, gout.inputs["Base"])
-    b.link(gin.outputs["Light Color"], gout.inputs["Light Color"])
+    b.link(light, gout.inputs["Light Color"])
     b.link(k, gout.inputs["K"])
     gout.location = (180.0 * (b.col + 1), 0.0)
 
@@ -87,10 +85,10 @@ def ensure_light_terms_group() -> bpy.types.ShaderNodeTree:
 
     Inputs as the Phong group's minus Phong Size; outputs Cos (R·L), Lit (1, or 0 when the light
     is behind the surface), Base (ambient·pigment + light·diffuse·pigment·max(N·L, 0)), Light
-    Color (passed through) and K = light·(phong·Lit), so that Base + ``nodes.specular_term`` of a
+    Color (attenuated, ``nodekit.light_geometry``) and K = light·(phong·Lit), so that Base + ``nodekit.specular_term`` of a
     method's S equals the Phong group's Color operation for operation.
     """
-    return nodes._ensure(LIGHT_TERMS_GROUP, "light-terms", None, LIGHT_TERMS_INTERFACE, _build_light_terms)
+    return nodes.ensure_group(LIGHT_TERMS_GROUP, "light-terms", None, LIGHT_TERMS_INTERFACE, _build_light_terms)
 
 
 def is_comparison_material(material) -> bool:
@@ -112,7 +110,7 @@ def _build_compare(tree, methods: list, n_lights: int) -> None:
         tree.interface.new_socket(name, in_out=io, socket_type=kind)
     gin, gout = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
     gin.location = (-300.0, 0.0)
-    b = nodes._Builder(tree)
+    b = nodekit.Builder(tree)
     i_ = gin.outputs
     outputs: dict = {}
     exact_nodes = []
@@ -133,7 +131,7 @@ def _build_compare(tree, methods: list, n_lights: int) -> None:
                 s = b.group(nodes.ensure_specular_group(m), label=f"{m}, light {i}")
                 b.link(i_[f"Cos {i}"], s.inputs["Cos"])
                 b.link(i_["Phong Size"], s.inputs["N"])
-            spc = nodes.specular_term(b, i_["Phong"], s.outputs["Specular"], i_[f"Lit {i}"], i_[f"Light Color {i}"])
+            spc = nodekit.specular_term(b, i_["Phong"], s.outputs["Specular"], i_[f"Lit {i}"], i_[f"Light Color {i}"])
             c = b.vmath("ADD", i_[f"Base {i}"], spc, label=f"colour ({m}, light {i})")
             col = c if col is None else b.vmath("ADD", col, c)
             spc_sum = spc if spc_sum is None else b.vmath("ADD", spc_sum, spc)
@@ -256,8 +254,8 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
         raise ValueError("build_comparison_material needs at least one method")
     for m in methods:
         models.get(m)
-    lights = materials.usable_lights(light_objects, warn)
-    compare_tree = ensure_compare_group(methods, len(lights))
+    entries = materials.usable_lights(light_objects, warn)
+    compare_tree = ensure_compare_group(methods, len(entries))
     terms_tree = ensure_light_terms_group()
     mat, nt = materials.fresh_material(name)
 
@@ -281,7 +279,7 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
     cmp_node.node_tree = compare_tree
     for label in ("Pigment", "Ambient", "Phong", "Phong Size"):
         nt.links.new(params[label], cmp_node.inputs[label])
-    for i, (ob, lt) in enumerate(lights):
+    for i, (ob, sub) in enumerate(entries):
         g = new("ShaderNodeGroup", TERMS_NODE.format(i), f"{ob.name} (terms)", (-500, 300 - 250 * i))
         g.node_tree = terms_tree
         for label in ("Pigment", "Diffuse", "Phong"):
@@ -290,7 +288,7 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
             nt.links.new(params["Ambient"], g.inputs["Ambient"])
         else:
             g.inputs["Ambient"].default_value = 0.0  # POV-Ray adds the ambient term once
-        materials._drive_light(nt, g, ob, lt)
+        materials.drive_light(nt, g, ob, sub)
         for out in ("Cos", "Lit", "Base", "Light Color", "K"):
             nt.links.new(g.outputs[out], cmp_node.inputs[f"{out} {i}"])
     em = new("ShaderNodeEmission", "PA Emission", "Emission", (300, 300))

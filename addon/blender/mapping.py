@@ -12,12 +12,6 @@ DEFAULT_PHONG = 1.0
 PHONG_SIZE_MIN = 1.0
 PHONG_SIZE_MAX = 10000.0
 
-# light intensity = colour · energy · scale: a sun's strength is already an irradiance-like
-# factor (1 = intensity 1); a point light's watts are divided by 1000 so that Blender's default
-# 1000 W point light has intensity 1 (team contract).
-LIGHT_SCALE = {"POINT": 1.0 / 1000.0, "SUN": 1.0}
-LIGHT_TYPE_VALUE = {"POINT": 0.0, "SUN": 1.0}
-
 PREVIEW_MODES = ("approximation", "exact", "heatmap")
 
 
@@ -41,14 +35,6 @@ def phong_size_to_roughness(n: float) -> float:
     """Inverse of :func:`roughness_to_phong_size` on its unclamped range (n ≥ 1 → r ≤ 0.76)."""
     n = min(max(float(n), PHONG_SIZE_MIN), PHONG_SIZE_MAX)
     return (1.0 / (2.0 * n + 1.0)) ** 0.25
-
-
-def light_intensity(light_type: str, color, energy: float):
-    """Blender light → POV-Ray light colour (RGB), or None for unsupported types."""
-    scale = LIGHT_SCALE.get(light_type)
-    if scale is None:
-        return None
-    return tuple(float(c) * float(energy) * scale for c in color[:3])
 
 
 def preview_value(mode: str) -> float:

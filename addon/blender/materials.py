@@ -30,8 +30,8 @@ import warnings
 
 import bpy
 
-from ..core import palette
-from . import mapping, nodes
+from ..core import lights, palette
+from . import mapping, nodekit, nodes
 
 PROP_MATERIAL = "phong_approx_material"  # custom property marking our materials (value: layout version)
 PROP_METHOD = "phong_approx_method"
@@ -63,8 +63,16 @@ def _require(material):
     return material.node_tree
 
 
-def usable_lights(light_objects, warn=None):
-    """(object, type) for the POINT and SUN lights; the others are reported and skipped."""
+def light_params(light) -> dict:
+    """The shape of a Blender light that its sub-lights depend on (``core.lights.sub_lights``)."""
+    return {"spot_size": float(getattr(light, "spot_size", 0.0)), "spot_blend": float(getattr(light, "spot_blend", 0.0)),
+            "shape": str(getattr(light, "shape", "SQUARE")), "size": float(getattr(light, "size", 0.0)),
+            "size_y": float(getattr(light, "size_y", 0.0))}
+
+
+def usable_lights(light_objects, warn=None, grid: int = lights.DEFAULT_AREA_GRID):
+    """(object, ``core.lights.SubLight``) for every sub-light of the supported lights, in order
+    (an area light gives up to ``grid``²); other objects and light types are reported and skipped."""
     warn = warn or (lambda msg: warnings.warn(msg, stacklevel=3))
     out = []
     for ob in light_objects:
@@ -72,10 +80,10 @@ def usable_lights(light_objects, warn=None):
             warn(f"Phong Approx: object {getattr(ob, 'name', ob)!r} is not a light; skipped")
             continue
         lt = ob.data.type
-        if lt not in mapping.LIGHT_SCALE:
-            warn(f"Phong Approx: light {ob.name!r} is a {lt} light; only POINT and SUN are supported; skipped")
+        if lights.get(lt) is None:
+            warn(f"Phong Approx: {lights.unsupported_warning(ob.name, lt)}")
             continue
-        out.append((ob, lt))
+        out.extend((ob, sub) for sub in lights.sub_lights(lt, light_params(ob.data), grid))
     return out
 
 
@@ -88,40 +96,32 @@ def _fresh_driver(nt, path, index, kind):
     return drv
 
 
-def _drive_light(nt, node, ob, light_type):
-    """Drivers from the light object onto the group node's Light Vector and Light Color."""
-    vec_path = node.inputs["Light Vector"].path_from_id() + ".default_value"
-    col_path = node.inputs["Light Color"].path_from_id() + ".default_value"
-    for k in range(3):
-        drv = _fresh_driver(nt, vec_path, k, "AVERAGE")
-        var = drv.variables.new()
-        var.name = "v"
-        if light_type == "POINT":
-            var.type = "TRANSFORMS"
-            tgt = var.targets[0]
-            tgt.id = ob
-            tgt.transform_type = ("LOC_X", "LOC_Y", "LOC_Z")[k]
-            tgt.transform_space = "WORLD_SPACE"
-        else:  # SUN: +Z axis of the world matrix (the light shines along −Z), towards the sun
-            var.type = "SINGLE_PROP"
-            tgt = var.targets[0]
-            tgt.id_type = "OBJECT"
-            tgt.id = ob
-            # RNA indexes the column-major storage: [2][k] is column 2 (the Z axis), row k
-            tgt.data_path = f"matrix_world[2][{k}]"
-    scale = mapping.LIGHT_SCALE[light_type]
-    for k in range(3):
-        drv = _fresh_driver(nt, col_path, k, "SCRIPTED")
-        for name, path in (("c", f"color[{k}]"), ("e", "energy")):
+def drive_light(nt, node, ob, sub) -> None:
+    """Drivers from the light object onto the group node's light inputs, and its constant inputs
+    (``core.lights.drivers`` and ``node_constants`` of the sub-light ``sub``)."""
+    for inp, k, expr, variables in lights.drivers(sub):
+        path = node.inputs[inp].path_from_id() + ".default_value"
+        single = len(variables) == 1 and expr == variables[0][0]
+        drv = _fresh_driver(nt, path, k, "AVERAGE" if single else "SCRIPTED")
+        for name, kind, target in variables:
             var = drv.variables.new()
             var.name = name
+            if kind == "loc":
+                var.type = "TRANSFORMS"
+                tgt = var.targets[0]
+                tgt.id = ob
+                tgt.transform_type = target
+                tgt.transform_space = "WORLD_SPACE"
+                continue
             var.type = "SINGLE_PROP"
-            var.targets[0].id_type = "LIGHT"
-            var.targets[0].id = ob.data
-            var.targets[0].data_path = path
-        # a "simple expression": evaluated without Python, so it works with auto-run disabled
-        drv.expression = "c * e" if scale == 1.0 else f"c * e / {round(1.0 / scale)}"
-    node.inputs["Light Type"].default_value = mapping.LIGHT_TYPE_VALUE[light_type]
+            tgt = var.targets[0]
+            tgt.id_type = "OBJECT" if kind == "object" else "LIGHT"
+            tgt.id = ob if kind == "object" else ob.data
+            tgt.data_path = target
+        if not single:  # a "simple expression": evaluated without Python, so it works with auto-run off
+            drv.expression = expr
+    for inp, v in lights.node_constants(sub).items():
+        node.inputs[inp].default_value = v
 
 
 def fresh_material(name):
@@ -142,11 +142,11 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     """Create (or rebuild, keeping the datablock) the Phong Approx material ``name``.
 
     POV-Ray's ``finish { ambient a diffuse d phong p phong_size n }`` with pigment ``pigment``
-    (RGB or RGBA), summed over ``light_objects`` (POINT and SUN lights; others: a warning naming
+    (RGB or RGBA), summed over ``light_objects`` (the types of ``core.lights``; others: a warning naming
     the light, then skipped; ``warn`` receives the messages, default ``warnings.warn``).
     """
     nodes.ensure_phong_group(method_id)  # validates the method id before anything changes
-    lights = usable_lights(light_objects, warn)
+    entries = usable_lights(light_objects, warn)
     mat, nt = fresh_material(name)
 
     def new(kind, nname, loc, label=None):
@@ -175,7 +175,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     method_tree = nodes.ensure_phong_group(method_id)
     exact_tree = nodes.ensure_phong_group("exact")
 
-    def light_group(fmt, i, tree, ob, lt, y):
+    def light_group(fmt, i, tree, ob, sub, y):
         g = new("ShaderNodeGroup", fmt.format(i), (-300, y), f"{ob.name} ({'exact' if fmt == EXACT_NODE else 'method'})")
         g.node_tree = tree
         nt.links.new(pig.outputs[0], g.inputs["Pigment"])
@@ -185,7 +185,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
             g.inputs["Ambient"].default_value = 0.0  # POV-Ray adds the ambient term once
         for label in ("Diffuse", "Phong", "Phong Size"):
             nt.links.new(params[label], g.inputs[label])
-        _drive_light(nt, g, ob, lt)
+        drive_light(nt, g, ob, sub)
         return g
 
     def vadd(a, b, loc):
@@ -197,9 +197,9 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
         return n.outputs["Vector"]
 
     approx_c = exact_c = spec_c = x_out = None
-    for i, (ob, lt) in enumerate(lights):
-        ga = light_group(LIGHT_NODE, i, method_tree, ob, lt, 300 - 450 * i)
-        ge = light_group(EXACT_NODE, i, exact_tree, ob, lt, 80 - 450 * i)
+    for i, (ob, sub) in enumerate(entries):
+        ga = light_group(LIGHT_NODE, i, method_tree, ob, sub, 300 - 450 * i)
+        ge = light_group(EXACT_NODE, i, exact_tree, ob, sub, 80 - 450 * i)
         ge.hide = True
         if i == 0:
             approx_c, exact_c, spec_c = ga.outputs["Color"], ge.outputs["Color"], ga.outputs["Specular"]
@@ -208,7 +208,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
             approx_c = vadd(approx_c, ga.outputs["Color"], (0, 300 - 450 * i))
             exact_c = vadd(exact_c, ge.outputs["Color"], (0, 200 - 450 * i))
             spec_c = vadd(spec_c, ga.outputs["Specular"], (0, 100 - 450 * i))
-    if not lights:  # ambient only: colour = ambient·pigment, no specular
+    if not entries:  # ambient only: colour = ambient·pigment, no specular
         amb = nt.nodes.new("ShaderNodeVectorMath")
         amb.operation = "SCALE"
         amb.location = (-300, 300)
@@ -260,10 +260,10 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
         m.factor_mode = "UNIFORM"
         m.clamp_factor = True
         m.location = loc
-        nt.links.new(f, nodes._sock(m.inputs, "Factor_Float"))
-        nt.links.new(a, nodes._sock(m.inputs, "A_Vector"))
-        nt.links.new(b, nodes._sock(m.inputs, "B_Vector"))
-        return nodes._sock(m.outputs, "Result_Vector")
+        nt.links.new(f, nodekit.sock(m.inputs, "Factor_Float"))
+        nt.links.new(a, nodekit.sock(m.inputs, "A_Vector"))
+        nt.links.new(b, nodekit.sock(m.inputs, "B_Vector"))
+        return nodekit.sock(m.outputs, "Result_Vector")
 
     c1 = vmix(f_exact, approx_c, exact_c, (1300, 200), "PA Preview Exact")
     final = vmix(f_heat, c1, ramp.outputs["Color"], (1500, 200), "PA Preview Heatmap")

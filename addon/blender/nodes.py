@@ -19,8 +19,8 @@ the add-on):
   a light behind the surface, highlight included (``Trace::ComputeOneDiffuseLight``, ε = 1e-10).
 * ``"Phong Approx Light Terms"`` (:func:`ensure_light_terms_group`, for the pipeline's comparison
   material, ``comparison.py``): the method-free part of the Phong group for one light (Cos, Lit,
-  ambient + diffuse, K = light·phong·Lit), built by the same helpers (``_light_geometry``,
-  ``_ambient_diffuse``, :func:`specular_term`), so a method's colour computed from it is the Phong
+  ambient + diffuse, K = light·phong·Lit), built by the same helpers (``nodekit.light_geometry``,
+  ``nodekit.ambient_diffuse``, ``nodekit.specular_term``), so a method's colour computed from it is the Phong
   group's, operation for operation.
 
 Robustness (outputs are finite for every input):
@@ -50,10 +50,15 @@ import hashlib
 import bpy
 
 from ..core import models
+from . import nodekit
+from .nodekit import COLOR as _COLOR
+from .nodekit import FLOAT as _FLOAT
+from .nodekit import LIGHT_EPSILON
+from .nodekit import SHADER as _SHADER
+from .nodekit import VECTOR as _VECTOR
 
-GROUP_VERSION = 2
+GROUP_VERSION = 3  # 3: spot and area lights (the Spot inputs, the light colour attenuated)
 N_MIN = 2.0**-10  # exact in float32
-LIGHT_EPSILON = 1e-10  # POV-Ray's EPSILON in its "light behind the surface" test
 
 SPECULAR_PREFIX = "Phong Approx Specular: "
 SPECULAR_VECTOR_PREFIX = "Phong Approx Specular Vector: "
@@ -73,7 +78,6 @@ _MATH = {
     "exp2": "POWER",      # POWER(2, a)
 }
 
-_FLOAT, _COLOR, _VECTOR, _SHADER = "NodeSocketFloat", "NodeSocketColor", "NodeSocketVector", "NodeSocketShader"
 
 SPECULAR_INTERFACE = (
     ("INPUT", "Cos", _FLOAT, 1.0),
@@ -96,9 +100,7 @@ PHONG_INTERFACE = (
     ("INPUT", "Diffuse", _FLOAT, 0.6),
     ("INPUT", "Phong", _FLOAT, 1.0),
     ("INPUT", "Phong Size", _FLOAT, 40.0),
-    ("INPUT", "Light Type", _FLOAT, 0.0),
-    ("INPUT", "Light Vector", _VECTOR, (0.0, 0.0, 10.0)),
-    ("INPUT", "Light Color", _COLOR, (1.0, 1.0, 1.0, 1.0)),
+    *nodekit.LIGHT_INPUTS,
     ("OUTPUT", "Emission", _SHADER, None),
     ("OUTPUT", "Color", _COLOR, None),
     ("OUTPUT", "Specular", _COLOR, None),
@@ -165,7 +167,7 @@ def _sync_interface(tree, spec) -> None:
             by_name[(io, name)].default_value = default
 
 
-def _ensure(name: str, kind: str, method: models.Method | None, spec, build) -> bpy.types.ShaderNodeTree:
+def ensure_group(name: str, kind: str, method: models.Method | None, spec, build) -> bpy.types.ShaderNodeTree:
     digest = method_digest(method, kind)
     tree = bpy.data.node_groups.get(name)
     if tree is not None and tree.bl_idname != "ShaderNodeTree":
@@ -190,95 +192,7 @@ def _rebuild(tree, kind, method, spec, build, digest) -> bpy.types.ShaderNodeTre
     return tree
 
 
-def _io_nodes(tree):
-    gin = tree.nodes.new("NodeGroupInput")
-    gout = tree.nodes.new("NodeGroupOutput")
-    return gin, gout
-
-
-def _sock(sockets, identifier):
-    for s in sockets:
-        if s.identifier == identifier:
-            return s
-    raise KeyError(identifier)
-
-
-class _Builder:
-    """Adds nodes to a tree, laying them out in columns (readable when opened in the editor)."""
-
-    def __init__(self, tree, x0=0.0):
-        self.tree = tree
-        self.col = 0
-        self.row = 0
-        self.x0 = x0
-
-    def _place(self, node):
-        node.location = (self.x0 + 180.0 * self.col, -160.0 * self.row)
-        self.row += 1
-        if self.row >= 6:
-            self.row = 0
-            self.col += 1
-        return node
-
-    def link(self, src, dst):
-        self.tree.links.new(src, dst)
-
-    def feed(self, socket, value):
-        """Connect a socket or set a constant."""
-        if isinstance(value, bpy.types.NodeSocket):
-            self.link(value, socket)
-        else:
-            socket.default_value = value
-
-    def math(self, operation, *args, label=""):
-        node = self._place(self.tree.nodes.new("ShaderNodeMath"))
-        node.operation = operation
-        node.use_clamp = False
-        if label:
-            node.label = label
-        for i, a in enumerate(args):
-            self.feed(node.inputs[i], a)  # Math inputs are all called "Value": index them
-        return node.outputs[0]
-
-    def vmath(self, operation, *args, label=""):
-        node = self._place(self.tree.nodes.new("ShaderNodeVectorMath"))
-        node.operation = operation
-        if label:
-            node.label = label
-        vec_inputs = [s for s in node.inputs if s.identifier.startswith("Vector")]
-        scale = _sock(node.inputs, "Scale")
-        for i, a in enumerate(args):
-            if operation == "SCALE" and i == 1:
-                self.feed(scale, a)
-            else:
-                self.feed(vec_inputs[i], a)
-        out = "Value" if operation in ("DOT_PRODUCT", "LENGTH", "DISTANCE") else "Vector"
-        return _sock(node.outputs, out)
-
-    def mix(self, data_type, factor, a, b, label=""):
-        """(1 − f)·a + f·b: exactly a at f = 0 and b at f = 1 (a select, for 0/1 factors)."""
-        node = self._place(self.tree.nodes.new("ShaderNodeMix"))
-        node.data_type = data_type
-        if data_type == "VECTOR":
-            node.factor_mode = "UNIFORM"
-        node.clamp_factor = True
-        if label:
-            node.label = label
-        suffix = {"FLOAT": "Float", "VECTOR": "Vector", "RGBA": "Color"}[data_type]
-        self.feed(_sock(node.inputs, "Factor_Float"), factor)
-        self.feed(_sock(node.inputs, "A_" + suffix), a)
-        self.feed(_sock(node.inputs, "B_" + suffix), b)
-        return _sock(node.outputs, "Result_" + suffix)
-
-    def group(self, subtree, label=""):
-        node = self._place(self.tree.nodes.new("ShaderNodeGroup"))
-        node.node_tree = subtree
-        if label:
-            node.label = label
-        return node
-
-
-def emit_program(b: _Builder, method: models.Method, t, n) -> dict:
+def emit_program(b: nodekit.Builder, method: models.Method, t, n) -> dict:
     """One node per op of ``method`` (models.Op), inputs ``t`` and ``n`` given as sockets.
 
     Returns the environment name → output socket. ``select(c, a, b)`` is a Mix (float) node with
@@ -314,9 +228,9 @@ def emit_program(b: _Builder, method: models.Method, t, n) -> dict:
 
 
 def _build_specular(tree, method):
-    gin, gout = _io_nodes(tree)
+    gin, gout = nodekit.io_nodes(tree)
     gin.location = (-300.0, 0.0)
-    b = _Builder(tree)
+    b = nodekit.Builder(tree)
     t = b.math("MINIMUM", gin.outputs["Cos"], 1.0, label="t = min(Cos, 1)")
     n = b.math("MAXIMUM", gin.outputs["N"], N_MIN, label="n = max(N, N_MIN)")
     env = emit_program(b, method, t, n)
@@ -331,29 +245,11 @@ def _build_specular(tree, method):
     gout.location = (180.0 * (b.col + 1), 0.0)
 
 
-def _flip_and_reflect(b: _Builder, normal, to_eye):
-    """N facing the viewer (POV-Ray flips back faces) and R = 2(V·N)N − V, the mirrored eye ray.
-
-    With D = −V the camera→point direction this is POV-Ray's R = D − 2(D·N)N.
-    """
-    nn = b.vmath("NORMALIZE", normal, label="N")
-    v = b.vmath("NORMALIZE", to_eye, label="V")
-    vn = b.vmath("DOT_PRODUCT", nn, v, label="V·N")
-    back = b.math("LESS_THAN", vn, 0.0, label="back face")
-    sign = b.math("MULTIPLY_ADD", back, -2.0, 1.0, label="±1")
-    nf = b.vmath("SCALE", nn, sign, label="N facing viewer")
-    vnf = b.math("MULTIPLY", vn, sign, label="V·N (facing)")
-    two_vn = b.math("MULTIPLY", vnf, 2.0)
-    r2 = b.vmath("SCALE", nf, two_vn)
-    r = b.vmath("SUBTRACT", r2, v, label="R")
-    return nf, r
-
-
 def _build_specular_vector(tree, method):
-    gin, gout = _io_nodes(tree)
+    gin, gout = nodekit.io_nodes(tree)
     gin.location = (-300.0, 0.0)
-    b = _Builder(tree)
-    _nf, r = _flip_and_reflect(b, gin.outputs["Normal"], gin.outputs["To Eye"])
+    b = nodekit.Builder(tree)
+    _nf, r = nodekit.flip_and_reflect(b, gin.outputs["Normal"], gin.outputs["To Eye"])
     lv = b.vmath("NORMALIZE", gin.outputs["To Light"], label="L")
     cos = b.vmath("DOT_PRODUCT", r, lv, label="cos γ = R·L")
     spec = b.group(ensure_specular_group(method.id))
@@ -365,60 +261,21 @@ def _build_specular_vector(tree, method):
     gout.location = (180.0 * (b.col + 1), 0.0)
 
 
-def _light_geometry(b: _Builder, light_type, light_vector):
-    """cos γ = R·L, max(N·L, 0) and the "light in front" gate for one light (the per-light geometry).
-
-    Shared by the Phong group and the comparison render's light-terms group, so both compute the
-    same float32 operations in the same order.
-    """
-    geo = b._place(b.tree.nodes.new("ShaderNodeNewGeometry"))
-    # Incoming points from the shaded point towards the camera (perspective and orthographic)
-    nf, r = _flip_and_reflect(b, geo.outputs["Normal"], geo.outputs["Incoming"])
-    to_point = b.vmath("SUBTRACT", light_vector, geo.outputs["Position"])
-    l_point = b.vmath("NORMALIZE", to_point, label="L (point)")  # safe: zero stays zero
-    l_sun = b.vmath("NORMALIZE", light_vector, label="L (sun)")
-    lv = b.mix("VECTOR", light_type, l_point, l_sun, label="L")
-    cos = b.vmath("DOT_PRODUCT", r, lv, label="cos γ = R·L")
-    nl = b.vmath("DOT_PRODUCT", nf, lv, label="N·L")
-    nl0 = b.math("MAXIMUM", nl, 0.0, label="max(N·L, 0)")
-    # POV-Ray skips a light whose direction is behind the (viewer-facing) normal, highlight
-    # included (Trace::ComputeOneDiffuseLight: N·L < EPSILON → return): gate the specular term
-    behind = b.math("LESS_THAN", nl, LIGHT_EPSILON, label="light behind")
-    lit = b.math("SUBTRACT", 1.0, behind, label="lit")
-    return cos, nl0, lit
-
-
-def _ambient_diffuse(b: _Builder, pigment, ambient, diffuse, light_color, nl0):
-    """ambient·pigment and light·diffuse·pigment·max(N·L, 0), eq. (1) without its highlight."""
-    amb = b.vmath("SCALE", pigment, ambient, label="ambient·pigment")
-    lp = b.vmath("MULTIPLY", pigment, light_color, label="light·pigment")
-    dnl = b.math("MULTIPLY", diffuse, nl0)
-    dif = b.vmath("SCALE", lp, dnl, label="diffuse term")
-    return amb, dif
-
-
-def specular_term(b: _Builder, phong, s, lit, light_color):
-    """light·(phong·S)·lit: the highlight of one light, in this order (the pipeline relies on it)."""
-    ps0 = b.math("MULTIPLY", phong, s)
-    ps = b.math("MULTIPLY", ps0, lit)
-    return b.vmath("SCALE", light_color, ps, label="specular term")
-
-
 def _build_phong(tree, method):
-    gin, gout = _io_nodes(tree)
+    gin, gout = nodekit.io_nodes(tree)
     gin.location = (-300.0, 0.0)
-    b = _Builder(tree)
-    cos, nl0, lit = _light_geometry(b, gin.outputs["Light Type"], gin.outputs["Light Vector"])
+    b = nodekit.Builder(tree)
+    cos, nl0, lit, light = nodekit.light_geometry(b, gin.outputs)
     spec = b.group(ensure_specular_group(method.id))
     b.link(cos, spec.inputs["Cos"])
     b.link(gin.outputs["Phong Size"], spec.inputs["N"])
     # colour = ambient·pigment + light·(diffuse·pigment·max(N·L, 0) + phong·S)
-    amb, dif = _ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
-                                gin.outputs["Light Color"], nl0)
-    spc = specular_term(b, gin.outputs["Phong"], spec.outputs["Specular"], lit, gin.outputs["Light Color"])
+    amb, dif = nodekit.ambient_diffuse(b, gin.outputs["Pigment"], gin.outputs["Ambient"], gin.outputs["Diffuse"],
+                                       light, nl0)
+    spc = nodekit.specular_term(b, gin.outputs["Phong"], spec.outputs["Specular"], lit, light)
     c1 = b.vmath("ADD", amb, dif)
     col = b.vmath("ADD", c1, spc, label="colour")
-    em = b._place(tree.nodes.new("ShaderNodeEmission"))
+    em = b.place(tree.nodes.new("ShaderNodeEmission"))
     b.link(col, em.inputs["Color"])
     em.inputs["Strength"].default_value = 1.0
     b.link(em.outputs["Emission"], gout.inputs["Emission"])
@@ -433,13 +290,13 @@ def _build_phong(tree, method):
 def ensure_specular_group(method_id: str) -> bpy.types.ShaderNodeTree:
     """``"Phong Approx Specular: <id>"``: Cos, N → Specular, X (reused, rebuilt when outdated)."""
     method = models.get(method_id)
-    return _ensure(specular_group_name(method_id), "specular", method, SPECULAR_INTERFACE, _build_specular)
+    return ensure_group(specular_group_name(method_id), "specular", method, SPECULAR_INTERFACE, _build_specular)
 
 
 def ensure_specular_vector_group(method_id: str) -> bpy.types.ShaderNodeTree:
     """``"Phong Approx Specular Vector: <id>"``: Normal, To Light, To Eye, N → Specular, X, Cos."""
     method = models.get(method_id)
-    return _ensure(
+    return ensure_group(
         specular_vector_group_name(method_id), "specular-vector", method,
         SPECULAR_VECTOR_INTERFACE, _build_specular_vector,
     )
@@ -448,7 +305,7 @@ def ensure_specular_vector_group(method_id: str) -> bpy.types.ShaderNodeTree:
 def ensure_phong_group(method_id: str) -> bpy.types.ShaderNodeTree:
     """``"Phong Approx: <id>"``: POV-Ray's finish for one light (eq. (1) with the method's S)."""
     method = models.get(method_id)
-    return _ensure(phong_group_name(method_id), "phong", method, PHONG_INTERFACE, _build_phong)
+    return ensure_group(phong_group_name(method_id), "phong", method, PHONG_INTERFACE, _build_phong)
 
 
 def upgrade_groups() -> list[str]:

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import bpy
 
+from ..core import lights
 from . import mapping, materials, nodes, prefs
 
-SUPPORTED_LIGHTS = tuple(mapping.LIGHT_SCALE)
+SUPPORTED_LIGHTS = tuple(lights.TYPES)
 
 
 def pick_light(context):
-    """The active object if it is a point or sun light, else the scene's first such light."""
+    """The active object if it is a light of a supported type (core.lights), else the scene's first such light."""
     ob = context.active_object
     if ob is not None and ob.type == "LIGHT" and ob.data.type in SUPPORTED_LIGHTS:
         return ob
@@ -55,7 +56,7 @@ def _materials_of(objects):
 
 
 class PHONG_APPROX_OT_assign_material(bpy.types.Operator):
-    """Give the selected meshes a Phong Approx material linked to the active (or first) point/sun light"""
+    """Give the selected meshes a Phong Approx material linked to the active (or first) light"""
 
     bl_idname = "phong_approx.assign_material"
     bl_label = "Assign Phong Approx Material"
@@ -79,7 +80,7 @@ class PHONG_APPROX_OT_assign_material(bpy.types.Operator):
     def execute(self, context):
         light = pick_light(context)
         if light is None:
-            self.report({"ERROR"}, "No point or sun light in the scene: add one (nothing was changed)")
+            self.report({"ERROR"}, "No point, sun, spot or area light in the scene: add one (nothing was changed)")
             return {"CANCELLED"}
         meshes = [ob for ob in context.selected_objects if ob.type == "MESH"]
         skipped = [ob.name for ob in context.selected_objects if ob.type != "MESH"]

@@ -7,7 +7,7 @@ with POV-Ray, so both render the same pixels from the same file: :func:`open_and
 :func:`prepare_scene` ``(method_id, warnings)``: user materials that are not Phong Approx materials
 are replaced by Phong Approx ones built with ``materials.build_material`` from
 :func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
-material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
+material-less objects get the default Principled's), over the scene's lights of the types of ``core.lights`` (others:
 warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
 then ``materials.set_method`` on all of them. It changes the open file: callers run it on a copy.
 
@@ -115,7 +115,7 @@ def _rendered_objects(scene) -> list:
 
 def _convert_materials(warnings: list, make) -> list:
     """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
-    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
+    slot or a material-less object; ``lights`` the scene's supported light objects); returns the
     materials now in use. Each source material is converted once (keyed by its name)."""
     import bpy
 
@@ -153,7 +153,7 @@ def _same_lights(mat, lights) -> list | None:
     """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
     from . import materials
 
-    own = [o for o in materials.material_lights(mat) if o is not None]
+    own = list({o.name: o for o in materials.material_lights(mat) if o is not None}.values())  # sub-lights: once
     return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
 
 

@@ -19,10 +19,9 @@ subdivision its render levels, and objects hidden for render are left out):
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
 * ``lights``: those visible for render (:func:`render_visible_objects`; a 2.7x hidden layer's are
-  not, and their matrix_world is never evaluated): POINT (world position) and SUN (unit vector
-  towards the sun, the light's +Z axis) with
-  the contract's colour (``color·energy/1000`` point, ``color·energy`` sun). Other types: a warning
-  naming the light, skipped (recorded in ``warnings``).
+  not, and their matrix_world is never evaluated), as the light-type spec's records
+  (:func:`phong_approx.core.lights.records`: POINT, SUN, SPOT, and AREA as a grid of sub-lights,
+  with the contract's colour). Other types: a warning naming the light, skipped (in ``warnings``).
 * ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
@@ -40,6 +39,8 @@ import os
 from pathlib import Path
 
 import numpy as np
+
+from ..core import lights
 
 # the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
 from ..core.scene_desc import (  # noqa: F401
@@ -147,24 +148,16 @@ def _clean_params(p) -> dict:
 
 # --- lights ----------------------------------------------------------------------------------
 
-def light_record(obj) -> dict | None:
-    """The contract's view of a light object (evaluated), or None for unsupported types.
-
-    Colour by ``phong_approx.blender.mapping.light_intensity`` (point: colour·energy/1000,
-    sun: colour·energy), the same the node groups' drivers use.
-    """
-    from . import mapping
+def light_records(obj, grid: int = lights.DEFAULT_AREA_GRID) -> list:
+    """The scene document's records of a light object (evaluated): ``core.lights.records`` (one per
+    sub-light; an area light's grid), or [] for a type the spec does not list."""
+    from . import materials
 
     light = obj.data
-    m = np.array(obj.matrix_world, dtype=np.float64)
-    col = mapping.light_intensity(light.type, tuple(light.color[:3]), float(light.energy))
-    if col is None:
-        return None
-    col = [float(c) for c in col][:3]
-    if light.type == "POINT":
-        return {"name": obj.name, "type": "POINT", "location": m[:3, 3].tolist(), "color": col}
-    z = m[:3, 2]
-    return {"name": obj.name, "type": "SUN", "direction": (z / np.linalg.norm(z)).tolist(), "color": col}
+    if lights.get(light.type) is None:
+        return []
+    return lights.records(obj.name, light.type, tuple(light.color[:3]), float(light.energy),
+                          np.array(obj.matrix_world, dtype=np.float64), materials.light_params(light), grid)
 
 
 def render_visible_objects(view_layer) -> set:
@@ -188,7 +181,7 @@ def render_visible_objects(view_layer) -> set:
 
 
 def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
-    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render
+    """Light objects of ``scene`` that the comparison uses (the types of ``core.lights``), visible for render
     (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""
     import bpy
 
@@ -198,12 +191,18 @@ def supported_lights(scene, warnings: list | None = None, view_layer=None) -> li
     for obj in scene.objects:
         if obj.type != "LIGHT" or obj.name not in visible:
             continue
-        if obj.data.type in ("POINT", "SUN"):
+        if lights.get(obj.data.type) is not None:
             out.append(obj)
         elif warnings is not None:
-            warnings.append(f"light {display_name(obj.name)} is a {obj.data.type} light: not supported, skipped "
-                            "(only POINT and SUN lights are compared)")
+            warnings.append(lights.unsupported_warning(obj.name, obj.data.type))
     return out
+
+
+def light_entries(scene, warnings: list | None = None, view_layer=None) -> list:
+    """(object, ``core.lights.SubLight``) of every sub-light the renders use, in the materials' order."""
+    from . import materials
+
+    return materials.usable_lights(supported_lights(scene, warnings, view_layer))
 
 
 # --- camera ----------------------------------------------------------------------------------
@@ -347,8 +346,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        rec = light_record(obj.evaluated_get(depsgraph))
-        data["lights"].append(rec)
+        data["lights"].extend(light_records(obj.evaluated_get(depsgraph)))
     ids = object_id.object_ids()
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one

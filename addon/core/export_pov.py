@@ -28,8 +28,10 @@ Conventions (see also ``povray/README.md``):
   diffuse d, brilliance 1, phong p, phong_size n, specular 0, roughness, metallic 0, reflection 0,
   crand 0; ``global_settings { assumed_gamma 1.0 ambient_light 1/S }``. Pass ``beauty``: the full
   colour; pass ``specular``: ambient 0, diffuse 0, the phong term alone.
-* Lights: point → ``light_source`` at its position; sun → ``parallel`` light from the sun direction
-  with ``point_at`` the origin; colour per the contract (scene_data) divided by S; no fade.
+* Lights: the light-type spec's SDL (:mod:`phong_approx.core.lights`): point → ``light_source`` at
+  its position; sun → ``parallel`` light from the sun direction with ``point_at`` the origin; spot
+  and each area sub-light → ``spotlight`` (radius, falloff, tightness); colour per the contract
+  divided by S; no fade.
 * Scale: 16-bit PNG holds [0, 1]; S ≥ 1 is an upper bound of the pass's values
   (max over materials of ambient·max(pigment) + Σ lights max(colour)·(diffuse·max(pigment) + phong),
   or Σ max(colour)·phong for the specular pass). Every light and the ambient light are divided by S,
@@ -52,6 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import lights
 from .untrusted import display_name, sdl_comment
 
 PASSES = ("beauty", "specular")
@@ -171,18 +174,13 @@ def pass_scale(scene_data: dict, pass_name: str) -> float:
 
 
 def lights_sdl(scene_data: dict, scale: float) -> str:
+    """Every light record as POV-Ray SDL (:func:`phong_approx.core.lights.sdl`)."""
     out = []
     for li in scene_data["lights"]:
-        col = np.asarray(li["color"], dtype=np.float64) / scale
-        if li["type"] == "POINT":
-            out.append(f"light_source {{ {_vec(b2p(li['location']))} color rgb {_vec(col)} }}"
-                       f"  // {sdl_comment(li['name'])}")
-        elif li["type"] == "SUN":
-            d = np.asarray(li["direction"], dtype=np.float64)
-            out.append(f"light_source {{ {_vec(b2p(d * 1000.0))} color rgb {_vec(col)} parallel "
-                       f"point_at <0, 0, 0> }}  // {sdl_comment(li['name'])} (sun)")
-        else:
-            raise ExportError(f"light {display_name(li['name'])}: unsupported type {display_name(li['type'])}")
+        try:
+            out.append(lights.sdl(li, scale))
+        except ValueError as e:
+            raise ExportError(str(e)) from None
     return "\n".join(out) + "\n"
 
 
@@ -345,6 +343,9 @@ def check_scene(scene_data: dict) -> None:
         _finite(f"{lname} color", li["color"])
         _non_negative(f"{lname} color", li["color"])
         _finite(f"{lname} position", li.get("location", li.get("direction")))
+        for k in ("axis", "cos_outer", "cos_inner", "tightness"):
+            if k in li:
+                _finite(f"{lname} {k}", li[k])
     for m in scene_data["materials"]:
         mname = f"material {display_name(m.get('name'))}"
         for k in ("pigment", "ambient", "diffuse", "phong", "phong_size"):

@@ -14,8 +14,8 @@ turns it into (all float32 OpenEXR, lossless, written atomically)::
     out_dir/n.exr                   n         the material's phong_size
     out_dir/objid.exr               ID        the object each pixel shows (phong_approx.blender.object_id)
 
-Light i is the i-th light of the pixel's material (all materials have the scene's POINT and SUN
-lights; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
+Light i is the i-th light of the pixel's material (all materials have the scene's sub-lights,
+``core.lights``; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
 the methods rendered (they come from the light-terms and exact groups), so any render of the
 scene gives them bit for bit. With no supported light (L = 0) x.exr and t.exr hold one channel
 ``none`` and K.exr ``none.R/G/B``, all 0: no highlight anywhere.

@@ -14,7 +14,7 @@ A job is one of two forms (same keys otherwise; ``antialias`` optional, default 
   ``out_dir/<method>/beauty.exr`` and ``out_dir/<method>/specular.exr`` per method (the same pixels
   as the one-method job of that method, bit for bit) and the method-independent per-light AOVs
   ``out_dir/x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (layout: ``aov_files``). Its result also has
-  ``lights`` (the scene's POINT and SUN light names: x/t/K hold one channel set per light) and
+  ``lights`` (the scene's sub-light names, ``core.lights``: x/t/K hold one channel set per sub-light) and
   ``layer``. Method ids must match ``[A-Za-z0-9][A-Za-z0-9_-]*`` (they name folders): anything
   else, or an empty list, is a ValueError before any rendering; an unknown id fails its job only.
 
@@ -38,8 +38,8 @@ Materials and settings (:func:`prepare_scene`, :func:`prepare_comparison`, :func
 all in :mod:`phong_approx.blender.render_contract`, which the extension's Compare with POV-Ray uses too),
 per job: user materials that are not Phong Approx materials are replaced by Phong Approx
 ones built from :func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping;
-empty slots and material-less objects get the default Principled's), over the scene's POINT and
-SUN lights (others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
+empty slots and material-less objects get the default Principled's), over the scene's
+sub-lights (``core.lights``; others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
 over the scene's lights, those driven by exactly the scene's lights keep their own light order
 (the order of the sums, hence of the rounding). One-method jobs then ``materials.set_method`` them;
 several-method jobs build a comparison material from the same parameters and light order.
@@ -101,8 +101,8 @@ def prepare_comparison(method_ids: list, warnings: list) -> list:
 def render_job_bpy(job: dict) -> dict:
     """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
 
-    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's POINT and
-    SUN lights, whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
+    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's sub-lights,
+    whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
     """
     import bpy
     from phong_approx.blender import render_contract, scene_data
@@ -117,9 +117,9 @@ def render_job_bpy(job: dict) -> dict:
     extra: dict = {}
     aovs = None
     if "methods" in job:
-        lights = scene_data.supported_lights(scene)
+        lights = scene_data.light_entries(scene)
         aovs = passes.comparison_aovs(job["methods"], len(lights))
-        extra = {"lights": [o.name for o in lights]}
+        extra = {"lights": [o.name for o, _sub in lights]}
     vl = bpy.context.view_layer
     if aovs is not None:
         vl.name = passes.LAYER  # keeps "<layer>.<pass>.<channel>" within Blender's 63 characters
