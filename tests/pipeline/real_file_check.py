@@ -1,5 +1,6 @@
-"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]`: one user file
-through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket] [--plain-lights]`:
+one user file through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
+--plain-lights: POV-Ray gets every spot and area sub-light as a plain point light, no cone, no cosine;
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
@@ -38,9 +39,13 @@ def main(argv):
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
     w, h = scene_data.frame_size(data, width)
+    if "--plain-lights" in flags:  # positive control: the renders must differ without the spotlights
+        data["lights"] = [{k: li[k] for k in ("name", "color", "location")} | {"type": "POINT"}
+                          if "axis" in li else li for li in data["lights"]]
     res = {"warnings": data["warnings"], "size": [w, h], "objects": len(data["objects"]),
            "object_names": sorted(o["name"] for o in data["objects"]),
-           "lights": [{k: li[k] for k in ("name", "type", "color")} for li in data["lights"]],
+           "lights": [{k: li[k] for k in ("name", "type", "color", "cos_outer", "cos_inner", "tightness") if k in li}
+                      for li in data["lights"]],
            "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
            "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
     pov, scales = {}, {}
