@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from phong_approx.blender import mapping
+from phong_approx.core import lights
 
 
 def test_roughness_mapping_formula_and_clamps():
@@ -23,10 +24,11 @@ def test_roughness_mapping_round_trips():
 
 
 def test_light_intensity_contract():
-    assert mapping.light_intensity("POINT", (1, 0.5, 0.25), 1000) == pytest.approx((1, 0.5, 0.25))
-    assert mapping.light_intensity("SUN", (1, 0.5, 0.25), 2) == pytest.approx((2, 1, 0.5))
-    assert mapping.light_intensity("SPOT", (1, 1, 1), 1000) is None
-    assert mapping.light_intensity("AREA", (1, 1, 1), 1000) is None
+    assert lights.TYPES["POINT"].colour((1, 0.5, 0.25), 1000) == pytest.approx((1, 0.5, 0.25))
+    assert lights.TYPES["SUN"].colour((1, 0.5, 0.25), 2) == pytest.approx((2, 1, 0.5))
+    assert lights.TYPES["SPOT"].colour((1, 1, 1), 1000) == pytest.approx((1, 1, 1))
+    assert lights.TYPES["AREA"].colour((1, 1, 1), 1000) == pytest.approx((1, 1, 1))
+    assert lights.get("HEMI") is None
 
 
 def test_preview_values():

@@ -43,16 +43,19 @@ def test_camera_and_frame(user):
     assert scene_data.frame_size(user, 160) == (160, 90)
 
 
-def test_lights_follow_the_contract_and_spot_is_skipped_with_a_warning(user):
+def test_lights_follow_the_contract_spot_included(user):
     by_name = {li["name"]: li for li in user["lights"]}
-    assert set(by_name) == {"Orange point", "Blue sun"}
+    assert set(by_name) == {"Orange point", "Blue sun", "Spot"}
+    spot = by_name["Spot"]  # Blender's default cone: 45°, blend 0.15
+    assert spot["type"] == "SPOT" and spot["color"] == pytest.approx([0.5, 0.5, 0.5], rel=1e-6)
+    assert spot["cos_outer"] == pytest.approx(math.cos(math.radians(22.5)), abs=1e-6)
     pt, sun = by_name["Orange point"], by_name["Blue sun"]
     assert pt["type"] == "POINT" and pt["location"] == pytest.approx([-3.0, -6.0, 4.0])
     assert pt["color"] == pytest.approx([0.7, 0.42, 0.28], rel=1e-6)  # colour · 700 W / 1000
     assert sun["type"] == "SUN" and sun["color"] == pytest.approx([0.2, 0.28, 0.4], rel=1e-6)
     towards = np.array([2.0, -4.0, 5.0]) / np.linalg.norm([2.0, -4.0, 5.0])  # the sun aims at the origin
     assert sun["direction"] == pytest.approx(towards.tolist(), abs=1e-6)
-    assert [w for w in user["warnings"] if "'Spot'" in w and "SPOT" in w and "skipped" in w]
+    assert not [w for w in user["warnings"] if "skipped" in w]
 
 
 def test_modifiers_are_applied_at_render_levels(user):

@@ -65,7 +65,10 @@ def main(out):
     cube.rotation_euler = (0.2, 0.1, 0.7)
     bev = cube.modifiers.new("Bevel", "BEVEL")
     bev.width, bev.segments = 0.1, 2
-    cube.data.materials.append(principled("Green", (0.2, 0.6, 0.25), 0.5))
+    green = principled("Green", (0.2, 0.6, 0.25), 0.5)
+    noise = green.node_tree.nodes.new("ShaderNodeTexNoise")  # a node-built roughness: warned, its socket's value used
+    green.node_tree.links.new(noise.outputs["Fac"], green.node_tree.nodes["Principled BSDF"].inputs["Roughness"])
+    cube.data.materials.append(green)
 
     # smooth cylinder with sharp cap edges (split corner normals), and no material at all
     cyl = mesh_object("Sharp-edged cylinder", lambda bm: bmesh.ops.create_cone(
