@@ -98,6 +98,9 @@ def prepare_comparison(method_ids: list, warnings: list) -> list:
     return render_contract.prepare_comparison(method_ids, warnings)
 
 
+SVM_STACK_ERROR = "out of SVM stack space"  # Cycles' message for a shader it cannot compile
+
+
 def render_job_bpy(job: dict) -> dict:
     """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
 
@@ -134,6 +137,11 @@ def render_job_bpy(job: dict) -> dict:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
+    if SVM_STACK_ERROR in q.text:  # Cycles renders such a shader black, silently but for this line
+        n = len(extra.get("lights", [])) if "methods" in job else len(scene_data.light_entries(scene))
+        raise RuntimeError(f"{job['blend']}: Cycles cannot run the comparison shader for {n} lights (area lights "
+                           f"count as their sub-lights) and {len(job.get('methods', [1]))} method(s): out of SVM "
+                           "stack space; compare fewer methods at once (--methods) or use a smaller --area-grid")
     return {"warnings": warnings, **extra}
 
 
