@@ -32,7 +32,7 @@ import hashlib
 
 import bpy
 
-from ..core import models, passes
+from ..core import lights, models, passes
 from . import materials, nodekit, nodes
 
 PROP_COMPARISON = "phong_approx_comparison"  # layout version of a comparison material
@@ -243,7 +243,7 @@ def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
 
 
 def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong, phong_size,
-                              light_objects, *, warn=None) -> bpy.types.Material:
+                              light_objects, *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID) -> bpy.types.Material:
     """Create (or rebuild) the comparison material ``name`` for ``method_ids`` (module doc).
 
     Parameters as ``materials.build_material``; ``method_ids``: one or more method ids (duplicates
@@ -254,7 +254,7 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
         raise ValueError("build_comparison_material needs at least one method")
     for m in methods:
         models.get(m)
-    entries = materials.usable_lights(light_objects, warn)
+    entries = materials.usable_lights(light_objects, warn, area_grid)
     compare_tree = ensure_compare_group(methods, len(entries))
     terms_tree = ensure_light_terms_group()
     mat, nt = materials.fresh_material(name)

@@ -138,7 +138,7 @@ def fresh_material(name):
 
 
 def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size, light_objects,
-                   *, warn=None) -> bpy.types.Material:
+                   *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID) -> bpy.types.Material:
     """Create (or rebuild, keeping the datablock) the Phong Approx material ``name``.
 
     POV-Ray's ``finish { ambient a diffuse d phong p phong_size n }`` with pigment ``pigment``
@@ -146,7 +146,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     the light, then skipped; ``warn`` receives the messages, default ``warnings.warn``).
     """
     nodes.ensure_phong_group(method_id)  # validates the method id before anything changes
-    entries = usable_lights(light_objects, warn)
+    entries = usable_lights(light_objects, warn, area_grid)
     mat, nt = fresh_material(name)
 
     def new(kind, nname, loc, label=None):

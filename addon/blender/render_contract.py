@@ -21,6 +21,8 @@ multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 s
 
 from __future__ import annotations
 
+from ..core import lights
+
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 AA_SAMPLES = 64
 
@@ -157,14 +159,15 @@ def _same_lights(mat, lights) -> list | None:
     return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
 
 
-def prepare_scene(method_id: str, warnings: list) -> list:
+def prepare_scene(method_id: str, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID) -> list:
     """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
     from . import materials, scene_data
 
     def make(mat, lights):
         def build(name, params):
             p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append,
+                                            area_grid=area_grid, **p)
 
         if materials.is_phong_material(mat):
             return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
@@ -177,7 +180,7 @@ def prepare_scene(method_id: str, warnings: list) -> list:
     return used
 
 
-def prepare_comparison(method_ids: list, warnings: list) -> list:
+def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID) -> list:
     """Comparison materials (:mod:`comparison`) for ``method_ids`` on everything the
     scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
     uses, so each method's pixels are those of its single-method render."""
@@ -201,14 +204,16 @@ def prepare_comparison(method_ids: list, warnings: list) -> list:
             params, _src = scene_data.params_for_material(mat)
         p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
         name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
-        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
+        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append,
+                                                    area_grid=area_grid, **p)
 
     return _convert_materials(warnings, make)
 
 
-def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None):
+def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None,
+                     scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
-    same arguments), convert its materials (:func:`prepare_scene` for one method id, or
+    same arguments; ``scene`` and ``area_grid`` as given to ``scene_data.extract``), convert its materials (:func:`prepare_scene` for one method id, or
     :func:`prepare_comparison` for a list of them) and add the object-ID pass; returns
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
@@ -216,14 +221,15 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     from . import auto_frame, object_id, scene_data
 
     scene_data.open_blend(blend)
-    scene = bpy.context.scene
-    try:  # the same automatic camera/light as the extraction (same file, same arguments)
-        warnings = auto_frame.prepare_file(auto_camera, aspect)
+    try:  # the same scene, view layer, automatic camera/light as the extraction (same file, same arguments)
+        warnings = scene_data.choose_view(scene)
+        warnings += auto_frame.prepare_file(auto_camera, aspect)
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
+    scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
-        mats = prepare_comparison(list(method_id), warnings)
+        mats = prepare_comparison(list(method_id), warnings, area_grid)
     else:
-        mats = prepare_scene(method_id, warnings)
+        mats = prepare_scene(method_id, warnings, area_grid)
     object_id.add_pass(mats, bpy.context.view_layer)
     return scene, warnings, mats

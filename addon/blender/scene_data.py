@@ -11,7 +11,8 @@ subdivision its render levels, and objects hidden for render are left out):
   normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
   nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
   normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
-  (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
+  (negative-scale) objects are right. A zero-length corner normal is replaced as Cycles shades it
+  (:func:`fill_zero_normals`, with a warning). Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
   own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
   (:func:`phong_approx.blender.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
@@ -113,6 +114,40 @@ def open_blend(blend_path) -> None:
         raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
 
 
+def choose_view(scene_name: str | None = None) -> list[str]:
+    """Make the scene and view layer to compare the context's (both stages call this right after
+    :func:`open_blend`); returns warnings saying which, when the file has several.
+
+    The scene: ``scene_name`` (``--scene``), else the file's active one. The view layer: the
+    active one if it is enabled for rendering, else the first enabled one (a 2.7x file's active
+    "Viewport" layer is not rendered by F12; its render layers are); the render then renders
+    that layer alone (``use_single_layer``), with its collection excludes.
+    """
+    import bpy
+
+    win = bpy.context.window
+    out = []
+    if scene_name is not None:
+        scene = bpy.data.scenes.get(scene_name)
+        if scene is None:
+            names = ", ".join(display_name(s.name) for s in bpy.data.scenes)
+            raise SceneDataError(f"no scene {display_name(scene_name)} in the file (its scenes: {names})")
+        win.scene = scene
+    elif len(bpy.data.scenes) > 1:
+        out.append(f"scene: {display_name(win.scene.name)}, the file's active scene, compared (the file has "
+                   f"{len(bpy.data.scenes)} scenes; --scene NAME compares another)")
+    scene = win.scene
+    layers = list(scene.view_layers)
+    vl = win.view_layer
+    if not vl.use:
+        vl = next((v for v in layers if v.use), vl)
+        win.view_layer = vl
+    if len(layers) > 1:
+        out.append(f"view layer: {display_name(vl.name)} compared, alone (the scene has {len(layers)}: the active "
+                   "one when it is enabled for rendering, else the first enabled one)")
+    return out
+
+
 # --- materials -------------------------------------------------------------------------------
 
 def params_for_material(mat) -> tuple[dict, str]:
@@ -198,11 +233,11 @@ def supported_lights(scene, warnings: list | None = None, view_layer=None) -> li
     return out
 
 
-def light_entries(scene, warnings: list | None = None, view_layer=None) -> list:
+def light_entries(scene, warnings: list | None = None, view_layer=None, area_grid: int = lights.DEFAULT_AREA_GRID):
     """(object, ``core.lights.SubLight``) of every sub-light the renders use, in the materials' order."""
     from . import materials
 
-    return materials.usable_lights(supported_lights(scene, warnings, view_layer))
+    return materials.usable_lights(supported_lights(scene, warnings, view_layer), None, area_grid)
 
 
 # --- camera ----------------------------------------------------------------------------------
@@ -250,6 +285,26 @@ def cycles_uses_vertex_normals(mesh) -> bool:
         if sharp.any():
             return False
     return True
+
+
+def fill_zero_normals(corner_n, ng):
+    """(corner normals, count) with zero-length corner normals replaced as Cycles shades them.
+
+    Cycles interpolates a smooth triangle's corner normals and falls back to the geometric normal
+    Ng when the result is zero (``triangle_smooth_normal``): three zero corners shade flat (Ng);
+    a zero corner among others adds nothing, so it gets the normalized sum of the others (exact on
+    the edge between them; POV-Ray cannot hold a zero normal). ``count``: triangles changed.
+    """
+    zero = np.linalg.norm(corner_n, axis=-1) < 1e-12
+    bad = zero.any(axis=1)
+    if not bad.any():
+        return corner_n, 0
+    corner_n = corner_n.copy()
+    rest = np.where(zero[..., None], 0.0, corner_n).sum(axis=1)
+    length = np.linalg.norm(rest, axis=-1, keepdims=True)
+    fill = np.where(length > 1e-12, rest / np.maximum(length, 1e-300), ng)
+    corner_n[zero] = np.broadcast_to(fill[:, None, :], corner_n.shape)[zero]
+    return corner_n, int(bad.sum())
 
 
 def mesh_arrays(mesh, matrix) -> dict:
@@ -304,18 +359,18 @@ def mesh_arrays(mesh, matrix) -> dict:
 
     # one normal per corner: corner normal when smooth, the triangle's own normal when flat
     corner_n = np.where(smooth[:, None, None], cn_w[tri_l], ng[:, None, :])
-    corner_n = corner_n[keep]
+    corner_n, zero_normals = fill_zero_normals(corner_n[keep], ng[keep])
     faces = tri_v[keep]
     normals, inv = np.unique(corner_n.reshape(-1, 3), axis=0, return_inverse=True)
     return {
         "vertices": verts, "faces": faces.astype(np.int32),
         "normals": normals, "normal_indices": inv.reshape(-1, 3).astype(np.int32),
         "material_index": mat_idx[keep].astype(np.int32),
-        "smooth": smooth[keep],
+        "smooth": smooth[keep], "zero_normals": zero_normals,
     }
 
 
-def _collect(depsgraph, scene, source: str) -> dict:
+def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     from ..core import coverage
     from . import object_id, scene_warnings
 
@@ -346,7 +401,7 @@ def _collect(depsgraph, scene, source: str) -> dict:
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        data["lights"].extend(light_records(obj.evaluated_get(depsgraph)))
+        data["lights"].extend(light_records(obj.evaluated_get(depsgraph), area_grid))
     ids = object_id.object_ids()
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
@@ -385,6 +440,9 @@ def _collect(depsgraph, scene, source: str) -> dict:
             obj.to_mesh_clear()
         if len(arr["faces"]) == 0:
             continue
+        if arr["zero_normals"]:
+            warnings.append(f"object {display_name(obj.name)}: {arr['zero_normals']} triangle(s) with a zero-length "
+                            "normal, shaded as Cycles shades them (the other corners' normals, or flat)")
         name = obj.name if not inst.is_instance else f"{obj.name}#{inst.random_id & 0xffff}"
         data["objects"].append({
             "name": name, "object_id": ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX),
@@ -416,7 +474,7 @@ def _ensure_engine():
 
         def render(self, depsgraph):
             try:
-                _RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, _RESULT["source"])
+                _RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, _RESULT["source"], _RESULT["area_grid"])
             except Exception as e:  # carried out of the render call, re-raised by extract_current
                 _RESULT["error"] = e
 
@@ -424,7 +482,7 @@ def _ensure_engine():
     bpy.types.PHONG_APPROX_OT_extract_engine_marker = _ExtractEngine
 
 
-def extract_current(source: str = "<current>") -> dict:
+def extract_current(source: str = "<current>", area_grid: int = lights.DEFAULT_AREA_GRID) -> dict:
     """Extract from the scene loaded in this process' bpy (see module doc)."""
     import bpy
 
@@ -437,6 +495,7 @@ def extract_current(source: str = "<current>") -> dict:
     saved = {k: getattr(r, k) for k in ("engine", "use_freestyle", "use_sequencer", "use_single_layer")}
     _RESULT.clear()
     _RESULT["source"] = source
+    _RESULT["area_grid"] = int(area_grid)
     r.engine = ENGINE_ID
     r.use_freestyle, r.use_sequencer, r.use_single_layer = False, False, True
     try:
@@ -452,22 +511,26 @@ def extract_current(source: str = "<current>") -> dict:
     return _RESULT["data"]
 
 
-def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None) -> dict:
+def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None,
+            scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID) -> dict:
     """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data.
 
     A file without a camera or light gets them from :func:`phong_approx.blender.auto_frame.prepare_file`
     (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
     ``warnings``. ``source``: how the data and messages name the file (default: its path).
+    ``scene``: the scene to compare (:func:`choose_view`); ``area_grid``: sub-lights per side of an
+    area light (``core.lights``). The Blender stage must be given the same four.
     """
     from . import auto_frame
 
     source = str(Path(blend_path)) if source is None else source
     open_blend(blend_path)
     try:
-        framing = auto_frame.prepare_file(auto_camera, aspect)
+        framing = choose_view(scene)
+        framing += auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:
         raise SceneDataError(f"{source}: {e}") from None
-    data = extract_current(source)
+    data = extract_current(source, area_grid)
     data["warnings"][:0] = framing
     return data
 

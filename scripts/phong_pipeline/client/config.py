@@ -15,6 +15,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from phong_approx.core import lights
+
 from ..cli import CommaList, UsageError
 from . import gates
 
@@ -57,6 +59,11 @@ def add_arguments(p):
                    help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (see the README for its cost)")
     p.add_argument("--no-auto-camera", action="store_true",
                    help="a file without a camera is a failed scene (default: framed automatically)")
+    p.add_argument("--scene", metavar="NAME",
+                   help="the scene of each --blend file to compare (default: the file's active scene)")
+    p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
+                   help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
+                        f"default {lights.DEFAULT_AREA_GRID})")
 
 
 @dataclass(frozen=True)
@@ -81,6 +88,8 @@ class RunConfig:
     flip: str = "hdr,ldr"
     gate_file: dict | None = None  # gates.load of --thresholds
     json: bool = False
+    scene_name: str | None = None  # --scene: the scene of each --blend file to compare (default: its active one)
+    area_grid: int = lights.DEFAULT_AREA_GRID  # --area-grid: sub-lights per side of an area light (core.lights)
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -167,6 +176,11 @@ def from_args(args) -> RunConfig:
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
         raise UsageError(f"--blender {args.blender!r} is not an executable file")
     scheduler = (args.scheduler or "").strip() or None
+    area_grid = int(args.area_grid)
+    if not 1 <= area_grid <= lights.MAX_AREA_GRID:
+        raise UsageError(f"--area-grid must be 1 to {lights.MAX_AREA_GRID}, got {area_grid}")
+    if args.scene is not None and not blends:
+        raise UsageError("--scene picks a scene of the --blend files: give --blend")
     from ..compare import flip as flip_eval
 
     try:
@@ -177,4 +191,5 @@ def from_args(args) -> RunConfig:
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
                      bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
-                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json))
+                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
+                     args.scene, area_grid)

@@ -173,7 +173,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
     compares: list = []
     size = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias}
     # a file without camera or light is framed automatically, fitted to the run's frame shape
-    framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None}
+    framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None,
+               "scene_name": cfg.scene_name, "area_grid": cfg.area_grid}
 
     def node(stage, kind, key, scene, method=None, pass_name=None) -> Node:
         n = Node(stage, kind, key, scene, method, pass_name, manifest=store.get(kind, key))
@@ -187,9 +188,10 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                                                          code=codes["scene"]), s.name)
             s.blend_id = sn.key
         source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
+        fr = dict(framing, scene_name=None if s.builtin else framing["scene_name"])  # --scene: user files only
         ex = node("extract", "scene_data", cache.make_key("scene_data", blend=s.blend_id, source=source,
                                                           code=codes["scene_data"], blender=versions.get("bpy"),
-                                                          **framing), s.name)
+                                                          **fr), s.name)
         pov = {p: node("povray", "povray", cache.make_key(
             "povray", data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
@@ -225,7 +227,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                 tasks.append(TaskSpec("scene", [sn.key], "scenes:build_task", (s.name,), "bpy", s.name))
         if ex.needed:
             tasks.append(TaskSpec("extract", [ex.key], "extract:extract_task",
-                                  (blend_ref, source, framing["auto_camera"], framing["aspect"]), "bpy", s.name))
+                                  (blend_ref, source, fr["auto_camera"], fr["aspect"], fr["scene_name"],
+                                   fr["area_grid"]), "bpy", s.name))
         for p, n in pov.items():
             if n.needed:
                 tasks.append(TaskSpec("povray", [n.key], "povray:povray_task",
@@ -237,7 +240,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             tasks.append(TaskSpec("blender", [bl[m].key for m in missing if bl[m].needed] +
                                   ([aov.key] if aov.needed else []), "blender:render_task",
                                   (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
-                                   cfg.blender, framing["auto_camera"], framing["aspect"]), "bpy",
+                                   cfg.blender, fr["auto_camera"], fr["aspect"], fr["scene_name"],
+                                   fr["area_grid"]), "bpy",
                                   f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:

@@ -28,7 +28,7 @@ SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
 
 def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: int, height: int | None,
                 antialias: bool, blender: str | None = None, auto_camera: bool = True,
-                aspect: float | None = None) -> dict:
+                aspect: float | None = None, scene_name: str | None = None, area_grid: int = 2) -> dict:
     """``{"methods": {id: {"ok", "files"}}, "shared": {"files"}, "seconds", "warnings", "size"}``."""
     from ..workers import blender as render_blender
 
@@ -44,7 +44,8 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         path.write_bytes(blend["files"]["scene.blend"])
         out = tmp / "out"
         job = {"blend": str(path), "methods": list(methods), "width": w, "height": h, "out_dir": str(out),
-               "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect}
+               "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
+               "scene_name": scene_name, "area_grid": int(area_grid)}
         if blender:
             r = render_blender.render_batch([job], blender=blender)[0]
         else:

@@ -120,10 +120,12 @@ def _op_build(name: str, blend: str) -> dict:
     return {}
 
 
-def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect: float | None) -> dict:
+def _op_extract(blend: str, out_dir: str, source: str, auto_camera: bool, aspect: float | None,
+                scene_name: str | None = None, area_grid: int = 2) -> dict:
     from phong_approx.blender import scene_data
 
-    data = scene_data.extract(blend, auto_camera=auto_camera, aspect=aspect, source=source)
+    data = scene_data.extract(blend, auto_camera=auto_camera, aspect=aspect, source=source, scene=scene_name,
+                              area_grid=area_grid)
     scene_data.save(data, out_dir)
     return {"warnings": list(data.get("warnings", []))}
 

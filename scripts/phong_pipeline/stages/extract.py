@@ -28,12 +28,14 @@ def write_files(files: dict, folder) -> Path:
     return folder
 
 
-def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None) -> dict:
+def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None,
+                 scene_name: str | None = None, area_grid: int = 2) -> dict:
     """``{"files": {scene.json, arrays.npz}, "warnings", "seconds"}`` of ``blend["files"]["scene.blend"]``.
 
     ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
     without a camera or light is framed automatically (:mod:`phong_approx.blender.auto_frame`) unless
     ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
+    ``scene_name`` (``--scene``) and ``area_grid`` (``--area-grid``): ``scene_data.extract``'s.
     """
     require("bpy", f"reading {display_name(source)}")
     t0 = time.perf_counter()
@@ -44,7 +46,8 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
         out = tmp / "data"
         try:
             got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source,
-                                            "auto_camera": bool(auto_camera), "aspect": aspect},
+                                            "auto_camera": bool(auto_camera), "aspect": aspect,
+                                            "scene_name": scene_name, "area_grid": int(area_grid)},
                                 f"reading {display_name(source)}")
         except Exception as e:
             raise TaskFailed(f"reading {display_name(source)} failed: {str(e).replace(str(path), source)}") from None

@@ -116,11 +116,11 @@ def render_job_bpy(job: dict) -> dict:
     # open, frame as the extraction did, convert (one method, or the comparison material), object ids
     scene, warnings, _mats = render_contract.open_and_prepare(
         job["blend"], list(job["methods"]) if "methods" in job else job["method"], job.get("auto_camera", True),
-        job.get("aspect"))
+        job.get("aspect"), job.get("scene_name"), job.get("area_grid", 2))
     extra: dict = {}
     aovs = None
     if "methods" in job:
-        lights = scene_data.light_entries(scene)
+        lights = scene_data.light_entries(scene, area_grid=job.get("area_grid", 2))
         aovs = passes.comparison_aovs(job["methods"], len(lights))
         extra = {"lights": [o.name for o, _sub in lights]}
     vl = bpy.context.view_layer
@@ -138,7 +138,8 @@ def render_job_bpy(job: dict) -> dict:
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
     if SVM_STACK_ERROR in q.text:  # Cycles renders such a shader black, silently but for this line
-        n = len(extra.get("lights", [])) if "methods" in job else len(scene_data.light_entries(scene))
+        n = len(extra.get("lights", [])) if "methods" in job else \
+            len(scene_data.light_entries(scene, area_grid=job.get("area_grid", 2)))
         raise RuntimeError(f"{job['blend']}: Cycles cannot run the comparison shader for {n} lights (area lights "
                            f"count as their sub-lights) and {len(job.get('methods', [1]))} method(s): out of SVM "
                            "stack space; compare fewer methods at once (--methods) or use a smaller --area-grid")
@@ -201,7 +202,9 @@ def _norm_job(j: dict) -> dict:
     out = {"blend": str(j["blend"]), "width": int(j["width"]), "height": int(j["height"]),
            "out_dir": str(Path(j["out_dir"]).resolve()), "antialias": bool(j.get("antialias", False)),
            "auto_camera": bool(j.get("auto_camera", True)),
-           "aspect": None if j.get("aspect") is None else float(j["aspect"])}
+           "aspect": None if j.get("aspect") is None else float(j["aspect"]),
+           "scene_name": None if j.get("scene_name") is None else str(j["scene_name"]),
+           "area_grid": int(j.get("area_grid", 2))}
     if "methods" in j:
         methods = list(dict.fromkeys(str(m) for m in j["methods"]))
         bad = [m for m in methods if not _METHOD_ID.match(m)]
