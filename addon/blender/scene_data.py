@@ -121,7 +121,7 @@ def choose_view(scene_name: str | None = None) -> list[str]:
     The scene: ``scene_name`` (``--scene``), else the file's active one. The view layer: the
     active one if it is enabled for rendering, else the first enabled one (a 2.7x file's active
     "Viewport" layer is not rendered by F12; its render layers are); the render then renders
-    that layer alone (``use_single_layer``), with its collection excludes.
+    that layer alone (the others are disabled in the working copy), with its collection excludes.
     """
     import bpy
 
@@ -142,6 +142,8 @@ def choose_view(scene_name: str | None = None) -> list[str]:
     if not vl.use:
         vl = next((v for v in layers if v.use), vl)
         win.view_layer = vl
+    for v in layers:  # a render renders every enabled layer, use_single_layer or not (bpy 5.0, headless)
+        v.use = v == vl
     if len(layers) > 1:
         out.append(f"view layer: {display_name(vl.name)} compared, alone (the scene has {len(layers)}: the active "
                    "one when it is enabled for rendering, else the first enabled one)")
