@@ -1,6 +1,8 @@
 """`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket] [--plain-lights]`:
 one user file through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
 --plain-lights: POV-Ray gets every spot and area sub-light as a plain point light, no cone, no cosine;
+--scene=NAME: compare that scene; --raw-normals: zero-length normals left as Blender gives them, as before;
+--every-layer: the file's view layers left as they are, as before;
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
@@ -33,8 +35,13 @@ def main(argv):
     auto = "--no-auto-camera" not in flags
     if "--corner-normals" in flags:  # positive control: the extraction as it was before issue 9
         scene_data.cycles_uses_vertex_normals = lambda mesh: False
+    if "--raw-normals" in flags:  # positive controls: as before issue 18
+        scene_data.fill_zero_normals = lambda corner_n, ng: (corner_n, 0)
+    if "--every-layer" in flags:
+        scene_data.choose_view = lambda scene_name=None: []
+    scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
     try:
-        data = scene_data.extract(blend, auto_camera=auto)
+        data = scene_data.extract(blend, auto_camera=auto, scene=scene)
     except scene_data.SceneDataError as e:
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
@@ -50,7 +57,11 @@ def main(argv):
            "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
     pov, scales = {}, {}
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
-        job = export_pov.write_pov(data, out / "pov", p, w, h)
+        try:
+            job = export_pov.write_pov(data, out / "pov", p, w, h)
+        except export_pov.ExportError as e:
+            print(json.dumps({"error": str(e), "kind": "ExportError"}))
+            return 3
         scales[p] = job["scale"]
         r = povray.render(job["ini"], pass_name=p)
         if not r["ok"]:
@@ -58,7 +69,8 @@ def main(argv):
             return 3
         pov[p] = povray.load_image(out / "pov" / f"{p}.png")
     bl = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
-                                       "out_dir": str(out / "blender"), "auto_camera": auto}])[0]
+                                       "out_dir": str(out / "blender"), "auto_camera": auto,
+                                       "scene_name": scene}])[0]
     if not bl["ok"]:
         print(json.dumps({"error": f"Blender: {bl['message']}", "kind": "blender"}))
         return 3

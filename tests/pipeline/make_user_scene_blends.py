@@ -1,0 +1,87 @@
+"""Write one .blend of a user-scene class (issue 18): `python make_user_scene_blends.py KIND OUT.blend`.
+
+* ``zero-normal``: a smooth sheet folded flat onto itself (a shared edge whose two faces point
+  opposite ways, so Blender's vertex normals there are zero-length), beside a sphere;
+* ``view-layers``: three view layers; the active one ("Viewport", as a 2.7x file converts it) is
+  not enabled for rendering, "Render A" excludes the collection "Only in B", "Render B" has it;
+* ``scenes``: two scenes with other objects: "Main" (the active one) and "Other".
+"""
+
+import sys
+
+import bpy
+from blendkit import aim, mesh_object, principled
+
+
+def _camera_and_light(scene, light=True):
+    cam = bpy.data.objects.new(f"Camera {scene.name}", bpy.data.cameras.new(f"Camera {scene.name}"))
+    scene.collection.objects.link(cam)
+    cam.location = (0.0, -7.0, 3.0)
+    aim(cam, (0.0, 0.0, 0.0))
+    scene.camera = cam
+    if light:
+        data = bpy.data.lights.new(f"Lamp {scene.name}", "POINT")
+        data.energy = 800.0
+        ob = bpy.data.objects.new(f"Lamp {scene.name}", data)
+        scene.collection.objects.link(ob)
+        ob.location = (-3.0, -4.0, 4.0)
+
+
+def _sphere(name, loc, colour, collection=None):
+    import bmesh
+
+    return mesh_object(name, lambda bm: bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=0.8),
+                       loc, material=principled(name, colour, 0.35), collection=collection)
+
+
+def zero_normal(scene):
+    _camera_and_light(scene)
+    _sphere("Ball", (-1.2, 0.0, 0.0), (0.8, 0.3, 0.2))
+    me = bpy.data.meshes.new("Folded sheet")
+    # vertex 3 sits on vertex 1: the two faces cover each other, their normals cancel at 0 and 2
+    me.from_pydata([(0, 0, 0), (1.5, 0, 0), (0, 0, 1.5), (1.5, 0, 0)], [], [(0, 1, 2), (0, 2, 3)])
+    me.shade_smooth()
+    me.materials.append(principled("Sheet", (0.3, 0.6, 0.8), 0.3))
+    ob = bpy.data.objects.new("Folded sheet", me)
+    scene.collection.objects.link(ob)
+    ob.location = (0.4, 0.0, -0.6)
+    ob.rotation_euler = (0.0, 0.3, 0.5)
+
+
+def view_layers(scene):
+    _camera_and_light(scene)
+    _sphere("Always", (-1.2, 0.0, 0.0), (0.8, 0.3, 0.2))
+    only_b = bpy.data.collections.new("Only in B")
+    scene.collection.children.link(only_b)
+    _sphere("B only", (1.2, 0.0, 0.0), (0.2, 0.7, 0.3), collection=only_b)
+    first = scene.view_layers[0]
+    first.name = "Viewport"
+    a = scene.view_layers.new("Render A")
+    scene.view_layers.new("Render B")
+    a.layer_collection.children["Only in B"].exclude = True
+    first.use = False
+
+
+def scenes(scene):
+    scene.name = "Main"
+    _camera_and_light(scene)
+    _sphere("Main ball", (0.0, 0.0, 0.0), (0.8, 0.3, 0.2))
+    other = bpy.data.scenes.new("Other")
+    _camera_and_light(other)
+    for k in range(2):
+        _sphere(f"Other ball {k}", (-1.0 + 2.0 * k, 0.0, 0.0), (0.2, 0.4, 0.8), collection=other.collection)
+    other.render.resolution_x, other.render.resolution_y = scene.render.resolution_x, scene.render.resolution_y
+
+
+KINDS = {"zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
+
+
+def main(kind, out):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    KINDS[kind](bpy.context.scene)
+    bpy.ops.wm.save_as_mainfile(filepath=out)
+
+
+if __name__ == "__main__":
+    args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    main(*args)

@@ -1,0 +1,84 @@
+"""The user's scene as they made it (issue 18): zero-length normals, view layers and several scenes,
+each on a small synthetic .blend (tests/pipeline/make_user_scene_blends.py) through every stage
+(real_file_check.py: real bpy/Cycles, POV-Ray, OpenImageIO), each with its positive control (the old
+behaviour fails)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from phong_approx.blender import scene_data
+
+from tests.pipeline import suite
+
+WIDTH = 64
+
+
+def _check(blend, out, *flags):
+    p = subprocess.run([sys.executable, str(suite.HERE / "real_file_check.py"), str(blend), str(out), str(WIDTH),
+                        *flags], capture_output=True, text=True, timeout=600, env=suite.child_env(), cwd=suite.REPO)
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    return {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("user-scene")
+    out = {"dir": d}
+    for kind in ("zero-normal", "view-layers", "scenes"):
+        out[kind] = d / f"{kind}.blend"
+        suite.run_script(suite.HERE / "make_user_scene_blends.py", kind, out[kind])
+    return out
+
+
+def _passes(res, objects=None):
+    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["ref_max"] > 0.05
+        assert res["passes"][p]["full"]["mean_abs"] <= 1e-4, p
+        assert res["passes"][p]["full"]["fail_fraction"] <= 0.002, p
+        assert res["passes"][p]["coverage"]["coverage_mismatch"] == 0, p
+    if objects is not None:
+        assert res["object_names"] == objects
+
+
+def test_fill_zero_normals_is_cycles_rule():
+    ng = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    cn = np.array([[[0, 0, 0], [0, 0, 0], [0, 0, 0]],           # all zero: flat (Ng)
+                   [[0, 0, 0], [0, 0.6, 0.8], [0, 0.8, 0.6]],   # one zero: the others' normalized sum
+                   [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]], dtype=np.float64)
+    out, n = scene_data.fill_zero_normals(cn, ng)
+    assert n == 2
+    assert out[0] == pytest.approx(np.tile(ng[0], (3, 1)))
+    assert out[1, 0] == pytest.approx(np.array([0, 1.4, 1.4]) / np.linalg.norm([0, 1.4, 1.4]))
+    assert out[1, 1:] == pytest.approx(cn[1, 1:]) and out[2] == pytest.approx(cn[2])
+
+
+def test_zero_length_normals_are_shaded_as_cycles_shades_them(files):
+    res = _check(files["zero-normal"], files["dir"] / "zn")
+    _passes(res, ["Ball", "Folded sheet"])
+    assert [w for w in res["warnings"] if "'Folded sheet'" in w and "zero-length normal" in w]
+    bad = _check(files["zero-normal"], files["dir"] / "zn-raw", "--raw-normals")  # positive control
+    assert bad["rc"] == 3 and "Folded sheet" in bad["error"] and "zero-length normal" in bad["error"]
+
+
+def test_view_layers_the_enabled_one_alone_with_its_excludes(files):
+    res = _check(files["view-layers"], files["dir"] / "vl")
+    _passes(res, ["Always"])  # "Render A" (the first enabled) excludes "Only in B"
+    assert [w for w in res["warnings"] if "'Render A'" in w and "3" in w]
+    bad = _check(files["view-layers"], files["dir"] / "vl-old", "--every-layer")  # positive control
+    assert bad["rc"] == 3 and "Combined" in bad["error"]
+
+
+def test_scene_option_compares_that_scene(files):
+    main = _check(files["scenes"], files["dir"] / "main")
+    _passes(main, ["Main ball"])
+    assert [w for w in main["warnings"] if "'Main'" in w and "2 scenes" in w]
+    other = _check(files["scenes"], files["dir"] / "other", "--scene=Other")
+    _passes(other, ["Other ball 0", "Other ball 1"])
+    missing = _check(files["scenes"], files["dir"] / "missing", "--scene=Nope")
+    assert missing["rc"] == 3 and "'Nope'" in missing["error"] and "'Other'" in missing["error"]
