@@ -34,6 +34,7 @@ def corpus(tmp_path_factory):
     runs = {k: (files[k], []) for k in files}
     runs["multi-material/corner-normals"] = (files["multi-material"], ["--corner-normals"])
     runs["no-camera/no-auto"] = (files["no-camera"], ["--no-auto-camera"])
+    runs["huge-plane/no-clip"] = (files["huge-plane"], ["--no-clip"])
     runs["near-threshold-bright"] = (files["near-threshold-bright"], ["--bracket"])
     out = {"files": files}
     for name, (blend, flags) in runs.items():
@@ -118,18 +119,22 @@ def test_file_without_camera_is_framed_automatically(corpus):
     assert "--no-auto-camera" in refused["error"]
 
 
-def test_huge_ground_plane_is_a_coverage_difference(corpus):
-    """A plane scaled by −3162 at a grazing angle, clip_end 100: Blender clips the far plane, POV-Ray
-    does not. The full-frame baseline fails; shading on the pixels where both see the same object
-    passes, and the difference is reported as coverage_mismatch (POV-Ray hits, Blender misses)."""
+def test_huge_ground_plane_is_clipped_by_the_far_plane_in_both(corpus):
+    """A plane scaled by −3162 at a grazing angle, clip_end 100: Blender clips it at the far plane, and
+    POV-Ray now too (``clipped_by`` the clip range's planes): no coverage difference, the baseline holds.
+    Positive control: unclipped (as before), POV-Ray shows the plane's horizon where Blender does not."""
     res = _ok(corpus["huge-plane"])
-    b = res["passes"]["beauty"]
-    assert b["full"]["fail_fraction"] > 0.002
-    assert b["shading"]["ok"] and b["shading"]["mean_abs"] <= SHADING_MAX and b["shading"]["fail_fraction"] == 0
-    cov = b["coverage"]
+    for p in ("beauty", "specular"):
+        b = res["passes"][p]
+        assert b["full"]["mean_abs"] <= SHADING_MAX and b["full"]["fail_fraction"] <= 0.002, p
+        assert b["coverage"]["coverage_mismatch"] == 0, p
+    assert any("clip range" in w and "both renderers" in w for w in res["warnings"])
+    bad = _ok(corpus["huge-plane/no-clip"])["passes"]["beauty"]
+    assert bad["full"]["fail_fraction"] > 0.002
+    assert bad["shading"]["ok"] and bad["shading"]["mean_abs"] <= SHADING_MAX
+    cov = bad["coverage"]
     assert cov["coverage_mismatch"] > 0.005 and not cov["ok"]
     assert cov["ref_only"] == cov["n_mismatch"] and cov["test_only"] == 0
-    assert any("clip range" in w for w in res["warnings"])
 
 
 def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):

@@ -29,7 +29,7 @@ def _check(blend, out, *flags):
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user-scene")
     out = {"dir": d}
-    for kind in ("zero-normal", "view-layers", "scenes"):
+    for kind in ("zero-normal", "view-layers", "scenes", "clip"):
         out[kind] = d / f"{kind}.blend"
         suite.run_script(suite.HERE / "make_user_scene_blends.py", kind, out[kind])
     return out
@@ -82,3 +82,11 @@ def test_scene_option_compares_that_scene(files):
     _passes(other, ["Other ball 0", "Other ball 1"])
     missing = _check(files["scenes"], files["dir"] / "missing", "--scene=Nope")
     assert missing["rc"] == 3 and "'Nope'" in missing["error"] and "'Other'" in missing["error"]
+
+
+def test_camera_clip_range_is_honoured_in_povray(files):
+    res = _check(files["clip"], files["dir"] / "clip")
+    _passes(res, ["Cut ball", "Far ball", "Floor"])
+    assert {w.split("'")[1] for w in res["warnings"] if "clip range" in w} >= {"Cut ball", "Floor"}
+    bad = _check(files["clip"], files["dir"] / "clip-old", "--no-clip")  # positive control
+    assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.01

@@ -24,6 +24,8 @@ Conventions (see also ``povray/README.md``):
   Cycles), a texture_list with one texture per material, ``no_shadow``. POV-Ray turns a triangle
   with three equal normals into a flat one (its geometric normal): where those normals are not the
   geometric normal (custom normals) :func:`keep_smooth_normals` spreads them by 2e-5 rad.
+* Clip range: an object reaching past the camera's clip_start or clip_end is ``clipped_by`` the two
+  planes at those depths (:func:`clip_sdl`), as Cycles clips it.
 * Shading, eq. (1) as POV-Ray computes it: finish with every value explicit — ambient a, emission 0,
   diffuse d, brilliance 1, phong p, phong_size n, specular 0, roughness, metallic 0, reflection 0,
   crand 0; ``global_settings { assumed_gamma 1.0 ambient_light 1/S }``. Pass ``beauty``: the full
@@ -55,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from . import lights
+from .scene_desc import crosses_clip
 from .untrusted import display_name, sdl_comment
 
 PASSES = ("beauty", "specular")
@@ -139,6 +142,20 @@ def pixel_rays(cam: dict, width: int, height: int):
         org = np.broadcast_to(cv["location"], off.shape).copy()
         d = cv["direction"] + off
     return org, d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def clip_sdl(cam: dict) -> str:
+    """``clipped_by`` the camera's clip range: depth along the view axis in [clip_start, clip_end].
+
+    Cycles starts each camera ray on the plane at depth clip_start and ends it on the plane at
+    clip_end (planes, not spheres: ``camera_sample_perspective`` scales both by 1/D.z), so surfaces
+    outside are not seen and the ray goes on; POV-Ray's ``clipped_by`` does the same to an object.
+    """
+    m = np.asarray(cam["matrix"], dtype=np.float64)
+    fwd, loc = -m[:3, 2], m[:3, 3]
+    d0 = float(fwd @ loc)
+    return (f"clipped_by {{ plane {{ {_vec(b2p(fwd))}, {d0 + cam['clip_end']:.17g} }} "
+            f"plane {{ {_vec(b2p(-fwd))}, {-(d0 + cam['clip_start']):.17g} }} }}")
 
 
 def camera_sdl(cam: dict, width: int, height: int) -> str:
@@ -265,12 +282,14 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
     keep = _nonzero_area(vco, faces)
     faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
     verts = b2p(vco)
+    cam = scene_data.get("camera")
+    clip = f"  {clip_sdl(cam)}\n" if cam is not None and crosses_clip(cam, vco) else ""
     if pass_name == ID_PASS:  # one flat colour per object: no texture_list
         return (
             f"// object {sdl_comment(obj['name'])}\nmesh2 {{\n"
             f"  vertex_vectors {{ {len(verts)},\n    {_rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
             f"  face_indices {{ {len(faces)},\n    {_rows('<{}, {}, {}>', faces)}\n  }}\n"
-            f"  {id_texture_sdl(obj.get('object_id', 0))}\n  no_shadow\n}}\n"
+            f"  {id_texture_sdl(obj.get('object_id', 0))}\n{clip}  no_shadow\n}}\n"
         )
     normals, nidx = keep_smooth_normals(vco, faces, obj["normals"], nidx)
     norms = b2p(normals)
@@ -286,7 +305,7 @@ def mesh_sdl(obj: dict, scene_data: dict, pass_name: str) -> str:
         f"  face_indices {{ {len(fi)},\n    {_rows('<{}, {}, {}>, {}', fi)}\n  }}\n"
         f"  normal_indices {{ {len(nidx)},\n    {_rows('<{}, {}, {}>', nidx)}\n  }}\n"
         f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
-        f"  no_shadow\n}}\n"
+        f"{clip}  no_shadow\n}}\n"
     )
 
 
@@ -331,7 +350,7 @@ def check_scene(scene_data: dict) -> None:
     cam = scene_data["camera"]
     cname = f"camera {display_name(cam.get('name', '?'))}"
     for k in ("matrix", "lens", "sensor_width", "sensor_height", "shift_x", "shift_y", "ortho_scale",
-              "clip_start"):
+              "clip_start", "clip_end"):
         if k in cam:
             _finite(f"{cname} {k}", cam[k])
     must = ["ortho_scale"] if cam["type"] == "ORTHO" else ["lens", "sensor_width", "sensor_height"]

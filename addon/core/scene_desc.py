@@ -1,4 +1,4 @@
-"""The scene description as plain data, without bpy: its types, save/load, frame size, clip check.
+"""The scene description as plain data, without bpy: its types, save/load, frame size, clip range.
 
 The description itself is gathered from Blender by :mod:`phong_approx.blender.scene_data` (see its
 module doc for the keys) and written as POV-Ray SDL by :mod:`phong_approx.core.export_pov`; the
@@ -22,19 +22,20 @@ class SceneDataError(Exception):
     """A scene that cannot be read or described (the message names the file/object)."""
 
 
-def clip_warnings(data: dict) -> list[str]:
-    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
-    cam = data["camera"]
+def crosses_clip(cam: dict, vertices) -> bool:
+    """True when an object's vertices reach past the camera's clip range (its depth along the view
+    axis below clip_start or above clip_end): Cycles clips it there, the exporter too."""
     m = np.asarray(cam["matrix"], dtype=np.float64)
-    fwd, loc = -m[:3, 2], m[:3, 3]
-    out = []
-    for o in data["objects"]:
-        depth = (np.asarray(o["vertices"]) - loc) @ fwd
-        if depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]):
-            out.append(f"object {display_name(o['name'])} crosses camera {display_name(cam['name'])}'s clip range "
-                       f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
-                       "so the renders differ there")
-    return out
+    depth = (np.asarray(vertices, dtype=np.float64).reshape(-1, 3) - m[:3, 3]) @ -m[:3, 2]
+    return bool(depth.size and (depth.min() < cam["clip_start"] or depth.max() > cam["clip_end"]))
+
+
+def clip_warnings(data: dict) -> list[str]:
+    """Objects crossing the camera's clip range (both renderers clip them: for the record)."""
+    cam = data["camera"]
+    return [f"object {display_name(o['name'])} crosses camera {display_name(cam['name'])}'s clip range "
+            f"[{cam['clip_start']:g}, {cam['clip_end']:g}]: clipped there in both renderers"
+            for o in data["objects"] if crosses_clip(cam, o["vertices"])]
 
 
 # --- persistence -----------------------------------------------------------------------------

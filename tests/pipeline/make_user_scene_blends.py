@@ -4,7 +4,9 @@
   opposite ways, so Blender's vertex normals there are zero-length), beside a sphere;
 * ``view-layers``: three view layers; the active one ("Viewport", as a 2.7x file converts it) is
   not enabled for rendering, "Render A" excludes the collection "Only in B", "Render B" has it;
-* ``scenes``: two scenes with other objects: "Main" (the active one) and "Other".
+* ``scenes``: two scenes with other objects: "Main" (the active one) and "Other";
+* ``clip``: the camera's clip_start cuts into a sphere (its inside shows) and clip_end cuts a
+  floor and a far sphere.
 """
 
 import sys
@@ -73,7 +75,19 @@ def scenes(scene):
     other.render.resolution_x, other.render.resolution_y = scene.render.resolution_x, scene.render.resolution_y
 
 
-KINDS = {"zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
+def clip(scene):
+    import bmesh
+
+    _camera_and_light(scene)
+    _sphere("Cut ball", (0.0, -4.5, 1.8), (0.8, 0.3, 0.2))  # ~2.7 in front of the camera: cut at 2.5
+    _sphere("Far ball", (1.5, 3.5, 0.0), (0.2, 0.4, 0.8))
+    floor = mesh_object("Floor", lambda bm: bmesh.ops.create_grid(bm, x_segments=4, y_segments=4, size=12.0),
+                        smooth=False, material=principled("Floor", (0.6, 0.6, 0.6), 0.5))
+    floor.location.z = -1.0
+    scene.camera.data.clip_start, scene.camera.data.clip_end = 2.5, 10.0
+
+
+KINDS = {"clip": clip, "zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
 
 
 def main(kind, out):

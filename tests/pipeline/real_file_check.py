@@ -2,7 +2,8 @@
 one user file through every stage (--corner-normals: extract with Blender's corner normals everywhere, as before;
 --plain-lights: POV-Ray gets every spot and area sub-light as a plain point light, no cone, no cosine;
 --scene=NAME: compare that scene; --raw-normals: zero-length normals left as Blender gives them, as before;
---every-layer: the file's view layers left as they are, as before;
+--every-layer: the file's view layers left as they are, as before; --no-clip: POV-Ray not clipped
+to the camera's clip range, as before;
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
@@ -37,6 +38,8 @@ def main(argv):
         scene_data.cycles_uses_vertex_normals = lambda mesh: False
     if "--raw-normals" in flags:  # positive controls: as before issue 18
         scene_data.fill_zero_normals = lambda corner_n, ng: (corner_n, 0)
+    if "--no-clip" in flags:
+        export_pov.crosses_clip = lambda cam, vertices: False
     if "--every-layer" in flags:
         scene_data.choose_view = lambda scene_name=None: []
     scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
