@@ -247,8 +247,9 @@ def light_entries(scene, warnings: list | None = None, view_layer=None, area_gri
 def camera_record(cam_obj, scene) -> dict:
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
-        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {cam.type}: only perspective and orthographic "
-                             "cameras can be exported to POV-Ray")
+        kind = f"a panoramic camera ({getattr(cam, 'panorama_type', '?')})" if cam.type == "PANO" else cam.type
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {kind}: only perspective and orthographic "
+                             "cameras are compared (give the scene another camera)")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
     for i in range(3):
