@@ -9,7 +9,6 @@ import json
 import math
 import re
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -70,11 +69,6 @@ def test_unknown_light_types_are_an_export_error_naming_them():
 
 # --- a real file -------------------------------------------------------------------------------
 
-def _run(*args, timeout=900):
-    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=timeout,
-                          env=suite.child_env(), cwd=suite.REPO)
-
-
 @pytest.fixture(scope="module")
 def lit(tmp_path_factory):
     d = tmp_path_factory.mktemp("area-spot")
@@ -82,9 +76,7 @@ def lit(tmp_path_factory):
     suite.run_script(suite.HERE / "make_area_spot_blend.py", blend)
     out = {"blend": blend, "dir": d}
     for name, flags in (("as-is", []), ("plain", ["--plain-lights"])):
-        p = _run(suite.HERE / "real_file_check.py", blend, d / name, WIDTH, *flags)
-        lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-        out[name] = {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+        out[name] = suite.real_file_check(blend, d / name, WIDTH, *flags)
     return out
 
 

@@ -5,21 +5,12 @@ file: a file that crashes Blender costs only its own process.
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 
 from tests.pipeline import suite
 
 WIDTH = 64
 SHADING_MAX = 1e-4
-
-
-def _run(*args, timeout=600):
-    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=timeout,
-                          env=suite.child_env(), cwd=suite.REPO)
 
 
 @pytest.fixture(scope="module")
@@ -38,9 +29,7 @@ def corpus(tmp_path_factory):
     runs["near-threshold-bright"] = (files["near-threshold-bright"], ["--bracket"])
     out = {"files": files}
     for name, (blend, flags) in runs.items():
-        p = _run(suite.HERE / "real_file_check.py", blend, d / name, WIDTH, *flags)
-        lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-        out[name] = {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+        out[name] = suite.real_file_check(blend, d / name, WIDTH, *flags)
     return out
 
 
@@ -57,7 +46,7 @@ def _shows_something(res):
 def test_freestyle_no_longer_crashes_the_extraction(corpus):
     """Positive control: the extraction engine's render with Freestyle on dies by SIGSEGV (headless,
     Blender draws the strokes after an external engine); with the guard the file passes the baseline."""
-    crash = _run(suite.HERE / "freestyle_crash.py", corpus["files"]["freestyle"])
+    crash = suite.run_python(suite.HERE / "freestyle_crash.py", corpus["files"]["freestyle"])
     assert crash.returncode == -11, (crash.returncode, crash.stdout[-500:], crash.stderr[-500:])
     res = _ok(corpus["freestyle"])
     _shows_something(res)
@@ -88,7 +77,7 @@ def test_lights_hidden_for_render_are_not_used(corpus):
     assert res["objects"] == 1  # the hidden ball is not exported either
     for p in ("beauty", "specular"):
         assert res["passes"][p]["full"]["mean_abs"] <= SHADING_MAX
-    probe = _run("-c", "import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
+    probe = suite.run_python("-c", "import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
                  "o = bpy.data.objects['Hidden lamp']; print(tuple(o.matrix_world.translation), tuple(o.location))",
                  corpus["files"]["hidden-layer"])
     stale, loc = _two_tuples(probe.stdout)

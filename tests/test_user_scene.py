@@ -5,10 +5,6 @@ behaviour fails)."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from phong_approx.blender import scene_data
@@ -19,10 +15,7 @@ WIDTH = 64
 
 
 def _check(blend, out, *flags):
-    p = subprocess.run([sys.executable, str(suite.HERE / "real_file_check.py"), str(blend), str(out), str(WIDTH),
-                        *flags], capture_output=True, text=True, timeout=600, env=suite.child_env(), cwd=suite.REPO)
-    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-    return {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+    return suite.real_file_check(blend, out, WIDTH, *flags)
 
 
 @pytest.fixture(scope="module")

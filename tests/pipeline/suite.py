@@ -42,6 +42,19 @@ def run_script(script, *args, timeout=300) -> subprocess.CompletedProcess:
     return p
 
 
+def run_python(*args, timeout=600) -> subprocess.CompletedProcess:
+    """Run the venv's python on ``args`` in the repository, output captured (the caller checks it)."""
+    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          env=child_env(), cwd=REPO)
+
+
+def real_file_check(blend, out, width, *flags) -> dict:
+    """real_file_check.py's JSON line for ``blend`` (see its docstring), with "rc" and "stderr"."""
+    p = run_python(HERE / "real_file_check.py", blend, out, width, *flags)
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    return {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+
+
 def baseline_results() -> tuple[Path, dict]:
     """(folder, results.json) of one run of baseline_suite.py (see its docstring)."""
     if "baseline" not in _CACHE:
