@@ -110,6 +110,10 @@ def test_pipeline_comparison_material_and_prediction_cover_the_sub_lights(lit):
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads((out / "results.json").read_text())
     assert res["baseline_ok"]
+    compared = res["scenes"][0]["compared"]  # what was compared, per scene
+    assert compared["lights"] == {"SPOT": 1, "AREA": 2} and compared["sub_lights"] == 9
+    assert compared["area_grid"] == 2 and not compared["automatic_light"] and not compared["automatic_camera"]
+    assert compared["objects"] == 4 and compared["materials"] == {"principled": 4}
     sch = [r for r in res["records"] if r["method"] == "schlick" and r["pass"] == "specular"][0]
     assert sch["blender_vs_exact_mean_abs"] > 1e-3  # Schlick's error under these lights
     assert sch["predicted_mean_abs"] == pytest.approx(sch["blender_vs_exact_mean_abs"], rel=0.05)

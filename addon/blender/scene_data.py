@@ -393,18 +393,29 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
         "lights": [], "materials": [], "objects": [], "warnings": warnings,
     }
     mat_index: dict[str, int] = {}
+    # what was compared (results.json "compared"): a summary of what the warnings say one by one
+    compared = {"lights": {}, "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [],
+                "materials": {}, "textures_flattened": []}
+    data["compared"] = compared
 
     def material_slot_index(mat) -> int:
         key = "\x00default" if mat is None else mat.name
         if key not in mat_index:
             params, src = params_for_material(mat)
-            warnings.extend(scene_warnings.material_warnings(mat, src))
+            said = scene_warnings.material_warnings(mat, src)
+            warnings.extend(said)
+            compared["materials"][src] = compared["materials"].get(src, 0) + 1
+            if any("texture or node" in w for w in said):
+                compared["textures_flattened"].append(mat.name)
             mat_index[key] = len(data["materials"])
             data["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        data["lights"].extend(light_records(obj.evaluated_get(depsgraph), area_grid))
+        recs = light_records(obj.evaluated_get(depsgraph), area_grid)
+        data["lights"].extend(recs)
+        compared["lights"][obj.data.type] = compared["lights"].get(obj.data.type, 0) + 1
+        compared["sub_lights"] += len(recs)
     ids = object_id.object_ids()
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
@@ -418,6 +429,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
         if obj.type not in MESH_TYPES:
             if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
                 warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
+                compared["left_out"].append({"name": obj.name, "why": f"a {obj.type} object (not exported)"})
             continue
         if not getattr(obj, "visible_camera", True):
             continue
@@ -453,6 +465,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
             "vertices": arr["vertices"], "normals": arr["normals"], "faces": arr["faces"],
             "normal_indices": arr["normal_indices"], "material": arr["material"], "smooth": arr["smooth"],
         })
+    compared["objects"] = len(data["objects"])
     if not data["objects"]:
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
@@ -535,6 +548,8 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
         raise SceneDataError(f"{source}: {e}") from None
     data = extract_current(source, area_grid)
     data["warnings"][:0] = framing
+    data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
+    data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data
 
 

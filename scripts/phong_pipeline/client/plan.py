@@ -42,6 +42,7 @@ class SceneItem:
     blend_id: str = ""
     error: str | None = None
     warnings: list = field(default_factory=list)
+    compared: dict | None = None  # what was compared (scene_data "compared"), for results.json
     exponents: list = field(default_factory=list)
     size: tuple = (0, 0)
     pov: dict = field(default_factory=dict)  # pass -> manifest of its POV-Ray entry, or {"ok": False, ...}

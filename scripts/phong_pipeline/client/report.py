@@ -26,6 +26,25 @@ from . import cache, report_pixels
 PASSES = ("beauty", "specular")
 
 
+def compared_text(c: dict | None) -> str:
+    """One line for the report: lights by type (and sub-lights), automatic camera/light, objects,
+    materials by mapping, textures flattened, objects left out (names escaped by the template)."""
+    if not c:
+        return ""
+    lights = ", ".join(f"{n} {t.lower()}" for t, n in sorted(c.get("lights", {}).items())) or "none"
+    parts = [f"lights {lights} ({c.get('sub_lights', 0)} as rendered, area grid {c.get('area_grid')})",
+             f"{c.get('objects', 0)} objects",
+             "materials " + (", ".join(f"{n} {k}" for k, n in sorted(c.get("materials", {}).items())) or "none")]
+    if c.get("automatic_camera"):
+        parts.append("automatic camera")
+    if c.get("automatic_light"):
+        parts.append("automatic key light")
+    if c.get("textures_flattened"):
+        parts.append(f"{len(c['textures_flattened'])} material(s) with a texture replaced by its socket's value")
+    if c.get("left_out"):
+        parts.append("left out: " + ", ".join(f"{o['name']} ({o['why']})" for o in c["left_out"]))
+    return "; ".join(parts)
+
 def _rel_link(src: Path, dst: Path) -> str:
     return cache.link_or_copy(src, dst).as_posix()
 
@@ -207,7 +226,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
         sv = {"name": s.name, "slug": s.slug, "description": s.description, "builtin": s.builtin,
               "error": s.error, "exponents": s.exponents, "warnings": list(getattr(s, "warnings", []) or []),
               "size": [int(v) for v in (getattr(s, "size", None) or ())],
-              "povray": {}, "methods": {}}
+              "compared": compared_text(getattr(s, "compared", None)), "povray": {}, "methods": {}}
         for p in PASSES:
             pov = (s.pov or {}).get(p) or {}
             if pov.get("ok") and (Path(pov["dir"]) / "preview.png").exists():

@@ -148,6 +148,7 @@ def _scene_facts(run: Run, s: plan_mod.SceneItem):
         if b.manifest:
             warns += b.manifest.get("warnings") or []
     s.warnings = list(dict.fromkeys(warns))
+    s.compared = meta.get("compared")
     for p in PASSES:
         n = run.plan.get("povray", s.name, pass_name=p)
         s.pov[p] = ({"ok": True, **n.manifest} if n.manifest else
@@ -279,7 +280,8 @@ def main(args) -> int:
         return 1
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
-                    "warnings": s.warnings, "size": list(s.size)} for s in items]
+                    "warnings": s.warnings, "compared": s.compared,
+                    "size": list(s.size)} for s in items]
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds()}
 
