@@ -471,6 +471,13 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     data["same_geometry"] = coverage.same_geometry(data["objects"])
+    names = {int(o["object_id"]): o["name"] for o in data["objects"]}
+    pairs = coverage.coplanar_overlaps(data["objects"])
+    for a, b in pairs[:5]:
+        warnings.append(f"objects {display_name(names[a])} and {display_name(names[b])} have coinciding faces: "
+                        "which one shows there is arbitrary in each renderer, so coverage counts them as one")
+    if len(pairs) > 5:
+        warnings.append(f"{len(pairs) - 5} more pairs of objects with coinciding faces, counted as one for coverage")
     return data
 
 

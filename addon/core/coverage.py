@@ -126,18 +126,92 @@ def baseline_parts(ref, test, ref_ids, test_ids, same: dict | None = None,
 
 
 def same_geometry(objects) -> dict:
-    """{object id: smallest id with identical world-space triangles} for ids that are duplicates.
+    """{object id: smallest id of its group} for objects that lie on top of each other.
 
-    Duplicated objects lying on top of each other are common in user files; which one a ray hits
-    is arbitrary in each renderer, so the coverage comparison counts them as one object.
+    Duplicated objects (identical world-space triangles) and objects with coinciding faces
+    (:func:`coplanar_overlaps`: tiles, decals, a collider on its floor) are common
+    in user files; which one a ray hits is arbitrary in each renderer (z-fighting), so the coverage
+    comparison counts each group as one object (and their pixels are compared as shading).
     """
+    parent: dict = {}
+
+    def find(a):
+        while parent.get(a, a) != a:
+            a = parent[a]
+        return a
+
+    def union(a, b):
+        a, b = find(a), find(b)
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+
     first: dict = {}
-    out: dict = {}
     for o in objects:
         h = hashlib.sha256(np.round(np.asarray(o["vertices"], np.float64), 6).tobytes()
                            + np.asarray(o["faces"], np.int64).tobytes()).hexdigest()
         oid = int(o["object_id"])
-        keep = first.setdefault(h, oid)
-        if keep != oid:
-            out[str(oid)] = min(keep, out.get(str(oid), keep))
-    return out
+        union(first.setdefault(h, oid), oid)
+    for a, b in coplanar_overlaps(objects):
+        union(a, b)
+    ids = {int(o["object_id"]) for o in objects}
+    return {str(i): find(i) for i in sorted(ids) if find(i) != i}
+
+
+PLANE_DIGITS = 4  # a plane's normal rounded to 1e-4, its offset to 1e-5 of the scene's extent
+
+
+def _rows_as_items(a) -> np.ndarray:
+    """Each row of an int64 (N, 4) array as one opaque item: np.unique on them is a 1-D sort."""
+    return np.ascontiguousarray(a).view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).ravel()
+
+
+def _planes(v, f, scale):
+    """(keys, min corners, max corners) of an object's triangles' planes, one per plane (a key: the
+    normal in 1e-4 and the offset in 1e-5 of the extent, as integers, seen as one item)."""
+    p = v[f]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+    lead = np.argmax(np.abs(n) > 1e-6, axis=-1)  # one orientation per plane: first clear component > 0
+    n *= np.sign(n[np.arange(len(n)), lead])[:, None]
+    d = np.einsum("tc,tc->t", n, p[:, 0])
+    keys = np.column_stack([np.round(n * 10**PLANE_DIGITS), np.round(d / (1e-5 * scale))]).astype(np.int64)
+    uk, inv = np.unique(_rows_as_items(keys), return_inverse=True)
+    inv = inv.reshape(-1)
+    lo = np.full((len(uk), 3), np.inf)
+    hi = np.full((len(uk), 3), -np.inf)
+    np.minimum.at(lo, inv, p.min(axis=1))
+    np.maximum.at(hi, inv, p.max(axis=1))
+    return uk, lo, hi
+
+
+def coplanar_overlaps(objects) -> list:
+    """(id, id) pairs of objects with triangles in a common plane whose extents overlap in it.
+
+    Such surfaces coincide (a map tile's top on another's, a decal, a collider on its floor): each
+    renderer shows one of them, arbitrarily. Planes match to 1e-4 in the normal, 1e-5 of the scene's
+    extent in the offset.
+    """
+    verts = [np.asarray(o["vertices"], np.float64).reshape(-1, 3) for o in objects]
+    if not verts:
+        return []
+    scale = max(1.0, max(float(np.max(np.abs(v))) if v.size else 0.0 for v in verts))
+    rows = []
+    for o, v in zip(objects, verts, strict=True):
+        f = np.asarray(o["faces"]).reshape(-1, 3)
+        if len(f):
+            k, lo, hi = _planes(v, f, scale)
+            rows.append((np.full(len(k), int(o["object_id"])), k, lo, hi))
+    if len(rows) < 2:
+        return []
+    oid, keys, lo, hi = (np.concatenate(c) for c in zip(*rows, strict=True))
+    _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    tol = 1e-5 * scale
+    out = set()
+    for g in np.nonzero(counts > 1)[0]:  # planes that several objects have (few)
+        idx = np.nonzero(inv == g)[0]
+        for i, a in enumerate(idx):
+            for b in idx[i + 1:]:
+                if oid[a] != oid[b] and np.sum(np.minimum(hi[a], hi[b]) - np.maximum(lo[a], lo[b]) > tol) >= 2:
+                    out.add((int(min(oid[a], oid[b])), int(max(oid[a], oid[b]))))
+    return sorted(out)
