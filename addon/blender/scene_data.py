@@ -331,6 +331,8 @@ def mesh_arrays(mesh, matrix) -> dict:
     mesh.loop_triangles.foreach_get("vertices", tri_v)
     mesh.loop_triangles.foreach_get("loops", tri_l)
     mesh.loop_triangles.foreach_get("use_smooth", smooth)
+    if mesh.normals_domain == "FACE":  # every edge or face sharp: Cycles shades each triangle flat (Ng),
+        smooth[:] = False             # not with its polygon's normal (they differ on non-planar quads)
     mesh.loop_triangles.foreach_get("material_index", mat_idx)
     tri_v = tri_v.reshape(-1, 3)
     tri_l = tri_l.reshape(-1, 3)
