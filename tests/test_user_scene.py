@@ -22,7 +22,7 @@ def _check(blend, out, *flags):
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user-scene")
     out = {"dir": d}
-    for kind in ("zero-normal", "view-layers", "scenes", "clip"):
+    for kind in ("zero-normal", "view-layers", "scenes", "clip", "coinciding", "sharp-quads", "sharp-quads-layer"):
         out[kind] = d / f"{kind}.blend"
         suite.run_script(suite.HERE / "make_user_scene_blends.py", kind, out[kind])
     return out
@@ -83,3 +83,20 @@ def test_camera_clip_range_is_honoured_in_povray(files):
     assert {w.split("'")[1] for w in res["warnings"] if "clip range" in w} >= {"Cut ball", "Floor"}
     bad = _check(files["clip"], files["dir"] / "clip-old", "--no-clip")  # positive control
     assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.01
+
+
+def test_coinciding_faces_count_as_one_object(files):
+    res = _check(files["coinciding"], files["dir"] / "co")
+    _passes(res, ["Tile 0", "Tile 1", "Tile 2"])
+    assert [w for w in res["warnings"] if "coinciding faces" in w and "'Tile 0'" in w]
+    bad = _check(files["coinciding"], files["dir"] / "co-old", "--no-coplanar")  # positive control
+    assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.005
+
+
+@pytest.mark.parametrize("kind", ["sharp-quads", "sharp-quads-layer"])
+def test_every_edge_sharp_is_shaded_as_cycles_shades_it(files, kind):
+    """Flat per triangle without a sharp_face attribute, vertex normals with one (Cycles' rule)."""
+    res = _check(files[kind], files["dir"] / kind)
+    _passes(res, ["Bumpy"])
+    bad = _check(files[kind], files["dir"] / f"{kind}-old", "--polygon-normals")  # positive control
+    assert bad["rc"] == 0 and bad["passes"]["beauty"]["full"]["mean_abs"] > 1e-3

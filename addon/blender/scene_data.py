@@ -268,6 +268,21 @@ def camera_record(cam_obj, scene) -> dict:
 
 # --- geometry --------------------------------------------------------------------------------
 
+def face_domain_shading(mesh) -> str | None:
+    """How Cycles shades a mesh whose normals domain is FACE (every face or every edge sharp), or
+    None for other meshes (their corner normals, or :func:`cycles_uses_vertex_normals`).
+
+    Cycles (intern/cycles/blender/mesh.cpp, 5.0) then takes no corner normals; a triangle is smooth
+    when the mesh has a ``sharp_face`` attribute that says its face is not sharp, and shades with
+    the VERTEX normals ("vertex"); without that attribute every triangle is flat, with its own
+    normal Ng ("flat"). The corner normals would give both the polygon's normal (not Ng on a
+    non-planar quad, nor the vertex normals).
+    """
+    if mesh.normals_domain != "FACE":
+        return None
+    return "vertex" if mesh.attributes.get("sharp_face") is not None else "flat"
+
+
 def cycles_uses_vertex_normals(mesh) -> bool:
     """True when Cycles shades the smooth faces of ``mesh`` with its VERTEX normals.
 
@@ -331,14 +346,15 @@ def mesh_arrays(mesh, matrix) -> dict:
     mesh.loop_triangles.foreach_get("vertices", tri_v)
     mesh.loop_triangles.foreach_get("loops", tri_l)
     mesh.loop_triangles.foreach_get("use_smooth", smooth)
-    if mesh.normals_domain == "FACE":  # every edge or face sharp: Cycles shades each triangle flat (Ng),
-        smooth[:] = False             # not with its polygon's normal (they differ on non-planar quads)
+    face_mode = face_domain_shading(mesh)
+    if face_mode == "flat":
+        smooth[:] = False
     mesh.loop_triangles.foreach_get("material_index", mat_idx)
     tri_v = tri_v.reshape(-1, 3)
     tri_l = tri_l.reshape(-1, 3)
     nl = len(mesh.loops)
     cn = np.empty(nl * 3, dtype=np.float32)
-    if cycles_uses_vertex_normals(mesh):
+    if face_mode == "vertex" or cycles_uses_vertex_normals(mesh):
         vn = np.empty(nv * 3, dtype=np.float32)
         mesh.vertex_normals.foreach_get("vector", vn)
         corner_vert = np.empty(nl, dtype=np.int32)

@@ -5,6 +5,10 @@
 * ``view-layers``: three view layers; the active one ("Viewport", as a 2.7x file converts it) is
   not enabled for rendering, "Render A" excludes the collection "Only in B", "Render B" has it;
 * ``scenes``: two scenes with other objects: "Main" (the active one) and "Other";
+* ``coinciding``: three tiles (boxes) whose tops lie in one plane and overlap (z-fighting);
+* ``sharp-quads`` and ``sharp-quads-layer``: a smooth-shaded grid, displaced (non-planar quads), every
+  edge marked sharp; without (Cycles: flat per triangle) and with (Cycles: vertex normals) a
+  ``sharp_face`` attribute that says no face is sharp;
 * ``clip``: the camera's clip_start cuts into a sphere (its inside shows) and clip_end cuts a
   floor and a far sphere.
 """
@@ -87,7 +91,43 @@ def clip(scene):
     scene.camera.data.clip_start, scene.camera.data.clip_end = 2.5, 10.0
 
 
-KINDS = {"clip": clip, "zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
+def coinciding(scene):
+    import bmesh
+
+    _camera_and_light(scene)
+    bpy.data.objects["Lamp Scene"].location = (0.5, 4.0, 3.0)  # behind the tiles: a highlight on their tops
+    mat = principled("Tile", (0.6, 0.5, 0.3), 0.4)
+    for k, (x, y) in enumerate(((-0.6, 0.0), (0.5, 0.3), (0.0, -0.5))):
+        def box(bm, k=k):
+            bmesh.ops.create_cube(bm, size=2.0)
+            for v in bm.verts:
+                v.co.z = 0.0 if v.co.z > 0 else -0.4 - 0.1 * k  # equal tops, different depths
+        mesh_object(f"Tile {k}", box, (x, y, 0.0), smooth=False, material=mat)
+
+
+def sharp_quads(scene, layer=False):
+    import bmesh
+
+    _camera_and_light(scene)
+    bpy.data.objects["Lamp Scene"].location = (0.5, 4.0, 3.0)  # behind: highlights on the bumps
+
+    def bumpy(bm):
+        bmesh.ops.create_grid(bm, x_segments=14, y_segments=14, size=2.5)
+        for v in bm.verts:
+            v.co.z = 0.35 * ((hash((round(v.co.x, 3), round(v.co.y, 3))) % 1000) / 1000.0 - 0.5)
+
+    ob = mesh_object("Bumpy", bumpy, (0.0, 0.0, -0.5), smooth=True, material=principled("Rock", (0.6, 0.6, 0.55), 0.3))
+    for e in ob.data.edges:
+        e.use_edge_sharp = True
+    attr = ob.data.attributes.get("sharp_face")
+    if layer and attr is None:
+        ob.data.attributes.new("sharp_face", "BOOLEAN", "FACE")  # all False: no face sharp
+    elif not layer and attr is not None:
+        ob.data.attributes.remove(attr)
+
+
+KINDS = {"coinciding": coinciding, "sharp-quads": sharp_quads,
+         "sharp-quads-layer": lambda scene: sharp_quads(scene, layer=True), "clip": clip, "zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
 
 
 def main(kind, out):
