@@ -22,7 +22,8 @@ def _check(blend, out, *flags):
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user-scene")
     out = {"dir": d}
-    for kind in ("zero-normal", "view-layers", "scenes", "clip", "coinciding", "sharp-quads", "sharp-quads-layer"):
+    for kind in ("zero-normal", "view-layers", "scenes", "clip", "coinciding", "sharp-quads", "sharp-quads-layer",
+                 "linked"):
         out[kind] = d / f"{kind}.blend"
         suite.run_script(suite.HERE / "make_user_scene_blends.py", kind, out[kind])
     return out
@@ -100,3 +101,11 @@ def test_every_edge_sharp_is_shaded_as_cycles_shades_it(files, kind):
     _passes(res, ["Bumpy"])
     bad = _check(files[kind], files["dir"] / f"{kind}-old", "--polygon-normals")  # positive control
     assert bad["rc"] == 0 and bad["passes"]["beauty"]["full"]["mean_abs"] > 1e-3
+
+
+def test_linked_data_is_made_local_and_a_missing_library_is_named(files):
+    res = _check(files["linked"], files["dir"] / "ln")
+    _passes(res, ["Linked ball", "Local ball"])
+    assert [w for w in res["warnings"] if "linked-gone.blend" in w and "not found" in w]
+    bad = _check(files["linked"], files["dir"] / "ln-old", "--linked-as-is")  # positive control
+    assert bad["rc"] == 3 and "read-only" in bad["error"]

@@ -210,6 +210,25 @@ def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights
     return _convert_materials(warnings, make)
 
 
+def make_local() -> int:
+    """Make linked and library-override data local in the working copy (objects, their data and
+    materials), so the conversion may set their material slots (linked slots are read-only).
+    Returns how many datablocks were made local. The user's file is never touched."""
+    import bpy
+
+    done = 0
+    for coll in (bpy.data.objects, bpy.data.meshes, bpy.data.curves, bpy.data.metaballs, bpy.data.materials,
+                 bpy.data.collections):
+        for idb in list(coll):
+            if idb.library is not None or idb.override_library is not None:
+                try:
+                    idb.make_local()
+                    done += 1
+                except RuntimeError:
+                    pass  # left as it is: the conversion names it if it then fails
+    return done
+
+
 def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None,
                      scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
@@ -226,6 +245,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
         warnings += auto_frame.prepare_file(auto_camera, aspect)
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
+    make_local()
     scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
         mats = prepare_comparison(list(method_id), warnings, area_grid)

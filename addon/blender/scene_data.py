@@ -488,6 +488,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
+    warnings.extend(scene_warnings.library_warnings())
     data["same_geometry"] = coverage.same_geometry(data["objects"])
     names = {int(o["object_id"]): o["name"] for o in data["objects"]}
     pairs = coverage.coplanar_overlaps(data["objects"])

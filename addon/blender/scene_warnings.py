@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 
+from ..core.untrusted import display_name
+
 
 def material_warnings(mat, source: str) -> list[str]:
     """What the mapping of ``mat`` leaves out, for the user: no Principled BSDF (Emission, Diffuse,
@@ -29,6 +31,15 @@ def material_warnings(mat, source: str) -> list[str]:
         return [f"material {mat.name!r}: {' and '.join(linked)} come{'s' if len(linked) == 1 else ''} from "
                 "a texture or node: the socket's own value is used"]
     return []
+
+
+def library_warnings() -> list[str]:
+    """Linked libraries whose file is missing: what they would bring is not in the file's scene."""
+    import bpy
+
+    return [f"library {display_name(lib.filepath)}: file not found, its linked data is missing from the scene "
+            "(in both renderers)" for lib in bpy.data.libraries
+            if not os.path.exists(bpy.path.abspath(lib.filepath, library=lib.library))]
 
 
 def font_warnings(scene) -> list[str]:

@@ -9,6 +9,8 @@
 * ``sharp-quads`` and ``sharp-quads-layer``: a smooth-shaded grid, displaced (non-planar quads), every
   edge marked sharp; without (Cycles: flat per triangle) and with (Cycles: vertex normals) a
   ``sharp_face`` attribute that says no face is sharp;
+* ``linked``: a sphere linked from OUT-lib.blend (its material slot read-only), and an object
+  linked from OUT-gone.blend, which is then deleted (a missing library);
 * ``clip``: the camera's clip_start cuts into a sphere (its inside shows) and clip_end cuts a
   floor and a far sphere.
 """
@@ -126,11 +128,32 @@ def sharp_quads(scene, layer=False):
         ob.data.attributes.remove(attr)
 
 
+def linked(scene, out):
+    import os
+
+    for lib, name in ((out[:-6] + "-lib.blend", "Linked ball"), (out[:-6] + "-gone.blend", "Gone ball")):
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        _sphere(name, (0.9, 0.0, 0.0), (0.2, 0.5, 0.8))
+        bpy.ops.wm.save_as_mainfile(filepath=lib)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    _camera_and_light(scene)
+    _sphere("Local ball", (-0.9, 0.0, 0.0), (0.8, 0.3, 0.2))
+    for lib, name in ((out[:-6] + "-lib.blend", "Linked ball"), (out[:-6] + "-gone.blend", "Gone ball")):
+        with bpy.data.libraries.load(lib, link=True) as (src, dst):
+            dst.objects = [name]
+        scene.collection.objects.link(dst.objects[0])
+    bpy.ops.wm.save_as_mainfile(filepath=out)
+    os.unlink(out[:-6] + "-gone.blend")
+
+
 KINDS = {"coinciding": coinciding, "sharp-quads": sharp_quads,
          "sharp-quads-layer": lambda scene: sharp_quads(scene, layer=True), "clip": clip, "zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
 
 
 def main(kind, out):
+    if kind == "linked":  # several files of its own
+        return linked(None, out)
     bpy.ops.wm.read_factory_settings(use_empty=True)
     KINDS[kind](bpy.context.scene)
     bpy.ops.wm.save_as_mainfile(filepath=out)

@@ -3,7 +3,7 @@ one user file through every stage (--corner-normals: extract with Blender's corn
 --plain-lights: POV-Ray gets every spot and area sub-light as a plain point light, no cone, no cosine;
 --scene=NAME: compare that scene; --raw-normals: zero-length normals left as Blender gives them, as before;
 --every-layer: the file's view layers left as they are, as before; --no-clip: POV-Ray not clipped
-to the camera's clip range, as before; --polygon-normals: a FACE-domain mesh's triangles get their
+to the camera's clip range, as before; --linked-as-is: linked data not made local, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
@@ -43,6 +43,10 @@ def main(argv):
         scene_data.face_domain_shading = lambda mesh: None
     if "--no-coplanar" in flags:
         coverage.coplanar_overlaps = lambda objects: []
+    if "--linked-as-is" in flags:
+        from phong_approx.blender import render_contract
+
+        render_contract.make_local = lambda: 0
     if "--no-clip" in flags:
         export_pov.crosses_clip = lambda cam, vertices: False
     if "--every-layer" in flags:
