@@ -23,7 +23,7 @@ def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user-scene")
     out = {"dir": d}
     for kind in ("zero-normal", "view-layers", "scenes", "clip", "coinciding", "sharp-quads", "sharp-quads-layer",
-                 "linked"):
+                 "linked", "legacy"):
         out[kind] = d / f"{kind}.blend"
         suite.run_script(suite.HERE / "make_user_scene_blends.py", kind, out[kind])
     return out
@@ -109,3 +109,19 @@ def test_linked_data_is_made_local_and_a_missing_library_is_named(files):
     assert [w for w in res["warnings"] if "linked-gone.blend" in w and "not found" in w]
     bad = _check(files["linked"], files["dir"] / "ln-old", "--linked-as-is")  # positive control
     assert bad["rc"] == 3 and "read-only" in bad["error"]
+
+
+def test_diffuse_and_glossy_materials_are_mapped_and_said(files):
+    res = _check(files["legacy"], files["dir"] / "lg")
+    _passes(res, ["Diffuse", "Glossy", "Mixed"])
+    m = res["materials"]
+    assert m["Diffuse"]["source"] == "diffuse" and m["Diffuse"]["pigment"] == pytest.approx([0.8, 0.2, 0.1])
+    assert m["Diffuse"]["phong"] == 0.0
+    assert m["Glossy"]["source"] == "glossy" and m["Glossy"]["diffuse"] == 0.0
+    assert m["Glossy"]["phong_size"] == pytest.approx((1 / 0.3**4 - 1) / 2)
+    assert m["Mixed"]["source"] == "diffuse+glossy" and m["Mixed"]["pigment"] == pytest.approx([0.1, 0.7, 0.2])
+    assert m["Mixed"]["phong"] == pytest.approx(0.3) and m["Mixed"]["diffuse"] == pytest.approx(0.6 * 0.7)
+    assert len([w for w in res["warnings"] if "mapped like a Principled BSDF" in w]) == 3
+    old = _check(files["legacy"], files["dir"] / "lg-old", "--no-legacy")  # positive control: default finish
+    assert {v["source"] for v in old["materials"].values()} == {"default"}
+    assert old["materials"]["Diffuse"]["pigment"] == pytest.approx([0.8, 0.8, 0.8])

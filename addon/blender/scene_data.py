@@ -153,21 +153,25 @@ def choose_view(scene_name: str | None = None) -> list[str]:
 # --- materials -------------------------------------------------------------------------------
 
 def params_for_material(mat) -> tuple[dict, str]:
-    """(params, source) for a Blender material; source is "phong_approx", "principled" or "default".
+    """(params, source) for a Blender material; source is "phong_approx", "principled", one of
+    ``legacy_shaders.NOTES`` ("diffuse", "glossy", "diffuse+glossy") or "default".
 
     params: pigment (3 floats), ambient, diffuse, phong, phong_size, method. Phong Approx materials
     give theirs (``materials.material_params``); others go through ``materials.principled_to_params``
-    of their Principled BSDF (``materials.find_principled``), or of a default Principled BSDF when
-    they have none (and for empty slots). The render stage converts user materials with exactly this
+    of their Principled BSDF (``materials.find_principled``), a Diffuse / Glossy / Mix of both
+    through ``legacy_shaders.legacy_params``, or a default Principled BSDF's (and for empty slots). The render stage converts user materials with exactly this
     function, so extraction and rendering agree.
     """
-    from . import materials
+    from . import legacy_shaders, materials
 
     if materials.is_phong_material(mat):
         return _clean_params(materials.material_params(mat)), "phong_approx"
     node = materials.find_principled(mat)
     if node is not None:
         return _clean_params(materials.principled_to_params(node)), "principled"
+    legacy = legacy_shaders.legacy_params(mat)
+    if legacy is not None:
+        return _clean_params(legacy[0]), legacy[1]
     return _clean_params(materials.principled_to_params(None)), "default"
 
 

@@ -1,8 +1,9 @@
 """What the comparison leaves out of a user's file, said to the user (bpy; called by the extraction).
 
-* :func:`material_warnings` — a material without a Principled BSDF (Emission, Diffuse, Glass…) gets
-  the default Principled BSDF's finish; a Principled input fed by a texture or node gives its
-  socket's own value;
+* :func:`material_warnings` — a Diffuse, Glossy or Mix of both is mapped (``legacy_shaders``: what
+  was mapped); another material without a Principled BSDF (Emission, Glass…) gets the default
+  Principled BSDF's finish; a Principled input fed by a texture or node gives its socket's own value;
+* :func:`library_warnings` — a linked library whose file is missing;
 * :func:`font_warnings` — a text object whose font file is missing is drawn (by Blender, so in
   both renderers) with Blender's built-in font.
 """
@@ -18,10 +19,12 @@ def material_warnings(mat, source: str) -> list[str]:
     """What the mapping of ``mat`` leaves out, for the user: no Principled BSDF (Emission, Diffuse,
     Glass… → the default Principled's finish), inputs fed by textures or nodes (their socket's own
     value is used)."""
-    from . import materials
+    from . import legacy_shaders, materials
 
     if mat is None or source == "phong_approx":
         return []
+    if source in legacy_shaders.NOTES:
+        return [f"material {mat.name!r}: {legacy_shaders.NOTES[source]}"]
     if source == "default":
         return [f"material {mat.name!r} has no Principled BSDF: the default Principled BSDF's finish is used "
                 "(pigment 0.8 grey, phong_size 7.5)"]

@@ -11,6 +11,7 @@
   ``sharp_face`` attribute that says no face is sharp;
 * ``linked``: a sphere linked from OUT-lib.blend (its material slot read-only), and an object
   linked from OUT-gone.blend, which is then deleted (a missing library);
+* ``legacy``: spheres with a Diffuse BSDF, a Glossy BSDF and a Mix Shader of both (Fac 0.3);
 * ``clip``: the camera's clip_start cuts into a sphere (its inside shows) and clip_end cuts a
   floor and a far sphere.
 """
@@ -147,7 +148,44 @@ def linked(scene, out):
     os.unlink(out[:-6] + "-gone.blend")
 
 
-KINDS = {"coinciding": coinciding, "sharp-quads": sharp_quads,
+def legacy(scene):
+    import bmesh
+
+    _camera_and_light(scene)
+    bpy.data.objects["Lamp Scene"].location = (0.5, -6.0, 4.0)
+
+    def material(name, kinds):
+        mat = bpy.data.materials.new(name)
+        mat.use_nodes = True
+        nt = mat.node_tree
+        nt.nodes.clear()
+        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        made = []
+        for kind, colour in kinds:
+            n = nt.nodes.new(kind)
+            n.inputs["Color"].default_value = (*colour, 1.0)
+            if "Roughness" in n.inputs:
+                n.inputs["Roughness"].default_value = 0.3
+            made.append(n)
+        if len(made) == 1:
+            nt.links.new(made[0].outputs[0], out.inputs["Surface"])
+        else:
+            mix = nt.nodes.new("ShaderNodeMixShader")
+            mix.inputs[0].default_value = 0.3
+            nt.links.new(made[0].outputs[0], mix.inputs[1])
+            nt.links.new(made[1].outputs[0], mix.inputs[2])
+            nt.links.new(mix.outputs[0], out.inputs["Surface"])
+        return mat
+
+    for k, (name, kinds) in enumerate((("Diffuse", [("ShaderNodeBsdfDiffuse", (0.8, 0.2, 0.1))]),
+                                       ("Glossy", [("ShaderNodeBsdfGlossy", (0.2, 0.3, 0.9))]),
+                                       ("Mixed", [("ShaderNodeBsdfDiffuse", (0.1, 0.7, 0.2)),
+                                                  ("ShaderNodeBsdfGlossy", (1.0, 1.0, 1.0))]))):
+        mesh_object(name, lambda bm: bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=0.8),
+                    (-2.0 + 2.0 * k, 0.0, 0.0), material=material(name, kinds))
+
+
+KINDS = {"legacy": legacy, "coinciding": coinciding, "sharp-quads": sharp_quads,
          "sharp-quads-layer": lambda scene: sharp_quads(scene, layer=True), "clip": clip, "zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
 
 

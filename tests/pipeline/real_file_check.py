@@ -3,7 +3,8 @@ one user file through every stage (--corner-normals: extract with Blender's corn
 --plain-lights: POV-Ray gets every spot and area sub-light as a plain point light, no cone, no cosine;
 --scene=NAME: compare that scene; --raw-normals: zero-length normals left as Blender gives them, as before;
 --every-layer: the file's view layers left as they are, as before; --no-clip: POV-Ray not clipped
-to the camera's clip range, as before; --linked-as-is: linked data not made local, as before; --polygon-normals: a FACE-domain mesh's triangles get their
+to the camera's clip range, as before; --linked-as-is: linked data not made local, as before;
+--no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
@@ -47,6 +48,10 @@ def main(argv):
         from phong_approx.blender import render_contract
 
         render_contract.make_local = lambda: 0
+    if "--no-legacy" in flags:
+        from phong_approx.blender import legacy_shaders
+
+        legacy_shaders.legacy_params = lambda material: None
     if "--no-clip" in flags:
         export_pov.crosses_clip = lambda cam, vertices: False
     if "--every-layer" in flags:
@@ -66,7 +71,9 @@ def main(argv):
            "lights": [{k: li[k] for k in ("name", "type", "color", "cos_outer", "cos_inner", "tightness") if k in li}
                       for li in data["lights"]],
            "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
-           "object_ids": sorted({int(o["object_id"]) for o in data["objects"]})}
+           "object_ids": sorted({int(o["object_id"]) for o in data["objects"]}),
+           "materials": {m["name"] or "": {k: m[k] for k in ("source", "pigment", "diffuse", "phong", "phong_size")}
+                         for m in data["materials"]}}
     pov, scales = {}, {}
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
         try:
