@@ -5,13 +5,16 @@ Layout of a material made by :func:`build_material` (node names are part of the 
 
 * parameter nodes ``PA Pigment`` (RGB), ``PA Ambient``, ``PA Diffuse``, ``PA Phong``,
   ``PA Phong Size`` (Value), linked to every group node, so one edit changes all lights;
-* per light *i*: ``PA Light i`` (group ``"Phong Approx: <method>"``) and ``PA Exact i`` (group
-  ``"Phong Approx: exact"``, for the previews). Their "Light Vector" and "Light Color" inputs are
-  driven by the light: a point light's world location (TRANSFORMS, WORLD_SPACE), a sun's +Z axis
-  in world space (``matrix_world`` column 2, RNA path ``matrix_world[2][k]``, pointing towards the sun), and
-  ``color·energy·scale`` (scale 1/1000 for a point light, 1 for a sun, see mapping.LIGHT_SCALE).
-  "Light Type" is set from the light's type when the material is built (rebuild or re-assign
-  after changing a light's type). Ambient is fed to light 0 only: POV-Ray adds it once;
+* per (sub-)light *i* (``core.lights``: an area light is several): ``PA Light i`` (group
+  ``"Phong Approx: <method>"``) and ``PA Exact i`` (group ``"Phong Approx: exact"``, for the
+  previews). Their "Light Vector", "Light Color" and (spot, area) "Spot Axis" inputs are driven
+  by the light as ``core.lights.drivers`` says: a point light's world location (TRANSFORMS,
+  WORLD_SPACE), an area sub-light's ``matrix_world @ (offset, 0, 1)``, a sun's +Z axis in world
+  space (``matrix_world`` column 2, RNA path ``matrix_world[2][k]``, pointing towards the sun), a
+  spot's −Z, and ``color·energy·scale`` (the type's scale, times the sub-light's share). "Light
+  Type" and the cone ("Spot", "Spot Outer", "Spot Inner", "Spot Tightness") are set when the
+  material is built (re-assign after changing a light's type, cone or shape). Ambient is fed to
+  light 0 only: POV-Ray adds it once;
 * sums over the lights (Vector Math ADD), ``Emission`` (strength 1) → ``Material Output``, and the
   AOV outputs ``specular`` (colour: Σ light·phong·S of the method groups) and ``x`` (value: X of
   the first light's method group);
