@@ -164,13 +164,12 @@ def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
     assert scenes["broken.blend"]["error"] and str(broken) in scenes["broken.blend"]["error"]
     rows = [x for x in r["baseline"]["rows"] if x["scene"] != "broken.blend"]
     assert len(rows) == 2 * len(files)
-    bad = [x for x in rows if not x["ok"] and x["scene"] != "huge-plane.blend"]
+    bad = [x for x in rows if not x["ok"]]
     assert not bad, bad
     assert any("camera: automatic" in w for w in scenes["no-camera.blend"]["warnings"])
-    # the exaggerated plane fails on coverage alone (over 0.5 % of the frame), its shading holds
+    # the exaggerated plane is clipped at clip_end in both renderers now: no coverage difference
     plane = [x for x in rows if x["scene"] == "huge-plane.blend"]
-    assert plane and all(not x["ok"] and x["coverage_mismatch"] > 0.005 and x["shading_mean_abs"] <= 1e-4
-                         for x in plane), plane
+    assert plane and all(x["ok"] and x["coverage_mismatch"] == 0 for x in plane), plane
 
 
 def test_no_auto_camera_makes_a_failed_scene(corpus, tmp_path):
