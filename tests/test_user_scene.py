@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from phong_approx.blender import scene_data
+from phong_approx.blender import user_scene
 
 from tests.pipeline import suite
 
@@ -45,7 +45,7 @@ def test_fill_zero_normals_is_cycles_rule():
     cn = np.array([[[0, 0, 0], [0, 0, 0], [0, 0, 0]],           # all zero: flat (Ng)
                    [[0, 0, 0], [0, 0.6, 0.8], [0, 0.8, 0.6]],   # one zero: the others' normalized sum
                    [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]], dtype=np.float64)
-    out, n = scene_data.fill_zero_normals(cn, ng)
+    out, n = user_scene.fill_zero_normals(cn, ng)
     assert n == 2
     assert out[0] == pytest.approx(np.tile(ng[0], (3, 1)))
     assert out[1, 0] == pytest.approx(np.array([0, 1.4, 1.4]) / np.linalg.norm([0, 1.4, 1.4]))

@@ -237,11 +237,11 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
-    from . import auto_frame, object_id, scene_data
+    from . import auto_frame, object_id, scene_data, user_scene
 
     scene_data.open_blend(blend)
     try:  # the same scene, view layer, automatic camera/light as the extraction (same file, same arguments)
-        warnings = scene_data.choose_view(scene)
+        warnings = user_scene.choose_view(scene)
         warnings += auto_frame.prepare_file(auto_camera, aspect)
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None

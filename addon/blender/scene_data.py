@@ -12,7 +12,7 @@ subdivision its render levels, and objects hidden for render are left out):
   nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
   normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
   (negative-scale) objects are right. A zero-length corner normal is replaced as Cycles shades it
-  (:func:`fill_zero_normals`, with a warning). Degenerate (zero-area) triangles are dropped (neither renderer
+  (``user_scene.fill_zero_normals``, with a warning). Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
   own mesh when its geometry set also yields it as an instance. Each object carries ``object_id``
   (:func:`phong_approx.blender.object_id.object_ids`); ``same_geometry`` groups coincident duplicates.
@@ -54,6 +54,7 @@ from ..core.scene_desc import (  # noqa: F401
     save,
 )
 from ..core.untrusted import display_name
+from . import user_scene
 
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}
@@ -114,42 +115,6 @@ def open_blend(blend_path) -> None:
         raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
 
 
-def choose_view(scene_name: str | None = None) -> list[str]:
-    """Make the scene and view layer to compare the context's (both stages call this right after
-    :func:`open_blend`); returns warnings saying which, when the file has several.
-
-    The scene: ``scene_name`` (``--scene``), else the file's active one. The view layer: the
-    active one if it is enabled for rendering, else the first enabled one (a 2.7x file's active
-    "Viewport" layer is not rendered by F12; its render layers are); the render then renders
-    that layer alone (the others are disabled in the working copy), with its collection excludes.
-    """
-    import bpy
-
-    win = bpy.context.window
-    out = []
-    if scene_name is not None:
-        scene = bpy.data.scenes.get(scene_name)
-        if scene is None:
-            names = ", ".join(display_name(s.name) for s in bpy.data.scenes)
-            raise SceneDataError(f"no scene {display_name(scene_name)} in the file (its scenes: {names})")
-        win.scene = scene
-    elif len(bpy.data.scenes) > 1:
-        out.append(f"scene: {display_name(win.scene.name)}, the file's active scene, compared (the file has "
-                   f"{len(bpy.data.scenes)} scenes; --scene NAME compares another)")
-    scene = win.scene
-    layers = list(scene.view_layers)
-    vl = win.view_layer
-    if not vl.use:
-        vl = next((v for v in layers if v.use), vl)
-        win.view_layer = vl
-    for v in layers:  # a render renders every enabled layer, use_single_layer or not (bpy 5.0, headless)
-        v.use = v == vl
-    if len(layers) > 1:
-        out.append(f"view layer: {display_name(vl.name)} compared, alone (the scene has {len(layers)}: the active "
-                   "one when it is enabled for rendering, else the first enabled one)")
-    return out
-
-
 # --- materials -------------------------------------------------------------------------------
 
 def params_for_material(mat) -> tuple[dict, str]:
@@ -189,18 +154,6 @@ def _clean_params(p) -> dict:
 
 # --- lights ----------------------------------------------------------------------------------
 
-def light_records(obj, grid: int = lights.DEFAULT_AREA_GRID) -> list:
-    """The scene document's records of a light object (evaluated): ``core.lights.records`` (one per
-    sub-light; an area light's grid), or [] for a type the spec does not list."""
-    from . import materials
-
-    light = obj.data
-    if lights.get(light.type) is None:
-        return []
-    return lights.records(obj.name, light.type, tuple(light.color[:3]), float(light.energy),
-                          np.array(obj.matrix_world, dtype=np.float64), materials.light_params(light), grid)
-
-
 def render_visible_objects(view_layer) -> set:
     """Names of the objects a render of ``view_layer`` includes: not ``hide_render`` and in at least
     one collection reached through layer collections that are neither excluded nor ``hide_render``.
@@ -239,13 +192,6 @@ def supported_lights(scene, warnings: list | None = None, view_layer=None) -> li
     return out
 
 
-def light_entries(scene, warnings: list | None = None, view_layer=None, area_grid: int = lights.DEFAULT_AREA_GRID):
-    """(object, ``core.lights.SubLight``) of every sub-light the renders use, in the materials' order."""
-    from . import materials
-
-    return materials.usable_lights(supported_lights(scene, warnings, view_layer), None, area_grid)
-
-
 # --- camera ----------------------------------------------------------------------------------
 
 def camera_record(cam_obj, scene) -> dict:
@@ -272,21 +218,6 @@ def camera_record(cam_obj, scene) -> dict:
 
 # --- geometry --------------------------------------------------------------------------------
 
-def face_domain_shading(mesh) -> str | None:
-    """How Cycles shades a mesh whose normals domain is FACE (every face or every edge sharp), or
-    None for other meshes (their corner normals, or :func:`cycles_uses_vertex_normals`).
-
-    Cycles (intern/cycles/blender/mesh.cpp, 5.0) then takes no corner normals; a triangle is smooth
-    when the mesh has a ``sharp_face`` attribute that says its face is not sharp, and shades with
-    the VERTEX normals ("vertex"); without that attribute every triangle is flat, with its own
-    normal Ng ("flat"). The corner normals would give both the polygon's normal (not Ng on a
-    non-planar quad, nor the vertex normals).
-    """
-    if mesh.normals_domain != "FACE":
-        return None
-    return "vertex" if mesh.attributes.get("sharp_face") is not None else "flat"
-
-
 def cycles_uses_vertex_normals(mesh) -> bool:
     """True when Cycles shades the smooth faces of ``mesh`` with its VERTEX normals.
 
@@ -307,26 +238,6 @@ def cycles_uses_vertex_normals(mesh) -> bool:
         if sharp.any():
             return False
     return True
-
-
-def fill_zero_normals(corner_n, ng):
-    """(corner normals, count) with zero-length corner normals replaced as Cycles shades them.
-
-    Cycles interpolates a smooth triangle's corner normals and falls back to the geometric normal
-    Ng when the result is zero (``triangle_smooth_normal``): three zero corners shade flat (Ng);
-    a zero corner among others adds nothing, so it gets the normalized sum of the others (exact on
-    the edge between them; POV-Ray cannot hold a zero normal). ``count``: triangles changed.
-    """
-    zero = np.linalg.norm(corner_n, axis=-1) < 1e-12
-    bad = zero.any(axis=1)
-    if not bad.any():
-        return corner_n, 0
-    corner_n = corner_n.copy()
-    rest = np.where(zero[..., None], 0.0, corner_n).sum(axis=1)
-    length = np.linalg.norm(rest, axis=-1, keepdims=True)
-    fill = np.where(length > 1e-12, rest / np.maximum(length, 1e-300), ng)
-    corner_n[zero] = np.broadcast_to(fill[:, None, :], corner_n.shape)[zero]
-    return corner_n, int(bad.sum())
 
 
 def mesh_arrays(mesh, matrix) -> dict:
@@ -350,7 +261,7 @@ def mesh_arrays(mesh, matrix) -> dict:
     mesh.loop_triangles.foreach_get("vertices", tri_v)
     mesh.loop_triangles.foreach_get("loops", tri_l)
     mesh.loop_triangles.foreach_get("use_smooth", smooth)
-    face_mode = face_domain_shading(mesh)
+    face_mode = user_scene.face_domain_shading(mesh)
     if face_mode == "flat":
         smooth[:] = False
     mesh.loop_triangles.foreach_get("material_index", mat_idx)
@@ -384,7 +295,7 @@ def mesh_arrays(mesh, matrix) -> dict:
 
     # one normal per corner: corner normal when smooth, the triangle's own normal when flat
     corner_n = np.where(smooth[:, None, None], cn_w[tri_l], ng[:, None, :])
-    corner_n, zero_normals = fill_zero_normals(corner_n[keep], ng[keep])
+    corner_n, zero_normals = user_scene.fill_zero_normals(corner_n[keep], ng[keep])
     faces = tri_v[keep]
     normals, inv = np.unique(corner_n.reshape(-1, 3), axis=0, return_inverse=True)
     return {
@@ -434,7 +345,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        recs = light_records(obj.evaluated_get(depsgraph), area_grid)
+        recs = user_scene.light_records(obj.evaluated_get(depsgraph), area_grid)
         data["lights"].extend(recs)
         compared["lights"][obj.data.type] = compared["lights"].get(obj.data.type, 0) + 1
         compared["sub_lights"] += len(recs)
@@ -564,7 +475,7 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     A file without a camera or light gets them from :func:`phong_approx.blender.auto_frame.prepare_file`
     (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
     ``warnings``. ``source``: how the data and messages name the file (default: its path).
-    ``scene``: the scene to compare (:func:`choose_view`); ``area_grid``: sub-lights per side of an
+    ``scene``: the scene to compare (``user_scene.choose_view``); ``area_grid``: sub-lights per side of an
     area light (``core.lights``). The Blender stage must be given the same four.
     """
     from . import auto_frame
@@ -572,7 +483,7 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     source = str(Path(blend_path)) if source is None else source
     open_blend(blend_path)
     try:
-        framing = choose_view(scene)
+        framing = user_scene.choose_view(scene)
         framing += auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:
         raise SceneDataError(f"{source}: {e}") from None

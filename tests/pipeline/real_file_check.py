@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from phong_approx.blender import scene_data
+from phong_approx.blender import scene_data, user_scene
 from phong_approx.core import coverage, export_pov
 from phong_pipeline.compare import metrics
 from phong_pipeline.workers import blender as render_blender
@@ -39,9 +39,9 @@ def main(argv):
     if "--corner-normals" in flags:  # positive control: the extraction as it was before issue 9
         scene_data.cycles_uses_vertex_normals = lambda mesh: False
     if "--raw-normals" in flags:  # positive controls: as before issue 18
-        scene_data.fill_zero_normals = lambda corner_n, ng: (corner_n, 0)
+        user_scene.fill_zero_normals = lambda corner_n, ng: (corner_n, 0)
     if "--polygon-normals" in flags:
-        scene_data.face_domain_shading = lambda mesh: None
+        user_scene.face_domain_shading = lambda mesh: None
     if "--no-coplanar" in flags:
         coverage.coplanar_overlaps = lambda objects: []
     if "--linked-as-is" in flags:
@@ -55,7 +55,7 @@ def main(argv):
     if "--no-clip" in flags:
         export_pov.crosses_clip = lambda cam, vertices: False
     if "--every-layer" in flags:
-        scene_data.choose_view = lambda scene_name=None: []
+        user_scene.choose_view = lambda scene_name=None: []
     scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
     try:
         data = scene_data.extract(blend, auto_camera=auto, scene=scene)

@@ -108,7 +108,7 @@ def render_job_bpy(job: dict) -> dict:
     whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
     """
     import bpy
-    from phong_approx.blender import render_contract, scene_data
+    from phong_approx.blender import render_contract, scene_data, user_scene
     from phong_approx.core import passes
 
     out_dir = Path(job["out_dir"])
@@ -120,7 +120,7 @@ def render_job_bpy(job: dict) -> dict:
     extra: dict = {}
     aovs = None
     if "methods" in job:
-        lights = scene_data.light_entries(scene, area_grid=job.get("area_grid", 2))
+        lights = user_scene.light_entries(scene, area_grid=job.get("area_grid", 2))
         aovs = passes.comparison_aovs(job["methods"], len(lights))
         extra = {"lights": [o.name for o, _sub in lights]}
     vl = bpy.context.view_layer
@@ -139,7 +139,7 @@ def render_job_bpy(job: dict) -> dict:
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
     if SVM_STACK_ERROR in q.text:  # Cycles renders such a shader black, silently but for this line
         n = len(extra.get("lights", [])) if "methods" in job else \
-            len(scene_data.light_entries(scene, area_grid=job.get("area_grid", 2)))
+            len(user_scene.light_entries(scene, area_grid=job.get("area_grid", 2)))
         raise RuntimeError(f"{job['blend']}: Cycles cannot run the comparison shader for {n} lights (area lights "
                            f"count as their sub-lights) and {len(job.get('methods', [1]))} method(s): out of SVM "
                            "stack space; compare fewer methods at once (--methods) or use a smaller --area-grid")

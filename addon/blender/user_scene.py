@@ -1,0 +1,105 @@
+"""What of the user's scene is compared (bpy; used by ``scene_data`` and ``render_contract``).
+
+* :func:`choose_view`: the scene (``--scene``) and the view layer both stages compare;
+* :func:`light_records` / :func:`light_entries`: a light object as the light-type spec's records and
+  sub-lights (``core.lights``);
+* :func:`face_domain_shading` and :func:`fill_zero_normals`: Cycles' rules for normals that the
+  gather follows (a FACE-domain mesh; zero-length corner normals).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core import lights, scene_desc
+from ..core.untrusted import display_name
+
+
+def choose_view(scene_name: str | None = None) -> list[str]:
+    """Make the scene and view layer to compare the context's (both stages call this right after
+    :func:`open_blend`); returns warnings saying which, when the file has several.
+
+    The scene: ``scene_name`` (``--scene``), else the file's active one. The view layer: the
+    active one if it is enabled for rendering, else the first enabled one (a 2.7x file's active
+    "Viewport" layer is not rendered by F12; its render layers are); the render then renders
+    that layer alone (the others are disabled in the working copy), with its collection excludes.
+    """
+    import bpy
+
+    win = bpy.context.window
+    out = []
+    if scene_name is not None:
+        scene = bpy.data.scenes.get(scene_name)
+        if scene is None:
+            names = ", ".join(display_name(s.name) for s in bpy.data.scenes)
+            raise scene_desc.SceneDataError(f"no scene {display_name(scene_name)} in the file (its scenes: {names})")
+        win.scene = scene
+    elif len(bpy.data.scenes) > 1:
+        out.append(f"scene: {display_name(win.scene.name)}, the file's active scene, compared (the file has "
+                   f"{len(bpy.data.scenes)} scenes; --scene NAME compares another)")
+    scene = win.scene
+    layers = list(scene.view_layers)
+    vl = win.view_layer
+    if not vl.use:
+        vl = next((v for v in layers if v.use), vl)
+        win.view_layer = vl
+    for v in layers:  # a render renders every enabled layer, use_single_layer or not (bpy 5.0, headless)
+        v.use = v == vl
+    if len(layers) > 1:
+        out.append(f"view layer: {display_name(vl.name)} compared, alone (the scene has {len(layers)}: the active "
+                   "one when it is enabled for rendering, else the first enabled one)")
+    return out
+
+
+def light_records(obj, grid: int = lights.DEFAULT_AREA_GRID) -> list:
+    """The scene document's records of a light object (evaluated): ``core.lights.records`` (one per
+    sub-light; an area light's grid), or [] for a type the spec does not list."""
+    from . import materials
+
+    light = obj.data
+    if lights.get(light.type) is None:
+        return []
+    return lights.records(obj.name, light.type, tuple(light.color[:3]), float(light.energy),
+                          np.array(obj.matrix_world, dtype=np.float64), materials.light_params(light), grid)
+
+
+def light_entries(scene, warnings: list | None = None, view_layer=None, area_grid: int = lights.DEFAULT_AREA_GRID):
+    """(object, ``core.lights.SubLight``) of every sub-light the renders use, in the materials' order."""
+    from . import materials, scene_data
+
+    return materials.usable_lights(scene_data.supported_lights(scene, warnings, view_layer), None, area_grid)
+
+
+def face_domain_shading(mesh) -> str | None:
+    """How Cycles shades a mesh whose normals domain is FACE (every face or every edge sharp), or
+    None for other meshes (their corner normals, or :func:`cycles_uses_vertex_normals`).
+
+    Cycles (intern/cycles/blender/mesh.cpp, 5.0) then takes no corner normals; a triangle is smooth
+    when the mesh has a ``sharp_face`` attribute that says its face is not sharp, and shades with
+    the VERTEX normals ("vertex"); without that attribute every triangle is flat, with its own
+    normal Ng ("flat"). The corner normals would give both the polygon's normal (not Ng on a
+    non-planar quad, nor the vertex normals).
+    """
+    if mesh.normals_domain != "FACE":
+        return None
+    return "vertex" if mesh.attributes.get("sharp_face") is not None else "flat"
+
+
+def fill_zero_normals(corner_n, ng):
+    """(corner normals, count) with zero-length corner normals replaced as Cycles shades them.
+
+    Cycles interpolates a smooth triangle's corner normals and falls back to the geometric normal
+    Ng when the result is zero (``triangle_smooth_normal``): three zero corners shade flat (Ng);
+    a zero corner among others adds nothing, so it gets the normalized sum of the others (exact on
+    the edge between them; POV-Ray cannot hold a zero normal). ``count``: triangles changed.
+    """
+    zero = np.linalg.norm(corner_n, axis=-1) < 1e-12
+    bad = zero.any(axis=1)
+    if not bad.any():
+        return corner_n, 0
+    corner_n = corner_n.copy()
+    rest = np.where(zero[..., None], 0.0, corner_n).sum(axis=1)
+    length = np.linalg.norm(rest, axis=-1, keepdims=True)
+    fill = np.where(length > 1e-12, rest / np.maximum(length, 1e-300), ng)
+    corner_n[zero] = np.broadcast_to(fill[:, None, :], corner_n.shape)[zero]
+    return corner_n, int(bad.sum())
