@@ -189,8 +189,8 @@ def povray_reference(method, P, N, f):
 def test_phong_group_matches_povray_formula(version, tmp_path_factory, addon_zip):
     out = scenario(version, "shading", tmp_path_factory, addon_zip)
     f = facts(out, "shade.json")
-    assert f["light_names"] == ["Point", "Sun"]  # the area light was skipped …
-    assert len(f["warnings"]) == 1 and "'Area'" in f["warnings"][0]  # … with a warning naming it
+    assert f["light_names"] == ["Point", "Sun"]  # the empty was skipped …
+    assert len(f["warnings"]) == 1 and "'Empty'" in f["warnings"][0]  # … with a warning naming it
     assert f["shaded"] == list(models.METHODS)  # the full group of every method, not a sample
     for mid in f["shaded"]:
         ch = read_exr(out / f"shade_{mid}.exr")
@@ -267,7 +267,7 @@ def test_assign_material(version, tmp_path_factory, addon_zip):
     out = scenario(version, "lifecycle", tmp_path_factory, addon_zip)
     f = facts(out)
     # no light: an error naming the problem, and nothing changed
-    assert len(f["assign_no_light"]) == 1 and "no point or sun light" in f["assign_no_light"][0].lower()
+    assert len(f["assign_no_light"]) == 1 and "no point, sun, spot or area light" in f["assign_no_light"][0].lower()
     assert f["after_no_light"] == {"material": "Paint", "materials": ["Paint"], "groups": []}
     assert f["assign"] == ["FINISHED"]
     m = f["material"]

@@ -129,8 +129,7 @@ def main():
     sd.color, sd.energy = SUN["color"], SUN["energy"]
     so = bpy.data.objects.new("Sun", sd)
     so.rotation_euler = SUN["rotation_euler"]
-    ad = bpy.data.lights.new("Area", "AREA")
-    ao = bpy.data.objects.new("Area", ad)
+    ao = bpy.data.objects.new("Empty", None)  # not a light: skipped with a warning
     for ob in (po, so, ao):
         scene.collection.objects.link(ob)
     warnings = []
