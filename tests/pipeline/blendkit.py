@@ -45,3 +45,14 @@ def mesh_object(name, make, location=(0.0, 0.0, 0.0), smooth=True, material=None
     (collection or bpy.context.scene.collection).objects.link(ob)
     ob.location = location
     return ob
+
+
+def node_material(name):
+    """(a new material with no nodes but its Material Output, its node tree, that output)."""
+    import bpy
+
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    return mat, nt, nt.nodes.new("ShaderNodeOutputMaterial")

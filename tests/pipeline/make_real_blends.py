@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 import bpy
-from blendkit import aim, principled
+from blendkit import aim, node_material, principled
 from blendkit import mesh_object as _mesh_object
 
 KINDS = ("freestyle", "multi-material", "hidden-layer", "no-camera", "huge-plane", "near-threshold",
@@ -62,13 +62,9 @@ def light(name, kind, energy, location, target=(0, 0, 0), coll=None):
 
 
 def emission(name, colour):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
+    mat, nt, out = node_material(name)
     em = nt.nodes.new("ShaderNodeEmission")
     em.inputs["Color"].default_value = (*colour, 1.0)
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
     nt.links.new(em.outputs[0], out.inputs["Surface"])
     return mat
 

@@ -19,7 +19,7 @@
 import sys
 
 import bpy
-from blendkit import aim, mesh_object, principled
+from blendkit import aim, mesh_object, node_material, principled
 
 
 def _camera_and_light(scene, light=True):
@@ -155,11 +155,7 @@ def legacy(scene):
     bpy.data.objects["Lamp Scene"].location = (0.5, -6.0, 4.0)
 
     def material(name, kinds):
-        mat = bpy.data.materials.new(name)
-        mat.use_nodes = True
-        nt = mat.node_tree
-        nt.nodes.clear()
-        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        mat, nt, out = node_material(name)
         made = []
         for kind, colour in kinds:
             n = nt.nodes.new(kind)
