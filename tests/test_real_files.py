@@ -158,7 +158,7 @@ def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
     out = tmp_path / "out"
     p = run(["--blend", *map(str, files), str(broken), "--methods", "exact", "--resolution", str(WIDTH),
              "--quiet", "--out", str(out)])
-    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    assert p.returncode == 1 and (out / "results.json").is_file(), p.stdout[-3000:] + p.stderr[-3000:]
     r = results(out)
     scenes = {s["name"]: s for s in r["scenes"]}
     assert scenes["broken.blend"]["error"] and str(broken) in scenes["broken.blend"]["error"]
