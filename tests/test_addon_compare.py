@@ -81,7 +81,7 @@ def test_compare_gives_the_pipelines_figures(version, tmp_path_factory, addon_zi
         assert res["flip_mean"] is None and "flip_evaluator" in res["flip_note"]
     assert res["povray_s"] > 0 and res["blender_s"] > 0 and res["confined"]
     # the node-fed roughness is named in a warning
-    assert any("'Green'" in w and "Roughness" in w for w in res["warnings"])
+    assert any("'Blue'" in w and "Roughness" in w for w in res["warnings"])
     # the second run (the preferences' method, refit-3) reuses the same three images
     assert f["second"]["same_datablocks"] and len(f["second"]["images"]) == 3
     assert f["second"]["result"]["method"] == METHOD
@@ -101,7 +101,7 @@ def test_panel_and_menus_show_the_button_and_the_figures(version, tmp_path_facto
     assert (f"FLIP (mean): {flip:.4g}" if flip is not None else "FLIP (mean): n/a (no flip_evaluator)") in labels
     # the error image's scale: the gain and the error at the top of the palette
     assert "Error image: |error| × 10: black = 0, pale yellow ≥ 0.1" in labels
-    assert any("Green" in t for t in labels)
+    assert any("Blue" in t for t in labels)
 
 
 @pytest.mark.parametrize("version", VERSIONS)

@@ -53,4 +53,4 @@ def test_user_file_needs_and_survives_rescaling():
     sc = res["scenes"]["user"]
     assert sc["povray"]["beauty"]["scale"] > 1.0
     assert sc["baseline"]["beauty"]["ref_max"] > 1.0
-    assert any("'Green'" in w for w in sc["warnings"])
+    assert any("'Blue'" in w for w in sc["warnings"])

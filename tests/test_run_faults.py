@@ -66,7 +66,7 @@ def test_bad_members_cost_only_themselves(tmp_path, user_blend):
     html = (out / "report" / "index.html").read_text()
     assert "Blender crashed (signal 11)" in html and "truncated.blend" in html
     # warnings of the good file (its node-fed roughness) reach results.json
-    assert any("'Green'" in w and "Roughness" in w for w in scenes["good.blend"]["warnings"])
+    assert any("'Blue'" in w and "Roughness" in w for w in scenes["good.blend"]["warnings"])
 
 
 def test_unwritable_out_and_cache_exit_2(tmp_path):

@@ -58,17 +58,17 @@ def main(out):
     mon.rotation_euler = (0.0, 0.0, 0.4)
     sub = mon.modifiers.new("Subdivision", "SUBSURF")
     sub.levels, sub.render_levels = 0, 2
-    mon.data.materials.append(principled("Blue", (0.15, 0.3, 0.8), 0.4))
+    blue = principled("Blue", (0.15, 0.3, 0.8), 0.4)
+    noise = blue.node_tree.nodes.new("ShaderNodeTexNoise")  # a node-built roughness: warned, its socket's value used
+    blue.node_tree.links.new(noise.outputs["Fac"], blue.node_tree.nodes["Principled BSDF"].inputs["Roughness"])
+    mon.data.materials.append(blue)
 
     # flat-shaded cube with a Bevel modifier
     cube = mesh_object("Flat cube", lambda bm: bmesh.ops.create_cube(bm, size=1.4), (2.6, 0.5, -0.2), False)
     cube.rotation_euler = (0.2, 0.1, 0.7)
     bev = cube.modifiers.new("Bevel", "BEVEL")
     bev.width, bev.segments = 0.1, 2
-    green = principled("Green", (0.2, 0.6, 0.25), 0.5)
-    noise = green.node_tree.nodes.new("ShaderNodeTexNoise")  # a node-built roughness: warned, its socket's value used
-    green.node_tree.links.new(noise.outputs["Fac"], green.node_tree.nodes["Principled BSDF"].inputs["Roughness"])
-    cube.data.materials.append(green)
+    cube.data.materials.append(principled("Green", (0.2, 0.6, 0.25), 0.5))
 
     # smooth cylinder with sharp cap edges (split corner normals), and no material at all
     cyl = mesh_object("Sharp-edged cylinder", lambda bm: bmesh.ops.create_cone(

@@ -72,14 +72,14 @@ def _crash(name: str):
 
     original = scene_data.extract_current
 
-    def extract_current(source="<current>"):
+    def extract_current(source="<current>", *args, **kw):
         if name in str(source):
             log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
             if log:
                 with open(log, "a") as f:
                     f.write(f"crash {source}\n")
             os.kill(os.getpid(), signal.SIGSEGV)
-        return original(source)
+        return original(source, *args, **kw)
 
     scene_data.extract_current = extract_current
 
