@@ -23,7 +23,7 @@ def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user-scene")
     out = {"dir": d}
     for kind in ("zero-normal", "view-layers", "scenes", "clip", "coinciding", "sharp-quads", "sharp-quads-layer",
-                 "linked", "legacy"):
+                 "linked", "legacy", "holdout"):
         out[kind] = d / f"{kind}.blend"
         suite.run_script(suite.HERE / "make_user_scene_blends.py", kind, out[kind])
     return out
@@ -125,3 +125,11 @@ def test_diffuse_and_glossy_materials_are_mapped_and_said(files):
     old = _check(files["legacy"], files["dir"] / "lg-old", "--no-legacy")  # positive control: default finish
     assert {v["source"] for v in old["materials"].values()} == {"default"}
     assert old["materials"]["Diffuse"]["pigment"] == pytest.approx([0.8, 0.8, 0.8])
+
+
+def test_holdouts_are_named_in_a_warning(files):
+    """Not reproduced yet (Cycles renders a hole): each holdout is named, the other objects are not."""
+    res = _check(files["holdout"], files["dir"] / "ho")
+    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    held = sorted(w.split("'")[1] for w in res["warnings"] if "is a holdout" in w)
+    assert held == ["Ball in held", "Held ball"]

@@ -404,6 +404,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     warnings.extend(scene_warnings.library_warnings())
+    warnings.extend(scene_warnings.holdout_warnings(depsgraph.scene, depsgraph.view_layer))
     data["same_geometry"] = coverage.same_geometry(data["objects"])
     names = {int(o["object_id"]): o["name"] for o in data["objects"]}
     pairs = coverage.coplanar_overlaps(data["objects"])

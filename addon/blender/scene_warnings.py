@@ -45,6 +45,24 @@ def library_warnings() -> list[str]:
             if not os.path.exists(bpy.path.abspath(lib.filepath, library=lib.library))]
 
 
+def holdout_warnings(scene, view_layer) -> list[str]:
+    """Holdouts (an object's, or a collection's in the view layer): Cycles renders them as holes, the
+    exporter as ordinary objects, so those pixels differ (not reproduced yet)."""
+    held: set = set()
+
+    def walk(lc, inherited):
+        hold = inherited or lc.holdout
+        if hold:
+            held.update(o.name for o in lc.collection.all_objects)
+        for child in lc.children:
+            walk(child, hold)
+
+    walk(view_layer.layer_collection, False)
+    held.update(o.name for o in scene.objects if getattr(o, "is_holdout", False))
+    return [f"object {display_name(n)} is a holdout: Cycles renders it as a hole, POV-Ray shades it "
+            "(not reproduced), so the renders differ there" for n in sorted(held)]
+
+
 def font_warnings(scene) -> list[str]:
     """Text objects whose font file is missing: Blender draws them with its built-in font (both
     renderers get that geometry, so nothing differs, but the user sees other letters than designed)."""

@@ -12,6 +12,7 @@
 * ``linked``: a sphere linked from OUT-lib.blend (its material slot read-only), and an object
   linked from OUT-gone.blend, which is then deleted (a missing library);
 * ``legacy``: spheres with a Diffuse BSDF, a Glossy BSDF and a Mix Shader of both (Fac 0.3);
+* ``holdout``: a sphere that is a holdout and a collection that is one in the view layer;
 * ``clip``: the camera's clip_start cuts into a sphere (its inside shows) and clip_end cuts a
   floor and a far sphere.
 """
@@ -181,7 +182,17 @@ def legacy(scene):
                     (-2.0 + 2.0 * k, 0.0, 0.0), material=material(name, kinds))
 
 
-KINDS = {"legacy": legacy, "coinciding": coinciding, "sharp-quads": sharp_quads,
+def holdout(scene):
+    _camera_and_light(scene)
+    _sphere("Held ball", (-1.2, 0.0, 0.0), (0.8, 0.3, 0.2)).is_holdout = True
+    held = bpy.data.collections.new("Held")
+    scene.collection.children.link(held)
+    _sphere("Ball in held", (1.2, 0.0, 0.0), (0.2, 0.7, 0.3), collection=held)
+    _sphere("Plain ball", (0.0, 1.5, 0.0), (0.3, 0.3, 0.8))
+    bpy.context.view_layer.layer_collection.children["Held"].holdout = True
+
+
+KINDS = {"holdout": holdout, "legacy": legacy, "coinciding": coinciding, "sharp-quads": sharp_quads,
          "sharp-quads-layer": lambda scene: sharp_quads(scene, layer=True), "clip": clip, "zero-normal": zero_normal, "view-layers": view_layers, "scenes": scenes}
 
 
