@@ -5,21 +5,12 @@ file: a file that crashes Blender costs only its own process.
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 
 from tests.pipeline import suite
 
 WIDTH = 64
 SHADING_MAX = 1e-4
-
-
-def _run(*args, timeout=600):
-    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=timeout,
-                          env=suite.child_env(), cwd=suite.REPO)
 
 
 @pytest.fixture(scope="module")
@@ -34,12 +25,11 @@ def corpus(tmp_path_factory):
     runs = {k: (files[k], []) for k in files}
     runs["multi-material/corner-normals"] = (files["multi-material"], ["--corner-normals"])
     runs["no-camera/no-auto"] = (files["no-camera"], ["--no-auto-camera"])
+    runs["huge-plane/no-clip"] = (files["huge-plane"], ["--no-clip"])
     runs["near-threshold-bright"] = (files["near-threshold-bright"], ["--bracket"])
     out = {"files": files}
     for name, (blend, flags) in runs.items():
-        p = _run(suite.HERE / "real_file_check.py", blend, d / name, WIDTH, *flags)
-        lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-        out[name] = {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
+        out[name] = suite.real_file_check(blend, d / name, WIDTH, *flags)
     return out
 
 
@@ -56,7 +46,7 @@ def _shows_something(res):
 def test_freestyle_no_longer_crashes_the_extraction(corpus):
     """Positive control: the extraction engine's render with Freestyle on dies by SIGSEGV (headless,
     Blender draws the strokes after an external engine); with the guard the file passes the baseline."""
-    crash = _run(suite.HERE / "freestyle_crash.py", corpus["files"]["freestyle"])
+    crash = suite.run_python(suite.HERE / "freestyle_crash.py", corpus["files"]["freestyle"])
     assert crash.returncode == -11, (crash.returncode, crash.stdout[-500:], crash.stderr[-500:])
     res = _ok(corpus["freestyle"])
     _shows_something(res)
@@ -87,7 +77,7 @@ def test_lights_hidden_for_render_are_not_used(corpus):
     assert res["objects"] == 1  # the hidden ball is not exported either
     for p in ("beauty", "specular"):
         assert res["passes"][p]["full"]["mean_abs"] <= SHADING_MAX
-    probe = _run("-c", "import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
+    probe = suite.run_python("-c", "import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
                  "o = bpy.data.objects['Hidden lamp']; print(tuple(o.matrix_world.translation), tuple(o.location))",
                  corpus["files"]["hidden-layer"])
     stale, loc = _two_tuples(probe.stdout)
@@ -118,18 +108,22 @@ def test_file_without_camera_is_framed_automatically(corpus):
     assert "--no-auto-camera" in refused["error"]
 
 
-def test_huge_ground_plane_is_a_coverage_difference(corpus):
-    """A plane scaled by −3162 at a grazing angle, clip_end 100: Blender clips the far plane, POV-Ray
-    does not. The full-frame baseline fails; shading on the pixels where both see the same object
-    passes, and the difference is reported as coverage_mismatch (POV-Ray hits, Blender misses)."""
+def test_huge_ground_plane_is_clipped_by_the_far_plane_in_both(corpus):
+    """A plane scaled by −3162 at a grazing angle, clip_end 100: Blender clips it at the far plane, and
+    POV-Ray now too (``clipped_by`` the clip range's planes): no coverage difference, the baseline holds.
+    Positive control: unclipped (as before), POV-Ray shows the plane's horizon where Blender does not."""
     res = _ok(corpus["huge-plane"])
-    b = res["passes"]["beauty"]
-    assert b["full"]["fail_fraction"] > 0.002
-    assert b["shading"]["ok"] and b["shading"]["mean_abs"] <= SHADING_MAX and b["shading"]["fail_fraction"] == 0
-    cov = b["coverage"]
+    for p in ("beauty", "specular"):
+        b = res["passes"][p]
+        assert b["full"]["mean_abs"] <= SHADING_MAX and b["full"]["fail_fraction"] <= 0.002, p
+        assert b["coverage"]["coverage_mismatch"] == 0, p
+    assert any("clip range" in w and "both renderers" in w for w in res["warnings"])
+    bad = _ok(corpus["huge-plane/no-clip"])["passes"]["beauty"]
+    assert bad["full"]["fail_fraction"] > 0.002
+    assert bad["shading"]["ok"] and bad["shading"]["mean_abs"] <= SHADING_MAX
+    cov = bad["coverage"]
     assert cov["coverage_mismatch"] > 0.005 and not cov["ok"]
     assert cov["ref_only"] == cov["n_mismatch"] and cov["test_only"] == 0
-    assert any("clip range" in w for w in res["warnings"])
 
 
 def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
@@ -164,19 +158,18 @@ def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
     out = tmp_path / "out"
     p = run(["--blend", *map(str, files), str(broken), "--methods", "exact", "--resolution", str(WIDTH),
              "--quiet", "--out", str(out)])
-    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    assert p.returncode == 1 and (out / "results.json").is_file(), p.stdout[-3000:] + p.stderr[-3000:]
     r = results(out)
     scenes = {s["name"]: s for s in r["scenes"]}
     assert scenes["broken.blend"]["error"] and str(broken) in scenes["broken.blend"]["error"]
     rows = [x for x in r["baseline"]["rows"] if x["scene"] != "broken.blend"]
     assert len(rows) == 2 * len(files)
-    bad = [x for x in rows if not x["ok"] and x["scene"] != "huge-plane.blend"]
+    bad = [x for x in rows if not x["ok"]]
     assert not bad, bad
     assert any("camera: automatic" in w for w in scenes["no-camera.blend"]["warnings"])
-    # the exaggerated plane fails on coverage alone (over 0.5 % of the frame), its shading holds
+    # the exaggerated plane is clipped at clip_end in both renderers now: no coverage difference
     plane = [x for x in rows if x["scene"] == "huge-plane.blend"]
-    assert plane and all(not x["ok"] and x["coverage_mismatch"] > 0.005 and x["shading_mean_abs"] <= 1e-4
-                         for x in plane), plane
+    assert plane and all(x["ok"] and x["coverage_mismatch"] == 0 for x in plane), plane
 
 
 def test_no_auto_camera_makes_a_failed_scene(corpus, tmp_path):

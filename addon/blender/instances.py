@@ -36,11 +36,13 @@ def _progress_ticker():
     return tick
 
 
-def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_arrays) -> None:
+def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_arrays,
+           compared: dict | None = None) -> None:
     """Every mesh-like object instance of ``depsgraph`` into the builder ``b`` (module doc).
     ``material_slot_index(material)``: the document's index of a material (None: the default);
     ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`);
-    ``mesh_arrays(mesh)``: a mesh's own arrays (:func:`phong_approx.blender.scene_data.mesh_arrays`)."""
+    ``mesh_arrays(mesh)``: a mesh's own arrays (:func:`phong_approx.blender.scene_data.mesh_arrays`);
+    ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped."""
     from . import object_id
     from .visible import CURVE_TYPES, MESH_TYPES
 
@@ -63,6 +65,8 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
         if obj.type not in MESH_TYPES:
             if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
                 warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
+                if compared is not None:
+                    compared["left_out"].append({"name": obj.name, "why": f"a {obj.type} object (not exported)"})
             continue
         if not getattr(obj, "visible_camera", True):
             continue
@@ -77,6 +81,10 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                 drop = mesh is None or len(mesh.polygons) == 0 or \
                     (curve_self and len(mesh.polygons) in realized.get(obj.original.name, ()))
                 local[key] = None if drop else mesh_arrays(mesh)
+                if local[key] is not None and local[key]["zero_normals"] and len(local[key]["faces"]):
+                    warnings.append(f"object {display_name(obj.name)}: {local[key]['zero_normals']} triangle(s) with "
+                                    "a zero-length normal, shaded as Cycles shades them (the other corners' normals, "
+                                    "or flat)")
             finally:
                 obj.to_mesh_clear()
         if local[key] is None or len(local[key]["faces"]) == 0:

@@ -7,7 +7,7 @@ with POV-Ray, so both render the same pixels from the same file: :func:`open_and
 :func:`prepare_scene` ``(method_id, warnings)``: user materials that are not Phong Approx materials
 are replaced by Phong Approx ones built with ``materials.build_material`` from
 :func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping; empty slots and
-material-less objects get the default Principled's), over the scene's POINT and SUN lights (others:
+material-less objects get the default Principled's), over the scene's lights of the types of ``core.lights`` (others:
 warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
 then ``materials.set_method`` on all of them. It changes the open file: callers run it on a copy.
 
@@ -21,6 +21,7 @@ multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 s
 
 from __future__ import annotations
 
+from ..core import lights
 from .visible import MESH_TYPES
 
 AA_SAMPLES = 64
@@ -119,7 +120,7 @@ CONVERT_NODE_MATERIALS = True  # False: slots only, as before issue 19 (the test
 
 def _convert_materials(warnings: list, make) -> list:
     """Replace what the scene renders by ``make(material, lights)`` (``material`` None for an empty
-    slot or a material-less object; ``lights`` the scene's POINT and SUN lights); returns the
+    slot or a material-less object; ``lights`` the scene's supported light objects); returns the
     materials now in use. Each source material is converted once (keyed by its name). Materials
     that geometry nodes set (a Set Material node's, any material input of a geometry node tree) are
     replaced there too (:data:`CONVERT_NODE_MATERIALS`): instanced geometry carries them."""
@@ -169,7 +170,7 @@ def _same_lights(mat, lights) -> list | None:
     """A Phong Approx material's own light order when it is driven by exactly ``lights``, else None."""
     from . import materials
 
-    own = [o for o in materials.material_lights(mat) if o is not None]
+    own = list({o.name: o for o in materials.material_lights(mat) if o is not None}.values())  # sub-lights: once
     return own if sorted(o.name for o in own) == sorted(o.name for o in lights) else None
 
 
@@ -186,14 +187,15 @@ def rgb_exr_output(scene, path) -> None:
     scene.render.filepath = str(path)
 
 
-def prepare_scene(method_id: str, warnings: list) -> list:
+def prepare_scene(method_id: str, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID) -> list:
     """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
     from . import materials, scene_data
 
     def make(mat, lights):
         def build(name, params):
             p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
-            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append, **p)
+            return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append,
+                                            area_grid=area_grid, **p)
 
         if materials.is_phong_material(mat):
             return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
@@ -206,7 +208,7 @@ def prepare_scene(method_id: str, warnings: list) -> list:
     return used
 
 
-def prepare_comparison(method_ids: list, warnings: list) -> list:
+def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID) -> list:
     """Comparison materials (:mod:`comparison`) for ``method_ids`` on everything the
     scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
     uses, so each method's pixels are those of its single-method render."""
@@ -230,29 +232,52 @@ def prepare_comparison(method_ids: list, warnings: list) -> list:
             params, _src = scene_data.params_for_material(mat)
         p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
         name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
-        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append, **p)
+        return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append,
+                                                    area_grid=area_grid, **p)
 
     return _convert_materials(warnings, make)
 
 
-def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None):
+def make_local() -> int:
+    """Make linked and library-override data local in the working copy (objects, their data and
+    materials), so the conversion may set their material slots (linked slots are read-only).
+    Returns how many datablocks were made local. The user's file is never touched."""
+    import bpy
+
+    done = 0
+    for coll in (bpy.data.objects, bpy.data.meshes, bpy.data.curves, bpy.data.metaballs, bpy.data.materials,
+                 bpy.data.collections):
+        for idb in list(coll):
+            if idb.library is not None or idb.override_library is not None:
+                try:
+                    idb.make_local()
+                    done += 1
+                except RuntimeError:
+                    pass  # left as it is: the conversion names it if it then fails
+    return done
+
+
+def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None,
+                     scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
-    same arguments), convert its materials (:func:`prepare_scene` for one method id, or
+    same arguments; ``scene`` and ``area_grid`` as given to ``scene_data.extract``), convert its materials (:func:`prepare_scene` for one method id, or
     :func:`prepare_comparison` for a list of them) and add the object-ID pass; returns
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
-    from . import auto_frame, object_id, scene_data
+    from . import auto_frame, object_id, scene_data, user_scene
 
     scene_data.open_blend(blend)
-    scene = bpy.context.scene
-    try:  # the same automatic camera/light as the extraction (same file, same arguments)
-        warnings = auto_frame.prepare_file(auto_camera, aspect)
+    try:  # the same scene, view layer, automatic camera/light as the extraction (same file, same arguments)
+        warnings = user_scene.choose_view(scene)
+        warnings += auto_frame.prepare_file(auto_camera, aspect)
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
+    make_local()
+    scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
-        mats = prepare_comparison(list(method_id), warnings)
+        mats = prepare_comparison(list(method_id), warnings, area_grid)
     else:
-        mats = prepare_scene(method_id, warnings)
+        mats = prepare_scene(method_id, warnings, area_grid)
     object_id.add_pass(mats, bpy.context.view_layer)
     return scene, warnings, mats

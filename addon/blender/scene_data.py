@@ -14,7 +14,8 @@ subdivision its render levels, and objects hidden for render are left out):
   normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
   nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
   normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
-  (negative-scale) objects are right. Degenerate (zero-area) triangles are dropped (neither renderer
+  (negative-scale) objects are right. A zero-length corner normal is replaced as Cycles shades it
+  (``user_scene.fill_zero_normals``, with a warning). Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
   own mesh when its geometry set also yields it as an instance. Each instance's object (``sources``)
   carries ``object_id`` (:func:`phong_approx.blender.object_id.object_ids`), its binding the
@@ -24,10 +25,9 @@ subdivision its render levels, and objects hidden for render are left out):
   through ``phong_approx.blender.materials.material_params``, others through ``principled_to_params``
   (a material without a Principled BSDF, or an empty slot, gets a default Principled's mapping).
 * ``lights``: those visible for render (:func:`render_visible_objects`; a 2.7x hidden layer's are
-  not, and their matrix_world is never evaluated): POINT (world position) and SUN (unit vector
-  towards the sun, the light's +Z axis) with
-  the contract's colour (``color·energy/1000`` point, ``color·energy`` sun). Other types: a warning
-  naming the light, skipped (recorded in ``warnings``).
+  not, and their matrix_world is never evaluated), as the light-type spec's records
+  (:func:`phong_approx.core.lights.records`: POINT, SUN, SPOT, and AREA as a grid of sub-lights,
+  with the contract's colour). Other types: a warning naming the light, skipped (in ``warnings``).
 * ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
@@ -46,6 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core import lights
+
 # the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
 from ..core.scene_desc import (  # noqa: F401
     FORMAT_VERSION,
@@ -60,6 +62,7 @@ from ..core.scene_desc import (  # noqa: F401
     save,
 )
 from ..core.untrusted import display_name
+from . import user_scene
 
 # what a render sees, in a leaf module (auto_frame and object_id need it, and scene_data them)
 from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
@@ -124,21 +127,25 @@ def open_blend(blend_path) -> None:
 # --- materials -------------------------------------------------------------------------------
 
 def params_for_material(mat) -> tuple[dict, str]:
-    """(params, source) for a Blender material; source is "phong_approx", "principled" or "default".
+    """(params, source) for a Blender material; source is "phong_approx", "principled", one of
+    ``legacy_shaders.NOTES`` ("diffuse", "glossy", "diffuse+glossy") or "default".
 
     params: pigment (3 floats), ambient, diffuse, phong, phong_size, method. Phong Approx materials
     give theirs (``materials.material_params``); others go through ``materials.principled_to_params``
-    of their Principled BSDF (``materials.find_principled``), or of a default Principled BSDF when
-    they have none (and for empty slots). The render stage converts user materials with exactly this
+    of their Principled BSDF (``materials.find_principled``), a Diffuse / Glossy / Mix of both
+    through ``legacy_shaders.legacy_params``, or a default Principled BSDF's (and for empty slots). The render stage converts user materials with exactly this
     function, so extraction and rendering agree.
     """
-    from . import materials
+    from . import legacy_shaders, materials
 
     if materials.is_phong_material(mat):
         return _clean_params(materials.material_params(mat)), "phong_approx"
     node = materials.find_principled(mat)
     if node is not None:
         return _clean_params(materials.principled_to_params(node)), "principled"
+    legacy = legacy_shaders.legacy_params(mat)
+    if legacy is not None:
+        return _clean_params(legacy[0]), legacy[1]
     return _clean_params(materials.principled_to_params(None)), "default"
 
 
@@ -156,24 +163,7 @@ def _clean_params(p) -> dict:
 
 # --- lights ----------------------------------------------------------------------------------
 
-def light_record(obj) -> dict | None:
-    """The contract's view of a light object (evaluated), or None for unsupported types.
 
-    Colour by ``phong_approx.blender.mapping.light_intensity`` (point: colour·energy/1000,
-    sun: colour·energy), the same the node groups' drivers use.
-    """
-    from . import mapping
-
-    light = obj.data
-    m = np.array(obj.matrix_world, dtype=np.float64)
-    col = mapping.light_intensity(light.type, tuple(light.color[:3]), float(light.energy))
-    if col is None:
-        return None
-    col = [float(c) for c in col][:3]
-    if light.type == "POINT":
-        return {"name": obj.name, "type": "POINT", "location": m[:3, 3].tolist(), "color": col}
-    z = m[:3, 2]
-    return {"name": obj.name, "type": "SUN", "direction": (z / np.linalg.norm(z)).tolist(), "color": col}
 
 
 # --- camera ----------------------------------------------------------------------------------
@@ -181,8 +171,9 @@ def light_record(obj) -> dict | None:
 def camera_record(cam_obj, scene) -> dict:
     cam = cam_obj.data
     if cam.type not in ("PERSP", "ORTHO"):
-        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {cam.type}: only perspective and orthographic "
-                             "cameras can be exported to POV-Ray")
+        kind = f"a panoramic camera ({getattr(cam, 'panorama_type', '?')})" if cam.type == "PANO" else cam.type
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {kind}: only perspective and orthographic "
+                             "cameras are compared (give the scene another camera)")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
     for i in range(3):
@@ -227,8 +218,11 @@ def mesh_arrays(mesh) -> dict:
     """Triangles of an evaluated mesh in its own space, with the normals Blender shades with.
 
     Returns vertices (V,3), normals (N,3, unit), faces (T,3) and normal_indices (T,3) into them,
-    material_index (T,) (slot index) and smooth (T,) — all numpy. World space is
-    :func:`phong_approx.core.scene_desc.bake` (normals through the inverse transpose).
+    material_index (T,) (slot index) and smooth (T,) — all numpy — and zero_normals (how many
+    triangles had a zero-length corner normal, filled as Cycles does: ``user_scene.fill_zero_normals``).
+    Cycles' rules apply: a FACE-domain mesh's triangles flat, or shaded with vertex normals
+    (``user_scene.face_domain_shading``). World space is :func:`phong_approx.core.scene_desc.bake`
+    (normals through the inverse transpose).
     """
     mesh.calc_loop_triangles()
     nt = len(mesh.loop_triangles)
@@ -243,12 +237,15 @@ def mesh_arrays(mesh) -> dict:
     mesh.loop_triangles.foreach_get("vertices", tri_v)
     mesh.loop_triangles.foreach_get("loops", tri_l)
     mesh.loop_triangles.foreach_get("use_smooth", smooth)
+    face_mode = user_scene.face_domain_shading(mesh)
+    if face_mode == "flat":
+        smooth[:] = False
     mesh.loop_triangles.foreach_get("material_index", mat_idx)
     tri_v = tri_v.reshape(-1, 3)
     tri_l = tri_l.reshape(-1, 3)
     nl = len(mesh.loops)
     cn = np.empty(nl * 3, dtype=np.float32)
-    if cycles_uses_vertex_normals(mesh):
+    if face_mode == "vertex" or cycles_uses_vertex_normals(mesh):
         vn = np.empty(nv * 3, dtype=np.float32)
         mesh.vertex_normals.foreach_get("vector", vn)
         corner_vert = np.empty(nl, dtype=np.int32)
@@ -271,18 +268,18 @@ def mesh_arrays(mesh) -> dict:
 
     # one normal per corner: corner normal when smooth, the triangle's own normal when flat
     corner_n = np.where(smooth[:, None, None], cn[tri_l], ng[:, None, :])
-    corner_n = corner_n[keep]
+    corner_n, zero_normals = user_scene.fill_zero_normals(corner_n[keep], ng[keep])
     faces = tri_v[keep]
     normals, inv = np.unique(corner_n.reshape(-1, 3), axis=0, return_inverse=True)
     return {
         "vertices": verts, "faces": faces.astype(np.int32),
         "normals": normals, "normal_indices": inv.reshape(-1, 3).astype(np.int32),
         "material_index": mat_idx[keep].astype(np.int32),
-        "smooth": smooth[keep],
+        "smooth": smooth[keep], "zero_normals": zero_normals,
     }
 
 
-def _collect(depsgraph, scene, source: str) -> dict:
+def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     from ..core import coverage
     from . import instances, object_id, scene_warnings
 
@@ -302,28 +299,49 @@ def _collect(depsgraph, scene, source: str) -> dict:
         "lights": [], "materials": [], "warnings": warnings,
     }
     mat_index: dict[str, int] = {}
+    # what was compared (results.json "compared"): a summary of what the warnings say one by one
+    compared = {"lights": {}, "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [],
+                "materials": {}, "textures_flattened": []}
+    meta["compared"] = compared
 
     def material_slot_index(mat) -> int:
         key = "\x00default" if mat is None else mat.name
         if key not in mat_index:
             params, src = params_for_material(mat)
-            warnings.extend(scene_warnings.material_warnings(mat, src))
+            said = scene_warnings.material_warnings(mat, src)
+            warnings.extend(said)
+            compared["materials"][src] = compared["materials"].get(src, 0) + 1
+            if any("texture or node" in w for w in said):
+                compared["textures_flattened"].append(mat.name)
             mat_index[key] = len(meta["materials"])
             meta["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
         return mat_index[key]
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
-        meta["lights"].append(light_record(obj.evaluated_get(depsgraph)))
+        recs = user_scene.light_records(obj.evaluated_get(depsgraph), area_grid)
+        meta["lights"].extend(recs)
+        compared["lights"][obj.data.type] = compared["lights"].get(obj.data.type, 0) + 1
+        compared["sub_lights"] += len(recs)
     ids = object_id.object_ids()
 
     b = SceneBuilder()
-    instances.gather(depsgraph, b, material_slot_index, ids, warnings, mesh_arrays)
+    instances.gather(depsgraph, b, material_slot_index, ids, warnings, mesh_arrays, compared)
     data = b.document(meta)
+    compared["objects"] = len(data["instance_mesh"])
     if not len(data["instance_mesh"]):
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
-    data["same_geometry"] = coverage.same_geometry(data)
+    warnings.extend(scene_warnings.library_warnings())
+    warnings.extend(scene_warnings.holdout_warnings(depsgraph.scene, depsgraph.view_layer))
+    pairs = coverage.coplanar_overlaps(objects(data))  # world space, one per instance
+    data["same_geometry"] = coverage.same_geometry(data, pairs)
+    names = {int(s["object_id"]): s["name"] for s in data["sources"]}
+    for a, b_ in pairs[:5]:
+        warnings.append(f"objects {display_name(names[a])} and {display_name(names[b_])} have coinciding faces: "
+                        "which one shows there is arbitrary in each renderer, so coverage counts them as one")
+    if len(pairs) > 5:
+        warnings.append(f"{len(pairs) - 5} more pairs of objects with coinciding faces, counted as one for coverage")
     return data
 
 
@@ -341,7 +359,7 @@ def _ensure_engine():
 
         def render(self, depsgraph):
             try:
-                _RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, _RESULT["source"])
+                _RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, _RESULT["source"], _RESULT["area_grid"])
             except Exception as e:  # carried out of the render call, re-raised by extract_current
                 _RESULT["error"] = e
 
@@ -349,7 +367,7 @@ def _ensure_engine():
     bpy.types.PHONG_APPROX_OT_extract_engine_marker = _ExtractEngine
 
 
-def extract_current(source: str = "<current>") -> dict:
+def extract_current(source: str = "<current>", area_grid: int = lights.DEFAULT_AREA_GRID) -> dict:
     """Extract from the scene loaded in this process' bpy (see module doc)."""
     import bpy
 
@@ -362,6 +380,7 @@ def extract_current(source: str = "<current>") -> dict:
     saved = {k: getattr(r, k) for k in ("engine", "use_freestyle", "use_sequencer", "use_single_layer")}
     _RESULT.clear()
     _RESULT["source"] = source
+    _RESULT["area_grid"] = int(area_grid)
     r.engine = ENGINE_ID
     r.use_freestyle, r.use_sequencer, r.use_single_layer = False, False, True
     try:
@@ -377,23 +396,29 @@ def extract_current(source: str = "<current>") -> dict:
     return _RESULT["data"]
 
 
-def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None) -> dict:
+def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None,
+            scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID) -> dict:
     """Open ``blend_path`` (no UI, no embedded scripts) and return its plain scene data.
 
     A file without a camera or light gets them from :func:`phong_approx.blender.auto_frame.prepare_file`
     (``auto_camera``, ``aspect``: the Blender stage must be given the same two), reported first in
     ``warnings``. ``source``: how the data and messages name the file (default: its path).
+    ``scene``: the scene to compare (``user_scene.choose_view``); ``area_grid``: sub-lights per side of an
+    area light (``core.lights``). The Blender stage must be given the same four.
     """
     from . import auto_frame
 
     source = str(Path(blend_path)) if source is None else source
     open_blend(blend_path)
     try:
-        framing = auto_frame.prepare_file(auto_camera, aspect)
+        framing = user_scene.choose_view(scene)
+        framing += auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:
         raise SceneDataError(f"{source}: {e}") from None
-    data = extract_current(source)
+    data = extract_current(source, area_grid)
     data["warnings"][:0] = framing
+    data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
+    data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data
 
 

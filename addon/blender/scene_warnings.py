@@ -1,8 +1,9 @@
 """What the comparison leaves out of a user's file, said to the user (bpy; called by the extraction).
 
-* :func:`material_warnings` — a material without a Principled BSDF (Emission, Diffuse, Glass…) gets
-  the default Principled BSDF's finish; a Principled input fed by a texture or node gives its
-  socket's own value;
+* :func:`material_warnings` — a Diffuse, Glossy or Mix of both is mapped (``legacy_shaders``: what
+  was mapped); another material without a Principled BSDF (Emission, Glass…) gets the default
+  Principled BSDF's finish; a Principled input fed by a texture or node gives its socket's own value;
+* :func:`library_warnings` — a linked library whose file is missing;
 * :func:`font_warnings` — a text object whose font file is missing is drawn (by Blender, so in
   both renderers) with Blender's built-in font.
 """
@@ -11,15 +12,19 @@ from __future__ import annotations
 
 import os
 
+from ..core.untrusted import display_name
+
 
 def material_warnings(mat, source: str) -> list[str]:
     """What the mapping of ``mat`` leaves out, for the user: no Principled BSDF (Emission, Diffuse,
     Glass… → the default Principled's finish), inputs fed by textures or nodes (their socket's own
     value is used)."""
-    from . import materials
+    from . import legacy_shaders, materials
 
     if mat is None or source == "phong_approx":
         return []
+    if source in legacy_shaders.NOTES:
+        return [f"material {mat.name!r}: {legacy_shaders.NOTES[source]}"]
     if source == "default":
         return [f"material {mat.name!r} has no Principled BSDF: the default Principled BSDF's finish is used "
                 "(pigment 0.8 grey, phong_size 7.5)"]
@@ -29,6 +34,33 @@ def material_warnings(mat, source: str) -> list[str]:
         return [f"material {mat.name!r}: {' and '.join(linked)} come{'s' if len(linked) == 1 else ''} from "
                 "a texture or node: the socket's own value is used"]
     return []
+
+
+def library_warnings() -> list[str]:
+    """Linked libraries whose file is missing: what they would bring is not in the file's scene."""
+    import bpy
+
+    return [f"library {display_name(lib.filepath)}: file not found, its linked data is missing from the scene "
+            "(in both renderers)" for lib in bpy.data.libraries
+            if not os.path.exists(bpy.path.abspath(lib.filepath, library=lib.library))]
+
+
+def holdout_warnings(scene, view_layer) -> list[str]:
+    """Holdouts (an object's, or a collection's in the view layer): Cycles renders them as holes, the
+    exporter as ordinary objects, so those pixels differ (not reproduced yet)."""
+    held: set = set()
+
+    def walk(lc, inherited):
+        hold = inherited or lc.holdout
+        if hold:
+            held.update(o.name for o in lc.collection.all_objects)
+        for child in lc.children:
+            walk(child, hold)
+
+    walk(view_layer.layer_collection, False)
+    held.update(o.name for o in scene.objects if getattr(o, "is_holdout", False))
+    return [f"object {display_name(n)} is a holdout: Cycles renders it as a hole, POV-Ray shades it "
+            "(not reproduced), so the renders differ there" for n in sorted(held)]
 
 
 def font_warnings(scene) -> list[str]:

@@ -6,7 +6,7 @@ A leaf (bpy only, lazily): the gather (:mod:`.scene_data`), the automatic camera
 
 from __future__ import annotations
 
-from ..core.untrusted import display_name
+from ..core import lights
 
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
 CURVE_TYPES = {"CURVE", "SURFACE", "FONT"}  # their geometry set may also yield their mesh as an instance
@@ -33,7 +33,7 @@ def render_visible_objects(view_layer) -> set:
 
 
 def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
-    """Light objects of ``scene`` that the comparison uses (POINT, SUN), visible for render
+    """Light objects of ``scene`` that the comparison uses (the types of ``core.lights``), visible for render
     (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""
     import bpy
 
@@ -43,9 +43,8 @@ def supported_lights(scene, warnings: list | None = None, view_layer=None) -> li
     for obj in scene.objects:
         if obj.type != "LIGHT" or obj.name not in visible:
             continue
-        if obj.data.type in ("POINT", "SUN"):
+        if lights.get(obj.data.type) is not None:
             out.append(obj)
         elif warnings is not None:
-            warnings.append(f"light {display_name(obj.name)} is a {obj.data.type} light: not supported, skipped "
-                            "(only POINT and SUN lights are compared)")
+            warnings.append(lights.unsupported_warning(obj.name, obj.data.type))
     return out

@@ -27,12 +27,16 @@ Conventions (see also ``povray/README.md``):
   in world space). POV-Ray shares a declared mesh2's data between its objects, as Cycles does. POV-Ray turns a triangle
   with three equal normals into a flat one (its geometric normal): where those normals are not the
   geometric normal (custom normals) :func:`keep_smooth_normals` spreads them by 2e-5 rad.
+* Clip range: an object reaching past the camera's clip_start or clip_end is ``clipped_by`` the two
+  planes at those depths (:func:`clip_sdl`), as Cycles clips it.
 * Shading, eq. (1) as POV-Ray computes it: finish with every value explicit — ambient a, emission 0,
   diffuse d, brilliance 1, phong p, phong_size n, specular 0, roughness, metallic 0, reflection 0,
   crand 0; ``global_settings { assumed_gamma 1.0 ambient_light 1/S }``. Pass ``beauty``: the full
   colour; pass ``specular``: ambient 0, diffuse 0, the phong term alone.
-* Lights: point → ``light_source`` at its position; sun → ``parallel`` light from the sun direction
-  with ``point_at`` the origin; colour per the contract (scene_data) divided by S; no fade.
+* Lights: the light-type spec's SDL (:mod:`phong_approx.core.lights`): point → ``light_source`` at
+  its position; sun → ``parallel`` light from the sun direction with ``point_at`` the origin; spot
+  and each area sub-light → ``spotlight`` (radius, falloff, tightness); colour per the contract
+  divided by S; no fade.
 * Scale: 16-bit PNG holds [0, 1]; S ≥ 1 is an upper bound of the pass's values
   (max over materials of ambient·max(pigment) + Σ lights max(colour)·(diffuse·max(pigment) + phong),
   or Σ max(colour)·phong for the specular pass). Every light and the ambient light are divided by S,
@@ -55,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scene_desc
+from . import lights, scene_desc
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
 from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the split)
     FLAT_SCALE,
@@ -65,6 +69,7 @@ from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the spli
     POV_EPSILON,
     ROUGHNESS,
     b2p,
+    clip_sdl,
     finish_sdl,
     id_texture_sdl,
     instances_sdl,
@@ -180,18 +185,13 @@ def pass_scale(scene_data: dict, pass_name: str) -> float:
 
 
 def lights_sdl(scene_data: dict, scale: float) -> str:
+    """Every light record as POV-Ray SDL (:func:`phong_approx.core.lights.sdl`)."""
     out = []
     for li in scene_data["lights"]:
-        col = np.asarray(li["color"], dtype=np.float64) / scale
-        if li["type"] == "POINT":
-            out.append(f"light_source {{ {_vec(b2p(li['location']))} color rgb {_vec(col)} }}"
-                       f"  // {sdl_comment(li['name'])}")
-        elif li["type"] == "SUN":
-            d = np.asarray(li["direction"], dtype=np.float64)
-            out.append(f"light_source {{ {_vec(b2p(d * 1000.0))} color rgb {_vec(col)} parallel "
-                       f"point_at <0, 0, 0> }}  // {sdl_comment(li['name'])} (sun)")
-        else:
-            raise ExportError(f"light {display_name(li['name'])}: unsupported type {display_name(li['type'])}")
+        try:
+            out.append(lights.sdl(li, scale))
+        except ValueError as e:
+            raise ExportError(str(e)) from None
     return "\n".join(out) + "\n"
 
 
@@ -252,7 +252,7 @@ def check_scene(scene_data: dict) -> None:
     cam = scene_data["camera"]
     cname = f"camera {display_name(cam.get('name', '?'))}"
     for k in ("matrix", "lens", "sensor_width", "sensor_height", "shift_x", "shift_y", "ortho_scale",
-              "clip_start"):
+              "clip_start", "clip_end"):
         if k in cam:
             _finite(f"{cname} {k}", cam[k])
     must = ["ortho_scale"] if cam["type"] == "ORTHO" else ["lens", "sensor_width", "sensor_height"]
@@ -264,6 +264,9 @@ def check_scene(scene_data: dict) -> None:
         _finite(f"{lname} color", li["color"])
         _non_negative(f"{lname} color", li["color"])
         _finite(f"{lname} position", li.get("location", li.get("direction")))
+        for k in ("axis", "cos_outer", "cos_inner", "tightness"):
+            if k in li:
+                _finite(f"{lname} {k}", li[k])
     for m in scene_data["materials"]:
         mname = f"material {display_name(m.get('name'))}"
         for k in ("pigment", "ambient", "diffuse", "phong", "phong_size"):

@@ -163,6 +163,20 @@ def unflatten(m34) -> np.ndarray:
     return m
 
 
+def clip_sdl(cam: dict) -> str:
+    """``clipped_by`` the camera's clip range: depth along the view axis in [clip_start, clip_end].
+
+    Cycles starts each camera ray on the plane at depth clip_start and ends it on the plane at
+    clip_end (planes, not spheres: ``camera_sample_perspective`` scales both by 1/D.z), so surfaces
+    outside are not seen and the ray goes on; POV-Ray's ``clipped_by`` does the same to an object.
+    """
+    m = np.asarray(cam["matrix"], dtype=np.float64)
+    fwd, loc = -m[:3, 2], m[:3, 3]
+    d0 = float(fwd @ loc)
+    return (f"clipped_by {{ plane {{ {vec(b2p(fwd))}, {d0 + cam['clip_end']:.17g} }} "
+            f"plane {{ {vec(b2p(-fwd))}, {-(d0 + cam['clip_start']):.17g} }} }}")
+
+
 def instances_sdl(scene_data: dict, pass_name: str):
     """The scene's geometry: one ``#declare`` per mesh (per mesh and material binding in the
     shading passes), one ``object { … matrix }`` per instance. Yields SDL pieces."""
@@ -194,8 +208,13 @@ def instances_sdl(scene_data: dict, pass_name: str):
     vals = pov_matrices(mats[where]).tolist()
     idents = ident[where].tolist()
     tex = (lambda i: "") if shading else (lambda i: f" texture {{ PA_ID{i} }}")
-    lines = [f"object {{ PA_K{k}{tex(s)} }}" if e else f"object {{ PA_K{k}{tex(s)} {MATRIX_FMT % tuple(v)} }}"
-             for k, s, e, v in zip(key[where].tolist(), inst_src[where].tolist(), idents, vals, strict=True)]
+    # the camera's clip planes after the matrix: in world space, on the instances that cross them
+    cam = d.get("camera")
+    clip_s = f" {clip_sdl(cam)}" if cam is not None else ""
+    clips = (scene_desc.crossing_clip(d)[where] if cam is not None else np.zeros(len(where), bool)).tolist()
+    lines = [f"object {{ PA_K{k}{tex(s)}{'' if e else ' ' + MATRIX_FMT % tuple(v)}{clip_s if c else ''} }}"
+             for k, s, e, v, c in zip(key[where].tolist(), inst_src[where].tolist(), idents, vals, clips,
+                                      strict=True)]
     if lines:
         yield "\n".join(lines) + "\n"
 

@@ -1,4 +1,4 @@
-"""The scene document as plain data, without bpy: its schema, builder, save/load, frame size, checks.
+"""The scene document as plain data, without bpy: its schema, builder, save/load, frame size, clip range.
 
 The document is gathered from Blender by :mod:`phong_approx.blender.scene_data` (the only writer),
 and read by :mod:`phong_approx.core.export_pov`, the pipeline's stages and the checks. It is a dict
@@ -49,6 +49,7 @@ META: dict[str, tuple[type, bool]] = {
     "sources": (list, True), "bindings": (list, True), "meshes": (list, True), "same_geometry": (dict, False),
     "triangles": (int, False),  # triangle_count(): the budget, readable without the arrays
     "instances": (int, False),
+    "compared": (dict, False),  # what was compared (scene_data: results.json's "compared")
 }
 # key → (dtype kinds allowed, shape after the first axis, required); dtype is what save() writes
 ARRAYS: dict[str, tuple[str, tuple, bool, str]] = {
@@ -336,15 +337,15 @@ def crossing_clip(doc: dict) -> np.ndarray:
 
 
 def clip_warnings(doc: dict, limit: int = 20) -> list[str]:
-    """Objects crossing the camera's clip range: Blender clips them, POV-Ray has no clipping."""
+    """Objects crossing the camera's clip range (both renderers clip them, the exporter with
+    ``clipped_by`` planes per instance: for the record)."""
     cam = doc["camera"]
     bad = np.nonzero(crossing_clip(doc))[0]
     by_source = dict.fromkeys(int(doc["instance_source"][i]) for i in bad)
     out = []
     for s in list(by_source)[:limit]:
         out.append(f"object {display_name(doc['sources'][s]['name'])} crosses camera {display_name(cam['name'])}'s "
-                   f"clip range [{cam['clip_start']:g}, {cam['clip_end']:g}]: Blender clips it, POV-Ray does not, "
-                   "so the renders differ there")
+                   f"clip range [{cam['clip_start']:g}, {cam['clip_end']:g}]: clipped there in both renderers")
     if len(by_source) > limit:
         out.append(f"… and {len(by_source) - limit} more objects cross the clip range")
     return out

@@ -1,9 +1,15 @@
-"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket]
+"""`python real_file_check.py BLEND OUT_DIR [WIDTH] [--no-auto-camera] [--corner-normals] [--bracket] [--plain-lights]
 [--one-binding-per-mesh] [--slots-only]`: one user file through every stage (--corner-normals: extract with Blender's
-corner normals everywhere, as before; --bracket: also render each shading pass 4 times brighter and
-merge, render_povray.merge_exposures; --one-binding-per-mesh: every instance of a mesh exported with
+corner normals everywhere, as before; --one-binding-per-mesh: every instance of a mesh exported with
 the first instance's materials and object id, the positive control of per-instance bindings;
---slots-only: the Blender stage converts slot materials only, not those geometry nodes set).
+--slots-only: the Blender stage converts slot materials only, not those geometry nodes set;
+--plain-lights: POV-Ray gets every spot and area sub-light as a plain point light, no cone, no cosine;
+--scene=NAME: compare that scene; --raw-normals: zero-length normals left as Blender gives them, as before;
+--every-layer: the file's view layers left as they are, as before; --no-clip: POV-Ray not clipped
+to the camera's clip range, as before; --linked-as-is: linked data not made local, as before;
+--no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
+polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
+--bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -18,8 +24,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from phong_approx.blender import scene_data
-from phong_approx.core import coverage, export_pov, scene_desc
+from phong_approx.blender import scene_data, user_scene
+from phong_approx.core import coverage, export_pov, pov_mesh, scene_desc
 from phong_pipeline.compare import metrics
 from phong_pipeline.workers import blender as render_blender
 from phong_pipeline.workers import povray
@@ -35,8 +41,27 @@ def main(argv):
     auto = "--no-auto-camera" not in flags
     if "--corner-normals" in flags:  # positive control: the extraction as it was before issue 9
         scene_data.cycles_uses_vertex_normals = lambda mesh: False
+    if "--raw-normals" in flags:  # positive controls: as before issue 18
+        user_scene.fill_zero_normals = lambda corner_n, ng: (corner_n, 0)
+    if "--polygon-normals" in flags:
+        user_scene.face_domain_shading = lambda mesh: None
+    if "--no-coplanar" in flags:
+        coverage.coplanar_overlaps = lambda objects: []
+    if "--linked-as-is" in flags:
+        from phong_approx.blender import render_contract
+
+        render_contract.make_local = lambda: 0
+    if "--no-legacy" in flags:
+        from phong_approx.blender import legacy_shaders
+
+        legacy_shaders.legacy_params = lambda material: None
+    if "--no-clip" in flags:
+        pov_mesh.clip_sdl = lambda cam: ""
+    if "--every-layer" in flags:
+        user_scene.choose_view = lambda scene_name=None: []
+    scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
     try:
-        data = scene_data.extract(blend, auto_camera=auto)
+        data = scene_data.extract(blend, auto_camera=auto, scene=scene)
     except scene_data.SceneDataError as e:
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
@@ -51,6 +76,9 @@ def main(argv):
             data["instance_binding"][i] = data["instance_binding"][j]
             data["instance_source"][i] = data["instance_source"][j]
     w, h = scene_data.frame_size(data, width)
+    if "--plain-lights" in flags:  # positive control: the renders must differ without the spotlights
+        data["lights"] = [{k: li[k] for k in ("name", "color", "location")} | {"type": "POINT"}
+                          if "axis" in li else li for li in data["lights"]]
     names = scene_desc.instance_names(data)
     res = {"warnings": data["warnings"], "size": [w, h], "objects": len(names),
            "object_names": sorted(names), "meshes": len(data["meshes"]),
@@ -60,12 +88,19 @@ def main(argv):
                           "materials": [data["materials"][k]["name"] for k in data["bindings"][int(b)]]}
                          for d_src, m, b in zip((data["sources"][int(s)] for s in data["instance_source"]),
                                                 data["instance_mesh"], data["instance_binding"], strict=True)],
-           "lights": [{k: li[k] for k in ("name", "type", "color")} for li in data["lights"]],
+           "lights": [{k: li[k] for k in ("name", "type", "color", "cos_outer", "cos_inner", "tightness") if k in li}
+                      for li in data["lights"]],
            "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
-           "object_ids": sorted({int(o["object_id"]) for o in data["sources"]})}
+           "object_ids": sorted({int(o["object_id"]) for o in data["sources"]}),
+           "materials": {m["name"] or "": {k: m[k] for k in ("source", "pigment", "diffuse", "phong", "phong_size")}
+                         for m in data["materials"]}}
     pov, scales = {}, {}
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
-        job = export_pov.write_pov(data, out / "pov", p, w, h)
+        try:
+            job = export_pov.write_pov(data, out / "pov", p, w, h)
+        except export_pov.ExportError as e:
+            print(json.dumps({"error": str(e), "kind": "ExportError"}))
+            return 3
         scales[p] = job["scale"]
         r = povray.render(job["ini"], pass_name=p)
         if not r["ok"]:
@@ -73,7 +108,8 @@ def main(argv):
             return 3
         pov[p] = povray.load_image(out / "pov" / f"{p}.png")
     bl = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
-                                       "out_dir": str(out / "blender"), "auto_camera": auto}])[0]
+                                       "out_dir": str(out / "blender"), "auto_camera": auto,
+                                       "scene_name": scene}])[0]
     if not bl["ok"]:
         print(json.dumps({"error": f"Blender: {bl['message']}", "kind": "blender"}))
         return 3

@@ -76,14 +76,14 @@ def _during_extraction(name: str, kind: str, fault) -> None:
 
     original = scene_data.extract_current
 
-    def extract_current(source="<current>"):
+    def extract_current(source="<current>", *args, **kw):
         if name in str(source):
             log = os.environ.get("PHONG_APPROX_TEST_CRASH_LOG")
             if log:
                 with open(log, "a") as f:
                     f.write(f"{kind} {source}\n")
             fault()
-        return original(source)
+        return original(source, *args, **kw)
 
     scene_data.extract_current = extract_current
 

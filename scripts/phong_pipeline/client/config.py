@@ -15,6 +15,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from phong_approx.core import lights
+
 from ..cli import CommaList, UsageError
 from ..stages import limits as limits_mod
 from . import gates
@@ -62,6 +64,11 @@ def add_arguments(p):
     for lim in limits_mod.LIMITS.values():  # the scene budget (limits.py): one option per limit
         p.add_argument(lim.option, dest=f"limit_{lim.key}", type=float, default=lim.default,
                        metavar="N" if lim.integer else "S" if lim.unit == "s" else "X", help=lim.help)
+    p.add_argument("--scene", metavar="NAME",
+                   help="the scene of each --blend file to compare (default: the file's active scene)")
+    p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
+                   help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
+                        f"default {lights.DEFAULT_AREA_GRID})")
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,8 @@ class RunConfig:
     gate_file: dict | None = None  # gates.load of --thresholds
     json: bool = False
     budget: dict = field(default_factory=limits_mod.default_limits)  # the scene budget: stages.limits {key: value}
+    scene_name: str | None = None  # --scene: the scene of each --blend file to compare (default: its active one)
+    area_grid: int = lights.DEFAULT_AREA_GRID  # --area-grid: sub-lights per side of an area light (core.lights)
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -184,6 +193,11 @@ def from_args(args) -> RunConfig:
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
         raise UsageError(f"--blender {args.blender!r} is not an executable file")
     scheduler = (args.scheduler or "").strip() or None
+    area_grid = int(args.area_grid)
+    if not 1 <= area_grid <= lights.MAX_AREA_GRID:
+        raise UsageError(f"--area-grid must be 1 to {lights.MAX_AREA_GRID}, got {area_grid}")
+    if args.scene is not None and not blends:
+        raise UsageError("--scene picks a scene of the --blend files: give --blend")
     from ..compare import flip as flip_eval
 
     try:
@@ -196,4 +210,4 @@ def from_args(args) -> RunConfig:
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
                      bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
-                     budget)
+                     budget, args.scene, area_grid)

@@ -42,6 +42,7 @@ class SceneItem:
     blend_id: str = ""
     error: str | None = None
     warnings: list = field(default_factory=list)
+    compared: dict | None = None  # what was compared (scene_data "compared"), for results.json
     exponents: list = field(default_factory=list)
     size: tuple = (0, 0)
     pov: dict = field(default_factory=dict)  # pass -> manifest of its POV-Ray entry, or {"ok": False, ...}
@@ -121,7 +122,7 @@ def code_versions() -> dict:
 
     The scene gather, the SDL writer, the POV-Ray runner, the render contract and their helpers live
     in the extension (addon/blender: scene_data, render_contract, auto_frame, object_id,
-    scene_warnings; addon/core: export_pov, scene_desc, povray_run, untrusted, coverage); each key
+    scene_warnings; addon/core: export_pov, lights, scene_desc, povray_run, untrusted, coverage); each key
     covers those its stage runs, as it did when they were in scripts/.
     """
     from ..compare import flip as flip_eval
@@ -141,7 +142,7 @@ def code_versions() -> dict:
     not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
-                core / "palette.py", core / "contract.py")
+                core / "palette.py", core / "contract.py", core / "lights.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
@@ -149,7 +150,8 @@ def code_versions() -> dict:
                                          core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
-                                         core / "untrusted.py", core / "contract.py", povray, extract, stages_init),
+                                         core / "untrusted.py", core / "contract.py", core / "lights.py", povray,
+                                         extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
@@ -173,7 +175,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
     compares: list = []
     size = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias}
     # a file without camera or light is framed automatically, fitted to the run's frame shape
-    framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None}
+    framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None,
+               "scene_name": cfg.scene_name, "area_grid": cfg.area_grid}
 
     def node(name, scene, inputs: dict, method=None, pass_name=None) -> Node:
         """The result of stage ``name`` whose key is made of ``inputs`` (and the stage's cache kind)."""
@@ -193,8 +196,9 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             sn = node("scene", s.name, dict(name=s.name, scene=scenes_mod.scene_key(s.name), code=codes["scene"]))
             s.blend_id = sn.key
         source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
+        fr = dict(framing, scene_name=None if s.builtin else framing["scene_name"])  # --scene: user files only
         ex = node("extract", s.name, dict(blend=s.blend_id, source=source, code=codes["scene_data"],
-                                          blender=versions.get("bpy"), **framing))
+                                          blender=versions.get("bpy"), **fr))
         pov = {p: node("povray", s.name, dict(
             data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
@@ -227,8 +231,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             if sn.needed:
                 tasks.append(task("scene", [sn.key], (s.name,), s.name))
         if ex.needed:
-            tasks.append(task("extract", [ex.key], (blend_ref, source, framing["auto_camera"], framing["aspect"],
-                                                    cfg.budget), s.name))
+            tasks.append(task("extract", [ex.key], (blend_ref, source, fr["auto_camera"], fr["aspect"],
+                                                    cfg.budget, fr["scene_name"], fr["area_grid"]), s.name))
         for p, n in pov.items():
             if n.needed:
                 tasks.append(task("povray", [n.key], (Ref(ex.key), s.name, p, cfg.width, cfg.height,
@@ -239,7 +243,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
         if missing:
             tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
                               (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
-                               cfg.blender, framing["auto_camera"], framing["aspect"], cfg.budget, cfg.timeout),
+                               cfg.blender, fr["auto_camera"], fr["aspect"], cfg.budget, cfg.timeout,
+                               fr["scene_name"], fr["area_grid"]),
                               f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:

@@ -28,13 +28,14 @@ def write_files(files: dict, folder) -> Path:
 
 
 def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None,
-                 limits: dict | None = None) -> dict:
+                 limits: dict | None = None, scene_name: str | None = None, area_grid: int = 2) -> dict:
     """``{"files": {scene.json, arrays.npz}, "warnings", "seconds"}`` of ``blend["files"]["scene.blend"]``.
 
     ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
     without a camera or light is framed automatically (:mod:`phong_approx.blender.auto_frame`) unless
     ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
     ``limits`` (:mod:`phong_pipeline.stages.limits`): Blender's reading is stopped after ``read_timeout``.
+    ``scene_name`` (``--scene``) and ``area_grid`` (``--area-grid``): ``scene_data.extract``'s.
     """
     from . import limits as limits_mod
 
@@ -48,7 +49,8 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
         read_timeout = limits_mod.value(limits, "read_timeout")
         try:
             got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source,
-                                            "auto_camera": bool(auto_camera), "aspect": aspect},
+                                            "auto_camera": bool(auto_camera), "aspect": aspect,
+                                            "scene_name": scene_name, "area_grid": int(area_grid)},
                                 f"reading {display_name(source)}", timeout=read_timeout,
                                 on_progress=lambda m: publish_progress(
                                     source, f"{display_name(source)}: {m['done']:,} {m['what']}"))

@@ -14,7 +14,7 @@ A job is one of two forms (same keys otherwise; ``antialias`` optional, default 
   ``out_dir/<method>/beauty.exr`` and ``out_dir/<method>/specular.exr`` per method (the same pixels
   as the one-method job of that method, bit for bit) and the method-independent per-light AOVs
   ``out_dir/x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (layout: ``aov_files``). Its result also has
-  ``lights`` (the scene's POINT and SUN light names: x/t/K hold one channel set per light) and
+  ``lights`` (the scene's sub-light names, ``core.lights``: x/t/K hold one channel set per sub-light) and
   ``layer``. Method ids must match ``[A-Za-z0-9][A-Za-z0-9_-]*`` (they name folders): anything
   else, or an empty list, is a ValueError before any rendering; an unknown id fails its job only.
 
@@ -38,8 +38,8 @@ Materials and settings (:func:`prepare_scene`, :func:`prepare_comparison`, :func
 all in :mod:`phong_approx.blender.render_contract`, which the extension's Compare with POV-Ray uses too),
 per job: user materials that are not Phong Approx materials are replaced by Phong Approx
 ones built from :func:`phong_approx.blender.scene_data.params_for_material` (Principled BSDF mapping;
-empty slots and material-less objects get the default Principled's), over the scene's POINT and
-SUN lights (others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
+empty slots and material-less objects get the default Principled's), over the scene's
+sub-lights (``core.lights``; others: warning, skipped); Phong Approx materials driven by other lights are rebuilt
 over the scene's lights, those driven by exactly the scene's lights keep their own light order
 (the order of the sums, hence of the rounding). One-method jobs then ``materials.set_method`` them;
 several-method jobs build a comparison material from the same parameters and light order.
@@ -98,14 +98,17 @@ def prepare_comparison(method_ids: list, warnings: list) -> list:
     return render_contract.prepare_comparison(method_ids, warnings)
 
 
+SVM_STACK_ERROR = "out of SVM stack space"  # Cycles' message for a shader it cannot compile
+
+
 def render_job_bpy(job: dict) -> dict:
     """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
 
-    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's POINT and
-    SUN lights, whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
+    Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's sub-lights,
+    whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
     """
     import bpy
-    from phong_approx.blender import render_contract, scene_data
+    from phong_approx.blender import render_contract, scene_data, user_scene
     from phong_approx.core import passes
 
     out_dir = Path(job["out_dir"])
@@ -113,13 +116,13 @@ def render_job_bpy(job: dict) -> dict:
     # open, frame as the extraction did, convert (one method, or the comparison material), object ids
     scene, warnings, _mats = render_contract.open_and_prepare(
         job["blend"], list(job["methods"]) if "methods" in job else job["method"], job.get("auto_camera", True),
-        job.get("aspect"))
+        job.get("aspect"), job.get("scene_name"), job.get("area_grid", 2))
     extra: dict = {}
     aovs = None
     if "methods" in job:
-        lights = scene_data.supported_lights(scene)
+        lights = user_scene.light_entries(scene, area_grid=job.get("area_grid", 2))
         aovs = passes.comparison_aovs(job["methods"], len(lights))
-        extra = {"lights": [o.name for o in lights]}
+        extra = {"lights": [o.name for o, _sub in lights]}
     vl = bpy.context.view_layer
     if aovs is not None:
         vl.name = passes.LAYER  # keeps "<layer>.<pass>.<channel>" within Blender's 63 characters
@@ -134,6 +137,12 @@ def render_job_bpy(job: dict) -> dict:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
+    if SVM_STACK_ERROR in q.text:  # Cycles renders such a shader black, silently but for this line
+        n = len(extra.get("lights", [])) if "methods" in job else \
+            len(user_scene.light_entries(scene, area_grid=job.get("area_grid", 2)))
+        raise RuntimeError(f"{job['blend']}: Cycles cannot run the comparison shader for {n} lights (area lights "
+                           f"count as their sub-lights) and {len(job.get('methods', [1]))} method(s): out of SVM "
+                           "stack space; compare fewer methods at once (--methods) or use a smaller --area-grid")
     return {"warnings": warnings, **extra}
 
 
@@ -193,7 +202,9 @@ def _norm_job(j: dict) -> dict:
     out = {"blend": str(j["blend"]), "width": int(j["width"]), "height": int(j["height"]),
            "out_dir": str(Path(j["out_dir"]).resolve()), "antialias": bool(j.get("antialias", False)),
            "auto_camera": bool(j.get("auto_camera", True)),
-           "aspect": None if j.get("aspect") is None else float(j["aspect"])}
+           "aspect": None if j.get("aspect") is None else float(j["aspect"]),
+           "scene_name": None if j.get("scene_name") is None else str(j["scene_name"]),
+           "area_grid": int(j.get("area_grid", 2))}
     if "methods" in j:
         methods = list(dict.fromkeys(str(m) for m in j["methods"]))
         bad = [m for m in methods if not _METHOD_ID.match(m)]
