@@ -65,9 +65,9 @@ def light_records(obj, grid: int = lights.DEFAULT_AREA_GRID) -> list:
 
 def light_entries(scene, warnings: list | None = None, view_layer=None, area_grid: int = lights.DEFAULT_AREA_GRID):
     """(object, ``core.lights.SubLight``) of every sub-light the renders use, in the materials' order."""
-    from . import materials, scene_data
+    from . import materials, visible
 
-    return materials.usable_lights(scene_data.supported_lights(scene, warnings, view_layer), None, area_grid)
+    return materials.usable_lights(visible.supported_lights(scene, warnings, view_layer), None, area_grid)
 
 
 def face_domain_shading(mesh) -> str | None:
