@@ -48,6 +48,10 @@ def test_another_version_is_refused_naming_both(tmp_path):
         scene_desc.validate(dict(d, version=1))
 
 
+SPOT = {"name": "Spot", "type": "SPOT", "color": [1.0, 1.0, 1.0], "location": [0.0, 0.0, 3.0],
+        "axis": [0.0, 0.0, -1.0], "cos_outer": 0.7, "cos_inner": 0.8, "tightness": 1}
+
+
 @pytest.mark.parametrize("spoil, needle", [
     (lambda d: d.pop("camera"), "lacks 'camera'"),
     (lambda d: d.pop("instance_matrix"), "lacks the array 'instance_matrix'"),
@@ -56,11 +60,16 @@ def test_another_version_is_refused_naming_both(tmp_path):
     (lambda d: d.update(instance_mesh=np.array([3], np.int32)), "'instance_mesh' index out of range"),
     (lambda d: d.update(instance_binding=np.array([0, 0], np.int32)), "'instance_binding' has 2 rows"),
     (lambda d: d.update(bindings=[[5]]), "material binding"),
+    (lambda d: d.update(compared=[]), "'compared' is a list"),
+    (lambda d: d["lights"].append(dict(SPOT, cos_outer="0.5")), "light 'Spot''s 'cos_outer' is a str"),
+    (lambda d: d["lights"].append({k: v for k, v in SPOT.items() if k != "color"}), "light 'Spot' lacks 'color'"),
     (lambda d: d["mesh_faces"].__setitem__((0, 0), 9), "object 'Quad': faces index out of range"),
 ])
 def test_a_document_that_does_not_fit_is_refused(spoil, needle):
     d = synthetic.quad_scene()
     d["mesh_faces"] = d["mesh_faces"].copy()
+    d["lights"] = [*d["lights"], SPOT]  # issue 18's optional light keys and "compared" pass
+    d["compared"] = {"lights": {"SPOT": 1}}
     scene_desc.validate(d)
     spoil(d)
     with pytest.raises(scene_desc.SceneDataError) as e:

@@ -51,6 +51,15 @@ META: dict[str, tuple[type, bool]] = {
     "instances": (int, False),
     "compared": (dict, False),  # what was compared (scene_data: results.json's "compared")
 }
+# each record of "lights": key → (type, required) (core.lights writes them; POINT and AREA cells
+# have a location, SUN a direction, SPOT and AREA cells the cone, an AREA cell its light and cell)
+REAL = (int, float)
+LIGHT: dict[str, tuple[type | tuple, bool]] = {
+    "name": (str, True), "type": (str, True), "color": (list, True),
+    "location": (list, False), "direction": (list, False), "axis": (list, False),
+    "cos_outer": (REAL, False), "cos_inner": (REAL, False), "tightness": (REAL, False),
+    "light": (str, False), "cell": (int, False),
+}
 # key → (dtype kinds allowed, shape after the first axis, required); dtype is what save() writes
 ARRAYS: dict[str, tuple[str, tuple, bool, str]] = {
     "mesh_vertices": ("f", (3,), True, "f8"), "mesh_normals": ("f", (3,), True, "f8"),
@@ -85,6 +94,17 @@ def validate(doc: dict, where: str = "scene data") -> dict:
             continue
         if not isinstance(doc[k], typ):
             raise SceneDataError(f"{where}: scene data's {k!r} is a {type(doc[k]).__name__}, not a {typ.__name__}")
+    for li in doc["lights"]:  # the LIGHT table: optional keys may be absent, unknown keys pass
+        if not isinstance(li, dict):
+            raise SceneDataError(f"{where}: a light record is a {type(li).__name__}, not a dict")
+        for k, (typ, required) in LIGHT.items():
+            if k not in li:
+                if required:
+                    raise SceneDataError(f"{where}: light {display_name(str(li.get('name')))} lacks {k!r}")
+                continue
+            if not isinstance(li[k], typ) or isinstance(li[k], bool):
+                raise SceneDataError(f"{where}: light {display_name(str(li.get('name')))}'s {k!r} is a "
+                                     f"{type(li[k]).__name__}, not a {getattr(typ, '__name__', 'number')}")
     for k, (kinds, tail, required, _dt) in ARRAYS.items():
         if k not in doc:
             if required:
