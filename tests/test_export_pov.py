@@ -134,3 +134,21 @@ def test_bad_arguments_are_refused(tmp_path):
     bad = synthetic.quad_scene(lights=[{"name": "Area", "type": "AREA", "color": [1, 1, 1]}])
     with pytest.raises(export_pov.ExportError, match="Area"):
         export_pov.write_pov(bad, tmp_path, "beauty", 9, 9)
+
+
+def test_clip_planes_follow_the_matrix_of_each_crossing_instance_only():
+    """Issue 18's camera clip under issue 19's instancing: ``clipped_by`` after an instance's matrix
+    (world space), on the instances that cross the clip range (scene_desc.crossing_clip) alone."""
+    q = synthetic.quad_objects()
+    q["objects"].append(dict(q["objects"][0], name="Far", object_id=2,
+                             vertices=np.asarray(q["objects"][0]["vertices"]) + [0.0, 0.0, -1.0]))
+    d = synthetic.doc(q)
+    for p in ("beauty", export_pov.ID_PASS):  # positive control: nothing crosses, nothing clipped
+        assert "clipped_by" not in "".join(export_pov.instances_sdl(d, p))
+    d["instance_matrix"] = d["instance_matrix"].copy()
+    d["instance_matrix"][0, 2, 3] = 4.95  # 0.05 in front of the camera: inside clip_start
+    assert scene_desc.crossing_clip(d).tolist() == [True, False]
+    for p in ("beauty", export_pov.ID_PASS):
+        objs = [ln for ln in "".join(export_pov.instances_sdl(d, p)).splitlines() if ln.startswith("object {")]
+        assert len(objs) == 2
+        assert objs[0].index("matrix") < objs[0].index("clipped_by") and "clipped_by" not in objs[1], objs
