@@ -137,6 +137,15 @@ def test_povray_missing_is_an_error_naming_the_preference(version, tmp_path_fact
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+def test_unconfined_povray_is_a_warning_in_the_ui(version, tmp_path_factory, addon_zip):
+    f = facts(scenario(version, tmp_path_factory, addon_zip))
+    u = f["unconfined"]
+    assert u["confined"] is False and "POV-Ray runs unconfined" in u["warnings"][0], u
+    assert any("unconfined" in str(item) for item in u["panel"]), u["panel"]
+    assert f["result"]["confined"] is True and not any("unconfined" in w for w in f["result"]["warnings"])
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_cancelled_runs_leave_nothing(version, tmp_path_factory, addon_zip):
     f = facts(scenario(version, tmp_path_factory, addon_zip))
     for when in ("blender", "povray"):

@@ -271,3 +271,24 @@ def test_black_reference_and_lit_test_is_measured_not_a_crash():
             "print('survived')\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode != 0 and "survived" not in p.stdout
+
+
+def test_a_library_others_could_have_written_is_never_loaded(monkeypatch, tmp_path):
+    """A build folder writable by others is not used; a library file of another user's (or writable
+    by others) is built again and replaced before anything loads it. Positive control: our own
+    library in our own folder is used as it is (same file, not rebuilt)."""
+    d = tmp_path / "build"
+    d.mkdir(mode=0o755)
+    monkeypatch.setenv(flip_kernel.ENV_BUILD_DIR, str(d))
+    lib = flip_kernel.build()
+    ino = lib.stat().st_ino
+    assert flip_kernel.build().stat().st_ino == ino  # control: trusted, reused
+    os.chown(lib, 65534, 65534)  # as if another user had planted it
+    rebuilt = flip_kernel.build()
+    assert rebuilt == lib and lib.stat().st_uid == os.geteuid() and lib.stat().st_ino != ino
+    os.chmod(lib, 0o777)
+    ino = lib.stat().st_ino
+    assert flip_kernel.build().stat().st_ino != ino and lib.stat().st_mode & 0o022 == 0
+    os.chmod(d, 0o777)
+    with pytest.raises(flip_kernel.BuildError, match="others may write"):
+        flip_kernel.build()

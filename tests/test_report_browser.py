@@ -157,15 +157,20 @@ def test_panels_slider_and_flicker(page, built):
     top = 'document.querySelector("#scene-0 .stage .top")'
     _set(page, 0, "slide", "20", "input")
     assert "20%" in page.js(f"{top}.style.clipPath")
+    # the flicker's own events, recorded in the page: each change of the top image's style
+    page.js(f"""(window.__flicks = [], new MutationObserver(() => window.__flicks.push(
+        [{top}.style.visibility, {top}.style.clipPath])).observe({top}, {{attributes: true,
+        attributeFilter: ["style"]}}), true)""")
     page.click("#scene-0 .flick")
     assert page.js('document.querySelector("#scene-0 .flick").classList.contains("on")')
-    seen = set()
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end and len(seen) < 2:
-        seen.add(page.js(f"{top}.style.visibility"))
-        assert page.js(f"{top}.style.clipPath") == "none"  # flicker shows B whole
-        time.sleep(0.1)
-    assert seen == {"visible", "hidden"}
+    for _ in range(2400):  # until it has toggled both ways (a bound on polls, not on its speed)
+        flicks = page.js("window.__flicks")
+        if {"visible", "hidden"} <= {v for v, _c in flicks}:
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError(f"the flicker never showed and hid B: {flicks}")
+    assert all(c == "none" for _v, c in flicks), flicks  # flicker shows B whole, never the slider's cut
     page.click("#scene-0 .flick")
     assert not page.js('document.querySelector("#scene-0 .flick").classList.contains("on")')
     assert page.js(f"{top}.style.visibility") == "visible" and "20%" in page.js(f"{top}.style.clipPath")

@@ -275,3 +275,43 @@ def test_usage_errors_exit_2(tmp_path):
     p = run(["--scenes", "spheres", "--out", str(tmp_path / "o")], env=no_pov)
     assert p.returncode == 2 and "POV-Ray" in p.stderr
     assert not (tmp_path / "o" / "results.json").exists()
+
+
+def _cell(v) -> str:
+    return "" if v is None else str(v)
+
+
+def test_csv_is_results_json_cell_by_cell(shared):
+    import csv
+    import io
+
+    from phong_pipeline.client import results as res_mod
+
+    r = results(shared["out"])
+    rows = list(csv.DictReader(io.StringIO((shared["out"] / "results.csv").read_text())))
+    assert [c for c in rows[0]] == list(res_mod.RECORD_FIELDS)
+    assert len(rows) == len(r["records"])
+    for row, rec in zip(rows, r["records"], strict=True):
+        for k in res_mod.RECORD_FIELDS:
+            assert row[k] == _cell(rec.get(k)), (k, row[k], rec.get(k))  # every cell, as JSON has it
+    # the formula guard, through the same writer: a hostile scene name and message
+    hostile = dict(r["records"][0], scene="=HYPERLINK(\"http://x\")", message="+cmd|' /C calc'!A0", method="@SUM(1)")
+    back = next(csv.DictReader(io.StringIO(res_mod.csv_text([hostile]))))
+    assert back["scene"] == "'" + hostile["scene"] and back["message"] == "'" + hostile["message"]
+    assert back["method"] == "'@SUM(1)" and back["mean_abs"] == _cell(hostile["mean_abs"])  # numbers untouched
+
+
+def test_ranking_is_an_independent_computation(shared):
+    r = results(shared["out"])
+    mine = {}
+    for m in METHODS:
+        spec = [x["mean_abs"] for x in r["records"] if x["method"] == m and x["pass"] == "specular"
+                and x["status"] == "ok"]
+        mine[m] = sum(spec) / len(spec)
+    order = sorted(mine, key=mine.get)
+    assert [x["method"] for x in r["ranking"]] == order
+    for x in r["ranking"]:
+        assert x["rank"] == order.index(x["method"]) + 1
+        assert x["mean_abs"] == pytest.approx(mine[x["method"]], rel=1e-12)
+        beauty = [y["flip_mean"] for y in r["records"] if y["method"] == x["method"] and y["pass"] == "beauty"]
+        assert x["flip_mean"] == pytest.approx(sum(beauty) / len(beauty), rel=1e-12)

@@ -7,7 +7,6 @@ that segfaults on one job, a full disk (a tmpfs), two runs at once on one folder
 
 from __future__ import annotations
 
-import os
 import shutil
 import stat
 import subprocess
@@ -89,11 +88,12 @@ def _entries_complete(cache: Path) -> list:
     return bad
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root (CI runs as root)")
 def test_disk_full_mid_run_then_resume(tmp_path):
     disk = tmp_path / "disk"
     disk.mkdir()
-    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(disk)], check=True)
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(disk)], capture_output=True, text=True)
+    # never a skip: a machine where this cannot run is one where the guarantee is not tested
+    assert m.returncode == 0, f"cannot mount a 3 MB tmpfs for the full-disk test (run the tests as root): {m.stderr}"
     try:
         args = ["--scenes", "spheres", "--methods", "exact", "schlick", "--resolution", RES, "--quiet",
                 "--out", str(disk / "out")]
@@ -118,13 +118,24 @@ def test_two_runs_at_once_on_one_folder(tmp_path):
     out = tmp_path / "out"
     args = ["--scenes", "spheres", "torus", "--methods", "exact", "paper-quadratic", "--resolution", RES,
             "--quiet", "--out", str(out), "--jobs", "1"]
-    env = run_env(tmp_path)
+    log = tmp_path / "stores.log"
+    env = run_env(tmp_path, store_log=str(log))
     procs = [subprocess.Popen([str(EXE), "run", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               env=env, cwd=REPO) for _ in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
     for p, (o, e) in zip(procs, outs, strict=True):
         assert p.returncode == 0, o[-2000:] + e[-2000:]
     assert not _entries_complete(out / "cache")
+    events: dict = {}
+    for line in log.read_text().splitlines():
+        pid, t, kind, key, how = line.split()
+        events.setdefault(int(pid), []).append((float(t), kind, key, how))
+    assert sorted(events) == sorted(p.pid for p in procs), events.keys()  # both runs stored entries
+    (a, b) = events.values()
+    # they overlapped: each stored an entry before the other stored its last
+    assert min(t for t, *_ in a) < max(t for t, *_ in b) and min(t for t, *_ in b) < max(t for t, *_ in a)
+    stored = {(k, key) for ev in (a, b) for _t, k, key, _h in ev}
+    assert all((out / "cache" / k).is_dir() for k, _ in stored)
     clean = tmp_path / "clean"
     assert run([*args[:-3], str(clean)]).returncode == 0
     assert not differences(records(out), records(clean))

@@ -71,6 +71,9 @@ def test_antialias_renders_differently(base):
     assert p.returncode in (0, 1), p.stderr[-2000:]
     r = results(out)
     assert r["settings"]["antialias"] is True
+    # every record measured: a failed one (mean_abs None) must not pass for "renders differently"
+    assert r["records"] and all(x["status"] == "ok" and x["mean_abs"] is not None for x in r["records"]), \
+        [(x["method"], x["pass"], x["status"], x["message"]) for x in r["records"] if x["status"] != "ok"]
     assert r["provenance"]["counts"]["blender"]["rendered"] == 2  # not the pixel-centre renders from the cache
     assert _rec(r, "schlick", "beauty")["mean_abs"] != _rec(base["results"], "schlick", "beauty")["mean_abs"]
 

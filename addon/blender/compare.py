@@ -32,7 +32,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import compare_metrics, palette, povray_run
+from ..core import child_proc, compare_metrics, external, palette, povray_run
 from . import prefs
 
 IMAGE_POVRAY = "Phong Approx: POV-Ray"
@@ -45,12 +45,16 @@ CHILD_TIMEOUT_S = 3600.0
 
 
 def frame_size(scene) -> tuple[int, int]:
-    """The scene's output size: resolution × percentage (:func:`phong_approx.core.scene_desc.frame_size`)."""
+    """The scene's output size: resolution × percentage (:func:`phong_approx.core.scene_desc.frame_size`);
+    RuntimeError naming the scene when it is beyond the frame limits (16384 a side, 64 Mpx in all)."""
     from ..core import scene_desc
 
     r = scene.render
-    return scene_desc.frame_size({"render": {"resolution_x": r.resolution_x, "resolution_y": r.resolution_y,
-                                             "resolution_percentage": r.resolution_percentage}})
+    try:
+        return scene_desc.frame_size({"render": {"resolution_x": r.resolution_x, "resolution_y": r.resolution_y,
+                                                 "resolution_percentage": r.resolution_percentage}})
+    except scene_desc.FrameTooLarge as e:
+        raise RuntimeError(f"scene {scene.name!r}: {e}") from None
 
 
 def child_command(job_json: Path) -> list[str]:
@@ -58,7 +62,7 @@ def child_command(job_json: Path) -> list[str]:
     binary = bpy.app.binary_path
     if binary and "python" not in Path(binary).name.lower():
         return [binary, "-b", "--factory-startup", "--python", str(JOB_SCRIPT), "--", str(job_json)]
-    return [sys.executable, str(JOB_SCRIPT), str(job_json)]
+    return [sys.executable, child_proc.SAFE_PATH_FLAG, str(JOB_SCRIPT), str(job_json)]
 
 
 def _start_child(tmp: Path, job: dict) -> subprocess.Popen:
@@ -68,7 +72,10 @@ def _start_child(tmp: Path, job: dict) -> subprocess.Popen:
     job = dict(job, blend=str(blend), out_dir=str(tmp), source=bpy.data.filepath or "<unsaved file>")
     (tmp / "job.json").write_text(json.dumps(job))
     # a fresh user folder: the child sees factory settings, not the user's add-ons or handlers
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp / "user"), PYTHONNOUSERSITE="1")
+    # PYTHONSAFEPATH: nothing from a working or script folder shadows a module (child_proc)
+    # the user's own open file: its textures, fonts and libraries wherever they are (core.external)
+    env = child_proc.python_env(dict(os.environ, BLENDER_USER_RESOURCES=str(tmp / "user"), PYTHONNOUSERSITE="1",
+                                     **{external.ALLOW_ENV: "1"}))
     log = open(tmp / "child.log", "wb")
     try:
         return subprocess.Popen(child_command(tmp / "job.json"), stdout=log, stderr=subprocess.STDOUT,
@@ -141,9 +148,9 @@ class CompareRun:
                                "or set its path in Preferences → Add-ons → Phong Approx → POV-Ray Path") from None
         if self.scene.camera is None:
             raise RuntimeError(f"scene {self.scene.name!r} has no camera: set one to compare its view")
+        w, h = frame_size(self.scene)
         self.tmp = Path(tempfile.mkdtemp(prefix="phong-approx-compare-"))
         self.t0 = time.perf_counter()
-        w, h = frame_size(self.scene)
         self.child = _start_child(self.tmp, {"scene": self.scene.name, "method": self.method,
                                              "width": w, "height": h, "export_only": False})
         self.state = "blender"
@@ -169,7 +176,8 @@ class CompareRun:
                 return self._fail(self.child_res.get("message", "the Blender child process failed"))
             self.warnings = list(self.child_res.get("warnings", []))
             self.pov = povray_run.PovrayJob(self.tmp / "povray", timeout_s=float(getattr(self.p, "povray_timeout", 120.0)),
-                                            pass_name="beauty", exe=self.exe)
+                                            pass_name="beauty", exe=self.exe,
+                                            raise_with={"time": "Preferences → Phong Approx → POV-Ray Time Limit"})
             self.state = "povray"
             return False
         if self.state == "povray":
@@ -225,6 +233,8 @@ class CompareRun:
         flip, note = compare_metrics.flip_mean(ref, test)
         w, h = int(self.child_res["width"]), int(self.child_res["height"])
         shown = [m.name for m in compare_metrics.METRICS if m.extension and not m.flip]
+        if not pov.get("confined"):  # first: the operator reports it and the sidebar shows it
+            self.warnings.insert(0, f"Phong Approx: {povray_run.UNCONFINED_WARNING}")
         self.result = {
             **{k: figs[k] for k in shown}, "flip_mean": flip, "flip_note": note,
             "method": self.method, "width": w, "height": h,
@@ -265,9 +275,9 @@ def export_job(context, directory, method: str = "") -> dict:
     process on a copy of the file, like :class:`CompareRun`). Returns the child's answer."""
     method = method or prefs.get(context).default_method
     directory = Path(directory)
+    w, h = frame_size(context.scene)
     tmp = Path(tempfile.mkdtemp(prefix="phong-approx-export-"))
     try:
-        w, h = frame_size(context.scene)
         child = _start_child(tmp, {"scene": context.scene.name, "method": method, "width": w,
                                    "height": h, "export_only": True})
         child.wait()

@@ -161,7 +161,7 @@ def _build_compare(tree, methods: list, n_lights: int) -> None:
 
 # --- the group library: build a compare group once per process, append it in later files -----
 
-_LIBRARY: dict = {"dir": None, "built": 0, "appended": 0}
+_LIBRARY: dict = {"dir": None, "built": 0, "appended": 0, "refused": 0}
 
 
 def use_group_library(folder) -> None:
@@ -173,6 +173,8 @@ def use_group_library(folder) -> None:
     group is the same nodes either way, so the pixels are too. Only for a process whose code
     cannot change while it runs (the pipeline's bpy host, with a folder of its own): the .blend
     files are keyed by the group's digest, which covers the methods, not the builders' code.
+    ``folder`` must be a private folder of this user's (0700, as ``mkdtemp`` makes it): a folder or
+    file that another user could have written is never loaded from (the group is built instead).
     """
     _LIBRARY["dir"] = None if folder is None else str(folder)
 
@@ -182,12 +184,28 @@ def library_counts() -> dict:
     return {k: _LIBRARY[k] for k in ("built", "appended")}
 
 
+def library_refused() -> int:
+    """How many library files this process refused to load (not ours alone: ``_library_untrusted``)."""
+    return _LIBRARY["refused"]
+
+
+def _library_untrusted(path=None) -> str | None:
+    """Why the library folder (or a file in it) may hold another user's bytes, or None
+    (``core.private.why_untrusted``: ours, no symlink, the folder 0700, the file written by no one else)."""
+    from ..core import private
+
+    return private.why_untrusted(_LIBRARY["dir"], private=True) or (path and private.why_untrusted(path))
+
+
 def _append_from_library(name: str, digest: str):
     import os
 
     path = os.path.join(_LIBRARY["dir"], f"{digest}.blend")
-    if not os.path.isfile(path) or bpy.data.node_groups.get(name) is not None:
+    if not os.path.lexists(path) or bpy.data.node_groups.get(name) is not None:
         return None  # a stale group of that name stays in charge (rebuilt in place below)
+    if _library_untrusted(path):  # never loaded: the group is built (and saved, where the folder is ours)
+        _LIBRARY["refused"] += 1
+        return None
     with bpy.data.libraries.load(path, link=False) as (src, dst):
         if name not in src.node_groups:
             return None
@@ -205,7 +223,8 @@ def _save_to_library(tree, digest: str) -> None:
     import tempfile
 
     folder = _LIBRARY["dir"]
-    os.makedirs(folder, exist_ok=True)
+    if _library_untrusted():
+        return  # not a folder of ours alone: nothing is kept there
     fd, tmp = tempfile.mkstemp(prefix=f".{digest}.", suffix=".blend", dir=folder)
     os.close(fd)
     try:  # its nested specular groups come along; the rename makes a half-written file impossible

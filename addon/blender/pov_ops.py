@@ -204,6 +204,8 @@ def draw_compare(layout, context):
     box.label(text=f"POV-Ray {res['povray_s']:.2f} s, Cycles {res['blender_s']:.2f} s")
     if res.get("legend"):  # the error image's scale (core.palette)
         box.label(text=f"Error image: {res['legend']}", icon="IMAGE_DATA")
+    if not res.get("confined", True):
+        box.label(text="POV-Ray ran unconfined (no bubblewrap sandbox)", icon="ERROR")
     for w in res.get("warnings", [])[:4]:
         box.label(text=w, icon="ERROR")
 

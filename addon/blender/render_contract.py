@@ -26,10 +26,35 @@ from .visible import MESH_TYPES
 AA_SAMPLES = 64
 
 
+BLACK_WORLD = "Phong Approx black"
+OWN_PREFIX = "Phong Approx"  # every node group and world the pipeline builds is named so
+ASIDE_SUFFIX = " (from the file)"
+
+
+def rename_aside_own_names() -> list[str]:
+    """Rename every node group and world of the open file that holds one of the pipeline's names
+    (``Phong Approx…``) to ``<name> (from the file)``, and return the old names.
+
+    The pipeline finds its groups and world by name (and a digest the file could copy), so a file
+    shipping its own under those names (a highlight scaled inside "Phong Approx Specular: exact", a
+    lit "Phong Approx black") would be rendered with them and falsify its own numbers. Renamed
+    aside, they keep their users (a user's own material still points at them) and the pipeline
+    builds its own. Call it right after opening a file, before any material is built."""
+    import bpy
+
+    moved = []
+    for coll in (bpy.data.node_groups, bpy.data.worlds):
+        for block in list(coll):
+            if block.name.startswith(OWN_PREFIX) and block.library is None:
+                moved.append(block.name)
+                block.name = block.name + ASIDE_SUFFIX
+    return moved
+
+
 def _black_world():
     import bpy
 
-    w = bpy.data.worlds.get("Phong Approx black") or bpy.data.worlds.new("Phong Approx black")
+    w = bpy.data.worlds.get(BLACK_WORLD) or bpy.data.worlds.new(BLACK_WORLD)
     w.color = (0.0, 0.0, 0.0)
     if w.node_tree is not None:  # worlds with nodes render their Background node
         for n in w.node_tree.nodes:
@@ -216,10 +241,11 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
 
     from . import auto_frame, object_id, scene_data
 
-    scene_data.open_blend(blend)
+    external = scene_data.open_blend(blend)
+    rename_aside_own_names()  # the file's copies of our groups and world are never used
     scene = bpy.context.scene
     try:  # the same automatic camera/light as the extraction (same file, same arguments)
-        warnings = auto_frame.prepare_file(auto_camera, aspect)
+        warnings = [*auto_frame.prepare_file(auto_camera, aspect), *external]
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
     if isinstance(method_id, list | tuple):

@@ -94,8 +94,10 @@ class blender_quiet:
 
 # --- opening files ---------------------------------------------------------------------------
 
-def open_blend(blend_path) -> None:
-    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts."""
+def open_blend(blend_path) -> list[str]:
+    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts;
+    its references to files outside its folder are dropped unless allowed (``external_paths.guard``),
+    the warnings returned."""
     import bpy
 
     p = Path(blend_path)
@@ -112,6 +114,9 @@ def open_blend(blend_path) -> None:
             bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
     except RuntimeError as e:
         raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
+    from . import external_paths
+
+    return external_paths.guard(p)
 
 
 # --- materials -------------------------------------------------------------------------------
@@ -427,13 +432,13 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     from . import auto_frame
 
     source = str(Path(blend_path)) if source is None else source
-    open_blend(blend_path)
+    external = open_blend(blend_path)
     try:
         framing = auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:
         raise SceneDataError(f"{source}: {e}") from None
     data = extract_current(source)
-    data["warnings"][:0] = framing
+    data["warnings"][:0] = framing + external
     return data
 
 

@@ -13,13 +13,18 @@ failing job. Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O
 any povray.conf (its parser compares the wrong way), which leaves I/O restrictions *off* whatever the
 conf says. So the job is confined from outside: where bubblewrap (``bwrap``) can make a namespace,
 POV-Ray runs in one that sees only the read-only system (/usr, /etc), a private /tmp and the job
-folder, the only writable place (:func:`sandbox_prefix`; ``res["confined"]``).
+folder, the only writable place (:func:`sandbox_prefix`; ``res["confined"]``), with no capabilities
+(``--cap-drop ALL``: as root, bwrap keeps them otherwise). Without bubblewrap it runs unconfined
+(:data:`UNCONFINED_WARNING`) unless ``unconfined_ok=False``, which refuses the job instead. Every run
+has a memory limit (``memory_bytes``, default 8 GB of address space) and a CPU-time limit (the time
+limit × the cores, or ``cpu_s``), set by ``prlimit`` before the sandbox starts (:func:`job_command`);
+a job that hits one fails with a message naming the limit and, from ``raise_with``, what raises it.
 
 Portability: every POSIX-only call sits behind :data:`POSIX` or :data:`LINUX` with a portable path
 beside it (tests/test_portability.py lists them): the run's own process group (``setsid``, killed
 with ``killpg``/SIGKILL so that bubblewrap's inner process goes too) is, elsewhere, a new process
 group killed with ``Popen.kill``; bubblewrap (Linux only) is, elsewhere, no confinement
-(``confined`` False). :func:`find_povray` also looks where POV-Ray is installed on macOS (Homebrew)
+(``confined`` False), and so are the limits (``prlimit`` is util-linux's). :func:`find_povray` also looks where POV-Ray is installed on macOS (Homebrew)
 and Windows (POV-Ray for Windows' ``pvengine64.exe``, run as ``pvengine64.exe /EXIT /RENDER
 <pass>.ini``: :func:`povray_command`). Tested on Linux only.
 """
@@ -162,8 +167,44 @@ def _bwrap_args(job: Path, exe: str) -> list[str]:
         args += ["--ro-bind-try", d, d]
     if not exe_dir.startswith("/usr/"):
         args += ["--ro-bind", exe_dir, exe_dir]
+    # --cap-drop ALL: root inside the sandbox has no capabilities (as root, bwrap would keep them,
+    # and a read-only bind could then be remounted read-write from inside)
     return args + ["--dev", "/dev", "--proc", "/proc", "--tmpfs", "/tmp", "--bind", str(job), str(job),
-                   "--chdir", str(job), "--unshare-all", "--die-with-parent"]
+                   "--chdir", str(job), "--unshare-all", "--die-with-parent", "--cap-drop", "ALL"]
+
+
+DEFAULT_MEMORY_BYTES = 8 << 30
+CPU_SIGNALS = (signal.SIGXCPU,)
+MEMORY_SIGNS = r"out of memory|bad_alloc|cannot allocate|thread_resource_error|Unknown error code"
+
+
+def limits_prefix(memory_bytes: int | None = None, cpu_s: float | None = None) -> list[str]:
+    """``prlimit`` (util-linux) setting POV-Ray's address space and CPU time before it (and its
+    sandbox) starts: a hostile scene cannot take the machine's memory, or run on after the time
+    limit in CPU the wall clock does not see. [] when neither is set."""
+    if not (memory_bytes or cpu_s):
+        return []
+    exe = shutil.which("prlimit") or next((p for p in ("/usr/bin/prlimit", "/bin/prlimit") if os.access(p, os.X_OK)),
+                                          None)
+    if not exe:
+        raise PovrayMissing("prlimit (util-linux) is not on PATH: POV-Ray's memory and CPU limits cannot be set")
+    args = [exe]
+    if memory_bytes:
+        args.append(f"--as={int(memory_bytes)}")
+    if cpu_s:  # soft: SIGXCPU; hard a little later: SIGKILL
+        soft = max(1, int(cpu_s + 0.999))
+        args.append(f"--cpu={soft}:{soft + 5}")
+    return [*args, "--"]
+
+
+def job_command(job: Path, exe: str, ini_name: str, memory_bytes=None, cpu_s=None, confined: bool = True) -> list[str]:
+    """The whole command line of one POV-Ray run: limits, sandbox (where ``confined``), POV-Ray."""
+    limits = limits_prefix(memory_bytes, cpu_s) if LINUX else []  # prlimit is util-linux's
+    return [*limits, *(_bwrap_args(job, exe) if confined else []), *povray_command(exe, ini_name)]
+
+
+UNCONFINED_WARNING = ("POV-Ray runs unconfined: bubblewrap (bwrap) is missing or may not create namespaces "
+                      "here, so a scene could read and write any file this user can")
 
 
 @lru_cache(maxsize=1)
@@ -193,8 +234,16 @@ def sandbox_prefix(job: Path, exe: str) -> list[str]:
 class PovrayJob:
     """One POV-Ray run in the background: ``poll()`` → result dict or None while running; ``kill()``."""
 
-    def __init__(self, job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", exe=None):
+    def __init__(self, job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", exe=None,
+                 memory_bytes: int | None = DEFAULT_MEMORY_BYTES, unconfined_ok: bool = True, raise_with=None,
+                 cpu_s: float | None = None):
         exe = exe or find_povray()
+        # the options (or preferences) that raise each limit, named in its message
+        self.raise_with = {"time": "the time limit", "memory": "the memory limit",
+                           "sandbox": "allowing an unconfined POV-Ray", **(raise_with or {})}
+        self.memory_bytes = memory_bytes
+        # every thread may be busy all along: a backstop behind the wall-clock limit
+        self.cpu_s = float(cpu_s or float(timeout_s) * (os.cpu_count() or 1))
         self.job, self.ini = job_paths(job_dir_or_ini, pass_name)
         self.timeout_s = float(timeout_s)
         self.res = {"ok": False, "image": None, "seconds": 0.0, "message": "", "log": self.ini.with_suffix(".log"),
@@ -210,13 +259,18 @@ class PovrayJob:
             self.image.unlink()  # a stale image must not pass for a new one
         env = dict(os.environ, HOME=str(self.job))
         env.pop("POVINI", None)
-        sandbox = sandbox_prefix(self.job, exe)
-        self.res["confined"] = bool(sandbox)
+        confined = sandbox_available()
+        self.res["confined"] = confined
+        if not confined and not unconfined_ok:
+            self._finish(f"scene {self.scene}: {UNCONFINED_WARNING}; not run (install bubblewrap, or "
+                         f"{self.raise_with['sandbox']})")
+            return
+        argv = job_command(self.job, exe, self.ini.name, memory_bytes, self.cpu_s, confined)
         self._log = open(self.res["log"], "w+b")
         self.t0 = time.perf_counter()
         # its own process group: a kill must reach bubblewrap's inner process and POV-Ray too (killed
         # early, the outer bwrap alone left the inner one blocked, orphaned, for good)
-        self.proc = subprocess.Popen([*sandbox, *povray_command(exe, self.ini.name)], cwd=self.job, env=env,
+        self.proc = subprocess.Popen(argv, cwd=self.job, env=env,
                                      stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      **group_kwargs())
 
@@ -258,10 +312,25 @@ class PovrayJob:
                                 f"({self.ini})")
         out = self._output()
         if rc != 0:
-            return self._finish(f"scene {self.scene}: POV-Ray failed (exit {rc}) on {self.ini}:\n{error_lines(out)}")
+            return self._finish(f"scene {self.scene}: POV-Ray failed (exit {rc}) on {self.ini}"
+                                f"{self._limit_hit(rc, out)}:\n{error_lines(out)}")
         if not self.image.is_file():
             return self._finish(f"scene {self.scene}: POV-Ray wrote no image {self.image}:\n{error_lines(out)}")
         return self._finish("ok", ok=True)
+
+    def _limit_hit(self, rc: int, out: str) -> str:
+        """``: <the limit it hit> (raise it with …)`` when the exit says POV-Ray hit one of its limits."""
+        sig = -rc if rc < 0 else rc - 128  # bubblewrap exits 128 + the signal that ended its child
+        if sig in CPU_SIGNALS:
+            return (f": it exceeded its CPU-time limit of {self.cpu_s:g} s (time limit × cores; raise it "
+                    f"with {self.raise_with['time']})")
+        # beyond its address space POV-Ray ends in one of several ways: a crash, a failed thread or
+        # allocation, or 3.7's "Unknown error code" (exit 1); none names memory, so say it may be that
+        crash = sig in (signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS)
+        if self.memory_bytes and (crash or re.search(MEMORY_SIGNS, out, re.I)):
+            return (f": it may have run out of its memory limit of {self.memory_bytes / 2**30:g} GB (raise it "
+                    f"with {self.raise_with['memory']})")
+        return ""
 
     def result(self, interval: float = 0.01) -> dict:
         """Wait for the end (or the time limit) and return the result dict."""
@@ -273,6 +342,7 @@ class PovrayJob:
         return res
 
 
-def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", exe=None) -> dict:
-    """Run one POV-Ray job to its end; see the module doc. Raises only :class:`PovrayMissing`."""
-    return PovrayJob(job_dir_or_ini, timeout_s, pass_name, exe).result()
+def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", exe=None, **limits) -> dict:
+    """Run one POV-Ray job to its end; see the module doc. Raises only :class:`PovrayMissing`.
+    ``limits``: :class:`PovrayJob`'s ``memory_bytes``, ``unconfined_ok`` and ``raise_with``."""
+    return PovrayJob(job_dir_or_ini, timeout_s, pass_name, exe, **limits).result()

@@ -73,11 +73,34 @@ def load(in_dir) -> dict:
 
 # --- frame size ------------------------------------------------------------------------------
 
-def frame_size(data: dict, width: int | None = None) -> tuple[int, int]:
-    """(W, H) for a render ``width`` pixels wide keeping the scene's frame shape (resolution × %)."""
+MAX_SIDE = 16384  # pixels, each side of a frame
+MAX_PIXELS = 1 << 26  # pixels in all (64 Mpx: the pipeline's 26-part float EXR is then ~7 GB)
+
+
+class FrameTooLarge(SceneDataError):
+    """A frame beyond :data:`MAX_SIDE` a side or the pixel limit: the message names both and the fix."""
+
+
+def check_frame(w: int, h: int, what: str, fix: str, max_pixels: int = MAX_PIXELS) -> tuple[int, int]:
+    """(w, h), or :class:`FrameTooLarge` naming ``what`` made the frame and ``fix`` (the option or
+    setting that changes it): a file framed 4 × 65536 would otherwise render 320 × 5,242,880 pixels."""
+    if w > MAX_SIDE or h > MAX_SIDE or w * h > max_pixels:
+        raise FrameTooLarge(f"{what} gives a frame of {w} × {h} pixels, beyond the limit of {MAX_SIDE} pixels a side "
+                            f"and {max_pixels:,} pixels in all; {fix}")
+    return w, h
+
+
+def frame_size(data: dict, width: int | None = None, fix: str | None = None,
+               max_pixels: int = MAX_PIXELS) -> tuple[int, int]:
+    """(W, H) for a render ``width`` pixels wide keeping the scene's frame shape (resolution × %),
+    held to :func:`check_frame` (``fix``: what the message tells the user to change)."""
     r = data["render"]
     w0 = r["resolution_x"] * r["resolution_percentage"] / 100.0
     h0 = r["resolution_y"] * r["resolution_percentage"] / 100.0
+    shape = (f"the scene's frame shape ({r['resolution_x']} × {r['resolution_y']} at "
+             f"{r['resolution_percentage']} %)")
     if width is None:
-        return max(1, round(w0)), max(1, round(h0))
-    return int(width), max(1, int(math.floor(width * h0 / w0 + 0.5)))
+        w, h = max(1, round(w0)), max(1, round(h0))
+        return check_frame(w, h, shape, fix or "lower the scene's resolution or its percentage", max_pixels)
+    w, h = int(width), max(1, int(math.floor(width * h0 / w0 + 0.5)))
+    return check_frame(w, h, f"{shape} at {width} pixels wide", fix or "give both sides", max_pixels)

@@ -12,6 +12,7 @@ Facts in <out>/compare.json, the images' pixels in <out>/*.npy.
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -124,6 +125,24 @@ def main():
     facts["second"] = {"images": images(), "same_datablocks": ptr == {n: bpy.data.images[n].as_pointer()
                                                                        for n in images()},
                        "result": json.loads(sc["phong_approx_compare"])}
+
+    # POV-Ray without bubblewrap (a PATH without bwrap): it runs unconfined and the result says so
+    from bl_ext.user_default.phong_approx.core import povray_run
+
+    bindir = out / "no-bwrap"
+    bindir.mkdir()
+    for tool in ("povray", "prlimit"):
+        (bindir / tool).symlink_to(shutil.which(tool))
+    path = os.environ["PATH"]
+    os.environ["PATH"] = str(bindir)
+    povray_run.sandbox_available.cache_clear()
+    try:
+        assert bpy.ops.phong_approx.compare_povray(method="refit-3") == {"FINISHED"}
+        res = json.loads(sc["phong_approx_compare"])
+        facts["unconfined"] = {"confined": res["confined"], "warnings": res["warnings"], "panel": drawn(pov_ops)}
+    finally:
+        os.environ["PATH"] = path
+        povray_run.sandbox_available.cache_clear()
 
     # cancelled runs leave no images (and no processes, no temp folder)
     for n in images():

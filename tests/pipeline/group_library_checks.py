@@ -3,12 +3,14 @@
 
 Renders spheres, torus (one light each) and two-lights with every method, in one process: with the
 library off, then on (the first file of each light count builds its group, the others append it),
-then on again (all appended), and a file holding a stale group of the compare group's name (it is
-rebuilt in place, not appended beside). Reports the counts and, per scene and pass, the largest
-pixel difference to the library-off render.
+then on again (all appended), a file holding a stale group of the compare group's name (renamed
+aside by render_contract.rename_aside_own_names, ours appended), then the library folder made
+writable by others, then one library file owned by another user (each refused, the group built).
+Reports the counts and, per scene and pass, the largest pixel difference to the library-off render.
 """
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -46,6 +48,7 @@ def diff(tag, name):
 
 report = {"off": render("off", files)}
 lib = out / "lib"
+lib.mkdir(mode=0o700)  # a private folder, as the bpy host's (core.private.make_dir)
 comparison.use_group_library(lib)
 report["on"] = render("on", files)
 report["on_again"] = render("on2", files)
@@ -64,7 +67,16 @@ stale[nodes.PROP_DIGEST] = "stale"
 stale.use_fake_user = True
 bpy.ops.wm.save_as_mainfile(filepath=str(out / "stale.blend"), check_existing=False, copy=True)
 report["stale"] = render("stale", {"spheres": out / "stale.blend"})
+# a library another user could have written is never loaded: the group is built again
+os.chmod(lib, 0o777)
+report["shared_folder"] = {**render("shared", {"spheres": files["spheres"]}), "refused": comparison.library_refused()}
+os.chmod(lib, 0o700)
+planted = lib / f"{digest}.blend"  # the one-light group's: spheres refuses it, rebuilds, replaces it
+os.chown(planted, 65534, 65534)  # as if another user (nobody) had put it there
+report["foreign_file"] = {**render("foreign", {"spheres": files["spheres"], "torus": files["torus"]}),
+                          "refused": comparison.library_refused()}
 report["diff"] = {f"{tag}/{name}": diff(tag, name) for tag in ("on", "on2") for name in NAMES}
+report["diff"]["shared/spheres"] = diff("shared", "spheres")
 report["diff"]["stale/spheres"] = diff("stale", "spheres")
 report["control"] = float(np.abs(metrics.read_image(out / "on" / "spheres" / "schlick" / "specular.exr").astype(
     np.float64) - metrics.read_image(out / "off" / "spheres" / "exact" / "specular.exr")).max())

@@ -16,18 +16,39 @@ REPO = Path(__file__).resolve().parents[2]
 DASK = REPO / ".venv" / "bin" / "dask"
 
 
+def tls_files(folder: Path) -> dict:
+    """A CA-signed key and certificate for a TLS cluster, as files (Dask's own ``Security.temporary``)."""
+    from distributed.security import Security
+
+    sec = Security.temporary()
+    out = {}
+    for name, text in (("ca", sec.tls_ca_file), ("cert", sec.tls_scheduler_cert), ("key", sec.tls_scheduler_key)):
+        out[name] = Path(folder) / f"{name}.pem"
+        out[name].write_text(text)
+        out[name].chmod(0o600)
+    return out
+
+
 class Cluster:
-    def __init__(self, tmp: Path):
+    def __init__(self, tmp: Path, tls: dict | None = None):
         self.tmp = Path(tmp)
         self.procs: dict = {}  # name -> Popen
         self.address = None
+        self.tls = tls  # tls_files(): the scheduler and workers speak TLS only
+
+    def _tls_args(self) -> list:
+        if not self.tls:
+            return []
+        return ["--tls-ca-file", str(self.tls["ca"]), "--tls-cert", str(self.tls["cert"]),
+                "--tls-key", str(self.tls["key"])]
 
     def start_scheduler(self, timeout=60) -> str:
         sf = self.tmp / "scheduler.json"
         log = open(self.tmp / "scheduler.log", "w")
         self.procs["scheduler"] = subprocess.Popen(
             [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(sf)], stdout=log, stderr=subprocess.STDOUT, cwd=self.tmp)
+             "--scheduler-file", str(sf), *(["--protocol", "tls", *self._tls_args()] if self.tls else [])],
+            stdout=log, stderr=subprocess.STDOUT, cwd=self.tmp)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if sf.is_file():
@@ -44,7 +65,7 @@ class Cluster:
         """A plain worker: `dask worker ADDRESS --nthreads 1` (no nanny, so its PID is the worker)."""
         log = open(self.tmp / f"{name}.log", "w")
         p = subprocess.Popen([str(DASK), "worker", self.address, "--nthreads", "1", "--no-nanny", "--name", name,
-                              "--no-dashboard", "--local-directory", str(self.tmp / name)],
+                              "--no-dashboard", "--local-directory", str(self.tmp / name), *self._tls_args()],
                              stdout=log, stderr=subprocess.STDOUT, env=env or dict(os.environ), cwd=self.tmp)
         self.procs[name] = p
         return p
@@ -52,7 +73,13 @@ class Cluster:
     def client(self):
         from distributed import Client
 
-        return Client(self.address, timeout="20s", set_as_default=False)
+        security = None
+        if self.tls:
+            from distributed.security import Security
+
+            security = Security(tls_ca_file=str(self.tls["ca"]), tls_client_cert=str(self.tls["cert"]),
+                                tls_client_key=str(self.tls["key"]), require_encryption=True)
+        return Client(self.address, timeout="20s", set_as_default=False, security=security)
 
     def wait_workers(self, n: int, timeout=90) -> dict:
         """{name: address} once ``n`` workers are connected."""

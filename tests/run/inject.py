@@ -12,6 +12,8 @@ in a subprocess sees the same perturbed method). Driven by environment variables
 * ``PHONG_APPROX_TEST_CRASH=name``: the bpy process that extracts a scene whose source contains
   ``name`` dies of SIGSEGV inside the extraction, as Blender does on some real files.
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
+* ``PHONG_APPROX_TEST_STORE_LOG=path``: the client logs each cache entry it stores (pid, time, entry,
+  whether another run had stored it first): the events that show two runs overlapping.
 """
 
 from __future__ import annotations
@@ -94,6 +96,25 @@ class _NoBpy:
         return None
 
 
+def _store_log(path: str):
+    """Every cache entry the client stores: one line ``pid time kind key new|kept`` (``kept``: another
+    run had stored it first), written when the store returns."""
+    import time
+
+    from phong_pipeline.client import cache
+
+    original = cache.Store.put
+
+    def put(self, kind, key, files, meta=None):
+        existed = self.get(kind, key) is not None
+        got = original(self, kind, key, files, meta)
+        with open(path, "a") as f:
+            f.write(f"{os.getpid()} {time.time():.6f} {kind} {key} {'kept' if existed else 'new'}\n")
+        return got
+
+    cache.Store.put = put
+
+
 def install():
     if os.environ.get("PHONG_APPROX_TEST_NO_BPY"):
         import sys
@@ -107,3 +128,5 @@ def install():
         _dim_pov(os.environ["PHONG_APPROX_TEST_DIM_POV"])
     if os.environ.get("PHONG_APPROX_TEST_CRASH"):
         _crash(os.environ["PHONG_APPROX_TEST_CRASH"])
+    if os.environ.get("PHONG_APPROX_TEST_STORE_LOG"):
+        _store_log(os.environ["PHONG_APPROX_TEST_STORE_LOG"])

@@ -102,9 +102,12 @@ def glsl_times(methods, evaluations: int, repeats: int, safe: bool = True) -> tu
 
 def cycles_times(methods, size: int, lights: int, repeats: int) -> dict:
     """Run ``cost_cycles`` in a child Python (bpy is imported there only); its JSON."""
-    cmd = [sys.executable, "-m", "phong_pipeline.bench.cost_cycles", "--methods", *[m.id for m in methods],
-           "--size", str(size), "--lights", str(lights), "--repeats", str(repeats)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=3600, env={**os.environ, "PYTHONNOUSERSITE": "1"})
+    from phong_approx.core import child_proc
+
+    cmd = [sys.executable, child_proc.SAFE_PATH_FLAG, "-m", "phong_pipeline.bench.cost_cycles", "--methods",
+           *[m.id for m in methods], "--size", str(size), "--lights", str(lights), "--repeats", str(repeats)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=3600,
+                       env=child_proc.python_env({**os.environ, "PYTHONNOUSERSITE": "1"}))
     line = next((s for s in p.stdout.splitlines() if s.startswith("COST_CYCLES_JSON ")), None)
     if p.returncode != 0 or line is None:
         raise tools.ToolError(f"the Cycles measurement (bpy child) exited {p.returncode}:\n"

@@ -59,12 +59,12 @@ def _noop(i):
 
 def dask_overhead(jobs: int, n: int = 400) -> dict:
     """The scheduler's own cost per task: ``n`` trivial tasks through an embedded cluster like run's."""
-    import logging
+    from distributed import Client
 
-    from distributed import Client, LocalCluster
+    from ..client.executor import embedded_cluster
 
-    with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.CRITICAL) as cluster, Client(cluster, set_as_default=False) as client:
+    cluster, security = embedded_cluster(jobs)  # TLS on 127.0.0.1, as run's
+    with cluster, Client(cluster, set_as_default=False, security=security) as client:
         client.submit(_noop, -1, pure=False).result()  # workers up and warm
         t0 = time.perf_counter()
         client.gather([client.submit(_noop, i, pure=False) for i in range(n)])
@@ -103,7 +103,7 @@ def main(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     exe = Path(sys.executable).with_name("phong-approx")
-    base = [str(exe)] if exe.exists() else [sys.executable, "-m", "phong_pipeline.cli"]
+    base = [str(exe)] if exe.exists() else [sys.executable, "-P", "-m", "phong_pipeline.cli"]  # -P: no cwd on sys.path
     keep = args.out is not None
     root = Path(args.out) if keep else Path(tempfile.mkdtemp(prefix="phong-bench-"))
     if keep and root.exists() and any(root.iterdir()):

@@ -15,11 +15,14 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from phong_approx.core.scene_desc import MAX_PIXELS, MAX_SIDE
+
 from ..cli import CommaList, UsageError
 from . import gates
 
 DEFAULT_RESOLUTION = "320"
 DEFAULT_TIMEOUT = 600.0
+DEFAULT_MEMORY_GB = 8.0
 SCHEDULER_ENV = "PHONG_APPROX_SCHEDULER"
 BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzip (.blend compression)
 
@@ -44,6 +47,24 @@ def add_arguments(p):
     gates.add_arguments(p)
     p.add_argument("--json", action="store_true",
                    help="print the verdicts and the ranking as JSON on stdout (the summary goes to stderr)")
+    p.add_argument("--tls-ca-file", metavar="FILE", help="with a tls:// --scheduler: the CA certificate to trust "
+                   "(default: Dask's config, distributed.comm.tls.ca-file)")
+    p.add_argument("--tls-cert", metavar="FILE", help="with a tls:// --scheduler: this client's certificate")
+    p.add_argument("--tls-key", metavar="FILE", help="with a tls:// --scheduler: this client's private key")
+    p.add_argument("--memory-limit", type=float, default=DEFAULT_MEMORY_GB, metavar="GB",
+                   help=f"address space of each POV-Ray render and of each worker's Blender (default "
+                        f"{DEFAULT_MEMORY_GB:g})")
+    p.add_argument("--max-pixels", type=int, default=MAX_PIXELS, metavar="N",
+                   help=f"refuse a frame of more than N pixels (default {MAX_PIXELS:,}; each side is at most "
+                        f"{MAX_SIDE} whatever N)")
+    p.add_argument("--allow-external-paths", action="store_true",
+                   help="let a .blend's images, fonts and libraries outside its folder be read (default: each is "
+                        "a warning and is not read)")
+    p.add_argument("--allow-unconfined", action="store_true",
+                   help="run POV-Ray without bubblewrap's sandbox where it is missing (a warning; the run is "
+                        "marked unconfined)")
+    p.add_argument("--dashboard", action="store_true",
+                   help="the embedded cluster's Dask dashboard, on 127.0.0.1 (default: none)")
     p.add_argument("--quiet", action="store_true", help="no progress display; summary and errors only")
     p.add_argument("--verbose", action="store_true", help="show Dask's own log messages")
     p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary (run with -b) instead of the bpy module")
@@ -81,6 +102,14 @@ class RunConfig:
     flip: str = "hdr,ldr"
     gate_file: dict | None = None  # gates.load of --thresholds
     json: bool = False
+    dashboard: bool = False
+    memory_bytes: int = int(DEFAULT_MEMORY_GB * 2**30)
+    allow_unconfined: bool = False
+    max_pixels: int = MAX_PIXELS
+    allow_external_paths: bool = False
+    tls_ca_file: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -91,9 +120,9 @@ class RunConfig:
 def parse_resolution(text: str) -> tuple[int, int | None]:
     """``WxH`` → (W, H); ``W`` → (W, None): the height then follows each scene's frame shape."""
     m = re.fullmatch(r"\s*(\d+)\s*(?:[xX×]\s*(\d+)\s*)?", text or "")
-    ok = m and 1 <= int(m.group(1)) <= 16384 and (m.group(2) is None or 1 <= int(m.group(2)) <= 16384)
+    ok = m and 1 <= int(m.group(1)) <= MAX_SIDE and (m.group(2) is None or 1 <= int(m.group(2)) <= MAX_SIDE)
     if not ok:
-        raise UsageError(f"--resolution must be WxH (or W) with sizes 1..16384, e.g. 320x240; got {text!r}")
+        raise UsageError(f"--resolution must be WxH (or W) with sizes 1..{MAX_SIDE}, e.g. 320x240; got {text!r}")
     return int(m.group(1)), (int(m.group(2)) if m.group(2) else None)
 
 
@@ -153,6 +182,15 @@ def from_args(args) -> RunConfig:
     from ..workers import scenes as scenes_mod
 
     width, height = parse_resolution(args.resolution)
+    memory = getattr(args, "memory_limit", DEFAULT_MEMORY_GB)
+    if not (math.isfinite(memory) and 0.25 <= memory <= 1 << 20):
+        raise UsageError(f"--memory-limit must be a number of GB ≥ 0.25, got {memory:g}")
+    max_pixels = getattr(args, "max_pixels", MAX_PIXELS)
+    if not 1 <= max_pixels <= MAX_SIDE * MAX_SIDE:
+        raise UsageError(f"--max-pixels must be 1..{MAX_SIDE * MAX_SIDE}, got {max_pixels}")
+    if height and width * height > max_pixels:
+        raise UsageError(f"--resolution {width}x{height} is {width * height:,} pixels, beyond the limit of "
+                         f"{max_pixels:,} (--max-pixels raises it)")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
@@ -167,6 +205,16 @@ def from_args(args) -> RunConfig:
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
         raise UsageError(f"--blender {args.blender!r} is not an executable file")
     scheduler = (args.scheduler or "").strip() or None
+    tls = {k: getattr(args, k, None) for k in ("tls_ca_file", "tls_cert", "tls_key")}
+    for k, v in tls.items():
+        if v and not scheduler:
+            raise UsageError(f"--{k.replace('_', '-')} needs a tls:// --scheduler (the embedded cluster makes its own)")
+        if v and not os.access(v, os.R_OK):
+            raise UsageError(f"--{k.replace('_', '-')} {v!r} is not a readable file")
+    if any(tls.values()) and not scheduler.lower().startswith("tls://"):
+        raise UsageError(f"--tls-ca-file/--tls-cert/--tls-key need a tls:// --scheduler address, got {scheduler!r}")
+    if scheduler and scheduler.lower().startswith("tls://") and bool(tls["tls_cert"]) != bool(tls["tls_key"]):
+        raise UsageError("--tls-cert and --tls-key go together")
     from ..compare import flip as flip_eval
 
     try:
@@ -177,4 +225,7 @@ def from_args(args) -> RunConfig:
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
                      bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
-                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json))
+                     bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
+                     dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
+                     allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
+                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls)

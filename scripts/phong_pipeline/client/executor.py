@@ -1,11 +1,16 @@
 """Runs a plan's tasks on Dask distributed: an embedded cluster by default, any cluster by address.
 
 * Embedded: a ``LocalCluster`` of ``--jobs`` worker processes with one thread each (bpy is not
-  thread-safe, and each worker keeps its Blender in a child process anyway), no dashboard, and no
-  Dask log lines unless ``--verbose``.
+  thread-safe, and each worker keeps its Blender in a child process anyway), and no Dask log lines
+  unless ``--verbose``. Whoever can reach a Dask scheduler can run code on its workers, so this one
+  listens on 127.0.0.1 only, over TLS with a key and certificate made for the run
+  (``Security.temporary()``: a client without them is refused), and has no dashboard unless
+  ``--dashboard`` (then on 127.0.0.1 too).
 * ``--scheduler ADDRESS``: plain ``dask worker ADDRESS --nthreads 1`` processes started from the
   project's venv. Nothing is preloaded and no shared filesystem is assumed: tasks get their inputs
-  as bytes (cached inputs are scattered from the client) and return bytes.
+  as bytes (cached inputs are scattered from the client) and return bytes. A ``tls://`` address
+  uses Dask's own TLS settings (its config file, or ``--tls-ca-file/--tls-cert/--tls-key``); a
+  ``tcp://`` address that is not loopback is a warning on the first line (:func:`plain_tcp_warning`).
 
 Workers differ: each is asked once what it can run (:func:`phong_pipeline.stages.abilities`), and a
 task that needs bpy or POV-Ray is restricted to the workers that have it *in the version the cache
@@ -16,16 +21,65 @@ fails (a renderer's error, a Blender crash in the bpy host) is one failed result
 
 from __future__ import annotations
 
+import ipaddress
 import logging
+import os
+import socket
 import time
 import uuid
 import warnings
+
+from distributed.diagnostics.plugin import WorkerPlugin
+from phong_approx.core import povray_run
 
 from ..cli import UsageError
 from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
 
 CONNECT_TIMEOUT_S = 15
+UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
+
+
+def _host(address: str) -> tuple[str, str]:
+    """(scheme, host) of a Dask address; no scheme is Dask's default, tcp."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    host = rest.rsplit(":", 1)[0] if rest.count(":") == 1 or rest.startswith("[") else rest
+    return scheme.lower(), host.strip("[]")
+
+
+def is_loopback(host: str) -> bool:
+    """True if every address ``host`` names is a loopback one (127.0.0.0/8, ::1)."""
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(host, None)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
+
+
+def plain_tcp_warning(address: str) -> str | None:
+    """The warning for a ``--scheduler`` address that carries tasks unencrypted off this machine."""
+    scheme, host = _host(address)
+    if scheme == "tcp" and not is_loopback(host):
+        return f"warning: --scheduler {address}: {UNENCRYPTED}"
+    return None
+
+
+def client_security(cfg):
+    """Dask ``Security`` for ``--scheduler``: the ``--tls-*`` files if given, else Dask's config
+    (``distributed.comm.tls.*``), which is also what a ``Security()`` without arguments reads."""
+    from distributed.security import Security
+
+    files = {k: v for k, v in (("tls_ca_file", cfg.tls_ca_file), ("tls_client_cert", cfg.tls_cert),
+                               ("tls_client_key", cfg.tls_key)) if v}
+    if files:
+        return Security(require_encryption=True, **files)
+    return Security()
 
 
 def _quiet_dask(verbose: bool):
@@ -34,6 +88,44 @@ def _quiet_dask(verbose: bool):
         logging.getLogger(name).setLevel(level)
     if not verbose:  # e.g. "Port 8787 is already in use" when another cluster runs on the machine
         warnings.filterwarnings("ignore", module=r"distributed(\.|$)")
+
+
+def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
+    """(``LocalCluster``, ``Security``): the embedded cluster as ``run`` makes it (module doc):
+    ``jobs`` one-thread worker processes on 127.0.0.1, TLS with credentials made now, no dashboard
+    and no HTTP route unless ``dashboard``. A client must be given the ``Security``."""
+    import dask
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    # the workers are spawned as `python -c …`, which puts the working folder first on sys.path:
+    # PYTHONSAFEPATH keeps a json.py there from being imported by them (and by their children)
+    os.environ["PYTHONSAFEPATH"] = "1"
+    security = Security.temporary()  # a key and certificate of this run's, in memory only
+    # Dask always starts an HTTP server beside the scheduler and each worker; without
+    # --dashboard it serves no route (its /info and /json/identity.json name the scheduler)
+    routes = {} if dashboard else {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    with dask.config.set(routes):  # the nannies hand this config to their workers
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               security=security, protocol="tls://", dashboard_address="127.0.0.1:0",
+                               scheduler_kwargs={"dashboard": dashboard},
+                               silence_logs=logging.INFO if verbose else logging.CRITICAL)
+    return cluster, security
+
+
+class Limits(WorkerPlugin):
+    """Sets the run's limits (:data:`phong_pipeline.stages.limits.LIMITS`) in every worker, present
+    and future: ``memory_bytes`` (POV-Ray's and the bpy host's), ``max_pixels`` and ``allow_unconfined``."""
+
+    name = "phong-approx-limits"
+
+    def __init__(self, **values):
+        self.values = dict(values)
+
+    def setup(self, worker=None):
+        from ..stages import limits
+
+        limits.LIMITS.update(self.values)
 
 
 class Executor:
@@ -57,18 +149,22 @@ class Executor:
         t0 = time.perf_counter()
         if self.cfg.scheduler:
             addr = self.cfg.scheduler
+            warning = plain_tcp_warning(addr)
+            if warning:
+                self.progress.log(warning)
             try:
-                self.client = Client(addr, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
-            except (OSError, TimeoutError, ValueError) as e:
+                self.client = Client(addr, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False,
+                                     security=client_security(self.cfg))
+            except (OSError, TimeoutError, ValueError, TypeError) as e:
+                hint = ("; a tls:// scheduler needs TLS credentials: --tls-ca-file, --tls-cert and --tls-key, "
+                        "or Dask's config (distributed.comm.tls)" if _host(addr)[0] == "tls" else "")
                 raise UsageError(f"cannot reach the Dask scheduler at {addr!r} (--scheduler): "
-                                 f"{type(e).__name__}: {e}") from None
+                                 f"{type(e).__name__}: {e}{hint}") from None
         else:
-            from distributed import LocalCluster
-
-            self.cluster = LocalCluster(n_workers=self.cfg.jobs, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0",  # any free port: never a clash
-                                        silence_logs=logging.INFO if self.cfg.verbose else logging.CRITICAL)
-            self.client = Client(self.cluster, set_as_default=False)
+            self.cluster, security = embedded_cluster(self.cfg.jobs, self.cfg.verbose, self.cfg.dashboard)
+            self.client = Client(self.cluster, set_as_default=False, security=security)
+            if self.cfg.dashboard:
+                self.progress.log(f"dashboard: {self.cluster.dashboard_link}")
         workers = self.client.scheduler_info()["workers"]
         if not workers:
             self.__exit__(None, None, None)
@@ -76,7 +172,14 @@ class Executor:
                              f"`.venv/bin/dask worker {self.cfg.scheduler} --nthreads 1`")
         from ..stages import abilities
 
+        self.client.register_plugin(Limits(memory_bytes=self.cfg.memory_bytes, max_pixels=self.cfg.max_pixels,
+                                           allow_unconfined=self.cfg.allow_unconfined,
+                                           allow_external_paths=getattr(self.cfg, "allow_external_paths", False)))
         self.info = self.client.run(abilities)
+        unconfined = sorted(a for a, i in self.info.items() if i.get("povray") and not i.get("confined"))
+        if unconfined and self.cfg.allow_unconfined:
+            self.progress.log(f"warning: --allow-unconfined: {povray_run.UNCONFINED_WARNING} (worker"
+                              f"{'s' if len(unconfined) > 1 else ''} {', '.join(unconfined)})")
         self.start_s = time.perf_counter() - t0
         if self.cfg.scheduler:
             self.progress.log(f"scheduler {self.cfg.scheduler}: {len(self.info)} worker"
@@ -111,7 +214,10 @@ class Executor:
         ok, why = [], []
         for addr, i in sorted(self.info.items()):
             have = i.get(want[0])
-            if have and have == want[1]:
+            if needs == "povray" and have and not i.get("confined") and not self.cfg.allow_unconfined:
+                why.append(f"worker {addr} cannot confine POV-Ray (bubblewrap is missing there or may not create "
+                           "namespaces; --allow-unconfined runs it anyway)")
+            elif have and have == want[1]:
                 ok.append(addr)
             elif have:
                 why.append(f"worker {addr} has {want[2]} {have}, the run needs {want[1]}")
@@ -130,6 +236,7 @@ class Executor:
         derived: dict = {}
         scattered: dict = {}
         futs: dict = {}
+        unrun: dict = {}  # node key -> why its task was never submitted (no worker could run it)
 
         def resolve(a):
             if isinstance(a, dict):  # Dask finds futures inside lists and dicts of a task's arguments
@@ -145,6 +252,8 @@ class Executor:
                     derived[(a.key, a.via)] = self.client.submit(task_function(a.via), running[a.key],
                                                                  key=f"{a.via}-{a.key[:16]}-{self.token}")
                 return derived[(a.key, a.via)]
+            if a.key in unrun:
+                raise _NotRun(unrun[a.key])
             if a not in scattered:
                 scattered[a] = self.client.scatter([load_input(plan, a)], hash=False)[0]
             return scattered[a]
@@ -153,11 +262,15 @@ class Executor:
             self.progress.stage(stage(spec.stage).label, sum(1 for t in plan.tasks if t.stage == spec.stage))
         for spec in plan.tasks:
             workers, why = self.route(spec.needs)
-            if workers is not None and not workers:
-                on_done(spec, None, f"no worker can run {spec.stage} tasks: {why}")
+            try:
+                if workers is not None and not workers:
+                    raise _NotRun(f"no worker can run {spec.stage} tasks: {why}")
+                args = [resolve(a) for a in spec.args]
+            except _NotRun as e:  # it, and every task that needs its result, fail with that message
+                unrun.update(dict.fromkeys(spec.nodes, str(e)))
+                on_done(spec, None, str(e))
                 self.progress.advance(stage(spec.stage).label, note=spec.label)
                 continue
-            args = [resolve(a) for a in spec.args]
             fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
                                      f"{self.token}", workers=workers, allow_other_workers=False, pure=False)
             for k in spec.nodes:
@@ -171,6 +284,11 @@ class Executor:
                 on_done(spec, None, _message(spec, fut))
             self.progress.advance(stage(spec.stage).label, note=spec.label)
         scattered.clear()
+
+
+class _NotRun(Exception):
+    """A task that cannot be submitted: no worker can run it, or an input's task was not submitted."""
+
 
 
 def _message(spec: TaskSpec, fut) -> str:

@@ -141,7 +141,7 @@ def code_versions() -> dict:
     not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
-                core / "palette.py", core / "contract.py")
+                core / "palette.py", core / "contract.py", core / "external.py", core / "private.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
@@ -173,6 +173,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
     size = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias}
     # a file without camera or light is framed automatically, fitted to the run's frame shape
     framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None}
+    # files read outside a .blend's folder change what it gives (a key of its own only when allowed)
+    external = {"external_paths": True} if getattr(cfg, "allow_external_paths", False) else {}
 
     def node(name, scene, inputs: dict, method=None, pass_name=None) -> Node:
         """The result of stage ``name`` whose key is made of ``inputs`` (and the stage's cache kind)."""
@@ -193,7 +195,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             s.blend_id = sn.key
         source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
         ex = node("extract", s.name, dict(blend=s.blend_id, source=source, code=codes["scene_data"],
-                                          blender=versions.get("bpy"), **framing))
+                                          blender=versions.get("bpy"), **framing, **external))
         pov = {p: node("povray", s.name, dict(
             data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),

@@ -1,4 +1,5 @@
-"""Progress bars per stage with an ETA (rich, on stderr), or nothing with --quiet."""
+"""Progress bars per stage with an ETA (rich, on stderr), or nothing with --quiet. Notes and log
+lines hold scene names from files: they are printed as text, never as rich markup."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ class Progress:
             from rich.progress import Progress as RichProgress
 
             self._p = RichProgress(TextColumn("[bold]{task.description:<9}"), BarColumn(), MofNCompleteColumn(),
-                                   TextColumn("{task.fields[note]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                                   TextColumn("{task.fields[note]}", markup=False), TimeElapsedColumn(), TextColumn("ETA"),
                                    TimeRemainingColumn(), console=Console(stderr=True), transient=False)
 
     def __enter__(self):

@@ -28,7 +28,7 @@ def versions(blender_path: str | None) -> dict:
         except metadata.PackageNotFoundError:
             v[dist.replace("-", "_")] = None
     v["povray"] = povray.povray_version()
-    v["povray_sandbox"] = "bubblewrap (job folder only)" if povray.sandbox_available() else "none"
+    # whether POV-Ray was confined is recorded by each worker with its render (results.json "confinement")
     v["blender"] = blender.blender_version(blender_path)
     return v
 

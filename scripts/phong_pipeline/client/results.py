@@ -141,8 +141,12 @@ def _fmt(v) -> str:
 
 
 def print_summary(results: dict, quiet: bool, file=None):
+    """The baseline and the ranking on the console. Every string that can come from a file (scene
+    names, messages) is a plain :class:`rich.text.Text`, never markup: a name such as ``[/b]`` prints
+    as itself (rich would raise ``MarkupError`` or restyle the line)."""
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     f = file or sys.stdout
     # a log or pipe gets 120 columns (rich would assume 80 and cut the numbers)
@@ -157,17 +161,17 @@ def print_summary(results: dict, quiet: bool, file=None):
     for c in ("scene", "pass", "mean abs", "shading", "coverage", "fail frac", "max abs", ""):
         t.add_column(c, justify="left" if c in ("scene", "pass", "") else "right")
     for row in b["rows"]:
-        t.add_row(row["scene"], row["pass"], _fmt(row["mean_abs"]), _fmt(row.get("shading_mean_abs")),
+        t.add_row(Text(str(row["scene"])), Text(str(row["pass"])), _fmt(row["mean_abs"]), _fmt(row.get("shading_mean_abs")),
                   _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
-                  _fmt(row["max_abs"]), "ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70],
+                  _fmt(row["max_abs"]), Text("ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70]),
                   style=None if row["ok"] else "red")
     con.print(t)
     t = Table(title="Methods ranked by specular mean abs error across scenes", show_edge=False, pad_edge=False)
     for c in ("#", "method", *[x.label for x in RANKED], "predicted", "failed"):
         t.add_column(c, justify="left" if c == "method" else "right")
     for r in results["ranking"]:
-        t.add_row(str(r["rank"]), r["method"], *[_fmt(r[x.name]) for x in RANKED], _fmt(r["predicted_mean_abs"]),
+        t.add_row(str(r["rank"]), Text(str(r["method"])), *[_fmt(r[x.name]) for x in RANKED], _fmt(r["predicted_mean_abs"]),
                   str(r["failed"]) if r["failed"] else "")
     con.print(t)
     for e in results.get("errors", []):
-        con.print(f"[red]error:[/] {e}", markup=True, highlight=False)
+        con.print(Text("error: ", style="red") + Text(str(e)), highlight=False)

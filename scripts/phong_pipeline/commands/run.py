@@ -142,6 +142,8 @@ def _nbytes(o) -> int:
 
 def _scene_facts(run: Run, s: plan_mod.SceneItem):
     """Fill a scene item from its cached results: size, exponents, warnings, per-pass POV-Ray entries."""
+    from phong_approx.core import scene_desc
+
     from ..stages.extract import exponents, frame_size
 
     ex = run.plan.get("extract", s.name)
@@ -150,7 +152,11 @@ def _scene_facts(run: Run, s: plan_mod.SceneItem):
         return
     meta = json.loads((Path(ex.manifest["dir"]) / "scene.json").read_text())
     s.exponents = exponents(meta)
-    s.size = frame_size(meta, run.cfg.width, run.cfg.height)
+    try:
+        s.size = frame_size(meta, run.cfg.width, run.cfg.height, run.cfg.max_pixels)
+    except scene_desc.FrameTooLarge as e:
+        s.error = f"{display_name(s.name)}: {e}"
+        return
     warns = list(meta.get("warnings") or [])
     for m in run.cfg.methods:
         b = run.plan.get("blender", s.name, m)
@@ -230,17 +236,36 @@ def method_info(methods) -> list[dict]:
              "fingerprint": cache.method_fingerprint(models.get(m))[:12]} for m in methods]
 
 
-def _check_povray():
+def _check_povray(cfg):
     import os
+
+    from phong_approx.core import povray_run
 
     from ..workers import povray
 
     try:
         exe = povray.povray_exe()
+        povray_run.limits_prefix(cfg.memory_bytes)
     except povray.PovrayMissing as e:
         raise UsageError(f"POV-Ray is missing: {e}") from None
     if not (Path(exe).is_file() and os.access(exe, os.X_OK)):
         raise UsageError(f"POV-Ray is missing: {exe!r} is not an executable file")
+    if cfg.scheduler:  # each worker reports its own sandbox (executor.route)
+        return
+    if not povray.sandbox_available():
+        if not cfg.allow_unconfined:
+            raise UsageError(f"{povray_run.UNCONFINED_WARNING}. Install bubblewrap (apt-get install bubblewrap) "
+                             "or pass --allow-unconfined to run POV-Ray without it")
+        print(f"phong-approx run: warning: --allow-unconfined: {povray_run.UNCONFINED_WARNING}", file=sys.stderr)
+
+
+def confinement(items) -> dict:
+    """How the run's POV-Ray references were rendered, as each worker recorded it (cached ones too):
+    ``{"povray": "bubblewrap" | "unconfined" | "mixed" | None, "unconfined": ["scene/pass", …]}``."""
+    done = [(s.name, p, bool(r.get("confined"))) for s in items for p, r in s.pov.items() if r.get("ok")]
+    bad = [f"{n}/{p}" for n, p, c in done if not c]
+    state = None if not done else "unconfined" if len(bad) == len(done) else "mixed" if bad else "bubblewrap"
+    return {"povray": state, "unconfined": bad}
 
 
 def main(args) -> int:
@@ -249,7 +274,10 @@ def main(args) -> int:
 
     t_start = time.perf_counter()
     cfg = config.from_args(args)
-    _check_povray()
+    _check_povray(cfg)
+    from ..stages import sweep_scratch
+
+    sweep_scratch()  # scratch folders of our killed runs (pid and owner checked)
     items = plan_mod.scene_items(cfg)
     for what in gates.unused(cfg.gate_file, [s.name for s in items], cfg.methods):
         print(f"phong-approx run: note: --thresholds {cfg.gate_file['file']} names {what}, which this run "
@@ -290,13 +318,16 @@ def main(args) -> int:
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
                     "warnings": s.warnings, "size": list(s.size)} for s in items]
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
-                "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds()}
+                "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds(),
+                "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined}
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,
                                  run.render_cpu_s, run.warmup_s)
-        return res_mod.build(records, list(cfg.methods), scenes_json, method_info(cfg.methods), settings, prov,
-                             cfg.limits, cfg.gate_file)
+        out = res_mod.build(records, list(cfg.methods), scenes_json, method_info(cfg.methods), settings, prov,
+                            cfg.limits, cfg.gate_file)
+        out["confinement"] = confinement(items)
+        return out
 
     return _write_outputs(cfg, build, records, items, paths, t_start, timings)
 
@@ -329,7 +360,11 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
         return 1
     # with --json, stdout is the JSON alone: the summary and the paths go to stderr
     human = sys.stderr if cfg.json else sys.stdout
-    res_mod.print_summary(results, cfg.quiet, file=human)
+    try:  # the outputs are on disk already: a console that fails (a closed pipe, a rich bug) loses nothing
+        res_mod.print_summary(results, cfg.quiet, file=human)
+    except (Exception, SystemExit) as e:  # rich ends a broken pipe with SystemExit(1): not the run's status
+        print(f"phong-approx run: error: the summary could not be printed ({type(e).__name__}: {e}); "
+              f"the results are in {cfg.out / 'results.json'}", file=sys.stderr)
     if report_error:
         print(f"phong-approx run: error: {report_error}", file=sys.stderr)
     if not results["baseline"]["ok"]:

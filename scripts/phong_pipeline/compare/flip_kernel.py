@@ -10,7 +10,9 @@ The library is compiled with the system C compiler (``cc``) into a build folder,
 of the source, the compiler's version, the flags and the CPU (``-march=native``): by default
 ``<venv>/var/phong-approx``, or ``$PHONG_APPROX_BUILD_DIR``; when that cannot be written, a
 per-user folder in the temporary directory. Compiling goes to a temporary name that is then
-renamed, so worker processes building at once do no harm. Before its first use in a process the
+renamed, so worker processes building at once do no harm. A build folder or library that another
+user could have written (``core.private.why_untrusted``: not ours, a symlink, group/other-writable)
+is never loaded: such a folder is skipped, such a library built again. Before its first use in a process the
 kernel is run on a small structured pair (LDR, sRGB and HDR with three exposures, and a tiny
 image) beside ``flip_evaluator.evaluate``; any map value more than 1e-6 apart and the kernel is not
 used (:func:`available` is False, :func:`why_not` says why), so callers fall back to
@@ -31,6 +33,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from phong_approx.core import private
 
 SOURCE = Path(__file__).with_name("flipcore.c")
 # no FMA contraction and no -ffast-math: the float operations stay those of flip_evaluator's
@@ -115,10 +118,18 @@ def build(defines=()) -> Path:
             unwritable.append(f"{d}: not this user's alone")
             continue
         lib = d / name
-        if lib.is_file():
-            return lib
         try:
             d.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            unwritable.append(f"{d}: {e.strerror or e}")
+            continue
+        why = private.why_untrusted(d)  # a library is code: loading it runs it, before any self-check
+        if why:
+            unwritable.append(f"{why} (not used)")
+            continue
+        if lib.is_file() and private.why_untrusted(lib) is None:
+            return lib
+        try:  # missing, or another user's / writable by others: built again and replaced, never loaded
             fd, tmp = tempfile.mkstemp(prefix=name + ".", suffix=".tmp", dir=d)
         except OSError as e:
             unwritable.append(f"{d}: {e.strerror or e}")

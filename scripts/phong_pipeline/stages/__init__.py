@@ -36,11 +36,25 @@ def scratch_root() -> str | None:
     return None
 
 
+SCRATCH_PREFIXES = ("pa-extract-", "pa-data-", "pa-povray-", "pa-compare-", "pa-blender-", "pa-scene-",
+                    "pa-groups-")
+
+
 def scratch(prefix: str) -> tempfile.TemporaryDirectory:
-    """A task's private temporary folder, in memory (/dev/shm) where there is room: a task writes
-    its input bytes there for the libraries that read files, and on a disk that I/O was a third of a
-    comparison's CPU time (measured: 0.47 → 0.33 s per method and scene at 320 px)."""
-    return tempfile.TemporaryDirectory(prefix=prefix, dir=scratch_root())
+    """A task's private temporary folder (0700, ``<prefix><pid>-…``), in memory (/dev/shm) where
+    there is room: a task writes its input bytes there for the libraries that read files, and on a
+    disk that I/O was a third of a comparison's CPU time (measured: 0.47 → 0.33 s per method and
+    scene at 320 px). The pid in the name lets :func:`sweep_scratch` remove a killed run's."""
+    return tempfile.TemporaryDirectory(prefix=f"{prefix}{os.getpid()}-", dir=scratch_root())
+
+
+def sweep_scratch() -> list[str]:
+    """Remove the scratch folders of our processes that are gone (a killed run or worker) from the
+    scratch root, and their named semaphores (``private.sweep``: owner and pid checked)."""
+    from phong_approx.core import private
+
+    root = scratch_root() or tempfile.gettempdir()
+    return private.sweep(root, SCRATCH_PREFIXES)
 
 
 def children_cpu() -> float:
@@ -70,7 +84,11 @@ def abilities() -> dict:
     """What this machine can run, without importing bpy: bpy's version, POV-Ray's path and version."""
     from importlib import metadata
 
-    out = {"bpy": None, "povray": None, "povray_version": None, "pid": os.getpid()}
+    from phong_approx.core import povray_run
+
+    # whether POV-Ray can be confined HERE: recorded from each worker, never assumed by the client
+    out = {"bpy": None, "povray": None, "povray_version": None, "pid": os.getpid(),
+           "confined": povray_run.sandbox_available()}
     if importlib.util.find_spec("bpy") is not None:
         try:
             out["bpy"] = metadata.version("bpy")

@@ -20,7 +20,7 @@ from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
 from . import TaskFailed, bpy_host, require, scratch, worker_name
-from .extract import frame_size, scene_meta
+from .extract import scene_meta, task_frame_size
 
 METHOD_FILES = aov_files.METHOD_FILES
 SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
@@ -37,7 +37,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
     if blender and not (Path(blender).is_file() and os.access(blender, os.X_OK)):
         raise TaskFailed(f"worker {worker_name()} cannot run {what}: --blender {blender!r} is not an "
                          "executable file there")
-    w, h = frame_size(scene_meta(data), width, height)
+    w, h = task_frame_size(scene_meta(data), width, height, scene)
     with scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"

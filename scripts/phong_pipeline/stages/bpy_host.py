@@ -14,21 +14,24 @@ files in the calling task's temporary folder (worker and child share its disk).
 
 Ops (run in the child): ``build`` (a built-in scene → .blend), ``extract`` (a .blend → scene.json +
 arrays.npz) and ``render`` (render_blender jobs in this bpy). A host keeps the compare groups it
-builds in a folder of its own (``pa-groups-<pid>`` in the scratch root) and appends them into later
-files (``phong_approx.blender.comparison.use_group_library``: the Python side of a 10-method
-render fell from ~0.1–0.25 s per file to ~0.01 s).
+builds in a private folder of its own (``pa-groups-<pid>-<random>``, 0700, in the scratch root) and
+appends them into later files (``phong_approx.blender.comparison.use_group_library``: the Python
+side of a 10-method render fell from ~0.1–0.25 s per file to ~0.01 s).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
 import threading
 
-from . import TaskFailed
+from phong_approx.core import child_proc
+
+from . import TaskFailed, limits
 
 _LOCK = threading.Lock()
 _HOST: dict = {}
@@ -46,13 +49,34 @@ def _tail(f, n=12) -> str:
     return "\n".join(keep)
 
 
-def _start() -> dict:
+def command() -> list[str]:
+    """The host's command line: ``-P``, so the worker's working folder (wherever the user ran
+    ``phong-approx run``) is not on its ``sys.path`` and a ``json.py`` there is never imported."""
+    return [sys.executable, child_proc.SAFE_PATH_FLAG, "-m", "phong_pipeline.stages.bpy_host"]
+
+
+def _start(memory_bytes: int | None, allow_external: bool = False) -> dict:
+    from phong_approx.core import external
+
     log = tempfile.TemporaryFile()
-    env = dict(os.environ)
+    env = child_proc.python_env()  # PYTHONSAFEPATH=1: the same for whatever Python it starts
     env.setdefault("PYTHONUNBUFFERED", "1")
-    proc = subprocess.Popen([sys.executable, "-m", "phong_pipeline.stages.bpy_host"], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=log, env=env, text=True, bufsize=1)
-    return {"proc": proc, "log": log}
+    env[external.ALLOW_ENV] = "1" if allow_external else "0"  # --allow-external-paths
+    proc = subprocess.Popen(command(), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=env,
+                            text=True, bufsize=1)
+    # its address space: the run's --memory-limit, so one file cannot take the machine's memory (set
+    # from outside, at once: a preexec_fn is unsafe in a worker's threaded process)
+    child_proc.set_limits(proc.pid, memory_bytes)
+    return {"proc": proc, "log": log, "memory_bytes": memory_bytes, "allow_external": allow_external}
+
+
+def _memory_hint(memory_bytes: int | None, text: str) -> str:
+    """Where Blender ran out of its memory limit: the limit and the option that raises it."""
+    if memory_bytes and re.search(r"MemoryError|out of memory|bad_alloc|cannot allocate|Calloc returns null|"
+                                  r"Malloc returns null|failed to map segment", text, re.I):
+        return (f" (Blender's memory limit is {memory_bytes / 2**30:g} GB of address space: "
+                f"{limits.RAISE_WITH['memory']} raises it)")
+    return ""
 
 
 def _stop(host: dict) -> None:
@@ -73,10 +97,12 @@ def call(op: str, args: dict, what: str) -> dict:
     """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc."""
     with _LOCK:  # one worker thread per worker, but be safe: the child serves one request at a time
         host = _HOST.get("host")
-        if host is None or host["proc"].poll() is not None:
+        memory, ext = limits.LIMITS["memory_bytes"], limits.LIMITS["allow_external_paths"]
+        if host is None or host["proc"].poll() is not None or (host["memory_bytes"], host["allow_external"]) != (
+                memory, ext):
             if host is not None:
                 _stop(host)
-            host = _HOST["host"] = _start()
+            host = _HOST["host"] = _start(memory, ext)
         proc = host["proc"]
         host["log"].seek(0)
         host["log"].truncate()
@@ -92,10 +118,12 @@ def call(op: str, args: dict, what: str) -> dict:
             _stop(host)
             _HOST.pop("host", None)
             how = f"crashed (signal {-rc})" if rc < 0 else f"exited with status {rc}"
-            raise TaskFailed(f"Blender {how} while {what}" + (f"; its last messages:\n{tail}" if tail else ""))
+            raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
+                             (f"; its last messages:\n{tail}" if tail else ""))
     answer = json.loads(line)
     if not answer.get("ok"):
-        raise TaskFailed(answer.get("message") or f"Blender failed while {what}")
+        msg = answer.get("message") or f"Blender failed while {what}"
+        raise TaskFailed(msg + _memory_hint(host["memory_bytes"], msg))
     return answer["result"]
 
 
@@ -143,30 +171,15 @@ GROUPS_PREFIX = "pa-groups-"
 
 
 def group_library() -> str:
-    """A folder of this host's own for the compare groups it builds (``comparison.use_group_library``);
-    the folders of hosts that died without removing theirs (a killed worker) are removed first."""
-    import shutil
+    """A new private folder (``mkdtemp``: 0700, ``pa-groups-<pid>-<random>``) for the compare groups
+    this host builds (``comparison.use_group_library``, which checks it again before each load);
+    the scratch of processes that died without removing theirs (a killed worker) is swept first."""
+    from phong_approx.core import private
 
-    from . import scratch_root
+    from . import scratch_root, sweep_scratch
 
-    root = scratch_root() or tempfile.gettempdir()
-    for d in os.listdir(root):
-        pid = d[len(GROUPS_PREFIX):]
-        if d.startswith(GROUPS_PREFIX) and pid.isdigit() and not _alive(int(pid)):
-            shutil.rmtree(os.path.join(root, d), ignore_errors=True)
-    path = os.path.join(root, f"{GROUPS_PREFIX}{os.getpid()}")
-    os.makedirs(path, exist_ok=True)
-    return path
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process: not ours to judge
-        return True
-    return True
+    sweep_scratch()
+    return private.make_dir(GROUPS_PREFIX, scratch_root() or tempfile.gettempdir())
 
 
 OPS = {"build": _op_build, "extract": _op_extract, "render": _op_render}

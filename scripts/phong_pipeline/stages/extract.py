@@ -79,10 +79,27 @@ def compare_facts(data: dict) -> dict:
     return {"exponents": exponents(meta), "same_geometry": meta.get("same_geometry") or {}}
 
 
-def frame_size(meta: dict, width: int, height: int | None) -> tuple[int, int]:
-    """The run's render size: ``width`` × ``height``, or the scene's frame shape when height is None."""
+FRAME_FIX = "give --resolution WxH to set both sides, or --max-pixels to raise the limit in all"
+
+
+def frame_size(meta: dict, width: int, height: int | None, max_pixels: int | None = None) -> tuple[int, int]:
+    """The run's render size: ``width`` × ``height``, or the scene's frame shape when height is None;
+    ``scene_desc.FrameTooLarge`` beyond the frame limits (``max_pixels``: default the run's, :mod:`.limits`)."""
     from phong_approx.core import scene_desc
 
+    from .limits import LIMITS
+
+    cap = max_pixels or LIMITS["max_pixels"]
     if height:
-        return int(width), int(height)
-    return scene_desc.frame_size(meta, width)
+        return scene_desc.check_frame(int(width), int(height), "--resolution", FRAME_FIX, cap)
+    return scene_desc.frame_size(meta, width, FRAME_FIX, cap)
+
+
+def task_frame_size(meta: dict, width: int, height: int | None, scene: str) -> tuple[int, int]:
+    """:func:`frame_size` in a task: a frame beyond the limits is the scene's failure (TaskFailed)."""
+    from phong_approx.core import scene_desc
+
+    try:
+        return frame_size(meta, width, height)
+    except scene_desc.FrameTooLarge as e:
+        raise TaskFailed(f"{display_name(scene)}: {e}") from None

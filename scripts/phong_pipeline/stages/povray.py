@@ -1,7 +1,8 @@
 """Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact reference (bytes).
 
 Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.workers.povray`, confined
-to the job folder by bubblewrap where available) share one temporary job folder on the worker; the
+to the job folder by bubblewrap — refused without it unless the run allows it —, with the run's
+memory and CPU-time limits: :mod:`.limits`) share one temporary job folder on the worker; the
 result carries every file of the job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
 """
@@ -13,8 +14,8 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, children_cpu, require, scratch, worker_name
-from .extract import frame_size, load_data, scene_meta
+from . import TaskFailed, children_cpu, limits, require, scratch, worker_name
+from .extract import load_data, scene_meta, task_frame_size
 
 
 def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
@@ -27,7 +28,7 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
     from ..workers import povray
 
     require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
-    w, h = frame_size(scene_meta(data), width, height)
+    w, h = task_frame_size(scene_meta(data), width, height, scene)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
         try:
@@ -35,7 +36,7 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
         except Exception as e:
             raise TaskFailed(f"export of {display_name(scene)} ({pass_name}) failed: {type(e).__name__}: {e}") from None
         cpu0 = children_cpu()
-        r = povray.render(str(res["ini"]), timeout_s, pass_name=pass_name)
+        r = povray.render(str(res["ini"]), timeout_s, pass_name=pass_name, **limits.povray_limits())
         cpu = max(children_cpu() - cpu0, _logged_cpu(r.get("log")))
         if not r.get("ok"):
             msg = (r.get("message") or "no message").replace(str(job), "<job>")

@@ -69,9 +69,10 @@ def povray_version() -> str:
     return m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
 
 
-def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> dict:
-    """Run one POV-Ray job (:func:`phong_approx.core.povray_run.render` with :func:`povray_exe`)."""
-    return povray_run.render(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe())
+def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", **limits) -> dict:
+    """Run one POV-Ray job (:func:`phong_approx.core.povray_run.render` with :func:`povray_exe`;
+    ``limits``: its memory limit, whether it may run unconfined, the options that raise them)."""
+    return povray_run.render(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe(), **limits)
 
 
 def load_image(path) -> np.ndarray:

@@ -1,0 +1,36 @@
+"""How the project starts its child processes: our code only, within limits. No bpy.
+
+* :func:`python_env` ``(env)``: the environment of a Python child (the bpy host, the extension's
+  child Blender, any Python we start): ``PYTHONSAFEPATH=1``, so neither the child nor anything *it*
+  starts puts the working folder (or a script's folder) first on ``sys.path``. A ``json.py`` in the
+  folder where a user runs ``phong-approx run`` (an unpacked download, a shared folder) would
+  otherwise be imported instead of the standard library's, and run.
+* :data:`SAFE_PATH_FLAG` (``-P``): the same for the child itself, on its command line.
+* :func:`set_limits` ``(pid, memory_bytes, cpu_s)``: a running child's ``RLIMIT_AS`` and
+  ``RLIMIT_CPU`` (``None``: that limit is not set). Beyond its memory limit a child's allocations
+  fail (Blender then stops with an error or crashes); beyond its CPU time the kernel ends it.
+"""
+
+from __future__ import annotations
+
+import os
+
+SAFE_PATH_FLAG = "-P"
+
+
+def python_env(env: dict | None = None) -> dict:
+    """``env`` (default: this process') for a Python child that must import only our code."""
+    out = dict(os.environ if env is None else env)
+    out["PYTHONSAFEPATH"] = "1"
+    return out
+
+
+def set_limits(pid: int, memory_bytes: int | None = None, cpu_s: float | None = None) -> None:
+    """Set process ``pid``'s address-space and CPU-time limits (``prlimit(2)``; None: not set)."""
+    import resource
+
+    if memory_bytes:
+        resource.prlimit(pid, resource.RLIMIT_AS, (int(memory_bytes), int(memory_bytes)))
+    if cpu_s:
+        soft = max(1, int(cpu_s + 0.999))
+        resource.prlimit(pid, resource.RLIMIT_CPU, (soft, soft + 5))

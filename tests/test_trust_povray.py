@@ -1,0 +1,173 @@
+"""POV-Ray's confinement and limits, and the bpy host's memory limit (README "Security and failure
+behaviour"). Real bubblewrap, real POV-Ray, real Blender, real Dask workers.
+
+* root inside the sandbox has no capabilities (CapEff 0); the control, the same sandbox without
+  ``--cap-drop ALL``, keeps them;
+* without bubblewrap ``phong-approx run`` exits 2 naming it; ``--allow-unconfined`` warns and marks
+  the run unconfined in results.json and the report; a worker without bubblewrap reports it itself
+  and gets no POV-Ray task unless the run allows it;
+* POV-Ray's memory and CPU-time limits, and the bpy host's memory limit, end a job with a message
+  naming the limit and the option that raises it; the controls run the same way within the limits.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from phong_approx.core import export_pov, povray_run
+from phong_pipeline.stages import TaskFailed, bpy_host, limits
+
+from tests.pipeline import synthetic
+from tests.run.cluster import Cluster
+from tests.test_dask import run
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = ["--scenes", "spheres", "--methods", "exact", "--resolution", "24x16", "--quiet", "--jobs", "1"]
+
+
+def cap_eff(args: list[str]) -> int:
+    p = subprocess.run([*args, "/usr/bin/grep", "CapEff", "/proc/self/status"], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 0, p.stderr
+    return int(p.stdout.split()[1], 16)
+
+
+def test_no_capabilities_inside_the_sandbox(tmp_path):
+    assert os.geteuid() == 0, "the control needs root: bwrap keeps root's capabilities"
+    args = povray_run._bwrap_args(tmp_path, "/usr/bin/grep")
+    assert args[-2:] == ["--cap-drop", "ALL"]
+    assert cap_eff(args) == 0
+    assert cap_eff(args[:-2]) != 0  # control: without --cap-drop, root keeps its capabilities inside
+
+
+def no_bwrap_path(tmp_path) -> str:
+    """A PATH with POV-Ray and prlimit but no bubblewrap (as on a machine without it)."""
+    d = tmp_path / "bin"
+    d.mkdir()
+    for tool in ("povray", "prlimit"):
+        (d / tool).symlink_to(shutil.which(tool))
+    assert shutil.which("bwrap", path=str(d)) is None
+    return str(d)
+
+
+def test_without_bubblewrap_exit_2_unless_allowed(tmp_path):
+    env = {"PATH": no_bwrap_path(tmp_path)}
+    p = run([*SMALL, "--out", str(tmp_path / "refused")], env=env, timeout=300)
+    assert p.returncode == 2 and "bubblewrap" in p.stderr and "--allow-unconfined" in p.stderr, p.stderr[-2000:]
+    assert not (tmp_path / "refused" / "results.json").exists()
+    out = tmp_path / "allowed"
+    p = run([*SMALL, "--out", str(out), "--allow-unconfined"], env=env, timeout=600)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
+    assert "warning: --allow-unconfined: POV-Ray runs unconfined" in p.stderr
+    res = json.loads((out / "results.json").read_text())
+    assert res["confinement"] == {"povray": "unconfined", "unconfined": ["spheres/beauty", "spheres/specular"]}
+    html = (out / "report" / "index.html").read_text()
+    assert 'id="unconfined"' in html and "none (unconfined)" in html
+    # control: the same run with bubblewrap is confined, and says so
+    out = tmp_path / "confined"
+    p = run([*SMALL, "--out", str(out)], timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    res = json.loads((out / "results.json").read_text())
+    assert res["confinement"] == {"povray": "bubblewrap", "unconfined": []}
+    assert 'id="unconfined"' not in (out / "report" / "index.html").read_text()
+
+
+def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path):
+    c = Cluster(tmp_path)
+    try:
+        c.start_scheduler()
+        c.start_worker("nobwrap", env=dict(os.environ, PATH=no_bwrap_path(tmp_path)))
+        c.wait_workers(1)
+        out = tmp_path / "out"
+        p = run([*SMALL, "--out", str(out), "--scheduler", c.address], timeout=600)
+        assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+        res = json.loads((out / "results.json").read_text())
+        assert res["provenance"]["cluster"]["abilities"][next(iter(res["provenance"]["cluster"]["abilities"]))][
+            "confined"] is False  # recorded by the worker itself
+        msgs = {r["message"] for r in res["records"]}
+        assert any("cannot confine POV-Ray" in m and "--allow-unconfined" in m for m in msgs), msgs
+        out = tmp_path / "allowed"
+        p = run([*SMALL, "--out", str(out), "--scheduler", c.address, "--allow-unconfined"], timeout=600)
+        assert p.returncode == 0, p.stderr[-3000:]
+        assert "warning: --allow-unconfined" in p.stderr
+        assert json.loads((out / "results.json").read_text())["confinement"]["povray"] == "unconfined"
+    finally:
+        c.stop()
+
+
+def test_confined_write_outside_fails_and_unconfined_succeeds(tmp_path):
+    """The sandbox's positive control: the same job, run without bubblewrap, does write outside."""
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
+    job["pov"].write_text(job["pov"].read_text() + f'\n#fopen F "{outside / "written.txt"}" write\n'
+                          '#write (F, "x")\n#fclose F\n')
+    r = povray_run.render(job["ini"])
+    assert r["confined"] and not (outside / "written.txt").exists()
+    exe = povray_run.find_povray()
+    argv = povray_run.job_command(Path(job["ini"]).parent, exe, Path(job["ini"]).name, confined=False)
+    p = subprocess.run(argv, cwd=Path(job["ini"]).parent, env=dict(os.environ, HOME=str(Path(job["ini"]).parent)),
+                       capture_output=True, timeout=120)
+    assert p.returncode == 0 and (outside / "written.txt").read_text() == "x"
+
+
+def test_povray_memory_limit_is_a_message(tmp_path):
+    small = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "small", "beauty", 9, 9)
+    big = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "big", "beauty", 1500, 1500)
+    lim = {"memory_bytes": 80 << 20, "raise_with": limits.RAISE_WITH}
+    assert povray_run.render(small["ini"], 120, **lim)["ok"]  # control: a job within the limit renders
+    r = povray_run.render(big["ini"], 120, **lim)
+    assert not r["ok"] and "memory limit of 0.078125 GB" in r["message"] and "--memory-limit" in r["message"], r
+    assert povray_run.render(big["ini"], 120, raise_with=limits.RAISE_WITH)["ok"]  # control: the default limit
+
+
+def test_povray_cpu_limit_is_a_message(tmp_path):
+    job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
+    loop = "\n#declare I = 0;\n#while (I < 1e9)\n  #declare I = I + 1;\n#end\n"  # parses for minutes
+    job["pov"].write_text(job["pov"].read_text() + loop)
+    r = povray_run.render(job["ini"], 600, cpu_s=1, raise_with=limits.RAISE_WITH)
+    assert not r["ok"] and "CPU-time limit of 1 s" in r["message"] and "--timeout" in r["message"], r["message"]
+    assert r["seconds"] < 590  # ended by the CPU limit, not the wall-clock one (600 s)
+
+
+HEAVY = """
+import sys, bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.mesh.primitive_uv_sphere_add(segments=32, ring_count=16)
+bpy.context.object.modifiers.new("subdiv", "SUBSURF").render_levels = int(sys.argv[2])
+bpy.ops.object.light_add(type="POINT", location=(4, -4, 6))
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[1])
+"""
+
+
+@pytest.fixture
+def host_limit():
+    keep = dict(limits.LIMITS)
+    yield limits.LIMITS
+    bpy_host.shutdown()
+    limits.LIMITS.update(keep)
+
+
+def test_bpy_host_memory_limit_is_a_message(tmp_path, host_limit):
+    files = {}
+    for name, levels in (("heavy", 9), ("light", 2)):  # level 9: a 520 MB face table, gigabytes in all
+        files[name] = tmp_path / f"{name}.blend"
+        subprocess.run([str(REPO / ".venv/bin/python"), "-c", HEAVY, str(files[name]), str(levels)], check=True,
+                       capture_output=True, timeout=300)
+    host_limit["memory_bytes"] = int(1.5 * 2**30)
+
+    def extract(name):
+        out = tmp_path / f"out-{name}"
+        out.mkdir()
+        return bpy_host.call("extract", {"blend": str(files[name]), "out_dir": str(out), "source": name,
+                                         "auto_camera": True, "aspect": None}, f"reading {name}")
+
+    assert "warnings" in extract("light")  # control: a file within the limit is read
+    with pytest.raises(TaskFailed) as e:
+        extract("heavy")
+    assert "memory limit is 1.5 GB" in str(e.value) and "--memory-limit" in str(e.value), str(e.value)
