@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import operator
+import os
 import subprocess
 import sys
 import urllib.error
@@ -69,6 +70,8 @@ def test_embedded_cluster_refuses_other_processes():
         assert "dashboard" not in ex.describe() and ex.cluster.scheduler.services.keys() <= {"dashboard"}
         for path in ("/json/identity.json", "/info/main/workers.html", "/status"):
             assert http_get(*http[0], path)[0] == 404, path
+        # the workers (and whatever Python they start) put no working folder on sys.path
+        assert set(ex.client.run(lambda: os.environ.get("PYTHONSAFEPATH")).values()) == {"1"}
         workers_http = ex.client.run(lambda dask_worker: http_sockets(dask_worker.http_server))
         assert all(h == "127.0.0.1" for socks in workers_http.values() for h, _ in socks), workers_http
 

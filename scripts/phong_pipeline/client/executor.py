@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import ipaddress
 import logging
-import os
 import socket
 import time
 import uuid
@@ -98,9 +97,6 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
     from distributed import LocalCluster
     from distributed.security import Security
 
-    # the workers are spawned as `python -c …`, which puts the working folder first on sys.path:
-    # PYTHONSAFEPATH keeps a json.py there from being imported by them (and by their children)
-    os.environ["PYTHONSAFEPATH"] = "1"
     security = Security.temporary()  # a key and certificate of this run's, in memory only
     # Dask always starts an HTTP server beside the scheduler and each worker; without
     # --dashboard it serves no route (its /info and /json/identity.json name the scheduler)
@@ -109,6 +105,9 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
                                security=security, protocol="tls://", dashboard_address="127.0.0.1:0",
                                scheduler_kwargs={"dashboard": dashboard},
+                               # in the workers and whatever Python they start: no working folder on
+                               # sys.path (a json.py where the user runs `run` is never imported)
+                               env={"PYTHONSAFEPATH": "1"},
                                silence_logs=logging.INFO if verbose else logging.CRITICAL)
     return cluster, security
 
