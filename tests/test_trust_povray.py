@@ -39,7 +39,7 @@ def cap_eff(args: list[str]) -> int:
 
 def test_no_capabilities_inside_the_sandbox(tmp_path):
     assert os.geteuid() == 0, "the control needs root: bwrap keeps root's capabilities"
-    args = povray_run._bwrap_args(tmp_path, "/usr/bin/grep")
+    args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/grep")  # the bwrap command a job runs under
     assert args[-2:] == ["--cap-drop", "ALL"]
     assert cap_eff(args) == 0
     assert cap_eff(args[:-2]) != 0  # control: without --cap-drop, root keeps its capabilities inside
