@@ -15,6 +15,8 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   extraction, as Blender does on some files), after writing ``hang <source>`` to
   ``PHONG_APPROX_TEST_CRASH_LOG``.
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
+* ``PHONG_APPROX_TEST_STORE_LOG=path``: the client logs each cache entry it stores (pid, time, entry,
+  whether another run had stored it first): the events that show two runs overlapping.
 """
 
 from __future__ import annotations
@@ -109,6 +111,25 @@ class _NoBpy:
         return None
 
 
+def _store_log(path: str):
+    """Every cache entry the client stores: one line ``pid time kind key new|kept`` (``kept``: another
+    run had stored it first), written when the store returns."""
+    import time
+
+    from phong_pipeline.client import cache
+
+    original = cache.Store.put
+
+    def put(self, kind, key, files, meta=None):
+        existed = self.get(kind, key) is not None
+        got = original(self, kind, key, files, meta)
+        with open(path, "a") as f:
+            f.write(f"{os.getpid()} {time.time():.6f} {kind} {key} {'kept' if existed else 'new'}\n")
+        return got
+
+    cache.Store.put = put
+
+
 def install():
     if os.environ.get("PHONG_APPROX_TEST_NO_BPY"):
         import sys
@@ -124,3 +145,5 @@ def install():
         _crash(os.environ["PHONG_APPROX_TEST_CRASH"])
     if os.environ.get("PHONG_APPROX_TEST_HANG"):
         _hang(os.environ["PHONG_APPROX_TEST_HANG"])
+    if os.environ.get("PHONG_APPROX_TEST_STORE_LOG"):
+        _store_log(os.environ["PHONG_APPROX_TEST_STORE_LOG"])

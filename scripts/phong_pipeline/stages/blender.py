@@ -20,7 +20,7 @@ from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
 from . import TaskFailed, bpy_host, require, scratch, worker_name
-from .extract import check_budget, frame_size, scene_meta
+from .extract import check_budget, scene_meta, task_frame_size
 
 METHOD_FILES = aov_files.METHOD_FILES
 SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
@@ -42,7 +42,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                          "executable file there")
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
-    w, h = frame_size(meta, width, height)
+    w, h = task_frame_size(meta, width, height, scene)
     with scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"

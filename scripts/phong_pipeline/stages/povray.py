@@ -1,7 +1,8 @@
 """Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact reference (bytes).
 
 Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.workers.povray`, confined
-to the job folder by bubblewrap where available) share one temporary job folder on the worker; the
+to the job folder by bubblewrap — refused without it unless the run allows it —, with the run's
+memory and CPU-time limits: :mod:`.worker_limits`) share one temporary job folder on the worker; the
 result carries every file of the job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
 
@@ -23,8 +24,8 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, publish_progress, require, scratch, worker_name
-from .extract import check_budget, frame_size, load_data, scene_meta
+from . import TaskFailed, publish_progress, require, scratch, worker_limits, worker_name
+from .extract import check_budget, load_data, scene_meta, task_frame_size
 
 # POV-Ray processes at once per worker process: 12 start all of the default suite's 24 passes at
 # once on 2 workers (each ~85 % idle at 320 px; 16 passes took 16.2 s one at a time, 5.3 s four at
@@ -82,7 +83,7 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
     slots = _slots(in_flight())
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
-    w, h = frame_size(meta, width, height)
+    w, h = task_frame_size(meta, width, height, scene)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
         n_inst = int(meta.get("instances") or 0)
@@ -94,7 +95,7 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
             raise TaskFailed(f"export of {display_name(scene)} ({pass_name}) failed: {type(e).__name__}: {e}") from None
         with slots:
             start = time.time()
-            pov = povray.start(str(res["ini"]), timeout_s, pass_name=pass_name)
+            pov = povray.start(str(res["ini"]), timeout_s, pass_name=pass_name, **worker_limits.povray_limits())
             # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
             # took this one's (a comparison), and would hold back this result and those waiting for
             # it; what remains (reading one image, writing two) is small next to a render

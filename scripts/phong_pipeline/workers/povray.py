@@ -69,14 +69,15 @@ def povray_version() -> str:
     return m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
 
 
-def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> dict:
-    """Run one POV-Ray job (:func:`phong_approx.core.povray_run.render` with :func:`povray_exe`)."""
-    return start(job_dir_or_ini, timeout_s, pass_name).result()
+def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", **limits) -> dict:
+    """Run one POV-Ray job (:func:`phong_approx.core.povray_run.render` with :func:`povray_exe`;
+    ``limits``: its memory limit, whether it may run unconfined, the options that raise them)."""
+    return start(job_dir_or_ini, timeout_s, pass_name, **limits).result()
 
 
-def start(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty") -> povray_run.PovrayJob:
+def start(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", **limits) -> povray_run.PovrayJob:
     """The same job started in the background (:class:`phong_approx.core.povray_run.PovrayJob`)."""
-    return povray_run.PovrayJob(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe())
+    return povray_run.PovrayJob(job_dir_or_ini, timeout_s, pass_name, exe=povray_exe(), **limits)
 
 
 def load_image(path) -> np.ndarray:
