@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 from phong_approx.core import export_pov, povray_run
-from phong_pipeline.stages import TaskFailed, bpy_host, limits
+from phong_pipeline.stages import TaskFailed, bpy_host, worker_limits
 
 from tests.pipeline import synthetic
 from tests.run.cluster import Cluster
@@ -119,18 +119,18 @@ def test_confined_write_outside_fails_and_unconfined_succeeds(tmp_path):
 def test_povray_memory_limit_is_a_message(tmp_path):
     small = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "small", "beauty", 9, 9)
     big = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "big", "beauty", 1500, 1500)
-    lim = {"memory_bytes": 80 << 20, "raise_with": limits.RAISE_WITH}
+    lim = {"memory_bytes": 80 << 20, "raise_with": worker_limits.RAISE_WITH}
     assert povray_run.render(small["ini"], 120, **lim)["ok"]  # control: a job within the limit renders
     r = povray_run.render(big["ini"], 120, **lim)
     assert not r["ok"] and "memory limit of 0.078125 GB" in r["message"] and "--memory-limit" in r["message"], r
-    assert povray_run.render(big["ini"], 120, raise_with=limits.RAISE_WITH)["ok"]  # control: the default limit
+    assert povray_run.render(big["ini"], 120, raise_with=worker_limits.RAISE_WITH)["ok"]  # control: the default limit
 
 
 def test_povray_cpu_limit_is_a_message(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
     loop = "\n#declare I = 0;\n#while (I < 1e9)\n  #declare I = I + 1;\n#end\n"  # parses for minutes
     job["pov"].write_text(job["pov"].read_text() + loop)
-    r = povray_run.render(job["ini"], 600, cpu_s=1, raise_with=limits.RAISE_WITH)
+    r = povray_run.render(job["ini"], 600, cpu_s=1, raise_with=worker_limits.RAISE_WITH)
     assert not r["ok"] and "CPU-time limit of 1 s" in r["message"] and "--timeout" in r["message"], r["message"]
     assert r["seconds"] < 590  # ended by the CPU limit, not the wall-clock one (600 s)
 
@@ -147,10 +147,10 @@ bpy.ops.wm.save_as_mainfile(filepath=sys.argv[1])
 
 @pytest.fixture
 def host_limit():
-    keep = dict(limits.LIMITS)
-    yield limits.LIMITS
+    keep = dict(worker_limits.LIMITS)
+    yield worker_limits.LIMITS
     bpy_host.shutdown()
-    limits.LIMITS.update(keep)
+    worker_limits.LIMITS.update(keep)
 
 
 def test_bpy_host_memory_limit_is_a_message(tmp_path, host_limit):

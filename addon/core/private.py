@@ -10,7 +10,7 @@ a shared library that runs its constructors when loaded). So:
   :data:`PRIVATE` also none of group/other's read and search bits) — else the reason;
 * :func:`sweep` ``(root, prefixes)``: remove ``<prefix><pid>-…`` entries of processes that are gone,
   only ours (owner checked, symlinks never followed), and named semaphores ``sem.mp-*`` of ours
-  that no process maps any more (left by killed Dask workers).
+  whose inode no process maps any more (left by killed Dask workers).
 """
 
 from __future__ import annotations
@@ -65,17 +65,33 @@ def _pid_of(name: str, prefix: str) -> int | None:
     return int(pid) if name.startswith(prefix) and pid.isdigit() else None
 
 
-def _mapped_shm() -> set[str]:
-    """Files under /dev/shm that a process we can see maps (a live semaphore is mapped by its users)."""
-    out: set[str] = set()
+def _mapped_inodes(dev: int) -> set[int]:
+    """The inodes of the files on device ``dev`` (or under /dev/shm) that a process we can see maps.
+
+    By inode, not path: glibc's ``sem_open`` creates a temporary file, maps it, then links it to
+    the semaphore's name, so its creator's maps show the temporary path "(deleted)", never
+    ``sem.mp-…`` — a rule by path removed live semaphores of other processes (Dask's nannies
+    then failed to start)."""
+    out: set[int] = set()
     for d in os.listdir("/proc") if os.path.isdir("/proc") else []:
         if not d.isdigit():
             continue
         try:
             with open(f"/proc/{d}/maps") as f:
-                out.update(ln.split(None, 5)[5].strip() for ln in f if "/dev/shm/" in ln and len(ln.split(None, 5)) == 6)
+                lines = f.read().splitlines()
         except OSError:
             continue
+        for ln in lines:
+            parts = ln.split(None, 5)  # address perms offset dev inode [path]
+            if len(parts) < 5 or not parts[4].isdigit() or parts[4] == "0":
+                continue
+            try:
+                major, minor = (int(x, 16) for x in parts[3].split(":"))
+            except ValueError:
+                continue
+            # an inode of another device only keeps a file: the safe side of a mismatch
+            if os.makedev(major, minor) == dev or (len(parts) == 6 and parts[5].startswith("/dev/shm/")):
+                out.add(int(parts[4]))
     return out
 
 
@@ -96,8 +112,8 @@ def sweep(root: str, prefixes) -> list[str]:
         if st.st_uid != _uid() or stat.S_ISLNK(st.st_mode):
             continue
         if name.startswith("sem.mp-") and stat.S_ISREG(st.st_mode):
-            mapped = _mapped_shm() if mapped is None else mapped
-            if path not in mapped:
+            mapped = _mapped_inodes(st.st_dev) if mapped is None else mapped
+            if st.st_ino not in mapped:
                 try:
                     os.unlink(path)
                     removed.append(path)

@@ -169,8 +169,6 @@ def _scene_facts(run: Run, s: plan_mod.SceneItem):
     if ex.manifest is None:
         s.error = run.failure(ex.key) or f"reading {s.name!r} gave no scene data"
         return
-    from phong_approx.core import scene_desc
-
     meta = scene_desc.load_meta(Path(ex.manifest["dir"]), s.name)
     s.exponents = exponents(meta)
     try:
