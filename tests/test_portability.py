@@ -117,9 +117,11 @@ def _inventory():
 
 def test_every_posix_only_call_in_the_addon_is_listed_and_guarded():
     inv = {f: uses for f, uses in _inventory().items() if uses}
-    # the list: only the POV-Ray runner of Compare with POV-Ray (and of the pipeline) uses any
+    # the list: the POV-Ray runner of Compare with POV-Ray (and of the pipeline), the children's
+    # memory limits (Linux's prlimit) and the owner checks of our private folders (user ids)
     assert {f: sorted({w for w, _ln, _f in uses}) for f, uses in inv.items()} == {
-        "core/povray_run.py": ["'bwrap'", "os.WNOHANG", "os.killpg", "os.wait4", "signal.SIGKILL", "start_new_session="]}
+        "core/povray_run.py": ["'bwrap'", "os.WNOHANG", "os.killpg", "os.wait4", "signal.SIGKILL", "start_new_session="],
+        "core/child_proc.py": ["import resource"], "core/private.py": ["os.geteuid"]}
     for f in inv:
         assert unguarded((ADDON / f).read_text()) == [], f
 

@@ -14,8 +14,10 @@
 from __future__ import annotations
 
 import os
+import sys
 
 SAFE_PATH_FLAG = "-P"
+LINUX = sys.platform.startswith("linux")  # prlimit(2)
 
 
 def python_env(env: dict | None = None) -> dict:
@@ -26,11 +28,13 @@ def python_env(env: dict | None = None) -> dict:
 
 
 def set_limits(pid: int, memory_bytes: int | None = None, cpu_s: float | None = None) -> None:
-    """Set process ``pid``'s address-space and CPU-time limits (``prlimit(2)``; None: not set)."""
-    import resource
+    """Set process ``pid``'s address-space and CPU-time limits (``prlimit(2)``; None: not set).
+    Linux only (``prlimit(2)`` is Linux's): elsewhere the child runs without them."""
+    if LINUX:
+        import resource
 
-    if memory_bytes:
-        resource.prlimit(pid, resource.RLIMIT_AS, (int(memory_bytes), int(memory_bytes)))
-    if cpu_s:
-        soft = max(1, int(cpu_s + 0.999))
-        resource.prlimit(pid, resource.RLIMIT_CPU, (soft, soft + 5))
+        if memory_bytes:
+            resource.prlimit(pid, resource.RLIMIT_AS, (int(memory_bytes), int(memory_bytes)))
+        if cpu_s:
+            soft = max(1, int(cpu_s + 0.999))
+            resource.prlimit(pid, resource.RLIMIT_CPU, (soft, soft + 5))

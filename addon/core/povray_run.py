@@ -209,8 +209,10 @@ def limits_prefix(memory_bytes: int | None = None, cpu_s: float | None = None) -
 
 def job_command(job: Path, exe: str, ini_name: str, memory_bytes=None, cpu_s=None, confined: bool = True) -> list[str]:
     """The whole command line of one POV-Ray run: limits, sandbox (where ``confined``), POV-Ray."""
-    return [*run_limits(memory_bytes, cpu_s), *(_bwrap_args(job, exe) if confined else []),
-            *povray_command(exe, ini_name)]
+    sandbox = []
+    if LINUX and confined:  # bubblewrap is Linux's
+        sandbox = _bwrap_args(job, exe)
+    return [*run_limits(memory_bytes, cpu_s), *sandbox, *povray_command(exe, ini_name)]
 
 
 def run_limits(memory_bytes=None, cpu_s=None) -> list[str]:
@@ -223,7 +225,7 @@ def _holds(cmd: list, part: list) -> bool:
     return any(cmd[i:i + len(part)] == part for i in range(len(cmd) - len(part) + 1))
 
 
-UNCONFINED_WARNING = ("POV-Ray runs unconfined: bubblewrap (bwrap) is missing or may not create namespaces "
+UNCONFINED_WARNING = ("POV-Ray runs unconfined: bubblewrap is missing or may not create namespaces "
                       "here, so a scene could read and write any file this user can")
 
 

@@ -20,12 +20,15 @@ import shutil
 import stat
 import tempfile
 
+POSIX = os.name == "posix"  # user ids
 PRIVATE = 0o077  # a private folder's group/other bits: all clear (mkdtemp makes 0700)
 NOT_SHARED = 0o022  # a trusted file's or folder's group/other write bits: clear
 
 
 def _uid() -> int:
-    return os.geteuid() if hasattr(os, "geteuid") else 0
+    if POSIX:
+        return os.geteuid()
+    return 0  # no user ids (Windows): every file counts as ours
 
 
 def make_dir(prefix: str, root: str | None = None) -> str:
