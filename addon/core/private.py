@@ -1,0 +1,130 @@
+"""Folders and files only this user can have written, and the sweep of our dead processes' scratch. No bpy.
+
+Shared places (``/dev/shm``, ``/tmp``, a venv another user can write) let another local user
+pre-create a name we would use, or plant a file we would load (a .blend that every render appends,
+a shared library that runs its constructors when loaded). So:
+
+* :func:`make_dir` ``(prefix, root)``: a new folder by ``mkdtemp`` (mode 0700, an unpredictable name);
+* :func:`why_untrusted` ``(path)``: None if ``path`` is ours alone — no symlink, owned by this user,
+  writable by no one else (group and other write bits clear; for a folder of our own making,
+  :data:`PRIVATE` also none of group/other's read and search bits) — else the reason;
+* :func:`sweep` ``(root, prefixes)``: remove ``<prefix><pid>-…`` entries of processes that are gone,
+  only ours (owner checked, symlinks never followed), and named semaphores ``sem.mp-*`` of ours
+  whose inode no process maps any more (left by killed Dask workers).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import tempfile
+
+POSIX = os.name == "posix"  # user ids
+PRIVATE = 0o077  # a private folder's group/other bits: all clear (mkdtemp makes 0700)
+NOT_SHARED = 0o022  # a trusted file's or folder's group/other write bits: clear
+
+
+def _uid() -> int:
+    if POSIX:
+        return os.geteuid()
+    return 0  # no user ids (Windows): every file counts as ours
+
+
+def make_dir(prefix: str, root: str | None = None) -> str:
+    """A new private folder (0700) under ``root`` named ``<prefix><pid>-<random>``."""
+    return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=root)
+
+
+def why_untrusted(path, private: bool = False) -> str | None:
+    """Why ``path`` may hold another user's bytes (module doc), or None when it is ours alone."""
+    try:
+        st = os.lstat(path)
+    except OSError as e:
+        return f"{path}: {e.strerror or e}"
+    if stat.S_ISLNK(st.st_mode):
+        return f"{path} is a symbolic link"
+    if st.st_uid != _uid():
+        return f"{path} belongs to user {st.st_uid}, not to this user ({_uid()})"
+    bits = PRIVATE if private else NOT_SHARED
+    if st.st_mode & bits:
+        return f"{path} has mode {stat.S_IMODE(st.st_mode):o}: others may write{'/read' if private else ''} it"
+    return None
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive, and not ours to judge
+        return True
+    return True
+
+
+def _pid_of(name: str, prefix: str) -> int | None:
+    rest = name[len(prefix):]
+    pid = rest.split("-", 1)[0]
+    return int(pid) if name.startswith(prefix) and pid.isdigit() else None
+
+
+def _mapped_inodes(dev: int) -> set[int]:
+    """The inodes of the files on device ``dev`` (or under /dev/shm) that a process we can see maps.
+
+    By inode, not path: glibc's ``sem_open`` creates a temporary file, maps it, then links it to
+    the semaphore's name, so its creator's maps show the temporary path "(deleted)", never
+    ``sem.mp-…`` — a rule by path removed live semaphores of other processes (Dask's nannies
+    then failed to start)."""
+    out: set[int] = set()
+    for d in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/maps") as f:
+                lines = f.read().splitlines()
+        except OSError:
+            continue
+        for ln in lines:
+            parts = ln.split(None, 5)  # address perms offset dev inode [path]
+            if len(parts) < 5 or not parts[4].isdigit() or parts[4] == "0":
+                continue
+            try:
+                major, minor = (int(x, 16) for x in parts[3].split(":"))
+            except ValueError:
+                continue
+            # an inode of another device only keeps a file: the safe side of a mismatch
+            if os.makedev(major, minor) == dev or (len(parts) == 6 and parts[5].startswith("/dev/shm/")):
+                out.add(int(parts[4]))
+    return out
+
+
+def sweep(root: str, prefixes) -> list[str]:
+    """Remove our dead processes' scratch under ``root`` (module doc); returns what was removed."""
+    removed = []
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return removed
+    mapped = None
+    for name in names:
+        path = os.path.join(root, name)
+        try:
+            st = os.lstat(path)
+        except OSError:
+            continue
+        if st.st_uid != _uid() or stat.S_ISLNK(st.st_mode):
+            continue
+        if name.startswith("sem.mp-") and stat.S_ISREG(st.st_mode):
+            mapped = _mapped_inodes(st.st_dev) if mapped is None else mapped
+            if st.st_ino not in mapped:
+                try:
+                    os.unlink(path)
+                    removed.append(path)
+                except OSError:
+                    pass
+            continue
+        pids = [p for p in (_pid_of(name, pre) for pre in prefixes) if p is not None]
+        if pids and stat.S_ISDIR(st.st_mode) and not alive(pids[0]):
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
