@@ -9,11 +9,6 @@ import layout_checks as L
 
 REPO = Path(__file__).resolve().parents[1]
 ROOTS = {"phong_approx": REPO / "addon", "phong_pipeline": REPO / "scripts" / "phong_pipeline"}
-# the node builder's private names the comparison material and the artist material still reach
-# into: item 4 of issue 17 (the light-type spec) makes the builder public (blender/nodekit.py)
-NODE_BUILDER = ("phong_approx.blender.nodes._", "phong_approx.blender.materials._drive_light")
-# a test's Blender child that drives the gather's private engine (scene_data is being reworked)
-GATHER_ENGINE = ("phong_approx.blender.scene_data._ensure_engine", "phong_approx.blender.scene_data._RESULT")
 
 
 def _package(tmp: Path, files: dict) -> dict:
@@ -41,9 +36,7 @@ def test_no_import_cycles(tmp_path):
 
 
 def test_no_module_uses_another_modules_private_names(tmp_path):
-    left = NODE_BUILDER + GATHER_ENGINE
-    uses = [u for u in L.private_uses({**ROOTS, "tests": REPO / "tests"}) if not any(f" {n}" in u for n in left)]
-    assert uses == []
+    assert L.private_uses({**ROOTS, "tests": REPO / "tests"}) == []
     roots = _package(tmp_path, {"__init__.py": "", "a.py": "_x = 1\ndef _f(): pass\n",
                                 "b.py": "from . import a\nfrom .a import _x\nprint(a._f, a.__name__, _x)\n"})
     assert L.private_uses(roots) == ["pkg.b:2: pkg.a._x", "pkg.b:3: pkg.a._f"]

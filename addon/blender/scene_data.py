@@ -350,8 +350,10 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     return data
 
 
-_RESULT: dict = {}
-def _ensure_engine():
+RESULT: dict = {}  # the extraction engine's result, carried out of its render() call
+
+
+def ensure_engine():
     """Register the extraction engine once: its render() receives Blender's render depsgraph."""
     import bpy
 
@@ -364,9 +366,9 @@ def _ensure_engine():
 
         def render(self, depsgraph):
             try:
-                _RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, _RESULT["source"], _RESULT["area_grid"])
+                RESULT["data"] = _collect(depsgraph, depsgraph.scene_eval, RESULT["source"], RESULT["area_grid"])
             except Exception as e:  # carried out of the render call, re-raised by extract_current
-                _RESULT["error"] = e
+                RESULT["error"] = e
 
     bpy.utils.register_class(_ExtractEngine)
     bpy.types.PHONG_APPROX_OT_extract_engine_marker = _ExtractEngine
@@ -376,16 +378,16 @@ def extract_current(source: str = "<current>", area_grid: int = lights.DEFAULT_A
     """Extract from the scene loaded in this process' bpy (see module doc)."""
     import bpy
 
-    _ensure_engine()
+    ensure_engine()
     scene = bpy.context.scene
     r = scene.render
     # Freestyle: after an external engine's render Blender draws the strokes itself, which crashes
     # (SIGSEGV) headless; the sequencer would render strips instead of the scene; one view layer,
     # the one the Blender stage renders. Restored afterwards.
     saved = {k: getattr(r, k) for k in ("engine", "use_freestyle", "use_sequencer", "use_single_layer")}
-    _RESULT.clear()
-    _RESULT["source"] = source
-    _RESULT["area_grid"] = int(area_grid)
+    RESULT.clear()
+    RESULT["source"] = source
+    RESULT["area_grid"] = int(area_grid)
     r.engine = ENGINE_ID
     r.use_freestyle, r.use_sequencer, r.use_single_layer = False, False, True
     try:
@@ -394,11 +396,11 @@ def extract_current(source: str = "<current>", area_grid: int = lights.DEFAULT_A
     finally:
         for k, v in saved.items():
             setattr(r, k, v)
-    if "error" in _RESULT:
-        raise _RESULT["error"]
-    if "data" not in _RESULT:
+    if "error" in RESULT:
+        raise RESULT["error"]
+    if "data" not in RESULT:
         raise SceneDataError(f"{source}: Blender did not evaluate the scene for render")
-    return _RESULT["data"]
+    return RESULT["data"]
 
 
 def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, source: str | None = None,

@@ -13,9 +13,10 @@ from phong_approx.blender import scene_data
 scene_data.open_blend(sys.argv[1])
 scene = bpy.context.scene
 assert scene.render.use_freestyle, "the control needs a file with Freestyle on"
-scene_data._ensure_engine()
-scene_data._RESULT.clear()
-scene_data._RESULT["source"] = sys.argv[1]
+scene_data.ensure_engine()
+scene_data.RESULT.clear()
+scene_data.RESULT["source"] = sys.argv[1]
+scene_data.RESULT["area_grid"] = 2
 scene.render.engine = scene_data.ENGINE_ID
 bpy.ops.render.render(write_still=False)
-print("survived", "data" in scene_data._RESULT)
+print("survived", "data" in scene_data.RESULT)
