@@ -134,7 +134,10 @@ def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
     res = _ok(corpus["near-threshold"])
     _shows_something(res)
     assert res["objects"] == 5
-    assert any("font file" in w and "missing" in w for w in res["warnings"])
+    # the missing font lies outside the file's folder: refused as an external file (issue 20) before
+    # the missing-font check would see it; either way the text is drawn with Blender's own font
+    assert any(("font file" in w and "missing" in w) or w.startswith("external file: font")
+               for w in res["warnings"])
     for p in ("beauty", "specular"):
         assert res["passes"][p]["full"]["mean_abs"] <= 1e-5
     bright = _ok(corpus["near-threshold-bright"])

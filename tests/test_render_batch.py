@@ -31,7 +31,8 @@ def test_every_job_rendered_and_every_scene_checked(batch):
     failed = {k: v["message"] for k, v in batch["results"].items() if not v["ok"]}
     assert not failed
     assert set(batch["scenes"]) == {*scenes.SCENES, "user", "two-light"}
-    assert batch["scenes"]["two-light"]["lights"] == 2 and batch["scenes"]["user"]["lights"] == 2
+    # the user file's point, sun and spot light (spot lights are compared since issue 18)
+    assert batch["scenes"]["two-light"]["lights"] == 2 and batch["scenes"]["user"]["lights"] == 3
     assert len(batch["scenes"]["two-light"]["n_values"]) >= 4  # several n, per pixel
 
 

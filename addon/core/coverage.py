@@ -176,12 +176,12 @@ def _rows_as_items(a) -> np.ndarray:
 
 def _planes(v, f, scale):
     """(keys, min corners, max corners) of an object's triangles' planes, one per plane (a key: the
-    normal in 1e-4 and the offset in 1e-5 of the extent, as integers, seen as one item)."""
+    normal in 1e-4 and the offset in 1e-5 of the extent, as integers, seen as one item). The normal
+    keeps its facing: faces that touch back to back (a cone's base on its floor) are not coinciding
+    surfaces, and the one in front hides the contact."""
     p = v[f]
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
-    lead = np.argmax(np.abs(n) > 1e-6, axis=-1)  # one orientation per plane: first clear component > 0
-    n *= np.sign(n[np.arange(len(n)), lead])[:, None]
     d = np.einsum("tc,tc->t", n, p[:, 0])
     keys = np.column_stack([np.round(n * 10**PLANE_DIGITS), np.round(d / (1e-5 * scale))]).astype(np.int64)
     uk, inv = np.unique(_rows_as_items(keys), return_inverse=True)
@@ -196,8 +196,9 @@ def _planes(v, f, scale):
 def coplanar_overlaps(objects) -> list:
     """(id, id) pairs of objects with triangles in a common plane whose extents overlap in it.
 
-    Such surfaces coincide (a map tile's top on another's, a decal, a collider on its floor): each
-    renderer shows one of them, arbitrarily. Planes match to 1e-4 in the normal, 1e-5 of the scene's
+    Such surfaces coincide (a map tile's top on another's, a decal facing the way its wall does):
+    each renderer shows one of them, arbitrarily. Faces back to back (an object resting on another)
+    do not count: the renderers agree on what is in front of them. Planes match to 1e-4 in the normal, 1e-5 of the scene's
     extent in the offset.
     """
     verts = [np.asarray(o["vertices"], np.float64).reshape(-1, 3) for o in objects]
