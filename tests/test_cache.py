@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import os
 
 from phong_approx.core import models
 from phong_pipeline.client import cache
@@ -82,3 +83,37 @@ def test_code_version_ignores_bytecode(tmp_path):
     assert cache.code_version(pkg) == v1  # an import must not invalidate the cache
     (pkg / "a.py").write_text("X = 2\n")
     assert cache.code_version(pkg) != v1
+
+
+def test_link_or_copy_redoes_only_what_changed(tmp_path):
+    src = tmp_path / "cache" / "a.png"
+    src.parent.mkdir()
+    src.write_bytes(b"one")
+    link, copy = tmp_path / "out" / "l.png", tmp_path / "out" / "c.png"
+    cache.link_or_copy(src, link)
+    cache.link_or_copy(src, copy, link=False)
+    assert link.stat().st_ino == src.stat().st_ino and copy.stat().st_ino != src.stat().st_ino
+    ino_copy = copy.stat().st_ino
+    # an unchanged re-run: the same link, the same copy (not written again)
+    cache.link_or_copy(src, link)
+    cache.link_or_copy(src, copy, link=False)
+    assert link.stat().st_ino == src.stat().st_ino and copy.stat().st_ino == ino_copy
+    # a copy edited under --out is copied again; a link that became another file is relinked
+    copy.write_bytes(b"edited")
+    link.unlink()
+    link.write_bytes(b"one")
+    cache.link_or_copy(src, copy, link=False)
+    cache.link_or_copy(src, link)
+    assert copy.read_bytes() == b"one" and link.stat().st_ino == src.stat().st_ino
+    # a new cache entry at the same path (another inode, same size): both follow it
+    src.unlink()
+    src.write_bytes(b"two")
+    os.utime(src, ns=(0, 12345))
+    cache.link_or_copy(src, link)
+    cache.link_or_copy(src, copy, link=False)
+    assert link.read_bytes() == b"two" and copy.read_bytes() == b"two"
+    # link=False never leaves a hard link into the cache (a person may edit the file there)
+    os.unlink(copy)
+    os.link(src, copy)
+    cache.link_or_copy(src, copy, link=False)
+    assert copy.stat().st_ino != src.stat().st_ino and copy.read_bytes() == b"two"

@@ -18,6 +18,34 @@ def test_povray_version():
     assert povray.povray_version().startswith("3.7")
 
 
+def test_povray_version_is_asked_once_per_binary(tmp_path, monkeypatch):
+    import os
+    import shutil
+
+    exe = tmp_path / "bin" / "povray"
+    exe.parent.mkdir()
+    shutil.copy2(povray.povray_exe(), exe)
+    monkeypatch.setenv("PHONG_APPROX_POVRAY", str(exe))
+    memo = tmp_path / "cache"
+    memo.mkdir()
+    povray.povray_version.cache_clear()
+    try:
+        real = povray.povray_version(memo)
+        assert real.startswith("3.7")
+        kept = json.loads((memo / "povray-version.json").read_text())
+        assert kept["version"] == real and kept["stamp"][0] == str(exe.resolve())
+        # the memo is what a new process reads (its answer, not POV-Ray's, comes back)...
+        (memo / "povray-version.json").write_text(json.dumps(kept | {"version": "memo"}))
+        povray.povray_version.cache_clear()
+        assert povray.povray_version(memo) == "memo"
+        # ...until the binary changes: another mtime is asked again
+        os.utime(exe, ns=(0, 10**9))
+        povray.povray_version.cache_clear()
+        assert povray.povray_version(memo) == real
+    finally:
+        povray.povray_version.cache_clear()
+
+
 def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(tmp_path):
     data = synthetic.quad_scene()
     data["scene"] = "broken-quad"

@@ -2,6 +2,7 @@
 
 import math
 import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,11 @@ def test_report_renders_in_chromium(tmp_path):
         re.findall(r"warning: light[^<]{0,60}", text)
     for m in re.finditer(r'src="([^"]+)"', text):
         assert (html.parent / m.group(1)).is_file(), m.group(1)
-    assert list((tmp_path / "report" / "plots").glob("*.png"))
+    svgs = sorted((tmp_path / "report" / "plots").glob("*.svg"))
+    assert [p.name for p in svgs] == ["error_n.svg", "measured_error_x.svg", "model_error_x.svg"]
+    for p in svgs:  # well-formed, with a curve (a path of many points) in each
+        root = ET.parse(p).getroot()
+        assert max(len(e.get("d", "")) for e in root.iter("{http://www.w3.org/2000/svg}path")) > 200, p.name
 
     shot = tmp_path / "shot.png"
     page = browser.open_page(html, shot)

@@ -279,6 +279,14 @@ def link_or_copy(src, dst, link: bool = True) -> Path:
     atomically. ``link=False`` for files a person may run or edit there (a hard link would let
     them change the cache)."""
     src, dst = Path(src), Path(dst)
+    try:  # already this very file, or an untouched copy of it (an unchanged re-run): nothing to do
+        a, b = os.stat(src), os.stat(dst)
+        same = (a.st_ino, a.st_dev) == (b.st_ino, b.st_dev)
+        # a copy keeps its source's mtime (copy2): one edited under --out is copied again
+        if same if link else (not same and (a.st_size, a.st_mtime_ns) == (b.st_size, b.st_mtime_ns)):
+            return dst
+    except OSError:
+        pass
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     try:

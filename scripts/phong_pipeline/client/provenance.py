@@ -13,8 +13,9 @@ from pathlib import Path
 from .. import about
 
 
-def versions(blender_path: str | None) -> dict:
-    """Versions of everything that makes a result (the renderers' enter the cache keys)."""
+def versions(blender_path: str | None, memo_dir: Path | None = None) -> dict:
+    """Versions of everything that makes a result (the renderers' enter the cache keys);
+    ``memo_dir``: where POV-Ray's answer is kept per binary (:func:`..workers.povray.povray_version`)."""
     from importlib import metadata
 
     import OpenImageIO as oiio
@@ -27,7 +28,7 @@ def versions(blender_path: str | None) -> dict:
             v[dist.replace("-", "_")] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             v[dist.replace("-", "_")] = None
-    v["povray"] = povray.povray_version()
+    v["povray"] = povray.povray_version(memo_dir)
     # whether POV-Ray was confined is recorded by each worker with its render (results.json "confinement")
     v["blender"] = blender.blender_version(blender_path)
     return v

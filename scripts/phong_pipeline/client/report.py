@@ -5,7 +5,7 @@ under ``report/img`` (hard links to the cached renders) and plots under ``report
 external URL anywhere. Names from scenes and user files reach the page only through jinja2's
 autoescape (HTML) and ``tojson`` (the embedded data), never as raw markup.
 
-Plots: the models' error curves |S(x) − 2^x| against x (eq. (2)) and their worst error against n,
+Plots (SVG, :mod:`.svg_plot`): the models' error curves |S(x) − 2^x| against x (eq. (2)) and their worst error against n,
 from ``phong_pipeline.study.analysis`` when it provides ``error_curve`` or else from the models core;
 and the measured error in the renders against x (from the x AOV) beside the predicted one.
 """
@@ -19,11 +19,12 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from phong_approx.core import palette
 from phong_approx.core.compare_metrics import METRICS, NAMES, RANKED
 from phong_approx.core.contract import PASSES
 
 from ..compare import metrics
-from . import cache, report_pixels
+from . import cache, report_pixels, svg_plot
 
 # beside the metrics: the all-metrics table's other columns, and the scene view's (with headings)
 TABLE_EXTRA = ("predicted_mean_abs", "blender_s", "povray_s")
@@ -50,14 +51,30 @@ def compared_text(c: dict | None) -> str:
         parts.append("left out: " + ", ".join(f"{o['name']} ({o['why']})" for o in c["left_out"]))
     return "; ".join(parts)
 
-def _rel_link(src: Path, dst: Path) -> str:
+def _rel_link(src: Path, dst: Path, placed: set) -> str:
+    placed.add(dst)
     return cache.link_or_copy(src, dst).as_posix()
 
 
-def _palette_bar(img: Path, name: str, rep: Path) -> str:
-    """The colour bar of a palette (256 × 1, the heatmaps' own entries), relative to the report."""
-    path = metrics.write_colour_map(img / f"palette_{name}.png", np.linspace(0, 1, 256, dtype=np.float32)[None, :],
-                                    name)
+def _drop_stale(img: Path, placed: set) -> None:
+    """Remove what an earlier report left under ``img`` and this one did not place (the images
+    themselves are kept: an unchanged re-run relinks nothing)."""
+    for f in sorted(img.rglob("*"), reverse=True):
+        if f.is_dir():
+            if not any(f.iterdir()):
+                f.rmdir()
+        elif f not in placed:
+            f.unlink()
+
+
+def _palette_bar(img: Path, name: str, rep: Path, placed: set) -> str:
+    """The colour bar of a palette (256 × 1, the heatmaps' own entries), relative to the report;
+    its file is named after the code that draws it, so an unchanged re-run draws nothing."""
+    key = cache.hash_obj([name, *(Path(m.__file__).read_text() for m in (metrics, palette))])[:12]
+    path = img / f"palette_{name}_{key}.png"
+    placed.add(path)
+    if not path.is_file():
+        metrics.write_colour_map(path, np.linspace(0, 1, 256, dtype=np.float32)[None, :], name)
     return Path(os.path.relpath(path, rep)).as_posix()
 
 
@@ -84,8 +101,9 @@ def _models_curves(method_ids, xs, n_values):
 
 def cached_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]:
     """:func:`make_plots`, skipped when its inputs (the records' numbers, the methods, this code) are
-    unchanged: matplotlib costs seconds, most of an unchanged re-run's time otherwise."""
-    key = cache.hash_obj({"methods": results["methods"], "scenes": results["scenes"], "code": Path(__file__).read_text(),
+    unchanged: an unchanged re-run redraws nothing."""
+    key = cache.hash_obj({"methods": results["methods"], "scenes": results["scenes"],
+                          "code": [Path(f).read_text() for f in (__file__, svg_plot.__file__)],
                           "records": [{k: v for k, v in r.items() if k not in ("dir", "cached")} for r in records]})
     index = plot_dir / "plots.json"
     try:
@@ -100,88 +118,56 @@ def cached_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dic
 
 
 def make_plots(plot_dir: Path, results: dict, records: list[dict]) -> list[dict]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """The three charts of every report, as SVG files in ``plot_dir`` (:mod:`.svg_plot`)."""
     plot_dir.mkdir(parents=True, exist_ok=True)
     methods = [m["id"] for m in results["methods"]]
-    cmap = plt.get_cmap("tab10")
-    colours = {m: cmap(i % 10) for i, m in enumerate(methods)}
-    plt.rcParams.update({"font.size": 9, "axes.spines.top": False, "axes.spines.right": False,
-                         "axes.grid": True, "grid.alpha": 0.3})
+    colours = {m: svg_plot.COLOURS[i % len(svg_plot.COLOURS)] for i, m in enumerate(methods)}
     out = []
 
     xs = np.linspace(-12, 0, 600)
     ns = np.geomspace(1, 1000, 28)
     curves, worst = _models_curves(methods, xs, ns)
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    ch = svg_plot.Chart("Models: error against x", "x = n·log2(cos γ)   (eq. 2)", "|S(x) − 2^x|  at n = 50")
     for m in methods:
         if m != "exact":
-            ax.plot(xs, curves[m], label=m, color=colours[m], lw=1.4)
-    ax.set_xlabel("x = n·log2(cos γ)   (eq. 2)")
-    ax.set_ylabel("|S(x) − 2^x|  at n = 50")
-    ax.set_title("Models: error against x")
-    _legend(ax)
-    out.append(_save(fig, plot_dir, "model_error_x.png") | {"title": "Models: error against x",
+            ch.line(xs, curves[m], colours[m], label=m)
+    out.append(_save(ch, plot_dir, "model_error_x.svg") | {"title": "Models: error against x",
                 "caption": "The models core's |S − 2^x| on a grid of x (n = 50 for the methods that depend on n)."})
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    ch = svg_plot.Chart("Error against n: models (lines), renders (×, max abs per n)", "n (phong_size)",
+                        "max |S − cosⁿ γ|", xlog=True, ylog=True)
     for m in methods:
         if m != "exact":
-            ax.plot(ns, np.maximum(worst[m], 1e-9), label=m, color=colours[m], lw=1.4, marker=".", ms=3)
+            ch.line(ns, np.maximum(worst[m], 1e-9), colours[m], label=m, marker=True)
     # every scene: the per-pixel n AOV bins each record's error by the n of the pixel's material
     for r in records:
         by_n = r.get("by_n") or {}
         if r["pass"] == "specular" and r["status"] == "ok" and r["method"] != "exact" and by_n.get("n"):
-            ax.scatter(by_n["n"], np.maximum(by_n["max_abs"], 1e-9), color=colours[r["method"]], marker="x", s=18)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("n (phong_size)")
-    ax.set_ylabel("max |S − cosⁿ γ|")
-    ax.set_title("Error against n: models (lines), renders (×, max abs per n)")
-    _legend(ax)
-    out.append(_save(fig, plot_dir, "error_n.png") | {"title": "Error against n",
+            ch.scatter(by_n["n"], np.maximum(by_n["max_abs"], 1e-9), colours[r["method"]])
+    out.append(_save(ch, plot_dir, "error_n.svg") | {"title": "Error against n",
                 "caption": "Lines: worst error over γ from the models core. Crosses: max abs error measured in "
                            "the specular pass of every scene, per n (the pixels whose material has that n)."})
 
     # measured (POV-Ray vs Blender, specular pass) and predicted error against x, pooled over scenes
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
-    any_line = False
+    ch = svg_plot.Chart("Renders: measured (solid) and predicted (dashed) error against x",
+                        "x from the Blender x AOV (first light)", "mean |error| per pixel", ylog=True)
     for m in methods:
         meas, pred = _pool_by_x(records, m, "by_x"), _pool_by_x(records, m, "predicted_by_x")
         if meas is not None:
-            ax.plot(meas[0], meas[1], color=colours[m], lw=1.4, label=f"{m}")
-            any_line = True
+            ch.line(meas[0], meas[1], colours[m], label=m)
         if pred is not None and m != "exact":
-            ax.plot(pred[0], pred[1], color=colours[m], lw=1.0, ls="--")
-    ax.set_yscale("log")
-    ax.set_xlabel("x from the Blender x AOV (first light)")
-    ax.set_ylabel("mean |error| per pixel")
-    ax.set_title("Renders: measured (solid) and predicted (dashed) error against x")
-    if any_line:
-        _legend(ax)
-    out.append(_save(fig, plot_dir, "measured_error_x.png") | {"title": "Measured and predicted error against x",
+            ch.line(pred[0], pred[1], colours[m], dash=True)
+    out.append(_save(ch, plot_dir, "measured_error_x.svg") | {"title": "Measured and predicted error against x",
                 "caption": "Specular pass, all scenes pooled: POV-Ray vs Blender per pixel (solid) and the error "
                            "the models core predicts from each pixel's x (dashed)."})
     return out
 
 
-def _save(fig, plot_dir: Path, name: str) -> dict:
-    """Write one plot and close it; the report's entry for it (title and caption added by the caller)."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(plot_dir / name)
-    plt.close(fig)
+def _save(chart: svg_plot.Chart, plot_dir: Path, name: str) -> dict:
+    """Write one chart; the report's entry for it (title and caption added by the caller)."""
+    cache.atomic_write_text(plot_dir / name, chart.svg())
     return {"file": name}
-
-
-def _legend(ax):
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, ncol=2, frameon=False)
 
 
 def _pool_by_x(records, method, key):
@@ -223,9 +209,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
 
     out = Path(out)
     rep = out / "report"
-    if (rep / "img").exists():
-        shutil.rmtree(rep / "img")
     img = rep / "img"
+    placed: set[Path] = set()
     scene_views = []
     for s in scenes:
         sv = {"name": s.name, "slug": s.slug, "description": s.description, "builtin": s.builtin,
@@ -236,7 +221,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
             pov = (s.pov or {}).get(p) or {}
             if pov.get("ok") and (Path(pov["dir"]) / "preview.png").exists():
                 sv["povray"][p] = os.path.relpath(_rel_link(Path(pov["dir"]) / "preview.png",
-                                                        img / s.slug / "povray" / f"{p}.png"), rep)
+                                                        img / s.slug / "povray" / f"{p}.png", placed), rep)
         for r in records:
             if r["scene"] != s.name:
                 continue
@@ -247,12 +232,12 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
             if r["status"] == "ok" and r.get("dir"):
                 d = Path(r["dir"])
                 base = img / s.slug / r["method"]
-                entry["image"] = os.path.relpath(_rel_link(d / "test.png", base / f"{r['pass']}.png"), rep)
+                entry["image"] = os.path.relpath(_rel_link(d / "test.png", base / f"{r['pass']}.png", placed), rep)
                 entry["heat"] = {str(g): os.path.relpath(_rel_link(d / f"heat_g{g}.png",
-                                                               base / f"{r['pass']}_heat{g}.png"), rep)
+                                                               base / f"{r['pass']}_heat{g}.png", placed), rep)
                                  for g in metrics.HEATMAP_GAINS}
                 if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
-                    entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png"), rep)
+                    entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png", placed), rep)
             mv[r["pass"]] = entry
         scene_views.append(sv)
 
@@ -274,8 +259,9 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                 sv["exr"].setdefault(who, {})[p] = Path(os.path.relpath(f, rep)).as_posix()
                 if (src := scripts.get(f"{sv['slug']}/{who}/{p}")) is not None:
                     sv["px"].setdefault(who, {})[p] = src
-    legend = {"error": _palette_bar(img, metrics.ERROR_PALETTE, rep),
-              "flip": _palette_bar(img, metrics.FLIP_PALETTE, rep)}
+    legend = {"error": _palette_bar(img, metrics.ERROR_PALETTE, rep, placed),
+              "flip": _palette_bar(img, metrics.FLIP_PALETTE, rep, placed)}
+    _drop_stale(img, placed)
 
     plots = cached_plots(rep / "plots", results, records)
     plots = plots + cost_plot(rep / "plots", Path(cost_json) if cost_json else out / "cost.json")

@@ -311,7 +311,7 @@ def main(args) -> int:
               "does not compare: its limits check nothing here", file=sys.stderr)
     timings: dict = {}
     t0 = time.perf_counter()
-    versions = provenance.versions(cfg.blender)
+    versions = provenance.versions(cfg.blender, cfg.cache)
     store = cache.Store(cfg.cache)
     plan = plan_mod.make_plan(cfg, items, store, versions, plan_mod.code_versions())
     timings["plan"] = time.perf_counter() - t0

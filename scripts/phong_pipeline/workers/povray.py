@@ -61,12 +61,34 @@ def povray_exe() -> str:
     return povray_run.find_povray()
 
 
-@lru_cache(maxsize=1)
-def povray_version() -> str:
+@lru_cache(maxsize=4)
+def povray_version(memo_dir: Path | None = None) -> str:
+    """``povray --version``'s number. With ``memo_dir`` (the client's cache folder) it is asked
+    once per binary: the answer is kept under the executable's path, inode, size and mtime, so a
+    re-run does not wait 0.2 s on POV-Ray's start-up and a changed binary is asked again."""
     exe = povray_exe()
+    memo = stamp = None
+    if memo_dir is not None:
+        st = os.stat(exe)
+        stamp = [os.path.realpath(exe), st.st_ino, st.st_size, st.st_mtime_ns]
+        memo = Path(memo_dir) / "povray-version.json"
+        try:
+            got = json.loads(memo.read_text())
+            if got["stamp"] == stamp and isinstance(got["version"], str):
+                return got["version"]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
     p = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=30)
     m = re.search(r"POV-Ray\s+(\d+\.\d+[\w.]*)", p.stdout + p.stderr)
-    return m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
+    version = m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
+    if memo is not None:
+        try:
+            tmp = memo.with_name(f".{memo.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"stamp": stamp, "version": version}))
+            os.replace(tmp, memo)
+        except OSError:
+            pass  # a read-only cache: asked again next time
+    return version
 
 
 def render(job_dir_or_ini, timeout_s: float = 120.0, pass_name: str = "beauty", **limits) -> dict:
