@@ -36,6 +36,10 @@ from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
 
 CONNECT_TIMEOUT_S = 15
+# the embedded cluster's workers each have one bpy host; a bpy task holds it from start to end,
+# also once it has left its worker's thread pool (stages.leave_thread_pool), so the scheduler
+# gives a worker one bpy task at a time and the next to whichever host is free
+HOST_RESOURCE = {"bpy_host": 1}
 UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
 
 
@@ -108,6 +112,9 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
                                # in the workers and whatever Python they start: no working folder on
                                # sys.path (a json.py where the user runs `run` is never imported)
                                env={"PYTHONSAFEPATH": "1"},
+                               # one bpy host per worker: its tasks wait for it outside the thread
+                               # pool, so the scheduler counts them by this resource (HOST_RESOURCE)
+                               resources=dict(HOST_RESOURCE),
                                silence_logs=logging.INFO if verbose else logging.CRITICAL)
     return cluster, security
 
@@ -279,7 +286,8 @@ class Executor:
                 continue
             fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
                                      f"{self.token}", workers=workers, allow_other_workers=False, pure=False,
-                                     priority=stage(spec.stage).priority)
+                                     priority=stage(spec.stage).priority,
+                                     resources=HOST_RESOURCE if spec.needs == "bpy" and not self.cfg.scheduler else None)
             for k in spec.nodes:
                 running[k] = fut
             futs[fut] = spec

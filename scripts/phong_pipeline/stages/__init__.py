@@ -20,6 +20,30 @@ import importlib.util
 import os
 import shutil
 import tempfile
+import threading
+
+_POOL = threading.local()  # whether this thread left its worker's pool (it then ends with its task)
+
+
+def leave_thread_pool() -> bool:
+    """Leave the Dask worker's thread pool for the rest of this task (``distributed.secede``), so
+    that the worker starts its next task while this one waits on another process (POV-Ray, the
+    bpy host); True once left (again: a thread leaves once), False outside a worker's task.
+
+    The workers have one thread each: without this a comparison, pure CPU, waited behind every
+    Blender render of its worker, whose thread only waited on the bpy host (issue 23)."""
+    if getattr(_POOL, "left", False):
+        return True
+    try:
+        from distributed import get_worker, secede
+
+        get_worker()
+        secede()
+    except (ImportError, ValueError):
+        return False
+    _POOL.left = True
+    return True
+
 
 SHM = "/dev/shm"
 SHM_MIN_FREE = 2 << 30  # a container's small /dev/shm would fill up: the disk then

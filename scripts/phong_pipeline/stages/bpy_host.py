@@ -21,6 +21,9 @@ side of a 10-method render fell from ~0.1–0.25 s per file to ~0.01 s).
 
 from __future__ import annotations
 
+import contextlib
+import heapq
+import itertools
 import json
 import os
 import re
@@ -32,9 +35,42 @@ import threading
 
 from phong_approx.core import child_proc
 
-from . import TaskFailed, worker_limits
+from . import TaskFailed, leave_thread_pool, registry, worker_limits
 
-_LOCK = threading.Lock()
+# the stage each request serves: its priority orders the requests waiting for the host
+OP_STAGE = {"build": "scene", "extract": "extract", "render": "blender"}
+
+
+class Turns:
+    """One request at a time, the waiting ones in priority order (higher first; first come first
+    within one). A task waits for the host outside its worker's thread pool
+    (:func:`..stages.leave_thread_pool`), where Dask's priorities no longer order it: this keeps
+    the registry's order (builds, extractions, renders) among the requests of one worker."""
+
+    def __init__(self):
+        self._cv = threading.Condition()
+        self._busy = False
+        self._waiting: list = []  # heap of (-priority, arrival)
+        self._arrival = itertools.count()
+
+    @contextlib.contextmanager
+    def turn(self, priority: int):
+        me = (-priority, next(self._arrival))
+        with self._cv:
+            heapq.heappush(self._waiting, me)
+            while self._busy or self._waiting[0] != me:
+                self._cv.wait()
+            heapq.heappop(self._waiting)
+            self._busy = True
+        try:
+            yield
+        finally:
+            with self._cv:
+                self._busy = False
+                self._cv.notify_all()
+
+
+_TURNS = Turns()
 _HOST: dict = {}
 _CHILD: dict = {}  # the child's own state (its compare-group folder)
 
@@ -127,8 +163,11 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
     gets the progress lines the request sends before its answer (``{"done", "what"}``)."""
     import time
 
-    deadline = None if timeout is None else time.monotonic() + timeout
-    with _LOCK:  # one worker thread per worker, but be safe: the child serves one request at a time
+    # the host works, this task waits: the worker's thread is free for a comparison meanwhile
+    leave_thread_pool()
+    priority = registry.get(OP_STAGE[op]).priority if op in OP_STAGE else 0
+    with _TURNS.turn(priority):  # the child serves one request at a time
+        deadline = None if timeout is None else time.monotonic() + timeout
         host = _HOST.get("host")
         memory, ext = worker_limits.LIMITS["memory_bytes"], worker_limits.LIMITS["allow_external_paths"]
         if host is None or host["proc"].poll() is not None or (host["memory_bytes"], host["allow_external"]) != (
@@ -172,7 +211,7 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
 
 
 def shutdown() -> None:
-    with _LOCK:
+    with _TURNS.turn(max(st.priority for st in registry.STAGES.values()) + 1):
         host = _HOST.pop("host", None)
         if host is not None:
             _stop(host)

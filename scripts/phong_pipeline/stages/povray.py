@@ -24,7 +24,7 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, publish_progress, require, scratch, worker_limits, worker_name
+from . import TaskFailed, leave_thread_pool, publish_progress, require, scratch, worker_limits, worker_name
 from .extract import check_budget, load_data, scene_meta, task_frame_size
 
 # POV-Ray processes at once per worker process: 12 start all of the default suite's 24 passes at
@@ -52,18 +52,6 @@ def in_flight() -> int:
 @functools.cache
 def _slots(n: int) -> threading.BoundedSemaphore:
     return threading.BoundedSemaphore(n)
-
-
-def _secede() -> bool:
-    """Leave the Dask worker's thread pool (True), or False outside a worker's task (a direct call)."""
-    try:
-        from distributed import get_worker, secede
-
-        get_worker()
-        secede()
-        return True
-    except (ImportError, ValueError):
-        return False
 
 
 def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
@@ -99,7 +87,7 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
             # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
             # took this one's (a comparison), and would hold back this result and those waiting for
             # it; what remains (reading one image, writing two) is small next to a render
-            seceded = _secede()
+            seceded = leave_thread_pool()
             t_left = time.perf_counter()
             r = pov.result()
             span = [start, time.time()]
