@@ -38,7 +38,7 @@ def _bootstrap():
 def run(job: dict) -> dict:
     import bpy
     from phong_approx.blender import render_contract, scene_data
-    from phong_approx.core import export_pov, scene_desc
+    from phong_approx.core import export_pov, scene_desc, textures
 
     out = Path(job["out_dir"])
     w, h = int(job["width"]), int(job["height"])
@@ -55,7 +55,10 @@ def run(job: dict) -> dict:
         return res
     # the pipeline's Blender stage: the file opened afresh, framed alike, converted, the contract
     t0 = time.perf_counter()
-    scene, warnings, _mats = render_contract.open_and_prepare(job["blend"], job["method"], True, aspect)
+    # the converted Base Color images the POV-Ray job reads, for the comparison material too
+    tex = textures.texture_job(data, data.get(scene_desc.TEXTURE_BYTES) or {}, out / "povray")
+    scene, warnings, _mats = render_contract.open_and_prepare(job["blend"], job["method"], True, aspect,
+                                                              textures=tex)
     exr = out / "blender.exr"
     render_contract.apply_render_settings(scene, w, h, output=exr)
     render_contract.rgb_exr_output(scene, exr)

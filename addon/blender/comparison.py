@@ -33,7 +33,7 @@ import hashlib
 import bpy
 
 from ..core import lights, models, passes
-from . import materials, nodekit, nodes
+from . import image_textures, materials, nodekit, nodes
 
 PROP_COMPARISON = "phong_approx_comparison"  # layout version of a comparison material
 PROP_METHODS = "phong_approx_methods"
@@ -262,11 +262,14 @@ def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
 
 
 def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong, phong_size,
-                              light_objects, *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID) -> bpy.types.Material:
+                              light_objects, *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID,
+                              texture: dict | None = None) -> bpy.types.Material:
     """Create (or rebuild) the comparison material ``name`` for ``method_ids`` (module doc).
 
     Parameters as ``materials.build_material``; ``method_ids``: one or more method ids (duplicates
     dropped, order kept). Raises KeyError for an unknown method before anything changes.
+    ``texture`` ({"path", "uv_map"}): the pigment is that converted image's texel instead
+    (``image_textures.add_texture_node``: the file POV-Ray reads, sampled the same way).
     """
     methods = list(dict.fromkeys(method_ids))
     if not methods:
@@ -287,6 +290,8 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
     rgba = tuple(pigment) + (1.0,) * (4 - len(pigment))
     pig.outputs[0].default_value = rgba[:4]
     params = {"Pigment": pig.outputs[0]}
+    if texture is not None:
+        params["Pigment"] = image_textures.add_texture_node(nt, texture["path"], texture.get("uv_map") or "")
     for k, (nname, label, v) in enumerate(((materials.N_AMBIENT, "Ambient", ambient),
                                            (materials.N_DIFFUSE, "Diffuse", diffuse),
                                            (materials.N_PHONG, "Phong", phong),

@@ -19,6 +19,7 @@ from ..core import external
 from ..core.untrusted import display_name
 
 COLLECTIONS = ("images", "fonts", "volumes", "cache_files", "sounds", "movieclips", "libraries")
+BLOCKED: dict = {}  # (kind, name) → the path a datablock had before guard() dropped it (for messages)
 
 
 def references(folder) -> list[tuple[str, object, str]]:
@@ -47,6 +48,7 @@ def guard(blend_path) -> list[str]:
         return []
     folder = Path(blend_path).resolve().parent
     warnings = []
+    BLOCKED.clear()
     for kind, block, path in references(folder):
         what = kind[:-1].replace("_", " ")
         warnings.append(f"external file: {what} {display_name(block.name)} refers to {display_name(path)}, "
@@ -64,5 +66,6 @@ def guard(blend_path) -> list[str]:
                     if getattr(curve, attr, None) == block:
                         setattr(curve, attr, builtin)
         else:
+            BLOCKED[(kind, block.name)] = path
             block.filepath = ""
     return warnings

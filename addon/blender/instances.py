@@ -41,7 +41,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     """Every mesh-like object instance of ``depsgraph`` into the builder ``b`` (module doc).
     ``material_slot_index(material)``: the document's index of a material (None: the default);
     ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`);
-    ``mesh_arrays(mesh)``: a mesh's own arrays (:func:`phong_approx.blender.scene_data.mesh_arrays`);
+    ``mesh_arrays(mesh, obj)``: a mesh's own arrays (``obj``: whose materials say which UV map) (:func:`phong_approx.blender.scene_data.mesh_arrays`);
     ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped."""
     from . import object_id
     from .visible import CURVE_TYPES, MESH_TYPES
@@ -80,7 +80,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
             try:
                 drop = mesh is None or len(mesh.polygons) == 0 or \
                     (curve_self and len(mesh.polygons) in realized.get(obj.original.name, ()))
-                local[key] = None if drop else mesh_arrays(mesh)
+                local[key] = None if drop else mesh_arrays(mesh, obj)
                 if local[key] is not None and local[key]["zero_normals"] and len(local[key]["faces"]):
                     warnings.append(f"object {display_name(obj.name)}: {local[key]['zero_normals']} triangle(s) with "
                                     "a zero-length normal, shaded as Cycles shades them (the other corners' normals, "
@@ -116,5 +116,6 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
             mirrored = bool(np.linalg.det(matrices[i][:3, :3]) < 0)
             arr, matrices[i] = bake(arr, matrices[i]), np.eye(4)
         mesh_index[k] = b.add_mesh(f"{len(mesh_index)}", arr["vertices"], arr["normals"], arr["faces"],
-                                   arr["normal_indices"], arr["material_index"], arr["smooth"], mirrored)
+                                   arr["normal_indices"], arr["material_index"], arr["smooth"], mirrored,
+                                   arr.get("uvs"))
     b.add_instances([mesh_index[k] for k in inst_key], matrices, inst_source, inst_binding)

@@ -29,7 +29,7 @@ NOTES = {
 GLOSSY = {"BSDF_GLOSSY", "BSDF_ANISOTROPIC"}
 
 
-def _surface(material):
+def surface(material):
     """The node feeding the active Material Output's Surface, or None."""
     nt = material.node_tree if material is not None and material.use_nodes else None
     if nt is None:
@@ -52,7 +52,7 @@ def _roughness(node) -> float:
 
 def legacy_params(material) -> tuple[dict, str] | None:
     """(params, source) for a Diffuse / Glossy / Mix-of-both material (module doc), else None."""
-    node = _surface(material)
+    node = surface(material)
     if node is None:
         return None
     base = {"ambient": mapping.DEFAULT_AMBIENT}

@@ -34,7 +34,7 @@ import warnings
 import bpy
 
 from ..core import lights, palette
-from . import mapping, nodekit, nodes
+from . import image_textures, mapping, nodekit, nodes
 
 PROP_MATERIAL = "phong_approx_material"  # custom property marking our materials (value: layout version)
 PROP_METHOD = "phong_approx_method"
@@ -141,12 +141,14 @@ def fresh_material(name):
 
 
 def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size, light_objects,
-                   *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID) -> bpy.types.Material:
+                   *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID, texture: dict | None = None) -> bpy.types.Material:
     """Create (or rebuild, keeping the datablock) the Phong Approx material ``name``.
 
     POV-Ray's ``finish { ambient a diffuse d phong p phong_size n }`` with pigment ``pigment``
     (RGB or RGBA), summed over ``light_objects`` (the types of ``core.lights``; others: a warning naming
     the light, then skipped; ``warn`` receives the messages, default ``warnings.warn``).
+    ``texture`` ({"path", "uv_map"}): the pigment is that converted image's texel
+    (``image_textures.add_texture_node``; ``PA Pigment`` stays, unused).
     """
     nodes.ensure_phong_group(method_id)  # validates the method id before anything changes
     entries = usable_lights(light_objects, warn, area_grid)
@@ -162,6 +164,8 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     pig = new("ShaderNodeRGB", N_PIGMENT, (-700, 300), "Pigment")
     rgba = tuple(pigment) + (1.0,) * (4 - len(pigment))
     pig.outputs[0].default_value = rgba[:4]
+    pig_out = pig.outputs[0] if texture is None else \
+        image_textures.add_texture_node(nt, texture["path"], texture.get("uv_map") or "", (-1000, 300))
     params = {}
     for k, (nname, label, value) in enumerate((
         (N_AMBIENT, "Ambient", ambient), (N_DIFFUSE, "Diffuse", diffuse),
@@ -181,7 +185,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
     def light_group(fmt, i, tree, ob, sub, y):
         g = new("ShaderNodeGroup", fmt.format(i), (-300, y), f"{ob.name} ({'exact' if fmt == EXACT_NODE else 'method'})")
         g.node_tree = tree
-        nt.links.new(pig.outputs[0], g.inputs["Pigment"])
+        nt.links.new(pig_out, g.inputs["Pigment"])
         if i == 0:
             nt.links.new(params["Ambient"], g.inputs["Ambient"])
         else:
@@ -215,7 +219,7 @@ def build_material(name, method_id, pigment, ambient, diffuse, phong, phong_size
         amb = nt.nodes.new("ShaderNodeVectorMath")
         amb.operation = "SCALE"
         amb.location = (-300, 300)
-        nt.links.new(pig.outputs[0], amb.inputs[0])
+        nt.links.new(pig_out, amb.inputs[0])
         nt.links.new(params["Ambient"], amb.inputs["Scale"])
         approx_c = exact_c = amb.outputs["Vector"]
 

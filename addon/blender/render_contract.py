@@ -212,15 +212,18 @@ def rgb_exr_output(scene, path) -> None:
     scene.render.filepath = str(path)
 
 
-def prepare_scene(method_id: str, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID) -> list:
-    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc)."""
+def prepare_scene(method_id: str, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID,
+                  textures: dict | None = None) -> list:
+    """Phong Approx materials with ``method_id`` on everything the scene renders (module doc);
+    ``textures``: material name → {"path", "uv_map"} of its converted Base Color image (the extraction's)."""
     from . import materials, scene_data
 
     def make(mat, lights):
         def build(name, params):
             p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
             return materials.build_material(name, method_id, light_objects=lights, warn=warnings.append,
-                                            area_grid=area_grid, **p)
+                                            area_grid=area_grid, texture=(textures or {}).get(getattr(mat, "name", None)),
+                                            **p)
 
         if materials.is_phong_material(mat):
             return mat if _same_lights(mat, lights) is not None else build(mat.name, materials.material_params(mat))
@@ -233,7 +236,8 @@ def prepare_scene(method_id: str, warnings: list, area_grid: int = lights.DEFAUL
     return used
 
 
-def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID) -> list:
+def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID,
+                       textures: dict | None = None) -> list:
     """Comparison materials (:mod:`comparison`) for ``method_ids`` on everything the
     scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
     uses, so each method's pixels are those of its single-method render."""
@@ -257,8 +261,9 @@ def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights
             params, _src = scene_data.params_for_material(mat)
         p = {k: params[k] for k in ("pigment", "ambient", "diffuse", "phong", "phong_size")}
         name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
+        tex = None if mat is None or materials.is_phong_material(mat) else (textures or {}).get(mat.name)
         return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append,
-                                                    area_grid=area_grid, **p)
+                                                    area_grid=area_grid, texture=tex, **p)
 
     return _convert_materials(warnings, make)
 
@@ -283,10 +288,11 @@ def make_local() -> int:
 
 
 def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None,
-                     scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID):
+                     scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID,
+                     textures: dict | None = None):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
     same arguments; ``scene`` and ``area_grid`` as given to ``scene_data.extract``), convert its materials (:func:`prepare_scene` for one method id, or
-    :func:`prepare_comparison` for a list of them) and add the object-ID pass; returns
+    :func:`prepare_comparison` for a list of them; ``textures``: theirs) and add the object-ID pass; returns
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
@@ -302,8 +308,8 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     make_local()
     scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
-        mats = prepare_comparison(list(method_id), warnings, area_grid)
+        mats = prepare_comparison(list(method_id), warnings, area_grid, textures)
     else:
-        mats = prepare_scene(method_id, warnings, area_grid)
+        mats = prepare_scene(method_id, warnings, area_grid, textures)
     object_id.add_pass(mats, bpy.context.view_layer)
     return scene, warnings, mats

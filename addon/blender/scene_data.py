@@ -46,12 +46,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import lights
+from ..core import lights, textures
 
 # the bpy-free half (types, save/load, frame size), re-exported: callers may use either module
 from ..core.scene_desc import (  # noqa: F401
     FORMAT_VERSION,
     SCHEMA_VERSION,
+    TEXTURE_BYTES,
     SceneBuilder,
     SceneDataError,
     bake,
@@ -62,12 +63,15 @@ from ..core.scene_desc import (  # noqa: F401
     save,
 )
 from ..core.untrusted import display_name
-from . import user_scene
+from . import image_textures, user_scene
 
 # what a render sees, in a leaf module (auto_frame and object_id need it, and scene_data them)
 from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
 
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
+# image textures on Base Color (image_textures): compared unless off ("on" False: flattened, as
+# before, the tests' positive control); "max_texels": the size limit per image
+TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS}
 
 
 # --- Blender's console chatter -----------------------------------------------------------------
@@ -154,6 +158,20 @@ def params_for_material(mat) -> tuple[dict, str]:
     return _clean_params(materials.principled_to_params(None)), "default"
 
 
+def colour_socket(material, source: str):
+    """The socket that gives ``material``'s pigment for its mapping ``source`` (:func:`params_for_material`):
+    a Principled BSDF's Base Color, a Diffuse BSDF's Color; None for the others."""
+    from . import legacy_shaders, materials
+
+    if source == "principled":
+        node = materials.find_principled(material)
+        return None if node is None else node.inputs["Base Color"]
+    if source == "diffuse":
+        node = legacy_shaders.surface(material)
+        return None if node is None else node.inputs["Color"]
+    return None
+
+
 def _clean_params(p) -> dict:
     pig = list(p["pigment"])[:3]
     return {
@@ -219,7 +237,7 @@ def cycles_uses_vertex_normals(mesh) -> bool:
     return True
 
 
-def mesh_arrays(mesh) -> dict:
+def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
     """Triangles of an evaluated mesh in its own space, with the normals Blender shades with.
 
     Returns vertices (V,3), normals (N,3, unit), faces (T,3) and normal_indices (T,3) into them,
@@ -281,6 +299,7 @@ def mesh_arrays(mesh) -> dict:
         "normals": normals, "normal_indices": inv.reshape(-1, 3).astype(np.int32),
         "material_index": mat_idx[keep].astype(np.int32),
         "smooth": smooth[keep], "zero_normals": zero_normals,
+        "uvs": None if uv_name is None else image_textures.uv_corners(mesh, uv_name, tri_l[keep]),
     }
 
 
@@ -306,21 +325,38 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     mat_index: dict[str, int] = {}
     # what was compared (results.json "compared"): a summary of what the warnings say one by one
     compared = {"lights": {}, "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [],
-                "materials": {}, "textures_flattened": []}
+                "materials": {}, "textures": [], "textures_flattened": [], "textures_missing": []}
     meta["compared"] = compared
+    tex_files: dict = {}
 
     def material_slot_index(mat) -> int:
         key = "\x00default" if mat is None else mat.name
         if key not in mat_index:
             params, src = params_for_material(mat)
-            said = scene_warnings.material_warnings(mat, src)
-            warnings.extend(said)
+            rec = {"name": None if mat is None else mat.name, "source": src, **params}
+            tex, said_tex, kind = (None, [], None) if mat is None or not TEXTURES["on"] else \
+                image_textures.material_texture(mat, colour_socket(mat, src), tex_files, TEXTURES["max_texels"])
+            said = scene_warnings.material_warnings(mat, src, base_color_done=kind in ("texture", "missing"))
+            warnings.extend(said_tex + said)
             compared["materials"][src] = compared["materials"].get(src, 0) + 1
-            if any("texture or node" in w for w in said):
+            if tex is not None:
+                rec["texture"] = tex
+                compared["textures"].append(mat.name)
+            elif kind == "missing":
+                compared["textures_missing"].append(mat.name)
+            if any("texture or node" in w for w in said) or any("texture limit" in w for w in said_tex):
                 compared["textures_flattened"].append(mat.name)
             mat_index[key] = len(meta["materials"])
-            meta["materials"].append({"name": None if mat is None else mat.name, "source": src, **params})
+            meta["materials"].append(rec)
         return mat_index[key]
+
+    def uv_name(obj):
+        """The UV map the object's textured materials read ("" = active render), or None (no texture)."""
+        for slot in obj.material_slots:
+            rec = meta["materials"][material_slot_index(slot.material)]
+            if "texture" in rec:
+                return rec["texture"]["uv_map"]
+        return None
 
     for obj in supported_lights(depsgraph.scene, warnings, depsgraph.view_layer):
         recs = user_scene.light_records(obj.evaluated_get(depsgraph), area_grid)
@@ -330,8 +366,10 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     ids = object_id.object_ids()
 
     b = SceneBuilder()
-    instances.gather(depsgraph, b, material_slot_index, ids, warnings, mesh_arrays, compared)
+    instances.gather(depsgraph, b, material_slot_index, ids, warnings,
+                     lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared)
     data = b.document(meta)
+    data[TEXTURE_BYTES] = tex_files
     compared["objects"] = len(data["instance_mesh"])
     if not len(data["instance_mesh"]):
         warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")

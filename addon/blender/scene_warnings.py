@@ -15,10 +15,10 @@ import os
 from ..core.untrusted import display_name
 
 
-def material_warnings(mat, source: str) -> list[str]:
+def material_warnings(mat, source: str, base_color_done: bool = False) -> list[str]:
     """What the mapping of ``mat`` leaves out, for the user: no Principled BSDF (Emission, Diffuse,
     Glass… → the default Principled's finish), inputs fed by textures or nodes (their socket's own
-    value is used)."""
+    value is used; ``base_color_done``: its Base Color texture was compared or is missing, said elsewhere)."""
     from . import legacy_shaders, materials
 
     if mat is None or source == "phong_approx":
@@ -29,7 +29,8 @@ def material_warnings(mat, source: str) -> list[str]:
         return [f"material {mat.name!r} has no Principled BSDF: the default Principled BSDF's finish is used "
                 "(pigment 0.8 grey, phong_size 7.5)"]
     node = materials.find_principled(mat)
-    linked = [n for n in ("Base Color", "Roughness") if node is not None and node.inputs[n].is_linked]
+    linked = [n for n in ("Base Color", "Roughness") if node is not None and node.inputs[n].is_linked
+              and not (n == "Base Color" and base_color_done)]
     if linked:
         return [f"material {mat.name!r}: {' and '.join(linked)} come{'s' if len(linked) == 1 else ''} from "
                 "a texture or node: the socket's own value is used"]

@@ -59,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import lights, scene_desc
+from . import lights, scene_desc, textures
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
 from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the split)
     FLAT_SCALE,
@@ -171,7 +171,7 @@ def pass_bound(scene_data: dict, pass_name: str) -> float:
     lights = sum(max(li["color"]) for li in scene_data["lights"] if max(li["color"]) > 0)
     best = 0.0
     for m in scene_data["materials"]:
-        pig = max(max(m["pigment"]), 0.0)
+        pig = max(max(m["texture"]["max"] if m.get("texture") else m["pigment"]), 0.0)
         if pass_name == "specular":
             v = lights * max(m["phong"], 0.0)
         else:
@@ -273,6 +273,12 @@ def check_scene(scene_data: dict) -> None:
             _finite(f"{mname} {k}", m[k])
         for k in ("pigment", "ambient", "diffuse", "phong"):
             _non_negative(f"{mname} {k}", m[k])
+        if m.get("texture") is not None:  # a file name we made, one the document carries
+            t = m["texture"]
+            if not isinstance(t, dict) or not textures.is_texture_name(t.get("file")) \
+                    or t["file"] not in (scene_data.get("textures") or scene_data.get(scene_desc.TEXTURE_BYTES) or ()):
+                raise ExportError(f"{mname}: its texture is not a file of the scene data")
+            _finite(f"{mname} texture max", t.get("max", [1.0]))
     _check_geometry(scene_data)
     for p in PASSES:
         if not pass_scale(scene_data, p) <= MAX_SCALE:
@@ -351,6 +357,10 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
     pov = out / f"{stem}.pov"
     ini = out / f"{stem}.ini"
     pov.write_text("".join(parts))
+    if pass_name == "beauty":  # the converted textures the SDL names (core.textures), beside it
+        for name, data in (scene_data.get(scene_desc.TEXTURE_BYTES) or {}).items():
+            if textures.is_texture_name(name):
+                (out / name).write_bytes(data)
     ini.write_text(ini_text(pov.name, f"{stem}.png", width, height, antialias))
     (out / f"{stem}.json").write_text(json.dumps({
         "pass": pass_name, "scale": scale, "width": width, "height": height, "antialias": bool(antialias),

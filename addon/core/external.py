@@ -10,6 +10,8 @@ the machine (``/home/you/.ssh/id_rsa`` as an "image", ``//../../etc/shadow``). :
 from __future__ import annotations
 
 import os
+import posixpath
+import re
 
 ALLOW_ENV = "PHONG_APPROX_ALLOW_EXTERNAL_PATHS"
 
@@ -24,3 +26,13 @@ def outside(folder, path) -> bool:
 def allowed(env=None) -> bool:
     """Whether this process may read references outside a file's folder (``ALLOW_ENV`` = 1)."""
     return (os.environ if env is None else env).get(ALLOW_ENV, "") == "1"
+
+
+def clean_relative(rel: str) -> str | None:
+    """``rel`` (a path relative to a file's folder, ``/`` or ``\\`` separated) normalised, or None
+    when it is absolute or climbs out of the folder (``..``)."""
+    norm = posixpath.normpath(str(rel).replace("\\", "/"))
+    if not norm or norm == "." or norm.startswith("/") or norm.split("/")[0] == ".." or "\x00" in norm \
+            or re.match(r"^[A-Za-z]:", norm):
+        return None
+    return norm

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import scene_desc
+from . import scene_desc, textures
 from .contract import ID_PASS, N_MIN
 from .untrusted import sdl_comment
 
@@ -44,8 +44,22 @@ def id_texture_sdl(object_id: int) -> str:
 
 
 def texture_sdl(m: dict, pass_name: str) -> str:
+    """A material's texture: its pigment in the beauty pass (the image's texels for a textured one,
+    ``core.textures.pigment_sdl``), white in the others (they hold the highlight alone)."""
+    if pass_name == "beauty" and m.get("texture"):
+        return f"texture {{ {textures.pigment_sdl(m['texture'])} {finish_sdl(m, pass_name)} }}"
     pig = m["pigment"] if pass_name == "beauty" else (1.0, 1.0, 1.0)
     return f"texture {{ pigment {{ rgb {vec(pig)} }} {finish_sdl(m, pass_name)} }}"
+
+
+def uv_sdl(uvs, keep) -> tuple[str, str]:
+    """(``uv_vectors`` block, ``uv_indices`` block) of the kept faces' corner UVs (T, 3, 2): each
+    distinct UV once. POV-Ray's uv_mapping reads them as Blender does (u right, v up the image)."""
+    uv = np.asarray(uvs, dtype=np.float64)[keep].reshape(-1, 2)
+    vals, inv = np.unique(uv, axis=0, return_inverse=True)
+    idx = inv.reshape(-1, 3)
+    return (f"  uv_vectors {{ {len(vals)},\n    {rows('<{:.9g}, {:.9g}>', vals)}\n  }}\n",
+            f"  uv_indices {{ {len(idx)},\n    {rows('<{}, {}, {}>', idx)}\n  }}\n")
 
 
 # --- meshes ----------------------------------------------------------------------------------
@@ -124,13 +138,17 @@ def mesh_sdl(g: dict, materials, scene_data: dict, pass_name: str) -> str:
     local = {gi: k for k, gi in enumerate(used)}
     tex = ",\n    ".join(texture_sdl(scene_data["materials"][gi], pass_name) for gi in used)
     fi = np.column_stack([faces, [local[int(gi)] for gi in mats]])
+    textured = pass_name == "beauty" and any(scene_data["materials"][gi].get("texture") for gi in used)
+    uv_v, uv_i = uv_sdl(g["uvs"], keep) if textured and g.get("uvs") is not None else ("", "")
     return (
         f"mesh2 {{\n"
         f"  vertex_vectors {{ {len(verts)},\n    {rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
         f"  normal_vectors {{ {len(norms)},\n    {rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
+        f"{uv_v}"
         f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
         f"  face_indices {{ {len(fi)},\n    {rows('<{}, {}, {}>, {}', fi)}\n  }}\n"
         f"  normal_indices {{ {len(nidx)},\n    {rows('<{}, {}, {}>', nidx)}\n  }}\n"
+        f"{uv_i}"
         f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
         f"  no_shadow\n}}"
     )

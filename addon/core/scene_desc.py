@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import textures
 from .untrusted import display_name
 
 SCHEMA_VERSION = 2
@@ -50,6 +51,7 @@ META: dict[str, tuple[type, bool]] = {
     "triangles": (int, False),  # triangle_count(): the budget, readable without the arrays
     "instances": (int, False),
     "compared": (dict, False),  # what was compared (scene_data: results.json's "compared")
+    "textures": (list, False),  # converted texture files (core.textures.file_name), saved beside the arrays
 }
 # each record of "lights": key → (type, required) (core.lights writes them; POINT and AREA cells
 # have a location, SUN a direction, SPOT and AREA cells the cone, an AREA cell its light and cell)
@@ -68,9 +70,13 @@ ARRAYS: dict[str, tuple[str, tuple, bool, str]] = {
     "mesh_offsets": ("iu", (3,), True, "i8"),
     "instance_mesh": ("iu", (), True, "i4"), "instance_matrix": ("f", (3, 4), True, "f4"),
     "instance_source": ("iu", (), True, "i4"), "instance_binding": ("iu", (), True, "i4"),
+    # per face, its corners' UVs (the textured materials' UV map; zeros for meshes without one)
+    "mesh_uvs": ("f", (3, 2), False, "f4"),
 }
 # per-face arrays (same length as mesh_faces) and per-instance ones (same length as instance_mesh)
 FACE_ARRAYS = ("mesh_faces", "mesh_normal_indices", "mesh_slots", "mesh_smooth")
+OPTIONAL_FACE_ARRAYS = ("mesh_uvs",)
+TEXTURE_BYTES = "texture_bytes"  # the document's {file name: PNG bytes} (not in scene.json: files of their own)
 INSTANCE_ARRAYS = ("instance_mesh", "instance_matrix", "instance_source", "instance_binding")
 # triangles after instancing that a scene may have by default (--max-triangles raises it): ~5 GB
 # of POV-Ray memory for a scene without instancing; a 2-core machine renders it in minutes
@@ -115,10 +121,14 @@ def validate(doc: dict, where: str = "scene data") -> dict:
             raise SceneDataError(f"{where}: scene data's {k!r} is {a.dtype} {a.shape}, expected shape (N"
                                  f"{''.join(', ' + str(t) for t in tail)})")
     n_faces, n_inst = len(doc["mesh_faces"]), len(doc["instance_mesh"])
-    for k in (*FACE_ARRAYS, *INSTANCE_ARRAYS):
-        if k in doc and len(doc[k]) != (n_faces if k in FACE_ARRAYS else n_inst):
+    for k in (*FACE_ARRAYS, *OPTIONAL_FACE_ARRAYS, *INSTANCE_ARRAYS):
+        per_face = k in FACE_ARRAYS or k in OPTIONAL_FACE_ARRAYS
+        if k in doc and len(doc[k]) != (n_faces if per_face else n_inst):
             raise SceneDataError(f"{where}: scene data's {k!r} has {len(doc[k])} rows, expected "
-                                 f"{n_faces if k in FACE_ARRAYS else n_inst}")
+                                 f"{n_faces if per_face else n_inst}")
+    for name in doc.get("textures", []):
+        if not textures.is_texture_name(name):
+            raise SceneDataError(f"{where}: scene data names a texture file {display_name(name)}")
     off = doc["mesh_offsets"]
     totals = [len(doc["mesh_vertices"]), len(doc["mesh_normals"]), n_faces]
     if len(off) != len(doc["meshes"]) + 1 or np.any(off[0] != 0) or np.any(np.diff(off, axis=0) < 0) \
@@ -176,12 +186,15 @@ class SceneBuilder:
         self.inst: dict[str, list] = {k: [] for k in INSTANCE_ARRAYS}
         self.sources: dict[tuple, int] = {}
         self.bindings: dict[tuple, int] = {}
+        self.uvs: list = []  # per mesh its (T, 3, 2) corner UVs, or None
 
     def add_mesh(self, name: str, vertices, normals, faces, normal_indices, slots, smooth,
-                 mirrored: bool = False) -> int:
-        """``mirrored``: the mesh was baked into world space from a negative-scale matrix."""
+                 mirrored: bool = False, uvs=None) -> int:
+        """``mirrored``: the mesh was baked into world space from a negative-scale matrix; ``uvs``:
+        its faces' corner UVs (T, 3, 2), for textured materials."""
         for k, a in zip(self.parts, (vertices, normals, faces, normal_indices, slots, smooth), strict=True):
             self.parts[k].append(np.asarray(a))
+        self.uvs.append(None if uvs is None else np.asarray(uvs, dtype=np.float32).reshape(-1, 3, 2))
         self.meshes.append({"name": str(name), "mirrored": bool(mirrored)})
         return len(self.meshes) - 1
 
@@ -213,6 +226,10 @@ class SceneBuilder:
                            zip(self.parts["mesh_vertices"], self.parts["mesh_normals"], self.parts["mesh_faces"],
                                strict=True)], dtype=np.int64).reshape(-1, 3)
         doc["mesh_offsets"] = np.vstack([np.zeros((1, 3), np.int64), np.cumsum(counts, axis=0)])
+        if any(u is not None for u in self.uvs):
+            doc["mesh_uvs"] = np.concatenate([np.zeros((len(np.asarray(f).reshape(-1, 3)), 3, 2), np.float32)
+                                              if u is None else u
+                                              for u, f in zip(self.uvs, self.parts["mesh_faces"], strict=True)])
         doc["triangles"], doc["instances"] = triangle_count(doc), len(doc["instance_mesh"])
         return doc
 
@@ -263,7 +280,8 @@ def mesh(doc: dict, m: int) -> dict:
     (v0, n0, f0), (v1, n1, f1) = doc["mesh_offsets"][m], doc["mesh_offsets"][m + 1]
     return {"vertices": doc["mesh_vertices"][v0:v1], "normals": doc["mesh_normals"][n0:n1],
             "faces": doc["mesh_faces"][f0:f1], "normal_indices": doc["mesh_normal_indices"][f0:f1],
-            "slots": doc["mesh_slots"][f0:f1], "smooth": doc["mesh_smooth"][f0:f1]}
+            "slots": doc["mesh_slots"][f0:f1], "smooth": doc["mesh_smooth"][f0:f1],
+            "uvs": doc["mesh_uvs"][f0:f1] if "mesh_uvs" in doc else None}
 
 
 def matrix4(m34) -> np.ndarray:
@@ -380,7 +398,13 @@ def save(doc: dict, out_dir) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     arrays = {k: np.asarray(v) for k, v in doc.items() if isinstance(v, np.ndarray)}
-    meta = {k: v for k, v in doc.items() if k not in arrays}
+    tex = doc.get(TEXTURE_BYTES) or {}
+    meta = {k: v for k, v in doc.items() if k not in arrays and k != TEXTURE_BYTES}
+    meta["textures"] = sorted(tex)
+    for name, data in tex.items():
+        if not textures.is_texture_name(name):
+            raise SceneDataError(f"texture file name {display_name(name)}: not one the extraction makes")
+        (out / name).write_bytes(data)
     np.savez_compressed(out / ARRAYS_FILE, **arrays)
     (out / META_FILE).write_text(json.dumps(meta, indent=1))
     return out
@@ -405,9 +429,16 @@ def load(in_dir) -> dict:
         with np.load(d / ARRAYS_FILE) as z:
             for k in z.files:  # one read per array kind: the member list is a handful of names
                 meta[k] = z[k]
+        meta = validate(meta, str(d))
+        meta[TEXTURE_BYTES] = {n: (d / n).read_bytes() for n in meta.get("textures", [])}
     except (OSError, ValueError) as e:
         raise SceneDataError(f"{d}: cannot read scene data: {e}") from None
-    return validate(meta, str(d))
+    return meta
+
+
+def data_files(meta: dict) -> tuple:
+    """The files a saved document is made of: :data:`DATA_FILES` and its textures."""
+    return (*DATA_FILES, *(n for n in meta.get("textures", []) if textures.is_texture_name(n)))
 
 
 # --- frame size ------------------------------------------------------------------------------

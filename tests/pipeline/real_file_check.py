@@ -9,7 +9,8 @@ the first instance's materials and object id, the positive control of per-instan
 to the camera's clip range, as before; --linked-as-is: linked data not made local, as before;
 --no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
---bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
+--bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
+--flat-textures: Base Color image textures replaced by the socket's value, as before).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from phong_approx.blender import scene_data, user_scene
-from phong_approx.core import coverage, export_pov, pov_mesh, scene_desc
+from phong_approx.core import coverage, export_pov, pov_mesh, scene_desc, textures
 from phong_pipeline.compare import metrics
 from phong_pipeline.workers import blender as render_blender
 from phong_pipeline.workers import povray
@@ -59,6 +60,8 @@ def main(argv):
         pov_mesh.clip_sdl = lambda cam: ""
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
+    if "--flat-textures" in flags:
+        scene_data.TEXTURES["on"] = False
     scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
     try:
         data = scene_data.extract(blend, auto_camera=auto, scene=scene)
@@ -92,8 +95,9 @@ def main(argv):
                       for li in data["lights"]],
            "camera": {k: data["camera"][k] for k in ("name", "type", "clip_start", "clip_end")},
            "object_ids": sorted({int(o["object_id"]) for o in data["sources"]}),
-           "materials": {m["name"] or "": {k: m[k] for k in ("source", "pigment", "diffuse", "phong", "phong_size")}
-                         for m in data["materials"]}}
+           "materials": {m["name"] or "": {k: m[k] for k in ("source", "pigment", "diffuse", "phong", "phong_size",
+                                                         "texture") if k in m}
+                         for m in data["materials"]}, "compared": data.get("compared")}
     pov, scales = {}, {}
     for p in (*export_pov.PASSES, export_pov.ID_PASS):
         try:
@@ -109,7 +113,8 @@ def main(argv):
         pov[p] = povray.load_image(out / "pov" / f"{p}.png")
     bl = render_blender.render_batch([{"blend": str(blend), "method": "exact", "width": w, "height": h,
                                        "out_dir": str(out / "blender"), "auto_camera": auto,
-                                       "scene_name": scene}])[0]
+                                       "scene_name": scene, "textures": textures.texture_job(
+                                           data, data.get(scene_desc.TEXTURE_BYTES) or {}, out / "tex")}])[0]
     if not bl["ok"]:
         print(json.dumps({"error": f"Blender: {bl['message']}", "kind": "blender"}))
         return 3

@@ -23,7 +23,7 @@ import phong_approx
 from phong_approx.core.contract import ID_PASS, PASSES
 
 from ..stages.registry import get as stage
-from . import cache
+from . import cache, side_files
 
 PIPELINE = Path(__file__).resolve().parents[1]  # scripts/phong_pipeline
 # the extension package: addon/ in a checkout, site-packages/phong_approx when installed from a wheel
@@ -113,7 +113,7 @@ def scene_items(cfg) -> list[SceneItem]:
             name = f"{b.parent.name}/{b.name} ({k})"
         used.add(name)
         out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b,
-                             blend_id="file:" + cache.hash_file(b)))
+                             blend_id=side_files.blend_id(b, cache.hash_file)))
     return out
 
 
@@ -122,7 +122,8 @@ def code_versions() -> dict:
 
     The scene gather, the SDL writer, the POV-Ray runner, the render contract and their helpers live
     in the extension (addon/blender: scene_data, render_contract, auto_frame, object_id,
-    scene_warnings; addon/core: export_pov, lights, scene_desc, povray_run, untrusted, coverage); each key
+    scene_warnings, image_textures; addon/core: export_pov, lights, scene_desc, povray_run, untrusted, coverage,
+    textures); each key
     covers those its stage runs, as it did when they were in scripts/.
     """
     from ..compare import flip as flip_eval
@@ -143,7 +144,7 @@ def code_versions() -> dict:
     addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
                 core / "palette.py", core / "contract.py", core / "lights.py", core / "external.py",
-                core / "private.py")
+                core / "private.py", core / "textures.py")
     gather = (bl / "scene_data.py", core / "scene_desc.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
@@ -151,6 +152,7 @@ def code_versions() -> dict:
                                          core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
+                                         core / "textures.py",
                                          core / "untrusted.py", core / "contract.py", core / "lights.py", povray,
                                          extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
@@ -298,8 +300,8 @@ def _files(manifest: dict, names=None) -> dict:
 
 def load_input(plan: Plan, ref: Ref):
     """The value a task gets for ``ref`` when that result is cached (or a user's file)."""
-    if ref.key.startswith("file:"):
-        return {"files": {"scene.blend": Path(ref.key[5:]).read_bytes()}}
+    if ref.key.startswith("file:"):  # a user's file, and the images it names beside it
+        return {"files": {"scene.blend": Path(ref.key[5:]).read_bytes()}, "side": side_files.read(ref.key[5:])}
     n = plan.nodes[ref.key]
     if ref.via:
         return task_function(ref.via)({"files": _files(n.manifest, ["scene.json"])})

@@ -33,7 +33,7 @@ SCENE_VIEW_EXTRA = {"predicted_mean_abs": "predicted mean abs", "blender_vs_exac
 
 def compared_text(c: dict | None) -> str:
     """One line for the report: lights by type (and sub-lights), automatic camera/light, objects,
-    materials by mapping, textures flattened, objects left out (names escaped by the template)."""
+    materials by mapping, textures compared / flattened / missing, objects left out (names escaped by the template)."""
     if not c:
         return ""
     lights = ", ".join(f"{n} {t.lower()}" for t, n in sorted(c.get("lights", {}).items())) or "none"
@@ -44,8 +44,10 @@ def compared_text(c: dict | None) -> str:
         parts.append("automatic camera")
     if c.get("automatic_light"):
         parts.append("automatic key light")
-    if c.get("textures_flattened"):
-        parts.append(f"{len(c['textures_flattened'])} material(s) with a texture replaced by its socket's value")
+    n_tex = [len(c.get(k) or []) for k in ("textures", "textures_flattened", "textures_missing")]
+    if any(n_tex):
+        parts.append(f"image textures: {n_tex[0]} compared, {n_tex[1]} flattened (replaced by the socket's value), "
+                     f"{n_tex[2]} missing")
     if c.get("left_out"):
         parts.append("left out: " + ", ".join(f"{o['name']} ({o['why']})" for o in c["left_out"]))
     return "; ".join(parts)

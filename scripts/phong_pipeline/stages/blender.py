@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from phong_approx.core import textures
 from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
@@ -51,7 +52,8 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         out = tmp / "out"
         job = {"blend": str(path), "methods": list(methods), "width": w, "height": h, "out_dir": str(out),
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
-               "scene_name": scene_name, "area_grid": int(area_grid)}
+               "scene_name": scene_name, "area_grid": int(area_grid),
+               "textures": textures.texture_job(meta, data["files"], tmp / "tex")}
         if blender:
             r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
         else:
@@ -71,3 +73,4 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
     return {"methods": per, "shared": shared, "seconds": r.get("seconds"), "cpu_s": r.get("cpu_s"),
             "warnings": r.get("warnings") or [],
             "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name()}
+

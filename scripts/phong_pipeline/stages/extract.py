@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from phong_approx.core.scene_desc import DATA_FILES
+from phong_approx.core import scene_desc
 from phong_approx.core.untrusted import display_name
 
 from . import TaskFailed, bpy_host, publish_progress, require, scratch, worker_name
@@ -25,6 +25,25 @@ def write_files(files: dict, folder) -> Path:
             raise ValueError(f"bad file name in a task input: {name!r}")
         (folder / name).write_bytes(data)
     return folder
+
+
+def write_side_files(files: dict | None, folder) -> list[str]:
+    """Write a task input's side images (``client.side_files``: relative path → bytes) under
+    ``folder``, the .blend copy's, at their relative paths, so that ``//tex/wood.png`` finds its file
+    there; a path that is absolute, climbs out or has a hidden part is not written. Returns those written."""
+    from phong_approx.core import external
+
+    folder = Path(folder)
+    done = []
+    for rel, data in (files or {}).items():
+        clean = external.clean_relative(str(rel))
+        if clean is None or any(part.startswith(".") for part in clean.split("/")) \
+                or external.outside(folder, folder / clean):
+            continue
+        (folder / clean).parent.mkdir(parents=True, exist_ok=True)
+        (folder / clean).write_bytes(data)
+        done.append(clean)
+    return done
 
 
 def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: float | None = None,
@@ -45,6 +64,7 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])
+        write_side_files(blend.get("side"), tmp)  # the images the user's file names beside it
         out = tmp / "data"
         read_timeout = limits_mod.value(limits, "read_timeout")
         try:
@@ -59,7 +79,8 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
                                                 display_name(source))) from None
         except Exception as e:
             raise TaskFailed(f"reading {display_name(source)} failed: {str(e).replace(str(path), source)}") from None
-        files = {name: (out / name).read_bytes() for name in DATA_FILES}
+        meta = scene_desc.load_meta(out)
+        files = {name: (out / name).read_bytes() for name in scene_desc.data_files(meta)}
     return {"files": files, "warnings": got.get("warnings", []), "seconds": time.perf_counter() - t0,
             "worker": worker_name()}
 

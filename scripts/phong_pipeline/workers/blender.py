@@ -116,7 +116,7 @@ def render_job_bpy(job: dict) -> dict:
     # open, frame as the extraction did, convert (one method, or the comparison material), object ids
     scene, warnings, _mats = render_contract.open_and_prepare(
         job["blend"], list(job["methods"]) if "methods" in job else job["method"], job.get("auto_camera", True),
-        job.get("aspect"), job.get("scene_name"), job.get("area_grid", 2))
+        job.get("aspect"), job.get("scene_name"), job.get("area_grid", 2), job.get("textures"))
     extra: dict = {}
     aovs = None
     if "methods" in job:
@@ -204,7 +204,10 @@ def _norm_job(j: dict) -> dict:
            "auto_camera": bool(j.get("auto_camera", True)),
            "aspect": None if j.get("aspect") is None else float(j["aspect"]),
            "scene_name": None if j.get("scene_name") is None else str(j["scene_name"]),
-           "area_grid": int(j.get("area_grid", 2))}
+           "area_grid": int(j.get("area_grid", 2)),
+           # material name → the converted Base Color image it reads (stages.blender.texture_job)
+           "textures": {str(k): {"path": str(v["path"]), "uv_map": str(v.get("uv_map") or "")}
+                        for k, v in (j.get("textures") or {}).items()}}
     if "methods" in j:
         methods = list(dict.fromkeys(str(m) for m in j["methods"]))
         bad = [m for m in methods if not _METHOD_ID.match(m)]

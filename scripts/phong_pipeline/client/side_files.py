@@ -1,0 +1,80 @@
+"""The images a user's .blend names beside it (``//tex/wood.png``), sent to the workers with it.
+
+Workers share no filesystem with the client, and a task opens its copy of the .blend in a scratch
+folder, where ``//tex/wood.png`` names nothing. So the client sends, with the .blend's bytes, the
+image files it names by a path relative to its own folder that lie inside that folder
+(:func:`side_files`: ``core.external.outside`` as the external-paths guard uses it; ``//../``
+climbing out is never sent), and the extraction writes them under its copy at the same relative
+paths (``stages.extract.write_side_files``). Which paths: every ``//…`` string of the (decompressed) file
+ending in an image suffix — a superset of its images' paths (Blender resolves them, exactly,
+when it reads the copy); a string that names no file is ignored. Their bytes are part of the
+file's cache key (:func:`blend_id`): editing an image re-extracts the scene.
+"""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import re
+from pathlib import Path
+
+from phong_approx.core import external
+
+SUFFIXES = (".png", ".jpg", ".jpeg", ".tga", ".tif", ".tiff", ".exr", ".hdr", ".bmp", ".webp", ".jp2")
+MAX_FILES = 256
+MAX_BYTES = 512 << 20  # in all, per .blend: beyond, the rest are not sent (and so "not found")
+_REL = re.compile(rb"//([^\x00\r\n]{1,1020}?)\x00")
+
+
+def blend_bytes(path) -> bytes:
+    """The .blend's bytes, decompressed (gzip: Blender ≤ 2.9; zstd: 3.0 on)."""
+    data = Path(path).read_bytes()
+    if data[:2] == b"\x1f\x8b":
+        return gzip.decompress(data)
+    if data[:4] == b"\x28\xb5\x2f\xfd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().stream_reader(data).read()
+    return data
+
+
+def side_files(blend) -> dict[str, Path]:
+    """Relative path → file of each image the .blend names beside it (module doc)."""
+    blend = Path(blend)
+    folder = blend.resolve().parent
+    try:
+        data = blend_bytes(blend)
+    except (OSError, ValueError, ImportError):
+        return {}
+    out: dict[str, Path] = {}
+    total = 0
+    for m in dict.fromkeys(_REL.findall(data)):
+        rel = external.clean_relative(m.decode("utf-8", "replace"))
+        if rel is None or not rel.lower().endswith(SUFFIXES) or rel in out:
+            continue
+        full = folder / rel
+        if not full.is_file() or external.outside(folder, full):
+            continue
+        size = full.stat().st_size
+        if len(out) >= MAX_FILES or total + size > MAX_BYTES:
+            break
+        out[rel] = full
+        total += size
+    return out
+
+
+def blend_id(blend, hash_file) -> str:
+    """The cache's id of a user's file: its bytes and those of the images it names beside it."""
+    side = side_files(blend)
+    if not side:
+        return "file:" + hash_file(blend)
+    h = hashlib.sha256(hash_file(blend).encode())
+    for rel in sorted(side):
+        h.update(b"\x00" + rel.encode() + b"\x00" + hash_file(side[rel]).encode())
+    return "file:" + h.hexdigest()
+
+
+def read(blend) -> dict[str, bytes]:
+    """Relative path → bytes of the images the .blend names beside it (what a task receives)."""
+    return {rel: p.read_bytes() for rel, p in side_files(blend).items()}
+
