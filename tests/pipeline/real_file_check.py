@@ -10,7 +10,8 @@ to the camera's clip range, as before; --linked-as-is: linked data not made loca
 --no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
---flat-textures: Base Color image textures replaced by the socket's value, as before).
+--flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
+texture size limit).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -62,6 +63,9 @@ def main(argv):
         user_scene.choose_view = lambda scene_name=None: []
     if "--flat-textures" in flags:
         scene_data.TEXTURES["on"] = False
+    for f in flags:
+        if f.startswith("--max-texels="):
+            scene_data.TEXTURES["max_texels"] = int(f.split("=", 1)[1])
     scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
     try:
         data = scene_data.extract(blend, auto_camera=auto, scene=scene)
