@@ -234,3 +234,23 @@ def test_positive_control_without_the_side_files_the_image_is_missing(tex):
     assert "Beside" in meta["compared"]["textures_missing"] and "Beside" not in meta["compared"]["textures"]
     with_side = {**blend, "side": side_files.read(tex["blend"])}
     assert "Beside" in extract.scene_meta(extract.extract_task(with_side, "textured.blend"))["compared"]["textures"]
+
+
+def test_compare_with_povray_job_reads_the_same_converted_images(tex):
+    """The extension's Compare with POV-Ray child (compare_job.py: extraction, export, the artist
+    material) on the same file: POV-Ray's beauty and Blender's agree on the textured quads too."""
+    out = tex["dir"] / "artist"
+    out.mkdir()
+    job = {"blend": str(tex["blend"]), "method": "exact", "width": WIDTH, "height": 100, "out_dir": str(out)}
+    (out / "job.json").write_text(json.dumps(job))
+    p = suite.run_python(suite.REPO / "addon" / "blender" / "compare_job.py", out / "job.json")
+    child = json.loads((out / "child.json").read_text())
+    assert child["ok"], (child["message"], p.stderr[-2000:])
+    assert sorted(f.name for f in (out / "povray").glob("tex_*.png")) == [f"tex_00{k}.png" for k in range(4)]
+    r = povray.render(str(out / "povray" / "beauty.ini"), pass_name="beauty")
+    assert r["ok"], r["message"]
+    ref = povray.load_image(out / "povray" / "beauty.png")
+    test = metrics.read_image(out / "blender.exr")[:, :, :3]
+    assert np.abs(ref - test).max() <= 1e-4
+    flat_ref, _ = _images(tex["dir"] / "flat")  # the control: the flattened export differs from it
+    assert metrics.compare(flat_ref, test)["mean_abs"] > 1e-2
