@@ -128,7 +128,8 @@ def test_save_load_round_trip(user, tmp_path):
     assert back["camera"] == user["camera"] and back["lights"] == user["lights"]
     assert back["sources"] == user["sources"] and back["bindings"] == user["bindings"]
     for k in scene_desc.ARRAYS:
-        assert np.array_equal(user[k], back[k]) and user[k].dtype == back[k].dtype, k
+        if k in user or scene_desc.ARRAYS[k][2]:  # optional arrays (mesh_uvs) only when a scene has them
+            assert np.array_equal(user[k], back[k]) and user[k].dtype == back[k].dtype, k
     with pytest.raises(scene_data.SceneDataError, match="nowhere"):
         scene_data.load(tmp_path / "nowhere")
 

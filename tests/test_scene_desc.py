@@ -18,7 +18,8 @@ def test_round_trip_keeps_every_array_and_key(tmp_path):
     scene_desc.save(d, tmp_path / "a")
     back = scene_desc.load(tmp_path / "a")
     for k in scene_desc.ARRAYS:
-        assert np.array_equal(back[k], d[k]) and back[k].dtype == d[k].dtype, k
+        if k in d or scene_desc.ARRAYS[k][2]:  # optional arrays (mesh_uvs) only when a scene has them
+            assert np.array_equal(back[k], d[k]) and back[k].dtype == d[k].dtype, k
     assert back["sources"] == d["sources"] and back["bindings"] == d["bindings"]
     assert back["note_from_a_newer_gatherer"] == "kept" and back["triangles"] == 50 * 20 == back["instances"] * 20
 
@@ -31,7 +32,7 @@ def test_one_array_per_kind_whatever_the_instance_count(tmp_path):
         scene_desc.save(bench_scene_data.scattered(n), tmp_path / str(n))
         with np.load(tmp_path / str(n) / scene_desc.ARRAYS_FILE) as z:
             names.append(sorted(z.files))
-    assert names[0] == names[1] and len(names[0]) == len(scene_desc.ARRAYS)
+    assert names[0] == names[1] and len(names[0]) == sum(req for _k, _s, req, _d in scene_desc.ARRAYS.values())
 
 
 def test_another_version_is_refused_naming_both(tmp_path):
@@ -144,3 +145,24 @@ def test_a_flattened_instance_renders_as_the_limit_of_a_shrinking_scale(tmp_path
     # positive control: POV-Ray given the singular `matrix` as it is draws something else
     raw, sdl = render("raw", 0.0, raw=True)
     assert np.abs(raw - almost).max() > 0.01
+
+
+def test_uvs_and_textures_round_trip_and_are_checked(tmp_path):
+    """mesh_uvs (per face, optional) and the converted texture files saved beside the arrays."""
+    d = synthetic.quad_scene()
+    n = len(d["mesh_faces"])
+    d["mesh_uvs"] = np.arange(n * 6, dtype=np.float32).reshape(n, 3, 2) / 10
+    d[scene_desc.TEXTURE_BYTES] = {"tex_000.png": b"\x89PNG..."}
+    scene_desc.save(d, tmp_path / "a")
+    assert (tmp_path / "a" / "tex_000.png").read_bytes() == b"\x89PNG..."
+    back = scene_desc.load(tmp_path / "a")
+    assert np.array_equal(back["mesh_uvs"], d["mesh_uvs"]) and back["textures"] == ["tex_000.png"]
+    assert back[scene_desc.TEXTURE_BYTES] == {"tex_000.png": b"\x89PNG..."}
+    assert scene_desc.data_files(back) == (*scene_desc.DATA_FILES, "tex_000.png")
+    d[scene_desc.TEXTURE_BYTES] = {"../evil.png": b"x"}
+    with pytest.raises(scene_desc.SceneDataError, match="evil"):
+        scene_desc.save(d, tmp_path / "b")
+    d[scene_desc.TEXTURE_BYTES] = {}
+    d["mesh_uvs"] = d["mesh_uvs"][:-1]
+    with pytest.raises(scene_desc.SceneDataError, match="mesh_uvs"):
+        scene_desc.save(d, tmp_path / "c")
