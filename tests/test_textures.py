@@ -36,7 +36,10 @@ def test_conversion_is_srgb_decoded_mixed_clamped_and_16_bit(tmp_path):
     assert np.array_equal(textures.convert(px, srgb=False), np.round(px * 65535).astype(np.uint16))
     mul = {"blend": "MULTIPLY", "factor": 0.75, "color": [0.9, 0.5, 0.3], "texture_is": "A"}
     want = lin * 0.25 + lin * np.array([0.9, 0.5, 0.3]) * 0.75
-    assert np.abs(textures.convert(px, True, mul) / 65535.0 - want).max() <= 0.5 / 65535 + 1e-12
+    assert np.abs(textures.convert(px, True, mul) / 65535.0 - want).max() <= 0.5 / 65535 + 1e-6
+    byte = np.arange(256, dtype=np.float32).reshape(16, 16, 1).repeat(3, axis=2) / 255  # an 8-bit image: the table
+    exact = np.round(textures.srgb_to_linear(np.arange(256) / 255.0) * 65535).reshape(16, 16)[::-1]
+    assert np.abs(textures.convert(byte, True)[..., 0].astype(int) - exact).max() <= 1
     mix = {"blend": "MIX", "factor": 0.25, "color": [1.0, 0.0, 0.0], "texture_is": "B"}  # a(1−f) + b·f, b the texture
     assert textures.bake_mix(np.zeros((1, 1, 3)), mix)[0, 0] == pytest.approx([0.75, 0.0, 0.0])
     with pytest.raises(ValueError, match="SCREEN"):
@@ -129,6 +132,7 @@ def test_textures_are_compared_missing_and_flattened_ones_said(tex):
     assert {m: res["materials"][m]["texture"]["file"] for m in c["textures"]} == {
         "Packed": "tex_000.png", "Beside": "tex_001.png", "Multiply": "tex_002.png", "Hostile": "tex_003.png"}
     assert res["materials"]["Beside"]["texture"]["uv_map"] == "Mirrored"
+    assert res["materials"]["Hostile"]["source"] == "diffuse"  # a mapped Diffuse BSDF's Color, textured too
     # the size limit: a message naming the image, its material flattened (the socket's value)
     small = tex["small"]
     assert small["compared"]["textures"] == [] and "Packed" in small["compared"]["textures_flattened"]
@@ -179,12 +183,15 @@ def test_both_renderers_show_each_texel_where_blender_maps_it(tex):
     byte = np.round(img * 255) / 255
     mul = textures.bake_mix(textures.srgb_to_linear(byte), {"blend": "MULTIPLY", "factor": 0.75,
                                                             "color": [0.9, 0.5, 0.3], "texture_is": "A"})
-    cases = {0: (textures.srgb_to_linear(byte), False), 1: (byte, True), 2: (mul, False)}
+    srgb = textures.srgb_to_linear(byte)
+    # quad: (texels, its UVs from the quad's 0..1): mirrored in u (Beside), repeated (Multiply: 0.3 to 1.7)
+    cases = {0: (srgb, lambda u, v: (u, v)), 1: (byte, lambda u, v: (1 - u, v)),
+             2: (mul, lambda u, v: ((1.4 * u + 0.3) % 1.0, (1.4 * v + 0.3) % 1.0)), 5: (srgb, lambda u, v: (u, v))}
     ref, test = _images(tex["dir"] / "as-is")
-    for k, (texels, mirrored) in cases.items():
+    for k, (texels, uv) in cases.items():
         rows, cols, u, v = _quad_pixels(k)
-        uu = 1 - u if mirrored else u
-        tx, ty = np.floor(uu * W).astype(int), np.floor(v * H).astype(int)
+        uu, vv = uv(u, v)
+        tx, ty = np.floor(uu * W).astype(int), np.floor(vv * H).astype(int)
         right = texels[ty, tx]
         for img_ in (ref, test):
             assert _fit_residual(img_, rows, cols, right) <= 1e-4, k
@@ -192,6 +199,9 @@ def test_both_renderers_show_each_texel_where_blender_maps_it(tex):
             for wrong in (texels[H - 1 - ty, tx], texels[ty, (tx + 1) % W], texels[ty, W - 1 - tx]):
                 assert _fit_residual(img_, rows, cols, wrong) > 1e-2, k
         assert len(np.unique(np.round(test[rows, cols], 4), axis=0)) == W * H  # every texel shows
+    # the repeat: quad 2 shows texels on both sides of u = 1 (0.3·7 → texel 2 … 1.7·7 → texel 4 again)
+    rows, cols, u, v = _quad_pixels(2)
+    assert (1.4 * u + 0.3 > 1.05).any() and (1.4 * u + 0.3 < 0.95).any()
 
 
 def test_positive_control_flattened_textures_fail_the_baseline(tex):

@@ -43,10 +43,10 @@ def bake_mix(tex, mix: dict | None) -> np.ndarray:
     """The Mix node's result per texel: ``mix`` = {"blend": "MIX" | "MULTIPLY", "factor": f,
     "color": constant RGB, "texture_is": "A" | "B"} (Blender's MixRGB: MIX a(1−f) + b·f, MULTIPLY
     a(1−f) + a·b·f), or the texture itself (None)."""
-    tex = np.asarray(tex, dtype=np.float64)
+    tex = np.asarray(tex)
     if not mix:
         return tex
-    c = np.asarray(mix["color"], dtype=np.float64)[:3]
+    c = np.asarray(mix["color"], dtype=tex.dtype if tex.dtype.kind == "f" else np.float64)[:3]
     a, b = (tex, c) if mix["texture_is"] == "A" else (c, tex)
     f = float(mix["factor"])
     if mix["blend"] == "MIX":
@@ -58,18 +58,30 @@ def bake_mix(tex, mix: dict | None) -> np.ndarray:
 
 def convert(pixels, srgb: bool, mix: dict | None = None) -> np.ndarray:
     """(H, W, 3) uint16, rows top first (a PNG's order), of Blender-ordered ``pixels`` (H, W, ≥3
-    floats, bottom row first): decoded when ``srgb``, mixed, clamped to [0, 1], quantized."""
-    p = np.asarray(pixels, dtype=np.float64)[..., :3]
-    lin = srgb_to_linear(np.clip(p, 0.0, 1.0)) if srgb else p
-    out = np.clip(bake_mix(lin, mix), 0.0, 1.0)
-    return np.round(out[::-1] * 65535.0).astype(np.uint16)
+    floats, bottom row first): decoded when ``srgb``, mixed, clamped to [0, 1], quantized. In
+    float32 (24 bits, for a 16-bit result): a 4096² image is 200 MB of it, not 400."""
+    p = np.clip(np.asarray(pixels, dtype=np.float32)[::-1, :, :3], 0.0, 1.0)
+    if srgb:
+        q = p * np.float32(255.0)
+        k = np.rint(q)
+        if float(np.abs(q - k).max(initial=0.0)) < 1e-3:  # an 8-bit image (k/255): a table of 256
+            lin = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)[k.astype(np.uint8)]
+        else:
+            lin = srgb_to_linear(p).astype(np.float32)
+        del q, k
+    else:
+        lin = p
+    out = bake_mix(lin, mix) if mix else lin
+    return np.rint(np.clip(out, 0.0, 1.0) * np.float32(65535.0)).astype(np.uint16)
 
 
 def png16(rgb16) -> bytes:
     """A 16-bit RGB PNG of (H, W, 3) uint16 (no gamma chunk: the readers are told gamma 1.0)."""
-    a = np.ascontiguousarray(np.asarray(rgb16, dtype=">u2"))
+    a = np.asarray(rgb16, dtype=">u2")
     h, w = a.shape[:2]
-    raw = b"".join(b"\x00" + a[y].tobytes() for y in range(h))
+    rows = np.zeros((h, 1 + w * 6), dtype=np.uint8)  # each row: filter type 0, then its big-endian samples
+    rows[:, 1:] = a.reshape(h, w * 3).view(np.uint8).reshape(h, w * 6)
+    raw = rows.tobytes()
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)

@@ -7,10 +7,11 @@ OUT_DIR/user/textured.blend: a camera facing five quads (seen whole, UVs 0..1, s
   Base Color;
 * ``Beside``: the same texels saved as ``//tex/beside.png`` next to the .blend (OUT_DIR/user/tex),
   Non-Color, through a UV Map node naming the mesh's second UV map (whose UVs are mirrored);
-* ``Multiply``: the packed image through a Mix (colour) MULTIPLY, factor 0.75, with a constant colour;
+* ``Multiply``: the packed image through a Mix (colour) MULTIPLY, factor 0.75, with a constant colour,
+  on UVs from 0.3 to 1.7 (the image repeats);
 * ``Missing``: an image whose file is an absolute path on another machine;
 * ``Noise``: a Noise Texture (procedural: flattened, as before);
-* ``#system`` named image ``"; #system("touch pwned") //``, packed, on a sixth quad.
+* ``Hostile``: a Diffuse BSDF (mapped) whose Color is an image named ``"; #system("touch pwned") //``, packed.
 
 Also OUT_DIR/checker.png (the 7 × 5 texels, 8-bit sRGB) for the tests' own decoding.
 """
@@ -52,15 +53,17 @@ def image(name, colorspace="sRGB", save_to=None, rel=None, pack=True):
     return img
 
 
-def textured(name, img, uv_map=None, mix=None):
+def textured(name, img, uv_map=None, mix=None, diffuse=False):
     mat, nt, out = node_material(name)
-    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
-    bsdf.inputs["Roughness"].default_value = 0.5
-    bsdf.inputs["Base Color"].default_value = (0.2, 0.9, 0.2, 1.0)  # the flat value: nothing like the texels
+    bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse" if diffuse else "ShaderNodeBsdfPrincipled")
+    if not diffuse:
+        bsdf.inputs["Roughness"].default_value = 0.5
+    socket = bsdf.inputs["Color" if diffuse else "Base Color"]
+    socket.default_value = (0.2, 0.9, 0.2, 1.0)  # the flat value: nothing like the texels
     nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
     if img == "noise":
         tex = nt.nodes.new("ShaderNodeTexNoise")
-        nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+        nt.links.new(tex.outputs["Color"], socket)
         return mat
     tex = nt.nodes.new("ShaderNodeTexImage")
     tex.image = img
@@ -76,7 +79,7 @@ def textured(name, img, uv_map=None, mix=None):
         m.inputs[7].default_value = (0.9, 0.5, 0.3, 1.0)  # B (colour) constant
         nt.links.new(col, m.inputs[6])  # A (colour): the texture
         col = m.outputs[2]
-    nt.links.new(col, bsdf.inputs["Base Color"])
+    nt.links.new(col, socket)
     return mat
 
 
@@ -117,7 +120,7 @@ def main(out_dir):
     hostile = image(HOSTILE)
     mats = [textured("Packed", packed), textured("Beside", beside, uv_map="Mirrored"),
             textured("Multiply", packed, mix="MULTIPLY"), textured("Missing", missing),
-            textured("Noise", "noise"), textured("Hostile", hostile)]
+            textured("Noise", "noise"), textured("Hostile", hostile, diffuse=True)]
     for k, mat in enumerate(mats):
         ob = mesh_object(mat.name, quad, location=(-1.1 + 1.1 * (k % 3), 0.6 - 1.2 * (k // 3), 0.0),
                          smooth=False, material=mat)
@@ -126,7 +129,10 @@ def main(out_dir):
         flipped = me.uv_layers.new(name="Mirrored")
         for loop in me.loops:
             co = me.vertices[loop.vertex_index].co
-            me.uv_layers["UVMap"].data[loop.index].uv = (co.x + 0.5, co.y + 0.5)
+            # the Multiply quad's UVs run from 0.3 to 1.7: the image repeats across u = 1 and v = 1
+            k_uv = (1.4, 0.3) if mat.name == "Multiply" else (1.0, 0.0)
+            me.uv_layers["UVMap"].data[loop.index].uv = (k_uv[0] * (co.x + 0.5) + k_uv[1],
+                                                         k_uv[0] * (co.y + 0.5) + k_uv[1])
             flipped.data[loop.index].uv = (0.5 - co.x, co.y + 0.5)
         me.uv_layers["UVMap"].active_render = True
     bpy.ops.wm.save_as_mainfile(filepath=str(user / "textured.blend"))
