@@ -106,9 +106,9 @@ def find(socket) -> Found | None:
     return Found("texture", image=img, uv_map=uv, mix=mix)
 
 
-def convert(found: Found, max_texels: int = textures.MAX_TEXELS) -> tuple[bytes, list] | str:
+def convert(found: Found, max_texels: int = textures.MAX_TEXELS) -> tuple[bytes, list] | tuple[str, str]:
     """(PNG bytes, per-channel max) of the found texture (:func:`phong_approx.core.textures.convert`),
-    or a message why not (unreadable, over ``max_texels``)."""
+    or (kind, message) why not: "missing" (Blender cannot read it), "flat" (over ``max_texels``)."""
     img = found.image
     w, h = (int(v) for v in img.size)
     name = display_name(img.name)
@@ -118,11 +118,11 @@ def convert(found: Found, max_texels: int = textures.MAX_TEXELS) -> tuple[bytes,
         except RuntimeError:
             pass
         w, h = (int(v) for v in img.size)
-    if w * h == 0 or not img.has_data and w * h == 0:
-        return f"image {name} not found (Blender cannot read it)"
+    if w * h == 0:
+        return "missing", f"image {name} not found (Blender cannot read it)"
     if w * h > max_texels:
-        return (f"image {name} is {w} × {h} texels, over the texture limit of {max_texels:,} texels: "
-                "its material's Base Color socket value is used")
+        return "flat", (f"image {name} is {w} × {h} texels, over the texture limit of {max_texels:,} texels: "
+                        "its material's Base Color socket value is used")
     px = np.empty(w * h * img.channels, dtype=np.float32)
     img.pixels.foreach_get(px)
     px = px.reshape(h, w, img.channels)
@@ -186,9 +186,9 @@ def material_texture(material, socket, files: dict, max_texels: int = textures.M
     if found.status == "missing":
         return None, [f"{found.why}: material {mname} uses its Base Color socket's value"], "missing"
     got = convert(found, max_texels)
-    if isinstance(got, str):
-        kind = "missing" if "not found" in got else "flat"
-        return None, [f"material {mname}: {got}" if kind == "flat" else f"{got}: material {mname} uses its "
+    if isinstance(got[0], str):
+        kind, msg = got
+        return None, [f"material {mname}: {msg}" if kind == "flat" else f"{msg}: material {mname} uses its "
                       "Base Color socket's value"], kind
     png, top = got
     name = textures.file_name(len(files))

@@ -336,7 +336,8 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
             rec = {"name": None if mat is None else mat.name, "source": src, **params}
             tex, said_tex, kind = (None, [], None) if mat is None or not TEXTURES["on"] else \
                 image_textures.material_texture(mat, colour_socket(mat, src), tex_files, TEXTURES["max_texels"])
-            said = scene_warnings.material_warnings(mat, src, base_color_done=kind in ("texture", "missing"))
+            said = scene_warnings.material_warnings(mat, src, base_color_done=kind in ("texture", "missing")
+                                                   or bool(said_tex))
             warnings.extend(said_tex + said)
             compared["materials"][src] = compared["materials"].get(src, 0) + 1
             if tex is not None:
@@ -344,7 +345,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
                 compared["textures"].append(mat.name)
             elif kind == "missing":
                 compared["textures_missing"].append(mat.name)
-            if any("texture or node" in w for w in said) or any("texture limit" in w for w in said_tex):
+            if any("texture or node" in w for w in said) or (kind == "flat" and bool(said_tex)):
                 compared["textures_flattened"].append(mat.name)
             mat_index[key] = len(meta["materials"])
             meta["materials"].append(rec)
