@@ -28,7 +28,8 @@ subdivision its render levels, and objects hidden for render are left out):
   not, and their matrix_world is never evaluated), as the light-type spec's records
   (:func:`phong_approx.core.lights.records`: POINT, SUN, SPOT, and AREA as a grid of sub-lights,
   with the contract's colour). Other types: a warning naming the light, skipped (in ``warnings``).
-* ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
+* ``camera``: type (PERSP / ORTHO / PANO: equirectangular only, with its latitude and longitude range,
+  :mod:`phong_approx.core.panorama`; other panoramas and custom cameras → :class:`SceneDataError`), lens, sensor width/height and
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
 
@@ -174,11 +175,20 @@ def _clean_params(p) -> dict:
 # --- camera ----------------------------------------------------------------------------------
 
 def camera_record(cam_obj, scene) -> dict:
+    from ..core import panorama
+
     cam = cam_obj.data
-    if cam.type not in ("PERSP", "ORTHO"):
-        kind = f"a panoramic camera ({getattr(cam, 'panorama_type', '?')})" if cam.type == "PANO" else cam.type
-        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {kind}: only perspective and orthographic "
-                             "cameras are compared (give the scene another camera)")
+    pano = {}
+    if cam.type == "PANO":  # Cycles' panorama settings (Camera.*, since Blender 4.0)
+        pano = {"panorama_type": str(cam.panorama_type), **{k: float(getattr(cam, k)) for k in panorama.KEYS}}
+        why = panorama.check({"type": "PANO", "shift_x": cam.shift_x, "shift_y": cam.shift_y, **pano})
+        if why is not None:
+            raise SceneDataError(f"camera {display_name(cam_obj.name)} is {why}: only perspective, orthographic "
+                                 "and equirectangular panoramic cameras are compared (give the scene another camera)")
+    elif cam.type not in ("PERSP", "ORTHO"):
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is a {display_name(cam.type)} camera: only "
+                             "perspective, orthographic and equirectangular panoramic cameras are compared "
+                             "(give the scene another camera)")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
     for i in range(3):
@@ -191,7 +201,7 @@ def camera_record(cam_obj, scene) -> dict:
         "shift_x": float(cam.shift_x), "shift_y": float(cam.shift_y),
         "ortho_scale": float(cam.ortho_scale),
         "clip_start": float(cam.clip_start), "clip_end": float(cam.clip_end),
-        "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y),
+        "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y), **pano,
     }
 
 

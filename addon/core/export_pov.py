@@ -19,6 +19,9 @@ Conventions (see also ``povray/README.md``):
   The fitted dimension spans F, the other F·(ratio), and the shift offsets the view plane by
   (shift_x·F, shift_y·F): an off-axis direction (perspective) or a moved location (orthographic,
   which also starts its rays at clip_start, as Blender does).
+* Panoramic camera (type PANO, equirectangular): POV-Ray's ``spherical`` camera with ``angle H V``
+  and location/direction/right/up such that every pixel-centre ray is Cycles' (:mod:`.panorama`);
+  its clip range is a shell of spheres about the camera. Other panoramas: :class:`ExportError`.
 * Geometry: instances stay instances (:mod:`phong_approx.core.scene_desc`): one ``#declare`` of a
   ``mesh2`` per mesh (per mesh and material binding in the shading passes) with vertex_vectors /
   normal_vectors / face_indices / normal_indices (POV-Ray interpolates mesh normals
@@ -59,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import lights, scene_desc
+from . import lights, panorama, scene_desc
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
 from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the split)
     FLAT_SCALE,
@@ -138,6 +141,9 @@ def pixel_rays(cam: dict, width: int, height: int):
 
     The same formula POV-Ray applies to the written camera; used by tests and for checks.
     """
+    if panorama.is_panorama(cam):
+        d = panorama.povray_rays(panorama.spherical_vectors(cam), width, height)
+        return np.broadcast_to(np.asarray(cam["matrix"], np.float64)[:3, 3], d.shape).copy(), d
     cv = camera_vectors(cam, width, height)
     x0 = (np.arange(width) + 0.5) / width - 0.5
     y0 = 0.5 - (np.arange(height) + 0.5) / height
@@ -153,6 +159,13 @@ def pixel_rays(cam: dict, width: int, height: int):
 
 
 def camera_sdl(cam: dict, width: int, height: int) -> str:
+    if panorama.is_panorama(cam):  # Cycles' equirectangular panorama (core.panorama)
+        sv = panorama.spherical_vectors(cam)
+        return (f"camera {{\n  spherical\n  angle {sv['h_angle']:.17g}, {sv['v_angle']:.17g}\n"
+                f"  location {_vec(b2p(sv['location']))}\n"
+                f"  direction {_vec(b2p(sv['direction']))}\n"
+                f"  right {_vec(b2p(sv['right']))}\n"
+                f"  up {_vec(b2p(sv['up']))}\n}}\n")
     cv = camera_vectors(cam, width, height)
     kind = "orthographic" if cam["type"] == "ORTHO" else "perspective"
     return (
@@ -255,7 +268,13 @@ def check_scene(scene_data: dict) -> None:
               "clip_start", "clip_end"):
         if k in cam:
             _finite(f"{cname} {k}", cam[k])
-    must = ["ortho_scale"] if cam["type"] == "ORTHO" else ["lens", "sensor_width", "sensor_height"]
+    if panorama.is_panorama(cam):
+        for k in panorama.KEYS:
+            _finite(f"{cname} {k}", cam.get(k))
+        why = panorama.check(cam)
+        if why is not None:
+            raise ExportError(f"{cname} is {why}: only equirectangular panoramas are compared")
+    must = {"ORTHO": ["ortho_scale"], "PANO": []}.get(cam["type"], ["lens", "sensor_width", "sensor_height"])
     for k in [*must, "pixel_aspect_x", "pixel_aspect_y"]:
         if not cam.get(k, 1.0) > 0:  # a zero would make the view plane degenerate (or divide by zero)
             raise ExportError(f"{cname}: {k} must be positive")

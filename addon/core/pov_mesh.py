@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import scene_desc
+from . import panorama, scene_desc
 from .contract import ID_PASS, N_MIN
 from .untrusted import sdl_comment
 
@@ -170,6 +170,8 @@ def clip_sdl(cam: dict) -> str:
     clip_end (planes, not spheres: ``camera_sample_perspective`` scales both by 1/D.z), so surfaces
     outside are not seen and the ray goes on; POV-Ray's ``clipped_by`` does the same to an object.
     """
+    if panorama.is_panorama(cam):  # distance along each ray, not depth: spheres (core.panorama)
+        return panorama.clip_sdl(cam, b2p, vec)
     m = np.asarray(cam["matrix"], dtype=np.float64)
     fwd, loc = -m[:3, 2], m[:3, 3]
     d0 = float(fwd @ loc)

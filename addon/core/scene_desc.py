@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import panorama
 from .untrusted import display_name
 
 SCHEMA_VERSION = 2
@@ -349,6 +350,8 @@ def crossing_clip(doc: dict) -> np.ndarray:
     """Per instance (I,) bool: its vertices reach past the camera's clip range (depth along the view
     axis below clip_start or above clip_end), exactly (:func:`world_bounds`)."""
     cam = doc["camera"]
+    if panorama.is_panorama(cam):  # a panorama clips by distance from the camera (core.panorama)
+        return panorama.crossing_clip(doc, world_bounds)
     m = np.asarray(cam["matrix"], dtype=np.float64)
     fwd, loc = -m[:3, 2], m[:3, 3]
     lo, hi = world_bounds(doc, fwd)

@@ -9,6 +9,8 @@ the first instance's materials and object id, the positive control of per-instan
 to the camera's clip range, as before; --linked-as-is: linked data not made local, as before;
 --no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
+--pano-mirrored / --pano-orthonormal: POV-Ray's spherical camera turned about −up (mirrored), or with
+its up made perpendicular to its direction (a plain rotated frame: wrong for a range off-centre in latitude);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
@@ -57,6 +59,18 @@ def main(argv):
         legacy_shaders.legacy_params = lambda material: None
     if "--no-clip" in flags:
         pov_mesh.clip_sdl = lambda cam: ""
+    if "--pano-mirrored" in flags or "--pano-orthonormal" in flags:  # positive controls: wrong spherical cameras
+        from phong_approx.core import panorama
+
+        right_one = panorama.spherical_vectors
+
+        def wrong(cam):
+            sv = right_one(cam)
+            if "--pano-mirrored" in flags:  # turned about −up: the panorama mirrored left to right
+                return {**sv, "up": -sv["up"]}
+            up = sv["up"] - sv["direction"] * (sv["up"] @ sv["direction"])  # "up" made perpendicular
+            return {**sv, "up": up / np.linalg.norm(up)}
+        panorama.spherical_vectors = wrong
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
     scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)
