@@ -128,8 +128,9 @@ def test_diffuse_and_glossy_materials_are_mapped_and_said(files):
 
 
 def test_holdouts_are_named_in_a_warning(files):
-    """Not reproduced yet (Cycles renders a hole): each holdout is named, the other objects are not."""
+    """Compared as ordinary objects (tests/test_panorama.py has their positive control): each holdout is
+    named, the other objects are not."""
     res = _check(files["holdout"], files["dir"] / "ho")
-    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    _passes(res, ["Ball in held", "Held ball", "Plain ball"])
     held = sorted(w.split("'")[1] for w in res["warnings"] if "is a holdout" in w)
     assert held == ["Ball in held", "Held ball"]

@@ -17,6 +17,7 @@ from ..core.untrusted import display_name
 
 # progress(done: int, what: str): set by a caller that shows long extractions (the bpy host does)
 PROGRESS: dict = {"report": None, "every_s": 1.0, "every_n": 10_000}
+HONOUR_VISIBLE_CAMERA = True  # False: such objects exported like the others (the tests' positive control)
 
 
 def _progress_ticker():
@@ -42,7 +43,10 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     ``material_slot_index(material)``: the document's index of a material (None: the default);
     ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`);
     ``mesh_arrays(mesh)``: a mesh's own arrays (:func:`phong_approx.blender.scene_data.mesh_arrays`);
-    ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped."""
+    ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped.
+    An object not visible to camera rays (``visible_camera`` off; :data:`HONOUR_VISIBLE_CAMERA`) is
+    left out, as Cycles shows it nowhere (no other ray reaches it in the render contract: 0 bounces,
+    lights computed without shadows), said in a warning and ``left_out``."""
     from . import object_id
     from .visible import CURVE_TYPES, MESH_TYPES
 
@@ -57,6 +61,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
     binding_of: dict = {}
     no_material: set = set()
+    unseen: set = set()
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
     tick = _progress_ticker()
     for n_seen, inst in enumerate(depsgraph.object_instances):
@@ -68,7 +73,13 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                 if compared is not None:
                     compared["left_out"].append({"name": obj.name, "why": f"a {obj.type} object (not exported)"})
             continue
-        if not getattr(obj, "visible_camera", True):
+        if HONOUR_VISIBLE_CAMERA and not getattr(obj, "visible_camera", True):
+            if obj.original.name not in unseen:
+                unseen.add(obj.original.name)
+                warnings.append(f"object {display_name(obj.original.name)} is not visible to camera rays: left out "
+                                "(Cycles does not show it either)")
+                if compared is not None:
+                    compared["left_out"].append({"name": obj.original.name, "why": "not visible to camera rays"})
             continue
         if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
             continue

@@ -282,6 +282,32 @@ def make_local() -> int:
     return done
 
 
+def clear_holdouts() -> int:
+    """Holdouts made ordinary objects in the working copy: every object's ``is_holdout`` and every layer
+    collection's ``holdout`` of the view layer rendered. Cycles leaves a holdout's AOVs (the comparison
+    material's passes, the object ids) as the object's own but blacks out its Combined pass, so one
+    method's render and the comparison material's would disagree there; cleared, both show the object,
+    as POV-Ray does (``scene_warnings.holdout_warnings`` names each). Returns how many were cleared."""
+    import bpy
+
+    done = 0
+    for ob in bpy.data.objects:
+        if getattr(ob, "is_holdout", False) and ob.library is None:
+            ob.is_holdout = False
+            done += 1
+
+    def walk(lc):
+        nonlocal done
+        if lc.holdout:
+            lc.holdout = False
+            done += 1
+        for child in lc.children:
+            walk(child)
+
+    walk(bpy.context.view_layer.layer_collection)
+    return done
+
+
 def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None,
                      scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
@@ -300,6 +326,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     except scene_data.SceneDataError as e:
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
     make_local()
+    clear_holdouts()
     scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
         mats = prepare_comparison(list(method_id), warnings, area_grid)

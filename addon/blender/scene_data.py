@@ -69,6 +69,8 @@ from . import user_scene
 from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
 
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
+# what results.json's "compared" and the report call each camera type the comparison takes
+CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equirectangular panorama"}
 
 
 # --- Blender's console chatter -----------------------------------------------------------------
@@ -315,8 +317,9 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     }
     mat_index: dict[str, int] = {}
     # what was compared (results.json "compared"): a summary of what the warnings say one by one
-    compared = {"lights": {}, "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [],
-                "materials": {}, "textures_flattened": []}
+    compared = {"camera": CAMERA_KINDS.get(meta["camera"]["type"], meta["camera"]["type"]), "lights": {},
+                "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [], "materials": {},
+                "textures_flattened": []}
     meta["compared"] = compared
 
     def material_slot_index(mat) -> int:
@@ -339,6 +342,8 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
         compared["sub_lights"] += len(recs)
     ids = object_id.object_ids()
 
+    # holdouts are ordinary objects in both renderers (render_contract.clear_holdouts): named only
+    compared["holdouts"] = sorted(scene_warnings.held_objects(depsgraph.scene, depsgraph.view_layer))
     b = SceneBuilder()
     instances.gather(depsgraph, b, material_slot_index, ids, warnings, mesh_arrays, compared)
     data = b.document(meta)
@@ -348,7 +353,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     warnings.extend(scene_warnings.library_warnings())
-    warnings.extend(scene_warnings.holdout_warnings(depsgraph.scene, depsgraph.view_layer))
+    warnings.extend(scene_warnings.holdout_warnings(compared["holdouts"]))
     pairs = coverage.coplanar_overlaps(objects(data))  # world space, one per instance
     data["same_geometry"] = coverage.same_geometry(data, pairs)
     names = {int(s["object_id"]): s["name"] for s in data["sources"]}

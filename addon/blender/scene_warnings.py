@@ -4,6 +4,8 @@
   was mapped); another material without a Principled BSDF (Emission, Glass…) gets the default
   Principled BSDF's finish; a Principled input fed by a texture or node gives its socket's own value;
 * :func:`library_warnings` — a linked library whose file is missing;
+* :func:`held_objects`, :func:`holdout_warnings` — the view layer's holdouts (compared as ordinary
+  objects: the Blender stage clears them in its working copy);
 * :func:`font_warnings` — a text object whose font file is missing is drawn (by Blender, so in
   both renderers) with Blender's built-in font.
 """
@@ -45,9 +47,9 @@ def library_warnings() -> list[str]:
             if not os.path.exists(bpy.path.abspath(lib.filepath, library=lib.library))]
 
 
-def holdout_warnings(scene, view_layer) -> list[str]:
-    """Holdouts (an object's, or a collection's in the view layer): Cycles renders them as holes, the
-    exporter as ordinary objects, so those pixels differ (not reproduced yet)."""
+def held_objects(scene, view_layer) -> set:
+    """Names of the holdouts of ``view_layer``: objects that are one (``is_holdout``) and those in a
+    collection that is one in the view layer (a child collection inherits it), as Cycles takes them."""
     held: set = set()
 
     def walk(lc, inherited):
@@ -59,8 +61,15 @@ def holdout_warnings(scene, view_layer) -> list[str]:
 
     walk(view_layer.layer_collection, False)
     held.update(o.name for o in scene.objects if getattr(o, "is_holdout", False))
-    return [f"object {display_name(n)} is a holdout: Cycles renders it as a hole, POV-Ray shades it "
-            "(not reproduced), so the renders differ there" for n in sorted(held)]
+    return held
+
+
+def holdout_warnings(held) -> list[str]:
+    """Holdouts (:func:`held_objects`): Cycles would render a hole there (black in the opaque film, its
+    AOVs still those of the object); the comparison renders them as ordinary objects in both renderers
+    (``render_contract.clear_holdouts``), so their shading is compared."""
+    return [f"object {display_name(n)} is a holdout: compared as an ordinary object in both renderers "
+            "(your render shows a hole there)" for n in sorted(held)]
 
 
 def font_warnings(scene) -> list[str]:

@@ -47,7 +47,7 @@ def ranges(cam: dict) -> tuple[float, float, float, float]:
 def check(cam: dict) -> str | None:
     """Why POV-Ray's spherical camera cannot show this panorama, or None."""
     if cam.get("panorama_type") != EQUIRECTANGULAR:
-        return f"a {cam.get('panorama_type', '?')} panorama"
+        return f"a {str(cam.get('panorama_type', '?')).lower().replace('_', ' ')} panorama"
     lon0, lon1, lat0, lat1 = ranges(cam)
     if not (lon1 > lon0 and lat1 > lat0):
         return "an equirectangular panorama with an empty or reversed latitude or longitude range " \

@@ -11,6 +11,8 @@ to the camera's clip range, as before; --linked-as-is: linked data not made loca
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
 --pano-mirrored / --pano-orthonormal: POV-Ray's spherical camera turned about −up (mirrored), or with
 its up made perpendicular to its direction (a plain rotated frame: wrong for a range off-centre in latitude);
+--holdouts-kept: holdouts left as they are in the Blender stage's working copy; --camera-invisible-shown: objects not visible
+to camera rays exported like the others (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
@@ -71,6 +73,14 @@ def main(argv):
             up = sv["up"] - sv["direction"] * (sv["up"] @ sv["direction"])  # "up" made perpendicular
             return {**sv, "up": up / np.linalg.norm(up)}
         panorama.spherical_vectors = wrong
+    if "--holdouts-kept" in flags:  # positive controls: as before issue 18, item 8
+        from phong_approx.blender import render_contract
+
+        render_contract.clear_holdouts = lambda: 0
+    if "--camera-invisible-shown" in flags:
+        from phong_approx.blender import instances
+
+        instances.HONOUR_VISIBLE_CAMERA = False
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
     scene = next((f.split("=", 1)[1] for f in flags if f.startswith("--scene=")), None)

@@ -32,12 +32,13 @@ SCENE_VIEW_EXTRA = {"predicted_mean_abs": "predicted mean abs", "blender_vs_exac
 
 
 def compared_text(c: dict | None) -> str:
-    """One line for the report: lights by type (and sub-lights), automatic camera/light, objects,
+    """One line for the report: the camera type, lights by type (and sub-lights), automatic camera/light, objects,
     materials by mapping, textures flattened, objects left out (names escaped by the template)."""
     if not c:
         return ""
     lights = ", ".join(f"{n} {t.lower()}" for t, n in sorted(c.get("lights", {}).items())) or "none"
-    parts = [f"lights {lights} ({c.get('sub_lights', 0)} as rendered, area grid {c.get('area_grid')})",
+    parts = [*([f"{c['camera']} camera"] if c.get("camera") else []),
+             f"lights {lights} ({c.get('sub_lights', 0)} as rendered, area grid {c.get('area_grid')})",
              f"{c.get('objects', 0)} objects",
              "materials " + (", ".join(f"{n} {k}" for k, n in sorted(c.get("materials", {}).items())) or "none")]
     if c.get("automatic_camera"):

@@ -1,0 +1,173 @@
+"""Panoramic cameras and ray visibility (issue 18, items 3 and 8).
+
+Equirectangular panoramas become POV-Ray's spherical camera (``core/panorama``): first the two ray
+formulas side by side (pure numpy), then a file with objects all round an equirectangular camera with
+an off-centre range (tests/pipeline/make_pano_blend.py) through every stage (real bpy/Cycles, POV-Ray),
+with wrong spherical cameras as positive controls; a fisheye is a message naming the camera.
+Holdouts (compared as ordinary objects: cleared in Blender's working copy) and objects not visible
+to camera rays (left out)
+on tests/pipeline/make_visibility_blend.py, each with the old behaviour as its positive control."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+
+import numpy as np
+import pytest
+from phong_approx.core import export_pov, panorama, scene_desc
+
+from tests.pipeline import suite
+
+WIDTH = 96
+
+
+def _camera(rng, **over):
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q[:, 0] *= np.sign(np.linalg.det(q))
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = q, rng.normal(size=3)
+    cam = {"name": "Pano", "type": "PANO", "panorama_type": "EQUIRECTANGULAR", "matrix": m.tolist(),
+           "latitude_min": -0.9, "latitude_max": 1.3, "longitude_min": -2.5, "longitude_max": 2.9,
+           "shift_x": 0.05, "shift_y": -0.03, "clip_start": 0.1, "clip_end": 50.0}
+    return {**cam, **over}
+
+
+def test_spherical_camera_traces_cycles_equirectangular_rays():
+    rng = np.random.default_rng(7)
+    for over in ({}, {"latitude_min": -math.pi / 2, "latitude_max": math.pi / 2, "longitude_min": -math.pi,
+                      "longitude_max": math.pi, "shift_x": 0.0, "shift_y": 0.0}, {"longitude_max": 5.0}):
+        cam = _camera(rng, **over)
+        ref = panorama.cycles_rays(cam, 41, 23)
+        sv = panorama.spherical_vectors(cam)
+        assert np.abs(panorama.povray_rays(sv, 41, 23) - ref).max() < 1e-12
+        assert export_pov.pixel_rays(cam, 41, 23)[1] == pytest.approx(ref, abs=1e-12)
+        # positive controls: turned the other way about up, or up made perpendicular to the direction
+        assert np.abs(panorama.povray_rays({**sv, "up": -sv["up"]}, 41, 23) - ref).max() > 0.1
+        up = sv["up"] - sv["direction"] * (sv["up"] @ sv["direction"])
+        plain = np.abs(panorama.povray_rays({**sv, "up": up / np.linalg.norm(up)}, 41, 23) - ref).max()
+        lat0, lat1 = panorama.ranges(cam)[2:]
+        assert plain > 0.01 if abs(lat0 + lat1) > 0.1 else plain < 1e-12  # right only for a centred latitude
+    # the frame centre looks along the camera's −Z for a centred range
+    c = _camera(rng, latitude_min=-0.5, latitude_max=0.5, longitude_min=-1.0, longitude_max=1.0, shift_x=0.0,
+                shift_y=0.0)
+    assert panorama.cycles_rays(c, 2, 2).mean(axis=(0, 1)) / np.linalg.norm(
+        panorama.cycles_rays(c, 2, 2).mean(axis=(0, 1))) == pytest.approx(-np.asarray(c["matrix"])[:3, 2])
+
+
+def test_spherical_sdl_and_refusals_name_the_camera():
+    cam = _camera(np.random.default_rng(1))
+    sdl = export_pov.camera_sdl(cam, 64, 32)
+    h, v = (float(x) for x in sdl.split("angle ")[1].split("\n")[0].split(","))
+    lon0, lon1, lat0, lat1 = panorama.ranges(cam)
+    assert "spherical" in sdl and h == pytest.approx(math.degrees(lon1 - lon0)) and v == pytest.approx(
+        math.degrees(lat1 - lat0))
+    assert panorama.check({**cam, "panorama_type": "MIRRORBALL"}) == "a mirrorball panorama"
+    assert "reversed" in panorama.check({**cam, "latitude_min": 1.0, "latitude_max": 0.5})
+    data = {"camera": {**cam, "name": "Odd\ncam", "panorama_type": "FISHEYE_EQUIDISTANT"}, "lights": [],
+            "materials": []}
+    with pytest.raises(export_pov.ExportError, match=r"camera 'Odd\\ncam' is a fisheye equidistant panorama"):
+        export_pov.check_scene(data)
+
+
+def test_panorama_clips_by_distance_not_depth():
+    """An object behind a panoramic camera is inside its clip range (depth planes would cut it away)."""
+    cam = _camera(np.random.default_rng(2), clip_start=0.5, clip_end=10.0)
+    m = np.asarray(cam["matrix"])
+    b = scene_desc.SceneBuilder()
+    cube = np.array([[x, y, z] for x in (-.2, .2) for y in (-.2, .2) for z in (-.2, .2)], dtype=np.float64)
+    faces = np.array([[0, 1, 3], [0, 3, 2]], dtype=np.int32)
+    normals = np.array([[1.0, 0, 0]])
+    for k, where in enumerate((m[:3, 3] + 3 * m[:3, 2], m[:3, 3] + 12 * m[:3, 2], m[:3, 3] + 0.3 * m[:3, 0])):
+        mi = b.add_mesh(str(k), cube + where, normals, faces, np.zeros((2, 3), np.int32), np.zeros(2, np.int32),
+                        np.ones(2, bool), False)
+        b.add_instances([mi], np.eye(4)[None], [b.source(f"o{k}", k + 1)], [b.binding([0])])
+    doc = b.document({"camera": cam, "lights": [], "materials": [{"name": "m"}], "warnings": []})
+    assert scene_desc.crossing_clip(doc).tolist() == [False, True, True]  # behind: in; far: out; near: out
+    assert "sphere" in panorama.clip_sdl(cam, export_pov.b2p, lambda v: str(list(v)))
+
+
+# --- real files ---------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pano")
+    out = {"dir": d}
+    for kind in ("equirect", "equirect-full", "fisheye"):
+        out[kind] = d / f"{kind}.blend"
+        suite.run_script(suite.HERE / "make_pano_blend.py", kind, out[kind])
+    out["visibility"] = d / "visibility.blend"
+    suite.run_script(suite.HERE / "make_visibility_blend.py", out["visibility"])
+    return out
+
+
+def _baseline(res, objects):
+    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    assert res["object_names"] == objects
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["ref_max"] > 0.05
+        assert res["passes"][p]["full"]["mean_abs"] <= 1e-4, p
+        assert res["passes"][p]["full"]["fail_fraction"] <= 0.002, p
+        assert res["passes"][p]["coverage"]["coverage_mismatch"] == 0, p
+
+
+ROUND = ["Above", "Ahead", "Behind", "Behind left", "Below", "Left", "Right"]
+
+
+@pytest.mark.parametrize("kind", ["equirect", "equirect-full"])
+def test_equirectangular_camera_matches_cycles_pixel_for_pixel(files, kind):
+    res = suite.real_file_check(files[kind], files["dir"] / kind, WIDTH)
+    _baseline(res, ROUND)
+    assert res["camera"]["type"] == "PANO" and res["size"] == [WIDTH, WIDTH // 2]
+    seen = {k for k, (pov, bl) in res["per_object"].items() if k != "0" and bl > 0}
+    # every object is seen but the one the off-centre range leaves out (full sphere: all of them)
+    assert len(seen) == (7 if kind == "equirect-full" else 6)
+    assert res["passes"]["beauty"]["coverage"]["hit_fraction"] > 0.1
+
+
+@pytest.mark.parametrize("flag", ["--pano-mirrored", "--pano-orthonormal"])
+def test_positive_control_a_wrong_spherical_camera_fails_coverage(files, flag):
+    bad = suite.real_file_check(files["equirect"], files["dir"] / f"bad{flag}", WIDTH, flag)
+    assert bad["rc"] == 0, bad.get("error") or bad["stderr"]
+    for p in ("beauty", "specular"):
+        assert bad["passes"][p]["coverage"]["coverage_mismatch"] > 0.03, p
+        assert not bad["passes"][p]["ok"]
+
+
+def test_holdouts_and_ray_visibility(files):
+    res = suite.real_file_check(files["visibility"], files["dir"] / "vis", 80)
+    _baseline(res, ["Back ball", "Floor", "Held box", "Hole", "No rays", "Wall"])
+    said = " | ".join(res["warnings"])
+    assert "'Ghost' is not visible to camera rays" in said
+    assert "'Hole' is a holdout" in said and "'Held box' is a holdout" in said and "'No rays'" not in said
+    # positive controls: holdouts left in Blender's working copy (as before: a black hole in its beauty
+    # pass, the object's own ids and specular) fail the shading; the ghost exported like the others
+    # fails the coverage
+    kept = suite.real_file_check(files["visibility"], files["dir"] / "vis-kept", 80, "--holdouts-kept")
+    assert kept["rc"] == 0 and kept["passes"]["beauty"]["shading"]["mean_abs"] > 1e-2
+    assert kept["passes"]["beauty"]["coverage"]["coverage_mismatch"] == 0
+    assert kept["passes"]["specular"]["shading"]["ok"]
+    ghost = suite.real_file_check(files["visibility"], files["dir"] / "vis-ghost", 80, "--camera-invisible-shown")
+    assert ghost["rc"] == 0 and ghost["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.03
+
+
+def test_pipeline_run_compares_the_panorama_and_names_the_fisheye(files):
+    out = files["dir"] / "run"
+    p = subprocess.run([str(suite.REPO / ".venv" / "bin" / "phong-approx"), "run", "--blend", str(files["equirect"]),
+                        "--blend", str(files["fisheye"]), "--blend", str(files["visibility"]), "--methods", "exact",
+                        "--resolution", str(WIDTH), "--out", str(out), "--cache", str(files["dir"] / "cache"),
+                        "--jobs", "1", "--no-report", "--quiet"],
+                       capture_output=True, text=True, timeout=900, env=suite.child_env(), cwd=suite.REPO)
+    assert p.returncode != 0  # the fisheye scene failed; the others were compared
+    res = json.loads((out / "results.json").read_text())
+    by = {s["name"]: s for s in res["scenes"]}
+    fish = by["fisheye.blend"]["error"]
+    assert "camera 'Fish eye' is a fisheye equisolid panorama" in fish and "equirectangular" in fish
+    ok = {(r["scene"], r["pass"]): r["ok"] for r in res["baseline"]["rows"]}
+    assert ok == {(s, p): s != "fisheye.blend" for s in ("equirect.blend", "fisheye.blend", "visibility.blend")
+                  for p in ("beauty", "specular")}
+    pano, vis = by["equirect.blend"]["compared"], by["visibility.blend"]["compared"]
+    assert pano["camera"] == "equirectangular panorama" and vis["camera"] == "perspective"
+    assert vis["left_out"] == [{"name": "Ghost", "why": "not visible to camera rays"}]
+    assert vis["holdouts"] == ["Held box", "Hole"]
