@@ -121,17 +121,21 @@ def test_equirectangular_camera_matches_cycles_pixel_for_pixel(files, kind):
     _baseline(res, ROUND)
     assert res["camera"]["type"] == "PANO" and res["size"] == [WIDTH, WIDTH // 2]
     seen = {k for k, (pov, bl) in res["per_object"].items() if k != "0" and bl > 0}
-    # every object is seen but the one the off-centre range leaves out (full sphere: all of them)
+    # every object is seen but the one beyond clip_end (full sphere, far clip: all of them)
     assert len(seen) == (7 if kind == "equirect-full" else 6)
     assert res["passes"]["beauty"]["coverage"]["hit_fraction"] > 0.1
+    clipped = sorted(w.split("'")[1] for w in res["warnings"] if "clip range" in w)
+    assert clipped == ([] if kind == "equirect-full" else ROUND)  # "Behind left" wholly beyond
 
 
-@pytest.mark.parametrize("flag", ["--pano-mirrored", "--pano-orthonormal"])
-def test_positive_control_a_wrong_spherical_camera_fails_coverage(files, flag):
+@pytest.mark.parametrize("flag, least", [("--pano-mirrored", 0.03), ("--pano-orthonormal", 0.03),
+                                         ("--no-clip", 0.01), ("--pano-plane-clip", 0.01)])
+def test_positive_control_a_wrong_spherical_camera_or_clip_fails_coverage(files, flag, least):
+    """Mirrored; a plain rotated frame (wrong off-centre); not clipped; clipped by depth planes."""
     bad = suite.real_file_check(files["equirect"], files["dir"] / f"bad{flag}", WIDTH, flag)
     assert bad["rc"] == 0, bad.get("error") or bad["stderr"]
     for p in ("beauty", "specular"):
-        assert bad["passes"][p]["coverage"]["coverage_mismatch"] > 0.03, p
+        assert bad["passes"][p]["coverage"]["coverage_mismatch"] > least, p
         assert not bad["passes"][p]["ok"]
 
 

@@ -108,6 +108,10 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     (PIPE / "workers" / "blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
     (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
+    # the panoramic camera: its clip test is the extraction's warnings, its SDL the POV-Ray passes'
+    (ADDON / "core" / "panorama.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"),
+                                      ("povray", None, "id"), ("blender", "exact", None), ("blender", "schlick", None),
+                                      ("aovs", None, None)}),
     (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
     (PIPE / "compare" / "metrics.py", set()),
     (PIPE / "compare" / "prediction.py", set()),

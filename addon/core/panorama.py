@@ -112,10 +112,12 @@ def clip_sdl(cam: dict, b2p, vec) -> str:
             f"sphere {{ {c}, {float(cam['clip_start']):.17g} inverse }} }} }}")
 
 
-def crossing_clip(doc: dict, world_bounds) -> np.ndarray:
-    """Per instance (I,) bool: it may reach nearer than clip_start or farther than clip_end from the
-    camera. From the world bounding boxes (``world_bounds(doc)``): an instance whose box lies inside
-    the shell is not clipped (exact); one whose box crosses it is (at worst a clip that cuts nothing)."""
+def crossing_clip(doc: dict, world_bounds, world_vertices) -> np.ndarray:
+    """Per instance (I,) bool: it reaches nearer than clip_start or farther than clip_end from the
+    camera. ``world_bounds(doc)``: the instances' world boxes; ``world_vertices(i)``: instance i's
+    vertices in world space. Farther: exact (the farthest point of a mesh is a vertex), for the
+    instances whose box reaches past clip_end; nearer: from the box (a box within clip_start of the
+    camera is clipped, at worst a clip that cuts nothing)."""
     cam = doc["camera"]
     loc = np.asarray(cam["matrix"], dtype=np.float64)[:3, 3]
     lo, hi = world_bounds(doc)
@@ -123,4 +125,7 @@ def crossing_clip(doc: dict, world_bounds) -> np.ndarray:
         return np.zeros(0, dtype=bool)
     near = np.linalg.norm(np.clip(loc, lo, hi) - loc, axis=1)
     far = np.linalg.norm(np.maximum(np.abs(lo - loc), np.abs(hi - loc)), axis=1)
-    return (near < cam["clip_start"]) | (far > cam["clip_end"])
+    out = near < cam["clip_start"]
+    for i in np.nonzero((far > cam["clip_end"]) & ~out)[0]:
+        out[i] = np.linalg.norm(world_vertices(int(i)) - loc, axis=1).max() > cam["clip_end"]
+    return out

@@ -348,10 +348,15 @@ def world_bounds(doc: dict, along=None):
 
 def crossing_clip(doc: dict) -> np.ndarray:
     """Per instance (I,) bool: its vertices reach past the camera's clip range (depth along the view
-    axis below clip_start or above clip_end), exactly (:func:`world_bounds`)."""
+    axis below clip_start or above clip_end), exactly (:func:`world_bounds`); for a panoramic camera
+    the distance from it (:func:`phong_approx.core.panorama.crossing_clip`)."""
     cam = doc["camera"]
     if panorama.is_panorama(cam):  # a panorama clips by distance from the camera (core.panorama)
-        return panorama.crossing_clip(doc, world_bounds)
+        def world_vertices(i):
+            m = np.asarray(doc["instance_matrix"][i], dtype=np.float64)
+            v = np.asarray(mesh(doc, int(doc["instance_mesh"][i]))["vertices"], np.float64)
+            return v @ m[:3, :3].T + m[:3, 3]
+        return panorama.crossing_clip(doc, world_bounds, world_vertices)
     m = np.asarray(cam["matrix"], dtype=np.float64)
     fwd, loc = -m[:3, 2], m[:3, 3]
     lo, hi = world_bounds(doc, fwd)

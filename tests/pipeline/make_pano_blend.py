@@ -3,8 +3,9 @@
 * ``equirect``: an equirectangular camera at (0.3, -0.2, 0.1), turned (its view along world +X
   tilted down a little), with a range off-centre in both directions (latitude −50°..75°, longitude
   −140°..165°, shift_x 0.04) on a 2:1 frame; objects all round it: ahead, left, right, above (near
-  the top of the range), below, and one behind it that the range's edge cuts through;
-* ``equirect-full``: the same scene, the full sphere (−90°..90°, −180°..180°), no shift;
+  the top of the range), below, and one behind it that the range's edge cuts through; clip_end 3.8
+  cuts them all, "Behind left" away (a panorama clips by the distance along each ray);
+* ``equirect-full``: the same scene, the full sphere (−90°..90°, −180°..180°), no shift, clip_end 100;
 * ``fisheye``: the same scene seen by a fisheye (equisolid) camera named "Fish eye".
 """
 
@@ -46,7 +47,8 @@ def main(kind, out):
     # looking along world +X (Blender's camera looks down its −Z), tilted down 10° and rolled 5°
     cam.rotation_euler = Euler((math.radians(80), math.radians(5), math.radians(-90)), "XYZ")
     cam_data.type = "PANO"
-    cam_data.clip_start, cam_data.clip_end = 0.05, 100.0
+    # the far end of the clip range cuts them all, "Behind left" away (a sphere about the camera)
+    cam_data.clip_start, cam_data.clip_end = 0.05, 100.0 if kind == "equirect-full" else 3.8
     if kind == "fisheye":
         cam_data.panorama_type = "FISHEYE_EQUISOLID"
     else:

@@ -11,6 +11,7 @@ to the camera's clip range, as before; --linked-as-is: linked data not made loca
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
 --pano-mirrored / --pano-orthonormal: POV-Ray's spherical camera turned about −up (mirrored), or with
 its up made perpendicular to its direction (a plain rotated frame: wrong for a range off-centre in latitude);
+--pano-plane-clip: a panorama clipped by the depth planes of a perspective camera;
 --holdouts-kept: holdouts left as they are in the Blender stage's working copy; --camera-invisible-shown: objects not visible
 to camera rays exported like the others (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures).
@@ -73,6 +74,10 @@ def main(argv):
             up = sv["up"] - sv["direction"] * (sv["up"] @ sv["direction"])  # "up" made perpendicular
             return {**sv, "up": up / np.linalg.norm(up)}
         panorama.spherical_vectors = wrong
+    if "--pano-plane-clip" in flags:  # positive control: a panorama clipped by depth planes, as a perspective camera
+        plane_clip, crossing = pov_mesh.clip_sdl, scene_desc.crossing_clip
+        pov_mesh.clip_sdl = lambda cam: plane_clip({**cam, "type": "PERSP"})
+        scene_desc.crossing_clip = lambda doc: crossing({**doc, "camera": {**doc["camera"], "type": "PERSP"}})
     if "--holdouts-kept" in flags:  # positive controls: as before issue 18, item 8
         from phong_approx.blender import render_contract
 

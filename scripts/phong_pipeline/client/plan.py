@@ -122,7 +122,7 @@ def code_versions() -> dict:
 
     The scene gather, the SDL writer, the POV-Ray runner, the render contract and their helpers live
     in the extension (addon/blender: scene_data, render_contract, auto_frame, object_id,
-    scene_warnings; addon/core: export_pov, lights, scene_desc, povray_run, untrusted, coverage); each key
+    scene_warnings; addon/core: export_pov, lights, scene_desc, panorama, povray_run, untrusted, coverage); each key
     covers those its stage runs, as it did when they were in scripts/.
     """
     from ..compare import flip as flip_eval
@@ -144,13 +144,14 @@ def code_versions() -> dict:
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
                 core / "palette.py", core / "contract.py", core / "lights.py", core / "external.py",
                 core / "private.py")
-    gather = (bl / "scene_data.py", core / "scene_desc.py")
+    gather = (bl / "scene_data.py", core / "scene_desc.py", core / "panorama.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
                                          core / "coverage.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
+                                         core / "panorama.py",
                                          core / "untrusted.py", core / "contract.py", core / "lights.py", povray,
                                          extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
