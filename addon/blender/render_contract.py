@@ -11,6 +11,9 @@ material-less objects get the default Principled's), over the scene's lights of 
 warning, skipped); Phong Approx materials driven by other lights are rebuilt over the scene's lights;
 then ``materials.set_method`` on all of them. It changes the open file: callers run it on a copy.
 
+:func:`clear_holdouts`: holdouts become ordinary objects in the working copy (they are compared as such;
+Cycles would black out only the Combined pass there).
+
 :func:`apply_render_settings` ``(scene, width, height, antialias=False, output=None)``: Cycles CPU,
 1 sample, no denoising, no adaptive sampling, filter width 0.01 px (samples at pixel centres, like
 POV-Ray without anti-aliasing), view transform Standard, look None, exposure 0, gamma 1, film
