@@ -143,11 +143,11 @@ def test_holdouts_and_ray_visibility(files):
     res = suite.real_file_check(files["visibility"], files["dir"] / "vis", 80)
     _baseline(res, ["Back ball", "Floor", "Held box", "Hole", "No rays", "Wall"])
     said = " | ".join(res["warnings"])
-    assert "'Ghost' is not visible to camera rays" in said
+    assert "'Ghost' is not visible to camera rays" in said and "'Only indirect' is in an Indirect Only" in said
     assert "'Hole' is a holdout" in said and "'Held box' is a holdout" in said and "'No rays'" not in said
     # positive controls: holdouts left in Blender's working copy (as before: a black hole in its beauty
-    # pass, the object's own ids and specular) fail the shading; the ghost exported like the others
-    # fails the coverage
+    # pass, the object's own ids and specular) fail the shading; the ghost and the indirect-only
+    # sphere exported like the others fail the coverage
     kept = suite.real_file_check(files["visibility"], files["dir"] / "vis-kept", 80, "--holdouts-kept")
     assert kept["rc"] == 0 and kept["passes"]["beauty"]["shading"]["mean_abs"] > 1e-2
     assert kept["passes"]["beauty"]["coverage"]["coverage_mismatch"] == 0
@@ -173,5 +173,7 @@ def test_pipeline_run_compares_the_panorama_and_names_the_fisheye(files):
                   for p in ("beauty", "specular")}
     pano, vis = by["equirect.blend"]["compared"], by["visibility.blend"]["compared"]
     assert pano["camera"] == "equirectangular panorama" and vis["camera"] == "perspective"
-    assert vis["left_out"] == [{"name": "Ghost", "why": "not visible to camera rays"}]
+    assert sorted(vis["left_out"], key=lambda o: o["name"]) == [
+        {"name": "Ghost", "why": "not visible to camera rays"},
+        {"name": "Only indirect", "why": "in an Indirect Only collection"}]
     assert vis["holdouts"] == ["Held box", "Hole"]

@@ -44,11 +44,11 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`);
     ``mesh_arrays(mesh)``: a mesh's own arrays (:func:`phong_approx.blender.scene_data.mesh_arrays`);
     ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped.
-    An object not visible to camera rays (``visible_camera`` off; :data:`HONOUR_VISIBLE_CAMERA`) is
-    left out, as Cycles shows it nowhere (no other ray reaches it in the render contract: 0 bounces,
+    An object not visible to camera rays (``visible_camera`` off, or in a collection that is
+    *Indirect Only* in the view layer; :data:`HONOUR_VISIBLE_CAMERA`) is left out, as Cycles shows it nowhere (no other ray reaches it in the render contract: 0 bounces,
     lights computed without shadows), said in a warning and ``left_out``."""
     from . import object_id
-    from .visible import CURVE_TYPES, MESH_TYPES
+    from .visible import CURVE_TYPES, MESH_TYPES, indirect_only_objects
 
     # a curve or text object's mesh also comes as a MESH instance of its geometry set: keep one
     realized: dict = {}
@@ -62,6 +62,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     binding_of: dict = {}
     no_material: set = set()
     unseen: set = set()
+    indirect = indirect_only_objects(depsgraph.view_layer)
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
     tick = _progress_ticker()
     for n_seen, inst in enumerate(depsgraph.object_instances):
@@ -73,13 +74,17 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                 if compared is not None:
                     compared["left_out"].append({"name": obj.name, "why": f"a {obj.type} object (not exported)"})
             continue
-        if HONOUR_VISIBLE_CAMERA and not getattr(obj, "visible_camera", True):
+        owner = inst.parent if inst.is_instance and inst.parent is not None else obj
+        why = None if not HONOUR_VISIBLE_CAMERA else "not visible to camera rays" \
+            if not getattr(obj, "visible_camera", True) else "in an Indirect Only collection" \
+            if owner.original.name in indirect else None
+        if why is not None:
             if obj.original.name not in unseen:
                 unseen.add(obj.original.name)
-                warnings.append(f"object {display_name(obj.original.name)} is not visible to camera rays: left out "
-                                "(Cycles does not show it either)")
+                warnings.append(f"object {display_name(obj.original.name)} is {why}: left out (Cycles does not "
+                                "show it to the camera either)")
                 if compared is not None:
-                    compared["left_out"].append({"name": obj.original.name, "why": "not visible to camera rays"})
+                    compared["left_out"].append({"name": obj.original.name, "why": why})
             continue
         if not inst.show_self:  # a particle emitter with "Render Emitter" off: only its particles show
             continue

@@ -32,6 +32,22 @@ def render_visible_objects(view_layer) -> set:
     return out
 
 
+def indirect_only_objects(view_layer) -> set:
+    """Names of the objects in a collection that is *Indirect Only* in ``view_layer`` (inherited by
+    its children): Cycles does not show them to camera rays, only to bounces."""
+    out: set = set()
+
+    def walk(lc, inherited):
+        ind = inherited or lc.indirect_only
+        if ind:
+            out.update(o.name for o in lc.collection.objects)
+        for child in lc.children:
+            walk(child, ind)
+
+    walk(view_layer.layer_collection, False)
+    return out
+
+
 def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
     """Light objects of ``scene`` that the comparison uses (the types of ``core.lights``), visible for render
     (:func:`render_visible_objects` of ``view_layer``, default the context's: the one rendered)."""

@@ -5,6 +5,7 @@ A floor and a back wall, and in front of them (seen by a perspective camera):
 * "Hole": a sphere that is a holdout (``is_holdout``), partly in front of the wall and "Back ball";
 * "Held box": a box in the collection "Held", a holdout in the view layer;
 * "Ghost": a sphere not visible to camera rays (``visible_camera`` off), in front of "Back ball";
+* "Only indirect": a sphere in the collection "Indirect", *Indirect Only* in the view layer;
 * "No rays": a sphere with every other ray-visibility flag off (shadow, diffuse, glossy,
   transmission, volume scatter), lit as the others.
 """
@@ -53,6 +54,10 @@ def main(out):
     _box("Held box", (-1.8, 0.5, 0.5), (0.3, 0.3, 0.8), (0.9, 0.9, 0.9), collection=held)
     bpy.context.view_layer.layer_collection.children["Held"].holdout = True
     _sphere("Ghost", (0.3, -1.0, 0.8), (0.8, 0.8, 0.2), 0.5).visible_camera = False
+    indirect = bpy.data.collections.new("Indirect")
+    scene.collection.children.link(indirect)
+    _sphere("Only indirect", (-0.3, -2.0, 1.4), (0.9, 0.9, 0.9), 0.5, collection=indirect)
+    bpy.context.view_layer.layer_collection.children["Indirect"].indirect_only = True
     no_rays = _sphere("No rays", (-0.6, -1.5, 0.5), (0.6, 0.2, 0.7), 0.45)
     for flag in ("visible_shadow", "visible_diffuse", "visible_glossy", "visible_transmission",
                  "visible_volume_scatter"):
