@@ -177,3 +177,15 @@ def test_pipeline_run_compares_the_panorama_and_names_the_fisheye(files):
         {"name": "Ghost", "why": "not visible to camera rays"},
         {"name": "Only indirect", "why": "in an Indirect Only collection"}]
     assert vis["holdouts"] == ["Held box", "Hole"]
+
+
+def test_report_line_names_the_camera_holdouts_and_objects_left_out():
+    from phong_pipeline.client import report
+
+    line = report.compared_text({"camera": "equirectangular panorama", "lights": {"POINT": 2}, "sub_lights": 2,
+                                 "area_grid": 2, "objects": 5, "materials": {"principled": 5},
+                                 "holdouts": ["Hole"], "left_out": [{"name": "Ghost", "why": "not visible to camera rays"}]})
+    assert line.startswith("equirectangular panorama camera; lights 2 point")
+    assert "holdouts compared as ordinary objects: Hole" in line
+    assert "left out: Ghost (not visible to camera rays)" in line
+    assert "camera" not in report.compared_text({"lights": {}, "objects": 1}).split(";")[0]  # older results

@@ -33,7 +33,7 @@ SCENE_VIEW_EXTRA = {"predicted_mean_abs": "predicted mean abs", "blender_vs_exac
 
 def compared_text(c: dict | None) -> str:
     """One line for the report: the camera type, lights by type (and sub-lights), automatic camera/light, objects,
-    materials by mapping, textures flattened, objects left out (names escaped by the template)."""
+    materials by mapping, textures flattened, holdouts, objects left out (names escaped by the template)."""
     if not c:
         return ""
     lights = ", ".join(f"{n} {t.lower()}" for t, n in sorted(c.get("lights", {}).items())) or "none"
@@ -47,6 +47,8 @@ def compared_text(c: dict | None) -> str:
         parts.append("automatic key light")
     if c.get("textures_flattened"):
         parts.append(f"{len(c['textures_flattened'])} material(s) with a texture replaced by its socket's value")
+    if c.get("holdouts"):
+        parts.append("holdouts compared as ordinary objects: " + ", ".join(c["holdouts"]))
     if c.get("left_out"):
         parts.append("left out: " + ", ".join(f"{o['name']} ({o['why']})" for o in c["left_out"]))
     return "; ".join(parts)
