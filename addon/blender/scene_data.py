@@ -28,7 +28,8 @@ subdivision its render levels, and objects hidden for render are left out):
   not, and their matrix_world is never evaluated), as the light-type spec's records
   (:func:`phong_approx.core.lights.records`: POINT, SUN, SPOT, and AREA as a grid of sub-lights,
   with the contract's colour). Other types: a warning naming the light, skipped (in ``warnings``).
-* ``camera``: type (PERSP / ORTHO; panoramic → :class:`SceneDataError`), lens, sensor width/height and
+* ``camera``: type (PERSP / ORTHO / PANO: equirectangular only, with its latitude and longitude range,
+  :mod:`phong_approx.core.panorama`; other panoramas and custom cameras → :class:`SceneDataError`), lens, sensor width/height and
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
 
@@ -72,6 +73,8 @@ ENGINE_ID = "PHONG_APPROX_EXTRACT"
 # image textures on Base Color (image_textures): compared unless off ("on" False: flattened, as
 # before, the tests' positive control); "max_texels": the size limit per image
 TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS}
+# what results.json's "compared" and the report call each camera type the comparison takes
+CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equirectangular panorama"}
 
 
 # --- Blender's console chatter -----------------------------------------------------------------
@@ -192,11 +195,20 @@ def _clean_params(p) -> dict:
 # --- camera ----------------------------------------------------------------------------------
 
 def camera_record(cam_obj, scene) -> dict:
+    from ..core import panorama
+
     cam = cam_obj.data
-    if cam.type not in ("PERSP", "ORTHO"):
-        kind = f"a panoramic camera ({getattr(cam, 'panorama_type', '?')})" if cam.type == "PANO" else cam.type
-        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {kind}: only perspective and orthographic "
-                             "cameras are compared (give the scene another camera)")
+    pano = {}
+    if cam.type == "PANO":  # Cycles' panorama settings (Camera.*, since Blender 4.0)
+        pano = {"panorama_type": str(cam.panorama_type), **{k: float(getattr(cam, k)) for k in panorama.KEYS}}
+        why = panorama.check({"type": "PANO", "shift_x": cam.shift_x, "shift_y": cam.shift_y, **pano})
+        if why is not None:
+            raise SceneDataError(f"camera {display_name(cam_obj.name)} is {why}: only perspective, orthographic "
+                                 "and equirectangular panoramic cameras are compared (give the scene another camera)")
+    elif cam.type not in ("PERSP", "ORTHO"):
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is a {display_name(cam.type)} camera: only "
+                             "perspective, orthographic and equirectangular panoramic cameras are compared "
+                             "(give the scene another camera)")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
     for i in range(3):
@@ -209,7 +221,7 @@ def camera_record(cam_obj, scene) -> dict:
         "shift_x": float(cam.shift_x), "shift_y": float(cam.shift_y),
         "ortho_scale": float(cam.ortho_scale),
         "clip_start": float(cam.clip_start), "clip_end": float(cam.clip_end),
-        "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y),
+        "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y), **pano,
     }
 
 
@@ -324,8 +336,9 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     }
     mat_index: dict[str, int] = {}
     # what was compared (results.json "compared"): a summary of what the warnings say one by one
-    compared = {"lights": {}, "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [],
-                "materials": {}, "textures": [], "textures_flattened": [], "textures_missing": []}
+    compared = {"camera": CAMERA_KINDS.get(meta["camera"]["type"], meta["camera"]["type"]), "lights": {},
+                "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [], "materials": {},
+                "textures": [], "textures_flattened": [], "textures_missing": []}
     meta["compared"] = compared
     tex_files: dict = {}
 
@@ -366,6 +379,8 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
         compared["sub_lights"] += len(recs)
     ids = object_id.object_ids()
 
+    # holdouts are ordinary objects in both renderers (render_contract.clear_holdouts): named only
+    compared["holdouts"] = sorted(scene_warnings.held_objects(depsgraph.scene, depsgraph.view_layer))
     b = SceneBuilder()
     instances.gather(depsgraph, b, material_slot_index, ids, warnings,
                      lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared)
@@ -377,7 +392,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     warnings.extend(scene_warnings.library_warnings())
-    warnings.extend(scene_warnings.holdout_warnings(depsgraph.scene, depsgraph.view_layer))
+    warnings.extend(scene_warnings.holdout_warnings(compared["holdouts"]))
     pairs = coverage.coplanar_overlaps(objects(data))  # world space, one per instance
     data["same_geometry"] = coverage.same_geometry(data, pairs)
     names = {int(s["object_id"]): s["name"] for s in data["sources"]}

@@ -9,6 +9,11 @@ the first instance's materials and object id, the positive control of per-instan
 to the camera's clip range, as before; --linked-as-is: linked data not made local, as before;
 --no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
+--pano-mirrored / --pano-orthonormal: POV-Ray's spherical camera turned about −up (mirrored), or with
+its up made perpendicular to its direction (a plain rotated frame: wrong for a range off-centre in latitude);
+--pano-plane-clip: a panorama clipped by the depth planes of a perspective camera;
+--holdouts-kept: holdouts left as they are in the Blender stage's working copy; --camera-invisible-shown: objects not visible
+to camera rays exported like the others (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
 texture size limit).
@@ -59,6 +64,30 @@ def main(argv):
         legacy_shaders.legacy_params = lambda material: None
     if "--no-clip" in flags:
         pov_mesh.clip_sdl = lambda cam: ""
+    if "--pano-mirrored" in flags or "--pano-orthonormal" in flags:  # positive controls: wrong spherical cameras
+        from phong_approx.core import panorama
+
+        right_one = panorama.spherical_vectors
+
+        def wrong(cam):
+            sv = right_one(cam)
+            if "--pano-mirrored" in flags:  # turned about −up: the panorama mirrored left to right
+                return {**sv, "up": -sv["up"]}
+            up = sv["up"] - sv["direction"] * (sv["up"] @ sv["direction"])  # "up" made perpendicular
+            return {**sv, "up": up / np.linalg.norm(up)}
+        panorama.spherical_vectors = wrong
+    if "--pano-plane-clip" in flags:  # positive control: a panorama clipped by depth planes, as a perspective camera
+        plane_clip, crossing = pov_mesh.clip_sdl, scene_desc.crossing_clip
+        pov_mesh.clip_sdl = lambda cam: plane_clip({**cam, "type": "PERSP"})
+        scene_desc.crossing_clip = lambda doc: crossing({**doc, "camera": {**doc["camera"], "type": "PERSP"}})
+    if "--holdouts-kept" in flags:  # positive controls: as before issue 18, item 8
+        from phong_approx.blender import render_contract
+
+        render_contract.clear_holdouts = lambda: 0
+    if "--camera-invisible-shown" in flags:
+        from phong_approx.blender import instances
+
+        instances.HONOUR_VISIBLE_CAMERA = False
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
     if "--flat-textures" in flags:
