@@ -53,6 +53,11 @@ class Turns:
         self._waiting: list = []  # heap of (-priority, arrival)
         self._arrival = itertools.count()
 
+    def waiting(self) -> int:
+        """How many requests wait for their turn."""
+        with self._cv:
+            return len(self._waiting)
+
     @contextlib.contextmanager
     def turn(self, priority: int):
         me = (-priority, next(self._arrival))
