@@ -5,6 +5,8 @@ behaviour fails)."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from phong_approx.blender import user_scene
@@ -29,12 +31,14 @@ def files(tmp_path_factory):
     return out
 
 
-def _passes(res, objects=None):
+def _passes(res, objects=None, part="full"):
+    """The file passes: on the full frame, or (``part`` "shading") on the pixels where both
+    renderers show the same object, as the baseline counts it."""
     assert res["rc"] == 0, res.get("error") or res["stderr"]
     for p in ("beauty", "specular"):
         assert res["passes"][p]["ref_max"] > 0.05
-        assert res["passes"][p]["full"]["mean_abs"] <= 1e-4, p
-        assert res["passes"][p]["full"]["fail_fraction"] <= 0.002, p
+        assert res["passes"][p][part]["mean_abs"] <= 1e-4, p
+        assert res["passes"][p][part]["fail_fraction"] <= 0.002, p
         assert res["passes"][p]["coverage"]["coverage_mismatch"] == 0, p
     if objects is not None:
         assert res["object_names"] == objects
@@ -88,10 +92,24 @@ def test_camera_clip_range_is_honoured_in_povray(files):
 
 def test_coinciding_faces_count_as_one_object(files):
     res = _check(files["coinciding"], files["dir"] / "co")
-    _passes(res, ["Tile 0", "Tile 1", "Tile 2"])
-    assert [w for w in res["warnings"] if "coinciding faces" in w and "'Tile 0'" in w]
-    bad = _check(files["coinciding"], files["dir"] / "co-old", "--no-coplanar")  # positive control
-    assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.005
+    _passes(res, ["Cone", "Tile 0", "Tile 1", "Tile 2"], part="shading")
+    # the full frame differs where each renderer shows its own tile: the tiles' own colours
+    assert res["passes"]["beauty"]["full"]["mean_abs"] > 1e-3
+    said = [w for w in res["warnings"] if "coinciding faces" in w]
+    # every pair of tiles, the inside-out one too; not the cone, whose body hides its contact
+    assert {tuple(sorted(re.findall(r"'(Tile \d)'", w))) for w in said} == {
+        ("Tile 0", "Tile 1"), ("Tile 0", "Tile 2"), ("Tile 1", "Tile 2")}, said
+    assert not [w for w in said if "Cone" in w]
+    # the z-fighting pixels (each renderer shows its own tile) are left out of the shading
+    assert res["passes"]["beauty"]["shading"]["pixels"] < 0.99 * res["passes"]["beauty"]["coverage"]["pixels"]
+    # positive controls: no coinciding faces, or only those facing one way (the inside-out tile's
+    # top faces down), fail the coverage; shading where the renderers show different tiles fails it
+    for flag in ("--no-coplanar", "--coplanar-facing"):
+        bad = _check(files["coinciding"], files["dir"] / f"co-{flag[2:]}", flag)
+        assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.005, flag
+    bad = _check(files["coinciding"], files["dir"] / "co-shade-merged", "--shade-merged")
+    assert bad["rc"] == 0 and bad["passes"]["beauty"]["shading"]["mean_abs"] > 1e-3
+    assert bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] <= 0.005
 
 
 @pytest.mark.parametrize("kind", ["sharp-quads", "sharp-quads-layer"])

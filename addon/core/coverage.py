@@ -65,7 +65,9 @@ def canonical(ids, same: dict | None) -> np.ndarray:
 def coverage(ref_ids, test_ids, same: dict | None = None) -> dict:
     """Agreement of two id images (H, W); ``same`` merges duplicate objects (:func:`canonical`).
 
-    Returns ``mask`` (bool, ids equal), ``coverage_mismatch`` (fraction of pixels where they differ),
+    Returns ``mask`` (bool, ids equal once merged), ``shading_mask`` (the pixels whose shading is
+    compared: ids equal before merging too; where the renderers show different members of a
+    group, which coincide, each shows its own material), ``coverage_mismatch`` (fraction of pixels where they differ),
     ``pixels``, ``hit_fraction`` (pixels where the reference hits an object), ``n_mismatch`` and its
     three kinds: ``ref_only`` (reference hits, test misses),
     ``test_only`` (the other way) and ``different`` (both hit, different objects).
@@ -78,7 +80,7 @@ def coverage(ref_ids, test_ids, same: dict | None = None) -> dict:
     n = int(mask.size)
     bad = ~mask
     return {
-        "mask": mask, "pixels": n, "n_mismatch": int(bad.sum()),
+        "mask": mask, "shading_mask": mask & (np.asarray(ref_ids) == np.asarray(test_ids)), "pixels": n, "n_mismatch": int(bad.sum()),
         "coverage_mismatch": float(bad.sum()) / n if n else 0.0,
         "hit_fraction": float(np.mean(ref != 0)) if n else 0.0,  # 0: the frame shows no object at all
         "ref_only": int(np.sum(bad & (ref != 0) & (test == 0))),
@@ -119,9 +121,9 @@ def baseline_parts(ref, test, ref_ids, test_ids, same: dict | None = None,
     """The baseline's two parts for one pass: ``shading`` (on agreeing pixels) and ``coverage``,
     each with ``ok``; ``ok`` when both hold. ``same``: the scene data's ``same_geometry``."""
     cov = coverage(ref_ids, test_ids, same)
-    sh = shading_on(ref, test, cov["mask"])
+    sh = shading_on(ref, test, cov["shading_mask"])
     sh["ok"] = sh["mean_abs"] <= shading_max
-    cv = {k: v for k, v in cov.items() if k != "mask"}
+    cv = {k: v for k, v in cov.items() if k not in ("mask", "shading_mask")}
     cv["ok"] = cov["coverage_mismatch"] <= coverage_max
     return {"shading": sh, "coverage": cv, "ok": sh["ok"] and cv["ok"]}
 
@@ -132,8 +134,8 @@ def same_geometry(doc: dict, pairs=None) -> dict:
     Duplicated objects (identical world-space triangles) and objects with coinciding faces
     (:func:`coplanar_overlaps`: tiles, decals, a collider on its floor; ``pairs`` when already
     computed) are common in user files; which one a ray hits is arbitrary in each renderer
-    (z-fighting), so the coverage comparison counts each group as one object (and their pixels are
-    compared as shading). Two instances are duplicates when their meshes hold the same triangles and
+    (z-fighting), so the coverage comparison counts each group as one object (the shading only where
+    both renderers show the same member: :func:`coverage`'s ``shading_mask``). Two instances are duplicates when their meshes hold the same triangles and
     their matrices are equal (a mesh used once is stored in world space, under an identity matrix:
     scene_desc's doc).
     """
@@ -161,7 +163,7 @@ def same_geometry(doc: dict, pairs=None) -> dict:
     first: dict = {}
     for i, k in enumerate(np.asarray(doc["instance_mesh"]).tolist()):
         union(first.setdefault(mesh_hash[k] + mats[i].tobytes(), ids[i]), ids[i])
-    for a, b in (coplanar_overlaps(objects(doc)) if pairs is None else pairs):
+    for a, b in (coplanar_overlaps(objects(doc), eye(doc)) if pairs is None else pairs):
         union(a, b)
     return {str(i): find(i) for i in sorted(set(ids)) if find(i) != i}
 
@@ -174,14 +176,20 @@ def _rows_as_items(a) -> np.ndarray:
     return np.ascontiguousarray(a).view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).ravel()
 
 
+ORIENTATION_FREE = True  # False: faces coincide only facing the same way (the tests' positive control)
+
+
 def _planes(v, f, scale):
     """(keys, min corners, max corners) of an object's triangles' planes, one per plane (a key: the
-    normal in 1e-4 and the offset in 1e-5 of the extent, as integers, seen as one item). The normal
-    keeps its facing: faces that touch back to back (a cone's base on its floor) are not coinciding
-    surfaces, and the one in front hides the contact."""
+    normal in 1e-4, turned so that its first clear component is positive, and the offset in 1e-5 of
+    the extent, as integers, seen as one item). Orientation-free: both renderers shade either side
+    of a face, and an inside-out mesh's faces (a tile whose top faces down) z-fight all the same."""
     p = v[f]
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+    if ORIENTATION_FREE:  # one orientation per plane: first clear component > 0
+        lead = np.argmax(np.abs(n) > 1e-6, axis=-1)
+        n *= np.sign(n[np.arange(len(n)), lead])[:, None]
     d = np.einsum("tc,tc->t", n, p[:, 0])
     keys = np.column_stack([np.round(n * 10**PLANE_DIGITS), np.round(d / (1e-5 * scale))]).astype(np.int64)
     uk, inv = np.unique(_rows_as_items(keys), return_inverse=True)
@@ -193,35 +201,74 @@ def _planes(v, f, scale):
     return uk, lo, hi
 
 
-def coplanar_overlaps(objects) -> list:
+def eye(doc: dict) -> np.ndarray:
+    """The camera's position in world space (the scene document's camera matrix)."""
+    return np.asarray(doc["camera"]["matrix"], dtype=np.float64)[:3, 3]
+
+
+SIDE_TOL = 1e-3  # of the scene's extent: a body thinner than this over the plane counts as flat
+
+
+def body_side(v, n, d, lo, hi, scale) -> int:
+    """Which side of the plane n·p = d the object with vertices ``v`` lies on over the box ``lo``–``hi``
+    (the extent of its own faces in that plane): +1, −1, or 0 (flat there, or no vertex over it).
+    Its vertices whose projection on the plane falls in the box say it: the one farthest from the
+    plane (a cone's apex over its base)."""
+    tol = SIDE_TOL * scale
+    s = v @ n - d
+    proj = v - s[:, None] * n
+    over = np.all((proj >= lo - tol) & (proj <= hi + tol), axis=1)
+    if not over.any():
+        return 0
+    far = s[over][np.argmax(np.abs(s[over]))]
+    return 0 if abs(far) <= tol else int(np.sign(far))
+
+
+def coplanar_overlaps(objects, eye=None) -> list:
     """(id, id) pairs of objects with triangles in a common plane whose extents overlap in it.
 
-    Such surfaces coincide (a map tile's top on another's, a decal facing the way its wall does):
-    each renderer shows one of them, arbitrarily. Faces back to back (an object resting on another)
-    do not count: the renderers agree on what is in front of them. Planes match to 1e-4 in the normal, 1e-5 of the scene's
-    extent in the offset.
+    Such surfaces coincide (a map tile's top on another's, a decal, an inside-out tile under a
+    floor): each renderer shows one of them, arbitrarily. Not counted: a contact that a body hides,
+    an object resting on another (a cone's base on its floor), where one object's body
+    (:func:`body_side`, over its own faces in the plane) lies on the side of the plane of ``eye``, the
+    camera's position (without ``eye``: where the two bodies lie on opposite sides). Planes match
+    to 1e-4 in the normal, 1e-5 of the scene's extent in the offset.
     """
     verts = [np.asarray(o["vertices"], np.float64).reshape(-1, 3) for o in objects]
     if not verts:
         return []
     scale = max(1.0, max(float(np.max(np.abs(v))) if v.size else 0.0 for v in verts))
     rows = []
-    for o, v in zip(objects, verts, strict=True):
+    for k_obj, (o, v) in enumerate(zip(objects, verts, strict=True)):
         f = np.asarray(o["faces"]).reshape(-1, 3)
         if len(f):
             k, lo, hi = _planes(v, f, scale)
-            rows.append((np.full(len(k), int(o["object_id"])), k, lo, hi))
+            rows.append((np.full(len(k), int(o["object_id"])), np.full(len(k), k_obj), k, lo, hi))
     if len(rows) < 2:
         return []
-    oid, keys, lo, hi = (np.concatenate(c) for c in zip(*rows, strict=True))
+    oid, which, keys, lo, hi = (np.concatenate(c) for c in zip(*rows, strict=True))
     _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
     inv = inv.reshape(-1)
     tol = 1e-5 * scale
     out = set()
     for g in np.nonzero(counts > 1)[0]:  # planes that several objects have (few)
         idx = np.nonzero(inv == g)[0]
+        key = np.frombuffer(keys[idx[0]].tobytes(), np.int64)
+        n = key[:3] / 10**PLANE_DIGITS
+        n /= max(float(np.linalg.norm(n)), 1e-300)
+        d = float(key[3]) * 1e-5 * scale
+        eye_side = 0 if eye is None else body_side(np.asarray(eye, np.float64).reshape(1, 3), n, d,
+                                                   np.full(3, -np.inf), np.full(3, np.inf), scale)
         for i, a in enumerate(idx):
             for b in idx[i + 1:]:
-                if oid[a] != oid[b] and np.sum(np.minimum(hi[a], hi[b]) - np.maximum(lo[a], lo[b]) > tol) >= 2:
-                    out.add((int(min(oid[a], oid[b])), int(max(oid[a], oid[b]))))
+                pair = (int(min(oid[a], oid[b])), int(max(oid[a], oid[b])))
+                if oid[a] == oid[b] or pair in out:
+                    continue
+                c_lo, c_hi = np.maximum(lo[a], lo[b]), np.minimum(hi[a], hi[b])
+                if np.sum(c_hi - c_lo > tol) < 2:
+                    continue
+                sides = [body_side(verts[which[x]], n, d, lo[x], hi[x], scale) for x in (a, b)]
+                hidden = eye_side in sides if eye_side else (sides[0] * sides[1] < 0)
+                if not hidden:
+                    out.add(pair)
     return sorted(out)

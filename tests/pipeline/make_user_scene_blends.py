@@ -5,7 +5,8 @@
 * ``view-layers``: three view layers; the active one ("Viewport", as a 2.7x file converts it) is
   not enabled for rendering, "Render A" excludes the collection "Only in B", "Render B" has it;
 * ``scenes``: two scenes with other objects: "Main" (the active one) and "Other";
-* ``coinciding``: three tiles (boxes) whose tops lie in one plane and overlap (z-fighting);
+* ``coinciding``: three tiles (boxes, each its colour, one inside out) whose tops lie in one plane and
+  overlap (z-fighting), and a cone resting on one (its base on the top: not coinciding);
 * ``sharp-quads`` and ``sharp-quads-layer``: a smooth-shaded grid, displaced (non-planar quads), every
   edge marked sharp; without (Cycles: flat per triangle) and with (Cycles: vertex normals) a
   ``sharp_face`` attribute that says no face is sharp;
@@ -100,13 +101,21 @@ def coinciding(scene):
 
     _camera_and_light(scene)
     bpy.data.objects["Lamp Scene"].location = (0.5, 4.0, 3.0)  # behind the tiles: a highlight on their tops
-    mat = principled("Tile", (0.6, 0.5, 0.3), 0.4)
+    colours = ((0.6, 0.5, 0.3), (0.2, 0.4, 0.7), (0.7, 0.2, 0.2))  # each its own: z-fighting shows in shading
     for k, (x, y) in enumerate(((-0.6, 0.0), (0.5, 0.3), (0.0, -0.5))):
         def box(bm, k=k):
             bmesh.ops.create_cube(bm, size=2.0)
             for v in bm.verts:
                 v.co.z = 0.0 if v.co.z > 0 else -0.4 - 0.1 * k  # equal tops, different depths
-        mesh_object(f"Tile {k}", box, (x, y, 0.0), smooth=False, material=mat)
+            if k == 2:  # inside out (normals in): its top faces down, and z-fights all the same
+                bmesh.ops.reverse_faces(bm, faces=bm.faces)
+        mesh_object(f"Tile {k}", box, (x, y, 0.0), smooth=False, material=principled(f"Tile {k}", colours[k], 0.4))
+
+    def cone(bm):  # resting on Tile 1: its base coincides with the top, hidden by its own body
+        bmesh.ops.create_cone(bm, cap_ends=True, segments=16, radius1=0.3, radius2=0.0, depth=0.6)
+        for v in bm.verts:
+            v.co.z += 0.3
+    mesh_object("Cone", cone, (0.9, 0.6, 0.0), smooth=False, material=principled("Cone", (0.8, 0.8, 0.8), 0.4))
 
 
 def sharp_quads(scene, layer=False):

@@ -9,6 +9,8 @@ the first instance's materials and object id, the positive control of per-instan
 to the camera's clip range, as before; --linked-as-is: linked data not made local, as before;
 --no-legacy: Diffuse/Glossy materials get the default finish, as before; --polygon-normals: a FACE-domain mesh's triangles get their
 polygon's normal, as before; --no-coplanar: objects with coinciding faces are not counted as one;
+--coplanar-facing: faces coincide only when they face the same way; --shade-merged: shading also on
+pixels where the renderers show different objects of a coinciding group (both as before);
 --pano-mirrored / --pano-orthonormal: POV-Ray's spherical camera turned about −up (mirrored), or with
 its up made perpendicular to its direction (a plain rotated frame: wrong for a range off-centre in latitude);
 --pano-plane-clip: a panorama clipped by the depth planes of a perspective camera;
@@ -53,7 +55,12 @@ def main(argv):
     if "--polygon-normals" in flags:
         user_scene.face_domain_shading = lambda mesh: None
     if "--no-coplanar" in flags:
-        coverage.coplanar_overlaps = lambda objects: []
+        coverage.coplanar_overlaps = lambda objects, eye=None: []
+    if "--coplanar-facing" in flags:  # as before issue 18's merge: faces coincide only facing one way
+        coverage.ORIENTATION_FREE = False
+    if "--shade-merged" in flags:  # as before: shading also where the renderers show different members
+        plain = coverage.coverage
+        coverage.coverage = lambda ref, test, same=None: {**(c := plain(ref, test, same)), "shading_mask": c["mask"]}
     if "--linked-as-is" in flags:
         from phong_approx.blender import render_contract
 

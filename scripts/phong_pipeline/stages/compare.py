@@ -182,7 +182,7 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
     res, err, diff = metrics.compare_and_error(ref_img, test)
     cov = sc.coverage()
     if cov is not None and "mask" in cov:
-        sh = coverage.shading_of_diff(diff, cov["mask"])
+        sh = coverage.shading_of_diff(diff, cov["shading_mask"])
         res.update({"coverage_mismatch": cov["coverage_mismatch"], "hit_fraction": cov["hit_fraction"],
                     "coverage_kinds": {k: cov[k] for k in ("ref_only", "test_only", "different")},
                     "shading_mean_abs": sh["mean_abs"], "shading_max_abs": sh["max_abs"],
