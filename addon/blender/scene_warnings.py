@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 
 from ..core.untrusted import display_name
+from .visible import flagged_collection_objects
 
 
 def material_warnings(mat, source: str, base_color_done: bool = False) -> list[str]:
@@ -51,16 +52,7 @@ def library_warnings() -> list[str]:
 def held_objects(scene, view_layer) -> set:
     """Names of the holdouts of ``view_layer``: objects that are one (``is_holdout``) and those in a
     collection that is one in the view layer (a child collection inherits it), as Cycles takes them."""
-    held: set = set()
-
-    def walk(lc, inherited):
-        hold = inherited or lc.holdout
-        if hold:
-            held.update(o.name for o in lc.collection.all_objects)
-        for child in lc.children:
-            walk(child, hold)
-
-    walk(view_layer.layer_collection, False)
+    held = flagged_collection_objects(view_layer, "holdout")
     held.update(o.name for o in scene.objects if getattr(o, "is_holdout", False))
     return held
 

@@ -32,20 +32,26 @@ def render_visible_objects(view_layer) -> set:
     return out
 
 
-def indirect_only_objects(view_layer) -> set:
-    """Names of the objects in a collection that is *Indirect Only* in ``view_layer`` (inherited by
-    its children): Cycles does not show them to camera rays, only to bounces."""
+def flagged_collection_objects(view_layer, flag: str) -> set:
+    """Names of the objects in a collection whose layer collection has ``flag`` set in ``view_layer``
+    (``indirect_only``, ``holdout``; a child collection inherits it, as Cycles takes it)."""
     out: set = set()
 
     def walk(lc, inherited):
-        ind = inherited or lc.indirect_only
-        if ind:
-            out.update(o.name for o in lc.collection.objects)
+        on = inherited or getattr(lc, flag)
+        if on:
+            out.update(o.name for o in lc.collection.all_objects)
         for child in lc.children:
-            walk(child, ind)
+            walk(child, on)
 
     walk(view_layer.layer_collection, False)
     return out
+
+
+def indirect_only_objects(view_layer) -> set:
+    """Names of the objects in a collection that is *Indirect Only* in ``view_layer``: Cycles does
+    not show them to camera rays, only to bounces."""
+    return flagged_collection_objects(view_layer, "indirect_only")
 
 
 def supported_lights(scene, warnings: list | None = None, view_layer=None) -> list:
