@@ -15,7 +15,7 @@ import subprocess
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from phong_approx.core import export_pov, external, textures
+from phong_approx.core import export_pov, external, palette, textures
 from phong_pipeline.client import report, side_files
 from phong_pipeline.compare import metrics
 from phong_pipeline.stages import extract
@@ -31,14 +31,14 @@ W, H = 7, 5  # make_texture_blend.checker()
 
 def test_conversion_is_srgb_decoded_mixed_clamped_and_16_bit(tmp_path):
     px = np.array([[[0.0, 0.04045, 0.5], [1.0, 0.2, 0.8]]])  # one row, two texels
-    lin = textures.srgb_to_linear(px)
+    lin = palette.srgb_to_linear(px)
     assert lin[0, 0] == pytest.approx([0.0, 0.04045 / 12.92, ((0.5 + 0.055) / 1.055) ** 2.4])
     assert np.array_equal(textures.convert(px, srgb=False), np.round(px * 65535).astype(np.uint16))
     mul = {"blend": "MULTIPLY", "factor": 0.75, "color": [0.9, 0.5, 0.3], "texture_is": "A"}
     want = lin * 0.25 + lin * np.array([0.9, 0.5, 0.3]) * 0.75
     assert np.abs(textures.convert(px, True, mul) / 65535.0 - want).max() <= 0.5 / 65535 + 1e-6
     byte = np.arange(256, dtype=np.float32).reshape(16, 16, 1).repeat(3, axis=2) / 255  # an 8-bit image: the table
-    exact = np.round(textures.srgb_to_linear(np.arange(256) / 255.0) * 65535).reshape(16, 16)[::-1]
+    exact = np.round(palette.srgb_to_linear(np.arange(256) / 255.0) * 65535).reshape(16, 16)[::-1]
     assert np.abs(textures.convert(byte, True)[..., 0].astype(int) - exact).max() <= 1
     mix = {"blend": "MIX", "factor": 0.25, "color": [1.0, 0.0, 0.0], "texture_is": "B"}  # a(1−f) + b·f, b the texture
     assert textures.bake_mix(np.zeros((1, 1, 3)), mix)[0, 0] == pytest.approx([0.75, 0.0, 0.0])
@@ -181,9 +181,9 @@ def test_both_renderers_show_each_texel_where_blender_maps_it(tex):
     the Beside quad on its mirrored UV map) — not a flipped, shifted or wrapped one."""
     img = oiio.ImageBuf(str(tex["dir"] / "checker.png")).get_pixels(oiio.FLOAT)[::-1, :, :3]  # bottom row first
     byte = np.round(img * 255) / 255
-    mul = textures.bake_mix(textures.srgb_to_linear(byte), {"blend": "MULTIPLY", "factor": 0.75,
+    mul = textures.bake_mix(palette.srgb_to_linear(byte), {"blend": "MULTIPLY", "factor": 0.75,
                                                             "color": [0.9, 0.5, 0.3], "texture_is": "A"})
-    srgb = textures.srgb_to_linear(byte)
+    srgb = palette.srgb_to_linear(byte)
     # quad: (texels, its UVs from the quad's 0..1): mirrored in u (Beside), repeated (Multiply: 0.3 to 1.7)
     cases = {0: (srgb, lambda u, v: (u, v)), 1: (byte, lambda u, v: (1 - u, v)),
              2: (mul, lambda u, v: ((1.4 * u + 0.3) % 1.0, (1.4 * v + 0.3) % 1.0)), 5: (srgb, lambda u, v: (u, v))}

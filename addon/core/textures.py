@@ -18,6 +18,8 @@ import zlib
 
 import numpy as np
 
+from .palette import srgb_to_linear  # Blender's "sRGB" colour space decoded
+
 MAX_TEXELS = 4096 * 4096  # per image (width × height), by default: a larger image is a message
 NAME_RE = re.compile(r"tex_[0-9]{3,6}\.png")
 LINEAR_SPACES = ("Non-Color", "Raw", "Linear", "Linear Rec.709", "Linear CIE-XYZ E", "Generic Data")
@@ -31,12 +33,6 @@ def file_name(k: int) -> str:
 def is_texture_name(name) -> bool:
     """True for a name :func:`file_name` makes (what the SDL and the job folders may hold)."""
     return isinstance(name, str) and NAME_RE.fullmatch(name) is not None
-
-
-def srgb_to_linear(c) -> np.ndarray:
-    """The sRGB transfer function's inverse (IEC 61966-2-1), as Blender's "sRGB" colour space."""
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def bake_mix(tex, mix: dict | None) -> np.ndarray:

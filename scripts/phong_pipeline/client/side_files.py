@@ -16,6 +16,7 @@ from __future__ import annotations
 import gzip
 import hashlib
 import re
+from functools import lru_cache
 from pathlib import Path
 
 from phong_approx.core import external
@@ -39,13 +40,26 @@ def blend_bytes(path) -> bytes:
 
 
 def side_files(blend) -> dict[str, Path]:
-    """Relative path → file of each image the .blend names beside it (module doc)."""
-    blend = Path(blend)
-    folder = blend.resolve().parent
+    """Relative path → file of each image the .blend names beside it (module doc). Found once per
+    version of the file (the plan's key and the task's input both ask: one decompression)."""
+    blend = Path(blend).resolve()
+    try:
+        st = blend.stat()
+    except OSError:
+        return {}
+    return dict(_found(str(blend), st.st_size, st.st_mtime_ns))
+
+
+@lru_cache(maxsize=64)
+def _found(path: str, file_size: int, file_mtime_ns: int) -> tuple:
+    """:func:`side_files` of the file at ``path`` as ((relative path, file), …); its size and mtime
+    only key the memo (an edited .blend is read again)."""
+    blend = Path(path)
+    folder = blend.parent
     try:
         data = blend_bytes(blend)
     except (OSError, ValueError, ImportError):
-        return {}
+        return ()
     out: dict[str, Path] = {}
     total = 0
     for m in dict.fromkeys(_REL.findall(data)):
@@ -60,7 +74,7 @@ def side_files(blend) -> dict[str, Path]:
             break
         out[rel] = full
         total += size
-    return out
+    return tuple(out.items())
 
 
 def blend_id(blend, hash_file) -> str:

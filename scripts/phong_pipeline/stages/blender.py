@@ -73,4 +73,3 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
     return {"methods": per, "shared": shared, "seconds": r.get("seconds"), "cpu_s": r.get("cpu_s"),
             "warnings": r.get("warnings") or [],
             "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name()}
-

@@ -82,10 +82,10 @@ def povray_version(memo_dir: Path | None = None) -> str:
     m = re.search(r"POV-Ray\s+(\d+\.\d+[\w.]*)", p.stdout + p.stderr)
     version = m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
     if memo is not None:
+        from ..client import cache
+
         try:
-            tmp = memo.with_name(f".{memo.name}.{os.getpid()}.tmp")
-            tmp.write_text(json.dumps({"stamp": stamp, "version": version}))
-            os.replace(tmp, memo)
+            cache.atomic_write_json(memo, {"stamp": stamp, "version": version})
         except OSError:
             pass  # a read-only cache: asked again next time
     return version
