@@ -68,17 +68,22 @@ def two_runs(tmp_path_factory):
             "results": results(tmp / "many")}
 
 
+def _runs(entries) -> list:
+    """The POV-Ray processes behind cache entries: one ``(start, end)`` per run (a run's passes share it)."""
+    return sorted({tuple(e["span"]) for e in entries})
+
+
 def test_passes_run_at_once_beyond_the_workers_threads(two_runs):
     many, one = two_runs["many"], two_runs["one"]
     assert len(many) == len(one) == 3 * len(SCENES)  # beauty, specular, id
     assert all(e["confined"] for e in many + one)  # the confinement is the same
     # more POV-Rays at once than the worker has threads: the tasks left their thread
-    assert _most_at_once([e["span"] for e in many]) > 1
+    assert _most_at_once(_runs(many)) > 1
     # the control: one at a time, as the tasks ran before
-    assert _most_at_once([e["span"] for e in one]) == 1
+    assert _most_at_once(_runs(one)) == 1
     prov = two_runs["results"]["provenance"]
     stage = prov["povray_stage"]
-    assert stage["busy_s"] == pytest.approx(busy_time([e["span"] for e in many]))
+    assert stage["busy_s"] == pytest.approx(busy_time(_runs(many)))
     assert stage["busy_s"] < sum(e["seconds"] for e in many)
     # the tasks held the thread for less than POV-Ray ran: they left it while it ran
     assert 0 < stage["thread_s"] < sum(e["seconds"] for e in many)
@@ -109,6 +114,75 @@ def test_images_are_those_of_one_job_at_a_time_bit_for_bit(two_runs, tmp_path):
     ini.write_text(ini.read_text().replace("Antialias=Off", "Antialias=On\nAntialias_Threshold=0.0"))
     r = render_povray.render(ini, pass_name="beauty")
     assert r["ok"] and not np.array_equal(_pixels(e["dir"] / "beauty.png"), _pixels(r["image"]))
+
+
+def test_a_scenes_passes_are_one_povray_run(two_runs):
+    """One POV-Ray process per scene renders its three passes (a frame each): their entries share
+    the run's span, and each pass's share of its time adds up to the run's."""
+    many = two_runs["many"]
+    by_scene: dict = {}
+    for e in many:
+        by_scene.setdefault(e["scene"], []).append(e)
+    assert sorted(by_scene) == sorted(SCENES)
+    for scene, es in by_scene.items():
+        assert sorted(e["pass"] for e in es) == ["beauty", "id", "specular"], scene
+        assert len(_runs(es)) == 1, scene  # one process
+        assert all(e["passes"] == ["beauty", "id", "specular"] for e in es), scene
+        run_s = es[0]["span"][1] - es[0]["span"][0]
+        assert sum(e["seconds"] for e in es) == pytest.approx(run_s, rel=0.2, abs=0.05), scene
+        assert all((e["dir"] / "passes.ini").is_file() and (e["dir"] / f"{e['pass']}.ini").is_file() for e in es)
+    assert len(_runs(many)) == len(SCENES)  # the control of the count: three runs, not nine
+    assert two_runs["results"]["provenance"]["counts"]["povray"]["rendered"] == 3 * len(SCENES)
+
+
+def test_anti_aliased_passes_run_apart_from_the_id_pass(tmp_path):
+    """--antialias: the id pass (never anti-aliased: its ids must decode) is a run of its own."""
+    env = run_env(tmp_path)
+    args = ["--scenes", "spheres", "--methods", "exact", "--resolution", "32x18", "--jobs", "1", "--quiet",
+            "--antialias", "--no-report"]
+    p = run([*args, "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache")], env=env)
+    # anti-aliased, the two renderers' edges differ (its baseline may fail): the runs are what counts
+    assert p.returncode in (0, 1) and (tmp_path / "out" / "results.json").is_file(), p.stdout[-2000:] + p.stderr[-2000:]
+    es = {e["pass"]: e for e in _povray_entries(tmp_path / "cache")}
+    assert sorted(es) == ["beauty", "id", "specular"]
+    assert es["beauty"]["span"] == es["specular"]["span"] != es["id"]["span"]
+    assert es["beauty"]["passes"] == ["beauty", "specular"] and es["id"]["passes"] == ["id"]
+    assert "Antialias=On" in (es["beauty"]["dir"] / "passes.ini").read_text()
+    assert "Antialias=Off" in (es["id"]["dir"] / "id.ini").read_text()
+
+
+def test_one_run_renders_every_pass_as_it_renders_alone(tmp_path):
+    """write_passes' job: frame i of the one run is pass i, bit for bit what its own job renders
+    alone; the frames are told apart (a run that swapped passes would fail)."""
+    data = synthetic.quad_scene()
+    passes = ["beauty", "specular", "id"]
+    job = export_pov.write_passes(data, tmp_path / "all", passes, 24, 16)
+    assert job["images"] == {"beauty": "frame1.png", "specular": "frame2.png", "id": "frame3.png"}
+    r = render_povray.render(job["ini"])
+    assert r["ok"] and r["confined"], r["message"]
+    assert [im.name for im in r["images"]] == ["frame1.png", "frame2.png", "frame3.png"]
+    alone = {}
+    for p in passes:
+        one = export_pov.write_pov(data, tmp_path / p, p, 24, 16)
+        assert one["pov"].read_bytes() == job["passes"][p]["pov"].read_bytes()  # the same SDL
+        got = render_povray.render(one["ini"], pass_name=p)
+        assert got["ok"], got["message"]
+        alone[p] = _pixels(got["image"])
+    for p in passes:
+        frame = _pixels(tmp_path / "all" / job["images"][p])
+        assert np.array_equal(frame, alone[p]), p
+        assert all(not np.array_equal(frame, alone[q]) for q in passes if q != p), p
+
+
+def test_job_images_follow_povrays_frame_names(tmp_path):
+    ini = tmp_path / "a.ini"
+    ini.write_text("Output_File_Name=x.png\n")
+    assert povray_run.job_images(ini) == [tmp_path / "x.png"]
+    ini.write_text("Output_File_Name=frame.png\nInitial_Frame=1\nFinal_Frame=12\n")
+    names = [p.name for p in povray_run.job_images(ini)]
+    assert names[0] == "frame01.png" and names[-1] == "frame12.png" and len(names) == 12
+    ini.write_text("Input_File_Name=a.pov\n")
+    assert povray_run.job_images(ini) == [tmp_path / "a.png"]
 
 
 def test_a_bad_in_flight_value_is_a_usage_error(tmp_path):

@@ -114,40 +114,57 @@ def keep_smooth_normals(verts, faces, normals, nidx):
     return np.concatenate([normals, extra]), nidx
 
 
-def mesh_sdl(g: dict, materials, scene_data: dict, pass_name: str) -> str:
+def _once(memo: dict | None, key, make):
+    """``make()``, kept in ``memo`` under ``key`` when there is one (a scene's passes share their
+    meshes' vertices, faces and normals: :func:`phong_approx.core.export_pov.write_passes`)."""
+    if memo is None:
+        return make()
+    if key not in memo:
+        memo[key] = make()
+    return memo[key]
+
+
+def mesh_sdl(g: dict, materials, scene_data: dict, pass_name: str, memo: dict | None = None, mesh_key=None) -> str:
     """One mesh as mesh2 in its own space (``g``: :func:`phong_approx.core.scene_desc.mesh`'s
     arrays); ``materials`` its faces' global material indices (their texture_list). The id pass
-    has no textures: its instances carry their own."""
+    has no textures: its instances carry their own. ``memo`` with ``mesh_key`` (the mesh's index,
+    the same for every binding of it): its data's text is formatted once for all passes."""
+    if memo is None:
+        mesh_key = None
     faces = np.asarray(g["faces"])
     vco = np.asarray(g["vertices"], dtype=np.float64)
     mats = np.asarray(materials)
-    nidx = np.asarray(g["normal_indices"])
-    keep = nonzero_area(vco, faces)
-    faces, mats, nidx = faces[keep], mats[keep], nidx[keep]
-    verts = b2p(vco)
+    keep = _once(memo, ("keep", mesh_key), lambda: nonzero_area(vco, faces))
+    faces, mats = faces[keep], mats[keep]
+    v_txt = _once(memo, ("v", mesh_key), lambda: rows('<{:.9g}, {:.9g}, {:.9g}>', b2p(vco)))
     if pass_name == ID_PASS:
         return (
             f"mesh2 {{\n"
-            f"  vertex_vectors {{ {len(verts)},\n    {rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-            f"  face_indices {{ {len(faces)},\n    {rows('<{}, {}, {}>', faces)}\n  }}\n"
+            f"  vertex_vectors {{ {len(vco)},\n    {v_txt}\n  }}\n"
+            f"  face_indices {{ {len(faces)},\n    {_once(memo, ('f', mesh_key), lambda: rows('<{}, {}, {}>', faces))}\n  }}\n"
             f"  no_shadow\n}}"
         )
-    normals, nidx = keep_smooth_normals(vco, faces, g["normals"], nidx)
-    norms = b2p(normals)
+
+    def smooth():
+        normals, nidx = keep_smooth_normals(vco, faces, g["normals"], np.asarray(g["normal_indices"])[keep])
+        return len(normals), rows('<{:.9g}, {:.9g}, {:.9g}>', b2p(normals)), len(nidx), rows('<{}, {}, {}>', nidx)
+
+    n_norms, norms_txt, n_nidx, nidx_txt = _once(memo, ("n", mesh_key), smooth)
     used = sorted(set(int(i) for i in np.unique(mats)))
     local = {gi: k for k, gi in enumerate(used)}
     tex = ",\n    ".join(texture_sdl(scene_data["materials"][gi], pass_name) for gi in used)
-    fi = np.column_stack([faces, [local[int(gi)] for gi in mats]])
+    fi_txt = _once(memo, ("fi", mesh_key, mats.tobytes()), lambda: rows(
+        '<{}, {}, {}>, {}', np.column_stack([faces, [local[int(gi)] for gi in mats]])))
     textured = pass_name == "beauty" and any(scene_data["materials"][gi].get("texture") for gi in used)
     uv_v, uv_i = uv_sdl(g["uvs"], keep) if textured and g.get("uvs") is not None else ("", "")
     return (
         f"mesh2 {{\n"
-        f"  vertex_vectors {{ {len(verts)},\n    {rows('<{:.9g}, {:.9g}, {:.9g}>', verts)}\n  }}\n"
-        f"  normal_vectors {{ {len(norms)},\n    {rows('<{:.9g}, {:.9g}, {:.9g}>', norms)}\n  }}\n"
+        f"  vertex_vectors {{ {len(vco)},\n    {v_txt}\n  }}\n"
+        f"  normal_vectors {{ {n_norms},\n    {norms_txt}\n  }}\n"
         f"{uv_v}"
         f"  texture_list {{ {len(used)},\n    {tex}\n  }}\n"
-        f"  face_indices {{ {len(fi)},\n    {rows('<{}, {}, {}>, {}', fi)}\n  }}\n"
-        f"  normal_indices {{ {len(nidx)},\n    {rows('<{}, {}, {}>', nidx)}\n  }}\n"
+        f"  face_indices {{ {len(faces)},\n    {fi_txt}\n  }}\n"
+        f"  normal_indices {{ {n_nidx},\n    {nidx_txt}\n  }}\n"
         f"{uv_i}"
         f"  {texture_sdl(scene_data['materials'][used[0]], pass_name)}\n"
         f"  no_shadow\n}}"
@@ -197,44 +214,48 @@ def clip_sdl(cam: dict) -> str:
             f"plane {{ {vec(b2p(-fwd))}, {-(d0 + cam['clip_start']):.17g} }} }}")
 
 
-def instances_sdl(scene_data: dict, pass_name: str):
+def instances_sdl(scene_data: dict, pass_name: str, memo: dict | None = None):
     """The scene's geometry: one ``#declare`` per mesh (per mesh and material binding in the
-    shading passes), one ``object { … matrix }`` per instance. Yields SDL pieces."""
+    shading passes), one ``object { … matrix }`` per instance. Yields SDL pieces. ``memo``: shared
+    by a scene's passes (:func:`mesh_sdl`), the instances' matrices formatted once too."""
     d = scene_data
     inst_mesh = np.asarray(d["instance_mesh"], dtype=np.int64)
     inst_bind = np.asarray(d["instance_binding"], dtype=np.int64)
     inst_src = np.asarray(d["instance_source"], dtype=np.int64)
-    mats = unflatten(np.asarray(d["instance_matrix"], dtype=np.float64))
-    ident = np.all(mats == scene_desc.IDENTITY, axis=(1, 2))
-    drawn = np.zeros(len(d["meshes"]), dtype=bool)
-    for m in np.unique(inst_mesh):
-        g = scene_desc.mesh(d, int(m))
-        drawn[m] = bool(np.any(nonzero_area(np.asarray(g["vertices"], np.float64), g["faces"])))
+
+    def placed():
+        mats = unflatten(np.asarray(d["instance_matrix"], dtype=np.float64))
+        drawn = np.zeros(len(d["meshes"]), dtype=bool)
+        for m in np.unique(inst_mesh):
+            g = scene_desc.mesh(d, int(m))
+            drawn[m] = bool(np.any(nonzero_area(np.asarray(g["vertices"], np.float64), g["faces"])))
+        where = np.nonzero(drawn[inst_mesh])[0]
+        ident = np.all(mats[where] == scene_desc.IDENTITY, axis=(1, 2)).tolist()
+        # the camera's clip planes after the matrix: in world space, on the instances that cross them
+        cam = d.get("camera")
+        clip_s = f" {clip_sdl(cam)}" if cam is not None else ""
+        clips = (scene_desc.crossing_clip(d)[where] if cam is not None else np.zeros(len(where), bool)).tolist()
+        place = [f"{'' if e else ' ' + MATRIX_FMT % tuple(v)}{clip_s if c else ''} }}"
+                 for e, v, c in zip(ident, pov_matrices(mats[where]).tolist(), clips, strict=True)]
+        return where, place
+
+    where, place = _once(memo, "instances", placed)
     shading = pass_name != ID_PASS
     if not shading:
         for s in np.unique(inst_src):
             yield f"#declare PA_ID{int(s)} = {id_texture_sdl(d['sources'][int(s)]['object_id'])}\n"
     # declared meshes: per (mesh, binding) for the shading passes' texture_lists, per mesh for the id pass
     key = inst_mesh * (len(d["bindings"]) if shading else 1) + (inst_bind if shading else 0)
-    todo = drawn[inst_mesh]
-    keys, first = np.unique(key[todo], return_index=True)
-    where = np.nonzero(todo)[0]
+    keys, first = np.unique(key[where], return_index=True)
     for k, i in sorted(zip(keys.tolist(), where[first].tolist(), strict=True), key=lambda t: t[1]):
         m, b = int(inst_mesh[i]), int(inst_bind[i])
         g = scene_desc.mesh(d, m)
         mat = scene_desc.face_materials(d, g["slots"], b) if shading else g["slots"]
         yield (f"// mesh {m}, first shown by {sdl_comment(d['sources'][int(inst_src[i])]['name'])}\n"
-               f"#declare PA_K{k} = {mesh_sdl(g, mat, d, pass_name)}\n")
-    vals = pov_matrices(mats[where]).tolist()
-    idents = ident[where].tolist()
+               f"#declare PA_K{k} = {mesh_sdl(g, mat, d, pass_name, memo, m)}\n")
     tex = (lambda i: "") if shading else (lambda i: f" texture {{ PA_ID{i} }}")
-    # the camera's clip planes after the matrix: in world space, on the instances that cross them
-    cam = d.get("camera")
-    clip_s = f" {clip_sdl(cam)}" if cam is not None else ""
-    clips = (scene_desc.crossing_clip(d)[where] if cam is not None else np.zeros(len(where), bool)).tolist()
-    lines = [f"object {{ PA_K{k}{tex(s)}{'' if e else ' ' + MATRIX_FMT % tuple(v)}{clip_s if c else ''} }}"
-             for k, s, e, v, c in zip(key[where].tolist(), inst_src[where].tolist(), idents, vals, clips,
-                                      strict=True)]
+    lines = [f"object {{ PA_K{k}{tex(s)}{rest}"
+             for k, s, rest in zip(key[where].tolist(), inst_src[where].tolist(), place, strict=True)]
     if lines:
         yield "\n".join(lines) + "\n"
 

@@ -135,6 +135,19 @@ def job_paths(job_dir_or_ini, pass_name: str) -> tuple[Path, Path]:
     return p.resolve(), (p / f"{pass_name}.ini").resolve()
 
 
+def job_images(ini: Path) -> list[Path]:
+    """The images a job writes: its ``Output_File_Name`` (default ``<ini stem>.png``), or with
+    ``Final_Frame`` n (frames 1…n, :func:`phong_approx.core.export_pov.write_passes`) one per frame,
+    ``<stem><i>.png`` with i padded to n's digits, as POV-Ray 3.7 names them."""
+    name = _ini_value(ini, "Output_File_Name") or ini.with_suffix(".png").name
+    last = _ini_value(ini, "Final_Frame")
+    if not last:
+        return [ini.parent / name]
+    n = int(last)
+    stem, suffix = os.path.splitext(name)
+    return [ini.parent / f"{stem}{i:0{len(str(n))}d}{suffix}" for i in range(int(_ini_value(ini, "Initial_Frame") or 1), n + 1)]
+
+
 def _ini_value(ini: Path, key: str) -> str | None:
     for line in ini.read_text().splitlines():
         k, _, v = line.partition("=")
@@ -276,9 +289,11 @@ class PovrayJob:
         if not self.ini.is_file():
             self._finish(f"scene {self.scene}: POV-Ray job {self.ini} does not exist")
             return
-        self.image = self.job / (_ini_value(self.ini, "Output_File_Name") or self.ini.with_suffix(".png").name)
-        if self.image.exists():
-            self.image.unlink()  # a stale image must not pass for a new one
+        self.images = job_images(self.ini)
+        self.image = self.images[0]
+        for im in self.images:
+            if im.exists():
+                im.unlink()  # a stale image must not pass for a new one
         env = dict(os.environ, HOME=str(self.job))
         env.pop("POVINI", None)
         sandbox = sandbox_prefix(self.job, exe)
@@ -307,7 +322,8 @@ class PovrayJob:
         return [*run_limits(self.memory_bytes, self.cpu_s), *sandbox, *povray_command(exe, self.ini.name)]
 
     def _finish(self, message: str, ok: bool = False) -> dict:
-        self.res.update(ok=ok, message=message, image=self.image if ok else None)
+        self.res.update(ok=ok, message=message, image=self.image if ok else None,
+                        images=list(self.images) if ok else [])
         self.done = True
         if getattr(self, "_pidfd", None) is not None:
             os.close(self._pidfd)
@@ -343,8 +359,9 @@ class PovrayJob:
         if self.proc is not None and not self.done:
             self._kill_group()
             self._output()
-            if self.image.exists():
-                self.image.unlink()
+            for im in self.images:
+                if im.exists():
+                    im.unlink()
             self._finish(f"scene {self.scene}: POV-Ray cancelled")
 
     def poll(self) -> dict | None:
@@ -363,8 +380,8 @@ class PovrayJob:
         if rc != 0:
             return self._finish(f"scene {self.scene}: POV-Ray failed (exit {rc}) on {self.ini}"
                                 f"{self._limit_hit(rc, out)}:\n{error_lines(out)}")
-        if not self.image.is_file():
-            return self._finish(f"scene {self.scene}: POV-Ray wrote no image {self.image}:\n{error_lines(out)}")
+        if missing := [im for im in self.images if not im.is_file()]:
+            return self._finish(f"scene {self.scene}: POV-Ray wrote no image {missing[0]}:\n{error_lines(out)}")
         return self._finish("ok", ok=True)
 
     def _limit_hit(self, rc: int, out: str) -> str:

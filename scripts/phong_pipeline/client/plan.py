@@ -238,11 +238,15 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
         if ex.needed:
             tasks.append(task("extract", [ex.key], (blend_ref, source, fr["auto_camera"], fr["aspect"],
                                                     cfg.budget, fr["scene_name"], fr["area_grid"]), s.name))
+        # the scene's missing passes in one POV-Ray run (stages.povray), one per anti-aliasing setting
+        runs: dict = {}
         for p, n in pov.items():
             if n.needed:
-                tasks.append(task("povray", [n.key], (Ref(ex.key), s.name, p, cfg.width, cfg.height,
-                                                      cfg.antialias and p != ID_PASS, cfg.timeout, cfg.budget),
-                                  f"{s.name}/{p}"))
+                runs.setdefault(cfg.antialias and p != ID_PASS, []).append(p)
+        for aa, ps in runs.items():
+            tasks.append(task("povray", [pov[p].key for p in ps], (Ref(ex.key), s.name, ps, cfg.width, cfg.height,
+                                                                   aa, cfg.timeout, cfg.budget),
+                              f"{s.name}/{'+'.join(ps)}"))
         # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
         missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
         if missing:
@@ -311,5 +315,5 @@ def load_input(plan: Plan, ref: Ref):
         return {"shared": {"files": _files(n.manifest)}}
     if n.stage == "povray":  # a compare needs only the pass's image (the id pass: the PNG and its scale)
         names = [f"{n.pass_name}.png", f"{n.pass_name}.json"] if n.pass_name == ID_PASS else [f"{n.pass_name}.exr"]
-        return {"files": _files(n.manifest, names)}
+        return {"passes": {n.pass_name: {"files": _files(n.manifest, names)}}}  # a task's result's shape
     return {"files": _files(n.manifest)}

@@ -89,12 +89,16 @@ class Run:
         self._put(n, result["files"], {**meta, "warnings": result.get("warnings", [])})
 
     def ingest_povray(self, spec, n, result, meta):
-        if result.get("span"):  # the stage's busy time, and the time its tasks held threads
-            self.spans.append(tuple(result["span"]))
-        self.povray_thread_s += float(result.get("thread_s") or 0)
-        meta.update({k: result.get(k) for k in ("scale", "pov", "ini", "size", "confined", "cpu_s", "span",
-                                                 "thread_s")}, **{"pass": n.pass_name})
-        self._put(n, result["files"], meta)
+        """One POV-Ray run: the scene's passes, each its own cache entry."""
+        if n.key == spec.nodes[0]:  # the run's busy time and the time its task held a thread, once
+            if result.get("span"):
+                self.spans.append(tuple(result["span"]))
+            self.povray_thread_s += float(result.get("thread_s") or 0)
+        mine = result["passes"][n.pass_name]
+        meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s")},
+                    **{k: result.get(k) for k in ("confined", "span", "thread_s")}, **{"pass": n.pass_name},
+                    passes=sorted(result["passes"]))
+        self._put(n, mine["files"], meta)
 
     def ingest_render(self, spec, n, result, meta):
         """One Cycles render: every method's images, and the scene's shared AOVs."""

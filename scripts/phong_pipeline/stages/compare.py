@@ -21,8 +21,11 @@ from pathlib import Path
 
 from phong_approx.core.untrusted import display_name
 
+from phong_approx.core.contract import ID_PASS
+
 from . import TaskFailed, scratch, worker_name
 from .extract import write_files
+from .povray import pass_files
 
 
 def _cpu() -> float:
@@ -62,7 +65,7 @@ class _Scene:
         from ..compare import metrics
 
         return self._once(("ref", p), lambda: metrics.read_image(write_files(
-            {f"{p}.exr": self.refs[p]["files"][f"{p}.exr"]}, self.tmp / f"ref-{p}") / f"{p}.exr"))
+            {f"{p}.exr": pass_files(self.refs[p], p)[f"{p}.exr"]}, self.tmp / f"ref-{p}") / f"{p}.exr"))
 
     def test(self, m, p):
         from ..compare import metrics
@@ -100,7 +103,8 @@ class _Scene:
             return None
         if not (self.shared / "objid.exr").is_file():
             return {"coverage_note": "no object-id pass in the Blender render"}
-        png = write_files(self.ids["files"], self.tmp / "ids") / "id.png"
+        files = pass_files(self.ids, ID_PASS)
+        png = write_files({k: files[k] for k in (f"{ID_PASS}.png", f"{ID_PASS}.json")}, self.tmp / "ids") / f"{ID_PASS}.png"
         try:
             ref_ids = coverage.decode_ids(povray.load_image(png), coverage.ID_SCALE)
             test_ids = coverage.decode_ids(metrics.read_image(self.shared / "objid.exr"))

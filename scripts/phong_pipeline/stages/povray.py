@@ -54,20 +54,28 @@ def _slots(n: int) -> threading.BoundedSemaphore:
     return threading.BoundedSemaphore(n)
 
 
-def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int | None, antialias: bool,
+def povray_task(data: dict, scene: str, passes, width: int, height: int | None, antialias: bool,
                 timeout_s: float, limits: dict | None = None) -> dict:
-    """``{"files", "seconds", "cpu_s", "span", "thread_s", "scale", "pov", "ini", "confined", "size"}`` of one
-    pass of one scene (``seconds``: POV-Ray's wall time; ``cpu_s``: its CPU time, every thread; ``span``:
-    when it started and ended, epoch seconds; ``thread_s``: how long the task held its worker's thread:
-    all of it but POV-Ray's run, once it seceded); ``limits``: the scene's budget (stages.limits)."""
-    from phong_approx.core import export_pov
+    """``{"passes": {pass: {"files", "scale", "pov", "ini", "size", "seconds", "cpu_s"}}, "seconds", "cpu_s",
+    "span", "thread_s", "confined", "size", "worker"}``: the passes ``passes`` of one scene, in ONE
+    POV-Ray run (:func:`phong_approx.core.export_pov.write_passes`: a frame per pass). ``seconds``:
+    POV-Ray's wall time; ``cpu_s``: its CPU time, every thread (each pass: an equal share of both);
+    ``span``: when it started and ended, epoch seconds; ``thread_s``: how long the task held its
+    worker's thread: all of it but POV-Ray's run, once it seceded; ``limits``: the scene's budget
+    (stages.limits); ``timeout_s``: the time limit of one pass (the run has it once per pass).
+    Each pass's ``files`` are its own (``<pass>.*``, its ``preview.png``, the beauty pass's
+    textures) and the run's (``passes.*``, the log as ``<pass>.log``): the client's copy renders
+    again with ``povray <pass>.ini``."""
+    from phong_approx.core import export_pov, textures
 
     t_enter = time.perf_counter()
 
     from ..compare import metrics
     from ..workers import povray
 
-    require("povray", f"POV-Ray jobs ({display_name(scene)}, {pass_name})")
+    passes = list([passes] if isinstance(passes, str) else passes)
+    what = f"{display_name(scene)} ({', '.join(passes)})"
+    require("povray", f"POV-Ray jobs {what}")
     slots = _slots(in_flight())
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
@@ -76,17 +84,18 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
         job = Path(tmp) / "job"
         n_inst = int(meta.get("instances") or 0)
         if n_inst >= 10_000:  # a big file: say what the worker is doing
-            publish_progress(scene, f"{display_name(scene)} ({pass_name}): exporting {n_inst:,} instances")
+            publish_progress(scene, f"{what}: exporting {n_inst:,} instances")
         try:
-            res = export_pov.write_pov(load_data(data), job, pass_name, w, h, antialias=antialias)
+            res = export_pov.write_passes(load_data(data), job, passes, w, h, antialias=antialias)
         except Exception as e:
-            raise TaskFailed(f"export of {display_name(scene)} ({pass_name}) failed: {type(e).__name__}: {e}") from None
+            raise TaskFailed(f"export of {what} failed: {type(e).__name__}: {e}") from None
         with slots:
             start = time.time()
-            pov = povray.start(str(res["ini"]), timeout_s, pass_name=pass_name, **worker_limits.povray_limits())
+            pov = povray.start(str(res["ini"]), timeout_s * len(passes), pass_name=passes[0],
+                               **worker_limits.povray_limits())
             # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
             # took this one's (a comparison), and would hold back this result and those waiting for
-            # it; what remains (reading one image, writing two) is small next to a render
+            # it; what remains (reading the images, writing two per pass) is small next to a render
             seceded = leave_thread_pool()
             t_left = time.perf_counter()
             r = pov.result()
@@ -95,21 +104,38 @@ def povray_task(data: dict, scene: str, pass_name: str, width: int, height: int 
         cpu = max(r.get("cpu_s") or 0.0, _logged_cpu(r.get("log")))
         if not r.get("ok"):
             msg = (r.get("message") or "no message").replace(str(job), "<job>")
-            raise TaskFailed(f"POV-Ray failed on {display_name(scene)} ({pass_name}): {msg}")
-        t0 = time.perf_counter()
-        try:
-            img = povray.load_image(r["image"])
-        except OSError as e:  # an unreadable image or sidecar (render_povray.SidecarError)
-            raise TaskFailed(f"POV-Ray's image of {display_name(scene)} ({pass_name}) cannot be read: "
-                             f"{str(e).replace(str(job), '<job>')}") from None
-        metrics.write_exr(job / f"{pass_name}.exr", img)
-        metrics.write_preview(job / "preview.png", img)
-        files = {p.name: p.read_bytes() for p in sorted(job.iterdir()) if p.is_file()}
+            raise TaskFailed(f"POV-Ray failed on {what}: {msg}")
+        log = Path(r["log"]).read_bytes() if r.get("log") and Path(r["log"]).is_file() else b""
+        run_files = {f.name: f.read_bytes() for f in job.glob(f"{export_pov.PASSES_STEM}.*") if f.suffix in (".pov", ".ini")}
+        out = {}
+        for p in passes:
+            png = job / f"{p}.png"
+            if res["images"][p] != png.name:
+                os.replace(job / res["images"][p], png)
+            try:
+                img = povray.load_image(png)
+            except OSError as e:  # an unreadable image or sidecar (render_povray.SidecarError)
+                raise TaskFailed(f"POV-Ray's image of {display_name(scene)} ({p}) cannot be read: "
+                                 f"{str(e).replace(str(job), '<job>')}") from None
+            metrics.write_exr(job / f"{p}.exr", img)
+            metrics.write_preview(job / f"{p}.preview.png", img)
+            files = {f.name: f.read_bytes() for f in sorted(job.glob(f"{p}.*")) if f.is_file()}
+            files["preview.png"] = files.pop(f"{p}.preview.png")
+            files.update({**run_files, f"{p}.log": log})
+            if p == "beauty":  # the converted textures its SDL names
+                files.update({f.name: f.read_bytes() for f in job.iterdir() if textures.is_texture_name(f.name)})
+            pr = res["passes"][p]
+            out[p] = {"files": files, "scale": pr.get("scale", 1.0), "pov": Path(pr["pov"]).name,
+                      "ini": Path(pr["ini"]).name, "size": [w, h],
+                      "seconds": (r.get("seconds") or 0.0) / len(passes), "cpu_s": cpu / len(passes)}
         held = time.perf_counter() - t_enter - ((t_back - t_left) if seceded else 0.0)
-        return {"files": files, "seconds": r.get("seconds"), "cpu_s": cpu, "span": span, "thread_s": held,
-                "convert_s": time.perf_counter() - t0,
-                "scale": res.get("scale", 1.0), "pov": Path(res["pov"]).name, "ini": Path(res["ini"]).name,
+        return {"passes": out, "seconds": r.get("seconds"), "cpu_s": cpu, "span": span, "thread_s": held,
                 "confined": r.get("confined", False), "size": [w, h], "worker": worker_name()}
+
+
+def pass_files(result: dict, pass_name: str) -> dict:
+    """The files of ``pass_name`` in a POV-Ray stage result (a task's, or one pass loaded from the cache)."""
+    return result["passes"][pass_name]["files"]
 
 
 def _logged_cpu(log) -> float:
