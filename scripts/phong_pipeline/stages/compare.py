@@ -19,9 +19,8 @@ import json
 import time
 from pathlib import Path
 
-from phong_approx.core.untrusted import display_name
-
 from phong_approx.core.contract import ID_PASS
+from phong_approx.core.untrusted import display_name
 
 from . import TaskFailed, scratch, worker_name
 from .extract import write_files
