@@ -96,6 +96,28 @@ def test_srgb_transfer():
     assert v[3] == pytest.approx(1.0) and v[4] == pytest.approx(1.0)
 
 
+def test_srgb8_is_the_transfer_function_rounded_bit_for_bit(monkeypatch):
+    """The previews' table look-up gives to_uint8(linear_to_srgb(x)) for every float: each code's
+    first float and its neighbours, a sweep of a 13th of all floats in [0, 1.5], and the special
+    values (negative, −0, NaN, ±inf, above 1)."""
+    def ref(x):
+        with np.errstate(invalid="ignore"):  # NaN's cast: the reference's own behaviour
+            return metrics.to_uint8(metrics.linear_to_srgb(x))
+
+    base, step = metrics._srgb8_tables()
+    firsts = step[np.isfinite(step)].view(np.int32)
+    near = (firsts[:, None] + np.arange(-3, 4)[None, :]).ravel().astype(np.int32).view(np.float32)
+    sweep = np.arange(0, 0x3FC00000, 13, dtype=np.int64).astype(np.int32).view(np.float32)
+    special = np.array([np.nan, -np.nan, np.inf, -np.inf, -0.0, -1.0, 2.0, 1e-45, 1.0, 0.0031308, 0.5], np.float32)
+    assert len(firsts) > 200  # the code steps inside buckets are there
+    for xs in (near, sweep, special):
+        assert np.array_equal(metrics.srgb8(xs), ref(xs))
+    assert metrics.srgb8(np.float32(1.0)) == 255 and metrics.srgb8(np.float32(0.0)) == 0
+    # the control: a table whose steps sit one float late gets the codes' first floats wrong
+    monkeypatch.setattr(metrics, "_srgb8_tables", lambda: (base, np.nextafter(step, np.float32(np.inf))))
+    assert not np.array_equal(metrics.srgb8(near), ref(near))
+
+
 def test_heatmap_gain():
     ref = np.zeros((2, 2, 3), np.float32)
     test = ref.copy()

@@ -70,9 +70,16 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
     cfg = _cfg(tmp_path)
     p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
     stages = sorted(t.stage for t in p.tasks)
-    # POV-Ray: beauty, specular and the id pass (coverage); ONE Blender render for both methods
-    # comparisons: one task per scene, split by method to give each of the --jobs workers one
-    assert stages == sorted(["scene", "extract", "povray", "povray", "povray", "blender"] + ["compare"] * cfg.jobs)
+    # POV-Ray: ONE run for beauty, specular and the id pass (coverage); ONE Blender render for both
+    # methods; comparisons: one task per scene, split by method to give each of the --jobs workers one
+    assert stages == sorted(["scene", "extract", "povray", "blender"] + ["compare"] * cfg.jobs)
+    (pov,) = [t for t in p.tasks if t.stage == "povray"]
+    assert pov.args[2] == ["beauty", "specular", "id"] and [p.nodes[k].pass_name for k in pov.nodes] == pov.args[2]
+    # the control: anti-aliased, the id pass (never anti-aliased) is a run of its own
+    cfg_aa = _cfg(tmp_path, "--antialias")
+    p_aa = plan.make_plan(cfg_aa, plan.scene_items(cfg_aa), cache.Store(cfg_aa.cache), VERSIONS, plan.code_versions())
+    assert sorted((t.args[2], t.args[5]) for t in p_aa.tasks if t.stage == "povray") == [
+        (["beauty", "specular"], True), (["id"], False)]
     render = next(t for t in p.tasks if t.stage == "blender")
     assert render.args[3] == ["exact", "schlick"] and len(render.nodes) == 3  # two methods and the shared AOVs
     compares = [t for t in p.tasks if t.stage == "compare"]

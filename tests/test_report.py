@@ -79,15 +79,22 @@ def test_pixel_scripts_are_the_exrs_and_remade_only_when_they_change(tmp_path, c
     got = report_pixels.write_pixel_scripts(rep, src)
     text = (rep / got["s/povray/beauty"]).read_text()
     d = json.loads(text[len("PA_PX("):-len(");\n")])
-    assert (d["key"], d["w"], d["h"], d["c"]) == ("s/povray/beauty", 9, 6, 3)
-    assert np.array_equal(np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), "<f4").reshape(6, 9, 3), a)
+    assert (d["key"], d["w"], d["h"], d["c"], d["s"]) == ("s/povray/beauty", 9, 6, 3, 4)
+
+    def values(d):  # as the page reads them: inflate, bytes back from their planes, float32
+        planes = np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), np.uint8).reshape(d["s"], -1)
+        return np.ascontiguousarray(planes.T).view("<f4").reshape(d["h"], d["w"], d["c"])
+
+    assert np.array_equal(values(d), a)
+    # the control: read as plain floats, the planes are not the values
+    assert not np.array_equal(np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), "<f4").reshape(6, 9, 3), a)
     before = {k: (rep / v).stat().st_mtime_ns for k, v in got.items()}
     assert report_pixels.write_pixel_scripts(rep, src) == got
     assert {k: (rep / v).stat().st_mtime_ns for k, v in got.items()} == before  # nothing rewritten
     metrics.write_exr(tmp_path / "a.exr", a + 1)  # changed: remade
     report_pixels.write_pixel_scripts(rep, src)
     d = json.loads((rep / got["s/povray/beauty"]).read_text()[6:-3])
-    assert np.array_equal(np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), "<f4").reshape(6, 9, 3), a + 1)
+    assert np.array_equal(values(d), a + 1)
     (tmp_path / "b.exr").write_bytes(b"not an EXR")
     got2 = report_pixels.write_pixel_scripts(rep, src)
     assert list(got2) == ["s/povray/beauty"] and "b.exr" in capsys.readouterr().err

@@ -5,8 +5,9 @@ reference and of each Blender render; the heatmap's value is max over RGB of |Bl
 computed in the page from those two; the FLIP map's value to 1/255, from its palette PNG), not the
 8-bit previews. A page opened from disk may not read
 files (file:// fetches are blocked, and images drawn on a canvas taint it), but it may load scripts:
-``report/px/<hash>.js`` calls ``PA_PX({"key", "w", "h", "c", "z"})`` with the float32 pixels, top row
-first, zlib-compressed (``DecompressionStream("deflate")`` in the page) and base64-encoded. The page
+``report/px/<hash>.js`` calls ``PA_PX({"key", "w", "h", "c", "s", "z"})`` with the float32 pixels, top row
+first, by byte plane (``"s": 4``, :func:`shuffled`; the page puts them back), zlib-compressed
+(``DecompressionStream("deflate")`` in the page) and base64-encoded. The page
 loads a scene's files the first time the cursor enters it.
 
 An unchanged re-run writes nothing: each file is remade only when its EXR's content (SHA-256)
@@ -51,11 +52,19 @@ def read_values(path: Path) -> np.ndarray:
     return metrics.rgb(metrics.read_image(path)).astype(np.float32)
 
 
+def shuffled(rgb: np.ndarray) -> bytes:
+    """The little-endian float32 values' bytes by byte plane (every value's first byte, then every
+    second…): deflate finds the planes of signs and exponents alike and takes a third less time
+    and two thirds the bytes (measured here on the suite's EXRs: 5.8 against 9.3 ms)."""
+    b = np.ascontiguousarray(rgb, dtype="<f4").view(np.uint8).reshape(-1, 4)
+    return np.ascontiguousarray(b.T).tobytes()
+
+
 def script_text(key: str, rgb: np.ndarray) -> str:
-    """The script for one image (H, W, C) float32."""
+    """The script for one image (H, W, C) float32 (``"s": 4``: its bytes :func:`shuffled`)."""
     h, w, c = rgb.shape
-    z = base64.b64encode(zlib.compress(np.ascontiguousarray(rgb, dtype="<f4").tobytes(), 1)).decode("ascii")
-    return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "z": z}) + ");\n"
+    z = base64.b64encode(zlib.compress(shuffled(rgb), 1)).decode("ascii")
+    return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "s": 4, "z": z}) + ");\n"
 
 
 def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:

@@ -82,11 +82,17 @@ class _Scene:
 
         return self._once("lights", lambda: aov_files.read_light_aovs(self.shared))
 
+    def prepared(self):
+        """The scene's part of every method's predicted error (``prediction.prepare``)."""
+        from ..compare import prediction
+
+        return self._once("prepared", lambda: prediction.prepare(self.lights(), self.test("exact", "specular")))
+
     def prediction(self, m):
         from ..compare import prediction
 
         return self._once(("pred", m), lambda: prediction.prediction_from(
-            m, self.lights(), self.test(m, "specular"), self.test("exact", "specular")))
+            m, self.lights(), self.test(m, "specular"), self.test("exact", "specular"), self.prepared()))
 
     def coverage(self):
         """The coverage comparison's mask and counts (method-free), or ``{"coverage_note"}``."""
@@ -202,10 +208,9 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
         metrics.write_colour_map(out / f"heat_g{g}.png", err * g)
     metrics.write_preview(out / "test.png", test)
     # measured against predicted: the models core at every light's x and the pixel's n, eq. (2)
-    lights = sc.lights()
-    x0 = lights["x"][0] if lights["x"].shape[0] else np.zeros_like(lights["n"])  # as prediction_record takes it
-    res["by_x"] = prediction.error_by_x(x0, err)  # the first light's x, for the error-by-x plot
-    res["by_n"] = _max_by_n(lights["n"], err)
+    prep = sc.prepared()
+    res["by_x"] = prediction.error_by_x(None, err, binned=prep["x_bins"])  # the first light's x, for the error-by-x plot
+    res["by_n"] = _max_by_n(prep["n_bins"], err)
     res.update(sc.prediction(m))
     return res, {f.name: f.read_bytes() for f in sorted(out.iterdir())}
 
@@ -220,13 +225,12 @@ def compare_task(ref: dict, render: dict, exact: dict, aovs: dict, pass_name: st
     return {**got, "worker": r["worker"]}
 
 
-def _max_by_n(n, err) -> dict:
-    """The largest per-pixel error per phong_size n (the per-pixel n AOV; n ≤ 0 is the background),
-    for the report's error-against-n plot on every scene, whatever mix of n it has."""
+def _max_by_n(binned: dict, err) -> dict:
+    """The largest per-pixel error per phong_size n (``binned``: ``prediction.n_bins`` of the per-pixel
+    n AOV; n ≤ 0 is the background), for the report's error-against-n plot on every scene, whatever
+    mix of n it has."""
     import numpy as np
 
-    sel = n > 0
-    values, inv = np.unique(n[sel], return_inverse=True)
-    worst = np.zeros(values.size)
-    np.maximum.at(worst, inv, np.asarray(err, dtype=np.float64)[sel])
-    return {"n": values.tolist(), "max_abs": worst.tolist()}
+    worst = np.zeros(binned["values"].size)
+    np.maximum.at(worst, binned["inv"], np.asarray(err, dtype=np.float64)[binned["sel"]])
+    return {"n": binned["values"].tolist(), "max_abs": worst.tolist()}

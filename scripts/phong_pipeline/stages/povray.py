@@ -134,8 +134,9 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
 
 
 def pass_files(result: dict, pass_name: str) -> dict:
-    """The files of ``pass_name`` in a POV-Ray stage result (a task's, or one pass loaded from the cache)."""
-    return result["passes"][pass_name]["files"]
+    """The files of ``pass_name`` in a POV-Ray stage result (a task's, or one pass loaded from the
+    cache), or in ``{"files"}``, one pass's files alone."""
+    return result["passes"][pass_name]["files"] if "passes" in result else result["files"]
 
 
 def _logged_cpu(log) -> float:

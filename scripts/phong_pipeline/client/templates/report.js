@@ -21,6 +21,11 @@
     for (var i = 0; i < bin.length; i++) u8[i] = bin.charCodeAt(i);
     new Response(new Blob([u8]).stream().pipeThrough(new DecompressionStream("deflate"))).arrayBuffer()
       .then(function (buf) {
+        if (d.s) {  // by byte plane (report_pixels.shuffled): value i's byte k is at k·n + i
+          var b = new Uint8Array(buf), n = b.length / d.s, o = new Uint8Array(b.length);
+          for (var k = 0; k < d.s; k++) for (var j = 0; j < n; j++) o[d.s * j + k] = b[k * n + j];
+          buf = o.buffer;
+        }
         PX[d.key] = {w: d.w, h: d.h, c: d.c, a: new Float32Array(buf)};
         (PXWAIT[d.key] || []).forEach(function (cb) { cb(); });
         delete PXWAIT[d.key];
