@@ -180,7 +180,6 @@ def compare_scene_task(refs: dict, renders: list, exact: dict, aovs: dict, facts
 
 
 def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, dict]:
-    import numpy as np
     from phong_approx.core import coverage
 
     from ..compare import metrics, prediction
