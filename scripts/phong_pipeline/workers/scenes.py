@@ -97,17 +97,26 @@ def _light(name, kind, energy, color=(1.0, 1.0, 1.0), location=(0, 0, 0), target
 
 
 def _mesh_object(name, make, location=(0, 0, 0), rotation=(0, 0, 0), scale=(1, 1, 1), smooth=True):
-    """A mesh object from a bmesh builder ``make(bm)``."""
+    """A mesh object from a bmesh builder ``make(bm)``; a builder used before in this scene (one
+    sphere five times) gives a copy of that mesh: bmesh's 96×48 UV sphere takes 0.1 s here, and
+    two of its builds are no more alike than a copy (the same vertices, their faces' loops in
+    another order: bmesh's own)."""
     import bmesh
     import bpy
 
-    me = bpy.data.meshes.new(name)
-    bm = bmesh.new()
-    make(bm)
-    bm.to_mesh(me)
-    bm.free()
-    for p in me.polygons:
-        p.use_smooth = smooth
+    done = bpy.data.meshes.get(getattr(make, "mesh_name", ""))
+    if done is not None:
+        me = done.copy()
+        me.name = name
+        me.materials.clear()  # the copy's own follow (_material)
+    else:
+        me = bpy.data.meshes.new(name)
+        bm = bmesh.new()
+        make(bm)
+        bm.to_mesh(me)
+        bm.free()
+        make.mesh_name = me.name
+    me.polygons.foreach_set("use_smooth", [smooth] * len(me.polygons))
     obj = _link(bpy.data.objects.new(name, me))
     obj.location, obj.rotation_euler, obj.scale = location, rotation, scale
     return obj
@@ -164,9 +173,10 @@ def build_spheres():
     _reset()
     _camera((0.0, -12.0, 1.2), (0.0, 0.0, 0.0), lens=32.0)
     key = _light("Key", "POINT", 900.0, location=(-2.0, -8.0, 5.0))
+    sphere = _uv_sphere(0.95, 96, 48)  # one mesh, copied (_mesh_object)
     for k, n in enumerate(SPHERE_EXPONENTS):
         x = (k - (len(SPHERE_EXPONENTS) - 1) / 2) * 2.1
-        s = _mesh_object(f"Sphere n={n}", _uv_sphere(0.95, 96, 48), location=(x, 0.0, 0.0))
+        s = _mesh_object(f"Sphere n={n}", sphere, location=(x, 0.0, 0.0))
         hue = k / len(SPHERE_EXPONENTS)
         pig = (0.35 + 0.3 * math.cos(2 * math.pi * hue), 0.35 + 0.3 * math.cos(2 * math.pi * (hue - 1 / 3)),
                0.35 + 0.3 * math.cos(2 * math.pi * (hue - 2 / 3)))
@@ -257,8 +267,9 @@ def build_backlit():
     _reset()
     _camera((0.0, -6.5, 0.6), (0.0, 0.0, 0.0), lens=45.0)
     back = _light("Back", "POINT", 900.0, location=(1.5, 4.0, 2.0))
+    sphere = _uv_sphere(0.95, 96, 48)
     for k, n in enumerate((1.0, 25.0)):
-        s = _mesh_object(f"Sphere n={n:g}", _uv_sphere(0.95, 96, 48), location=(-1.15 + 2.3 * k, 0.0, 0.0))
+        s = _mesh_object(f"Sphere n={n:g}", sphere, location=(-1.15 + 2.3 * k, 0.0, 0.0))
         _material(s, f"Sphere n={n:g}", (0.5, 0.55, 0.6), 0.1, 0.5, 0.4, n, [back])
 
 
