@@ -1,6 +1,8 @@
 """A bpy task waits for its worker's bpy host outside the worker's thread pool (issue 23), so a
 comparison does not wait behind a render; the ``bpy_host`` resource keeps one bpy task per host;
-the host's requests go in stage priority order. On a real Dask scheduler and worker."""
+the host's requests go in stage priority order; one comparison computes at a time per worker,
+the next waiting outside the pool; a wave of POV-Ray tasks starts together. On a real Dask
+scheduler and worker."""
 
 from __future__ import annotations
 
@@ -109,3 +111,81 @@ def test_the_hosts_requests_go_by_priority_then_arrival():
         t.join(10)
     # priority first (2, 2, 1, 0, 0), first come first within one
     assert order == [1, 3, 2, 0, 4]
+
+
+def _compute(started: str, release: str, slot: bool) -> bool:
+    """A comparison's shape: CPU work in the compute slot (or not: the control)."""
+    import contextlib
+
+    from phong_pipeline.stages import compute_slot
+
+    with compute_slot() if slot else contextlib.nullcontext():
+        Path(started).touch()
+        return _wait_for(Path(release))
+
+
+@pytest.fixture(scope="module")
+def two_threads():
+    # the embedded cluster's shape: two threads per worker (executor.THREADS)
+    from phong_pipeline.client.executor import THREADS
+
+    assert THREADS == 2
+    with LocalCluster(n_workers=1, threads_per_worker=THREADS, processes=False, dashboard_address=None,
+                      resources=dict(HOST_RESOURCE)) as cluster, Client(cluster) as c:
+        yield c
+
+
+@pytest.mark.parametrize("slot", [True, False], ids=["compute-slot", "control-no-slot"])
+def test_one_comparison_at_a_time_and_the_other_thread_stays_free(two_threads, tmp_path, slot):
+    c = two_threads
+    a = c.submit(_compute, str(tmp_path / "a"), str(tmp_path / "ra"), slot, pure=False)
+    assert _wait_for(tmp_path / "a")
+    b = c.submit(_compute, str(tmp_path / "b"), str(tmp_path / "rb"), slot, pure=False)
+    try:
+        if slot:  # b waits for the slot outside the pool: the second thread runs anything else
+            assert c.submit(_quick, pure=False).result(timeout=HOLD_S) == "done"
+            assert not (tmp_path / "b").exists()
+        else:  # the control: both compute at once, and nothing else finds a thread
+            assert _wait_for(tmp_path / "b", 10)
+            quick = c.submit(_quick, pure=False)
+            time.sleep(1.5)
+            assert not quick.done()
+    finally:
+        (tmp_path / "ra").touch()
+        assert a.result(timeout=HOLD_S) is True
+        assert _wait_for(tmp_path / "b")  # the slot free, b goes on
+        (tmp_path / "rb").touch()
+        assert b.result(timeout=HOLD_S) is True
+
+
+def _wave_member(place: dict, delay: float, waves: bool) -> float:
+    """A POV-Ray task's shape: its export takes ``delay`` s, then (with ``waves``) it waits for its
+    wave; returns when it would start POV-Ray."""
+    from phong_pipeline.stages import leave_thread_pool
+    from phong_pipeline.stages.povray import wait_for_wave
+
+    time.sleep(delay)
+    if waves:
+        leave_thread_pool()
+        wait_for_wave(place, HOLD_S)
+    return time.time()
+
+
+@pytest.mark.parametrize("waves", [True, False], ids=["wave", "control-no-wave"])
+def test_a_wave_starts_when_its_last_job_is_exported_or_has_failed(two_threads, waves):
+    from distributed import Event
+    from phong_pipeline.stages.povray import wave_event
+
+    c = two_threads
+    name = f"test-wave-{waves}-{time.time()}"
+    places = [{"wave": name, "index": i, "size": 4} for i in range(4)]
+    t0 = time.time()
+    futs = [c.submit(_wave_member, places[i], d, waves, pure=False) for i, d in enumerate([0.0, 0.3, 1.2])]
+    # the fourth never runs (its task failed): the client says so for it (client.executor)
+    time.sleep(0.1)
+    Event(wave_event(places[3]), client=c).set()
+    starts = [f.result(timeout=HOLD_S) - t0 for f in futs]
+    if waves:
+        assert min(starts) >= 1.2 and max(starts) - min(starts) < 0.5 * 1.2, starts
+    else:  # the control: each starts once its own export is done
+        assert starts[0] < 0.6 <= starts[2], starts

@@ -93,8 +93,10 @@ def test_worker_without_povray_gets_no_povray_task(cluster, embedded, tmp_path):
         assert not differences(records(out), records(embedded))
         pov_workers = workers_of(out / "cache", "povray")
         assert pov_workers and nopov not in pov_workers
-        # …while it did take other work (so it was really part of the cluster)
-        assert nopov in workers_of(out / "cache", "blender") | workers_of(out / "cache", "compare")
+        # …while the run knew it (it was asked what it can run, and it has no POV-Ray): which other
+        # work it gets is Dask's choice (with one POV-Ray run per scene, the others may take it all)
+        abilities = json.loads((out / "results.json").read_text())["provenance"]["cluster"]["abilities"]
+        assert nopov in abilities and not abilities[nopov].get("povray") and abilities[nopov].get("bpy")
         # positive control: a POV-Ray task forced onto it fails, naming the worker and what it lacks
         from phong_pipeline.stages import TaskFailed, povray
 

@@ -135,6 +135,26 @@ def test_a_scenes_passes_are_one_povray_run(two_runs):
     assert two_runs["results"]["provenance"]["counts"]["povray"]["rendered"] == 3 * len(SCENES)
 
 
+def test_a_waves_runs_start_once_all_its_jobs_are_exported(two_runs):
+    """The runs of one wave (every scene here: 3 < 12 per worker) start after the last of its jobs
+    was exported (the mechanism and its control: tests/test_bpy_turns.py)."""
+    many = two_runs["many"]
+    assert all(e["exported"] <= e["span"][0] for e in many + two_runs["one"])
+    assert min(e["span"][0] for e in many) >= max(e["exported"] for e in many)
+
+
+def test_povray_waves_are_the_plans_povray_tasks_in_order():
+    from phong_pipeline.client import executor
+    from phong_pipeline.client.plan import TaskSpec
+
+    tasks = [TaskSpec(st, [f"{st}{i}"], "x:y", (), None, f"{st}{i}") for i in range(5) for st in ("extract", "povray")]
+    pov = [t for t in tasks if t.stage == "povray"]
+    assert executor.povray_waves(tasks, 2) == [pov[0:2], pov[2:4], pov[4:5]]
+    assert executor.povray_waves(tasks, 12) == [pov]
+    assert executor.povray_waves(tasks, 0) == [[t] for t in pov]
+    assert executor.povray_waves([t for t in tasks if t.stage == "extract"], 12) == []
+
+
 def test_anti_aliased_passes_run_apart_from_the_id_pass(tmp_path):
     """--antialias: the id pass (never anti-aliased: its ids must decode) is a run of its own."""
     env = run_env(tmp_path)

@@ -1,7 +1,8 @@
 """Runs a plan's tasks on Dask distributed: an embedded cluster by default, any cluster by address.
 
-* Embedded: a ``LocalCluster`` of ``--jobs`` worker processes with one thread each (bpy is not
-  thread-safe, and each worker keeps its Blender in a child process anyway), and no Dask log lines
+* Embedded: a ``LocalCluster`` of ``--jobs`` worker processes with two threads each (bpy runs in
+  each worker's child process, its bpy host; one thread for a comparison, one free to start the
+  next render: :data:`THREADS`), and no Dask log lines
   unless ``--verbose``. Whoever can reach a Dask scheduler can run code on its workers, so this one
   listens on 127.0.0.1 only, over TLS with a key and certificate made for the run
   (``Security.temporary()``: a client without them is refused), and has no dashboard unless
@@ -32,6 +33,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from phong_approx.core import povray_run
 
 from ..cli import UsageError
+from ..stages import povray as povray_stage
 from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
 
@@ -40,6 +42,14 @@ CONNECT_TIMEOUT_S = 15
 # also once it has left its worker's thread pool (stages.leave_thread_pool), so the scheduler
 # gives a worker one bpy task at a time and the next to whichever host is free
 HOST_RESOURCE = {"bpy_host": 1}
+# ... and two threads, of which the comparisons (CPU-bound, seconds each) take one at most
+# (stages.compute_slot): a render or POV-Ray task always finds the other free to start on, so a
+# worker's bpy host no longer waits idle behind a comparison holding the thread (measured: each
+# host idle 1-2 s at a time). Not a Dask resource: a resource-bound task the worker cannot start
+# yet holds back every resource-bound task below it (the bpy tasks would hold back comparisons)
+THREADS = 2
+# glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": 64 << 20, "MALLOC_TRIM_THRESHOLD_": 256 << 20}
 UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
 
 
@@ -105,8 +115,13 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
     # Dask always starts an HTTP server beside the scheduler and each worker; without
     # --dashboard it serves no route (its /info and /json/identity.json name the scheduler)
     routes = {} if dashboard else {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
-    with dask.config.set(routes):  # the nannies hand this config to their workers
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+    # the workers' (and their bpy hosts', POV-Rays') glibc keeps freed memory for the next image:
+    # Dask's own MALLOC_TRIM_THRESHOLD_ of 64 kB gives it back at once, and every array is then
+    # faulted in anew (measured: the suite's comparisons 8.4 s CPU, 3.5 s of it the kernel's,
+    # against 4.5 s so)
+    environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **MALLOC_ENV}
+    with dask.config.set({**routes, "distributed.nanny.pre-spawn-environ": environ}):  # handed to the workers
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=THREADS, processes=True, host="127.0.0.1",
                                security=security, protocol="tls://", dashboard_address="127.0.0.1:0",
                                scheduler_kwargs={"dashboard": dashboard},
                                # in the workers and whatever Python they start: no working folder on
@@ -273,6 +288,19 @@ class Executor:
         for spec in plan.tasks:
             self.progress.stage(stage(spec.stage).label, sum(1 for t in plan.tasks if t.stage == spec.stage))
         self._follow_progress()
+        # POV-Ray tasks in waves (povray_waves): each names its wave's Events, set by the tasks
+        # once exported; one a task cannot set (it failed, or was never sent) is set here instead
+        gate = {}  # id(POV-Ray task) -> its place in its wave
+        for i, wave in enumerate(povray_waves(plan.tasks, wave_size(self.info))):
+            gate.update({id(t): {"wave": f"phong-approx-{self.token}-povray-{i}", "index": j, "size": len(wave)}
+                         for j, t in enumerate(wave)})
+
+        def exported(spec) -> None:
+            from distributed import Event
+
+            if id(spec) in gate:
+                Event(povray_stage.wave_event(gate[id(spec)]), client=self.client).set()
+
         for spec in plan.tasks:
             workers, why = self.route(spec.needs)
             try:
@@ -281,13 +309,15 @@ class Executor:
                 args = [resolve(a) for a in spec.args]
             except _NotRun as e:  # it, and every task that needs its result, fail with that message
                 unrun.update(dict.fromkeys(spec.nodes, str(e)))
+                exported(spec)
                 on_done(spec, None, str(e))
                 self.progress.advance(stage(spec.stage).label, note=spec.label)
                 continue
             fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
                                      f"{self.token}", workers=workers, allow_other_workers=False, pure=False,
                                      priority=stage(spec.stage).priority,
-                                     resources=HOST_RESOURCE if spec.needs == "bpy" and not self.cfg.scheduler else None)
+                                     resources=HOST_RESOURCE if spec.needs == "bpy" and not self.cfg.scheduler else None,
+                                     **({"start_after": gate[id(spec)]} if id(spec) in gate else {}))
             for k in spec.nodes:
                 running[k] = fut
             futs[fut] = spec
@@ -296,6 +326,7 @@ class Executor:
             if fut.status == "finished":
                 on_done(spec, fut.result(), None)
             else:
+                exported(spec)  # its wave does not wait for it
                 on_done(spec, None, _message(spec, fut))
             self.progress.advance(stage(spec.stage).label, note=spec.label)
         scattered.clear()
@@ -311,6 +342,25 @@ class Executor:
                 self.progress.note(str(msg["note"]))
 
         self.client.subscribe_topic(PROGRESS_TOPIC, show)
+
+
+def wave_size(info: dict) -> int:
+    """POV-Ray tasks per wave (:func:`povray_waves`): as many as the workers that can run them run at
+    once (stages.povray.in_flight each)."""
+    return povray_stage.in_flight() * max(1, sum(1 for i in info.values() if i.get("povray")))
+
+
+def povray_waves(tasks, size: int) -> list:
+    """The POV-Ray tasks in waves of ``size``, in plan order. A task exports its scene at once, then
+    waits for the rest of its wave to have exported too (``stages.povray.povray_task``'s
+    ``start_after``): a POV-Ray run is ~85 % waiting on its own message polling, so started
+    together their waits overlap, and the stage takes about the time of one run rather than the
+    spread of the extractions and exports (measured here: runs starting over 2.0 s, then within
+    0.05 s). Nothing else waits: the bpy hosts do every extraction before the renders, which the
+    comparisons need as well."""
+    pov = [t for t in tasks if t.stage == "povray"]
+    size = max(1, int(size))
+    return [pov[i:i + size] for i in range(0, len(pov), size)]
 
 
 class _NotRun(Exception):

@@ -96,7 +96,7 @@ class Run:
             self.povray_thread_s += float(result.get("thread_s") or 0)
         mine = result["passes"][n.pass_name]
         meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s")},
-                    **{k: result.get(k) for k in ("confined", "span", "thread_s")}, **{"pass": n.pass_name},
+                    **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s")}, **{"pass": n.pass_name},
                     passes=sorted(result["passes"]))
         self._put(n, mine["files"], meta)
 

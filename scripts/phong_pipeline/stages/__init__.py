@@ -15,6 +15,7 @@ process: :mod:`.bpy_host` keeps it in a child, so a file that crashes Blender co
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.util
 import os
@@ -30,8 +31,8 @@ def leave_thread_pool() -> bool:
     that the worker starts its next task while this one waits on another process (POV-Ray, the
     bpy host); True once left (again: a thread leaves once), False outside a worker's task.
 
-    The workers have one thread each: without this a comparison, pure CPU, waited behind every
-    Blender render of its worker, whose thread only waited on the bpy host (issue 23)."""
+    Without this a comparison, pure CPU, waited behind every Blender render of its worker, whose
+    thread only waited on the bpy host (issue 23)."""
     if getattr(_POOL, "left", False):
         return True
     try:
@@ -43,6 +44,24 @@ def leave_thread_pool() -> bool:
         return False
     _POOL.left = True
     return True
+
+
+_COMPUTE = threading.Semaphore(1)
+
+
+@contextlib.contextmanager
+def compute_slot():
+    """One CPU-bound task (a comparison) at a time in this worker process: a task that finds the
+    slot taken waits for it outside the thread pool (:func:`leave_thread_pool`), so the worker's
+    other thread stays free to start renders, whose waits on the bpy host or POV-Ray cost no CPU
+    (``executor.THREADS``). Outside a worker, or with one thread, it never waits."""
+    if not _COMPUTE.acquire(blocking=False):
+        leave_thread_pool()
+        _COMPUTE.acquire()
+    try:
+        yield
+    finally:
+        _COMPUTE.release()
 
 
 SHM = "/dev/shm"

@@ -22,7 +22,7 @@ from pathlib import Path
 from phong_approx.core.contract import ID_PASS
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, scratch, worker_name
+from . import TaskFailed, compute_slot, scratch, worker_name
 from .extract import write_files
 from .povray import pass_files
 
@@ -131,7 +131,13 @@ def compare_scene_task(refs: dict, renders: list, exact: dict, aovs: dict, facts
     add up to the task's; a beauty item's ``flip_s`` is its share of the one FLIP call. What a
     worker process does once before its first comparison (:func:`phong_pipeline.compare.metrics.warm_up`:
     loading the libraries, the colour maps and the FLIP kernel) is the result's ``warmup_s``.
+    One comparison computes at a time per worker process (:func:`.compute_slot`).
     """
+    with compute_slot():
+        return _compare_scene(refs, renders, exact, aovs, facts, ids, items, flip, scene)
+
+
+def _compare_scene(refs, renders, exact, aovs, facts, ids, items, flip, scene) -> dict:
     from ..client import cache
     from ..compare import flip as flip_eval
     from ..compare import metrics

@@ -55,14 +55,18 @@ def _slots(n: int) -> threading.BoundedSemaphore:
 
 
 def povray_task(data: dict, scene: str, passes, width: int, height: int | None, antialias: bool,
-                timeout_s: float, limits: dict | None = None) -> dict:
+                timeout_s: float, limits: dict | None = None, start_after: dict | None = None) -> dict:
     """``{"passes": {pass: {"files", "scale", "pov", "ini", "size", "seconds", "cpu_s"}}, "seconds", "cpu_s",
     "span", "thread_s", "confined", "size", "worker"}``: the passes ``passes`` of one scene, in ONE
     POV-Ray run (:func:`phong_approx.core.export_pov.write_passes`: a frame per pass). ``seconds``:
     POV-Ray's wall time; ``cpu_s``: its CPU time, every thread (each pass: an equal share of both);
-    ``span``: when it started and ended, epoch seconds; ``thread_s``: how long the task held its
+    ``span``: when it started and ended, epoch seconds (``exported``: when its job was written);
+    ``thread_s``: how long the task held its
     worker's thread: all of it but POV-Ray's run, once it seceded; ``limits``: the scene's budget
-    (stages.limits); ``timeout_s``: the time limit of one pass (the run has it once per pass).
+    (stages.limits); ``timeout_s``: the time limit of one pass (the run has it once per pass);
+    ``start_after``: its place in its wave (``{"wave", "index", "size"}``, ``client.executor.povray_waves``):
+    the exported job waits, outside the thread pool, for the wave's other jobs to be exported
+    (:func:`wait_for_wave`), and they start together.
     Each pass's ``files`` are its own (``<pass>.*``, its ``preview.png``, the beauty pass's
     textures) and the run's (``passes.*``, the log as ``<pass>.log``): the client's copy renders
     again with ``povray <pass>.ini``."""
@@ -89,15 +93,20 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
             res = export_pov.write_passes(load_data(data), job, passes, w, h, antialias=antialias)
         except Exception as e:
             raise TaskFailed(f"export of {what} failed: {type(e).__name__}: {e}") from None
+        # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
+        # took this one's (a comparison), and would hold back this result and those waiting for
+        # it; what remains (reading the images, writing two per pass) is small next to a render
+        exported = time.time()
+        seceded, t_left = False, 0.0
+        if start_after:  # said before waiting for the slot: a wave-mate never waits on this one's turn
+            seceded, t_left = leave_thread_pool(), time.perf_counter()
+            wait_for_wave(start_after, timeout_s)
         with slots:
             start = time.time()
             pov = povray.start(str(res["ini"]), timeout_s * len(passes), pass_name=passes[0],
                                **worker_limits.povray_limits())
-            # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
-            # took this one's (a comparison), and would hold back this result and those waiting for
-            # it; what remains (reading the images, writing two per pass) is small next to a render
-            seceded = leave_thread_pool()
-            t_left = time.perf_counter()
+            if not seceded:
+                seceded, t_left = leave_thread_pool(), time.perf_counter()
             r = pov.result()
             span = [start, time.time()]
             t_back = time.perf_counter()
@@ -129,8 +138,31 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
                       "ini": Path(pr["ini"]).name, "size": [w, h],
                       "seconds": (r.get("seconds") or 0.0) / len(passes), "cpu_s": cpu / len(passes)}
         held = time.perf_counter() - t_enter - ((t_back - t_left) if seceded else 0.0)
-        return {"passes": out, "seconds": r.get("seconds"), "cpu_s": cpu, "span": span, "thread_s": held,
+        return {"passes": out, "seconds": r.get("seconds"), "cpu_s": cpu, "span": span, "exported": exported, "thread_s": held,
                 "confined": r.get("confined", False), "size": [w, h], "worker": worker_name()}
+
+
+def wave_event(place: dict, index: int | None = None) -> str:
+    """The name of the Dask ``Event`` that says a wave's task ``index`` (default: ``place``'s own)
+    has exported its job (or ended): ``place`` is ``{"wave", "index", "size"}``."""
+    return f"{place['wave']}-{place['index'] if index is None else index}"
+
+
+def wait_for_wave(place: dict, timeout_s: float) -> None:
+    """Say this task has exported (its wave's Event), then wait for every other task of its wave to
+    say so (the client says it for one that failed or never ran: ``client.executor``); past
+    ``timeout_s`` in all, go on. Outside a Dask worker there is nothing to wait for."""
+    try:
+        from distributed import Event, get_client
+
+        get_client()
+    except (ImportError, ValueError):
+        return
+    Event(wave_event(place)).set()
+    end = time.monotonic() + float(timeout_s)
+    for i in range(int(place["size"])):
+        if i != place["index"] and not Event(wave_event(place, i)).wait(timeout=max(0.0, end - time.monotonic())):
+            return
 
 
 def pass_files(result: dict, pass_name: str) -> dict:
