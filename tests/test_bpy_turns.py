@@ -189,3 +189,23 @@ def test_a_wave_starts_when_its_last_job_is_exported_or_has_failed(two_threads, 
         assert min(starts) >= 1.2 and max(starts) - min(starts) < 0.5 * 1.2, starts
     else:  # the control: each starts once its own export is done
         assert starts[0] < 0.6 <= starts[2], starts
+
+
+def test_embedded_workers_keep_freed_memory_and_have_two_threads():
+    """The embedded cluster's workers (and what they start) run with MALLOC_ENV, not Dask's own
+    trim threshold, which is the control: the one the workers had before (64 kB)."""
+    import os
+
+    import dask
+    from phong_pipeline.client import executor
+
+    assert dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"] == 65536
+    cluster, security = executor.embedded_cluster(1)
+    try:
+        with Client(cluster, security=security) as c:
+            got = c.run(lambda: {k: os.environ.get(k) for k in executor.MALLOC_ENV})
+            (env,) = got.values()
+            assert env == {k: str(v) for k, v in executor.MALLOC_ENV.items()}
+            assert list(c.nthreads().values()) == [executor.THREADS]
+    finally:
+        cluster.close()
