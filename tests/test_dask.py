@@ -13,6 +13,7 @@ import json
 import os
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -68,11 +69,13 @@ def test_scheduler_run_equals_embedded(cluster, embedded, tmp_path):
     assert a.keys() == b.keys() and len(a) == 2 * 3 * 2
     assert not differences(a, b)
     assert all(r["status"] == "ok" for r in b.values())
-    # the work really ran on the cluster's workers, both of them
-    used = workers_of(out / "cache", "blender") | workers_of(out / "cache", "compare")
-    assert used == set(cluster.names.values()), used
+    # the work really ran on the cluster's workers (which of the two takes what is Dask's choice:
+    # with one POV-Ray run per scene, one worker may take every render), and the run knew both
+    used = workers_of(out / "cache", "blender") | workers_of(out / "cache", "compare") | workers_of(out / "cache", "povray")
+    assert used and used <= set(cluster.names.values()), used
     prov = json.loads((out / "results.json").read_text())["provenance"]
     assert prov["cluster"]["scheduler"] == cluster.address and prov["cluster"]["workers"] == 2
+    assert set(prov["cluster"]["abilities"]) == set(cluster.names.values())
     # the environment variable does the same as the option
     out2 = tmp_path / "env"
     p = subprocess.run([str(EXE), "run", *ARGS, "--out", str(out2), "--cache", str(out / "cache")],
@@ -110,6 +113,19 @@ def test_worker_without_povray_gets_no_povray_task(cluster, embedded, tmp_path):
         cluster.kill("nopov")
 
 
+def _set_status(status: str, dask_worker=None) -> None:
+    """Pause a worker (it takes no new task; its memory monitor, which would resume it at once,
+    is told not to) or let it run again."""
+    from distributed.core import Status
+
+    mm = dask_worker.memory_manager
+    if status == "paused":
+        mm.saved_pause_fraction, mm.memory_pause_fraction = mm.memory_pause_fraction, False
+    else:
+        mm.memory_pause_fraction = getattr(mm, "saved_pause_fraction", mm.memory_pause_fraction)
+    dask_worker.status = Status[status]
+
+
 def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
     victim = cluster.start_worker("victim")
     names = cluster.wait_workers(3)
@@ -119,8 +135,14 @@ def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
     proc = subprocess.Popen([str(EXE), "run", *ARGS, "--out", str(out), "--scheduler", cluster.address],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=e, cwd=REPO)
     killed = False
+    others = [a for n, a in names.items() if n != "victim"]
     try:
         with cluster.client() as c:
+            # the others paused: the run's first tasks go to the victim, whatever Dask would choose
+            import cloudpickle
+
+            cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers lack this module
+            c.run(_set_status, "paused", workers=others)
             deadline = time.monotonic() + 300
             while time.monotonic() < deadline and proc.poll() is None:
                 if c.processing(workers=[names["victim"]]).get(names["victim"]):
@@ -129,12 +151,13 @@ def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
                     killed = True
                     break
                 time.sleep(0.05)
+            c.run(_set_status, "running", workers=others)  # they take the victim's work over
         stdout, stderr = proc.communicate(timeout=600)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert killed, "the victim worker never got a task"
+    assert killed, f"the victim worker never got a task; {proc.returncode}: {stderr[-1500:]}"
     assert victim.returncode == -9
     assert proc.returncode == 0, stdout[-3000:] + stderr[-3000:]
     assert not differences(records(out), records(embedded))

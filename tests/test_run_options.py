@@ -114,6 +114,7 @@ def test_bench_json(tmp_path):
     assert 0 < fig["povray_thread_s"] and fig["povray_thread_vs_cpu"] == pytest.approx(fig["povray_thread_s"] / fig["povray_cpu_s"])
     assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]
     assert fig["povray_jobs"] == 3 and fig["blender_jobs"] == 2  # beauty, specular and the id pass
+    assert fig["povray_runs"] == 1  # all three in one POV-Ray run
     assert fig["rerun_rendered"] == 0
     assert fig["pure_render_s"] > 0 and fig["total_wall_s"] > fig["rerun_wall_s"] > 0
     assert fig["overhead_ratio"] is not None

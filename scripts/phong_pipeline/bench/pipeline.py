@@ -196,6 +196,7 @@ def main(args) -> int:
         # stage's cost to the run), and the time during which at least one POV-Ray ran
         "povray_thread_s": (prov.get("povray_stage") or {}).get("thread_s"),
         "povray_busy_s": (prov.get("povray_stage") or {}).get("busy_s"), "povray_cpu_s": cpu.get("povray"),
+        "povray_runs": (prov.get("transfer_bytes", {}).get("povray") or {}).get("tasks"),  # a run per task
     }
     fig["povray_thread_vs_cpu"] = _ratio(fig["povray_thread_s"], fig["povray_cpu_s"])
     fig["povray_busy_vs_cpu"] = _ratio(fig["povray_busy_s"], fig["povray_cpu_s"])
@@ -209,14 +210,15 @@ def main(args) -> int:
         print(json.dumps(fig, indent=1))
         return 0
     print(f"suite: {fig['scenes']} scenes × {fig['methods']} methods at {fig['resolution']}, --jobs {fig['jobs']}"
-          f" ({fig['povray_jobs']} POV-Ray + {fig['blender_jobs']} Blender method renders)")
+          f" ({fig['povray_jobs']} POV-Ray passes + {fig['blender_jobs']} Blender method renders)")
     print(f"total wall time, first run     {t1:8.2f} s   (exit {e1}, baseline "
           f"{'ok' if fig['baseline_ok'] else 'FAILED'})")
     print(f"pure render time, POV-Ray      {pov:8.2f} s   (sum of job times)")
-    if fig["povray_thread_s"] is not None:
-        print(f"  POV-Ray stage, threads held  {fig['povray_thread_s']:8.2f} s = {fig['povray_thread_vs_cpu'] or 0:.2f} × "
-              f"its CPU time ({fig['povray_cpu_s'] or 0:.2f} s, as its logs count it; target ≤ 1.5 ×); some POV-Ray "
-              f"ran during {fig['povray_busy_s'] or 0:.2f} s = {fig['povray_busy_vs_cpu'] or 0:.2f} ×")
+    if fig["povray_busy_s"] is not None:
+        print(f"  POV-Ray stage, wall time     {fig['povray_busy_s']:8.2f} s = {fig['povray_busy_vs_cpu'] or 0:.2f} × "
+              f"its CPU time ({fig['povray_cpu_s'] or 0:.2f} s, as its logs count it; target ≤ 1.5 ×): the time "
+              f"during which some POV-Ray ran, {fig['povray_runs']} runs; its tasks held worker threads "
+              f"{fig['povray_thread_s'] or 0:.2f} s = {fig['povray_thread_vs_cpu'] or 0:.2f} × (export, images)")
     print(f"pure render time, Blender      {bl:8.2f} s   (sum of task times: one render per scene for all methods, and its EXR split)")
     if peer is not None:
         print(f"naive peer                     {peer['wall_s']:8.2f} s = {fig['peer']['vs_pipeline'] or 0:.2f} × the first "

@@ -1,17 +1,22 @@
-"""Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact reference (bytes).
+"""Stage 3, POV-Ray: scene data (bytes) → the exported job and its rendered exact references (bytes).
 
 Export (:mod:`phong_approx.core.export_pov`) and render (:mod:`phong_pipeline.workers.povray`, confined
 to the job folder by bubblewrap — refused without it unless the run allows it —, with the run's
 memory and CPU-time limits: :mod:`.worker_limits`) share one temporary job folder on the worker; the
-result carries every file of the job, so that the client's copy is runnable again with
+result carries, per pass, every file of its job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
 
-POV-Ray mostly waits (:mod:`phong_approx.core.povray_run`: ~0.6 s of a 320 px pass is its own
-message polling, ~0.1 s CPU), so a task does not hold its worker's thread while it waits: once
-POV-Ray runs, the task *secedes* from the worker's thread pool (``distributed.secede``) and the
-worker takes its next task, another pass or a Blender render, at once. Up to :func:`in_flight`
-POV-Ray processes run at a time per worker process (a task beyond that waits in its thread, as
-before). The images are those of one job at a time, bit for bit (tested).
+POV-Ray mostly waits (measured here, :mod:`phong_approx.core.povray_run`: a 320 px pass alone is
+0.7 s of which ~0.05 s CPU; its start and end wait ~0.5 s on its own message polling, each frame
+~0.25 s). So a scene's passes are ONE POV-Ray run, a frame each
+(:func:`phong_approx.core.export_pov.write_passes`: three passes 1.2 s instead of 2.1 s), with
+``--antialias`` one run for the anti-aliased passes and one for the id pass. A task does not hold
+its worker's thread while POV-Ray waits: once POV-Ray runs (or its wave waits), the task *secedes*
+from the worker's thread pool (``distributed.secede``) and the worker takes its next task at once.
+The runs of a wave start together, once every job of it is exported (:func:`wait_for_wave`,
+``client.executor.povray_waves``), so that their waits overlap. Up to :func:`in_flight` POV-Ray
+processes run at a time per worker process (a task beyond that waits for its turn). The images
+are those of each pass rendered alone, bit for bit (tested).
 """
 
 from __future__ import annotations
@@ -27,9 +32,9 @@ from phong_approx.core.untrusted import display_name
 from . import TaskFailed, leave_thread_pool, publish_progress, require, scratch, worker_limits, worker_name
 from .extract import check_budget, load_data, scene_meta, task_frame_size
 
-# POV-Ray processes at once per worker process: 12 start all of the default suite's 24 passes at
-# once on 2 workers (each ~85 % idle at 320 px; 16 passes took 16.2 s one at a time, 5.3 s four at
-# a time, 3.2 s eight, 2.5 s sixteen, measured here); larger jobs are CPU-bound and share the
+# POV-Ray processes at once per worker process: 12 start all of the default suite's 8 runs at once
+# on 2 workers (each ~85 % idle at 320 px; 16 single passes took 16.2 s one at a time, 5.3 s four
+# at a time, 3.2 s eight, 2.5 s sixteen, measured here); larger jobs are CPU-bound and share the
 # cores, and the bound keeps the memory of many big scenes' POV-Rays in check.
 IN_FLIGHT = 12
 IN_FLIGHT_ENV = "PHONG_APPROX_POVRAY_IN_FLIGHT"
