@@ -99,3 +99,35 @@ def test_pixel_scripts_are_the_exrs_and_remade_only_when_they_change(tmp_path, c
     got2 = report_pixels.write_pixel_scripts(rep, src)
     assert list(got2) == ["s/povray/beauty"] and "b.exr" in capsys.readouterr().err
     assert sorted(f.name for f in (rep / "px").iterdir()) == sorted([Path(got2["s/povray/beauty"]).name, "index.json"])
+
+
+def test_pixel_scripts_made_during_the_run_are_the_same_and_never_stale(tmp_path):
+    """report_pixels.Prefetch (a process of its own): the scripts it made are the ones the report
+    would write; one whose image changed after it was made is made again (the control: a stale
+    script would hold the old values)."""
+    import time
+
+    from phong_pipeline.client import report_pixels
+
+    rng = np.random.default_rng(7)
+    imgs = {f"s/m{i}/beauty": rng.uniform(0, 2, (5, 7, 3)).astype(np.float32) for i in range(3)}
+    src = {k: metrics.write_exr(tmp_path / f"{i}.exr", a) for i, (k, a) in enumerate(imgs.items())}
+    made = report_pixels.Prefetch()
+    try:
+        for k, f in src.items():
+            made.add(k, f)
+        deadline = time.monotonic() + 60
+        while not all(f.done() for f in made._made.values()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert all(f.done() for f in made._made.values())
+        changed = "s/m2/beauty"
+        metrics.write_exr(src[changed], imgs[changed] + 1)  # after its script was made
+        got = report_pixels.write_pixel_scripts(tmp_path / "a", src, made)
+    finally:
+        made.close()
+    assert made._made == {}  # every one was offered
+    plain = report_pixels.write_pixel_scripts(tmp_path / "b", src)
+    assert got == plain
+    for k in src:
+        assert (tmp_path / "a" / got[k]).read_text() == (tmp_path / "b" / plain[k]).read_text(), k
+    assert report_pixels.script_text(changed, imgs[changed] + 1) == (tmp_path / "a" / got[changed]).read_text()

@@ -206,11 +206,13 @@ def _num(v, digits=3):
     return f"{v:.{digits}e}" if abs(v) < 1e-2 or abs(v) >= 1e4 else f"{v:.{digits + 1}g}"
 
 
-def write_report(out: Path, results: dict, records: list[dict], scenes, paths: dict, cost_json=None) -> Path:
+def write_report(out: Path, results: dict, records: list[dict], scenes, paths: dict, cost_json=None,
+                 pixels: report_pixels.Prefetch | None = None) -> Path:
     """Render ``out/report/index.html`` (plus img/ and plots/ beside it); returns its path.
 
     ``cost_json``: a `phong-approx cost --out` result (default: ``out/cost.json`` when it exists)
-    adds the cost-versus-error chart to the plots."""
+    adds the cost-versus-error chart to the plots; ``pixels``: pixel scripts made during the run
+    (:class:`report_pixels.Prefetch`)."""
     import jinja2
 
     out = Path(out)
@@ -253,7 +255,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     flips = {f"{sv['slug']}/{m}/{p}/flip": rep / e["flip"] for sv in scene_views
              for m, by_pass in sv["methods"].items() for p, e in by_pass.items() if e.get("flip")}
     scripts = report_pixels.write_pixel_scripts(
-        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs} | flips)
+        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs} | flips, pixels)
     for sv in scene_views:
         for m, by_pass in sv["methods"].items():
             for p, e in by_pass.items():

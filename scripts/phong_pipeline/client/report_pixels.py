@@ -67,10 +67,47 @@ def script_text(key: str, rgb: np.ndarray) -> str:
     return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "s": 4, "z": z}) + ");\n"
 
 
-def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:
+def _made(key: str, path: str) -> tuple[str, str]:
+    return _stamp(Path(path)), script_text(key, read_values(Path(path)))
+
+
+class Prefetch:
+    """Scripts made while a run's tasks go on, by a process of their own at the lowest CPU priority
+    (``nice`` 19: only on CPU time nothing else of the run wants, and never holding the client's
+    GIL, which a thread did, slowing the run down): :meth:`add` each image as its result reaches
+    the cache; :func:`write_pixel_scripts` takes a made one whose file has the same content (its
+    stamp) and makes the others itself (measured here: the suite's 280 scripts were 1.6 s of a
+    1.8 s report)."""
+
+    def __init__(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=os.nice, initargs=(19,))
+        self._made: dict = {}
+
+    def add(self, key: str, path) -> None:
+        self._made[key] = self._pool.submit(_made, key, str(path))
+
+    def take(self, key: str, stamp: str) -> str | None:
+        """The script made for ``key`` if its file's stamp was ``stamp`` and it is made, else None
+        (one not made yet is made by the caller)."""
+        fut = self._made.pop(key, None)
+        if fut is None or not fut.done() or fut.cancelled() or fut.exception() is not None:
+            return None
+        got, text = fut.result()
+        return text if got == stamp else None
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def write_pixel_scripts(rep: Path, sources: dict[str, Path], made: Prefetch | None = None) -> dict[str, str]:
     """``sources``: key → EXR (or FLIP map, :func:`read_values`). Writes ``rep/px/*.js`` (reusing unchanged ones, removing stale ones);
     returns key → the script's path relative to ``rep``. A file that cannot be read is left out (the
-    readout then says so) with a warning on stderr: the report is still written."""
+    readout then says so) with a warning on stderr: the report is still written. ``made``: scripts
+    made beforehand (:class:`Prefetch`)."""
     import sys
 
     px = Path(rep) / "px"
@@ -87,7 +124,8 @@ def write_pixel_scripts(rep: Path, sources: dict[str, Path]) -> dict[str, str]:
         stamp = _stamp(src)
         prev = old.get(key)
         if not (prev and prev["stamp"] == stamp and prev["file"] == name and (px / name).is_file()):
-            cache.atomic_write_text(px / name, script_text(key, read_values(src)))
+            text = made.take(key, stamp) if made is not None else None
+            cache.atomic_write_text(px / name, text if text is not None else script_text(key, read_values(src)))
         return name, stamp
 
     # reading and compressing release the GIL: ~18 ms per 320×180 EXR, most of a first report's time

@@ -24,7 +24,7 @@ from pathlib import Path
 from phong_approx.core.untrusted import display_name
 
 from ..cli import UsageError
-from ..client import cache, config, gates
+from ..client import cache, config, gates, report_pixels
 from ..client import plan as plan_mod
 from ..client import results as res_mod
 from ..compare import metrics
@@ -57,6 +57,21 @@ class Run:
         self.povray_thread_s = 0.0  # how long POV-Ray tasks held their workers' threads
         self.transfer: dict = {}
         self.inputs = {k: [a.key for a in plan_mod.refs_in(spec.args)] for spec in plan.tasks for k in spec.nodes}
+        # the report's pixel scripts, made as the images arrive (report_pixels.Prefetch)
+        self.pixels = report_pixels.Prefetch() if cfg.report else None
+        self.slugs = {s.name: s.slug for s in items}
+
+    def _pixels(self, n, who: str, files: dict) -> None:
+        """Hand the images of a new result that the report reads out to :attr:`pixels`, under the
+        keys the report gives them (report.write_report)."""
+        if self.pixels is None or n.manifest is None or n.scene not in self.slugs:
+            return
+        d, slug = Path(n.manifest["dir"]), self.slugs[n.scene]
+        for p in PASSES:
+            if f"{p}.exr" in files:
+                self.pixels.add(f"{slug}/{who}/{p}", d / f"{p}.exr")
+        if "flip.png" in files:
+            self.pixels.add(f"{slug}/{who}/{n.pass_name}/flip", d / "flip.png")
 
     def _put(self, node, files: dict, meta: dict):
         try:
@@ -99,6 +114,7 @@ class Run:
                     **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s")}, **{"pass": n.pass_name},
                     passes=sorted(result["passes"]))
         self._put(n, mine["files"], meta)
+        self._pixels(n, "povray", mine["files"])
 
     def ingest_render(self, spec, n, result, meta):
         """One Cycles render: every method's images, and the scene's shared AOVs."""
@@ -106,6 +122,8 @@ class Run:
         self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
                              "warnings": result.get("warnings", []), "size": result["size"],
                              "lights": result.get("lights", [])})
+        if n.method:
+            self._pixels(n, n.method, files)
 
     def ingest_items(self, spec, n, result, meta):
         """One compare task: several (method, pass) items of a scene."""
@@ -117,6 +135,7 @@ class Run:
             return
         meta.update(method=n.method, **{"pass": n.pass_name})
         self._put(n, item["files"], meta)
+        self._pixels(n, n.method, {k: v for k, v in item["files"].items() if k == "flip.png"})
 
     def failure(self, key) -> str | None:
         """Why a result is missing: its own error, or the first failed input's (upstream first)."""
@@ -344,6 +363,8 @@ def main(args) -> int:
         timings["publish"] = time.perf_counter() - t0
     except DiskError as e:
         print(f"phong-approx run: error: {e}", file=sys.stderr)
+        if run.pixels is not None:
+            run.pixels.close()
         return 1
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
@@ -362,10 +383,14 @@ def main(args) -> int:
         out["confinement"] = confinement(items)
         return out
 
-    return _write_outputs(cfg, build, records, items, paths, t_start, timings)
+    try:
+        return _write_outputs(cfg, build, records, items, paths, t_start, timings, run.pixels)
+    finally:
+        if run.pixels is not None:
+            run.pixels.close()
 
 
-def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
+def _write_outputs(cfg, build, records, items, paths, t_start, timings, pixels=None) -> int:
     results = build()
     report_error = None
     try:
@@ -377,7 +402,7 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings) -> int:
 
             t0 = time.perf_counter()
             try:
-                report.write_report(cfg.out, results, records, items, paths)
+                report.write_report(cfg.out, results, records, items, paths, pixels=pixels)
             except OSError:
                 raise
             except Exception as e:
