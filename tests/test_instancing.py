@@ -128,7 +128,8 @@ def test_a_scene_over_the_triangle_budget_fails_alone_with_the_limit_named(big_b
              "--quiet", "--resolution", "321", "--timeout", "1"], env=run_env(d))
     assert p.returncode == 1
     msgs = {x["message"] for x in results(out2)["records"]}
-    assert any("time limit of 1 s" in m or "time limit (--timeout" in m for m in msgs), msgs
+    # one POV-Ray run renders the scene's three passes: its limit is 1 s per pass, and says so
+    assert any("1 s per pass × 3 passes" in m and "--timeout" in m or "time limit (--timeout" in m for m in msgs), msgs
     print(f"over budget: the run took {took:.1f} s")
 
 

@@ -4,7 +4,8 @@
 ``<pass>.pov``, ``<pass>.ini`` and ``<pass>.json`` (the scale S and the settings) into ``out_dir``, plus
 ``.povray/3.7/povray.conf`` (I/O confined to the folder when POV-Ray is run with ``HOME`` set to it, as
 :mod:`phong_approx.core.povray_run` does), and returns ``dict(pov=Path, ini=Path, scale=float)``.
-The job runs with plain ``povray <pass>.ini`` from that folder.
+The job runs with plain ``povray <pass>.ini`` from that folder. :func:`write_passes` writes several
+passes so, and ``passes.ini``, which renders them all in one POV-Ray run (a frame each).
 
 Conventions (see also ``povray/README.md``):
 

@@ -374,8 +374,10 @@ class PovrayJob:
                 return None
             self._kill_group()
             self._output()
+            frames = len(self.images)
+            per = f"{self.timeout_s / frames:g} s per pass × {frames} passes, " if frames > 1 else ""
             return self._finish(f"scene {self.scene}: POV-Ray exceeded the time limit of {self.timeout_s:g} s "
-                                f"({self.ini})")
+                                f"({per}{self.ini}; raise it with {self.raise_with['time']})")
         out = self._output()
         if rc != 0:
             return self._finish(f"scene {self.scene}: POV-Ray failed (exit {rc}) on {self.ini}"
