@@ -104,7 +104,7 @@ def test_srgb8_is_the_transfer_function_rounded_bit_for_bit(monkeypatch):
         with np.errstate(invalid="ignore"):  # NaN's cast: the reference's own behaviour
             return metrics.to_uint8(metrics.linear_to_srgb(x))
 
-    base, step = metrics._srgb8_tables()
+    base, step = metrics.srgb8_tables()
     firsts = step[np.isfinite(step)].view(np.int32)
     near = (firsts[:, None] + np.arange(-3, 4)[None, :]).ravel().astype(np.int32).view(np.float32)
     sweep = np.arange(0, 0x3FC00000, 13, dtype=np.int64).astype(np.int32).view(np.float32)
@@ -114,7 +114,7 @@ def test_srgb8_is_the_transfer_function_rounded_bit_for_bit(monkeypatch):
         assert np.array_equal(metrics.srgb8(xs), ref(xs))
     assert metrics.srgb8(np.float32(1.0)) == 255 and metrics.srgb8(np.float32(0.0)) == 0
     # the control: a table whose steps sit one float late gets the codes' first floats wrong
-    monkeypatch.setattr(metrics, "_srgb8_tables", lambda: (base, np.nextafter(step, np.float32(np.inf))))
+    monkeypatch.setattr(metrics, "srgb8_tables", lambda: (base, np.nextafter(step, np.float32(np.inf))))
     assert not np.array_equal(metrics.srgb8(near), ref(near))
 
 

@@ -117,15 +117,15 @@ def test_pixel_scripts_made_during_the_run_are_the_same_and_never_stale(tmp_path
         for k, f in src.items():
             made.add(k, f)
         deadline = time.monotonic() + 60
-        while not all(f.done() for f in made._made.values()) and time.monotonic() < deadline:
+        while made.made() < len(src) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert all(f.done() for f in made._made.values())
+        assert made.made() == made.waiting() == len(src)
         changed = "s/m2/beauty"
         metrics.write_exr(src[changed], imgs[changed] + 1)  # after its script was made
         got = report_pixels.write_pixel_scripts(tmp_path / "a", src, made)
     finally:
         made.close()
-    assert made._made == {}  # every one was offered
+    assert made.waiting() == 0  # every one was offered
     plain = report_pixels.write_pixel_scripts(tmp_path / "b", src)
     assert got == plain
     for k in src:

@@ -90,6 +90,14 @@ class Prefetch:
     def add(self, key: str, path) -> None:
         self._made[key] = self._pool.submit(_made, key, str(path))
 
+    def waiting(self) -> int:
+        """How many scripts are offered and not taken yet."""
+        return len(self._made)
+
+    def made(self) -> int:
+        """How many of those are made."""
+        return sum(1 for f in self._made.values() if f.done())
+
     def take(self, key: str, stamp: str) -> str | None:
         """The script made for ``key`` if its file's stamp was ``stamp`` and it is made, else None
         (one not made yet is made by the caller)."""

@@ -115,7 +115,7 @@ _SRGB8_SHIFT = 14  # float32 bit patterns >> 14: buckets 2^-9 wide relative, at 
 
 
 @functools.cache
-def _srgb8_tables() -> tuple[np.ndarray, np.ndarray]:
+def srgb8_tables() -> tuple[np.ndarray, np.ndarray]:
     """(code at each bucket's start, the bucket's step threshold or +inf): :func:`srgb8`'s tables,
     made from :func:`to_uint8` ∘ :func:`linear_to_srgb` itself (the definition stays that). Its
     8-bit code is non-decreasing in the float32 input, so each code k = 1…255 begins at one float,
@@ -145,8 +145,8 @@ def _srgb8_tables() -> tuple[np.ndarray, np.ndarray]:
 
 def srgb8(linear: np.ndarray) -> np.ndarray:
     """``to_uint8(linear_to_srgb(linear))``, the same codes bit for bit, 5× faster: two table
-    look-ups by the float32's top bits (:func:`_srgb8_tables`)."""
-    base, step = _srgb8_tables()
+    look-ups by the float32's top bits (:func:`srgb8_tables`)."""
+    base, step = srgb8_tables()
     c = np.clip(np.asarray(linear, dtype=np.float32), np.float32(0), np.float32(1))
     i = c.view(np.uint32) >> _SRGB8_SHIFT
     return base[i] + (c >= step[i])
