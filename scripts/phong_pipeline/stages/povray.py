@@ -7,7 +7,7 @@ result carries, per pass, every file of its job, so that the client's copy is ru
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
 
 POV-Ray mostly waits (measured here, :mod:`phong_approx.core.povray_run`: a 320 px pass alone is
-0.7 s of which ~0.05 s CPU; its start and end wait ~0.5 s on its own message polling, each frame
+0.7 s of which ~0.08 s CPU (a test sphere); its start and end wait ~0.5 s on its own message polling, each frame
 ~0.25 s). So a scene's passes are ONE POV-Ray run, a frame each
 (:func:`phong_approx.core.export_pov.write_passes`: three passes 1.2 s instead of 2.1 s), with
 ``--antialias`` one run for the anti-aliased passes and one for the id pass. A task does not hold
