@@ -70,6 +70,30 @@ def test_commit_only_where_the_file_is_tracked(tmp_path):
     assert f"'commit': '{git(repo, 'rev-parse', 'HEAD')}'" in out and "'dirty': False" in out
 
 
+# --- python -m --------------------------------------------------------------------------------
+
+PY = ROOT / ".venv" / "bin" / "python"
+BAD_CHOOSE = ["choose", "--max-error", "-1", "--target", "c"]
+
+
+@pytest.mark.parametrize("module", ["phong_pipeline", "phong_pipeline.cli"])
+def test_python_m_reports_a_usage_error_as_a_message(tmp_path, module):
+    p = subprocess.run([str(PY), "-m", module, *BAD_CHOOSE], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 2 and p.stdout == "", p.stderr
+    assert p.stderr == "phong-approx choose: error: --max-error must be a number ≥ 0, got -1.0\n"
+    p = subprocess.run([str(PY), "-m", module, "--version"], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 0 and p.stdout == f"phong-approx {VERSION}\n"
+
+
+def test_a_second_copy_of_the_cli_lets_the_usage_error_escape(tmp_path):
+    """The positive control: what `python -m phong_pipeline.cli` did before, the module run a second time
+    under another name and its main called, lets the commands' UsageError out as a traceback."""
+    code = ("import runpy, sys; ns = runpy.run_module('phong_pipeline.cli', run_name='a_copy'); "
+            f"sys.exit(ns['main']({BAD_CHOOSE!r}))")
+    p = subprocess.run([str(PY), "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 1 and "Traceback" in p.stderr and "phong_pipeline.cli.UsageError" in p.stderr
+
+
 # --- comma lists -------------------------------------------------------------------------------
 
 def parse(module, argv):

@@ -2,7 +2,8 @@
 
 The declared ranges must hold requirements.lock's pins (the set `make` installs and the rest of the
 suite runs on). The fresh venv (Python 3.11, nothing but pip) installs the project's wheel from
-PyPI's packages and runs ``--version``, ``models`` and a small ``run``, outside the source tree.
+PyPI's packages and runs ``--version``, ``models``, ``choose`` (its cost table is package data) and a
+small ``run``, outside the source tree.
 """
 
 from __future__ import annotations
@@ -128,6 +129,7 @@ def test_wheel_carries_the_licence(fresh):
         assert lic and z.read(lic[0]) == (ROOT / "LICENSE").read_bytes()
         assert "phong_pipeline/compare/flipcore.c" in z.namelist()
         assert "phong_pipeline/client/templates/report.html.j2" in z.namelist()
+        assert "phong_pipeline/data/cost.json" in z.namelist()  # `choose`'s default table
 
 
 def test_fresh_venv_runs_version_and_models(fresh):
@@ -143,6 +145,33 @@ def test_fresh_venv_runs_version_and_models(fresh):
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[1].split()[:2] == ["method", "max"]
     assert "refit-3" in p.stdout and "Traceback" not in p.stderr
+
+
+def test_fresh_venv_chooses_from_the_shipped_table(fresh):
+    from phong_approx.core import models
+    from phong_pipeline.study import analysis
+
+    venv_py = str(fresh["venv"] / "bin" / "python")
+    where = subprocess.run([venv_py, "-c", "from phong_pipeline.commands import choose; print(choose.DEFAULT_COST)"],
+                           capture_output=True, text=True, cwd=fresh["tmp"], env=fresh["env"], check=True)
+    table = Path(where.stdout.strip())
+    assert table.is_relative_to(fresh["venv"]) and table.is_file()
+    # the positive control: the old default, docs/cost.json beside the source tree, is not there
+    assert not (table.parents[3] / "docs" / "cost.json").exists()
+    shipped = {r["id"]: r for r in json.loads((ROOT / "scripts" / "phong_pipeline" / "data" / "cost.json")
+                                              .read_text())["methods"]}
+    errors = {m: analysis.max_abs_error(m)[0] for m in models.METHODS}
+    for budget, target, key in ((1e-3, "c", "c_ns"), (0.2, "c", "c_ns"), (0.02, "llvmpipe", "glsl_ns")):
+        want = min((m for m in shipped if errors[m] <= budget), key=lambda m: (shipped[m][key], errors[m]))
+        for cmd in ([fresh["exe"]], [venv_py, "-m", "phong_pipeline"]):
+            p = subprocess.run([*cmd, "choose", "--max-error", str(budget), "--target", target, "--json"],
+                               capture_output=True, text=True, cwd=fresh["tmp"], env=fresh["env"])
+            assert p.returncode == 0, p.stderr
+            res = json.loads(p.stdout)
+            assert res["method"] == want and res["cost"] == shipped[want][key], (cmd, budget, target, res)
+    p = subprocess.run([venv_py, "-m", "phong_pipeline", "choose", "--max-error", "-1", "--target", "c"],
+                       capture_output=True, text=True, cwd=fresh["tmp"], env=fresh["env"])
+    assert p.returncode == 2 and "--max-error" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_fresh_venv_runs_a_small_comparison(fresh):

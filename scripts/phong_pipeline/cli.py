@@ -95,4 +95,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m phong_pipeline.cli`: this file runs as `__main__`, a second copy of the module whose
+    # UsageError is not the one the commands raise (they import `phong_pipeline.cli`); run that one's main
+    from phong_pipeline import cli
+
+    sys.exit(cli.main())

@@ -6,7 +6,8 @@ The error is each method's max abs error over all n ∈ [1, 1000] and cos γ (th
 * ``sm_XX``: the modelled cycles per warp of the method's SASS (``cost --gpu-isa``, compiled now for
   that target; ``--mode fast_math`` or ``ieee``);
 * ``llvmpipe``: GLSL ns per evaluation on Mesa's llvmpipe, and ``c``: C ns per evaluation at -O2, both
-  from a ``phong-approx cost`` result (``--cost FILE``, default the measured ``docs/cost.json``).
+  from a ``phong-approx cost`` result (``--cost FILE``, default the measured table shipped with the package,
+  ``phong_pipeline/data/cost.json``).
 
 Ties in cost go to the more accurate method. ``--max-error 0`` gives exact (the only method with error 0).
 """
@@ -23,7 +24,8 @@ from phong_approx.core import models
 
 from ..cli import UsageError
 
-DEFAULT_COST = Path(__file__).resolve().parents[3] / "docs" / "cost.json"
+# package data (pyproject.toml), so the default works from an installed wheel as from the source tree
+DEFAULT_COST = Path(__file__).resolve().parents[1] / "data" / "cost.json"
 FILE_TARGETS = {"llvmpipe": ("glsl_ns", "ns per evaluation (GLSL on llvmpipe)"), "c": ("c_ns", "ns per evaluation (C, -O2)")}
 
 
