@@ -167,7 +167,7 @@ def use_group_library(folder) -> None:
     append it from there into later files instead of building it again (None: off, the default).
 
     Building is the Python side's cost: Blender updates the whole tree at each node and link, so
-    a 10-method group of ~500 nodes took 0.1–0.25 s per file, more than Cycles' own sync. The
+    a 10-method group of ~500 nodes costs more per file than Cycles' own sync. The
     group is the same nodes either way, so the pixels are too. Only for a process whose code
     cannot change while it runs (the pipeline's bpy host, with a folder of its own): the .blend
     files are keyed by the group's digest, which covers the methods, not the builders' code.

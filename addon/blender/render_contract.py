@@ -143,7 +143,7 @@ def _rendered_objects(scene) -> list:
     return list(out.values())
 
 
-CONVERT_NODE_MATERIALS = True  # False: slots only, as before issue 19 (the tests' positive control)
+CONVERT_NODE_MATERIALS = True  # False: slot materials only, not those a node tree sets (the tests' positive control)
 
 
 def _convert_materials(warnings: list, make) -> list:

@@ -12,7 +12,7 @@ float (H, W, ≥3); d = |test − ref| per channel value, in float64 (the differ
 * ``psnr``: 20·log10(peak / rmse), peak = max(1, the images' largest value) (OpenImageIO's rule),
   None for identical images;
 * ``p99_abs``: the 99th percentile over pixels of the largest channel error;
-* ``fail_fraction``: the fraction of pixels with any channel off by more than 0.01 (issue 4);
+* ``fail_fraction``: the fraction of pixels with any channel off by more than 0.01;
 * ``flip_mean``/``flip_median``: HDR-FLIP on the linear beauty pair, ``flip_ldr_*``: LDR-FLIP on its
   sRGB version (computed by FLIP, :func:`flip_figures`; the pipeline on crops, ``compare.flip``).
 

@@ -404,9 +404,9 @@ def write_passes(scene_data: dict, out_dir, passes, width: int, height: int, ant
     ``povray <pass>.ini``, the same text as one written alone), and with more than one pass a job
     that renders them all in ONE POV-Ray run: ``passes.ini`` renders frames 1…k of ``passes.pov``,
     frame i being pass i's own SDL (``#include "<pass>.pov"`` by ``frame_number``), to
-    ``frame<i>.png`` (:func:`phong_approx.core.povray_run.job_images`). One process instead of k: POV-Ray 3.7 spends ~0.5 s of
-    its start and end waiting on its own message polling, and ~0.25 s per frame (measured here:
-    3 passes 1.2 s in one run, 2.1 s as three runs).
+    ``frame<i>.png`` (:func:`phong_approx.core.povray_run.job_images`). One process instead of k: POV-Ray 3.7 spends
+    most of its start and end waiting on its own message polling, far longer than a frame costs
+    (figures in docs/benchmarks).
 
     Returns ``{"passes": {pass: write_pov's dict}, "ini": the job to run, "images": {pass: the image
     that job writes}}``.

@@ -6,7 +6,7 @@ by the pipeline's EXR splitter (``phong_pipeline.workers.blender``), so both tak
 * ``beauty_<method>`` (colour): the method's colour, eq. (1) summed over the lights — except with
   exactly one light, where it is ``base_0`` + ``specular_<method>`` (the shader's own float32 sum,
   redone bit for bit when the EXR is split), so the render writes ``base_0`` once instead: ten
-  fewer colour passes for ten methods (measured: a quarter of the render's CPU time);
+  fewer colour passes for ten methods, whose writing is a large part of the render's CPU time;
 * ``base_0`` (colour, one light only): ambient + diffuse of the light, Base in eq. (1);
 * ``specular_<method>`` (colour): Σᵢ lightᵢ·phong·S(tᵢ, n)·litᵢ, the highlight alone;
 * ``x_<i>`` (value): xᵢ = n·log2(max(cos γᵢ, 2^-100)) of the material's light i, eq. (2);

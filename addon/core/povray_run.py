@@ -8,7 +8,7 @@ that runs several jobs at once.
 
 Most of a small job's wall time is POV-Ray 3.7 waiting, not working: its front end and back end
 hand messages to each other through queues polled every 50 ms, so even a 64×64 sphere takes
-~0.6 s of which ~0.01 s is CPU (measured: ``strace -f`` shows a dozen 50 ms timed waits that
+~0.6 s of which ~0.01 s is CPU (``strace -f`` shows a dozen 50 ms timed waits that
 expire, in every run, confined or not). That idle cannot be removed from outside, so callers
 overlap jobs instead (the pipeline's POV-Ray stage runs many at once). ``cpu_s`` is the process'
 own CPU time (``wait4``): a confined job's POV-Ray runs in a PID namespace of its own whose CPU

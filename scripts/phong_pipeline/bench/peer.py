@@ -1,6 +1,6 @@
 """`phong-approx bench --peer`: the naive way of comparing, timed beside the pipeline.
 
-The peer of issue 23, as a user would script it without the pipeline: for every (scene, method),
+The naive peer, as a user would script it without the pipeline: for every (scene, method),
 one **fresh** bpy process (``python -m phong_pipeline.bench.peer``), ``jobs`` at a time, opens the
 scene's .blend, selects its meshes, assigns the add-on's material with that method
 (``bpy.ops.phong_approx.assign_material``) and renders Cycles under the pipeline's render contract

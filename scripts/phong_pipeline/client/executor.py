@@ -44,8 +44,7 @@ CONNECT_TIMEOUT_S = 15
 HOST_RESOURCE = {"bpy_host": 1}
 # ... and two threads, of which the comparisons (CPU-bound, seconds each) take one at most
 # (stages.compute_slot): a render or POV-Ray task always finds the other free to start on, so a
-# worker's bpy host no longer waits idle behind a comparison holding the thread (measured: each
-# host idle 1-2 s at a time). Not a Dask resource: a resource-bound task the worker cannot start
+# worker's bpy host never waits idle behind a comparison holding the thread. Not a Dask resource: a resource-bound task the worker cannot start
 # yet holds back every resource-bound task below it (the bpy tasks would hold back comparisons)
 THREADS = 2
 # glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
@@ -117,8 +116,7 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
     routes = {} if dashboard else {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
     # the workers' (and their bpy hosts', POV-Rays') glibc keeps freed memory for the next image:
     # Dask's own MALLOC_TRIM_THRESHOLD_ of 64 kB gives it back at once, and every array is then
-    # faulted in anew (measured: the suite's comparisons 8.4 s CPU, 3.5 s of it the kernel's,
-    # against 4.5 s so)
+    # faulted in anew (most of the comparisons' kernel time; docs/benchmarks)
     environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **MALLOC_ENV}
     with dask.config.set({**routes, "distributed.nanny.pre-spawn-environ": environ}):  # handed to the workers
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=THREADS, processes=True, host="127.0.0.1",
@@ -185,7 +183,7 @@ class Executor:
             # every task straight to a worker, which runs its ready tasks by priority (the stages' ``priority``):
             # with Dask's default queuing, the scene builds (tasks without inputs) waited at the
             # scheduler behind whole comparisons already on the workers, and the last scene's
-            # chain started at the end (measured: its build 12 s before a 94 s run's end)
+            # chain became the run's tail
             dask.config.set({"distributed.scheduler.worker-saturation": "inf"})
 
             self.cluster, security = embedded_cluster(self.cfg.jobs, self.cfg.verbose, self.cfg.dashboard)
@@ -355,8 +353,7 @@ def povray_waves(tasks, size: int) -> list:
     waits for the rest of its wave to have exported too (``stages.povray.povray_task``'s
     ``start_after``): a POV-Ray run is ~85 % waiting on its own message polling, so started
     together their waits overlap, and the stage takes about the time of one run rather than the
-    spread of the extractions and exports (measured here: runs starting over 2.0 s, then within
-    0.05 s). Nothing else waits: the bpy hosts do every extraction before the renders, which the
+    spread of the extractions and exports. Nothing else waits: the bpy hosts do every extraction before the renders, which the
     comparisons need as well."""
     pov = [t for t in tasks if t.stage == "povray"]
     size = max(1, int(size))

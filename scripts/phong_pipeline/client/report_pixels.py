@@ -55,7 +55,7 @@ def read_values(path: Path) -> np.ndarray:
 def shuffled(rgb: np.ndarray) -> bytes:
     """The little-endian float32 values' bytes by byte plane (every value's first byte, then every
     second…): deflate finds the planes of signs and exponents alike and takes a third less time
-    and two thirds the bytes (measured here on the suite's EXRs: 5.8 against 9.3 ms)."""
+    and two thirds the bytes."""
     b = np.ascontiguousarray(rgb, dtype="<f4").view(np.uint8).reshape(-1, 4)
     return np.ascontiguousarray(b.T).tobytes()
 
@@ -76,8 +76,7 @@ class Prefetch:
     (``nice`` 19: only on CPU time nothing else of the run wants, and never holding the client's
     GIL, which a thread did, slowing the run down): :meth:`add` each image as its result reaches
     the cache; :func:`write_pixel_scripts` takes a made one whose file has the same content (its
-    stamp) and makes the others itself (measured here: the suite's 280 scripts were 1.6 s of a
-    1.8 s report)."""
+    stamp) and makes the others itself (the scripts are most of a report's time)."""
 
     def __init__(self):
         import multiprocessing

@@ -1,7 +1,7 @@
-"""The report's line and scatter charts, written as SVG text here (issue 23).
+"""The report's line and scatter charts, written as SVG text here.
 
-matplotlib took 4 s of every run's report on this machine (1 s to import it, 3 s to lay out
-three log-scale charts), serial after the last task; these charts are a few kilobytes of text
+matplotlib costs seconds of every run's report (importing it, laying out three log-scale
+charts), serial after the last task; these charts are a few kilobytes of text
 drawn in milliseconds, and stay sharp at any zoom in the report viewer. Every label is escaped
 (``xml.sax.saxutils``): no text reaches the page as markup. matplotlib still draws
 ``phong-approx models --plots`` and the cost chart, which are not on every run's path.

@@ -2,21 +2,18 @@
 differ, by our own kernel (:mod:`phong_pipeline.compare.flip_kernel`) when it is available, else by NVIDIA's
 flip_evaluator; the values are flip_evaluator's either way.
 
-Where the time goes (measured on this 2-core machine, 1280×720 beauty pairs of the built-in spheres
-and torus, CPU seconds of one thread, best of 5; other load moves them by up to a third): HDR-FLIP
-is one LDR-FLIP pass per exposure (2 to 4 with our lit-median range) and the beauty comparison adds
-LDR-FLIP of the sRGB pair, so 3 to 5 passes. flip_evaluator 1.7 (scalar code) takes 1.05–1.25 s
-per full-frame pass; the kernel 0.065–0.11 s for the same map bit for bit (11–17×), and on the
-crops below 0.027 s against 0.26 s (spheres: 25% of the frame) and 0.08 s against 0.9 s (torus:
-73%). What is left in a pass is mostly glibc's powf, called where FLIP calls it (three per pixel
-in each image's CIELab, three per pixel of the error): another function, however close, would not
-give FLIP's bits. The beauty comparison (:func:`phong_pipeline.compare.metrics.flip_pair`, hdr+ldr) went
-from 1.15–2.4 s to 0.18–0.35 s, half of it now numpy around FLIP (crops, the sRGB conversion, the
-exposures, mean and median). Ten methods against one reference
-(:func:`phong_pipeline.compare.metrics.flip_pairs`: the reference's features once per exposure) take
-1.1–2.3 s instead of 11–24 s. The kernel's build check and self-check cost ~25 ms once per
-process. flip_evaluator's OpenMP threads save no CPU here and cost ~15–20 ms per call to start on
-a busy machine (:func:`.flip_setup.set_threads`).
+Where the time goes: HDR-FLIP is one LDR-FLIP pass per exposure (2 to 4 with our lit-median
+range) and the beauty comparison adds LDR-FLIP of the sRGB pair, so 3 to 5 passes. flip_evaluator
+1.7 is scalar code; the kernel gives the same map bit for bit an order of magnitude faster, and
+the crops below save in proportion to the frame they leave out (figures in docs/benchmarks). What
+is left in a pass is mostly glibc's powf, called where FLIP calls it (three per pixel in each
+image's CIELab, three per pixel of the error): another function, however close, would not give
+FLIP's bits. In the beauty comparison (:func:`phong_pipeline.compare.metrics.flip_pair`, hdr+ldr)
+about half of the time is numpy around FLIP (crops, the sRGB conversion, the exposures, mean and
+median). Several methods against one reference (:func:`phong_pipeline.compare.metrics.flip_pairs`)
+compute the reference's features once per exposure. The kernel's build check and self-check run
+once per process. flip_evaluator's OpenMP threads save no CPU with a process per core and cost
+time to start on a busy machine (:func:`.flip_setup.set_threads`).
 
 What is cheaper without changing a value: FLIP's error at a pixel depends only on the two images
 within FLIP's filter radius R of it (R = 10 px at FLIP's default 67 pixels per degree: the

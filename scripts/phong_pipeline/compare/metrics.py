@@ -238,7 +238,7 @@ def flip_pair(ref: np.ndarray, test: np.ndarray, passes=("hdr", "ldr"), threads:
     ``passes``: what ``--flip`` chose (``flip_eval.parse_choice``: ("hdr", "ldr"), ("ldr",), ());
     the crops are found once for both, and the sRGB conversion is done on them only. FLIP is our
     kernel (:mod:`phong_pipeline.compare.flip_kernel`) when it is available, else flip_evaluator; ``threads``:
-    flip_evaluator's OpenMP threads (1: on this 2-core machine its threads cost CPU without saving
+    flip_evaluator's OpenMP threads (1: with a process per core its threads cost CPU without saving
     any, and comparisons run in parallel processes; None leaves them). Values are those of
     :func:`flip` on the linear pair and on ``linear_to_srgb`` of it.
 

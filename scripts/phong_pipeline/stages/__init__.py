@@ -32,7 +32,7 @@ def leave_thread_pool() -> bool:
     bpy host); True once left (again: a thread leaves once), False outside a worker's task.
 
     Without this a comparison, pure CPU, waited behind every Blender render of its worker, whose
-    thread only waited on the bpy host (issue 23)."""
+    thread only waited on the bpy host."""
     if getattr(_POOL, "left", False):
         return True
     try:
@@ -86,8 +86,7 @@ SCRATCH_PREFIXES = ("pa-extract-", "pa-data-", "pa-povray-", "pa-compare-", "pa-
 def scratch(prefix: str) -> tempfile.TemporaryDirectory:
     """A task's private temporary folder (0700, ``<prefix><pid>-…``), in memory (/dev/shm) where
     there is room: a task writes its input bytes there for the libraries that read files, and on a
-    disk that I/O was a third of a comparison's CPU time (measured: 0.47 → 0.33 s per method and
-    scene at 320 px). The pid in the name lets :func:`sweep_scratch` remove a killed run's."""
+    disk that I/O is a large part of a comparison's CPU time. The pid in the name lets :func:`sweep_scratch` remove a killed run's."""
     return tempfile.TemporaryDirectory(prefix=f"{prefix}{os.getpid()}-", dir=scratch_root())
 
 

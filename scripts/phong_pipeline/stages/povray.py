@@ -6,10 +6,9 @@ memory and CPU-time limits: :mod:`.worker_limits`) share one temporary job folde
 result carries, per pass, every file of its job, so that the client's copy is runnable again with
 ``povray <pass>.ini``, plus ``<pass>.exr`` (float32, the scale multiplied back) and a preview.
 
-POV-Ray mostly waits (measured here, :mod:`phong_approx.core.povray_run`: a 320 px pass alone is
-0.7 s of which ~0.08 s CPU (a test sphere); its start and end wait ~0.5 s on its own message polling, each frame
-~0.25 s). So a scene's passes are ONE POV-Ray run, a frame each
-(:func:`phong_approx.core.export_pov.write_passes`: three passes 1.2 s instead of 2.1 s), with
+POV-Ray mostly waits (:mod:`phong_approx.core.povray_run`: a small pass is mostly its own message
+polling, at the start and end of a run and between frames, not CPU). So a scene's passes are ONE
+POV-Ray run, a frame each (:func:`phong_approx.core.export_pov.write_passes`), with
 ``--antialias`` one run for the anti-aliased passes and one for the id pass. A task does not hold
 its worker's thread while POV-Ray waits: once POV-Ray runs (or its wave waits), the task *secedes*
 from the worker's thread pool (``distributed.secede``) and the worker takes its next task at once.
@@ -33,8 +32,8 @@ from . import TaskFailed, leave_thread_pool, publish_progress, require, scratch,
 from .extract import check_budget, load_data, scene_meta, task_frame_size
 
 # POV-Ray processes at once per worker process: 12 start all of the default suite's 8 runs at once
-# on 2 workers (each ~85 % idle at 320 px; 16 single passes took 16.2 s one at a time, 5.3 s four
-# at a time, 3.2 s eight, 2.5 s sixteen, measured here); larger jobs are CPU-bound and share the
+# on 2 workers (a small run is mostly idle, so many overlap well: docs/benchmarks); larger jobs are
+# CPU-bound and share the
 # cores, and the bound keeps the memory of many big scenes' POV-Rays in check.
 IN_FLIGHT = 12
 IN_FLIGHT_ENV = "PHONG_APPROX_POVRAY_IN_FLIGHT"

@@ -36,8 +36,8 @@ METHOD_FILES = (BEAUTY, SPECULAR)
 
 def single_threaded_oiio():
     """OpenImageIO, held to one thread. The pipeline's tasks run one process per core, so
-    OpenImageIO's and OpenEXR's thread pools only cost CPU there (measured: reading a 26-part
-    320×240 EXR took 0.21 s of CPU with them, 0.023 s without), and a comparison's CPU time is then
+    OpenImageIO's and OpenEXR's thread pools only cost CPU there (about ten times the CPU to read a
+    many-part EXR), and a comparison's CPU time is then
     its thread's (stages.compare)."""
     import OpenImageIO as oiio
 
@@ -75,8 +75,8 @@ def read_multilayer(exr_path: Path) -> tuple[dict, str]:
 
 
 # A method's two images, 20 files per 10-method render: RLE in full-width tiles of 32 rows writes
-# in half the CPU time of zip scanlines (2.3 ms against 4.5 ms at 320×240, measured here; most of
-# it is OpenEXR's per-scanline cost, not the compression), for files 1.6× larger. Lossless both.
+# in about half the CPU time of zip scanlines (most of that is OpenEXR's per-scanline cost, not the
+# compression), for files 1.6× larger. Lossless both.
 METHOD_CODEC = ("rle", 32)
 SHARED_CODEC = ("zip", None)
 

@@ -143,7 +143,7 @@ def quantisation_floor(ref: np.ndarray, scale: float) -> float:
     S/65535, whose mean magnitude is step/4; exact zeros (the black background) are stored exactly.
     So over all channel values the expected mean abs is (S/65535/4) × (fraction of values > 0).
     Bright scenes (strong suns: S of 20 to 30) reach 1e-4 with no pixel off by more than a step,
-    the near-threshold files of issue 9; a measured mean abs this close to the floor is the
+    as near-threshold user files do; a measured mean abs this close to the floor is the
     reference's precision, not a shading difference.
     """
     ref = np.asarray(ref)
