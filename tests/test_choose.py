@@ -38,7 +38,7 @@ def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
         assert res["method"] == want and res["target"] == "sm_90" and res["cost"] == cyc[want], (budget, res)
         assert res["ratio_to_exact"] == pytest.approx(cyc[want] / cyc["exact"])
         assert res["max_abs_error"] == pytest.approx(errors[want]) and res["max_abs_error"] <= budget
-    # the answers themselves, as the README gives them: exact at 0, ours at 1e-3, ...
+    # the answers themselves, as docs/cost.md gives them: exact at 0, ours at 1e-3, ...
     assert json.loads(_choose("--max-error", "0", "--target", "sm_90", "--json")[1])["method"] == "exact"
     assert json.loads(_choose("--max-error", "1e-3", "--target", "sm_90", "--json")[1])["method"] == "cubic-pow4"
 

@@ -1,4 +1,4 @@
-"""Who may use the pipeline's Dask clusters (README "Security and failure behaviour").
+"""Who may use the pipeline's Dask clusters (docs/security.md).
 
 * the embedded cluster listens on 127.0.0.1 over TLS with credentials made for the run: a plain
   client from another process, a client speaking plain TCP to its port and a TLS client with other

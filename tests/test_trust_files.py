@@ -1,4 +1,4 @@
-"""Hostile files' frames and names (README "Security and failure behaviour").
+"""Hostile files' frames and names (docs/security.md).
 
 * a file framed 4 × 65536 is a failed scene at once, with a message naming the frame limit and the
   options (not 320 × 5,242,880 pixels rendered); in the extension, Compare with POV-Ray refuses it

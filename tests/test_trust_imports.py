@@ -1,4 +1,4 @@
-"""Every process the pipeline starts imports only our code (README "Security and failure behaviour").
+"""Every process the pipeline starts imports only our code (docs/security.md).
 
 A ``json.py`` planted in the folder where the user runs ``phong-approx run`` (an unpacked download, a
 shared folder) leaves a marker file when it is imported. ``phong-approx run`` from that folder (the

@@ -1,5 +1,5 @@
-"""POV-Ray's confinement and limits, and the bpy host's memory limit (README "Security and failure
-behaviour"). Real bubblewrap, real POV-Ray, real Blender, real Dask workers.
+"""POV-Ray's confinement and limits, and the bpy host's memory limit (docs/security.md).
+Real bubblewrap, real POV-Ray, real Blender, real Dask workers.
 
 * root inside the sandbox has no capabilities (CapEff 0); the control, the same sandbox without
   ``--cap-drop ALL``, keeps them;

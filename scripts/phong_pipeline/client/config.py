@@ -78,7 +78,7 @@ def add_arguments(p):
     p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.add_argument("--flip", default="hdr,ldr", metavar="PASSES",
-                   help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (see the README for its cost)")
+                   help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (docs: Benchmarks, for its cost)")
     p.add_argument("--no-auto-camera", action="store_true",
                    help="a file without a camera is a failed scene (default: framed automatically)")
     for lim in limits_mod.LIMITS.values():  # the scene budget (limits.py): one option per limit

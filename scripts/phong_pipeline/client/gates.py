@@ -51,7 +51,7 @@ def add_arguments(p) -> None:
                        help=f"exit 1 if any record's {m.label}{where} > X ({key} in results.json)")
     p.add_argument("--thresholds", metavar="FILE",
                    help="exit 1 if a limit of this TOML file is exceeded: per scene, per method, or both "
-                        "(README: CI gates)")
+                        "(docs: Pipeline → CI gates)")
 
 
 def cli_limits(args) -> dict[str, float | None]:
