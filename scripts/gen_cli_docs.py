@@ -15,7 +15,7 @@ from pathlib import Path
 
 from phong_pipeline import cli
 
-WIDTH = 100  # the usage block's width, fixed so that the page does not depend on the terminal
+WIDTH = 80  # the usage block's width, fixed so that the page does not depend on the terminal
 RUN_PAGE = "pipeline/run-options.md"
 COMMANDS_PAGE = "commands.md"
 
