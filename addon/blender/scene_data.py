@@ -9,11 +9,12 @@ subdivision its render levels, and objects hidden for render are left out):
   distinct evaluated mesh once (keyed by its datablock: instances and linked duplicates share it),
   and every mesh-like evaluated object instance as (mesh, matrix, object, material binding); a
   mesh used once is stored in world space. Meshes are triangulated exactly as Cycles
-  triangulates them (``loop_triangles``), with the normals Cycles shades with: for smooth faces the
-  corner normals (``mesh.corner_normals``: smooth, sharp edges, custom normals), or the vertex
-  normals where Cycles uses those (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed,
-  nothing else), for flat faces the triangle's own normal (Cycles uses the triangle's geometric
-  normal Ng for flat faces). Normals go to world space with the inverse transpose, so mirrored
+  triangulates them (``loop_triangles``), with the normals Cycles shades with: in a CORNER-domain mesh
+  (sharp edges, custom normals) every triangle smooth with Cycles' own corner normals
+  (``user_scene.cycles_corner_normals``: one per vertex of a copy split along sharp edges, so fans
+  that share a vertex share one; flat faces get their polygon's normal), else the vertex normals
+  for smooth faces (:func:`cycles_uses_vertex_normals`: flat and smooth faces mixed, nothing else)
+  and each flat triangle its own normal Ng (as Cycles). Normals go to world space with the inverse transpose, so mirrored
   (negative-scale) objects are right. A zero-length corner normal is replaced as Cycles shades it
   (``user_scene.fill_zero_normals``, with a warning). Degenerate (zero-area) triangles are dropped (neither renderer
   shows them); so are particle emitters not rendered (``show_self`` off), and a curve/text object's
@@ -256,7 +257,8 @@ def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
     material_index (T,) (slot index) and smooth (T,) — all numpy — and zero_normals (how many
     triangles had a zero-length corner normal, filled as Cycles does: ``user_scene.fill_zero_normals``).
     Cycles' rules apply: a FACE-domain mesh's triangles flat, or shaded with vertex normals
-    (``user_scene.face_domain_shading``). World space is :func:`phong_approx.core.scene_desc.bake`
+    (``user_scene.face_domain_shading``); a CORNER-domain mesh's all smooth, with Cycles' corner
+    normals (``user_scene.cycles_corner_normals``). World space is :func:`phong_approx.core.scene_desc.bake`
     (normals through the inverse transpose).
     """
     mesh.calc_loop_triangles()
@@ -286,6 +288,9 @@ def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
         corner_vert = np.empty(nl, dtype=np.int32)
         mesh.loops.foreach_get("vertex_index", corner_vert)
         cn = vn.reshape(-1, 3)[corner_vert].reshape(-1)
+    elif face_mode is None and mesh.normals_domain == "CORNER":  # Cycles' own normals, every triangle smooth
+        cn = user_scene.cycles_corner_normals(mesh, tri_l).reshape(-1)
+        smooth = user_scene.corner_domain_smooth(smooth)
     else:
         mesh.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3).astype(np.float64)

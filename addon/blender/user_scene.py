@@ -3,15 +3,16 @@
 * :func:`choose_view`: the scene (``--scene``) and the view layer both stages compare;
 * :func:`light_records` / :func:`light_entries`: a light object as the light-type spec's records and
   sub-lights (``core.lights``);
-* :func:`face_domain_shading` and :func:`fill_zero_normals`: Cycles' rules for normals that the
-  gather follows (a FACE-domain mesh; zero-length corner normals).
+* :func:`face_domain_shading`, :func:`cycles_corner_normals`, :func:`corner_domain_smooth` and
+  :func:`fill_zero_normals`: Cycles' rules for normals that the gather follows (a FACE-domain mesh;
+  a CORNER-domain mesh's normals and smooth flags; zero-length corner normals).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..core import lights, scene_desc
+from ..core import cycles_normals, lights, scene_desc
 from ..core.untrusted import display_name
 
 
@@ -83,6 +84,41 @@ def face_domain_shading(mesh) -> str | None:
     if mesh.normals_domain != "FACE":
         return None
     return "vertex" if mesh.attributes.get("sharp_face") is not None else "flat"
+
+
+def cycles_corner_normals(mesh, tri_corners) -> np.ndarray:
+    """(L, 3) the normal Cycles shades each corner of a CORNER-domain ``mesh`` with.
+
+    Cycles splits a copy of the mesh along its sharp edges and the edges of its flat faces and
+    keeps one normal per vertex of the copy, the corner normal written last (``tri_corners``: the
+    loop triangles' corners, in order): :mod:`phong_approx.core.cycles_normals`. That is Blender's
+    corner normal except where fans of corners share a vertex of the copy (bow-tie vertices, edges
+    of three or more faces, corner normals that differ inside a fan).
+    """
+    n_l, n_e, n_f = len(mesh.loops), len(mesh.edges), len(mesh.polygons)
+    corner_verts, corner_edges = np.empty(n_l, dtype=np.int32), np.empty(n_l, dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", corner_verts)
+    mesh.loops.foreach_get("edge_index", corner_edges)
+    face_start, face_size = np.empty(n_f, dtype=np.int32), np.empty(n_f, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", face_start)
+    mesh.polygons.foreach_get("loop_total", face_size)
+    smooth_face = np.empty(n_f, dtype=bool)
+    mesh.polygons.foreach_get("use_smooth", smooth_face)
+    edge_verts, split = np.empty(2 * n_e, dtype=np.int32), np.empty(n_e, dtype=bool)
+    mesh.edges.foreach_get("vertices", edge_verts)
+    mesh.edges.foreach_get("use_edge_sharp", split)
+    split[corner_edges[np.repeat(~smooth_face, face_size)]] = True  # every edge of a flat face
+    normals = np.empty(3 * n_l, dtype=np.float32)
+    mesh.corner_normals.foreach_get("vector", normals)
+    vertex_of = cycles_normals.split_vertices(corner_verts, corner_edges, face_start, edge_verts, split)
+    return cycles_normals.last_written(vertex_of, tri_corners, normals.reshape(-1, 3).astype(np.float64))
+
+
+def corner_domain_smooth(use_smooth):
+    """Cycles' smooth flags for the triangles of a CORNER-domain mesh: every one smooth, shaded
+    with :func:`cycles_corner_normals` (mesh.cpp: smooth = domain ≠ face); a flat face's corners
+    have its polygon normal, which on a non-planar face is not its triangles' own."""
+    return np.ones_like(use_smooth)
 
 
 def fill_zero_normals(corner_n, ng):

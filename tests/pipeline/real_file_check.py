@@ -16,6 +16,9 @@ its up made perpendicular to its direction (a plain rotated frame: wrong for a r
 --pano-plane-clip: a panorama clipped by the depth planes of a perspective camera;
 --holdouts-kept: holdouts left as they are in the Blender stage's working copy; --camera-invisible-shown: objects not visible
 to camera rays exported like the others (both as before);
+--fan-normals: a CORNER-domain mesh's corner normals as Blender gives them (one per fan, not Cycles' one per
+vertex of its split copy); --flat-ng: a CORNER-domain mesh's flat faces' triangles flat, each with its own
+normal (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
 texture size limit).
@@ -54,6 +57,14 @@ def main(argv):
         user_scene.fill_zero_normals = lambda corner_n, ng: (corner_n, 0)
     if "--polygon-normals" in flags:
         user_scene.face_domain_shading = lambda mesh: None
+    if "--fan-normals" in flags:  # positive controls: a CORNER-domain mesh's normals as before
+        def fan_normals(mesh, tri_corners):
+            cn = np.empty(3 * len(mesh.loops), dtype=np.float32)
+            mesh.corner_normals.foreach_get("vector", cn)
+            return cn.reshape(-1, 3).astype(np.float64)
+        user_scene.cycles_corner_normals = fan_normals
+    if "--flat-ng" in flags:
+        user_scene.corner_domain_smooth = lambda use_smooth: use_smooth
     if "--no-coplanar" in flags:
         coverage.coplanar_overlaps = lambda objects, eye=None: []
     if "--coplanar-facing" in flags:  # as before issue 18's merge: faces coincide only facing one way
