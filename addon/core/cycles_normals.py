@@ -48,18 +48,24 @@ def split_vertices(corner_verts, corner_edges, face_start, edge_verts, split_edg
     n_v = int(max(corner_verts.max(), edge_verts.max() if n_e else 0)) + 1
     touched = np.zeros(n_v, dtype=bool)
     touched[edge_verts[split_edge].ravel()] = True
-    # nodes: corners, then each edge's two ends (2e, 2e+1), then the untouched vertices
-    links_a, links_b = [], []
     at = touched[corner_verts]
-    for e in (corner_edges, corner_edges[prev]):  # the corner's two edges at its vertex
-        keep = at & ~split_edge[e]
-        side = (edge_verts[e[keep], 1] == corner_verts[keep]).astype(np.int64)
-        links_a.append(c[keep])
-        links_b.append(n_l + 2 * e[keep] + side)
-    links_a.append(c[~at])
-    links_b.append(n_l + 2 * n_e + corner_verts[~at])
-    label = _components(n_l + 2 * n_e + n_v, np.concatenate(links_a), np.concatenate(links_b))
-    return label[:n_l]
+    # a vertex without a split edge keeps its corners: its label is n_l + the vertex
+    label = n_l + corner_verts
+    tc = np.nonzero(at)[0]
+    if len(tc) == 0:
+        return label
+    # the others: a graph of their corners (0..len(tc)-1) and the ends of their unsplit edges, each
+    # end (2e or 2e+1) joining the corners of that vertex whose faces have that edge
+    ends, who = [], []
+    for e in (corner_edges[tc], corner_edges[prev[tc]]):  # the corner's two edges at its vertex
+        keep = ~split_edge[e]
+        ends.append(2 * e[keep] + (edge_verts[e[keep], 1] == corner_verts[tc[keep]]))
+        who.append(np.nonzero(keep)[0])
+    ends, who = np.concatenate(ends), np.concatenate(who)
+    end_ids, end_of = np.unique(ends, return_inverse=True)
+    comp = _components(len(tc) + len(end_ids), who, len(tc) + end_of.ravel())
+    label[tc] = tc[comp[:len(tc)]]  # each component's smallest corner: not a vertex label (≥ n_l)
+    return label
 
 
 def _components(n: int, a, b) -> np.ndarray:
@@ -85,11 +91,11 @@ def last_written(vertex_of, tri_corners, corner_normals) -> np.ndarray:
     their normals one after another."""
     order = np.asarray(tri_corners, dtype=np.int64).ravel()
     normals = np.asarray(corner_normals)
-    if len(order) == 0:
-        return normals.copy()
-    v = np.asarray(vertex_of)[order]
-    groups, rev_first = np.unique(v[::-1], return_index=True)
-    last = order[len(order) - 1 - rev_first]  # per group (sorted labels): the corner written last
     out = normals.copy()
-    out[order] = normals[last[np.searchsorted(groups, v)]]
+    if len(order) == 0:
+        return out
+    v = np.asarray(vertex_of, dtype=np.int64)[order]
+    last = np.full(int(v.max()) + 1, -1, dtype=np.int64)
+    np.maximum.at(last, v, np.arange(len(order)))  # per vertex: the position written last
+    out[order] = normals[order[last[v]]]
     return out
