@@ -1,9 +1,11 @@
 """`phong-approx run`'s options: parsed and validated once into a frozen :class:`RunConfig`.
 
 Nothing after :func:`from_args` reads ``args``. Every check that needs no renderer happens here, so a
-typo costs no render: unknown scene or method, a bad size or number, a file that is not a .blend,
-an ``--out`` or ``--cache`` that cannot be created or written (each a UsageError: exit 2, naming
-the option and the value at fault).
+typo costs no render: unknown scene or method, a bad size or number, an ``--out`` or ``--cache``
+that cannot be created or written (each a UsageError: exit 2, naming the option and the value at
+fault). A ``--blend`` file that is missing, empty or not a .blend costs only itself: it is kept in
+:attr:`RunConfig.bad_blends` with its message and becomes that file's error in the results; only
+when no input at all is usable is it a UsageError.
 """
 
 from __future__ import annotations
@@ -124,6 +126,7 @@ class RunConfig:
     tls_ca_file: str | None = None
     tls_cert: str | None = None
     tls_key: str | None = None
+    bad_blends: tuple = ()  # (path, message) of each --blend file that cannot be read as a .blend
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -167,15 +170,32 @@ def select_methods(requested, known) -> list[str]:
 
 
 def check_blend(path_text: str) -> Path:
+    """The file's absolute path, or a UsageError naming it: missing or unreadable, empty, a folder,
+    or without a Blender header."""
     p = Path(path_text)
+    if p.is_dir():
+        raise UsageError(f"{path_text!r} (--blend) is a folder, not a .blend file")
     try:
         with open(p, "rb") as f:
             head = f.read(8)
     except OSError as e:
         raise UsageError(f"cannot read .blend file {path_text!r} (--blend): {e.strerror or e}") from None
-    if p.is_dir() or not head.startswith(BLEND_MAGIC):
+    if not head:
+        raise UsageError(f"{path_text!r} (--blend) is an empty file, not a .blend file")
+    if not head.startswith(BLEND_MAGIC):
         raise UsageError(f"{path_text!r} (--blend) is not a .blend file (no Blender header)")
     return p.resolve()
+
+
+def check_blends(paths) -> tuple[list[Path], list[tuple[Path, str]]]:
+    """The usable .blend files, and (path, message) of each one that is not (:func:`check_blend`)."""
+    good, bad = [], []
+    for b in paths:
+        try:
+            good.append(check_blend(b))
+        except UsageError as e:
+            bad.append((Path(b).absolute(), str(e)))
+    return good, bad
 
 
 def check_folder(path: Path, option: str) -> Path:
@@ -221,11 +241,13 @@ def from_args(args) -> RunConfig:
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout must be a number of seconds > 0, got {args.timeout:g}")
     limits = gates.cli_limits(args)
-    blends = [check_blend(b) for b in args.blend]
-    names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(blends))
+    blends, bad_blends = check_blends(args.blend)
+    names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(args.blend))
     methods = select_methods(args.methods, list(models.METHODS))
     gate_file = gates.load(args.thresholds, list(models.METHODS)) if args.thresholds else None
     if not names and not blends:
+        if bad_blends:  # every input given is unusable: nothing would run
+            raise UsageError("no usable input: " + "; ".join(m for _p, m in bad_blends))
         raise UsageError("nothing to render: give --scenes and/or --blend")
     if args.blender and not (Path(args.blender).is_file() and os.access(args.blender, os.X_OK)):
         raise UsageError(f"--blender {args.blender!r} is not an executable file")
@@ -233,7 +255,7 @@ def from_args(args) -> RunConfig:
     area_grid = int(args.area_grid)
     if not 1 <= area_grid <= lights.MAX_AREA_GRID:
         raise UsageError(f"--area-grid must be 1 to {lights.MAX_AREA_GRID}, got {area_grid}")
-    if args.scene is not None and not blends:
+    if args.scene is not None and not args.blend:
         raise UsageError("--scene picks a scene of the --blend files: give --blend")
     tls = {k: getattr(args, k, None) for k in ("tls_ca_file", "tls_cert", "tls_key")}
     for k, v in tls.items():
@@ -259,4 +281,5 @@ def from_args(args) -> RunConfig:
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
                      budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
                      allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
-                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls)
+                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls,
+                     bad_blends=tuple(bad_blends))

@@ -104,7 +104,8 @@ def scene_items(cfg) -> list[SceneItem]:
 
     out = [SceneItem(n, slug(n), True, getattr(scenes_mod.SCENES[n], "description", "")) for n in cfg.scenes]
     used = {s.name for s in out}
-    for b in cfg.blends:
+    # the files that are no .blend (config.check_blends) are items too: each its own error, no work
+    for b, bad in [*((b, None) for b in cfg.blends), *getattr(cfg, "bad_blends", ())]:
         name, k = b.name, 1
         if name in used:  # two files of the same name from different folders
             name = f"{b.parent.name}/{b.name}"
@@ -112,8 +113,11 @@ def scene_items(cfg) -> list[SceneItem]:
             k += 1
             name = f"{b.parent.name}/{b.name} ({k})"
         used.add(name)
-        out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b,
-                             blend_id=side_files.blend_id(b, cache.hash_file)))
+        if bad:
+            out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b, error=bad))
+        else:
+            out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b,
+                                 blend_id=side_files.blend_id(b, cache.hash_file)))
     return out
 
 
@@ -197,6 +201,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
         return TaskSpec(name, produces, s.task, args, s.needs, label)
 
     for s in items:
+        if s.error:  # unusable from the start (a file that is no .blend): nothing to plan
+            continue
         if s.builtin:
             sn = node("scene", s.name, dict(name=s.name, scene=scenes_mod.scene_key(s.name), code=codes["scene"]))
             s.blend_id = sn.key

@@ -9,8 +9,9 @@ It never imports bpy (tests/test_run.py checks it). An unchanged re-run finds ev
 and starts no cluster.
 
 Exit status: 0 all good; 1 a threshold exceeded, the baseline failed, a scene or job failed (the
-others are complete), or the disk filled up (every finished result stays cached: free space and
-run the same command again); 2 a usage or input error, before any work.
+others are complete), a --blend file that is missing, empty or not a .blend (its error row; the
+rest of the batch runs), or the disk filled up (every finished result stays cached: free space and
+run the same command again); 2 a usage error, or no usable input at all, before any work.
 """
 
 from __future__ import annotations
@@ -189,6 +190,8 @@ def _scene_facts(run: Run, s: plan_mod.SceneItem):
     from ..stages.extract import exponents, frame_size
 
     ex = run.plan.get("extract", s.name)
+    if ex is None:  # never planned: its error is known from the start (a file that is no .blend)
+        return
     if ex.manifest is None:
         s.error = run.failure(ex.key) or f"reading {s.name!r} gave no scene data"
         return
@@ -217,6 +220,10 @@ def _records(run: Run) -> list[dict]:
     for s in run.items:
         for m in run.cfg.methods:
             b = run.plan.get("blender", s.name, m)
+            if b is None:  # not planned (plan.make_plan): the scene's own error on each of its records
+                out += [res_mod.record(s.name, m, p, "error", s.error or "not compared", cached=False)
+                        for p in PASSES]
+                continue
             for p in PASSES:
                 pov = run.plan.get("povray", s.name, pass_name=p)
                 c = run.plan.get("compare", s.name, m, p)
