@@ -8,17 +8,23 @@ One real run (bpy, POV-Ray, the embedded Dask cluster) at a tiny size over: a va
 
 from __future__ import annotations
 
+import re
 import shutil
+from html.parser import HTMLParser
 
 import numpy as np
 import pytest
+from phong_pipeline.client import batch as batch_mod
 from phong_pipeline.compare import metrics
 
 from tests.pipeline import suite
 from tests.test_run import REPO, results, run, run_env
 
 RES = "40x30"
-GOOD, DIM, TEXT, EMPTY = "pass.blend", "dim.blend", "notes.txt", "empty.blend"
+# a long name, as asset libraries have them (the report must wrap it, not widen its table)
+GOOD = "studio_asset_library_props_kitchen_teapot_ceramic_glazed_variant_A_v0042_final.blend"
+DIM, TEXT, EMPTY = "dim.blend", "notes.txt", "empty.blend"
+ORDER = [TEXT, EMPTY, DIM, GOOD]  # the files as a person lists them: the bad ones between the good ones
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +43,7 @@ def batch(tmp_path_factory, tiny):
     (d / TEXT).write_text("a note that is not a scene\n")
     (d / EMPTY).write_bytes(b"")
     out = d / "out"
-    # the files as a person lists them: the bad ones between the good ones
-    p = run(["--blend", str(d / GOOD), str(d / TEXT), str(d / DIM), str(d / EMPTY), "--methods", "exact",
+    p = run(["--blend", *(str(d / n) for n in ORDER), "--methods", "exact",
              "--resolution", RES, "--quiet", "--out", str(out), "--cache", str(d / "cache")],
             env=run_env(d, dim_pov="dim"))
     return p, out, d
@@ -46,8 +51,9 @@ def batch(tmp_path_factory, tiny):
 
 def _mean_abs(out, scene, pass_name):
     """|Blender exact − POV-Ray| averaged over the frame, from the published EXRs (not the record)."""
-    pov = metrics.read_image(out / "renders" / scene / "povray" / f"{pass_name}.exr")[..., :3]
-    ex = metrics.read_image(out / "renders" / scene / "exact" / f"{pass_name}.exr")[..., :3]
+    slug = next(s["slug"] for s in results(out)["scenes"] if s["name"] == scene)
+    pov = metrics.read_image(out / "renders" / slug / "povray" / f"{pass_name}.exr")[..., :3]
+    ex = metrics.read_image(out / "renders" / slug / "exact" / f"{pass_name}.exr")[..., :3]
     return float(np.abs(ex.astype(np.float64) - pov).mean())
 
 
@@ -95,3 +101,122 @@ def test_no_usable_input_is_a_usage_error(tmp_path):
     for name in (TEXT, EMPTY, "missing.blend"):
         assert str(tmp_path / name) in p.stderr
     assert not (out / "results.json").exists()
+
+
+# --- the summary and the order: failing first ------------------------------------------------------
+
+def expected(res) -> tuple[dict, list]:
+    """(each file's status, the baseline rows as (scene, pass, status) failing first), computed here from
+    results.json's records and limits: error (not compared), fail (over a limit: how far, the furthest
+    first), skipped, ok."""
+    lim = res["baseline"]["limits"]
+    rows = []
+    for r in res["records"]:
+        if r["method"] != "exact":
+            continue
+        if r["status"] == "skipped":
+            rows.append((r["scene"], r["pass"], "skipped", 0.0))
+        elif r["status"] != "ok" or r["mean_abs"] is None:
+            rows.append((r["scene"], r["pass"], "error", 0.0))
+        else:
+            sh = r["mean_abs"] if r["shading_mean_abs"] is None else r["shading_mean_abs"]
+            worst = max(sh / lim["mean_abs"], r["fail_fraction"] / lim["fail_fraction"],
+                        (r["coverage_mismatch"] or 0) / lim["coverage_mismatch"])
+            rows.append((r["scene"], r["pass"], "fail" if worst > 1 else "ok", worst))
+    files = {}
+    for s in res["scenes"]:
+        mine = {st for sc, _p, st, _w in rows if sc == s["name"]}
+        files[s["name"]] = ("error" if s.get("error") or "error" in mine else "fail" if "fail" in mine
+                            else "skipped" if mine == {"skipped"} else "ok")
+    group = {"error": 0, "fail": 1, "skipped": 2, "ok": 3}
+    order = sorted(rows, key=lambda x: (group[x[2]], -x[3] if x[2] == "fail" else 0))
+    return files, [(sc, ps, st) for sc, ps, st, _w in order]
+
+
+def test_summary_and_order_of_made_up_rows():
+    """Every kind of row, a skipped file among them (a status results.json may carry), failures of
+    different sizes out of order."""
+    limits = {"mean_abs": 1e-4, "fail_fraction": 0.002, "coverage_mismatch": 0.005}
+    recs = []
+
+    def rec(scene, ps, status="ok", mean=None, ff=0.0, cov=0.0):
+        recs.append({"scene": scene, "method": "exact", "pass": ps, "status": status, "mean_abs": mean,
+                     "shading_mean_abs": mean, "fail_fraction": ff if mean is not None else None,
+                     "coverage_mismatch": cov if mean is not None else None, "max_abs": mean, "message": ""})
+
+    rec("a-ok", "beauty", mean=1e-6)
+    rec("a-ok", "specular", mean=2e-5)
+    rec("b-slightly", "beauty", mean=2e-4)  # 2× over
+    rec("b-slightly", "specular", mean=1e-6)
+    rec("c-error", "beauty", "error")
+    rec("c-error", "specular", "error")
+    rec("d-far", "beauty", mean=1e-6, cov=0.5)  # coverage 100× over
+    rec("d-far", "specular", mean=1e-6, ff=0.01)  # 5× over
+    rec("e-empty", "beauty", "skipped")
+    rec("e-empty", "specular", "skipped")
+    scenes = [{"name": n, "error": None} for n in ("a-ok", "b-slightly", "c-error", "d-far", "e-empty")]
+    from phong_pipeline.client import results as res_mod
+
+    base = res_mod.baseline(recs)
+    assert base["limits"] == limits
+    res = {"records": recs, "scenes": scenes, "baseline": base}
+    files, order = expected(res)
+    assert files == {"a-ok": "ok", "b-slightly": "fail", "c-error": "error", "d-far": "fail", "e-empty": "skipped"}
+    assert order[:4] == [("c-error", "beauty", "error"), ("c-error", "specular", "error"),
+                         ("d-far", "beauty", "fail"), ("d-far", "specular", "fail")]
+    sm = batch_mod.summary(scenes, base)
+    assert sm == {"pass": 1, "fail": 2, "error": 1, "skipped": 1, "files": files}
+    got = batch_mod.ordered_rows(base)
+    assert [(r["scene"], r["pass"], r["verdict"]) for r in got] == order
+    assert got[2]["over"] == pytest.approx(100.0) and got[4]["over"] == pytest.approx(2.0)
+
+
+class _Rows(HTMLParser):
+    """The report's #summary attributes and the baseline table's rows (scene, pass, data-status)."""
+
+    def __init__(self):
+        super().__init__()
+        self.summary, self.rows, self._tr, self._cells, self._in_table = None, [], None, [], False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if a.get("id") == "summary":
+            self.summary = a
+        if tag == "table":
+            self._in_table = a.get("id") == "baseline-table"
+        if self._in_table and tag == "tr" and "data-status" in a:
+            self._tr, self._cells = a, []
+        if self._tr is not None and tag == "td":
+            self._cells.append("")
+
+    def handle_data(self, data):
+        if self._tr is not None and self._cells:
+            self._cells[-1] += data
+
+    def handle_endtag(self, tag):
+        if tag == "tr" and self._tr is not None:
+            self.rows.append((self._cells[0].strip(), self._cells[1].strip(), self._tr["data-status"]))
+            self._tr = None
+
+
+def test_summary_and_failing_first_in_results_console_and_report(batch):
+    p, out, _d = batch
+    res = results(out)
+    files, order = expected(res)
+    assert files == {TEXT: "error", EMPTY: "error", DIM: "fail", GOOD: "ok"}
+    want = {"pass": 1, "fail": 1, "error": 2, "skipped": 0}
+    assert {k: res["summary"][k] for k in want} == want and res["summary"]["files"] == files
+    # the order is not the run's: errors, then the failure, then the passes
+    assert [(b["scene"], b["pass"]) for b in res["baseline"]["rows"]] != [(s, ps) for s, ps, _ in order]
+    assert [st for _s, _p, st in order] == ["error"] * 4 + ["fail", "ok", "ok", "ok"]
+    # the console: the counts first, then the table in that order
+    assert "Files: 1 passed, 1 failed, 2 ended in an error, 0 skipped (of 4" in p.stdout
+    assert p.stdout.index("Files:") < p.stdout.index("Baseline")
+    shown = [(m.group(1), m.group(2)) for m in re.finditer(r"^(\S+)\s+│ (beauty|specular) ", p.stdout, re.M)]
+    assert [(sc[:20], ps) for sc, ps in shown] == [(sc[:20], ps) for sc, ps, _ in order]
+    assert re.search(r"dim\.blend\s+│ beauty .*FAIL [0-9.]+× the limit", p.stdout)
+    # the report's summary and table, as served (the browser test drives them)
+    page = _Rows()
+    page.feed((out / "report" / "index.html").read_text())
+    assert {k: int(page.summary[f"data-{k}"]) for k in want} == want
+    assert page.rows == order

@@ -24,7 +24,7 @@ from phong_approx.core.compare_metrics import METRICS, NAMES, RANKED
 from phong_approx.core.contract import PASSES
 
 from ..compare import metrics
-from . import cache, report_pixels, svg_plot
+from . import batch, cache, report_pixels, svg_plot
 
 # beside the metrics: the all-metrics table's other columns, and the scene view's (with headings)
 TABLE_EXTRA = ("predicted_mean_abs", "blender_s", "povray_s")
@@ -206,6 +206,19 @@ def _num(v, digits=3):
     return f"{v:.{digits}e}" if abs(v) < 1e-2 or abs(v) >= 1e4 else f"{v:.{digits + 1}g}"
 
 
+def _cnum(v) -> str:
+    """A number in few characters, for tables that must fit the screen: 3 significant digits, the
+    exponent without padding (``1.21e-6``); the exact value is the cell's title and sort key."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if v == 0:
+        return "0"
+    if 1e-2 <= abs(v) < 1e4:
+        return f"{v:.3g}"
+    mant, exp = f"{v:.2e}".split("e")
+    return f"{mant}e{int(exp)}"
+
+
 def write_report(out: Path, results: dict, records: list[dict], scenes, paths: dict, cost_json=None,
                  pixels: report_pixels.Prefetch | None = None) -> Path:
     """Render ``out/report/index.html`` (plus img/ and plots/ beside it); returns its path.
@@ -281,6 +294,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                              autoescape=jinja2.select_autoescape(["html", "j2"], default=True),
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
     env.filters["num"] = _num
+    env.filters["cnum"] = _cnum
     tpl = env.get_template("report.html.j2")
     numbers = [*NAMES, *TABLE_EXTRA]
     table = [{k: r.get(k) for k in ("scene", "method", "pass", "status", *numbers, "message")} for r in records]
@@ -288,8 +302,12 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
             "methods": [m["id"] for m in results["methods"]], "legend": legend,
             # the scene view's figures: every metric, then the rest, with their headings
             "nums": [[m.name, m.label] for m in METRICS] + [[k, SCENE_VIEW_EXTRA[k]] for k in SCENE_VIEW_EXTRA]}
+    # the batch: each file's status (the filters read it) and the baseline rows failing first
+    summary = results.get("summary") or batch.summary(results["scenes"], results["baseline"])
+    data["file_status"] = summary["files"]
     html = tpl.render(results=results, scenes=scene_views, table=table, numbers=numbers, ranked=RANKED, plots=plots,
-                      data=data, gains=metrics.HEATMAP_GAINS, passes=PASSES)
+                      data=data, gains=metrics.HEATMAP_GAINS, passes=PASSES, summary=summary,
+                      baseline_rows=batch.ordered_rows(results["baseline"]))
     return cache.atomic_write_text(rep / "index.html", html)
 
 

@@ -16,7 +16,7 @@ from phong_approx.core.compare_metrics import NAMES, RANKED
 from phong_approx.core.untrusted import csv_cell
 
 from .. import about
-from . import gates
+from . import batch, gates
 
 BASELINE_MEAN_ABS = 1e-4
 BASELINE_FAIL_FRACTION = 0.002
@@ -126,6 +126,7 @@ def build(records: list[dict], methods: list[str], scenes: list[dict], method_in
     return {
         "schema_version": about.SCHEMA_VERSION,
         "baseline_ok": base["ok"], "baseline": base, "ok": base["ok"] and not over and not errors,
+        "summary": batch.summary(scenes, base),
         "thresholds_exceeded": over, "gates": verdicts, "errors": errors, "ranking": ranking(records, methods),
         "records": [{k: v for k, v in r.items() if k not in EXTRA} for r in records],
         "scenes": scenes, "methods": method_info, "settings": settings, "provenance": provenance,
@@ -152,6 +153,9 @@ def print_summary(results: dict, quiet: bool, file=None):
     # a log or pipe gets 120 columns (rich would assume 80 and cut the numbers)
     con = Console(file=f, width=None if f.isatty() and not quiet else 120, no_color=quiet)
     b = results["baseline"]
+    sm = results.get("summary") or batch.summary(results["scenes"], b)
+    con.print(f"[bold]Files: {sm['pass']} passed, {sm['fail']} failed, {sm['error']} ended in an error, "
+              f"{sm['skipped']} skipped[/] (of {len(sm['files'])}; the failing first below)", highlight=False)
     verdict = "PASSED" if b["ok"] else "FAILED"
     con.print(f"[bold]Baseline (Blender exact vs POV-Ray: shading mean abs ≤ {BASELINE_MEAN_ABS:g} and "
               f"fail_fraction ≤ {BASELINE_FAIL_FRACTION:g} where both see the same object, coverage ≤ "
@@ -160,11 +164,13 @@ def print_summary(results: dict, quiet: bool, file=None):
     t = Table(show_edge=False, pad_edge=False)
     for c in ("scene", "pass", "mean abs", "shading", "coverage", "fail frac", "max abs", ""):
         t.add_column(c, justify="left" if c in ("scene", "pass", "") else "right")
-    for row in b["rows"]:
+    for row in batch.ordered_rows(b):  # errors, failures by how far over, skipped, passes
+        v = row["verdict"]
+        why = (f"FAIL {row['over']:.3g}× the limit" if v == "fail" else "ok" if v == "ok"
+               else f"{v.upper()} {row['message'] or ''}")
         t.add_row(Text(str(row["scene"])), Text(str(row["pass"])), _fmt(row["mean_abs"]), _fmt(row.get("shading_mean_abs")),
                   _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
-                  _fmt(row["max_abs"]), Text("ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70]),
-                  style=None if row["ok"] else "red")
+                  _fmt(row["max_abs"]), Text(why[:70]), style=None if v in ("ok", "skipped") else "red")
     con.print(t)
     t = Table(title="Methods ranked by specular mean abs error across scenes", show_edge=False, pad_edge=False)
     for c in ("#", "method", *[x.label for x in RANKED], "predicted", "failed"):

@@ -304,6 +304,19 @@
     else if (e.key === "0") sc.reset();
   });
   document.querySelectorAll("table.sortable").forEach(sortable);
+
+  // the summary's counts: each goes to the first row of its group in the baseline table (as sorted now)
+  document.querySelectorAll("#summary a.count").forEach(function (a) {
+    a.addEventListener("click", function (e) {
+      var sel = '#baseline-table tbody tr[data-status="' + a.dataset.group + '"]';
+      var row = document.querySelector(sel);
+      if (!row) return;
+      e.preventDefault();
+      row.scrollIntoView({block: "center"});
+      row.classList.add("flash");
+      setTimeout(function () { row.classList.remove("flash"); }, 1500);
+    });
+  });
   document.body.dataset.ready = "1";
   document.title = document.title + " [ready]";
 })();
