@@ -1,5 +1,6 @@
 """A batch of user files, as a person runs one: bad members cost only themselves, and the report
-(and the console) put the failing files first.
+(and the console) put the failing files first; the report in headless Chromium at 1280 px (the
+counts, the order, the sort, the filters and their URL fragment, the width).
 
 One real run (bpy, POV-Ray, the embedded Dask cluster) at a tiny size over: a valid .blend
 (tests/pipeline/make_tiny_blend.py), a copy of it whose POV-Ray reference is 1 % too bright
@@ -8,6 +9,7 @@ One real run (bpy, POV-Ray, the embedded Dask cluster) at a tiny size over: a va
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from html.parser import HTMLParser
@@ -18,6 +20,7 @@ from phong_pipeline.client import batch as batch_mod
 from phong_pipeline.compare import metrics
 
 from tests.pipeline import suite
+from tests.run.cdp import Page
 from tests.test_run import REPO, results, run, run_env
 
 RES = "40x30"
@@ -220,3 +223,143 @@ def test_summary_and_failing_first_in_results_console_and_report(batch):
     page.feed((out / "report" / "index.html").read_text())
     assert {k: int(page.summary[f"data-{k}"]) for k in want} == want
     assert page.rows == order
+
+
+# --- in headless Chromium, 1280 px wide ------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def page(batch):
+    _p, out, _d = batch
+    with Page((out / "report" / "index.html").resolve().as_uri(), size=(1280, 1600)) as pg:
+        pg.wait('document.body && document.body.dataset.ready === "1"')
+        assert pg.js("window.innerWidth") == 1280
+        yield pg
+
+
+def _rows(page, visible_only=False):
+    """(scene, pass, data-status) of the baseline table's rows, in the page's order."""
+    return [tuple(r) for r in page.js(f"""Array.from(document.querySelectorAll("#baseline-table tbody tr"))
+        .filter(function (tr) {{ return {'!tr.hidden && tr.offsetParent !== null' if visible_only else 'true'}; }})
+        .map(function (tr) {{ return [tr.cells[0].textContent.trim(), tr.cells[1].textContent.trim(),
+                                     tr.dataset.status]; }})""")]
+
+
+def _shown_scenes(page):
+    return page.js("""Array.from(document.querySelectorAll(".scene")).filter(function (e) {
+        return !e.hidden && e.offsetParent !== null; }).map(function (e) { return e.querySelector("h3").firstChild.textContent.trim(); })""")
+
+
+def test_browser_counts_and_links(page, batch):
+    _p, out, _d = batch
+    files, order = expected(results(out))
+    want = {k: sum(1 for v in files.values() if v == st)
+            for k, st in (("pass", "ok"), ("fail", "fail"), ("error", "error"), ("skipped", "skipped"))}
+    got = page.js("""(function () { var d = document.getElementById("summary").dataset;
+        return {pass: d.pass, fail: d.fail, error: d.error, skipped: d.skipped}; })()""")
+    assert {k: int(v) for k, v in got.items()} == want == {"pass": 1, "fail": 1, "error": 2, "skipped": 0}
+    assert page.js('document.querySelector("#count-error b").textContent') == "2"
+    # a count is a link to its group: the first row of the failures comes into view
+    page.js("window.scrollTo(0, document.body.scrollHeight)")
+    page.click("#count-fail")
+    top = page.js("""(function () { var r = document.querySelector('#baseline-table tr[data-status="fail"]')
+        .getBoundingClientRect(); return [r.top, r.bottom, window.innerHeight]; })()""")
+    assert 0 <= top[0] and top[1] <= top[2], top
+    assert page.js("location.hash") == ""  # the link does not replace the filters' fragment
+
+
+def test_browser_order_and_sort(page, batch):
+    _p, out, _d = batch
+    _files, order = expected(results(out))
+    assert _rows(page) == order
+    # sortable like the metrics table: by mean abs (ascending: the not-compared last), then back by verdict
+    res = results(out)
+    vals = {(b["scene"], b["pass"]): b["mean_abs"] for b in res["baseline"]["rows"]}
+    page.click("#baseline-table thead th:nth-child(3)")
+    by_mean = [(s, ps) for s, ps, _ in _rows(page)]
+    assert by_mean == sorted(vals, key=lambda k: (vals[k] is None, vals[k] or 0.0)) != [(s, ps) for s, ps, _ in order]
+    page.click("#baseline-table thead th:nth-child(9)")  # the verdict column: failing first again
+    assert _rows(page) == order
+
+
+def test_browser_failing_only_and_search_in_the_fragment(page, batch):
+    _p, out, _d = batch
+    files, order = expected(results(out))
+    failing = {n for n, st in files.items() if st in ("error", "fail")}
+    assert set(_shown_scenes(page)) == set(files)
+    page.click("#only-failing")
+    assert page.js('document.getElementById("only-failing").checked') is True
+    assert _rows(page, visible_only=True) == [r for r in order if r[0] in failing]
+    assert set(_shown_scenes(page)) == failing
+    shown_metrics = page.js("""Array.from(document.querySelectorAll("#all-metrics tbody tr")).filter(function (tr) {
+        return !tr.hidden; }).map(function (tr) { return tr.cells[0].textContent.trim(); })""")
+    assert set(shown_metrics) == failing
+    assert page.js("location.hash") == "#only-failing=1"
+    page.click("#only-failing")  # off again: the search alone, typed
+    page.click("#file-search")
+    for ch in "TEAPOT":
+        page.key(ch, f"Key{ch}", ord(ch))
+    assert _rows(page, visible_only=True) == [r for r in order if r[0] == GOOD]
+    assert _shown_scenes(page) == [GOOD]
+    assert page.js("location.hash") == "#q=TEAPOT"
+    page.click("#only-failing")  # both: a passing file is no failing one
+    assert _rows(page, visible_only=True) == []
+    frag = page.js("location.hash")
+    assert frag == "#only-failing=1&q=TEAPOT"
+    url = (out / "report" / "index.html").resolve().as_uri()
+    with Page(url + "#only-failing=1&q=dim", size=(1280, 1600)) as other:  # a link to the same view
+        other.wait('document.body && document.body.dataset.ready === "1"')
+        assert other.js('document.getElementById("only-failing").checked') is True
+        assert other.js('document.getElementById("file-search").value') == "dim"
+        assert _rows(other, visible_only=True) == [r for r in order if r[0] == DIM]  # both its passes
+        assert _shown_scenes(other) == [DIM]
+        assert other.js('document.getElementById("shown").textContent') == "showing 1 of 4 files"
+    # cleared: everything again, and no fragment
+    page.click("#only-failing")
+    page.js('(function () { var s = document.getElementById("file-search"); s.value = "";'
+            ' s.dispatchEvent(new Event("input")); })()')
+    assert _rows(page, visible_only=True) == order and page.js("location.hash") == ""
+
+
+def _fits(page, table):
+    return page.js(f"""(function () {{ var t = document.getElementById({json.dumps(table)});
+        return [t.scrollWidth, t.closest(".scroll").clientWidth, t.closest("section").clientWidth]; }})()""")
+
+
+def test_browser_baseline_table_fits_1280(page, batch):
+    tw, sw, card = _fits(page, "baseline-table")
+    assert tw <= sw <= card, (tw, sw, card)
+    # the long name wraps in its cell (full name in the cell's title), its numbers are short
+    cell = page.js(f"""(function () {{ var td = document.querySelector('#baseline-table tr[data-scene={json.dumps(GOOD)}] td');
+        var r = td.getBoundingClientRect(); return [td.title, td.textContent.trim(), r.height, r.width]; }})()""")
+    assert cell[0] == cell[1] == GOOD and cell[2] > 2 * 18 and cell[3] < 400, cell
+    nums = page.js("""Array.from(document.querySelectorAll('#baseline-table td[data-v]')).filter(function (td) {
+        return td.dataset.v !== "" && !td.classList.contains("outcome"); }).map(function (td) {
+        return [td.textContent.trim(), td.dataset.v]; })""")
+    assert nums and all(len(t) <= 7 and float(t) == pytest.approx(float(v), rel=6e-3) for t, v in nums), nums
+    # the positive control: the table's old cells (no wrapping) do not fit the same card
+    page.js("""(function () { var s = document.createElement("style"); s.id = "old-cells";
+        s.textContent = "#baseline-table td { white-space: nowrap !important; max-width: none !important; }";
+        document.head.appendChild(s); })()""")
+    tw_old, sw_old, _ = _fits(page, "baseline-table")
+    page.js('document.getElementById("old-cells").remove()')
+    assert tw_old > sw_old, (tw_old, sw_old)
+    assert _fits(page, "baseline-table")[0] <= sw
+
+
+def test_browser_wide_tables_keep_their_first_column(page):
+    """The metrics table is wider than its card: scrolled sideways, its file column stays in place."""
+    tw, sw, _card = _fits(page, "all-metrics")
+    assert tw > sw, (tw, sw)
+    left = page.js("""(function () { var t = document.getElementById("all-metrics"), box = t.closest(".scroll");
+        box.scrollIntoView(); var before = t.tBodies[0].rows[0].cells[0].getBoundingClientRect().left,
+        other = t.tBodies[0].rows[0].cells[1].getBoundingClientRect().left;
+        box.scrollLeft = 400;
+        var r = [before, t.tBodies[0].rows[0].cells[0].getBoundingClientRect().left,
+                 other - t.tBodies[0].rows[0].cells[1].getBoundingClientRect().left, box.scrollLeft];
+        box.scrollLeft = 0; return r; })()""")
+    assert left[3] == 400 and left[1] == pytest.approx(left[0], abs=1) and left[2] == pytest.approx(400, abs=1), left
+
+
+def test_browser_no_console_errors(page):
+    errors = [c for c in page.console if c.startswith(("error", "exception"))]
+    assert not errors, errors

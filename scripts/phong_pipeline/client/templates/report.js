@@ -1,5 +1,6 @@
 // The report's script (included into report.html.j2 inside <script>): the scene viewers (panels,
-// flicker, slider, zoom and pan, the pixel readout, keys) and the sortable tables. Plain text to jinja:
+// flicker, slider, zoom and pan, the pixel readout, keys), the sortable tables and the batch's filters
+// (failing only, file search, kept in the URL fragment). Plain text to jinja:
 // no jinja expressions here; the data comes from the page's JSON (report-data).
 (function () {
   "use strict";
@@ -305,11 +306,56 @@
   });
   document.querySelectorAll("table.sortable").forEach(sortable);
 
+  // the batch: "failing only" and the file search hide the rows and scene sections of the other
+  // files; both are kept in the URL fragment (#only-failing=1&q=…), so a link opens the same view
+  var STATUS = DATA.file_status || {}, FAILING = {error: true, fail: true};
+  var onlyBox = document.getElementById("only-failing"), search = document.getElementById("file-search");
+  function fragmentState() {
+    var h = location.hash.slice(1);
+    if (h.indexOf("=") < 0) return null;  // a plain anchor (#baseline): not a filter
+    var p = new URLSearchParams(h);
+    return {failing: p.get("only-failing") === "1", q: p.get("q") || ""};
+  }
+  function applyFilter(write) {
+    if (!onlyBox || !search) return;
+    var failing = onlyBox.checked, q = search.value.trim().toLowerCase();
+    function keep(name) {
+      return (!failing || FAILING[STATUS[name]] === true) && (!q || String(name).toLowerCase().indexOf(q) >= 0);
+    }
+    document.querySelectorAll("#baseline-table tbody tr").forEach(function (tr) { tr.hidden = !keep(tr.dataset.scene); });
+    document.querySelectorAll("#all-metrics tbody tr").forEach(function (tr) { tr.hidden = !keep(tr.cells[0].textContent.trim()); });
+    document.querySelectorAll(".scene").forEach(function (el) { el.hidden = !keep(DATA.scenes[Number(el.dataset.scene)].name); });
+    var names = Object.keys(STATUS), shown = names.filter(keep).length;
+    var out = document.getElementById("shown");
+    out.textContent = (failing || q) ? "showing " + shown + " of " + names.length + " files" : "";
+    out.dataset.shown = String(shown);
+    if (write) {
+      var p = new URLSearchParams();
+      if (failing) p.set("only-failing", "1");
+      if (search.value.trim()) p.set("q", search.value.trim());
+      var frag = p.toString();
+      history.replaceState(null, "", frag ? "#" + frag : location.pathname + location.search);
+    }
+  }
+  function fromFragment() {
+    var st = fragmentState();
+    if (!st || !onlyBox) return;
+    onlyBox.checked = st.failing;
+    search.value = st.q;
+    applyFilter(false);
+  }
+  if (onlyBox && search) {
+    onlyBox.addEventListener("change", function () { applyFilter(true); });
+    search.addEventListener("input", function () { applyFilter(true); });
+    window.addEventListener("hashchange", fromFragment);
+    fromFragment();
+  }
   // the summary's counts: each goes to the first row of its group in the baseline table (as sorted now)
   document.querySelectorAll("#summary a.count").forEach(function (a) {
     a.addEventListener("click", function (e) {
       var sel = '#baseline-table tbody tr[data-status="' + a.dataset.group + '"]';
-      var row = document.querySelector(sel);
+      var row = document.querySelector(sel + ":not([hidden])");
+      if (!row && onlyBox) { onlyBox.checked = false; search.value = ""; applyFilter(true); row = document.querySelector(sel); }
       if (!row) return;
       e.preventDefault();
       row.scrollIntoView({block: "center"});
