@@ -322,6 +322,7 @@ def test_browser_failing_only_and_search_in_the_fragment(page, batch):
 
 def _fits(page, table):
     return page.js(f"""(function () {{ var t = document.getElementById({json.dumps(table)});
+        t.scrollIntoView();  // laid out (the page skips tables far from the screen)
         return [t.scrollWidth, t.closest(".scroll").clientWidth, t.closest("section").clientWidth]; }})()""")
 
 
@@ -363,3 +364,30 @@ def test_browser_wide_tables_keep_their_first_column(page):
 def test_browser_no_console_errors(page):
     errors = [c for c in page.console if c.startswith(("error", "exception"))]
     assert not errors, errors
+
+
+def test_browser_500_files_open_at_once(tmp_path):
+    """A report of 500 files (tests/run/big_report.py: synthetic, real images) is ready in seconds: only
+    the scene sections near the screen start their viewers and load images; one far down starts when
+    scrolled to. (Every viewer started at once, as before, took 72 s to be ready and 3,203 images.)"""
+    from tests.run import big_report
+
+    html, res = big_report.build(tmp_path, 500)
+    assert len(res["scenes"]) == 500 and (res["summary"]["error"], res["summary"]["pass"]) == (50, 450)
+    with Page(html.resolve().as_uri(), size=(1280, 1000), timeout=180) as pg:
+        pg.wait('document.body && document.body.dataset.ready === "1"', timeout=180)
+        ready_ms = pg.js('performance.getEntriesByType("navigation")[0].domInteractive')  # the script ran
+        started = pg.js("""document.querySelectorAll('.scene[data-started="1"]').length""")
+        imgs = pg.js("document.querySelectorAll('img[src]').length")
+        print(f"500 files: ready after {ready_ms / 1000:.2f} s, {started} scene viewers started, {imgs} images")
+        assert 1 <= started <= 5 and imgs <= 40, (started, imgs)
+        assert pg.js("document.querySelectorAll('.scene').length") == 500
+        assert pg.js('document.getElementById("summary").dataset.error') == "50"
+        last = "document.querySelector('#scene-499 .imgbox img')"
+        assert pg.js(f"{last}.getAttribute('src')") is None
+        pg.js('document.getElementById("scene-499").scrollIntoView()')
+        pg.wait(f"{last}.getAttribute('src') && {last}.complete && {last}.naturalWidth > 0", timeout=60)
+        assert pg.js("document.querySelector('#scene-499').dataset.started") == "1"
+        assert ready_ms < 20000, ready_ms  # seconds on a loaded 2-core machine, not minutes
+        errors = [c for c in pg.console if c.startswith(("error", "exception"))]
+        assert not errors, errors

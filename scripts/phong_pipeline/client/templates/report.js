@@ -294,11 +294,25 @@
     });
   }
 
-  document.querySelectorAll(".scene").forEach(function (r) { SCENES.push(initScene(r)); });
+  // each scene's viewer starts when its section comes near the screen (its images load then): a
+  // batch of hundreds of files opens at once; the first scene starts with the page
+  var SCENE_EL = Array.prototype.slice.call(document.querySelectorAll(".scene"));
+  function startScene(r) {
+    if (r.dataset.started === "1") return;
+    r.dataset.started = "1";
+    SCENES[Number(r.dataset.scene)] = initScene(r);
+  }
+  if (typeof IntersectionObserver === "undefined") SCENE_EL.forEach(startScene);
+  else {
+    var seen = new IntersectionObserver(function (entries) {
+      entries.forEach(function (e) { if (e.isIntersecting) { seen.unobserve(e.target); startScene(e.target); } });
+    }, {rootMargin: "800px 0px"});
+    SCENE_EL.forEach(function (r, i) { if (i === 0) startScene(r); else seen.observe(r); });
+  }
   document.addEventListener("keydown", function (e) {
     var t = e.target;
     if (e.ctrlKey || e.metaKey || e.altKey || (t && /^(INPUT|SELECT|TEXTAREA)$/.test(t.tagName))) return;
-    var sc = ACTIVE || SCENES[0];
+    var sc = ACTIVE || SCENES.filter(Boolean)[0];
     if (!sc) return;
     if (e.key === "ArrowRight" || e.key === "ArrowLeft") { sc.step(e.key === "ArrowRight" ? 1 : -1); e.preventDefault(); }
     else if (e.key === "f" || e.key === "F") { sc.flick(); e.preventDefault(); }
