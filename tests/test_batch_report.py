@@ -391,3 +391,29 @@ def test_browser_500_files_open_at_once(tmp_path):
         assert ready_ms < 20000, ready_ms  # seconds on a loaded 2-core machine, not minutes
         errors = [c for c in pg.console if c.startswith(("error", "exception"))]
         assert not errors, errors
+
+
+def test_skipped_files_in_results_and_report(tmp_path):
+    """A file with nothing to render (records of status ``skipped``, as results.json may carry them) is
+    counted as skipped, not as an error, and listed after the failures, before the passes."""
+    from phong_pipeline.client import report
+    from phong_pipeline.client import results as res_mod
+
+    from tests.run import report_fixture
+
+    scenes, _store, records, res, paths = report_fixture.build(tmp_path, ("exact", "schlick"))
+    empty = report_fixture.EVIL
+    records = [res_mod.record(r["scene"], r["method"], r["pass"], "skipped", "nothing to render", cached=False)
+               if r["scene"] == empty else r for r in records]
+    res = res_mod.build(records, ["exact", "schlick"], res["scenes"], res["methods"], res["settings"],
+                        res["provenance"], {})
+    files, order = expected(res)
+    assert files == {"spheres": "ok", empty: "skipped"}
+    assert res["summary"] == {"pass": 1, "fail": 0, "error": 0, "skipped": 1, "files": files}
+    html = report.write_report(tmp_path, res, records, scenes, paths)
+    page = _Rows()
+    page.feed(html.read_text())
+    assert {k: page.summary[f"data-{k}"] for k in ("pass", "fail", "error", "skipped")} == {
+        "pass": "1", "fail": "0", "error": "0", "skipped": "1"}
+    assert page.rows == order == [(empty, "beauty", "skipped"), (empty, "specular", "skipped"),
+                                  ("spheres", "beauty", "ok"), ("spheres", "specular", "ok")]
