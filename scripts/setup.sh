@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One-time set-up for `make compare` / `make test`: a Python 3.11 venv with the pinned
 # wheels, the project installed editable (.venv/bin/phong-approx), POV-Ray 3.7 when missing.
-# `--browser`: only Debian's chromium, for the report's browser test.
+# `--browser`: only Debian's chromium, for the report's browser test. `--venv`: the venv only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
@@ -53,6 +53,9 @@ fi
 "$VENV/bin/python" -c 'from phong_pipeline.compare import flip_kernel as f; why = f.why_not()  # builds, loads, checks
 print("setup: FLIP kernel " + ("built and checked" if not why else "not used (FLIP via flip_evaluator): " + why))' >&2 \
   || echo "setup: the FLIP kernel could not be built; FLIP is computed by flip_evaluator" >&2
+
+# `--venv`: the venv alone (make test-fast needs no renderer, compiler tool or browser)
+[ "${1:-}" = "--venv" ] && exit 0
 
 apt_install povray povray "POV-Ray 3.7, the exact reference renderer"
 # shader exports and `phong-approx cost`: compile GLSL/HLSL to SPIR-V, optimise and count it, run GL headless

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tests.tiers import needs
+
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "tests" / "blender"
 
@@ -21,6 +23,7 @@ INTERPRETERS = {
 }
 
 
+@needs("blender")
 def interpreter(version: str) -> Path:
     py = INTERPRETERS[version]
     if version != "5.0":
@@ -31,6 +34,7 @@ def interpreter(version: str) -> Path:
     return py
 
 
+@needs("blender")
 def run_scenario(version: str, script: str, args: list[str], user_resources: Path, timeout=300) -> None:
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user_resources), PYTHONNOUSERSITE="1")
     env.pop("PYTHONPATH", None)  # the scenarios use the installed zip, not the source tree

@@ -24,8 +24,9 @@ import pytest
 from phong_pipeline.client import executor
 from phong_pipeline.client.progress import Progress
 
+from tests.run.cli import DASK_ARGS as ARGS
+from tests.run.cli import dask_run as run
 from tests.run.cluster import Cluster, tls_files
-from tests.test_dask import ARGS, run
 
 ATTACK = """
 import sys

@@ -19,19 +19,11 @@ from pathlib import Path
 
 import pytest
 
+from tests.run.cli import DASK_ARGS as ARGS
+from tests.run.cli import EXE, REPO
+from tests.run.cli import dask_run as run
 from tests.run.cluster import Cluster
 from tests.run.records import differences, records
-
-REPO = Path(__file__).resolve().parents[1]
-EXE = REPO / ".venv" / "bin" / "phong-approx"
-ARGS = ["--scenes", "spheres", "two-lights", "--methods", "exact", "schlick", "refit-3", "--resolution", "40x30",
-        "--quiet"]
-
-
-def run(args, env=None, timeout=600):
-    e = dict(os.environ, **(env or {}))
-    e.pop("PHONG_APPROX_SCHEDULER", None)
-    return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=e, timeout=timeout, cwd=REPO)
 
 
 def workers_of(cache: Path, kind: str) -> set:

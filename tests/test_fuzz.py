@@ -189,7 +189,7 @@ def test_eval_in_a_real_process_never_prints_a_traceback(args):
 
 
 def cli_exe():
-    from tests.test_cli_eval import EXE
+    from tests.run.cli import EXE
 
     return EXE
 

@@ -14,8 +14,8 @@ from phong_approx.core import models
 from phong_pipeline.cli import UsageError
 from phong_pipeline.client import gates, results
 
-from tests.test_run import results as read_results
-from tests.test_run import run
+from tests.run.cli import results as read_results
+from tests.run.cli import run
 
 METHODS = list(models.METHODS)
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.pipeline import suite
-from tests.test_run import results, run, run_env
+from tests.run.cli import results, run, run_env
 
 HERE = suite.HERE
 N_BIG = 100_000

@@ -17,7 +17,7 @@ from phong_pipeline.commands.run import busy_time
 from phong_pipeline.workers import povray as render_povray
 
 from tests.pipeline import synthetic
-from tests.test_run import results, run, run_env
+from tests.run.cli import results, run, run_env
 
 SCENES = ["spheres", "torus", "two-lights"]
 # one worker with one thread: any two POV-Rays at once are a task that left the thread

@@ -153,7 +153,7 @@ def test_near_threshold_features_agree_and_the_rest_is_quantisation(corpus):
 def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
     """`phong-approx run --blend` over every class at once, plus a broken download: each file is judged
     on its own (shading and coverage), and the broken one costs only itself."""
-    from tests.test_run import results, run
+    from tests.run.cli import results, run
 
     files = [f for k, f in corpus["files"].items() if k != "near-threshold-bright"]  # needs --bracket
     broken = tmp_path / "broken.blend"
@@ -176,7 +176,7 @@ def test_the_synthetic_corpus_in_one_batch(corpus, tmp_path):
 
 
 def test_no_auto_camera_makes_a_failed_scene(corpus, tmp_path):
-    from tests.test_run import results, run
+    from tests.run.cli import results, run
 
     out = tmp_path / "out"
     p = run(["--blend", str(corpus["files"]["no-camera"]), "--methods", "exact", "--resolution", "32",

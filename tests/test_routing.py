@@ -8,8 +8,9 @@ from types import SimpleNamespace
 from phong_pipeline.client import executor
 from phong_pipeline.client.progress import Progress
 
+from tests.run.cli import DASK_ARGS as ARGS
+from tests.run.cli import dask_run as run
 from tests.run.cluster import Cluster
-from tests.test_dask import ARGS, run
 
 WORKERS = {
     "tcp://a:1": {"bpy": "5.0.1", "povray": "/usr/bin/povray", "povray_version": "3.7.0.10", "confined": True},

@@ -19,36 +19,11 @@ import pytest
 from phong_pipeline.client import cache
 
 from tests.run import browser
+from tests.run.cli import EXE, REPO, results, run, run_env  # noqa: F401
 
-REPO = Path(__file__).resolve().parents[1]
-EXE = REPO / ".venv" / "bin" / "phong-approx"
 RES = "48x32"
 SCENES = ["spheres", "torus"]
 METHODS = ["exact", "paper-quadratic", "schlick"]
-
-
-def run_env(tmp: Path, **inject) -> dict:
-    """The environment for a run; ``inject`` puts tests/run/inject.py in every Python it starts."""
-    env = dict(os.environ)
-    env.pop("PHONG_APPROX_POVRAY", None)
-    if inject:
-        site = tmp / "site"
-        site.mkdir(exist_ok=True)
-        (site / "sitecustomize.py").write_text(
-            f"import sys\nsys.path.insert(0, {str(REPO)!r})\nfrom tests.run import inject\ninject.install()\n")
-        env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).strip(os.pathsep)
-        for k, v in inject.items():
-            env[f"PHONG_APPROX_TEST_{k.upper()}"] = v
-    return env
-
-
-def run(args, env=None, timeout=600) -> subprocess.CompletedProcess:
-    return subprocess.run([str(EXE), "run", *args], capture_output=True, text=True, env=env or run_env(Path("/")),
-                          timeout=timeout, cwd=REPO)
-
-
-def results(out: Path) -> dict:
-    return json.loads((out / "results.json").read_text())
 
 
 def counts(out: Path, stage: str) -> dict:

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from tests.pipeline import suite
+from tests.run.cli import EXE, REPO, results, run, run_env
 from tests.run.records import differences, records
-from tests.test_run import EXE, REPO, results, run, run_env
 
 RES = "40x30"
 

@@ -8,7 +8,7 @@ import subprocess
 import OpenImageIO as oiio
 import pytest
 
-from tests.test_run import EXE, REPO, results, run, run_env
+from tests.run.cli import EXE, REPO, results, run, run_env
 
 ARGS = ["--scenes", "spheres", "--methods", "exact", "schlick", "--quiet"]
 

@@ -23,8 +23,8 @@ from phong_approx.core import export_pov, povray_run
 from phong_pipeline.stages import TaskFailed, bpy_host, worker_limits
 
 from tests.pipeline import synthetic
+from tests.run.cli import dask_run as run
 from tests.run.cluster import Cluster
-from tests.test_dask import run
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["--scenes", "spheres", "--methods", "exact", "--resolution", "24x16", "--quiet", "--jobs", "1"]

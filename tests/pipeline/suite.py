@@ -16,6 +16,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from tests.tiers import PIPELINE, needs
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 _CACHE: dict = {}
@@ -33,6 +35,7 @@ def child_env() -> dict:
     return env
 
 
+@needs("blender")
 def run_script(script, *args, timeout=300) -> subprocess.CompletedProcess:
     """Run ``script`` with the venv's python; fail the test with its output if it fails."""
     p = subprocess.run([sys.executable, str(script), *map(str, args)], capture_output=True, text=True,
@@ -42,12 +45,14 @@ def run_script(script, *args, timeout=300) -> subprocess.CompletedProcess:
     return p
 
 
+@needs("blender")
 def run_python(*args, timeout=600) -> subprocess.CompletedProcess:
     """Run the venv's python on ``args`` in the repository, output captured (the caller checks it)."""
     return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, timeout=timeout,
                           env=child_env(), cwd=REPO)
 
 
+@needs(*PIPELINE)
 def real_file_check(blend, out, width, *flags) -> dict:
     """real_file_check.py's JSON line for ``blend`` (see its docstring), with "rc" and "stderr"."""
     p = run_python(HERE / "real_file_check.py", blend, out, width, *flags)
@@ -55,6 +60,7 @@ def real_file_check(blend, out, width, *flags) -> dict:
     return {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
 
 
+@needs("blender", "povray")
 def baseline_results() -> tuple[Path, dict]:
     """(folder, results.json) of one run of baseline_suite.py (see its docstring)."""
     if "baseline" not in _CACHE:

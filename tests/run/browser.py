@@ -6,6 +6,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+TIERS = {"browser"}
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+TIERS = {"cluster"}
 DASK = REPO / ".venv" / "bin" / "dask"
 
 

@@ -1,0 +1,62 @@
+"""Markers from what each test uses (tests/tiers.py), and the unit tier's guard.
+
+``-m unit`` (``make test-fast``) selects the tests that need no Blender, POV-Ray, cluster, browser,
+install or toolchain, and turns the guard on for them.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from tests import tiers
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", f"{tiers.UNIT}: needs none of the tiers below (make test-fast)")
+    for name, what in tiers.TIERS.items():
+        config.addinivalue_line("markers", f"{name}: {what}")
+    if _unit_only(config):
+        tiers.Guard.install()
+
+
+def _unit_only(config) -> bool:
+    return (config.getoption("markexpr", "") or "").strip() == tiers.UNIT
+
+
+def item_tiers(item) -> set[str]:
+    found = {m.name for m in item.iter_markers() if m.name in tiers.TIERS}
+    fn = getattr(item, "function", None)
+    if fn is not None:
+        found |= tiers.tiers_of(fn)
+    info = getattr(item, "_fixtureinfo", None)
+    for name in getattr(item, "fixturenames", ()):
+        for fdef in (info.name2fixturedefs.get(name, ()) if info else ()):
+            found |= tiers.tiers_of(fdef.func)
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    if any(str(v) in ("4.2", "4.5") for v in params.values()):
+        found.add("lts")
+    return found
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        found = item_tiers(item)
+        for name in sorted(found - {m.name for m in item.iter_markers()}):
+            item.add_marker(name)
+        if not found:
+            item.add_marker(tiers.UNIT)
+
+
+# on from before the test's first fixture (module-scoped ones included) to after its last teardown
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_setup(item):
+    tiers.Guard.active = tiers.Guard.installed and item.get_closest_marker(tiers.UNIT) is not None
+    return (yield)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_teardown(item, nextitem):
+    try:
+        return (yield)
+    finally:
+        tiers.Guard.active = False
