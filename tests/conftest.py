@@ -13,7 +13,7 @@ from tests import tiers
 
 def pytest_configure(config):
     config.addinivalue_line("markers", f"{tiers.UNIT}: needs none of the tiers below (make test-fast)")
-    for name, what in tiers.TIERS.items():
+    for name, what in tiers.KNOWN.items():
         config.addinivalue_line("markers", f"{name}: {what}")
     if _unit_only(config):
         tiers.Guard.install()
@@ -24,7 +24,7 @@ def _unit_only(config) -> bool:
 
 
 def item_tiers(item) -> set[str]:
-    found = {m.name for m in item.iter_markers() if m.name in tiers.TIERS}
+    found = {m.name for m in item.iter_markers() if m.name in tiers.KNOWN}
     fn = getattr(item, "function", None)
     if fn is not None:
         found |= tiers.tiers_of(fn)
@@ -33,7 +33,8 @@ def item_tiers(item) -> set[str]:
         for fdef in (info.name2fixturedefs.get(name, ()) if info else ()):
             found |= tiers.tiers_of(fdef.func)
     params = getattr(getattr(item, "callspec", None), "params", {})
-    if any(str(v) in ("4.2", "4.5") for v in params.values()):
+    # the add-on tests' Blender line, by version or by interpreter
+    if str(params.get("version")) in ("4.2", "4.5") or ".venv-bpy4" in str(params.get("venv")):
         found.add("lts")
     return found
 

@@ -20,6 +20,8 @@ from phong_approx.core import contract, models, palette
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
 
+TIERS = {"blender"}  # every test here (tests/tiers.py)
+
 VERSIONS = ["5.0", "4.2", "4.5"]
 EXPECTED_TYPES = {
     "NODE_MT_phong_approx_add", "NODE_MT_phong_approx_add_phong", "NODE_MT_phong_approx_add_specular",

@@ -41,6 +41,7 @@ def planted_source(tmp_path: Path) -> tuple[Path, Path, list[str]]:
     return addon, ROOT / "blender_manifest.toml", planted
 
 
+@pytest.mark.blender
 def test_the_file_list_is_blender_ext_builds(tmp_path):
     addon, manifest, planted = planted_source(tmp_path)
     ours = build_addon.build(tmp_path / "ours", manifest=manifest, addon_dir=addon)
@@ -61,6 +62,7 @@ def test_the_file_list_is_blender_ext_builds(tmp_path):
     assert {"__init__.py", "blender_manifest.toml", "LICENSE", "core/models.py", "blender/ui.py"} <= set(names_a)
 
 
+@pytest.mark.blender
 def test_validated_by_blender_and_carries_the_licence(tmp_path):
     zip_path = build_addon.build(tmp_path, validate=True)
     assert zip_path.name == "phong_approx-0.1.0.zip"
@@ -116,6 +118,7 @@ def test_missing_key_is_named(tmp_path, capsys):
     assert "'maintainer'" in capsys.readouterr().err
 
 
+@pytest.mark.blender
 @pytest.mark.parametrize("venv", [".venv-bpy42", ".venv-bpy45", ".venv"])
 def test_each_blender_line_validates_it(tmp_path, venv):
     """Blender 4.2's, 4.5's and 5.0's own validators (and tag lists) accept the zip, and refuse a bad tag."""

@@ -22,6 +22,8 @@ from phong_pipeline.workers import povray
 sys.path.insert(0, str(ROOT / "scripts"))
 import build_addon  # noqa: E402
 
+TIERS = {"blender"}  # every test here builds the zip with Blender's validator (tests/tiers.py)
+
 VERSIONS = ["5.0", "4.2"]
 METHOD = "refit-3"
 SIZE = (64, 36)  # the file's 128×72 at 50 %

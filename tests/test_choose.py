@@ -25,6 +25,7 @@ def errors():
     return {m: analysis.max_abs_error(m)[0] for m in models.METHODS}
 
 
+@pytest.mark.toolchain
 def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
     cyc = {m: a["sm_90"]["fast_math"]["cycles"]
            for m, a in cost_gpu_isa.measure(list(models.METHODS.values()), ["sm_90"])["methods"].items()}

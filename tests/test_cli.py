@@ -111,6 +111,9 @@ def test_run_takes_commas_and_spaces(tmp_path, argv):
     assert cfg.scenes == ("spheres", "torus")
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_an_unknown_name_in_a_list_is_named(tmp_path):
     args = parse(config, ["--methods", "exact,refit-9", "--out", str(tmp_path)])
     with pytest.raises(UsageError, match="unknown method 'refit-9' for --methods"):

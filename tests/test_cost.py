@@ -12,6 +12,8 @@ from phong_approx.core import models
 from phong_pipeline.client import report
 from phong_pipeline.study import analysis
 
+TIERS = {"blender", "toolchain"}  # every test here (tests/tiers.py)
+
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
 TINY = ["--evaluations", "65536", "--repeats", "5", "--cycles-size", "24", "--cycles-lights", "2",

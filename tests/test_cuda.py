@@ -17,6 +17,8 @@ from phong_pipeline.bench import cost_gpu_isa, cost_gpu_timing
 from phong_pipeline.shader_export import common, cuda, cuda_tools, tools
 from test_shader_export import PROBE_N, PROBE_T, SAFE_PROBES, grid
 
+TIERS = {"toolchain"}  # every test here (tests/tiers.py)
+
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
 TARGETS = ("sm_75", "sm_86", "sm_89", "sm_90")

@@ -22,6 +22,8 @@ import pytest
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
+from tests.tiers import needs
+
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 # import name → distribution, where they differ (bpy's wheel brings its sibling modules)
@@ -99,6 +101,7 @@ def test_every_package_is_listed():
 
 
 @pytest.fixture(scope="module")
+@needs("install")
 def fresh(tmp_path_factory):
     """A new Python 3.11 venv with the project's wheel and its dependencies, nothing else."""
     tmp = tmp_path_factory.mktemp("fresh")

@@ -186,6 +186,7 @@ def portable(monkeypatch):
     povray_run.sandbox_available.cache_clear()
 
 
+@pytest.mark.povray
 def test_the_portable_path_renders_and_kills_a_job(portable, tmp_path):
     assert povray_run.group_kwargs() == {"creationflags": 0}  # CREATE_NEW_PROCESS_GROUP on Windows
     assert povray_run.sandbox_prefix(tmp_path, "/usr/bin/povray") == [] and not povray_run.sandbox_available()

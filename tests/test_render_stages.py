@@ -14,10 +14,12 @@ from phong_pipeline.workers import povray
 from tests.pipeline import suite, synthetic
 
 
+@pytest.mark.povray
 def test_povray_version():
     assert povray.povray_version().startswith("3.7")
 
 
+@pytest.mark.povray
 def test_povray_version_is_asked_once_per_binary(tmp_path, monkeypatch):
     import os
     import shutil
@@ -64,6 +66,7 @@ def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(t
     assert povray.render(tmp_path / "good", pass_name="beauty")["ok"]
 
 
+@pytest.mark.povray
 def test_povray_job_is_confined_to_its_folder(tmp_path):
     # POV-Ray 3.7's own I/O restrictions are not enforced by Debian's build: the sandbox must be there
     assert povray.sandbox_available(), "bwrap missing or unable to create namespaces"

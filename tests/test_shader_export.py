@@ -103,6 +103,7 @@ def test_safe_semantics_in_c_and_glsl(ctx):
     assert not np.array_equal(raw, want["probe-log2"].astype(np.float32))
 
 
+@pytest.mark.toolchain
 def test_glsl_compiles_with_glslang_and_matches_numpy_on_llvmpipe(ctx):
     tools.glslang(tools.shader_using_all("glsl", None), "frag")  # GLSL 3.30
     t, n = grid()
@@ -129,6 +130,7 @@ def test_the_glsl_bound_catches_a_wrong_coefficient(ctx):
     assert np.any(np.abs(got - ref64("refit-3", t, n)) > precision.allowed_error("refit-3", t, n))
 
 
+@pytest.mark.toolchain
 def test_hlsl_compiles_to_spirv_with_glslang_hlsl_front_end(tmp_path):
     spv = tmp_path / "hlsl.spv"
     src = tools.shader_using_all("hlsl", None)
@@ -140,6 +142,7 @@ def test_hlsl_compiles_to_spirv_with_glslang_hlsl_front_end(tmp_path):
         tools.glslang(src.replace("fmod(b, 2.0)", "mod(b, 2.0)"), "frag", hlsl_front_end=True)
 
 
+@pytest.mark.toolchain
 def test_hlsl_through_spirv_matches_numpy_on_llvmpipe(ctx):
     # the HLSL export, compiled by glslang's HLSL front end, run as SPIR-V (GL_ARB_gl_spirv) on the GL device
     t, n = grid()

@@ -70,6 +70,7 @@ print("OK", compare.frame_size(s))
 """
 
 
+@pytest.mark.blender
 def test_the_extension_refuses_a_frame_beyond_the_limits():
     p = subprocess.run([sys.executable, "-c", EXTENSION_FRAME], capture_output=True, text=True, timeout=300,
                        env=suite.child_env())

@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from phong_pipeline.stages import bpy_host
 
 REPO = Path(__file__).resolve().parents[1]
@@ -32,6 +33,9 @@ def planted(tmp_path: Path) -> tuple[Path, Path, dict]:
     return cwd, marker, env
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_run_from_a_folder_with_planted_modules_imports_none(tmp_path):
     cwd, marker, env = planted(tmp_path)
     out = tmp_path / "out"

@@ -37,6 +37,7 @@ def cap_eff(args: list[str]) -> int:
     return int(p.stdout.split()[1], 16)
 
 
+@pytest.mark.povray
 def test_no_capabilities_inside_the_sandbox(tmp_path):
     assert os.geteuid() == 0, "the control needs root: bwrap keeps root's capabilities"
     args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/grep")  # the bwrap command a job runs under
@@ -55,6 +56,7 @@ def no_bwrap_path(tmp_path) -> str:
     return str(d)
 
 
+@pytest.mark.povray
 def test_without_bubblewrap_exit_2_unless_allowed(tmp_path):
     env = {"PATH": no_bwrap_path(tmp_path)}
     p = run([*SMALL, "--out", str(tmp_path / "refused")], env=env, timeout=300)
@@ -77,6 +79,7 @@ def test_without_bubblewrap_exit_2_unless_allowed(tmp_path):
     assert 'id="unconfined"' not in (out / "report" / "index.html").read_text()
 
 
+@pytest.mark.povray
 def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path):
     c = Cluster(tmp_path)
     try:
@@ -100,6 +103,7 @@ def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path
         c.stop()
 
 
+@pytest.mark.povray
 def test_confined_write_outside_fails_and_unconfined_succeeds(tmp_path):
     """The sandbox's positive control: the same job, run without bubblewrap, does write outside."""
     outside = tmp_path / "outside"

@@ -18,7 +18,7 @@ import types
 from pathlib import Path
 
 # what each marker means; "unit" is the absence of all the others
-TIERS = {
+KNOWN = {
     "blender": "runs bpy (Blender 5.0) in a child process",
     "lts": "runs the Blender 4.2 / 4.5 LTS interpreters",
     "povray": "runs POV-Ray",
@@ -33,10 +33,10 @@ TESTS = Path(__file__).resolve().parent
 
 
 def needs(*tiers: str):
-    """Mark a helper or fixture function as needing ``tiers`` (names of TIERS)."""
-    unknown = set(tiers) - set(TIERS)
+    """Mark a helper or fixture function as needing ``tiers`` (names of KNOWN)."""
+    unknown = set(tiers) - set(KNOWN)
     if unknown:
-        raise ValueError(f"unknown tier(s) {sorted(unknown)}; known: {sorted(TIERS)}")
+        raise ValueError(f"unknown tier(s) {sorted(unknown)}; known: {sorted(KNOWN)}")
 
     def mark(fn):
         fn.__tiers__ = frozenset(tiers) | getattr(fn, "__tiers__", frozenset())
@@ -46,9 +46,11 @@ def needs(*tiers: str):
 
 
 def _in_tests(obj) -> bool:
+    if inspect.isclass(obj):
+        obj = sys.modules.get(obj.__module__)
     f = getattr(obj, "__file__", None) or getattr(getattr(obj, "__code__", None), "co_filename", None)
     try:
-        return f is not None and Path(f).resolve().is_relative_to(TESTS)
+        return f is not None and (Path(f).name.startswith("test_") or Path(f).resolve().is_relative_to(TESTS))
     except (TypeError, ValueError):
         return False
 
@@ -75,10 +77,11 @@ def tiers_of(obj, seen: set | None = None) -> frozenset:
     seen.add(id(obj))
     found = set(getattr(obj, "__tiers__", ()))
     if isinstance(obj, types.ModuleType):
-        found |= set(getattr(obj, "TIERS", ()) if obj.__name__ != __name__ else ())
+        found |= set(getattr(obj, "TIERS", ()))
         return frozenset(found)
     if inspect.isclass(obj):
         if _in_tests(obj):
+            found |= set(getattr(sys.modules.get(obj.__module__), "TIERS", ()))
             for member in vars(obj).values():
                 if inspect.isfunction(member):
                     found |= tiers_of(member, seen)
@@ -94,7 +97,7 @@ def tiers_of(obj, seen: set | None = None) -> frozenset:
                 continue
             if isinstance(g, types.ModuleType):
                 if _in_tests(g):
-                    found |= set(getattr(g, "TIERS", ()) if g.__name__ != __name__ else ())
+                    found |= set(getattr(g, "TIERS", ()))
                     # attributes used as module.attr: co_names holds the attribute names too
                     for attr in c.co_names:
                         member = getattr(g, attr, None)
@@ -124,12 +127,12 @@ def forbidden(argv) -> str | None:
     args = [str(a) for a in argv]
     if not args:
         return None
-    for a in args[:3]:
-        name = Path(a).name
+    for token in (t for a in args for t in a.split()):  # `bash -c "chromium …"` too
+        name = Path(token).name
         if name in FORBIDDEN_PROGRAMS:
             return f"{name} ({FORBIDDEN_PROGRAMS[name]})"
-        if ".venv-bpy" in a:
-            return f"{a} (lts)"
+        if ".venv-bpy" in token:
+            return f"{token} (lts)"
     for i, a in enumerate(args):
         if Path(a).name == "phong-approx" and i + 1 < len(args) and args[i + 1] in ("run", "bench", "cost"):
             return f"phong-approx {args[i + 1]} (blender, povray, cluster)"

@@ -20,6 +20,8 @@ import time
 
 from tests.run.browser import CHROMIUM, FLAGS
 
+TIERS = {"browser"}
+
 
 class CdpError(RuntimeError):
     pass

@@ -1,0 +1,88 @@
+"""The test tiers: markers found from the helpers a test uses, and the unit tier's guard (tests/tiers.py)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests import tiers
+from tests.pipeline import suite
+from tests.run import cli
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@tiers.needs("povray")
+def _renders():
+    return "povray"
+
+
+def _calls_a_helper_that_renders():
+    return _renders()
+
+
+def _uses_the_suite():
+    return suite.run_script
+
+
+def _pure():
+    return sorted([3, 1, 2])
+
+
+# the samples by name: a test that called them directly would need their tiers itself
+SAMPLES = {"renders": _renders, "calls": _calls_a_helper_that_renders, "suite": _uses_the_suite, "pure": _pure,
+           "cli.run": cli.run}
+
+
+def test_tiers_follow_the_helpers_a_function_uses():
+    assert tiers.tiers_of(SAMPLES["renders"]) == {"povray"}
+    assert tiers.tiers_of(SAMPLES["calls"]) == {"povray"}  # transitively
+    assert tiers.tiers_of(SAMPLES["suite"]) == {"blender"}  # module.attr
+    assert tiers.tiers_of(SAMPLES["cli.run"]) == set(tiers.PIPELINE)
+    assert tiers.tiers_of(SAMPLES["pure"]) == set()
+    with pytest.raises(ValueError, match="unknown tier"):
+        tiers.needs("gpu")
+
+
+@pytest.mark.parametrize("argv, why", [
+    (["/usr/bin/povray", "+Ix.pov"], "povray (povray)"),
+    (["bash", "-c", "exec /usr/bin/chromium --headless"], "chromium (browser)"),
+    ([".venv/bin/phong-approx", "run", "--scenes", "spheres"], "phong-approx run (blender, povray, cluster)"),
+    (["python", "-m", "pip", "install", "x"], "python -m pip (install)"),
+    (["python", "tests/pipeline/baseline_suite.py", "out"], "pipeline/baseline_suite.py (blender: a bpy script)"),
+    (["python", "-c", "import bpy; bpy.ops.render.render()"], "python -c 'import bpy; bpy.ops.render.render()…' "
+                                                               "(blender or cluster)"),
+    ([".venv-bpy42/bin/python", "x.py"], ".venv-bpy42/bin/python (lts)"),
+    ([".venv/bin/phong-approx", "eval", "--method", "exact"], None),
+    (["python", "-c", "print(1)"], None),
+    (["make", "-n", "setup"], None),
+])
+def test_the_guard_knows_what_a_unit_test_must_not_start(argv, why):
+    assert tiers.forbidden(argv) == why
+
+
+def test_the_unit_tier_fails_a_test_that_starts_povray(tmp_path):
+    """A real pytest in the unit tier: an unmarked test that starts POV-Ray fails, naming it; the same call
+    behind a ``@needs("povray")`` helper is not in the tier at all; a pure test passes."""
+    (tmp_path / "test_planted.py").write_text(
+        "import subprocess\nfrom tests.tiers import needs\n\n"
+        "def test_starts_povray():\n    try:\n        subprocess.run(['povray', '--version'], capture_output=True)\n"
+        "    except FileNotFoundError:\n        pass  # not installed: the attempt is what counts\n\n"
+        "@needs('povray')\ndef render():\n    subprocess.run(['povray', '--version'], capture_output=True)\n\n"
+        "def test_through_a_marked_helper():\n    render()\n\n"
+        "def test_pure():\n    assert sorted([2, 1]) == [1, 2]\n")
+    p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", "unit", "-p", "tests.conftest", "-p",
+                        "no:cacheprovider", "--rootdir", str(tmp_path), str(tmp_path / "test_planted.py")],
+                       capture_output=True, text=True, cwd=REPO, timeout=120)
+    out = p.stdout + p.stderr
+    assert p.returncode == 1, out
+    assert "1 failed, 1 passed, 1 deselected" in out, out
+    assert "a unit test started povray (povray)" in out, out
+    # the positive control: without -m unit the guard is off and the same test passes
+    p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "tests.conftest", "-p", "no:cacheprovider",
+                        "--rootdir", str(tmp_path), str(tmp_path / "test_planted.py"), "-k", "starts_povray"],
+                       capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert p.returncode == 0 and "1 passed" in p.stdout, p.stdout + p.stderr
