@@ -87,6 +87,7 @@ def test_decode_refuses_filtered_ids():
         coverage.decode_ids(np.array([[2.5]]))
 
 
+@pytest.mark.povray
 def test_povray_id_pass_holds_exact_ids(tmp_path):
     """POV-Ray's id pass: the object's id exactly (16-bit PNG) where the quad is, 0 elsewhere;
     lights and finish do not leak into it."""

@@ -35,6 +35,7 @@ def test_pixel_rays_match_blenders_own_projection():
     synthetic.camera(kind="ORTHO", ortho_scale=3.0, sensor_fit="HORIZONTAL", shift=(-0.1, 0.2)),
     synthetic.camera(lens=100.0, aspect=(2.0, 1.0)),
 ], ids=["straight", "vertical-shift-tilt", "ortho-shift", "pixel-aspect"])
+@pytest.mark.povray
 def test_povray_renders_the_analytic_image(cam, tmp_path):
     """POV-Ray, fed our camera and finish, gives the contract's formula along our pixel rays."""
     data = synthetic.quad_scene(cam=cam, lights=[
@@ -53,6 +54,7 @@ def test_povray_renders_the_analytic_image(cam, tmp_path):
         assert np.all(img[~inside] == 0)
 
 
+@pytest.mark.povray
 def test_custom_normals_survive_povrays_equal_normal_rule(tmp_path):
     """Three equal corner normals would make POV-Ray shade with the flat normal: the exporter spreads
     them (keep_smooth_normals) and POV-Ray then shades with the custom normal."""
@@ -77,6 +79,7 @@ def test_custom_normals_survive_povrays_equal_normal_rule(tmp_path):
     assert len(same[0]) == 1
 
 
+@pytest.mark.povray
 def test_values_above_one_are_scaled_and_restored(tmp_path):
     data = synthetic.quad_scene(material={"pigment": [1.7, 0.85, 0.2], "ambient": 1.0, "diffuse": 0.0,
                                           "phong": 0.0}, lights=[])

@@ -105,6 +105,7 @@ def _expected(d):
         return synthetic.analytic(dd, org, dirs, "beauty")
 
 
+@pytest.mark.povray
 def test_fuzz_the_exporter(tmp_path):
     rng = np.random.default_rng(20261214)
     outcomes = {"rendered": 0, "refused": 0}
@@ -225,6 +226,7 @@ def test_bad_values_are_refused_naming_the_culprit(tmp_path, where, value, needl
     assert not (tmp_path / "beauty.pov").exists()  # nothing half-written
 
 
+@pytest.mark.povray
 @pytest.mark.parametrize("kind", ["no vertices", "only zero-area triangles"])
 def test_objects_with_nothing_to_draw_are_left_out(tmp_path, kind):
     d = synthetic.quad_objects()

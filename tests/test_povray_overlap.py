@@ -171,6 +171,7 @@ def test_anti_aliased_passes_run_apart_from_the_id_pass(tmp_path):
     assert "Antialias=Off" in (es["id"]["dir"] / "id.ini").read_text()
 
 
+@pytest.mark.povray
 def test_one_run_renders_every_pass_as_it_renders_alone(tmp_path):
     """write_passes' job: frame i of the one run is pass i, bit for bit what its own job renders
     alone; the frames are told apart (a run that swapped passes would fail)."""
@@ -218,6 +219,7 @@ class _Unconfined(povray_run.PovrayJob):
         return super().command([], exe)
 
 
+@pytest.mark.povray
 def test_a_jobs_cpu_time_is_its_own_process(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 64, 64)
     r = _Unconfined(job["ini"], exe=render_povray.povray_exe()).result()

@@ -11,6 +11,7 @@ from phong_approx.core import export_pov
 from phong_pipeline.workers import povray
 
 from tests.pipeline import suite, synthetic
+from tests.tiers import needs
 
 _RUN: dict = {}
 
@@ -35,6 +36,7 @@ def test_instanced_collections_render_the_extracted_materials(pass_name):
     assert b["mean_abs"] <= 1e-4 and b["fail_fraction"] <= 0.002, b
 
 
+@needs("povray")
 def _job(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path, "beauty", 12, 8)
     r = povray.render(job["ini"])

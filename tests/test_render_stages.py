@@ -48,6 +48,7 @@ def test_povray_version_is_asked_once_per_binary(tmp_path, monkeypatch):
         povray.povray_version.cache_clear()
 
 
+@pytest.mark.povray
 def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(tmp_path):
     data = synthetic.quad_scene()
     data["scene"] = "broken-quad"
@@ -100,6 +101,7 @@ def _running_in(folder) -> list:
     return out
 
 
+@pytest.mark.povray
 def test_time_limit_and_missing_job(tmp_path):
     data = synthetic.quad_scene()
     job = export_pov.write_pov(data, tmp_path, "specular", 64, 64)

@@ -118,6 +118,7 @@ def test_clip_warnings_are_exact_per_instance():
     assert "object 'Quad' crosses camera 'Camera'" in w
 
 
+@pytest.mark.povray
 def test_a_flattened_instance_renders_as_the_limit_of_a_shrinking_scale(tmp_path):
     """A zero scale (a particle at size 0 on one axis) has no inverse, and POV-Ray replaces such a
     `matrix` column by its own: the exporter writes 1e-6 of the largest scale instead, which renders

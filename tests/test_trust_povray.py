@@ -120,6 +120,7 @@ def test_confined_write_outside_fails_and_unconfined_succeeds(tmp_path):
     assert p.returncode == 0 and (outside / "written.txt").read_text() == "x"
 
 
+@pytest.mark.povray
 def test_povray_memory_limit_is_a_message(tmp_path):
     small = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "small", "beauty", 9, 9)
     big = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "big", "beauty", 1500, 1500)
@@ -130,6 +131,7 @@ def test_povray_memory_limit_is_a_message(tmp_path):
     assert povray_run.render(big["ini"], 120, raise_with=worker_limits.RAISE_WITH)["ok"]  # control: the default limit
 
 
+@pytest.mark.povray
 def test_povray_cpu_limit_is_a_message(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
     loop = "\n#declare I = 0;\n#while (I < 1e9)\n  #declare I = I + 1;\n#end\n"  # parses for minutes
