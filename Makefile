@@ -12,7 +12,7 @@ JOBS    ?= $(shell nproc 2>/dev/null || echo 2)
 
 $(STAMP): requirements.lock pyproject.toml scripts/setup.sh
 	scripts/setup.sh
-	@touch $@
+	@touch $@ $(VSTAMP)
 
 # the venv alone (no POV-Ray, compilers' tools or browser): all that `make test-fast` needs
 $(VSTAMP): requirements.lock pyproject.toml scripts/setup.sh

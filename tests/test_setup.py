@@ -5,6 +5,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -27,8 +29,23 @@ def test_setup_refuses_other_python(tmp_path):
     assert not venv.exists()
 
 
+def make_plan(target: str) -> str:
+    p = subprocess.run(["make", "-n", target], cwd=REPO, capture_output=True, text=True, env={**os.environ})
+    assert p.returncode == 0, p.stderr
+    return p.stdout
+
+
+@pytest.mark.povray  # the full set-up (POV-Ray's among it) has been done: the tiers that need it ran it
 def test_setup_is_fast_noop_target_exists():
     # `make -n setup` on a set-up tree plans no set-up command (the stamp is newer than its inputs)
-    p = subprocess.run(["make", "-n", "setup"], cwd=REPO, capture_output=True, text=True, env={**os.environ})
-    assert p.returncode == 0
-    assert "scripts/setup.sh" not in p.stdout.replace("command -v povray >/dev/null 2>&1 || scripts/setup.sh", "")
+    plan = make_plan("setup")
+    assert "scripts/setup.sh" not in plan.replace("command -v povray >/dev/null 2>&1 || scripts/setup.sh", "")
+
+
+def test_fast_tier_plans_no_setup_once_the_venv_is_made():
+    # either set-up (the venv alone, or the full one, which stamps the venv too) leaves the fast tier nothing
+    plan = make_plan("test-fast")
+    assert "scripts/setup.sh" not in plan and "-m unit" in plan
+    # the positive control: a target whose stamp is older than its inputs plans the set-up
+    assert "scripts/setup.sh" in subprocess.run(["make", "-n", "-W", "requirements.lock", "test-fast"], cwd=REPO,
+                                                capture_output=True, text=True).stdout
