@@ -45,7 +45,7 @@ def test_setup_is_fast_noop_target_exists():
 def test_fast_tier_plans_no_setup_once_the_venv_is_made():
     # either set-up (the venv alone, or the full one, which stamps the venv too) leaves the fast tier nothing
     plan = make_plan("test-fast")
-    assert "scripts/setup.sh" not in plan and "-m unit" in plan
+    assert "scripts/setup.sh" not in plan and "-m unit -n" in plan
     # the positive control: a target whose stamp is older than its inputs plans the set-up
     assert "scripts/setup.sh" in subprocess.run(["make", "-n", "-W", "requirements.lock", "test-fast"], cwd=REPO,
                                                 capture_output=True, text=True).stdout
