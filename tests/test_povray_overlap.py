@@ -17,7 +17,7 @@ from phong_pipeline.commands.run import busy_time
 from phong_pipeline.workers import povray as render_povray
 
 from tests.pipeline import synthetic
-from tests.test_run import results, run, run_env
+from tests.run.cli import results, run, run_env
 
 SCENES = ["spheres", "torus", "two-lights"]
 # one worker with one thread: any two POV-Rays at once are a task that left the thread
@@ -171,6 +171,7 @@ def test_anti_aliased_passes_run_apart_from_the_id_pass(tmp_path):
     assert "Antialias=Off" in (es["id"]["dir"] / "id.ini").read_text()
 
 
+@pytest.mark.povray
 def test_one_run_renders_every_pass_as_it_renders_alone(tmp_path):
     """write_passes' job: frame i of the one run is pass i, bit for bit what its own job renders
     alone; the frames are told apart (a run that swapped passes would fail)."""
@@ -218,6 +219,7 @@ class _Unconfined(povray_run.PovrayJob):
         return super().command([], exe)
 
 
+@pytest.mark.povray
 def test_a_jobs_cpu_time_is_its_own_process(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 64, 64)
     r = _Unconfined(job["ini"], exe=render_povray.povray_exe()).result()

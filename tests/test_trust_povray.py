@@ -23,8 +23,8 @@ from phong_approx.core import export_pov, povray_run
 from phong_pipeline.stages import TaskFailed, bpy_host, worker_limits
 
 from tests.pipeline import synthetic
+from tests.run.cli import dask_run as run
 from tests.run.cluster import Cluster
-from tests.test_dask import run
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["--scenes", "spheres", "--methods", "exact", "--resolution", "24x16", "--quiet", "--jobs", "1"]
@@ -37,6 +37,7 @@ def cap_eff(args: list[str]) -> int:
     return int(p.stdout.split()[1], 16)
 
 
+@pytest.mark.povray
 def test_no_capabilities_inside_the_sandbox(tmp_path):
     assert os.geteuid() == 0, "the control needs root: bwrap keeps root's capabilities"
     args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/grep")  # the bwrap command a job runs under
@@ -55,6 +56,7 @@ def no_bwrap_path(tmp_path) -> str:
     return str(d)
 
 
+@pytest.mark.povray
 def test_without_bubblewrap_exit_2_unless_allowed(tmp_path):
     env = {"PATH": no_bwrap_path(tmp_path)}
     p = run([*SMALL, "--out", str(tmp_path / "refused")], env=env, timeout=300)
@@ -77,6 +79,7 @@ def test_without_bubblewrap_exit_2_unless_allowed(tmp_path):
     assert 'id="unconfined"' not in (out / "report" / "index.html").read_text()
 
 
+@pytest.mark.povray
 def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path):
     c = Cluster(tmp_path)
     try:
@@ -100,6 +103,7 @@ def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path
         c.stop()
 
 
+@pytest.mark.povray
 def test_confined_write_outside_fails_and_unconfined_succeeds(tmp_path):
     """The sandbox's positive control: the same job, run without bubblewrap, does write outside."""
     outside = tmp_path / "outside"
@@ -116,6 +120,7 @@ def test_confined_write_outside_fails_and_unconfined_succeeds(tmp_path):
     assert p.returncode == 0 and (outside / "written.txt").read_text() == "x"
 
 
+@pytest.mark.povray
 def test_povray_memory_limit_is_a_message(tmp_path):
     small = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "small", "beauty", 9, 9)
     big = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "big", "beauty", 1500, 1500)
@@ -126,6 +131,7 @@ def test_povray_memory_limit_is_a_message(tmp_path):
     assert povray_run.render(big["ini"], 120, raise_with=worker_limits.RAISE_WITH)["ok"]  # control: the default limit
 
 
+@pytest.mark.povray
 def test_povray_cpu_limit_is_a_message(tmp_path):
     job = export_pov.write_pov(synthetic.quad_scene(), tmp_path / "job", "beauty", 9, 9)
     loop = "\n#declare I = 0;\n#while (I < 1e9)\n  #declare I = I + 1;\n#end\n"  # parses for minutes
