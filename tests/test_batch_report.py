@@ -21,7 +21,7 @@ from phong_pipeline.compare import metrics
 
 from tests.pipeline import suite
 from tests.run.cdp import Page
-from tests.test_run import REPO, results, run, run_env
+from tests.run.cli import REPO, results, run, run_env
 
 RES = "40x30"
 # a long name, as asset libraries have them (the report must wrap it, not widen its table)
