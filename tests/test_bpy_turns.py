@@ -15,6 +15,8 @@ from distributed import Client, LocalCluster
 from phong_pipeline.client.executor import HOST_RESOURCE
 from phong_pipeline.stages.bpy_host import Turns
 
+TIERS = {"cluster"}  # every test here starts a Dask cluster in this process (tests/tiers.py)
+
 HOLD_S = 30
 
 

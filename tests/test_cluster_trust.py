@@ -91,6 +91,7 @@ def test_control_a_plain_local_cluster_runs_anyones_code():
         assert status == 200 and worker in body  # the cluster's addresses, to anyone who asks
 
 
+@pytest.mark.cluster
 def test_dashboard_only_on_request_and_on_loopback():
     cfg = SimpleNamespace(jobs=1, scheduler=None, verbose=False, dashboard=True, memory_bytes=1 << 33,
                           allow_unconfined=False, max_pixels=1 << 26)

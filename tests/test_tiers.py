@@ -65,7 +65,7 @@ def test_the_guard_knows_what_a_unit_test_must_not_start(argv, why):
 
 
 def test_the_unit_tier_fails_a_test_that_starts_povray(tmp_path):
-    """A real pytest in the unit tier: an unmarked test that starts POV-Ray fails, naming it; the same call
+    """A real pytest in the unit tier: an unmarked test that starts POV-Ray or a cluster fails, naming it; the call
     behind a ``@needs("povray")`` helper is not in the tier at all; a pure test passes."""
     (tmp_path / "test_planted.py").write_text(
         "import subprocess\nfrom tests.tiers import needs\n\n"
@@ -73,14 +73,17 @@ def test_the_unit_tier_fails_a_test_that_starts_povray(tmp_path):
         "    except FileNotFoundError:\n        pass  # not installed: the attempt is what counts\n\n"
         "@needs('povray')\ndef render():\n    subprocess.run(['povray', '--version'], capture_output=True)\n\n"
         "def test_through_a_marked_helper():\n    render()\n\n"
+        "def test_starts_a_cluster():\n    from distributed import LocalCluster\n"
+        "    LocalCluster(n_workers=0, processes=False, dashboard_address=None).close()\n\n"
         "def test_pure():\n    assert sorted([2, 1]) == [1, 2]\n")
     p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", "unit", "-p", "tests.conftest", "-p",
                         "no:cacheprovider", "--rootdir", str(tmp_path), str(tmp_path / "test_planted.py")],
                        capture_output=True, text=True, cwd=REPO, timeout=120)
     out = p.stdout + p.stderr
     assert p.returncode == 1, out
-    assert "1 failed, 1 passed, 1 deselected" in out, out
+    assert "2 failed, 1 passed, 1 deselected" in out, out
     assert "a unit test started povray (povray)" in out, out
+    assert "a unit test started a Dask cluster (cluster)" in out, out
     # the positive control: without -m unit the guard is off and the same test passes
     p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "tests.conftest", "-p", "no:cacheprovider",
                         "--rootdir", str(tmp_path), str(tmp_path / "test_planted.py"), "-k", "starts_povray"],

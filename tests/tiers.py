@@ -179,3 +179,16 @@ class Guard:
 
         sys.addaudithook(hook)
         sys.meta_path.insert(0, _NoBpy)
+        # a cluster in this process starts its nanny and workers through multiprocessing, which raises no
+        # audit event: refuse the cluster itself
+        from distributed.deploy import spec
+
+        start = spec.SpecCluster.__init__
+
+        def refused(self, *args, **kwargs):
+            if cls.active:
+                raise PermissionError("a unit test started a Dask cluster (cluster): mark the helper that starts it"
+                                      " with @needs('cluster') (tests/tiers.py)")
+            return start(self, *args, **kwargs)
+
+        spec.SpecCluster.__init__ = refused
