@@ -42,10 +42,15 @@ def item_tiers(item) -> set[str]:
 def pytest_collection_modifyitems(config, items):
     for item in items:
         found = item_tiers(item)
+        shares = sorted(t[len(tiers.SHARE):] for t in found if t.startswith(tiers.SHARE))
+        found = {t for t in found if not t.startswith(tiers.SHARE)}
         for name in sorted(found - {m.name for m in item.iter_markers()}):
             item.add_marker(name)
         if not found:
             item.add_marker(tiers.UNIT)
+        # under `-n N --dist loadgroup`: a module's tests in one process (its module fixtures made once),
+        # the modules that share a result (the baseline suite's run) in one process too
+        item.add_marker(pytest.mark.xdist_group(shares[0] if shares else item.module.__name__))
 
 
 # on from before the test's first fixture (module-scoped ones included) to after its last teardown

@@ -32,14 +32,19 @@ PIPELINE = ("blender", "povray", "cluster")  # what one `phong-approx run` uses
 TESTS = Path(__file__).resolve().parent
 
 
-def needs(*tiers: str):
-    """Mark a helper or fixture function as needing ``tiers`` (names of KNOWN)."""
+SHARE = "share:"  # a tiers_of entry that names a result several test modules share (one xdist group)
+
+
+def needs(*tiers: str, share: str | None = None):
+    """Mark a helper or fixture function as needing ``tiers`` (names of KNOWN); ``share`` names what it
+    computes once per process for every module that calls it, so that those modules run in one process."""
     unknown = set(tiers) - set(KNOWN)
     if unknown:
         raise ValueError(f"unknown tier(s) {sorted(unknown)}; known: {sorted(KNOWN)}")
+    marks = frozenset(tiers) | ({SHARE + share} if share else set())
 
     def mark(fn):
-        fn.__tiers__ = frozenset(tiers) | getattr(fn, "__tiers__", frozenset())
+        fn.__tiers__ = marks | getattr(fn, "__tiers__", frozenset())
         return fn
 
     return mark

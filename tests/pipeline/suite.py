@@ -60,7 +60,7 @@ def real_file_check(blend, out, width, *flags) -> dict:
     return {"rc": p.returncode, "stderr": p.stderr[-2000:], **(json.loads(lines[-1]) if lines else {})}
 
 
-@needs("blender", "povray")
+@needs("blender", "povray", share="baseline")
 def baseline_results() -> tuple[Path, dict]:
     """(folder, results.json) of one run of baseline_suite.py (see its docstring)."""
     if "baseline" not in _CACHE:
