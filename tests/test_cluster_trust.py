@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import operator
-import os
 import subprocess
 import sys
 import urllib.error
@@ -71,7 +70,7 @@ def test_embedded_cluster_refuses_other_processes():
         for path in ("/json/identity.json", "/info/main/workers.html", "/status"):
             assert http_get(*http[0], path)[0] == 404, path
         # the workers (and whatever Python they start) put no working folder on sys.path
-        assert set(ex.client.run(lambda: os.environ.get("PYTHONSAFEPATH")).values()) == {"1"}
+        assert set(ex.client.run(lambda: sys.flags.safe_path).values()) == {True}
         workers_http = ex.client.run(lambda dask_worker: http_sockets(dask_worker.http_server))
         assert all(h == "127.0.0.1" for socks in workers_http.values() for h, _ in socks), workers_http
 

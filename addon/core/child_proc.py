@@ -6,6 +6,13 @@
   folder where a user runs ``phong-approx run`` (an unpacked download, a shared folder) would
   otherwise be imported instead of the standard library's, and run.
 * :data:`SAFE_PATH_FLAG` (``-P``): the same for the child itself, on its command line.
+* :func:`guard_imports` ``()``: ``PYTHONSAFEPATH=1`` in *this* process' environment, before anything
+  starts a child that we do not start ourselves: Dask's worker processes, multiprocessing's
+  resource tracker and pools are started with ``-c`` and no ``-P``, which puts the working folder
+  first on ``sys.path``, and import ``threading``, ``selectors`` and the like before any of our
+  code runs (Dask's ``env=`` is applied only once the child is up). ``PYTHONSAFEPATH`` is read at
+  start-up, so the child must inherit it. :data:`CONTROL_ENV` set to ``1`` leaves it out (the old
+  behaviour, for the tests' positive control only).
 * :func:`set_limits` ``(pid, memory_bytes, cpu_s)``: a running child's ``RLIMIT_AS`` and
   ``RLIMIT_CPU`` (``None``: that limit is not set). Beyond its memory limit a child's allocations
   fail (Blender then stops with an error or crashes); beyond its CPU time the kernel ends it.
@@ -17,6 +24,7 @@ import os
 import sys
 
 SAFE_PATH_FLAG = "-P"
+CONTROL_ENV = "PHONG_APPROX_CONTROL_UNSAFE_PATH"
 LINUX = sys.platform.startswith("linux")  # prlimit(2)
 
 
@@ -25,6 +33,15 @@ def python_env(env: dict | None = None) -> dict:
     out = dict(os.environ if env is None else env)
     out["PYTHONSAFEPATH"] = "1"
     return out
+
+
+def guard_imports() -> bool:
+    """Set ``PYTHONSAFEPATH=1`` in ``os.environ`` (module doc) unless :data:`CONTROL_ENV` is ``1``;
+    True if it is set now. Every child started later, by us or by a library, inherits it."""
+    if os.environ.get(CONTROL_ENV) == "1":
+        return False
+    os.environ["PYTHONSAFEPATH"] = "1"
+    return True
 
 
 def set_limits(pid: int, memory_bytes: int | None = None, cpu_s: float | None = None) -> None:

@@ -12,6 +12,8 @@ import importlib
 import os
 import sys
 
+from phong_approx.core import child_proc
+
 from . import about
 
 # name -> module; the order is the order of `--help`
@@ -74,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    # before any child starts (Dask's workers, multiprocessing's resource tracker and pools): none
+    # of them puts the folder the user runs us in on sys.path (child_proc.guard_imports)
+    child_proc.guard_imports()
     argv = list(sys.argv[1:] if argv is None else argv)
     top = build_parser()
     if not argv or argv[0] in ("-h", "--help", "--version") or argv[0] not in COMMANDS:

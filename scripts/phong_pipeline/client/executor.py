@@ -30,7 +30,7 @@ import uuid
 import warnings
 
 from distributed.diagnostics.plugin import WorkerPlugin
-from phong_approx.core import povray_run
+from phong_approx.core import child_proc, povray_run
 
 from ..cli import UsageError
 from ..stages import povray as povray_stage
@@ -111,6 +111,9 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
     from distributed import LocalCluster
     from distributed.security import Security
 
+    # PYTHONSAFEPATH must be in the environment the worker processes start with; the env= below
+    # is applied only once they run (child_proc.guard_imports)
+    child_proc.guard_imports()
     security = Security.temporary()  # a key and certificate of this run's, in memory only
     # Dask always starts an HTTP server beside the scheduler and each worker; without
     # --dashboard it serves no route (its /info and /json/identity.json name the scheduler)
@@ -124,9 +127,6 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=THREADS, processes=True, host="127.0.0.1",
                                security=security, protocol="tls://", dashboard_address="127.0.0.1:0",
                                scheduler_kwargs={"dashboard": dashboard},
-                               # in the workers and whatever Python they start: no working folder on
-                               # sys.path (a json.py where the user runs `run` is never imported)
-                               env={"PYTHONSAFEPATH": "1"},
                                # one bpy host per worker: its tasks wait for it outside the thread
                                # pool, so the scheduler counts them by this resource (HOST_RESOURCE)
                                resources=dict(HOST_RESOURCE),

@@ -25,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from phong_approx.core import child_proc
 
 from ..compare import metrics
 from . import cache
@@ -83,6 +84,7 @@ class Prefetch:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
+        child_proc.guard_imports()  # its process is started with -c: no working folder on sys.path
         self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                                          initializer=os.nice, initargs=(19,))
         self._made: dict = {}

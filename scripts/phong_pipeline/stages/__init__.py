@@ -20,6 +20,7 @@ import functools
 import importlib.util
 import os
 import shutil
+import sys
 import tempfile
 import threading
 
@@ -136,7 +137,9 @@ def abilities() -> dict:
 
     # whether POV-Ray can be confined HERE: recorded from each worker, never assumed by the client
     out = {"bpy": None, "povray": None, "povray_version": None, "pid": os.getpid(),
-           "confined": povray_run.sandbox_available()}
+           "confined": povray_run.sandbox_available(),
+           # whether this worker's Python keeps the folder it was started in off sys.path
+           "safe_path": bool(sys.flags.safe_path)}
     if importlib.util.find_spec("bpy") is not None:
         try:
             out["bpy"] = metadata.version("bpy")
