@@ -8,6 +8,12 @@ a shared library that runs its constructors when loaded). So:
 * :func:`why_untrusted` ``(path)``: None if ``path`` is ours alone — no symlink, owned by this user,
   writable by no one else (group and other write bits clear; for a folder of our own making,
   :data:`PRIVATE` also none of group/other's read and search bits) — else the reason;
+* :func:`own_tempdir` ``(prefix)``: for a ``with`` block, a new private folder as this process' and
+  its children's temporary directory (``TMPDIR``, ``tempfile.tempdir``), removed at the end; the
+  folders of this prefix that our dead processes left are removed first. Libraries' scratch (Dask's
+  ``dask-scratch-space`` and TLS key files, multiprocessing's, Blender's) then lands in it, never in
+  a shared place another user prepared. :data:`CONTROL_ENV` set to ``1`` leaves the temporary
+  directory as it is (the old behaviour, for the tests' positive control only);
 * :func:`sweep` ``(root, prefixes)``: remove ``<prefix><pid>-…`` entries of processes that are gone,
   only ours (owner checked, symlinks never followed), and named semaphores ``sem.mp-*`` of ours
   whose inode no process maps any more (left by killed Dask workers).
@@ -15,6 +21,7 @@ a shared library that runs its constructors when loaded). So:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import stat
@@ -23,6 +30,7 @@ import tempfile
 POSIX = os.name == "posix"  # user ids
 PRIVATE = 0o077  # a private folder's group/other bits: all clear (mkdtemp makes 0700)
 NOT_SHARED = 0o022  # a trusted file's or folder's group/other write bits: clear
+CONTROL_ENV = "PHONG_APPROX_CONTROL_SHARED_TMP"
 
 
 def _uid() -> int:
@@ -34,6 +42,34 @@ def _uid() -> int:
 def make_dir(prefix: str, root: str | None = None) -> str:
     """A new private folder (0700) under ``root`` named ``<prefix><pid>-<random>``."""
     return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=root)
+
+
+def shared_tmp_control() -> bool:
+    """True when :data:`CONTROL_ENV` asks for the old, shared temporary directory (tests only)."""
+    return os.environ.get(CONTROL_ENV) == "1"
+
+
+@contextlib.contextmanager
+def own_tempdir(prefix: str):
+    """Yield a new private folder that is the temporary directory of this process and of every child
+    started meanwhile (module doc); removed, and the old temporary directory back, at the end."""
+    if shared_tmp_control():
+        yield tempfile.gettempdir()
+        return
+    root = tempfile.gettempdir()
+    sweep(root, (prefix,))
+    d = make_dir(prefix, root)
+    old_env, old_dir = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"], tempfile.tempdir = d, d
+    try:
+        yield d
+    finally:
+        tempfile.tempdir = old_dir
+        if old_env is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = old_env
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def why_untrusted(path, private: bool = False) -> str | None:

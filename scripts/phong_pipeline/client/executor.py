@@ -6,7 +6,9 @@
   unless ``--verbose``. Whoever can reach a Dask scheduler can run code on its workers, so this one
   listens on 127.0.0.1 only, over TLS with a key and certificate made for the run
   (``Security.temporary()``: a client without them is refused), and has no dashboard unless
-  ``--dashboard`` (then on 127.0.0.1 too).
+  ``--dashboard`` (then on 127.0.0.1 too). Its workers' scratch (``local_directory``) is a private
+  folder made for it (``pa-dask-<pid>-…``, inside the run's own temporary folder, ``run``), never
+  a ``dask-scratch-space`` someone else may have made.
 * ``--scheduler ADDRESS``: plain ``dask worker ADDRESS --nthreads 1`` processes started from the
   project's venv. Nothing is preloaded and no shared filesystem is assumed: tasks get their inputs
   as bytes (cached inputs are scattered from the client) and return bytes. A ``tls://`` address
@@ -24,13 +26,15 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import shutil
 import socket
+import tempfile
 import time
 import uuid
 import warnings
 
 from distributed.diagnostics.plugin import WorkerPlugin
-from phong_approx.core import child_proc, povray_run
+from phong_approx.core import child_proc, povray_run, private
 
 from ..cli import UsageError
 from ..stages import povray as povray_stage
@@ -50,6 +54,7 @@ HOST_RESOURCE = {"bpy_host": 1}
 THREADS = 2
 # glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": 64 << 20, "MALLOC_TRIM_THRESHOLD_": 256 << 20}
+SCRATCH_PREFIX = "pa-dask-"  # the embedded cluster's local_directory: private.make_dir
 UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
 
 
@@ -103,10 +108,12 @@ def _quiet_dask(verbose: bool):
         warnings.filterwarnings("ignore", module=r"distributed(\.|$)")
 
 
-def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
+def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False, local_directory: str | None = None):
     """(``LocalCluster``, ``Security``): the embedded cluster as ``run`` makes it (module doc):
     ``jobs`` one-thread worker processes on 127.0.0.1, TLS with credentials made now, no dashboard
-    and no HTTP route unless ``dashboard``. A client must be given the ``Security``."""
+    and no HTTP route unless ``dashboard``; the workers' and nannies' scratch in ``local_directory``
+    (a private folder: Dask's default, ``$TMPDIR/dask-scratch-space``, is whoever made it first's,
+    and Dask purges and reuses what it finds there). A client must be given the ``Security``."""
     import dask
     from distributed import LocalCluster
     from distributed.security import Security
@@ -129,7 +136,7 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
                                scheduler_kwargs={"dashboard": dashboard},
                                # one bpy host per worker: its tasks wait for it outside the thread
                                # pool, so the scheduler counts them by this resource (HOST_RESOURCE)
-                               resources=dict(HOST_RESOURCE),
+                               resources=dict(HOST_RESOURCE), local_directory=local_directory,
                                silence_logs=logging.INFO if verbose else logging.CRITICAL)
     return cluster, security
 
@@ -155,6 +162,7 @@ class Executor:
     def __init__(self, cfg, versions: dict, progress):
         self.cfg, self.versions, self.progress = cfg, versions, progress
         self.client = self.cluster = None
+        self.scratch: str | None = None  # the embedded cluster's private scratch folder
         self.info: dict = {}
         self.token = uuid.uuid4().hex[:8]
 
@@ -188,7 +196,10 @@ class Executor:
             # chain started at the end (measured: its build 12 s before a 94 s run's end)
             dask.config.set({"distributed.scheduler.worker-saturation": "inf"})
 
-            self.cluster, security = embedded_cluster(self.cfg.jobs, self.cfg.verbose, self.cfg.dashboard)
+            if not private.shared_tmp_control():
+                self.scratch = private.make_dir(SCRATCH_PREFIX, tempfile.gettempdir())
+            self.cluster, security = embedded_cluster(self.cfg.jobs, self.cfg.verbose, self.cfg.dashboard,
+                                                      self.scratch)
             self.client = Client(self.cluster, set_as_default=False, security=security)
             if self.cfg.dashboard:
                 self.progress.log(f"dashboard: {self.cluster.dashboard_link}")
@@ -225,6 +236,9 @@ class Executor:
             except Exception:
                 pass
         self.client = self.cluster = None
+        if self.scratch:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            self.scratch = None
         return False
 
     def describe(self) -> dict:

@@ -318,7 +318,19 @@ def confinement(items) -> dict:
     return {"povray": state, "unconfined": bad}
 
 
+RUN_TMP_PREFIX = "pa-run-"
+
+
 def main(args) -> int:
+    """The run (module doc), with a private temporary directory of its own (``private.own_tempdir``):
+    the Dask cluster's scratch and TLS files, the pools' and the workers' temporary files go there."""
+    from phong_approx.core import private
+
+    with private.own_tempdir(RUN_TMP_PREFIX):
+        return _main(args)
+
+
+def _main(args) -> int:
     from ..client import provenance
     from ..client.progress import Progress
 
