@@ -33,31 +33,37 @@ def test_appended_groups_render_the_built_groups_pixels(tmp_path):
 
 
 def test_host_folder_is_private_and_sweeps_dead_processes_scratch_only(tmp_path, monkeypatch):
+    from phong_approx.core import private
     from phong_pipeline import stages
 
     monkeypatch.setattr(stages, "scratch_root", lambda: str(tmp_path))
     dead = subprocess.Popen(["true"])
     dead.wait()
-    for name in (f"{bpy_host.GROUPS_PREFIX}{dead.pid}", f"pa-povray-{dead.pid}-abc", f"pa-scene-{dead.pid}-x"):
+    for name in (private.tagged(bpy_host.GROUPS_PREFIX, dead.pid), private.tagged("pa-povray-", dead.pid) + "abc",
+                 private.tagged("pa-scene-", dead.pid) + "x"):
         (tmp_path / name).mkdir()  # a killed run's scratch: removed
-    live = [f"{bpy_host.GROUPS_PREFIX}{os.getppid()}", f"pa-povray-{os.getppid()}-y"]  # a live process'
+    live = [private.tagged(bpy_host.GROUPS_PREFIX, os.getppid()), private.tagged("pa-povray-", os.getppid()) + "y"]
+    # ... a live process', a dead one's named without its PID namespace (an older version's, or
+    # from a namespace where the pid means another process): kept
+    live += [f"pa-povray-{dead.pid}-abc", f"pa-scene-{dead.pid}n{private.pid_namespace() + 1}-x"]
     for name in live:
         (tmp_path / name).mkdir()
     (tmp_path / "pa-compare-x").mkdir()  # no pid: not ours to judge
-    theirs = tmp_path / f"pa-data-{dead.pid}-z"  # another user's, of a dead pid: left alone
+    theirs = tmp_path / (private.tagged("pa-data-", dead.pid) + "z")  # another user's, of a dead pid: left alone
     theirs.mkdir()
     os.chown(theirs, 65534, 65534)
     target = tmp_path / "victim"
     target.mkdir()
-    (tmp_path / f"pa-blender-{dead.pid}-l").symlink_to(target)  # a symlink: never followed
+    link = private.tagged("pa-blender-", dead.pid) + "l"
+    (tmp_path / link).symlink_to(target)  # a symlink: never followed
     (tmp_path / "sem.mp-stale").write_bytes(b"\0" * 32)  # a killed worker's semaphore: mapped by no one
     path = bpy_host.group_library()
     name = os.path.basename(path)
-    assert name.startswith(f"{bpy_host.GROUPS_PREFIX}{os.getpid()}-") and len(name) > len(
-        f"{bpy_host.GROUPS_PREFIX}{os.getpid()}-")  # unpredictable
+    assert name.startswith(private.tagged(bpy_host.GROUPS_PREFIX)) and len(name) > len(
+        private.tagged(bpy_host.GROUPS_PREFIX))  # unpredictable
     assert os.stat(path).st_mode & 0o777 == 0o700
     left = sorted(p.name for p in tmp_path.iterdir())
-    assert left == sorted([*live, name, "pa-compare-x", theirs.name, "victim", f"pa-blender-{dead.pid}-l"]), left
+    assert left == sorted([*live, name, "pa-compare-x", theirs.name, "victim", link]), left
     assert target.is_dir()
 
 

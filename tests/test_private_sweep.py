@@ -101,3 +101,69 @@ def test_an_unmapped_semaphore_is_removed(shm_dir):
     with open(kept, "r+b") as f, mmap.mmap(f.fileno(), 32):  # mapped (by path) by this process
         removed = private.sweep(str(tmp_path), ())
     assert removed == [str(stale)] and not stale.exists() and kept.exists()
+
+
+# a process of ours in this PID namespace: maps the semaphore-like file argv[1] until its stdin closes
+MAPPER = """
+import mmap, sys
+f = open(sys.argv[1], "r+b")
+m = mmap.mmap(f.fileno(), 32)
+print("ready", flush=True)
+sys.stdin.read()
+"""
+# the sweep as a process in a new PID namespace runs it (a container sharing /dev/shm): a dead
+# process' folder of its own namespace beside the others
+SWEEPER = """
+import json, os, sys
+from phong_approx.core import private
+mine = os.path.join(sys.argv[1], private.tagged("pa-extract-", 999999) + "x")
+os.mkdir(mine)
+removed = private.sweep(sys.argv[1], ("pa-extract-",), any_namespace=sys.argv[2] == "1")
+print(json.dumps({"ns": private.pid_namespace(), "pid": os.getpid(), "mine": mine, "removed": removed}))
+"""
+
+
+@pytest.fixture
+def other_namespace_state(shm_dir):
+    """A live process of this namespace with a scratch folder and a mapped semaphore in ``shm_dir``."""
+    sem = shm_dir / "sem.mp-live"
+    sem.write_bytes(b"\0" * 32)
+    p = subprocess.Popen([sys.executable, "-P", "-c", MAPPER, str(sem)], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        folder = shm_dir / (private.tagged("pa-extract-", p.pid) + "work")
+        folder.mkdir()
+        yield shm_dir, sem, folder
+    finally:
+        p.stdin.close()
+        p.wait(timeout=30)
+
+
+def _sweep_in_a_new_pid_namespace(root, any_namespace: bool) -> dict:
+    import json
+    import shutil
+
+    unshare = shutil.which("unshare")
+    assert unshare, "unshare (util-linux) is needed to make a PID namespace"
+    p = subprocess.run([unshare, "--pid", "--fork", "--mount-proc", sys.executable, "-P", "-c", SWEEPER, str(root),
+                        "1" if any_namespace else "0"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout)
+    assert out["ns"] != private.pid_namespace() and out["pid"] == 1, out  # it is in another namespace
+    return out
+
+
+def test_a_sweep_in_another_pid_namespace_keeps_this_ones_state(other_namespace_state):
+    root, sem, folder = other_namespace_state
+    assert private.pid_namespace() == private.INITIAL_PID_NS  # this test runs in the initial namespace
+    out = _sweep_in_a_new_pid_namespace(root, any_namespace=False)
+    assert out["removed"] == [out["mine"]]  # its own namespace's dead process: swept
+    assert folder.is_dir() and sem.exists()  # this namespace's live process' folder and semaphore: kept
+
+
+def test_control_the_old_rule_removes_a_live_process_state_from_another_namespace(other_namespace_state):
+    root, sem, folder = other_namespace_state
+    out = _sweep_in_a_new_pid_namespace(root, any_namespace=True)
+    assert sorted(out["removed"]) == sorted([out["mine"], str(folder), str(sem)])
+    assert not folder.exists() and not sem.exists()

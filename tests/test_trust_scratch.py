@@ -9,11 +9,16 @@ Here the shared temporary folder holds such a ``dask-scratch-space`` with a plan
 Every Python process of the run (the client, the embedded cluster's workers, the pixel pool)
 records, through an audit hook in a ``sitecustomize`` on ``PYTHONPATH``, every path under the shared
 folder it opens, makes, lists or removes. ``phong-approx run`` touches nothing there but its own
-private folder (``pa-run-<pid>-…``, 0700) and the folder itself (the sweep lists it), leaves no
+private folder (``pa-run-<pid>n<ns>-…``, 0700) and the folder itself (the sweep lists it), leaves no
 trace, and keeps the planted folder as it was; Dask's scratch and its TLS key files are inside the
 private folder. The positive control is the same run with the private folder off
 (``private.CONTROL_ENV``): Dask's workers use the shared ``dask-scratch-space``, delete the planted
 folder, and write the TLS key files into the shared folder.
+
+A run killed (SIGKILL, its whole process group) while Dask's TLS key file exists leaves its private
+folder with the key; the next run removes it at its start (the pid in the name is gone) and keeps a
+live process' folder. The control: a run without the private folder, and so without the sweep,
+leaves the key there.
 """
 
 from __future__ import annotations
@@ -22,9 +27,11 @@ import json
 import os
 import re
 import subprocess
+import time
 from pathlib import Path
 
 from phong_approx.core import child_proc, private
+from phong_pipeline.commands.run import RUN_TMP_PREFIX
 
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
@@ -98,7 +105,7 @@ def test_a_run_uses_no_shared_scratch(tmp_path):
     shared, space, before, touched = _run(tmp_path, control=False)
     assert _snapshot(space) == before  # the planted folder kept, nothing made or changed in it
     assert sorted(os.listdir(shared)) == ["dask-scratch-space"]  # the run's own folder is gone
-    own = re.compile(re.escape(str(shared)) + r"/pa-run-\d+-[^/]+")
+    own = re.compile(re.escape(str(shared)) + r"/pa-run-\d+n\d+-[^/]+")
     outside = [t for t in touched if t["path"] != str(shared) and not own.match(t["path"])]
     # but for the standard library's check that the folder is writable (tempfile.gettempdir: a new
     # file, O_EXCL under a random name, removed at once): nothing there can be someone else's
@@ -124,3 +131,53 @@ def test_control_without_a_private_folder_dask_uses_the_shared_scratch(tmp_path)
     assert any(t["event"] == "os.mkdir" and t["path"].startswith(f"{space}/worker-") for t in touched), touched
     assert any(t["path"].endswith("/dask.pem") and "w" in t["mode"]
                and re.fullmatch(re.escape(str(shared)) + r"/tmp[^/]+/dask\.pem", t["path"]) for t in touched), touched
+
+
+# in the run's processes: SIGKILL the whole run (its process group) the moment Dask is about to
+# remove the temporary folder where it wrote the TLS key (the key file is still there)
+KILLER = """import os, signal, sys
+if os.environ.get("PA_KILL_AT_PEM") == "1":
+    def _kill(event, args):
+        if event == "shutil.rmtree" and args and isinstance(args[0], str) and os.path.exists(
+                os.path.join(args[0], "dask.pem")):
+            os.killpg(os.getpgrp(), signal.SIGKILL)
+    sys.addaudithook(_kill)
+"""
+
+
+def _tiny_run(tmp_path: Path, env: dict, out: str, **kw):
+    return subprocess.Popen([str(EXE), "run", "--scenes", "spheres", "--methods", "exact", "--resolution", "32x24",
+                             "--jobs", "1", "--quiet", "--no-report", "--out", str(tmp_path / out)], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_a_killed_runs_tls_key_is_swept_at_the_next_start(tmp_path):
+    shared, probe = tmp_path / "shared-tmp", tmp_path / "probe"
+    shared.mkdir()
+    os.chmod(shared, 0o1777)
+    probe.mkdir()
+    (probe / "sitecustomize.py").write_text(KILLER)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PHONG_APPROX_SCHEDULER", "PYTHONPATH", private.CONTROL_ENV, child_proc.CONTROL_ENV)}
+    env.update(TMPDIR=str(shared), PYTHONPATH=str(probe))
+    p = _tiny_run(tmp_path, dict(env, PA_KILL_AT_PEM="1"), "killed", start_new_session=True)
+    p.communicate(timeout=600)
+    assert p.returncode == -9, p.returncode
+    deadline = time.monotonic() + 30  # every process of the killed run is gone
+    while subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True).returncode == 0:
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    left = sorted(shared.iterdir())
+    assert len(left) == 1 and left[0].name.startswith(private.tagged(RUN_TMP_PREFIX, p.pid)), left
+    keys = list(left[0].rglob("dask.pem"))
+    assert keys and "PRIVATE KEY" in keys[0].read_text(), keys  # the run's TLS key, left behind
+    live = shared / (private.tagged(RUN_TMP_PREFIX, os.getpid()) + "live")  # a running one's: kept
+    live.mkdir(mode=0o700)
+    # control: a run without its private folder (and so without the sweep) leaves the key there
+    c = _tiny_run(tmp_path, dict(env, **{private.CONTROL_ENV: "1"}), "control")
+    assert c.wait(timeout=600) == 0, c.stderr.read()[-3000:]
+    assert keys[0].exists()
+    r = _tiny_run(tmp_path, env, "next")
+    assert r.wait(timeout=600) == 0, r.stderr.read()[-3000:]
+    assert not left[0].exists() and live.is_dir()
+    assert not [k for k in shared.rglob("dask.pem")]

@@ -14,9 +14,15 @@ a shared library that runs its constructors when loaded). So:
   ``dask-scratch-space`` and TLS key files, multiprocessing's, Blender's) then lands in it, never in
   a shared place another user prepared. :data:`CONTROL_ENV` set to ``1`` leaves the temporary
   directory as it is (the old behaviour, for the tests' positive control only);
-* :func:`sweep` ``(root, prefixes)``: remove ``<prefix><pid>-…`` entries of processes that are gone,
-  only ours (owner checked, symlinks never followed), and named semaphores ``sem.mp-*`` of ours
-  whose inode no process maps any more (left by killed Dask workers).
+* :func:`sweep` ``(root, prefixes)``: remove ``<prefix><pid>n<ns>-…`` entries of processes that are
+  gone, only ours (owner checked, symlinks never followed), and named semaphores ``sem.mp-*`` of ours
+  whose inode no process maps any more (left by killed Dask workers). Only within our PID
+  namespace: a pid means a process only in the namespace it was taken in, and a shared ``/dev/shm``
+  may hold the scratch of processes in other namespaces (containers), which ``kill(pid, 0)`` and
+  ``/proc`` here do not see. So a name carries its maker's PID namespace (``<ns>``, the inode of
+  ``/proc/self/ns/pid``) and is judged only by a process of the same namespace (a name without
+  one is kept); semaphores carry nothing, and are judged only from the initial PID namespace,
+  whose ``/proc`` shows every process on the machine.
 """
 
 from __future__ import annotations
@@ -39,9 +45,34 @@ def _uid() -> int:
     return 0  # no user ids (Windows): every file counts as ours
 
 
+# the initial PID namespace's inode (the kernel's PROC_PID_INIT_INO): its /proc sees every process
+INITIAL_PID_NS = 0xEFFFFFFC
+
+
+def pid_namespace() -> int:
+    """The inode of this process' PID namespace; 0 where there is none to read (not Linux)."""
+    try:
+        return os.stat("/proc/self/ns/pid").st_ino
+    except OSError:
+        return 0
+
+
+def _sees_every_process() -> bool:
+    """True in the initial PID namespace with its own /proc: no process here is out of sight."""
+    try:
+        return pid_namespace() == INITIAL_PID_NS and os.readlink("/proc/self") == str(os.getpid())
+    except OSError:
+        return False
+
+
+def tagged(prefix: str, pid: int | None = None) -> str:
+    """``<prefix><pid>n<ns>-``: the start of a scratch name that :func:`sweep` can judge (module doc)."""
+    return f"{prefix}{os.getpid() if pid is None else pid}n{pid_namespace()}-"
+
+
 def make_dir(prefix: str, root: str | None = None) -> str:
-    """A new private folder (0700) under ``root`` named ``<prefix><pid>-<random>``."""
-    return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=root)
+    """A new private folder (0700) under ``root`` named ``<prefix><pid>n<ns>-<random>`` (:func:`tagged`)."""
+    return tempfile.mkdtemp(prefix=tagged(prefix), dir=root)
 
 
 def shared_tmp_control() -> bool:
@@ -98,10 +129,16 @@ def alive(pid: int) -> bool:
     return True
 
 
-def _pid_of(name: str, prefix: str) -> int | None:
-    rest = name[len(prefix):]
-    pid = rest.split("-", 1)[0]
-    return int(pid) if name.startswith(prefix) and pid.isdigit() else None
+def _pid_of(name: str, prefix: str, any_namespace: bool = False) -> int | None:
+    """The pid in ``name`` (:func:`tagged`) if it was taken in our PID namespace, else None."""
+    if not name.startswith(prefix):
+        return None
+    pid, n, ns = name[len(prefix):].split("-", 1)[0].partition("n")
+    if not pid.isdigit():
+        return None
+    if any_namespace:
+        return int(pid)
+    return int(pid) if n and ns.isdigit() and int(ns) == pid_namespace() else None
 
 
 def _mapped_inodes(dev: int) -> set[int]:
@@ -134,9 +171,11 @@ def _mapped_inodes(dev: int) -> set[int]:
     return out
 
 
-def sweep(root: str, prefixes) -> list[str]:
-    """Remove our dead processes' scratch under ``root`` (module doc); returns what was removed."""
+def sweep(root: str, prefixes, any_namespace: bool = False) -> list[str]:
+    """Remove our dead processes' scratch under ``root`` (module doc); returns what was removed.
+    ``any_namespace``: judge every pid and semaphore as if ours (the old rule, for the tests' control)."""
     removed = []
+    judge_semaphores = any_namespace or _sees_every_process()
     try:
         names = os.listdir(root)
     except OSError:
@@ -151,6 +190,8 @@ def sweep(root: str, prefixes) -> list[str]:
         if st.st_uid != _uid() or stat.S_ISLNK(st.st_mode):
             continue
         if name.startswith("sem.mp-") and stat.S_ISREG(st.st_mode):
+            if not judge_semaphores:
+                continue
             mapped = _mapped_inodes(st.st_dev) if mapped is None else mapped
             if st.st_ino not in mapped:
                 try:
@@ -159,7 +200,7 @@ def sweep(root: str, prefixes) -> list[str]:
                 except OSError:
                     pass
             continue
-        pids = [p for p in (_pid_of(name, pre) for pre in prefixes) if p is not None]
+        pids = [p for p in (_pid_of(name, pre, any_namespace) for pre in prefixes) if p is not None]
         if pids and stat.S_ISDIR(st.st_mode) and not alive(pids[0]):
             shutil.rmtree(path, ignore_errors=True)
             removed.append(path)

@@ -7,7 +7,7 @@
   listens on 127.0.0.1 only, over TLS with a key and certificate made for the run
   (``Security.temporary()``: a client without them is refused), and has no dashboard unless
   ``--dashboard`` (then on 127.0.0.1 too). Its workers' scratch (``local_directory``) is a private
-  folder made for it (``pa-dask-<pid>-…``, inside the run's own temporary folder, ``run``), never
+  folder made for it (``pa-dask-<pid>n<ns>-…``, inside the run's own temporary folder, ``run``), never
   a ``dask-scratch-space`` someone else may have made.
 * ``--scheduler ADDRESS``: plain ``dask worker ADDRESS --nthreads 1`` processes started from the
   project's venv. Nothing is preloaded and no shared filesystem is assumed: tasks get their inputs

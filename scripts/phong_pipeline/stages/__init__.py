@@ -89,7 +89,9 @@ def scratch(prefix: str) -> tempfile.TemporaryDirectory:
     there is room: a task writes its input bytes there for the libraries that read files, and on a
     disk that I/O was a third of a comparison's CPU time (measured: 0.47 → 0.33 s per method and
     scene at 320 px). The pid in the name lets :func:`sweep_scratch` remove a killed run's."""
-    return tempfile.TemporaryDirectory(prefix=f"{prefix}{os.getpid()}-", dir=scratch_root())
+    from phong_approx.core import private
+
+    return tempfile.TemporaryDirectory(prefix=private.tagged(prefix), dir=scratch_root())
 
 
 def sweep_scratch() -> list[str]:
