@@ -20,7 +20,7 @@ from phong_approx.core.scene_desc import MAX_PIXELS, MAX_SIDE
 
 from ..cli import CommaList, UsageError
 from ..stages import limits as limits_mod
-from . import gates
+from . import gates, side_files
 
 DEFAULT_RESOLUTION = "320"
 DEFAULT_TIMEOUT = 600.0
@@ -59,6 +59,10 @@ def add_arguments(p):
     p.add_argument("--max-pixels", type=int, default=MAX_PIXELS, metavar="N",
                    help=f"refuse a frame of more than N pixels (default {MAX_PIXELS:,}; each side is at most "
                         f"{MAX_SIDE} whatever N)")
+    p.add_argument(side_files.OPTION, type=float, default=side_files.DEFAULT_LIMIT_GB, metavar="GB",
+                   dest="max_blend_size",
+                   help=f"refuse a compressed --blend file that decompresses to more than GB GiB (default "
+                        f"{side_files.DEFAULT_LIMIT_GB})")
     p.add_argument("--allow-external-paths", action="store_true",
                    help="let a .blend's images, fonts and libraries outside its folder be read (default: each is "
                         "a warning and is not read)")
@@ -120,6 +124,7 @@ class RunConfig:
     memory_bytes: int = int(DEFAULT_MEMORY_GB * 2**30)
     allow_unconfined: bool = False
     max_pixels: int = MAX_PIXELS
+    max_blend_bytes: int = side_files.DEFAULT_LIMIT  # --max-blend-size, in bytes (client.side_files)
     allow_external_paths: bool = False
     tls_ca_file: str | None = None
     tls_cert: str | None = None
@@ -216,6 +221,9 @@ def from_args(args) -> RunConfig:
     if height and width * height > max_pixels:
         raise UsageError(f"--resolution {width}x{height} is {width * height:,} pixels, beyond the limit of "
                          f"{max_pixels:,} (--max-pixels raises it)")
+    max_blend = getattr(args, "max_blend_size", side_files.DEFAULT_LIMIT_GB)
+    if not (math.isfinite(max_blend) and max_blend > 0):
+        raise UsageError(f"{side_files.OPTION} must be a number of GB > 0, got {max_blend:g}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
@@ -259,4 +267,5 @@ def from_args(args) -> RunConfig:
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
                      budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
                      allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
+                     max_blend_bytes=int(max_blend * 2**30),
                      allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls)

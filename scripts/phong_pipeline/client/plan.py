@@ -22,6 +22,7 @@ from pathlib import Path
 import phong_approx
 from phong_approx.core.contract import ID_PASS, PASSES
 
+from ..cli import UsageError
 from ..stages.registry import get as stage
 from . import cache, side_files
 
@@ -84,6 +85,7 @@ class Plan:
     nodes: dict  # key -> Node
     tasks: list
     by: dict  # (stage, scene, method, pass) -> key
+    max_blend_bytes: int = side_files.DEFAULT_LIMIT  # reading a user's file for its side images
 
     def get(self, stage, scene, method=None, pass_name=None) -> Node | None:
         k = self.by.get((stage, scene, method, pass_name))
@@ -112,8 +114,11 @@ def scene_items(cfg) -> list[SceneItem]:
             k += 1
             name = f"{b.parent.name}/{b.name} ({k})"
         used.add(name)
-        out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b,
-                             blend_id=side_files.blend_id(b, cache.hash_file)))
+        try:
+            bid = side_files.blend_id(b, cache.hash_file, cfg.max_blend_bytes)
+        except side_files.BlendTooLarge as e:
+            raise UsageError(f"--blend {e}") from None
+        out.append(SceneItem(name, slug(name), False, f"user file {b}", blend=b, blend_id=bid))
     return out
 
 
@@ -273,7 +278,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                  [Ref(bl[m].key) for m in part], Ref(bl["exact"].key), Ref(aov.key),
                  Ref(ex.key, via="extract:compare_facts"), Ref(pov[ID_PASS].key), mine, cfg.flip, s.name),
                 f"{s.name} ({', '.join(part)})"))
-    return Plan(nodes, tasks, by)
+    return Plan(nodes, tasks, by, cfg.max_blend_bytes)
 
 
 def refs_in(value) -> list:
@@ -305,7 +310,7 @@ def _files(manifest: dict, names=None) -> dict:
 def load_input(plan: Plan, ref: Ref):
     """The value a task gets for ``ref`` when that result is cached (or a user's file)."""
     if ref.key.startswith("file:"):  # a user's file, and the images it names beside it
-        return {"files": {"scene.blend": Path(ref.key[5:]).read_bytes()}, "side": side_files.read(ref.key[5:])}
+        return {"files": {"scene.blend": Path(ref.key[5:]).read_bytes()}, "side": side_files.read(ref.key[5:], plan.max_blend_bytes)}
     n = plan.nodes[ref.key]
     if ref.via:
         return task_function(ref.via)({"files": _files(n.manifest, ["scene.json"])})
