@@ -6,6 +6,9 @@ behaviour"). Real bubblewrap, real POV-Ray, real Blender, real Dask workers.
 * without bubblewrap ``phong-approx run`` exits 2 naming it; ``--allow-unconfined`` warns and marks
   the run unconfined in results.json and the report; a worker without bubblewrap reports it itself
   and gets no POV-Ray task unless the run allows it;
+* inside the sandbox the environment is its own (``--clearenv``: none of the worker's variables)
+  and /tmp holds at most ``TMP_BYTES``; the controls, the same sandbox without ``--clearenv`` or
+  ``--size``, hand the worker's variables in and let /tmp grow;
 * POV-Ray's memory and CPU-time limits, and the bpy host's memory limit, end a job with a message
   naming the limit and the option that raises it; the controls run the same way within the limits.
 """
@@ -171,3 +174,40 @@ def test_bpy_host_memory_limit_is_a_message(tmp_path, host_limit):
     with pytest.raises(TaskFailed) as e:
         extract("heavy")
     assert "memory limit is 1.5 GB" in str(e.value) and "--memory-limit" in str(e.value), str(e.value)
+
+
+def _without(args: list[str], option: str, n: int) -> list[str]:
+    """``args`` without each ``option`` and the ``n`` values after it (the control's sandbox)."""
+    out, i = [], 0
+    while i < len(args):
+        if args[i] == option:
+            i += 1 + n
+            continue
+        out.append(args[i])
+        i += 1
+    return out
+
+
+def test_the_sandbox_has_an_environment_of_its_own(tmp_path):
+    args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/env")
+    env = dict(os.environ, PA_WORKER_SECRET="token-123", POVINI="/elsewhere/povray.ini")
+    inside = subprocess.run([*args, "/usr/bin/env"], env=env, capture_output=True, text=True, timeout=60)
+    assert inside.returncode == 0, inside.stderr
+    seen = dict(ln.split("=", 1) for ln in inside.stdout.splitlines())
+    # (PWD: bubblewrap's own, from --chdir)
+    assert seen == {**povray_run.SANDBOX_ENV, "HOME": str(tmp_path), "PWD": str(tmp_path)}, seen
+    # control: the same sandbox without --clearenv and its --setenv hands the worker's environment in
+    control = _without(_without(args, "--clearenv", 0), "--setenv", 2)
+    leaked = subprocess.run([*control, "/usr/bin/env"], env=env, capture_output=True, text=True, timeout=60)
+    assert "PA_WORKER_SECRET=token-123" in leaked.stdout and "POVINI=" in leaked.stdout
+
+
+def test_the_sandbox_tmp_is_capped(tmp_path):
+    args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/dd")
+    mib = (povray_run.TMP_BYTES >> 20) + 16
+    fill = ["/usr/bin/dd", "if=/dev/zero", "of=/tmp/fill", "bs=1M", f"count={mib}"]
+    p = subprocess.run([*args, *fill], capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0 and "No space left" in p.stderr, p.stderr
+    # control: without --size, the same /tmp takes it all
+    c = subprocess.run([*_without(args, "--size", 1), *fill], capture_output=True, text=True, timeout=120)
+    assert c.returncode == 0 and f"{mib << 20} bytes" in c.stderr, c.stderr

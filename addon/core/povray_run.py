@@ -21,9 +21,10 @@ False and ``message`` carrying POV-Ray's own error lines and the scene's name; i
 failing job. Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O Security]`` level of
 any povray.conf (its parser compares the wrong way), which leaves I/O restrictions *off* whatever the
 conf says. So the job is confined from outside: where bubblewrap (``bwrap``) can make a namespace,
-POV-Ray runs in one that sees only the read-only system (/usr, /etc), a private /tmp and the job
-folder, the only writable place (:func:`sandbox_prefix`; ``res["confined"]``), with no capabilities
-(``--cap-drop ALL``: as root, bwrap keeps them otherwise). Without bubblewrap it runs unconfined
+POV-Ray runs in one that sees only the read-only system (/usr, /etc), a private /tmp of at most
+:data:`TMP_BYTES` and the job folder, the only writable place (:func:`sandbox_prefix`;
+``res["confined"]``), with no capabilities (``--cap-drop ALL``: as root, bwrap keeps them
+otherwise) and an environment of its own (``--clearenv``, then :data:`SANDBOX_ENV` and HOME). Without bubblewrap it runs unconfined
 (:data:`UNCONFINED_WARNING`) unless ``unconfined_ok=False``, which refuses the job instead. Every run
 has a memory limit (``memory_bytes``, default 8 GB of address space) and a CPU-time limit (the time
 limit × the cores, or ``cpu_s``), set by ``prlimit`` before the sandbox starts (:func:`job_command`);
@@ -183,6 +184,13 @@ def _scene_name(job: Path, ini: Path) -> str:
         return display_name(job.name)
 
 
+# the whole environment inside the sandbox (--clearenv, then these): nothing of the worker's (its
+# credentials, proxies, Dask's settings) reaches a scene; HOME is the job's folder (POV-Ray reads
+# ~/.povray there), the C locale as POV-Ray's own
+SANDBOX_ENV = {"PATH": "/usr/bin:/bin", "LC_ALL": "C"}
+TMP_BYTES = 64 << 20  # the sandbox's /tmp, a tmpfs in memory: POV-Ray itself writes nothing there
+
+
 def _bwrap_args(job: Path, exe: str) -> list[str]:
     exe_dir = str(Path(exe).resolve().parent)
     args = [shutil.which("bwrap") or "bwrap", "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
@@ -192,8 +200,12 @@ def _bwrap_args(job: Path, exe: str) -> list[str]:
         args += ["--ro-bind", exe_dir, exe_dir]
     # --cap-drop ALL: root inside the sandbox has no capabilities (as root, bwrap would keep them,
     # and a read-only bind could then be remounted read-write from inside)
-    return args + ["--dev", "/dev", "--proc", "/proc", "--tmpfs", "/tmp", "--bind", str(job), str(job),
-                   "--chdir", str(job), "--unshare-all", "--die-with-parent", "--cap-drop", "ALL"]
+    env = ["--clearenv"]
+    for k, v in {**SANDBOX_ENV, "HOME": str(job)}.items():
+        env += ["--setenv", k, v]
+    return args + ["--dev", "/dev", "--proc", "/proc", "--size", str(TMP_BYTES), "--tmpfs", "/tmp",
+                   "--bind", str(job), str(job), "--chdir", str(job), *env,
+                   "--unshare-all", "--die-with-parent", "--cap-drop", "ALL"]
 
 
 DEFAULT_MEMORY_BYTES = 8 << 30
