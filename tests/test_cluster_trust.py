@@ -6,7 +6,8 @@
   control is a plain ``LocalCluster`` as the pipeline made it before, which runs the other process'
   function and gives its workers' addresses away on ``/info/main/workers.html``, on every interface;
 * ``--scheduler tls://…`` with ``--tls-ca-file/--tls-cert/--tls-key`` runs on a real TLS `dask
-  scheduler` and its workers; a ``tcp://`` address that is not loopback is a warning on the first line.
+  scheduler` and its workers; a ``tcp://`` address that is not loopback is refused (exit 2, before
+  any connection) unless ``--insecure-transport``, which makes it a warning on the first line.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import json
 import operator
 import subprocess
 import sys
+import time
 import urllib.error
 import urllib.request
 from types import SimpleNamespace
@@ -144,8 +146,20 @@ def test_tls_options_need_a_tls_scheduler(tmp_path):
     assert p.returncode == 2 and "tls://" in p.stderr, p.stderr
 
 
-def test_plain_tcp_off_this_machine_is_warned_on_the_first_line(tmp_path):
-    addr = "tcp://192.0.2.1:8786"  # TEST-NET-1: routable nowhere, so the connection times out
+def test_plain_tcp_off_this_machine_is_refused_unless_insecure_transport(tmp_path):
+    addr = "tcp://192.0.2.1:8786"  # TEST-NET-1: routable nowhere, so a connection would time out
+    t0 = time.monotonic()
     p = run([*ARGS, "--out", str(tmp_path / "out"), "--scheduler", addr], timeout=120)
     assert p.returncode == 2, p.stderr[-2000:]
+    assert time.monotonic() - t0 < executor.CONNECT_TIMEOUT_S  # refused before any connection is tried
+    err = p.stderr.strip()
+    assert err.startswith("phong-approx run: error: --scheduler tcp://192.0.2.1:8786: plain TCP"), err
+    assert "--insecure-transport" in err and "tls://" in err and "cannot reach" not in err, err
+    for loopback in ("tcp://127.0.0.1:1", "tcp://localhost:1"):  # this machine: not refused (nothing listens)
+        p = run([*ARGS, "--out", str(tmp_path / "lo"), "--scheduler", loopback], timeout=120)
+        assert p.returncode == 2 and "cannot reach the Dask scheduler" in p.stderr, p.stderr[-2000:]
+    # control: with --insecure-transport the run goes on to connect, the warning on its first line
+    p = run([*ARGS, "--out", str(tmp_path / "out"), "--scheduler", addr, "--insecure-transport"], timeout=120)
+    assert p.returncode == 2, p.stderr[-2000:]
     assert p.stderr.splitlines()[0] == f"warning: --scheduler {addr}: {executor.UNENCRYPTED}", p.stderr
+    assert "cannot reach the Dask scheduler" in p.stderr, p.stderr

@@ -20,7 +20,7 @@ from phong_approx.core.scene_desc import MAX_PIXELS, MAX_SIDE
 
 from ..cli import CommaList, UsageError
 from ..stages import limits as limits_mod
-from . import gates, side_files
+from . import gates, side_files, transport
 
 DEFAULT_RESOLUTION = "320"
 DEFAULT_TIMEOUT = 600.0
@@ -69,6 +69,9 @@ def add_arguments(p):
     p.add_argument("--allow-unconfined", action="store_true",
                    help="run POV-Ray without bubblewrap's sandbox where it is missing (a warning; the run is "
                         "marked unconfined)")
+    p.add_argument(transport.OPTION, action="store_true",
+                   help="allow a plain tcp:// --scheduler on another machine (refused otherwise: anyone who "
+                        "can reach it can run code, and the files cross the network unencrypted)")
     p.add_argument("--dashboard", action="store_true",
                    help="the embedded cluster's Dask dashboard, on 127.0.0.1 (default: none)")
     p.add_argument("--quiet", action="store_true", help="no progress display; summary and errors only")
@@ -126,6 +129,7 @@ class RunConfig:
     max_pixels: int = MAX_PIXELS
     max_blend_bytes: int = side_files.DEFAULT_LIMIT  # --max-blend-size, in bytes (client.side_files)
     allow_external_paths: bool = False
+    insecure_transport: bool = False  # --insecure-transport: a plain tcp:// scheduler off this machine
     tls_ca_file: str | None = None
     tls_cert: str | None = None
     tls_key: str | None = None
@@ -243,6 +247,10 @@ def from_args(args) -> RunConfig:
         raise UsageError(f"--area-grid must be 1 to {lights.MAX_AREA_GRID}, got {area_grid}")
     if args.scene is not None and not blends:
         raise UsageError("--scene picks a scene of the --blend files: give --blend")
+    insecure = bool(getattr(args, "insecure_transport", False))
+    why = transport.refusal(scheduler, insecure) if scheduler else None
+    if why:
+        raise UsageError(why)
     tls = {k: getattr(args, k, None) for k in ("tls_ca_file", "tls_cert", "tls_key")}
     for k, v in tls.items():
         if v and not scheduler:
@@ -267,5 +275,5 @@ def from_args(args) -> RunConfig:
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
                      budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
                      allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
-                     max_blend_bytes=int(max_blend * 2**30),
+                     max_blend_bytes=int(max_blend * 2**30), insecure_transport=insecure,
                      allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls)

@@ -13,7 +13,8 @@
   project's venv. Nothing is preloaded and no shared filesystem is assumed: tasks get their inputs
   as bytes (cached inputs are scattered from the client) and return bytes. A ``tls://`` address
   uses Dask's own TLS settings (its config file, or ``--tls-ca-file/--tls-cert/--tls-key``); a
-  ``tcp://`` address that is not loopback is a warning on the first line (:func:`plain_tcp_warning`).
+  ``tcp://`` address that is not loopback is refused unless ``--insecure-transport``, and then a
+  warning on the first line (:mod:`.transport`).
 
 Workers differ: each is asked once what it can run (:func:`phong_pipeline.stages.abilities`), and a
 task that needs bpy or POV-Ray is restricted to the workers that have it *in the version the cache
@@ -24,10 +25,8 @@ fails (a renderer's error, a Blender crash in the bpy host) is one failed result
 
 from __future__ import annotations
 
-import ipaddress
 import logging
 import shutil
-import socket
 import tempfile
 import time
 import uuid
@@ -40,6 +39,7 @@ from ..cli import UsageError
 from ..stages import povray as povray_stage
 from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
+from .transport import UNENCRYPTED, _host, plain_tcp_warning  # noqa: F401 (UNENCRYPTED: this module's too)
 
 CONNECT_TIMEOUT_S = 15
 # the embedded cluster's workers each have one bpy host; a bpy task holds it from start to end,
@@ -55,37 +55,6 @@ THREADS = 2
 # glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": 64 << 20, "MALLOC_TRIM_THRESHOLD_": 256 << 20}
 SCRATCH_PREFIX = "pa-dask-"  # the embedded cluster's local_directory: private.make_dir
-UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
-
-
-def _host(address: str) -> tuple[str, str]:
-    """(scheme, host) of a Dask address; no scheme is Dask's default, tcp."""
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    host = rest.rsplit(":", 1)[0] if rest.count(":") == 1 or rest.startswith("[") else rest
-    return scheme.lower(), host.strip("[]")
-
-
-def is_loopback(host: str) -> bool:
-    """True if every address ``host`` names is a loopback one (127.0.0.0/8, ::1)."""
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        pass
-    try:
-        infos = socket.getaddrinfo(host, None)
-    except OSError:
-        return False
-    return bool(infos) and all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
-
-
-def plain_tcp_warning(address: str) -> str | None:
-    """The warning for a ``--scheduler`` address that carries tasks unencrypted off this machine."""
-    scheme, host = _host(address)
-    if scheme == "tcp" and not is_loopback(host):
-        return f"warning: --scheduler {address}: {UNENCRYPTED}"
-    return None
 
 
 def client_security(cfg):
