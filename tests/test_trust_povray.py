@@ -203,6 +203,7 @@ def test_the_sandbox_has_an_environment_of_its_own(tmp_path):
 
 
 def test_the_sandbox_tmp_is_capped(tmp_path):
+    assert povray_run._bwrap_has_size(), "this machine's bubblewrap (0.8 on) caps a tmpfs"
     args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/dd")
     mib = (povray_run.TMP_BYTES >> 20) + 16
     fill = ["/usr/bin/dd", "if=/dev/zero", "of=/tmp/fill", "bs=1M", f"count={mib}"]

@@ -22,7 +22,7 @@ failing job. Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O
 any povray.conf (its parser compares the wrong way), which leaves I/O restrictions *off* whatever the
 conf says. So the job is confined from outside: where bubblewrap (``bwrap``) can make a namespace,
 POV-Ray runs in one that sees only the read-only system (/usr, /etc), a private /tmp of at most
-:data:`TMP_BYTES` and the job folder, the only writable place (:func:`sandbox_prefix`;
+:data:`TMP_BYTES` (bubblewrap 0.8 on) and the job folder, the only writable place (:func:`sandbox_prefix`;
 ``res["confined"]``), with no capabilities (``--cap-drop ALL``: as root, bwrap keeps them
 otherwise) and an environment of its own (``--clearenv``, then :data:`SANDBOX_ENV` and HOME). Without bubblewrap it runs unconfined
 (:data:`UNCONFINED_WARNING`) unless ``unconfined_ok=False``, which refuses the job instead. Every run
@@ -191,6 +191,17 @@ SANDBOX_ENV = {"PATH": "/usr/bin:/bin", "LC_ALL": "C"}
 TMP_BYTES = 64 << 20  # the sandbox's /tmp, a tmpfs in memory: POV-Ray itself writes nothing there
 
 
+@lru_cache(maxsize=1)
+def _bwrap_has_size() -> bool:
+    """Whether this bubblewrap knows ``--size`` (0.8 on; 0.6 and 0.7, e.g. Ubuntu 22.04's, do not):
+    without it the sandbox's /tmp is uncapped rather than the sandbox unavailable."""
+    try:
+        p = subprocess.run([shutil.which("bwrap") or "bwrap", "--help"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return "--size" in p.stdout + p.stderr
+
+
 def _bwrap_args(job: Path, exe: str) -> list[str]:
     exe_dir = str(Path(exe).resolve().parent)
     args = [shutil.which("bwrap") or "bwrap", "--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
@@ -203,7 +214,8 @@ def _bwrap_args(job: Path, exe: str) -> list[str]:
     env = ["--clearenv"]
     for k, v in {**SANDBOX_ENV, "HOME": str(job)}.items():
         env += ["--setenv", k, v]
-    return args + ["--dev", "/dev", "--proc", "/proc", "--size", str(TMP_BYTES), "--tmpfs", "/tmp",
+    size = ["--size", str(TMP_BYTES)] if _bwrap_has_size() else []
+    return args + ["--dev", "/dev", "--proc", "/proc", *size, "--tmpfs", "/tmp",
                    "--bind", str(job), str(job), "--chdir", str(job), *env,
                    "--unshare-all", "--die-with-parent", "--cap-drop", "ALL"]
 
