@@ -23,6 +23,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import pytest
 from phong_approx.core import child_proc
 from phong_pipeline.stages import bpy_host
 
@@ -89,6 +90,9 @@ def _kinds(started: list[dict]) -> dict[str, list[dict]]:
             "tracker": [s for s in started if any("multiprocessing.resource_tracker" in a for a in s["argv"])]}
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_run_from_a_folder_with_planted_modules_imports_none(tmp_path):
     p, out, imported, started = _run(tmp_path, control=False)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
@@ -106,6 +110,9 @@ def test_run_from_a_folder_with_planted_modules_imports_none(tmp_path):
     assert bpy_host.command()[1] == child_proc.SAFE_PATH_FLAG
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_control_without_the_guard_the_children_import_the_planted_modules(tmp_path):
     p, out, imported, started = _run(tmp_path, control=True)
     kinds = _kinds(started)

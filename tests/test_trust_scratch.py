@@ -30,6 +30,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
 from phong_approx.core import child_proc, private
 from phong_pipeline.commands.run import RUN_TMP_PREFIX
 
@@ -101,6 +102,9 @@ def _run(tmp_path: Path, control: bool):
     return shared, space, before, touched
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_a_run_uses_no_shared_scratch(tmp_path):
     shared, space, before, touched = _run(tmp_path, control=False)
     assert _snapshot(space) == before  # the planted folder kept, nothing made or changed in it
@@ -124,6 +128,9 @@ def test_a_run_uses_no_shared_scratch(tmp_path):
                for t in touched), touched
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_control_without_a_private_folder_dask_uses_the_shared_scratch(tmp_path):
     shared, space, before, touched = _run(tmp_path, control=True)
     assert not (space / "worker-planted").exists()  # purged as a dead worker's folder
@@ -151,6 +158,9 @@ def _tiny_run(tmp_path: Path, env: dict, out: str, **kw):
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_a_killed_runs_tls_key_is_swept_at_the_next_start(tmp_path):
     shared, probe = tmp_path / "shared-tmp", tmp_path / "probe"
     shared.mkdir()
