@@ -6,12 +6,15 @@
   unless ``--verbose``. Whoever can reach a Dask scheduler can run code on its workers, so this one
   listens on 127.0.0.1 only, over TLS with a key and certificate made for the run
   (``Security.temporary()``: a client without them is refused), and has no dashboard unless
-  ``--dashboard`` (then on 127.0.0.1 too).
+  ``--dashboard`` (then on 127.0.0.1 too). Its workers' scratch (``local_directory``) is a private
+  folder made for it (``pa-dask-<pid>n<ns>-…``, inside the run's own temporary folder, ``run``), never
+  a ``dask-scratch-space`` someone else may have made.
 * ``--scheduler ADDRESS``: plain ``dask worker ADDRESS --nthreads 1`` processes started from the
   project's venv. Nothing is preloaded and no shared filesystem is assumed: tasks get their inputs
   as bytes (cached inputs are scattered from the client) and return bytes. A ``tls://`` address
   uses Dask's own TLS settings (its config file, or ``--tls-ca-file/--tls-cert/--tls-key``); a
-  ``tcp://`` address that is not loopback is a warning on the first line (:func:`plain_tcp_warning`).
+  ``tcp://`` address that is not loopback is refused unless ``--insecure-transport``, and then a
+  warning on the first line (:mod:`.transport`).
 
 Workers differ: each is asked once what it can run (:func:`phong_pipeline.stages.abilities`), and a
 task that needs bpy or POV-Ray is restricted to the workers that have it *in the version the cache
@@ -22,20 +25,21 @@ fails (a renderer's error, a Blender crash in the bpy host) is one failed result
 
 from __future__ import annotations
 
-import ipaddress
 import logging
-import socket
+import shutil
+import tempfile
 import time
 import uuid
 import warnings
 
 from distributed.diagnostics.plugin import WorkerPlugin
-from phong_approx.core import povray_run
+from phong_approx.core import child_proc, povray_run, private
 
 from ..cli import UsageError
 from ..stages import povray as povray_stage
 from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
+from .transport import UNENCRYPTED, _host, plain_tcp_warning  # noqa: F401 (UNENCRYPTED: this module's too)
 
 CONNECT_TIMEOUT_S = 15
 # the embedded cluster's workers each have one bpy host; a bpy task holds it from start to end,
@@ -49,37 +53,7 @@ HOST_RESOURCE = {"bpy_host": 1}
 THREADS = 2
 # glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": 64 << 20, "MALLOC_TRIM_THRESHOLD_": 256 << 20}
-UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
-
-
-def _host(address: str) -> tuple[str, str]:
-    """(scheme, host) of a Dask address; no scheme is Dask's default, tcp."""
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    host = rest.rsplit(":", 1)[0] if rest.count(":") == 1 or rest.startswith("[") else rest
-    return scheme.lower(), host.strip("[]")
-
-
-def is_loopback(host: str) -> bool:
-    """True if every address ``host`` names is a loopback one (127.0.0.0/8, ::1)."""
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        pass
-    try:
-        infos = socket.getaddrinfo(host, None)
-    except OSError:
-        return False
-    return bool(infos) and all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
-
-
-def plain_tcp_warning(address: str) -> str | None:
-    """The warning for a ``--scheduler`` address that carries tasks unencrypted off this machine."""
-    scheme, host = _host(address)
-    if scheme == "tcp" and not is_loopback(host):
-        return f"warning: --scheduler {address}: {UNENCRYPTED}"
-    return None
+SCRATCH_PREFIX = "pa-dask-"  # the embedded cluster's local_directory: private.make_dir
 
 
 def client_security(cfg):
@@ -102,14 +76,19 @@ def _quiet_dask(verbose: bool):
         warnings.filterwarnings("ignore", module=r"distributed(\.|$)")
 
 
-def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
+def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False, local_directory: str | None = None):
     """(``LocalCluster``, ``Security``): the embedded cluster as ``run`` makes it (module doc):
     ``jobs`` one-thread worker processes on 127.0.0.1, TLS with credentials made now, no dashboard
-    and no HTTP route unless ``dashboard``. A client must be given the ``Security``."""
+    and no HTTP route unless ``dashboard``; the workers' and nannies' scratch in ``local_directory``
+    (a private folder: Dask's default, ``$TMPDIR/dask-scratch-space``, is whoever made it first's,
+    and Dask purges and reuses what it finds there). A client must be given the ``Security``."""
     import dask
     from distributed import LocalCluster
     from distributed.security import Security
 
+    # PYTHONSAFEPATH must be in the environment the worker processes start with; the env= below
+    # is applied only once they run (child_proc.guard_imports)
+    child_proc.guard_imports()
     security = Security.temporary()  # a key and certificate of this run's, in memory only
     # Dask always starts an HTTP server beside the scheduler and each worker; without
     # --dashboard it serves no route (its /info and /json/identity.json name the scheduler)
@@ -122,12 +101,9 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False):
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=THREADS, processes=True, host="127.0.0.1",
                                security=security, protocol="tls://", dashboard_address="127.0.0.1:0",
                                scheduler_kwargs={"dashboard": dashboard},
-                               # in the workers and whatever Python they start: no working folder on
-                               # sys.path (a json.py where the user runs `run` is never imported)
-                               env={"PYTHONSAFEPATH": "1"},
                                # one bpy host per worker: its tasks wait for it outside the thread
                                # pool, so the scheduler counts them by this resource (HOST_RESOURCE)
-                               resources=dict(HOST_RESOURCE),
+                               resources=dict(HOST_RESOURCE), local_directory=local_directory,
                                silence_logs=logging.INFO if verbose else logging.CRITICAL)
     return cluster, security
 
@@ -153,6 +129,7 @@ class Executor:
     def __init__(self, cfg, versions: dict, progress):
         self.cfg, self.versions, self.progress = cfg, versions, progress
         self.client = self.cluster = None
+        self.scratch: str | None = None  # the embedded cluster's private scratch folder
         self.info: dict = {}
         self.token = uuid.uuid4().hex[:8]
 
@@ -186,7 +163,10 @@ class Executor:
             # chain became the run's tail
             dask.config.set({"distributed.scheduler.worker-saturation": "inf"})
 
-            self.cluster, security = embedded_cluster(self.cfg.jobs, self.cfg.verbose, self.cfg.dashboard)
+            if not private.shared_tmp_control():
+                self.scratch = private.make_dir(SCRATCH_PREFIX, tempfile.gettempdir())
+            self.cluster, security = embedded_cluster(self.cfg.jobs, self.cfg.verbose, self.cfg.dashboard,
+                                                      self.scratch)
             self.client = Client(self.cluster, set_as_default=False, security=security)
             if self.cfg.dashboard:
                 self.progress.log(f"dashboard: {self.cluster.dashboard_link}")
@@ -223,6 +203,9 @@ class Executor:
             except Exception:
                 pass
         self.client = self.cluster = None
+        if self.scratch:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            self.scratch = None
         return False
 
     def describe(self) -> dict:

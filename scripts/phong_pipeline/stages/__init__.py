@@ -20,6 +20,7 @@ import functools
 import importlib.util
 import os
 import shutil
+import sys
 import tempfile
 import threading
 
@@ -87,7 +88,9 @@ def scratch(prefix: str) -> tempfile.TemporaryDirectory:
     """A task's private temporary folder (0700, ``<prefix><pid>-…``), in memory (/dev/shm) where
     there is room: a task writes its input bytes there for the libraries that read files, and on a
     disk that I/O is a large part of a comparison's CPU time. The pid in the name lets :func:`sweep_scratch` remove a killed run's."""
-    return tempfile.TemporaryDirectory(prefix=f"{prefix}{os.getpid()}-", dir=scratch_root())
+    from phong_approx.core import private
+
+    return tempfile.TemporaryDirectory(prefix=private.tagged(prefix), dir=scratch_root())
 
 
 def sweep_scratch() -> list[str]:
@@ -135,7 +138,9 @@ def abilities() -> dict:
 
     # whether POV-Ray can be confined HERE: recorded from each worker, never assumed by the client
     out = {"bpy": None, "povray": None, "povray_version": None, "pid": os.getpid(),
-           "confined": povray_run.sandbox_available()}
+           "confined": povray_run.sandbox_available(),
+           # whether this worker's Python keeps the folder it was started in off sys.path
+           "safe_path": bool(sys.flags.safe_path)}
     if importlib.util.find_spec("bpy") is not None:
         try:
             out["bpy"] = metadata.version("bpy")
