@@ -91,10 +91,6 @@ def ensure_light_terms_group() -> bpy.types.ShaderNodeTree:
     return nodes.ensure_group(LIGHT_TERMS_GROUP, "light-terms", None, LIGHT_TERMS_INTERFACE, _build_light_terms)
 
 
-def is_comparison_material(material) -> bool:
-    return material is not None and material.get(PROP_COMPARISON) is not None
-
-
 def _compare_interface(n_lights: int) -> list:
     spec = [("INPUT", "Pigment", _COLOR), ("INPUT", "Ambient", _FLOAT), ("INPUT", "Phong", _FLOAT),
             ("INPUT", "Phong Size", _FLOAT)]

@@ -233,11 +233,5 @@ classes = (
     PHONG_APPROX_OT_add_group,
 )
 
-def register():
-    for c in classes:
-        bpy.utils.register_class(c)
 
-
-def unregister():
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(classes)

@@ -110,13 +110,14 @@ def menu_object(self, _context):
 classes = (MATERIAL_PT_phong_approx, VIEW3D_MT_phong_approx)
 
 
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
 def register():
-    for c in classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.VIEW3D_MT_object.append(menu_object)
 
 
 def unregister():
     bpy.types.VIEW3D_MT_object.remove(menu_object)
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()

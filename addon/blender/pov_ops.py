@@ -265,9 +265,11 @@ classes = (PHONG_APPROX_OT_compare_povray, PHONG_APPROX_OT_export_povray, VIEW3D
            NODE_PT_phong_approx_compare, IMAGE_PT_phong_approx_error)
 
 
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
 def register():
-    for c in classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     bpy.types.TOPBAR_MT_file_export.append(menu_export)
     bpy.types.TOPBAR_MT_render.append(menu_render)
 
@@ -275,5 +277,4 @@ def register():
 def unregister():
     bpy.types.TOPBAR_MT_render.remove(menu_render)
     bpy.types.TOPBAR_MT_file_export.remove(menu_export)
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()

@@ -74,9 +74,11 @@ classes = (
 _menu = []  # the menu class draw_add_menu was appended to
 
 
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
 def register():
-    for c in classes:
-        bpy.utils.register_class(c)
+    _register_classes()
     menu = add_menu_class()
     menu.append(draw_add_menu)
     _menu.append(menu)
@@ -85,5 +87,4 @@ def register():
 def unregister():
     while _menu:
         _menu.pop().remove(draw_add_menu)
-    for c in reversed(classes):
-        bpy.utils.unregister_class(c)
+    _unregister_classes()
