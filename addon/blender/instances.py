@@ -37,14 +37,39 @@ def _progress_ticker():
     return tick
 
 
+FACT_CORNER_NORMALS = "its mesh has corner-domain normals"
+FACT_MODIFIER_NO_MATERIAL = "geometry made by its modifiers has no material (Cycles shades it with its own default surface)"
+FACT_ADAPTIVE = "it has adaptive subdivision (Cycles dices it per render, the export has the modifier's render levels)"
+
+
+def adaptive_subdivision(obj) -> bool:
+    """Whether ``obj`` asks Cycles for adaptive subdivision: its last Subdivision Surface modifier's
+    ``use_adaptive_subdivision`` (Blender 5.0), or the object's Cycles setting (4.x)."""
+    mods = [m for m in getattr(obj, "modifiers", ()) if m.type == "SUBSURF" and m.show_render]
+    if mods and getattr(mods[-1], "use_adaptive_subdivision", False):
+        return True
+    cy = getattr(obj, "cycles", None)
+    return bool(mods and cy is not None and getattr(cy, "use_adaptive_subdivision", False))
+
+
+def _note(facts, name: str, fact: str) -> None:
+    if facts is not None:
+        got = facts.setdefault(name, [])
+        if fact not in got:
+            got.append(fact)
+
+
 def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_arrays,
-           compared: dict | None = None) -> None:
+           compared: dict | None = None, facts: dict | None = None) -> None:
     """Every mesh-like object instance of ``depsgraph`` into the builder ``b`` (module doc).
     ``material_slot_index(material)``: the document's index of a material (None: the default);
     ``ids``: object ids by name (:func:`phong_approx.blender.object_id.object_ids`);
     ``mesh_arrays(mesh, obj)``: a mesh's own arrays (``obj``: whose materials say which UV map)
     (:func:`phong_approx.blender.scene_data.mesh_arrays`);
-    ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped.
+    ``compared``: what was compared (scene_data's), whose ``left_out`` gains the objects skipped;
+    ``facts``: {object name: [fact, …]} gains what the mesh data says of an object that can explain
+    a difference between the renderers (corner-domain normals, material-less modifier geometry,
+    adaptive subdivision), statements for the comparison's breakdown (``core.breakdown``).
     An object not visible to camera rays (``visible_camera`` off, or in a collection that is
     *Indirect Only* in the view layer; :data:`HONOUR_VISIBLE_CAMERA`) is left out, as Cycles shows it nowhere (no other ray reaches it in the render contract: 0 bounces,
     lights computed without shadows), said in a warning and ``left_out``."""
@@ -60,6 +85,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     # instances stay instances: each distinct evaluated mesh is read once (keyed by its datablock),
     # each instance is (mesh, matrix, source object, material binding)
     local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
+    local_corner: dict = {}  # mesh key → its normals domain is CORNER
     binding_of: dict = {}
     no_material: set = set()
     unseen: set = set()
@@ -92,9 +118,11 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
         data_ptr = obj.data.as_pointer() if obj.data is not None else 0
         curve_self = obj.type in CURVE_TYPES and not inst.is_instance
         key = ("mesh", data_ptr) if obj.type == "MESH" and data_ptr else ("object", obj.as_pointer(), data_ptr)
+        corner = local_corner.get(key)
         if key not in local or curve_self:
             mesh = obj.to_mesh()
             try:
+                corner = local_corner[key] = mesh is not None and mesh.normals_domain == "CORNER"
                 drop = mesh is None or len(mesh.polygons) == 0 or \
                     (curve_self and len(mesh.polygons) in realized.get(obj.original.name, ()))
                 local[key] = None if drop else mesh_arrays(mesh, obj)
@@ -106,11 +134,16 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                 obj.to_mesh_clear()
         if local[key] is None or len(local[key]["faces"]) == 0:
             continue
+        if corner:
+            _note(facts, obj.name, FACT_CORNER_NORMALS)
+        if adaptive_subdivision(obj.original):
+            _note(facts, obj.name, FACT_ADAPTIVE)
         bkey = (obj.as_pointer(), obj.original.as_pointer(), data_ptr)
         if bkey not in binding_of:
             made = inst.is_instance and obj.data is not None and obj.data.original != obj.original.data
             if made and not any(s.material for s in obj.material_slots) and obj.original.name not in no_material:
                 no_material.add(obj.original.name)  # geometry its modifiers made, with no material
+                _note(facts, obj.name, FACT_MODIFIER_NO_MATERIAL)
                 warnings.append(f"object {display_name(obj.original.name)}: geometry made by its modifiers has no "
                                 "material: Cycles shades it with its own default surface, which the comparison "
                                 "cannot reproduce, so the renders differ there (give it a material)")

@@ -8,12 +8,20 @@ the view layer gets the VALUE AOV "objid". Rendered with the contract's settings
 pixel centre, no filter) a pixel holds exactly the id of the object hit, 0 where the ray misses;
 the stage writes it as ``objid.exr`` (one channel "ID"). :mod:`phong_approx.core.coverage` compares
 it with POV-Ray's. Kept apart from the shading AOVs so it changes nothing they compute.
+
+The same materials also get the VALUE AOV "matid": a constant, the id of the user's material the
+converted one stands for (:func:`phong_approx.core.breakdown.material_id` of its name, recorded on
+it by the conversion as :data:`SOURCE_KEY`), so a per-face material is known per pixel
+(``matid.exr``, for :mod:`phong_approx.core.breakdown`).
 """
 
 from __future__ import annotations
 
 AOV_NAME = "objid"
+MATID_AOV = "matid"
 NODE_PREFIX = "PA objid"
+MATID_PREFIX = "PA matid"
+SOURCE_KEY = "pa_source_material"  # custom property: the name of the user's material (absent: the default)
 OBJECT_ID_MAX = 32767  # Object.pass_index's range; 0 is "no object" (background)
 
 
@@ -58,14 +66,33 @@ def add_material_output(mat) -> None:
     nt.links.new(info.outputs["Object Index"], out.inputs["Value"])
 
 
+def add_material_id_output(mat) -> None:
+    """An AOV Output "matid" = the id of the material ``mat`` stands for, a constant (once)."""
+    from ..core.breakdown import material_id
+
+    nt = mat.node_tree
+    if nt is None or nt.nodes.get(MATID_PREFIX + " output") is not None:
+        return
+    val = nt.nodes.new("ShaderNodeValue")
+    val.name = val.label = MATID_PREFIX + " value"
+    val.outputs[0].default_value = float(material_id(mat.get(SOURCE_KEY, mat.name) or None))
+    out = nt.nodes.new("ShaderNodeOutputAOV")
+    out.name = out.label = MATID_PREFIX + " output"
+    out.aov_name = MATID_AOV
+    val.location, out.location = (600.0, -900.0), (800.0, -900.0)
+    nt.links.new(val.outputs[0], out.inputs["Value"])
+
+
 def add_pass(materials, view_layer) -> dict:
     """The whole pass (module doc): ids on objects, outputs in ``materials``, the view layer's AOV."""
     ids = assign_object_ids()
     for mat in materials:
         add_material_output(mat)
-    aov = next((a for a in view_layer.aovs if a.name == AOV_NAME), None)
-    if aov is None:
-        aov = view_layer.aovs.add()
-        aov.name = AOV_NAME
-    aov.type = "VALUE"
+        add_material_id_output(mat)
+    for name in (AOV_NAME, MATID_AOV):
+        aov = next((a for a in view_layer.aovs if a.name == name), None)
+        if aov is None:
+            aov = view_layer.aovs.add()
+            aov.name = name
+        aov.type = "VALUE"
     return ids

@@ -154,7 +154,7 @@ def _convert_materials(warnings: list, make) -> list:
     replaced there too (:data:`CONVERT_NODE_MATERIALS`): instanced geometry carries them."""
     import bpy
 
-    from . import scene_data
+    from . import object_id, scene_data
 
     lights = scene_data.supported_lights(bpy.context.scene, warnings)
     converted: dict = {}
@@ -169,6 +169,7 @@ def _convert_materials(warnings: list, make) -> list:
         if key not in converted:
             converted[key] = make(mat, lights)
             made[converted[key].as_pointer()] = converted[key]
+            converted[key][object_id.SOURCE_KEY] = key or ""  # the material-id pass's name ("": the default)
         return converted[key]
 
     for ob in _rendered_objects(bpy.context.scene):

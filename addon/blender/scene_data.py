@@ -382,8 +382,14 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     # holdouts are ordinary objects in both renderers (render_contract.clear_holdouts): named only
     compared["holdouts"] = sorted(scene_warnings.held_objects(depsgraph.scene, depsgraph.view_layer))
     b = SceneBuilder()
+    facts: dict = {}
     instances.gather(depsgraph, b, material_slot_index, ids, warnings,
-                     lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared)
+                     lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared, facts)
+    for o in compared["left_out"]:
+        instances._note(facts, o["name"], f"left out of the export: {o['why']}")
+    # per object, what can explain a difference (core.breakdown's causes): objects left out, too
+    meta["objects"] = [{"name": n, "object_id": int(ids[n]), "facts": f} for n, f in sorted(facts.items())
+                       if n in ids]
     data = b.document(meta)
     data[TEXTURE_BYTES] = tex_files
     compared["objects"] = len(data["instance_mesh"])

@@ -25,6 +25,7 @@ COMMANDS = {
     "export": "phong_pipeline.commands.export",
     "cost": "phong_pipeline.bench.cost",
     "choose": "phong_pipeline.commands.choose",
+    "explain": "phong_pipeline.commands.explain",
 }
 
 # one-line help, kept here so that `--help` imports nothing heavy
@@ -38,6 +39,7 @@ HELPS = {
     "export": "the methods as GLSL, HLSL, C, CUDA or MaterialX, generated from their definitions",
     "cost": "benchmark every method against exact: GLSL on the GL device, C, SPIR-V, Cycles, NVIDIA SASS",
     "choose": "the cheapest method on a target (sm_XX, llvmpipe, c) within a max abs error",
+    "explain": "where a finished run's differences are: by object and material, with known causes",
 }
 
 

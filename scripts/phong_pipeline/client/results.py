@@ -29,12 +29,16 @@ RECORD_FIELDS = (
     "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
 )
 BASELINE_COVERAGE = 0.005
+# where the difference is (core.breakdown): lists of rows, in results.json and results_by_object.csv
+BREAKDOWN = ("by_object", "by_material", "coverage_by_object", "coverage_by_material")
+BY_OBJECT_FIELDS = ("scene", "method", "pass", "part", "rank", "object", "material", "object_id", "pixels",
+                    "mean_abs", "max_abs", "share", "povray_only", "blender_only", "facts")
 
 
 def record(scene: str, method: str, pass_name: str, status="ok", message="", **kw) -> dict:
     r = dict.fromkeys(RECORD_FIELDS)
     r.update(scene=scene, method=method, **{"pass": pass_name}, status=status, message=message)
-    r.update({k: v for k, v in kw.items() if k in RECORD_FIELDS or k in EXTRA})
+    r.update({k: v for k, v in kw.items() if k in RECORD_FIELDS or k in EXTRA or k in BREAKDOWN})
     return r
 
 
@@ -112,6 +116,21 @@ def csv_text(records: list[dict]) -> str:
     return buf.getvalue()
 
 
+def by_object_csv_text(records: list[dict]) -> str:
+    """results_by_object.csv: one row per record and object (the shading split, part "shading", and
+    the coverage split, part "coverage"), in each list's order (biggest share first); facts joined by "; "."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=BY_OBJECT_FIELDS, extrasaction="ignore")
+    w.writeheader()
+    for r in records:
+        for part, key in (("shading", "by_object"), ("coverage", "coverage_by_object")):
+            for rank, row in enumerate(r.get(key) or [], 1):
+                cells = {"scene": r["scene"], "method": r["method"], "pass": r["pass"], "part": part, "rank": rank,
+                         **row, "facts": "; ".join(row.get("facts") or [])}
+                w.writerow({k: ("" if cells.get(k) is None else csv_cell(cells[k])) for k in BY_OBJECT_FIELDS})
+    return buf.getvalue()
+
+
 def build(records: list[dict], methods: list[str], scenes: list[dict], method_info: list[dict], settings: dict,
           provenance: dict, limits: dict, gate_file: dict | None = None) -> dict:
     """The content of results.json (records without their cache folders).
@@ -166,6 +185,14 @@ def print_summary(results: dict, quiet: bool, file=None):
                   _fmt(row["max_abs"]), Text("ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70]),
                   style=None if row["ok"] else "red")
     con.print(t)
+    from . import breakdown_text
+
+    for rec in breakdown_text.failing_records(results):  # where each failing scene's difference is
+        lines = breakdown_text.record_lines(rec)
+        if lines:
+            con.print(Text(f"{rec['scene']} ({rec['pass']}):", style="bold"), highlight=False)
+            for line in lines:
+                con.print(Text("  " + line), highlight=False)
     t = Table(title="Methods ranked by specular mean abs error across scenes", show_edge=False, pad_edge=False)
     for c in ("#", "method", *[x.label for x in RANKED], "predicted", "failed"):
         t.add_column(c, justify="left" if c == "method" else "right")

@@ -397,6 +397,7 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings, pixels=N
         # the results are on disk before the report is tried: a failing report loses nothing
         cache.atomic_write_json(cfg.out / "results.json", results)
         cache.atomic_write_text(cfg.out / "results.csv", res_mod.csv_text(results["records"]))
+        cache.atomic_write_text(cfg.out / "results_by_object.csv", res_mod.by_object_csv_text(results["records"]))
         if cfg.report:
             from ..client import report
 

@@ -6,8 +6,8 @@ several-method jobs), under the render contract, in the worker's bpy host — or
 ``blender=PATH``, in that Blender binary. Per method: ``beauty.exr`` and ``specular.exr`` (the same
 pixels as a single-method render of that method, bit for bit). Shared by all methods of the scene:
 ``x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (per-light AOVs for the predicted error, see
-:mod:`phong_pipeline.workers.aov_files`) and ``objid.exr`` (which object each pixel shows:
-:mod:`phong_approx.blender.object_id`). The camera and light of a file without them come from
+:mod:`phong_pipeline.workers.aov_files`), ``objid.exr`` (which object each pixel shows:
+:mod:`phong_approx.blender.object_id`) and ``matid.exr`` (which material). The camera and light of a file without them come from
 :mod:`phong_approx.blender.auto_frame` with the same ``auto_camera`` and ``aspect`` as its extraction.
 """
 
@@ -68,6 +68,8 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         try:
             per = {m: {"ok": True, "files": {f: (out / m / f).read_bytes() for f in METHOD_FILES}} for m in methods}
             shared = {"files": {f: (out / f).read_bytes() for f in SHARED_FILES}}
+            if (out / aov_files.MATID).is_file():  # the material pass (optional: core.breakdown)
+                shared["files"][aov_files.MATID] = (out / aov_files.MATID).read_bytes()
         except OSError as e:
             raise TaskFailed(f"Blender wrote no {Path(e.filename or '?').name} for {display_name(scene)}") from None
     return {"methods": per, "shared": shared, "seconds": r.get("seconds"), "cpu_s": r.get("cpu_s"),

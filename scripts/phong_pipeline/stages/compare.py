@@ -113,9 +113,36 @@ class _Scene:
         try:
             ref_ids = coverage.decode_ids(povray.load_image(png), coverage.ID_SCALE)
             test_ids = coverage.decode_ids(metrics.read_image(self.shared / "objid.exr"))
-            return coverage.coverage(ref_ids, test_ids, self.facts.get("same_geometry"))
+            got = coverage.coverage(ref_ids, test_ids, self.facts.get("same_geometry"))
+            return {**got, "ref_ids": ref_ids, "test_ids": test_ids}
         except ValueError as e:  # anti-aliased ids cannot be decoded: no coverage figure, said so
             return {"coverage_note": str(e)}
+
+
+    def mat_ids(self):
+        """Cycles' material ids (H, W) (``matid.exr``), or None when the render has no such pass."""
+        return self._once("matid", self._mat_ids)
+
+    def _mat_ids(self):
+        from phong_approx.core import coverage
+
+        from ..compare import metrics
+
+        path = self.shared / "matid.exr"
+        if not path.is_file():
+            return None
+        try:
+            return coverage.decode_ids(metrics.read_image(path))
+        except ValueError:  # anti-aliased: no material per pixel
+            return None
+
+    def scale(self, p) -> float | None:
+        """POV-Ray's scale S of pass ``p`` (its sidecar), or None."""
+        raw = pass_files(self.refs[p], p).get(f"{p}.json")
+        try:
+            return float(json.loads(raw)["scale"]) if raw else None
+        except (ValueError, KeyError, TypeError):
+            return None
 
 
 def compare_scene_task(refs: dict, renders: list, exact: dict, aovs: dict, facts: dict, ids: dict | None,
@@ -201,6 +228,7 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
                     "coverage_kinds": {k: cov[k] for k in ("ref_only", "test_only", "different")},
                     "shading_mean_abs": sh["mean_abs"], "shading_max_abs": sh["max_abs"],
                     "shading_fail_fraction": sh["fail_fraction"]})
+        res.update(_breakdown(sc, p, diff, ref_img, cov))
     elif cov is not None:
         res.update(cov)
     if flip is not None:
@@ -218,6 +246,36 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
     res["by_n"] = _max_by_n(prep["n_bins"], err)
     res.update(sc.prediction(m))
     return res, {f.name: f.read_bytes() for f in sorted(out.iterdir())}
+
+
+def _breakdown(sc: _Scene, p: str, diff, ref_img, cov: dict) -> dict:
+    """The item's shading and coverage split by object and by material (``core.breakdown``), each
+    object row with what is known of it (``facts``; the quantisation floor on its pixels)."""
+    import numpy as np
+    from phong_approx.core import breakdown, object_facts
+
+    table = sc.facts.get("objects") or {}
+    mats = sc.mat_ids()
+    by_o, by_m = breakdown.shading_split(diff, cov["ref_ids"], cov["shading_mask"], table, mats)
+    cby_o, cby_m = breakdown.coverage_split(diff, cov["ref_ids"], cov["test_ids"], cov["mask"], table, mats)
+    scale = sc.scale(p)
+    ref = np.asarray(ref_img)
+    positive = np.count_nonzero(ref[:, :, :3] > 0, axis=2) if ref.ndim == 3 else (ref > 0).astype(np.int64)
+    channels = min(ref.shape[2], 3) if ref.ndim == 3 else 1
+    for rows, shading in ((by_o, True), (cby_o, False)):
+        for r in rows:
+            if r["object_id"] is None or r["object_id"] == 0:
+                continue
+            known = (table.get("objects", {}).get(str(r["object_id"])) or {}).get("facts", [])
+            facts = [*known, *(sc.facts.get("scene_facts") or [])]
+            if shading and scale:
+                on = cov["shading_mask"] & (cov["ref_ids"] == r["object_id"])
+                frac = float(positive[on].sum()) / (channels * max(int(on.sum()), 1))
+                q = object_facts.quantisation_fact(r["mean_abs"], scale / 65535.0 / 4.0 * frac)
+                if q:
+                    facts.append(q)
+            r["facts"] = facts
+    return {"by_object": by_o, "by_material": by_m, "coverage_by_object": cby_o, "coverage_by_material": cby_m}
 
 
 def compare_task(ref: dict, render: dict, exact: dict, aovs: dict, pass_name: str, method_id: str,

@@ -13,6 +13,7 @@ turns it into (all float32 OpenEXR, lossless, written atomically)::
     out_dir/K.exr                   K.0.R, K.0.G, K.0.B, … K.<L-1>.B   Kᵢ = lightᵢ·(phong·litᵢ)
     out_dir/n.exr                   n         the material's phong_size
     out_dir/objid.exr               ID        the object each pixel shows (phong_approx.blender.object_id)
+    out_dir/matid.exr               ID        the id of the material it shows there (the same module's "matid")
 
 Light i is the i-th light of the pixel's material (all materials have the scene's sub-lights,
 ``core.lights``; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
@@ -30,6 +31,7 @@ from ..client import cache
 
 BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
 OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_approx.blender.object_id's pass: which object each pixel shows
+MATID, MATID_AOV = "matid.exr", "matid"  # and which material (core.breakdown.material_id)
 SHARED_FILES = (X, T, K, N)
 METHOD_FILES = (BEAUTY, SPECULAR)
 
@@ -140,6 +142,9 @@ def split_comparison_exr(exr_path, out_dir, method_ids, n_lights: int) -> None:
     ids = chans.get(f"{layer}{OBJID_AOV}.X")  # the coverage pass (phong_approx.blender.object_id), when rendered
     if ids is not None:
         write_channels(out_dir / OBJID, ["ID"], [ids])
+    mats = chans.get(f"{layer}{MATID_AOV}.X")
+    if mats is not None:
+        write_channels(out_dir / MATID, ["ID"], [mats])
 
 
 def read_channels(path) -> dict:

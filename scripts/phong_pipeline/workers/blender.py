@@ -149,17 +149,18 @@ def render_job_bpy(job: dict) -> dict:
 # --- splitting the multilayer EXR (calling process, OpenImageIO) ------------------------------
 
 def split_exr(exr_path, out_dir) -> None:
-    """render.exr (multilayer) → beauty.exr, specular.exr (RGB), x.exr and objid.exr (1 channel), float32."""
+    """render.exr (multilayer) → beauty.exr, specular.exr (RGB), x.exr, objid.exr and matid.exr (1 channel), float32."""
     from . import aov_files
 
     exr_path, out_dir = Path(exr_path), Path(out_dir)
     chans, layer = aov_files.read_multilayer(exr_path)
     rgb = ("R", "G", "B")
     for key, pass_name, src, names in (("beauty", "Combined", rgb, rgb), ("specular", "specular", rgb, rgb),
-                                       ("x", "x", ("X",), ("X",)), ("objid", "objid", ("X",), ("ID",))):
+                                       ("x", "x", ("X",), ("X",)), ("objid", "objid", ("X",), ("ID",)),
+                                       ("matid", "matid", ("X",), ("ID",))):
         planes = [chans.get(f"{layer}{pass_name}.{c}") for c in src]
         if any(p is None for p in planes):
-            if key == "objid":  # optional: the coverage pass (phong_approx.blender.object_id)
+            if key in ("objid", "matid"):  # optional: the coverage and material passes (blender.object_id)
                 continue
             raise OSError(f"{exr_path}: no {key} pass (channels found: {sorted(chans)[:12]})")
         aov_files.write_channels(out_dir / f"{key}.exr", list(names), planes)
