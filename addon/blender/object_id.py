@@ -10,7 +10,7 @@ the stage writes it as ``objid.exr`` (one channel "ID"). :mod:`phong_approx.core
 it with POV-Ray's. Kept apart from the shading AOVs so it changes nothing they compute.
 
 The same materials also get the VALUE AOV "matid": a constant, the id of the user's material the
-converted one stands for (:func:`phong_approx.core.breakdown.material_id` of its name, recorded on
+converted one stands for (:func:`phong_approx.core.contract.material_id` of its name, recorded on
 it by the conversion as :data:`SOURCE_KEY`), so a per-face material is known per pixel
 (``matid.exr``, for :mod:`phong_approx.core.breakdown`).
 """
@@ -68,7 +68,7 @@ def add_material_output(mat) -> None:
 
 def add_material_id_output(mat) -> None:
     """An AOV Output "matid" = the id of the material ``mat`` stands for, a constant (once)."""
-    from ..core.breakdown import material_id
+    from ..core.contract import material_id
 
     nt = mat.node_tree
     if nt is None or nt.nodes.get(MATID_PREFIX + " output") is not None:

@@ -388,7 +388,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     for o in compared["left_out"]:
         instances._note(facts, o["name"], f"left out of the export: {o['why']}")
     # per object, what can explain a difference (core.breakdown's causes): objects left out, too
-    meta["objects"] = [{"name": n, "object_id": int(ids[n]), "facts": f} for n, f in sorted(facts.items())
+    meta["object_facts"] = [{"name": n, "object_id": int(ids[n]), "facts": f} for n, f in sorted(facts.items())
                        if n in ids]
     data = b.document(meta)
     data[TEXTURE_BYTES] = tex_files

@@ -8,6 +8,8 @@ which material, per face (a per-face material is counted on the pixels of its fa
   the same object, background included) by object and by material. Each row:
   ``{"object", "material", "object_id", "pixels", "mean_abs", "max_abs", "share"}``; ``share`` is
   the row's part of the summed absolute difference (shares add up to 1; all 0 when nothing differs).
+  An object showing several materials (per-face) names the one holding most of its difference in
+  ``material`` and all of them, in that order, in ``materials``.
 * :func:`coverage_split` — the coverage mismatch (pixels where the renderers show different
   objects) by object and by material, both ways: ``povray_only`` (the object is seen by POV-Ray
   and not by Cycles on that many pixels) and ``blender_only``; ``pixels`` is their sum and
@@ -23,29 +25,18 @@ Rows are sorted by share, biggest first; after :data:`TOP` rows the rest is one 
 
 from __future__ import annotations
 
-import zlib
-
 import numpy as np
+
+from .contract import MATERIAL_ID_BITS, material_id
 
 TOP = 20
 OTHER = "(other)"
 BACKGROUND = "(background)"
 NO_MATERIAL_PASS = "(not known: no material pass)"
 SEVERAL = "(per face: not known where Cycles misses the object)"
-MATERIAL_ID_BITS = 23  # the ids are exact in the float32 AOV (24-bit mantissa)
-DEFAULT_MATERIAL_KEY = "\x00default"  # the scene document's key of an empty slot's default material
-
-
-def material_id(name: str | None) -> int:
-    """The id of a material in the "matid" pass, from its name (None: the default material of an
-    empty slot): the same in the extraction and the render, whatever other materials exist."""
-    key = DEFAULT_MATERIAL_KEY if name is None else str(name)
-    return (zlib.crc32(key.encode("utf-8", "surrogatepass")) & ((1 << MATERIAL_ID_BITS) - 1)) + 1
-
-
 def object_table(doc: dict) -> dict:
     """The names of a scene document's object and material ids (module doc), with each object's
-    ``facts`` (the document's ``objects`` records, extraction's) and its materials in use."""
+    ``facts`` (the document's ``object_facts`` records, extraction's) and its materials in use."""
     from .scene_desc import face_materials, mesh
 
     mats = doc.get("materials") or []
@@ -62,7 +53,7 @@ def object_table(doc: dict) -> dict:
         o["materials"].update(used[key])
     for o in objects.values():
         o["materials"] = [mats[i].get("name") or "(default)" for i in sorted(o["materials"]) if i < len(mats)]
-    for rec in doc.get("objects") or []:  # extraction's facts, and the objects it left out
+    for rec in doc.get("object_facts") or []:  # extraction's facts, and the objects it left out
         o = objects.setdefault(str(int(rec["object_id"])), {"name": rec["name"], "materials": [], "facts": []})
         o["facts"] = list(dict.fromkeys([*o["facts"], *rec.get("facts", [])]))
     by_id = {}
@@ -152,17 +143,19 @@ def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top:
         for k, n, s, mx in _groups(key, t, w, c):
             o, m = k >> (MATERIAL_ID_BITS + 1), k & ((1 << (MATERIAL_ID_BITS + 1)) - 1)
             pair_rows.append((o, m, n, s, mx))
-            if o not in main or (s, n) > main[o][1:]:
-                main[o] = (m, s, n)
+            main.setdefault(o, []).append((s, n, m))
     by_object = []
     for o, n, s, mx in _groups(oid, t, w, c):
         if o == 0:
             material = None
-        elif mid is not None:  # the material holding most of the object's difference
-            material = _mat_name(table, main[o][0])
+        elif mid is not None:  # the material holding most of the object's difference first
+            names = [_mat_name(table, m_) for _s, _n, m_ in sorted(main[o], key=lambda x: (-x[0], -x[1]))]
+            material = names[0]
         else:
             material = _single_material(table, o) or NO_MATERIAL_PASS
         by_object.append(row("object", _name(table, o), int(o), material, n, s, mx))
+        if o and mid is not None and len(names) > 1:
+            by_object[-1]["materials"] = names[:TOP]
 
     def other(rest, label_key="object"):
         n = sum(r["pixels"] for r in rest)

@@ -2,7 +2,7 @@
 
 The comparison's breakdown (:mod:`.breakdown`) names, with each object holding much of a
 difference, what is known about it: statements of fact, never guesses. Some come from the
-extraction (the document's ``objects`` records: corner-domain normals, material-less modifier
+extraction (the document's ``object_facts`` records: corner-domain normals, material-less modifier
 geometry, adaptive subdivision, left out of the export); these are computed from the document:
 
 * :func:`lights_in_planes` — a light that lies in the plane of some of an object's faces (to

@@ -52,7 +52,7 @@ META: dict[str, tuple[type, bool]] = {
     "instances": (int, False),
     "compared": (dict, False),  # what was compared (scene_data: results.json's "compared")
     "textures": (list, False),  # converted texture files (core.textures.file_name), saved beside the arrays
-    "objects": (list, False),  # [{"name", "object_id", "facts"}]: what can explain a difference (core.breakdown)
+    "object_facts": (list, False),  # [{"name", "object_id", "facts"}]: what can explain a difference (core.breakdown)
 }
 # each record of "lights": key → (type, required) (core.lights writes them; POINT and AREA cells
 # have a location, SUN a direction, SPOT and AREA cells the cone, an AREA cell its light and cell)

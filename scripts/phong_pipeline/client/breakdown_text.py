@@ -20,8 +20,16 @@ def _quoted(v) -> str:
     return repr(str(v))
 
 
+def material_words(row: dict) -> str:
+    """" (material 'Wood')", or " (materials 'Wood', 'Steel')" for an object with several."""
+    if row.get("materials"):
+        return " (materials " + ", ".join(_quoted(m) for m in row["materials"][:3]) + \
+            (f" and {len(row['materials']) - 3} more" if len(row["materials"]) > 3 else "") + ")"
+    return f" (material {_quoted(row['material'])})" if row.get("material") else ""
+
+
 def shading_sentence(row: dict) -> str:
-    mat = f" (material {_quoted(row['material'])})" if row.get("material") else ""
+    mat = material_words(row)
     return f"{_pct(row['share'])} of the shading difference is on object {_quoted(row['object'])}{mat}"
 
 

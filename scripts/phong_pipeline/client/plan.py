@@ -159,7 +159,8 @@ def code_versions() -> dict:
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
                                              *bpy_side),
-        "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
+        "compare": cache.code_version(metrics, prediction, core / "coverage.py", core / "breakdown.py",
+                                      core / "object_facts.py", flip_eval, aov_files, render_povray,
                                       compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
                                       core / "contract.py",
                                       *(PIPELINE / "compare" / f for f in ("flip_setup.py", "flip_kernel.py", "flipcore.c"))),

@@ -15,7 +15,7 @@ TOP = 8  # rows shown per table (the records hold more; `phong-approx explain` p
 def _rows(rows: list | None, top: int) -> list[dict]:
     out = []
     for r in (rows or [])[:top] + [r for r in (rows or [])[top:] if r.get("object_id") is None and r.get("count")]:
-        out.append({"count": 0, "material": None, "object": None, "povray_only": 0, "blender_only": 0, **r,
+        out.append({"count": 0, "material": None, "materials": [], "object": None, "povray_only": 0, "blender_only": 0, **r,
                     "causes": breakdown_text.causes(r) if r.get("object_id") else []})
     return out
 

@@ -50,8 +50,8 @@ def _table(rows: list, label: str, coverage: bool, top: int) -> list[str]:
     out.append(head + ("   (POV-Ray only / Cycles only)" if coverage else ""))
     for r in rows[:top] + [r for r in rows[top:] if r.get(label) == "(other)"]:
         name = repr(str(r.get(label)))
-        if label == "object" and r.get("material"):
-            name += f" (material {str(r['material'])!r})"
+        if label == "object":
+            name += breakdown_text.material_words(r)
         if r.get("count"):
             name = f"(other: {r['count']} more)"
         extra = f"   ({r.get('povray_only', 0):,} / {r.get('blender_only', 0):,})" if coverage else ""
