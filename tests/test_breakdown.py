@@ -284,3 +284,31 @@ def test_explain_a_finished_run(done):
     assert bad.returncode == 2 and "results.json" in bad.stderr
     (empty / "results.json").write_text(json.dumps({"records": "no"}))
     assert _explain(empty).returncode == 2
+
+
+def test_extraction_records_each_objects_facts(tmp_path):
+    """The facts the extraction records per object (scene data ``object_facts``), as the compare
+    tasks name them (``extract.compare_facts``): corner-domain normals, adaptive subdivision, left
+    out of the export, and the automatic key light for the scene. Objects without such a property
+    (a flat cube, a subdivided one without adaptive subdivision) have none; with the left-out rule
+    reverted (positive control) the hidden cube is exported and no fact says it was left out."""
+    from phong_approx.blender.instances import FACT_ADAPTIVE, FACT_CORNER_NORMALS
+    from phong_pipeline.stages.extract import compare_facts
+
+    def facts(*flags):
+        out = tmp_path / ("data" + "".join(flags))
+        suite.run_script(HERE / "facts_check.py", out, *flags)
+        doc = scene_desc.load(out)
+        files = {name: (out / name).read_bytes() for name in scene_desc.data_files(scene_desc.load_meta(out))}
+        got = compare_facts({"files": files})
+        return doc, {o["name"]: o["facts"] for o in got["objects"]["objects"].values()}, got["scene_facts"]
+
+    doc, named, scene = facts()
+    assert named["Sharp"] == [FACT_CORNER_NORMALS]
+    assert named["Adaptive"] == [FACT_ADAPTIVE]
+    assert named["Plain"] == [] and named["Subsurf"] == []
+    assert named["Hidden"] == ["left out of the export: not visible to camera rays"]
+    assert "Hidden" not in {s["name"] for s in doc["sources"]}
+    assert scene == [object_facts.AUTOMATIC_LIGHT]
+    _doc, named, _scene = facts("--export-hidden")
+    assert named["Hidden"] == []
