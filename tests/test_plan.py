@@ -126,7 +126,6 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     (PIPE / "compare" / "flip_setup.py", set()),
     (ADDON / "core" / "compare_metrics.py", set()),
     (ADDON / "core" / "breakdown.py", set()),  # the split by object: the comparisons alone
-    (ADDON / "core" / "object_facts.py", set()),
     # the passes, the exponent's clamp and the fail threshold: everything but the POV-Ray runner's own
     (ADDON / "core" / "contract.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"),
                                       ("povray", None, "id"), ("blender", "exact", None), ("blender", "schlick", None),

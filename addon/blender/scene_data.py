@@ -316,7 +316,7 @@ def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
 
 
 def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
-    from ..core import coverage
+    from ..core import coverage, object_facts
     from . import instances, object_id, scene_warnings
 
     warnings: list[str] = []
@@ -387,10 +387,9 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
                      lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared, facts)
     for o in compared["left_out"]:
         instances._note(facts, o["name"], f"left out of the export: {o['why']}")
-    # per object, what can explain a difference (core.breakdown's causes): objects left out, too
-    meta["object_facts"] = [{"name": n, "object_id": int(ids[n]), "facts": f} for n, f in sorted(facts.items())
-                       if n in ids]
     data = b.document(meta)
+    # per object, its materials and what can explain a difference (core.breakdown's causes)
+    data["object_facts"] = object_facts.describe(data, facts, ids)
     data[TEXTURE_BYTES] = tex_files
     compared["objects"] = len(data["instance_mesh"])
     if not len(data["instance_mesh"]):

@@ -21,6 +21,9 @@ Rows are sorted by share, biggest first; after :data:`TOP` rows the rest is one 
 
 ``table`` names the ids (:func:`object_table`, from the scene document): ``{"objects": {id:
 {"name", "materials", "facts"}}, "materials": {material id: name}}`` (keys as strings, as in JSON).
+:func:`quantisation_fact` is the one fact a comparison adds: an object whose pixels differ by no more
+than POV-Ray's 16-bit output alone does (the floor of
+:func:`phong_pipeline.workers.povray.quantisation_floor`, on its pixels).
 """
 
 from __future__ import annotations
@@ -34,32 +37,32 @@ OTHER = "(other)"
 BACKGROUND = "(background)"
 NO_MATERIAL_PASS = "(not known: no material pass)"
 SEVERAL = "(per face: not known where Cycles misses the object)"
-def object_table(doc: dict) -> dict:
-    """The names of a scene document's object and material ids (module doc), with each object's
-    ``facts`` (the document's ``object_facts`` records, extraction's) and its materials in use."""
-    from .scene_desc import face_materials, mesh
-
-    mats = doc.get("materials") or []
+DEFAULT_NAME = "(default)"  # the default material of an empty slot (a material record without a name)
+FLOOR_FACTOR = 2.0
+def object_table(meta: dict) -> dict:
+    """The names of a scene document's object and material ids (module doc) with each object's
+    materials in use and ``facts``: its ``object_facts`` records (the extraction's,
+    :func:`phong_approx.core.object_facts.describe`), or its ``sources`` alone. Reads the small
+    part of the document (scene.json) only."""
     objects: dict = {}
-    used: dict = {}
-    for m, s, b in zip(np.asarray(doc.get("instance_mesh", [])).tolist(),
-                       np.asarray(doc.get("instance_source", [])).tolist(),
-                       np.asarray(doc.get("instance_binding", [])).tolist(), strict=True):
-        src = doc["sources"][int(s)]
-        key = (int(m), int(b))
-        if key not in used:
-            used[key] = sorted({int(i) for i in np.unique(face_materials(doc, mesh(doc, int(m))["slots"], int(b)))})
-        o = objects.setdefault(str(int(src["object_id"])), {"name": src["name"], "materials": set(), "facts": []})
-        o["materials"].update(used[key])
-    for o in objects.values():
-        o["materials"] = [mats[i].get("name") or "(default)" for i in sorted(o["materials"]) if i < len(mats)]
-    for rec in doc.get("object_facts") or []:  # extraction's facts, and the objects it left out
-        o = objects.setdefault(str(int(rec["object_id"])), {"name": rec["name"], "materials": [], "facts": []})
-        o["facts"] = list(dict.fromkeys([*o["facts"], *rec.get("facts", [])]))
-    by_id = {}
-    for m in mats:
-        by_id[str(int(m.get("material_id") or material_id(m.get("name"))))] = m.get("name") or "(default)"
-    return {"objects": objects, "materials": by_id}
+    for src in meta.get("sources") or []:
+        objects.setdefault(str(int(src["object_id"])), {"name": src["name"], "materials": [], "facts": []})
+    for rec in meta.get("object_facts") or []:  # the extraction's, and the objects it left out
+        objects[str(int(rec["object_id"]))] = {"name": rec["name"], "materials": list(rec.get("materials") or []),
+                                               "facts": list(rec.get("facts") or [])}
+    names = {}
+    for m in meta.get("materials") or []:
+        names[str(int(material_id(m.get("name"))))] = m.get("name") or DEFAULT_NAME
+    return {"objects": objects, "materials": names}
+
+
+def quantisation_fact(mean_abs: float, floor: float) -> str | None:
+    """The statement when an object's mean abs difference is within :data:`FLOOR_FACTOR` of the
+    16-bit quantisation floor of the reference on its pixels (``floor``), else None."""
+    if floor > 0 and mean_abs <= FLOOR_FACTOR * floor:
+        return (f"its pixels sit at the quantisation floor: mean abs {mean_abs:.2e} is within {FLOOR_FACTOR:g}× "
+                f"of what POV-Ray's 16-bit output alone gives there ({floor:.2e})")
+    return None
 
 
 def _name(table: dict, oid: int) -> str:
@@ -81,7 +84,8 @@ def _mat_name(table: dict, mid: int) -> str:
 
 
 def _groups(keys: np.ndarray, total: np.ndarray, worst: np.ndarray, channels: int):
-    """Per distinct key: (key, pixels, sum, max) of the pixels' summed and largest channel difference."""
+    """Per distinct key: (key, pixels, sum, max) of the pixels' summed and largest channel difference
+    (for the few pixels of a coverage mismatch; the shading pixels use :func:`layout`)."""
     if keys.size == 0:
         return []
     order = np.argsort(keys, kind="stable")
@@ -104,7 +108,11 @@ def _bounded(rows: list, top: int, shares_of) -> list:
     return [*rows, other]
 
 
-def _diff_planes(diff):
+def diff_planes(diff):
+    """(per-pixel sum over the channels, per-pixel largest channel, channels) of |test − ref|
+    (H, W, C): what both splits reduce (computed once per comparison)."""
+    if isinstance(diff, tuple):
+        return diff
     d = np.asarray(diff)
     if d.ndim == 2:
         d = d[:, :, None]
@@ -113,15 +121,48 @@ def _diff_planes(diff):
     return total, d.max(axis=2), c
 
 
-def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top: int = TOP) -> tuple[list, list]:
-    """(by_object, by_material) of the shading difference (module doc). ``diff``: |test − ref| per
-    channel (H, W, C); ``ids``: the object ids (H, W); ``mask``: the shading pixels; ``mat_ids``:
-    Cycles' material ids (H, W) or None (then an object's material is its only one, if it has one)."""
-    total, worst, c = _diff_planes(diff)
+PAIR_SHIFT = MATERIAL_ID_BITS + 1
+
+
+def layout(ids, mask, mat_ids=None) -> dict:
+    """The shading pixels grouped by (object, material), sorted once: the same for every
+    comparison of a scene (its ids and mask), so each comparison only gathers and sums."""
     mask = np.asarray(mask, dtype=bool)
-    ids = np.asarray(ids, dtype=np.int64)
-    t, w, oid = total[mask], worst[mask], ids[mask]
-    whole = float(t.sum())
+    where = np.flatnonzero(mask)
+    oid = np.asarray(ids, dtype=np.int64).ravel()[where]
+    mid = np.zeros_like(oid) if mat_ids is None else \
+        np.where(oid == 0, 0, np.asarray(mat_ids, dtype=np.int64).ravel()[where])
+    key = (oid << PAIR_SHIFT) | mid
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    starts = np.concatenate([[0], np.nonzero(k[1:] != k[:-1])[0] + 1]) if k.size else np.zeros(0, np.int64)
+    heads = k[starts]
+    return {"index": where[order], "starts": starts, "oid": (heads >> PAIR_SHIFT).tolist(),
+            "mid": (heads & ((1 << PAIR_SHIFT) - 1)).tolist(),
+            "counts": np.diff(np.concatenate([starts, [k.size]])).tolist(), "mats": mat_ids is not None}
+
+
+def group_sums(lay: dict, values) -> list:
+    """Per (object, material) group of ``lay``: the sum of ``values`` (H, W) over its pixels."""
+    if not lay["counts"]:
+        return []
+    return np.add.reduceat(np.asarray(values, dtype=np.float64).ravel()[lay["index"]], lay["starts"]).tolist()
+
+
+def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top: int = TOP,
+                  lay: dict | None = None) -> tuple[list, list]:
+    """(by_object, by_material) of the shading difference (module doc). ``diff``: |test − ref| per
+    channel (H, W, C) (or its :func:`diff_planes`); ``ids``: the object ids (H, W); ``mask``: the
+    shading pixels; ``mat_ids``: Cycles' material ids (H, W) or None (then an object's material is
+    its only one, if it has one); ``lay``: their :func:`layout`, when the caller keeps it."""
+    total, worst, c = diff_planes(diff)
+    lay = layout(ids, mask, mat_ids) if lay is None else lay
+    if lay["counts"]:
+        sums = np.add.reduceat(total.ravel()[lay["index"]], lay["starts"]).tolist()
+        maxs = np.maximum.reduceat(worst.ravel()[lay["index"]].astype(np.float64), lay["starts"]).tolist()
+    else:
+        sums, maxs = [], []
+    whole = float(sum(sums))
 
     def share(s):
         return s / whole if whole > 0 else 0.0
@@ -131,63 +172,49 @@ def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top:
                 "object_id": oid_, "pixels": int(n), "mean_abs": s / (c * n) if n else 0.0,
                 "max_abs": float(mx), "share": share(s)}
 
-    if mat_ids is not None:
-        mid = np.asarray(mat_ids, dtype=np.int64)[mask]
-        mid = np.where(oid == 0, 0, mid)
-    else:
-        mid = None
-    # per (object, material): each object's main material and the material rows
-    pair_rows, main = [], {}
-    if mid is not None:
-        key = oid * (1 << (MATERIAL_ID_BITS + 1)) + mid
-        for k, n, s, mx in _groups(key, t, w, c):
-            o, m = k >> (MATERIAL_ID_BITS + 1), k & ((1 << (MATERIAL_ID_BITS + 1)) - 1)
-            pair_rows.append((o, m, n, s, mx))
-            main.setdefault(o, []).append((s, n, m))
+    objects: dict = {}  # object id → [pixels, sum, max, [(sum, pixels, material id), …]]
+    materials: dict = {}  # material name → [pixels, sum, max]
+    for o, m, n, s_, mx in zip(lay["oid"], lay["mid"], lay["counts"], sums, maxs, strict=True):
+        acc = objects.setdefault(o, [0, 0.0, 0.0, []])
+        acc[0] += n
+        acc[1] += s_
+        acc[2] = max(acc[2], mx)
+        acc[3].append((s_, n, m))
+        name = BACKGROUND if o == 0 else _mat_name(table, m) if lay["mats"] else \
+            (_single_material(table, o) or NO_MATERIAL_PASS)
+        macc = materials.setdefault(name, [0, 0.0, 0.0])
+        macc[0] += n
+        macc[1] += s_
+        macc[2] = max(macc[2], mx)
     by_object = []
-    for o, n, s, mx in _groups(oid, t, w, c):
+    for o, (n, s_, mx, parts) in objects.items():
+        names = []
         if o == 0:
             material = None
-        elif mid is not None:  # the material holding most of the object's difference first
-            names = [_mat_name(table, m_) for _s, _n, m_ in sorted(main[o], key=lambda x: (-x[0], -x[1]))]
+        elif lay["mats"]:  # the material holding most of the object's difference first
+            names = [_mat_name(table, m) for _s, _n, m in sorted(parts, key=lambda x: (-x[0], -x[1]))]
             material = names[0]
         else:
             material = _single_material(table, o) or NO_MATERIAL_PASS
-        by_object.append(row("object", _name(table, o), int(o), material, n, s, mx))
-        if o and mid is not None and len(names) > 1:
+        by_object.append(row("object", _name(table, o), int(o), material, n, s_, mx))
+        if len(names) > 1:
             by_object[-1]["materials"] = names[:TOP]
 
-    def other(rest, label_key="object"):
+    def other(rest):
         n = sum(r["pixels"] for r in rest)
-        s = sum(r["mean_abs"] * c * r["pixels"] for r in rest)
-        return row(label_key, OTHER, None, None, n, s, max(r["max_abs"] for r in rest))
+        s_ = sum(r["mean_abs"] * c * r["pixels"] for r in rest)
+        return row("object", OTHER, None, None, n, s_, max(r["max_abs"] for r in rest))
 
-    by_object = _bounded(by_object, top, other)
-    by_material: dict = {}
-    if mid is not None:
-        for o, m, n, s, mx in pair_rows:
-            name = BACKGROUND if o == 0 else _mat_name(table, m)
-            acc = by_material.setdefault(name, [0, 0.0, 0.0])
-            acc[0] += n
-            acc[1] += s
-            acc[2] = max(acc[2], mx)
-    else:
-        for o, n, s, mx in _groups(oid, t, w, c):
-            name = BACKGROUND if o == 0 else (_single_material(table, o) or NO_MATERIAL_PASS)
-            acc = by_material.setdefault(name, [0, 0.0, 0.0])
-            acc[0] += n
-            acc[1] += s
-            acc[2] = max(acc[2], mx)
-    mat_rows = [{"material": name, "object_id": None, "pixels": int(n), "mean_abs": s / (c * n) if n else 0.0,
-                 "max_abs": float(mx), "share": share(s)} for name, (n, s, mx) in by_material.items()]
+    mat_rows = [{"material": name, "object_id": None, "pixels": int(n), "mean_abs": s_ / (c * n) if n else 0.0,
+                 "max_abs": float(mx), "share": share(s_)} for name, (n, s_, mx) in materials.items()]
 
     def other_m(rest):
         n = sum(r["pixels"] for r in rest)
-        s = sum(r["mean_abs"] * c * r["pixels"] for r in rest)
-        return {"material": OTHER, "object_id": None, "pixels": n, "mean_abs": s / (c * n) if n else 0.0,
-                "max_abs": max(r["max_abs"] for r in rest), "share": share(s)}
+        s_ = sum(r["mean_abs"] * c * r["pixels"] for r in rest)
+        return {"material": OTHER, "object_id": None, "pixels": n, "mean_abs": s_ / (c * n) if n else 0.0,
+                "max_abs": max(r["max_abs"] for r in rest), "share": share(s_)}
 
-    return by_object, _bounded(mat_rows, top, other_m)
+    return _bounded(by_object, top, other), _bounded(mat_rows, top, other_m)
 
 
 def coverage_split(diff, ref_ids, test_ids, agree, table: dict | None = None, mat_ids=None,
@@ -196,7 +223,7 @@ def coverage_split(diff, ref_ids, test_ids, agree, table: dict | None = None, ma
     coverage comparison's mask (ids equal once duplicates are merged); ``ref_ids`` POV-Ray's,
     ``test_ids`` and ``mat_ids`` Cycles'. A pixel POV-Ray alone shows gets its object's material
     when the object has one (Cycles' material pass does not reach it), else :data:`SEVERAL`."""
-    total, worst, c = _diff_planes(diff)
+    total, worst, c = diff_planes(diff)
     bad = ~np.asarray(agree, dtype=bool)
     ref = np.asarray(ref_ids, dtype=np.int64)[bad]
     test = np.asarray(test_ids, dtype=np.int64)[bad]

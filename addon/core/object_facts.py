@@ -9,8 +9,8 @@ geometry, adaptive subdivision, left out of the export); these are computed from
   :data:`PLANE_TOL` of the scene's extent): those faces are lit at grazing incidence, N·L = 0, where
   the two renderers' rounding decides lit or unlit;
 * :func:`scene_facts` — facts of the whole scene (the automatic key light);
-* :func:`quantisation_fact` — an object whose pixels differ by no more than POV-Ray's 16-bit
-  output alone does (the floor of :func:`phong_pipeline.workers.povray.quantisation_floor`).
+* :func:`describe` — the document's ``object_facts`` records: per object its name, id, materials
+  in use and facts (the extraction's with the lights in its planes), and the objects left out.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import numpy as np
 PLANE_TOL = 1e-5  # of the scene's extent
 MAX_TRIANGLES = 2_000_000  # past this many (after instancing) the light-plane test is not made
 AUTOMATIC_LIGHT = "the scene is lit by the automatic key light (the file has no light the comparison takes)"
-FLOOR_FACTOR = 2.0
 
 
 def _light_points(doc: dict) -> list[tuple[str, np.ndarray]]:
@@ -84,10 +83,39 @@ def scene_facts(doc: dict) -> list[str]:
     return [AUTOMATIC_LIGHT] if c.get("automatic_light") else []
 
 
-def quantisation_fact(mean_abs: float, floor: float) -> str | None:
-    """The statement when an object's mean abs difference is within :data:`FLOOR_FACTOR` of the
-    16-bit quantisation floor of the reference on its pixels (``floor``), else None."""
-    if floor > 0 and mean_abs <= FLOOR_FACTOR * floor:
-        return (f"its pixels sit at the quantisation floor: mean abs {mean_abs:.2e} is within {FLOOR_FACTOR:g}× "
-                f"of what POV-Ray's 16-bit output alone gives there ({floor:.2e})")
-    return None
+def object_materials(doc: dict) -> dict:
+    """{object id: sorted names of the materials its faces use} (the default material: "(default)")."""
+    from .scene_desc import face_materials, mesh
+
+    mats = doc.get("materials") or []
+    used: dict = {}
+    out: dict = {}
+    for m, s, b in zip(np.asarray(doc["instance_mesh"]).tolist(), np.asarray(doc["instance_source"]).tolist(),
+                       np.asarray(doc["instance_binding"]).tolist(), strict=True):
+        if (m, b) not in used:
+            used[(m, b)] = {int(i) for i in np.unique(face_materials(doc, mesh(doc, int(m))["slots"], int(b)))}
+        out.setdefault(int(doc["sources"][int(s)]["object_id"]), set()).update(used[(m, b)])
+    return {o: sorted({mats[i].get("name") or "(default)" for i in got if i < len(mats)}) for o, got in out.items()}
+
+
+def describe(doc: dict, facts: dict | None = None, ids: dict | None = None) -> list[dict]:
+    """``[{"name", "object_id", "materials", "facts"}]``, one per object of the document's
+    ``sources`` and per object left out with facts of its own. ``facts``: {object name: [fact, …]}
+    (the extraction's); ``ids``: {object name: id} for the objects not in ``sources``."""
+    facts = facts or {}
+    mats = object_materials(doc)
+    planes = lights_in_planes(doc)
+    out, seen = [], set()
+    for src in doc.get("sources") or []:
+        oid = int(src["object_id"])
+        if oid in seen:
+            continue
+        seen.add(oid)
+        out.append({"name": src["name"], "object_id": oid, "materials": mats.get(oid, []),
+                    "facts": list(dict.fromkeys([*facts.get(src["name"], []), *planes.get(str(oid), [])]))})
+    for name, fs in sorted(facts.items()):
+        oid = (ids or {}).get(name)
+        if oid is not None and int(oid) not in seen:
+            seen.add(int(oid))
+            out.append({"name": name, "object_id": int(oid), "materials": [], "facts": list(fs)})
+    return out

@@ -149,7 +149,7 @@ def code_versions() -> dict:
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
-                                         core / "coverage.py",
+                                         core / "coverage.py", core / "object_facts.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
                                          core / "textures.py", core / "panorama.py",

@@ -250,32 +250,50 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
 
 def _breakdown(sc: _Scene, p: str, diff, ref_img, cov: dict) -> dict:
     """The item's shading and coverage split by object and by material (``core.breakdown``), each
-    object row with what is known of it (``facts``; the quantisation floor on its pixels)."""
-    import numpy as np
-    from phong_approx.core import breakdown, object_facts
+    object row with what is known of it (``facts``; the quantisation floor on its pixels). The
+    pixels' grouping by object is the scene's, made once for all its items."""
+    from phong_approx.core import breakdown
 
     table = sc.facts.get("objects") or {}
     mats = sc.mat_ids()
-    by_o, by_m = breakdown.shading_split(diff, cov["ref_ids"], cov["shading_mask"], table, mats)
-    cby_o, cby_m = breakdown.coverage_split(diff, cov["ref_ids"], cov["test_ids"], cov["mask"], table, mats)
+    lay = sc._once("layout", lambda: breakdown.layout(cov["ref_ids"], cov["shading_mask"], mats))
+    planes = breakdown.diff_planes(diff)
+    by_o, by_m = breakdown.shading_split(planes, cov["ref_ids"], cov["shading_mask"], table, mats, lay=lay)
+    cby_o, cby_m = breakdown.coverage_split(planes, cov["ref_ids"], cov["test_ids"], cov["mask"], table, mats)
     scale = sc.scale(p)
-    ref = np.asarray(ref_img)
-    positive = np.count_nonzero(ref[:, :, :3] > 0, axis=2) if ref.ndim == 3 else (ref > 0).astype(np.int64)
-    channels = min(ref.shape[2], 3) if ref.ndim == 3 else 1
+    floors = sc._once(("floor", p), lambda: _floors(lay, ref_img, scale))
     for rows, shading in ((by_o, True), (cby_o, False)):
         for r in rows:
             if r["object_id"] is None or r["object_id"] == 0:
                 continue
             known = (table.get("objects", {}).get(str(r["object_id"])) or {}).get("facts", [])
             facts = [*known, *(sc.facts.get("scene_facts") or [])]
-            if shading and scale:
-                on = cov["shading_mask"] & (cov["ref_ids"] == r["object_id"])
-                frac = float(positive[on].sum()) / (channels * max(int(on.sum()), 1))
-                q = object_facts.quantisation_fact(r["mean_abs"], scale / 65535.0 / 4.0 * frac)
+            if shading and r["object_id"] in floors:
+                q = breakdown.quantisation_fact(r["mean_abs"], floors[r["object_id"]])
                 if q:
                     facts.append(q)
             r["facts"] = facts
     return {"by_object": by_o, "by_material": by_m, "coverage_by_object": cby_o, "coverage_by_material": cby_m}
+
+
+def _floors(lay: dict, ref_img, scale: float | None) -> dict:
+    """{object id: the mean abs POV-Ray's 16-bit output alone adds on its shading pixels}
+    (``workers.povray.quantisation_floor`` per object: step/4 times the fraction of its channel
+    values above 0); empty without the pass's scale."""
+    import numpy as np
+    from phong_approx.core import breakdown
+
+    if not scale:
+        return {}
+    ref = np.asarray(ref_img)
+    ref = ref[:, :, :3] if ref.ndim == 3 else ref[:, :, None]
+    positive = np.count_nonzero(ref > 0, axis=2)
+    out: dict = {}
+    for o, n, k in zip(lay["oid"], lay["counts"], breakdown.group_sums(lay, positive), strict=True):
+        acc = out.setdefault(o, [0, 0.0])
+        acc[0] += n
+        acc[1] += k
+    return {o: scale / 65535.0 / 4.0 * k / (ref.shape[2] * n) for o, (n, k) in out.items() if n}
 
 
 def compare_task(ref: dict, render: dict, exact: dict, aovs: dict, pass_name: str, method_id: str,

@@ -116,20 +116,15 @@ def exponents(meta: dict) -> list[float]:
 
 
 def compare_facts(data: dict) -> dict:
-    """What the compare tasks need of the scene data (a task of its own: small, sent to each): the
-    exponents, the coincident objects, and for the breakdown by object (``core.breakdown``) the
-    names of the object and material ids with what is known of each object (``facts``: the
-    extraction's, and :mod:`phong_approx.core.object_facts`') and of the scene (``scene_facts``)."""
+    """What the compare tasks need of the scene data (a task of its own: small, sent to each; reads
+    scene.json alone): the exponents, the coincident objects, and for the breakdown by object
+    (``core.breakdown``) the names of the object and material ids with what is known of each object
+    (``objects``: the extraction's ``object_facts``) and of the scene (``scene_facts``)."""
     from phong_approx.core import breakdown, object_facts
 
-    doc = load_data(data)
-    table = breakdown.object_table(doc)
-    for oid, facts in object_facts.lights_in_planes(doc).items():
-        o = table["objects"].get(oid)
-        if o is not None:
-            o["facts"] = [*o["facts"], *facts]
-    return {"exponents": exponents(doc), "same_geometry": doc.get("same_geometry") or {},
-            "objects": table, "scene_facts": object_facts.scene_facts(doc)}
+    meta = scene_meta(data)
+    return {"exponents": exponents(meta), "same_geometry": meta.get("same_geometry") or {},
+            "objects": breakdown.object_table(meta), "scene_facts": object_facts.scene_facts(meta)}
 
 
 FRAME_FIX = "give --resolution WxH to set both sides, or --max-pixels to raise the limit in all"
