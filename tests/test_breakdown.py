@@ -312,3 +312,30 @@ def test_extraction_records_each_objects_facts(tmp_path):
     assert scene == [object_facts.AUTOMATIC_LIGHT]
     _doc, named, _scene = facts("--export-hidden")
     assert named["Hidden"] == []
+
+
+def test_report_has_the_tables_under_each_scene(done):
+    """The report's table of each scene, biggest share first, with the causes; exact's open."""
+    import html
+    import re
+
+    text = (done["out"] / "report" / "index.html").read_text()
+    r = done["results"]
+    for scene in ("two-spheres.blend", "cones.blend", "painted-cones.blend"):
+        block = text[text.index(f"<h3>{scene} "):]
+        block = block[:block.index('<div class="scene"')] if '<div class="scene"' in block else block
+        details = re.findall(r'<details class="bd" data-method="([^"]+)" data-pass="([^"]+)"( open)?>(.*?)</details>',
+                             block, re.S)
+        assert [(m, p) for m, p, _o, _b in details] == [(m, p) for m in ("exact", "refit-2") for p in ("beauty", "specular")]
+        for m, p, opened, body in details:
+            assert bool(opened) == (m == "exact")
+            rec = _rec(r, scene, m, p)
+            objects = re.search(r'<table class="bd-objects">.*?<tbody>(.*?)</tbody>', body, re.S).group(1)
+            first = [html.unescape(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", objects, re.S)[:7]]
+            assert first[4] == rec["by_object"][0]["object"]
+            shares = [float(x) for x in re.findall(r"<tr><td>([0-9.]+) %</td>", objects)]
+            assert shares == sorted(shares, reverse=True) and len(shares) == len(rec["by_object"])
+            if scene == "cones.blend":
+                cov = re.search(r'<table class="bd-coverage">.*?<tbody>(.*?)</tbody>', body, re.S).group(1)
+                cells = [html.unescape(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", cov, re.S)]
+                assert cells[3] == "Field" and "has no material" in cells[5]
