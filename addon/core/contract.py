@@ -5,9 +5,10 @@
 * :data:`N_MIN`: the exponent's clamp, n ← max(n, 2^-10) (exact in float32): the node groups apply
   it (so n ≤ 0 gives a finite highlight), and the SDL and the predicted error apply the same;
 * :data:`FAIL_THRESHOLD`: a pixel fails when any channel is off by more than this (issue 4), in
-  ``fail_fraction`` and in the coverage comparison's shading part;
-* :func:`material_id`: the id a material has in Cycles' "matid" pass and in the scene document
-  (from its name: the same in the extraction and the render, whatever other materials exist).
+  ``fail_fraction`` and in the coverage comparison's shading part.
+
+And :func:`material_id`, the id a material has in Cycles' "matid" pass and in the scene document
+(from its name: the same in the extraction and the render, whatever other materials exist).
 """
 
 from __future__ import annotations
