@@ -52,7 +52,8 @@ def adaptive_subdivision(obj) -> bool:
     return bool(mods and cy is not None and getattr(cy, "use_adaptive_subdivision", False))
 
 
-def _note(facts, name: str, fact: str) -> None:
+def note_fact(facts: dict | None, name: str, fact: str) -> None:
+    """Add ``fact`` to the object ``name``'s facts (once each); ``facts`` None: nothing recorded."""
     if facts is not None:
         got = facts.setdefault(name, [])
         if fact not in got:
@@ -135,15 +136,15 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
         if local[key] is None or len(local[key]["faces"]) == 0:
             continue
         if corner:
-            _note(facts, obj.name, FACT_CORNER_NORMALS)
+            note_fact(facts, obj.name, FACT_CORNER_NORMALS)
         if adaptive_subdivision(obj.original):
-            _note(facts, obj.name, FACT_ADAPTIVE)
+            note_fact(facts, obj.name, FACT_ADAPTIVE)
         bkey = (obj.as_pointer(), obj.original.as_pointer(), data_ptr)
         if bkey not in binding_of:
             made = inst.is_instance and obj.data is not None and obj.data.original != obj.original.data
             if made and not any(s.material for s in obj.material_slots) and obj.original.name not in no_material:
                 no_material.add(obj.original.name)  # geometry its modifiers made, with no material
-                _note(facts, obj.name, FACT_MODIFIER_NO_MATERIAL)
+                note_fact(facts, obj.name, FACT_MODIFIER_NO_MATERIAL)
                 warnings.append(f"object {display_name(obj.original.name)}: geometry made by its modifiers has no "
                                 "material: Cycles shades it with its own default surface, which the comparison "
                                 "cannot reproduce, so the renders differ there (give it a material)")

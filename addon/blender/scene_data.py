@@ -386,7 +386,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     instances.gather(depsgraph, b, material_slot_index, ids, warnings,
                      lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared, facts)
     for o in compared["left_out"]:
-        instances._note(facts, o["name"], f"left out of the export: {o['why']}")
+        instances.note_fact(facts, o["name"], f"left out of the export: {o['why']}")
     data = b.document(meta)
     # per object, its materials and what can explain a difference (core.breakdown's causes)
     data["object_facts"] = object_facts.describe(data, facts, ids)
