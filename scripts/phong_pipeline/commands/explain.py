@@ -79,7 +79,8 @@ def explain_lines(results: dict, scenes=None, methods=None, top: int = 5) -> lis
                 out.append(f"    not compared: {r.get('message') or r.get('status')}")
                 continue
             if r.get("by_object") is None:
-                out.append("    no split by object (the run has no object-id pass: anti-aliased?)")
+                out.append("    no split by object recorded (an --antialias run has no object-id pass; runs of "
+                           "versions before the split have none either)")
                 continue
             lead = r["by_object"][0] if r["by_object"] else None
             if lead is not None and lead["share"] > 0:
