@@ -24,7 +24,7 @@ from phong_approx.core.compare_metrics import METRICS, NAMES, RANKED
 from phong_approx.core.contract import PASSES
 
 from ..compare import metrics
-from . import cache, report_breakdown, report_pixels, svg_plot
+from . import cache, report_pixels, svg_plot
 
 # beside the metrics: the all-metrics table's other columns, and the scene view's (with headings)
 TABLE_EXTRA = ("predicted_mean_abs", "blender_s", "povray_s")
@@ -215,6 +215,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     (:class:`report_pixels.Prefetch`)."""
     import jinja2
 
+    from .report_breakdown import scene_view as breakdown_view
+
     out = Path(out)
     rep = out / "report"
     img = rep / "img"
@@ -247,7 +249,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                 if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
                     entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png", placed), rep)
             mv[r["pass"]] = entry
-        sv["breakdown"] = report_breakdown.scene_view(records, s.name)  # where the difference is
+        sv["breakdown"] = breakdown_view(records, s.name)  # where the difference is
         scene_views.append(sv)
 
     # the EXRs each panel shows: links, and the floats of the pixel readout (report_pixels)
