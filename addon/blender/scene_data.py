@@ -321,7 +321,7 @@ def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
 
 
 def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
-    from ..core import coverage
+    from ..core import coverage, object_facts
     from . import instances, object_id, scene_warnings
 
     warnings: list[str] = []
@@ -387,9 +387,14 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     # holdouts are ordinary objects in both renderers (render_contract.clear_holdouts): named only
     compared["holdouts"] = sorted(scene_warnings.held_objects(depsgraph.scene, depsgraph.view_layer))
     b = SceneBuilder()
+    facts: dict = {}
     instances.gather(depsgraph, b, material_slot_index, ids, warnings,
-                     lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared)
+                     lambda mesh, obj: mesh_arrays(mesh, uv_name(obj)), compared, facts)
+    for o in compared["left_out"]:
+        instances.note_fact(facts, o["name"], f"left out of the export: {o['why']}")
     data = b.document(meta)
+    # per object, its materials and what can explain a difference (core.breakdown's causes)
+    data["object_facts"] = object_facts.describe(data, facts, ids)
     data[TEXTURE_BYTES] = tex_files
     compared["objects"] = len(data["instance_mesh"])
     if not len(data["instance_mesh"]):

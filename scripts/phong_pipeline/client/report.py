@@ -228,6 +228,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     (:class:`report_pixels.Prefetch`)."""
     import jinja2
 
+    from .report_breakdown import scene_view as breakdown_view
+
     out = Path(out)
     rep = out / "report"
     img = rep / "img"
@@ -260,6 +262,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                 if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
                     entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png", placed), rep)
             mv[r["pass"]] = entry
+        sv["breakdown"] = breakdown_view(records, s.name)  # where the difference is
         scene_views.append(sv)
 
     # the EXRs each panel shows: links, and the floats of the pixel readout (report_pixels)
