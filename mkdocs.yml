@@ -37,6 +37,8 @@ nav:
       - Windows and macOS: extension/platforms.md
   - The pipeline:
       - Comparing (run): pipeline/run.md
+      - Where the difference is: pipeline/where.md
+      - Batches: pipeline/batches.md
       - Every option of run: pipeline/run-options.md
       - CI gates: pipeline/ci-gates.md
       - The cache: pipeline/cache.md

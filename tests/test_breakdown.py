@@ -25,7 +25,7 @@ import pytest
 from phong_approx.core import breakdown, object_facts, scene_desc
 
 from tests.pipeline import suite
-from tests.test_run import EXE, REPO, results, run
+from tests.run.cli import EXE, REPO, results, run
 
 HERE = suite.HERE
 RES = (96, 64)
