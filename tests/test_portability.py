@@ -7,7 +7,6 @@ with the guards switched off (a real POV-Ray job, rendered and killed).
 from __future__ import annotations
 
 import ast
-import os
 import stat
 import time
 from pathlib import Path
@@ -216,7 +215,6 @@ def test_povray_is_found_where_macos_and_windows_install_it(tmp_path, monkeypatc
     monkeypatch.setattr(povray_run, "povray_candidates", lambda platform, environ=None: (["povray"], []))
     with pytest.raises(povray_run.PovrayMissing, match="brew install povray"):
         povray_run.find_povray(platform="darwin")
-    assert os.pathsep  # PATH is the platform's list
 
 
 def test_windows_engine_gets_its_console_arguments():

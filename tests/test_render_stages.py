@@ -137,7 +137,7 @@ def test_blender_batch_reports_a_bad_file_and_goes_on(stages):
     assert [r["ok"] for r in res] == [True, False, True, True, True]
     assert "broken.blend" in res[1]["message"]
     assert sorted(stages["progress"]) == list(range(5))
-    assert all(r["seconds"] >= 0 for r in res)
+    assert all(r["seconds"] > 0 for r in res if r["ok"])  # a render takes time: a zero is a timer not read
 
 
 def test_blender_batch_writes_float_passes(stages):
