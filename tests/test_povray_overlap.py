@@ -69,8 +69,13 @@ def two_runs(tmp_path_factory):
 
 
 def _runs(entries) -> list:
-    """The POV-Ray processes behind cache entries: one ``(start, end)`` per run (a run's passes share it)."""
+    """The POV-Ray runs behind cache entries: one ``(start, end)`` per run (a run's passes share it)."""
     return sorted({tuple(e["span"]) for e in entries})
+
+
+def _processes(entries) -> list:
+    """:func:`_runs` and the second runs of further exposures (a pass far below its bound)."""
+    return sorted({tuple(sp) for e in entries for sp in (e["span"], e.get("exposure_span")) if sp})
 
 
 def test_passes_run_at_once_beyond_the_workers_threads(two_runs):
@@ -78,12 +83,12 @@ def test_passes_run_at_once_beyond_the_workers_threads(two_runs):
     assert len(many) == len(one) == 3 * len(SCENES)  # beauty, specular, id
     assert all(e["confined"] for e in many + one)  # the confinement is the same
     # more POV-Rays at once than the worker has threads: the tasks left their thread
-    assert _most_at_once(_runs(many)) > 1
+    assert _most_at_once(_processes(many)) > 1
     # the control: one at a time, as the tasks ran before
-    assert _most_at_once(_runs(one)) == 1
+    assert _most_at_once(_processes(one)) == 1
     prov = two_runs["results"]["provenance"]
     stage = prov["povray_stage"]
-    assert stage["busy_s"] == pytest.approx(busy_time(_runs(many)))
+    assert stage["busy_s"] == pytest.approx(busy_time(_processes(many)))
     assert stage["busy_s"] < sum(e["seconds"] for e in many)
     # the tasks held the thread for less than POV-Ray ran: they left it while it ran
     assert 0 < stage["thread_s"] < sum(e["seconds"] for e in many)
@@ -128,7 +133,8 @@ def test_a_scenes_passes_are_one_povray_run(two_runs):
         assert sorted(e["pass"] for e in es) == ["beauty", "id", "specular"], scene
         assert len(_runs(es)) == 1, scene  # one process
         assert all(e["passes"] == ["beauty", "id", "specular"] for e in es), scene
-        run_s = es[0]["span"][1] - es[0]["span"][0]
+        # with the further exposures of a pass far below its bound (stages.povray), a second run
+        run_s = sum(sp[1] - sp[0] for sp in (es[0]["span"], es[0].get("exposure_span")) if sp)
         assert sum(e["seconds"] for e in es) == pytest.approx(run_s, rel=0.2, abs=0.05), scene
         assert all((e["dir"] / "passes.ini").is_file() and (e["dir"] / f"{e['pass']}.ini").is_file() for e in es)
     assert len(_runs(many)) == len(SCENES)  # the control of the count: three runs, not nine

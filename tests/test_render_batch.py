@@ -77,8 +77,9 @@ def test_prediction_positive_controls(batch):
 def test_several_method_job_files(batch):
     scene = batch["scenes"]["two-light"]
     # shared: the per-light AOVs and the object ids of the coverage comparison
+    # and the hit's normal and position (Cycles' passes), for lights in a surface's plane (core.grazing)
     want = {f"{m}/{f}" for m in METHODS for f in aov_files.METHOD_FILES} | set(aov_files.SHARED_FILES) \
-        | {aov_files.OBJID}
+        | {aov_files.OBJID, aov_files.GEOMETRY}
     assert set(scene["files"]) == want  # the multilayer render.exr is gone
     assert scene["channels"] == {"x.exr": ["x.0", "x.1"], "t.exr": ["t.0", "t.1"],
                                  "K.exr": [f"K.{i}.{c}" for i in range(2) for c in "BGR"], "n.exr": ["n"]}
@@ -86,7 +87,7 @@ def test_several_method_job_files(batch):
     # the shared AOVs are the same whichever methods a job renders
     assert all(batch["shared_identical"].values())
     assert set(batch["some_files"]) == {f"{m}/{f}" for m in ("schlick", "refit-2") for f in aov_files.METHOD_FILES} \
-        | set(aov_files.SHARED_FILES) | {aov_files.OBJID}
+        | set(aov_files.SHARED_FILES) | {aov_files.OBJID, aov_files.GEOMETRY}
     assert batch["some"]["ok"] and batch["some"]["lights"] == ["Key"]
 
 

@@ -59,6 +59,7 @@ Conventions (see also ``povray/README.md``):
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,7 @@ from .untrusted import display_name, sdl_comment
 
 # images are float32 (Blender's values too): a pass bound beyond this cannot be carried back
 MAX_SCALE = 1e30
+STEM_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")  # a job's file names (write_pov's stem)
 
 
 class ExportError(Exception):
@@ -342,13 +344,17 @@ def ini_text(pov_name: str, png_name: str, width: int, height: int, antialias: b
 
 
 def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int,
-              antialias: bool = False, exposure: int = 1, memo: dict | None = None) -> dict:
+              antialias: bool = False, exposure: int = 1, memo: dict | None = None,
+              scale: float | None = None, stem: str | None = None) -> dict:
     """Write the POV-Ray job for one pass (module doc); returns dict(pov, ini, scale).
 
     ``exposure`` k > 1: the same pass k times brighter (scale S/k), as ``<pass>-x<k>.*``: values
     above S/k clip, those below get k times finer steps (merged by
-    :func:`phong_pipeline.workers.povray.merge_exposures`). ``memo``: shared by the passes of one
-    scene (:func:`write_passes`), which then format each mesh's data once; the text is the same.
+    :func:`phong_pipeline.workers.povray.merge_exposures`). ``scale``: the pass's S instead of the
+    bound :func:`pass_scale` (one taken from a first render of the image, which is often far below
+    the bound; values above it clip), any finite number > 0; ``stem``: the files' name instead of
+    ``<pass>`` / ``<pass>-x<k>``. ``memo``: shared by the passes of one scene (:func:`write_passes`),
+    which then format each mesh's data once; the text is the same.
     """
     if pass_name not in (*PASSES, ID_PASS):
         raise ValueError(f"pass {pass_name!r}: expected one of {', '.join((*PASSES, ID_PASS))}")
@@ -364,8 +370,13 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
     exposure = int(exposure)
     if exposure < 1 or (exposure > 1 and pass_name == ID_PASS):
         raise ValueError(f"exposure {exposure}: must be ≥ 1, and 1 for the id pass")
-    scale = 1.0 if pass_name == ID_PASS else pass_scale(scene_data, pass_name) / exposure
-    stem = pass_name if exposure == 1 else f"{pass_name}-x{exposure}"
+    if scale is not None and (pass_name == ID_PASS or not 0 < float(scale) <= MAX_SCALE):
+        raise ValueError(f"scale {scale!r}: must be a finite number > 0, and none for the id pass")
+    if stem is not None and not STEM_RE.fullmatch(str(stem)):
+        raise ValueError(f"stem {stem!r}: letters, digits, '-' and '_' only")
+    base = pass_scale(scene_data, pass_name) if scale is None else float(scale)
+    scale = 1.0 if pass_name == ID_PASS else base / exposure
+    stem = stem or (pass_name if exposure == 1 else f"{pass_name}-x{exposure}")
     src = scene_data.get("source", "?")
     parts = [
         f"// phong-approx export of {sdl_comment(src)} (scene {sdl_comment(scene_data.get('scene', '?'))}), "
@@ -397,6 +408,7 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
 
 
 PASSES_STEM = "passes"  # the job that renders several passes in one POV-Ray run (write_passes)
+EXPOSURES_STEM = "exposures"  # the one that renders further exposures of them (write_frames)
 
 
 def write_passes(scene_data: dict, out_dir, passes, width: int, height: int, antialias: bool = False) -> dict:
@@ -414,21 +426,35 @@ def write_passes(scene_data: dict, out_dir, passes, width: int, height: int, ant
     passes = list(passes)
     if not passes or len(set(passes)) != len(passes):
         raise ValueError(f"passes {passes!r}: expected distinct pass names")
-    memo: dict = {}
+    return write_frames(scene_data, out_dir, [{"stem": p, "pass": p} for p in passes], width, height, antialias,
+                        PASSES_STEM, "frame")
+
+
+def write_frames(scene_data: dict, out_dir, jobs, width: int, height: int, antialias: bool = False,
+                 run_stem: str = EXPOSURES_STEM, image_stem: str | None = None, memo: dict | None = None) -> dict:
+    """:func:`write_passes` for any jobs: ``jobs`` is ``[{"stem", "pass", "scale"?, "exposure"?}]``,
+    each written by :func:`write_pov` under its stem, and with more than one a job ``<run_stem>.ini``
+    rendering them as its frames (images ``<image_stem><i>.png``, default the run's stem). Returns
+    ``{"passes": {stem: write_pov's dict}, "ini", "images": {stem: the image that job writes}}``."""
+    jobs = [dict(j) for j in jobs]
+    stems = [j["stem"] for j in jobs]
+    if not jobs or len(set(stems)) != len(stems):
+        raise ValueError(f"jobs {stems!r}: expected distinct stems")
+    memo = {} if memo is None else memo
     out = Path(out_dir).resolve()
-    got = {p: write_pov(scene_data, out, p, width, height, antialias=antialias, memo=memo) for p in passes}
-    if len(passes) == 1:
-        p = passes[0]
-        return {"passes": got, "ini": got[p]["ini"], "images": {p: f"{p}.png"}}
-    pov = out / f"{PASSES_STEM}.pov"
+    got = {j["stem"]: write_pov(scene_data, out, j["pass"], width, height, antialias=antialias, memo=memo,
+                                exposure=j.get("exposure", 1), scale=j.get("scale"), stem=j["stem"]) for j in jobs}
+    if len(jobs) == 1:
+        return {"passes": got, "ini": got[stems[0]]["ini"], "images": {stems[0]: f"{stems[0]}.png"}}
+    pov = out / f"{run_stem}.pov"
     pov.write_text("".join([
         "// phong-approx: the passes of this job in one POV-Ray run; frame i is pass i, its own SDL\n",
         "#version 3.7;\n#switch (frame_number)\n",
-        *(f"  #case ({i}) #include \"{p}.pov\" #break\n" for i, p in enumerate(passes, 1)),
+        *(f"  #case ({i}) #include \"{p}.pov\" #break\n" for i, p in enumerate(stems, 1)),
         "#end\n"]))
-    ini = out / f"{PASSES_STEM}.ini"
-    ini.write_text(ini_text(pov.name, "frame.png", width, height, antialias)
-                   + f"Initial_Frame=1\nFinal_Frame={len(passes)}\n")
+    ini = out / f"{run_stem}.ini"
+    ini.write_text(ini_text(pov.name, f"{image_stem or run_stem}.png", width, height, antialias)
+                   + f"Initial_Frame=1\nFinal_Frame={len(jobs)}\n")
     from .povray_run import job_images
 
-    return {"passes": got, "ini": ini, "images": dict(zip(passes, (im.name for im in job_images(ini)), strict=True))}
+    return {"passes": got, "ini": ini, "images": dict(zip(stems, (im.name for im in job_images(ini)), strict=True))}

@@ -86,6 +86,10 @@ def add_arguments(p):
                        metavar="N" if lim.integer else "S" if lim.unit == "s" else "X", help=lim.help)
     p.add_argument("--scene", metavar="NAME",
                    help="the scene of each --blend file to compare (default: the file's active scene)")
+    p.add_argument("--povray-scale", choices=("image", "bound"), default="image",
+                   help="where POV-Ray's 16-bit scale comes from: image (default: a second render at the "
+                        "image's own maximum, bracketed exposures where it is bright) or bound (one render at "
+                        "the lights' worst case, coarser steps)")
     p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
                    help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
                         f"default {lights.DEFAULT_AREA_GRID})")
@@ -124,6 +128,7 @@ class RunConfig:
     tls_ca_file: str | None = None
     tls_cert: str | None = None
     tls_key: str | None = None
+    povray_scale: str = "image"  # --povray-scale: POV-Ray's scale from the image or the lights' bound
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -259,4 +264,5 @@ def from_args(args) -> RunConfig:
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
                      budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
                      allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
-                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls)
+                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)),
+                     povray_scale=getattr(args, "povray_scale", "image"), **tls)

@@ -158,8 +158,10 @@ def code_versions() -> dict:
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
+                                             core / "grazing.py",
                                              *bpy_side),
-        "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
+        "compare": cache.code_version(metrics, prediction, core / "coverage.py", core / "grazing.py", flip_eval,
+                                      aov_files, render_povray,
                                       compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
                                       core / "contract.py",
                                       *(PIPELINE / "compare" / f for f in ("flip_setup.py", "flip_kernel.py", "flipcore.c"))),
@@ -206,6 +208,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                                           blender=versions.get("bpy"), **fr, **external))
         pov = {p: node("povray", s.name, dict(
             data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
+            **({"scale_from": getattr(cfg, "povray_scale", "image")} if p != ID_PASS else {}),
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
             pass_name=p) for p in (*PASSES, ID_PASS)}
         render = {"data": ex.key, "blend": s.blend_id, **size, "version": versions["blender"],
@@ -245,7 +248,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                 runs.setdefault(cfg.antialias and p != ID_PASS, []).append(p)
         for aa, ps in runs.items():
             tasks.append(task("povray", [pov[p].key for p in ps], (Ref(ex.key), s.name, ps, cfg.width, cfg.height,
-                                                                   aa, cfg.timeout, cfg.budget),
+                                                                   aa, cfg.timeout, cfg.budget,
+                                                                   getattr(cfg, "povray_scale", "image")),
                               f"{s.name}/{'+'.join(ps)}"))
         # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
         missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])

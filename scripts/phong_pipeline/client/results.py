@@ -25,7 +25,7 @@ EXTRA = ("dir", "by_x", "predicted_by_x", "by_n")  # carried for the report, not
 RECORD_FIELDS = (
     "scene", "method", "pass", "status", *NAMES,  # the metrics (core.compare_metrics.METRICS), in its order
     "predicted_mean_abs", "predicted_max_abs", "blender_vs_exact_mean_abs", "predicted_basis",
-    "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction",
+    "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction", "quant_floor", "nl_left_out",
     "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
 )
 BASELINE_COVERAGE = 0.005
@@ -60,7 +60,8 @@ def baseline(records: list[dict]) -> dict:
             ok = (shading <= BASELINE_MEAN_ABS and ff <= BASELINE_FAIL_FRACTION
                   and _or(r.get("coverage_mismatch"), 0.0) <= BASELINE_COVERAGE)
         rows.append({"scene": r["scene"], "pass": r["pass"], "ok": ok, "mean_abs": r["mean_abs"],
-                     "shading_mean_abs": r.get("shading_mean_abs"), "coverage_mismatch": r.get("coverage_mismatch"),
+                     "shading_mean_abs": r.get("shading_mean_abs"), "quant_floor": r.get("quant_floor"),
+                     "coverage_mismatch": r.get("coverage_mismatch"),
                      "fail_fraction": r["fail_fraction"], "max_abs": r["max_abs"], "status": r["status"],
                      "message": r["message"]})
     return {"ok": bool(rows) and all(x["ok"] for x in rows), "rows": rows,
@@ -158,11 +159,11 @@ def print_summary(results: dict, quiet: bool, file=None):
               f"{BASELINE_COVERAGE:.1%}): "
               f"[{'green' if b['ok'] else 'red'}]{verdict}[/]")
     t = Table(show_edge=False, pad_edge=False)
-    for c in ("scene", "pass", "mean abs", "shading", "coverage", "fail frac", "max abs", ""):
+    for c in ("scene", "pass", "mean abs", "shading", "16-bit floor", "coverage", "fail frac", "max abs", ""):
         t.add_column(c, justify="left" if c in ("scene", "pass", "") else "right")
     for row in b["rows"]:
         t.add_row(Text(str(row["scene"])), Text(str(row["pass"])), _fmt(row["mean_abs"]), _fmt(row.get("shading_mean_abs")),
-                  _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
+                  _fmt(row.get("quant_floor")), _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
                   _fmt(row["max_abs"]), Text("ok" if row["ok"] else ("FAIL " + (row["message"] or ""))[:70]),
                   style=None if row["ok"] else "red")
     con.print(t)

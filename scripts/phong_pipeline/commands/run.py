@@ -106,12 +106,13 @@ class Run:
     def ingest_povray(self, spec, n, result, meta):
         """One POV-Ray run: the scene's passes, each its own cache entry."""
         if n.key == spec.nodes[0]:  # the run's busy time and the time its task held a thread, once
-            if result.get("span"):
-                self.spans.append(tuple(result["span"]))
+            for k in ("span", "exposure_span"):  # the POV-Ray processes (a second one: further exposures)
+                if result.get(k):
+                    self.spans.append(tuple(result[k]))
             self.povray_thread_s += float(result.get("thread_s") or 0)
         mine = result["passes"][n.pass_name]
-        meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s")},
-                    **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s")}, **{"pass": n.pass_name},
+        meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s", "exposures", "quant_floor")},
+                    **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s", "exposure_span", "exposure_frames")}, **{"pass": n.pass_name},
                     passes=sorted(result["passes"]))
         self._put(n, mine["files"], meta)
         self._pixels(n, "povray", mine["files"])
@@ -372,7 +373,8 @@ def main(args) -> int:
                     "size": list(s.size)} for s in items]
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds(),
-                "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined}
+                "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined,
+                "povray_scale": cfg.povray_scale}
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,

@@ -65,11 +65,32 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         if not r.get("ok"):
             msg = str(r.get("message") or "no message").replace(str(path), scene)
             raise TaskFailed(f"Blender failed on {display_name(scene)} ({', '.join(methods)}): {msg}")
+        warnings = list(r.get("warnings") or [])
+        if (out / aov_files.GEOMETRY).is_file() and (out / aov_files.OBJID).is_file():
+            warnings += lights_in_planes(out, meta)
         try:
             per = {m: {"ok": True, "files": {f: (out / m / f).read_bytes() for f in METHOD_FILES}} for m in methods}
             shared = {"files": {f: (out / f).read_bytes() for f in SHARED_FILES}}
+            if (out / aov_files.NL).is_file():
+                shared["files"][aov_files.NL] = (out / aov_files.NL).read_bytes()
         except OSError as e:
             raise TaskFailed(f"Blender wrote no {Path(e.filename or '?').name} for {display_name(scene)}") from None
     return {"methods": per, "shared": shared, "seconds": r.get("seconds"), "cpu_s": r.get("cpu_s"),
-            "warnings": r.get("warnings") or [],
+            "warnings": warnings,
             "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name()}
+
+
+def lights_in_planes(out: Path, meta: dict) -> list:
+    """Write ``nl.exr`` (min |N·L| per pixel, :mod:`phong_approx.core.grazing`) from the render's
+    normal and position, and return a warning per light lying in the plane of a visible surface."""
+    import numpy as np
+    from phong_approx.core import grazing
+
+    geo = aov_files.read_channels(out / aov_files.GEOMETRY)
+    normal = np.stack([geo[f"N.{c}"] for c in "XYZ"], axis=-1)
+    position = np.stack([geo[f"P.{c}"] for c in "XYZ"], axis=-1)
+    ids = np.rint(aov_files.read_channels(out / aov_files.OBJID)["ID"]).astype(np.int64)
+    lights = meta.get("lights") or []
+    aov_files.write_channels(out / aov_files.NL, ["NL"], [grazing.min_abs_nl(normal, position, lights, ids != 0)])
+    names = {int(s["object_id"]): s["name"] for s in meta.get("sources") or []}
+    return [grazing.warning(p) for p in grazing.in_plane(normal, position, ids, lights, names)]

@@ -66,6 +66,18 @@ class _Scene:
         return self._once(("ref", p), lambda: metrics.read_image(write_files(
             {f"{p}.exr": pass_files(self.refs[p], p)[f"{p}.exr"]}, self.tmp / f"ref-{p}") / f"{p}.exr"))
 
+    def exposures(self, p):
+        """The scales of the exposures the reference ``p`` was merged from (its sidecar), coarsest
+        first; None without a sidecar (then no floor is said)."""
+        def read():
+            side = pass_files(self.refs[p], p).get(f"{p}.json")
+            if side is None:
+                return None
+            meta = json.loads(side)
+            return [float(s) for s in meta.get("exposures") or [meta["scale"]]]
+
+        return self._once(("exposures", p), read)
+
     def test(self, m, p):
         from ..compare import metrics
 
@@ -99,10 +111,11 @@ class _Scene:
         return self._once("coverage", self._coverage)
 
     def _coverage(self):
+        import numpy as np
         from phong_approx.core import coverage
 
         from ..compare import metrics
-        from ..workers import povray
+        from ..workers import aov_files, povray
 
         if self.ids is None:
             return None
@@ -113,9 +126,16 @@ class _Scene:
         try:
             ref_ids = coverage.decode_ids(povray.load_image(png), coverage.ID_SCALE)
             test_ids = coverage.decode_ids(metrics.read_image(self.shared / "objid.exr"))
-            return coverage.coverage(ref_ids, test_ids, self.facts.get("same_geometry"))
+            cov = coverage.coverage(ref_ids, test_ids, self.facts.get("same_geometry"))
         except ValueError as e:  # anti-aliased ids cannot be decoded: no coverage figure, said so
             return {"coverage_note": str(e)}
+        if (self.shared / aov_files.NL).is_file():  # a light in a surface's plane: N·L is rounding noise there
+            from phong_approx.core import grazing
+
+            low = aov_files.read_channels(self.shared / aov_files.NL)["NL"] < grazing.EPSILON
+            cov["nl_left_out"] = float(np.count_nonzero(low & cov["shading_mask"]) / low.size)
+            cov["shading_mask"] = cov["shading_mask"] & ~low
+        return cov
 
 
 def compare_scene_task(refs: dict, renders: list, exact: dict, aovs: dict, facts: dict, ids: dict | None,
@@ -189,18 +209,23 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
     from phong_approx.core import coverage
 
     from ..compare import metrics, prediction
+    from ..workers import povray
 
     out = sc.tmp / "out" / m / p
     out.mkdir(parents=True)
     ref_img, test = sc.ref(p), sc.test(m, p)
     res, err, diff = metrics.compare_and_error(ref_img, test)
     cov = sc.coverage()
-    if cov is not None and "mask" in cov:
-        sh = coverage.shading_of_diff(diff, cov["shading_mask"])
+    mask = cov["shading_mask"] if cov is not None and "mask" in cov else None
+    # what POV-Ray's 16-bit steps alone add, on the pixels of the shading figure
+    scales = sc.exposures(p)
+    res["quant_floor"] = None if scales is None else povray.quantisation_floor(ref_img[:, :, :3], scales, mask)
+    if mask is not None:
+        sh = coverage.shading_of_diff(diff, mask)
         res.update({"coverage_mismatch": cov["coverage_mismatch"], "hit_fraction": cov["hit_fraction"],
                     "coverage_kinds": {k: cov[k] for k in ("ref_only", "test_only", "different")},
                     "shading_mean_abs": sh["mean_abs"], "shading_max_abs": sh["max_abs"],
-                    "shading_fail_fraction": sh["fail_fraction"]})
+                    "shading_fail_fraction": sh["fail_fraction"], "nl_left_out": cov.get("nl_left_out")})
     elif cov is not None:
         res.update(cov)
     if flip is not None:

@@ -27,6 +27,7 @@ import threading
 import time
 from pathlib import Path
 
+from phong_approx.core.contract import ID_PASS
 from phong_approx.core.untrusted import display_name
 
 from . import TaskFailed, leave_thread_pool, publish_progress, require, scratch, worker_limits, worker_name
@@ -60,18 +61,24 @@ def _slots(n: int) -> threading.BoundedSemaphore:
 
 
 def povray_task(data: dict, scene: str, passes, width: int, height: int | None, antialias: bool,
-                timeout_s: float, limits: dict | None = None, start_after: dict | None = None) -> dict:
+                timeout_s: float, limits: dict | None = None, scale_from: str = "image",
+                start_after: dict | None = None) -> dict:
     """``{"passes": {pass: {"files", "scale", "pov", "ini", "size", "seconds", "cpu_s"}}, "seconds", "cpu_s",
     "span", "thread_s", "confined", "size", "worker"}``: the passes ``passes`` of one scene, in ONE
-    POV-Ray run (:func:`phong_approx.core.export_pov.write_passes`: a frame per pass). ``seconds``:
-    POV-Ray's wall time; ``cpu_s``: its CPU time, every thread (each pass: an equal share of both);
-    ``span``: when it started and ended, epoch seconds (``exported``: when its job was written);
+    POV-Ray run (:func:`phong_approx.core.export_pov.write_passes`: a frame per pass), and where a
+    pass's image is far below its bound, a second run of further exposures (``exposure_frames``,
+    ``exposure_s``, ``exposure_span``; each pass's ``exposures``: the scales its EXR was merged
+    from, ``quant_floor``: the floor they leave). ``seconds``:
+    POV-Ray's wall time, both runs; ``cpu_s``: its CPU time, every thread (each pass: an equal share of both);
+    ``span``: when the first run started and ended, epoch seconds (``exported``: when its job was written);
     ``thread_s``: how long the task held its
     worker's thread: all of it but POV-Ray's run, once it seceded; ``limits``: the scene's budget
     (stages.limits); ``timeout_s``: the time limit of one pass (the run has it once per pass);
     ``start_after``: its place in its wave (``{"wave", "index", "size"}``, ``client.executor.povray_waves``):
     the exported job waits, outside the thread pool, for the wave's other jobs to be exported
-    (:func:`wait_for_wave`), and they start together.
+    (:func:`wait_for_wave`), and they start together. ``scale_from``: ``"image"`` (the default)
+    renders a shading pass again at its image's own scale, with brackets where it is bright
+    (:func:`render_exposures`), ``"bound"`` keeps the bound's one render (the old behaviour).
     Each pass's ``files`` are its own (``<pass>.*``, its ``preview.png``, the beauty pass's
     textures) and the run's (``passes.*``, the log as ``<pass>.log``): the client's copy renders
     again with ``povray <pass>.ini``."""
@@ -94,8 +101,11 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
         n_inst = int(meta.get("instances") or 0)
         if n_inst >= 10_000:  # a big file: say what the worker is doing
             publish_progress(scene, f"{what}: exporting {n_inst:,} instances")
+        if scale_from not in SCALE_FROM:
+            raise TaskFailed(f"POV-Ray jobs {what}: scale_from {scale_from!r}, expected one of {', '.join(SCALE_FROM)}")
         try:
-            res = export_pov.write_passes(load_data(data), job, passes, w, h, antialias=antialias)
+            scene_data = load_data(data)
+            res = export_pov.write_passes(scene_data, job, passes, w, h, antialias=antialias)
         except Exception as e:
             raise TaskFailed(f"export of {what} failed: {type(e).__name__}: {e}") from None
         # not rejoined afterwards: rejoin() waits for a free thread, i.e. for whatever long task
@@ -121,30 +131,112 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
             raise TaskFailed(f"POV-Ray failed on {what}: {msg}")
         log = Path(r["log"]).read_bytes() if r.get("log") and Path(r["log"]).is_file() else b""
         run_files = {f.name: f.read_bytes() for f in job.glob(f"{export_pov.PASSES_STEM}.*") if f.suffix in (".pov", ".ini")}
+        images = {p: _read(job, res["images"][p], p, scene) for p in passes}
+        extra = {"seconds": 0.0, "cpu_s": 0.0, "frames": 0, "span": None}
+        if scale_from == "image":
+            plan = {p: povray.exposure_plan(images[p], res["passes"][p]["scale"]) for p in passes if p != ID_PASS}
+            if any(plan.values()):
+                with slots:  # the thread left its pool at the first run: this one is waited for outside it too
+                    extra = render_exposures(scene_data, job, plan, w, h, antialias, timeout_s, what)
+                t_back = time.perf_counter()
+                log += extra.pop("log")
+                run_files.update(extra.pop("run_files"))
+                for p, shots in extra.pop("images").items():
+                    scales = [res["passes"][p]["scale"], *(sc for sc, _ in shots)]
+                    images[p] = povray.merge_all([(images[p], scales[0]), *((im, sc) for sc, im in shots)])
+                    _note_exposures(job / f"{p}.json", scales, [f"{p}-e{i}.png" for i in range(1, len(scales))])
         out = {}
         for p in passes:
-            png = job / f"{p}.png"
-            if res["images"][p] != png.name:
-                os.replace(job / res["images"][p], png)
-            try:
-                img = povray.load_image(png)
-            except OSError as e:  # an unreadable image or sidecar (render_povray.SidecarError)
-                raise TaskFailed(f"POV-Ray's image of {display_name(scene)} ({p}) cannot be read: "
-                                 f"{str(e).replace(str(job), '<job>')}") from None
+            img = images[p]
             metrics.write_exr(job / f"{p}.exr", img)
             metrics.write_preview(job / f"{p}.preview.png", img)
-            files = {f.name: f.read_bytes() for f in sorted(job.glob(f"{p}.*")) if f.is_file()}
+            files = {f.name: f.read_bytes() for f in sorted([*job.glob(f"{p}.*"), *job.glob(f"{p}-e*.*")]) if f.is_file()}
             files["preview.png"] = files.pop(f"{p}.preview.png")
             files.update({**run_files, f"{p}.log": log})
             if p == "beauty":  # the converted textures its SDL names
                 files.update({f.name: f.read_bytes() for f in job.iterdir() if textures.is_texture_name(f.name)})
             pr = res["passes"][p]
+            scales = _exposure_scales(job / f"{p}.json", pr.get("scale", 1.0))
             out[p] = {"files": files, "scale": pr.get("scale", 1.0), "pov": Path(pr["pov"]).name,
-                      "ini": Path(pr["ini"]).name, "size": [w, h],
-                      "seconds": (r.get("seconds") or 0.0) / len(passes), "cpu_s": cpu / len(passes)}
+                      "ini": Path(pr["ini"]).name, "size": [w, h], "exposures": scales,
+                      "quant_floor": povray.quantisation_floor(img, scales) if p != ID_PASS else 0.0,
+                      "seconds": ((r.get("seconds") or 0.0) + extra["seconds"]) / len(passes),
+                      "cpu_s": (cpu + extra["cpu_s"]) / len(passes)}
         held = time.perf_counter() - t_enter - ((t_back - t_left) if seceded else 0.0)
-        return {"passes": out, "seconds": r.get("seconds"), "cpu_s": cpu, "span": span, "exported": exported, "thread_s": held,
-                "confined": r.get("confined", False), "size": [w, h], "worker": worker_name()}
+        return {"passes": out, "seconds": (r.get("seconds") or 0.0) + extra["seconds"], "cpu_s": cpu + extra["cpu_s"],
+                "span": span, "exported": exported, "thread_s": held, "exposure_frames": extra["frames"],
+                "exposure_s": extra["seconds"], "exposure_span": extra["span"], "confined": r.get("confined", False), "size": [w, h],
+                "worker": worker_name()}
+
+
+SCALE_FROM = ("image", "bound")  # where a shading pass's scale comes from (povray_task's scale_from)
+
+
+def _read(job: Path, image: str, p: str, scene: str):
+    """The image ``image`` of the job renamed to ``<p>.png`` (beside its sidecar) and read."""
+    from ..workers import povray
+
+    png = job / f"{p}.png"
+    if image != png.name:
+        os.replace(job / image, png)
+    try:
+        return povray.load_image(png)
+    except OSError as e:  # an unreadable image or sidecar (render_povray.SidecarError)
+        raise TaskFailed(f"POV-Ray's image of {display_name(scene)} ({p}) cannot be read: "
+                         f"{str(e).replace(str(job), '<job>')}") from None
+
+
+def render_exposures(scene_data: dict, job: Path, plan: dict, w: int, h: int, antialias: bool, timeout_s: float,
+                     what: str) -> dict:
+    """The further exposures of ``plan`` (``{pass: [scale, …]}``, ``workers.povray.exposure_plan``)
+    in ONE POV-Ray run, each job ``<pass>-e<i>.*`` (``povray <pass>-e<i>.ini`` renders it again):
+    ``{"images": {pass: [(scale, image), …]}, "seconds", "cpu_s", "frames", "span", "log", "run_files"}``.
+    Their cost is one more POV-Ray start (~0.5 s of waiting) and a frame each."""
+    from phong_approx.core import export_pov
+
+    from ..workers import povray
+
+    jobs = [{"stem": f"{p}-e{i}", "pass": p, "scale": sc} for p, scs in plan.items() for i, sc in enumerate(scs, 1)]
+    try:
+        res = export_pov.write_frames(scene_data, job, jobs, w, h, antialias=antialias)
+    except Exception as e:
+        raise TaskFailed(f"export of {what}'s further exposures failed: {type(e).__name__}: {e}") from None
+    t0 = time.time()
+    r = povray.start(str(res["ini"]), timeout_s * len(jobs), pass_name=jobs[0]["stem"],
+                     **worker_limits.povray_limits()).result()
+    span = [t0, time.time()]
+    if not r.get("ok"):
+        msg = (r.get("message") or "no message").replace(str(job), "<job>")
+        raise TaskFailed(f"POV-Ray failed on {what}'s further exposures (the image's own scale; "
+                         f"--povray-scale bound renders once): {msg}")
+    images: dict = {}
+    for j in jobs:
+        images.setdefault(j["pass"], []).append((res["passes"][j["stem"]]["scale"],
+                                                 _read(job, res["images"][j["stem"]], j["stem"], what)))
+    log = Path(r["log"]).read_bytes() if r.get("log") and Path(r["log"]).is_file() else b""
+    run_files = {f.name: f.read_bytes() for f in job.glob(f"{export_pov.EXPOSURES_STEM}.*") if f.suffix in (".pov", ".ini")}
+    return {"images": images, "seconds": r.get("seconds") or 0.0,
+            "cpu_s": max(r.get("cpu_s") or 0.0, _logged_cpu(r.get("log"))), "frames": len(jobs),
+            "span": span, "log": b"\n" + log, "run_files": run_files}
+
+
+def _note_exposures(sidecar: Path, scales: list, images: list) -> None:
+    """Record in a pass's sidecar the scales of the exposures its EXR was merged from (the compare
+    stage's quantisation floor reads them) and their images."""
+    import json
+
+    meta = json.loads(sidecar.read_text())
+    meta.update(exposures=[float(s) for s in scales], exposure_images=images)
+    sidecar.write_text(json.dumps(meta, indent=1))
+
+
+def _exposure_scales(sidecar: Path, scale: float) -> list:
+    import json
+
+    try:
+        return [float(s) for s in json.loads(sidecar.read_text()).get("exposures") or [scale]]
+    except (OSError, ValueError, TypeError):
+        return [float(scale)]
 
 
 def wave_event(place: dict, index: int | None = None) -> str:

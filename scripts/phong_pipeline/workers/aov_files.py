@@ -13,6 +13,8 @@ turns it into (all float32 OpenEXR, lossless, written atomically)::
     out_dir/K.exr                   K.0.R, K.0.G, K.0.B, … K.<L-1>.B   Kᵢ = lightᵢ·(phong·litᵢ)
     out_dir/n.exr                   n         the material's phong_size
     out_dir/objid.exr               ID        the object each pixel shows (phong_approx.blender.object_id)
+    out_dir/geometry.exr            N.X … P.Z the hit's normal and position (Cycles' Normal and Position
+                                              passes), turned into nl.exr by the Blender stage
 
 Light i is the i-th light of the pixel's material (all materials have the scene's sub-lights,
 ``core.lights``; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
@@ -30,6 +32,8 @@ from ..client import cache
 
 BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
 OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_approx.blender.object_id's pass: which object each pixel shows
+GEOMETRY = "geometry.exr"  # the hit's normal N.X/Y/Z and position P.X/Y/Z (Cycles' passes), read by the stage
+NL = "nl.exr"  # min over the sub-lights of |N·L| per pixel (phong_approx.core.grazing), from GEOMETRY
 SHARED_FILES = (X, T, K, N)
 METHOD_FILES = (BEAUTY, SPECULAR)
 
@@ -140,6 +144,9 @@ def split_comparison_exr(exr_path, out_dir, method_ids, n_lights: int) -> None:
     ids = chans.get(f"{layer}{OBJID_AOV}.X")  # the coverage pass (phong_approx.blender.object_id), when rendered
     if ids is not None:
         write_channels(out_dir / OBJID, ["ID"], [ids])
+    geo = [chans.get(f"{layer}{p}.{c}") for p in ("Normal", "Position") for c in "XYZ"]
+    if all(g is not None for g in geo):  # Cycles' own passes: the stage turns them into NL (core.grazing)
+        write_channels(out_dir / GEOMETRY, [f"{p}.{c}" for p in "NP" for c in "XYZ"], geo)
 
 
 def read_channels(path) -> dict:

@@ -133,6 +133,8 @@ def render_job_bpy(job: dict) -> dict:
     apply_render_settings(scene, job["width"], job["height"], job.get("antialias", False), output=exr, aovs=aovs)
     if aovs is not None:  # a temporary file, read once: uncompressed is faster to write and to read
         scene.render.image_settings.exr_codec = "NONE"
+        # the hit's normal and position: where a light lies in a surface's plane (core.grazing)
+        vl.use_pass_normal = vl.use_pass_position = True
     with scene_data.blender_quiet() as q:
         bpy.ops.render.render(write_still=True)
     if not exr.is_file():

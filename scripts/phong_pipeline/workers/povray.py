@@ -22,8 +22,10 @@
   naming the file (without it the image's values are unknown; it never defaults to 1).
 * Messages name the scene through :func:`phong_approx.core.untrusted.display_name` (one line, quoted).
 * :func:`povray_version` → e.g. ``"3.7.0.10"``. POV-Ray missing → :class:`PovrayMissing`.
-* :func:`quantisation_floor` ``(ref, scale)`` → the mean abs the 16-bit output alone adds;
-  :func:`merge_exposures` lowers it with a second, k times brighter render of the pass.
+* :func:`quantisation_floor` ``(ref, scales)`` → the mean abs the 16-bit output alone adds;
+  :func:`exposure_plan` chooses, from a first render at the bound scale, the image's own scale
+  and, where the image is bright, brighter bracketed exposures; :func:`merge_all` merges them
+  (:func:`merge_exposures`: a pair).
 """
 
 from __future__ import annotations
@@ -136,20 +138,101 @@ def image_scale(png) -> float:
     return float(scale)
 
 
-def quantisation_floor(ref: np.ndarray, scale: float) -> float:
+STEPS = 65535  # a 16-bit PNG's steps over [0, S]
+CLIP_MARGIN = 1.5 / STEPS  # a value this close below S (relatively) may have clipped
+REFINE_GAIN = 2.0  # the image's own scale replaces the bound when it lowers the floor at least this much
+BRACKET = 16  # each bracketed exposure is this much brighter than the one before
+FLOOR_GOAL = 1e-5  # the brackets aim the quantisation floor below this (a tenth of the baseline's 1e-4)
+MAX_EXPOSURES = 3  # further exposures of a pass at most (one POV-Ray run renders them all)
+
+
+def pixel_steps(img: np.ndarray, scales) -> np.ndarray:
+    """The quantisation step (H, W) of each pixel of an image merged from exposures at ``scales``
+    (:func:`merge_all`): that of the finest exposure none of whose channels clip there."""
+    img = np.asarray(img)
+    scales = sorted((float(s) for s in np.atleast_1d(scales)), reverse=True)
+    top = img.max(axis=-1) if img.ndim == 3 else img
+    step = np.full(top.shape, scales[0] / STEPS, dtype=np.float64)
+    for s in scales[1:]:
+        step[top < s * (1.0 - CLIP_MARGIN)] = s / STEPS
+    return step
+
+
+def quantisation_floor(ref: np.ndarray, scale, mask=None) -> float:
     """The mean abs difference POV-Ray's 16-bit output alone adds to any comparison with it.
 
     A value v in (0, S) is stored as round(v/S·65535): an error uniform on ±½ step, step =
     S/65535, whose mean magnitude is step/4; exact zeros (the black background) are stored exactly.
     So over all channel values the expected mean abs is (S/65535/4) × (fraction of values > 0).
-    Bright scenes (strong suns: S of 20 to 30) reach 1e-4 with no pixel off by more than a step,
-    the near-threshold files of issue 9; a measured mean abs this close to the floor is the
+    ``scale``: S, or the scales of the exposures an image was merged from (:func:`merge_all`: each
+    pixel has the step of the finest one it was taken from, :func:`pixel_steps`); ``mask`` (H, W):
+    the pixels compared (the shading figure's). Bright scenes (strong suns: S of 20 to 30) reach
+    1e-4 with no pixel off by more than a step; a measured mean abs this close to the floor is the
     reference's precision, not a shading difference.
     """
     ref = np.asarray(ref)
     if ref.size == 0:
         return 0.0
-    return float(scale) / 65535.0 / 4.0 * float(np.count_nonzero(ref > 0)) / ref.size
+    step = pixel_steps(ref, scale)
+    lit = (ref > 0).sum(axis=-1) if ref.ndim == 3 else (ref > 0).astype(np.int64)
+    per = ref.shape[-1] if ref.ndim == 3 else 1
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        step, lit = step[mask], lit[mask]
+    if step.size == 0:
+        return 0.0
+    return float(np.sum(step * lit) / 4.0 / (step.size * per))
+
+
+def exposure_plan(first: np.ndarray, scale: float) -> list[float]:
+    """The scales of the further exposures that lower the quantisation floor of a pass rendered once
+    at ``scale`` (the bound S, far above the image where lights shine elsewhere), finest last; []
+    when the first render is good as it is.
+
+    Each further exposure's scale sits just above (2 of the first render's steps, which know each
+    value to half a step, and 0.1 %) a value of the pixels not yet finer: their maximum (the first
+    one, the image's own scale), or their 99th, 90th or 50th percentile, whichever gives the lowest
+    floor (:func:`quantisation_floor`, estimated on the first image's values); the brighter pixels
+    clip there and come from a coarser exposure (:func:`merge_all`). An exposure is taken when it
+    lowers the floor by 1.25 times while the floor is above :data:`FLOOR_GOAL` (an image itself
+    bright, M ≳ 26, cannot reach 1e-4 in one exposure), by :data:`REFINE_GAIN` times below it; at
+    most :data:`MAX_EXPOSURES`, and none once the floor is below the goal.
+    """
+    first = np.asarray(first, dtype=np.float64)
+    if first.size == 0:
+        return []
+    top = first.max(axis=-1) if first.ndim == 3 else first
+    margin = 2.0 * float(scale) / STEPS
+    levels: list[float] = []
+    cur = quantisation_floor(first, [scale])
+    while len(levels) < MAX_EXPOSURES:
+        finest = levels[-1] if levels else float(scale)
+        under = top[(top > 0) & (top < finest * (1.0 - CLIP_MARGIN))]
+        if under.size == 0:
+            break
+        cands = {min(finest, (float(v) + margin) * (1.0 + 1e-3))
+                 for v in np.quantile(under, [1.0, 0.99, 0.9, 0.5])}
+        got = min(((quantisation_floor(first, [scale, *levels, c]), c) for c in cands if c < finest),
+                  default=None)
+        need = 1.25 if cur > FLOOR_GOAL else REFINE_GAIN
+        if got is None or got[0] * need > cur:
+            break
+        cur = got[0]
+        levels.append(got[1])
+        if cur <= FLOOR_GOAL:
+            break
+    return levels
+
+
+def merge_all(images) -> np.ndarray:
+    """One image from exposures of a pass, ``[(image, scale), …]`` as :func:`load_image` returns
+    them: each pixel from the finest exposure none of whose channels clipped (below its scale by
+    more than a step and a half), the coarsest where all clipped (:func:`merge_exposures`, pairwise)."""
+    images = sorted(((np.asarray(im, dtype=np.float32), float(s)) for im, s in images), key=lambda t: -t[1])
+    out = images[0][0]
+    for im, s in images[1:]:
+        out = merge_exposures(out, im, s)
+    return out
 
 
 def merge_exposures(base: np.ndarray, bright: np.ndarray, bright_scale: float) -> np.ndarray:
