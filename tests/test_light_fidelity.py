@@ -53,6 +53,9 @@ def test_the_images_own_scale_replaces_a_far_bound():
     assert got == pytest.approx(povray.quantisation_floor(merged, [60.0, plan[0]]), rel=0.05)
     assert old == pytest.approx(povray.quantisation_floor(first, 60.0), rel=0.05)
     assert old > 50 * got and old > 1e-4 > 20 * got
+    # the control of the cost: a bound of 1 over an image of 0.35 already leaves ~1e-6, below the
+    # goal: no second POV-Ray run
+    assert povray.exposure_plan(_stored(truth * 0.5, 1.0), 1.0) == []
 
 
 def test_a_bright_image_gets_bracketed_exposures():

@@ -140,7 +140,7 @@ def image_scale(png) -> float:
 
 STEPS = 65535  # a 16-bit PNG's steps over [0, S]
 CLIP_MARGIN = 1.5 / STEPS  # a value this close below S (relatively) may have clipped
-REFINE_GAIN = 2.0  # the image's own scale replaces the bound when it lowers the floor at least this much
+REFINE_GAIN = 1.25  # a further exposure is taken when it lowers the floor at least this much
 BRACKET = 16  # each bracketed exposure is this much brighter than the one before
 FLOOR_GOAL = 1e-5  # the brackets aim the quantisation floor below this (a tenth of the baseline's 1e-4)
 MAX_EXPOSURES = 3  # further exposures of a pass at most (one POV-Ray run renders them all)
@@ -193,10 +193,11 @@ def exposure_plan(first: np.ndarray, scale: float) -> list[float]:
     value to half a step, and 0.1 %) a value of the pixels not yet finer: their maximum (the first
     one, the image's own scale), or their 99th, 90th or 50th percentile, whichever gives the lowest
     floor (:func:`quantisation_floor`, estimated on the first image's values); the brighter pixels
-    clip there and come from a coarser exposure (:func:`merge_all`). An exposure is taken when it
-    lowers the floor by 1.25 times while the floor is above :data:`FLOOR_GOAL` (an image itself
-    bright, M ≳ 26, cannot reach 1e-4 in one exposure), by :data:`REFINE_GAIN` times below it; at
-    most :data:`MAX_EXPOSURES`, and none once the floor is below the goal.
+    clip there and come from a coarser exposure (:func:`merge_all`). Exposures are added while the
+    floor is above :data:`FLOOR_GOAL` (a tenth of the baseline's 1e-4: below it a second POV-Ray
+    run, ~0.5 s of its own waiting and a frame per exposure, buys nothing the baseline can see), each
+    lowering it at least :data:`REFINE_GAIN` times (an image itself bright, M ≳ 26, cannot reach
+    1e-4 in one exposure: brackets), at most :data:`MAX_EXPOSURES`.
     """
     first = np.asarray(first, dtype=np.float64)
     if first.size == 0:
@@ -214,13 +215,10 @@ def exposure_plan(first: np.ndarray, scale: float) -> list[float]:
                  for v in np.quantile(under, [1.0, 0.99, 0.9, 0.5])}
         got = min(((quantisation_floor(first, [scale, *levels, c]), c) for c in cands if c < finest),
                   default=None)
-        need = 1.25 if cur > FLOOR_GOAL else REFINE_GAIN
-        if got is None or got[0] * need > cur:
+        if cur <= FLOOR_GOAL or got is None or got[0] * REFINE_GAIN > cur:
             break
         cur = got[0]
         levels.append(got[1])
-        if cur <= FLOOR_GOAL:
-            break
     return levels
 
 
