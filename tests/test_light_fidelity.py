@@ -189,3 +189,38 @@ def test_control_the_light_lifted_off_the_plane_is_not_warned_of(in_plane):
     for name, r in _records(res).items():
         assert r["nl_left_out"] < 0.01, name
         assert r["mean_abs"] <= 1e-4 and r["fail_fraction"] <= 0.002, name
+
+
+# --- class 9: more sub-lights than Cycles' shader stack holds --------------------------------------
+
+@pytest.fixture(scope="module")
+def many_points(tmp_path_factory):
+    d = tmp_path_factory.mktemp("many-points")
+    blend = d / "many-points.blend"
+    suite.run_script(suite.HERE / "make_light_classes_blend.py", "many-points", blend)
+    return {"batched": _run(blend, d / "batched"), "off": _run(blend, d / "off", "--no-light-batches")}
+
+
+def test_seventy_point_lights_render_in_batches_and_the_baseline_holds(many_points):
+    """The sum of the batches is POV-Ray's one render of all 70 lights (the ambient term, 0.1 of
+    each material, counted once: in every batch it would be off by 0.06 × the extra batches)."""
+    p, res = many_points["batched"]
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert res["baseline_ok"]
+    assert res["scenes"][0]["compared"]["sub_lights"] == 70
+    k = res["scenes"][0]["light_batches"]
+    assert k > 1
+    said = [w for w in res["scenes"][0]["warnings"] if "batches" in w]
+    assert len(said) == 1 and f"{k} batches" in said[0] and "70 sub-lights" in said[0], said
+    assert f"rendered in {k} batches" in p.stdout  # the cost on the console
+    for name, r in _records(res).items():
+        assert r["light_batches"] == k, name
+        assert r["shading_mean_abs"] <= 1e-4 and r["fail_fraction"] <= 0.002, name
+
+
+def test_positive_control_without_batches_the_shader_runs_out_of_stack(many_points):
+    p, res = many_points["off"]
+    assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
+    assert not res["baseline_ok"]
+    recs = _records(res)
+    assert all(r["status"] == "error" and "out of SVM stack" in r["message"] for r in recs.values()), recs

@@ -263,13 +263,16 @@ def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
 
 def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong, phong_size,
                               light_objects, *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID,
-                              texture: dict | None = None) -> bpy.types.Material:
+                              texture: dict | None = None, light_range=None) -> bpy.types.Material:
     """Create (or rebuild) the comparison material ``name`` for ``method_ids`` (module doc).
 
     Parameters as ``materials.build_material``; ``method_ids``: one or more method ids (duplicates
     dropped, order kept). Raises KeyError for an unknown method before anything changes.
     ``texture`` ({"path", "uv_map"}): the pigment is that converted image's texel instead
     (``image_textures.add_texture_node``: the file POV-Ray reads, sampled the same way).
+    ``light_range`` (a, b): only the sub-lights a … b−1 of the material's order (a batch of a render
+    that sums batches: the render is linear in the lights), the ambient term only in the batch with
+    sub-light 0.
     """
     methods = list(dict.fromkeys(method_ids))
     if not methods:
@@ -277,6 +280,10 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
     for m in methods:
         models.get(m)
     entries = materials.usable_lights(light_objects, warn, area_grid)
+    first = 0
+    if light_range is not None:
+        first = int(light_range[0])
+        entries = entries[first:int(light_range[1])]
     compare_tree = ensure_compare_group(methods, len(entries))
     terms_tree = ensure_light_terms_group()
     mat, nt = materials.fresh_material(name)
@@ -308,7 +315,7 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
         g.node_tree = terms_tree
         for label in ("Pigment", "Diffuse", "Phong"):
             nt.links.new(params[label], g.inputs[label])
-        if i == 0:
+        if i == 0 and first == 0:
             nt.links.new(params["Ambient"], g.inputs["Ambient"])
         else:
             g.inputs["Ambient"].default_value = 0.0  # POV-Ray adds the ambient term once

@@ -240,10 +240,11 @@ def prepare_scene(method_id: str, warnings: list, area_grid: int = lights.DEFAUL
 
 
 def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights.DEFAULT_AREA_GRID,
-                       textures: dict | None = None) -> list:
+                       textures: dict | None = None, light_range=None) -> list:
     """Comparison materials (:mod:`comparison`) for ``method_ids`` on everything the
     scene renders, from the same parameters and in the same light order as :func:`prepare_scene`
-    uses, so each method's pixels are those of its single-method render."""
+    uses, so each method's pixels are those of its single-method render. ``light_range`` (a, b):
+    their sub-lights a … b−1 only (one batch of a render summed over batches)."""
     import bpy
 
     from . import comparison, materials, scene_data
@@ -266,7 +267,7 @@ def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights
         name = fresh("PA compare:" + ("<default>" if mat is None else mat.name))
         tex = None if mat is None or materials.is_phong_material(mat) else (textures or {}).get(mat.name)
         return comparison.build_comparison_material(name, method_ids, light_objects=order, warn=warnings.append,
-                                                    area_grid=area_grid, texture=tex, **p)
+                                                    area_grid=area_grid, texture=tex, light_range=light_range, **p)
 
     return _convert_materials(warnings, make)
 
@@ -318,10 +319,11 @@ def clear_holdouts() -> int:
 
 def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float | None = None,
                      scene: str | None = None, area_grid: int = lights.DEFAULT_AREA_GRID,
-                     textures: dict | None = None):
+                     textures: dict | None = None, light_range=None):
     """Open ``blend`` (no UI, no scripts), frame it like the extraction (:func:`auto_frame.prepare_file`,
     same arguments; ``scene`` and ``area_grid`` as given to ``scene_data.extract``), convert its materials (:func:`prepare_scene` for one method id, or
-    :func:`prepare_comparison` for a list of them; ``textures``: theirs) and add the object-ID pass; returns
+    :func:`prepare_comparison` for a list of them; ``textures``: theirs; ``light_range``: a batch of
+    their sub-lights) and add the object-ID pass; returns
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
@@ -338,7 +340,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     clear_holdouts()
     scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
-        mats = prepare_comparison(list(method_id), warnings, area_grid, textures)
+        mats = prepare_comparison(list(method_id), warnings, area_grid, textures, light_range)
     else:
         mats = prepare_scene(method_id, warnings, area_grid, textures)
     object_id.add_pass(mats, bpy.context.view_layer)

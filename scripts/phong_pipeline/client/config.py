@@ -90,6 +90,9 @@ def add_arguments(p):
                    help="where POV-Ray's 16-bit scale comes from: image (default: a second render at the "
                         "image's own maximum, bracketed exposures where it is bright) or bound (one render at "
                         "the lights' worst case, coarser steps)")
+    p.add_argument("--no-light-batches", action="store_true",
+                   help="fail a scene whose sub-lights Cycles' shader stack cannot hold in one render (default: "
+                        "render them in batches and sum, a render per batch)")
     p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
                    help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
                         f"default {lights.DEFAULT_AREA_GRID})")
@@ -129,6 +132,7 @@ class RunConfig:
     tls_cert: str | None = None
     tls_key: str | None = None
     povray_scale: str = "image"  # --povray-scale: POV-Ray's scale from the image or the lights' bound
+    light_batches: bool = True  # --no-light-batches turns off rendering the lights in batches
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -265,4 +269,5 @@ def from_args(args) -> RunConfig:
                      budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
                      allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
                      allow_external_paths=bool(getattr(args, "allow_external_paths", False)),
-                     povray_scale=getattr(args, "povray_scale", "image"), **tls)
+                     povray_scale=getattr(args, "povray_scale", "image"),
+                     light_batches=not getattr(args, "no_light_batches", False), **tls)

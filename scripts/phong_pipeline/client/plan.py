@@ -212,7 +212,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
             pass_name=p) for p in (*PASSES, ID_PASS)}
         render = {"data": ex.key, "blend": s.blend_id, **size, "version": versions["blender"],
-                  "blender": cfg.blender or "bpy", "code": codes["render_blender"]}
+                  "blender": cfg.blender or "bpy", "code": codes["render_blender"],
+                  **({} if getattr(cfg, "light_batches", True) else {"light_batches": False})}
         bl = {m: node("blender", s.name, dict(method=cache.method_fingerprint(models.get(m)), **render), method=m)
               for m in cfg.methods}
         # the per-light AOVs and object ids: the same pixels whatever methods a render holds
@@ -257,7 +258,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
                               (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
                                cfg.blender, fr["auto_camera"], fr["aspect"], cfg.budget, cfg.timeout,
-                               fr["scene_name"], fr["area_grid"]),
+                               fr["scene_name"], fr["area_grid"], getattr(cfg, "light_batches", True)),
                               f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:

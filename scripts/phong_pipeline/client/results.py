@@ -26,7 +26,7 @@ RECORD_FIELDS = (
     "scene", "method", "pass", "status", *NAMES,  # the metrics (core.compare_metrics.METRICS), in its order
     "predicted_mean_abs", "predicted_max_abs", "blender_vs_exact_mean_abs", "predicted_basis",
     "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction", "quant_floor", "nl_left_out",
-    "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
+    "max_x", "max_y", "n_fail", "n_warn", "light_batches", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
 )
 BASELINE_COVERAGE = 0.005
 
@@ -174,5 +174,10 @@ def print_summary(results: dict, quiet: bool, file=None):
         t.add_row(str(r["rank"]), Text(str(r["method"])), *[_fmt(r[x.name]) for x in RANKED], _fmt(r["predicted_mean_abs"]),
                   str(r["failed"]) if r["failed"] else "")
     con.print(t)
+    for s in results.get("scenes", []):  # what batching the lights cost (workers.blender.render_batches)
+        if (s.get("light_batches") or 1) > 1:
+            con.print(Text(f"{s['name']}: ") + Text(
+                f"its sub-lights were rendered in {s['light_batches']} batches, summed (Cycles' shader stack "
+                f"holds fewer at once): {s['light_batches']} Cycles renders instead of one"), highlight=False)
     for e in results.get("errors", []):
         con.print(Text("error: ", style="red") + Text(str(e)), highlight=False)

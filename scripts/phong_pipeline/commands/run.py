@@ -122,7 +122,8 @@ class Run:
         files = result["methods"][n.method]["files"] if n.method else result["shared"]["files"]
         self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
                              "warnings": result.get("warnings", []), "size": result["size"],
-                             "lights": result.get("lights", [])})
+                             "lights": result.get("lights", []), "light_batches": result.get("light_batches"),
+                             "batch_tries": result.get("batch_tries")})
         if n.method:
             self._pixels(n, n.method, files)
 
@@ -222,6 +223,7 @@ def _records(run: Run) -> list[dict]:
                 pov = run.plan.get("povray", s.name, pass_name=p)
                 c = run.plan.get("compare", s.name, m, p)
                 times = {"blender_s": (b.manifest or {}).get("seconds"), "povray_s": (pov.manifest or {}).get("seconds"),
+                         "light_batches": (b.manifest or {}).get("light_batches"),
                          "cached": not b.needed and not pov.needed}
                 if c.manifest is None:
                     why = s.error or run.failure(c.key) or "not compared"
@@ -370,11 +372,12 @@ def main(args) -> int:
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
                     "warnings": s.warnings, "compared": s.compared,
+                    "light_batches": (getattr(run.plan.get("blender", s.name, "exact"), "manifest", None) or {}).get("light_batches"),
                     "size": list(s.size)} for s in items]
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds(),
                 "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined,
-                "povray_scale": cfg.povray_scale}
+                "povray_scale": cfg.povray_scale, "light_batches": cfg.light_batches}
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,

@@ -30,11 +30,13 @@ SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
 def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: int, height: int | None,
                 antialias: bool, blender: str | None = None, auto_camera: bool = True,
                 aspect: float | None = None, limits: dict | None = None, timeout_s: float | None = None,
-                scene_name: str | None = None, area_grid: int = 2) -> dict:
+                scene_name: str | None = None, area_grid: int = 2, light_batches: bool = True) -> dict:
     """``{"methods": {id: {"ok", "files"}}, "shared": {"files"}, "seconds", "warnings", "size"}``.
 
     A scene over the triangle budget (``limits``) fails before Blender opens it; the render in the
-    bpy host is stopped after ``timeout_s`` (the run's --timeout, as POV-Ray's)."""
+    bpy host is stopped after ``timeout_s`` (the run's --timeout, as POV-Ray's). ``light_batches``:
+    render the sub-lights in batches where Cycles' shader stack cannot hold them all
+    (``workers.blender.render_batches``; the result's ``light_batches``: how many renders)."""
     from ..workers import blender as render_blender
 
     what = f"rendering {display_name(scene)} in Blender ({', '.join(methods)})"
@@ -52,7 +54,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         out = tmp / "out"
         job = {"blend": str(path), "methods": list(methods), "width": w, "height": h, "out_dir": str(out),
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
-               "scene_name": scene_name, "area_grid": int(area_grid),
+               "scene_name": scene_name, "area_grid": int(area_grid), "light_batches": bool(light_batches),
                "textures": textures.texture_job(meta, data["files"], tmp / "tex")}
         if blender:
             r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
@@ -77,7 +79,8 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
             raise TaskFailed(f"Blender wrote no {Path(e.filename or '?').name} for {display_name(scene)}") from None
     return {"methods": per, "shared": shared, "seconds": r.get("seconds"), "cpu_s": r.get("cpu_s"),
             "warnings": warnings,
-            "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name()}
+            "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name(),
+            "light_batches": len(r.get("light_batches") or []) or 1, "batch_tries": r.get("batch_tries") or 0}
 
 
 def lights_in_planes(out: Path, meta: dict) -> list:

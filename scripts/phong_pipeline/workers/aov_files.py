@@ -149,6 +149,44 @@ def split_comparison_exr(exr_path, out_dir, method_ids, n_lights: int) -> None:
         write_channels(out_dir / GEOMETRY, [f"{p}.{c}" for p in "NP" for c in "XYZ"], geo)
 
 
+def combine_batches(out_dir, method_ids, ranges) -> None:
+    """The files of one render from those of batches of its sub-lights (``workers.blender.render_batches``:
+    ``out_dir/batch<k>/render.exr`` rendered sub-lights ``ranges[k]`` = [a, b)): each split, then
+    beauty and specular summed over the batches (float32, in batch order), x, t and K renumbered
+    to the scene's sub-lights, n, objid and geometry from the first batch (the same in all)."""
+    import os
+    import shutil
+
+    import numpy as np
+
+    out_dir = Path(out_dir)
+    dirs = [out_dir / f"batch{k}" for k in range(len(ranges))]
+    for d, (a, b) in zip(dirs, ranges, strict=True):
+        split_comparison_exr(d / "render.exr", d, method_ids, b - a)
+    for m in method_ids:
+        for fname in (BEAUTY, SPECULAR):
+            planes = None
+            for d in dirs:
+                ch = read_channels(d / m / fname)
+                got = [ch[c] for c in "RGB"]
+                planes = got if planes is None else [np.add(p, g, dtype=np.float32) for p, g in zip(planes, got, strict=True)]
+            write_channels(out_dir / m / fname, ["R", "G", "B"], planes, METHOD_CODEC)
+    for fname, prefix, chans in ((X, "x", ("",)), (T, "t", ("",)), (K, "K", (".R", ".G", ".B"))):
+        names, planes = [], []
+        for d, (a, b) in zip(dirs, ranges, strict=True):
+            ch = read_channels(d / fname)
+            for i in range(b - a):
+                for c in chans:
+                    names.append(f"{prefix}.{a + i}{c}")
+                    planes.append(ch[f"{prefix}.{i}{c}"])
+        write_channels(out_dir / fname, names, planes)
+    for fname in (N, OBJID, GEOMETRY):
+        if (dirs[0] / fname).is_file():
+            os.replace(dirs[0] / fname, out_dir / fname)
+    for d in dirs:
+        shutil.rmtree(d, ignore_errors=True)
+
+
 def read_channels(path) -> dict:
     """{channel name: (H, W) float32} of an EXR (any channel order); OSError naming the file."""
     import numpy as np

@@ -101,27 +101,86 @@ def prepare_comparison(method_ids: list, warnings: list) -> list:
 SVM_STACK_ERROR = "out of SVM stack space"  # Cycles' message for a shader it cannot compile
 
 
+class SvmStackFull(RuntimeError):
+    """Cycles could not compile the comparison shader for this many sub-lights (``n_lights``)."""
+
+    def __init__(self, message: str, n_lights: int):
+        super().__init__(message)
+        self.n_lights = n_lights
+
+
 def render_job_bpy(job: dict) -> dict:
     """Open, convert, render one job in this process' bpy; writes out_dir/render.exr.
 
     Returns ``{"warnings"}``, and for a several-method job also ``"lights"`` (the scene's sub-lights,
-    whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``.
+    whose count is the number of ``x.<i>``/``K.<i>`` AOVs) and ``"layer"``. A several-method job
+    whose shader Cycles cannot compile for all its sub-lights at once (out of SVM stack) is rendered
+    in batches of sub-lights (:func:`render_batches`) unless ``"light_batches"`` is False.
     """
+    if "methods" in job and job.get("light_batches", True):
+        return render_batches(job)
+    return _render_once(job, None, Path(job["out_dir"]))
+
+
+def render_batches(job: dict) -> dict:
+    """A several-method job in one render, or, when Cycles' shader stack cannot hold its sub-lights,
+    in batches of them: the render contract has no shadows and no bounces, so every pass is linear in
+    the lights (beauty and specular summed over the batches, the ambient term in the first batch
+    only; x, t and K are per light anyway). The batch size halves until a batch compiles; each
+    batch is a render of its own (the file opened and converted again), each failed try too.
+    Adds ``"light_batches"``: [[a, b], …] (sub-lights a … b−1 each) and ``"batch_tries"`` (renders
+    that failed for the stack first), and a warning saying the cost."""
+    import math
+    import shutil
+
+    out_dir = Path(job["out_dir"])
+    try:
+        return _render_once(job, None, out_dir)
+    except SvmStackFull as e:
+        n, first_error = e.n_lights, e
+    size, tries = math.ceil(n / 2), 1
+    while True:
+        ranges = [(a, min(a + size, n)) for a in range(0, n, size)]
+        try:
+            res = None
+            for k, rng in enumerate(ranges):
+                got = _render_once(job, rng, out_dir / f"batch{k}")
+                res = res or got
+            break
+        except SvmStackFull:
+            tries += 1
+            for k in range(len(ranges)):
+                shutil.rmtree(out_dir / f"batch{k}", ignore_errors=True)
+            if size == 1:
+                raise first_error from None
+            size = math.ceil(size / 2)
+    res["light_batches"] = [list(r) for r in ranges]
+    res["batch_tries"] = tries
+    res["warnings"] = [*res["warnings"], (
+        f"Cycles' shader stack does not hold the comparison shader for {n} sub-lights at once: rendered in "
+        f"{len(ranges)} batches of at most {size} sub-lights, summed (the renders are linear in the lights); "
+        f"cost: {len(ranges)} renders, and {tries} that ran out of stack first")]
+    return res
+
+
+def _render_once(job: dict, light_range, out_dir: Path) -> dict:
+    """One render of ``job`` (its sub-lights ``light_range`` (a, b) only, or all) to out_dir/render.exr."""
     import bpy
     from phong_approx.blender import render_contract, scene_data, user_scene
     from phong_approx.core import passes
 
-    out_dir = Path(job["out_dir"])
     out_dir.mkdir(parents=True, exist_ok=True)
     # open, frame as the extraction did, convert (one method, or the comparison material), object ids
     scene, warnings, _mats = render_contract.open_and_prepare(
         job["blend"], list(job["methods"]) if "methods" in job else job["method"], job.get("auto_camera", True),
-        job.get("aspect"), job.get("scene_name"), job.get("area_grid", 2), job.get("textures"))
+        job.get("aspect"), job.get("scene_name"), job.get("area_grid", 2), job.get("textures"),
+        **({"light_range": light_range} if light_range is not None else {}))
     extra: dict = {}
     aovs = None
     if "methods" in job:
         lights = user_scene.light_entries(scene, area_grid=job.get("area_grid", 2))
-        aovs = passes.comparison_aovs(job["methods"], len(lights))
+        mine = lights if light_range is None else lights[light_range[0]:light_range[1]]
+        aovs = passes.comparison_aovs(job["methods"], len(mine))
         extra = {"lights": [o.name for o, _sub in lights]}
     vl = bpy.context.view_layer
     if aovs is not None:
@@ -140,11 +199,12 @@ def render_job_bpy(job: dict) -> dict:
     if not exr.is_file():
         raise RuntimeError(f"Blender wrote no image for {job['blend']}:\n" + "\n".join(q.text.splitlines()[-8:]))
     if SVM_STACK_ERROR in q.text:  # Cycles renders such a shader black, silently but for this line
-        n = len(extra.get("lights", [])) if "methods" in job else \
+        n = len(mine) if "methods" in job else \
             len(user_scene.light_entries(scene, area_grid=job.get("area_grid", 2)))
-        raise RuntimeError(f"{job['blend']}: Cycles cannot run the comparison shader for {n} lights (area lights "
+        raise SvmStackFull(f"{job['blend']}: Cycles cannot run the comparison shader for {n} lights (area lights "
                            f"count as their sub-lights) and {len(job.get('methods', [1]))} method(s): out of SVM "
-                           "stack space; compare fewer methods at once (--methods) or use a smaller --area-grid")
+                           "stack space; compare fewer methods at once (--methods) or use a smaller --area-grid",
+                           n)
     return {"warnings": warnings, **extra}
 
 
@@ -175,13 +235,18 @@ def _finish_job(job: dict, res: dict) -> dict:
     exr = Path(job["out_dir"]) / "render.exr"
     t0, cpu0 = time.perf_counter(), time.process_time()
     try:
-        if "methods" in job:
+        if "methods" in job and res.get("light_batches"):
+            from . import aov_files
+
+            aov_files.combine_batches(job["out_dir"], job["methods"], res["light_batches"])
+        elif "methods" in job:
             from . import aov_files
 
             aov_files.split_comparison_exr(exr, job["out_dir"], job["methods"], len(res.get("lights", [])))
+            exr.unlink()
         else:
             split_exr(exr, job["out_dir"])
-        exr.unlink()
+            exr.unlink()
     except OSError as e:
         res.update(ok=False, message=f"{_what(job)}: {e}")
     res["seconds"] = float(res.get("seconds") or 0.0) + time.perf_counter() - t0
@@ -206,7 +271,7 @@ def _norm_job(j: dict) -> dict:
            "auto_camera": bool(j.get("auto_camera", True)),
            "aspect": None if j.get("aspect") is None else float(j["aspect"]),
            "scene_name": None if j.get("scene_name") is None else str(j["scene_name"]),
-           "area_grid": int(j.get("area_grid", 2)),
+           "area_grid": int(j.get("area_grid", 2)), "light_batches": bool(j.get("light_batches", True)),
            # material name → the converted Base Color image it reads (stages.blender.texture_job)
            "textures": {str(k): {"path": str(v["path"]), "uv_map": str(v.get("uv_map") or "")}
                         for k, v in (j.get("textures") or {}).items()}}
