@@ -393,7 +393,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     warnings.extend(scene_warnings.library_warnings())
     warnings.extend(scene_warnings.holdout_warnings(compared["holdouts"]))
-    pairs = coverage.coplanar_overlaps(objects(data), coverage.eye(data))  # world space, one per instance
+    pairs = coverage.coplanar_overlaps_doc(data, coverage.eye(data))  # per mesh, under its instances
     data["same_geometry"] = coverage.same_geometry(data, pairs)
     names = {int(s["object_id"]): s["name"] for s in data["sources"]}
     for a, b_ in pairs[:5]:

@@ -139,7 +139,7 @@ def same_geometry(doc: dict, pairs=None) -> dict:
     their matrices are equal (a mesh used once is stored in world space, under an identity matrix:
     scene_desc's doc).
     """
-    from .scene_desc import mesh, objects
+    from .scene_desc import mesh
 
     parent: dict = {}
 
@@ -163,7 +163,7 @@ def same_geometry(doc: dict, pairs=None) -> dict:
     first: dict = {}
     for i, k in enumerate(np.asarray(doc["instance_mesh"]).tolist()):
         union(first.setdefault(mesh_hash[k] + mats[i].tobytes(), ids[i]), ids[i])
-    for a, b in (coplanar_overlaps(objects(doc), eye(doc)) if pairs is None else pairs):
+    for a, b in (coplanar_overlaps_doc(doc, eye(doc)) if pairs is None else pairs):
         union(a, b)
     return {str(i): find(i) for i in sorted(set(ids)) if find(i) != i}
 
@@ -177,28 +177,6 @@ def _rows_as_items(a) -> np.ndarray:
 
 
 ORIENTATION_FREE = True  # False: faces coincide only facing the same way (the tests' positive control)
-
-
-def _planes(v, f, scale):
-    """(keys, min corners, max corners) of an object's triangles' planes, one per plane (a key: the
-    normal in 1e-4, turned so that its first clear component is positive, and the offset in 1e-5 of
-    the extent, as integers, seen as one item). Orientation-free: both renderers shade either side
-    of a face, and an inside-out mesh's faces (a tile whose top faces down) z-fight all the same."""
-    p = v[f]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
-    if ORIENTATION_FREE:  # one orientation per plane: first clear component > 0
-        lead = np.argmax(np.abs(n) > 1e-6, axis=-1)
-        n *= np.sign(n[np.arange(len(n)), lead])[:, None]
-    d = np.einsum("tc,tc->t", n, p[:, 0])
-    keys = np.column_stack([np.round(n * 10**PLANE_DIGITS), np.round(d / (1e-5 * scale))]).astype(np.int64)
-    uk, inv = np.unique(_rows_as_items(keys), return_inverse=True)
-    inv = inv.reshape(-1)
-    lo = np.full((len(uk), 3), np.inf)
-    hi = np.full((len(uk), 3), -np.inf)
-    np.minimum.at(lo, inv, p.min(axis=1))
-    np.maximum.at(hi, inv, p.max(axis=1))
-    return uk, lo, hi
 
 
 def eye(doc: dict) -> np.ndarray:
@@ -224,6 +202,57 @@ def body_side(v, n, d, lo, hi, scale) -> int:
     return 0 if abs(far) <= tol else int(np.sign(far))
 
 
+PAIR_CHUNK = 1 << 20  # candidate pairs tested at once (memory: ~100 bytes each)
+
+
+def box_pairs(lo, hi, oid, tol) -> np.ndarray:
+    """:func:`_plane_pairs` of one plane's boxes."""
+    return _plane_pairs(np.zeros(len(lo), np.int64), lo, hi, oid, tol)
+
+
+def _plane_pairs(group, lo, hi, oid, tol) -> np.ndarray:
+    """(i, j) pairs, i < j, of boxes (N, 3) in the same plane (``group``: dense plane numbers) and of
+    different objects that overlap by more than ``tol`` along at least two axes and are apart by no
+    more than ``tol`` along any (regions of one plane whose boxes are apart cannot overlap). One sort
+    and sweep for all planes, each along the axis its boxes spread most: a regular array of objects
+    costs its neighbours, not all pairs of a plane's boxes."""
+    n = len(lo)
+    if n < 2:
+        return np.zeros((0, 2), np.int64)
+    ng = int(group.max()) + 1
+    gmin = np.full((ng, 3), np.inf)
+    gmax = np.full((ng, 3), -np.inf)
+    np.minimum.at(gmin, group, lo)
+    np.maximum.at(gmax, group, lo)
+    ax = np.argmax(gmax - gmin, axis=1)[group]
+    rows = np.arange(n)
+    val = lo[rows, ax] - gmin[group, ax]
+    top = hi[rows, ax] - gmin[group, ax]
+    stride = float(np.max(top)) + 2.0 * tol + 1.0  # planes one after the other on one axis
+    key, key_top = val + group * stride, top + group * stride
+    srt = np.argsort(key, kind="stable")
+    end = np.searchsorted(key[srt], key_top[srt] + tol, side="right")
+    n_after = np.maximum(end - rows - 1, 0)  # candidates j > i in its plane, not apart along its axis
+    lo_s, hi_s, oid_s = lo[srt], hi[srt], oid[srt]
+    out = []
+    first = 0
+    cum_all = np.cumsum(n_after)
+    while first < n:  # chunks of rows whose candidates fit PAIR_CHUNK
+        base = cum_all[first - 1] if first else 0
+        last = max(first + 1, int(np.searchsorted(cum_all, base + PAIR_CHUNK, side="right")))
+        r = np.arange(first, min(last, n))
+        k = n_after[r]
+        i = np.repeat(r, k)
+        if len(i):
+            j = i + 1 + (np.arange(len(i)) - np.repeat(np.cumsum(k) - k, k))
+            over = np.minimum(hi_s[i], hi_s[j]) - np.maximum(lo_s[i], lo_s[j])
+            keep = np.all(over >= -tol, axis=1) & (np.sum(over > tol, axis=1) >= 2) & (oid_s[i] != oid_s[j])
+            a, b = srt[i[keep]], srt[j[keep]]
+            out.append(np.column_stack([np.minimum(a, b), np.maximum(a, b)]))
+        first = min(last, n)
+    return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
+
+
 def coplanar_overlaps(objects, eye=None) -> list:
     """(id, id) pairs of objects with triangles in a common plane whose extents overlap in it.
 
@@ -232,43 +261,163 @@ def coplanar_overlaps(objects, eye=None) -> list:
     an object resting on another (a cone's base on its floor), where one object's body
     (:func:`body_side`, over its own faces in the plane) lies on the side of the plane of ``eye``, the
     camera's position (without ``eye``: where the two bodies lie on opposite sides). Planes match
-    to 1e-4 in the normal, 1e-5 of the scene's extent in the offset.
+    to 1e-4 in the normal, 1e-5 of the scene's extent in the offset. ``objects``: world-space
+    ``{"object_id", "vertices", "faces"}``; :func:`coplanar_overlaps_doc` is the same on a scene
+    document's meshes and instances, without making every instance's world-space copy.
+
+    Cost: the planes are grouped once (a sort), a plane of one object's is skipped, and within a
+    plane only the pairs whose boxes meet are tested (:func:`box_pairs`, a sort and sweep), so a
+    regular array of instances (tiles, props on flat ground) costs about its size, not its square;
+    each object's side of a plane is found once (:func:`body_side`).
     """
-    verts = [np.asarray(o["vertices"], np.float64).reshape(-1, 3) for o in objects]
-    if not verts:
-        return []
-    scale = max(1.0, max(float(np.max(np.abs(v))) if v.size else 0.0 for v in verts))
-    rows = []
-    for k_obj, (o, v) in enumerate(zip(objects, verts, strict=True)):
-        f = np.asarray(o["faces"]).reshape(-1, 3)
-        if len(f):
-            k, lo, hi = _planes(v, f, scale)
-            rows.append((np.full(len(k), int(o["object_id"])), np.full(len(k), k_obj), k, lo, hi))
-    if len(rows) < 2:
-        return []
-    oid, which, keys, lo, hi = (np.concatenate(c) for c in zip(*rows, strict=True))
-    _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    meshes = [(np.asarray(o["vertices"], np.float64).reshape(-1, 3), np.asarray(o["faces"]).reshape(-1, 3))
+              for o in objects]
+    return coplanar_instances(meshes, np.arange(len(meshes)), None, [int(o["object_id"]) for o in objects], eye)
+
+
+def coplanar_overlaps_doc(doc: dict, eye=None) -> list:
+    """:func:`coplanar_overlaps` of a scene document (``scene_desc``): each mesh's triangles under
+    each of its instances' matrices, a chunk of instances at a time."""
+    from .scene_desc import matrix4, mesh
+
+    meshes = []
+    for m in range(len(doc["meshes"])):
+        g = mesh(doc, m)
+        meshes.append((np.asarray(g["vertices"], np.float64).reshape(-1, 3), np.asarray(g["faces"]).reshape(-1, 3)))
+    oid = [int(doc["sources"][s]["object_id"]) for s in np.asarray(doc["instance_source"]).tolist()]
+    return coplanar_instances(meshes, doc["instance_mesh"], matrix4(doc["instance_matrix"]), oid, eye)
+
+
+CHUNK_VALUES = 1 << 22  # vertex or triangle coordinates of a chunk of instances transformed at once
+
+
+def _world(meshes, inst_mesh, mats, k):
+    """World-space vertices (len(k), V, 3) of instances ``k`` (all of one mesh); ``mats`` None: identity."""
+    v = meshes[int(inst_mesh[k[0]])][0]
+    if mats is None:
+        return np.broadcast_to(v, (len(k), *v.shape))
+    m = mats[k]
+    return v[None] @ np.swapaxes(m[:, :3, :3], 1, 2) + m[:, None, :3, 3]
+
+
+def _by_mesh(inst_mesh, n_meshes) -> list:
+    """The instances of each mesh (index arrays), from one sort."""
+    by_mesh = np.argsort(inst_mesh, kind="stable")
+    bounds = np.searchsorted(inst_mesh[by_mesh], np.arange(n_meshes + 1))
+    return [by_mesh[bounds[m]:bounds[m + 1]] for m in range(n_meshes)]
+
+
+def _instance_planes(meshes, inst_mesh, mats, scale):
+    """Per instance and plane of its triangles: (instance, key item, min corner, max corner), as
+    one object at a time gave them (keys: the normal in 1e-4, turned so that its first clear component
+    is positive, orientation-free: both renderers shade either side of a face, and an inside-out
+    mesh's faces z-fight all the same; the offset in 1e-5 of the extent), for every instance of
+    each mesh at once."""
+    out = []
+    for (_v, f), ks in zip(meshes, _by_mesh(inst_mesh, len(meshes)), strict=True):
+        if not len(ks) or not len(f):
+            continue
+        step = max(1, CHUNK_VALUES // max(1, 9 * len(f)))
+        for c in range(0, len(ks), step):
+            k = ks[c:c + step]
+            p = _world(meshes, inst_mesh, mats, k)[:, f]  # (c, F, 3, 3)
+            n = np.cross(p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :])
+            n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+            if ORIENTATION_FREE:
+                lead = np.argmax(np.abs(n) > 1e-6, axis=-1)
+                n *= np.sign(np.take_along_axis(n, lead[..., None], axis=-1))
+            d = np.einsum("ktc,ktc->kt", n, p[..., 0, :])
+            keys = np.concatenate([np.broadcast_to(k[:, None, None], (*d.shape, 1)),
+                                   np.round(n * 10**PLANE_DIGITS), np.round(d / (1e-5 * scale))[..., None]],
+                                  axis=-1).astype(np.int64).reshape(-1, 5)
+            inv, first = _group_rows(keys)
+            order = np.argsort(inv, kind="stable")
+            starts = np.searchsorted(inv[order], np.arange(len(first)))
+            lo = np.minimum.reduceat(p.min(axis=2).reshape(-1, 3)[order], starts)
+            hi = np.maximum.reduceat(p.max(axis=2).reshape(-1, 3)[order], starts)
+            rows = keys[first]
+            out.append((rows[:, 0], rows[:, 1:], lo, hi))
+    return out
+
+
+_MIX = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _group_rows(a) -> tuple:
+    """(inverse, first): a dense group number per row of the int64 array ``a`` (R, C), equal rows
+    alike, and each group's first row. Rows are hashed to one 64-bit number and those sorted (a
+    sort of the rows themselves compares bytes and is several times slower); a collision, checked
+    for, falls back to that sort."""
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    h = np.zeros(len(a), np.uint64)
+    for c in range(a.shape[1]):
+        h = (h ^ a[:, c].view(np.uint64)) * _MIX
+        h ^= h >> np.uint64(31)
+    _, first, inv = np.unique(h, return_index=True, return_inverse=True)
     inv = inv.reshape(-1)
+    if not np.array_equal(a[first[inv]], a):  # two different rows with one hash
+        _, first, inv = np.unique(_rows_as_items(a), return_index=True, return_inverse=True)
+        inv = inv.reshape(-1)
+    return inv, first
+
+
+def coplanar_instances(meshes, inst_mesh, mats, inst_oid, eye=None) -> list:
+    """:func:`coplanar_overlaps` of instances: ``meshes`` [(vertices, faces)], ``inst_mesh`` each
+    instance's mesh, ``mats`` their (N, 4, 4) matrices (None: the meshes are in world space),
+    ``inst_oid`` their object ids."""
+    inst_mesh = np.asarray(inst_mesh, np.int64).reshape(-1)
+    inst_oid = np.asarray(inst_oid, np.int64).reshape(-1)
+    mats = None if mats is None else np.asarray(mats, np.float64)
+    if not len(inst_mesh):
+        return []
+    scale = 1.0  # the largest world coordinate (the tolerances are fractions of it)
+    for m, ks in enumerate(_by_mesh(inst_mesh, len(meshes))):
+        step = max(1, CHUNK_VALUES // max(1, 3 * len(meshes[m][0])))
+        for c in range(0, len(ks), step) if meshes[m][0].size else ():
+            scale = max(scale, float(np.max(np.abs(_world(meshes, inst_mesh, mats, ks[c:c + step])))))
+    rows = _instance_planes(meshes, inst_mesh, mats, scale)
+    if len({int(x) for r in rows for x in np.unique(r[0])}) < 2:
+        return []
+    which, keys, lo, hi = (np.concatenate(c) for c in zip(*rows, strict=True))
+    oid = inst_oid[which]
+    verts: dict = {}
+
+    def world_verts(x):
+        if x not in verts:
+            verts[x] = _world(meshes, inst_mesh, mats, np.array([x]))[0]
+        return verts[x]
+
+    inv = _group_rows(keys)[0]
+    # the planes that several objects have (few): their rows, and the pairs whose boxes meet in them
+    per = np.unique(inv * (int(oid.max()) + 1) + oid) // (int(oid.max()) + 1)
+    n_obj = np.bincount(per, minlength=int(inv.max()) + 1)
+    shared = np.nonzero(n_obj[inv] >= 2)[0]
     tol = 1e-5 * scale
     out = set()
-    for g in np.nonzero(counts > 1)[0]:  # planes that several objects have (few)
-        idx = np.nonzero(inv == g)[0]
-        key = np.frombuffer(keys[idx[0]].tobytes(), np.int64)
-        n = key[:3] / 10**PLANE_DIGITS
-        n /= max(float(np.linalg.norm(n)), 1e-300)
-        d = float(key[3]) * 1e-5 * scale
-        eye_side = 0 if eye is None else body_side(np.asarray(eye, np.float64).reshape(1, 3), n, d,
-                                                   np.full(3, -np.inf), np.full(3, np.inf), scale)
-        for i, a in enumerate(idx):
-            for b in idx[i + 1:]:
-                pair = (int(min(oid[a], oid[b])), int(max(oid[a], oid[b])))
-                if oid[a] == oid[b] or pair in out:
-                    continue
-                c_lo, c_hi = np.maximum(lo[a], lo[b]), np.minimum(hi[a], hi[b])
-                if np.sum(c_hi - c_lo > tol) < 2:
-                    continue
-                sides = [body_side(verts[which[x]], n, d, lo[x], hi[x], scale) for x in (a, b)]
-                hidden = eye_side in sides if eye_side else (sides[0] * sides[1] < 0)
-                if not hidden:
-                    out.add(pair)
+    if not len(shared):
+        return []
+    dense = np.unique(inv[shared], return_inverse=True)[1].reshape(-1)
+    pairs = shared[_plane_pairs(dense, lo[shared], hi[shared], oid[shared], tol)]
+    plane: dict = {}  # per plane: its normal, offset, the eye's side, each object's side
+    for a, b in pairs[np.argsort(inv[pairs[:, 0]], kind="stable")] if len(pairs) else ():
+        pair = (int(min(oid[a], oid[b])), int(max(oid[a], oid[b])))
+        if pair in out:
+            continue
+        g = int(inv[a])
+        if g not in plane:
+            key = keys[a]
+            n = key[:3] / 10**PLANE_DIGITS
+            n /= max(float(np.linalg.norm(n)), 1e-300)
+            d = float(key[3]) * 1e-5 * scale
+            eye_side = 0 if eye is None else body_side(np.asarray(eye, np.float64).reshape(1, 3), n, d,
+                                                       np.full(3, -np.inf), np.full(3, np.inf), scale)
+            plane[g] = (n, d, eye_side, {})
+        n, d, eye_side, side = plane[g]
+        for x in (a, b):
+            if x not in side:
+                side[x] = body_side(world_verts(int(which[x])), n, d, lo[x], hi[x], scale)
+        sides = [side[a], side[b]]
+        hidden = eye_side in sides if eye_side else (sides[0] * sides[1] < 0)
+        if not hidden:
+            out.add(pair)
     return sorted(out)

@@ -56,6 +56,7 @@ def main(argv):
         user_scene.face_domain_shading = lambda mesh: None
     if "--no-coplanar" in flags:
         coverage.coplanar_overlaps = lambda objects, eye=None: []
+        coverage.coplanar_overlaps_doc = lambda doc, eye=None: []
     if "--coplanar-facing" in flags:  # as before issue 18's merge: faces coincide only facing one way
         coverage.ORIENTATION_FREE = False
     if "--shade-merged" in flags:  # as before: shading also where the renderers show different members
