@@ -14,6 +14,8 @@ turns it into (all float32 OpenEXR, lossless, written atomically)::
     out_dir/n.exr                   n         the material's phong_size
     out_dir/objid.exr               ID        the object each pixel shows (phong_approx.blender.object_id)
     out_dir/matid.exr               ID        the id of the material it shows there (the same module's "matid")
+    out_dir/geometry.exr            N.X … P.Z the hit's normal and position (Cycles' Normal and Position
+                                              passes), turned into nl.exr by the Blender stage
 
 Light i is the i-th light of the pixel's material (all materials have the scene's sub-lights,
 ``core.lights``; a Phong Approx material of the file keeps its own order). x, t, K and n do not depend on
@@ -32,6 +34,8 @@ from ..client import cache
 BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
 OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_approx.blender.object_id's pass: which object each pixel shows
 MATID, MATID_AOV = "matid.exr", "matid"  # and which material (core.breakdown.material_id)
+GEOMETRY = "geometry.exr"  # the hit's normal N.X/Y/Z and position P.X/Y/Z (Cycles' passes), read by the stage
+NL = "nl.exr"  # min over the sub-lights of |N·L| per pixel (phong_approx.core.grazing), from GEOMETRY
 SHARED_FILES = (X, T, K, N)
 METHOD_FILES = (BEAUTY, SPECULAR)
 
@@ -145,6 +149,47 @@ def split_comparison_exr(exr_path, out_dir, method_ids, n_lights: int) -> None:
     mats = chans.get(f"{layer}{MATID_AOV}.X")
     if mats is not None:
         write_channels(out_dir / MATID, ["ID"], [mats])
+    geo = [chans.get(f"{layer}{p}.{c}") for p in ("Normal", "Position") for c in "XYZ"]
+    if all(g is not None for g in geo):  # Cycles' own passes: the stage turns them into NL (core.grazing)
+        write_channels(out_dir / GEOMETRY, [f"{p}.{c}" for p in "NP" for c in "XYZ"], geo)
+
+
+def combine_batches(out_dir, method_ids, ranges) -> None:
+    """The files of one render from those of batches of its sub-lights (``workers.blender.render_batches``:
+    ``out_dir/batch<k>/render.exr`` rendered sub-lights ``ranges[k]`` = [a, b)): each split, then
+    beauty and specular summed over the batches (float32, in batch order), x, t and K renumbered
+    to the scene's sub-lights, n, objid, matid and geometry from the first batch (the same in all)."""
+    import os
+    import shutil
+
+    import numpy as np
+
+    out_dir = Path(out_dir)
+    dirs = [out_dir / f"batch{k}" for k in range(len(ranges))]
+    for d, (a, b) in zip(dirs, ranges, strict=True):
+        split_comparison_exr(d / "render.exr", d, method_ids, b - a)
+    for m in method_ids:
+        for fname in (BEAUTY, SPECULAR):
+            planes = None
+            for d in dirs:
+                ch = read_channels(d / m / fname)
+                got = [ch[c] for c in "RGB"]
+                planes = got if planes is None else [np.add(p, g, dtype=np.float32) for p, g in zip(planes, got, strict=True)]
+            write_channels(out_dir / m / fname, ["R", "G", "B"], planes, METHOD_CODEC)
+    for fname, prefix, chans in ((X, "x", ("",)), (T, "t", ("",)), (K, "K", (".R", ".G", ".B"))):
+        names, planes = [], []
+        for d, (a, b) in zip(dirs, ranges, strict=True):
+            ch = read_channels(d / fname)
+            for i in range(b - a):
+                for c in chans:
+                    names.append(f"{prefix}.{a + i}{c}")
+                    planes.append(ch[f"{prefix}.{i}{c}"])
+        write_channels(out_dir / fname, names, planes)
+    for fname in (N, OBJID, MATID, GEOMETRY):
+        if (dirs[0] / fname).is_file():
+            os.replace(dirs[0] / fname, out_dir / fname)
+    for d in dirs:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def read_channels(path) -> dict:
