@@ -123,7 +123,8 @@ def expected(res) -> tuple[dict, list]:
             rows.append((r["scene"], r["pass"], "error", 0.0))
         else:
             sh = r["mean_abs"] if r["shading_mean_abs"] is None else r["shading_mean_abs"]
-            worst = max(sh / lim["mean_abs"], r["fail_fraction"] / lim["fail_fraction"],
+            ff = r["fail_fraction"] if r.get("shading_fail_fraction") is None else r["shading_fail_fraction"]
+            worst = max(sh / lim["mean_abs"], ff / lim["fail_fraction"],
                         (r["coverage_mismatch"] or 0) / lim["coverage_mismatch"])
             rows.append((r["scene"], r["pass"], "fail" if worst > 1 else "ok", worst))
     files = {}
@@ -142,9 +143,10 @@ def test_summary_and_order_of_made_up_rows():
     limits = {"mean_abs": 1e-4, "fail_fraction": 0.002, "coverage_mismatch": 0.005}
     recs = []
 
-    def rec(scene, ps, status="ok", mean=None, ff=0.0, cov=0.0):
+    def rec(scene, ps, status="ok", mean=None, ff=0.0, cov=0.0, sff=None):
         recs.append({"scene": scene, "method": "exact", "pass": ps, "status": status, "mean_abs": mean,
                      "shading_mean_abs": mean, "fail_fraction": ff if mean is not None else None,
+                     "shading_fail_fraction": sff,
                      "coverage_mismatch": cov if mean is not None else None, "max_abs": mean, "message": ""})
 
     rec("a-ok", "beauty", mean=1e-6)
@@ -157,21 +159,25 @@ def test_summary_and_order_of_made_up_rows():
     rec("d-far", "specular", mean=1e-6, ff=0.01)  # 5× over
     rec("e-empty", "beauty", "skipped")
     rec("e-empty", "specular", "skipped")
-    scenes = [{"name": n, "error": None} for n in ("a-ok", "b-slightly", "c-error", "d-far", "e-empty")]
+    # fails on the shading pixels' fail fraction (3×) though the whole frame's is within its limit
+    rec("f-shading", "beauty", mean=1e-6, ff=0.001, sff=0.006)
+    rec("f-shading", "specular", mean=1e-6)
+    scenes = [{"name": n, "error": None} for n in ("a-ok", "b-slightly", "c-error", "d-far", "e-empty", "f-shading")]
     from phong_pipeline.client import results as res_mod
 
     base = res_mod.baseline(recs)
     assert base["limits"] == limits
     res = {"records": recs, "scenes": scenes, "baseline": base}
     files, order = expected(res)
-    assert files == {"a-ok": "ok", "b-slightly": "fail", "c-error": "error", "d-far": "fail", "e-empty": "skipped"}
+    assert files == {"a-ok": "ok", "b-slightly": "fail", "c-error": "error", "d-far": "fail", "e-empty": "skipped",
+                     "f-shading": "fail"}
     assert order[:4] == [("c-error", "beauty", "error"), ("c-error", "specular", "error"),
                          ("d-far", "beauty", "fail"), ("d-far", "specular", "fail")]
     sm = batch_mod.summary(scenes, base)
-    assert sm == {"pass": 1, "fail": 2, "error": 1, "skipped": 1, "files": files}
+    assert sm == {"pass": 1, "fail": 3, "error": 1, "skipped": 1, "files": files}
     got = batch_mod.ordered_rows(base)
     assert [(r["scene"], r["pass"], r["verdict"]) for r in got] == order
-    assert got[2]["over"] == pytest.approx(100.0) and got[4]["over"] == pytest.approx(2.0)
+    assert [r["over"] for r in got[2:6]] == pytest.approx([100.0, 5.0, 3.0, 2.0])
 
 
 class _Rows(HTMLParser):

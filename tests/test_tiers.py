@@ -32,8 +32,12 @@ def _pure():
     return sorted([3, 1, 2])
 
 
+def _a_local_attribute_named_run(proc):
+    return proc.run  # not tests.run.cli.run, which this module imports as `cli`
+
+
 # the samples by name: a test that called them directly would need their tiers itself
-SAMPLES = {"renders": _renders, "calls": _calls_a_helper_that_renders, "suite": _uses_the_suite, "pure": _pure,
+SAMPLES = {"renders": _renders, "calls": _calls_a_helper_that_renders, "suite": _uses_the_suite, "pure": _pure, "local": _a_local_attribute_named_run,
            "cli.run": cli.run}
 
 
@@ -43,6 +47,7 @@ def test_tiers_follow_the_helpers_a_function_uses():
     assert tiers.tiers_of(SAMPLES["suite"]) == {"blender"}  # module.attr
     assert tiers.tiers_of(SAMPLES["cli.run"]) == set(tiers.PIPELINE)
     assert tiers.tiers_of(SAMPLES["pure"]) == set()
+    assert tiers.tiers_of(SAMPLES["local"]) == set()
     with pytest.raises(ValueError, match="unknown tier"):
         tiers.needs("gpu")
 
@@ -56,7 +61,11 @@ def test_tiers_follow_the_helpers_a_function_uses():
     (["python", "-c", "import bpy; bpy.ops.render.render()"], "python -c 'import bpy; bpy.ops.render.render()…' "
                                                                "(blender or cluster)"),
     ([".venv-bpy42/bin/python", "x.py"], ".venv-bpy42/bin/python (lts)"),
+    (["python", "-P", "-m", "phong_pipeline.stages.bpy_host"], "the bpy host (blender)"),
+    (["python", "-m", "phong_pipeline", "run", "--scenes", "spheres"], "python -m phong_pipeline run (blender, "
+                                                                        "povray, cluster)"),
     ([".venv/bin/phong-approx", "eval", "--method", "exact"], None),
+    (["python", "-m", "phong_pipeline", "eval", "--method", "exact"], None),
     (["python", "-c", "print(1)"], None),
     (["make", "-n", "setup"], None),
 ])

@@ -20,6 +20,9 @@ import pytest
 import zstandard
 from phong_pipeline.client import side_files
 
+# the bomb test runs `phong-approx run`; the others stream 5 GiB: neither is fast-tier work (tests/tiers.py)
+TIERS = {"blender", "povray", "cluster"}
+
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
 GIB = 1 << 30

@@ -11,6 +11,7 @@ first time its test runs fast.
 
 from __future__ import annotations
 
+import dis
 import functools
 import inspect
 import sys
@@ -67,6 +68,19 @@ def _codes(code: types.CodeType):
             yield from _codes(c)
 
 
+def _globals_used(code: types.CodeType, globs: dict):
+    """(object, attribute or None) for each global name the code loads, with the attribute it reads
+    next when there is one (``suite.run_script``): attribute names that follow a local (``p.run``)
+    are not globals, whatever global shares their name."""
+    ins = list(dis.get_instructions(code))
+    for i, x in enumerate(ins):
+        if x.opname not in ("LOAD_GLOBAL", "LOAD_NAME") or x.argval not in globs:
+            continue
+        nxt = ins[i + 1] if i + 1 < len(ins) else None
+        attr = nxt.argval if nxt is not None and nxt.opname in ("LOAD_ATTR", "LOAD_METHOD") else None
+        yield globs[x.argval], attr
+
+
 def _unwrap(obj):
     while isinstance(obj, functools.partial):
         obj = obj.func
@@ -96,18 +110,13 @@ def tiers_of(obj, seen: set | None = None) -> frozenset:
         return frozenset(found)
     globs = getattr(obj, "__globals__", {})
     for c in _codes(code):
-        for name in c.co_names:
-            g = globs.get(name)
-            if g is None:
-                continue
+        for g, attr in _globals_used(c, globs):
             if isinstance(g, types.ModuleType):
                 if _in_tests(g):
                     found |= set(getattr(g, "TIERS", ()))
-                    # attributes used as module.attr: co_names holds the attribute names too
-                    for attr in c.co_names:
-                        member = getattr(g, attr, None)
-                        if member is not None and member is not g and not isinstance(member, types.ModuleType):
-                            found |= tiers_of(member, seen)
+                    member = getattr(g, attr, None) if attr else None  # module.attr
+                    if member is not None and not isinstance(member, types.ModuleType):
+                        found |= tiers_of(member, seen)
                 continue
             if inspect.isfunction(g) or inspect.isclass(g) or isinstance(g, functools.partial):
                 found |= tiers_of(g, seen)
@@ -143,6 +152,11 @@ def forbidden(argv) -> str | None:
             return f"phong-approx {args[i + 1]} (blender, povray, cluster)"
         if a in ("pip", "venv") and i > 0 and args[i - 1] == "-m":
             return f"python -m {a} (install)"
+        if a == "phong_pipeline.stages.bpy_host" and i > 0 and args[i - 1] == "-m":
+            return "the bpy host (blender)"
+        if a in ("phong_pipeline", "phong_pipeline.cli") and i > 0 and args[i - 1] == "-m" \
+                and i + 1 < len(args) and args[i + 1] in ("run", "bench", "cost"):
+            return f"python -m {a} {args[i + 1]} (blender, povray, cluster)"
         p = Path(a)
         if p.suffix == ".py" and p.parent.name in ("pipeline", "blender") and p.parent.parent.name == "tests":
             return f"{p.parent.name}/{p.name} (blender: a bpy script)"

@@ -30,12 +30,15 @@ def row_status(row: dict) -> str:
 
 def over(row: dict, limits: dict) -> float | None:
     """How far a compared row is from its limits: the largest of its shading mean abs, fail fraction and
-    coverage mismatch, each as a multiple of its limit (> 1: over; None when not compared)."""
+    coverage mismatch, each as a multiple of its limit (the shading figures where there are any, as the
+    baseline judges) (> 1: over; None when not compared)."""
     if row.get("mean_abs") is None or row.get("status") not in (None, "ok"):
         return None
     shading = row.get("shading_mean_abs")
     shading = row["mean_abs"] if shading is None else shading
-    parts = [shading / limits["mean_abs"], (row.get("fail_fraction") or 0.0) / limits["fail_fraction"],
+    ff = row.get("shading_fail_fraction")  # what the baseline judges (results.baseline), when there is an id pass
+    ff = row.get("fail_fraction") if ff is None else ff
+    parts = [shading / limits["mean_abs"], (ff or 0.0) / limits["fail_fraction"],
              (row.get("coverage_mismatch") or 0.0) / limits["coverage_mismatch"]]
     return float(max(parts))
 

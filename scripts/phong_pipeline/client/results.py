@@ -66,7 +66,7 @@ def baseline(records: list[dict]) -> dict:
         rows.append({"scene": r["scene"], "pass": r["pass"], "ok": ok, "mean_abs": r["mean_abs"],
                      "shading_mean_abs": r.get("shading_mean_abs"), "quant_floor": r.get("quant_floor"),
                      "coverage_mismatch": r.get("coverage_mismatch"),
-                     "fail_fraction": r["fail_fraction"], "max_abs": r["max_abs"], "status": r["status"],
+                     "fail_fraction": r["fail_fraction"], "shading_fail_fraction": r.get("shading_fail_fraction"), "max_abs": r["max_abs"], "status": r["status"],
                      "message": r["message"]})
     return {"ok": bool(rows) and all(x["ok"] for x in rows), "rows": rows,
             "limits": {"mean_abs": BASELINE_MEAN_ABS, "fail_fraction": BASELINE_FAIL_FRACTION,

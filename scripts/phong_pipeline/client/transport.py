@@ -1,8 +1,8 @@
 """Whether a ``--scheduler`` address carries tasks in the clear off this machine. No Dask.
 
 Whoever can reach a Dask scheduler over plain TCP can send it pickles (code it runs) and read the
-.blend files and images crossing the network. A ``tcp://`` address (or one without a scheme: Dask's
-default is tcp) whose host is not loopback is refused (:func:`refusal`: exit 2 before any work)
+.blend files and images crossing the network. An unencrypted address (``tcp://``, ``ws://``, ``ucx://``, or one
+without a scheme: Dask's default is tcp) whose host is not loopback is refused (:func:`refusal`: exit 2 before any work)
 unless ``--insecure-transport``, which turns it into a warning on the first line
 (:func:`plain_tcp_warning`). A host name counts as loopback only if every address it resolves to is
 one; a name that does not resolve is not.
@@ -22,8 +22,11 @@ def _host(address: str) -> tuple[str, str]:
     scheme, sep, rest = address.partition("://")
     if not sep:
         scheme, rest = "tcp", address
-    host = rest.rsplit(":", 1)[0] if rest.count(":") == 1 or rest.startswith("[") else rest
-    return scheme.lower(), host.strip("[]")
+    if rest.startswith("["):  # [IPv6] or [IPv6]:port
+        host = rest[1:].partition("]")[0]
+    else:
+        host = rest.rsplit(":", 1)[0] if rest.count(":") == 1 else rest
+    return scheme.lower(), host
 
 
 def is_loopback(host: str) -> bool:
@@ -39,10 +42,14 @@ def is_loopback(host: str) -> bool:
     return bool(infos) and all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
 
 
+ENCRYPTED = ("tls", "wss", "inproc")  # Dask's schemes whose traffic is encrypted or never leaves the process
+
+
 def plain_off_machine(address: str) -> bool:
-    """True for a plain-TCP address whose host is not this machine's loopback."""
+    """True for an unencrypted address (tcp, ws, ucx, …: every scheme but :data:`ENCRYPTED`) whose host is
+    not this machine's loopback."""
     scheme, host = _host(address)
-    return scheme == "tcp" and not is_loopback(host)
+    return scheme not in ENCRYPTED and not is_loopback(host)
 
 
 def plain_tcp_warning(address: str) -> str | None:
@@ -56,7 +63,7 @@ def refusal(address: str, insecure: bool) -> str | None:
     """The usage error for such an address without ``--insecure-transport``, else None."""
     if insecure or not plain_off_machine(address):
         return None
-    return (f"--scheduler {address}: plain TCP to another machine is refused ({UNENCRYPTED}, and the "
+    return (f"--scheduler {address}: an unencrypted connection to another machine is refused ({UNENCRYPTED}, and the "
             f".blend files and images cross the network in the clear). Start the scheduler and workers with "
             f"TLS and give a tls:// address (--tls-ca-file, --tls-cert, --tls-key), or pass {OPTION} "
-            "to use plain TCP anyway")
+            "to use it anyway")
