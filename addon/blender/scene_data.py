@@ -115,7 +115,8 @@ class blender_quiet:
 def open_blend(blend_path) -> list[str]:
     """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts;
     its references to files outside its folder are dropped unless allowed (``external_paths.guard``),
-    the warnings returned."""
+    its readers and writers of outside files turned off before its first evaluation
+    (``external_readers``), the warnings returned."""
     import bpy
 
     p = Path(blend_path)
@@ -127,14 +128,17 @@ def open_blend(blend_path) -> list[str]:
     if not (head.startswith(b"BLENDER") or head[:2] == b"\x1f\x8b" or head[:4] == b"\x28\xb5\x2f\xfd"):
         raise SceneDataError(f"{p}: not a .blend file (bad header)")
     bpy.context.preferences.filepaths.use_scripts_auto_execute = False
+    from . import external_paths, external_readers
+
+    external_readers.arm(p)  # before the first evaluation, which open_mainfile runs
     try:
         with blender_quiet():
             bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
     except RuntimeError as e:
         raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
-    from . import external_paths
-
-    return external_paths.guard(p)
+    finally:
+        readers = external_readers.disarm()
+    return readers + external_paths.guard(p)
 
 
 # --- materials -------------------------------------------------------------------------------

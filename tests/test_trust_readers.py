@@ -1,0 +1,103 @@
+"""Blender's readers of outside files in a hostile .blend (docs/security.md): not read unless allowed.
+
+One synthetic file per reader (tests/pipeline/make_reader_blend.py) aims it at a file outside the
+file's folder; tests/pipeline/reader_check.py sets that file's access time to 1970 and opens the
+.blend (and evaluates it). The positive control is plain bpy (``open_mainfile`` and an evaluation):
+the access time moves (the file was read). The pipeline's opening (``scene_data.open_blend``) leaves
+it at 1970 and warns, naming the reader and ``--allow-external-paths``; with that allowance
+(``PHONG_APPROX_ALLOW_EXTERNAL_PATHS=1``) the file is read again. A path inside the file's folder
+is read as before.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.pipeline import suite
+from tests.run.cli import results, run
+
+TIERS = {"blender"}
+
+OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+CONTENTS = {  # the outside file of each reader: small, valid where it is cheap to be
+    "import_obj": ("secret.obj", OBJ),
+    "import_linked": ("secret.obj", OBJ),
+    "import_ply": ("secret.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                   "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                   "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+    "import_stl": ("secret.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+                   "vertex 0 1 0\nendloop\nendfacet\nendsolid s\n"),
+    "import_csv": ("secret.csv", "x,y,z\n1,2,3\n4,5,6\n"),
+    "import_vdb": ("secret.vdb", "not a vdb grid, but read all the same\n"),
+    "import_text": ("secret.txt", "the user's secret\n"),
+    "mesh_cache": ("secret.mdd", "junk"),
+}
+NAMES = {"import_obj": "Import OBJ", "import_linked": "Import OBJ", "import_ply": "Import PLY",
+         "import_stl": "Import STL", "import_csv": "Import CSV", "import_vdb": "Import VDB",
+         "import_text": "Import Text", "mesh_cache": "Mesh Cache modifier"}
+
+
+def make(tmp_path, kind, path_in_file=None) -> tuple[Path, Path]:
+    """(the .blend in tmp/file, the outside file it reads in tmp/outside)."""
+    name, text = CONTENTS[kind]
+    (tmp_path / "file").mkdir(exist_ok=True)
+    (tmp_path / "outside").mkdir(exist_ok=True)
+    target = tmp_path / "outside" / name
+    target.write_text(text)
+    blend = tmp_path / "file" / f"{kind}.blend"
+    suite.run_script(suite.HERE / "make_reader_blend.py", kind, blend, path_in_file or target)
+    return blend, target
+
+
+def check(mode, blend, target, *extra, allow=False) -> dict:
+    env = suite.child_env()
+    env["PHONG_APPROX_ALLOW_EXTERNAL_PATHS"] = "1" if allow else "0"
+    p = subprocess.run([sys.executable, str(suite.HERE / "reader_check.py"), mode, str(blend), str(target), *extra],
+                       capture_output=True, text=True, timeout=300, env=env, cwd=suite.REPO)
+    assert p.returncode == 0 and p.stdout.strip(), p.stdout[-2000:] + p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("kind", sorted(CONTENTS))
+def test_a_reader_of_an_outside_file_does_not_read_it(tmp_path, kind):
+    blend, target = make(tmp_path, kind)
+    plain = check("plain", blend, target)
+    assert plain["read"] == [str(target)], plain  # the control: plain bpy reads it while opening the file
+    guarded = check("guarded", blend, target)
+    assert guarded["read"] == [], guarded
+    mine = [w for w in guarded["warnings"] if w.startswith("external file")]
+    assert len(mine) == 1 and NAMES[kind] in mine[0] and "'Reader'" in mine[0], guarded["warnings"]
+    assert "--allow-external-paths" in mine[0]
+    assert (str(target) in mine[0]) != (kind == "import_linked"), mine  # a computed path is named as such
+    allowed = check("guarded", blend, target, allow=True)
+    assert allowed["read"] == [str(target)] and allowed["warnings"] == [], allowed
+
+
+def test_relative_paths_climbing_out_are_outside_and_inside_ones_are_read(tmp_path):
+    blend, target = make(tmp_path, "import_obj", "//../outside/secret.obj")
+    assert check("plain", blend, target)["read"] == [str(target)]
+    guarded = check("guarded", blend, target)
+    assert guarded["read"] == [] and "'//../outside/secret.obj'" in guarded["warnings"][0], guarded
+    inside = tmp_path / "file" / "mine.obj"
+    inside.write_text(OBJ)
+    blend, _ = make(tmp_path, "import_obj", "//mine.obj")
+    guarded = check("guarded", blend, inside)
+    assert guarded["read"] == [str(inside)] and guarded["warnings"] == [], guarded
+
+
+def test_the_pipeline_run_does_not_read_an_import_nodes_file(tmp_path):
+    blend, target = make(tmp_path, "import_obj")
+    os.utime(target, (0, target.stat().st_mtime))
+    out = tmp_path / "out"
+    p = run(["--blend", str(blend), "--methods", "exact", "--out", str(out), "--quiet", "--jobs", "1",
+             "--resolution", "32x24"])
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert target.stat().st_atime < 1, "the run read the outside file"
+    warnings = results(out)["scenes"][0]["warnings"]
+    assert any("Import OBJ node 'Reader'" in w and "--allow-external-paths" in w for w in warnings), warnings
