@@ -37,10 +37,14 @@ CONTENTS = {  # the outside file of each reader: small, valid where it is cheap 
     "import_vdb": ("secret.vdb", "not a vdb grid, but read all the same\n"),
     "import_text": ("secret.txt", "the user's secret\n"),
     "mesh_cache": ("secret.mdd", "junk"),
+    "ies": ("secret.ies", "IESNA:LM-63-2002\nTILT=NONE\n1 1000 1 3 1 1 2 0 0 0\n1 1 100\n0 45 90\n0\n100 80 10\n"),
+    "osl": ("secret.osl", "shader secret(output color Col = color(1, 0, 0)) { Col = color(1, 0, 0); }\n"),
 }
+RENDERED = ("ies", "osl")  # read when Cycles renders (plain: with OSL on), not when the file is opened
 NAMES = {"import_obj": "Import OBJ", "import_linked": "Import OBJ", "import_ply": "Import PLY",
          "import_stl": "Import STL", "import_csv": "Import CSV", "import_vdb": "Import VDB",
-         "import_text": "Import Text", "mesh_cache": "Mesh Cache modifier"}
+         "import_text": "Import Text", "mesh_cache": "Mesh Cache modifier", "ies": "IES Texture node 'Reader' of light",
+         "osl": "OSL Script node 'Reader' of material"}
 
 
 def make(tmp_path, kind, path_in_file=None) -> tuple[Path, Path]:
@@ -67,16 +71,23 @@ def check(mode, blend, target, *extra, allow=False) -> dict:
 @pytest.mark.parametrize("kind", sorted(CONTENTS))
 def test_a_reader_of_an_outside_file_does_not_read_it(tmp_path, kind):
     blend, target = make(tmp_path, kind)
-    plain = check("plain", blend, target)
-    assert plain["read"] == [str(target)], plain  # the control: plain bpy reads it while opening the file
-    guarded = check("guarded", blend, target)
+    assert not target.with_suffix(".oso").exists()
+    render = ["render"] if kind in RENDERED else []
+    guarded = check("guarded", blend, target, *render)
     assert guarded["read"] == [], guarded
-    mine = [w for w in guarded["warnings"] if w.startswith("external file")]
+    plain = check("plain", blend, target, *render)
+    assert plain["read"] == [str(target)], plain  # the control: plain bpy reads it (opening, or rendering)
+    mine = list(dict.fromkeys(w for w in guarded["warnings"] if w.startswith("external file")))
     assert len(mine) == 1 and NAMES[kind] in mine[0] and "'Reader'" in mine[0], guarded["warnings"]
     assert "--allow-external-paths" in mine[0]
     assert (str(target) in mine[0]) != (kind == "import_linked"), mine  # a computed path is named as such
-    allowed = check("guarded", blend, target, allow=True)
-    assert allowed["read"] == [str(target)] and allowed["warnings"] == [], allowed
+    allowed = check("guarded", blend, target, *render, allow=True)
+    assert not any(w.startswith("external file") for w in allowed["warnings"]), allowed
+    if kind == "osl":  # plain Cycles also wrote the compiled script beside it; the pipeline renders without OSL
+        assert str(target.with_suffix(".oso")) in plain["files"] and str(target.with_suffix(".oso")) not in \
+            guarded["files"], (plain, guarded)
+    else:
+        assert allowed["read"] == [str(target)], allowed
 
 
 def test_relative_paths_climbing_out_are_outside_and_inside_ones_are_read(tmp_path):

@@ -97,6 +97,9 @@ def main(kind, out, target):
         script = tree.nodes.new("ShaderNodeScript")
         script.name = "Reader"
         script.mode, script.filepath = "EXTERNAL", target
+        script.outputs.new("NodeSocketColor", "Col")  # the script's output (the wheel has no oslquery)
+        principled_node = next(n for n in tree.nodes if n.type == "BSDF_PRINCIPLED")
+        tree.links.new(script.outputs[0], principled_node.inputs["Base Color"])
     elif kind == "mesh_cache":
         md = ob.modifiers.new("Reader", "MESH_CACHE")
         md.cache_format, md.filepath = "MDD", target
