@@ -139,11 +139,21 @@ def test_povray_missing_is_an_error_naming_the_preference(version, tmp_path_fact
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_unconfined_povray_is_a_warning_in_the_ui(version, tmp_path_factory, addon_zip):
+def test_unconfined_povray_is_refused_unless_allowed(version, tmp_path_factory, addon_zip):
+    """Without bubblewrap (a PATH without it): refused by default, before anything runs, naming the
+    preference, and the panel says so before the run; allowed in the preferences (the control), it
+    runs unconfined and says so before and after."""
     f = facts(scenario(version, tmp_path_factory, addon_zip))
+    r = f["refused"]
+    assert r["error"] is not None and "refused" in r["error"] and "Allow Unconfined POV-Ray" in r["error"], r
+    assert "bubblewrap" in r["error"] and r["result_kept"] and r["tmp"] == [], r
+    assert any("Compare refused" in str(item) for item in r["panel"]), r["panel"]
     u = f["unconfined"]
+    assert any("will run unconfined" in str(item) for item in u["panel_before"]), u["panel_before"]
     assert u["confined"] is False and "POV-Ray runs unconfined" in u["warnings"][0], u
     assert any("unconfined" in str(item) for item in u["panel"]), u["panel"]
+    # with bubblewrap, the panel warns of nothing before the run
+    assert not any("will run unconfined" in str(i) or "refused" in str(i) for i in f["panel_confined"] + f["panel_before"])
     assert f["result"]["confined"] is True and not any("unconfined" in w for w in f["result"]["warnings"])
 
 
@@ -164,7 +174,11 @@ def test_export_is_a_job_povray_renders(version, tmp_path_factory, addon_zip):
     assert {"beauty.pov", "beauty.ini", "beauty.json", "specular.pov", "specular.ini", "README.txt",
             ".povray/3.7/povray.conf"} <= set(f["export"])
     folder = out / "export" / "shot_povray"
-    assert str(folder.resolve()) in (folder / ".povray" / "3.7" / "povray.conf").read_text()
+    conf = (folder / ".povray" / "3.7" / "povray.conf").read_text()
+    assert str(folder.resolve()) in conf
+    # the conf does not claim a confinement Debian's POV-Ray does not apply
+    assert "NOT a confinement" in conf and "confined to this job folder" not in conf
+    assert "not confined by .povray/3.7/povray.conf" in (folder / "README.txt").read_text()
     r = povray.render(folder / "beauty.ini")
     assert r["ok"], r["message"]
     img = povray.load_image(r["image"])

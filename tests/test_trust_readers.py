@@ -112,3 +112,26 @@ def test_the_pipeline_run_does_not_read_an_import_nodes_file(tmp_path):
     assert target.stat().st_atime < 1, "the run read the outside file"
     warnings = results(out)["scenes"][0]["warnings"]
     assert any("Import OBJ node 'Reader'" in w and "--allow-external-paths" in w for w in warnings), warnings
+
+
+@pytest.mark.povray
+def test_povray_conf_does_not_confine_debians_povray(tmp_path):
+    """Why the exported job's povray.conf claims no confinement: with it in place (HOME set to the job
+    folder, as the runner does), Debian's POV-Ray still reads a file outside the folder."""
+    import shutil
+
+    from phong_approx.core import export_pov
+
+    job, outside = tmp_path / "job", tmp_path / "outside"
+    (job / ".povray" / "3.7").mkdir(parents=True)
+    outside.mkdir()
+    (job / ".povray" / "3.7" / "povray.conf").write_text(export_pov.POVRAY_CONF.format(folder=job))
+    secret = outside / "secret.inc"
+    secret.write_text("#declare Secret = 7;\n")
+    os.utime(secret, (0, secret.stat().st_mtime))
+    (job / "scene.pov").write_text(f'#version 3.7;\n#include "{secret}"\n#if (Secret = 7) #debug "READ-SECRET\\n" #end\n'
+                                   "camera { location <0, 0, -3> look_at 0 }\nsphere { 0, 1 pigment { rgb 1 } }\n")
+    p = subprocess.run([shutil.which("povray"), "+Iscene.pov", "-D", "+W8", "+H8", "+GD"], cwd=job,
+                       env={"HOME": str(job), "PATH": os.environ["PATH"]}, capture_output=True, text=True, timeout=120)
+    assert "READ-SECRET" in p.stdout + p.stderr and secret.stat().st_atime > 1, p.stderr[-2000:]
+    assert "NOT a confinement" in export_pov.POVRAY_CONF

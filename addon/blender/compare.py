@@ -7,6 +7,8 @@
    (``save_as_mainfile(copy=True)``: the open file, its path and its dirty flag stay as they were)
    and start the child (:mod:`compare_job`) that gathers the scene, writes the POV-Ray job and
    renders the method in Cycles under the pipeline's contract, on that copy, in another process;
+   Where bubblewrap cannot confine POV-Ray (missing, not allowed to make namespaces, not Linux),
+   ``start()`` refuses (:data:`UNCONFINED_REFUSAL`) unless the preference ``allow_unconfined_povray``;
 2. ``step()`` polls: when the child is done, POV-Ray runs (:class:`phong_approx.core.povray_run.PovrayJob`,
    bubblewrap-confined, the preferences' time limit); when POV-Ray is done, the figures
    (:func:`phong_approx.core.compare_metrics.compare`, the pipeline's definitions) and the three
@@ -55,6 +57,17 @@ def frame_size(scene) -> tuple[int, int]:
                                                  "resolution_percentage": r.resolution_percentage}})
     except scene_desc.FrameTooLarge as e:
         raise RuntimeError(f"scene {scene.name!r}: {e}") from None
+
+
+UNCONFINED_PREF = "allow it in Preferences → Add-ons → Phong Approx → Allow Unconfined POV-Ray"
+UNCONFINED_REFUSAL = (f"Compare with POV-Ray refused: {povray_run.UNCONFINED_WARNING}. Install bubblewrap "
+                      f"(Linux), or {UNCONFINED_PREF}")
+
+
+def unconfined_allowed(p) -> bool:
+    """Whether Compare with POV-Ray may run now: POV-Ray would be confined (bubblewrap), or the
+    preferences allow it unconfined."""
+    return povray_run.sandbox_available() or bool(getattr(p, "allow_unconfined_povray", False))
 
 
 def child_command(job_json: Path) -> list[str]:
@@ -148,6 +161,8 @@ class CompareRun:
                                "or set its path in Preferences → Add-ons → Phong Approx → POV-Ray Path") from None
         if self.scene.camera is None:
             raise RuntimeError(f"scene {self.scene.name!r} has no camera: set one to compare its view")
+        if not unconfined_allowed(self.p):
+            raise RuntimeError(UNCONFINED_REFUSAL)
         w, h = frame_size(self.scene)
         self.tmp = Path(tempfile.mkdtemp(prefix="phong-approx-compare-"))
         self.t0 = time.perf_counter()
@@ -177,7 +192,9 @@ class CompareRun:
             self.warnings = list(self.child_res.get("warnings", []))
             self.pov = povray_run.PovrayJob(self.tmp / "povray", timeout_s=float(getattr(self.p, "povray_timeout", 120.0)),
                                             pass_name="beauty", exe=self.exe,
-                                            raise_with={"time": "Preferences → Phong Approx → POV-Ray Time Limit"})
+                                            unconfined_ok=bool(getattr(self.p, "allow_unconfined_povray", False)),
+                                            raise_with={"time": "Preferences → Phong Approx → POV-Ray Time Limit",
+                                                        "sandbox": UNCONFINED_PREF})
             self.state = "povray"
             return False
         if self.state == "povray":
@@ -302,7 +319,9 @@ def export_job(context, directory, method: str = "") -> dict:
         (directory / "README.txt").write_text(
             f"POV-Ray 3.7 job of scene {untrusted.display_name(context.scene.name)} by Phong Approx (method {method} in Blender): "
             f"run `povray beauty.ini` (or specular.ini) in this folder; it writes beauty.png, 16-bit linear, "
-            f"to multiply by the scale in beauty.json.\n")
+            f"to multiply by the scale in beauty.json.\n"
+            "POV-Ray is not confined by .povray/3.7/povray.conf (POV-Ray 3.7 as Debian ships it ignores its file "
+            "I/O restriction): run the job in a sandbox (bubblewrap, a container) if you do not trust the scene.\n")
         res["directory"] = str(directory)
         return res
     finally:

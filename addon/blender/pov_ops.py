@@ -11,7 +11,7 @@ from pathlib import Path
 import bpy
 from bpy_extras.io_utils import ExportHelper
 
-from ..core import compare_metrics, models
+from ..core import compare_metrics, models, povray_run
 from . import compare, prefs
 
 # the panel's figures: the metrics the extension shows (core.compare_metrics.METRICS), in its order
@@ -186,6 +186,13 @@ def menu_export(self, _context):
 def draw_compare(layout, context):
     """The Compare button and the last figures (shared by the sidebar panels)."""
     p = prefs.get(context)
+    if not povray_run.sandbox_available():  # said before the run, not only afterwards
+        if getattr(p, "allow_unconfined_povray", False):
+            layout.label(text="POV-Ray will run unconfined (no bubblewrap sandbox): allowed in preferences",
+                         icon="ERROR")
+        else:
+            layout.label(text="Compare refused: no bubblewrap sandbox for POV-Ray", icon="ERROR")
+            layout.label(text="Install bubblewrap, or allow unconfined POV-Ray in preferences")
     layout.operator(PHONG_APPROX_OT_compare_povray.bl_idname, icon="RENDER_STILL").method = ""
     res = compare.last_result(context.scene)
     if not res:

@@ -1,4 +1,5 @@
-"""Add-on preferences: default method, heatmap gain, POV-Ray path and time limit."""
+"""Add-on preferences: default method, heatmap gain, POV-Ray path and time limit, and whether
+Compare with POV-Ray may run POV-Ray unconfined where bubblewrap is missing (off: it refuses)."""
 
 from __future__ import annotations
 
@@ -40,6 +41,11 @@ class PhongApproxPreferences(bpy.types.AddonPreferences):
         name="POV-Ray Time Limit", default=120.0, min=1.0, soft_max=3600.0, unit="TIME_ABSOLUTE",
         description="Compare with POV-Ray stops POV-Ray after this many seconds",
     )
+    allow_unconfined_povray: bpy.props.BoolProperty(
+        name="Allow Unconfined POV-Ray", default=False,
+        description="Where bubblewrap is missing (always on macOS and Windows), let Compare with POV-Ray run "
+                    "POV-Ray without a sandbox: a hostile scene could then read and write any file you can",
+    )
 
     def draw(self, _context):
         col = self.layout.column()
@@ -47,6 +53,7 @@ class PhongApproxPreferences(bpy.types.AddonPreferences):
         col.prop(self, "heatmap_gain")
         col.prop(self, "povray_path")
         col.prop(self, "povray_timeout")
+        col.prop(self, "allow_unconfined_povray")
 
 
 def get(context=None):
@@ -61,6 +68,7 @@ def get(context=None):
         heatmap_gain = materials.DEFAULT_GAIN
         povray_path = ""
         povray_timeout = 120.0
+        allow_unconfined_povray = False
 
     return _Defaults()
 

@@ -2,8 +2,9 @@
 
 :func:`write_pov` ``(scene_data, out_dir, pass_name, width, height, antialias=False)`` writes
 ``<pass>.pov``, ``<pass>.ini`` and ``<pass>.json`` (the scale S and the settings) into ``out_dir``, plus
-``.povray/3.7/povray.conf`` (I/O confined to the folder when POV-Ray is run with ``HOME`` set to it, as
-:mod:`phong_approx.core.povray_run` does), and returns ``dict(pov=Path, ini=Path, scale=float)``.
+``.povray/3.7/povray.conf`` (asking for I/O restricted to the folder when POV-Ray is run with ``HOME``
+set to it; Debian's POV-Ray ignores that, so :mod:`phong_approx.core.povray_run` confines it from
+outside, and the file says so), and returns ``dict(pov=Path, ini=Path, scale=float)``.
 The job runs with plain ``povray <pass>.ini`` from that folder. :func:`write_passes` writes several
 passes so, and ``passes.ini``, which renders them all in one POV-Ray run (a frame each).
 
@@ -308,8 +309,11 @@ def check_scene(scene_data: dict) -> None:
 
 # --- files -----------------------------------------------------------------------------------
 
-POVRAY_CONF = """; Written by phong-approx: POV-Ray's file I/O confined to this job folder.
-; Read when POV-Ray runs with HOME set to this folder (phong_approx.core.povray_run does).
+POVRAY_CONF = """; Written by phong-approx. It asks POV-Ray to keep file I/O in this job folder and to forbid
+; shell-outs; POV-Ray reads it when run with HOME set to this folder. It is NOT a confinement:
+; POV-Ray 3.7 as Debian and Ubuntu ship it misreads [File I/O Security] and leaves file I/O open
+; whatever this says. phong-approx runs POV-Ray inside bubblewrap instead; to run this job yourself
+; with the same safety, run it in a sandbox (bubblewrap, a container).
 [File I/O Security]
 restricted
 [Shellout Security]

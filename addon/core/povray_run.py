@@ -15,7 +15,7 @@ own CPU time (``wait4``): a confined job's POV-Ray runs in a PID namespace of it
 never reaches us, and there it is only bubblewrap's.
 
 The job runs ``povray <pass>.ini`` in the job folder with ``HOME`` set to that folder, so POV-Ray reads
-the folder's ``.povray/3.7/povray.conf`` (file I/O confined to the folder, shell-outs forbidden); all
+the folder's ``.povray/3.7/povray.conf`` (asking for file I/O in the folder only, no shell-outs); all
 its messages go to ``<pass>.log``. A parse error, a crash, a missing image or the time limit → ``ok``
 False and ``message`` carrying POV-Ray's own error lines and the scene's name; it never raises for a
 failing job. Caveat, checked: Debian's POV-Ray 3.7.0.10 misreads the ``[File I/O Security]`` level of

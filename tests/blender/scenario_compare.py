@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -126,7 +127,8 @@ def main():
                                                                        for n in images()},
                        "result": json.loads(sc["phong_approx_compare"])}
 
-    # POV-Ray without bubblewrap (a PATH without bwrap): it runs unconfined and the result says so
+    # POV-Ray without bubblewrap (a PATH without bwrap): refused, and the panel says so before the run;
+    # allowed in the preferences, it runs unconfined and the result says so
     from bl_ext.user_default.phong_approx.core import povray_run
 
     bindir = out / "no-bwrap"
@@ -136,13 +138,29 @@ def main():
     path = os.environ["PATH"]
     os.environ["PATH"] = str(bindir)
     povray_run.sandbox_available.cache_clear()
+    before = sc["phong_approx_compare"]
     try:
+        refused = {"panel": drawn(pov_ops), "tmp": sorted(Path(tempfile.gettempdir()).glob("phong-approx-compare-*"))}
+        try:  # the default preference: refused before anything runs
+            bpy.ops.phong_approx.compare_povray(method="refit-3")
+            refused["error"] = None
+        except RuntimeError as e:
+            refused["error"] = str(e)
+        refused["result_kept"] = sc["phong_approx_compare"] == before
+        refused["tmp"] = [str(t) for t in sorted(Path(tempfile.gettempdir()).glob("phong-approx-compare-*"))
+                          if t not in refused["tmp"]]
+        facts["refused"] = refused
+        prefs.allow_unconfined_povray = True
+        panel_allowed = drawn(pov_ops)
         assert bpy.ops.phong_approx.compare_povray(method="refit-3") == {"FINISHED"}
         res = json.loads(sc["phong_approx_compare"])
-        facts["unconfined"] = {"confined": res["confined"], "warnings": res["warnings"], "panel": drawn(pov_ops)}
+        facts["unconfined"] = {"confined": res["confined"], "warnings": res["warnings"], "panel": drawn(pov_ops),
+                               "panel_before": panel_allowed}
     finally:
         os.environ["PATH"] = path
+        prefs.allow_unconfined_povray = False
         povray_run.sandbox_available.cache_clear()
+    facts["panel_confined"] = drawn(pov_ops)
 
     # cancelled runs leave no images (and no processes, no temp folder)
     for n in images():

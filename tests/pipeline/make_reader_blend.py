@@ -13,7 +13,9 @@ one reader or writer of outside files aims at TARGET (a file or a folder outside
 * ``file_output``: the compositor has a File Output node writing into the folder TARGET.
 """
 
+import shutil
 import sys
+from pathlib import Path
 
 import bpy
 from blendkit import aim, principled
@@ -103,11 +105,23 @@ def main(kind, out, target):
     elif kind == "mesh_cache":
         md = ob.modifiers.new("Reader", "MESH_CACHE")
         md.cache_format, md.filepath = "MDD", target
-    elif kind == "point_cache":
+    elif kind == "point_cache":  # a real cache, written on disk beside the file, moved to TARGET
         pc = cloth_plane(scene)
-        pc.use_external, pc.filepath, pc.name = True, target, "hostile"
+        pc.name = "hostile"
+        bpy.ops.wm.save_as_mainfile(filepath=out, relative_remap=False)  # the disk cache needs a saved file
+        pc.use_disk_cache = True
+        for frame in (1, 2, 3):
+            scene.frame_set(frame)
+        cache = Path(out).parent / f"blendcache_{Path(out).stem}"
+        Path(target).mkdir(parents=True, exist_ok=True)
+        for f in sorted(cache.iterdir()):
+            shutil.move(f, Path(target) / f.name)
+        cache.rmdir()
+        pc.use_external, pc.filepath = True, target
     elif kind == "disk_cache":
-        cloth_plane(scene).use_disk_cache = True
+        pc = cloth_plane(scene)
+        bpy.ops.wm.save_as_mainfile(filepath=out, relative_remap=False)
+        pc.use_disk_cache = True
     elif kind == "bake":
         ng, gin, gout = geometry_group("Simulated")
         sim_in = ng.nodes.new("GeometryNodeSimulationInput")
@@ -118,7 +132,12 @@ def main(kind, out, target):
         ng.links.new(sim_out.outputs[0], gout.inputs[0])
         md = ob.modifiers.new("Simulated", "NODES")
         md.node_group = ng
+        bpy.ops.wm.save_as_mainfile(filepath=out, relative_remap=False)
         md.bake_target, md.bake_directory = "DISK", target
+        scene.frame_start, scene.frame_end = 1, 3
+        with bpy.context.temp_override(object=ob, active_object=ob):  # a real bake in TARGET
+            bpy.ops.object.geometry_node_bake_single(session_uid=ob.session_uid, modifier_name=md.name,
+                                                     bake_id=md.bakes[0].bake_id)
     elif kind == "file_output":
         tree = bpy.data.node_groups.new("Compositing", "CompositorNodeTree")
         scene.compositing_node_group = tree
