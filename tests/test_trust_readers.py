@@ -1,4 +1,4 @@
-"""Blender's readers of outside files in a hostile .blend (docs/security.md): not read unless allowed.
+"""Blender's readers and writers of outside files in a hostile .blend (docs/security.md): off unless allowed.
 
 One synthetic file per reader (tests/pipeline/make_reader_blend.py) aims it at a file outside the
 file's folder; tests/pipeline/reader_check.py sets that file's access time to 1970 and opens the
@@ -6,7 +6,12 @@ file's folder; tests/pipeline/reader_check.py sets that file's access time to 19
 the access time moves (the file was read). The pipeline's opening (``scene_data.open_blend``) leaves
 it at 1970 and warns, naming the reader and ``--allow-external-paths``; with that allowance
 (``PHONG_APPROX_ALLOW_EXTERNAL_PATHS=1``) the file is read again. A path inside the file's folder
-is read as before.
+is read as before. Also: IES and OSL Script nodes (read when Cycles renders; plain Cycles also
+writes the compiled ``.oso`` beside the script), a real external point cache and a real disk bake
+in an outside folder, a disk cache's ``blendcache_*`` written beside the file (off), and the
+compositor's File Output node (which the pipeline's render never ran: a regression test). Last,
+why the exported POV-Ray job claims no confinement: Debian's POV-Ray reads outside files whatever
+its ``povray.conf`` says.
 """
 
 from __future__ import annotations
@@ -88,6 +93,53 @@ def test_a_reader_of_an_outside_file_does_not_read_it(tmp_path, kind):
             guarded["files"], (plain, guarded)
     else:
         assert allowed["read"] == [str(target)], allowed
+
+
+FOLDERS = {"point_cache": "point cache of object 'Cloth''s modifier 'Cloth' reads the external folder",
+           "bake": "geometry-nodes bake"}  # the maker writes a real cache or bake into the folder
+
+
+@pytest.mark.parametrize("kind", sorted(FOLDERS))
+def test_a_cache_or_bake_in_an_outside_folder_is_not_read(tmp_path, kind):
+    (tmp_path / "file").mkdir()
+    target = tmp_path / "outside" / kind
+    blend = tmp_path / "file" / f"{kind}.blend"
+    suite.run_script(suite.HERE / "make_reader_blend.py", kind, blend, target)
+    assert any(p.is_file() for p in target.rglob("*"))
+    guarded = check("guarded", blend, target)
+    assert guarded["read"] == [], guarded
+    mine = [w for w in guarded["warnings"] if w.startswith("external file")]
+    assert len(mine) == 1 and FOLDERS[kind] in mine[0] and "--allow-external-paths" in mine[0], mine
+    plain = check("plain", blend, target)  # the control: plain bpy reads the cached frames
+    assert plain["read"] and all(r.startswith(str(target)) for r in plain["read"]), plain
+    allowed = check("guarded", blend, target, allow=True)
+    assert allowed["read"] and allowed["warnings"] == [], allowed
+
+
+def test_a_disk_cache_writes_nothing_beside_the_file(tmp_path):
+    """A cloth's disk cache writes blendcache_* beside the file (the working copy, in a run): kept in memory."""
+    (tmp_path / "file").mkdir()
+    blend = tmp_path / "file" / "disk_cache.blend"
+    suite.run_script(suite.HERE / "make_reader_blend.py", "disk_cache", blend, tmp_path / "unused")
+    cache = tmp_path / "file" / "blendcache_disk_cache"
+    guarded = check("guarded", blend, blend)
+    assert not cache.exists() and not any("blendcache" in f for f in guarded["files"]), guarded
+    assert any("point cache of object 'Cloth'" in w and "writes to disk" in w for w in guarded["warnings"]), guarded
+    plain = check("plain", blend, blend)  # the control: plain bpy writes the frames evaluated
+    assert sum(f.startswith(str(cache)) and f.endswith(".bphys") for f in plain["files"]) >= 2, plain
+
+
+def test_a_compositor_file_output_writes_nothing_outside(tmp_path):
+    """Holds already (the pipeline renders with the compositor off): kept as a regression test."""
+    (tmp_path / "file").mkdir()
+    target = tmp_path / "outside" / "render"
+    target.mkdir(parents=True)
+    blend = tmp_path / "file" / "file_output.blend"
+    suite.run_script(suite.HERE / "make_reader_blend.py", "file_output", blend, target)
+    guarded = check("guarded", blend, target, "render")
+    assert list(target.iterdir()) == [], guarded
+    check("plain", blend, target, "render")  # the control: plain bpy's render writes the node's image
+    assert [p.name for p in target.iterdir()] == ["written.exr"]
 
 
 def test_relative_paths_climbing_out_are_outside_and_inside_ones_are_read(tmp_path):

@@ -14,7 +14,7 @@ its warnings, one per reader naming it. Unless ``PHONG_APPROX_ALLOW_EXTERNAL_PAT
 elsewhere, ``//../``, or a plain relative path, which Blender takes from the working directory) or
 whose path is computed by the node tree (a linked ``Path`` socket: not known before it is read)
 loses its path; a disk cache is kept in memory instead, wherever it would go (beside a working copy
-is outside the job too); an outside disk bake is read from the file's packed data instead.
+is outside the job too); an outside disk bake is pointed at a folder in the file's folder that does not exist, and packed.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ FILE_NODES = {"ShaderNodeTexIES": "IES Texture", "ShaderNodeScript": "OSL Script
 MODIFIER_FILES = {"MESH_CACHE": "Mesh Cache", "OCEAN": "Ocean"}  # modifier type → reader (filepath)
 TREE_OWNERS = ("materials", "lights", "worlds", "textures", "linestyles", "scenes")  # embedded node trees
 SKIPPED_MODIFIERS = ("FLUID",)  # simulations: turned off as a whole before the first evaluation elsewhere
+NO_BAKE = "//.phong-approx-blocked-bake"  # a bake folder in the file's own folder, which does not exist
 ADVICE = "not read (--allow-external-paths reads it)"
 
 _state: dict = {"folder": None, "warnings": []}
@@ -133,13 +134,17 @@ def _guard_caches(folder, warn) -> None:
                 md.filepath = ""
             if md.type != "NODES":
                 continue
-            for bake in md.bakes:
+            for bake in getattr(md, "bakes", []):  # Blender 4.1 on
                 target = md.bake_target if bake.bake_target == "INHERIT" else bake.bake_target
                 directory = bake.directory if bake.use_custom_path else md.bake_directory
                 if target == "DISK" and directory and is_outside(folder, directory):
                     warn(f"geometry-nodes bake {bake.bake_id} of {what} modifier {display_name(md.name)} is on disk "
                          f"in {_path(directory)}, outside the file's folder: {ADVICE}")
-                    bake.bake_target = "PACKED"
+                    bake.bake_target = "PACKED"  # not enough alone: the folder's bake is read all the same
+                    if bake.use_custom_path:
+                        bake.directory = NO_BAKE
+                    else:
+                        md.bake_directory = NO_BAKE
 
 
 @bpy.app.handlers.persistent

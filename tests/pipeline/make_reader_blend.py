@@ -144,8 +144,9 @@ def main(kind, out, target):
         scene.render.use_compositing = True
         rl = tree.nodes.new("CompositorNodeRLayers")
         fo = tree.nodes.new("CompositorNodeOutputFile")
-        fo.directory = target
-        tree.links.new(rl.outputs["Image"], fo.inputs[0])
+        fo.directory, fo.file_name = target, "written"
+        fo.file_output_items.new("RGBA", "Image")
+        tree.links.new(rl.outputs["Image"], fo.inputs["Image"])
     else:
         raise SystemExit(f"unknown kind {kind}")
     bpy.ops.wm.save_as_mainfile(filepath=out, relative_remap=False)
