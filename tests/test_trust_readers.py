@@ -64,11 +64,11 @@ def make(tmp_path, kind, path_in_file=None) -> tuple[Path, Path]:
     return blend, target
 
 
-def check(mode, blend, target, *extra, allow=False) -> dict:
+def check(mode, blend, target, *extra, allow=False, cwd=suite.REPO) -> dict:
     env = suite.child_env()
     env["PHONG_APPROX_ALLOW_EXTERNAL_PATHS"] = "1" if allow else "0"
     p = subprocess.run([sys.executable, str(suite.HERE / "reader_check.py"), mode, str(blend), str(target), *extra],
-                       capture_output=True, text=True, timeout=300, env=env, cwd=suite.REPO)
+                       capture_output=True, text=True, timeout=300, env=env, cwd=cwd)
     assert p.returncode == 0 and p.stdout.strip(), p.stdout[-2000:] + p.stderr[-3000:]
     return json.loads(p.stdout.strip().splitlines()[-1])
 
@@ -147,6 +147,11 @@ def test_relative_paths_climbing_out_are_outside_and_inside_ones_are_read(tmp_pa
     assert check("plain", blend, target)["read"] == [str(target)]
     guarded = check("guarded", blend, target)
     assert guarded["read"] == [] and "'//../outside/secret.obj'" in guarded["warnings"][0], guarded
+    # a plain relative path is the working directory's (in a run: wherever it was started)
+    blend, target = make(tmp_path, "import_obj", "secret.obj")
+    assert check("plain", blend, target, cwd=target.parent)["read"] == [str(target)]
+    guarded = check("guarded", blend, target, cwd=target.parent)
+    assert guarded["read"] == [] and "'secret.obj'" in guarded["warnings"][0], guarded
     inside = tmp_path / "file" / "mine.obj"
     inside.write_text(OBJ)
     blend, _ = make(tmp_path, "import_obj", "//mine.obj")
