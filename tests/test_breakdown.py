@@ -284,6 +284,9 @@ def test_explain_a_finished_run(done):
     assert bad.returncode == 2 and "results.json" in bad.stderr
     (empty / "results.json").write_text(json.dumps({"records": "no"}))
     assert _explain(empty).returncode == 2
+    (empty / "results.json").write_text(json.dumps({"records": [1, {"scene": "s"}]}))  # records of no shape
+    bad = _explain(empty)
+    assert bad.returncode == 2 and "record 0" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
 
 
 def test_extraction_records_each_objects_facts(tmp_path):

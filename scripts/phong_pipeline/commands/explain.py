@@ -37,6 +37,9 @@ def load(results_dir) -> dict:
         raise UsageError(f"{str(f)!r} cannot be read: {e}") from None
     if not isinstance(data, dict) or not isinstance(data.get("records"), list):
         raise UsageError(f"{str(f)!r} is not a run's results (no records)")
+    for i, r in enumerate(data["records"]):
+        if not isinstance(r, dict) or not all(isinstance(r.get(k), str) for k in ("scene", "method", "pass")):
+            raise UsageError(f"{str(f)!r}: record {i} is not a run's record (no scene, method and pass)")
     return data
 
 
