@@ -147,6 +147,25 @@ def test_every_method_render_matches_numpy(version, tmp_path_factory, addon_zip)
     assert max(worst.values()) <= 1e-5, worst
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_merged_program_render_matches_each_group(version, tmp_path_factory, addon_zip):
+    """ONE specular set group of every method (the merged program the pipeline's comparison render
+    runs) gives, for each method, its own specular group's render bit for bit, and its X the groups' x."""
+    out = scenario(version, "grid", tmp_path_factory, addon_zip)
+    methods = facts(out, "grid.json")["methods"]
+    assert methods == list(models.METHODS)
+    ch = read_exr(out / "merged.exr")
+    for mid in methods:
+        own = read_exr(out / f"{mid}.exr")
+        got, want = value(ch, f"set_{mid}"), value(own, "spec")
+        assert np.count_nonzero((want > 0) & (want < 1)) > want.size // 10, mid  # a grid of real values
+        assert np.array_equal(got, want), (mid, float(np.abs(got - want).max()))
+        assert np.array_equal(value(ch, "set_x"), value(own, "x")), mid
+    # positive control: the comparison tells methods apart (another method's group is not equal)
+    for a, b in zip(methods, methods[1:], strict=False):
+        assert not np.array_equal(value(ch, f"set_{a}"), value(read_exr(out / f"{b}.exr"), "spec")), (a, b)
+
+
 # --- full group against the POV-Ray formula ------------------------------------------------------
 
 def _euler_z_axis(rx, ry, rz):

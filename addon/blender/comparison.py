@@ -12,14 +12,17 @@ A material made by :func:`build_comparison_material` (node names are part of the
   ambient + diffuse, the gate and K; ``ensure_light_terms_group``), driven by the light as
   the artist material's groups are (``materials.drive_light``; an area light is several sub-lights); ambient goes to light 0 only;
 * ``PA Compare``: the group of :func:`ensure_compare_group`, one per (methods, number of lights),
-  shared by every comparison material of the file. For each method *m* and light *i* it runs the
-  specular group of *m* on Cos *i* and the phong size, then ``nodekit.specular_term``
-  light·(phong·S)·lit and Base + that term: the float32 operations of the artist material's Phong
-  group in the same order, so each method's colour is its single-method render's, bit for bit;
+  shared by every comparison material of the file. For each light *i* it runs ONE specular set
+  group (``nodes.ensure_specular_set_group``: the methods' programs merged by
+  ``core.merged.merge``, x, the clamps and the other common subexpressions computed once, each
+  method's S the same operations as its own specular group's) on Cos *i* and the phong size, then
+  per method ``nodekit.specular_term`` light·(phong·S)·lit and Base + that term: the float32
+  operations of the artist material's Phong group in the same order, so each method's colour is
+  its single-method render's, bit for bit;
   it sums them over the lights in light order and writes the AOVs of ``phong_approx.core.passes``
   itself (Cycles evaluates AOV Output nodes inside groups): ``beauty_<m>`` (or, with one light,
   ``base_0`` once: ``passes.beauty_is_derived``), ``specular_<m>``,
-  per light ``x_<i>`` (X of an ``exact`` specular group, eq. (2)), ``t_<i>`` (Cos), ``K_<i>``,
+  per light ``x_<i>`` (the set group's X, eq. (2)), ``t_<i>`` (Cos), ``K_<i>``,
   and ``n``; its Color output (the first method's) feeds the Emission, what a viewer sees.
 
 Building the per-method part once per file, not once per material, keeps the Python side of a
@@ -33,11 +36,12 @@ import hashlib
 import bpy
 
 from ..core import lights, models, passes
+from ..core import merged as merged_program
 from . import image_textures, materials, nodekit, nodes
 
 PROP_COMPARISON = "phong_approx_comparison"  # layout version of a comparison material
 PROP_METHODS = "phong_approx_methods"
-COMPARISON_VERSION = 2  # 2: one light writes base_0, not every method's beauty
+COMPARISON_VERSION = 3  # 3: one merged specular program per light; 2: one light writes base_0
 TERMS_NODE, COMPARE_NODE = "PA Terms {}", "PA Compare"
 COMPARE_PREFIX = "Phong Approx Compare: "
 _FLOAT, _COLOR = nodekit.FLOAT, nodekit.COLOR
@@ -104,7 +108,28 @@ def _compare_interface(n_lights: int) -> list:
     return spec + [("OUTPUT", "Color", _COLOR)]
 
 
-def _build_compare(tree, methods: list, n_lights: int) -> None:
+def _light_specular(b, gin, i: int, methods: list, merged: bool) -> dict:
+    """Light ``i``'s S of every method and its x, as sockets ``{method id: S, "x": x}``: ONE
+    specular set group (``nodes.ensure_specular_set_group``, the methods' merged program), or with
+    ``merged=False`` one specular group per method (x from the exact one), the same values."""
+    cos, size = gin[f"Cos {i}"], gin["Phong Size"]
+    if merged:
+        g = b.group(nodes.ensure_specular_set_group(methods), label=f"specular set, light {i}")
+        b.link(cos, g.inputs["Cos"])
+        b.link(size, g.inputs["N"])
+        return {"x": g.outputs["X"], **{m: g.outputs[nodes.set_output(m)] for m in methods}}
+    got = {}
+    for m in dict.fromkeys(["exact", *methods]):
+        g = b.group(nodes.ensure_specular_group(m), label=f"{m}, light {i}")
+        b.link(cos, g.inputs["Cos"])
+        b.link(size, g.inputs["N"])
+        got[m] = g.outputs["Specular"]
+        if m == "exact":
+            got["x"] = g.outputs["X"]
+    return got
+
+
+def _build_compare(tree, methods: list, n_lights: int, merged: bool = True) -> None:
     """Per method and light: S, light·(phong·S)·lit and Base + that; sums; every AOV output."""
     for io, name, kind in _compare_interface(n_lights):
         tree.interface.new_socket(name, in_out=io, socket_type=kind)
@@ -113,25 +138,15 @@ def _build_compare(tree, methods: list, n_lights: int) -> None:
     b = nodekit.Builder(tree)
     i_ = gin.outputs
     outputs: dict = {}
-    exact_nodes = []
+    spec = [_light_specular(b, i_, i, methods, merged) for i in range(n_lights)]  # per light: {m: S}
     for i in range(n_lights):
-        e = b.group(nodes.ensure_specular_group("exact"), label=f"exact, light {i}")
-        b.link(i_[f"Cos {i}"], e.inputs["Cos"])
-        b.link(i_["Phong Size"], e.inputs["N"])
-        exact_nodes.append(e)
-        outputs[passes.x(i)] = e.outputs["X"]
+        outputs[passes.x(i)] = spec[i]["x"]
         outputs[passes.t(i)] = i_[f"Cos {i}"]
         outputs[passes.k(i)] = i_[f"K {i}"]
     for m in methods:
         col = spc_sum = None
         for i in range(n_lights):
-            if m == "exact":
-                s = exact_nodes[i]
-            else:
-                s = b.group(nodes.ensure_specular_group(m), label=f"{m}, light {i}")
-                b.link(i_[f"Cos {i}"], s.inputs["Cos"])
-                b.link(i_["Phong Size"], s.inputs["N"])
-            spc = nodekit.specular_term(b, i_["Phong"], s.outputs["Specular"], i_[f"Lit {i}"], i_[f"Light Color {i}"])
+            spc = nodekit.specular_term(b, i_["Phong"], spec[i][m], i_[f"Lit {i}"], i_[f"Light Color {i}"])
             c = b.vmath("ADD", i_[f"Base {i}"], spc, label=f"colour ({m}, light {i})")
             col = c if col is None else b.vmath("ADD", col, c)
             spc_sum = spc if spc_sum is None else b.vmath("ADD", spc_sum, spc)
@@ -233,12 +248,16 @@ def _save_to_library(tree, digest: str) -> None:
             os.unlink(tmp)
 
 
-def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
+def ensure_compare_group(method_ids, n_lights: int, merged: bool = True) -> bpy.types.ShaderNodeTree:
     """The group computing every method's colour and highlight and writing every AOV, for
-    ``n_lights`` lights: one per (methods, light count), shared by all comparison materials."""
+    ``n_lights`` lights: one per (methods, light count), shared by all comparison materials.
+    ``merged=False``: one specular group per method and light instead of the merged program (the
+    same pixels; the layout before the merge, kept to measure and test the merge against)."""
     methods = list(dict.fromkeys(method_ids))
-    digest = hashlib.sha1(repr((COMPARISON_VERSION, n_lights, [nodes.method_digest(models.get(m), "specular")
-                                                             for m in methods], methods)).encode()).hexdigest()[:12]
+    program = [nodes.method_digest(models.get(m), "specular") for m in methods]
+    if merged:
+        program = nodes.set_digest(merged_program.merge(methods))
+    digest = hashlib.sha1(repr((COMPARISON_VERSION, n_lights, merged, program, methods)).encode()).hexdigest()[:12]
     name = f"{COMPARE_PREFIX}{n_lights} lights {digest}"
     tree = bpy.data.node_groups.get(name)
     if tree is not None and tree.get(nodes.PROP_DIGEST) == digest:
@@ -252,7 +271,7 @@ def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
     else:
         tree.nodes.clear()
         tree.interface.clear()
-    _build_compare(tree, methods, n_lights)
+    _build_compare(tree, methods, n_lights, merged)
     tree[nodes.PROP_DIGEST] = digest
     tree[nodes.PROP_KIND] = "compare"
     _LIBRARY["built"] += 1
@@ -263,13 +282,14 @@ def ensure_compare_group(method_ids, n_lights: int) -> bpy.types.ShaderNodeTree:
 
 def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong, phong_size,
                               light_objects, *, warn=None, area_grid: int = lights.DEFAULT_AREA_GRID,
-                              texture: dict | None = None) -> bpy.types.Material:
+                              texture: dict | None = None, merged: bool = True) -> bpy.types.Material:
     """Create (or rebuild) the comparison material ``name`` for ``method_ids`` (module doc).
 
     Parameters as ``materials.build_material``; ``method_ids``: one or more method ids (duplicates
     dropped, order kept). Raises KeyError for an unknown method before anything changes.
     ``texture`` ({"path", "uv_map"}): the pigment is that converted image's texel instead
     (``image_textures.add_texture_node``: the file POV-Ray reads, sampled the same way).
+    ``merged``: as :func:`ensure_compare_group`'s.
     """
     methods = list(dict.fromkeys(method_ids))
     if not methods:
@@ -277,7 +297,7 @@ def build_comparison_material(name, method_ids, pigment, ambient, diffuse, phong
     for m in methods:
         models.get(m)
     entries = materials.usable_lights(light_objects, warn, area_grid)
-    compare_tree = ensure_compare_group(methods, len(entries))
+    compare_tree = ensure_compare_group(methods, len(entries), merged)
     terms_tree = ensure_light_terms_group()
     mat, nt = materials.fresh_material(name)
 

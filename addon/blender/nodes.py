@@ -17,6 +17,11 @@ the add-on):
 
   with N facing the viewer, R the mirrored eye ray and [N·L ≥ ε] POV-Ray's own test that skips
   a light behind the surface, highlight included (``Trace::ComputeOneDiffuseLight``, ε = 1e-10).
+* ``"Phong Approx Specular Set: <digest>"`` (:func:`ensure_specular_set_group`, for the pipeline's
+  comparison material): inputs "Cos" and "N" as the specular group's; outputs "X" and one
+  "Specular <id>" per method of the set: :func:`phong_approx.core.merged.merge`'s ONE program for
+  all of them, each output the node-for-node same operations as that method's specular group
+  (the same float32 value), the shared ones (x, the clamps, the wrapper's two) computed once.
 * ``"Phong Approx Light Terms"`` (:func:`ensure_light_terms_group`, for the pipeline's comparison
   material, ``comparison.py``): the method-free part of the Phong group for one light (Cos, Lit,
   ambient + diffuse, K = light·phong·Lit), built by the same helpers (``nodekit.light_geometry``,
@@ -49,7 +54,7 @@ import hashlib
 
 import bpy
 
-from ..core import contract, models
+from ..core import contract, merged, models
 from . import nodekit
 from .nodekit import COLOR as _COLOR
 from .nodekit import FLOAT as _FLOAT
@@ -62,6 +67,7 @@ N_MIN = contract.N_MIN  # exact in float32
 
 SPECULAR_PREFIX = "Phong Approx Specular: "
 SPECULAR_VECTOR_PREFIX = "Phong Approx Specular Vector: "
+SPECULAR_SET_PREFIX = "Phong Approx Specular Set: "
 PHONG_PREFIX = "Phong Approx: "
 
 PROP_VERSION = "phong_approx_version"
@@ -227,12 +233,18 @@ def emit_program(b: nodekit.Builder, method: models.Method, t, n) -> dict:
     return env
 
 
+def _wrapper(b: nodekit.Builder, gin):
+    """t = min(Cos, 1), n = max(N, N_MIN): what every specular group feeds its program."""
+    t = b.math("MINIMUM", gin.outputs["Cos"], 1.0, label="t = min(Cos, 1)")
+    n = b.math("MAXIMUM", gin.outputs["N"], N_MIN, label="n = max(N, N_MIN)")
+    return t, n
+
+
 def _build_specular(tree, method):
     gin, gout = nodekit.io_nodes(tree)
     gin.location = (-300.0, 0.0)
     b = nodekit.Builder(tree)
-    t = b.math("MINIMUM", gin.outputs["Cos"], 1.0, label="t = min(Cos, 1)")
-    n = b.math("MAXIMUM", gin.outputs["N"], N_MIN, label="n = max(N, N_MIN)")
+    t, n = _wrapper(b, gin)
     env = emit_program(b, method, t, n)
     if "x" not in env:  # the method has no x of its own: compute eq. (2) for the X output
         xprog = models.X_PROGRAM
@@ -243,6 +255,55 @@ def _build_specular(tree, method):
     b.link(env[method.output], gout.inputs["Specular"])
     b.link(x, gout.inputs["X"])
     gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+def set_output(method_id: str) -> str:
+    """The name of ``method_id``'s output on a specular set group."""
+    return f"Specular {method_id}"
+
+
+def _set_interface(program: merged.MergedProgram) -> tuple:
+    return (*SPECULAR_INTERFACE[:2], ("OUTPUT", "X", _FLOAT, None),
+            *(("OUTPUT", set_output(m), _FLOAT, None) for m in program.methods))
+
+
+def _build_specular_set(tree, program: merged.MergedProgram):
+    gin, gout = nodekit.io_nodes(tree)
+    gin.location = (-300.0, 0.0)
+    b = nodekit.Builder(tree)
+    t, n = _wrapper(b, gin)
+    env = emit_program(b, program.as_method(), t, n)
+    b.link(env[program.x], gout.inputs["X"])
+    for m, name in program.outputs.items():
+        b.link(env[name], gout.inputs[set_output(m)])
+    gout.location = (180.0 * (b.col + 1), 0.0)
+
+
+def set_digest(program: merged.MergedProgram) -> str:
+    """Hash of everything a specular set group is generated from."""
+    text = repr(("specular-set", program.ops, program.outputs, program.x, N_MIN, models.T_MIN))
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def ensure_specular_set_group(method_ids) -> bpy.types.ShaderNodeTree:
+    """``"Phong Approx Specular Set: <digest>"``: Cos, N → X and "Specular <id>" per method, ONE
+    merged program (:func:`phong_approx.core.merged.merge`; reused while its digest matches)."""
+    program = merged.merge(method_ids)
+    digest = set_digest(program)
+    name = SPECULAR_SET_PREFIX + digest
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None and tree.bl_idname == "ShaderNodeTree" and tree.get(PROP_DIGEST) == digest \
+            and tree.get(PROP_VERSION) == GROUP_VERSION:
+        return tree
+    if tree is None or tree.bl_idname != "ShaderNodeTree":
+        tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    tree.nodes.clear()
+    _sync_interface(tree, _set_interface(program))
+    _build_specular_set(tree, program)
+    tree[PROP_VERSION] = GROUP_VERSION
+    tree[PROP_DIGEST] = digest
+    tree[PROP_KIND] = "specular-set"
+    return tree
 
 
 def _build_specular_vector(tree, method):

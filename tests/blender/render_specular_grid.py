@@ -1,6 +1,9 @@
 """Render the per-method proof: a camera-facing plane whose pixel (i, j) carries a known
 (cos γ, n) pair, fed to each method's specular group; writes <out>/<method>.exr (AOVs spec, x,
 cos, n) and <out>/grid.json. The comparison with models.evaluate is done by the test (float64).
+Then the same pairs fed to ONE specular set group of every method (the merged program of the
+pipeline's comparison render): <out>/merged.exr with AOVs set_<method> (each method's output) and
+set_x, for the test to compare with each method's own group's render.
 
 usage: python render_specular_grid.py --out DIR [--zip ZIP] [--size 64]
 Pixel column i → s = i/(W−1), cos = 1 − 1.25·s² (1 down to −0.25, dense near 1 where large n
@@ -91,6 +94,16 @@ def main():
     for mid in methods:
         grp.node_tree = nodes.ensure_specular_group(mid)
         common.render_to(scene, os.path.join(a.out, f"{mid}.exr"))
+    # the merged program: one set group, each method's output its own AOV
+    common.setup_render(scene, a.size, a.size, aovs=[("set_x", "VALUE")] + [(f"set_{m}", "VALUE") for m in methods])
+    nt = grp.id_data
+    grp.node_tree = nodes.ensure_specular_set_group(methods)
+    for name, sock in [("set_x", grp.outputs["X"])] + [(f"set_{m}", grp.outputs[nodes.set_output(m)])
+                                                       for m in methods]:
+        aov = nt.nodes.new("ShaderNodeOutputAOV")
+        aov.aov_name = name
+        nt.links.new(sock, aov.inputs["Value"])
+    common.render_to(scene, os.path.join(a.out, "merged.exr"))
     common.write_json(os.path.join(a.out, "grid.json"), {
         "methods": methods, "size": a.size, "cos_span": COS_SPAN,
         "n_log2_span": N_LOG2_SPAN, "n_log2_min": N_LOG2_MIN,
