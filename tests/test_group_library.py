@@ -97,3 +97,4 @@ def test_a_files_own_copies_of_our_groups_and_world_are_never_used(tmp_path):
     assert r["control"]["exact/specular"] > 0.1 and r["control"]["exact/beauty"] > 0.1, r["control"]
     assert r["combined_background"] == {"clean": 0.0, "tampered": 0.0, "control": 1.0}
     assert "Phong Approx Specular: exact" in r["moved"] and "Phong Approx black" in r["moved"]
+    assert any(m.startswith("Phong Approx Specular Set: ") for m in r["moved"]), r["moved"]

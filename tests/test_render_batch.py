@@ -121,3 +121,19 @@ def test_aov_names_fit_blenders_limits():
     assert all("." not in a for a in names)
     with pytest.raises(ValueError, match="63 characters"):
         passes.comparison_aovs(["m" * 60], 1)
+
+
+def test_merged_program_renders_the_separate_groups_pixels(tmp_path):
+    """The comparison material's merged specular program against one group per method and light
+    (``merged=False``, the layout before the merge) on two built-in scenes: every method's files and
+    the shared AOVs within Cycles' run-to-run noise (the records computed from them are the same)."""
+    out, _res = suite.baseline_results()
+    p = suite.run_script(suite.HERE / "merged_program_check.py", tmp_path, out / "cache", timeout=600)
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert set(r) == {"spheres", "torus"}
+    for name, scene in r.items():
+        assert len(scene["worst"]) == 2 * len(METHODS) + len(aov_files.SHARED_FILES)
+        worst = max(scene["worst"].items(), key=lambda kv: kv[1])
+        assert worst[1] <= 1e-6, (name, worst)  # Cycles' noise: max_abs up to ~5e-7
+        assert scene["highlight_pixels"] > 20, name  # a scene with a highlight to differ in
+        assert scene["control"] > 1e-2, name  # the check can fail: another method's beauty is far off

@@ -2,8 +2,8 @@
 world under their names, tampered; prints one JSON line.
 
 The tampered copy of the spheres scene holds the comparison's groups exactly as the pipeline builds
-them (names, digests, versions), except that "Phong Approx Specular: exact" scales its highlight
-by 1.5, and a world "Phong Approx black" that emits white. It is rendered with `exact` and
+them (names, digests, versions), except that the specular set group (the methods' merged program)
+and "Phong Approx Specular: exact" scale exact's highlight by 1.5, and a world "Phong Approx black" that emits white. It is rendered with `exact` and
 `schlick` three ways: the clean file, the tampered file, and (the positive control) the tampered
 file with ``render_contract.rename_aside_own_names`` switched off (the behaviour before the guard).
 Reports, per method and pass, the largest difference to the clean render, and the brightest value
@@ -28,14 +28,16 @@ clean = scenes.ensure_scene_blend("spheres", blend_dir)
 bpy.ops.wm.open_mainfile(filepath=str(clean), load_ui=False)
 comparison.ensure_compare_group(METHODS, 1)
 comparison.ensure_light_terms_group()
-spec = bpy.data.node_groups[nodes.specular_group_name("exact")]
-gout = next(n for n in spec.nodes if n.type == "GROUP_OUTPUT")
-link = next(lk for lk in spec.links if lk.to_node == gout and lk.to_socket.name == "Specular")
-scale = spec.nodes.new("ShaderNodeMath")
-scale.operation = "MULTIPLY"
-scale.inputs[1].default_value = 1.5
-spec.links.new(link.from_socket, scale.inputs[0])
-spec.links.new(scale.outputs[0], gout.inputs["Specular"])
+# the group the comparison runs (the merged program) and the artist material's own group
+for spec, socket in ((nodes.ensure_specular_set_group(METHODS), nodes.set_output("exact")),
+                     (bpy.data.node_groups[nodes.specular_group_name("exact")], "Specular")):
+    gout = next(n for n in spec.nodes if n.type == "GROUP_OUTPUT")
+    link = next(lk for lk in spec.links if lk.to_node == gout and lk.to_socket.name == socket)
+    scale = spec.nodes.new("ShaderNodeMath")
+    scale.operation = "MULTIPLY"
+    scale.inputs[1].default_value = 1.5
+    spec.links.new(link.from_socket, scale.inputs[0])
+    spec.links.new(scale.outputs[0], gout.inputs[socket])
 for g in bpy.data.node_groups:
     g.use_fake_user = True
 world = bpy.data.worlds.new(render_contract.BLACK_WORLD)
