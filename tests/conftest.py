@@ -39,6 +39,7 @@ def item_tiers(item) -> set[str]:
     return found
 
 
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's loadgroup reads the xdist_group marks
 def pytest_collection_modifyitems(config, items):
     for item in items:
         found = item_tiers(item)
