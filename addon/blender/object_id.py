@@ -52,35 +52,35 @@ def assign_object_ids() -> dict:
     return ids
 
 
+def _aov_output(mat, prefix: str, aov: str, source_type: str, y: float):
+    """A ``source_type`` node feeding an AOV Output ``aov`` in ``mat``, named after ``prefix``; the
+    source node, or None when ``mat`` has no node tree or already has that output."""
+    nt = mat.node_tree
+    if nt is None or nt.nodes.get(prefix + " output") is not None:
+        return None
+    src = nt.nodes.new(source_type)
+    out = nt.nodes.new("ShaderNodeOutputAOV")
+    src.name = src.label = prefix + (" info" if source_type == "ShaderNodeObjectInfo" else " value")
+    out.name = out.label = prefix + " output"
+    out.aov_name = aov
+    src.location, out.location = (600.0, y), (800.0, y)
+    socket = src.outputs["Object Index"] if source_type == "ShaderNodeObjectInfo" else src.outputs[0]
+    nt.links.new(socket, out.inputs["Value"])
+    return src
+
+
 def add_material_output(mat) -> None:
     """An AOV Output "objid" = Object Info's Object Index in ``mat`` (once)."""
-    nt = mat.node_tree
-    if nt is None or nt.nodes.get(NODE_PREFIX + " output") is not None:
-        return
-    info = nt.nodes.new("ShaderNodeObjectInfo")
-    info.name = info.label = NODE_PREFIX + " info"
-    out = nt.nodes.new("ShaderNodeOutputAOV")
-    out.name = out.label = NODE_PREFIX + " output"
-    out.aov_name = AOV_NAME
-    info.location, out.location = (600.0, -700.0), (800.0, -700.0)
-    nt.links.new(info.outputs["Object Index"], out.inputs["Value"])
+    _aov_output(mat, NODE_PREFIX, AOV_NAME, "ShaderNodeObjectInfo", -700.0)
 
 
 def add_material_id_output(mat) -> None:
     """An AOV Output "matid" = the id of the material ``mat`` stands for, a constant (once)."""
     from ..core.contract import material_id
 
-    nt = mat.node_tree
-    if nt is None or nt.nodes.get(MATID_PREFIX + " output") is not None:
-        return
-    val = nt.nodes.new("ShaderNodeValue")
-    val.name = val.label = MATID_PREFIX + " value"
-    val.outputs[0].default_value = float(material_id(mat.get(SOURCE_KEY, mat.name) or None))
-    out = nt.nodes.new("ShaderNodeOutputAOV")
-    out.name = out.label = MATID_PREFIX + " output"
-    out.aov_name = MATID_AOV
-    val.location, out.location = (600.0, -900.0), (800.0, -900.0)
-    nt.links.new(val.outputs[0], out.inputs["Value"])
+    val = _aov_output(mat, MATID_PREFIX, MATID_AOV, "ShaderNodeValue", -900.0)
+    if val is not None:
+        val.outputs[0].default_value = float(material_id(mat.get(SOURCE_KEY, mat.name) or None))
 
 
 def add_pass(materials, view_layer) -> dict:
