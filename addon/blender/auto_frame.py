@@ -16,7 +16,8 @@ renderers see the same camera and the same light (the function is deterministic:
 
 Each is reported as a warning ("camera: automatic …", "light: automatic key light …"). With
 ``auto=False`` a file without a camera raises :class:`~phong_approx.core.scene_desc.SceneDataError`
-instead (the run's ``--no-auto-camera``), and no light is added.
+instead (the run's ``--no-auto-camera``), and no light is added. A file without a camera and with
+nothing to frame raises :class:`~phong_approx.core.scene_desc.NothingToRender` (skipped, not failed).
 
 :func:`fit_camera` is pure numpy (tested without Blender); the rest needs ``bpy``.
 """
@@ -122,8 +123,9 @@ def _add_camera(scene, view_layer, aspect: float) -> str:
 
     corners = renderable_corners(scene, view_layer)
     if len(corners) == 0:
-        raise SceneDataError(f"scene {scene.name!r} has no camera and nothing to frame "
-                                        "(no mesh, curve or text object visible for render)")
+        from .visible import nothing_to_render
+
+        raise nothing_to_render(scene, view_layer)
     fit = fit_camera(corners, aspect)
     cam = bpy.data.cameras.new(CAMERA_NAME)
     cam.type, cam.lens, cam.sensor_width, cam.sensor_fit = "PERSP", LENS_MM, SENSOR_MM, "AUTO"

@@ -333,7 +333,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
         warnings = user_scene.choose_view(scene)
         warnings += [*auto_frame.prepare_file(auto_camera, aspect), *external]
     except scene_data.SceneDataError as e:
-        raise scene_data.SceneDataError(f"{blend}: {e}") from None
+        raise type(e)(f"{blend}: {e}") from None
     make_local()
     clear_holdouts()
     scene = bpy.context.scene

@@ -317,7 +317,7 @@ def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
 
 def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     from ..core import coverage
-    from . import instances, object_id, scene_warnings
+    from . import instances, object_id, scene_warnings, visible
 
     warnings: list[str] = []
     if scene.camera is None:
@@ -387,8 +387,8 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     data = b.document(meta)
     data[TEXTURE_BYTES] = tex_files
     compared["objects"] = len(data["instance_mesh"])
-    if not len(data["instance_mesh"]):
-        warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
+    if not len(data["instance_mesh"]):  # a rig, an empty, lights only: skipped, not compared as black
+        raise visible.nothing_to_render(depsgraph.scene, depsgraph.view_layer, f"{source}: ")
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     warnings.extend(scene_warnings.library_warnings())
@@ -474,8 +474,8 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     try:
         framing = user_scene.choose_view(scene)
         framing += auto_frame.prepare_file(auto_camera, aspect)
-    except SceneDataError as e:
-        raise SceneDataError(f"{source}: {e}") from None
+    except SceneDataError as e:  # its kind kept (NothingToRender: skipped)
+        raise type(e)(f"{source}: {e}") from None
     data = extract_current(source, area_grid)
     data["warnings"][:0] = framing + external
     data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)

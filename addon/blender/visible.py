@@ -70,3 +70,19 @@ def supported_lights(scene, warnings: list | None = None, view_layer=None) -> li
         elif warnings is not None:
             warnings.append(lights.unsupported_warning(obj.name, obj.data.type))
     return out
+
+
+def nothing_to_render(scene, view_layer, where: str = ""):
+    """The :class:`~phong_approx.core.scene_desc.NothingToRender` for a scene whose render shows no
+    geometry: its message says what the scene holds instead (by object type, those visible for render)."""
+    from ..core.scene_desc import SKIPPED, NothingToRender
+    from ..core.untrusted import display_name
+
+    visible = render_visible_objects(view_layer)
+    kinds: dict = {}
+    for ob in scene.objects:
+        if ob.name in visible:
+            kinds[ob.type.lower()] = kinds.get(ob.type.lower(), 0) + 1
+    held = ", ".join(f"{n} {k}{'s' if n > 1 else ''}" for k, n in sorted(kinds.items())) or "no objects"
+    return NothingToRender(f"{where}{SKIPPED}: scene {display_name(scene.name)} shows no mesh, curve, surface, "
+                           f"text or metaball object to render (visible for render: {held})")

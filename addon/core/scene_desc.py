@@ -87,6 +87,19 @@ class SceneDataError(Exception):
     """A scene that cannot be read or described (the message names the file/object)."""
 
 
+SKIPPED = "skipped: nothing to render"  # how a skipped file's message starts (results.json, the console)
+
+
+class NothingToRender(SceneDataError):
+    """The scene renders no geometry (an armature and an empty, a rig, lights only): the file is
+    skipped, not failed; the message starts with :data:`SKIPPED` and says what the scene holds."""
+
+
+def is_skipped(message) -> bool:
+    """True for the message of a file skipped because it renders nothing (:class:`NothingToRender`)."""
+    return isinstance(message, str) and SKIPPED in message
+
+
 # --- schema ----------------------------------------------------------------------------------
 
 def validate(doc: dict, where: str = "scene data") -> dict:

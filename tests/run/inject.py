@@ -14,6 +14,8 @@ in a subprocess sees the same perturbed method). Driven by environment variables
 * ``PHONG_APPROX_TEST_HANG=name``: that process hangs instead (sleeps an hour inside the
   extraction, as Blender does on some files), after writing ``hang <source>`` to
   ``PHONG_APPROX_TEST_CRASH_LOG``.
+* ``PHONG_APPROX_TEST_NO_SKIP=1``: a file without a camera and with nothing to frame fails the extraction
+  with a plain ``SceneDataError``, as before such files were skipped (the positive control of skipping).
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
 * ``PHONG_APPROX_TEST_STORE_LOG=path``: the client logs each cache entry it stores (pid, time, entry,
   whether another run had stored it first): the events that show two runs overlapping.
@@ -102,6 +104,14 @@ def _hang(name: str):
     _during_extraction(name, "hang", lambda: time.sleep(3600))
 
 
+def _no_skip():
+    from phong_approx.blender import visible
+    from phong_approx.core.scene_desc import SceneDataError
+
+    visible.nothing_to_render = lambda scene, view_layer, where="": SceneDataError(
+        f"{where}scene {scene.name!r} has no camera and nothing to frame (no mesh, curve or text object visible for render)")
+
+
 class _NoBpy:
     """A meta-path finder ahead of all others: bpy cannot be found, let alone imported."""
 
@@ -145,5 +155,7 @@ def install():
         _crash(os.environ["PHONG_APPROX_TEST_CRASH"])
     if os.environ.get("PHONG_APPROX_TEST_HANG"):
         _hang(os.environ["PHONG_APPROX_TEST_HANG"])
+    if os.environ.get("PHONG_APPROX_TEST_NO_SKIP"):
+        _no_skip()
     if os.environ.get("PHONG_APPROX_TEST_STORE_LOG"):
         _store_log(os.environ["PHONG_APPROX_TEST_STORE_LOG"])

@@ -41,6 +41,7 @@ class SceneItem:
     blend: Path | None = None  # a user's file; built-in scenes are built by a task
     blend_id: str = ""
     error: str | None = None
+    skipped: str | None = None  # why the file was skipped (it renders nothing): not an error
     warnings: list = field(default_factory=list)
     compared: dict | None = None  # what was compared (scene_data "compared"), for results.json
     exponents: list = field(default_factory=list)

@@ -222,7 +222,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     scene_views = []
     for s in scenes:
         sv = {"name": s.name, "slug": s.slug, "description": s.description, "builtin": s.builtin,
-              "error": s.error, "exponents": s.exponents, "warnings": list(getattr(s, "warnings", []) or []),
+              "error": s.error, "skipped": getattr(s, "skipped", None), "exponents": s.exponents, "warnings": list(getattr(s, "warnings", []) or []),
               "size": [int(v) for v in (getattr(s, "size", None) or ())],
               "compared": compared_text(getattr(s, "compared", None)), "povray": {}, "methods": {}}
         for p in PASSES:

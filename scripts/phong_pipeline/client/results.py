@@ -48,10 +48,14 @@ def baseline(records: list[dict]) -> dict:
     Shading: mean abs ≤ 1e-4 and fail_fraction ≤ 0.002 on the pixels where both renderers see the
     same object; coverage: those where they do not (a huge plane's horizon, a grazing silhouette)
     ≤ 0.5 % of the frame. Without an id pass (anti-aliased runs) shading is the whole frame.
+    Skipped files (status "skipped": they render nothing) are listed in ``skipped``, not checked.
     """
-    rows = []
+    rows, skipped = [], []
     for r in records:
         if r["method"] != "exact":
+            continue
+        if r["status"] == "skipped":  # renders nothing: nothing to check, not a failure
+            skipped.append(r["scene"])
             continue
         ok = r["status"] == "ok" and r["mean_abs"] is not None
         if ok:
@@ -63,7 +67,8 @@ def baseline(records: list[dict]) -> dict:
                      "shading_mean_abs": r.get("shading_mean_abs"), "coverage_mismatch": r.get("coverage_mismatch"),
                      "fail_fraction": r["fail_fraction"], "max_abs": r["max_abs"], "status": r["status"],
                      "message": r["message"]})
-    return {"ok": bool(rows) and all(x["ok"] for x in rows), "rows": rows,
+    return {"ok": bool(rows or skipped) and all(x["ok"] for x in rows), "rows": rows,
+            "skipped": list(dict.fromkeys(skipped)),
             "limits": {"mean_abs": BASELINE_MEAN_ABS, "fail_fraction": BASELINE_FAIL_FRACTION,
                        "coverage_mismatch": BASELINE_COVERAGE}}
 
@@ -75,7 +80,7 @@ def ranking(records: list[dict], methods: list[str]) -> list[dict]:
         rs = [r for r in records if r["method"] == m and r["status"] == "ok"]
         spec = [r for r in rs if r["pass"] == "specular"]
         beauty = [r for r in rs if r["pass"] == "beauty"]
-        failed = len([r for r in records if r["method"] == m and r["status"] != "ok"])
+        failed = len([r for r in records if r["method"] == m and r["status"] not in ("ok", "skipped")])
 
         def avg(rows, k):
             v = [r[k] for r in rows if r.get(k) is not None]
@@ -121,13 +126,14 @@ def build(records: list[dict], methods: list[str], scenes: list[dict], method_in
     base = baseline(records)
     verdicts = gates.check(records, limits, gate_file)
     over = gates.exceeded(verdicts)
-    errors = sorted({r["message"] for r in records if r["status"] != "ok" and r["message"]}
+    errors = sorted({r["message"] for r in records if r["status"] not in ("ok", "skipped") and r["message"]}
                     | {s["error"] for s in scenes if s.get("error")})
     return {
         "schema_version": about.SCHEMA_VERSION,
         "baseline_ok": base["ok"], "baseline": base, "ok": base["ok"] and not over and not errors,
         "thresholds_exceeded": over, "gates": verdicts, "errors": errors, "ranking": ranking(records, methods),
         "records": [{k: v for k, v in r.items() if k not in EXTRA} for r in records],
+        "skipped": [s["skipped"] for s in scenes if s.get("skipped")],
         "scenes": scenes, "methods": method_info, "settings": settings, "provenance": provenance,
     }
 
@@ -173,5 +179,7 @@ def print_summary(results: dict, quiet: bool, file=None):
         t.add_row(str(r["rank"]), Text(str(r["method"])), *[_fmt(r[x.name]) for x in RANKED], _fmt(r["predicted_mean_abs"]),
                   str(r["failed"]) if r["failed"] else "")
     con.print(t)
+    for e in results.get("skipped", []):
+        con.print(Text("skipped: ", style="yellow") + Text(str(e).replace("skipped: ", "", 1)), highlight=False)
     for e in results.get("errors", []):
         con.print(Text("error: ", style="red") + Text(str(e)), highlight=False)

@@ -8,7 +8,7 @@ alone writes the cache and ``--out``: results.json, results.csv, renders/, heatm
 It never imports bpy (tests/test_run.py checks it). An unchanged re-run finds every result cached
 and starts no cluster.
 
-Exit status: 0 all good; 1 a threshold exceeded, the baseline failed, a scene or job failed (the
+Exit status: 0 all good (files that render nothing are skipped, said, and not an error); 1 a threshold exceeded, the baseline failed, a scene or job failed (the
 others are complete), or the disk filled up (every finished result stays cached: free space and
 run the same command again); 2 a usage or input error, before any work.
 """
@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from phong_approx.core import scene_desc
 from phong_approx.core.untrusted import display_name
 
 from ..cli import UsageError
@@ -153,6 +154,10 @@ class Run:
             c = out.setdefault(stage(n.stage).counted_as, {"rendered": 0, "cached": 0, "failed": 0})
             if n.manifest is not None:
                 c["rendered" if n.needed else "cached"] += 1
+            elif scene_desc.is_skipped(n.error):  # a file that renders nothing, where it was found
+                if not any(scene_desc.is_skipped(self.plan.nodes[i].error) for i in self.inputs.get(k, [])
+                           if i in self.plan.nodes):
+                    c["skipped"] = c.get("skipped", 0) + 1
             elif n.error and not any(self.plan.nodes[i].manifest is None and self.plan.nodes[i].error
                                      for i in self.inputs.get(k, []) if i in self.plan.nodes):
                 c["failed"] += 1
@@ -184,13 +189,13 @@ def _nbytes(o) -> int:
 
 def _scene_facts(run: Run, s: plan_mod.SceneItem):
     """Fill a scene item from its cached results: size, exponents, warnings, per-pass POV-Ray entries."""
-    from phong_approx.core import scene_desc
-
     from ..stages.extract import exponents, frame_size
 
     ex = run.plan.get("extract", s.name)
     if ex.manifest is None:
         s.error = run.failure(ex.key) or f"reading {s.name!r} gave no scene data"
+        if scene_desc.is_skipped(s.error):  # it renders nothing: skipped, not failed
+            s.skipped, s.error = s.error, None
         return
     meta = scene_desc.load_meta(Path(ex.manifest["dir"]), s.name)
     s.exponents = exponents(meta)
@@ -223,8 +228,8 @@ def _records(run: Run) -> list[dict]:
                 times = {"blender_s": (b.manifest or {}).get("seconds"), "povray_s": (pov.manifest or {}).get("seconds"),
                          "cached": not b.needed and not pov.needed}
                 if c.manifest is None:
-                    why = s.error or run.failure(c.key) or "not compared"
-                    out.append(res_mod.record(s.name, m, p, "error", why, **times))
+                    why = s.error or s.skipped or run.failure(c.key) or "not compared"
+                    out.append(res_mod.record(s.name, m, p, "skipped" if s.skipped else "error", why, **times))
                     continue
                 res = json.loads((Path(c.manifest["dir"]) / "metrics.json").read_text())
                 out.append(res_mod.record(s.name, m, p, **times, **res, dir=c.manifest["dir"]))
@@ -368,6 +373,7 @@ def main(args) -> int:
         return 1
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
+                    "skipped": s.skipped,
                     "warnings": s.warnings, "compared": s.compared,
                     "size": list(s.size)} for s in items]
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,

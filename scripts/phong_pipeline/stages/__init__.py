@@ -104,6 +104,12 @@ class TaskFailed(Exception):
     """A task's expected failure (bad input, a renderer's error, a crash): the message says why."""
 
 
+class TaskSkipped(TaskFailed):
+    """A file with nothing to compare (``scene_desc.NothingToRender``): its tasks end as a failure
+    would, but the client records the file as skipped (its message says so: ``scene_desc.is_skipped``),
+    not as an error of the run."""
+
+
 def worker_name() -> str:
     """The Dask worker this runs on (its address), or ``this process`` outside a worker."""
     try:

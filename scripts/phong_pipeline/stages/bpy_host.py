@@ -35,7 +35,7 @@ import threading
 
 from phong_approx.core import child_proc
 
-from . import TaskFailed, leave_thread_pool, registry, worker_limits
+from . import TaskFailed, TaskSkipped, leave_thread_pool, registry, worker_limits
 
 # the stage each request serves: its priority orders the requests waiting for the host
 OP_STAGE = {"build": "scene", "extract": "extract", "render": "blender"}
@@ -209,6 +209,8 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
                              (f"; its last messages:\n{tail}" if tail else ""))
     answer = json.loads(line)
+    if answer.get("skipped"):  # nothing to render: not Blender's failure
+        raise TaskSkipped(answer.get("message") or f"nothing to render while {what}")
     if not answer.get("ok"):
         msg = answer.get("message") or f"Blender failed while {what}"
         raise TaskFailed(msg + _memory_hint(host["memory_bytes"], msg))
@@ -309,10 +311,10 @@ def child_main() -> int:
         try:
             res = {"ok": True, "result": OPS[req["op"]](**req["args"])}
         except Exception as e:  # an expected failure: a message, and the child serves the next request
-            from phong_approx.core.scene_desc import SceneDataError
+            from phong_approx.core.scene_desc import NothingToRender, SceneDataError
 
             msg = str(e) if isinstance(e, SceneDataError) else f"{type(e).__name__}: {e}"
-            res = {"ok": False, "message": msg}
+            res = {"ok": False, "message": msg, "skipped": isinstance(e, NothingToRender)}
         answers.write(json.dumps(res, default=str) + "\n")
         answers.flush()
     _remove_groups()  # the worker closed our stdin: a clean end

@@ -13,7 +13,7 @@ from pathlib import Path
 from phong_approx.core import scene_desc
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, bpy_host, publish_progress, require, scratch, worker_name
+from . import TaskFailed, TaskSkipped, bpy_host, publish_progress, require, scratch, worker_name
 
 
 def write_files(files: dict, folder) -> Path:
@@ -74,6 +74,8 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
                                 f"reading {display_name(source)}", timeout=read_timeout,
                                 on_progress=lambda m: publish_progress(
                                     source, f"{display_name(source)}: {m['done']:,} {m['what']}"))
+        except TaskSkipped as e:  # the file renders nothing: skipped, named by the user's path
+            raise TaskSkipped(str(e).replace(str(path), source)) from None
         except bpy_host.HostTimeout:
             raise TaskFailed(limits_mod.message("read_timeout", read_timeout, read_timeout,
                                                 display_name(source))) from None
