@@ -4,6 +4,7 @@ each with its positive control (the old behaviour fails the same assertion)."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -65,3 +66,78 @@ def test_skipping_positive_control(files, tmp_path):
     assert s["skipped"] is None and "nothing to frame" in s["error"]
     assert {x["status"] for x in r["records"] if x["scene"] == "nothing.blend"} == {"error"}
     assert not r["ok"]
+
+
+def _user_folder(root: Path) -> dict:
+    """A "user" folder (made anew) with files in the config/ and data/ subfolders Mantaflow clears; returns
+    its listing."""
+    shutil.rmtree(root, ignore_errors=True)
+    for sub in ("config", "data"):
+        (root / sub).mkdir(parents=True, exist_ok=True)
+        (root / sub / f"{sub}-keep.txt").write_text(f"the user's own {sub}\n")
+    return _listing(root)
+
+
+def _listing(root: Path) -> dict:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def fluids(tmp_path_factory):
+    """An unbaked liquid and an unbaked smoke domain, each with its cache folder an absolute path into a
+    "user" folder outside the job (made after the file, so the script's own writes cannot hide anything)."""
+    d = tmp_path_factory.mktemp("fluid")
+    out = {"dir": d}
+    for kind in ("liquid", "smoke"):
+        out[kind] = d / f"{kind}.blend"
+        suite.run_script(suite.HERE / "make_fidelity_blends.py", f"fluid-{kind}", out[kind], d / f"user-{kind}")
+        assert not (d / f"user-{kind}").exists()
+    return out
+
+
+def test_fluid_domains_are_left_out_and_the_user_cache_folder_untouched(fluids):
+    d = fluids["dir"]
+    before = {k: _user_folder(d / f"user-{k}") for k in ("liquid", "smoke")}
+    p, r = _run(fluids, d / "fl", fluids["liquid"], fluids["smoke"])
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert r["baseline_ok"] and r["errors"] == []
+    for k, kind in (("liquid", "liquid"), ("smoke", "smoke/fire")):
+        assert _listing(d / f"user-{k}") == before[k], k  # nothing written, nothing deleted
+        s = {s["name"]: s for s in r["scenes"]}[f"{k}.blend"]
+        assert s["compared"]["left_out"] == [{"name": "Domain", "why": f"a fluid simulation domain ({kind})"}]
+        assert s["compared"]["objects"] == 3  # Ball, Floor, Flow (as its own mesh)
+        assert [w for w in s["warnings"] if "'Domain'" in w and "fluid simulation domain" in w]
+        assert [w for w in s["warnings"] if "'Flow' (flow)" in w and "turned off" in w]
+        rows = [x for x in r["baseline"]["rows"] if x["scene"] == f"{k}.blend"]
+        assert len(rows) == 2 and all(x["ok"] and x["coverage_mismatch"] == 0 for x in rows), rows
+
+
+def test_fluid_positive_control_through_the_pipeline(fluids, tmp_path):
+    """Simulations left on: Mantaflow deletes the user's config/ and data/ files and writes its own there,
+    and the smoke domain's box, which POV-Ray draws and Cycles does not, fails the coverage."""
+    from tests.test_run import run_env
+
+    d = fluids["dir"]
+    before = {k: _user_folder(d / f"user-{k}") for k in ("liquid", "smoke")}
+    p, r = _run(fluids, d / "fl-old", fluids["liquid"], fluids["smoke"], env=run_env(tmp_path, simulations_on="1"))
+    for k in ("liquid", "smoke"):
+        after = _listing(d / f"user-{k}")
+        assert after != before[k] and not set(before[k]) <= set(after), (k, sorted(after))
+    assert p.returncode == 1 and not r["baseline_ok"]
+    rows = [x for x in r["baseline"]["rows"] if x["scene"] == "smoke.blend"]
+    assert rows and all(x["coverage_mismatch"] > 0.05 for x in rows), rows
+
+
+@pytest.mark.parametrize("kind", ["liquid", "smoke"])
+def test_fluid_positive_control_in_plain_blender(fluids, kind):
+    """Plain bpy (``open_mainfile``, a frame forward and back, the usual exit) runs Mantaflow: it writes into
+    the user's cache folder and Blender aborts (SIGABRT) as it frees the solver; opened as the stages open
+    files, nothing there changes and Blender exits cleanly."""
+    d = fluids["dir"]
+    before = _user_folder(d / f"user-{kind}")
+    ok = suite.run_python(suite.HERE / "fluid_open_check.py", "guarded", fluids[kind])
+    assert ok.returncode == 0 and "opened 0" in ok.stdout and "stepped" in ok.stdout, ok.stdout + ok.stderr[-2000:]
+    assert _listing(d / f"user-{kind}") == before
+    plain = suite.run_python(suite.HERE / "fluid_open_check.py", "plain", fluids[kind])
+    assert plain.returncode == -6 and "opened 2" in plain.stdout, (plain.returncode, plain.stdout, plain.stderr[-2000:])
+    assert set(_listing(d / f"user-{kind}")) - set(before), "Mantaflow wrote nothing"

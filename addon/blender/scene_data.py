@@ -112,9 +112,10 @@ class blender_quiet:
 # --- opening files ---------------------------------------------------------------------------
 
 def open_blend(blend_path) -> list[str]:
-    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts;
-    its references to files outside its folder are dropped unless allowed (``external_paths.guard``),
-    the warnings returned."""
+    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts,
+    its physics simulations made inert before its first evaluation (``simulations.guard``: fluid
+    domains left out); its references to files outside its folder are dropped unless allowed
+    (``external_paths.guard``), the warnings returned."""
     import bpy
 
     p = Path(blend_path)
@@ -126,8 +127,10 @@ def open_blend(blend_path) -> list[str]:
     if not (head.startswith(b"BLENDER") or head[:2] == b"\x1f\x8b" or head[:4] == b"\x28\xb5\x2f\xfd"):
         raise SceneDataError(f"{p}: not a .blend file (bad header)")
     bpy.context.preferences.filepaths.use_scripts_auto_execute = False
-    try:
-        with blender_quiet():
+    from . import simulations
+
+    try:  # its simulations inert before the read's first evaluation (simulations.guard)
+        with blender_quiet(), simulations.guard():
             bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
     except RuntimeError as e:
         raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
@@ -476,8 +479,12 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
         framing += auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:  # its kind kept (NothingToRender: skipped)
         raise type(e)(f"{source}: {e}") from None
+    from . import simulations
+
+    said, left_out = simulations.warnings_and_left_out()
     data = extract_current(source, area_grid)
-    data["warnings"][:0] = framing + external
+    data["warnings"][:0] = framing + external + said
+    data["compared"]["left_out"][:0] = left_out
     data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
     data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data

@@ -3,8 +3,12 @@
 * ``nothing``: an armature and an empty, no camera, no light (nothing renderable);
 * ``nothing-camera``: the same with a camera and a point light;
 * ``ball``: a plain sphere under a point light (a file that is compared, beside the others);
+* ``fluid-liquid`` and ``fluid-smoke`` (ARG: the cache folder, an absolute path): an unbaked Mantaflow
+  domain (a box, liquid or gas) around a flow sphere, beside a ball on a floor. Written with
+  ``bpy.data.libraries.write``: saving the file the usual way would evaluate (run) the simulation.
 """
 
+import os
 import sys
 
 import bpy
@@ -49,7 +53,35 @@ def ball():
     _sphere("Ball", (0.0, 0.0, 0.0), (0.8, 0.3, 0.2))
 
 
-KINDS = {"nothing": nothing, "nothing-camera": lambda: nothing(with_camera=True), "ball": ball}
+def fluid(kind, cache):
+    import bmesh
+
+    _camera_and_light(location=(0.0, -9.0, 4.0))
+    _sphere("Ball", (-2.2, 0.0, 0.0), (0.8, 0.3, 0.2))
+    floor = mesh_object("Floor", lambda bm: bmesh.ops.create_grid(bm, x_segments=2, y_segments=2, size=4.0),
+                        (0.0, 0.0, -0.8), smooth=False, material=principled("Floor", (0.6, 0.6, 0.6), 0.5))
+    floor.name = "Floor"
+    dom = mesh_object("Domain", lambda bm: bmesh.ops.create_cube(bm, size=2.4), (1.2, 0.0, 0.4), smooth=False,
+                      material=principled("Water", (0.2, 0.4, 0.9), 0.1))
+    m = dom.modifiers.new("Fluid", "FLUID")
+    m.show_viewport = m.show_render = False  # nothing evaluates it while this script builds the file
+    m.fluid_type = "DOMAIN"
+    m.domain_settings.domain_type = "LIQUID" if kind == "liquid" else "GAS"
+    m.domain_settings.resolution_max = 16
+    m.domain_settings.cache_directory = cache
+    flow = _sphere("Flow", (1.2, 0.0, 0.6), (0.9, 0.9, 0.2), radius=0.4)
+    f = flow.modifiers.new("Fluid", "FLUID")
+    f.show_viewport = f.show_render = False
+    f.fluid_type = "FLOW"
+    f.flow_settings.flow_type = "LIQUID" if kind == "liquid" else "SMOKE"
+    f.flow_settings.flow_behavior = "INFLOW"
+    for mod in (m, f):
+        mod.show_viewport = mod.show_render = True
+
+
+WRITE_ONLY = {"fluid-liquid", "fluid-smoke"}  # saved without an evaluation (libraries.write)
+KINDS = {"fluid-liquid": lambda cache: fluid("liquid", cache), "fluid-smoke": lambda cache: fluid("smoke", cache),
+         "nothing": nothing, "nothing-camera": lambda: nothing(with_camera=True), "ball": ball}
 
 
 def main(kind, out, *args):
@@ -57,6 +89,10 @@ def main(kind, out, *args):
     s = bpy.context.scene
     s.render.resolution_x, s.render.resolution_y, s.render.resolution_percentage = 160, 120, 100
     KINDS[kind](*args)
+    if kind in WRITE_ONLY:
+        bpy.data.libraries.write(out, {s}, fake_user=False, compress=False)
+        sys.stdout.flush()
+        os._exit(0)  # no exit handlers: a solver Blender made would abort while freed
     bpy.ops.wm.save_as_mainfile(filepath=out)
 
 

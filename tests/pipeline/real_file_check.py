@@ -18,7 +18,7 @@ its up made perpendicular to its direction (a plain rotated frame: wrong for a r
 to camera rays exported like the others (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
-texture size limit).
+texture size limit; --simulations-on: physics simulations left on when a file is opened, as before).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -97,6 +97,10 @@ def main(argv):
         instances.HONOUR_VISIBLE_CAMERA = False
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
+    if "--simulations-on" in flags:
+        from phong_approx.blender import simulations
+
+        simulations.SIMULATIONS_OFF = False
     if "--flat-textures" in flags:
         scene_data.TEXTURES["on"] = False
     for f in flags:

@@ -16,6 +16,8 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   ``PHONG_APPROX_TEST_CRASH_LOG``.
 * ``PHONG_APPROX_TEST_NO_SKIP=1``: a file without a camera and with nothing to frame fails the extraction
   with a plain ``SceneDataError``, as before such files were skipped (the positive control of skipping).
+* ``PHONG_APPROX_TEST_SIMULATIONS_ON=1``: files are opened with their physics simulations left on, as
+  before they were made inert (``simulations.SIMULATIONS_OFF``: the positive control).
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
 * ``PHONG_APPROX_TEST_STORE_LOG=path``: the client logs each cache entry it stores (pid, time, entry,
   whether another run had stored it first): the events that show two runs overlapping.
@@ -157,5 +159,9 @@ def install():
         _hang(os.environ["PHONG_APPROX_TEST_HANG"])
     if os.environ.get("PHONG_APPROX_TEST_NO_SKIP"):
         _no_skip()
+    if os.environ.get("PHONG_APPROX_TEST_SIMULATIONS_ON"):
+        from phong_approx.blender import simulations
+
+        simulations.SIMULATIONS_OFF = False
     if os.environ.get("PHONG_APPROX_TEST_STORE_LOG"):
         _store_log(os.environ["PHONG_APPROX_TEST_STORE_LOG"])
