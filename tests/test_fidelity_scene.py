@@ -141,3 +141,39 @@ def test_fluid_positive_control_in_plain_blender(fluids, kind):
     plain = suite.run_python(suite.HERE / "fluid_open_check.py", "plain", fluids[kind])
     assert plain.returncode == -6 and "opened 2" in plain.stdout, (plain.returncode, plain.stdout, plain.stderr[-2000:])
     assert set(_listing(d / f"user-{kind}")) - set(before), "Mantaflow wrote nothing"
+
+
+def _check(blend, out, *flags):
+    return suite.real_file_check(blend, out, 64, *flags)
+
+
+def _passes(res, part="full"):
+    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    for p in ("beauty", "specular"):
+        assert res["passes"][p]["ref_max"] > 0.05
+        assert res["passes"][p][part]["mean_abs"] <= 1e-4, p
+        assert res["passes"][p][part]["fail_fraction"] <= 0.002, p
+        assert res["passes"][p]["coverage"]["coverage_mismatch"] == 0, p
+
+
+def test_geometry_made_without_a_material_gets_the_comparison_material(tmp_path):
+    """A tube that geometry nodes build (Curve to Mesh, no Set Material) on a mesh with a material, one on
+    an object whose only slot is empty, and tubes the nodes instance: each is shown by both renderers with
+    the default material (what the evaluated object's slots give), every object id in both id passes."""
+    blend = tmp_path / "gn.blend"
+    suite.run_script(suite.HERE / "make_fidelity_blends.py", "gn-no-material", blend)
+    res = _check(blend, tmp_path / "gn")
+    _passes(res)
+    ids = {i["name"]: i["object_id"] for i in res["instances"]}
+    assert sorted(ids) == ["Ball", "Bare tube", "Rings", "Tube"]
+    for name in ("Tube", "Bare tube", "Rings"):
+        assert {tuple(i["materials"]) for i in res["instances"] if i["name"] == name} == {(None,)}, name
+        pov, cycles = res["per_object"][str(ids[name])]
+        assert pov == cycles > 50, (name, pov, cycles)
+    said = {w.split("'")[1] for w in res["warnings"] if "the geometry its modifiers make has no material" in w}
+    assert said == {"Tube", "Rings"}, res["warnings"]  # the objects whose own material does not reach it
+    # positive control: without the object-linked slot Cycles shades them with its default surface (no id)
+    bad = _check(blend, tmp_path / "gn-old", "--made-geometry-bare")
+    assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.05
+    assert not {ids["Tube"], ids["Bare tube"], ids["Rings"]} & set(bad["ids_seen"]["blender"])
+

@@ -200,7 +200,8 @@ def test_materials_set_by_geometry_nodes_are_compared(tmp_path):
     """Cones made and painted inside a geometry node tree (Set Material) on an object without
     material: the Blender stage converts the tree's material as it converts slots, so the instances
     match (positive control: slots only, Cycles renders the file's own shader and no id). Cones with
-    no material at all get Cycles' built-in surface, which cannot be compared: a warning names them."""
+    no material at all on an object without one get the default material in an object-linked slot,
+    which reaches them (positive control: without it Cycles' built-in surface, no id, coverage fails)."""
     files = {}
     for kind in ("painted-cones", "cones"):
         files[kind] = tmp_path / f"{kind}.blend"
@@ -213,4 +214,9 @@ def test_materials_set_by_geometry_nodes_are_compared(tmp_path):
     bad = _check(files["painted-cones"], tmp_path / "bad", "--slots-only")
     assert bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.1
     bare = _check(files["cones"], tmp_path / "bare")
-    assert any("'Field': geometry made by its modifiers has no material" in w for w in bare["warnings"])
+    assert not [w for w in bare["warnings"] if "'Field'" in w], bare["warnings"]  # no material anywhere: the default
+    assert all(pov == cycles for pov, cycles in bare["per_object"].values()) and len(bare["per_object"]) == 2
+    for v in bare["passes"].values():
+        assert v["coverage"]["coverage_mismatch"] == 0 and v["shading"]["mean_abs"] <= 1e-4, v
+    old = _check(files["cones"], tmp_path / "bare-old", "--made-geometry-bare")
+    assert old["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.1

@@ -61,7 +61,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     # each instance is (mesh, matrix, source object, material binding)
     local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
     binding_of: dict = {}
-    no_material: set = set()
+    bare: dict = {}  # original object name → [object, instances without a material, with one]
     unseen: set = set()
     indirect = indirect_only_objects(depsgraph.view_layer)
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
@@ -106,20 +106,17 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                 obj.to_mesh_clear()
         if local[key] is None or len(local[key]["faces"]) == 0:
             continue
+        counts = bare.setdefault(obj.original.name, [obj.original, 0, 0])
+        counts[2 if any(s.material is not None for s in obj.material_slots) else 1] += 1
         bkey = (obj.as_pointer(), obj.original.as_pointer(), data_ptr)
         if bkey not in binding_of:
-            made = inst.is_instance and obj.data is not None and obj.data.original != obj.original.data
-            if made and not any(s.material for s in obj.material_slots) and obj.original.name not in no_material:
-                no_material.add(obj.original.name)  # geometry its modifiers made, with no material
-                warnings.append(f"object {display_name(obj.original.name)}: geometry made by its modifiers has no "
-                                "material: Cycles shades it with its own default surface, which the comparison "
-                                "cannot reproduce, so the renders differ there (give it a material)")
             slots = [s.material for s in obj.material_slots] or [None]
             binding_of[bkey] = b.binding(material_slot_index(m) for m in slots)
         inst_key.append(key)
         inst_matrix.append(np.array(inst.matrix_world, dtype=np.float64))
         inst_source.append(b.source(obj.name, ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX)))
         inst_binding.append(binding_of[bkey])
+    warnings.extend(made_geometry_warnings(bare.values()))
     users: dict = {}
     for k in inst_key:
         users[k] = users.get(k, 0) + 1
@@ -136,3 +133,26 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                                    arr["normal_indices"], arr["material_index"], arr["smooth"], mirrored,
                                    arr.get("uvs"))
     b.add_instances([mesh_index[k] for k in inst_key], matrices, inst_source, inst_binding)
+
+
+def made_geometry_warnings(counts) -> list[str]:
+    """What geometry that geometry nodes build without a material becomes (``counts``: (original object,
+    instances with faces and no material, with one)). Cycles would shade it with its default surface;
+    where none of the object's geometry has a material, the Blender stage gives it the default
+    material in an object-linked slot (``render_contract``), so both renderers compare it with the default
+    finish (said when the object has a material the geometry does not get); where some has one, the
+    renders differ there."""
+    out = []
+    for ob, n_bare, n_clad in counts:
+        if not n_bare or not any(m.type == "NODES" and m.show_render for m in ob.modifiers):
+            continue
+        if n_clad:
+            out.append(f"object {display_name(ob.name)}: part of the geometry its modifiers make has no material: "
+                       "Cycles shades that part with its own default surface, which the comparison cannot "
+                       "reproduce, so the renders differ there (give it a material: a Set Material node)")
+        elif any(s.material is not None for s in ob.material_slots):
+            out.append(f"object {display_name(ob.name)}: the geometry its modifiers make has no material (its "
+                       "slots' material does not reach it, so Cycles would shade it with its default surface): "
+                       "compared with the default Principled BSDF's finish in both renderers (give it a material: "
+                       "a Set Material node)")
+    return out

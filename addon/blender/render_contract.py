@@ -25,6 +25,7 @@ multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 s
 from __future__ import annotations
 
 from ..core import lights
+from ..core.untrusted import display_name
 from .visible import MESH_TYPES
 
 AA_SAMPLES = 64
@@ -144,6 +145,58 @@ def _rendered_objects(scene) -> list:
 
 
 CONVERT_NODE_MATERIALS = True  # False: slots only, as before issue 19 (the tests' positive control)
+REACH_MADE_GEOMETRY = True  # False: geometry made by modifiers without a material left so (positive control)
+
+
+def bare_objects(depsgraph, originals=None) -> dict:
+    """{original object pointer: (object, bare, clad)} over the mesh-like instances of ``depsgraph``
+    (the objects themselves and what their modifiers instance) of the ``originals`` (pointers; None:
+    all): ``bare`` counts instances with faces whose slots give no material, ``clad`` the others."""
+    out: dict = {}
+    for inst in depsgraph.object_instances:
+        ob = inst.object
+        if ob.type not in MESH_TYPES or ob.data is None or not inst.show_self \
+                or (ob.type == "MESH" and len(ob.data.polygons) == 0):  # instances only: nothing of its own
+            continue
+        key = ob.original.as_pointer()
+        if originals is not None and key not in originals:
+            continue
+        rec = out.setdefault(key, [ob.original, 0, 0])
+        rec[2 if any(sl.material is not None for sl in ob.material_slots) else 1] += 1
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def _reach_made_geometry(objects, convert, warnings: list) -> None:
+    """Geometry that an object's geometry nodes build without a material (Curve to Mesh, no Set
+    Material; realized or instanced) has no material slots of its own, so the data-linked slot
+    holding the converted material does not reach it and Cycles shades it with its default surface
+    (no AOVs: object id 0). The extraction reads the evaluated slots (none: the default material).
+    When none of the object's geometry has a material, the default's converted material goes into
+    an object-linked slot, which reaches whatever its modifiers make. Where some of its geometry has
+    one and some not, or the slot cannot be set (read-only), the extraction's warning says so."""
+    import bpy
+
+    candidates = {ob.as_pointer(): ob for ob in objects if ob.type in MESH_TYPES and ob.data is not None
+                  and any(m.type == "NODES" and m.show_render for m in ob.modifiers)}
+    if not candidates:
+        return
+    for ob in candidates.values():  # evaluate as the render does (the viewport flags may differ)
+        for m in ob.modifiers:
+            if m.show_viewport != m.show_render and ob.library is None:
+                m.show_viewport = m.show_render
+    for ob, bare, clad in bare_objects(bpy.context.evaluated_depsgraph_get(), set(candidates)).values():
+        if not bare or clad:
+            continue
+        try:
+            if len(ob.material_slots) == 0:
+                ob.data.materials.append(None)
+            slot = ob.material_slots[0]
+            slot.link = "OBJECT"
+            slot.material = convert(None)
+        except (AttributeError, RuntimeError, TypeError):
+            warnings.append(f"object {display_name(ob.name)}: the geometry its modifiers make has no material and "
+                            "the comparison's cannot be set on it (read-only data): Cycles renders it with its "
+                            "default surface, so the renders differ there")
 
 
 def _convert_materials(warnings: list, make) -> list:
@@ -171,7 +224,8 @@ def _convert_materials(warnings: list, make) -> list:
             made[converted[key].as_pointer()] = converted[key]
         return converted[key]
 
-    for ob in _rendered_objects(bpy.context.scene):
+    objects = _rendered_objects(bpy.context.scene)
+    for ob in objects:
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
@@ -181,6 +235,8 @@ def _convert_materials(warnings: list, make) -> list:
             new = convert(slot.material)
             if slot.material is not new:
                 slot.material = new
+    if REACH_MADE_GEOMETRY:
+        _reach_made_geometry(objects, convert, warnings)
     # materials that geometry nodes set (Set Material, a material input): converted there too
     for tree in bpy.data.node_groups if CONVERT_NODE_MATERIALS else ():
         if tree.bl_idname != "GeometryNodeTree" or tree.library is not None:

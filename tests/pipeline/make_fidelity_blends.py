@@ -5,7 +5,11 @@
 * ``ball``: a plain sphere under a point light (a file that is compared, beside the others);
 * ``fluid-liquid`` and ``fluid-smoke`` (ARG: the cache folder, an absolute path): an unbaked Mantaflow
   domain (a box, liquid or gas) around a flow sphere, beside a ball on a floor. Written with
-  ``bpy.data.libraries.write``: saving the file the usual way would evaluate (run) the simulation.
+  ``bpy.data.libraries.write``: saving the file the usual way would evaluate (run) the simulation;
+* ``gn-no-material``: a mesh whose material (data-linked) geometry nodes replace by a tube they build
+  (Curve Circle → Curve to Mesh, no Set Material), an object whose only slot is empty (data-linked)
+  under a geometry-nodes tube too, an object whose geometry nodes instance such tubes (instances, no
+  material), and a plain ball with its material.
 """
 
 import os
@@ -79,9 +83,58 @@ def fluid(kind, cache):
         mod.show_viewport = mod.show_render = True
 
 
+def _tube_tree(name, radius, instanced=False):
+    """Geometry nodes that ignore their input and build a torus-like tube (no material set); ``instanced``:
+    small tubes instanced on three points instead (instances, not realized)."""
+    ng = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    path = ng.nodes.new("GeometryNodeCurvePrimitiveCircle")
+    path.inputs["Radius"].default_value = radius
+    path.inputs["Resolution"].default_value = 48
+    profile = ng.nodes.new("GeometryNodeCurvePrimitiveCircle")
+    profile.inputs["Radius"].default_value = 0.25
+    profile.inputs["Resolution"].default_value = 16
+    to_mesh = ng.nodes.new("GeometryNodeCurveToMesh")
+    smooth = ng.nodes.new("GeometryNodeSetShadeSmooth")
+    out = ng.nodes.new("NodeGroupOutput")
+    ng.links.new(path.outputs["Curve"], to_mesh.inputs["Curve"])
+    ng.links.new(profile.outputs["Curve"], to_mesh.inputs["Profile Curve"])
+    ng.links.new(to_mesh.outputs["Mesh"], smooth.inputs["Geometry"])
+    if not instanced:
+        ng.links.new(smooth.outputs["Geometry"], out.inputs["Geometry"])
+        return ng
+    line = ng.nodes.new("GeometryNodeMeshLine")
+    line.inputs["Count"].default_value = 3
+    line.inputs["Offset"].default_value = (0.0, 0.0, 0.55)
+    inst = ng.nodes.new("GeometryNodeInstanceOnPoints")
+    ng.links.new(line.outputs["Mesh"], inst.inputs["Points"])
+    ng.links.new(smooth.outputs["Geometry"], inst.inputs["Instance"])
+    ng.links.new(inst.outputs["Instances"], out.inputs["Geometry"])
+    return ng
+
+
+def gn_no_material():
+    import bmesh
+
+    _camera_and_light(location=(0.0, -6.0, 5.0))
+    _sphere("Ball", (0.0, 1.2, 0.0), (0.8, 0.3, 0.2), radius=0.6)
+    tube = mesh_object("Tube", lambda bm: bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.5),
+                       (-1.2, -0.6, 0.0), material=principled("Green", (0.2, 0.7, 0.3), 0.3))
+    tube.modifiers.new("Tube", "NODES").node_group = _tube_tree("Tube", 0.9)
+    bare = mesh_object("Bare tube", lambda bm: bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.5),
+                       (1.3, -0.6, 0.0))
+    bare.data.materials.append(None)  # one slot, empty, linked to the data
+    bare.modifiers.new("Tube", "NODES").node_group = _tube_tree("Bare tube", 0.7)
+    rings = mesh_object("Rings", lambda bm: bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.5),
+                        (0.0, -1.6, -0.4), material=principled("Blue", (0.2, 0.3, 0.8), 0.3))
+    rings.modifiers.new("Rings", "NODES").node_group = _tube_tree("Rings", 0.35, instanced=True)
+
+
 WRITE_ONLY = {"fluid-liquid", "fluid-smoke"}  # saved without an evaluation (libraries.write)
 KINDS = {"fluid-liquid": lambda cache: fluid("liquid", cache), "fluid-smoke": lambda cache: fluid("smoke", cache),
-         "nothing": nothing, "nothing-camera": lambda: nothing(with_camera=True), "ball": ball}
+         "nothing": nothing, "nothing-camera": lambda: nothing(with_camera=True), "ball": ball,
+         "gn-no-material": gn_no_material}
 
 
 def main(kind, out, *args):

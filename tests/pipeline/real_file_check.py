@@ -18,7 +18,8 @@ its up made perpendicular to its direction (a plain rotated frame: wrong for a r
 to camera rays exported like the others (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
-texture size limit; --simulations-on: physics simulations left on when a file is opened, as before).
+texture size limit; --simulations-on: physics simulations left on when a file is opened, as before;
+--made-geometry-bare: geometry that geometry nodes make without a material left without the comparison's, as before).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -112,6 +113,10 @@ def main(argv):
     except scene_data.SceneDataError as e:
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
+    if "--made-geometry-bare" in flags:  # positive control: no object-linked slot for such geometry
+        from phong_approx.blender import render_contract
+
+        render_contract.REACH_MADE_GEOMETRY = False
     if "--slots-only" in flags:  # positive control: geometry nodes' own materials left unconverted
         from phong_approx.blender import render_contract
 
