@@ -177,3 +177,19 @@ def test_geometry_made_without_a_material_gets_the_comparison_material(tmp_path)
     assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.05
     assert not {ids["Tube"], ids["Bare tube"], ids["Rings"]} & set(bad["ids_seen"]["blender"])
 
+
+def test_adaptive_subdivision_is_turned_off_and_said(tmp_path):
+    """Cycles' adaptive subdivision dices the surface at render time, finer than the Subdivision modifier's
+    render level the extraction reads; turned off in the working copy, both renderers show the modifier's mesh."""
+    blend = tmp_path / "adaptive.blend"
+    suite.run_script(suite.HERE / "make_fidelity_blends.py", "adaptive", blend)
+    res = _check(blend, tmp_path / "ad")
+    _passes(res)
+    said = sorted(w.split("'")[1] for w in res["warnings"] if "adaptive subdivision turned off" in w)
+    assert said == ["Bumps", "Soft cube"] and all("render level 1" in w for w in res["warnings"]
+                                                   if "adaptive subdivision" in w), res["warnings"]
+    assert res["triangles"] == 2 * 4 * (6 + 25)  # level 1: each quad of the cube and the 5×5 grid in four
+    bad = _check(blend, tmp_path / "ad-old", "--adaptive-kept")  # positive control: Cycles dices them itself
+    assert bad["rc"] == 0 and bad["triangles"] == res["triangles"]
+    assert bad["passes"]["beauty"]["shading"]["mean_abs"] > 1e-3
+    assert bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.005

@@ -386,7 +386,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     external = scene_data.open_blend(blend)
     rename_aside_own_names()  # the file's copies of our groups and world are never used
     try:  # the same scene, view layer, automatic camera/light as the extraction (same file, same arguments)
-        warnings = user_scene.choose_view(scene)
+        warnings = user_scene.choose_view(scene) + user_scene.no_adaptive_subdivision()
         warnings += [*auto_frame.prepare_file(auto_camera, aspect), *external]
     except scene_data.SceneDataError as e:
         raise type(e)(f"{blend}: {e}") from None

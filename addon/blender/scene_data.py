@@ -475,7 +475,7 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     source = str(Path(blend_path)) if source is None else source
     external = open_blend(blend_path)
     try:
-        framing = user_scene.choose_view(scene)
+        framing = user_scene.choose_view(scene) + user_scene.no_adaptive_subdivision()
         framing += auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:  # its kind kept (NothingToRender: skipped)
         raise type(e)(f"{source}: {e}") from None

@@ -4,7 +4,8 @@
 * :func:`light_records` / :func:`light_entries`: a light object as the light-type spec's records and
   sub-lights (``core.lights``);
 * :func:`face_domain_shading` and :func:`fill_zero_normals`: Cycles' rules for normals that the
-  gather follows (a FACE-domain mesh; zero-length corner normals).
+  gather follows (a FACE-domain mesh; zero-length corner normals);
+* :func:`no_adaptive_subdivision`: Cycles' adaptive subdivision off in the working copy.
 """
 
 from __future__ import annotations
@@ -48,6 +49,40 @@ def choose_view(scene_name: str | None = None) -> list[str]:
     if len(layers) > 1:
         out.append(f"view layer: {display_name(vl.name)} compared, alone (the scene has {len(layers)}: the active "
                    "one when it is enabled for rendering, else the first enabled one)")
+    return out
+
+
+ADAPTIVE_OFF = True  # False: adaptive subdivision left on, as before (the tests' positive control)
+
+
+def no_adaptive_subdivision() -> list[str]:
+    """Turn Cycles' adaptive subdivision off in the open file (the working copy: both stages call this
+    right after :func:`choose_view`); returns a warning per object it was on for.
+
+    With it on (a last Subdivision modifier's ``use_adaptive_subdivision``, Blender 5.0; before, the
+    object's Cycles setting under the experimental feature set) Blender leaves that modifier to
+    Cycles, which dices the surface itself at render time: what Cycles renders is not the mesh the
+    extraction reads. Off, both get the modifier's mesh at its render levels."""
+    import bpy
+
+    if not ADAPTIVE_OFF:
+        return []
+    experimental = getattr(getattr(bpy.context.scene, "cycles", None), "feature_set", "") == "EXPERIMENTAL"
+    out = []
+    for ob in bpy.data.objects:
+        subsurf = [m for m in ob.modifiers if m.type == "SUBSURF"]
+        if not subsurf or ob.library is not None:
+            continue
+        mod, cy = subsurf[-1], getattr(ob, "cycles", None)
+        if getattr(mod, "use_adaptive_subdivision", False):
+            mod.use_adaptive_subdivision = False
+        elif experimental and getattr(cy, "use_adaptive_subdivision", False):
+            cy.use_adaptive_subdivision = False
+        else:
+            continue
+        out.append(f"object {display_name(ob.name)}: adaptive subdivision turned off (Cycles would dice its "
+                   f"surface itself); both renderers compare its Subdivision modifier's mesh at render level "
+                   f"{mod.render_levels}")
     return out
 
 

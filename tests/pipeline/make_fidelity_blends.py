@@ -9,7 +9,9 @@
 * ``gn-no-material``: a mesh whose material (data-linked) geometry nodes replace by a tube they build
   (Curve Circle → Curve to Mesh, no Set Material), an object whose only slot is empty (data-linked)
   under a geometry-nodes tube too, an object whose geometry nodes instance such tubes (instances, no
-  material), and a plain ball with its material.
+  material), and a plain ball with its material;
+* ``adaptive``: a smooth cube and a bumpy grid under Subdivision modifiers (render level 1) with
+  Cycles' adaptive subdivision on (it dices them finely at render time).
 """
 
 import os
@@ -131,10 +133,30 @@ def gn_no_material():
     rings.modifiers.new("Rings", "NODES").node_group = _tube_tree("Rings", 0.35, instanced=True)
 
 
+def adaptive():
+    import bmesh
+
+    _camera_and_light(location=(0.0, -6.0, 4.0))
+    cube = mesh_object("Soft cube", lambda bm: bmesh.ops.create_cube(bm, size=1.6), (-1.1, 0.0, 0.2),
+                       material=principled("Clay", (0.8, 0.5, 0.3), 0.3))
+
+    def bumpy(bm):
+        bmesh.ops.create_grid(bm, x_segments=5, y_segments=5, size=1.2)
+        for k, v in enumerate(bm.verts):
+            v.co.z = 0.3 * ((k * 7919) % 11 / 10.0 - 0.5)
+    grid = mesh_object("Bumps", bumpy, (1.3, 0.3, -0.3), material=principled("Moss", (0.3, 0.6, 0.3), 0.4))
+    for ob in (cube, grid):
+        m = ob.modifiers.new("Subdivision", "SUBSURF")
+        m.levels = m.render_levels = 1
+        m.use_adaptive_subdivision = True
+        m.adaptive_space = "PIXEL"
+        m.adaptive_pixel_size = 1.0
+
+
 WRITE_ONLY = {"fluid-liquid", "fluid-smoke"}  # saved without an evaluation (libraries.write)
 KINDS = {"fluid-liquid": lambda cache: fluid("liquid", cache), "fluid-smoke": lambda cache: fluid("smoke", cache),
          "nothing": nothing, "nothing-camera": lambda: nothing(with_camera=True), "ball": ball,
-         "gn-no-material": gn_no_material}
+         "gn-no-material": gn_no_material, "adaptive": adaptive}
 
 
 def main(kind, out, *args):
