@@ -193,3 +193,21 @@ def test_adaptive_subdivision_is_turned_off_and_said(tmp_path):
     assert bad["rc"] == 0 and bad["triangles"] == res["triangles"]
     assert bad["passes"]["beauty"]["shading"]["mean_abs"] > 1e-3
     assert bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.005
+
+
+def test_what_povray_cannot_draw_is_left_out_of_both_renderers(tmp_path):
+    """A point cloud, a hair curves object, a volume and hair particle strands: Cycles drew them, POV-Ray
+    cannot; left out of Blender's render too, each named in a warning and in ``left_out``."""
+    blend = tmp_path / "unexported.blend"
+    suite.run_script(suite.HERE / "make_fidelity_blends.py", "unexported", blend)
+    res = _check(blend, tmp_path / "ux")
+    _passes(res)
+    assert res["object_names"] == ["Ball", "Lawn"]  # the emitter of the strands still shows
+    want = [{"name": "Dots", "why": "a point cloud"}, {"name": "Fog", "why": "a volume"},
+            {"name": "Fur", "why": "a hair curves object"}, {"name": "Lawn: Grass", "why": "hair strands (a particle system)"}]
+    assert res["compared"]["left_out"] == want
+    for item in want:
+        assert [w for w in res["warnings"] if w.startswith(f"'{item['name']}': ") and "left out of both" in w], item
+    bad = _check(blend, tmp_path / "ux-old", "--unexported-shown")  # positive control: Cycles alone draws them
+    assert bad["rc"] == 0 and bad["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.01
+    assert bad["passes"]["beauty"]["full"]["mean_abs"] > 1e-3

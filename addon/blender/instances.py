@@ -63,6 +63,7 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     binding_of: dict = {}
     bare: dict = {}  # original object name → [object, instances without a material, with one]
     unseen: set = set()
+    foreign: set = set()  # objects whose geometry nodes make what the export cannot draw (said once)
     indirect = indirect_only_objects(depsgraph.view_layer)
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
     tick = _progress_ticker()
@@ -70,10 +71,14 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
         tick(n_seen, "instances read")
         obj = inst.object
         if obj.type not in MESH_TYPES:
-            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
-                warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
+            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"} and obj.original.name not in foreign:
+                # geometry nodes made it inside another object (objects of these types are left out
+                # of both renderers before: unexported.leave_out): Cycles renders it, POV-Ray cannot
+                foreign.add(obj.original.name)
+                warnings.append(f"object {display_name(obj.original.name)} makes a {obj.type} (geometry nodes), which "
+                                "POV-Ray cannot draw: not exported; Cycles renders it, so the renders differ there")
                 if compared is not None:
-                    compared["left_out"].append({"name": obj.name, "why": f"a {obj.type} object (not exported)"})
+                    compared["left_out"].append({"name": obj.original.name, "why": f"its {obj.type} (not exported)"})
             continue
         owner = inst.parent if inst.is_instance and inst.parent is not None else obj
         why = None if not HONOUR_VISIBLE_CAMERA else "not visible to camera rays" \

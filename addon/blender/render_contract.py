@@ -381,12 +381,13 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
-    from . import auto_frame, object_id, scene_data, user_scene
+    from . import auto_frame, object_id, scene_data, unexported, user_scene
 
     external = scene_data.open_blend(blend)
     rename_aside_own_names()  # the file's copies of our groups and world are never used
     try:  # the same scene, view layer, automatic camera/light as the extraction (same file, same arguments)
         warnings = user_scene.choose_view(scene) + user_scene.no_adaptive_subdivision()
+        unexported.leave_out()  # what the export cannot draw, out of Cycles' render too (same as the extraction)
         warnings += [*auto_frame.prepare_file(auto_camera, aspect), *external]
     except scene_data.SceneDataError as e:
         raise type(e)(f"{blend}: {e}") from None

@@ -470,13 +470,14 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     ``scene``: the scene to compare (``user_scene.choose_view``); ``area_grid``: sub-lights per side of an
     area light (``core.lights``). The Blender stage must be given the same four.
     """
-    from . import auto_frame
+    from . import auto_frame, unexported
 
     source = str(Path(blend_path)) if source is None else source
     external = open_blend(blend_path)
     try:
         framing = user_scene.choose_view(scene) + user_scene.no_adaptive_subdivision()
-        framing += auto_frame.prepare_file(auto_camera, aspect)
+        gone = unexported.leave_out()
+        framing += unexported.warnings(gone) + auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:  # its kind kept (NothingToRender: skipped)
         raise type(e)(f"{source}: {e}") from None
     from . import simulations
@@ -484,7 +485,7 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     said, left_out = simulations.warnings_and_left_out()
     data = extract_current(source, area_grid)
     data["warnings"][:0] = framing + external + said
-    data["compared"]["left_out"][:0] = left_out
+    data["compared"]["left_out"][:0] = left_out + [{"name": n, "why": why} for n, why in gone]
     data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
     data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data

@@ -11,7 +11,10 @@
   under a geometry-nodes tube too, an object whose geometry nodes instance such tubes (instances, no
   material), and a plain ball with its material;
 * ``adaptive``: a smooth cube and a bumpy grid under Subdivision modifiers (render level 1) with
-  Cycles' adaptive subdivision on (it dices them finely at render time).
+  Cycles' adaptive subdivision on (it dices them finely at render time);
+* ``unexported``: beside a ball, a point cloud object (an icosphere's vertices as points, geometry
+  nodes), a hair curves object (strands over the ball), a volume object (a cube as a volume) and a
+  floor with a hair particle system rendered as paths (the emitter shown).
 """
 
 import os
@@ -153,10 +156,71 @@ def adaptive():
         m.adaptive_pixel_size = 1.0
 
 
+def _nodes_object(name, kind, build, location):
+    """An object of ``kind`` ("POINTCLOUD", "VOLUME") whose geometry ``build(ng, out_socket_link)`` makes."""
+    data = {"POINTCLOUD": bpy.data.pointclouds, "VOLUME": bpy.data.volumes}[kind].new(name)
+    ob = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(ob)
+    ob.location = location
+    ng = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    out = ng.nodes.new("NodeGroupOutput")
+    ng.links.new(build(ng), out.inputs["Geometry"])
+    ob.modifiers.new(name, "NODES").node_group = ng
+    return ob
+
+
+def unexported():
+    import bmesh
+
+    _camera_and_light(location=(0.0, -7.0, 3.5))
+    _sphere("Ball", (0.0, 0.0, 0.0), (0.8, 0.3, 0.2), radius=0.7)
+
+    def points(ng):
+        ico = ng.nodes.new("GeometryNodeMeshIcoSphere")
+        ico.inputs["Radius"].default_value, ico.inputs["Subdivisions"].default_value = 0.8, 2
+        pts = ng.nodes.new("GeometryNodeMeshToPoints")
+        pts.inputs["Radius"].default_value = 0.08
+        ng.links.new(ico.outputs["Mesh"], pts.inputs["Mesh"])
+        return pts.outputs["Points"]
+
+    def volume(ng):
+        cube = ng.nodes.new("GeometryNodeMeshCube")
+        cube.inputs["Size"].default_value = (1.0, 1.0, 1.0)
+        vol = ng.nodes.new("GeometryNodeMeshToVolume")
+        ng.links.new(cube.outputs["Mesh"], vol.inputs["Mesh"])
+        return vol.outputs["Volume"]
+
+    _nodes_object("Dots", "POINTCLOUD", points, (-2.0, 0.0, 0.3))
+    _nodes_object("Fog", "VOLUME", volume, (2.0, 0.0, 0.3))
+    hair = bpy.data.hair_curves.new("Fur")
+    n, k = 60, 4
+    hair.add_curves([k] * n)
+    import math
+
+    pos = []
+    for i in range(n):
+        a, z = 2 * math.pi * i / n, 0.4 * math.sin(3.0 * i)
+        for j in range(k):
+            r = 0.7 + 0.12 * j
+            pos += [r * math.cos(a), r * math.sin(a) * 0.3, z + 0.05 * j]
+    hair.position_data.foreach_set("vector", pos)
+    fur = bpy.data.objects.new("Fur", hair)
+    bpy.context.scene.collection.objects.link(fur)
+    floor = mesh_object("Lawn", lambda bm: bmesh.ops.create_grid(bm, x_segments=4, y_segments=4, size=3.0),
+                        (0.0, 0.8, -0.8), smooth=False, material=principled("Lawn", (0.3, 0.5, 0.2), 0.5))
+    psm = floor.modifiers.new("Grass", "PARTICLE_SYSTEM")
+    ps = psm.particle_system.settings
+    ps.type, ps.count, ps.hair_length, ps.render_type = "HAIR", 300, 0.4, "PATH"
+    floor.show_instancer_for_render = True  # the emitter shows too
+
+
 WRITE_ONLY = {"fluid-liquid", "fluid-smoke"}  # saved without an evaluation (libraries.write)
 KINDS = {"fluid-liquid": lambda cache: fluid("liquid", cache), "fluid-smoke": lambda cache: fluid("smoke", cache),
          "nothing": nothing, "nothing-camera": lambda: nothing(with_camera=True), "ball": ball,
-         "gn-no-material": gn_no_material, "adaptive": adaptive}
+         "gn-no-material": gn_no_material, "adaptive": adaptive,
+         "unexported": unexported}
 
 
 def main(kind, out, *args):

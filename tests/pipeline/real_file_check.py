@@ -20,7 +20,8 @@ to camera rays exported like the others (both as before);
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
 texture size limit; --simulations-on: physics simulations left on when a file is opened, as before;
 --made-geometry-bare: geometry that geometry nodes make without a material left without the comparison's, as before;
---adaptive-kept: Cycles' adaptive subdivision left on, as before).
+--adaptive-kept: Cycles' adaptive subdivision left on, as before; --unexported-shown: point clouds, hair and
+volumes left to Cycles, as before).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -99,6 +100,10 @@ def main(argv):
         instances.HONOUR_VISIBLE_CAMERA = False
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
+    if "--unexported-shown" in flags:
+        from phong_approx.blender import unexported
+
+        unexported.LEAVE_OUT = False
     if "--adaptive-kept" in flags:
         user_scene.ADAPTIVE_OFF = False
     if "--simulations-on" in flags:
