@@ -25,6 +25,7 @@ def errors():
     return {m: analysis.max_abs_error(m)[0] for m in models.METHODS}
 
 
+@pytest.mark.toolchain
 def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
     cyc = {m: a["sm_90"]["fast_math"]["cycles"]
            for m, a in cost_gpu_isa.measure(list(models.METHODS.values()), ["sm_90"])["methods"].items()}
@@ -38,7 +39,7 @@ def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
         assert res["method"] == want and res["target"] == "sm_90" and res["cost"] == cyc[want], (budget, res)
         assert res["ratio_to_exact"] == pytest.approx(cyc[want] / cyc["exact"])
         assert res["max_abs_error"] == pytest.approx(errors[want]) and res["max_abs_error"] <= budget
-    # the answers themselves, as the README gives them: exact at 0, ours at 1e-3, ...
+    # the answers themselves, as docs/cost.md gives them: exact at 0, ours at 1e-3, ...
     assert json.loads(_choose("--max-error", "0", "--target", "sm_90", "--json")[1])["method"] == "exact"
     assert json.loads(_choose("--max-error", "1e-3", "--target", "sm_90", "--json")[1])["method"] == "cubic-pow4"
 
@@ -65,7 +66,7 @@ def test_choose_from_a_cost_table(tmp_path, errors):
     rc, out, err = _choose("--max-error", "0.01", "--target", "llvmpipe", "--json")
     assert rc == 0, err
     res = json.loads(out)
-    shipped = {r["id"]: r for r in json.loads((REPO / "docs" / "cost.json").read_text())["methods"]}
+    shipped = {r["id"]: r for r in json.loads((REPO / "scripts" / "phong_pipeline" / "data" / "cost.json").read_text())["methods"]}
     ok = [m for m in shipped if errors[m] <= 0.01]
     assert res["method"] == min(ok, key=lambda m: (shipped[m]["glsl_ns"], errors[m]))
 

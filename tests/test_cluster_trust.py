@@ -1,4 +1,4 @@
-"""Who may use the pipeline's Dask clusters (README "Security and failure behaviour").
+"""Who may use the pipeline's Dask clusters (docs/security.md).
 
 * the embedded cluster listens on 127.0.0.1 over TLS with credentials made for the run: a plain
   client from another process, a client speaking plain TCP to its port and a TLS client with other
@@ -24,8 +24,9 @@ import pytest
 from phong_pipeline.client import executor
 from phong_pipeline.client.progress import Progress
 
+from tests.run.cli import DASK_ARGS as ARGS
+from tests.run.cli import dask_run as run
 from tests.run.cluster import Cluster, tls_files
-from tests.test_dask import ARGS, run
 
 ATTACK = """
 import sys
@@ -90,6 +91,7 @@ def test_control_a_plain_local_cluster_runs_anyones_code():
         assert status == 200 and worker in body  # the cluster's addresses, to anyone who asks
 
 
+@pytest.mark.cluster
 def test_dashboard_only_on_request_and_on_loopback():
     cfg = SimpleNamespace(jobs=1, scheduler=None, verbose=False, dashboard=True, memory_bytes=1 << 33,
                           allow_unconfined=False, max_pixels=1 << 26)

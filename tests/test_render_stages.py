@@ -14,10 +14,12 @@ from phong_pipeline.workers import povray
 from tests.pipeline import suite, synthetic
 
 
+@pytest.mark.povray
 def test_povray_version():
     assert povray.povray_version().startswith("3.7")
 
 
+@pytest.mark.povray
 def test_povray_version_is_asked_once_per_binary(tmp_path, monkeypatch):
     import os
     import shutil
@@ -46,6 +48,7 @@ def test_povray_version_is_asked_once_per_binary(tmp_path, monkeypatch):
         povray.povray_version.cache_clear()
 
 
+@pytest.mark.povray
 def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(tmp_path):
     data = synthetic.quad_scene()
     data["scene"] = "broken-quad"
@@ -64,6 +67,7 @@ def test_parse_error_is_reported_with_povrays_message_and_the_next_job_goes_on(t
     assert povray.render(tmp_path / "good", pass_name="beauty")["ok"]
 
 
+@pytest.mark.povray
 def test_povray_job_is_confined_to_its_folder(tmp_path):
     # POV-Ray 3.7's own I/O restrictions are not enforced by Debian's build: the sandbox must be there
     assert povray.sandbox_available(), "bwrap missing or unable to create namespaces"
@@ -97,6 +101,7 @@ def _running_in(folder) -> list:
     return out
 
 
+@pytest.mark.povray
 def test_time_limit_and_missing_job(tmp_path):
     data = synthetic.quad_scene()
     job = export_pov.write_pov(data, tmp_path, "specular", 64, 64)

@@ -1,4 +1,4 @@
-"""Hostile files' frames and names (README "Security and failure behaviour").
+"""Hostile files' frames and names (docs/security.md).
 
 * a file framed 4 × 65536 is a failed scene at once, with a message naming the frame limit and the
   options (not 320 × 5,242,880 pixels rendered); in the extension, Compare with POV-Ray refuses it
@@ -70,6 +70,7 @@ print("OK", compare.frame_size(s))
 """
 
 
+@pytest.mark.blender
 def test_the_extension_refuses_a_frame_beyond_the_limits():
     p = subprocess.run([sys.executable, "-c", EXTENSION_FRAME], capture_output=True, text=True, timeout=300,
                        env=suite.child_env())

@@ -144,7 +144,7 @@ def _rendered_objects(scene) -> list:
     return list(out.values())
 
 
-CONVERT_NODE_MATERIALS = True  # False: slots only, as before issue 19 (the tests' positive control)
+CONVERT_NODE_MATERIALS = True  # False: slot materials only, not those a node tree sets (the tests' positive control)
 REACH_MADE_GEOMETRY = True  # False: geometry made by modifiers without a material left so (positive control)
 
 
