@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.pipeline import suite
+from tests.test_run import results, run, run_env
 
 WIDTH = 48
 
@@ -25,8 +26,6 @@ def files(tmp_path_factory):
 
 
 def _run(files, out: Path, *blends, env=None):
-    from tests.test_run import results, run
-
     p = run(["--blend", *map(str, blends), "--methods", "exact", "--resolution", str(WIDTH), "--quiet",
              "--out", str(out), "--cache", str(out / "cache")], env=env)
     return p, (results(out) if (out / "results.json").is_file() else None)
@@ -57,8 +56,6 @@ def test_a_file_that_renders_nothing_is_skipped_not_failed(files):
 
 def test_skipping_positive_control(files, tmp_path):
     """Before: the file without a camera was an error of the run (exit 1)."""
-    from tests.test_run import run_env
-
     env = run_env(tmp_path, no_skip="1")
     p, r = _run(files, files["dir"] / "skip-old", files["nothing"], files["ball"], env=env)
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
@@ -115,8 +112,6 @@ def test_fluid_domains_are_left_out_and_the_user_cache_folder_untouched(fluids):
 def test_fluid_positive_control_through_the_pipeline(fluids, tmp_path):
     """Simulations left on: Mantaflow deletes the user's config/ and data/ files and writes its own there,
     and the smoke domain's box, which POV-Ray draws and Cycles does not, fails the coverage."""
-    from tests.test_run import run_env
-
     d = fluids["dir"]
     before = {k: _user_folder(d / f"user-{k}") for k in ("liquid", "smoke")}
     p, r = _run(fluids, d / "fl-old", fluids["liquid"], fluids["smoke"], env=run_env(tmp_path, simulations_on="1"))
