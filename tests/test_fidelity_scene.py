@@ -4,6 +4,7 @@ each with its positive control (the old behaviour fails the same assertion)."""
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -49,6 +50,8 @@ def test_a_file_that_renders_nothing_is_skipped_not_failed(files):
     assert all(x["ok"] for x in r["baseline"]["rows"])
     assert r["provenance"]["counts"]["extract"]["skipped"] == 2
     assert r["provenance"]["counts"]["extract"]["failed"] == 0
+    html = (d / "skip" / "report" / "index.html").read_text()
+    assert len(re.findall(r'class="warnbox">[^<]*: skipped: nothing to render', html)) == 2  # the scenes' notes
     # a run of skipped files alone: nothing failed, exit 0
     p, r = _run(files, d / "skip-alone", files["nothing"])
     assert p.returncode == 0 and r["ok"] and r["skipped"], p.stdout[-2000:] + p.stderr[-2000:]
