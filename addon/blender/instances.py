@@ -88,8 +88,10 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
     local: dict = {}  # mesh key → its arrays in its own space, or None (nothing to draw)
     local_corner: dict = {}  # mesh key → its normals domain is CORNER
     binding_of: dict = {}
-    no_material: set = set()
+    bare: dict = {}  # original object name → [object, instances without a material, with one]
+    no_material: set = set()  # objects whose made geometry has no material (a fact of theirs)
     unseen: set = set()
+    foreign: set = set()  # objects whose geometry nodes make what the export cannot draw (said once)
     indirect = indirect_only_objects(depsgraph.view_layer)
     inst_key, inst_matrix, inst_source, inst_binding = [], [], [], []
     tick = _progress_ticker()
@@ -97,10 +99,14 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
         tick(n_seen, "instances read")
         obj = inst.object
         if obj.type not in MESH_TYPES:
-            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"}:
-                warnings.append(f"object {display_name(obj.name)} is a {obj.type}: not exported, skipped")
+            if obj.type in {"CURVES", "POINTCLOUD", "VOLUME", "GREASEPENCIL"} and obj.original.name not in foreign:
+                # geometry nodes made it inside another object (objects of these types are left out
+                # of both renderers before: unexported.leave_out): Cycles renders it, POV-Ray cannot
+                foreign.add(obj.original.name)
+                warnings.append(f"object {display_name(obj.original.name)} makes a {obj.type} (geometry nodes), which "
+                                "POV-Ray cannot draw: not exported; Cycles renders it, so the renders differ there")
                 if compared is not None:
-                    compared["left_out"].append({"name": obj.name, "why": f"a {obj.type} object (not exported)"})
+                    compared["left_out"].append({"name": obj.original.name, "why": f"its {obj.type} (not exported)"})
             continue
         owner = inst.parent if inst.is_instance and inst.parent is not None else obj
         why = None if not HONOUR_VISIBLE_CAMERA else "not visible to camera rays" \
@@ -135,6 +141,8 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                 obj.to_mesh_clear()
         if local[key] is None or len(local[key]["faces"]) == 0:
             continue
+        counts = bare.setdefault(obj.original.name, [obj.original, 0, 0])
+        counts[2 if any(s.material is not None for s in obj.material_slots) else 1] += 1
         if corner:
             note_fact(facts, obj.name, FACT_CORNER_NORMALS)
         if adaptive_subdivision(obj.original):
@@ -145,15 +153,13 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
             if made and not any(s.material for s in obj.material_slots) and obj.original.name not in no_material:
                 no_material.add(obj.original.name)  # geometry its modifiers made, with no material
                 note_fact(facts, obj.name, FACT_MODIFIER_NO_MATERIAL)
-                warnings.append(f"object {display_name(obj.original.name)}: geometry made by its modifiers has no "
-                                "material: Cycles shades it with its own default surface, which the comparison "
-                                "cannot reproduce, so the renders differ there (give it a material)")
             slots = [s.material for s in obj.material_slots] or [None]
             binding_of[bkey] = b.binding(material_slot_index(m) for m in slots)
         inst_key.append(key)
         inst_matrix.append(np.array(inst.matrix_world, dtype=np.float64))
         inst_source.append(b.source(obj.name, ids.get(obj.original.name_full, object_id.OBJECT_ID_MAX)))
         inst_binding.append(binding_of[bkey])
+    warnings.extend(made_geometry_warnings(bare.values()))
     users: dict = {}
     for k in inst_key:
         users[k] = users.get(k, 0) + 1
@@ -170,3 +176,26 @@ def gather(depsgraph, b, material_slot_index, ids: dict, warnings: list, mesh_ar
                                    arr["normal_indices"], arr["material_index"], arr["smooth"], mirrored,
                                    arr.get("uvs"))
     b.add_instances([mesh_index[k] for k in inst_key], matrices, inst_source, inst_binding)
+
+
+def made_geometry_warnings(counts) -> list[str]:
+    """What geometry that geometry nodes build without a material becomes (``counts``: (original object,
+    instances with faces and no material, with one)). Cycles would shade it with its default surface;
+    where none of the object's geometry has a material, the Blender stage gives it the default
+    material in an object-linked slot (``render_contract``), so both renderers compare it with the default
+    finish (said when the object has a material the geometry does not get); where some has one, the
+    renders differ there."""
+    out = []
+    for ob, n_bare, n_clad in counts:
+        if not n_bare or not any(m.type == "NODES" and m.show_render for m in ob.modifiers):
+            continue
+        if n_clad:
+            out.append(f"object {display_name(ob.name)}: part of the geometry its modifiers make has no material: "
+                       "Cycles shades that part with its own default surface, which the comparison cannot "
+                       "reproduce, so the renders differ there (give it a material: a Set Material node)")
+        elif any(s.material is not None for s in ob.material_slots):
+            out.append(f"object {display_name(ob.name)}: the geometry its modifiers make has no material (its "
+                       "slots' material does not reach it, so Cycles would shade it with its default surface): "
+                       "compared with the default Principled BSDF's finish in both renderers (give it a material: "
+                       "a Set Material node)")
+    return out

@@ -25,6 +25,7 @@ multilayer 32-bit EXR to ``output``. ``antialias=True`` (for viewing only): 64 s
 from __future__ import annotations
 
 from ..core import lights
+from ..core.untrusted import display_name
 from .visible import MESH_TYPES
 
 AA_SAMPLES = 64
@@ -144,6 +145,58 @@ def _rendered_objects(scene) -> list:
 
 
 CONVERT_NODE_MATERIALS = True  # False: slot materials only, not those a node tree sets (the tests' positive control)
+REACH_MADE_GEOMETRY = True  # False: geometry made by modifiers without a material left so (positive control)
+
+
+def bare_objects(depsgraph, originals=None) -> dict:
+    """{original object pointer: (object, bare, clad)} over the mesh-like instances of ``depsgraph``
+    (the objects themselves and what their modifiers instance) of the ``originals`` (pointers; None:
+    all): ``bare`` counts instances with faces whose slots give no material, ``clad`` the others."""
+    out: dict = {}
+    for inst in depsgraph.object_instances:
+        ob = inst.object
+        if ob.type not in MESH_TYPES or ob.data is None or not inst.show_self \
+                or (ob.type == "MESH" and len(ob.data.polygons) == 0):  # instances only: nothing of its own
+            continue
+        key = ob.original.as_pointer()
+        if originals is not None and key not in originals:
+            continue
+        rec = out.setdefault(key, [ob.original, 0, 0])
+        rec[2 if any(sl.material is not None for sl in ob.material_slots) else 1] += 1
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def _reach_made_geometry(objects, convert, warnings: list) -> None:
+    """Geometry that an object's geometry nodes build without a material (Curve to Mesh, no Set
+    Material; realized or instanced) has no material slots of its own, so the data-linked slot
+    holding the converted material does not reach it and Cycles shades it with its default surface
+    (no AOVs: object id 0). The extraction reads the evaluated slots (none: the default material).
+    When none of the object's geometry has a material, the default's converted material goes into
+    an object-linked slot, which reaches whatever its modifiers make. Where some of its geometry has
+    one and some not, or the slot cannot be set (read-only), the extraction's warning says so."""
+    import bpy
+
+    candidates = {ob.as_pointer(): ob for ob in objects if ob.type in MESH_TYPES and ob.data is not None
+                  and any(m.type == "NODES" and m.show_render for m in ob.modifiers)}
+    if not candidates:
+        return
+    for ob in candidates.values():  # evaluate as the render does (the viewport flags may differ)
+        for m in ob.modifiers:
+            if m.show_viewport != m.show_render and ob.library is None:
+                m.show_viewport = m.show_render
+    for ob, bare, clad in bare_objects(bpy.context.evaluated_depsgraph_get(), set(candidates)).values():
+        if not bare or clad:
+            continue
+        try:
+            if len(ob.material_slots) == 0:
+                ob.data.materials.append(None)
+            slot = ob.material_slots[0]
+            slot.link = "OBJECT"
+            slot.material = convert(None)
+        except (AttributeError, RuntimeError, TypeError):
+            warnings.append(f"object {display_name(ob.name)}: the geometry its modifiers make has no material and "
+                            "the comparison's cannot be set on it (read-only data): Cycles renders it with its "
+                            "default surface, so the renders differ there")
 
 
 def _convert_materials(warnings: list, make) -> list:
@@ -172,7 +225,8 @@ def _convert_materials(warnings: list, make) -> list:
             converted[key][object_id.SOURCE_KEY] = key or ""  # the material-id pass's name ("": the default)
         return converted[key]
 
-    for ob in _rendered_objects(bpy.context.scene):
+    objects = _rendered_objects(bpy.context.scene)
+    for ob in objects:
         if ob.type not in MESH_TYPES or ob.data is None:
             continue
         if len(ob.material_slots) == 0:
@@ -182,6 +236,8 @@ def _convert_materials(warnings: list, make) -> list:
             new = convert(slot.material)
             if slot.material is not new:
                 slot.material = new
+    if REACH_MADE_GEOMETRY:
+        _reach_made_geometry(objects, convert, warnings)
     # materials that geometry nodes set (Set Material, a material input): converted there too
     for tree in bpy.data.node_groups if CONVERT_NODE_MATERIALS else ():
         if tree.bl_idname != "GeometryNodeTree" or tree.library is not None:
@@ -328,15 +384,16 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
-    from . import auto_frame, object_id, scene_data, user_scene
+    from . import auto_frame, object_id, scene_data, unexported, user_scene
 
     external = scene_data.open_blend(blend)
     rename_aside_own_names()  # the file's copies of our groups and world are never used
     try:  # the same scene, view layer, automatic camera/light as the extraction (same file, same arguments)
-        warnings = user_scene.choose_view(scene)
+        warnings = user_scene.choose_view(scene) + user_scene.no_adaptive_subdivision()
+        unexported.leave_out()  # what the export cannot draw, out of Cycles' render too (same as the extraction)
         warnings += [*auto_frame.prepare_file(auto_camera, aspect), *external]
     except scene_data.SceneDataError as e:
-        raise scene_data.SceneDataError(f"{blend}: {e}") from None
+        raise type(e)(f"{blend}: {e}") from None
     make_local()
     clear_holdouts()
     scene = bpy.context.scene

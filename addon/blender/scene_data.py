@@ -113,10 +113,11 @@ class blender_quiet:
 # --- opening files ---------------------------------------------------------------------------
 
 def open_blend(blend_path) -> list[str]:
-    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts;
-    its references to files outside its folder are dropped unless allowed (``external_paths.guard``),
-    its readers and writers of outside files turned off before its first evaluation
-    (``external_readers``), the warnings returned."""
+    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts,
+    its physics simulations made inert (``simulations.guard``: fluid domains left out) and its readers
+    and writers of outside files turned off (``external_readers``) before its first evaluation; its
+    references to files outside its folder are dropped unless allowed (``external_paths.guard``),
+    the warnings returned."""
     import bpy
 
     p = Path(blend_path)
@@ -128,11 +129,11 @@ def open_blend(blend_path) -> list[str]:
     if not (head.startswith(b"BLENDER") or head[:2] == b"\x1f\x8b" or head[:4] == b"\x28\xb5\x2f\xfd"):
         raise SceneDataError(f"{p}: not a .blend file (bad header)")
     bpy.context.preferences.filepaths.use_scripts_auto_execute = False
-    from . import external_paths, external_readers
+    from . import external_paths, external_readers, simulations
 
     external_readers.arm(p)  # before the first evaluation, which open_mainfile runs
-    try:
-        with blender_quiet():
+    try:  # its simulations inert before the read's first evaluation too (simulations.guard)
+        with blender_quiet(), simulations.guard():
             bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
     except RuntimeError as e:
         raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
@@ -326,7 +327,7 @@ def mesh_arrays(mesh, uv_name: str | None = None) -> dict:
 
 def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     from ..core import coverage, object_facts
-    from . import instances, object_id, scene_warnings
+    from . import instances, object_id, scene_warnings, visible
 
     warnings: list[str] = []
     if scene.camera is None:
@@ -401,8 +402,8 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     data["object_facts"] = object_facts.describe(data, facts, ids)
     data[TEXTURE_BYTES] = tex_files
     compared["objects"] = len(data["instance_mesh"])
-    if not len(data["instance_mesh"]):
-        warnings.append(f"{source}: nothing to render (no mesh objects visible for render)")
+    if not len(data["instance_mesh"]):  # a rig, an empty, lights only: skipped, not compared as black
+        raise visible.nothing_to_render(depsgraph.scene, depsgraph.view_layer, f"{source}: ")
     warnings.extend(clip_warnings(data))
     warnings.extend(scene_warnings.font_warnings(depsgraph.scene))
     warnings.extend(scene_warnings.library_warnings())
@@ -481,17 +482,22 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
     ``scene``: the scene to compare (``user_scene.choose_view``); ``area_grid``: sub-lights per side of an
     area light (``core.lights``). The Blender stage must be given the same four.
     """
-    from . import auto_frame
+    from . import auto_frame, unexported
 
     source = str(Path(blend_path)) if source is None else source
     external = open_blend(blend_path)
     try:
-        framing = user_scene.choose_view(scene)
-        framing += auto_frame.prepare_file(auto_camera, aspect)
-    except SceneDataError as e:
-        raise SceneDataError(f"{source}: {e}") from None
+        framing = user_scene.choose_view(scene) + user_scene.no_adaptive_subdivision()
+        gone = unexported.leave_out()
+        framing += unexported.warnings(gone) + auto_frame.prepare_file(auto_camera, aspect)
+    except SceneDataError as e:  # its kind kept (NothingToRender: skipped)
+        raise type(e)(f"{source}: {e}") from None
+    from . import simulations
+
+    said, left_out = simulations.warnings_and_left_out()
     data = extract_current(source, area_grid)
-    data["warnings"][:0] = framing + external
+    data["warnings"][:0] = framing + external + said
+    data["compared"]["left_out"][:0] = left_out + [{"name": n, "why": why} for n, why in gone]
     data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
     data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data

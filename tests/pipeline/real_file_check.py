@@ -21,7 +21,10 @@ vertex of its split copy); --flat-ng: a CORNER-domain mesh's flat faces' triangl
 normal (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
-texture size limit).
+texture size limit; --simulations-on: physics simulations left on when a file is opened, as before;
+--made-geometry-bare: geometry that geometry nodes make without a material left without the comparison's, as before;
+--adaptive-kept: Cycles' adaptive subdivision left on, as before; --unexported-shown: point clouds, hair and
+volumes left to Cycles, as before).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -109,6 +112,16 @@ def main(argv):
         instances.HONOUR_VISIBLE_CAMERA = False
     if "--every-layer" in flags:
         user_scene.choose_view = lambda scene_name=None: []
+    if "--unexported-shown" in flags:
+        from phong_approx.blender import unexported
+
+        unexported.LEAVE_OUT = False
+    if "--adaptive-kept" in flags:
+        user_scene.ADAPTIVE_OFF = False
+    if "--simulations-on" in flags:
+        from phong_approx.blender import simulations
+
+        simulations.SIMULATIONS_OFF = False
     if "--flat-textures" in flags:
         scene_data.TEXTURES["on"] = False
     for f in flags:
@@ -120,6 +133,10 @@ def main(argv):
     except scene_data.SceneDataError as e:
         print(json.dumps({"error": str(e), "kind": "SceneDataError"}))
         return 3
+    if "--made-geometry-bare" in flags:  # positive control: no object-linked slot for such geometry
+        from phong_approx.blender import render_contract
+
+        render_contract.REACH_MADE_GEOMETRY = False
     if "--slots-only" in flags:  # positive control: geometry nodes' own materials left unconverted
         from phong_approx.blender import render_contract
 
