@@ -113,12 +113,12 @@ def expected(res) -> tuple[dict, list]:
     results.json's records and limits: error (not compared), fail (over a limit: how far, the furthest
     first), skipped, ok."""
     lim = res["baseline"]["limits"]
-    rows = []
+    rows, skipped = [], set()
     for r in res["records"]:
         if r["method"] != "exact":
             continue
-        if r["status"] == "skipped":
-            rows.append((r["scene"], r["pass"], "skipped", 0.0))
+        if r["status"] == "skipped":  # renders nothing: a file status, no baseline row
+            skipped.add(r["scene"])
         elif r["status"] != "ok" or r["mean_abs"] is None:
             rows.append((r["scene"], r["pass"], "error", 0.0))
         else:
@@ -131,7 +131,7 @@ def expected(res) -> tuple[dict, list]:
     for s in res["scenes"]:
         mine = {st for sc, _p, st, _w in rows if sc == s["name"]}
         files[s["name"]] = ("error" if s.get("error") or "error" in mine else "fail" if "fail" in mine
-                            else "skipped" if mine == {"skipped"} else "ok")
+                            else "skipped" if not mine and s["name"] in skipped else "ok")
     group = {"error": 0, "fail": 1, "skipped": 2, "ok": 3}
     order = sorted(rows, key=lambda x: (group[x[2]], -x[3] if x[2] == "fail" else 0))
     return files, [(sc, ps, st) for sc, ps, st, _w in order]
@@ -401,7 +401,7 @@ def test_browser_500_files_open_at_once(tmp_path):
 
 def test_skipped_files_in_results_and_report(tmp_path):
     """A file with nothing to render (records of status ``skipped``, as results.json may carry them) is
-    counted as skipped, not as an error, and listed after the failures, before the passes."""
+    counted as skipped, not as an error, and has no baseline row; the run is still ok."""
     from phong_pipeline.client import report
     from phong_pipeline.client import results as res_mod
 
@@ -421,5 +421,6 @@ def test_skipped_files_in_results_and_report(tmp_path):
     page.feed(html.read_text())
     assert {k: page.summary[f"data-{k}"] for k in ("pass", "fail", "error", "skipped")} == {
         "pass": "1", "fail": "0", "error": "0", "skipped": "1"}
-    assert page.rows == order == [(empty, "beauty", "skipped"), (empty, "specular", "skipped"),
-                                  ("spheres", "beauty", "ok"), ("spheres", "specular", "ok")]
+    # a skipped file has no baseline rows (nothing was compared): it is in the summary's count alone
+    assert page.rows == order == [("spheres", "beauty", "ok"), ("spheres", "specular", "ok")]
+    assert res["baseline"]["skipped"] == [empty] and res["ok"]

@@ -43,8 +43,10 @@ def over(row: dict, limits: dict) -> float | None:
     return float(max(parts))
 
 
-def file_status(scenes: list[dict], rows: list[dict]) -> dict:
-    """{file (scene) name: its status}, in the scenes' order."""
+def file_status(scenes: list[dict], rows: list[dict], skipped=()) -> dict:
+    """{file (scene) name: its status}, in the scenes' order; ``skipped``: the names of the files that
+    render nothing (the baseline's ``skipped``: they have no baseline rows)."""
+    skipped = set(skipped)
     rank = {s: i for i, s in enumerate(STATUSES)}
     by: dict = {}
     for r in rows:
@@ -54,7 +56,8 @@ def file_status(scenes: list[dict], rows: list[dict]) -> dict:
         got = by.get(s["name"], [])
         if s.get("error") and not (s.get("skipped") or s.get("status") == "skipped"):
             out[s["name"]] = "error"
-        elif s.get("skipped") or s.get("status") == "skipped" or (got and all(g == "skipped" for g in got)):
+        elif s.get("skipped") or s.get("status") == "skipped" or (s["name"] in skipped and not got) \
+                or (got and all(g == "skipped" for g in got)):
             out[s["name"]] = "skipped"
         elif not got:
             out[s["name"]] = "error"  # a scene without a baseline row was never compared
@@ -66,7 +69,7 @@ def file_status(scenes: list[dict], rows: list[dict]) -> dict:
 
 def summary(scenes: list[dict], baseline: dict) -> dict:
     """results.json's ``summary``: files passed, failed, ended in an error, skipped, and each file's status."""
-    files = file_status(scenes, baseline["rows"])
+    files = file_status(scenes, baseline["rows"], baseline.get("skipped", ()))
     counts = dict.fromkeys(SUMMARY_KEYS.values(), 0)
     for st in files.values():
         counts[SUMMARY_KEYS[st]] += 1
