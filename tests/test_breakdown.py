@@ -25,7 +25,7 @@ import pytest
 from phong_approx.core import breakdown, object_facts, scene_desc
 
 from tests.pipeline import suite
-from tests.run.cli import EXE, REPO, results, run
+from tests.run.cli import EXE, REPO, results, run, run_env
 
 HERE = suite.HERE
 RES = (96, 64)
@@ -152,8 +152,11 @@ def done(tmp_path_factory):
     for kind in ("cones", "painted-cones"):
         suite.run_script(HERE / "make_instanced_blend.py", kind, files[kind])
     out, cache = tmp / "out", tmp / "cache"
+    # the cones' made geometry left without the comparison's material, as before that was fixed: a file
+    # that fails on one object (the other files have their materials, so nothing changes for them)
     p = run(["--blend", *map(str, files.values()), "--methods", "exact", "refit-2", "--resolution",
-             f"{RES[0]}x{RES[1]}", "--cache", str(cache), "--out", str(out)])
+             f"{RES[0]}x{RES[1]}", "--cache", str(cache), "--out", str(out)],
+            env=run_env(tmp, made_geometry_bare="1"))
     return {"tmp": tmp, "out": out, "cache": cache, "proc": p, "results": results(out)}
 
 
@@ -327,9 +330,17 @@ def test_report_has_the_tables_under_each_scene(done):
     for scene in ("two-spheres.blend", "cones.blend", "painted-cones.blend"):
         block = text[text.index(f"<h3>{scene} "):]
         block = block[:block.index('<div class="scene"')] if '<div class="scene"' in block else block
-        details = re.findall(r'<details class="bd" data-method="([^"]+)" data-pass="([^"]+)"( open)?>(.*?)</details>',
-                             block, re.S)
+        found = re.findall(r'<details class="bd( worst)?" data-method="([^"]+)" data-pass="([^"]+)"( open)?'
+                           r'(?: id="worst-([^"]+)")?>(.*?)</details>', block, re.S)
+        details = [(m, p, o, body) for _w, m, p, o, _a, body in found]
         assert [(m, p) for m, p, _o, _b in details] == [(m, p) for m in ("exact", "refit-2") for p in ("beauty", "specular")]
+        # a failing scene opens on its worst entry (its first failing pass, exact), which the baseline table links
+        worst = [(m, p, anchor) for w, m, p, _o, anchor, _b in found if w]
+        if scene == "cones.blend":
+            assert [(m, p) for m, p, _a in worst] == [("exact", "beauty")] and worst[0][2]
+            assert f'<a href="#worst-{worst[0][2]}">cones.blend</a>' in text
+        else:  # the passing scenes: none (the control)
+            assert worst == [] and f'">{scene}</a>' not in text
         for m, p, opened, body in details:
             assert bool(opened) == (m == "exact")
             rec = _rec(r, scene, m, p)

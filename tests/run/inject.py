@@ -18,6 +18,9 @@ in a subprocess sees the same perturbed method). Driven by environment variables
   with a plain ``SceneDataError``, as before such files were skipped (the positive control of skipping).
 * ``PHONG_APPROX_TEST_SIMULATIONS_ON=1``: files are opened with their physics simulations left on, as
   before they were made inert (``simulations.SIMULATIONS_OFF``: the positive control).
+* ``PHONG_APPROX_TEST_MADE_GEOMETRY_BARE=1``: geometry that geometry nodes make without a material is left
+  without the comparison's (``render_contract.REACH_MADE_GEOMETRY``), as before: a file that fails on one
+  object, for the tests that need one.
 * ``PHONG_APPROX_TEST_NO_BPY=1``: importing (or looking up) bpy in this process raises ImportError.
 * ``PHONG_APPROX_TEST_STORE_LOG=path``: the client logs each cache entry it stores (pid, time, entry,
   whether another run had stored it first): the events that show two runs overlapping.
@@ -163,5 +166,9 @@ def install():
         from phong_approx.blender import simulations
 
         simulations.SIMULATIONS_OFF = False
+    if os.environ.get("PHONG_APPROX_TEST_MADE_GEOMETRY_BARE"):
+        from phong_approx.blender import render_contract
+
+        render_contract.REACH_MADE_GEOMETRY = False
     if os.environ.get("PHONG_APPROX_TEST_STORE_LOG"):
         _store_log(os.environ["PHONG_APPROX_TEST_STORE_LOG"])

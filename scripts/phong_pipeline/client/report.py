@@ -262,7 +262,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                 if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
                     entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png", placed), rep)
             mv[r["pass"]] = entry
-        sv["breakdown"] = breakdown_view(records, s.name)  # where the difference is
+        failing = {r["pass"] for r in results["baseline"]["rows"] if r["scene"] == s.name and not r["ok"]}
+        sv["breakdown"] = breakdown_view(records, s.name, failing=failing)  # where the difference is
         scene_views.append(sv)
 
     # the EXRs each panel shows: links, and the floats of the pixel readout (report_pixels)
@@ -310,7 +311,7 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     data["file_status"] = summary["files"]
     html = tpl.render(results=results, scenes=scene_views, table=table, numbers=numbers, ranked=RANKED, plots=plots,
                       data=data, gains=metrics.HEATMAP_GAINS, passes=PASSES, summary=summary,
-                      baseline_rows=batch.ordered_rows(results["baseline"]))
+                      baseline_rows=batch.ordered_rows(results["baseline"]), slugs=slugs)
     return cache.atomic_write_text(rep / "index.html", html)
 
 

@@ -20,12 +20,13 @@ def _rows(rows: list | None, top: int) -> list[dict]:
     return out
 
 
-def scene_view(records: list[dict], scene: str, top: int = TOP) -> list[dict]:
+def scene_view(records: list[dict], scene: str, top: int = TOP, failing=()) -> list[dict]:
     """One entry per record of ``scene`` with a split: method, pass, the sentence of its biggest share,
-    and the three tables' rows."""
+    and the three tables' rows. ``failing``: the passes that fail the baseline; the first of them is the
+    scene's ``worst`` entry (the report opens a failing scene there: its biggest share first)."""
     out = []
     mine = [r for r in records if r["scene"] == scene and r.get("by_object") is not None]
-    mine.sort(key=lambda r: (r["method"] != "exact",))
+    mine.sort(key=lambda r: (r["method"] != "exact", r["pass"] not in failing))
     for r in mine:
         lead = r["by_object"][0] if r["by_object"] and r["by_object"][0]["share"] > 0 else None
         cov = r.get("coverage_by_object") or []
@@ -33,5 +34,6 @@ def scene_view(records: list[dict], scene: str, top: int = TOP) -> list[dict]:
                     "sentence": breakdown_text.shading_sentence(lead) if lead else "no shading difference",
                     "coverage_sentence": breakdown_text.coverage_sentence(cov[0]) if cov else "",
                     "by_object": _rows(r["by_object"], top), "by_material": _rows(r.get("by_material"), top),
-                    "coverage_by_object": _rows(cov, top)})
+                    "coverage_by_object": _rows(cov, top),
+                    "worst": r["method"] == "exact" and r["pass"] in failing and not out})
     return out
