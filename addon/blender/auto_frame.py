@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.scene_desc import SceneDataError
+from ..core.untrusted import display_name
 from .visible import MESH_TYPES, render_visible_objects, supported_lights
 
 VIEW_DIRECTION = (1.0, -1.25, 0.8)   # from the target towards the camera (Blender's front is −Y)
@@ -122,8 +123,13 @@ def _add_camera(scene, view_layer, aspect: float) -> str:
 
     corners = renderable_corners(scene, view_layer)
     if len(corners) == 0:
+        from .scene_warnings import missing_libraries
+
+        missing = missing_libraries()
+        why = f"; linked librar{'y' if len(missing) == 1 else 'ies'} not found: " + ", ".join(
+            display_name(p) for p in missing) if missing else ""
         raise SceneDataError(f"scene {scene.name!r} has no camera and nothing to frame "
-                                        "(no mesh, curve or text object visible for render)")
+                             f"(no mesh, curve or text object visible for render){why}")
     fit = fit_camera(corners, aspect)
     cam = bpy.data.cameras.new(CAMERA_NAME)
     cam.type, cam.lens, cam.sensor_width, cam.sensor_fit = "PERSP", LENS_MM, SENSOR_MM, "AUTO"

@@ -54,6 +54,7 @@ def guard(blend_path) -> list[str]:
         warnings.append(f"external file: {what} {display_name(block.name)} refers to {display_name(path)}, "
                         "outside the file's folder: not read (--allow-external-paths reads it)")
         if kind == "libraries":
+            BLOCKED[(kind, block.name)] = path
             block.filepath = str(folder / ".phong-approx-blocked-library.blend")
             try:
                 block.reload()

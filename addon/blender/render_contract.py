@@ -272,21 +272,38 @@ def prepare_comparison(method_ids: list, warnings: list, area_grid: int = lights
 
 
 def make_local() -> int:
-    """Make linked and library-override data local in the working copy (objects, their data and
-    materials), so the conversion may set their material slots (linked slots are read-only).
-    Returns how many datablocks were made local. The user's file is never touched."""
+    """Make linked and library-override data local in the working copy (collections, objects, their
+    data and materials), so the conversion may set their material slots (linked slots are read-only).
+    Collections first, a parent before its children: an object (or collection) made local while a
+    linked collection still holds it stays linked there and gets a local copy beside it, so the
+    instanced one would stay read-only. Returns how many datablocks were made local. The user's
+    file is never touched."""
     import bpy
 
+    def linked(idb):
+        return idb.library is not None or idb.override_library is not None
+
     done = 0
-    for coll in (bpy.data.objects, bpy.data.meshes, bpy.data.curves, bpy.data.metaballs, bpy.data.materials,
-                 bpy.data.collections):
+
+    def local(idb):
+        nonlocal done
+        try:
+            idb.make_local()
+            done += 1
+        except RuntimeError:
+            pass  # left as it is: the conversion names it if it then fails
+
+    todo = [c for c in bpy.data.collections if linked(c)]
+    while todo:
+        held = {ch.name_full for c in todo for ch in c.children}
+        top = [c for c in todo if c.name_full not in held] or todo
+        for c in top:
+            local(c)
+        todo = [c for c in todo if c not in top]
+    for coll in (bpy.data.objects, bpy.data.meshes, bpy.data.curves, bpy.data.metaballs, bpy.data.materials):
         for idb in list(coll):
-            if idb.library is not None or idb.override_library is not None:
-                try:
-                    idb.make_local()
-                    done += 1
-                except RuntimeError:
-                    pass  # left as it is: the conversion names it if it then fails
+            if linked(idb):
+                local(idb)
     return done
 
 

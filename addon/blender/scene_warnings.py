@@ -40,13 +40,25 @@ def material_warnings(mat, source: str, base_color_done: bool = False) -> list[s
     return []
 
 
-def library_warnings() -> list[str]:
-    """Linked libraries whose file is missing: what they would bring is not in the file's scene."""
+def missing_libraries() -> list[str]:
+    """The paths (as the file names them) of the linked libraries whose file is not there; one
+    dropped as outside the file's folder (``external_paths``) by its path before."""
     import bpy
 
-    return [f"library {display_name(lib.filepath)}: file not found, its linked data is missing from the scene "
-            "(in both renderers)" for lib in bpy.data.libraries
-            if not os.path.exists(bpy.path.abspath(lib.filepath, library=lib.library))]
+    from . import external_paths
+
+    blocked = external_paths.BLOCKED
+    out = []
+    for lib in bpy.data.libraries:
+        if not os.path.exists(bpy.path.abspath(lib.filepath, library=lib.library)):
+            out.append(blocked.get(("libraries", lib.name), lib.filepath))
+    return out
+
+
+def library_warnings() -> list[str]:
+    """Linked libraries whose file is missing: what they would bring is not in the file's scene."""
+    return [f"library {display_name(path)}: file not found, its linked data is missing from the scene "
+            "(in both renderers)" for path in missing_libraries()]
 
 
 def held_objects(scene, view_layer) -> set:

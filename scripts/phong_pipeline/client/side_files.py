@@ -1,14 +1,19 @@
-"""The images a user's .blend names beside it (``//tex/wood.png``), sent to the workers with it.
+"""The images and linked libraries a user's .blend names beside it (``//tex/wood.png``,
+``//lib.blend``), sent to the workers with it.
 
 Workers share no filesystem with the client, and a task opens its copy of the .blend in a scratch
 folder, where ``//tex/wood.png`` names nothing. So the client sends, with the .blend's bytes, the
-image files it names by a path relative to its own folder that lie inside that folder
-(:func:`side_files`: ``core.external.outside`` as the external-paths guard uses it; ``//../``
-climbing out is never sent), and the extraction writes them under its copy at the same relative
-paths (``stages.extract.write_side_files``). Which paths: every ``//…`` string of the (decompressed) file
-ending in an image suffix — a superset of its images' paths (Blender resolves them, exactly,
-when it reads the copy); a string that names no file is ignored. Their bytes are part of the
-file's cache key (:func:`blend_id`): editing an image re-extracts the scene.
+image files and ``.blend`` libraries it names by a path relative to its own folder that lie inside
+that folder (:func:`side_files`: ``core.external.outside`` as the external-paths guard uses it;
+``//../`` climbing out is never sent: outside the folder a reference is read only with
+``--allow-external-paths``, from where it is), and the extraction and the Blender stage write them
+under their copy at the same relative paths (``stages.extract.write_side_files``). Which paths:
+every ``//…`` string of the (decompressed) file ending in an image suffix or ``.blend`` — a
+superset of its images' and libraries' paths (Blender resolves them, exactly, when it reads the
+copy); a string that names no file is ignored. A library sent is read the same way for its own
+side files (its ``//`` is its own folder, which Blender follows for a library's data), to
+:data:`MAX_DEPTH` levels, each file once. Their bytes are part of the file's cache key
+(:func:`blend_id`): editing an image or a library re-extracts the scene.
 
 A compressed .blend is read as a stream, a chunk at a time, and only up to ``limit`` bytes once
 decompressed (``--max-blend-size``, default :data:`DEFAULT_LIMIT`): a few kilobytes of zstd can
@@ -21,6 +26,8 @@ from __future__ import annotations
 import gzip
 import hashlib
 import io
+import os
+import posixpath
 import re
 from functools import lru_cache
 from pathlib import Path
@@ -28,6 +35,9 @@ from pathlib import Path
 from phong_approx.core import external
 
 SUFFIXES = (".png", ".jpg", ".jpeg", ".tga", ".tif", ".tiff", ".exr", ".hdr", ".bmp", ".webp", ".jp2")
+LIBRARY_SUFFIX = ".blend"
+CONTROL_ENV = "PHONG_APPROX_CONTROL_IMAGES_ONLY"  # = 1: libraries are not sent (the positive control: as before)
+MAX_DEPTH = 4  # a library's library's … library: levels read for side files below the user's file
 MAX_FILES = 256
 MAX_BYTES = 512 << 20  # in all, per .blend: beyond, the rest are not sent (and so "not found")
 _REL = re.compile(rb"//([^\x00\r\n]{1,1020}?)\x00")
@@ -77,7 +87,7 @@ def chunks(path, limit: int = DEFAULT_LIMIT):
 
 
 def side_files(blend, limit: int = DEFAULT_LIMIT) -> dict[str, Path]:
-    """Relative path → file of each image the .blend names beside it (module doc). Found once per
+    """Relative path → file of each image and library the .blend names beside it (module doc). Found once per
     version of the file (the plan's key and the task's input both ask: one decompression).
     :class:`BlendTooLarge` beyond ``limit`` bytes decompressed."""
     blend = Path(blend).resolve()
@@ -85,44 +95,64 @@ def side_files(blend, limit: int = DEFAULT_LIMIT) -> dict[str, Path]:
         st = blend.stat()
     except OSError:
         return {}
-    return dict(_found(str(blend), st.st_size, st.st_mtime_ns, int(limit)))
+    return dict(_found(str(blend), st.st_size, st.st_mtime_ns, int(limit), os.environ.get(CONTROL_ENV) != "1"))
 
 
 @lru_cache(maxsize=64)
-def _found(path: str, file_size: int, file_mtime_ns: int, limit: int) -> tuple:
+def _found(path: str, file_size: int, file_mtime_ns: int, limit: int, libraries: bool = True) -> tuple:
     """:func:`side_files` of the file at ``path`` as ((relative path, file), …); its size and mtime
-    only key the memo (an edited .blend is read again)."""
-    blend = Path(path)
-    folder = blend.parent
+    only key the memo (an edited .blend is read again). Breadth first: the user's file's own
+    references, then those of each library found, relative to that library's folder."""
+    top = Path(path).parent
+    out: dict[str, Path] = {}
+    total = 0
+    todo = [(Path(path), "", 0)]  # (a .blend, its folder as the copy names it, its level)
+    read_first = Path(path).resolve()
+    read = {read_first}
+    while todo:
+        blend, prefix, depth = todo.pop(0)
+        for m in _references(blend, limit):
+            # where the copy's // finds it: relative to the user's file's folder (a library in a
+            # subfolder may climb back up, ``//../tex/a.png``, but not out of that folder)
+            key = external.clean_relative(posixpath.join(prefix, m.decode("utf-8", "replace").replace("\\", "/")))
+            if key is None or key in out:
+                continue
+            low = key.lower()
+            is_library = low.endswith(LIBRARY_SUFFIX)
+            if not ((is_library and libraries) or low.endswith(SUFFIXES)):
+                continue
+            full = top / key
+            if not full.is_file() or external.outside(top, full) or full.resolve() == read_first:
+                continue
+            size = full.stat().st_size
+            if len(out) >= MAX_FILES or total + size > MAX_BYTES:
+                return tuple(out.items())
+            out[key] = full
+            total += size
+            if is_library and depth < MAX_DEPTH and full.resolve() not in read:
+                read.add(full.resolve())
+                todo.append((full, posixpath.dirname(key), depth + 1))
+    return tuple(out.items())
+
+
+def _references(blend: Path, limit: int) -> list[bytes]:
+    """Every ``//…`` string of ``blend`` (decompressed), once each, in order; none when it is
+    unreadable or corrupt; :class:`BlendTooLarge` beyond ``limit``."""
     found: dict = {}
     try:
         for c in chunks(blend, limit):
             found.update(dict.fromkeys(_REL.findall(c)))
     except (OSError, ValueError, ImportError, EOFError):  # unreadable or corrupt: no side files
-        return ()
+        return []
     except Exception as e:  # zstandard's ZstdError (a corrupt frame) is a plain Exception
         if type(e).__name__ != "ZstdError":
             raise
-        return ()
-    out: dict[str, Path] = {}
-    total = 0
-    for m in found:
-        rel = external.clean_relative(m.decode("utf-8", "replace"))
-        if rel is None or not rel.lower().endswith(SUFFIXES) or rel in out:
-            continue
-        full = folder / rel
-        if not full.is_file() or external.outside(folder, full):
-            continue
-        size = full.stat().st_size
-        if len(out) >= MAX_FILES or total + size > MAX_BYTES:
-            break
-        out[rel] = full
-        total += size
-    return tuple(out.items())
+        return []
+    return list(found)
 
 
 def blend_id(blend, hash_file, limit: int = DEFAULT_LIMIT) -> str:
-    """The cache's id of a user's file: its bytes and those of the images it names beside it."""
+    """The cache's id of a user's file: its bytes and those of the images and libraries it names beside it."""
     side = side_files(blend, limit)
     if not side:
         return "file:" + hash_file(blend)
@@ -133,6 +163,6 @@ def blend_id(blend, hash_file, limit: int = DEFAULT_LIMIT) -> str:
 
 
 def read(blend, limit: int = DEFAULT_LIMIT) -> dict[str, bytes]:
-    """Relative path → bytes of the images the .blend names beside it (what a task receives)."""
+    """Relative path → bytes of the images and libraries the .blend names beside it (what a task receives)."""
     return {rel: p.read_bytes() for rel, p in side_files(blend, limit).items()}
 

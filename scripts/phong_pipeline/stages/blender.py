@@ -21,7 +21,7 @@ from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
 from . import TaskFailed, bpy_host, require, scratch, worker_name
-from .extract import check_budget, scene_meta, task_frame_size
+from .extract import check_budget, scene_meta, task_frame_size, write_side_files
 
 METHOD_FILES = aov_files.METHOD_FILES
 SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
@@ -49,11 +49,12 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])
-        out = tmp / "out"
+        write_side_files(blend.get("side"), tmp)  # its libraries (and images) beside it, as the extraction's
+        out = tmp / ".out"  # hidden: no side file is written there
         job = {"blend": str(path), "methods": list(methods), "width": w, "height": h, "out_dir": str(out),
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
                "scene_name": scene_name, "area_grid": int(area_grid),
-               "textures": textures.texture_job(meta, data["files"], tmp / "tex")}
+               "textures": textures.texture_job(meta, data["files"], tmp / ".tex")}
         if blender:
             r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
         else:

@@ -28,9 +28,11 @@ def write_files(files: dict, folder) -> Path:
 
 
 def write_side_files(files: dict | None, folder) -> list[str]:
-    """Write a task input's side images (``client.side_files``: relative path → bytes) under
-    ``folder``, the .blend copy's, at their relative paths, so that ``//tex/wood.png`` finds its file
-    there; a path that is absolute, climbs out or has a hidden part is not written. Returns those written."""
+    """Write a task input's side files (images and libraries, ``client.side_files``: relative path →
+    bytes) under ``folder``, the .blend copy's, at their relative paths, so that ``//tex/wood.png``
+    and ``//lib.blend`` find their files there; a path that is absolute, climbs out or has a hidden
+    part is not written, nor one naming a file already there (the copy itself: a library named
+    ``scene.blend`` stays missing, and says so). Returns those written."""
     from phong_approx.core import external
 
     folder = Path(folder)
@@ -38,7 +40,7 @@ def write_side_files(files: dict | None, folder) -> list[str]:
     for rel, data in (files or {}).items():
         clean = external.clean_relative(str(rel))
         if clean is None or any(part.startswith(".") for part in clean.split("/")) \
-                or external.outside(folder, folder / clean):
+                or external.outside(folder, folder / clean) or (folder / clean).exists():
             continue
         (folder / clean).parent.mkdir(parents=True, exist_ok=True)
         (folder / clean).write_bytes(data)
@@ -64,8 +66,8 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])
-        write_side_files(blend.get("side"), tmp)  # the images the user's file names beside it
-        out = tmp / "data"
+        write_side_files(blend.get("side"), tmp)  # the images and libraries the user's file names beside it
+        out = tmp / ".data"  # hidden: no side file is written there
         read_timeout = limits_mod.value(limits, "read_timeout")
         try:
             got = bpy_host.call("extract", {"blend": str(path), "out_dir": str(out), "source": source,
