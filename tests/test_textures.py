@@ -96,6 +96,8 @@ def test_report_line_counts_compared_flattened_and_missing_textures():
     line = report.compared_text({"lights": {"SUN": 1}, "textures": ["a", "b"], "textures_flattened": ["c"],
                                  "textures_missing": ["d", "e", "f"]})
     assert "image textures: 2 compared, 1 flattened (replaced by the socket's value), 3 missing" in line
+    line = report.compared_text({"lights": {}, "textures": ["a", "b"], "textures_baked": [{"material": "b"}]})
+    assert "image textures: 2 compared (1 baked from a node network), 0 flattened" in line
 
 
 # --- a real file ----------------------------------------------------------------------------------
@@ -121,16 +123,17 @@ def _images(d):
 def test_textures_are_compared_missing_and_flattened_ones_said(tex):
     res = tex["as-is"]
     c = res["compared"]
-    assert c["textures"] == ["Packed", "Beside", "Multiply", "Hostile"]
-    assert c["textures_missing"] == ["Missing"] and c["textures_flattened"] == ["Noise"]
+    assert c["textures"] == ["Packed", "Beside", "Multiply", "Noise", "Hostile"]  # the Noise baked (test_procedural)
+    assert c["textures_missing"] == ["Missing"] and c["textures_flattened"] == []
     said = res["warnings"]
     assert "image 'missing' not found ('/nonexistent/machine/textures/missing.png', outside the file's folder): " \
            "material 'Missing' uses its Base Color socket's value" in said
-    assert [w for w in said if "Noise" in w] == ["material 'Noise': Base Color comes from a texture or node: the "
-                                                 "socket's own value is used"]
+    assert [w.split(" in ")[0] for w in said if "Noise" in w] == [
+        "material 'Noise': Base Color network baked by Cycles to a 512 × 512 image on UV map 'UVMap' of mesh 'Noise'"]
     assert not [w for w in said if "Packed" in w or "Beside" in w or "Multiply" in w]
     assert {m: res["materials"][m]["texture"]["file"] for m in c["textures"]} == {
-        "Packed": "tex_000.png", "Beside": "tex_001.png", "Multiply": "tex_002.png", "Hostile": "tex_003.png"}
+        "Packed": "tex_000.png", "Beside": "tex_001.png", "Multiply": "tex_002.png", "Noise": "tex_003.png",
+        "Hostile": "tex_004.png"}
     assert res["materials"]["Beside"]["texture"]["uv_map"] == "Mirrored"
     assert res["materials"]["Hostile"]["source"] == "diffuse"  # a mapped Diffuse BSDF's Color, textured too
     # the size limit: a message naming the image, its material flattened (the socket's value)
@@ -217,7 +220,7 @@ def test_positive_control_flattened_textures_fail_the_baseline(tex):
 def test_a_hostile_image_name_never_reaches_the_sdl(tex):
     pov = (tex["dir"] / "as-is" / "pov" / "beauty.pov").read_text()
     assert "system" not in pov and "pwned" not in pov
-    assert sorted(set(__import__("re").findall(r'png "([^"]*)"', pov))) == [f"tex_00{k}.png" for k in range(4)]
+    assert sorted(set(__import__("re").findall(r'png "([^"]*)"', pov))) == [f"tex_00{k}.png" for k in range(5)]
     assert not list(tex["dir"].rglob("pwned")) and not (suite.REPO / "pwned").exists()
 
 
@@ -232,7 +235,7 @@ def test_pipeline_sends_images_beside_the_users_file(tex):
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads((out / "results.json").read_text())
     c = res["scenes"][0]["compared"]
-    assert c["textures"] == ["Packed", "Beside", "Multiply", "Hostile"] and c["textures_missing"] == ["Missing"]
+    assert c["textures"] == ["Packed", "Beside", "Multiply", "Noise", "Hostile"] and c["textures_missing"] == ["Missing"]
     recs = {r["pass"]: r for r in res["records"] if r["method"] == "exact"}
     assert recs["beauty"]["mean_abs"] <= 2e-5 and recs["beauty"]["max_abs"] <= 1e-4
 
@@ -256,7 +259,7 @@ def test_compare_with_povray_job_reads_the_same_converted_images(tex):
     p = suite.run_python(suite.REPO / "addon" / "blender" / "compare_job.py", out / "job.json")
     child = json.loads((out / "child.json").read_text())
     assert child["ok"], (child["message"], p.stderr[-2000:])
-    assert sorted(f.name for f in (out / "povray").glob("tex_*.png")) == [f"tex_00{k}.png" for k in range(4)]
+    assert sorted(f.name for f in (out / "povray").glob("tex_*.png")) == [f"tex_00{k}.png" for k in range(5)]
     r = povray.render(str(out / "povray" / "beauty.ini"), pass_name="beauty")
     assert r["ok"], r["message"]
     ref = povray.load_image(out / "povray" / "beauty.png")

@@ -342,7 +342,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
     (scene, warnings, materials). What the pipeline's Blender stage and Compare with POV-Ray both render."""
     import bpy
 
-    from . import auto_frame, object_id, scene_data, user_scene
+    from . import auto_frame, colour_bake, object_id, scene_data, user_scene
 
     external = scene_data.open_blend(blend)
     rename_aside_own_names()  # the file's copies of our groups and world are never used
@@ -353,6 +353,7 @@ def open_and_prepare(blend, method_id, auto_camera: bool = True, aspect: float |
         raise scene_data.SceneDataError(f"{blend}: {e}") from None
     make_local()
     clear_holdouts()
+    colour_bake.ensure_uvs(textures)  # the UV map a bake made in the extraction's copy, made here too
     scene = bpy.context.scene
     if isinstance(method_id, list | tuple):
         mats = prepare_comparison(list(method_id), warnings, area_grid, textures)

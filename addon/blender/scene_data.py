@@ -73,7 +73,8 @@ from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 # image textures on Base Color (image_textures): compared unless off ("on" False: flattened, as
 # before, the tests' positive control); "max_texels": the size limit per image
-TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS}
+# "bake": other networks on Base Color baked to an image first (colour_bake.bake_procedural; False: flattened)
+TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS, "bake": True}
 # what results.json's "compared" and the report call each camera type the comparison takes
 CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equirectangular panorama"}
 
@@ -481,8 +482,13 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
         framing += auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:
         raise SceneDataError(f"{source}: {e}") from None
+    from . import colour_bake
+
+    baking = TEXTURES["on"] and TEXTURES["bake"]
+    baked = colour_bake.bake_procedural() if baking else []
     data = extract_current(source, area_grid)
-    data["warnings"][:0] = framing + external
+    data["warnings"][:0] = framing + external + baked
+    data["compared"]["textures_baked"] = [dict(b) for b in colour_bake.BAKED] if baking else []
     data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
     data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data

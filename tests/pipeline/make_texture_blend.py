@@ -10,7 +10,7 @@ OUT_DIR/user/textured.blend: a camera facing five quads (seen whole, UVs 0..1, s
 * ``Multiply``: the packed image through a Mix (colour) MULTIPLY, factor 0.75, with a constant colour,
   on UVs from 0.3 to 1.7 (the image repeats);
 * ``Missing``: an image whose file is an absolute path on another machine;
-* ``Noise``: a Noise Texture (procedural: flattened, as before);
+* ``Noise``: a Noise Texture (procedural: baked to an image, ``colour_bake``);
 * ``Hostile``: a Diffuse BSDF (mapped) whose Color is an image named ``"; #system("touch pwned") //``, packed.
 
 Also OUT_DIR/checker.png (the 7 × 5 texels, 8-bit sRGB) for the tests' own decoding.

@@ -21,7 +21,8 @@ vertex of its split copy); --flat-ng: a CORNER-domain mesh's flat faces' triangl
 normal (both as before);
 --bracket: also render each shading pass 4 times brighter and merge, render_povray.merge_exposures;
 --flat-textures: Base Color image textures replaced by the socket's value, as before; --max-texels=N: the
-texture size limit).
+texture size limit; --no-bake: procedural Base Color networks flattened to the socket's value, not baked, as before;
+--no-bake-uvs: the Blender stage's copy not given the UV map a bake made where a mesh had none).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -110,6 +111,12 @@ def main(argv):
         user_scene.choose_view = lambda scene_name=None: []
     if "--flat-textures" in flags:
         scene_data.TEXTURES["on"] = False
+    if "--no-bake" in flags:  # positive control: procedural Base Color flattened, as before
+        scene_data.TEXTURES["bake"] = False
+    if "--no-bake-uvs" in flags:  # positive control: the Blender stage without the UV map a bake made
+        from phong_approx.blender import colour_bake
+
+        colour_bake.ensure_uvs = lambda textures: 0
     for f in flags:
         if f.startswith("--max-texels="):
             scene_data.TEXTURES["max_texels"] = int(f.split("=", 1)[1])

@@ -49,8 +49,10 @@ def compared_text(c: dict | None) -> str:
         parts.append("automatic key light")
     n_tex = [len(c.get(k) or []) for k in ("textures", "textures_flattened", "textures_missing")]
     if any(n_tex):
-        parts.append(f"image textures: {n_tex[0]} compared, {n_tex[1]} flattened (replaced by the socket's value), "
-                     f"{n_tex[2]} missing")
+        baked = len(c.get("textures_baked") or [])
+        of_them = f" ({baked} baked from a node network)" if baked else ""
+        parts.append(f"image textures: {n_tex[0]} compared{of_them}, {n_tex[1]} flattened (replaced by the socket's "
+                     f"value), {n_tex[2]} missing")
     if c.get("holdouts"):
         parts.append("holdouts compared as ordinary objects: " + ", ".join(c["holdouts"]))
     if c.get("left_out"):
