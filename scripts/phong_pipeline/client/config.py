@@ -95,6 +95,13 @@ def add_arguments(p):
                        metavar="N" if lim.integer else "S" if lim.unit == "s" else "X", help=lim.help)
     p.add_argument("--scene", metavar="NAME",
                    help="the scene of each --blend file to compare (default: the file's active scene)")
+    p.add_argument("--povray-scale", choices=("image", "bound"), default="image",
+                   help="where POV-Ray's 16-bit scale comes from: image (default: a second render at the "
+                        "image's own maximum, bracketed exposures where it is bright) or bound (one render at "
+                        "the lights' worst case, coarser steps)")
+    p.add_argument("--no-light-batches", action="store_true",
+                   help="fail a scene whose sub-lights Cycles' shader stack cannot hold in one render (default: "
+                        "render them in batches and sum, a render per batch)")
     p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
                    help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
                         f"default {lights.DEFAULT_AREA_GRID})")
@@ -136,6 +143,8 @@ class RunConfig:
     tls_cert: str | None = None
     tls_key: str | None = None
     bad_blends: tuple = ()  # (path, message) of each --blend file that cannot be read as a .blend
+    povray_scale: str = "image"  # --povray-scale: POV-Ray's scale from the image or the lights' bound
+    light_batches: bool = True  # --no-light-batches turns off rendering the lights in batches
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -298,5 +307,7 @@ def from_args(args) -> RunConfig:
                      budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
                      allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
                      max_blend_bytes=int(max_blend * 2**30), insecure_transport=insecure,
-                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)), **tls,
+                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)),
+                     povray_scale=getattr(args, "povray_scale", "image"),
+                     light_batches=not getattr(args, "no_light_batches", False), **tls,
                      bad_blends=tuple(bad_blends))

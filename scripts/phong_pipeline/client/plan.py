@@ -161,7 +161,7 @@ def code_versions() -> dict:
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
-                                         core / "coverage.py",
+                                         core / "coverage.py", core / "object_facts.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
                                          core / "textures.py", core / "panorama.py",
@@ -170,8 +170,10 @@ def code_versions() -> dict:
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
         # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
         "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
+                                             core / "grazing.py",
                                              *bpy_side),
-        "compare": cache.code_version(metrics, prediction, core / "coverage.py", flip_eval, aov_files, render_povray,
+        "compare": cache.code_version(metrics, prediction, core / "coverage.py", core / "breakdown.py",
+                                      core / "object_facts.py", core / "grazing.py", flip_eval, aov_files, render_povray,
                                       compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
                                       core / "contract.py",
                                       *(PIPELINE / "compare" / f for f in ("flip_setup.py", "flip_kernel.py", "flipcore.c"))),
@@ -220,10 +222,12 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                                           blender=versions.get("bpy"), **fr, **external))
         pov = {p: node("povray", s.name, dict(
             data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
+            **({"scale_from": getattr(cfg, "povray_scale", "image")} if p != ID_PASS else {}),
             export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
             pass_name=p) for p in (*PASSES, ID_PASS)}
         render = {"data": ex.key, "blend": s.blend_id, **size, "version": versions["blender"],
-                  "blender": cfg.blender or "bpy", "code": codes["render_blender"]}
+                  "blender": cfg.blender or "bpy", "code": codes["render_blender"],
+                  **({} if getattr(cfg, "light_batches", True) else {"light_batches": False})}
         bl = {m: node("blender", s.name, dict(method=cache.method_fingerprint(models.get(m)), **render), method=m)
               for m in cfg.methods}
         # the per-light AOVs and object ids: the same pixels whatever methods a render holds
@@ -259,7 +263,8 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
                 runs.setdefault(cfg.antialias and p != ID_PASS, []).append(p)
         for aa, ps in runs.items():
             tasks.append(task("povray", [pov[p].key for p in ps], (Ref(ex.key), s.name, ps, cfg.width, cfg.height,
-                                                                   aa, cfg.timeout, cfg.budget),
+                                                                   aa, cfg.timeout, cfg.budget,
+                                                                   getattr(cfg, "povray_scale", "image")),
                               f"{s.name}/{'+'.join(ps)}"))
         # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
         missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
@@ -267,7 +272,7 @@ def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, c
             tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
                               (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
                                cfg.blender, fr["auto_camera"], fr["aspect"], cfg.budget, cfg.timeout,
-                               fr["scene_name"], fr["area_grid"]),
+                               fr["scene_name"], fr["area_grid"], getattr(cfg, "light_batches", True)),
                               f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
         items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
         if items:

@@ -25,16 +25,20 @@ EXTRA = ("dir", "by_x", "predicted_by_x", "by_n")  # carried for the report, not
 RECORD_FIELDS = (
     "scene", "method", "pass", "status", *NAMES,  # the metrics (core.compare_metrics.METRICS), in its order
     "predicted_mean_abs", "predicted_max_abs", "blender_vs_exact_mean_abs", "predicted_basis",
-    "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction",
-    "max_x", "max_y", "n_fail", "n_warn", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
+    "coverage_mismatch", "shading_mean_abs", "shading_max_abs", "shading_fail_fraction", "quant_floor", "nl_left_out",
+    "max_x", "max_y", "n_fail", "n_warn", "light_batches", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
 )
 BASELINE_COVERAGE = 0.005
+# where the difference is (core.breakdown): lists of rows, in results.json and results_by_object.csv
+BREAKDOWN = ("by_object", "by_material", "coverage_by_object", "coverage_by_material")
+BY_OBJECT_FIELDS = ("scene", "method", "pass", "part", "rank", "object", "material", "object_id", "pixels",
+                    "mean_abs", "max_abs", "share", "povray_only", "blender_only", "facts")
 
 
 def record(scene: str, method: str, pass_name: str, status="ok", message="", **kw) -> dict:
     r = dict.fromkeys(RECORD_FIELDS)
     r.update(scene=scene, method=method, **{"pass": pass_name}, status=status, message=message)
-    r.update({k: v for k, v in kw.items() if k in RECORD_FIELDS or k in EXTRA})
+    r.update({k: v for k, v in kw.items() if k in RECORD_FIELDS or k in EXTRA or k in BREAKDOWN})
     return r
 
 
@@ -60,7 +64,8 @@ def baseline(records: list[dict]) -> dict:
             ok = (shading <= BASELINE_MEAN_ABS and ff <= BASELINE_FAIL_FRACTION
                   and _or(r.get("coverage_mismatch"), 0.0) <= BASELINE_COVERAGE)
         rows.append({"scene": r["scene"], "pass": r["pass"], "ok": ok, "mean_abs": r["mean_abs"],
-                     "shading_mean_abs": r.get("shading_mean_abs"), "coverage_mismatch": r.get("coverage_mismatch"),
+                     "shading_mean_abs": r.get("shading_mean_abs"), "quant_floor": r.get("quant_floor"),
+                     "coverage_mismatch": r.get("coverage_mismatch"),
                      "fail_fraction": r["fail_fraction"], "max_abs": r["max_abs"], "status": r["status"],
                      "message": r["message"]})
     return {"ok": bool(rows) and all(x["ok"] for x in rows), "rows": rows,
@@ -109,6 +114,21 @@ def csv_text(records: list[dict]) -> str:
     for r in records:
         # names from users' files could start a spreadsheet formula (untrusted.csv_cell)
         w.writerow({k: ("" if r.get(k) is None else csv_cell(r[k])) for k in RECORD_FIELDS})
+    return buf.getvalue()
+
+
+def by_object_csv_text(records: list[dict]) -> str:
+    """results_by_object.csv: one row per record and object (the shading split, part "shading", and
+    the coverage split, part "coverage"), in each list's order (biggest share first); facts joined by "; "."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=BY_OBJECT_FIELDS, extrasaction="ignore")
+    w.writeheader()
+    for r in records:
+        for part, key in (("shading", "by_object"), ("coverage", "coverage_by_object")):
+            for rank, row in enumerate(r.get(key) or [], 1):
+                cells = {"scene": r["scene"], "method": r["method"], "pass": r["pass"], "part": part, "rank": rank,
+                         **row, "facts": "; ".join(row.get("facts") or [])}
+                w.writerow({k: ("" if cells.get(k) is None else csv_cell(cells[k])) for k in BY_OBJECT_FIELDS})
     return buf.getvalue()
 
 
@@ -162,16 +182,24 @@ def print_summary(results: dict, quiet: bool, file=None):
               f"{BASELINE_COVERAGE:.1%}): "
               f"[{'green' if b['ok'] else 'red'}]{verdict}[/]")
     t = Table(show_edge=False, pad_edge=False)
-    for c in ("scene", "pass", "mean abs", "shading", "coverage", "fail frac", "max abs", ""):
+    for c in ("scene", "pass", "mean abs", "shading", "16-bit floor", "coverage", "fail frac", "max abs", ""):
         t.add_column(c, justify="left" if c in ("scene", "pass", "") else "right")
     for row in batch.ordered_rows(b):  # errors, failures by how far over, skipped, passes
         v = row["verdict"]
         why = (f"FAIL {row['over']:.3g}× the limit" if v == "fail" else "ok" if v == "ok"
                else f"{v.upper()} {row['message'] or ''}")
         t.add_row(Text(str(row["scene"])), Text(str(row["pass"])), _fmt(row["mean_abs"]), _fmt(row.get("shading_mean_abs")),
-                  _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
+                  _fmt(row.get("quant_floor")), _fmt(row.get("coverage_mismatch")), _fmt(row["fail_fraction"]),
                   _fmt(row["max_abs"]), Text(why[:70]), style=None if v in ("ok", "skipped") else "red")
     con.print(t)
+    from . import breakdown_text
+
+    for rec in breakdown_text.failing_records(results):  # where each failing scene's difference is
+        lines = breakdown_text.record_lines(rec)
+        if lines:
+            con.print(Text(f"{rec['scene']} ({rec['pass']}):", style="bold"), highlight=False)
+            for line in lines:
+                con.print(Text("  " + line), highlight=False)
     t = Table(title="Methods ranked by specular mean abs error across scenes", show_edge=False, pad_edge=False)
     for c in ("#", "method", *[x.label for x in RANKED], "predicted", "failed"):
         t.add_column(c, justify="left" if c == "method" else "right")
@@ -179,5 +207,10 @@ def print_summary(results: dict, quiet: bool, file=None):
         t.add_row(str(r["rank"]), Text(str(r["method"])), *[_fmt(r[x.name]) for x in RANKED], _fmt(r["predicted_mean_abs"]),
                   str(r["failed"]) if r["failed"] else "")
     con.print(t)
+    for s in results.get("scenes", []):  # what batching the lights cost (workers.blender.render_batches)
+        if (s.get("light_batches") or 1) > 1:
+            con.print(Text(f"{s['name']}: ") + Text(
+                f"its sub-lights were rendered in {s['light_batches']} batches, summed (Cycles' shader stack "
+                f"holds fewer at once): {s['light_batches']} Cycles renders instead of one"), highlight=False)
     for e in results.get("errors", []):
         con.print(Text("error: ", style="red") + Text(str(e)), highlight=False)

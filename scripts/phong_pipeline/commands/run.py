@@ -107,12 +107,13 @@ class Run:
     def ingest_povray(self, spec, n, result, meta):
         """One POV-Ray run: the scene's passes, each its own cache entry."""
         if n.key == spec.nodes[0]:  # the run's busy time and the time its task held a thread, once
-            if result.get("span"):
-                self.spans.append(tuple(result["span"]))
+            for k in ("span", "exposure_span"):  # the POV-Ray processes (a second one: further exposures)
+                if result.get(k):
+                    self.spans.append(tuple(result[k]))
             self.povray_thread_s += float(result.get("thread_s") or 0)
         mine = result["passes"][n.pass_name]
-        meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s")},
-                    **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s")}, **{"pass": n.pass_name},
+        meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s", "exposures", "quant_floor")},
+                    **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s", "exposure_span", "exposure_frames")}, **{"pass": n.pass_name},
                     passes=sorted(result["passes"]))
         self._put(n, mine["files"], meta)
         self._pixels(n, "povray", mine["files"])
@@ -122,7 +123,8 @@ class Run:
         files = result["methods"][n.method]["files"] if n.method else result["shared"]["files"]
         self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
                              "warnings": result.get("warnings", []), "size": result["size"],
-                             "lights": result.get("lights", [])})
+                             "lights": result.get("lights", []), "light_batches": result.get("light_batches"),
+                             "batch_tries": result.get("batch_tries")})
         if n.method:
             self._pixels(n, n.method, files)
 
@@ -228,6 +230,7 @@ def _records(run: Run) -> list[dict]:
                 pov = run.plan.get("povray", s.name, pass_name=p)
                 c = run.plan.get("compare", s.name, m, p)
                 times = {"blender_s": (b.manifest or {}).get("seconds"), "povray_s": (pov.manifest or {}).get("seconds"),
+                         "light_batches": (b.manifest or {}).get("light_batches"),
                          "cached": not b.needed and not pov.needed}
                 if c.manifest is None:
                     why = s.error or run.failure(c.key) or "not compared"
@@ -388,10 +391,12 @@ def _main(args) -> int:
     scenes_json = [{"name": s.name, "slug": s.slug, "builtin": s.builtin, "description": s.description,
                     "blend": str(s.blend) if s.blend else None, "exponents": s.exponents, "error": s.error,
                     "warnings": s.warnings, "compared": s.compared,
+                    "light_batches": (getattr(run.plan.get("blender", s.name, "exact"), "manifest", None) or {}).get("light_batches"),
                     "size": list(s.size)} for s in items]
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds(),
-                "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined}
+                "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined,
+                "povray_scale": cfg.povray_scale, "light_batches": cfg.light_batches}
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,
@@ -416,6 +421,7 @@ def _write_outputs(cfg, build, records, items, paths, t_start, timings, pixels=N
         # the results are on disk before the report is tried: a failing report loses nothing
         cache.atomic_write_json(cfg.out / "results.json", results)
         cache.atomic_write_text(cfg.out / "results.csv", res_mod.csv_text(results["records"]))
+        cache.atomic_write_text(cfg.out / "results_by_object.csv", res_mod.by_object_csv_text(results["records"]))
         if cfg.report:
             from ..client import report
 

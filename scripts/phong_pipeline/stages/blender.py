@@ -6,8 +6,8 @@ several-method jobs), under the render contract, in the worker's bpy host — or
 ``blender=PATH``, in that Blender binary. Per method: ``beauty.exr`` and ``specular.exr`` (the same
 pixels as a single-method render of that method, bit for bit). Shared by all methods of the scene:
 ``x.exr``, ``t.exr``, ``K.exr``, ``n.exr`` (per-light AOVs for the predicted error, see
-:mod:`phong_pipeline.workers.aov_files`) and ``objid.exr`` (which object each pixel shows:
-:mod:`phong_approx.blender.object_id`). The camera and light of a file without them come from
+:mod:`phong_pipeline.workers.aov_files`), ``objid.exr`` (which object each pixel shows:
+:mod:`phong_approx.blender.object_id`) and ``matid.exr`` (which material). The camera and light of a file without them come from
 :mod:`phong_approx.blender.auto_frame` with the same ``auto_camera`` and ``aspect`` as its extraction.
 """
 
@@ -30,11 +30,13 @@ SHARED_FILES = (*aov_files.SHARED_FILES, aov_files.OBJID)
 def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: int, height: int | None,
                 antialias: bool, blender: str | None = None, auto_camera: bool = True,
                 aspect: float | None = None, limits: dict | None = None, timeout_s: float | None = None,
-                scene_name: str | None = None, area_grid: int = 2) -> dict:
+                scene_name: str | None = None, area_grid: int = 2, light_batches: bool = True) -> dict:
     """``{"methods": {id: {"ok", "files"}}, "shared": {"files"}, "seconds", "warnings", "size"}``.
 
     A scene over the triangle budget (``limits``) fails before Blender opens it; the render in the
-    bpy host is stopped after ``timeout_s`` (the run's --timeout, as POV-Ray's)."""
+    bpy host is stopped after ``timeout_s`` (the run's --timeout, as POV-Ray's). ``light_batches``:
+    render the sub-lights in batches where Cycles' shader stack cannot hold them all
+    (``workers.blender.render_batches``; the result's ``light_batches``: how many renders)."""
     from ..workers import blender as render_blender
 
     what = f"rendering {display_name(scene)} in Blender ({', '.join(methods)})"
@@ -53,7 +55,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         out = tmp / ".out"  # hidden: no side file is written there
         job = {"blend": str(path), "methods": list(methods), "width": w, "height": h, "out_dir": str(out),
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
-               "scene_name": scene_name, "area_grid": int(area_grid),
+               "scene_name": scene_name, "area_grid": int(area_grid), "light_batches": bool(light_batches),
                "textures": textures.texture_job(meta, data["files"], tmp / ".tex")}
         if blender:
             r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
@@ -66,11 +68,35 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
         if not r.get("ok"):
             msg = str(r.get("message") or "no message").replace(str(path), scene)
             raise TaskFailed(f"Blender failed on {display_name(scene)} ({', '.join(methods)}): {msg}")
+        warnings = list(r.get("warnings") or [])
+        if (out / aov_files.GEOMETRY).is_file() and (out / aov_files.OBJID).is_file():
+            warnings += lights_in_planes(out, meta)
         try:
             per = {m: {"ok": True, "files": {f: (out / m / f).read_bytes() for f in METHOD_FILES}} for m in methods}
             shared = {"files": {f: (out / f).read_bytes() for f in SHARED_FILES}}
+            if (out / aov_files.MATID).is_file():  # the material pass (optional: core.breakdown)
+                shared["files"][aov_files.MATID] = (out / aov_files.MATID).read_bytes()
+            if (out / aov_files.NL).is_file():
+                shared["files"][aov_files.NL] = (out / aov_files.NL).read_bytes()
         except OSError as e:
             raise TaskFailed(f"Blender wrote no {Path(e.filename or '?').name} for {display_name(scene)}") from None
     return {"methods": per, "shared": shared, "seconds": r.get("seconds"), "cpu_s": r.get("cpu_s"),
-            "warnings": r.get("warnings") or [],
-            "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name()}
+            "warnings": warnings,
+            "lights": r.get("lights") or [], "size": [w, h], "worker": worker_name(),
+            "light_batches": len(r.get("light_batches") or []) or 1, "batch_tries": r.get("batch_tries") or 0}
+
+
+def lights_in_planes(out: Path, meta: dict) -> list:
+    """Write ``nl.exr`` (min |N·L| per pixel, :mod:`phong_approx.core.grazing`) from the render's
+    normal and position, and return a warning per light lying in the plane of a visible surface."""
+    import numpy as np
+    from phong_approx.core import grazing
+
+    geo = aov_files.read_channels(out / aov_files.GEOMETRY)
+    normal = np.stack([geo[f"N.{c}"] for c in "XYZ"], axis=-1)
+    position = np.stack([geo[f"P.{c}"] for c in "XYZ"], axis=-1)
+    ids = np.rint(aov_files.read_channels(out / aov_files.OBJID)["ID"]).astype(np.int64)
+    lights = meta.get("lights") or []
+    aov_files.write_channels(out / aov_files.NL, ["NL"], [grazing.min_abs_nl(normal, position, lights, ids != 0)])
+    names = {int(s["object_id"]): s["name"] for s in meta.get("sources") or []}
+    return [grazing.warning(p) for p in grazing.in_plane(normal, position, ids, lights, names)]

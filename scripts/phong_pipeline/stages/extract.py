@@ -118,9 +118,15 @@ def exponents(meta: dict) -> list[float]:
 
 
 def compare_facts(data: dict) -> dict:
-    """What the compare tasks need of the scene data (a task of its own: small, sent to each)."""
+    """What the compare tasks need of the scene data (a task of its own: small, sent to each; reads
+    scene.json alone): the exponents, the coincident objects, and for the breakdown by object
+    (``core.breakdown``) the names of the object and material ids with what is known of each object
+    (``objects``: the extraction's ``object_facts``) and of the scene (``scene_facts``)."""
+    from phong_approx.core import breakdown, object_facts
+
     meta = scene_meta(data)
-    return {"exponents": exponents(meta), "same_geometry": meta.get("same_geometry") or {}}
+    return {"exponents": exponents(meta), "same_geometry": meta.get("same_geometry") or {},
+            "objects": breakdown.object_table(meta), "scene_facts": object_facts.scene_facts(meta)}
 
 
 FRAME_FIX = "give --resolution WxH to set both sides, or --max-pixels to raise the limit in all"
