@@ -73,7 +73,8 @@ from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_
 ENGINE_ID = "PHONG_APPROX_EXTRACT"
 # image textures on Base Color (image_textures): compared unless off ("on" False: flattened, as
 # before, the tests' positive control); "max_texels": the size limit per image
-TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS}
+# "bake": other networks on Base Color baked to an image first (colour_bake.bake_procedural; False: flattened)
+TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS, "bake": True}
 # what results.json's "compared" and the report call each camera type the comparison takes
 CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equirectangular panorama"}
 
@@ -492,12 +493,15 @@ def extract(blend_path, auto_camera: bool = True, aspect: float | None = None, s
         framing += unexported.warnings(gone) + auto_frame.prepare_file(auto_camera, aspect)
     except SceneDataError as e:  # its kind kept (NothingToRender: skipped)
         raise type(e)(f"{source}: {e}") from None
-    from . import simulations
+    from . import colour_bake, simulations
 
     said, left_out = simulations.warnings_and_left_out()
+    baking = TEXTURES["on"] and TEXTURES["bake"]
+    baked = colour_bake.bake_procedural() if baking else []
     data = extract_current(source, area_grid)
-    data["warnings"][:0] = framing + external + said
+    data["warnings"][:0] = framing + external + said + baked
     data["compared"]["left_out"][:0] = left_out + [{"name": n, "why": why} for n, why in gone]
+    data["compared"]["textures_baked"] = [dict(b) for b in colour_bake.BAKED] if baking else []
     data["compared"]["automatic_camera"] = any(w.startswith("camera: automatic") for w in framing)
     data["compared"]["automatic_light"] = any(w.startswith("light: automatic") for w in framing)
     return data

@@ -24,7 +24,8 @@ normal (both as before);
 texture size limit; --simulations-on: physics simulations left on when a file is opened, as before;
 --made-geometry-bare: geometry that geometry nodes make without a material left without the comparison's, as before;
 --adaptive-kept: Cycles' adaptive subdivision left on, as before; --unexported-shown: point clouds, hair and
-volumes left to Cycles, as before).
+volumes left to Cycles, as before; --no-bake: procedural Base Color networks flattened to the socket's value, not
+baked, as before; --no-bake-uvs: the Blender stage's copy not given the UV map a bake made where a mesh had none).
 
 Extracts the scene data (automatic camera/light unless --no-auto-camera), writes and renders the
 POV-Ray passes beauty, specular and id, renders the `exact` method in this process' bpy (with the
@@ -124,6 +125,12 @@ def main(argv):
         simulations.SIMULATIONS_OFF = False
     if "--flat-textures" in flags:
         scene_data.TEXTURES["on"] = False
+    if "--no-bake" in flags:  # positive control: procedural Base Color flattened, as before
+        scene_data.TEXTURES["bake"] = False
+    if "--no-bake-uvs" in flags:  # positive control: the Blender stage without the UV map a bake made
+        from phong_approx.blender import colour_bake
+
+        colour_bake.ensure_uvs = lambda textures: 0
     for f in flags:
         if f.startswith("--max-texels="):
             scene_data.TEXTURES["max_texels"] = int(f.split("=", 1)[1])
