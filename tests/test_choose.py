@@ -29,7 +29,7 @@ def errors():
 def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
     cyc = {m: a["sm_90"]["fast_math"]["cycles"]
            for m, a in cost_gpu_isa.measure(list(models.METHODS.values()), ["sm_90"])["methods"].items()}
-    for budget in (0.0, 1e-3, 0.2, 1.0):
+    for budget in (0.0, 1e-4, 1e-3, 0.2, 1.0):
         ok = [m for m in models.METHODS if errors[m] <= budget]
         want = min(ok, key=lambda m: (cyc[m], errors[m]))
         rc, out, err = _choose("--max-error", str(budget), "--target", "sm_90", "--json")
@@ -42,6 +42,7 @@ def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
     # the answers themselves, as docs/cost.md gives them: exact at 0, ours at 1e-3, ...
     assert json.loads(_choose("--max-error", "0", "--target", "sm_90", "--json")[1])["method"] == "exact"
     assert json.loads(_choose("--max-error", "1e-3", "--target", "sm_90", "--json")[1])["method"] == "cubic-pow4"
+    assert json.loads(_choose("--max-error", "1e-4", "--target", "sm_90", "--json")[1])["method"] == "cubic-pow8"
 
 
 def _table(tmp_path, device, values):

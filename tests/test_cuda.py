@@ -2,7 +2,7 @@
 the header compiles for sm_75/86/89/90 with and without -use_fast_math and as host C++ (g++ and nvcc's
 host pass), and there equals `eval`; `cost --gpu-isa --json` covers every method × target × mode, its
 MUFU counts equal an independent compile of the exported header, its harness subtraction is exact on
-programs of known size; the timing kernels compile; and our cubic-pow4 beats exact on sm_90."""
+programs of known size; the timing kernels compile; and our cubic-pow4 and cubic-pow8 beat exact on sm_90."""
 
 import collections
 import json
@@ -166,6 +166,30 @@ def test_ours_cubic_pow4_beats_exact_on_sm90_fast_math(isa):
         acc = {r["id"]: r["gpu_isa"][arch]["fast_math"]["cycles"] for r in isa["methods"]
                if r["max_abs_error"] <= 1e-2 and r["id"] != "exact"}
         assert min(acc, key=acc.get) == "cubic-pow4", (arch, acc)
+
+
+def test_ours_cubic_pow8_within_1e4_at_most_0_75_of_exact_on_sm90_fast_math(isa, own_sass):
+    """The ≤ 1e-4 method: ≤ 0.75× exact's sm_90 fast-math cycles by the bottleneck count, one MUFU (the
+    log2) against pow's two; its error ≤ 1e-4 is tests/test_fit.py::test_cubic_pow8_target_against_double_pow.
+    Of the methods within 1e-4 it is the cheapest on every target but exact; cubic-pow4 (cheaper) is not
+    within 1e-4, and exact is the positive control of the cost bound (ratio 1)."""
+    by = {r["id"]: r for r in isa["methods"]}
+    ours, ex = by["cubic-pow8"], by["exact"]
+    assert ours["ours"] and ours["max_abs_error"] <= 1e-4 < by["cubic-pow4"]["max_abs_error"]
+    f, e = ours["gpu_isa"]["sm_90"]["fast_math"], ex["gpu_isa"]["sm_90"]["fast_math"]
+    assert f["mufu"] == 1 and e["mufu"] == 2 and e["bottleneck"] == "mufu" and f["bottleneck"] == "issue"
+    assert f["cycles"] <= 0.75 * e["cycles"], (f, e)
+    assert not e["cycles"] <= 0.75 * e["cycles"]
+    # an independent compile of the header (scalar-argument kernels) has the same MUFU and three squarings
+    own = collections.Counter(map(cost_gpu_isa.base, own_sass["fast_math"]["sm_90"]["own_phong_approx_cubic_pow8"]))
+    assert own["MUFU"] == 1 and own["FMUL"] >= 4
+    # two instructions more than cubic-pow4: its third squaring, and the clamp, which an FFMA with an
+    # immediate addend (Horner in x ends with + a0) does not carry as .SAT, so it is an FADD.SAT of its own
+    assert f["instructions"] == by["cubic-pow4"]["gpu_isa"]["sm_90"]["fast_math"]["instructions"] + 2
+    for arch in TARGETS:
+        within = {r["id"]: r["gpu_isa"][arch]["fast_math"]["cycles"] for r in isa["methods"]
+                  if r["max_abs_error"] <= 1e-4 and r["id"] != "exact"}
+        assert min(within, key=within.get) == "cubic-pow8", (arch, within)
 
 
 def test_timing_kernels_compile_and_no_gpu_gives_the_reason(tmp_path):

@@ -138,12 +138,13 @@ def test_paper_construction_rows():
 
 # --- cubic-pow4: 2^x ≈ p(x)^4 (fit_power) ------------------------------------------------------
 
-def test_fit_power_reproduces_shipped_cubic_pow4():
+@pytest.mark.parametrize("mid", list(models.POW_POLYS))
+def test_fit_power_reproduces_shipped_cubic_pow(mid):
     from phong_pipeline.study import fit_power
 
-    got = fit_power.fit(4, 3)
-    pp = models.POW_POLY
-    assert (got["power"], got["degree"]) == (pp["power"], pp["degree"]) == (4, 3)
+    pp = models.POW_POLYS[mid]
+    got = fit_power.fit(pp["power"], pp["degree"])
+    assert (got["power"], got["degree"]) == (pp["power"], pp["degree"]) == (int(mid[-1]), 3)
     assert abs(got["cutoff"] - pp["cutoff"]) <= KNOT_TOL
     assert np.max(np.abs(np.array(got["coeffs"]) - np.array(pp["coeffs"]))) <= COEFF_TOL
     ch = got["check"]
@@ -151,7 +152,12 @@ def test_fit_power_reproduces_shipped_cubic_pow4():
     assert ch["value_at_0"] == pytest.approx(fit_power.TOP, abs=1e-15) and ch["value_at_cutoff"] == 0.0 and ch["min_slope"] > 0
     assert ch["sign_change_below_cutoff"] == []
     # the fitter's own check agrees with the shipped program's error over all x (independent grid)
-    assert ch["max_abs_error"] == pytest.approx(_max_error_all_x("cubic-pow4"), abs=2e-6)
+    assert ch["max_abs_error"] == pytest.approx(_max_error_all_x(mid), abs=2e-6)
+    # the cut-off search finds the best cut-off: no point of a coarse scan of its range does better
+    lo, hi = fit_power.cutoff_range(pp["power"])
+    scan = {float(c): fit_power._lp(pp["power"], pp["degree"], float(c), fit_power.SEARCH_GRID, 4)[0]
+            for c in np.arange(lo, hi + 1e-9, 1.0)}
+    assert fit_power._lp(pp["power"], pp["degree"], got["cutoff"], fit_power.SEARCH_GRID, 4)[0] <= min(scan.values())
 
 
 def test_cubic_pow4_target_against_double_pow():
@@ -174,6 +180,66 @@ def test_cubic_pow4_target_against_double_pow():
     ops, out = models.power_poly_ops(pp["power"], pp["cutoff"], c)
     bad = models.Method("bad", "bad", tuple(ops), out)
     assert np.abs(models.evaluate(bad, t[None, :], n) - ref).max() > 1e-3
+
+
+def _independent_grid():
+    """(t, n) pairs for the ≤ 1e-4 target, built here and nowhere else: cosines uniform, random and crowded
+    towards 1, exponents log-spaced, random and the integers up to 64, with the whole of every method's
+    visible range 2^x ∈ [2^-17, 1] swept finely in x at a few exponents (t = 2^(x/n))."""
+    rng = np.random.default_rng(33)
+    n1 = np.concatenate([np.geomspace(1.0, 1000.0, 300), rng.uniform(1.0, 1000.0, 150), np.arange(1.0, 65.0)])
+    t1 = np.concatenate([np.linspace(0.0, 1.0, 1501), rng.uniform(0.0, 1.0, 1500), 1.0 - np.geomspace(1e-8, 0.5, 700)])
+    tt, nn = np.meshgrid(t1, n1)
+    xs = np.concatenate([np.linspace(-17.0, 0.0, 170_001), -rng.uniform(0.0, 2.0, 20_000)])
+    n2 = np.array([1.0, 7.3, 100.0, 1000.0])[:, None]
+    t2 = np.exp2(xs[None, :] / n2)
+    n2 = np.broadcast_to(n2, t2.shape)
+    return np.concatenate([tt.ravel(), t2.ravel()]), np.concatenate([nn.ravel(), n2.ravel()])
+
+
+def _errors_on(method, t, n):
+    """max |method − t^n| against numpy's float64 power, the method run in float64 and in float32 (the
+    inputs rounded to float32 first, as a shader gets them; the reference from those same inputs)."""
+    t32, n32 = t.astype(np.float32), n.astype(np.float32)
+    ref32 = np.power(t32.astype(np.float64), n32.astype(np.float64))
+    e64 = np.abs(models.evaluate(method, t, n) - np.power(t, n)).max()
+    e32 = np.abs(models.evaluate(method, t32, n32, np.float32).astype(np.float64) - ref32).max()
+    return float(e64), float(e32)
+
+
+def test_cubic_pow8_target_against_double_pow():
+    """The target: max abs error ≤ 1e-4 over n in [1, 1000] and cos γ in [0, 1], on a grid of its own
+    (not the fitter's, not ``analysis``'), against numpy's float64 power, in float64 and float32; and the
+    shipped coefficients' own d-form polynomial (not the program) agrees."""
+    t, n = _independent_grid()
+    e64, e32 = _errors_on("cubic-pow8", t, n)
+    assert e64 <= 1e-4 and e32 <= 1e-4, (e64, e32)
+    assert e64 > 5e-5  # the fitted minimax level (6.0e-5) is reached: the grid does see it
+    pp = models.POW_POLYS["cubic-pow8"]
+    d = n * np.log2(np.maximum(t, 1e-300)) + pp["cutoff"]
+    c = pp["coeffs"]
+    direct = np.clip(d * (c[0] + d * (c[1] + d * c[2])), 0.0, 1.0) ** 8
+    assert np.abs(direct - np.power(t, n)).max() <= 1e-4
+    # float32 costs it little: x is not rounded through x + cut-off (the program's Horner runs in x)
+    assert abs(e32 - e64) <= 2e-6
+    # positive controls on the same grid: cubic-pow4 (4.8e-4) misses the target, and so does cubic-pow8
+    # with one coefficient 0.1 % off
+    assert min(_errors_on("cubic-pow4", t, n)) > 1e-4
+    cb = list(c)
+    cb[2] *= 1.001
+    ops, out = models.power_poly_ops(8, pp["cutoff"], cb, "x")
+    assert min(_errors_on(models.Method("bad", "bad", tuple(ops), out), t, n)) > 1e-4
+
+
+def test_fit_power_cutoff_range_follows_the_power(monkeypatch):
+    """Positive control for the cut-off range: the range cubic-pow4 was searched in, (6, 16), stops
+    cubic-pow8's search at its edge, eight times less accurate."""
+    from phong_pipeline.study import fit_power
+
+    assert fit_power.cutoff_range(4) == (6.0, 16.0) and fit_power.cutoff_range(2) == (6.0, 16.0)
+    monkeypatch.setattr(fit_power, "cutoff_range", lambda power: (6.0, 16.0))
+    old = fit_power.fit(8, 3)
+    assert old["cutoff"] >= 15.99 and old["check"]["max_abs_error"] > 5e-4
 
 
 def test_fit_power_cli_errors(capsys):

@@ -62,10 +62,10 @@ def closed_form(mid, t, n):
         return np.exp((n + 0.775) * (tp - 1.0))
     if mid.startswith("refit-"):
         return _piecewise(models.REFIT_PIECES[int(mid.split("-")[1])], x)
-    if mid == "cubic-pow4":
-        c, cut = models.POW_POLY["coeffs"], models.POW_POLY["cutoff"]
-        d = x + cut
-        return np.clip(c[0] * d + c[1] * d**2 + c[2] * d**3, 0.0, 1.0) ** 4
+    if mid in models.POW_POLYS:  # in d = x + cut-off, as fitted, whatever variable the program's Horner runs in
+        pp = models.POW_POLYS[mid]
+        c, d = pp["coeffs"], x + pp["cutoff"]
+        return np.clip(c[0] * d + c[1] * d**2 + c[2] * d**3, 0.0, 1.0) ** pp["power"]
     raise AssertionError(f"no closed form for {mid}")
 
 
@@ -73,8 +73,9 @@ def test_every_method_has_a_closed_form_here():
     for mid in models.METHODS:
         closed_form(mid, [0.5], 2.0)
     # the refits the issue asks for are present
-    assert {"refit-2", "refit-3", "refit-4", "cubic-pow4"} <= set(models.METHODS)
-    assert {m.id for m in models.METHODS.values() if m.ours} == {"refit-2", "refit-3", "refit-4", "cubic-pow4"}
+    assert {"refit-2", "refit-3", "refit-4", "cubic-pow4", "cubic-pow8"} <= set(models.METHODS)
+    assert {m.id for m in models.METHODS.values() if m.ours} == {"refit-2", "refit-3", "refit-4", "cubic-pow4",
+                                                                 "cubic-pow8"}
 
 
 @pytest.mark.parametrize("mid", list(models.METHODS))
@@ -119,13 +120,14 @@ def test_value_one_at_t_one(mid, dtype):
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_t_not_positive_gives_zero(dtype):
     t = np.array([-1.0, -0.3, -1e-6, 0.0])
-    for mid in ["exact", "paper-log", "paper-quadratic", "schlick", "cubic-pow4"] + [m for m in models.METHODS if "refit" in m]:
+    for mid in ["exact", "paper-log", "paper-quadratic", "schlick", *models.POW_POLYS] + [m for m in models.METHODS if "refit" in m]:
         for n in NS:
             np.testing.assert_array_equal(models.evaluate(mid, t, n, dtype), 0.0, err_msg=f"{mid} n={n}")
-    # cubic-pow4's clamp at the cut-off is what gives it: without it p(x + cut-off) < 0 below it
+    # the cubic-pow methods' clamp at the cut-off is what gives it: without it p(x + cut-off) < 0 below it
     x = models.x_of(t, 10.0, dtype)
-    assert np.all(models.evaluate(models.Method("pd", "", models.get("cubic-pow4").ops, "pd"), t, 10.0, dtype) < 0)
-    assert np.all(x < -models.POW_POLY["cutoff"])
+    for mid, pp in models.POW_POLYS.items():
+        assert np.all(models.evaluate(models.Method("pd", "", models.get(mid).ops, "pd"), t, 10.0, dtype) < 0), mid
+        assert np.all(x < -pp["cutoff"])
     # these are not zero there by their formulas (t is clamped at 0 first)
     n = 2.0
     assert models.evaluate("spherical-gaussian", [-0.5], n, dtype)[0] == pytest.approx(math.exp(-2.775), rel=1e-6)
@@ -234,3 +236,24 @@ def test_safe_semantics():
     np.testing.assert_allclose(env["c"], [0.0, 0.0, 2.0])
     np.testing.assert_allclose(env["d"], [0.0, 0.0, 0.0])   # acos clamps its argument to [-1, 1]
     np.testing.assert_allclose(env["e"], [0.0, 0.0, 2.0])   # negative base, fractional exponent → 0
+
+
+def test_power_poly_in_powers_of_x():
+    """The x-form Horner of a cubic-pow program is the d-form polynomial, expanded: numpy's own composition
+    p(x + X) agrees; both forms give the same values; a bad form is an error."""
+    pp = models.POW_POLYS["cubic-pow8"]
+    got = models.in_powers_of_x(pp["cutoff"], pp["coeffs"])
+    want = np.polynomial.Polynomial((0.0, *pp["coeffs"]))(np.polynomial.Polynomial((pp["cutoff"], 1.0))).coef
+    np.testing.assert_allclose(got, want, rtol=1e-14)
+    assert got[0] == pytest.approx(1.0 + 2.0**-20, abs=1e-15)  # the value at x = 0, clamped to 1
+    xs = np.linspace(-30.0, 0.0, 3001)
+    t = np.exp2(xs)
+    for form in ("d", "x"):
+        ops, out = models.power_poly_ops(pp["power"], pp["cutoff"], pp["coeffs"], form)
+        np.testing.assert_allclose(models.evaluate(models.Method(form, form, tuple(ops), out), t, 1.0),
+                                   closed_form("cubic-pow8", t, 1.0), rtol=1e-12, atol=1e-15)
+    # positive control: a wrong expansion (the cut-off's sign flipped) is far off
+    bad = np.polynomial.Polynomial((0.0, *pp["coeffs"]))(np.polynomial.Polynomial((-pp["cutoff"], 1.0))).coef
+    assert np.max(np.abs(np.asarray(got) - bad)) > 0.1
+    with pytest.raises(ValueError, match="horner_in"):
+        models.power_poly_ops(8, pp["cutoff"], pp["coeffs"], "t")

@@ -308,28 +308,62 @@ def _refit(k: int) -> Method:
     )
 
 
-# Ours without the second transcendental: 2^x = p(x)^POWER with a cubic p, written in d = x + cutoff
+# Ours without the second transcendental: 2^x = p(x)^power with a cubic p, written in d = x + cutoff
 # (coeffs: of d^1, d^2, d^3; no constant term, so p = 0 exactly at the cut-off), fitted minimax under
-# p(cutoff) = 1 (x = 0), p(0) = 0, p monotone, by `phong-approx fit --power 4 --degree 3`, which
-# reproduces these numbers (tests/test_fit.py checks it).
-POW_POLY = {
-    "power": 4, "degree": 3, "cutoff": 12.5542,
-    "coeffs": (0.07008208966787627, -0.005877118, 0.0005288764),
+# p(cutoff) = 1 (x = 0), p(0) = 0, p monotone, by `phong-approx fit --power M --degree 3`, which
+# reproduces these numbers (tests/test_fit.py checks it). cubic-pow4 is the cheapest (two squarings);
+# cubic-pow8 spends one more multiply on a third squaring: 2^(x/8) is flatter over the visible range of
+# x, so the same cubic is eight times closer, and its cut-off lies farther out.
+POW_POLYS = {
+    "cubic-pow4": {
+        "power": 4, "degree": 3, "cutoff": 12.5542,
+        "coeffs": (0.07008208966787627, -0.005877118, 0.0005288764),
+    },
+    "cubic-pow8": {
+        "power": 8, "degree": 3, "cutoff": 21.3874,
+        "coeffs": (0.04597342542327613, -0.001789708, 8.539252e-05), "horner_in": "x",
+    },
 }
+POW_POLY = POW_POLYS["cubic-pow4"]
 
 
-def power_poly_ops(power: int, cutoff: float, coeffs) -> tuple[list[Op], str]:
+def in_powers_of_x(cutoff: float, coeffs) -> tuple[float, ...]:
+    """p(d) = Σ_{j ≥ 1} c_j d^j with d = x + cutoff, rewritten as Σ_{k ≥ 0} a_k x^k (float64, exact
+    binomial expansion, no rounding): a_0 = p(cutoff) is the value at x = 0."""
+    c = (0.0, *map(float, coeffs))
+    return tuple(math.fsum(c[j] * math.comb(j, k) * float(cutoff) ** (j - k) for j in range(k, len(c)))
+                 for k in range(len(c)))
+
+
+def power_poly_ops(power: int, cutoff: float, coeffs, horner_in: str = "d") -> tuple[list[Op], str]:
     """y = clamp(p(x + cutoff))^power, eq. (2)'s 2^x as (2^(x/power))^power with p(d) = Σ c_j d^j
     (j ≥ 1): one log2 (in the x prologue), Horner's multiply-adds, log2(power) squarings; no exp2,
     no pow. p < 0 for d < 0 (below the cut-off) and p ≤ 1 up to x = 0, so the clamp to [0, 1] is
-    the cut-off, and on a GPU it is free (the last multiply's ``.SAT``); x + cutoff is one FFMA with
-    the x prologue's multiply."""
-    ops = x_prologue() + [Op("d", "add", ("x", float(cutoff)))]
-    acc: Arg = float(coeffs[-1])
-    for j in range(len(coeffs) - 1, 0, -1):
-        ops.append(Op(f"h{j}", "fma", (acc, "d", float(coeffs[j - 1]))))
-        acc = f"h{j}"
-    ops += [Op("pd", "mul", (acc, "d")), Op("p0", "clamp", ("pd",))]
+    the cut-off, and on a GPU it is free (the last multiply's ``.SAT``).
+
+    ``horner_in`` is the variable Horner's scheme runs in. ``"d"``: x + cutoff is one FFMA with the x
+    prologue's multiply, and p = d·(…) has no constant term, so p is exactly 0 at the cut-off. ``"x"``:
+    p in powers of x (:func:`in_powers_of_x`), the same number of instructions (a multiply-add for the
+    constant term instead of the add), without rounding x + cutoff in float32, whose ulp grows with the
+    cut-off and which the squarings then amplify: a far cut-off, many squarings, wants ``"x"``."""
+    ops = x_prologue()
+    if horner_in == "d":
+        ops.append(Op("d", "add", ("x", float(cutoff))))
+        acc: Arg = float(coeffs[-1])
+        for j in range(len(coeffs) - 1, 0, -1):
+            ops.append(Op(f"h{j}", "fma", (acc, "d", float(coeffs[j - 1]))))
+            acc = f"h{j}"
+        ops.append(Op("pd", "mul", (acc, "d")))
+    elif horner_in == "x":
+        a = in_powers_of_x(cutoff, coeffs)
+        acc = a[-1]
+        for k in range(len(a) - 2, 0, -1):
+            ops.append(Op(f"h{k}", "fma", (acc, "x", a[k])))
+            acc = f"h{k}"
+        ops.append(Op("pd", "fma", (acc, "x", a[0])))
+    else:
+        raise ValueError(f"horner_in must be 'd' or 'x', got {horner_in!r}")
+    ops.append(Op("p0", "clamp", ("pd",)))
     acc, k = "p0", 0
     while 2**k < power:
         ops.append(Op(f"p{k + 1}", "mul", (acc, acc)))
@@ -340,20 +374,24 @@ def power_poly_ops(power: int, cutoff: float, coeffs) -> tuple[list[Op], str]:
     return ops, acc
 
 
-def _power_poly() -> Method:
-    pp = POW_POLY
-    ops, out = power_poly_ops(pp["power"], pp["cutoff"], pp["coeffs"])
+_ORDINAL = {2: "2nd", 4: "4th", 8: "8th", 16: "16th"}
+
+
+def _power_poly(method_id: str) -> Method:
+    pp = POW_POLYS[method_id]
+    ops, out = power_poly_ops(pp["power"], pp["cutoff"], pp["coeffs"], pp.get("horner_in", "d"))
+    squarings = pp["power"].bit_length() - 1
     return Method(
-        "cubic-pow4", "Ours: a cubic in x, to the 4th",
+        method_id, f"Ours: a cubic in x, to the {_ORDINAL[pp['power']]}",
         tuple(ops), out,
         doc=(
-            f"p(x)^{pp['power']} with p a minimax cubic in x = n·log2 cos γ, eq. (2): 2^x = (2^(x/4))^4, "
-            f"and 2^(x/4) is smooth enough on [-{pp['cutoff']:g}, 0] for a cubic. One log2, three fused "
-            "multiply-adds, a multiply, a clamp to [0, 1] and two squarings: no exp2 or pow, so on a GPU "
+            f"p(x)^{pp['power']} with p a minimax cubic in x = n·log2 cos γ, eq. (2): 2^x = (2^(x/{pp['power']}))^{pp['power']}, "
+            f"and 2^(x/{pp['power']}) is smooth enough on [-{pp['cutoff']:g}, 0] for a cubic. One log2, three fused "
+            f"multiply-adds, a multiply, a clamp to [0, 1] and {squarings} squarings: no exp2 or pow, so on a GPU "
             f"one MUFU instruction instead of pow's two. p = 1 at x = 0, 0 at the cut-off x = -{pp['cutoff']:g} "
             "and below (the clamp), monotone."
         ),
-        reference="this project (phong-approx fit, power 4)",
+        reference=f"this project (phong-approx fit, power {pp['power']})",
         params=dict(pp),
         ours=True,
     )
@@ -362,7 +400,7 @@ def _power_poly() -> Method:
 def _build() -> dict[str, Method]:
     ms = [_exact(), _paper_log(), _paper_quadratic(), _schlick(), _lyon(), _romanyuk(), _spherical_gaussian()]
     ms += [_refit(k) for k in sorted(REFIT_PIECES)]
-    ms.append(_power_poly())
+    ms += [_power_poly(mid) for mid in POW_POLYS]
     return {m.id: m for m in ms}
 
 

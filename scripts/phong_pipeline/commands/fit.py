@@ -14,7 +14,8 @@ def add_arguments(p):
     p.add_argument("--segments", type=int, metavar="K",
                    help=f"number of polynomial pieces (1..{fit.MAX_SEGMENTS}); this or --power")
     p.add_argument("--power", type=int, metavar="M",
-                   help="fit 2^x ≈ p(x)^M instead (M a power of two, 2..16), as cubic-pow4 (M = 4, --degree 3)")
+                   help="fit 2^x ≈ p(x)^M instead (M a power of two, 2..16), as cubic-pow4 (M = 4, --degree 3) "
+                   "and cubic-pow8 (M = 8)")
     p.add_argument("--degree", type=int, metavar="D",
                    help="degree of each piece: 2 (quadratics, the shipped refits; default) or 1; "
                    "with --power, of p: 2..5 (default 3)")
@@ -66,7 +67,9 @@ def _main_power(args) -> int:
           f"(LP grid: {res['lp_error']:.6g}); p at x = 0: {ch['value_at_0']!r}; at the cut-off: "
           f"{ch['value_at_cutoff']:g}; least slope {ch['min_slope']:.3g}; sign changes below the cut-off: "
           f"{ch['sign_change_below_cutoff'] or 'none'}")
-    print("models.POW_POLY:\n" + repr({k: res[k] for k in ("power", "degree", "cutoff", "coeffs")}))
+    name = f"cubic-pow{res['power']}" if res["degree"] == 3 else f"degree-{res['degree']}-pow{res['power']}"
+    print(f"models.POW_POLYS[{name!r}] (the d-form coefficients; its program may run Horner in x):\n"
+          + repr({k: res[k] for k in ("power", "degree", "cutoff", "coeffs")}))
     return 0
 
 

@@ -32,7 +32,10 @@ SEARCH_GRID = 400
 FINAL_GRID = 3000
 REWEIGHTS = 8
 CHECK_POINTS = 400_001
-CUTOFF_RANGE = (6.0, 16.0)
+# where the search looks for the cut-off X, as X / M: p approximates 2^(x/M), so with more squarings the
+# same visible range of x (2^x above ~1e-5, x ≥ -17) is a shorter, flatter stretch of p, and p may reach 0
+# farther out (cubic-pow4: X = 12.6, X / M = 3.1; cubic-pow8: X = 21.5, X / M = 2.7)
+CUTOFF_PER_POWER = (1.5, 4.0)
 TOP = 1.0 + 2.0**-20  # p at x = 0, clamped to 1
 
 
@@ -89,11 +92,17 @@ def verify(coeffs, power: int, cutoff: float, points: int = CHECK_POINTS) -> dic
             "sign_change_below_cutoff": below}
 
 
+def cutoff_range(power: int) -> tuple[float, float]:
+    """The interval the cut-off search explores: CUTOFF_PER_POWER × M (M ≥ 4; M = 2 as M = 4)."""
+    m = max(power, 4)
+    return CUTOFF_PER_POWER[0] * m, CUTOFF_PER_POWER[1] * m
+
+
 def fit(power: int = 4, degree: int = 3) -> dict:
     """The constrained minimax fit (module doc); deterministic. ``{"power", "degree", "cutoff", "coeffs", "check"}``."""
     from scipy.optimize import minimize_scalar
 
-    best = minimize_scalar(lambda cut: _lp(power, degree, cut, SEARCH_GRID, 4)[0], bounds=CUTOFF_RANGE,
+    best = minimize_scalar(lambda cut: _lp(power, degree, cut, SEARCH_GRID, 4)[0], bounds=cutoff_range(power),
                            method="bounded", options={"xatol": 1e-4})
     cutoff = round(float(best.x), KNOT_DECIMALS)
     lp_error, c = _lp(power, degree, cutoff, FINAL_GRID)
