@@ -86,7 +86,7 @@ class Method:
     # Coefficients of piecewise quadratics in x, for the analysis and the fitter:
     # ((x_lo, x_hi, (c0, c1, c2)), ...), value 0 below the last x_lo.
     pieces: tuple = ()
-    # True for the methods of this project (the refits, cubic-pow4), False for the literature's
+    # True for the methods of this project (the refits, cubic-pow4, cubic-pow8), False for the literature's
     ours: bool = False
 
     @property
@@ -313,7 +313,9 @@ def _refit(k: int) -> Method:
 # p(cutoff) = 1 (x = 0), p(0) = 0, p monotone, by `phong-approx fit --power M --degree 3`, which
 # reproduces these numbers (tests/test_fit.py checks it). cubic-pow4 is the cheapest (two squarings);
 # cubic-pow8 spends one more multiply on a third squaring: 2^(x/8) is flatter over the visible range of
-# x, so the same cubic is eight times closer, and its cut-off lies farther out.
+# x, so the same cubic is eight times closer, and its cut-off lies farther out; so far that d = x + 21.39
+# in float32 would round x near 0 too coarsely for three squarings, so its program runs Horner in x
+# (``horner_in``, see power_poly_ops).
 POW_POLYS = {
     "cubic-pow4": {
         "power": 4, "degree": 3, "cutoff": 12.5542,
@@ -381,13 +383,15 @@ def _power_poly(method_id: str) -> Method:
     pp = POW_POLYS[method_id]
     ops, out = power_poly_ops(pp["power"], pp["cutoff"], pp["coeffs"], pp.get("horner_in", "d"))
     squarings = pp["power"].bit_length() - 1
+    steps = ("three fused multiply-adds and a multiply (Horner in d = x + cut-off)" if pp.get("horner_in", "d") == "d"
+             else "a multiply and three fused multiply-adds (Horner in x)")
     return Method(
         method_id, f"Ours: a cubic in x, to the {_ORDINAL[pp['power']]}",
         tuple(ops), out,
         doc=(
             f"p(x)^{pp['power']} with p a minimax cubic in x = n·log2 cos γ, eq. (2): 2^x = (2^(x/{pp['power']}))^{pp['power']}, "
-            f"and 2^(x/{pp['power']}) is smooth enough on [-{pp['cutoff']:g}, 0] for a cubic. One log2, three fused "
-            f"multiply-adds, a multiply, a clamp to [0, 1] and {squarings} squarings: no exp2 or pow, so on a GPU "
+            f"and 2^(x/{pp['power']}) is smooth enough on [-{pp['cutoff']:g}, 0] for a cubic. One log2, {steps}, "
+            f"a clamp to [0, 1] and {squarings} squarings: no exp2 or pow, so on a GPU "
             f"one MUFU instruction instead of pow's two. p = 1 at x = 0, 0 at the cut-off x = -{pp['cutoff']:g} "
             "and below (the clamp), monotone."
         ),

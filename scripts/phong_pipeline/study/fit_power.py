@@ -1,13 +1,15 @@
-"""The fitter behind ``cubic-pow4``: 2^x ≈ p(x)^M, a polynomial raised to a power of two.
+"""The fitter behind ``cubic-pow4`` and ``cubic-pow8``: 2^x ≈ p(x)^M, a polynomial raised to a power of two.
 
 The paper's eq. (2) writes cos^n γ = 2^x with x = n·log2 cos γ. A GPU has a hardware log2 and a
 hardware 2^x, one MUFU instruction each, and the MUFU pipe is the bottleneck of ``pow`` (8 cycles per
 warp-instruction against 1 for a fused multiply-add on sm_90). We keep the one log2 and build 2^x from
 fused multiply-adds alone: 2^x = (2^(x/M))^M, where 2^(x/M) is smooth and slow on [−X, 0] so a cubic
-p approximates it well, and the M-th power (M = 4) is two squarings. p is written in d = x + X (the
+p approximates it well, and the M-th power (M = 4, 8) is two or three squarings. p is written in d = x + X (the
 1/M folded into its coefficients), with no constant term, so the program is
 
     d = x + X;  p = clamp(d·(c1 + d·(c2 + c3·d)), 0, 1)  (Horner: 2 FMAs and a multiply);  y = (p²)²
+
+(or the same p expanded in powers of x, ``models.power_poly_ops(..., horner_in="x")``, when X is large).
 
 Constraints, as for the refits: p = 1 at x = 0 (a full highlight at its centre; shipped a hair above,
 1 + 2^-20, so that float32 rounding cannot pull it under 1 and the clamp gives exactly 1 there), p = 0
@@ -17,7 +19,9 @@ cut-off it is 2^x itself, at most 2^−X.
 
 |p^M − f^M| = |p − f|·Σ_i p^i f^(M−1−i) with f = 2^(x/M), so for fixed weights w = Σ p^i f^(M−1−i)
 (from the previous iterate) minimax of w·|p − f| is a linear programme; a few re-weightings converge
-to the true minimax. A bounded scalar search (deterministic) places the cut-off X; then X is rounded to
+to the true minimax. A bounded scalar search (deterministic) over :func:`cutoff_range` places the cut-off
+X: the more squarings, the flatter 2^(x/M) over the visible range of x, and the farther out p may reach 0
+(X ≈ 3.1·M for the cubic to the 4th, 2.7·M to the 8th). Then X is rounded to
 4 decimals, the LP solved on a denser grid, c2 … c_deg rounded to 7 significant digits and c1 recomputed
 so that p(X) = 1 + 2^-20 holds to float64 precision.
 """
@@ -34,7 +38,7 @@ REWEIGHTS = 8
 CHECK_POINTS = 400_001
 # where the search looks for the cut-off X, as X / M: p approximates 2^(x/M), so with more squarings the
 # same visible range of x (2^x above ~1e-5, x ≥ -17) is a shorter, flatter stretch of p, and p may reach 0
-# farther out (cubic-pow4: X = 12.6, X / M = 3.1; cubic-pow8: X = 21.5, X / M = 2.7)
+# farther out (cubic-pow4: X = 12.6, X / M = 3.1; cubic-pow8: X = 21.4, X / M = 2.7)
 CUTOFF_PER_POWER = (1.5, 4.0)
 TOP = 1.0 + 2.0**-20  # p at x = 0, clamped to 1
 
