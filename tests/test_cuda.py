@@ -172,14 +172,21 @@ def test_ours_cubic_pow8_within_1e4_at_most_0_75_of_exact_on_sm90_fast_math(isa,
     """The ≤ 1e-4 method: ≤ 0.75× exact's sm_90 fast-math cycles by the bottleneck count, one MUFU (the
     log2) against pow's two; its error ≤ 1e-4 is tests/test_fit.py::test_cubic_pow8_target_against_double_pow.
     Of the methods within 1e-4 it is the cheapest on every target but exact; cubic-pow4 (cheaper) is not
-    within 1e-4, and exact is the positive control of the cost bound (ratio 1)."""
+    within 1e-4."""
     by = {r["id"]: r for r in isa["methods"]}
     ours, ex = by["cubic-pow8"], by["exact"]
     assert ours["ours"] and ours["max_abs_error"] <= 1e-4 < by["cubic-pow4"]["max_abs_error"]
     f, e = ours["gpu_isa"]["sm_90"]["fast_math"], ex["gpu_isa"]["sm_90"]["fast_math"]
     assert f["mufu"] == 1 and e["mufu"] == 2 and e["bottleneck"] == "mufu" and f["bottleneck"] == "issue"
     assert f["cycles"] <= 0.75 * e["cycles"], (f, e)
-    assert not e["cycles"] <= 0.75 * e["cycles"]
+    # positive control: the bound fails a program two squarings longer (cubic-pow8's ops, then y⁴), compiled
+    # and counted the same way
+    m8 = models.get("cubic-pow8")
+    longer = models.Method("probe-pow32", "cubic-pow8 to the 4th", m8.ops + (
+        models.Op("q1", "mul", (m8.output, m8.output)), models.Op("q2", "mul", ("q1", "q1"))), "q2")
+    got = cost_gpu_isa.measure([models.get("exact"), longer], ["sm_90"], ["fast_math"])["methods"]
+    assert got["exact"]["sm_90"]["fast_math"]["cycles"] == e["cycles"]
+    assert got["probe-pow32"]["sm_90"]["fast_math"]["cycles"] == f["cycles"] + 2 > 0.75 * e["cycles"]
     # an independent compile of the header (scalar-argument kernels) has the same MUFU and three squarings
     own = collections.Counter(map(cost_gpu_isa.base, own_sass["fast_math"]["sm_90"]["own_phong_approx_cubic_pow8"]))
     assert own["MUFU"] == 1 and own["FMUL"] >= 4
