@@ -57,6 +57,7 @@ def http_sockets(server) -> list[tuple]:
     return [s.getsockname()[:2] for s in server._sockets.values()]
 
 
+@pytest.mark.cluster
 def test_embedded_cluster_refuses_other_processes():
     cfg = SimpleNamespace(jobs=1, scheduler=None, verbose=False, dashboard=False, memory_bytes=1 << 33,
                           allow_unconfined=False, max_pixels=1 << 26)
@@ -78,6 +79,7 @@ def test_embedded_cluster_refuses_other_processes():
         assert all(h == "127.0.0.1" for socks in workers_http.values() for h, _ in socks), workers_http
 
 
+@pytest.mark.cluster
 def test_control_a_plain_local_cluster_runs_anyones_code():
     from distributed import LocalCluster
 

@@ -155,9 +155,9 @@ def test_fit_power_reproduces_shipped_cubic_pow(mid):
     assert ch["max_abs_error"] == pytest.approx(_max_error_all_x(mid), abs=2e-6)
     # the cut-off search finds the best cut-off: no point of a coarse scan of its range does better
     lo, hi = fit_power.cutoff_range(pp["power"])
-    scan = {float(c): fit_power._lp(pp["power"], pp["degree"], float(c), fit_power.SEARCH_GRID, 4)[0]
+    scan = {float(c): fit_power.power_lp(pp["power"], pp["degree"], float(c), fit_power.SEARCH_GRID, 4)[0]
             for c in np.arange(lo, hi + 1e-9, 1.0)}
-    assert fit_power._lp(pp["power"], pp["degree"], got["cutoff"], fit_power.SEARCH_GRID, 4)[0] <= min(scan.values())
+    assert fit_power.power_lp(pp["power"], pp["degree"], got["cutoff"], fit_power.SEARCH_GRID, 4)[0] <= min(scan.values())
 
 
 def test_cubic_pow4_target_against_double_pow():

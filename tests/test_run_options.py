@@ -90,6 +90,9 @@ def test_baseline_that_fails_numerically(tmp_path):
     assert r["errors"] == []
 
 
+@pytest.mark.blender
+@pytest.mark.povray
+@pytest.mark.cluster
 def test_bench_json(tmp_path):
     keep = tmp_path / "bench"
     p = subprocess.run([str(EXE), "bench", "--scenes", "spheres", "--methods", "exact", "schlick",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -85,9 +86,11 @@ def test_the_unit_tier_fails_a_test_that_starts_povray(tmp_path):
         "def test_starts_a_cluster():\n    from distributed import LocalCluster\n"
         "    LocalCluster(n_workers=0, processes=False, dashboard_address=None).close()\n\n"
         "def test_pure():\n    assert sorted([2, 1]) == [1, 2]\n")
+    # the repository on the child's path itself: a safe-path environment (PYTHONSAFEPATH) leaves its cwd off
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
     p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", "unit", "-p", "tests.conftest", "-p",
                         "no:cacheprovider", "--rootdir", str(tmp_path), str(tmp_path / "test_planted.py")],
-                       capture_output=True, text=True, cwd=REPO, timeout=120)
+                       capture_output=True, text=True, cwd=REPO, timeout=120, env=env)
     out = p.stdout + p.stderr
     assert p.returncode == 1, out
     assert "2 failed, 1 passed, 1 deselected" in out, out
@@ -96,5 +99,5 @@ def test_the_unit_tier_fails_a_test_that_starts_povray(tmp_path):
     # the positive control: without -m unit the guard is off and the same test passes
     p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "tests.conftest", "-p", "no:cacheprovider",
                         "--rootdir", str(tmp_path), str(tmp_path / "test_planted.py"), "-k", "starts_povray"],
-                       capture_output=True, text=True, cwd=REPO, timeout=120)
+                       capture_output=True, text=True, cwd=REPO, timeout=120, env=env)
     assert p.returncode == 0 and "1 passed" in p.stdout, p.stdout + p.stderr

@@ -162,6 +162,7 @@ def host_limit():
     worker_limits.LIMITS.update(keep)
 
 
+@pytest.mark.blender
 def test_bpy_host_memory_limit_is_a_message(tmp_path, host_limit):
     files = {}
     for name, levels in (("heavy", 9), ("light", 2)):  # level 9: a 520 MB face table, gigabytes in all
@@ -194,6 +195,7 @@ def _without(args: list[str], option: str, n: int) -> list[str]:
     return out
 
 
+@pytest.mark.povray
 def test_the_sandbox_has_an_environment_of_its_own(tmp_path):
     args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/env")
     env = dict(os.environ, PA_WORKER_SECRET="token-123", POVINI="/elsewhere/povray.ini")
@@ -208,8 +210,9 @@ def test_the_sandbox_has_an_environment_of_its_own(tmp_path):
     assert "PA_WORKER_SECRET=token-123" in leaked.stdout and "POVINI=" in leaked.stdout
 
 
+@pytest.mark.povray
 def test_the_sandbox_tmp_is_capped(tmp_path):
-    assert povray_run._bwrap_has_size(), "this machine's bubblewrap (0.8 on) caps a tmpfs"
+    assert povray_run.bwrap_has_size(), "this machine's bubblewrap (0.8 on) caps a tmpfs"
     args = povray_run.sandbox_prefix(tmp_path, "/usr/bin/dd")
     mib = (povray_run.TMP_BYTES >> 20) + 16
     fill = ["/usr/bin/dd", "if=/dev/zero", "of=/tmp/fill", "bs=1M", f"count={mib}"]

@@ -1,7 +1,7 @@
 """Procedural Base Color baked to an image by Cycles in the working copy, then compared like an image texture.
 
 A material whose colour socket (a Principled BSDF's Base Color, a Diffuse BSDF's Color:
-``scene_data.colour_socket``) is fed by a network that :func:`image_textures.find` does not take
+``material_params.colour_socket``) is fed by a network that :func:`image_textures.find` does not take
 as it is (a Noise, Wave, Checker, Gradient texture, a node group, an image on other coordinates…)
 would give both renderers the socket's own value. :func:`bake_procedural` runs before the
 extraction, in the extraction's working copy only: per such material, Cycles bakes the network
@@ -39,14 +39,14 @@ def _candidates():
     """(material, colour socket) of each material whose colour network is not taken as it is."""
     import bpy
 
-    from . import image_textures, scene_data
+    from . import image_textures, material_params
 
     out = []
     for mat in bpy.data.materials:
         if mat.node_tree is None or mat.library is not None:
             continue
-        _, src = scene_data.params_for_material(mat)
-        sock = scene_data.colour_socket(mat, src)
+        _, src = material_params.params_for_material(mat)
+        sock = material_params.colour_socket(mat, src)
         found = image_textures.find(sock)
         if found is not None and found.status == "flat" and sock.node.id_data == mat.node_tree:
             out.append((mat, sock))
@@ -160,7 +160,7 @@ def _bake_one(mat, sock, ob, uv: str, size: int):
         ob.hide_viewport = ob.hide_render = False
         ob.select_set(True)
         vl.objects.active = ob
-        from .scene_data import blender_quiet
+        from .blend_open import blender_quiet
 
         with blender_quiet():
             bpy.ops.object.bake(type="EMIT", uv_layer=uv, margin=MARGIN, use_clear=True, target="IMAGE_TEXTURES")

@@ -43,7 +43,6 @@ pipeline and by the extension's Compare with POV-Ray / POV-Ray export.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +66,10 @@ from ..core.scene_desc import (  # noqa: F401
 from ..core.untrusted import display_name
 from . import image_textures, user_scene
 
+# opening a file and reading a material's parameters, in modules of their own (callers use them here too)
+from .blend_open import blender_quiet, open_blend  # noqa: F401
+from .material_params import colour_socket, params_for_material  # noqa: F401
+
 # what a render sees, in a leaf module (auto_frame and object_id need it, and scene_data them)
 from .visible import CURVE_TYPES, MESH_TYPES, render_visible_objects, supported_lights  # noqa: F401
 
@@ -77,121 +80,6 @@ ENGINE_ID = "PHONG_APPROX_EXTRACT"
 TEXTURES = {"on": True, "max_texels": textures.MAX_TEXELS, "bake": True}
 # what results.json's "compared" and the report call each camera type the comparison takes
 CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equirectangular panorama"}
-
-
-# --- Blender's console chatter -----------------------------------------------------------------
-
-class blender_quiet:
-    """Send what Blender prints on stdout (file reads, saves, render progress) to a temp file.
-
-    Blender writes from C straight to file descriptor 1, which would interleave with the pipeline's
-    own output; the text is kept in ``.text`` after the block (errors still raise with their message).
-    """
-
-    def __enter__(self):
-        import sys
-        import tempfile
-
-        self.text = ""
-        sys.stdout.flush()
-        self._tmp = tempfile.TemporaryFile(mode="w+b")
-        self._saved = os.dup(1)
-        os.dup2(self._tmp.fileno(), 1)
-        return self
-
-    def __exit__(self, *exc):
-        import sys
-
-        sys.stdout.flush()
-        os.dup2(self._saved, 1)
-        os.close(self._saved)
-        self._tmp.seek(0)
-        self.text = self._tmp.read().decode(errors="replace")
-        self._tmp.close()
-        return False
-
-
-# --- opening files ---------------------------------------------------------------------------
-
-def open_blend(blend_path) -> list[str]:
-    """Open ``blend_path`` in the process' bpy without its UI and without running embedded scripts,
-    its physics simulations made inert (``simulations.guard``: fluid domains left out) and its readers
-    and writers of outside files turned off (``external_readers``) before its first evaluation; its
-    references to files outside its folder are dropped unless allowed (``external_paths.guard``),
-    the warnings returned."""
-    import bpy
-
-    p = Path(blend_path)
-    if not p.is_file():
-        raise SceneDataError(f"{p}: no such .blend file")
-    with open(p, "rb") as f:
-        head = f.read(12)
-    # plain .blend files start with BLENDER; compressed ones with gzip/zstd magic
-    if not (head.startswith(b"BLENDER") or head[:2] == b"\x1f\x8b" or head[:4] == b"\x28\xb5\x2f\xfd"):
-        raise SceneDataError(f"{p}: not a .blend file (bad header)")
-    bpy.context.preferences.filepaths.use_scripts_auto_execute = False
-    from . import external_paths, external_readers, simulations
-
-    external_readers.arm(p)  # before the first evaluation, which open_mainfile runs
-    try:  # its simulations inert before the read's first evaluation too (simulations.guard)
-        with blender_quiet(), simulations.guard():
-            bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
-    except RuntimeError as e:
-        raise SceneDataError(f"{p}: Blender cannot read it: {str(e).strip()}") from None
-    finally:
-        readers = external_readers.disarm()
-    return readers + external_paths.guard(p)
-
-
-# --- materials -------------------------------------------------------------------------------
-
-def params_for_material(mat) -> tuple[dict, str]:
-    """(params, source) for a Blender material; source is "phong_approx", "principled", one of
-    ``legacy_shaders.NOTES`` ("diffuse", "glossy", "diffuse+glossy") or "default".
-
-    params: pigment (3 floats), ambient, diffuse, phong, phong_size, method. Phong Approx materials
-    give theirs (``materials.material_params``); others go through ``materials.principled_to_params``
-    of their Principled BSDF (``materials.find_principled``), a Diffuse / Glossy / Mix of both
-    through ``legacy_shaders.legacy_params``, or a default Principled BSDF's (and for empty slots). The render stage converts user materials with exactly this
-    function, so extraction and rendering agree.
-    """
-    from . import legacy_shaders, materials
-
-    if materials.is_phong_material(mat):
-        return _clean_params(materials.material_params(mat)), "phong_approx"
-    node = materials.find_principled(mat)
-    if node is not None:
-        return _clean_params(materials.principled_to_params(node)), "principled"
-    legacy = legacy_shaders.legacy_params(mat)
-    if legacy is not None:
-        return _clean_params(legacy[0]), legacy[1]
-    return _clean_params(materials.principled_to_params(None)), "default"
-
-
-def colour_socket(material, source: str):
-    """The socket that gives ``material``'s pigment for its mapping ``source`` (:func:`params_for_material`):
-    a Principled BSDF's Base Color, a Diffuse BSDF's Color; None for the others."""
-    from . import legacy_shaders, materials
-
-    if source == "principled":
-        node = materials.find_principled(material)
-        return None if node is None else node.inputs["Base Color"]
-    if source == "diffuse":
-        node = legacy_shaders.surface(material)
-        return None if node is None else node.inputs["Color"]
-    return None
-
-
-def _clean_params(p) -> dict:
-    pig = list(p["pigment"])[:3]
-    return {
-        "pigment": [float(c) for c in pig],
-        "ambient": float(p["ambient"]),
-        "diffuse": float(p["diffuse"]),
-        "phong": float(p["phong"]),
-        "phong_size": float(p["phong_size"]),
-        "method": str(p.get("method", "exact")),
-    }
 
 
 # --- lights ----------------------------------------------------------------------------------

@@ -1,21 +1,18 @@
 """Every specular model, defined once as data.
 
-A model is a straight-line program (:class:`Method`): a tuple of :class:`Op` in SSA form over
-two inputs, ``t`` = cos γ (R·L in POV-Ray's terms) and ``n`` (the Phong exponent, POV-Ray's
-``phong_size``). Everything else reads these definitions:
+A model is a straight-line program (:class:`Method`): a tuple of :class:`Op` in SSA form over two inputs,
+``t`` = cos γ (R·L in POV-Ray's terms) and ``n`` (the Phong exponent, POV-Ray's ``phong_size``). Everything
+else reads these definitions: :func:`evaluate` runs a program with numpy (float32 or float64); the Blender
+node builder (``phong_approx.blender``) turns each op into one node; :func:`op_counts` counts the cost by
+kind of operation for the analysis.
 
-* :func:`evaluate` runs a program with numpy (float32 or float64);
-* the Blender node builder (``phong_approx.blender``) turns each op into one node;
-* :func:`op_counts` counts the cost by kind of operation for the analysis.
+The op set is deliberately what a Blender Math node (and a shading language) offers, with the *safe*
+semantics Cycles uses (``svm_math_util.h``): ``log2`` of a value ≤ 0 is 0, ``div`` by 0 is 0, ``sqrt`` of a
+negative is 0, ``acos`` clamps. The programs are written so that those guards never decide a result (inputs
+are clamped first), which keeps numpy and Blender equal to float32 precision.
 
-The op set is deliberately what a Blender Math node (and a shading language) offers, with the
-*safe* semantics Cycles uses (``svm_math_util.h``): ``log2`` of a value ≤ 0 is 0, ``div`` by 0
-is 0, ``sqrt`` of a negative is 0, ``acos`` clamps. The programs are written so that those
-guards never decide a result (inputs are clamped first), which keeps numpy and Blender equal to
-float32 precision.
-
-Notation follows the paper (Hast, Romanyuk, Lyashenko): x = n·log2(cos γ), eq. (2); the
-log form Ω, eq. (3); the quadratics f1 and f2 and the adherent point, eq. (5).
+Notation follows the paper (Hast, Romanyuk, Lyashenko): x = n·log2(cos γ), eq. (2); the log form Ω, eq. (3);
+the quadratics f1 and f2 and the adherent point, eq. (5).
 """
 
 from __future__ import annotations
@@ -35,31 +32,22 @@ LOG2E = 1.0 / math.log(2.0)
 HALF_PI = math.pi / 2.0
 
 # kind of every op, for the cost table (analysis) and for readers of the definitions
-OP_KIND = {
-    "add": "mad", "sub": "mad", "mul": "mad", "fma": "mad",
-    "max": "select", "min": "select", "lt": "select", "select": "select", "clamp": "select",
-    "div": "division",
-    "log2": "log2", "exp2": "exp2", "pow": "pow",
-    "sqrt": "sqrt",
-    "cos": "trig", "acos": "trig",
-}
+OP_KIND = {"add": "mad", "sub": "mad", "mul": "mad", "fma": "mad", "max": "select", "min": "select", "lt": "select",
+           "select": "select", "clamp": "select", "div": "division", "log2": "log2", "exp2": "exp2", "pow": "pow",
+           "sqrt": "sqrt", "cos": "trig", "acos": "trig"}
 # number of operands of each op
-OP_ARITY = {
-    "add": 2, "sub": 2, "mul": 2, "fma": 3, "max": 2, "min": 2, "lt": 2, "select": 3, "clamp": 1,
-    "div": 2, "log2": 1, "exp2": 1, "pow": 2, "sqrt": 1, "cos": 1, "acos": 1,
-}
+OP_ARITY = {"add": 2, "sub": 2, "mul": 2, "fma": 3, "max": 2, "min": 2, "lt": 2, "select": 3, "clamp": 1,
+            "div": 2, "log2": 1, "exp2": 1, "pow": 2, "sqrt": 1, "cos": 1, "acos": 1}
 COST_KINDS = ("log2", "exp2", "pow", "mad", "select", "division", "sqrt", "trig")
 INPUTS = ("t", "n")
 
 
 @dataclass(frozen=True)
 class Op:
-    """``out = op(*args)``; an arg is the name of an input or earlier op, or a constant.
-
-    Semantics (``fma(a, b, c) = a·b + c``; ``lt(a, b) = 1 if a < b else 0``;
-    ``select(c, a, b) = a if c > 0.5 else b``; ``clamp(a) = min(max(a, 0), 1)``, a Math node's
-    Clamp, GLSL's ``clamp(a, 0, 1)``, a GPU's ``.SAT``): see :func:`apply_op`.
-    """
+    """``out = op(*args)``; an arg is the name of an input or earlier op, or a constant. Semantics
+    (``fma(a, b, c) = a·b + c``; ``lt(a, b) = 1 if a < b else 0``; ``select(c, a, b) = a if c > 0.5 else b``;
+    ``clamp(a) = min(max(a, 0), 1)``, a Math node's Clamp, GLSL's ``clamp(a, 0, 1)``, a GPU's ``.SAT``):
+    see :func:`apply_op`."""
 
     out: str
     op: str
@@ -338,16 +326,15 @@ def in_powers_of_x(cutoff: float, coeffs) -> tuple[float, ...]:
 
 
 def power_poly_ops(power: int, cutoff: float, coeffs, horner_in: str = "d") -> tuple[list[Op], str]:
-    """y = clamp(p(x + cutoff))^power, eq. (2)'s 2^x as (2^(x/power))^power with p(d) = Σ c_j d^j
-    (j ≥ 1): one log2 (in the x prologue), Horner's multiply-adds, log2(power) squarings; no exp2,
-    no pow. p < 0 for d < 0 (below the cut-off) and p ≤ 1 up to x = 0, so the clamp to [0, 1] is
-    the cut-off, and on a GPU it is free (the last multiply's ``.SAT``).
+    """y = clamp(p(x + cutoff))^power, eq. (2)'s 2^x as (2^(x/power))^power with p(d) = Σ c_j d^j (j ≥ 1):
+    one log2 (in the x prologue), Horner's multiply-adds, log2(power) squarings; no exp2, no pow. p < 0 for
+    d < 0 (below the cut-off) and p ≤ 1 up to x = 0, so the clamp to [0, 1] is the cut-off, and on a GPU it
+    is free (the last multiply's ``.SAT``).
 
     ``horner_in`` is the variable Horner's scheme runs in. ``"d"``: x + cutoff is one FFMA with the x
-    prologue's multiply, and p = d·(…) has no constant term, so p is exactly 0 at the cut-off. ``"x"``:
-    p in powers of x (:func:`in_powers_of_x`), the same number of instructions (a multiply-add for the
-    constant term instead of the add), without rounding x + cutoff in float32, whose ulp grows with the
-    cut-off and which the squarings then amplify: a far cut-off, many squarings, wants ``"x"``."""
+    prologue's multiply, and p = d·(…) has no constant term, so p is exactly 0 at the cut-off. ``"x"``: p in
+    powers of x (:func:`in_powers_of_x`), without rounding x + cutoff in float32, whose ulp grows with the
+    cut-off and which the squarings then amplify: a far cut-off, many squarings, want ``"x"``."""
     ops = x_prologue()
     if horner_in == "d":
         ops.append(Op("d", "add", ("x", float(cutoff))))
@@ -421,21 +408,17 @@ def get(method_id: str) -> Method:
 
 # --- numpy evaluation ------------------------------------------------------------------------
 
+# the ops with no guard, as numpy writes them
+_PLAIN = {"add": lambda a: a[0] + a[1], "sub": lambda a: a[0] - a[1], "mul": lambda a: a[0] * a[1],
+          "fma": lambda a: a[0] * a[1] + a[2], "max": lambda a: np.maximum(a[0], a[1]),
+          "min": lambda a: np.minimum(a[0], a[1]), "exp2": lambda a: np.exp2(a[0]), "cos": lambda a: np.cos(a[0])}
+
+
 def apply_op(op: str, a, dtype):
     """One op with Cycles' safe semantics (svm_math_util.h), in ``dtype``."""
     with np.errstate(all="ignore"):
-        if op == "add":
-            return a[0] + a[1]
-        if op == "sub":
-            return a[0] - a[1]
-        if op == "mul":
-            return a[0] * a[1]
-        if op == "fma":
-            return a[0] * a[1] + a[2]
-        if op == "max":
-            return np.maximum(a[0], a[1])
-        if op == "min":
-            return np.minimum(a[0], a[1])
+        if op in _PLAIN:
+            return _PLAIN[op](a)
         if op == "clamp":
             return np.minimum(np.maximum(a[0], dtype(0)), dtype(1))
         if op == "lt":
@@ -448,16 +431,12 @@ def apply_op(op: str, a, dtype):
         if op == "log2":
             pos = a[0] > 0
             return np.where(pos, np.log2(np.where(pos, a[0], dtype(1))), dtype(0))
-        if op == "exp2":
-            return np.exp2(a[0])
         if op == "pow":
             base, e = np.broadcast_arrays(a[0], a[1])
             bad = (base < 0) & (e != np.floor(e))
             return np.where(bad, dtype(0), np.power(np.where(bad, dtype(1), base), e))
         if op == "sqrt":
             return np.sqrt(np.maximum(a[0], dtype(0)))
-        if op == "cos":
-            return np.cos(a[0])
         if op == "acos":
             return np.arccos(np.clip(a[0], dtype(-1), dtype(1)))
     raise ValueError(op)

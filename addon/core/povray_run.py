@@ -192,7 +192,7 @@ TMP_BYTES = 64 << 20  # the sandbox's /tmp, a tmpfs in memory: POV-Ray itself wr
 
 
 @lru_cache(maxsize=1)
-def _bwrap_has_size() -> bool:
+def bwrap_has_size() -> bool:
     """Whether this bubblewrap knows ``--size`` (0.8 on; 0.6 and 0.7, e.g. Ubuntu 22.04's, do not):
     without it the sandbox's /tmp is uncapped rather than the sandbox unavailable."""
     try:
@@ -214,7 +214,7 @@ def _bwrap_args(job: Path, exe: str) -> list[str]:
     env = ["--clearenv"]
     for k, v in {**SANDBOX_ENV, "HOME": str(job)}.items():
         env += ["--setenv", k, v]
-    size = ["--size", str(TMP_BYTES)] if _bwrap_has_size() else []
+    size = ["--size", str(TMP_BYTES)] if bwrap_has_size() else []
     return args + ["--dev", "/dev", "--proc", "/proc", *size, "--tmpfs", "/tmp",
                    "--bind", str(job), str(job), "--chdir", str(job), *env,
                    "--unshare-all", "--die-with-parent", "--cap-drop", "ALL"]

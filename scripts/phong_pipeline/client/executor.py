@@ -39,7 +39,11 @@ from ..cli import UsageError
 from ..stages import povray as povray_stage
 from ..stages.registry import get as stage
 from .plan import Ref, TaskSpec, load_input, task_function
-from .transport import UNENCRYPTED, _host, plain_tcp_warning  # noqa: F401 (UNENCRYPTED: this module's too)
+from .transport import (  # noqa: F401 (UNENCRYPTED: this module's too)
+    UNENCRYPTED,
+    plain_tcp_warning,
+    scheme_and_host,
+)
 
 CONNECT_TIMEOUT_S = 15
 # the embedded cluster's workers each have one bpy host; a bpy task holds it from start to end,
@@ -153,7 +157,7 @@ class Executor:
                                      security=client_security(self.cfg))
             except (OSError, TimeoutError, ValueError, TypeError) as e:
                 hint = ("; a tls:// scheduler needs TLS credentials: --tls-ca-file, --tls-cert and --tls-key, "
-                        "or Dask's config (distributed.comm.tls)" if _host(addr)[0] == "tls" else "")
+                        "or Dask's config (distributed.comm.tls)" if scheme_and_host(addr)[0] == "tls" else "")
                 raise UsageError(f"cannot reach the Dask scheduler at {addr!r} (--scheduler): "
                                  f"{type(e).__name__}: {e}{hint}") from None
         else:

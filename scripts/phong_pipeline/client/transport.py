@@ -17,7 +17,7 @@ OPTION = "--insecure-transport"
 UNENCRYPTED = "unencrypted: anyone who can reach it can run code; use tls://"
 
 
-def _host(address: str) -> tuple[str, str]:
+def scheme_and_host(address: str) -> tuple[str, str]:
     """(scheme, host) of a Dask address; no scheme is Dask's default, tcp."""
     scheme, sep, rest = address.partition("://")
     if not sep:
@@ -48,7 +48,7 @@ ENCRYPTED = ("tls", "wss", "inproc")  # Dask's schemes whose traffic is encrypte
 def plain_off_machine(address: str) -> bool:
     """True for an unencrypted address (tcp, ws, ucx, …: every scheme but :data:`ENCRYPTED`) whose host is
     not this machine's loopback."""
-    scheme, host = _host(address)
+    scheme, host = scheme_and_host(address)
     return scheme not in ENCRYPTED and not is_loopback(host)
 
 

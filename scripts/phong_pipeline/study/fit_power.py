@@ -43,7 +43,7 @@ CUTOFF_PER_POWER = (1.5, 4.0)
 TOP = 1.0 + 2.0**-20  # p at x = 0, clamped to 1
 
 
-def _lp(power: int, degree: int, cutoff: float, m: int, reweights: int = REWEIGHTS):
+def power_lp(power: int, degree: int, cutoff: float, m: int, reweights: int = REWEIGHTS):
     """(grid error, coefficients of d^1 … d^degree) for clamp(p(x + X))^power ≈ 2^x on [−X, 0]."""
     from scipy.optimize import linprog
 
@@ -106,10 +106,10 @@ def fit(power: int = 4, degree: int = 3) -> dict:
     """The constrained minimax fit (module doc); deterministic. ``{"power", "degree", "cutoff", "coeffs", "check"}``."""
     from scipy.optimize import minimize_scalar
 
-    best = minimize_scalar(lambda cut: _lp(power, degree, cut, SEARCH_GRID, 4)[0], bounds=cutoff_range(power),
+    best = minimize_scalar(lambda cut: power_lp(power, degree, cut, SEARCH_GRID, 4)[0], bounds=cutoff_range(power),
                            method="bounded", options={"xatol": 1e-4})
     cutoff = round(float(best.x), KNOT_DECIMALS)
-    lp_error, c = _lp(power, degree, cutoff, FINAL_GRID)
+    lp_error, c = power_lp(power, degree, cutoff, FINAL_GRID)
     c = [0.0] + [round_sig(float(v), COEFF_DIGITS) for v in c[1:]]
     c[0] = (TOP - sum(cj * cutoff ** (j + 1) for j, cj in enumerate(c) if j >= 1)) / cutoff
     return {"power": power, "degree": degree, "cutoff": cutoff, "coeffs": tuple(float(v) for v in c),
