@@ -6,6 +6,8 @@ install or toolchain, and turns the guard on for them.
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from tests import tiers
@@ -67,3 +69,16 @@ def pytest_runtest_teardown(item, nextitem):
         return (yield)
     finally:
         tiers.Guard.active = False
+
+
+@pytest.fixture(autouse=True)
+def _environment_kept():
+    """A test that runs the command line in this process (``cli.main``) sets ``PYTHONSAFEPATH=1`` here, as
+    the command does for its children (``child_proc.guard_imports``); it must not reach the next test's
+    children (a test's ``python tests/pipeline/x.py`` imports its siblings from its folder)."""
+    before = os.environ.get("PYTHONSAFEPATH")
+    yield
+    if before is None:
+        os.environ.pop("PYTHONSAFEPATH", None)
+    else:
+        os.environ["PYTHONSAFEPATH"] = before

@@ -39,12 +39,18 @@ def _progress_ticker():
 
 FACT_CORNER_NORMALS = "its mesh has corner-domain normals"
 FACT_MODIFIER_NO_MATERIAL = "geometry made by its modifiers has no material (Cycles shades it with its own default surface)"
-FACT_ADAPTIVE = "it has adaptive subdivision (Cycles dices it per render, the export has the modifier's render levels)"
+FACT_ADAPTIVE = ("it has adaptive subdivision, turned off for the comparison (both renderers compare the "
+                 "Subdivision modifier's mesh at its render levels)")
 
 
 def adaptive_subdivision(obj) -> bool:
     """Whether ``obj`` asks Cycles for adaptive subdivision: its last Subdivision Surface modifier's
-    ``use_adaptive_subdivision`` (Blender 5.0), or the object's Cycles setting (4.x)."""
+    ``use_adaptive_subdivision`` (Blender 5.0), or the object's Cycles setting (4.x); or asked for it
+    before the working copy turned it off (``user_scene.no_adaptive_subdivision``)."""
+    from .user_scene import ADAPTIVE_TURNED_OFF
+
+    if getattr(obj, "name", None) in ADAPTIVE_TURNED_OFF:
+        return True
     mods = [m for m in getattr(obj, "modifiers", ()) if m.type == "SUBSURF" and m.show_render]
     if mods and getattr(mods[-1], "use_adaptive_subdivision", False):
         return True

@@ -56,6 +56,9 @@ def choose_view(scene_name: str | None = None) -> list[str]:
 ADAPTIVE_OFF = True  # False: adaptive subdivision left on, as before (the tests' positive control)
 
 
+ADAPTIVE_TURNED_OFF: set = set()  # the objects of the open file whose adaptive subdivision was turned off
+
+
 def no_adaptive_subdivision() -> list[str]:
     """Turn Cycles' adaptive subdivision off in the open file (the working copy: both stages call this
     right after :func:`choose_view`); returns a warning per object it was on for.
@@ -69,6 +72,7 @@ def no_adaptive_subdivision() -> list[str]:
     if not ADAPTIVE_OFF:
         return []
     experimental = getattr(getattr(bpy.context.scene, "cycles", None), "feature_set", "") == "EXPERIMENTAL"
+    ADAPTIVE_TURNED_OFF.clear()
     out = []
     for ob in bpy.data.objects:
         subsurf = [m for m in ob.modifiers if m.type == "SUBSURF"]
@@ -81,6 +85,7 @@ def no_adaptive_subdivision() -> list[str]:
             cy.use_adaptive_subdivision = False
         else:
             continue
+        ADAPTIVE_TURNED_OFF.add(ob.name)
         out.append(f"object {display_name(ob.name)}: adaptive subdivision turned off (Cycles would dice its "
                    f"surface itself); both renderers compare its Subdivision modifier's mesh at render level "
                    f"{mod.render_levels}")
