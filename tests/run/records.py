@@ -3,7 +3,8 @@
 Cycles is not bit-reproducible run to run: a handful of pixels differ by one float32 ulp (seen:
 ≤ 3.6e-7 on ≤ 19 of 3,600 pixels for the same cache key). Metrics of tiny differences move with
 them (seen: a weighted FLIP median 1.546e-4 vs 1.540e-4, the PSNR of `exact` 122.49 vs 122.44 dB),
-so everything that is not a float must be equal, and floats agree to abs 1e-5 or rel 1e-3 (seen: the
+so everything that is not a float must be equal, and floats (in lists and dicts too: a record's split
+by object) agree to abs 1e-5 or rel 1e-3 (seen: the
 weighted FLIP median of `exact`, 4.28e-4 vs 4.26e-4).
 """
 
@@ -22,6 +23,18 @@ def records(out: Path) -> dict:
             for x in r["records"]}
 
 
+def _same(x, y, rel: float, abs_: float) -> bool:
+    """Floats within the tolerance, lists and dicts (a record's split by object, …) element by element,
+    everything else equal."""
+    if isinstance(x, float) and isinstance(y, float):
+        return math.isclose(x, y, rel_tol=rel, abs_tol=abs_)
+    if isinstance(x, list) and isinstance(y, list):
+        return len(x) == len(y) and all(_same(p, q, rel, abs_) for p, q in zip(x, y, strict=True))
+    if isinstance(x, dict) and isinstance(y, dict):
+        return x.keys() == y.keys() and all(_same(x[k], y[k], rel, abs_) for k in x)
+    return x == y
+
+
 def differences(a: dict, b: dict, rel=1e-3, abs_=1e-5) -> list:
     out = []
     if a.keys() != b.keys():
@@ -29,9 +42,6 @@ def differences(a: dict, b: dict, rel=1e-3, abs_=1e-5) -> list:
     for k in a:
         for f in a[k].keys() | b[k].keys():
             x, y = a[k].get(f), b[k].get(f)
-            if isinstance(x, float) and isinstance(y, float):
-                if not math.isclose(x, y, rel_tol=rel, abs_tol=abs_):
-                    out.append((k, f, x, y))
-            elif x != y:
+            if not _same(x, y, rel, abs_):
                 out.append((k, f, x, y))
     return out

@@ -63,7 +63,9 @@ def refusal(address: str, insecure: bool) -> str | None:
     """The usage error for such an address without ``--insecure-transport``, else None."""
     if insecure or not plain_off_machine(address):
         return None
-    return (f"--scheduler {address}: an unencrypted connection to another machine is refused ({UNENCRYPTED}, and the "
+    scheme = scheme_and_host(address)[0]
+    kind = "plain TCP" if scheme == "tcp" else f"unencrypted {scheme}://"
+    return (f"--scheduler {address}: {kind} to another machine is refused ({UNENCRYPTED}, and the "
             f".blend files and images cross the network in the clear). Start the scheduler and workers with "
             f"TLS and give a tls:// address (--tls-ca-file, --tls-cert, --tls-key), or pass {OPTION} "
             "to use it anyway")
