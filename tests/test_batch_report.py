@@ -222,7 +222,9 @@ def test_summary_and_failing_first_in_results_console_and_report(batch):
     assert "Files: 1 passed, 1 failed, 2 ended in an error, 0 skipped (of 4" in p.stdout
     assert p.stdout.index("Files:") < p.stdout.index("Baseline")
     shown = [(m.group(1), m.group(2)) for m in re.finditer(r"^(\S+)\s+│ (beauty|specular) ", p.stdout, re.M)]
-    assert [(sc[:20], ps) for sc, ps in shown] == [(sc[:20], ps) for sc, ps, _ in order]
+    # a long name is cut to the console's width (rich ends it with …): each shown name starts the expected one
+    assert len(shown) == len(order) and all(ps == eps and len(sc.rstrip("…")) >= 8 and esc.startswith(sc.rstrip("…"))
+                                            for (sc, ps), (esc, eps, _) in zip(shown, order, strict=True)), shown
     assert re.search(r"dim\.blend\s+│ beauty .*FAIL [0-9.]+× the limit", p.stdout)
     # the report's summary and table, as served (the browser test drives them)
     page = _Rows()
