@@ -176,8 +176,8 @@ def print_summary(results: dict, quiet: bool, file=None):
     from rich.text import Text
 
     f = file or sys.stdout
-    # a log or pipe gets 120 columns (rich would assume 80 and cut the numbers)
-    con = Console(file=f, width=None if f.isatty() and not quiet else 120, no_color=quiet)
+    # a log or pipe gets 160 columns (rich would assume 80 and cut the numbers, names and verdicts)
+    con = Console(file=f, width=None if f.isatty() and not quiet else 160, no_color=quiet)
     b = results["baseline"]
     sm = results.get("summary") or batch.summary(results["scenes"], b)
     con.print(f"[bold]Files: {sm['pass']} passed, {sm['fail']} failed, {sm['error']} ended in an error, "
