@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
+_NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 TIMES = {"blender_s", "povray_s", "compare_s", "flip_s", "cached"}
 
 
@@ -32,6 +34,10 @@ def _same(x, y, rel: float, abs_: float) -> bool:
         return len(x) == len(y) and all(_same(p, q, rel, abs_) for p, q in zip(x, y, strict=True))
     if isinstance(x, dict) and isinstance(y, dict):
         return x.keys() == y.keys() and all(_same(x[k], y[k], rel, abs_) for k in x)
+    if isinstance(x, str) and isinstance(y, str):  # a statement that quotes a figure ("mean abs 3.63e-06 …")
+        nx, ny = _NUMBER.findall(x), _NUMBER.findall(y)
+        return (_NUMBER.sub("#", x) == _NUMBER.sub("#", y) and len(nx) == len(ny)
+                and all(_same(float(p), float(q), rel, 10 ** -2) for p, q in zip(nx, ny, strict=True)))
     return x == y
 
 
