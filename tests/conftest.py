@@ -73,12 +73,15 @@ def pytest_runtest_teardown(item, nextitem):
 
 @pytest.fixture(autouse=True)
 def _environment_kept():
-    """A test that runs the command line in this process (``cli.main``) sets ``PYTHONSAFEPATH=1`` here, as
-    the command does for its children (``child_proc.guard_imports``); it must not reach the next test's
-    children (a test's ``python tests/pipeline/x.py`` imports its siblings from its folder)."""
-    before = os.environ.get("PYTHONSAFEPATH")
+    """What a test's in-process code sets in ``os.environ`` is undone after it: the command line run in
+    this process sets ``PYTHONSAFEPATH=1`` (``child_proc.guard_imports``), and a Dask cluster started here
+    applies its nannies' pre-spawn environment (glibc's ``MALLOC_*`` thresholds) to this process; neither
+    may reach a later test's children (a bpy script imports its siblings from its folder; a client whose
+    glibc keeps freed memory measures more than it holds)."""
+    before = dict(os.environ)
     yield
-    if before is None:
-        os.environ.pop("PYTHONSAFEPATH", None)
-    else:
-        os.environ["PYTHONSAFEPATH"] = before
+    for k in set(os.environ) - set(before):
+        del os.environ[k]
+    for k, v in before.items():
+        if os.environ.get(k) != v:
+            os.environ[k] = v
