@@ -31,6 +31,10 @@ def _same(x, y, rel: float, abs_: float) -> bool:
     if isinstance(x, float) and isinstance(y, float):
         return math.isclose(x, y, rel_tol=rel, abs_tol=abs_)
     if isinstance(x, list) and isinstance(y, list):
+        if x and all(isinstance(e, dict) and ("object" in e or "material" in e) for e in x + y):
+            # a split's rows: their order is by share, and near-equal shares (a row at 1e-19, another at 0)
+            # swap places with the noise; compared by what each row names
+            x, y = (sorted(v, key=lambda e: (str(e.get("object")), str(e.get("material")))) for v in (x, y))
         return len(x) == len(y) and all(_same(p, q, rel, abs_) for p, q in zip(x, y, strict=True))
     if isinstance(x, dict) and isinstance(y, dict):
         return x.keys() == y.keys() and all(_same(x[k], y[k], rel, abs_) for k in x)
