@@ -15,6 +15,7 @@ import math
 import re
 from pathlib import Path
 
+SHARE_ABS = 1e-2
 _NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 TIMES = {"blender_s", "povray_s", "compare_s", "flip_s", "cached"}
 
@@ -37,7 +38,10 @@ def _same(x, y, rel: float, abs_: float) -> bool:
             x, y = (sorted(v, key=lambda e: (str(e.get("object")), str(e.get("material")))) for v in (x, y))
         return len(x) == len(y) and all(_same(p, q, rel, abs_) for p, q in zip(x, y, strict=True))
     if isinstance(x, dict) and isinstance(y, dict):
-        return x.keys() == y.keys() and all(_same(x[k], y[k], rel, abs_) for k in x)
+        # a share is a fraction of the record's (tiny, for exact) difference: it moves with the noise by
+        # up to about a tenth of a percentage point (seen: 0.0629 vs 0.0627); one point is a real change
+        return x.keys() == y.keys() and all(_same(x[k], y[k], rel, SHARE_ABS if k == "share" else abs_)
+                                            for k in x)
     if isinstance(x, str) and isinstance(y, str):  # a statement that quotes a figure ("mean abs 3.63e-06 …")
         nx, ny = _NUMBER.findall(x), _NUMBER.findall(y)
         return (_NUMBER.sub("#", x) == _NUMBER.sub("#", y) and len(nx) == len(ny)
