@@ -85,9 +85,10 @@ SCRATCH_PREFIXES = ("pa-extract-", "pa-data-", "pa-povray-", "pa-compare-", "pa-
 
 
 def scratch(prefix: str) -> tempfile.TemporaryDirectory:
-    """A task's private temporary folder (0700, ``<prefix><pid>-…``), in memory (/dev/shm) where
-    there is room: a task writes its input bytes there for the libraries that read files, and on a
-    disk that I/O is a large part of a comparison's CPU time. The pid in the name lets :func:`sweep_scratch` remove a killed run's."""
+    """A task's private temporary folder (0700, ``<prefix><pid>n<pid namespace>-…``: ``private.tagged``),
+    in memory (/dev/shm) where there is room: a task writes its input bytes there for the libraries that
+    read files, and on a disk that I/O is a large part of a comparison's CPU time. The pid and its
+    namespace in the name let :func:`sweep_scratch` remove a killed run's, and only ours."""
     from phong_approx.core import private
 
     return tempfile.TemporaryDirectory(prefix=private.tagged(prefix), dir=scratch_root())
