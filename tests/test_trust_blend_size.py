@@ -12,7 +12,6 @@ is exact, checked on small files either side of it, and a name cut between two c
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 from pathlib import Path
 
@@ -26,6 +25,10 @@ TIERS = {"blender", "povray", "cluster"}
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
 GIB = 1 << 30
+# A child's own peak memory, in kB: its address space's high-water mark (VmHWM), which starts anew at
+# exec. ru_maxrss would not do: Linux carries the forking parent's peak into it across exec, and the
+# test process itself may be large after the rest of the suite.
+PEAK = "int(next(l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM:')))"
 
 
 def zstd_blend(path: Path, size: int, body: bytes = b"") -> Path:
@@ -49,27 +52,29 @@ def bomb(tmp_path_factory) -> Path:
 def test_a_zstd_bomb_stops_the_run_with_a_message(bomb, tmp_path):
     assert bomb.stat().st_size < 1 << 20
     env = {k: v for k, v in os.environ.items() if k != "PHONG_APPROX_SCHEDULER"}
-    p = subprocess.Popen([str(EXE), "run", "--blend", str(bomb), "--methods", "exact", "--resolution", "32x24",
-                          "--quiet", "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=env, cwd=tmp_path)
-    _, status, usage = os.wait4(p.pid, 0)
-    err = p.stderr.read()
-    assert os.waitstatus_to_exitcode(status) == 2, err
+    # the CLI's own entry point, with the client's peak memory printed as it exits
+    code = (f"import atexit, sys; atexit.register(lambda: print('PEAK', {PEAK}, file=sys.stderr)); "
+            "from phong_pipeline.cli import main; sys.exit(main())")
+    p = subprocess.run([str(REPO / ".venv" / "bin" / "python"), "-P", "-c", code, "run", "--blend", str(bomb),
+                        "--methods", "exact", "--resolution", "32x24", "--quiet", "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+    err = p.stderr
+    assert p.returncode == 2, err
     assert str(bomb) in err and "--max-blend-size" in err and "4 GiB" in err, err
-    assert usage.ru_maxrss < 1 << 20, usage.ru_maxrss  # kB: under 1 GiB, the file is 5
+    peak = int(err.rsplit("PEAK", 1)[1].split()[0])
+    assert 0 < peak < 1 << 20, peak  # kB: under 1 GiB, the file is 5
 
 
 def test_control_a_raised_bound_reads_the_bomb_to_its_end_as_a_stream(bomb):
     code = ("import resource, sys; from phong_pipeline.client import side_files as s; "
             "n = sum(len(c) - s.OVERLAP for c in s.chunks(sys.argv[1], 6 << 30)) + s.OVERLAP; "
-            "print(n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+            f"print(n, {PEAK})")
     p = subprocess.run([str(REPO / ".venv" / "bin" / "python"), "-P", "-c", code, str(bomb)], capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     n, rss = map(int, p.stdout.split())
     assert n == 5 * GIB  # every byte decompressed: the bound, not the file, stopped the run
-    assert rss < 1 << 20, rss  # never held whole
-    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss < 1 << 20
+    assert 0 < rss < 1 << 20, rss  # never held whole
 
 
 def test_the_bound_is_exact_and_names_across_chunks_are_found(tmp_path):
