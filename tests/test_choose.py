@@ -6,7 +6,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from phong_approx.core import models
+from phong_approx.core import advice, models
 from phong_pipeline.bench import cost_gpu_isa
 from phong_pipeline.commands import choose as cmd_choose
 from phong_pipeline.study import analysis
@@ -67,7 +67,7 @@ def test_choose_from_a_cost_table(tmp_path, errors):
     rc, out, err = _choose("--max-error", "0.01", "--target", "llvmpipe", "--json")
     assert rc == 0, err
     res = json.loads(out)
-    shipped = {r["id"]: r for r in json.loads((REPO / "scripts" / "phong_pipeline" / "data" / "cost.json").read_text())["methods"]}
+    shipped = {r["id"]: r for r in json.loads(advice.COST_TABLE.read_text())["methods"]}
     ok = [m for m in shipped if errors[m] <= 0.01]
     assert res["method"] == min(ok, key=lambda m: (shipped[m]["glsl_ns"], errors[m]))
 

@@ -132,7 +132,7 @@ def test_wheel_carries_the_licence(fresh):
         assert lic and z.read(lic[0]) == (ROOT / "LICENSE").read_bytes()
         assert "phong_pipeline/compare/flipcore.c" in z.namelist()
         assert "phong_pipeline/client/templates/report.html.j2" in z.namelist()
-        assert "phong_pipeline/data/cost.json" in z.namelist()  # `choose`'s default table
+        assert "phong_approx/core/data/cost.json" in z.namelist()  # `choose`'s default table
 
 
 def test_fresh_venv_runs_version_and_models(fresh):
@@ -151,7 +151,7 @@ def test_fresh_venv_runs_version_and_models(fresh):
 
 
 def test_fresh_venv_chooses_from_the_shipped_table(fresh):
-    from phong_approx.core import models
+    from phong_approx.core import advice, models
     from phong_pipeline.study import analysis
 
     venv_py = str(fresh["venv"] / "bin" / "python")
@@ -161,7 +161,7 @@ def test_fresh_venv_chooses_from_the_shipped_table(fresh):
     assert table.is_relative_to(fresh["venv"]) and table.is_file()
     # the positive control: the old default, docs/cost.json beside the source tree, is not there
     assert not (table.parents[3] / "docs" / "cost.json").exists()
-    shipped = {r["id"]: r for r in json.loads((ROOT / "scripts" / "phong_pipeline" / "data" / "cost.json")
+    shipped = {r["id"]: r for r in json.loads(advice.COST_TABLE
                                               .read_text())["methods"]}
     errors = {m: analysis.max_abs_error(m)[0] for m in models.METHODS}
     for budget, target, key in ((1e-3, "c", "c_ns"), (0.2, "c", "c_ns"), (0.02, "llvmpipe", "glsl_ns")):

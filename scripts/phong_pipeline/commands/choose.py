@@ -7,9 +7,10 @@ The error is each method's max abs error over all n ∈ [1, 1000] and cos γ (th
   that target; ``--mode fast_math`` or ``ieee``);
 * ``llvmpipe``: GLSL ns per evaluation on Mesa's llvmpipe, and ``c``: C ns per evaluation at -O2, both
   from a ``phong-approx cost`` result (``--cost FILE``, default the measured table shipped with the package,
-  ``phong_pipeline/data/cost.json``).
+  ``phong_approx/core/data/cost.json``, which the extension reads too).
 
-Ties in cost go to the more accurate method. ``--max-error 0`` gives exact (the only method with error 0).
+The choice is ``advice.cheapest``: ties in cost go to the more accurate method. ``--max-error 0`` gives
+exact (the only method with error 0).
 """
 
 from __future__ import annotations
@@ -20,13 +21,12 @@ import re
 import sys
 from pathlib import Path
 
-from phong_approx.core import models
+from phong_approx.core import advice, models
 
 from ..cli import UsageError
 
 # package data (pyproject.toml), so the default works from an installed wheel as from the source tree
-DEFAULT_COST = Path(__file__).resolve().parents[1] / "data" / "cost.json"
-FILE_TARGETS = {"llvmpipe": ("glsl_ns", "ns per evaluation (GLSL on llvmpipe)"), "c": ("c_ns", "ns per evaluation (C, -O2)")}
+DEFAULT_COST = advice.COST_TABLE
 
 
 def add_arguments(p):
@@ -55,27 +55,15 @@ def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, floa
             raise UsageError(f"--target {target}: {e}") from None
         return ({m: a[target][mode]["cycles"] for m, a in isa["methods"].items()},
                 "modelled cycles per warp (SASS)", f"cost --gpu-isa, {isa['nvcc']}, {mode}")
-    if target not in FILE_TARGETS:
+    if target not in advice.FILE_TARGETS:
         raise UsageError(f"--target {target!r}: use sm_XX (e.g. sm_90), llvmpipe or c")
     path = Path(cost_file) if cost_file else DEFAULT_COST
     try:
-        table = json.loads(path.read_text())
-        rows = {r["id"]: r for r in table["methods"]}
-        device = str(table["device"])
-    except FileNotFoundError:
-        raise UsageError(f"--cost {path}: no such file (`phong-approx cost --out DIR` writes DIR/cost.json)") from None
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise UsageError(f"--cost {path}: not a `phong-approx cost` result ({e})") from None
-    if target == "llvmpipe" and "llvmpipe" not in device:
-        raise UsageError(f"--cost {path}: its GLSL figures are from {device!r}, not llvmpipe")
-    key, unit = FILE_TARGETS[target]
-    out = {}
-    for mid in models.METHODS:
-        v = rows.get(mid, {}).get(key)
-        if isinstance(v, int | float) and math.isfinite(v):
-            out[mid] = float(v)
-    if "exact" not in out:
-        raise UsageError(f"--cost {path}: has no {key} for exact")
+        table = advice.load_table(path)
+        out, unit = advice.table_costs(table, target)
+    except advice.AdviceError as e:
+        raise UsageError(f"--cost {str(e) if str(e).startswith(str(path)) else f'{path}: {e}'}") from None
+    device = str(table.get("device"))
     return out, unit, f"{path.name} ({device})" if target == "llvmpipe" else path.name
 
 
@@ -84,8 +72,7 @@ def choose(max_error: float, target: str, mode: str = "fast_math", cost_file: st
 
     cost, unit, source = costs(target, mode, cost_file)
     errors = common.max_errors(list(models.METHODS.values()))
-    ok = [m for m in cost if errors[m] is not None and errors[m] <= max_error]
-    best = min(ok, key=lambda m: (cost[m], errors[m]))  # exact (error 0) is always within the budget
+    best = advice.cheapest(errors, cost, max_error)  # exact (error 0) is always within the budget
     return {"method": best, "max_abs_error": errors[best], "cost": cost[best],
             "ratio_to_exact": cost[best] / cost["exact"], "target": target, "unit": unit, "source": source,
             **({"mode": mode} if target.startswith("sm_") else {}),

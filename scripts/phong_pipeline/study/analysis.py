@@ -19,14 +19,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from phong_approx.core import models
+from phong_approx.core import advice, models
 
 LN2 = math.log(2.0)
 HALF_PI = math.pi / 2.0
 EPICENTRE_N = (2.0, 1000.0)        # the paper's range of n ("the maximal value of n is 1000")
 W_ARG = -1.0 / (4.0 * LN2)         # the argument of W in the paper's extremum formulas
 PLOT_NS = (10.0, 100.0)
-_X_MIN = -60.0                     # 2^-60 ≈ 1e-18: nothing below matters for an absolute error
 
 
 # --- the quantities ----------------------------------------------------------------------------
@@ -380,24 +379,18 @@ def n_grid() -> np.ndarray:
     return np.unique(np.concatenate([np.geomspace(1.0, 1000.0, 46), [1.0, 2.0, 10.0, 100.0, 1000.0]]))
 
 
-def _t_grid(n: float) -> np.ndarray:
-    """Cosines for one n: uniform on [0, 1], plus dense near 1 (uniform in x down to −60), plus t ≤ 0."""
-    xs = np.concatenate([np.linspace(-12.0, 0.0, 6001), np.linspace(_X_MIN, -12.0, 1001)])
-    return np.unique(np.concatenate([np.linspace(0.0, 1.0, 2001), np.exp2(xs / n), [-1.0, -0.5]]))
-
-
 def max_abs_error(method_id: str) -> tuple[float, dict]:
     """Max |method − max(t, 0)^n| over the (t, n) grid, i.e. over all x ≤ 0 (and t ≤ 0)."""
     worst, where = 0.0, {}
     for n in n_grid():
-        t = _t_grid(n)
+        t = advice.t_grid(n)
         err = np.abs(models.evaluate(method_id, t, n) - np.power(np.maximum(t, 0.0), n))
         i = int(np.argmax(err))
         if err[i] > worst:
             worst, where = float(err[i]), {"n": float(n), "t": float(t[i])}
     if models.get(method_id).uses_x:
         # a function of x alone: one fine sweep of x (t = 2^x, n = 1) catches narrow peaks
-        xs = np.concatenate([np.linspace(-16.0, 0.0, 400_001), np.linspace(_X_MIN, -16.0, 20_001)])
+        xs = advice.x_sweep()
         err = np.abs(method_value(method_id, xs, 1.0) - np.exp2(xs))
         i = int(np.argmax(err))
         if err[i] > worst:
