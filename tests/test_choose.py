@@ -72,6 +72,26 @@ def test_choose_from_a_cost_table(tmp_path, errors):
     assert res["method"] == min(ok, key=lambda m: (shipped[m]["glsl_ns"], errors[m]))
 
 
+def test_choose_on_a_gpu_target_from_a_cost_table(tmp_path, errors):
+    # made-up SASS figures: schlick the cheapest of all, refit-2 next, exact dearest; ieee the other way round
+    fast = {m: 20.0 for m in models.METHODS}
+    fast.update({"exact": 30.0, "schlick": 5.0, "refit-2": 8.0})
+    rows = [{"id": m, "gpu_isa": {"sm_90": {"fast_math": {"cycles": v}, "ieee": {"cycles": 100.0 - v}}}}
+            for m, v in fast.items()]
+    f = tmp_path / "cost.json"
+    f.write_text(json.dumps({"device": "x", "methods": rows}))
+    for budget, mode, costs in ((1.0, "fast_math", fast), (0.05, "fast_math", fast), (0.05, "ieee", None)):
+        costs = costs or {m: 100.0 - v for m, v in fast.items()}
+        want = min((m for m in costs if errors[m] <= budget), key=lambda m: (costs[m], errors[m]))
+        res = cmd_choose.choose(budget, "sm_90", mode, cost_file=str(f))
+        assert res["method"] == want and res["cost"] == costs[want], (budget, mode, res)
+        assert res["ratio_to_exact"] == pytest.approx(costs[want] / costs["exact"]) and mode in res["source"]
+    assert cmd_choose.choose(1.0, "sm_90", cost_file=str(f))["method"] == "schlick"  # error 0.2: within 1
+    assert cmd_choose.choose(0.05, "sm_90", cost_file=str(f))["method"] == "refit-2"  # schlick is out
+    with pytest.raises(cmd_choose.UsageError, match="no figure for exact on sm_86"):
+        cmd_choose.choose(1.0, "sm_86", cost_file=str(f))
+
+
 def test_choose_bad_input(tmp_path):
     f = _table(tmp_path, "NVIDIA GeForce RTX 4090/PCIe/SSE2", {m: 1.0 for m in models.METHODS})
     for args, words in ((["--max-error", "-1", "--target", "sm_90"], "--max-error"),

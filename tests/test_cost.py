@@ -4,11 +4,13 @@ No timing is asserted: the figures are a benchmark's, not a test's."""
 
 import json
 import math
+import re
 import subprocess
 from pathlib import Path
 
 import pytest
 from phong_approx.core import models
+from phong_pipeline.bench import cost_gpu_timing
 from phong_pipeline.client import report
 from phong_pipeline.study import analysis
 
@@ -57,7 +59,11 @@ def test_cost_json_structure_and_values(cost):
     assert by["exact"]["unguarded"]["spirv_ops"] == 2
     assert (out / "cost_error.png").stat().st_size > 10_000
     # the GPU instruction-set cost is part of the full cost (tests/test_cuda.py checks its figures)
-    assert res["gpu_timing"] is None and res["gpu_timing_reason"]  # no GPU on this machine: the reason
+    if cost_gpu_timing.device()[0] is None:  # no CUDA device here: no timing, and the reason
+        assert res["gpu_timing"] is None and re.search(r"libcuda|no (usable )?CUDA device|reports no device",
+                                                       res["gpu_timing_reason"]), res["gpu_timing_reason"]
+    else:  # a machine with a GPU: every method timed
+        assert res["gpu_timing_reason"] is None and res["gpu_timing"]
     for r in res["methods"]:
         assert r["ours"] is models.get(r["id"]).ours
         assert set(r["gpu_isa"]) == set(res["gpu_isa"]["targets"]) >= {"sm_75", "sm_86", "sm_89", "sm_90"}

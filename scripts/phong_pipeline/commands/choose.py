@@ -4,7 +4,8 @@ The error is each method's max abs error over all n ∈ [1, 1000] and cos γ (th
 ``analysis``). The cost is the target's own figure from the project's cost table:
 
 * ``sm_XX``: the modelled cycles per warp of the method's SASS (``cost --gpu-isa``, compiled now for
-  that target; ``--mode fast_math`` or ``ieee``);
+  that target, or read from ``--cost FILE``'s ``gpu_isa`` figures when one is given; ``--mode
+  fast_math`` or ``ieee``);
 * ``llvmpipe``: GLSL ns per evaluation on Mesa's llvmpipe, and ``c``: C ns per evaluation at -O2, both
   from a ``phong-approx cost`` result (``--cost FILE``, default the measured table shipped with the package,
   ``phong_approx/core/data/cost.json``, which the extension reads too).
@@ -36,13 +37,14 @@ def add_arguments(p):
                    help="sm_XX (an NVIDIA GPU target nvcc compiles for, e.g. sm_90), llvmpipe or c")
     p.add_argument("--mode", choices=("fast_math", "ieee"), default="fast_math",
                    help="maths mode for an sm_XX target (default fast_math, as shader compilers treat pow)")
-    p.add_argument("--cost", metavar="FILE", help=f"a `phong-approx cost` result for llvmpipe and c (default {DEFAULT_COST})")
+    p.add_argument("--cost", metavar="FILE", help="a `phong-approx cost` result to read the costs from (default: for "
+                   f"llvmpipe and c {DEFAULT_COST}; for sm_XX the SASS compiled now)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
 def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, float], str, str]:
     """({method id: cost}, unit, source) on ``target``."""
-    if re.fullmatch(r"sm_\d+", target):
+    if re.fullmatch(r"sm_\d+", target) and not cost_file:
         from ..bench import cost_gpu_isa
         from ..shader_export import cuda_tools, tools
 
@@ -54,17 +56,17 @@ def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, floa
         except tools.ToolError as e:
             raise UsageError(f"--target {target}: {e}") from None
         return ({m: a[target][mode]["cycles"] for m, a in isa["methods"].items()},
-                "modelled cycles per warp (SASS)", f"cost --gpu-isa, {isa['nvcc']}, {mode}")
-    if target not in advice.FILE_TARGETS:
+                advice.GPU_UNIT, f"cost --gpu-isa, {isa['nvcc']}, {mode}")
+    if target not in advice.FILE_TARGETS and not re.fullmatch(r"sm_\d+", target):
         raise UsageError(f"--target {target!r}: use sm_XX (e.g. sm_90), llvmpipe or c")
     path = Path(cost_file) if cost_file else DEFAULT_COST
     try:
         table = advice.load_table(path)
-        out, unit = advice.table_costs(table, target)
+        out, unit = advice.table_costs(table, target, mode)
     except advice.AdviceError as e:
         raise UsageError(f"--cost {str(e) if str(e).startswith(str(path)) else f'{path}: {e}'}") from None
-    device = str(table.get("device"))
-    return out, unit, f"{path.name} ({device})" if target == "llvmpipe" else path.name
+    source = {"llvmpipe": f"{path.name} ({table.get('device')})", "c": path.name}.get(target, f"{path.name}, {mode}")
+    return out, unit, source
 
 
 def choose(max_error: float, target: str, mode: str = "fast_math", cost_file: str | None = None) -> dict:
