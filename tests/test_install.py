@@ -100,6 +100,25 @@ def test_every_package_is_listed():
     assert listed == found
 
 
+# what pip prints when neither the package index nor its wheel cache has a dependency
+OFFLINE = ("NewConnectionError", "Temporary failure in name resolution", "Network is unreachable",
+           "No matching distribution found", "Could not find a version that satisfies")
+
+
+def index_message(stderr: str) -> str:
+    """The first line of a failed install's message: whether it looks like the index was unreachable."""
+    if any(w in stderr for w in OFFLINE):
+        return ("this test installs the wheel's pinned dependencies into a fresh venv and needs the package index "
+                "or pip's wheel cache (`pip config list` shows the sources): it looks offline. pip said:\n")
+    return ""
+
+
+def test_an_unreachable_index_is_named():
+    err = "ERROR: No matching distribution found for bpy==5.0.1"
+    assert index_message(err).startswith("this test installs") and "offline" in index_message(err)
+    assert index_message("ERROR: invalid wheel") == ""  # the control: another failure is not called offline
+
+
 @pytest.fixture(scope="module")
 @needs("install")
 def fresh(tmp_path_factory):
@@ -121,7 +140,7 @@ def fresh(tmp_path_factory):
                    capture_output=True, cwd=tmp)
     (wheel,) = (tmp / "wheel").glob("phong_approx-*.whl")
     p = subprocess.run([*pip, "install", str(wheel)], capture_output=True, text=True, cwd=tmp)
-    assert p.returncode == 0, p.stderr[-4000:]
+    assert p.returncode == 0, index_message(p.stderr) + p.stderr[-4000:]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     return {"tmp": tmp, "venv": venv, "wheel": wheel, "exe": str(venv / "bin" / "phong-approx"), "env": env}
 
