@@ -118,6 +118,12 @@ def _set_status(status: str, dask_worker=None) -> None:
     dask_worker.status = Status[status]
 
 
+def _transitions(keys, dask_scheduler=None):
+    """(key, from, to, time) of the scheduler's transition log for ``keys``."""
+    keys = set(keys)
+    return [(str(t[0]), t[1], t[2], t[-1]) for t in dask_scheduler.transition_log if t[0] in keys]
+
+
 def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
     victim = cluster.start_worker("victim")
     names = cluster.wait_workers(3)
@@ -137,19 +143,27 @@ def test_killed_worker_loses_nothing(cluster, embedded, tmp_path):
             c.run(_set_status, "paused", workers=others)
             deadline = time.monotonic() + 300
             while time.monotonic() < deadline and proc.poll() is None:
-                if c.processing(workers=[names["victim"]]).get(names["victim"]):
+                held = c.processing(workers=[names["victim"]]).get(names["victim"])
+                if held:
                     time.sleep(0.3)  # well inside its task
                     cluster.kill("victim")
-                    killed = True
+                    killed = time.time()
                     break
                 time.sleep(0.05)
             c.run(_set_status, "running", workers=others)  # they take the victim's work over
         stdout, stderr = proc.communicate(timeout=600)
+        # the scheduler's own log: a task the victim held was still processing when it died, and was
+        # then computed elsewhere (it had not finished before the kill)
+        with cluster.client() as c:
+            log = c.run_on_scheduler(_transitions, list(held)) if killed else []
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     assert killed, f"the victim worker never got a task; {proc.returncode}: {stderr[-1500:]}"
+    lost = [k for k, start, finish, when in log if start == "processing" and finish != "memory" and when >= killed - 1]
+    assert lost, log
+    assert any(k in lost and finish == "memory" and when > killed for k, _, finish, when in log), log
     assert victim.returncode == -9
     assert proc.returncode == 0, stdout[-3000:] + stderr[-3000:]
     assert not differences(records(out), records(embedded))

@@ -150,13 +150,16 @@ def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
         assert needle in err, err
     assert all(x["status"] == "ok" for x in r["records"] if x["scene"] == "mixed.blend")
     assert marker.read_text().startswith("hang ")  # the hang really happened
-    # positive control: the same request without a time limit does not come back
+    # positive control: the same request without a time limit does not come back, and not because its
+    # Blender was slow to start: within the wait it reached the hang (the marker written anew)
+    marker.unlink()
     probe = (f"import sys; sys.path.insert(0, {str(suite.REPO)!r})\n"
              "from phong_pipeline.stages import bpy_host\n"
              f"bpy_host.call('extract', {{'blend': {str(hang)!r}, 'out_dir': {str(tmp_path / 'x')!r}, "
              f"'source': {str(hang)!r}, 'auto_camera': True, 'aspect': None}}, 'reading')\n")
     with pytest.raises(subprocess.TimeoutExpired):
-        subprocess.run([sys.executable, "-c", probe], env=env, timeout=30, capture_output=True)
+        subprocess.run([sys.executable, "-c", probe], env=env, timeout=60, capture_output=True)
+    assert marker.is_file() and marker.read_text().startswith("hang "), "the control never reached the hang"
     Path(tmp_path / "x").mkdir(exist_ok=True)
 
 

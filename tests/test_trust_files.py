@@ -118,8 +118,32 @@ def external_blend(tmp_path) -> Path:
                                  "/usr/share/fonts/truetype/liberation/LiberationSerif-Regular.ttf")
                      if Path(p).is_file()), font)
     out = tmp_path / "file" / "external.blend"
+    for png in (tmp_path / "outside" / "secret.png", tmp_path / "up.png"):  # real images, where the file points
+        write_png(png)
     suite.run_script(suite.HERE / "make_hostile_blend.py", "external", out, font, tmp_path / "outside" / "secret.png")
     return out
+
+
+def write_png(path: Path) -> None:
+    import numpy as np
+    import OpenImageIO as oiio
+
+    px = np.full((4, 4, 3), 0.25, dtype=np.float32)
+    px[..., 0] = 0.9
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(4, 4, 3, "uint8"))
+    out.write_image(px)
+    out.close()
+
+
+def read_since_1970(paths) -> dict[str, bool]:
+    """{name: whether the file was read since :func:`set_1970`} (its access time moved)."""
+    return {p.name: os.stat(p).st_atime > 86400 for p in paths}
+
+
+def set_1970(paths) -> None:
+    for p in paths:
+        os.utime(p, (0, os.stat(p).st_mtime))
 
 
 def test_external_files_are_not_read_unless_allowed(tmp_path):
@@ -136,11 +160,16 @@ def test_external_files_are_not_read_unless_allowed(tmp_path):
     assert a["warnings"] == [] and a["font"].endswith("f.ttf") and a["paths"]["up"] == "//../up.png"
     assert a["label_size"] != b["label_size"]  # the other font's outlines: the file was read only when allowed
     out = tmp_path / "out"
+    images = [tmp_path / "outside" / "secret.png", tmp_path / "up.png"]
+    set_1970(images)
     p = run(["--blend", str(blend), "--methods", "exact", "--out", str(out), "--quiet", "--jobs", "1",
              "--resolution", "32"])
     scene = json.loads((out / "results.json").read_text())["scenes"][0]
     assert sum("external file" in w for w in scene["warnings"]) == 3, scene["warnings"]
+    assert read_since_1970(images) == {"secret.png": False, "up.png": False}  # neither image was opened
     p = run(["--blend", str(blend), "--methods", "exact", "--out", str(tmp_path / "allowed"), "--quiet",
              "--jobs", "1", "--resolution", "32", "--allow-external-paths", "--cache", str(out / "cache")])
     scene = json.loads((tmp_path / "allowed" / "results.json").read_text())["scenes"][0]
     assert not any("external file" in w for w in scene["warnings"]), scene["warnings"]
+    # the control: allowed, the label's outside image is read (and the unused one still is not)
+    assert read_since_1970(images) == {"secret.png": True, "up.png": False}

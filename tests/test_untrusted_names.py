@@ -61,16 +61,32 @@ def test_hostile_names_render_the_users_scene(pass_name):
     assert b["lit_fraction"] > (0.2 if pass_name == "beauty" else 0.005)
     # same SDL as the plain-named file but for comments (and last-digit float noise of the normals)
     sdl = (out / "hostile" / "pov" / f"{pass_name}.pov").read_text()
-    assert _skeleton(sdl) == _skeleton((out / "plain" / "pov" / f"{pass_name}.pov").read_text())
-    # every comment is one line of safe ASCII
-    for line in sdl.splitlines():
-        if "//" in line:
-            body = line.split("//", 1)[1]
-            assert set(body) <= untrusted.SAFE | set("\\<>;/*#") and body.isascii(), line
+    plain = (out / "plain" / "pov" / f"{pass_name}.pov").read_text()
+    assert _skeleton(sdl) == _skeleton(plain)
+    # every comment is one line of safe ASCII (names escaped as \\uXXXX); the export's own fixed
+    # comments ("POV-Ray <x, z, y>") are the only others, the same lines as in the plain file's SDL
+    assert not unsafe_comments(sdl) - unsafe_comments(plain), unsafe_comments(sdl) - unsafe_comments(plain)
+    assert unsafe_comments(sdl.replace("\\u002a", "*")) - unsafe_comments(plain) or "\\u002a" not in sdl
     # and POV-Ray's image is the plain file's image
     a = povray.load_image(out / "hostile" / "pov" / f"{pass_name}.png")
     p = povray.load_image(out / "plain" / "pov" / f"{pass_name}.png")
     assert np.abs(a - p).max() <= 1e-4
+
+
+def unsafe_comments(sdl: str) -> set[str]:
+    """The ``//`` comment lines of ``sdl`` with a character outside untrusted.SAFE and the escape's backslash."""
+    return {line for line in sdl.splitlines()
+            if "//" in line and not (set(body := line.split("//", 1)[1]) <= untrusted.SAFE | {"\\"} and body.isascii())}
+
+
+def test_unsafe_comments_sees_an_unescaped_name():
+    fixed = "// Blender (x, y, z) -> POV-Ray <x, z, y>"
+    plain = f"{fixed}\nmesh {{ // object {untrusted.sdl_comment('floor')}\n"
+    hostile = f"{fixed}\nmesh {{ // object {untrusted.sdl_comment('a */ #declare x')}\n"
+    assert unsafe_comments(hostile) - unsafe_comments(plain) == set()
+    # the control: the same name written as it is
+    assert unsafe_comments(hostile.replace(untrusted.sdl_comment("a */ #declare x"), "a */ #declare x")) \
+        - unsafe_comments(plain) == {"mesh { // object a */ #declare x"}
 
 
 def _control_scene(out: Path) -> dict:

@@ -46,6 +46,14 @@ def main(kind, out):
             img = bpy.data.images.new(name, 4, 4)
             img.source, img.filepath = "FILE", path
             img.use_fake_user = True
+        # the outside image is the label's base colour: rendering the file reads it, when allowed
+        mat = bpy.data.materials.new("Label paint")
+        mat.use_nodes = True
+        tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+        tex.image = bpy.data.images["secret"]
+        bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+        mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+        curve.materials.append(mat)
     bpy.ops.wm.save_as_mainfile(filepath=out, relative_remap=False)
 
 
