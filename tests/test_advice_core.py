@@ -61,3 +61,14 @@ def test_table_targets_and_costs(tmp_path):
         advice.load_table(tmp_path / "x.json")
     with pytest.raises(advice.AdviceError, match="no such file"):
         advice.load_table(tmp_path / "none.json")
+
+
+def test_the_shipped_table_has_every_method_on_the_gpu_targets():
+    table = advice.load_table()
+    for target in ("sm_75", "sm_90", "sm_120"):
+        cost, _ = advice.table_costs(table, target)
+        assert set(cost) == set(models.METHODS), target
+    # and the method of ours within 1e-4 is the cheapest there at that budget, under 0.75× pow on sm_90
+    errors = {m: advice.worst_error_at(m, 100.0) for m in models.METHODS}
+    cost, _ = advice.table_costs(table, "sm_90")
+    assert advice.cheapest(errors, cost, 1e-4) == "cubic-pow8" and cost["cubic-pow8"] <= 0.75 * cost["exact"]

@@ -68,7 +68,7 @@ def test_choose_from_a_cost_table(tmp_path, errors):
     assert rc == 0, err
     res = json.loads(out)
     shipped = {r["id"]: r for r in json.loads(advice.COST_TABLE.read_text())["methods"]}
-    ok = [m for m in shipped if errors[m] <= 0.01]
+    ok = [m for m in shipped if "glsl_ns" in shipped[m] and errors[m] <= 0.01]  # cubic-pow8 has GPU figures only
     assert res["method"] == min(ok, key=lambda m: (shipped[m]["glsl_ns"], errors[m]))
 
 

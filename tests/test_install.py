@@ -184,7 +184,7 @@ def test_fresh_venv_chooses_from_the_shipped_table(fresh):
                                               .read_text())["methods"]}
     errors = {m: analysis.max_abs_error(m)[0] for m in models.METHODS}
     for budget, target, key in ((1e-3, "c", "c_ns"), (0.2, "c", "c_ns"), (0.02, "llvmpipe", "glsl_ns")):
-        want = min((m for m in shipped if errors[m] <= budget), key=lambda m: (shipped[m][key], errors[m]))
+        want = min((m for m in shipped if key in shipped[m] and errors[m] <= budget), key=lambda m: (shipped[m][key], errors[m]))
         for cmd in ([fresh["exe"]], [venv_py, "-m", "phong_pipeline"]):
             p = subprocess.run([*cmd, "choose", "--max-error", str(budget), "--target", target, "--json"],
                                capture_output=True, text=True, cwd=fresh["tmp"], env=fresh["env"])
