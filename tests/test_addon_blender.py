@@ -29,8 +29,8 @@ EXPECTED_TYPES = {
     "PHONG_APPROX_OT_assign_material", "PHONG_APPROX_OT_set_method", "PHONG_APPROX_OT_set_preview",
     "PHONG_APPROX_OT_compare_povray", "PHONG_APPROX_OT_export_povray", "VIEW3D_PT_phong_approx_compare",
     "NODE_PT_phong_approx_compare", "MATERIAL_PT_phong_approx", "VIEW3D_MT_phong_approx",
-    "IMAGE_PT_phong_approx_error",
-}
+    "IMAGE_PT_phong_approx_error", "PHONG_APPROX_OT_choose_methods", "MATERIAL_PT_phong_approx_advice",
+}  # property groups (advise's settings) are not listed in bpy.types: their Scene pointer is checked
 N_MIN = contract.N_MIN  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
 
 
@@ -274,6 +274,7 @@ def test_enable_disable_leaves_nothing(version, tmp_path_factory, addon_zip):
     assert set(en["types"]) == EXPECTED_TYPES
     assert set(en["material_props"]) == {"phong_approx_method", "phong_approx_preview",
                                          "phong_approx_heatmap_gain", "phong_approx_phong_size"}
+    assert en["scene_props"] == ["phong_approx_advice"]
     # the Shader Editor's Add menu, File → Export, Render → Compare with POV-Ray, Object → Phong Approx
     assert len(en["menu_draw"]) == 4 and len(en["handlers"]) == 1
     assert en["addons"] == ["bl_ext.user_default.phong_approx"]

@@ -14,7 +14,10 @@ Format code without bpy, shared by `phong-approx choose`, `phong-approx advise` 
   holds for that GPU target.
 * :func:`cheapest` is the one choice rule: the lowest cost within the budget, ties to the more
   accurate method; exact (error 0) is always within it.
-* :func:`saving` is the cost summed over a scene's materials, weighted by their pixels.
+* :func:`saving` is the cost summed over a scene's materials, weighted by their pixels;
+* :func:`material_rows` is the choice for each material of a scene by the model over its n (what
+  the extension's "Choose Methods for This Scene" shows and applies; :func:`check_budget` refuses a
+  budget that is not a number ≥ 0).
 """
 
 from __future__ import annotations
@@ -138,3 +141,48 @@ def saving(rows: list[dict], cost: dict[str, float]) -> dict:
         before += px * cost["exact"]
         after += px * cost.get(r.get("chosen") or "exact", cost["exact"])
     return {"before": before, "after": after, "ratio": (after / before) if before else 1.0}
+
+
+def check_budget(max_error) -> float:
+    """``max_error`` as a float, or :class:`AdviceError` naming it: a budget is a finite number ≥ 0."""
+    try:
+        e = float(max_error)
+    except (TypeError, ValueError):
+        raise AdviceError(f"max error {max_error!r} is not a number") from None
+    if not (math.isfinite(e) and e >= 0.0):
+        raise AdviceError(f"max error {max_error!r}: the budget must be a number ≥ 0 (an absolute error, e.g. 0.01)")
+    return e
+
+
+def material_rows(materials, cost: dict[str, float], max_error: float, error_at=worst_error_at) -> list[dict]:
+    """The choice for each material of a scene, by the model over its n.
+
+    ``materials``: [(material name, n, current method id)]; ``cost``: {method id: cost} on the target
+    (:func:`table_costs`). Each row: ``material``, ``n``, ``before`` (the current method),
+    ``after`` (:func:`cheapest` of the methods ``cost`` holds, by ``error_at(method, n)``, the
+    predicted worst error over every angle), ``error`` and ``cost`` of ``after``,
+    ``error_before`` and ``cost_before`` of ``before`` (None where the table has no figure for
+    it), and ``reason`` (None, or why there is no choice: then ``after`` is None and the material
+    keeps its method).
+    """
+    max_error = check_budget(max_error)
+    rows = []
+    for name, n, current in materials:
+        row = {"material": str(name), "n": float(n), "before": str(current), "after": None, "error": None,
+               "cost": None, "error_before": None, "cost_before": cost.get(str(current)), "reason": None}
+        rows.append(row)
+        try:
+            errors = {m: error_at(m, n) for m in cost}
+        except ValueError as e:
+            row["reason"] = str(e)
+            continue
+        if current in errors:
+            row["error_before"] = errors[current]
+        elif current in models.METHODS:  # a method the table has no cost for
+            row["error_before"] = error_at(current, n)
+        row["after"] = cheapest(errors, cost, max_error)
+        if row["after"] is None:
+            row["reason"] = f"no method of the cost table is within {max_error:g}"
+        else:
+            row["error"], row["cost"] = errors[row["after"]], cost[row["after"]]
+    return rows

@@ -19,9 +19,10 @@ SIZE = 48
 
 
 def registered_names():
-    """Everything of ours visible in bpy.types, Material properties, menus, handlers, add-ons."""
+    """Everything of ours visible in bpy.types, Material and Scene properties, menus, handlers, add-ons."""
     names = sorted(n for n in dir(bpy.types) if "phong_approx" in n.lower())
     props = sorted(n for n in dir(bpy.types.Material) if n.startswith("phong_approx"))
+    scene_props = sorted(n for n in dir(bpy.types.Scene) if n.startswith("phong_approx"))
     menu = getattr(bpy.types, "NODE_MT_shader_node_add_all", None) or bpy.types.NODE_MT_add
     draw_funcs = []
     for cls in {menu, bpy.types.NODE_MT_add, bpy.types.TOPBAR_MT_file_export, bpy.types.TOPBAR_MT_render,
@@ -33,8 +34,8 @@ def registered_names():
                 for f in hs if "phong_approx" in getattr(f, "__module__", "")]
     addons = sorted(a for a in bpy.context.preferences.addons.keys() if "phong_approx" in a)
     ops = hasattr(bpy.ops, "phong_approx") and any(True for _ in dir(bpy.ops.phong_approx))
-    return {"types": names, "material_props": props, "menu_draw": draw_funcs, "handlers": handlers,
-            "addons": addons, "ops_namespace": bool(ops and names)}
+    return {"types": names, "material_props": props, "scene_props": scene_props, "menu_draw": draw_funcs,
+            "handlers": handlers, "addons": addons, "ops_namespace": bool(ops and names)}
 
 
 def op_result(fn, **kw):
