@@ -83,11 +83,19 @@ def test_the_table_is_stored_and_listed_in_the_panel(version, tmp_path_factory, 
               ["operator", "phong_approx.choose_methods", ""]]
     assert f["panel_before"] == budget  # no table before the first run
     assert f["panel_after"][:3] == budget
-    lines = [t for kind, t in f["panel_after"][3:]]
-    assert lines[0].startswith("Max error 0.01, costs on sm_90")
+    assert f["panel_after"][3:] == f["dialog"]  # the last table applied is the one the dialog showed
+    lines = [t for kind, t in f["dialog"]]
+    assert [kind for kind, t in f["dialog"]] == ["label"] * 4
+    assert lines[0].startswith("Max error 0.01; costs on sm_90: modelled cycles")
     for name, (n, before) in MATS.items():
         line = next(x for x in lines if x.startswith(name + " "))
         assert f"n={n:g}: {before} → {want[name]}" in line and f"cost {cost[want[name]]:g}" in line
+        assert f"error {dense_worst(FORMULAS[want[name]], n):.2g}" in line
+    before, after = 2 * cost["exact"], sum(cost[m] for m in want.values())
+    assert lines[-1] == f"Summed over 2 material(s): all exact {before:g} → chosen {after:g} ({after / before:.0%})"
+    # invoked (as a button is) in background mode, where no window can hold the dialog: it runs at once
+    assert f["invoke"] == ["FINISHED"]
+    assert {name: f["after_invoke"][name]["method"] for name in MATS} == want
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -95,6 +103,9 @@ def test_a_negative_budget_is_refused_with_a_message(version, tmp_path_factory, 
     f = facts(version, tmp_path_factory, addon_zip)
     assert len(f["bad"]) == 1 and f["bad"][0].startswith("ERROR: ")
     assert "max error -0.5" in f["bad"][0] and "Max Error" in f["bad"][0] and "nothing changed" in f["bad"][0]
+    assert len(f["bad_invoke"]) == 1 and f["bad_invoke"][0].startswith("ERROR: ")
+    assert "max error -0.5" in f["bad_invoke"][0]
+    assert len(f["bad_dialog"]) == 1 and "REPORT Choose Methods: max error -0.5" in f["bad_dialog"][0][1]
     for name, (_n, before) in MATS.items():
         assert f["after_bad"][name]["method"] == before
 

@@ -43,10 +43,12 @@ def _table():
 
 
 @functools.cache
-def plan(materials_key: tuple, target: str, max_error: float) -> tuple[list[dict], str]:
-    """(rows, unit) of ``core.advice.material_rows`` for [(name, n, method)] (cached: the dialog redraws)."""
+def plan(materials_key: tuple, target: str, max_error: float) -> tuple[list[dict], str, dict]:
+    """(rows, unit, total) for [(name, n, method)]: ``core.advice.material_rows`` and its
+    ``advice.saving`` (each material weighing 1; cached: the dialog redraws)."""
     cost, unit = advice.table_costs(_table(), target)
-    return advice.material_rows(list(materials_key), cost, max_error), unit
+    rows = advice.material_rows(list(materials_key), cost, max_error)
+    return rows, unit, advice.saving([{"pixels": 1, "chosen": r["after"]} for r in rows], cost)
 
 
 def scene_materials() -> list:
@@ -92,9 +94,11 @@ class PHONG_APPROX_AdviceSettings(bpy.types.PropertyGroup):
     done_target: bpy.props.StringProperty()
     done_unit: bpy.props.StringProperty()
     done_max_error: bpy.props.FloatProperty()
+    done_before: bpy.props.FloatProperty()
+    done_after: bpy.props.FloatProperty()
 
 
-def _store(settings, rows, target, unit, max_error):
+def _store(settings, rows, unit, total, target, max_error):
     settings.rows.clear()
     for r in rows:
         item = settings.rows.add()
@@ -104,6 +108,12 @@ def _store(settings, rows, target, unit, max_error):
         item.cost = r["cost"] if r["cost"] is not None else -1.0
         item.cost_before = r["cost_before"] if r["cost_before"] is not None else -1.0
     settings.done_target, settings.done_unit, settings.done_max_error = target, unit, max_error
+    settings.done_before, settings.done_after = total["before"], total["after"]
+
+
+def stored_total(settings) -> dict:
+    b, a = settings.done_before, settings.done_after
+    return {"before": b, "after": a, "ratio": a / b if b else 1.0}
 
 
 def stored_rows(settings) -> list[dict]:
@@ -114,10 +124,27 @@ def stored_rows(settings) -> list[dict]:
             for r in settings.rows]
 
 
-def draw_rows(layout, rows, target, unit, max_error) -> None:
-    layout.label(text=f"Max error {max_error:g}, costs on {target} ({unit})")
+def scene_plan(scene) -> tuple[list[dict], str, dict, str, float]:
+    """(rows, unit, total, target, max error) for the file's Phong Approx materials and ``scene``'s budget;
+    ``advice.AdviceError`` names a bad budget or target."""
+    s = scene.phong_approx_advice
+    max_error = advice.check_budget(s.max_error)
+    rows, unit, total = plan(materials_key(scene_materials()), s.target, max_error)
+    return rows, unit, total, s.target, max_error
+
+
+def total_text(total: dict, count: int) -> str:
+    """The materials' summed cost (``advice.saving``, each material counted once)."""
+    return (f"Summed over {count} material(s): all exact {total['before']:g} → chosen {total['after']:g} "
+            f"({total['ratio']:.0%})")
+
+
+def draw_rows(layout, rows, unit, total, target, max_error) -> None:
+    """The table (the dialog's, and the sub-panel's last one applied)."""
+    layout.label(text=f"Max error {max_error:g}; costs on {target}: {unit}")
     for r in rows:
         layout.label(text=row_text(r), icon="MATERIAL" if r["after"] else "ERROR")
+    layout.label(text=total_text(total, len(rows)))
 
 
 class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
@@ -136,14 +163,11 @@ class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
         return True
 
     def _plan(self, context):
-        s = context.scene.phong_approx_advice
         try:
-            max_error = advice.check_budget(s.max_error)
-            rows, unit = plan(materials_key(scene_materials()), s.target, max_error)
+            return scene_plan(context.scene)
         except (advice.AdviceError, ValueError) as e:
             self.report({"ERROR"}, f"Choose Methods: {e} (Phong Approx panel, Max Error / Target); nothing changed")
             return None
-        return rows, unit, s.target, max_error
 
     def invoke(self, context, _event):
         if self._plan(context) is None:
@@ -153,20 +177,19 @@ class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
     def draw(self, context):
         got = self._plan(context)
         if got is not None:
-            rows, unit, target, max_error = got
-            draw_rows(self.layout.column(), rows, target, unit, max_error)
+            draw_rows(self.layout.column(), *got)
 
     def execute(self, context):
         got = self._plan(context)
         if got is None:
             return {"CANCELLED"}
-        rows, unit, target, max_error = got
+        rows, unit, total, target, max_error = got
         changed = 0
         for r in rows:
             if r["after"] is not None and r["after"] != r["before"]:
                 materials.set_method(bpy.data.materials[r["material"]], r["after"])
                 changed += 1
-        _store(context.scene.phong_approx_advice, rows, target, unit, max_error)
+        _store(context.scene.phong_approx_advice, *got)
         kept = [r["material"] for r in rows if r["after"] is None]
         msg = f"Choose Methods: {changed} of {len(rows)} material(s) switched (max error {max_error:g}, {target})"
         if kept:
@@ -185,7 +208,7 @@ def draw_advice(layout, context) -> None:
     col.operator(PHONG_APPROX_OT_choose_methods.bl_idname, icon="CHECKMARK")
     if len(s.rows):
         box = layout.box()
-        draw_rows(box, stored_rows(s), s.done_target, s.done_unit, s.done_max_error)
+        draw_rows(box, stored_rows(s), s.done_unit, stored_total(s), s.done_target, s.done_max_error)
 
 
 class MATERIAL_PT_phong_approx_advice(bpy.types.Panel):

@@ -15,6 +15,7 @@ sentinel. Writes <out>/advise.json; the assertions are in tests/test_addon_advis
 import json
 import os
 import sys
+import types
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -67,6 +68,16 @@ def state(materials) -> dict:
     return out
 
 
+def draw_dialog(advise) -> list:
+    """What the operator's dialog draws: its own draw(), on the recorder, with its own plan."""
+    op = advise.PHONG_APPROX_OT_choose_methods
+    lay = common.Layout()
+    fake = types.SimpleNamespace(layout=lay, report=lambda kind, msg: lay.label(text=f"REPORT {msg}"))
+    fake._plan = lambda ctx: op._plan(fake, ctx)
+    op.draw(fake, bpy.context)
+    return lay.items
+
+
 def undo_run(op_call, materials) -> dict:
     """Build, set the budget, push two undo steps around the sentinel, run ``op_call``, undo once, redo."""
     scene = build(materials)
@@ -116,6 +127,16 @@ def main():
     advise.draw_advice(lay, bpy.context)
     facts["panel_after"] = lay.items
 
+    # the dialog shows the same table before OK (its draw run on the recorder), for the budget now set
+    for m, (_n, method) in MATS.items():
+        materials.set_method(bpy.data.materials[m], method)
+    facts["dialog"] = draw_dialog(advise)
+    try:  # invoking in background mode (no window to hold a dialog)
+        facts["invoke"] = sorted(bpy.ops.phong_approx.choose_methods("INVOKE_DEFAULT"))
+    except RuntimeError as e:
+        facts["invoke"] = ["ERROR: " + str(e).strip()]
+    facts["after_invoke"] = state(materials)
+
     # a bad budget: refused with a message, nothing changed
     for m, (_n, method) in MATS.items():
         materials.set_method(bpy.data.materials[m], method)
@@ -124,6 +145,11 @@ def main():
         facts["bad"] = sorted(bpy.ops.phong_approx.choose_methods())
     except RuntimeError as e:
         facts["bad"] = ["ERROR: " + str(e).strip()]
+    try:
+        facts["bad_invoke"] = sorted(bpy.ops.phong_approx.choose_methods("INVOKE_DEFAULT"))
+    except RuntimeError as e:
+        facts["bad_invoke"] = ["ERROR: " + str(e).strip()]
+    facts["bad_dialog"] = draw_dialog(advise)
     facts["after_bad"] = state(materials)
 
     # one undo step, and the control: the same operator registered without UNDO
