@@ -83,6 +83,7 @@ def test_the_table_is_stored_and_listed_in_the_panel(version, tmp_path_factory, 
               ["operator", "phong_approx.choose_methods", ""]]
     assert f["panel_before"] == budget  # no table before the first run
     assert f["panel_after"][:3] == budget
+    assert f["sidebar_after"] == f["panel_after"] and f["sidebar_parent"] == "NODE_PT_phong_approx"
     assert f["panel_after"][3:] == f["dialog"]  # the last table applied is the one the dialog showed
     lines = [t for kind, t in f["dialog"]]
     assert [kind for kind, t in f["dialog"]] == ["label"] * 4

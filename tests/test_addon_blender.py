@@ -30,6 +30,7 @@ EXPECTED_TYPES = {
     "PHONG_APPROX_OT_compare_povray", "PHONG_APPROX_OT_export_povray", "VIEW3D_PT_phong_approx_compare",
     "NODE_PT_phong_approx_compare", "MATERIAL_PT_phong_approx", "VIEW3D_MT_phong_approx",
     "IMAGE_PT_phong_approx_error", "PHONG_APPROX_OT_choose_methods", "MATERIAL_PT_phong_approx_advice",
+    "NODE_PT_phong_approx_advice",
 }  # property groups (advise's settings) are not listed in bpy.types: their Scene pointer is checked
 N_MIN = contract.N_MIN  # nodes.N_MIN (nodes.py imports bpy, so it is not imported here)
 

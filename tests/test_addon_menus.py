@@ -49,7 +49,7 @@ def test_object_menu_holds_the_phong_approx_submenu(version, tmp_path_factory, a
     assert f["submenu"]["items"] == [
         ["operator", ASSIGN, ""], ["menu_enum", ASSIGN, "method"],
         ["menu_enum", "phong_approx.set_method", "method"], ["menu_enum", "phong_approx.set_preview", "mode"],
-        ["operator", "phong_approx.compare_povray", ""]]
+        ["operator", "phong_approx.choose_methods", ""], ["operator", "phong_approx.compare_povray", ""]]
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -58,6 +58,7 @@ def test_object_menu_entries_run(version, tmp_path_factory, addon_zip):
     assert r["assign"] == r["assign_method"] == r["set_method"] == r["set_preview"] == ["FINISHED"]
     assert (r["method_after_assign"], r["method_after_set"], r["preview_after_set"]) == ("schlick", "refit-2", "exact")
     assert r["compare_props"] == {"method": ""} and r["compare_poll"] is True  # the scene has a camera
+    assert r["choose"] == ["FINISHED"] and r["choose_rows"] == [r["material"]]  # tests/test_addon_advise.py checks it
 
 
 @pytest.mark.parametrize("version", VERSIONS)

@@ -2,7 +2,8 @@
 predicted worst error at the material's n is within a budget, on a target of the shipped cost table.
 
 The budget (max error, target) lives in ``scene.phong_approx_advice`` and is set in a sub-panel of
-Material Properties' Phong Approx panel; the table is ``core.advice.material_rows`` (no bpy). The
+Material Properties' Phong Approx panel (and of the Shader Editor's sidebar tab; the operator is also
+in Object → Phong Approx); the table is ``core.advice.material_rows`` (no bpy). The
 operator shows the table in its dialog, then switches each material's method as "Set Method" does
 (``materials.set_method``), all in one undo step, and keeps the table it applied in the scene
 (``scene.phong_approx_advice.rows``), which the sub-panel lists.
@@ -228,8 +229,29 @@ class MATERIAL_PT_phong_approx_advice(bpy.types.Panel):
         draw_advice(self.layout, context)
 
 
+class NODE_PT_phong_approx_advice(bpy.types.Panel):
+    """The same sub-panel in the Shader Editor's sidebar tab (``ui.NODE_PT_phong_approx``)."""
+
+    bl_idname = "NODE_PT_phong_approx_advice"
+    bl_label = "Choose Methods for This Scene"
+    bl_space_type = "NODE_EDITOR"
+    bl_region_type = "UI"
+    bl_category = "Phong Approx"
+    bl_parent_id = "NODE_PT_phong_approx"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        space = context.space_data
+        return (space is not None and getattr(space, "tree_type", None) == "ShaderNodeTree"
+                and context.object is not None and context.scene is not None)
+
+    def draw(self, context):
+        draw_advice(self.layout, context)
+
+
 classes = (PHONG_APPROX_AdviceRow, PHONG_APPROX_AdviceSettings, PHONG_APPROX_OT_choose_methods,
-           MATERIAL_PT_phong_approx_advice)
+           MATERIAL_PT_phong_approx_advice, NODE_PT_phong_approx_advice)
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
 

@@ -97,6 +97,7 @@ class VIEW3D_MT_phong_approx(bpy.types.Menu):
         layout.separator()
         layout.operator_menu_enum("phong_approx.set_method", "method", text="Set Method")
         layout.operator_menu_enum("phong_approx.set_preview", "mode", text="Set Preview")
+        layout.operator("phong_approx.choose_methods", icon="CHECKMARK")
         layout.separator()
         layout.operator("phong_approx.compare_povray", icon="RENDER_STILL").method = ""
 

@@ -126,6 +126,10 @@ def main():
     lay = common.Layout()
     advise.draw_advice(lay, bpy.context)
     facts["panel_after"] = lay.items
+    lay = common.Layout()  # the Shader Editor's sidebar sub-panel, as the panel's own draw() does it
+    bpy.types.NODE_PT_phong_approx_advice.draw(lay, bpy.context)
+    facts["sidebar_after"] = lay.items
+    facts["sidebar_parent"] = bpy.types.NODE_PT_phong_approx_advice.bl_parent_id
 
     # the dialog shows the same table before OK (its draw run on the recorder), for the budget now set
     for m, (_n, method) in MATS.items():

@@ -112,6 +112,11 @@ def main():
     compare_btn = next(o for o in subl.ops if o["idname"] == "phong_approx.compare_povray")
     runs["compare_props"] = compare_btn["props"]
     runs["compare_poll"] = bpy.ops.phong_approx.compare_povray.poll()
+    choose_btn = next(o for o in subl.ops if o["idname"] == "phong_approx.choose_methods")
+    runs["choose"] = click(choose_btn)
+    runs["choose_rows"] = [r.material for r in scene.phong_approx_advice.rows]
+    runs["material"] = ball.active_material.name
+    materials.set_method(ball.active_material, runs["method_after_set"])  # as before, for what follows
     facts["submenu_runs"] = runs
 
     # a material that is not ours: the panel offers Assign, not the settings
