@@ -47,3 +47,5 @@ def test_a_bad_budget_is_refused_by_name(bad):
     with pytest.raises(advice.AdviceError, match="max error"):
         advice.material_rows([("M", 5.0, "exact")], {"exact": 1.0}, bad)
     assert advice.check_budget(0) == 0.0 and advice.check_budget("0.02") == 0.02
+    # the control: without the guard a negative budget meets nothing, not even exact, and says nothing
+    assert advice.cheapest({"exact": 0.0, "lyon": 0.01}, {"exact": 1.0, "lyon": 0.5}, -0.01) is None

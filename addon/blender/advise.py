@@ -185,10 +185,11 @@ class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
         if got is None:
             return {"CANCELLED"}
         rows, unit, total, target, max_error = got
+        by_name = {m.name: m for m in scene_materials()}  # the file's own, never a library's namesake
         changed = 0
         for r in rows:
             if r["after"] is not None and r["after"] != r["before"]:
-                materials.set_method(bpy.data.materials[r["material"]], r["after"])
+                materials.set_method(by_name[r["material"]], r["after"])
                 changed += 1
         _store(context.scene.phong_approx_advice, *got)
         kept = [r["material"] for r in rows if r["after"] is None]
