@@ -38,6 +38,7 @@ nav:
   - The pipeline:
       - Comparing (run): pipeline/run.md
       - Where the difference is: pipeline/where.md
+      - Which method for each material (advise): pipeline/advise.md
       - Batches: pipeline/batches.md
       - Every option of run: pipeline/run-options.md
       - CI gates: pipeline/ci-gates.md

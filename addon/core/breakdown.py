@@ -9,7 +9,9 @@ which material, per face (a per-face material is counted on the pixels of its fa
   ``{"object", "material", "object_id", "pixels", "mean_abs", "max_abs", "share"}``; ``share`` is
   the row's part of the summed absolute difference (shares add up to 1; all 0 when nothing differs).
   An object showing several materials (per-face) names the one holding most of its difference in
-  ``material`` and all of them, in that order, in ``materials``.
+  ``material`` and all of them, in that order, in ``materials``. A material row also has ``n``
+  (its phong_size, from the table; None when not known) and ``p99_abs``: the 99th percentile of the
+  per-pixel largest channel difference over its pixels (what a few stray pixels do not decide).
 * :func:`coverage_split` — the coverage mismatch (pixels where the renderers show different
   objects) by object and by material, both ways: ``povray_only`` (the object is seen by POV-Ray
   and not by Cycles on that many pixels) and ``blender_only``; ``pixels`` is their sum and
@@ -20,7 +22,8 @@ Rows are sorted by share, biggest first; after :data:`TOP` rows the rest is one 
 :data:`OTHER` (``object_id`` None, ``count``: how many rows it holds), so records stay small.
 
 ``table`` names the ids (:func:`object_table`, from the scene document): ``{"objects": {id:
-{"name", "materials", "facts"}}, "materials": {material id: name}}`` (keys as strings, as in JSON).
+{"name", "materials", "facts"}}, "materials": {material id: name}, "exponents": {name: phong_size}}``
+(keys as strings, as in JSON).
 :func:`quantisation_fact` is the one fact a comparison adds: an object whose pixels differ by no more
 than POV-Ray's 16-bit output alone does (the floor of
 :func:`phong_pipeline.workers.povray.quantisation_floor`, on its pixels).
@@ -50,10 +53,12 @@ def object_table(meta: dict) -> dict:
     for rec in meta.get("object_facts") or []:  # the extraction's, and the objects it left out
         objects[str(int(rec["object_id"]))] = {"name": rec["name"], "materials": list(rec.get("materials") or []),
                                                "facts": list(rec.get("facts") or [])}
-    names = {}
+    names, exps = {}, {}
     for m in meta.get("materials") or []:
         names[str(int(material_id(m.get("name"))))] = m.get("name") or DEFAULT_NAME
-    return {"objects": objects, "materials": names}
+        if isinstance(m.get("phong_size"), int | float):
+            exps[m.get("name") or DEFAULT_NAME] = float(m["phong_size"])
+    return {"objects": objects, "materials": names, "exponents": exps}
 
 
 def quantisation_fact(mean_abs: float, floor: float) -> str | None:
@@ -173,8 +178,8 @@ def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top:
                 "max_abs": float(mx), "share": share(s)}
 
     objects: dict = {}  # object id → [pixels, sum, max, [(sum, pixels, material id), …]]
-    materials: dict = {}  # material name → [pixels, sum, max]
-    for o, m, n, s_, mx in zip(lay["oid"], lay["mid"], lay["counts"], sums, maxs, strict=True):
+    materials: dict = {}  # material name → [pixels, sum, max, [group index, …]]
+    for g, (o, m, n, s_, mx) in enumerate(zip(lay["oid"], lay["mid"], lay["counts"], sums, maxs, strict=True)):
         acc = objects.setdefault(o, [0, 0.0, 0.0, []])
         acc[0] += n
         acc[1] += s_
@@ -182,10 +187,11 @@ def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top:
         acc[3].append((s_, n, m))
         name = BACKGROUND if o == 0 else _mat_name(table, m) if lay["mats"] else \
             (_single_material(table, o) or NO_MATERIAL_PASS)
-        macc = materials.setdefault(name, [0, 0.0, 0.0])
+        macc = materials.setdefault(name, [0, 0.0, 0.0, []])
         macc[0] += n
         macc[1] += s_
         macc[2] = max(macc[2], mx)
+        macc[3].append(g)
     by_object = []
     for o, (n, s_, mx, parts) in objects.items():
         names = []
@@ -205,16 +211,25 @@ def shading_split(diff, ids, mask, table: dict | None = None, mat_ids=None, top:
         s_ = sum(r["mean_abs"] * c * r["pixels"] for r in rest)
         return row("object", OTHER, None, None, n, s_, max(r["max_abs"] for r in rest))
 
+    exps = (table or {}).get("exponents") or {}
     mat_rows = [{"material": name, "object_id": None, "pixels": int(n), "mean_abs": s_ / (c * n) if n else 0.0,
-                 "max_abs": float(mx), "share": share(s_)} for name, (n, s_, mx) in materials.items()]
+                 "max_abs": float(mx), "p99_abs": _p99(worst, lay, groups), "n": exps.get(name), "share": share(s_)}
+                for name, (n, s_, mx, groups) in materials.items()]
 
     def other_m(rest):
         n = sum(r["pixels"] for r in rest)
         s_ = sum(r["mean_abs"] * c * r["pixels"] for r in rest)
         return {"material": OTHER, "object_id": None, "pixels": n, "mean_abs": s_ / (c * n) if n else 0.0,
-                "max_abs": max(r["max_abs"] for r in rest), "share": share(s_)}
+                "max_abs": max(r["max_abs"] for r in rest), "p99_abs": None, "n": None, "share": share(s_)}
 
     return _bounded(by_object, top, other), _bounded(mat_rows, top, other_m)
+
+
+def _p99(worst, lay: dict, groups: list) -> float:
+    """The 99th percentile (linear interpolation) of ``worst`` over the pixels of ``lay``'s ``groups``."""
+    ends = [*lay["starts"][1:].tolist(), len(lay["index"])]
+    idx = np.concatenate([lay["index"][lay["starts"][g]:ends[g]] for g in groups])
+    return float(np.percentile(np.asarray(worst, dtype=np.float64).ravel()[idx], 99)) if idx.size else 0.0
 
 
 def coverage_split(diff, ref_ids, test_ids, agree, table: dict | None = None, mat_ids=None,

@@ -28,6 +28,7 @@ COMMANDS = {
     "cost": "phong_pipeline.bench.cost",
     "choose": "phong_pipeline.commands.choose",
     "explain": "phong_pipeline.commands.explain",
+    "advise": "phong_pipeline.commands.advise",
 }
 
 # one-line help, kept here so that `--help` imports nothing heavy
@@ -42,6 +43,7 @@ HELPS = {
     "cost": "benchmark every method against exact: GLSL on the GL device, C, SPIR-V, Cycles, NVIDIA SASS",
     "choose": "the cheapest method on a target (sm_XX, llvmpipe, c) within a max abs error",
     "explain": "where a finished run's differences are: by object and material, with known causes",
+    "advise": "the cheapest method for each material of a .blend within a max error, and what it saves",
 }
 
 

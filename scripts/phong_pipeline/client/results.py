@@ -29,8 +29,9 @@ RECORD_FIELDS = (
     "max_x", "max_y", "n_fail", "n_warn", "light_batches", "blender_s", "povray_s", "compare_s", "flip_s", "cached", "message",
 )
 BASELINE_COVERAGE = 0.005
-# where the difference is (core.breakdown): lists of rows, in results.json and results_by_object.csv
-BREAKDOWN = ("by_object", "by_material", "coverage_by_object", "coverage_by_material")
+# where the difference is (core.breakdown): lists of rows, in results.json and results_by_object.csv;
+# by_material_vs_exact (specular pass): the method against Cycles' exact, by material (`advise`)
+BREAKDOWN = ("by_object", "by_material", "coverage_by_object", "coverage_by_material", "by_material_vs_exact")
 BY_OBJECT_FIELDS = ("scene", "method", "pass", "part", "rank", "object", "material", "object_id", "pixels",
                     "mean_abs", "max_abs", "share", "povray_only", "blender_only", "facts")
 

@@ -276,10 +276,11 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
         cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
         paths[("exr", r["scene"], r["method"], r["pass"])] = f"renders/{slugs[r['scene']]}/{r['method']}/{r['pass']}.exr"
         cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}_srgb.png")
-        if r["pass"] == "specular":  # the scene's per-light x, eq. (2), and n beside each method
+        if r["pass"] == "specular":  # the scene's per-light x, eq. (2), n and material ids beside each method
             aovs = run.plan.get("aovs", r["scene"]).manifest
-            for name in ("x.exr", "n.exr"):
-                cache.link_or_copy(Path(aovs["dir"]) / name, base / name)
+            for name in ("x.exr", "n.exr", "matid.exr"):
+                if (Path(aovs["dir"]) / name).is_file():
+                    cache.link_or_copy(Path(aovs["dir"]) / name, base / name)
         hb = cfg.out / "heatmaps" / slugs[r["scene"]] / r["method"]
         for g in metrics.HEATMAP_GAINS:
             cache.link_or_copy(Path(r["dir"]) / f"heat_g{g}.png", hb / f"{r['pass']}_g{g}.png")

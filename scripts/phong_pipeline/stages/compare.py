@@ -254,6 +254,8 @@ def _compare_one(sc: _Scene, m: str, p: str, flip: dict | None) -> tuple[dict, d
                     "shading_mean_abs": sh["mean_abs"], "shading_max_abs": sh["max_abs"],
                     "shading_fail_fraction": sh["fail_fraction"], "nl_left_out": cov.get("nl_left_out")})
         res.update(_breakdown(sc, p, diff, ref_img, cov))
+        if p == "specular":
+            res["by_material_vs_exact"] = _vs_exact(sc, m, test, cov)
     elif cov is not None:
         res.update(cov)
     if flip is not None:
@@ -299,6 +301,21 @@ def _breakdown(sc: _Scene, p: str, diff, ref_img, cov: dict) -> dict:
                     facts.append(q)
             r["facts"] = facts
     return {"by_object": by_o, "by_material": by_m, "coverage_by_object": cby_o, "coverage_by_material": cby_m}
+
+
+def _vs_exact(sc: _Scene, m: str, test, cov: dict) -> list:
+    """The method's own error by material: |method − exact|, both rendered by Cycles from the same
+    samples (so the renderers' difference, the baseline's business, is not in it), on the shading
+    pixels of each material (``core.breakdown.shading_split``'s material rows)."""
+    import numpy as np
+    from phong_approx.core import breakdown
+
+    exact = sc.test("exact", "specular")
+    diff = np.abs(np.asarray(test, np.float64)[:, :, :3] - np.asarray(exact, np.float64)[:, :, :3])
+    mats = sc.mat_ids()
+    lay = sc._once("layout", lambda: breakdown.layout(cov["ref_ids"], cov["shading_mask"], mats))
+    return breakdown.shading_split(diff, cov["ref_ids"], cov["shading_mask"], sc.facts.get("objects") or {},
+                                   mats, lay=lay)[1]
 
 
 def _floors(lay: dict, ref_img, scale: float | None) -> dict:
