@@ -211,6 +211,20 @@ def test_the_choices_differ_by_material(scene):
     assert p.returncode == 0, p.stderr[-3000:]
     rows = {r["material"]: r for r in json.loads(p.stdout)["materials"]}
     assert rows["Rough"]["chosen"] == "lyon" and rows["Glossy"]["chosen"] == "spherical-gaussian"
+    # --min-pixels is the threshold (the speck is advised below it: the positive control of "too small"),
+    # and p99 is at most the largest pixel, below it on the rough sphere's Gaussian
+    p = _advise(*scene["common"], "--max-error", e, "--metric", "p99_abs", "--min-pixels", "16",
+                env=run_env(scene["tmp"]))
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = json.loads(p.stdout)
+    rows = {r["material"]: r for r in doc["materials"]}
+    assert doc["metric"] == "p99_abs" and rows["Speck"]["chosen"] is not None
+    first = {r["material"]: {m["method"]: m["error"] for m in r["methods"]} for r in scene["first"]["materials"]}
+    for name, r in rows.items():
+        for m in r["methods"]:
+            assert m["error"] <= first[name][m["method"]] + 1e-12
+    assert {m["method"]: m["error"] for m in rows["Rough"]["methods"]}["spherical-gaussian"] < \
+        first["Rough"]["spherical-gaussian"]
     # the console: a table, a line per material
     p = _advise(*[a for a in scene["common"] if a != "--json"], "--max-error", e, "--metric", "p99_abs",
                 env=run_env(scene["tmp"]))
