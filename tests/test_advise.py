@@ -73,6 +73,11 @@ def test_bad_input_names_the_option_or_file(capsys, tmp_path):
     rc, err = _usage(capsys, "--blend", str(blend), "--max-error", "0.01", "--target", "c", "--cost",
                      str(tmp_path / "none.json"))
     assert rc == 2 and "--cost" in err and "none.json" in err
+    # a file that is not a .blend: run's own check names it, before anything renders
+    junk = tmp_path / "junk.blend"
+    junk.write_bytes(b"not a blend file")
+    rc, err = _usage(capsys, "--blend", str(junk), "--max-error", "0.01", "--target", "c", "--out", str(tmp_path / "o"))
+    assert rc == 2 and "junk.blend" in err, err
     # positive control: good options get past the checks (to the run, which is not started here)
     from phong_pipeline.commands import advise as cmd
 
