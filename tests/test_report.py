@@ -131,3 +131,48 @@ def test_pixel_scripts_made_during_the_run_are_the_same_and_never_stale(tmp_path
     for k in src:
         assert (tmp_path / "a" / got[k]).read_text() == (tmp_path / "b" / plain[k]).read_text(), k
     assert report_pixels.script_text(changed, imgs[changed] + 1) == (tmp_path / "a" / got[changed]).read_text()
+
+
+def test_id_script_is_the_three_id_planes_and_the_names_they_show(tmp_path):
+    """report_pixels.IdPlanes: the scene's id script decodes to POV-Ray's object ids, Cycles' object
+    ids and material ids (the fixture's planes, written here), with the names of those ids only; a
+    missing Cycles pass is −1 in its channel (the control: the planes are read, not made up); an
+    unchanged folder is not rewritten, a changed name is."""
+    import base64
+    import json
+    import zlib
+
+    from phong_pipeline.client import report_pixels
+
+    from tests.run import report_fixture
+
+    h, w, n = 32, 48, 20.0
+    folder = tmp_path / "ids"
+    report_fixture.write_ids(folder, h, w, n)
+    pov, bl, mat = report_fixture.id_planes(h, w, n)
+    src = {"s/ids": report_pixels.IdPlanes(folder)}
+    rep = tmp_path / "report"
+
+    def decoded():
+        got = report_pixels.write_pixel_scripts(rep, src)
+        d = json.loads((rep / got["s/ids"]).read_text()[len("PA_PX("):-len(");\n")])
+        planes = np.frombuffer(zlib.decompress(base64.b64decode(d["z"])), np.uint8).reshape(d["s"], -1)
+        return got, d, np.ascontiguousarray(planes.T).view("<f4").reshape(d["h"], d["w"], d["c"])
+
+    got, d, a = decoded()
+    assert (d["w"], d["h"], d["c"]) == (w, h, 3)
+    assert np.array_equal(a[:, :, 0], pov) and np.array_equal(a[:, :, 1], bl) and np.array_equal(a[:, :, 2], mat)
+    assert not np.array_equal(a[:, :, 0], a[:, :, 1])  # the two renderers' planes differ in the fixture
+    from phong_approx.core.contract import material_id
+
+    assert d["names"] == {"objects": {"1": "Floor", "2": "Ball"},
+                          "materials": {str(material_id("Red")): "Red", str(material_id("Wood")): "Wood"}}
+    mtime = (rep / got["s/ids"]).stat().st_mtime_ns
+    assert report_pixels.write_pixel_scripts(rep, src) == got and (rep / got["s/ids"]).stat().st_mtime_ns == mtime
+    names = json.loads((folder / "names.json").read_text())
+    names["objects"]["2"] = "Sphere"
+    (folder / "names.json").write_text(json.dumps(names))
+    assert decoded()[1]["names"]["objects"]["2"] == "Sphere"  # remade
+    (folder / "objid.exr").unlink()
+    _got, d, a = decoded()
+    assert np.all(a[:, :, 1] == report_pixels.NO_ID) and np.array_equal(a[:, :, 0], pov)

@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 from phong_approx.core import compare_metrics, palette
+from phong_approx.core.contract import material_id
 from phong_pipeline.client import cache, report
 from phong_pipeline.compare import metrics
 
@@ -306,6 +307,39 @@ def test_readout_gives_the_flip_maps_value(viewer, built):
         assert got == (x, y) and words[0] == "FLIP" and _close(words[1], flip[y, x]), r["Error heatmap"]
     _set(viewer, 0, "g-sel", "10", "change")
     assert not _readout(viewer)["Error heatmap"].startswith("FLIP")
+
+
+def _named(pov: int, bl: int, mat: int) -> str:
+    """The readout's object line for ids (POV-Ray's, Cycles' object and material), written here from
+    the fixture's names (report_fixture.BALL, FLOOR)."""
+    objs = {i: o for i, o, _m in (report_fixture.BALL, report_fixture.FLOOR)}
+    mats = {material_id(m): m for _i, _o, m in (report_fixture.BALL, report_fixture.FLOOR)}
+
+    def one(i, m):
+        return "background" if i == 0 else f"object '{objs[i]}'" + (f" (material '{mats[m]}')" if m else "")
+
+    return f"Blender: {one(bl, mat)} · POV-Ray: {one(pov, 0)}"
+
+
+def test_readout_names_the_object_in_both_renderers(viewer, built):
+    """The object line at a pixel of each kind: the ball, the floor (both renderers), the floor that
+    only POV-Ray shows (Cycles: background) and the background; each is the fixture's id planes at
+    that pixel, so a readout of the wrong plane (POV-Ray's for both, say) or pixel would fail."""
+    html, res = built
+    n = res["scenes"][0]["exponents"][0]
+    pov, bl, mat = report_fixture.id_planes(H, W, n)
+    want = {(24, 16): "Blender: object 'Ball' (material 'Red') · POV-Ray: object 'Ball'",
+            (40, 30): "Blender: object 'Floor' (material 'Wood') · POV-Ray: object 'Floor'",
+            (2, 30): "Blender: background · POV-Ray: object 'Floor'",
+            (3, 2): "Blender: background · POV-Ray: background"}
+    for (ix, iy), text in want.items():
+        assert _named(pov[iy, ix], bl[iy, ix], mat[iy, ix]) == text  # the fixture is what this test says
+        for slot in (0, 2):
+            got, r = _hover(viewer, *_pixel_point(viewer, slot, ix, iy))
+            assert got == (ix, iy) and r["Object"] == text, (ix, iy, r.get("Object"))
+    # each scene's id script names only the ids it shows (not the unseen object 9)
+    ids = [f.read_text() for f in (html.parent / "px").glob("*.js") if '"names"' in f.read_text()]
+    assert len(ids) == 2 and all('"Ball"' in t and '"Floor"' in t and "Unseen" not in t for t in ids)
 
 
 def _scales(page):

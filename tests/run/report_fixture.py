@@ -68,6 +68,47 @@ def scene_inputs(tmp: Path, n: float, methods, h: int = 32, w: int = 48) -> tupl
     return pov_files, renders, {"shared": {"files": shared}}
 
 
+# the fixture's id passes (renders/<slug>/ids, commands.run.publish_ids): the disc is object 2 "Ball"
+# (material "Red"), the rows below it object 1 "Floor" (material "Wood") to POV-Ray; Cycles sees no
+# floor in the first FLOOR_GAP columns (as where a floor lies beyond Blender's clip_end)
+BALL, FLOOR, FLOOR_ROW, FLOOR_GAP = (2, "Ball", "Red"), (1, "Floor", "Wood"), 27, 6
+
+
+def id_planes(h: int, w: int, n: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(POV-Ray's object ids, Cycles' object ids, Cycles' material ids), each (H, W) int."""
+    from phong_approx.core.contract import material_id
+
+    _t, inside, _base, _k = disc(h, w, n)
+    pov = np.zeros((h, w), np.int64)
+    pov[FLOOR_ROW:, :] = FLOOR[0]
+    pov[inside[:, :, 0]] = BALL[0]
+    bl = pov.copy()
+    bl[FLOOR_ROW:, :FLOOR_GAP] = np.where(pov[FLOOR_ROW:, :FLOOR_GAP] == FLOOR[0], 0, pov[FLOOR_ROW:, :FLOOR_GAP])
+    mat = np.select([bl == BALL[0], bl == FLOOR[0]], [material_id(BALL[2]), material_id(FLOOR[2])], 0)
+    return pov, bl, mat
+
+
+def write_ids(folder: Path, h: int, w: int, n: float) -> None:
+    """The id passes as commands.run.publish_ids places them: POV-Ray's 16-bit id.png (id/65535,
+    scale 1 in id.json), Cycles' objid.exr and matid.exr, names.json."""
+    import json
+
+    import OpenImageIO as oiio
+    from phong_approx.core.contract import material_id
+
+    pov, bl, mat = id_planes(h, w, n)
+    folder.mkdir(parents=True, exist_ok=True)
+    png = oiio.ImageOutput.create(str(folder / "id.png"))
+    assert png.open(str(folder / "id.png"), oiio.ImageSpec(w, h, 3, oiio.UINT16))
+    assert png.write_image(np.ascontiguousarray(np.repeat(pov[:, :, None], 3, axis=2).astype(np.uint16))) and png.close()
+    (folder / "id.json").write_text(json.dumps({"scale": 1.0}))
+    metrics.write_exr(folder / "objid.exr", bl.astype(np.float32))
+    metrics.write_exr(folder / "matid.exr", mat.astype(np.float32))
+    names = {"objects": {str(i): nm for i, nm, _m in (BALL, FLOOR)} | {"9": "Unseen"},
+             "materials": {str(material_id(m)): m for _i, _n, m in (BALL, FLOOR)}}
+    (folder / "names.json").write_text(json.dumps(names))
+
+
 def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
     """→ (scene items, store, records, results, paths): what cmd_run hands to report.write_report; the
     EXRs are published under ``out/renders`` as cmd_run.publish does (``paths`` names them)."""
@@ -91,6 +132,8 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
                 (out / rel).parent.mkdir(parents=True, exist_ok=True)
                 (out / rel).write_bytes(files[f"{p}.exr"])
                 paths[("exr", name, who, p)] = rel
+        write_ids(out / "renders" / s.slug / "ids", h, w, n)
+        paths[("ids", name)] = f"renders/{s.slug}/ids"
         for p in plan.PASSES:
             key = cache.make_key("povray", scene=name, pass_name=p)
             s.pov[p] = {"ok": True, "seconds": 0.1, **store.put("povray", key, pov_files[p], {"seconds": 0.1})}

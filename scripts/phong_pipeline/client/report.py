@@ -273,14 +273,17 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
     slugs = {s.name: s.slug for s in scenes}
     flips = {f"{sv['slug']}/{m}/{p}/flip": rep / e["flip"] for sv in scene_views
              for m, by_pass in sv["methods"].items() for p, e in by_pass.items() if e.get("flip")}
+    # each scene's id passes (renders/<slug>/ids): the readout names the object under the cursor
+    ids = {f"{slugs[k[1]]}/ids": report_pixels.IdPlanes(out / v) for k, v in (paths or {}).items()
+           if len(k) == 2 and k[0] == "ids" and k[1] in slugs}
     scripts = report_pixels.write_pixel_scripts(
-        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs} | flips, pixels)
+        rep, {f"{slugs[sc]}/{who}/{p}": f for (sc, who, p), f in exrs.items() if sc in slugs} | flips | ids, pixels)
     for sv in scene_views:
         for m, by_pass in sv["methods"].items():
             for p, e in by_pass.items():
                 if (src := scripts.get(f"{sv['slug']}/{m}/{p}/flip")) is not None:
                     e["flip_px"] = src
-        sv["exr"], sv["px"] = {}, {}
+        sv["exr"], sv["px"], sv["ids_px"] = {}, {}, scripts.get(f"{sv['slug']}/ids")
         for (sc, who, p), f in exrs.items():
             if sc == sv["name"]:
                 sv["exr"].setdefault(who, {})[p] = Path(os.path.relpath(f, rep)).as_posix()

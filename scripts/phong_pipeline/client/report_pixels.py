@@ -10,6 +10,12 @@ first, by byte plane (``"s": 4``, :func:`shuffled`; the page puts them back), zl
 (``DecompressionStream("deflate")`` in the page) and base64-encoded. The page
 loads a scene's files the first time the cursor enters it.
 
+A scene's id passes (:class:`IdPlanes`) are one more such script, ``key`` ``<slug>/ids``: three
+channels per pixel, POV-Ray's object id, Cycles' object id and Cycles' material id (0: background;
+−1: that pass is missing), exact in float32, with ``"names"``: ``{"objects": {id: name},
+"materials": {id: name}}`` of the ids it shows; the readout names the object under the cursor in
+both renderers from it.
+
 An unchanged re-run writes nothing: each file is remade only when its EXR's content (SHA-256)
 changed (hashing is a few milliseconds per EXR; decoding and compressing one is ten times that).
 """
@@ -61,11 +67,69 @@ def shuffled(rgb: np.ndarray) -> bytes:
     return np.ascontiguousarray(b.T).tobytes()
 
 
-def script_text(key: str, rgb: np.ndarray) -> str:
-    """The script for one image (H, W, C) float32 (``"s": 4``: its bytes :func:`shuffled`)."""
+def script_text(key: str, rgb: np.ndarray, level: int = 1, **extra) -> str:
+    """The script for one image (H, W, C) float32 (``"s": 4``: its bytes :func:`shuffled`); ``extra``
+    goes into its object as it is (the id planes' ``names``)."""
     h, w, c = rgb.shape
-    z = base64.b64encode(zlib.compress(shuffled(rgb), 1)).decode("ascii")
-    return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "s": 4, "z": z}) + ");\n"
+    z = base64.b64encode(zlib.compress(shuffled(rgb), level)).decode("ascii")
+    return "PA_PX(" + json.dumps({"key": key, "w": w, "h": h, "c": c, "s": 4, "z": z, **extra}) + ");\n"
+
+
+NO_ID = -1.0  # an id plane's value where that renderer's id pass is missing
+
+
+class IdPlanes:
+    """One scene's id passes as published under ``renders/<slug>/ids`` (``commands.run.publish``):
+    POV-Ray's ``id.png`` (with its sidecar ``id.json``), Cycles' ``objid.exr`` and ``matid.exr``
+    and ``names.json`` (``{"objects": {id: name}, "materials": {id: name}}``); any may be missing."""
+
+    FILES = ("id.png", "id.json", "objid.exr", "matid.exr", "names.json")
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+
+    def __str__(self) -> str:
+        return str(self.folder)
+
+    def stamp(self) -> str:
+        h = hashlib.sha256()
+        for name in self.FILES:
+            f = self.folder / name
+            h.update(name.encode() + b"\0" + (f.read_bytes() if f.is_file() else b"-") + b"\0")
+        return h.hexdigest()
+
+    def planes(self) -> tuple[np.ndarray, dict]:
+        """(H, W, 3) float32 (module doc) and the names of the ids it shows."""
+        from phong_approx.core import coverage
+
+        from ..workers import povray
+
+        got = []
+        for name, read, scale in (("id.png", povray.load_image, coverage.ID_SCALE),
+                                  ("objid.exr", metrics.read_image, 1.0), ("matid.exr", metrics.read_image, 1.0)):
+            f = self.folder / name
+            try:
+                got.append(coverage.decode_ids(read(f), scale) if f.is_file() else None)
+            except (OSError, ValueError):  # unreadable, or anti-aliased (no id per pixel): that plane is missing
+                got.append(None)
+        shapes = {g.shape for g in got if g is not None}
+        if len(shapes) != 1:
+            raise OSError(f"{self.folder}: no id pass" if not shapes else f"{self.folder}: id passes of different sizes")
+        shape = shapes.pop()
+        out = np.stack([np.full(shape, NO_ID, np.float32) if g is None else g.astype(np.float32) for g in got], axis=2)
+        try:
+            table = json.loads((self.folder / "names.json").read_text())
+        except (OSError, ValueError):
+            table = {}
+        seen = {"objects": {str(int(v)) for v in np.unique(out[:, :, :2]) if v > 0},
+                "materials": {str(int(v)) for v in np.unique(out[:, :, 2]) if v > 0}}
+        names = {kind: {k: v for k, v in (table.get(kind) or {}).items() if k in seen[kind]}
+                 for kind in ("objects", "materials")}
+        return out, names
+
+    def script(self, key: str) -> str:
+        planes, names = self.planes()
+        return script_text(key, planes, names=names, level=9)
 
 
 def _made(key: str, path: str) -> tuple[str, str]:
@@ -113,7 +177,7 @@ class Prefetch:
 
 
 def write_pixel_scripts(rep: Path, sources: dict[str, Path], made: Prefetch | None = None) -> dict[str, str]:
-    """``sources``: key → EXR (or FLIP map, :func:`read_values`). Writes ``rep/px/*.js`` (reusing unchanged ones, removing stale ones);
+    """``sources``: key → EXR (or FLIP map, :func:`read_values`; or a scene's :class:`IdPlanes`). Writes ``rep/px/*.js`` (reusing unchanged ones, removing stale ones);
     returns key → the script's path relative to ``rep``. A file that cannot be read is left out (the
     readout then says so) with a warning on stderr: the report is still written. ``made``: scripts
     made beforehand (:class:`Prefetch`)."""
@@ -128,13 +192,16 @@ def write_pixel_scripts(rep: Path, sources: dict[str, Path], made: Prefetch | No
     index, out = {}, {}
 
     def one(key, src):
-        src = Path(src)
+        ids = isinstance(src, IdPlanes)
+        src = src if ids else Path(src)
         name = cache.hash_obj(key)[:20] + ".js"
-        stamp = _stamp(src)
+        stamp = src.stamp() if ids else _stamp(src)
         prev = old.get(key)
         if not (prev and prev["stamp"] == stamp and prev["file"] == name and (px / name).is_file()):
-            text = made.take(key, stamp) if made is not None else None
-            cache.atomic_write_text(px / name, text if text is not None else script_text(key, read_values(src)))
+            text = made.take(key, stamp) if made is not None and not ids else None
+            if text is None:
+                text = src.script(key) if ids else script_text(key, read_values(src))
+            cache.atomic_write_text(px / name, text)
         return name, stamp
 
     # reading and compressing release the GIL: ~18 ms per 320×180 EXR, most of a first report's time

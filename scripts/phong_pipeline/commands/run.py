@@ -267,6 +267,7 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
             paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}_srgb.png"
             if (base / f"{p}.exr").is_file():
                 paths[("exr", s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}.exr"  # the report's links, readout
+        publish_ids(cfg, run, s, paths)
     slugs = {s.name: s.slug for s in run.items}
     for r in records:
         if r["status"] != "ok" or not r.get("dir"):
@@ -286,6 +287,29 @@ def publish(cfg, run: Run, records: list[dict]) -> dict:
         if (Path(r["dir"]) / "flip.png").exists():
             cache.link_or_copy(Path(r["dir"]) / "flip.png", hb / f"{r['pass']}_flip.png")
     return paths
+
+
+def publish_ids(cfg, run: Run, s, paths: dict) -> None:
+    """A scene's id passes under ``renders/<slug>/ids`` (``paths[("ids", scene)]``, the report's pixel
+    readout, ``report_pixels.IdPlanes``): POV-Ray's ``id.png`` and its sidecar ``id.json`` (id/65535),
+    Cycles' ``objid.exr`` and ``matid.exr``, and ``names.json``, the names of their ids
+    (``core.breakdown.object_table``)."""
+    from phong_approx.core import breakdown
+    from phong_approx.core.contract import ID_PASS
+
+    pov, aov, ex = (run.plan.get("povray", s.name, pass_name=ID_PASS), run.plan.get("aovs", s.name),
+                    run.plan.get("extract", s.name))
+    base = cfg.out / "renders" / s.slug / "ids"
+    found = [(Path(n.manifest["dir"]) / f, f) for n, names in ((pov, ("id.png", "id.json")), (aov, ("objid.exr", "matid.exr")))
+             if n is not None and n.manifest for f in names if (Path(n.manifest["dir"]) / f).is_file()]
+    if not found or ex is None or not ex.manifest:
+        return
+    for src, name in found:
+        cache.link_or_copy(src, base / name)
+    table = breakdown.object_table(scene_desc.load_meta(Path(ex.manifest["dir"]), s.name))
+    cache.atomic_write_json(base / "names.json", {"objects": {k: o["name"] for k, o in table["objects"].items()},
+                                                  "materials": table["materials"]})
+    paths[("ids", s.name)] = f"renders/{s.slug}/ids"
 
 
 def method_info(methods) -> list[dict]:

@@ -27,7 +27,7 @@
           for (var k = 0; k < d.s; k++) for (var j = 0; j < n; j++) o[d.s * j + k] = b[k * n + j];
           buf = o.buffer;
         }
-        PX[d.key] = {w: d.w, h: d.h, c: d.c, a: new Float32Array(buf)};
+        PX[d.key] = {w: d.w, h: d.h, c: d.c, a: new Float32Array(buf), names: d.names};
         (PXWAIT[d.key] || []).forEach(function (cb) { cb(); });
         delete PXWAIT[d.key];
       });
@@ -184,7 +184,28 @@
         else { ready = false; loadPx(fkey, ap.flip_px, readout); }
       }
       row(LABELS[3], e);
+      var obj = objectAt();
+      if (obj === null) ready = false;
+      else row("Object", obj);
       root.dataset.readout = ready ? "1" : "0";
+      // which object each renderer shows there (report_pixels.IdPlanes: POV-Ray's id, Cycles' id and material)
+      function objectAt() {
+        if (!s.ids_px) return "no id pass";
+        var key = s.slug + "/ids", d = PX[key];
+        if (typeof DecompressionStream === "undefined") return "needs a newer browser";
+        if (!d) { loadPx(key, s.ids_px, readout); return null; }
+        var o = (hover[1] * d.w + hover[0]) * d.c, nm = d.names || {};
+        function named(kind, id) {
+          var n = (nm[kind] || {})[String(id)];
+          return n === undefined ? kind.slice(0, -1) + " id " + id : "'" + n + "'";
+        }
+        function one(id, mat) {
+          if (id < 0) return "no id pass";
+          if (id === 0) return "background";
+          return "object " + named("objects", id) + (mat > 0 ? " (material " + named("materials", mat) + ")" : "");
+        }
+        return "Blender: " + one(d.a[o + 1], d.a[o + 2]) + " · POV-Ray: " + one(d.a[o], 0);
+      }
       function row(label, text) {
         var tr = tb.insertRow(), a = document.createElement("th"), b = document.createElement("td");
         a.className = "l"; b.className = "l"; a.textContent = label; b.textContent = text;
