@@ -156,27 +156,45 @@ def test_holdouts_and_ray_visibility(files):
     assert ghost["rc"] == 0 and ghost["passes"]["beauty"]["coverage"]["coverage_mismatch"] > 0.03
 
 
-def test_pipeline_run_compares_the_panorama_and_names_the_fisheye(files):
+def _run(files, out, *blends, extra=()):
+    return subprocess.run([str(suite.REPO / ".venv" / "bin" / "phong-approx"), "run",
+                           *(a for b in blends for a in ("--blend", str(files[b]))), "--methods", "exact",
+                           "--resolution", str(WIDTH), "--out", str(out), "--cache", str(files["dir"] / "cache"),
+                           "--jobs", "1", "--no-report", "--quiet", *extra],
+                          capture_output=True, text=True, timeout=900, env=suite.child_env(), cwd=suite.REPO)
+
+
+def test_pipeline_run_compares_the_panorama_and_the_fisheye_from_the_automatic_camera(files):
+    """A 360° equisolid fisheye, which POV-Ray 3.7 cannot draw as Cycles does: both renderers use the
+    automatic camera instead, the file passes, and its warning names the file's camera; with the
+    automatic camera off (``--no-auto-camera``: what every run did before) the file fails naming it."""
     out = files["dir"] / "run"
-    p = subprocess.run([str(suite.REPO / ".venv" / "bin" / "phong-approx"), "run", "--blend", str(files["equirect"]),
-                        "--blend", str(files["fisheye"]), "--blend", str(files["visibility"]), "--methods", "exact",
-                        "--resolution", str(WIDTH), "--out", str(out), "--cache", str(files["dir"] / "cache"),
-                        "--jobs", "1", "--no-report", "--quiet"],
-                       capture_output=True, text=True, timeout=900, env=suite.child_env(), cwd=suite.REPO)
-    assert p.returncode != 0  # the fisheye scene failed; the others were compared
+    p = _run(files, out, "equirect", "fisheye", "visibility")
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads((out / "results.json").read_text())
     by = {s["name"]: s for s in res["scenes"]}
-    fish = by["fisheye.blend"]["error"]
-    assert "camera 'Fish eye' is a fisheye equisolid panorama" in fish and "equirectangular" in fish
     ok = {(r["scene"], r["pass"]): r["ok"] for r in res["baseline"]["rows"]}
-    assert ok == {(s, p): s != "fisheye.blend" for s in ("equirect.blend", "fisheye.blend", "visibility.blend")
+    assert ok == {(s, p): True for s in ("equirect.blend", "fisheye.blend", "visibility.blend")
                   for p in ("beauty", "specular")}
+    fish = by["fisheye.blend"]
+    said = [w for w in fish["warnings"] if w.startswith("camera: automatic")]
+    assert fish["error"] is None and len(said) == 1, fish["warnings"]
+    assert "camera 'Fish eye' is a fisheye equisolid panorama, which POV-Ray 3.7 cannot draw" in said[0]
+    assert fish["compared"]["camera"] == "perspective" and fish["compared"]["automatic_camera"] is True
+    beauty = next(r for r in res["records"] if (r["scene"], r["pass"]) == ("fisheye.blend", "beauty"))
+    assert len({o["object"] for o in beauty["by_object"]} & set(ROUND)) >= 5  # the spheres are in its frame
     pano, vis = by["equirect.blend"]["compared"], by["visibility.blend"]["compared"]
     assert pano["camera"] == "equirectangular panorama" and vis["camera"] == "perspective"
+    assert not pano.get("automatic_camera") and not vis.get("automatic_camera")
     assert sorted(vis["left_out"], key=lambda o: o["name"]) == [
         {"name": "Ghost", "why": "not visible to camera rays"},
         {"name": "Only indirect", "why": "in an Indirect Only collection"}]
     assert vis["holdouts"] == ["Held box", "Hole"]
+    # positive control: the automatic camera off, the fisheye is what the export cannot match
+    p = _run(files, files["dir"] / "run-no-auto", "fisheye", extra=("--no-auto-camera",))
+    assert p.returncode != 0
+    err = json.loads((files["dir"] / "run-no-auto" / "results.json").read_text())["scenes"][0]["error"]
+    assert "camera 'Fish eye' is a fisheye equisolid panorama" in err and "equirectangular" in err, err
 
 
 def test_report_line_names_the_camera_holdouts_and_objects_left_out():

@@ -14,9 +14,15 @@ renderers see the same camera and the same light (the function is deterministic:
 * no usable light (no POINT or SUN light visible for render with a non-zero colour): a sun
   "key light" of strength 1 from :data:`KEY_DIRECTION` (upper left, in front).
 
+* a scene camera POV-Ray 3.7 cannot draw as Cycles does (:func:`unmatched_camera`: a panorama other
+  than equirectangular — fisheye, mirror ball, cube-map face, cylindrical — or a custom camera): the
+  automatic camera above in its place, in both renderers, with a warning naming the file's camera
+  (the comparison is of the shading, which does not depend on the projection).
+
 Each is reported as a warning ("camera: automatic …", "light: automatic key light …"). With
 ``auto=False`` a file without a camera raises :class:`~phong_approx.core.scene_desc.SceneDataError`
-instead (the run's ``--no-auto-camera``), and no light is added. A file without a camera and with
+instead (the run's ``--no-auto-camera``), an unmatched camera is kept (the extraction then says
+which camera it cannot compare), and no light is added. A file without a camera and with
 nothing to frame raises :class:`~phong_approx.core.scene_desc.NothingToRender` (skipped, not failed).
 
 :func:`fit_camera` is pure numpy (tested without Blender); the rest needs ``bpy``.
@@ -159,13 +165,37 @@ def _add_key_light(scene) -> str:
     return "light: automatic key light (the file has no light; a sun of strength 1 added)"
 
 
+CAMERA_TYPES = {"PERSP", "ORTHO", "PANO"}  # what the export draws (PANO: equirectangular only)
+
+
+def unmatched_camera(cam_obj) -> str | None:
+    """Why POV-Ray 3.7 cannot draw the camera ``cam_obj`` as Cycles does ("a fisheye equisolid
+    panorama", …), or None (perspective, orthographic, an equirectangular panorama it can match:
+    :func:`phong_approx.core.panorama.check`)."""
+    from ..core import panorama
+
+    cam = cam_obj.data
+    if cam.type == "PANO":  # Cycles' panorama settings (Camera.*, since Blender 4.0)
+        pano = {"panorama_type": str(cam.panorama_type), **{k: float(getattr(cam, k)) for k in panorama.KEYS}}
+        return panorama.check({"type": "PANO", "shift_x": cam.shift_x, "shift_y": cam.shift_y, **pano})
+    if cam.type not in CAMERA_TYPES:
+        return f"a {display_name(cam.type)} camera"
+    return None
+
+
 def prepare_file(auto: bool = True, aspect: float | None = None) -> list[str]:
     """Give the open file's scene a camera and a light if it lacks them (module doc); warnings."""
     import bpy
 
     scene, vl = bpy.context.scene, bpy.context.view_layer
     warnings: list[str] = []
-    if scene.camera is None:
+    why = unmatched_camera(scene.camera) if scene.camera is not None and auto else None
+    if why is not None:  # POV-Ray cannot draw it: both renderers use the automatic camera
+        name = scene.camera.name
+        warnings.append(_add_camera(scene, vl, float(aspect) if aspect else scene_aspect(scene)).replace(
+            "(the file has no camera;", f"(camera {display_name(name)} is {why}, which POV-Ray 3.7 cannot draw "
+            "as Cycles does;", 1))
+    elif scene.camera is None:
         cams = sorted((o for o in scene.objects if o.type == "CAMERA" and o.data.type in ("PERSP", "ORTHO")),
                       key=lambda o: o.name)
         if not auto:

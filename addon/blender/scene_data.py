@@ -30,7 +30,8 @@ subdivision its render levels, and objects hidden for render are left out):
   (:func:`phong_approx.core.lights.records`: POINT, SUN, SPOT, and AREA as a grid of sub-lights,
   with the contract's colour). Other types: a warning naming the light, skipped (in ``warnings``).
 * ``camera``: type (PERSP / ORTHO / PANO: equirectangular only, with its latitude and longitude range,
-  :mod:`phong_approx.core.panorama`; other panoramas and custom cameras → :class:`SceneDataError`), lens, sensor width/height and
+  :mod:`phong_approx.core.panorama`; other panoramas and custom cameras are replaced by the automatic
+  camera, :func:`phong_approx.blender.auto_frame.unmatched_camera`, or with it off → :class:`SceneDataError`), lens, sensor width/height and
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
 
@@ -91,19 +92,17 @@ CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equire
 
 def camera_record(cam_obj, scene) -> dict:
     from ..core import panorama
+    from .auto_frame import unmatched_camera
 
     cam = cam_obj.data
+    why = unmatched_camera(cam_obj)  # replaced by the automatic camera unless --no-auto-camera
+    if why is not None:
+        raise SceneDataError(f"camera {display_name(cam_obj.name)} is {why}: only perspective, orthographic "
+                             "and equirectangular panoramic cameras are compared (give the scene another camera, "
+                             "or leave the automatic camera on)")
     pano = {}
     if cam.type == "PANO":  # Cycles' panorama settings (Camera.*, since Blender 4.0)
         pano = {"panorama_type": str(cam.panorama_type), **{k: float(getattr(cam, k)) for k in panorama.KEYS}}
-        why = panorama.check({"type": "PANO", "shift_x": cam.shift_x, "shift_y": cam.shift_y, **pano})
-        if why is not None:
-            raise SceneDataError(f"camera {display_name(cam_obj.name)} is {why}: only perspective, orthographic "
-                                 "and equirectangular panoramic cameras are compared (give the scene another camera)")
-    elif cam.type not in ("PERSP", "ORTHO"):
-        raise SceneDataError(f"camera {display_name(cam_obj.name)} is a {display_name(cam.type)} camera: only "
-                             "perspective, orthographic and equirectangular panoramic cameras are compared "
-                             "(give the scene another camera)")
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
     for i in range(3):

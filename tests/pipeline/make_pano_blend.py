@@ -6,7 +6,8 @@
   the top of the range), below, and one behind it that the range's edge cuts through; clip_end 3.8
   cuts them all, "Behind left" away (a panorama clips by the distance along each ray);
 * ``equirect-full``: the same scene, the full sphere (−90°..90°, −180°..180°), no shift, clip_end 100;
-* ``fisheye``: the same scene seen by a fisheye (equisolid) camera named "Fish eye".
+* ``fisheye``: the same scene seen by a 360° fisheye (equisolid) camera named "Fish eye", which
+  POV-Ray 3.7 cannot draw (compared from the automatic camera).
 """
 
 import math
@@ -51,6 +52,7 @@ def main(kind, out):
     cam_data.clip_start, cam_data.clip_end = 0.05, 100.0 if kind == "equirect-full" else 3.8
     if kind == "fisheye":
         cam_data.panorama_type = "FISHEYE_EQUISOLID"
+        cam_data.fisheye_fov = 2 * math.pi
     else:
         cam_data.panorama_type = "EQUIRECTANGULAR"
         if kind == "equirect":
