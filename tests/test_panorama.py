@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -63,12 +64,90 @@ def test_spherical_sdl_and_refusals_name_the_camera():
     lon0, lon1, lat0, lat1 = panorama.ranges(cam)
     assert "spherical" in sdl and h == pytest.approx(math.degrees(lon1 - lon0)) and v == pytest.approx(
         math.degrees(lat1 - lat0))
-    assert panorama.check({**cam, "panorama_type": "MIRRORBALL"}) == "a mirrorball panorama"
+    assert panorama.check({**cam, "panorama_type": "MIRRORBALL"}) is None  # core.mesh_camera draws it
+    assert panorama.check({**cam, "panorama_type": "FISHEYE_NEW"}) == "a fisheye new panorama"
     assert "reversed" in panorama.check({**cam, "latitude_min": 1.0, "latitude_max": 0.5})
-    data = {"camera": {**cam, "name": "Odd\ncam", "panorama_type": "FISHEYE_EQUIDISTANT"}, "lights": [],
+    data = {"camera": {**cam, "name": "Odd\ncam", "panorama_type": "FISHEYE_NEW"}, "lights": [],
             "materials": []}
-    with pytest.raises(export_pov.ExportError, match=r"camera 'Odd\\ncam' is a fisheye equidistant panorama"):
+    with pytest.raises(export_pov.ExportError, match=r"camera 'Odd\\ncam' is a fisheye new panorama"):
         export_pov.check_scene(data)
+
+
+def _fisheye(**over):
+    m = np.eye(4)
+    m[:3, :3] = [[0, 0, 1], [1, 0, 0], [0, 1, 0]]  # a turned camera (a cyclic permutation of the axes)
+    m[:3, 3] = [0.4, -1.5, 2.0]
+    return {"name": "Fish", "type": "PANO", "panorama_type": "FISHEYE_EQUISOLID", "matrix": m.tolist(),
+            "fisheye_fov": 2 * math.pi, "fisheye_lens": 10.5, "sensor_width": 36.0, "sensor_height": 24.0,
+            "sensor_fit": "AUTO", "shift_x": 0.0, "shift_y": 0.0, "clip_start": 0.1, "clip_end": 30.0,
+            "pixel_aspect_x": 1.0, "pixel_aspect_y": 1.0, **over}
+
+
+def test_equisolid_rays_are_the_lens_formula():
+    """Cycles' equisolid fisheye: a pixel at r mm from the sensor centre looks θ off the view axis
+    with r = 2 f sin(θ/2), towards its own side of the frame; beyond the field of view, no ray."""
+    from phong_approx.core import mesh_camera
+
+    w, h = 31, 17
+    for fov, fit, lens in ((2 * math.pi, "AUTO", 8.0), (math.radians(150), "VERTICAL", 10.5)):
+        cam = _fisheye(fisheye_fov=fov, sensor_fit=fit, fisheye_lens=lens)
+        d, ok = mesh_camera.cycles_rays(cam, w, h)
+        m3 = np.asarray(cam["matrix"])[:3, :3]
+        size = 36.0 if fit == "AUTO" else 24.0
+        sw, sh = (size, size * h / w) if fit == "AUTO" else (size * w / h, size)
+        xs = ((np.arange(w) + 0.5) / w - 0.5) * sw
+        ys = (0.5 - (np.arange(h) + 0.5) / h) * sh  # rows from the top
+        X, Y = np.meshgrid(xs, ys)
+        r = np.hypot(X, Y)
+        want = r <= 2 * lens * math.sin(fov / 4)
+        assert np.array_equal(ok, want) and 0 < want.sum() < w * h
+        theta = np.arccos(np.clip(d @ -m3[:, 2], -1, 1))
+        assert np.allclose(2 * lens * np.sin(theta / 2)[ok], r[ok], atol=1e-9)
+        side = np.stack([d @ m3[:, 0], d @ m3[:, 1]], axis=-1)
+        assert np.all((side[..., 0] * X + side[..., 1] * Y)[ok & (r > 1)] > 0)
+        assert np.all(d[~ok] == 0)
+
+
+def test_mesh_camera_sdl_holds_each_pixels_ray_where_povray_looks():
+    """The mesh camera's triangles, read back from its SDL: pixel (i, j)'s face holds the (u, v)
+    POV-Ray 3.7.0 looks it up at (i/W, 1 − j/H; the last column (W − 1.5)/W, the first row
+    1 − 0.5/H), that point is the camera (the translation), and the face's normal reversed is
+    Cycles' ray in POV-Ray's axes; a pixel without a ray starts beyond clip_end, pointing away."""
+    import re
+
+    from phong_approx.core import mesh_camera
+
+    w, h = 9, 5
+    cam = _fisheye(fisheye_fov=math.radians(160))
+    text = export_pov.camera_sdl(cam, w, h)
+    block = lambda name: re.search(name + r" \{ (\d+),(.*?)\}", text, re.S)  # noqa: E731
+    nums = lambda s: np.array([float(x) for x in re.findall(r"[-+0-9.e]+", s)])  # noqa: E731
+    verts = nums(block("vertex_vectors").group(2)).reshape(-1, 3, 3)
+    uvs = nums(block("uv_vectors").group(2)).reshape(-1, 3, 2)
+    at = nums(re.search(r"translate <([^>]*)>", text).group(1))
+    assert "mesh_camera { 1 3 mesh" in text and "direction <0, 0, -1>" in text and len(verts) == w * h
+    assert np.allclose(at, export_pov.b2p(np.asarray(cam["matrix"])[:3, 3]), atol=0)
+    d, ok = mesh_camera.cycles_rays(cam, w, h)
+    assert 0 < ok.sum() < w * h
+    for k in range(w * h):
+        j, i = divmod(k, w)
+        u = (w - 1.5) / w if i == w - 1 else i / w
+        v = 1 - 0.5 / h if j == 0 else 1 - j / h
+        t = uvs[k]
+        bary = np.linalg.solve(np.vstack([t.T, np.ones(3)]), [u, v, 1.0])
+        assert bary.min() >= (0 if i == 0 else 0.05), (i, j, bary)
+        assert np.all(t >= 0) and np.all(t < 1)  # POV-Ray 3.7.0 crashes on UVs outside
+        point = bary @ verts[k]
+        normal = np.cross(verts[k][1] - verts[k][0], verts[k][2] - verts[k][0])
+        normal /= np.linalg.norm(normal)
+        if ok[j, i]:
+            assert np.linalg.norm(point) < 1e-8 and np.allclose(normal, export_pov.b2p(d[j, i]), atol=1e-7)
+        else:
+            assert np.linalg.norm(point) > cam["clip_end"] and point @ normal > 0
+    # refused with antialiasing: POV-Ray would look sub-pixel points up, found on no face
+    with pytest.raises(export_pov.ExportError, match="without --antialias"):
+        export_pov.write_pov({"camera": cam, "lights": [], "materials": [], "meshes": []}, Path("/nonexistent"),
+                             "beauty", w, h, antialias=True)
 
 
 def test_panorama_clips_by_distance_not_depth():
@@ -94,7 +173,7 @@ def test_panorama_clips_by_distance_not_depth():
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("pano")
     out = {"dir": d}
-    for kind in ("equirect", "equirect-full", "fisheye"):
+    for kind in ("equirect", "equirect-full", *OTHERS, "custom"):
         out[kind] = d / f"{kind}.blend"
         suite.run_script(suite.HERE / "make_pano_blend.py", kind, out[kind])
     out["visibility"] = d / "visibility.blend"
@@ -113,6 +192,31 @@ def _baseline(res, objects):
 
 
 ROUND = ["Above", "Ahead", "Behind", "Behind left", "Below", "Left", "Right"]
+OTHERS = ["fisheye", "equidistant", "polynomial", "mirrorball", "cubeface", "cylindrical"]  # make_pano_blend's
+
+
+@pytest.mark.parametrize("kind", OTHERS)
+def test_other_panoramas_match_cycles_through_the_mesh_camera(files, kind):
+    """Fisheyes (the 360° equisolid one of the corpus), mirror ball, cube-map face, cylindrical:
+    POV-Ray's mesh camera holding Cycles' ray of every pixel (core.mesh_camera) sees every object
+    where Cycles does and shades it the same."""
+    res = suite.real_file_check(files[kind], files["dir"] / kind, WIDTH)
+    assert res["rc"] == 0, res.get("error") or res["stderr"]
+    assert res["object_names"] == ROUND and res["camera"]["type"] == "PANO"
+    for p in ("beauty", "specular"):
+        r = res["passes"][p]
+        assert r["ref_max"] > 0.05 and r["coverage"]["hit_fraction"] > 0.05, p
+        assert r["full"]["mean_abs"] <= 1e-4 and r["full"]["fail_fraction"] <= 0.002, p
+        assert r["coverage"]["coverage_mismatch"] <= 0.001 and r["ok"], p
+
+
+def test_positive_control_the_mesh_camera_looked_up_at_pixel_centres_fails(files):
+    """The mesh camera's pixels looked up at their centres (as POV-Ray's docs suggest, not where
+    POV-Ray 3.7.0 looks): most rays are found nowhere, and the coverage fails."""
+    bad = suite.real_file_check(files["fisheye"], files["dir"] / "bad-mesh", WIDTH, "--mesh-camera-centres")
+    assert bad["rc"] == 0, bad.get("error") or bad["stderr"]
+    for p in ("beauty", "specular"):
+        assert bad["passes"][p]["coverage"]["coverage_mismatch"] > 0.05 and not bad["passes"][p]["ok"], p
 
 
 @pytest.mark.parametrize("kind", ["equirect", "equirect-full"])
@@ -164,37 +268,39 @@ def _run(files, out, *blends, extra=()):
                           capture_output=True, text=True, timeout=900, env=suite.child_env(), cwd=suite.REPO)
 
 
-def test_pipeline_run_compares_the_panorama_and_the_fisheye_from_the_automatic_camera(files):
-    """A 360° equisolid fisheye, which POV-Ray 3.7 cannot draw as Cycles does: both renderers use the
-    automatic camera instead, the file passes, and its warning names the file's camera; with the
-    automatic camera off (``--no-auto-camera``: what every run did before) the file fails naming it."""
+def test_pipeline_run_compares_the_panoramas_and_a_custom_camera_from_the_automatic_camera(files):
+    """The equirectangular panorama and the 360° fisheye are compared as they are; a custom camera,
+    which POV-Ray cannot draw, is replaced by the automatic camera in both renderers with a warning
+    naming it, and the file passes; with the automatic camera off (``--no-auto-camera``: what every
+    run did before for such a camera) the file fails naming it."""
     out = files["dir"] / "run"
-    p = _run(files, out, "equirect", "fisheye", "visibility")
+    p = _run(files, out, "equirect", "fisheye", "custom", "visibility")
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads((out / "results.json").read_text())
     by = {s["name"]: s for s in res["scenes"]}
+    names = ("equirect.blend", "fisheye.blend", "custom.blend", "visibility.blend")
     ok = {(r["scene"], r["pass"]): r["ok"] for r in res["baseline"]["rows"]}
-    assert ok == {(s, p): True for s in ("equirect.blend", "fisheye.blend", "visibility.blend")
-                  for p in ("beauty", "specular")}
-    fish = by["fisheye.blend"]
-    said = [w for w in fish["warnings"] if w.startswith("camera: automatic")]
-    assert fish["error"] is None and len(said) == 1, fish["warnings"]
-    assert "camera 'Fish eye' is a fisheye equisolid panorama, which POV-Ray 3.7 cannot draw" in said[0]
-    assert fish["compared"]["camera"] == "perspective" and fish["compared"]["automatic_camera"] is True
-    beauty = next(r for r in res["records"] if (r["scene"], r["pass"]) == ("fisheye.blend", "beauty"))
+    assert ok == {(s, p): True for s in names for p in ("beauty", "specular")}
+    assert by["fisheye.blend"]["compared"]["camera"] == "fisheye equisolid panorama (mesh camera)"
+    custom = by["custom.blend"]
+    said = [w for w in custom["warnings"] if w.startswith("camera: automatic")]
+    assert custom["error"] is None and len(said) == 1, custom["warnings"]
+    assert "camera 'Custom' is a 'CUSTOM' camera, which POV-Ray 3.7 cannot draw" in said[0]
+    assert custom["compared"]["camera"] == "perspective" and custom["compared"]["automatic_camera"] is True
+    beauty = next(r for r in res["records"] if (r["scene"], r["pass"]) == ("custom.blend", "beauty"))
     assert len({o["object"] for o in beauty["by_object"]} & set(ROUND)) >= 5  # the spheres are in its frame
     pano, vis = by["equirect.blend"]["compared"], by["visibility.blend"]["compared"]
     assert pano["camera"] == "equirectangular panorama" and vis["camera"] == "perspective"
-    assert not pano.get("automatic_camera") and not vis.get("automatic_camera")
+    assert not any(by[n]["compared"].get("automatic_camera") for n in names if n != "custom.blend")
     assert sorted(vis["left_out"], key=lambda o: o["name"]) == [
         {"name": "Ghost", "why": "not visible to camera rays"},
         {"name": "Only indirect", "why": "in an Indirect Only collection"}]
     assert vis["holdouts"] == ["Held box", "Hole"]
-    # positive control: the automatic camera off, the fisheye is what the export cannot match
-    p = _run(files, files["dir"] / "run-no-auto", "fisheye", extra=("--no-auto-camera",))
+    # positive control: the automatic camera off, the custom camera is what the export cannot match
+    p = _run(files, files["dir"] / "run-no-auto", "custom", extra=("--no-auto-camera",))
     assert p.returncode != 0
     err = json.loads((files["dir"] / "run-no-auto" / "results.json").read_text())["scenes"][0]["error"]
-    assert "camera 'Fish eye' is a fisheye equisolid panorama" in err and "equirectangular" in err, err
+    assert "camera 'Custom' is a 'CUSTOM' camera" in err and "equirectangular" in err, err
 
 
 def test_report_line_names_the_camera_holdouts_and_objects_left_out():

@@ -91,7 +91,7 @@ CAMERA_KINDS = {"PERSP": "perspective", "ORTHO": "orthographic", "PANO": "equire
 # --- camera ----------------------------------------------------------------------------------
 
 def camera_record(cam_obj, scene) -> dict:
-    from ..core import panorama
+    from ..core import mesh_camera, panorama
     from .auto_frame import unmatched_camera
 
     cam = cam_obj.data
@@ -102,7 +102,8 @@ def camera_record(cam_obj, scene) -> dict:
                              "or leave the automatic camera on)")
     pano = {}
     if cam.type == "PANO":  # Cycles' panorama settings (Camera.*, since Blender 4.0)
-        pano = {"panorama_type": str(cam.panorama_type), **{k: float(getattr(cam, k)) for k in panorama.KEYS}}
+        pano = {"panorama_type": str(cam.panorama_type), **{k: float(getattr(cam, k)) for k in panorama.KEYS},
+                **{k: float(getattr(cam, k, 0.0)) for k in mesh_camera.PARAMS}}
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     # Cycles removes the camera object's scale (transform_clear_scale)
     for i in range(3):
@@ -234,7 +235,10 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     }
     mat_index: dict[str, int] = {}
     # what was compared (results.json "compared"): a summary of what the warnings say one by one
-    compared = {"camera": CAMERA_KINDS.get(meta["camera"]["type"], meta["camera"]["type"]), "lights": {},
+    kind = CAMERA_KINDS.get(meta["camera"]["type"], meta["camera"]["type"])
+    if meta["camera"].get("panorama_type", "EQUIRECTANGULAR") != "EQUIRECTANGULAR":  # core.mesh_camera
+        kind = meta["camera"]["panorama_type"].lower().replace("_", " ") + " panorama (mesh camera)"
+    compared = {"camera": kind, "lights": {},
                 "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [], "materials": {},
                 "textures": [], "textures_flattened": [], "textures_missing": []}
     meta["compared"] = compared

@@ -23,7 +23,9 @@ Conventions (see also ``povray/README.md``):
   which also starts its rays at clip_start, as Blender does).
 * Panoramic camera (type PANO, equirectangular): POV-Ray's ``spherical`` camera with ``angle H V``
   and location/direction/right/up such that every pixel-centre ray is Cycles' (:mod:`.panorama`);
-  its clip range is a shell of spheres about the camera. Other panoramas: :class:`ExportError`.
+  its clip range is a shell of spheres about the camera. Fisheyes, mirror ball, cube-map face,
+  central cylindrical: a ``mesh_camera`` holding Cycles' ray of every pixel (:mod:`.mesh_camera`;
+  pixel centres only: with antialiasing, :class:`ExportError`).
 * Geometry: instances stay instances (:mod:`phong_approx.core.scene_desc`): one ``#declare`` of a
   ``mesh2`` per mesh (per mesh and material binding in the shading passes) with vertex_vectors /
   normal_vectors / face_indices / normal_indices (POV-Ray interpolates mesh normals
@@ -65,7 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import lights, panorama, scene_desc, textures
+from . import lights, mesh_camera, panorama, scene_desc, textures
 from .contract import ID_PASS, N_MIN, PASSES  # noqa: F401  (callers read them here too)
 from .pov_mesh import (  # noqa: F401  (the exporter's names, as before the split)
     FLAT_SCALE,
@@ -145,6 +147,9 @@ def pixel_rays(cam: dict, width: int, height: int):
 
     The same formula POV-Ray applies to the written camera; used by tests and for checks.
     """
+    if mesh_camera.is_mesh_camera(cam):  # Cycles' own rays, one per pixel (core.mesh_camera)
+        d = mesh_camera.cycles_rays(cam, width, height)[0]
+        return np.broadcast_to(np.asarray(cam["matrix"], np.float64)[:3, 3], d.shape).copy(), d
     if panorama.is_panorama(cam):
         d = panorama.povray_rays(panorama.spherical_vectors(cam), width, height)
         return np.broadcast_to(np.asarray(cam["matrix"], np.float64)[:3, 3], d.shape).copy(), d
@@ -163,6 +168,8 @@ def pixel_rays(cam: dict, width: int, height: int):
 
 
 def camera_sdl(cam: dict, width: int, height: int) -> str:
+    if mesh_camera.is_mesh_camera(cam):  # Cycles' other panoramas (core.mesh_camera)
+        return mesh_camera.sdl(cam, width, height, b2p)
     if panorama.is_panorama(cam):  # Cycles' equirectangular panorama (core.panorama)
         sv = panorama.spherical_vectors(cam)
         return (f"camera {{\n  spherical\n  angle {sv['h_angle']:.17g}, {sv['v_angle']:.17g}\n"
@@ -277,7 +284,11 @@ def check_scene(scene_data: dict) -> None:
             _finite(f"{cname} {k}", cam.get(k))
         why = panorama.check(cam)
         if why is not None:
-            raise ExportError(f"{cname} is {why}: only equirectangular panoramas are compared")
+            raise ExportError(f"{cname} is {why}: only equirectangular panoramas and those of "
+                              "core.mesh_camera are compared")
+        if mesh_camera.is_mesh_camera(cam):
+            for k in mesh_camera.PARAMS:
+                _finite(f"{cname} {k}", cam.get(k, 0.0))
     must = {"ORTHO": ["ortho_scale"], "PANO": []}.get(cam["type"], ["lens", "sensor_width", "sensor_height"])
     for k in [*must, "pixel_aspect_x", "pixel_aspect_y"]:
         if not cam.get(k, 1.0) > 0:  # a zero would make the view plane degenerate (or divide by zero)
@@ -365,6 +376,10 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
     width, height = int(width), int(height)
     if width < 1 or height < 1:
         raise ValueError(f"image size {width}x{height}: must be positive")
+    if antialias and mesh_camera.is_mesh_camera(scene_data["camera"]):
+        raise ExportError(f"camera {display_name(scene_data['camera'].get('name', '?'))} is a "
+                          f"{scene_data['camera']['panorama_type'].lower().replace('_', ' ')} panorama, drawn by "
+                          "POV-Ray's mesh camera at the pixel centres only: compare it without --antialias")
     if memo is None or not memo.get("checked"):
         check_scene(scene_data)
         if memo is not None:

@@ -45,7 +45,12 @@ def ranges(cam: dict) -> tuple[float, float, float, float]:
 
 
 def check(cam: dict) -> str | None:
-    """Why POV-Ray's spherical camera cannot show this panorama, or None."""
+    """Why POV-Ray cannot show this panorama, or None: an equirectangular one by its spherical
+    camera (this module), the others of :data:`.mesh_camera.TYPES` by its mesh camera."""
+    from . import mesh_camera
+
+    if cam.get("panorama_type") in mesh_camera.TYPES:
+        return None
     if cam.get("panorama_type") != EQUIRECTANGULAR:
         return f"a {str(cam.get('panorama_type', '?')).lower().replace('_', ' ')} panorama"
     lon0, lon1, lat0, lat1 = ranges(cam)

@@ -6,8 +6,10 @@
   the top of the range), below, and one behind it that the range's edge cuts through; clip_end 3.8
   cuts them all, "Behind left" away (a panorama clips by the distance along each ray);
 * ``equirect-full``: the same scene, the full sphere (−90°..90°, −180°..180°), no shift, clip_end 100;
-* ``fisheye``: the same scene seen by a 360° fisheye (equisolid) camera named "Fish eye", which
-  POV-Ray 3.7 cannot draw (compared from the automatic camera).
+* ``fisheye``: the same scene seen by a 360° fisheye (equisolid) camera named "Fish eye";
+  ``equidistant``, ``polynomial`` (Blender's default coefficients), ``mirrorball``, ``cubeface``,
+  ``cylindrical``: by Cycles' other panoramas (POV-Ray's mesh camera, core.mesh_camera);
+* ``custom``: by a custom (OSL) camera named "Custom", which the export cannot match.
 """
 
 import math
@@ -27,6 +29,10 @@ OBJECTS = [  # name, direction from the camera (azimuth°, elevation°) in the c
 ]
 
 
+OTHERS = {"fisheye": "FISHEYE_EQUISOLID", "equidistant": "FISHEYE_EQUIDISTANT", "polynomial": "FISHEYE_LENS_POLYNOMIAL",
+          "mirrorball": "MIRRORBALL", "cubeface": "EQUIANGULAR_CUBEMAP_FACE", "cylindrical": "CENTRAL_CYLINDRICAL"}
+
+
 def _sphere(name, loc, colour, radius):
     import bmesh
 
@@ -40,7 +46,7 @@ def main(kind, out):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 200, 100
-    cam_data = bpy.data.cameras.new("Fish eye" if kind == "fisheye" else "Pano")
+    cam_data = bpy.data.cameras.new({"fisheye": "Fish eye", "custom": "Custom"}.get(kind, "Pano"))
     cam = bpy.data.objects.new(cam_data.name, cam_data)
     scene.collection.objects.link(cam)
     scene.camera = cam
@@ -50,9 +56,14 @@ def main(kind, out):
     cam_data.type = "PANO"
     # the far end of the clip range cuts them all, "Behind left" away (a sphere about the camera)
     cam_data.clip_start, cam_data.clip_end = 0.05, 100.0 if kind == "equirect-full" else 3.8
-    if kind == "fisheye":
-        cam_data.panorama_type = "FISHEYE_EQUISOLID"
-        cam_data.fisheye_fov = 2 * math.pi
+    if kind in OTHERS:
+        cam_data.panorama_type = OTHERS[kind]
+        if kind == "fisheye":
+            cam_data.fisheye_fov = 2 * math.pi
+        elif kind == "equidistant":
+            cam_data.fisheye_fov = math.radians(250)
+    elif kind == "custom":
+        cam_data.type = "CUSTOM"
     else:
         cam_data.panorama_type = "EQUIRECTANGULAR"
         if kind == "equirect":

@@ -14,6 +14,7 @@ pixels where the renderers show different objects of a coinciding group (both as
 --pano-mirrored / --pano-orthonormal: POV-Ray's spherical camera turned about −up (mirrored), or with
 its up made perpendicular to its direction (a plain rotated frame: wrong for a range off-centre in latitude);
 --pano-plane-clip: a panorama clipped by the depth planes of a perspective camera;
+--mesh-camera-centres: POV-Ray's mesh camera looking each pixel up at its centre (not where POV-Ray 3.7.0 does);
 --holdouts-kept: holdouts left as they are in the Blender stage's working copy; --camera-invisible-shown: objects not visible
 to camera rays exported like the others (both as before);
 --fan-normals: a CORNER-domain mesh's corner normals as Blender gives them (one per fan, not Cycles' one per
@@ -99,6 +100,10 @@ def main(argv):
             up = sv["up"] - sv["direction"] * (sv["up"] @ sv["direction"])  # "up" made perpendicular
             return {**sv, "up": up / np.linalg.norm(up)}
         panorama.spherical_vectors = wrong
+    if "--mesh-camera-centres" in flags:  # positive control: the mesh camera's pixels looked up at their centres
+        from phong_approx.core import mesh_camera
+
+        mesh_camera.lookup_uv = lambda w, h: ((np.arange(w) + 0.5) / w, 1.0 - (np.arange(h) + 0.5) / h)
     if "--pano-plane-clip" in flags:  # positive control: a panorama clipped by depth planes, as a perspective camera
         plane_clip, crossing = pov_mesh.clip_sdl, scene_desc.crossing_clip
         pov_mesh.clip_sdl = lambda cam: plane_clip({**cam, "type": "PERSP"})
