@@ -134,14 +134,18 @@ def test_mesh_camera_sdl_holds_each_pixels_ray_where_povray_looks():
         u = (w - 1.5) / w if i == w - 1 else i / w
         v = 1 - 0.5 / h if j == 0 else 1 - j / h
         t = uvs[k]
-        bary = np.linalg.solve(np.vstack([t.T, np.ones(3)]), [u, v, 1.0])
-        assert bary.min() >= (0 if i == 0 else 0.05), (i, j, bary)
+        (p1u, p1v), (p2u, p2v), (p3u, p3v) = t  # POV-Ray's barycentrics (distribution 3), in its order
+        scale = (p2u - p1u) * (p3v - p1v) - (p3u - p1u) * (p2v - p1v)
+        bary = np.array([((p2u - u) * (p3v - v) - (p3u - u) * (p2v - v)) / scale,
+                         ((p3u - u) * (p1v - v) - (p1u - u) * (p3v - v)) / scale,
+                         ((p1u - u) * (p2v - v) - (p2u - u) * (p1v - v)) / scale])
+        assert bary.min() >= (0 if i == 0 else 0.05), (i, j, bary)  # the first column: on an edge, exactly
         assert np.all(t >= 0) and np.all(t < 1)  # POV-Ray 3.7.0 crashes on UVs outside
         point = bary @ verts[k]
         normal = np.cross(verts[k][1] - verts[k][0], verts[k][2] - verts[k][0])
         normal /= np.linalg.norm(normal)
         if ok[j, i]:
-            assert np.linalg.norm(point) < 1e-8 and np.allclose(normal, export_pov.b2p(d[j, i]), atol=1e-7)
+            assert np.linalg.norm(point) < 1e-6 and np.allclose(normal, export_pov.b2p(d[j, i]), atol=1e-7)
         else:
             assert np.linalg.norm(point) > cam["clip_end"] and point @ normal > 0
     # refused with antialiasing: POV-Ray would look sub-pixel points up, found on no face
@@ -281,7 +285,7 @@ def test_pipeline_run_compares_the_panoramas_and_a_custom_camera_from_the_automa
     names = ("equirect.blend", "fisheye.blend", "custom.blend", "visibility.blend")
     ok = {(r["scene"], r["pass"]): r["ok"] for r in res["baseline"]["rows"]}
     assert ok == {(s, p): True for s in names for p in ("beauty", "specular")}
-    assert by["fisheye.blend"]["compared"]["camera"] == "fisheye equisolid panorama (mesh camera)"
+    assert by["fisheye.blend"]["compared"]["camera"] == "fisheye equisolid panorama"
     custom = by["custom.blend"]
     said = [w for w in custom["warnings"] if w.startswith("camera: automatic")]
     assert custom["error"] is None and len(said) == 1, custom["warnings"]

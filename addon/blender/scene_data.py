@@ -237,7 +237,7 @@ def _collect(depsgraph, scene, source: str, area_grid: int) -> dict:
     # what was compared (results.json "compared"): a summary of what the warnings say one by one
     kind = CAMERA_KINDS.get(meta["camera"]["type"], meta["camera"]["type"])
     if meta["camera"].get("panorama_type", "EQUIRECTANGULAR") != "EQUIRECTANGULAR":  # core.mesh_camera
-        kind = meta["camera"]["panorama_type"].lower().replace("_", " ") + " panorama (mesh camera)"
+        kind = meta["camera"]["panorama_type"].lower().replace("_", " ") + " panorama"
     compared = {"camera": kind, "lights": {},
                 "sub_lights": 0, "area_grid": int(area_grid), "objects": 0, "left_out": [], "materials": {},
                 "textures": [], "textures_flattened": [], "textures_missing": []}

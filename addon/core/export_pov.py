@@ -188,6 +188,16 @@ def camera_sdl(cam: dict, width: int, height: int) -> str:
     )
 
 
+def _camera_once(cam: dict, width: int, height: int, memo: dict | None) -> str:
+    """:func:`camera_sdl`, made once for a scene's passes (``memo``: a mesh camera is megabytes)."""
+    if memo is None:
+        return camera_sdl(cam, width, height)
+    key = ("camera", width, height)
+    if key not in memo:
+        memo[key] = camera_sdl(cam, width, height)
+    return memo[key]
+
+
 # --- scale, lights, finishes -----------------------------------------------------------------
 
 def pass_bound(scene_data: dict, pass_name: str) -> float:
@@ -404,7 +414,7 @@ def write_pov(scene_data: dict, out_dir, pass_name: str, width: int, height: int
         "#version 3.7;\n",
         f"global_settings {{ assumed_gamma 1.0 ambient_light rgb {_vec([1.0 / scale] * 3)} }}\n",
         "background { rgb <0, 0, 0> }\n",
-        camera_sdl(scene_data["camera"], width, height),
+        _camera_once(scene_data["camera"], width, height, memo),
         "" if pass_name == ID_PASS else lights_sdl(scene_data, scale),
     ]
     parts.extend(instances_sdl(scene_data, pass_name, memo))

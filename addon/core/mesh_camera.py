@@ -153,9 +153,12 @@ def sdl(cam: dict, width: int, height: int, b2p) -> str:
     uvs = uv[:, None, :] + offs * np.array([a, b])
     n = width * height
     at = ", ".join(f"{c:.17g}" for c in b2p(loc))
-    vs = ",\n".join(f"<{x:.9g},{y:.9g},{z:.9g}>" for x, y, z in verts.reshape(-1, 3))
-    us = ",\n".join(f"<{x:.17g},{y:.17g}>" for x, y in uvs.reshape(-1, 2))
-    fs = ",".join(f"<{3 * i},{3 * i + 1},{3 * i + 2}>" for i in range(n))
+    # single precision is what POV-Ray keeps of a vertex; a UV's rounding moves the ray's origin by
+    # its error over the triangle's UV size (0.2/W): 10 digits keep that below 1e-7 (the first
+    # column's u = 0 is exact in any precision)
+    vs = ",\n".join(["<%.8g,%.8g,%.8g>"] * (3 * n)) % tuple(verts.ravel().tolist())
+    us = ",\n".join(["<%.10g,%.10g>"] * (3 * n)) % tuple(uvs.ravel().tolist())
+    fs = ",".join(["<%d,%d,%d>"] * n) % tuple(range(3 * n))
     return (f"// Cycles' {cam['panorama_type'].lower()} panorama: one ray per pixel (core.mesh_camera)\n"
             f"#declare PA_CameraMesh = mesh2 {{\n  vertex_vectors {{ {3 * n},\n{vs} }}\n"
             f"  uv_vectors {{ {3 * n},\n{us} }}\n  face_indices {{ {n}, {fs} }}\n}}\n"
