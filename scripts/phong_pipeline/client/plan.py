@@ -158,14 +158,14 @@ def code_versions() -> dict:
     bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
                 core / "palette.py", core / "contract.py", core / "lights.py", core / "external.py",
                 core / "private.py", core / "textures.py")
-    gather = (bl / "scene_data.py", core / "scene_desc.py", core / "panorama.py")
+    gather = (bl / "scene_data.py", core / "scene_desc.py", core / "panorama.py", core / "mesh_camera.py")
     return {
         "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
         "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
                                          core / "coverage.py", core / "object_facts.py",
                                          core / "untrusted.py", *bpy_side),
         "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
-                                         core / "textures.py", core / "panorama.py",
+                                         core / "textures.py", core / "panorama.py", core / "mesh_camera.py",
                                          core / "untrusted.py", core / "contract.py", core / "lights.py", povray,
                                          extract, stages_init),
         "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
