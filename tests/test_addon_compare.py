@@ -228,7 +228,7 @@ def test_one_exporter_in_the_zip_none_in_scripts(addon_zip):
                      "blender/instances.py"):
         assert required in names
     assert not any(n.startswith(("tests/", "scripts/", "phong_pipeline")) for n in names)
-    assert addon_zip.stat().st_size < 200_000  # measured 154 kB (47 files) after issue 18
+    assert addon_zip.stat().st_size < 220_000  # 201 kB with core/mesh_camera.py (5 kB of it)
     pipe = ROOT / "scripts" / "phong_pipeline"
     for moved in ("export_pov", "scene_data", "untrusted", "coverage", "auto_frame", "object_id", "scene_warnings"):
         assert not (pipe / f"{moved}.py").exists(), moved
