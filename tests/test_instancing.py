@@ -163,10 +163,12 @@ def test_a_file_that_makes_blender_hang_costs_its_own_scene(tmp_path, files):
 def test_a_long_extraction_reports_its_progress(files, tmp_path):
     """The bpy host relays the gather's progress (instances read, about every second) before its
     answer; the run prints it under the bars (stages.publish_progress → Progress.note)."""
-    probe = (f"import json, sys; sys.path.insert(0, {str(suite.REPO)!r})\n"
+    probe = (f"import json, shutil, sys; sys.path.insert(0, {str(suite.REPO)!r})\n"
              "from phong_pipeline.stages import bpy_host\n"
              "seen = []\n"
-             f"got = bpy_host.call('extract', {{'blend': {str(files['scatter'])!r}, 'out_dir': {str(tmp_path / 'x')!r}, "
+             # the confined host sees its job folder only
+             f"job = shutil.copy({str(files['scatter'])!r}, bpy_host.workdir())\n"
+             "got = bpy_host.call('extract', {'blend': job, 'out_dir': job + '.x', "
              f"'source': 'scatter', 'auto_camera': True, 'aspect': None}}, 'reading', timeout=600, "
              "on_progress=seen.append)\n"
              "bpy_host.shutdown()\n"

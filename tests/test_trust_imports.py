@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 from phong_approx.core import child_proc
-from phong_pipeline.stages import bpy_host
+from phong_pipeline.stages import bpy_host, bpy_sandbox
 
 REPO = Path(__file__).resolve().parents[1]
 EXE = REPO / ".venv" / "bin" / "phong-approx"
@@ -65,6 +65,9 @@ def _run(tmp_path: Path, control: bool):
     env = {k: v for k, v in os.environ.items()
            if k not in ("PHONG_APPROX_SCHEDULER", "PYTHONSAFEPATH", "PYTHONPATH", child_proc.CONTROL_ENV)}
     env.update(PA_TEST_MARKER=str(marker), PA_PROBE_LOG=str(log), PYTHONPATH=str(probe))
+    # the bpy host unconfined, as --allow-unconfined runs it: in its sandbox it sees no working folder
+    # (and no probe) at all (tests/test_trust_bpy_host.py)
+    env[bpy_sandbox.CONTROL_ENV] = "1"
     if control:
         env[child_proc.CONTROL_ENV] = "1"
     p = subprocess.run([str(EXE), "run", "--scenes", "spheres", "--methods", "exact", "--resolution", "32x24",

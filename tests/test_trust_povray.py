@@ -165,14 +165,15 @@ def host_limit():
 @pytest.mark.blender
 def test_bpy_host_memory_limit_is_a_message(tmp_path, host_limit):
     files = {}
+    job = Path(bpy_host.workdir())  # the confined host sees its job folder only
     for name, levels in (("heavy", 9), ("light", 2)):  # level 9: a 520 MB face table, gigabytes in all
-        files[name] = tmp_path / f"{name}.blend"
+        files[name] = job / f"{name}.blend"
         subprocess.run([str(REPO / ".venv/bin/python"), "-c", HEAVY, str(files[name]), str(levels)], check=True,
                        capture_output=True, timeout=300)
     host_limit["memory_bytes"] = int(1.5 * 2**30)
 
     def extract(name):
-        out = tmp_path / f"out-{name}"
+        out = job / f"out-{name}"
         out.mkdir()
         return bpy_host.call("extract", {"blend": str(files[name]), "out_dir": str(out), "source": name,
                                          "auto_camera": True, "aspect": None}, f"reading {name}")

@@ -28,6 +28,8 @@ def run_env(tmp: Path, **inject) -> dict:
         env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).strip(os.pathsep)
         for k, v in inject.items():
             env[f"PHONG_APPROX_TEST_{k.upper()}"] = v
+        # the injection reaches the bpy host only unconfined: its sandbox has an environment and files of its own
+        env["PHONG_APPROX_CONTROL_UNCONFINED_BPY"] = "1"
     return env
 
 

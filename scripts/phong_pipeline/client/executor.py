@@ -179,16 +179,17 @@ class Executor:
             self.__exit__(None, None, None)
             raise UsageError(f"the Dask scheduler at {self.cfg.scheduler!r} has no workers: start some with "
                              f"`.venv/bin/dask worker {self.cfg.scheduler} --nthreads 1`")
-        from ..stages import abilities
+        from ..stages import abilities, bpy_sandbox
 
         self.client.register_plugin(Limits(memory_bytes=self.cfg.memory_bytes, max_pixels=self.cfg.max_pixels,
                                            allow_unconfined=self.cfg.allow_unconfined,
                                            allow_external_paths=getattr(self.cfg, "allow_external_paths", False)))
         self.info = self.client.run(abilities)
-        unconfined = sorted(a for a, i in self.info.items() if i.get("povray") and not i.get("confined"))
-        if unconfined and self.cfg.allow_unconfined:
-            self.progress.log(f"warning: --allow-unconfined: {povray_run.UNCONFINED_WARNING} (worker"
-                              f"{'s' if len(unconfined) > 1 else ''} {', '.join(unconfined)})")
+        for what, warning in (("povray", povray_run.UNCONFINED_WARNING), ("bpy", bpy_sandbox.UNCONFINED_WARNING)):
+            unconfined = sorted(a for a, i in self.info.items() if i.get(what) and not i.get("confined"))
+            if unconfined and self.cfg.allow_unconfined:
+                self.progress.log(f"warning: --allow-unconfined: {warning} (worker"
+                                  f"{'s' if len(unconfined) > 1 else ''} {', '.join(unconfined)})")
         self.start_s = time.perf_counter() - t0
         if self.cfg.scheduler:
             self.progress.log(f"scheduler {self.cfg.scheduler}: {len(self.info)} worker"
@@ -226,9 +227,10 @@ class Executor:
         ok, why = [], []
         for addr, i in sorted(self.info.items()):
             have = i.get(want[0])
-            if needs == "povray" and have and not i.get("confined") and not self.cfg.allow_unconfined:
-                why.append(f"worker {addr} cannot confine POV-Ray (bubblewrap is missing there or may not create "
-                           "namespaces; --allow-unconfined runs it anyway)")
+            if have and not i.get("confined") and not self.cfg.allow_unconfined:  # POV-Ray's or the bpy host's
+                why.append(f"worker {addr} cannot confine {want[2] if needs == 'povray' else 'the bpy host'} "
+                           "(bubblewrap is missing there or may not create namespaces; --allow-unconfined runs it "
+                           "anyway)")
             elif have and have == want[1]:
                 ok.append(addr)
             elif have:

@@ -318,11 +318,15 @@ def _check_povray(cfg):
         raise UsageError(f"POV-Ray is missing: {exe!r} is not an executable file")
     if cfg.scheduler:  # each worker reports its own sandbox (executor.route)
         return
-    if not povray.sandbox_available():
+    if not povray.sandbox_available():  # the bpy host's sandbox is the same bubblewrap (stages.bpy_sandbox)
+        from ..stages import bpy_sandbox
+
         if not cfg.allow_unconfined:
-            raise UsageError(f"{povray_run.UNCONFINED_WARNING}. Install bubblewrap (apt-get install bubblewrap) "
-                             "or pass --allow-unconfined to run POV-Ray without it")
+            raise UsageError(f"{povray_run.UNCONFINED_WARNING}, and so does the bpy host. Install bubblewrap "
+                             "(apt-get install bubblewrap) or pass --allow-unconfined to run POV-Ray and Blender "
+                             "without it")
         print(f"phong-approx run: warning: --allow-unconfined: {povray_run.UNCONFINED_WARNING}", file=sys.stderr)
+        print(f"phong-approx run: warning: --allow-unconfined: {bpy_sandbox.UNCONFINED_WARNING}", file=sys.stderr)
 
 
 def confinement(items) -> dict:

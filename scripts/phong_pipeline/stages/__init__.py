@@ -81,7 +81,7 @@ def scratch_root() -> str | None:
 
 
 SCRATCH_PREFIXES = ("pa-extract-", "pa-data-", "pa-povray-", "pa-compare-", "pa-blender-", "pa-scene-",
-                    "pa-groups-")
+                    "pa-groups-", "pa-bpy-")
 
 
 def scratch(prefix: str) -> tempfile.TemporaryDirectory:

@@ -20,7 +20,7 @@ from phong_approx.core import textures
 from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
-from . import TaskFailed, bpy_host, require, scratch, worker_name
+from . import TaskFailed, bpy_host, require, worker_name
 from .extract import check_budget, scene_meta, task_frame_size, write_side_files
 
 METHOD_FILES = aov_files.METHOD_FILES
@@ -47,7 +47,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
     w, h = task_frame_size(meta, width, height, scene)
-    with scratch("pa-blender-") as tmp:
+    with bpy_host.scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])

@@ -12,9 +12,16 @@ descriptor that was the child's stdout; the child moves its fd 1 onto stderr fir
 own chatter (which C code writes to fd 1) lands in the log, not in the answers. Requests name
 files in the calling task's temporary folder (worker and child share its disk).
 
+Confinement: the host runs in bubblewrap (:mod:`.bpy_sandbox`), which shows it our code, the
+system and this worker's job folder for the host (:func:`workdir`, ``pa-bpy-<pid>n<ns>-<random>``,
+0700, in the scratch root), the only place it can write; so a request's files must lie in that
+folder (:func:`scratch` makes a task's folder there). Where bubblewrap cannot confine it, the host
+is refused (:class:`~phong_pipeline.stages.TaskFailed` naming ``--allow-unconfined``) unless the
+run allows it unconfined. Its memory limit is set by ``prlimit`` before bubblewrap starts.
+
 Ops (run in the child): ``build`` (a built-in scene → .blend), ``extract`` (a .blend → scene.json +
 arrays.npz) and ``render`` (render_blender jobs in this bpy). A host keeps the compare groups it
-builds in a private folder of its own (``pa-groups-<pid>-<random>``, 0700, in the scratch root) and
+builds in a private folder of its own (``pa-groups-<pid>-<random>``, 0700, in its job folder) and
 appends them into later files (``phong_approx.blender.comparison.use_group_library``: the Python
 side of a 10-method render fell from ~0.1–0.25 s per file to ~0.01 s).
 """
@@ -35,7 +42,7 @@ import threading
 
 from phong_approx.core import child_proc
 
-from . import TaskFailed, TaskSkipped, leave_thread_pool, registry, worker_limits
+from . import TaskFailed, TaskSkipped, bpy_sandbox, leave_thread_pool, registry, worker_limits, worker_name
 
 # the stage each request serves: its priority orders the requests waiting for the host
 OP_STAGE = {"build": "scene", "extract": "extract", "render": "blender"}
@@ -97,19 +104,86 @@ def command() -> list[str]:
     return [sys.executable, child_proc.SAFE_PATH_FLAG, "-m", "phong_pipeline.stages.bpy_host"]
 
 
-def _start(memory_bytes: int | None, allow_external: bool = False) -> dict:
+WORKDIR_PREFIX = "pa-bpy-"
+WORKDIR_ENV = "PHONG_APPROX_BPY_WORKDIR"  # the job folder, as the child is told it
+
+
+def workdir() -> str:
+    """This worker's job folder for its bpy host (module doc): made once per process, kept across
+    host restarts, removed by :func:`shutdown` (a killed worker's by ``stages.sweep_scratch``)."""
+    from phong_approx.core import private
+
+    from . import scratch_root
+
+    d = _HOST.get("workdir")
+    if d is None or not os.path.isdir(d):
+        d = _HOST["workdir"] = private.make_dir(WORKDIR_PREFIX, scratch_root() or tempfile.gettempdir())
+    return d
+
+
+def scratch(prefix: str) -> tempfile.TemporaryDirectory:
+    """A task's private folder inside the host's job folder (:func:`workdir`): files a request names."""
+    from phong_approx.core import private
+
+    return tempfile.TemporaryDirectory(prefix=private.tagged(prefix), dir=workdir())
+
+
+def confinement(allow_unconfined: bool) -> bool:
+    """True: the host runs in bubblewrap; False: unconfined, where the run allows it (or the tests'
+    control asks for it); else :class:`TaskFailed` naming the option."""
+    if bpy_sandbox.control_unconfined():
+        return False
+    if bpy_sandbox.available():
+        return True
+    if allow_unconfined:
+        return False
+    raise TaskFailed(f"worker {worker_name()} cannot confine the bpy host ({bpy_sandbox.UNCONFINED_WARNING}; "
+                     f"install bubblewrap, or pass {worker_limits.RAISE_WITH['sandbox']} to run it unconfined)")
+
+
+def host_command(env: dict, memory_bytes: int | None, allow_external: bool, confined: bool,
+                 argv: list[str] | None = None) -> list[str]:
+    """The host's whole command line (``argv``, default :func:`command`): confined, ``prlimit`` with
+    its memory limit (inherited by bubblewrap and Blender), then the sandbox, whose environment is
+    ``env``'s Python switches and ours (:func:`.bpy_sandbox.environment`); unconfined, ``argv`` alone."""
+    from phong_approx.core import external, povray_run
+
+    argv = command() if argv is None else argv
+    if not confined:
+        return argv
+    inside = bpy_sandbox.environment(env[WORKDIR_ENV], {k: env[k] for k in (
+        "PYTHONSAFEPATH", "PYTHONUNBUFFERED", external.ALLOW_ENV, WORKDIR_ENV) if k in env})
+    return [*povray_run.limits_prefix(memory_bytes), *bpy_sandbox.prefix(env[WORKDIR_ENV], allow_external, env=inside),
+            *argv]
+
+
+def host_env(allow_external: bool) -> dict:
+    """The host's environment as the worker starts it (inside the sandbox, :func:`host_command` keeps part)."""
     from phong_approx.core import external
 
-    log = tempfile.TemporaryFile()
     env = child_proc.python_env()  # PYTHONSAFEPATH=1: the same for whatever Python it starts
     env.setdefault("PYTHONUNBUFFERED", "1")
     env[external.ALLOW_ENV] = "1" if allow_external else "0"  # --allow-external-paths
-    proc = subprocess.Popen(command(), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=env,
-                            text=True, bufsize=1)
-    # its address space: the run's --memory-limit, so one file cannot take the machine's memory (set
-    # from outside, at once: a preexec_fn is unsafe in a worker's threaded process)
-    child_proc.set_limits(proc.pid, memory_bytes)
-    return {"proc": proc, "log": log, "memory_bytes": memory_bytes, "allow_external": allow_external}
+    env[WORKDIR_ENV] = workdir()
+    return env
+
+
+def _start(memory_bytes: int | None, allow_external: bool = False, confined: bool = True) -> dict:
+    from . import sweep_scratch
+
+    sweep_scratch()  # killed workers' job folders (and other scratch), before this host adds its own
+    log = tempfile.TemporaryFile()
+    env = host_env(allow_external)
+    cmd = host_command(env, memory_bytes, allow_external, confined)
+    # its own session: a kill reaches bubblewrap's inner processes too (povray_run.kill_group)
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=env,
+                            text=True, bufsize=1, start_new_session=True)
+    if not confined:
+        # its address space: the run's --memory-limit, so one file cannot take the machine's memory (set
+        # from outside, at once: a preexec_fn is unsafe in a worker's threaded process)
+        child_proc.set_limits(proc.pid, memory_bytes)
+    return {"proc": proc, "log": log, "memory_bytes": memory_bytes, "allow_external": allow_external,
+            "confined": confined}
 
 
 def _memory_hint(memory_bytes: int | None, text: str) -> str:
@@ -142,6 +216,19 @@ def _read_line(host: dict, deadline: float | None) -> str | None:
     return line.decode(errors="replace") + "\n"
 
 
+def _kill(p: subprocess.Popen) -> None:
+    """Kill the host and its session (bubblewrap's processes, Blender) and reap it."""
+    from phong_approx.core import povray_run
+
+    if p.poll() is None:
+        povray_run.kill_group(p)
+    else:  # the host is gone: whatever it left in its session goes too
+        try:
+            os.killpg(p.pid, 9)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
 def _stop(host: dict) -> None:
     p = host.get("proc")
     if p is not None and p.poll() is None:
@@ -150,9 +237,8 @@ def _stop(host: dict) -> None:
             p.wait(timeout=2)
         except (OSError, subprocess.TimeoutExpired):
             pass
-    if p is not None and p.poll() is None:
-        p.kill()
-        p.wait()
+    if p is not None:
+        _kill(p)
     host.get("log") and host["log"].close()
 
 
@@ -175,11 +261,12 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
         deadline = None if timeout is None else time.monotonic() + timeout
         host = _HOST.get("host")
         memory, ext = worker_limits.LIMITS["memory_bytes"], worker_limits.LIMITS["allow_external_paths"]
-        if host is None or host["proc"].poll() is not None or (host["memory_bytes"], host["allow_external"]) != (
-                memory, ext):
+        confined = confinement(worker_limits.LIMITS["allow_unconfined"])
+        if host is None or host["proc"].poll() is not None or (
+                host["memory_bytes"], host["allow_external"], host["confined"]) != (memory, ext, confined):
             if host is not None:
                 _stop(host)
-            host = _HOST["host"] = _start(memory, ext)
+            host = _HOST["host"] = _start(memory, ext, confined)
         proc = host["proc"]
         host["log"].seek(0)
         host["log"].truncate()
@@ -189,8 +276,7 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             while True:
                 line = _read_line(host, deadline)
                 if line is None:
-                    proc.kill()  # hung (or just too slow): this request's time is up
-                    proc.wait()
+                    _kill(proc)  # hung (or just too slow): this request's time is up
                     _stop(host)
                     _HOST.pop("host", None)
                     raise HostTimeout(f"Blender gave no answer within {timeout:g} s while {what}; stopped")
@@ -205,6 +291,8 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             tail = _tail(host["log"])
             _stop(host)
             _HOST.pop("host", None)
+            if host["confined"] and rc > 128:  # bubblewrap exits 128 + the signal that ended the host
+                rc = 128 - rc
             how = f"crashed (signal {-rc})" if rc < 0 else f"exited with status {rc}"
             raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
                              (f"; its last messages:\n{tail}" if tail else ""))
@@ -222,6 +310,11 @@ def shutdown() -> None:
         host = _HOST.pop("host", None)
         if host is not None:
             _stop(host)
+        d = _HOST.pop("workdir", None)
+        if d:
+            import shutil
+
+            shutil.rmtree(d, ignore_errors=True)
 
 
 # --- the child ---------------------------------------------------------------------------------
@@ -256,7 +349,7 @@ def _op_render(jobs: list) -> dict:
     from ..workers import blender as render_blender
 
     if "groups" not in _CHILD:  # this host's compare groups, built once and appended in later files
-        _CHILD["groups"] = group_library()
+        _CHILD["groups"] = group_library(os.environ.get(WORKDIR_ENV))
         comparison.use_group_library(_CHILD["groups"])
     return {"results": render_blender.render_batch(jobs)}
 
@@ -264,14 +357,17 @@ def _op_render(jobs: list) -> dict:
 GROUPS_PREFIX = "pa-groups-"
 
 
-def group_library() -> str:
+def group_library(root: str | None = None) -> str:
     """A new private folder (``mkdtemp``: 0700, ``pa-groups-<pid>-<random>``) for the compare groups
-    this host builds (``comparison.use_group_library``, which checks it again before each load);
-    the scratch of processes that died without removing theirs (a killed worker) is swept first."""
+    this host builds (``comparison.use_group_library``, which checks it again before each load), in
+    ``root`` (the host's job folder; the worker swept the scratch root before starting it), else in
+    the scratch root, whose scratch of processes that died without removing theirs is swept first."""
     from phong_approx.core import private
 
     from . import scratch_root, sweep_scratch
 
+    if root:
+        return private.make_dir(GROUPS_PREFIX, root)
     sweep_scratch()
     return private.make_dir(GROUPS_PREFIX, scratch_root() or tempfile.gettempdir())
 

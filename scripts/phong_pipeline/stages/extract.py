@@ -62,7 +62,7 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
 
     require("bpy", f"reading {display_name(source)}")
     t0 = time.perf_counter()
-    with scratch("pa-extract-") as tmp:
+    with bpy_host.scratch("pa-extract-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])

@@ -5,14 +5,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from . import TaskFailed, bpy_host, require, scratch, worker_name
+from . import TaskFailed, bpy_host, require, worker_name
 
 
 def build_task(name: str) -> dict:
     """``{"files": {"scene.blend": bytes}, "seconds"}`` of built-in scene ``name`` (phong_pipeline.workers.scenes)."""
     require("bpy", f"building scene {name!r}")
     t0 = time.perf_counter()
-    with scratch("pa-scene-") as tmp:
+    with bpy_host.scratch("pa-scene-") as tmp:
         blend = Path(tmp) / "scene.blend"
         try:
             bpy_host.call("build", {"name": name, "blend": str(blend)}, f"building scene {name!r}")
