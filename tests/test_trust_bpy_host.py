@@ -204,3 +204,41 @@ def test_what_confinement_costs_at_start_up(host):
     print(f"bpy host start-up: confined {min(took[True]):.2f} s, unconfined {min(took[False]):.2f} s "
           f"(bubblewrap: {cost:+.2f} s)")
     assert cost < 1.0, took  # a sandbox costs a fraction of a second, not Blender's start-up again
+
+
+def test_the_host_outlives_the_thread_that_started_it(tmp_path, host):
+    """A worker starts its host from a task's thread, which ends with its task: the next request
+    (from another thread) is served by the same host."""
+    t = threading.Thread(target=_build, args=(tmp_path,))
+    t.start()
+    t.join()
+    first = bpy_host._HOST["host"]["proc"]
+    time.sleep(1.0)
+    assert first.poll() is None
+    _build(tmp_path)
+    assert bpy_host._HOST["host"]["proc"] is first
+
+
+KILLED_WORKER = """import sys, time
+from pathlib import Path
+from phong_pipeline.stages import bpy_host
+blend = str(Path(bpy_host.workdir()) / "s.blend")
+bpy_host.call("build", {"name": "spheres", "blend": blend}, "building")
+print(bpy_host._HOST["host"]["proc"].pid, flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_killed_worker_leaves_no_host(tmp_path):
+    """The worker dies (SIGKILL): its confined host sees its stdin hang up and ends."""
+    w = subprocess.Popen([*PY, KILLED_WORKER], stdout=subprocess.PIPE, text=True, env=suite.child_env())
+    try:
+        bwrap = int(w.stdout.readline())
+        inner = _host_process(bwrap)
+    finally:
+        w.kill()
+        w.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and Path(f"/proc/{inner}").exists():
+        time.sleep(0.1)
+    assert not Path(f"/proc/{inner}").exists() or "Z" in Path(f"/proc/{inner}/stat").read_text().split()[2]

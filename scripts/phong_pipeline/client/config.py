@@ -69,8 +69,8 @@ def add_arguments(p):
                    help="let a .blend's images, fonts and libraries outside its folder be read (default: each is "
                         "a warning and is not read)")
     p.add_argument("--allow-unconfined", action="store_true",
-                   help="run POV-Ray without bubblewrap's sandbox where it is missing (a warning; the run is "
-                        "marked unconfined)")
+                   help="run POV-Ray and the bpy host without bubblewrap's sandbox where it is missing (a "
+                        "warning; the run is marked unconfined)")
     p.add_argument(transport.OPTION, action="store_true",
                    help="allow a plain tcp:// --scheduler on another machine (refused otherwise: anyone who "
                         "can reach it can run code, and the files cross the network unencrypted)")

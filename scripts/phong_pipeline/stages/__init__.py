@@ -143,7 +143,7 @@ def abilities() -> dict:
 
     from phong_approx.core import povray_run
 
-    # whether POV-Ray can be confined HERE: recorded from each worker, never assumed by the client
+    # whether POV-Ray and the bpy host can be confined HERE: recorded from each worker, never assumed by the client
     out = {"bpy": None, "povray": None, "povray_version": None, "pid": os.getpid(),
            "confined": povray_run.sandbox_available(),
            # whether this worker's Python keeps the folder it was started in off sys.path

@@ -376,11 +376,14 @@ OPS = {"build": _op_build, "extract": _op_extract, "render": _op_render}
 
 
 def _watch_parent(ppid: int) -> None:
-    """End this child when the worker that started it is gone (killed workers leave no orphans)."""
-    import time
-
-    while os.getppid() == ppid:
-        time.sleep(0.5)
+    """End this child when the worker that started it is gone (killed workers leave no orphans): its
+    parent changes, or, inside the sandbox (whose PID namespace hides the worker; the parent is
+    bubblewrap's), the worker's end of the request pipe hangs up. The worker writes a request only
+    after the last answer, so a readable stdin while a request runs can only be that hang-up."""
+    poll = select.poll()
+    poll.register(sys.stdin.fileno(), select.POLLHUP | select.POLLERR)
+    while os.getppid() == ppid and not poll.poll(500):
+        pass
     _remove_groups()
     os._exit(3)
 

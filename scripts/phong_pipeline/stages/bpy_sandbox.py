@@ -86,7 +86,13 @@ def environment(workdir: str, extra: dict | None = None) -> dict:
 
 def prefix(workdir, allow_external: bool = False, env: dict | None = None) -> list[str]:
     """The ``bwrap`` command that confines the host to ``workdir`` (module doc); ``env``: the
-    variables it gets (:func:`environment`, whose ``TMPDIR`` is made here)."""
+    variables it gets (:func:`environment`, whose ``TMPDIR`` is made here).
+
+    No ``--die-with-parent``: its parent-death signal (``prctl(2)``) follows the *thread* that started
+    bubblewrap, and the task thread that starts a host ends with its task
+    (``stages.leave_thread_pool``); with it, a run saw its hosts killed (SIGKILL) under later
+    requests. The host ends instead when its stdin hangs up (:func:`.bpy_host._watch_parent`), as a
+    killed worker's does."""
     workdir = str(Path(workdir).resolve())
     env = environment(workdir) if env is None else env
     if env.get("TMPDIR", "").startswith(workdir + "/"):
@@ -105,4 +111,4 @@ def prefix(workdir, allow_external: bool = False, env: dict | None = None) -> li
              "--bind", workdir, workdir, "--chdir", workdir, "--clearenv"]
     for k, v in env.items():
         args += ["--setenv", k, v]
-    return args + ["--unshare-all", "--die-with-parent", "--cap-drop", "ALL"]
+    return args + ["--unshare-all", "--cap-drop", "ALL"]
