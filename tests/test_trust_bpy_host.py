@@ -33,7 +33,7 @@ from phong_pipeline.stages import TaskFailed, bpy_host, bpy_sandbox, worker_limi
 
 from tests.pipeline import suite
 
-TIERS = {"blender"}
+TIERS = {"blender", "povray"}  # bpy, in bubblewrap (tests/tiers.py counts bwrap as POV-Ray's)
 PY = [sys.executable, "-P", "-c"]
 OPEN = """import sys, bpy
 bpy.ops.wm.open_mainfile(filepath=sys.argv[1])

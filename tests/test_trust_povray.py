@@ -5,7 +5,7 @@ Real bubblewrap, real POV-Ray, real Blender, real Dask workers.
   ``--cap-drop ALL``, keeps them;
 * without bubblewrap ``phong-approx run`` exits 2 naming it; ``--allow-unconfined`` warns and marks
   the run unconfined in results.json and the report; a worker without bubblewrap reports it itself
-  and gets no POV-Ray task unless the run allows it;
+  and gets no POV-Ray or Blender task unless the run allows it;
 * inside the sandbox the environment is its own (``--clearenv``: none of the worker's variables)
   and /tmp holds at most ``TMP_BYTES``; the controls, the same sandbox without ``--clearenv`` or
   ``--size``, hand the worker's variables in and let /tmp grow;
@@ -96,7 +96,8 @@ def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path
         assert res["provenance"]["cluster"]["abilities"][next(iter(res["provenance"]["cluster"]["abilities"]))][
             "confined"] is False  # recorded by the worker itself
         msgs = {r["message"] for r in res["records"]}
-        assert any("cannot confine POV-Ray" in m and "--allow-unconfined" in m for m in msgs), msgs
+        # its scenes are built in the bpy host, which it cannot confine either: nothing reaches POV-Ray
+        assert any("cannot confine the bpy host" in m and "--allow-unconfined" in m for m in msgs), msgs
         out = tmp_path / "allowed"
         p = run([*SMALL, "--out", str(out), "--scheduler", c.address, "--allow-unconfined"], timeout=600)
         assert p.returncode == 0, p.stderr[-3000:]
