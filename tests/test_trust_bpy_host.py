@@ -242,3 +242,24 @@ def test_a_killed_worker_leaves_no_host(tmp_path):
     while time.monotonic() < deadline and Path(f"/proc/{inner}").exists():
         time.sleep(0.1)
     assert not Path(f"/proc/{inner}").exists() or "Z" in Path(f"/proc/{inner}/stat").read_text().split()[2]
+
+
+def test_allowed_external_paths_are_readable_but_nothing_is_writable(tmp_path, host):
+    """``--allow-external-paths``: the confined host sees the file system read-only (the outside
+    files the user allowed), still writes only its job folder and has no network."""
+    user = tmp_path / "documents"
+    user.mkdir()
+    (user / "wood.png").write_bytes(b"an outside texture")
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    try:
+        e = bpy_host.host_env(True)
+        cmd = bpy_host.host_command(e, None, True, True, [*PY, PROBE, "/nonexistent", str(user / "wood.png"),
+                                                          "/nonexistent", str(port)])
+        p = subprocess.run(cmd, env=e, capture_output=True, text=True, timeout=120)
+    finally:
+        server.close()
+    assert p.returncode == 0, p.stderr[-3000:]
+    seen = json.loads(p.stdout.strip().splitlines()[-1])
+    assert seen["user"] and not seen["wrote"] and not seen["net"], seen
+    assert not (user / "written").exists() and seen["pids"] == [1, 2]

@@ -17,8 +17,9 @@ Blender's C code parses untrusted .blend bytes, and a file's settings make it re
   other folders, not the rest of the scratch root; no network (``--unshare-all``: its own network,
   PID, IPC and UTS namespaces), no capabilities (``--cap-drop ALL``), its own environment
   (``--clearenv``, then :func:`environment`);
-* ``allow_external`` (``--allow-external-paths``): also the whole file system read-only, so that
-  the outside files the user allowed can be read; writes stay in the job folder and the network off.
+* ``allow_external`` (``--allow-external-paths``): the whole file system read-only instead (``/tmp``
+  too), so that the outside files the user allowed can be read; writes stay in the job folder and
+  the network off.
 
 The host talks to its worker over its stdin and stdout pipes only, which pass through bubblewrap;
 its memory limit is set by ``prlimit`` before bubblewrap starts (:func:`.bpy_host.launch`), so the
@@ -98,16 +99,17 @@ def prefix(workdir, allow_external: bool = False, env: dict | None = None) -> li
     if env.get("TMPDIR", "").startswith(workdir + "/"):
         os.makedirs(env["TMPDIR"], mode=0o700, exist_ok=True)
     args = [shutil.which("bwrap") or "bwrap"]
-    if allow_external:  # the user allowed outside files: readable, never writable
+    if allow_external:  # the user allowed outside files: readable (the system and our code with them), never writable
         args += ["--ro-bind", "/", "/"]
-    args += ["--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
-    for d in ("/bin", "/lib", "/lib64", "/sbin"):  # symlinks into /usr on merged-/usr systems
-        args += ["--ro-bind-try", d, d]
-    for p in code_paths():
-        args += ["--ro-bind", p, p]
+    else:
+        args += ["--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
+        for d in ("/bin", "/lib", "/lib64", "/sbin"):  # symlinks into /usr on merged-/usr systems
+            args += ["--ro-bind-try", d, d]
+        for p in code_paths():
+            args += ["--ro-bind", p, p]
     size = ["--size", str(TMP_BYTES)] if povray_run.bwrap_has_size() else []
     args += ["--dev", "/dev", "--proc", "/proc", "--ro-bind-try", "/sys/devices/system/cpu", "/sys/devices/system/cpu",
-             *size, "--tmpfs", "/tmp", *size, "--tmpfs", "/dev/shm",
+             *([] if allow_external else [*size, "--tmpfs", "/tmp"]), *size, "--tmpfs", "/dev/shm",
              "--bind", workdir, workdir, "--chdir", workdir, "--clearenv"]
     for k, v in env.items():
         args += ["--setenv", k, v]
