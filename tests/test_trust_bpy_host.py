@@ -263,3 +263,18 @@ def test_allowed_external_paths_are_readable_but_nothing_is_writable(tmp_path, h
     seen = json.loads(p.stdout.strip().splitlines()[-1])
     assert seen["user"] and not seen["wrote"] and not seen["net"], seen
     assert not (user / "written").exists() and seen["pids"] == [1, 2]
+
+
+@pytest.mark.parametrize("end", ["exit", "_exit"])
+def test_a_worker_that_ends_leaves_no_job_folder(end):
+    """The job folder goes when its worker process ends normally; the control, an end that runs no
+    exit handlers (``os._exit``, as a killed worker), leaves it for the next run's sweep."""
+    code = ("import os, sys\nfrom phong_pipeline.stages import bpy_host\nprint(bpy_host.workdir(), flush=True)\n"
+            f"{'sys.exit(0)' if end == 'exit' else 'os._exit(0)'}\n")
+    p = subprocess.run([*PY, code], capture_output=True, text=True, timeout=60)
+    d = Path(p.stdout.strip())
+    assert p.returncode == 0 and d.name.startswith(bpy_host.WORKDIR_PREFIX), p.stderr
+    try:
+        assert d.exists() == (end == "_exit")
+    finally:
+        shutil.rmtree(d, ignore_errors=True)

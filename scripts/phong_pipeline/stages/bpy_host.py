@@ -110,14 +110,19 @@ WORKDIR_ENV = "PHONG_APPROX_BPY_WORKDIR"  # the job folder, as the child is told
 
 def workdir() -> str:
     """This worker's job folder for its bpy host (module doc): made once per process, kept across
-    host restarts, removed by :func:`shutdown` (a killed worker's by ``stages.sweep_scratch``)."""
+    host restarts, removed by :func:`shutdown` or when the worker ends (a killed worker's by
+    ``stages.sweep_scratch``)."""
     from phong_approx.core import private
 
     from . import scratch_root
 
     d = _HOST.get("workdir")
     if d is None or not os.path.isdir(d):
+        import atexit
+        import shutil
+
         d = _HOST["workdir"] = private.make_dir(WORKDIR_PREFIX, scratch_root() or tempfile.gettempdir())
+        atexit.register(shutil.rmtree, d, True)  # a worker that ends normally leaves nothing in /dev/shm
     return d
 
 
