@@ -149,6 +149,8 @@ def test_blender_binary_that_dies_costs_one_scene(tmp_path):
     shim.chmod(shim.stat().st_mode | stat.S_IEXEC)
     env = run_env(tmp_path)
     env.update(PA_BLENDER_LOG=str(log), PA_BLENDER_CRASH_ONCE=str(tmp_path / "crashed"))
+    # unconfined: the shim runs the tests' bpy_as_blender.py and writes their logs, which its sandbox hides
+    env["PHONG_APPROX_CONTROL_UNCONFINED_BPY"] = "1"
     out = tmp_path / "out"
     p = run(["--scenes", "spheres", "torus", "--methods", "exact", "schlick", "--resolution", RES,
              "--quiet", "--out", str(out), "--blender", str(shim), "--jobs", "1"], env=env)

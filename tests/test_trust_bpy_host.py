@@ -278,3 +278,47 @@ def test_a_worker_that_ends_leaves_no_job_folder(end):
         assert d.exists() == (end == "_exit")
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def _blender_install(tmp_path: Path) -> Path:
+    """A "Blender installation" (tests/pipeline/bpy_as_blender.py over the bpy module, in a folder of
+    its own): its launcher notes the namespace it runs in and, asked to, crashes once."""
+    inst = tmp_path / "blender-install"
+    inst.mkdir()
+    shutil.copy(suite.HERE / "bpy_as_blender.py", inst)
+    exe = inst / "blender"
+    # beside the installation (outside: the test's folder; confined: the sandbox's private /tmp), and
+    # in the job folder, which is the sandbox's $HOME
+    exe.write_text(f'#!/bin/sh\nreadlink /proc/self/ns/net >> "$(dirname "$0")/../ns"\n'
+                   f'case "$HOME" in */{bpy_host.WORKDIR_PREFIX}*) readlink /proc/self/ns/net >> "$HOME/ns";; esac\n'
+                   f'[ -f "$HOME/crash" ] && export PA_BLENDER_CRASH_ONCE="$HOME/crashed"\n'
+                   f'exec {sys.executable} "$(dirname "$0")/bpy_as_blender.py" "$@"\n')
+    exe.chmod(0o755)
+    return exe
+
+
+@pytest.mark.parametrize("confined", [True, False])
+def test_a_blender_binary_runs_in_the_sandbox_with_its_limits(tmp_path, host, confined):
+    from phong_pipeline.workers import blender as render_blender
+
+    exe = _blender_install(tmp_path)
+    job_dir = Path(bpy_host.workdir())
+    blend = _build(tmp_path)
+    wrap = bpy_host.blender_wrap(str(exe), 300, confined)
+    argv = wrap(["true"])
+    assert Path(argv[0]).name == "prlimit" and f"--as={worker_limits.LIMITS['memory_bytes']}" in argv
+    assert any(a.startswith("--cpu=") for a in argv)  # the time limit × the cores
+    job = {"blend": blend, "methods": ["exact"], "width": 24, "height": 16, "out_dir": str(job_dir / "out")}
+    (r,) = render_blender.render_batch([job], blender=str(exe), timeout=300, wrap=wrap, tmp_root=str(job_dir))
+    assert r["ok"], r["message"]
+    noted = (job_dir / "ns") if confined else (tmp_path / "ns")
+    ns = noted.read_text().split()
+    if confined:  # nothing written beside the installation; in the job folder, another network
+        assert not (tmp_path / "ns").exists() and ns[-1] != os.readlink("/proc/self/ns/net")
+    else:
+        assert ns[-1] == os.readlink("/proc/self/ns/net")
+    if confined:  # a crash inside bubblewrap is still a crash (it exits 128 + the signal)
+        (job_dir / "crash").write_text("")
+        (r,) = render_blender.render_batch([dict(job, out_dir=str(job_dir / "out2"))], blender=str(exe), timeout=300,
+                                           wrap=wrap, tmp_root=str(job_dir))
+        assert not r["ok"] and "crashed (signal 11)" in r["message"], r["message"]

@@ -57,8 +57,12 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
                "scene_name": scene_name, "area_grid": int(area_grid), "light_batches": bool(light_batches),
                "textures": textures.texture_job(meta, data["files"], tmp / ".tex")}
-        if blender:
-            r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
+        if blender:  # in the bpy host's sandbox, with its limits (or unconfined where the run allows it)
+            from . import worker_limits
+
+            wrap = bpy_host.blender_wrap(blender, timeout_s,
+                                         bpy_host.confinement(worker_limits.LIMITS["allow_unconfined"]))
+            r = render_blender.render_batch([job], blender=blender, timeout=timeout_s, wrap=wrap, tmp_root=str(tmp))[0]
         else:
             try:
                 r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s)["results"][0]

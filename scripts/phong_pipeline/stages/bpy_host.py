@@ -39,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+from pathlib import Path
 
 from phong_approx.core import child_proc
 
@@ -160,6 +161,25 @@ def host_command(env: dict, memory_bytes: int | None, allow_external: bool, conf
         "PYTHONSAFEPATH", "PYTHONUNBUFFERED", external.ALLOW_ENV, WORKDIR_ENV) if k in env})
     return [*povray_run.limits_prefix(memory_bytes), *bpy_sandbox.prefix(env[WORKDIR_ENV], allow_external, env=inside),
             *argv]
+
+
+def blender_wrap(blender: str, timeout_s: float | None, confined: bool):
+    """``wrap(argv)`` for a ``--blender`` binary's batch (``workers.blender.render_batch``): the
+    run's memory limit and a CPU-time limit (the time limit × the cores), set by ``prlimit``, and,
+    when ``confined``, the host's sandbox with the binary's installation folder read-only."""
+    from phong_approx.core import external, povray_run
+
+    memory = worker_limits.LIMITS["memory_bytes"]
+    allow_external = worker_limits.LIMITS["allow_external_paths"]
+    cpu = float(timeout_s) * (os.cpu_count() or 1) if timeout_s else None
+    limits = povray_run.run_limits(memory, cpu)
+    if not confined:
+        return lambda argv: [*limits, *argv]
+    env = host_env(allow_external)
+    inside = bpy_sandbox.environment(env[WORKDIR_ENV], {k: env[k] for k in ("PYTHONSAFEPATH", external.ALLOW_ENV)})
+    sandbox = bpy_sandbox.prefix(env[WORKDIR_ENV], allow_external, env=inside,
+                                 read_only=[str(Path(blender).resolve().parent)])
+    return lambda argv: [*limits, *sandbox, *argv]
 
 
 def host_env(allow_external: bool) -> dict:

@@ -85,9 +85,10 @@ def environment(workdir: str, extra: dict | None = None) -> dict:
     return env
 
 
-def prefix(workdir, allow_external: bool = False, env: dict | None = None) -> list[str]:
+def prefix(workdir, allow_external: bool = False, env: dict | None = None, read_only=()) -> list[str]:
     """The ``bwrap`` command that confines the host to ``workdir`` (module doc); ``env``: the
-    variables it gets (:func:`environment`, whose ``TMPDIR`` is made here).
+    variables it gets (:func:`environment`, whose ``TMPDIR`` is made here); ``read_only``: more
+    folders it sees read-only (a ``--blender`` binary's installation).
 
     No ``--die-with-parent``: its parent-death signal (``prctl(2)``) follows the *thread* that started
     bubblewrap, and the task thread that starts a host ends with its task
@@ -105,12 +106,13 @@ def prefix(workdir, allow_external: bool = False, env: dict | None = None) -> li
         args += ["--ro-bind", "/usr", "/usr", "--ro-bind", "/etc", "/etc"]
         for d in ("/bin", "/lib", "/lib64", "/sbin"):  # symlinks into /usr on merged-/usr systems
             args += ["--ro-bind-try", d, d]
-        for p in code_paths():
-            args += ["--ro-bind", p, p]
     size = ["--size", str(TMP_BYTES)] if povray_run.bwrap_has_size() else []
     args += ["--dev", "/dev", "--proc", "/proc", "--ro-bind-try", "/sys/devices/system/cpu", "/sys/devices/system/cpu",
              *([] if allow_external else [*size, "--tmpfs", "/tmp"]), *size, "--tmpfs", "/dev/shm",
-             "--bind", workdir, workdir, "--chdir", workdir, "--clearenv"]
+             "--bind", workdir, workdir]
+    for p in ([] if allow_external else [*code_paths(), *read_only]):  # after /tmp's tmpfs, which would hide them
+        args += ["--ro-bind", p, p]
+    args += ["--chdir", workdir, "--clearenv"]
     for k, v in env.items():
         args += ["--setenv", k, v]
     return args + ["--unshare-all", "--cap-drop", "ALL"]

@@ -312,23 +312,33 @@ def _blender_cmd(blender, jobs_json: Path) -> list:
             str(jobs_json)]
 
 
-def _run_subprocess(jobs, blender, progress, timeout=None):
+def _run_subprocess(jobs, blender, progress, timeout=None, wrap=None, tmp_root=None):
+    import signal
     import threading
 
     results: list = [None] * len(jobs)
     pending = list(range(len(jobs)))
-    with tempfile.TemporaryDirectory(prefix="phong-approx-blender-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="phong-approx-blender-", dir=tmp_root) as tmp:
         while pending:
             batch = [dict(jobs[i], index=i) for i in pending]
             jobs_json = Path(tmp) / "jobs.json"
             jobs_json.write_text(json.dumps(batch))
-            try:
-                proc = subprocess.Popen(_blender_cmd(blender, jobs_json), stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True, errors="replace")
+            cmd = _blender_cmd(blender, jobs_json)
+            try:  # wrapped: its own session, so that a kill reaches a sandbox's inner processes too
+                proc = subprocess.Popen(wrap(cmd) if wrap else cmd, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True, errors="replace",
+                                        start_new_session=bool(wrap))
             except OSError as e:
                 raise BlenderMissing(f"cannot run Blender {blender!r}: {e}") from None
+
+            def kill(proc=proc):
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL) if wrap else proc.kill()
+                except ProcessLookupError:
+                    pass
+
             # the whole batch's time limit (the run's --timeout): a hung Blender is killed
-            timer = threading.Timer(timeout, proc.kill) if timeout else None
+            timer = threading.Timer(timeout, kill) if timeout else None
             timer and timer.start()
             tail: list = []
             current = None
@@ -349,6 +359,8 @@ def _run_subprocess(jobs, blender, progress, timeout=None):
                 if progress is not None:
                     progress(i, res)
             rc = proc.wait()
+            if wrap and rc > 128:  # bubblewrap exits 128 + the signal that ended Blender
+                rc = 128 - rc
             timed_out = bool(timer) and not timer.is_alive() and rc < 0
             timer and timer.cancel()
             if not pending:
@@ -381,16 +393,19 @@ def _run_subprocess(jobs, blender, progress, timeout=None):
     return results
 
 
-def render_batch(jobs, blender=None, progress=None, timeout=None) -> list[dict]:
+def render_batch(jobs, blender=None, progress=None, timeout=None, wrap=None, tmp_root=None) -> list[dict]:
     """Render every job in one Blender process (module doc); never raises for a failing job.
     ``timeout`` (seconds, a ``blender`` binary only): the batch's time limit; the bpy module's
-    renders are time-limited by their bpy host (:func:`phong_pipeline.stages.bpy_host.call`)."""
+    renders are time-limited by their bpy host (:func:`phong_pipeline.stages.bpy_host.call`).
+    ``wrap(argv)`` (a ``blender`` binary only): the command line it runs in (its limits and sandbox:
+    ``stages.bpy_host.blender_wrap``), started in a session of its own; ``tmp_root``: where its jobs
+    file goes (a folder the sandbox shows it)."""
     jobs = [_norm_job(j) for j in jobs]
     if not jobs:
         return []
     if blender is None:
         return _run_inprocess(jobs, progress)
-    return _run_subprocess(jobs, blender, progress, timeout)
+    return _run_subprocess(jobs, blender, progress, timeout, wrap, tmp_root)
 
 
 def blender_version(blender=None) -> str:
