@@ -12,6 +12,11 @@ Real bubblewrap, real bpy.
 * the pipeline's own host (``bpy_host.call``) is that sandbox: its process has network, PID and
   mount namespaces of its own and sees the job folder but not the test's; a crash in it is still
   "Blender crashed (signal 11)"; the control (``bpy_sandbox.CONTROL_ENV``) shares ours;
+* the host outlives the task thread that started it, and ends when its worker is killed; the job
+  folder goes when the worker ends normally (the control, ``os._exit``, leaves it for the sweep);
+* ``--allow-external-paths``: outside files readable, still nothing writable and no network;
+* a ``--blender`` binary runs in the same sandbox with the memory and CPU-time limits (the control,
+  unconfined, shares our network namespace), and its crash is still "crashed (signal 11)";
 * what confinement costs at start-up (printed: ``-s`` shows it).
 """
 
