@@ -5,7 +5,7 @@ Real bubblewrap, real POV-Ray, real Blender, real Dask workers.
   ``--cap-drop ALL``, keeps them;
 * without bubblewrap ``phong-approx run`` exits 2 naming it; ``--allow-unconfined`` warns and marks
   the run unconfined in results.json and the report; a worker without bubblewrap reports it itself
-  and gets no POV-Ray task unless the run allows it;
+  and gets no POV-Ray or Blender task unless the run allows it;
 * inside the sandbox the environment is its own (``--clearenv``: none of the worker's variables)
   and /tmp holds at most ``TMP_BYTES``; the controls, the same sandbox without ``--clearenv`` or
   ``--size``, hand the worker's variables in and let /tmp grow;
@@ -96,7 +96,8 @@ def test_a_worker_without_bubblewrap_reports_it_and_gets_no_povray_task(tmp_path
         assert res["provenance"]["cluster"]["abilities"][next(iter(res["provenance"]["cluster"]["abilities"]))][
             "confined"] is False  # recorded by the worker itself
         msgs = {r["message"] for r in res["records"]}
-        assert any("cannot confine POV-Ray" in m and "--allow-unconfined" in m for m in msgs), msgs
+        # its scenes are built in the bpy host, which it cannot confine either: nothing reaches POV-Ray
+        assert any("cannot confine the bpy host" in m and "--allow-unconfined" in m for m in msgs), msgs
         out = tmp_path / "allowed"
         p = run([*SMALL, "--out", str(out), "--scheduler", c.address, "--allow-unconfined"], timeout=600)
         assert p.returncode == 0, p.stderr[-3000:]
@@ -165,14 +166,15 @@ def host_limit():
 @pytest.mark.blender
 def test_bpy_host_memory_limit_is_a_message(tmp_path, host_limit):
     files = {}
+    job = Path(bpy_host.workdir())  # the confined host sees its job folder only
     for name, levels in (("heavy", 9), ("light", 2)):  # level 9: a 520 MB face table, gigabytes in all
-        files[name] = tmp_path / f"{name}.blend"
+        files[name] = job / f"{name}.blend"
         subprocess.run([str(REPO / ".venv/bin/python"), "-c", HEAVY, str(files[name]), str(levels)], check=True,
                        capture_output=True, timeout=300)
     host_limit["memory_bytes"] = int(1.5 * 2**30)
 
     def extract(name):
-        out = tmp_path / f"out-{name}"
+        out = job / f"out-{name}"
         out.mkdir()
         return bpy_host.call("extract", {"blend": str(files[name]), "out_dir": str(out), "source": name,
                                          "auto_camera": True, "aspect": None}, f"reading {name}")

@@ -20,7 +20,7 @@ from phong_approx.core import textures
 from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
-from . import TaskFailed, bpy_host, require, scratch, worker_name
+from . import TaskFailed, bpy_host, require, worker_name
 from .extract import check_budget, scene_meta, task_frame_size, write_side_files
 
 METHOD_FILES = aov_files.METHOD_FILES
@@ -47,7 +47,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
     w, h = task_frame_size(meta, width, height, scene)
-    with scratch("pa-blender-") as tmp:
+    with bpy_host.scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
         path.write_bytes(blend["files"]["scene.blend"])
@@ -57,8 +57,12 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
                "scene_name": scene_name, "area_grid": int(area_grid), "light_batches": bool(light_batches),
                "textures": textures.texture_job(meta, data["files"], tmp / ".tex")}
-        if blender:
-            r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
+        if blender:  # in the bpy host's sandbox, with its limits (or unconfined where the run allows it)
+            from . import worker_limits
+
+            wrap = bpy_host.blender_wrap(blender, timeout_s,
+                                         bpy_host.confinement(worker_limits.LIMITS["allow_unconfined"]))
+            r = render_blender.render_batch([job], blender=blender, timeout=timeout_s, wrap=wrap, tmp_root=str(tmp))[0]
         else:
             try:
                 r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s)["results"][0]
