@@ -80,11 +80,11 @@ def test_the_table_is_stored_and_listed_in_the_panel(version, tmp_path_factory, 
     assert f["panel"] == {"parent": "MATERIAL_PT_phong_approx", "context": "material",
                           "label": "Choose Methods for This Scene"}
     budget = [["prop", "PHONG_APPROX_AdviceSettings", "max_error"], ["prop", "PHONG_APPROX_AdviceSettings", "target"],
-              ["operator", "phong_approx.choose_methods", ""]]
+              ["prop", "PHONG_APPROX_AdviceSettings", "measured"], ["operator", "phong_approx.choose_methods", ""]]
     assert f["panel_before"] == budget  # no table before the first run
-    assert f["panel_after"][:3] == budget
+    assert f["panel_after"][:4] == budget
     assert f["sidebar_after"] == f["panel_after"] and f["sidebar_parent"] == "NODE_PT_phong_approx"
-    assert f["panel_after"][3:] == f["dialog"]  # the last table applied is the one the dialog showed
+    assert f["panel_after"][4:] == f["dialog"]  # the last table applied is the one the dialog showed
     lines = [t for kind, t in f["dialog"]]
     assert [kind for kind, t in f["dialog"]] == ["label"] * 4
     assert lines[0].startswith("Max error 0.01; costs on sm_90: modelled cycles")

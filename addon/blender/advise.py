@@ -7,6 +7,10 @@ in Object → Phong Approx); the table is ``core.advice.material_rows`` (no bpy)
 operator shows the table in its dialog, then switches each material's method as "Set Method" does
 (``materials.set_method``), all in one undo step, and keeps the table it applied in the scene
 (``scene.phong_approx_advice.rows``), which the sub-panel lists.
+
+With Measured on, each material's errors are measured in the camera's view instead of predicted
+(:mod:`advise_measure`: Cycles renders of a copy of the file, one per method, split by material;
+``core.advice_measured.measured_rows``), and the summed cost weighs each material by its pixels.
 """
 
 from __future__ import annotations
@@ -15,8 +19,8 @@ import functools
 
 import bpy
 
-from ..core import advice
-from . import materials
+from ..core import advice, advice_measured
+from . import advise_measure, materials
 
 PANEL_PARENT = "MATERIAL_PT_phong_approx"
 
@@ -52,6 +56,18 @@ def plan(materials_key: tuple, target: str, max_error: float) -> tuple[list[dict
     return rows, unit, advice.saving([{"pixels": 1, "chosen": r["after"]} for r in rows], cost)
 
 
+def measured_plan(scene, key: tuple, target: str, max_error: float, fresh: bool) -> tuple[list[dict], str, dict, dict]:
+    """(rows, unit, total, measurement) by the errors measured in ``scene``'s view
+    (``advise_measure.cached``: rendered when ``fresh`` or for another key); the total weighs
+    each material by its pixels."""
+    cost, unit = advice.table_costs(_table(), target)
+    methods = advise_measure.methods_for(cost, [m for _name, _n, m in key])
+    size = advise_measure.measure_size(scene)
+    got = advise_measure.cached((key, scene.name, tuple(methods), size), scene, methods, fresh)
+    rows = advice_measured.measured_rows(list(key), cost, max_error, got["split"])
+    return rows, unit, advice.saving([{"pixels": r["pixels"], "chosen": r["after"]} for r in rows], cost), got
+
+
 def scene_materials() -> list:
     """The Phong Approx materials of the file that can be edited (not linked from a library), by name."""
     return sorted((m for m in bpy.data.materials if materials.is_phong_material(m) and m.library is None),
@@ -64,12 +80,14 @@ def materials_key(mats) -> tuple:
 
 
 def row_text(r: dict) -> str:
-    """One line of the table: material, n, method before → after, error, cost on the target."""
+    """One line of the table: material, n, method before → after, error, cost on the target (and, measured,
+    the material's pixels in the view)."""
+    px = f"  {r['pixels']} px" if r.get("pixels") is not None else ""
     if r["after"] is None:
-        return f"{r['material']}  n={r['n']:g}: keeps {r['before']} ({r['reason']})"
+        return f"{r['material']}  n={r['n']:g}: keeps {r['before']} ({r['reason']}){px}"
     same = " (unchanged)" if r["after"] == r["before"] else ""
     return (f"{r['material']}  n={r['n']:g}: {r['before']} → {r['after']}{same}  "
-            f"error {r['error']:.2g}  cost {r['cost']:g}")
+            f"error {r['error']:.2g}  cost {r['cost']:g}{px}")
 
 
 class PHONG_APPROX_AdviceRow(bpy.types.PropertyGroup):
@@ -77,7 +95,9 @@ class PHONG_APPROX_AdviceRow(bpy.types.PropertyGroup):
     n: bpy.props.FloatProperty(name="n")
     before: bpy.props.StringProperty(name="Before")
     after: bpy.props.StringProperty(name="After", description="Empty when the material kept its method")
-    error: bpy.props.FloatProperty(name="Error", description="Predicted worst abs error of the method after")
+    error: bpy.props.FloatProperty(name="Error", description="Abs error of the method after: predicted worst, or "
+                                   "measured in the view (Measured)")
+    pixels: bpy.props.IntProperty(name="Pixels", description="The material's pixels in the view; -1: not measured")
     cost_before: bpy.props.FloatProperty(name="Cost Before", description="-1 when the table has no figure")
     cost: bpy.props.FloatProperty(name="Cost")
     reason: bpy.props.StringProperty(name="Reason")
@@ -90,6 +110,12 @@ class PHONG_APPROX_AdviceSettings(bpy.types.PropertyGroup):
     )
     target: bpy.props.EnumProperty(name="Target", items=TARGET_ITEMS,
                                    description="Where the costs of the shipped cost table are taken")
+    measured: bpy.props.BoolProperty(
+        name="Measured", default=False,
+        description="Measure each material's error in the camera's view (Cycles renders of a copy of the file, "
+                    "one per method, at most 160 px wide, the specular pass) instead of the model's worst "
+                    "over every angle. Exact is not checked against POV-Ray here (Compare with POV-Ray does that)",
+    )
     # the last table applied
     rows: bpy.props.CollectionProperty(type=PHONG_APPROX_AdviceRow)
     done_target: bpy.props.StringProperty()
@@ -97,9 +123,10 @@ class PHONG_APPROX_AdviceSettings(bpy.types.PropertyGroup):
     done_max_error: bpy.props.FloatProperty()
     done_before: bpy.props.FloatProperty()
     done_after: bpy.props.FloatProperty()
+    done_measured: bpy.props.StringProperty(description="Empty: by the model; else the measured renders' size")
 
 
-def _store(settings, rows, unit, total, target, max_error):
+def _store(settings, rows, unit, total, target, max_error, measured=""):
     settings.rows.clear()
     for r in rows:
         item = settings.rows.add()
@@ -108,6 +135,8 @@ def _store(settings, rows, unit, total, target, max_error):
         item.error = r["error"] if r["error"] is not None else -1.0
         item.cost = r["cost"] if r["cost"] is not None else -1.0
         item.cost_before = r["cost_before"] if r["cost_before"] is not None else -1.0
+        item.pixels = r["pixels"] if r.get("pixels") is not None else -1
+    settings.done_measured = measured
     settings.done_target, settings.done_unit, settings.done_max_error = target, unit, max_error
     settings.done_before, settings.done_after = total["before"], total["after"]
 
@@ -121,36 +150,48 @@ def stored_rows(settings) -> list[dict]:
     """The last table applied, as ``material_rows`` gives it."""
     return [{"material": r.material, "n": r.n, "before": r.before, "after": r.after or None,
              "error": r.error if r.after else None, "cost": r.cost if r.after else None,
-             "cost_before": r.cost_before if r.cost_before >= 0 else None, "reason": r.reason or None}
+             "cost_before": r.cost_before if r.cost_before >= 0 else None, "reason": r.reason or None,
+             **({"pixels": r.pixels} if r.pixels >= 0 else {})}
             for r in settings.rows]
 
 
-def scene_plan(scene) -> tuple[list[dict], str, dict, str, float]:
-    """(rows, unit, total, target, max error) for the file's Phong Approx materials and ``scene``'s budget;
-    ``advice.AdviceError`` names a bad budget or target."""
+def scene_plan(scene, fresh: bool = False) -> tuple[list[dict], str, dict, str, float, str]:
+    """(rows, unit, total, target, max error, measured) for the file's Phong Approx materials and
+    ``scene``'s budget (``measured``: "" by the model, else the size of the renders measured, e.g.
+    "160×120", rendered when ``fresh`` or not yet for this file state); ``advice.AdviceError`` names a bad budget or
+    target, RuntimeError a measurement that failed."""
     s = scene.phong_approx_advice
     max_error = advice.check_budget(s.max_error)
-    rows, unit, total = plan(materials_key(scene_materials()), s.target, max_error)
-    return rows, unit, total, s.target, max_error
+    key = materials_key(scene_materials())
+    if not s.measured:
+        rows, unit, total = plan(key, s.target, max_error)
+        return rows, unit, total, s.target, max_error, ""
+    rows, unit, total, got = measured_plan(scene, key, s.target, max_error, fresh)
+    return rows, unit, total, s.target, max_error, f"{got['width']}×{got['height']}"
 
 
-def total_text(total: dict, count: int) -> str:
-    """The materials' summed cost (``advice.saving``, each material counted once)."""
-    return (f"Summed over {count} material(s): all exact {total['before']:g} → chosen {total['after']:g} "
+def total_text(total: dict, count: int, measured: str = "") -> str:
+    """The materials' summed cost (``advice.saving``: each material counted once, or by its pixels when measured)."""
+    what = "Pixel-weighted over" if measured else "Summed over"
+    return (f"{what} {count} material(s): all exact {total['before']:g} → chosen {total['after']:g} "
             f"({total['ratio']:.0%})")
 
 
-def draw_rows(layout, rows, unit, total, target, max_error) -> None:
+def draw_rows(layout, rows, unit, total, target, max_error, measured="") -> None:
     """The table (the dialog's, and the sub-panel's last one applied)."""
     layout.label(text=f"Max error {max_error:g}; costs on {target}: {unit}")
+    if measured:
+        layout.label(text=f"Measured in the camera's view ({measured} px, specular pass, |method − exact| in Cycles); "
+                          "exact not checked against POV-Ray here")
     for r in rows:
         layout.label(text=row_text(r), icon="MATERIAL" if r["after"] else "ERROR")
-    layout.label(text=total_text(total, len(rows)))
+    layout.label(text=total_text(total, len(rows), measured))
 
 
 class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
-    """For every Phong Approx material, the cheapest method whose predicted worst error at its n is
-    within the budget (Max Error, Target of the Phong Approx panel); applied in one undo step"""
+    """For every Phong Approx material, the cheapest method whose error is within the budget (Max Error,
+    Target of the Phong Approx panel): the predicted worst at its n, or with Measured the error in the
+    camera's view; applied in one undo step"""
 
     bl_idname = "phong_approx.choose_methods"
     bl_label = "Choose Methods for This Scene"
@@ -163,15 +204,18 @@ class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
             return False
         return True
 
-    def _plan(self, context):
+    def _plan(self, context, fresh: bool = False):
         try:
-            return scene_plan(context.scene)
+            return scene_plan(context.scene, fresh)
         except (advice.AdviceError, ValueError) as e:
             self.report({"ERROR"}, f"Choose Methods: {e} (Phong Approx panel, Max Error / Target); nothing changed")
-            return None
+        except RuntimeError as e:
+            self.report({"ERROR"}, f"Choose Methods (Measured): {e}; nothing changed")
+        return None
 
     def invoke(self, context, _event):
-        if self._plan(context) is None:
+        # measured: render now, once; the dialog redraws and OK apply this measurement
+        if self._plan(context, fresh=True) is None:
             return {"CANCELLED"}
         return context.window_manager.invoke_props_dialog(self, width=560)
 
@@ -184,7 +228,8 @@ class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
         got = self._plan(context)
         if got is None:
             return {"CANCELLED"}
-        rows, unit, total, target, max_error = got
+        rows, unit, total, target, max_error, measured = got
+        advise_measure.forget()  # the next run measures the file as it is then
         by_name = {m.name: m for m in scene_materials()}  # the file's own, never a library's namesake
         changed = 0
         for r in rows:
@@ -193,7 +238,8 @@ class PHONG_APPROX_OT_choose_methods(bpy.types.Operator):
                 changed += 1
         _store(context.scene.phong_approx_advice, *got)
         kept = [r["material"] for r in rows if r["after"] is None]
-        msg = f"Choose Methods: {changed} of {len(rows)} material(s) switched (max error {max_error:g}, {target})"
+        how = ", measured" if measured else ""
+        msg = f"Choose Methods: {changed} of {len(rows)} material(s) switched (max error {max_error:g}, {target}{how})"
         if kept:
             self.report({"WARNING"}, msg + f"; kept their method: {', '.join(kept)}")
         else:
@@ -207,10 +253,11 @@ def draw_advice(layout, context) -> None:
     col = layout.column()
     col.prop(s, "max_error")
     col.prop(s, "target")
+    col.prop(s, "measured")
     col.operator(PHONG_APPROX_OT_choose_methods.bl_idname, icon="CHECKMARK")
     if len(s.rows):
         box = layout.box()
-        draw_rows(box, stored_rows(s), s.done_unit, stored_total(s), s.done_target, s.done_max_error)
+        draw_rows(box, stored_rows(s), s.done_unit, stored_total(s), s.done_target, s.done_max_error, s.done_measured)
 
 
 class MATERIAL_PT_phong_approx_advice(bpy.types.Panel):

@@ -70,16 +70,16 @@ def unconfined_allowed(p) -> bool:
     return povray_run.sandbox_available() or bool(getattr(p, "allow_unconfined_povray", False))
 
 
-def child_command(job_json: Path) -> list[str]:
+def child_command(job_json: Path, script: Path = JOB_SCRIPT) -> list[str]:
     """Blender itself in background mode, or this Python when Blender is the bpy module."""
     binary = bpy.app.binary_path
     if binary and "python" not in Path(binary).name.lower():
-        return [binary, "-b", "--factory-startup", "--python", str(JOB_SCRIPT), "--", str(job_json)]
-    return [sys.executable, child_proc.SAFE_PATH_FLAG, str(JOB_SCRIPT), str(job_json)]
+        return [binary, "-b", "--factory-startup", "--python", str(script), "--", str(job_json)]
+    return [sys.executable, child_proc.SAFE_PATH_FLAG, str(script), str(job_json)]
 
 
-def _start_child(tmp: Path, job: dict) -> subprocess.Popen:
-    """Save a copy of the open file and start the child on it."""
+def start_child(tmp: Path, job: dict, script: Path = JOB_SCRIPT) -> subprocess.Popen:
+    """Save a copy of the open file and start the child (``script``, :mod:`compare_job` by default) on it."""
     blend = tmp / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True, check_existing=False, compress=False)
     job = dict(job, blend=str(blend), out_dir=str(tmp), source=bpy.data.filepath or "<unsaved file>")
@@ -91,7 +91,7 @@ def _start_child(tmp: Path, job: dict) -> subprocess.Popen:
                                      **{external.ALLOW_ENV: "1"}))
     log = open(tmp / "child.log", "wb")
     try:
-        return subprocess.Popen(child_command(tmp / "job.json"), stdout=log, stderr=subprocess.STDOUT,
+        return subprocess.Popen(child_command(tmp / "job.json", script), stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, env=env, cwd=str(tmp))
     finally:
         log.close()
@@ -166,7 +166,7 @@ class CompareRun:
         w, h = frame_size(self.scene)
         self.tmp = Path(tempfile.mkdtemp(prefix="phong-approx-compare-"))
         self.t0 = time.perf_counter()
-        self.child = _start_child(self.tmp, {"scene": self.scene.name, "method": self.method,
+        self.child = start_child(self.tmp, {"scene": self.scene.name, "method": self.method,
                                              "width": w, "height": h, "export_only": False})
         self.state = "blender"
 
@@ -295,7 +295,7 @@ def export_job(context, directory, method: str = "") -> dict:
     w, h = frame_size(context.scene)
     tmp = Path(tempfile.mkdtemp(prefix="phong-approx-export-"))
     try:
-        child = _start_child(tmp, {"scene": context.scene.name, "method": method, "width": w,
+        child = start_child(tmp, {"scene": context.scene.name, "method": method, "width": w,
                                    "height": h, "export_only": True})
         child.wait()
         answer = tmp / "child.json"

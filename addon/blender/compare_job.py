@@ -24,7 +24,7 @@ import traceback
 from pathlib import Path
 
 
-def _bootstrap():
+def bootstrap():
     """Import this extension's package as ``phong_approx`` from where this file lies."""
     pkg = Path(__file__).resolve().parents[1]
     if "phong_approx" not in sys.modules:
@@ -75,7 +75,7 @@ def main(argv) -> int:
     job = json.loads(Path(argv[0]).read_text())
     out = Path(job["out_dir"])
     try:
-        _bootstrap()
+        bootstrap()
         res = run(job)
     except Exception as e:  # the parent reports it; the traceback goes to the child's log
         traceback.print_exc()
