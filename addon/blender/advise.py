@@ -97,7 +97,7 @@ class PHONG_APPROX_AdviceRow(bpy.types.PropertyGroup):
     after: bpy.props.StringProperty(name="After", description="Empty when the material kept its method")
     error: bpy.props.FloatProperty(name="Error", description="Abs error of the method after: predicted worst, or "
                                    "measured in the view (Measured)")
-    pixels: bpy.props.IntProperty(name="Pixels", description="The material's pixels in the view; -1: not measured")
+    pixels: bpy.props.IntProperty(name="Pixels", default=-1, description="The material's pixels in the view; -1: not measured")
     cost_before: bpy.props.FloatProperty(name="Cost Before", description="-1 when the table has no figure")
     cost: bpy.props.FloatProperty(name="Cost")
     reason: bpy.props.StringProperty(name="Reason")
