@@ -228,7 +228,8 @@ def test_one_exporter_in_the_zip_none_in_scripts(addon_zip):
                      "blender/instances.py"):
         assert required in names
     assert not any(n.startswith(("tests/", "scripts/", "phong_pipeline")) for n in names)
-    assert addon_zip.stat().st_size < 220_000  # 201 kB with core/mesh_camera.py (5 kB of it)
+    # the add-on's own code, its licence and the cost table (224 kB): a stray test file, a .blend or a venv would not fit
+    assert addon_zip.stat().st_size < 300_000
     pipe = ROOT / "scripts" / "phong_pipeline"
     for moved in ("export_pov", "scene_data", "untrusted", "coverage", "auto_frame", "object_id", "scene_warnings"):
         assert not (pipe / f"{moved}.py").exists(), moved
