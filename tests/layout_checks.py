@@ -106,3 +106,21 @@ def private_uses(roots: dict) -> list:
                     and node.attr.startswith("_") and not node.attr.startswith("__")):
                 out.append(f"{m}:{node.lineno}: {bound[node.value.id]}.{node.attr}")
     return sorted(set(out))
+
+
+def upward_imports(roots: dict, lower: tuple, upper: tuple) -> list:
+    """``"module:line: imported"`` wherever a module of a ``lower`` package imports one of an ``upper``
+    package (dotted prefixes), at module level or inside a function."""
+    mods = modules(roots)
+
+    def under(name, prefixes):
+        return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+    out = []
+    for m, (p, is_pkg) in mods.items():
+        if not under(m, lower):
+            continue
+        for node, target, _bound, _name in _imports(m, p, is_pkg, mods):
+            if under(target, upper):
+                out.append(f"{m}:{node.lineno}: {target}")
+    return sorted(set(out))

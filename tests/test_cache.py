@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import os
+from pathlib import Path
 
 from phong_approx.core import models
 from phong_pipeline.client import cache
@@ -42,28 +43,29 @@ def test_store_valid_only_with_manifest(tmp_path):
     store = cache.Store(tmp_path / "c")
     key = cache.make_key("k", v=1)
     assert store.get("k", key) is None
-    d = store.begin("k", key)
-    (d / "beauty.exr").write_bytes(b"12345")
-    assert store.get("k", key) is None  # outputs written, manifest not yet: not a result
-    store.commit("k", key, ["beauty.exr"], {"seconds": 1.5})
-    got = store.get("k", key)
-    assert got["seconds"] == 1.5 and got["files"] == {"beauty.exr": 5}
+    d = store.path("k", key)
+    d.mkdir(parents=True)  # an interrupted attempt's outputs, written before any manifest: not a result
+    (d / "beauty.exr").write_bytes(b"123")
+    assert store.get("k", key) is None
+    got = store.put("k", key, {"beauty.exr": b"12345"}, {"seconds": 1.5})  # replaces the leftover
+    assert got["seconds"] == 1.5 and got["files"] == {"beauty.exr": 5} and got["dir"] == str(d)
+    assert store.get("k", key)["files"] == {"beauty.exr": 5}
+    assert sorted(q.name for q in d.iterdir()) == ["beauty.exr", cache.MANIFEST]
     (d / "beauty.exr").write_bytes(b"12")  # truncated behind our back
     assert store.get("k", key) is None
-    d = store.begin("k", key)  # a new attempt starts clean
-    assert list(d.iterdir()) == []
+    assert store.put("k", key, {"beauty.exr": b"12345"})["files"] == {"beauty.exr": 5}  # stored anew
+    assert (d / "beauty.exr").read_bytes() == b"12345"
+    assert [q.name for q in d.parent.iterdir()] == [key]  # no private folder left beside it
 
 
-def test_commit_requires_outputs(tmp_path):
+def test_put_keeps_a_finished_entry(tmp_path):
     store = cache.Store(tmp_path)
     key = cache.make_key("k", v=2)
-    store.begin("k", key)
-    try:
-        store.commit("k", key, ["missing.exr"])
-    except FileNotFoundError as e:
-        assert "missing.exr" in str(e)
-    else:
-        raise AssertionError("commit accepted a missing output")
+    first = store.put("k", key, {"a.png": b"first"}, {"seconds": 1.0})
+    second = store.put("k", key, {"a.png": b"other"}, {"seconds": 2.0})  # a second run storing the same entry
+    assert second["seconds"] == 1.0 and second["created"] == first["created"]
+    assert (Path(second["dir"]) / "a.png").read_bytes() == b"first"
+    (Path(first["dir"]) / cache.MANIFEST).unlink()  # control: without its manifest the entry is not one
     assert store.get("k", key) is None
 
 

@@ -1,6 +1,6 @@
 """The compare stage's scene task (stages.compare.compare_scene_task) on synthetic images, no renderer:
-several (method, pass) items in one task give each item the single-item task's values, and an item
-whose input is broken is an error of its own while the others complete."""
+several (method, pass) items in one task give each item the values of a task holding that item alone,
+and an item whose input is broken is an error of its own while the others complete."""
 
 from __future__ import annotations
 
@@ -26,6 +26,14 @@ def _values(metrics: dict) -> dict:
     return {k: v for k, v in metrics.items() if k not in TIMES}
 
 
+def _alone(pov, render, exact, aovs, m, p, scene="the scene") -> dict:
+    """The item (m, p) of a scene task that holds it alone, as the plan makes one for a single item."""
+    got = compare.compare_scene_task({p: {"files": pov[p]}}, [render], exact, aovs, FACTS, None, [[m, p]],
+                                     scene=scene)
+    assert set(got["results"]) == {compare.item_key(m, p)}
+    return got["results"][compare.item_key(m, p)]
+
+
 def test_scene_task_gives_each_item_the_single_item_values(inputs):
     pov, renders, aovs = inputs
     items = [[m, p] for m in METHODS for p in plan.PASSES]
@@ -34,7 +42,7 @@ def test_scene_task_gives_each_item_the_single_item_values(inputs):
     assert set(got["results"]) == {compare.item_key(m, p) for m, p in items}
     total = 0.0
     for m, p in items:
-        one = compare.compare_task({"files": pov[p]}, renders[m], renders["exact"], aovs, p, m, FACTS)
+        one = _alone(pov, renders[m], renders["exact"], aovs, m, p)
         r = got["results"][compare.item_key(m, p)]
         assert _values(r["metrics"]) == _values(one["metrics"]), (m, p)
         assert sorted(r["files"]) == sorted(one["files"])
@@ -63,6 +71,6 @@ def test_a_broken_input_fails_its_items_only(inputs):
         assert "error" in res[f"schlick/{p}"] and "spheres" in res[f"schlick/{p}"]["error"], res[f"schlick/{p}"]
         for m in ("exact", "paper-quadratic"):
             assert "metrics" in res[f"{m}/{p}"], (m, p, res[f"{m}/{p}"].get("error"))
-    # the client turns each into its node's error: the single-item entry point raises it
-    with pytest.raises(compare.TaskFailed, match="schlick"):
-        compare.compare_task({"files": pov["specular"]}, broken, renders["exact"], aovs, "specular", "schlick", FACTS)
+    # alone in its task, the broken item is that task's one error, naming the method and the scene
+    alone = _alone(pov, broken, renders["exact"], aovs, "schlick", "specular", scene="spheres")
+    assert set(alone) == {"error"} and "schlick" in alone["error"] and "spheres" in alone["error"], alone

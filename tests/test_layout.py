@@ -1,5 +1,6 @@
-"""The layout's rules (issue 17): few modules at the pipeline's top, none over 500 lines, no import
-cycles, no module using another's private names. Checked on the source with ast (layout_checks)."""
+"""The layout's rules: few modules at the pipeline's top, none over 500 lines, no import cycles, no
+module using another's private names, layers importing downwards only. Checked on the source with ast
+(layout_checks)."""
 
 from __future__ import annotations
 
@@ -40,3 +41,24 @@ def test_no_module_uses_another_modules_private_names(tmp_path):
     roots = _package(tmp_path, {"__init__.py": "", "a.py": "_x = 1\ndef _f(): pass\n",
                                 "b.py": "from . import a\nfrom .a import _x\nprint(a._f, a.__name__, _x)\n"})
     assert L.private_uses(roots) == ["pkg.b:2: pkg.a._x", "pkg.b:3: pkg.a._f"]
+
+
+# the layers below the client: what runs in a task (stages, the renderers' code, the comparison) and the
+# extension's format code; they may import the package's shared modules (files, limits), never the client
+LOWER = ("phong_pipeline.stages", "phong_pipeline.workers", "phong_pipeline.compare", "phong_approx.core")
+UPPER = ("phong_pipeline.client", "phong_pipeline.commands")
+
+
+def test_lower_layers_never_import_the_client(tmp_path):
+    assert L.upward_imports(ROOTS, LOWER, UPPER) == []
+    # positive control: a stage importing the client at module level, by name, inside a function, absolutely
+    roots = _package(tmp_path, {"__init__.py": "", "client/__init__.py": "", "client/cache.py": "X = 1\n",
+                                "files.py": "", "stages/__init__.py": "",
+                                "stages/a.py": "from ..client import cache\n",
+                                "stages/b.py": "from .. import client, files\n",
+                                "stages/c.py": "def f():\n    import pkg.client.cache\n",
+                                "stages/d.py": "from ..client.cache import X\nfrom .. import files\n",
+                                "client/e.py": "from ..stages import a\n"})
+    assert L.upward_imports(roots, ("pkg.stages",), ("pkg.client",)) == [
+        "pkg.stages.a:1: pkg.client.cache", "pkg.stages.b:1: pkg.client", "pkg.stages.c:2: pkg.client.cache",
+        "pkg.stages.d:1: pkg.client.cache"]

@@ -94,10 +94,14 @@ def build(out: Path, methods=("exact", "paper-quadratic", "schlick")):
         for p in plan.PASSES:
             key = cache.make_key("povray", scene=name, pass_name=p)
             s.pov[p] = {"ok": True, "seconds": 0.1, **store.put("povray", key, pov_files[p], {"seconds": 0.1})}
+        items = [[m, p] for m in methods for p in plan.PASSES]
+        task = compare.compare_scene_task({p: {"files": pov_files[p]} for p in plan.PASSES},
+                                          [renders[m] for m in methods], renders["exact"], aovs,
+                                          {"exponents": s.exponents, "same_geometry": {}}, None, items)
         for m in methods:
             for p in plan.PASSES:
-                got = compare.compare_task({"files": pov_files[p]}, renders[m], renders["exact"], aovs, p, m,
-                                           {"exponents": s.exponents, "same_geometry": {}})
+                got = task["results"][compare.item_key(m, p)]
+                assert "error" not in got, got
                 key = cache.make_key("compare", scene=name, method=m, pass_name=p)
                 man = store.put("compare", key, got["files"])
                 records.append(results.record(name, m, p, blender_s=0.2, povray_s=0.1, cached=False,

@@ -14,107 +14,36 @@ that could be taken as finished; the next run redoes exactly the entries without
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
 import shutil
 import tempfile
-import threading
 import time
 from pathlib import Path
+
+# the file helpers live in a module every layer may import; the client's modules use them from here
+from ..files import (  # noqa: F401
+    FILE_MODE,
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    clean_json,
+    json_default,
+    link_or_copy,
+    mkstemp_beside,
+    replacing,
+    umask,
+)
 
 CACHE_FORMAT = 1
 MANIFEST = "manifest.json"
 
 
-# --- atomic writes ---------------------------------------------------------------------------
-
-def _umask() -> int:
-    um = os.umask(0)
-    os.umask(um)
-    return um
-
-
-# mkstemp makes files 0600; results are for people to read, so they get the usual mode
-FILE_MODE = 0o666 & ~_umask()
-
-
-def mkstemp_beside(path: Path, suffix: str = ".tmp") -> tuple[int, str]:
-    """A unique temporary file in path's folder (os.replace is atomic only there), mode FILE_MODE."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.fchmod(fd, FILE_MODE)
-    return fd, tmp
-
-
-@contextlib.contextmanager
-def replacing(path):
-    """``with replacing(path) as tmp:`` write ``tmp`` (a new file beside ``path``, keeping its
-    suffix for the writers that go by it); on success it replaces ``path`` in one step, on an
-    error it is removed and ``path`` is untouched."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = mkstemp_beside(path, ".tmp" + path.suffix)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def atomic_write_bytes(path, data: bytes) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = mkstemp_beside(path)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def atomic_write_text(path, text: str) -> Path:
-    return atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def _json_default(o):
-    if isinstance(o, Path):
-        return str(o)
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    if isinstance(o, set | frozenset):
-        return sorted(o)
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
-
-
-def clean_json(obj):
-    """NaN and ±inf become None, so that the output is strict JSON."""
-    if isinstance(obj, float):
-        return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
-    if isinstance(obj, dict):
-        return {k: clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [clean_json(v) for v in obj]
-    return obj
-
-
-def atomic_write_json(path, obj) -> Path:
-    text = json.dumps(clean_json(obj), indent=1, default=_json_default, allow_nan=False)
-    return atomic_write_text(path, text + "\n")
-
-
 # --- hashing ---------------------------------------------------------------------------------
 
 def canonical(obj) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default)
 
 
 def hash_obj(obj) -> str:
@@ -235,12 +164,12 @@ class Store:
                 os.chmod(tmp / name, FILE_MODE)
             manifest = {"kind": kind, "key": key, "files": {n: len(b) for n, b in files.items()},
                         "created": time.time(), **(meta or {})}
-            (tmp / MANIFEST).write_text(json.dumps(clean_json(manifest), indent=1, default=_json_default) + "\n")
-            os.chmod(tmp, 0o777 & ~_umask())
+            (tmp / MANIFEST).write_text(json.dumps(clean_json(manifest), indent=1, default=json_default) + "\n")
+            os.chmod(tmp, 0o777 & ~umask())
             try:
                 os.rename(tmp, d)
             except OSError:
-                if self.get(kind, key) is None:  # a leftover of an interrupted begin(): replace it
+                if self.get(kind, key) is None:  # a leftover entry without a valid manifest: replace it
                     shutil.rmtree(d, ignore_errors=True)
                     os.rename(tmp, d)
         finally:
@@ -250,56 +179,3 @@ class Store:
         if got is None:
             raise OSError(f"cache entry {d} could not be stored")
         return got
-
-    def begin(self, kind: str, key: str) -> Path:
-        """A clean folder for a new entry: leftovers of an interrupted attempt are removed."""
-        d = self.path(kind, key)
-        if d.exists():
-            shutil.rmtree(d)
-        d.mkdir(parents=True)
-        return d
-
-    def commit(self, kind: str, key: str, files, meta: dict | None = None) -> dict:
-        """Mark an entry finished: writes the manifest last, listing ``files`` (names in its folder)."""
-        d = self.path(kind, key)
-        sizes = {}
-        for name in files:
-            p = d / name
-            if not p.is_file():
-                raise FileNotFoundError(f"cache entry {kind}/{key[:12]}: expected output {name} is missing")
-            sizes[name] = p.stat().st_size
-        manifest = {"kind": kind, "key": key, "files": sizes, "created": time.time(), **(meta or {})}
-        atomic_write_json(d / MANIFEST, manifest)
-        manifest["dir"] = str(d)
-        return manifest
-
-
-def link_or_copy(src, dst, link: bool = True) -> Path:
-    """Place a cached file at a readable path under --out (a hard link when possible and ``link``),
-    atomically. ``link=False`` for files a person may run or edit there (a hard link would let
-    them change the cache)."""
-    src, dst = Path(src), Path(dst)
-    try:  # already this very file, or an untouched copy of it (an unchanged re-run): nothing to do
-        a, b = os.stat(src), os.stat(dst)
-        same = (a.st_ino, a.st_dev) == (b.st_ino, b.st_dev)
-        # a copy keeps its source's mtime (copy2): one edited under --out is copied again
-        if same if link else (not same and (a.st_size, a.st_mtime_ns) == (b.st_size, b.st_mtime_ns)):
-            return dst
-    except OSError:
-        pass
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    try:
-        if tmp.exists():
-            tmp.unlink()
-        try:
-            if not link:
-                raise OSError("copy wanted")
-            os.link(src, tmp)
-        except OSError:
-            shutil.copy2(src, tmp)
-        os.replace(tmp, dst)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return dst

@@ -22,7 +22,7 @@ from phong_approx.core.compare_metrics import (  # noqa: F401  (the pipeline's n
     weighted_median,
 )
 
-from ..client import cache
+from ..files import replacing
 from ..workers import aov_files
 
 oiio = aov_files.single_threaded_oiio()  # workers run one task per core
@@ -50,13 +50,13 @@ def read_image(path) -> np.ndarray:
 
 
 def write_exr(path, img: np.ndarray) -> Path:
-    """float32 OpenEXR, atomically (:func:`phong_pipeline.client.cache.replacing`)."""
+    """float32 OpenEXR, atomically (:func:`phong_pipeline.files.replacing`)."""
     path = Path(path)
     arr = np.ascontiguousarray(np.asarray(img, dtype=np.float32))
     if arr.ndim == 2:
         arr = arr[:, :, None]
     h, w, c = arr.shape
-    with cache.replacing(path) as tmp:
+    with replacing(path) as tmp:
         out = oiio.ImageOutput.create(str(path))  # format from the final name's extension
         if out is None:
             raise OSError(f"cannot write {path}: {oiio.geterror()}")
@@ -66,7 +66,7 @@ def write_exr(path, img: np.ndarray) -> Path:
 
 
 def _save_pil(path, im) -> Path:
-    with cache.replacing(path) as tmp:
+    with replacing(path) as tmp:
         try:
             im.save(tmp, format="PNG", compress_level=1)  # previews and heatmaps: speed over bytes
         except (OSError, ValueError) as e:

@@ -185,9 +185,9 @@ def compare_scene_task(refs: dict, renders: list, exact: dict, aovs: dict, facts
 
 
 def _compare_scene(refs, renders, exact, aovs, facts, ids, items, flip, scene) -> dict:
-    from ..client import cache
     from ..compare import flip as flip_eval
     from ..compare import metrics
+    from ..files import clean_json
 
     t_warm = _cpu()
     metrics.warm_up()  # once per process: not the comparisons' work, reported apart
@@ -228,7 +228,7 @@ def _compare_scene(refs, renders, exact, aovs, facts, ids, items, flip, scene) -
         for (m, p), cpu in own.items():
             r = out[item_key(m, p)]
             r["metrics"]["compare_s"] = cpu + shared
-            r["files"]["metrics.json"] = (json.dumps(cache.clean_json(r["metrics"]), indent=1) + "\n").encode()
+            r["files"]["metrics.json"] = (json.dumps(clean_json(r["metrics"]), indent=1) + "\n").encode()
     return {"results": out, "worker": worker_name(), "warmup_s": t_start - t_warm}
 
 
@@ -319,16 +319,6 @@ def _floors(lay: dict, ref_img, scale: float | None) -> dict:
         acc[0] += n
         acc[1] += k
     return {o: scale / 65535.0 / 4.0 * k / (ref.shape[2] * n) for o, (n, k) in out.items() if n}
-
-
-def compare_task(ref: dict, render: dict, exact: dict, aovs: dict, pass_name: str, method_id: str,
-                 facts: dict, ids: dict | None = None, flip: str = "hdr,ldr") -> dict:
-    """One (method, pass) item: ``{"metrics", "files", "worker"}`` (:func:`compare_scene_task`)."""
-    r = compare_scene_task({pass_name: ref}, [render], exact, aovs, facts, ids, [[method_id, pass_name]], flip)
-    got = r["results"][item_key(method_id, pass_name)]
-    if "error" in got:
-        raise TaskFailed(got["error"])
-    return {**got, "worker": r["worker"]}
 
 
 def _max_by_n(binned: dict, err) -> dict:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..client import cache
+from ..files import replacing
 
 BEAUTY, SPECULAR, X, T, K, N = "beauty.exr", "specular.exr", "x.exr", "t.exr", "K.exr", "n.exr"
 OBJID, OBJID_AOV = "objid.exr", "objid"  # phong_approx.blender.object_id's pass: which object each pixel shows
@@ -101,7 +101,7 @@ def write_channels(path, names: list, planes: list, codec=SHARED_CODEC) -> Path:
     spec.attribute("compression", codec[0])
     if codec[1]:
         spec.tile_width, spec.tile_height = img.shape[1], min(int(codec[1]), img.shape[0])
-    with cache.replacing(path) as tmp:
+    with replacing(path) as tmp:
         o = oiio.ImageOutput.create(str(tmp))
         if o is None or not o.open(str(tmp), spec) or not o.write_image(img) or not o.close():
             raise OSError(f"cannot write {path}: {oiio.geterror()}")

@@ -84,10 +84,10 @@ def povray_version(memo_dir: Path | None = None) -> str:
     m = re.search(r"POV-Ray\s+(\d+\.\d+[\w.]*)", p.stdout + p.stderr)
     version = m.group(1) if m else (p.stdout + p.stderr).strip().splitlines()[0]
     if memo is not None:
-        from ..client import cache
+        from ..files import atomic_write_json
 
         try:
-            cache.atomic_write_json(memo, {"stamp": stamp, "version": version})
+            atomic_write_json(memo, {"stamp": stamp, "version": version})
         except OSError:
             pass  # a read-only cache: asked again next time
     return version
