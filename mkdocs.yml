@@ -40,6 +40,7 @@ nav:
       - Where the difference is: pipeline/where.md
       - Batches: pipeline/batches.md
       - Every option of run: pipeline/run-options.md
+      - Limits: pipeline/limits.md
       - CI gates: pipeline/ci-gates.md
       - The cache: pipeline/cache.md
       - Scaling out (Dask): pipeline/scaling-out.md

@@ -60,7 +60,7 @@ def http_sockets(server) -> list[tuple]:
 @pytest.mark.cluster
 def test_embedded_cluster_refuses_other_processes():
     cfg = SimpleNamespace(jobs=1, scheduler=None, verbose=False, dashboard=False, memory_bytes=1 << 33,
-                          allow_unconfined=False, max_pixels=1 << 26)
+                          allow_unconfined=False, allow_external_paths=False)
     with executor.Executor(cfg, {}, Progress(quiet=True)) as ex:
         addr = ex.cluster.scheduler_address
         assert addr.startswith("tls://127.0.0.1:"), addr
@@ -97,7 +97,7 @@ def test_control_a_plain_local_cluster_runs_anyones_code():
 @pytest.mark.cluster
 def test_dashboard_only_on_request_and_on_loopback():
     cfg = SimpleNamespace(jobs=1, scheduler=None, verbose=False, dashboard=True, memory_bytes=1 << 33,
-                          allow_unconfined=False, max_pixels=1 << 26)
+                          allow_unconfined=False, allow_external_paths=False)
     with executor.Executor(cfg, {}, Progress(quiet=True)) as ex:
         http = http_sockets(ex.cluster.scheduler.http_server)
         assert all(h == "127.0.0.1" for h, _ in http), http

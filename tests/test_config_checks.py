@@ -30,7 +30,7 @@ def test_good_options_give_a_config(tmp_path):
     cfg = check(tmp_path, "--jobs", "1", "--timeout", "5", "--fail-mean", "0", "--fail-max", "0.5",
                 "--fail-flip", "1", "--memory-limit", "2", "--max-pixels", "1000", "--resolution", "40x25")
     assert (cfg.jobs, cfg.timeout) == (1, 5.0)
-    assert (cfg.limits["mean_abs"], cfg.limits["max_abs"], cfg.limits["flip_mean"]) == (0.0, 0.5, 1.0)
+    assert (cfg.gates["mean_abs"], cfg.gates["max_abs"], cfg.gates["flip_mean"]) == (0.0, 0.5, 1.0)
     assert (cfg.memory_bytes, cfg.max_pixels, cfg.width, cfg.height) == (2 << 30, 1000, 40, 25)
     assert not cfg.allow_unconfined and not cfg.dashboard and cfg.scheduler is None
 

@@ -262,6 +262,9 @@ def test_metric_registry_is_what_records_ranking_summary_and_report_use():
 
     assert list(gates.METRICS) == [m.name for m in cm.METRICS if m.gate]
     assert all(cm.BY_NAME[k].better == "lower" and g.label == cm.BY_NAME[k].label for k, g in gates.METRICS.items())
+    assert all(g is cm.BY_NAME[k] for k, g in gates.METRICS.items())  # one Metric type: the registry's own
+    assert {k: g.passes for k, g in gates.METRICS.items()} == {"mean_abs": None, "max_abs": None, "p99_abs": None,
+                                                                "flip_mean": ("beauty",)}
     # direction: the worst of a "higher is better" metric is its smallest value
     psnr = cm.BY_NAME["psnr"]
     assert psnr.better == "higher" and results.worst_of([{"psnr": 30.0}, {"psnr": 20.0}], psnr) == 20.0

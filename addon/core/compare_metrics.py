@@ -80,6 +80,11 @@ class Metric:
     extension: bool = False  # shown by the extension's Compare with POV-Ray
     gate: str | None = None  # its CI gate, ``--fail-<gate>`` and a --thresholds key (a "lower" metric)
 
+    @property
+    def passes(self) -> tuple[str, ...] | None:
+        """The passes it is computed on: FLIP's the beauty pass alone, None every pass."""
+        return ("beauty",) if self.flip else None
+
 
 METRICS = (
     Metric("mean_abs", "mean abs", "Mean |error|", "lower", "g", fn=lambda x: float(x.d.mean()),

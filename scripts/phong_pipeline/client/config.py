@@ -10,7 +10,6 @@ when no input at all is usable is it a UsageError.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import tempfile
@@ -18,15 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from phong_approx.core import lights
-from phong_approx.core.scene_desc import MAX_PIXELS, MAX_SIDE
+from phong_approx.core.scene_desc import MAX_SIDE
 
+from .. import limits as limits_mod
 from ..cli import CommaList, UsageError
-from ..stages import limits as limits_mod
-from . import gates, side_files, transport
+from . import gates, transport
 
 DEFAULT_RESOLUTION = "320"
-DEFAULT_TIMEOUT = 600.0
-DEFAULT_MEMORY_GB = 8.0
 SCHEDULER_ENV = "PHONG_APPROX_SCHEDULER"
 BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzip (.blend compression)
 
@@ -55,22 +52,6 @@ def add_arguments(p):
                    "(default: Dask's config, distributed.comm.tls.ca-file)")
     p.add_argument("--tls-cert", metavar="FILE", help="with a tls:// --scheduler: this client's certificate")
     p.add_argument("--tls-key", metavar="FILE", help="with a tls:// --scheduler: this client's private key")
-    p.add_argument("--memory-limit", type=float, default=DEFAULT_MEMORY_GB, metavar="GB",
-                   help=f"address space of each POV-Ray render and of each worker's Blender (default "
-                        f"{DEFAULT_MEMORY_GB:g})")
-    p.add_argument("--max-pixels", type=int, default=MAX_PIXELS, metavar="N",
-                   help=f"refuse a frame of more than N pixels (default {MAX_PIXELS:,}; each side is at most "
-                        f"{MAX_SIDE} whatever N)")
-    p.add_argument(side_files.OPTION, type=float, default=side_files.DEFAULT_LIMIT_GB, metavar="GB",
-                   dest="max_blend_size",
-                   help=f"refuse a compressed --blend file that decompresses to more than GB GiB (default "
-                        f"{side_files.DEFAULT_LIMIT_GB})")
-    p.add_argument("--allow-external-paths", action="store_true",
-                   help="let a .blend's images, fonts and libraries outside its folder be read (default: each is "
-                        "a warning and is not read)")
-    p.add_argument("--allow-unconfined", action="store_true",
-                   help="run POV-Ray without bubblewrap's sandbox where it is missing (a warning; the run is "
-                        "marked unconfined)")
     p.add_argument(transport.OPTION, action="store_true",
                    help="allow a plain tcp:// --scheduler on another machine (refused otherwise: anyone who "
                         "can reach it can run code, and the files cross the network unencrypted)")
@@ -81,18 +62,12 @@ def add_arguments(p):
     p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary (run with -b) instead of the bpy module")
     p.add_argument("--antialias", action="store_true",
                    help="anti-aliased renders, for viewing (the registered comparison samples pixel centres)")
-    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
-                   help=f"time limit of one POV-Ray render, and of one Blender render, in seconds "
-                        f"(default {DEFAULT_TIMEOUT:g})")
     p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.add_argument("--flip", default="hdr,ldr", metavar="PASSES",
                    help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (docs: Benchmarks, for its cost)")
     p.add_argument("--no-auto-camera", action="store_true",
                    help="a file without a camera is a failed scene (default: framed automatically)")
-    for lim in limits_mod.LIMITS.values():  # the scene budget (limits.py): one option per limit
-        p.add_argument(lim.option, dest=f"limit_{lim.key}", type=float, default=lim.default,
-                       metavar="N" if lim.integer else "S" if lim.unit == "s" else "X", help=lim.help)
     p.add_argument("--scene", metavar="NAME",
                    help="the scene of each --blend file to compare (default: the file's active scene)")
     p.add_argument("--povray-scale", choices=("image", "bound"), default="image",
@@ -105,6 +80,7 @@ def add_arguments(p):
     p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
                    help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
                         f"default {lights.DEFAULT_AREA_GRID})")
+    limits_mod.add_arguments(p)  # every limit, from its table (phong_pipeline.limits)
 
 
 @dataclass(frozen=True)
@@ -121,7 +97,7 @@ class RunConfig:
     antialias: bool
     timeout: float
     blender: str | None
-    limits: dict  # gates.cli_limits: record key → --fail-* limit or None
+    gates: dict  # gates.cli_thresholds: record key → --fail-* threshold or None
     quiet: bool
     verbose: bool
     report: bool
@@ -129,14 +105,15 @@ class RunConfig:
     flip: str = "hdr,ldr"
     gate_file: dict | None = None  # gates.load of --thresholds
     json: bool = False
-    budget: dict = field(default_factory=limits_mod.default_limits)  # the scene budget: stages.limits {key: value}
+    # the limits (phong_pipeline.limits): the task-scope ones sent with each task, the others one field each
+    budget: dict = field(default_factory=lambda: limits_mod.defaults(limits_mod.TASK))
     scene_name: str | None = None  # --scene: the scene of each --blend file to compare (default: its active one)
     area_grid: int = lights.DEFAULT_AREA_GRID  # --area-grid: sub-lights per side of an area light (core.lights)
     dashboard: bool = False
-    memory_bytes: int = int(DEFAULT_MEMORY_GB * 2**30)
+    memory_bytes: int = limits_mod.LIMITS["memory_bytes"].code_default
     allow_unconfined: bool = False
-    max_pixels: int = MAX_PIXELS
-    max_blend_bytes: int = side_files.DEFAULT_LIMIT  # --max-blend-size, in bytes (client.side_files)
+    max_pixels: int = limits_mod.LIMITS["max_pixels"].code_default
+    max_blend_bytes: int = limits_mod.LIMITS["max_blend_bytes"].code_default  # reading a --blend (client.side_files)
     allow_external_paths: bool = False
     insecure_transport: bool = False  # --insecure-transport: a plain tcp:// scheduler off this machine
     tls_ca_file: str | None = None
@@ -148,7 +125,7 @@ class RunConfig:
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
-        out = {f"fail_{m.option}": self.limits.get(k) for k, m in gates.METRICS.items()}
+        out = {f"fail_{m.gate}": self.gates.get(k) for k, m in gates.METRICS.items()}
         return {**out, "file": self.gate_file["file"] if self.gate_file else None, "file_limits": self.gate_file}
 
 
@@ -227,17 +204,6 @@ def check_folder(path: Path, option: str) -> Path:
     return path
 
 
-def parse_budget(args) -> dict:
-    """Every limit of :data:`stages.limits.LIMITS` from its option: a finite number > 0 (integers whole)."""
-    out = {}
-    for key, lim in limits_mod.LIMITS.items():
-        v = getattr(args, f"limit_{key}", lim.default)
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0) or (lim.integer and v != int(v)):
-            raise UsageError(f"{lim.option} must be a {'whole ' if lim.integer else ''}number > 0, got {v!r}")
-        out[key] = int(v) if lim.integer else float(v)
-    return out
-
-
 def from_args(args) -> RunConfig:
     """Validate the arguments (module doc); folders are created and checked last."""
     from phong_approx.core import models
@@ -245,23 +211,17 @@ def from_args(args) -> RunConfig:
     from ..workers import scenes as scenes_mod
 
     width, height = parse_resolution(args.resolution)
-    memory = getattr(args, "memory_limit", DEFAULT_MEMORY_GB)
-    if not (math.isfinite(memory) and 0.25 <= memory <= 1 << 20):
-        raise UsageError(f"--memory-limit must be a number of GB ≥ 0.25, got {memory:g}")
-    max_pixels = getattr(args, "max_pixels", MAX_PIXELS)
-    if not 1 <= max_pixels <= MAX_SIDE * MAX_SIDE:
-        raise UsageError(f"--max-pixels must be 1..{MAX_SIDE * MAX_SIDE}, got {max_pixels}")
+    try:
+        limits = limits_mod.parse(args)  # every limit, checked, in the code's units
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    max_pixels = limits["max_pixels"]
     if height and width * height > max_pixels:
         raise UsageError(f"--resolution {width}x{height} is {width * height:,} pixels, beyond the limit of "
-                         f"{max_pixels:,} (--max-pixels raises it)")
-    max_blend = getattr(args, "max_blend_size", side_files.DEFAULT_LIMIT_GB)
-    if not (math.isfinite(max_blend) and max_blend > 0):
-        raise UsageError(f"{side_files.OPTION} must be a number of GB > 0, got {max_blend:g}")
+                         f"{max_pixels:,} ({limits_mod.option('max_pixels')} raises it)")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise UsageError(f"--timeout must be a number of seconds > 0, got {args.timeout:g}")
-    limits = gates.cli_limits(args)
+    thresholds = gates.cli_thresholds(args)
     blends, bad_blends = check_blends(args.blend)
     names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(args.blend))
     methods = select_methods(args.methods, list(models.METHODS))
@@ -298,16 +258,16 @@ def from_args(args) -> RunConfig:
         flip = ",".join(flip_eval.parse_choice(args.flip)) or "off"
     except ValueError as e:
         raise UsageError(str(e)) from None
-    budget = parse_budget(args)
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
-                     bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
+                     bool(args.antialias), limits["timeout"], args.blender, thresholds, bool(args.quiet),
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
-                     budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
-                     allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
-                     max_blend_bytes=int(max_blend * 2**30), insecure_transport=insecure,
-                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)),
+                     {lim.key: limits[lim.key] for lim in limits_mod.of_scope(limits_mod.TASK)}, args.scene, area_grid,
+                     dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=limits["memory_bytes"],
+                     allow_unconfined=limits["allow_unconfined"], max_pixels=max_pixels,
+                     max_blend_bytes=limits["max_blend_bytes"], insecure_transport=insecure,
+                     allow_external_paths=limits["allow_external_paths"],
                      povray_scale=getattr(args, "povray_scale", "image"),
                      light_batches=not getattr(args, "no_light_batches", False), **tls,
                      bad_blends=tuple(bad_blends))

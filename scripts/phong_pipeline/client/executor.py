@@ -35,6 +35,7 @@ import warnings
 from distributed.diagnostics.plugin import WorkerPlugin
 from phong_approx.core import child_proc, povray_run, private
 
+from .. import limits
 from ..cli import UsageError
 from ..stages import povray as povray_stage
 from ..stages.registry import get as stage
@@ -113,8 +114,8 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False, 
 
 
 class Limits(WorkerPlugin):
-    """Sets the run's limits (:data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present
-    and future: ``memory_bytes`` (POV-Ray's and the bpy host's), ``max_pixels`` and ``allow_unconfined``."""
+    """Sets the run's worker-scope limits (:mod:`phong_pipeline.limits`; in a worker
+    :data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present and future."""
 
     name = "phong-approx-limits"
 
@@ -181,9 +182,8 @@ class Executor:
                              f"`.venv/bin/dask worker {self.cfg.scheduler} --nthreads 1`")
         from ..stages import abilities
 
-        self.client.register_plugin(Limits(memory_bytes=self.cfg.memory_bytes, max_pixels=self.cfg.max_pixels,
-                                           allow_unconfined=self.cfg.allow_unconfined,
-                                           allow_external_paths=getattr(self.cfg, "allow_external_paths", False)))
+        self.client.register_plugin(Limits(**{lim.key: getattr(self.cfg, lim.key)
+                                              for lim in limits.of_scope(limits.WORKER)}))
         self.info = self.client.run(abilities)
         unconfined = sorted(a for a, i in self.info.items() if i.get("povray") and not i.get("confined"))
         if unconfined and self.cfg.allow_unconfined:

@@ -1,7 +1,9 @@
-"""CI gates: limits on a run's records, from ``--fail-*`` and from a ``--thresholds`` TOML file.
+"""CI gates: thresholds on a run's records, from ``--fail-*`` and from a ``--thresholds`` TOML file.
 
-Every gated metric is named once, in :data:`METRICS` (record key → option, label, passes); the
-options, the file's keys and the checks all iterate it. A check is a verdict of its own
+A gate is a threshold on a comparison's figure, not a limit of the run's resources (those are
+:mod:`phong_pipeline.limits`). Every gated metric is one of ``core.compare_metrics.METRICS``
+with a ``gate``; :data:`METRICS` holds them by record key, and the options, the file's keys and
+the checks all iterate it. A check is a verdict of its own
 (:func:`check`), so ``run --json`` can list what passed as well as what did not.
 
 The file (``--thresholds FILE``), every key optional::
@@ -22,24 +24,14 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
 from phong_approx.core import compare_metrics
 
 from ..cli import UsageError
 
-
-@dataclass(frozen=True)
-class Metric:
-    option: str  # the command-line gate: --fail-<option>
-    label: str
-    passes: tuple[str, ...] | None = None  # None: every pass
-
-
-# record key → its gate: the metrics of core.compare_metrics.METRICS that have one (FLIP's: the beauty pass)
-METRICS = {m.name: Metric(m.gate, m.label, ("beauty",) if m.flip else None)
-           for m in compare_metrics.METRICS if m.gate}
+# record key → its metric, for those with a gate (``--fail-<gate>``; FLIP's apply to the beauty pass alone)
+METRICS = {m.name: m for m in compare_metrics.METRICS if m.gate}
 BASELINE_METHOD = "exact"
 
 
@@ -47,25 +39,25 @@ def add_arguments(p) -> None:
     """``--fail-mean X`` … one per metric, and ``--thresholds FILE``."""
     for key, m in METRICS.items():
         where = f" ({', '.join(m.passes)} pass)" if m.passes else ""
-        p.add_argument(f"--fail-{m.option}", type=float, metavar="X", dest=f"fail_{m.option}",
+        p.add_argument(f"--fail-{m.gate}", type=float, metavar="X", dest=f"fail_{m.gate}",
                        help=f"exit 1 if any record's {m.label}{where} > X ({key} in results.json)")
     p.add_argument("--thresholds", metavar="FILE",
-                   help="exit 1 if a limit of this TOML file is exceeded: per scene, per method, or both "
+                   help="exit 1 if a threshold of this TOML file is exceeded: per scene, per method, or both "
                         "(docs: Pipeline → CI gates)")
 
 
-def cli_limits(args) -> dict[str, float | None]:
-    """``{record key: limit or None}`` from the ``--fail-*`` options, each a finite number ≥ 0."""
+def cli_thresholds(args) -> dict[str, float | None]:
+    """``{record key: threshold or None}`` from the ``--fail-*`` options, each a finite number ≥ 0."""
     out = {}
     for key, m in METRICS.items():
-        v = getattr(args, f"fail_{m.option}", None)
+        v = getattr(args, f"fail_{m.gate}", None)
         if v is not None and not (math.isfinite(v) and v >= 0):
-            raise UsageError(f"--fail-{m.option} must be a finite number ≥ 0, got {v:g}")
+            raise UsageError(f"--fail-{m.gate} must be a finite number ≥ 0, got {v:g}")
         out[key] = None if v is None else float(v)
     return out
 
 
-def _limits(table: dict, where: str, path: str) -> dict[str, float]:
+def _thresholds(table: dict, where: str, path: str) -> dict[str, float]:
     out = {}
     for k, v in table.items():
         if k not in METRICS:
@@ -87,7 +79,8 @@ def _tables(d, key: str, where: str, path: str) -> dict:
 
 
 def load(path_text: str, known_methods) -> dict:
-    """The file as ``{"file", "default", "methods", "scenes": {name: {"limits", "methods"}}}``.
+    """The file as ``{"file", "default", "methods", "scenes": {name: {"limits", "methods"}}}`` (each table
+    ``{metric: threshold}``; the keys as results.json's ``settings.thresholds.file_limits`` records them).
 
     Unreadable, not TOML, an unknown key or method, a value not a finite number ≥ 0: a UsageError
     naming the file and the key (exit 2, before any work).
@@ -106,21 +99,21 @@ def load(path_text: str, known_methods) -> dict:
             if mid not in known_methods:
                 raise UsageError(f"--thresholds {path_text}: unknown method {mid!r} in [{where}methods.{mid}]; "
                                  f"known: {', '.join(known_methods)}")
-            out[mid] = _limits(t, f"[{where}methods.{mid}]", path_text)
+            out[mid] = _thresholds(t, f"[{where}methods.{mid}]", path_text)
         return out
 
     scenes = {}
     for name, t in _tables(doc, "scenes", "", path_text).items():
         where = f"scenes.{name}."
-        scenes[name] = {"limits": _limits({k: v for k, v in t.items() if k != "methods"}, f"[scenes.{name}]",
+        scenes[name] = {"limits": _thresholds({k: v for k, v in t.items() if k != "methods"}, f"[scenes.{name}]",
                                           path_text),
                         "methods": methods(t, where)}
-    return {"file": path_text, "default": _limits(top, "the top level", path_text),
+    return {"file": path_text, "default": _thresholds(top, "the top level", path_text),
             "methods": methods(doc, ""), "scenes": scenes}
 
 
 def unused(spec: dict | None, scenes, methods) -> list[str]:
-    """The file's scenes and methods this run does not have (their limits check nothing)."""
+    """The file's scenes and methods this run does not have (their thresholds check nothing)."""
     if not spec:
         return []
     out = [f"scene {s!r}" for s in spec["scenes"] if s not in scenes]
@@ -128,16 +121,16 @@ def unused(spec: dict | None, scenes, methods) -> list[str]:
     return out + [f"method {m!r}" for m in sorted(named) if m not in methods]
 
 
-def file_limits(spec: dict, scene: str, method: str) -> dict[str, tuple[float, str]]:
-    """``{metric: (limit, table)}`` for one (scene, method): the most specific table wins."""
+def file_thresholds(spec: dict, scene: str, method: str) -> dict[str, tuple[float, str]]:
+    """``{metric: (threshold, table)}`` for one (scene, method): the most specific table wins."""
     sc = spec["scenes"].get(scene, {"limits": {}, "methods": {}})
     layers = [("scenes." + scene + ".methods." + method, sc["methods"].get(method)),
               ("methods." + method, spec["methods"].get(method))]
     if method != BASELINE_METHOD:
         layers += [("scenes." + scene, sc["limits"]), ("top level", spec["default"])]
     out: dict = {}
-    for where, limits in reversed(layers):
-        for k, v in (limits or {}).items():
+    for where, table in reversed(layers):
+        for k, v in (table or {}).items():
             out[k] = (v, where)
     return out
 
@@ -145,26 +138,26 @@ def file_limits(spec: dict, scene: str, method: str) -> dict[str, tuple[float, s
 def check(records: list[dict], cli: dict, spec: dict | None = None) -> list[dict]:
     """Every gate on every record it applies to: ``{scene, method, pass, metric, value, limit, by, ok}``.
 
-    ``by`` is ``--fail-<option>`` or ``FILE [table]``. Only records with status ok and a value are
-    checked (a failed record already fails the run).
+    ``limit`` is the threshold, ``by`` is ``--fail-<gate>`` or ``FILE [table]``. Only records with
+    status ok and a value are checked (a failed record already fails the run).
     """
     out = []
     for r in records:
         if r["status"] != "ok":
             continue
-        per_file = file_limits(spec, r["scene"], r["method"]) if spec else {}
+        per_file = file_thresholds(spec, r["scene"], r["method"]) if spec else {}
         for key, m in METRICS.items():
             if r.get(key) is None or (m.passes and r["pass"] not in m.passes):
                 continue
             gates = []
             if cli.get(key) is not None:
-                gates.append((cli[key], f"--fail-{m.option}"))
+                gates.append((cli[key], f"--fail-{m.gate}"))
             if key in per_file:
-                limit, where = per_file[key]
-                gates.append((limit, f"{spec['file']} [{where}]"))
-            for limit, by in gates:
+                threshold, where = per_file[key]
+                gates.append((threshold, f"{spec['file']} [{where}]"))
+            for threshold, by in gates:
                 out.append({"scene": r["scene"], "method": r["method"], "pass": r["pass"], "metric": key,
-                            "value": r[key], "limit": limit, "by": by, "ok": r[key] <= limit})
+                            "value": r[key], "limit": threshold, "by": by, "ok": r[key] <= threshold})
     return out
 
 

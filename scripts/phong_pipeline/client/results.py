@@ -138,13 +138,13 @@ def by_object_csv_text(records: list[dict]) -> str:
 
 
 def build(records: list[dict], methods: list[str], scenes: list[dict], method_info: list[dict], settings: dict,
-          provenance: dict, limits: dict, gate_file: dict | None = None) -> dict:
+          provenance: dict, thresholds: dict, gate_file: dict | None = None) -> dict:
     """The content of results.json (records without their cache folders).
 
-    ``limits``: the ``--fail-*`` gates (:func:`gates.cli_limits`), ``gate_file`` the ``--thresholds`` file's.
+    ``thresholds``: the ``--fail-*`` gates (:func:`gates.cli_thresholds`), ``gate_file`` the ``--thresholds`` file's.
     """
     base = baseline(records)
-    verdicts = gates.check(records, limits, gate_file)
+    verdicts = gates.check(records, thresholds, gate_file)
     over = gates.exceeded(verdicts)
     errors = sorted({r["message"] for r in records if r["status"] not in ("ok", "skipped") and r["message"]}
                     | {s["error"] for s in scenes if s.get("error")})

@@ -34,6 +34,8 @@ from pathlib import Path
 
 from phong_approx.core import external
 
+from .. import limits
+
 SUFFIXES = (".png", ".jpg", ".jpeg", ".tga", ".tif", ".tiff", ".exr", ".hdr", ".bmp", ".webp", ".jp2")
 LIBRARY_SUFFIX = ".blend"
 CONTROL_ENV = "PHONG_APPROX_CONTROL_IMAGES_ONLY"  # = 1: libraries are not sent (the positive control: as before)
@@ -43,9 +45,8 @@ MAX_BYTES = 512 << 20  # in all, per .blend: beyond, the rest are not sent (and 
 _REL = re.compile(rb"//([^\x00\r\n]{1,1020}?)\x00")
 
 
-DEFAULT_LIMIT_GB = 4
-DEFAULT_LIMIT = DEFAULT_LIMIT_GB << 30  # bytes, decompressed (module doc)
-OPTION = "--max-blend-size"
+DEFAULT_LIMIT = limits.LIMITS["max_blend_bytes"].code_default  # bytes, decompressed (module doc)
+OPTION = limits.option("max_blend_bytes")
 CHUNK = 8 << 20
 OVERLAP = 1024  # longer than any match of _REL (2 + 1020 + 1 bytes): none is cut between chunks
 

@@ -359,7 +359,7 @@ def _main(args) -> int:
     items = plan_mod.scene_items(cfg)
     for what in gates.unused(cfg.gate_file, [s.name for s in items], cfg.methods):
         print(f"phong-approx run: note: --thresholds {cfg.gate_file['file']} names {what}, which this run "
-              "does not compare: its limits check nothing here", file=sys.stderr)
+              "does not compare: its thresholds check nothing here", file=sys.stderr)
     timings: dict = {}
     t0 = time.perf_counter()
     versions = provenance.versions(cfg.blender, cfg.cache)
@@ -410,7 +410,7 @@ def _main(args) -> int:
                                  run.render_cpu_s, run.warmup_s,
                                  {"busy_s": busy_time(run.spans), "thread_s": run.povray_thread_s})
         out = res_mod.build(records, list(cfg.methods), scenes_json, method_info(cfg.methods), settings, prov,
-                            cfg.limits, cfg.gate_file)
+                            cfg.gates, cfg.gate_file)
         out["confinement"] = confinement(items)
         return out
 

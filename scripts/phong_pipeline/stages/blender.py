@@ -19,6 +19,7 @@ from pathlib import Path
 from phong_approx.core import textures
 from phong_approx.core.untrusted import display_name
 
+from ..limits import option
 from ..workers import aov_files
 from . import TaskFailed, bpy_host, require, scratch, worker_name
 from .extract import check_budget, scene_meta, task_frame_size, write_side_files
@@ -46,7 +47,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                          "executable file there")
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
-    w, h = task_frame_size(meta, width, height, scene)
+    w, h = task_frame_size(meta, width, height, scene, limits)
     with scratch("pa-blender-") as tmp:
         tmp = Path(tmp)
         path = tmp / "scene.blend"
@@ -64,7 +65,7 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                 r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s)["results"][0]
             except bpy_host.HostTimeout:
                 raise TaskFailed(f"{display_name(scene)}: Blender's render: more than {timeout_s:g} s, over the "
-                                 "time limit (--timeout; raise it to render this scene)") from None
+                                 f"time limit ({option('timeout')}; raise it to render this scene)") from None
         if not r.get("ok"):
             msg = str(r.get("message") or "no message").replace(str(path), scene)
             raise TaskFailed(f"Blender failed on {display_name(scene)} ({', '.join(methods)}): {msg}")

@@ -55,10 +55,11 @@ def extract_task(blend: dict, source: str, auto_camera: bool = True, aspect: flo
     ``source`` is how messages name the file (the user's path, or the built-in scene's name). A file
     without a camera or light is framed automatically (:mod:`phong_approx.blender.auto_frame`) unless
     ``auto_camera`` is False; ``aspect`` (W/H of the run, or None for the file's own) fits that camera.
-    ``limits`` (:mod:`phong_pipeline.stages.limits`): Blender's reading is stopped after ``read_timeout``.
+    ``limits`` (the run's task-scope limits, :mod:`phong_pipeline.limits`): Blender's reading is
+    stopped after ``read_timeout``.
     ``scene_name`` (``--scene``) and ``area_grid`` (``--area-grid``): ``scene_data.extract``'s.
     """
-    from . import limits as limits_mod
+    from .. import limits as limits_mod
 
     require("bpy", f"reading {display_name(source)}")
     t0 = time.perf_counter()
@@ -107,7 +108,7 @@ def scene_meta(data: dict) -> dict:
 
 def check_budget(meta: dict, scene: str, limits: dict | None) -> None:
     """Fail a render task of a scene over the run's triangle budget (before any work)."""
-    from . import limits as limits_mod
+    from .. import limits as limits_mod
 
     why = limits_mod.over("max_triangles", int(meta.get("triangles") or 0), limits, display_name(scene))
     if why:
@@ -134,24 +135,24 @@ def compare_facts(data: dict) -> dict:
 FRAME_FIX = "give --resolution WxH to set both sides, or --max-pixels to raise the limit in all"
 
 
-def frame_size(meta: dict, width: int, height: int | None, max_pixels: int | None = None) -> tuple[int, int]:
+def frame_size(meta: dict, width: int, height: int | None, max_pixels: int) -> tuple[int, int]:
     """The run's render size: ``width`` × ``height``, or the scene's frame shape when height is None;
-    ``scene_desc.FrameTooLarge`` beyond the frame limits (``max_pixels``: default the run's, :mod:`.worker_limits`)."""
+    ``scene_desc.FrameTooLarge`` beyond the frame limits (``max_pixels``: the run's ``--max-pixels``)."""
     from phong_approx.core import scene_desc
 
-    from .worker_limits import LIMITS
-
-    cap = max_pixels or LIMITS["max_pixels"]
     if height:
-        return scene_desc.check_frame(int(width), int(height), "--resolution", FRAME_FIX, cap)
-    return scene_desc.frame_size(meta, width, FRAME_FIX, cap)
+        return scene_desc.check_frame(int(width), int(height), "--resolution", FRAME_FIX, int(max_pixels))
+    return scene_desc.frame_size(meta, width, FRAME_FIX, int(max_pixels))
 
 
-def task_frame_size(meta: dict, width: int, height: int | None, scene: str) -> tuple[int, int]:
-    """:func:`frame_size` in a task: a frame beyond the limits is the scene's failure (TaskFailed)."""
+def task_frame_size(meta: dict, width: int, height: int | None, scene: str, limits: dict | None) -> tuple[int, int]:
+    """:func:`frame_size` in a task, with the ``max_pixels`` of the task's ``limits`` (the run's): a frame
+    beyond the limits is the scene's failure (TaskFailed)."""
     from phong_approx.core import scene_desc
+
+    from .. import limits as limits_mod
 
     try:
-        return frame_size(meta, width, height)
+        return frame_size(meta, width, height, limits_mod.value(limits, "max_pixels"))
     except scene_desc.FrameTooLarge as e:
         raise TaskFailed(f"{display_name(scene)}: {e}") from None

@@ -71,8 +71,8 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
     POV-Ray's wall time, both runs; ``cpu_s``: its CPU time, every thread (each pass: an equal share of both);
     ``span``: when the first run started and ended, epoch seconds (``exported``: when its job was written);
     ``thread_s``: how long the task held its
-    worker's thread: all of it but POV-Ray's run, once it seceded; ``limits``: the scene's budget
-    (stages.limits); ``timeout_s``: the time limit of one pass (the run has it once per pass);
+    worker's thread: all of it but POV-Ray's run, once it seceded; ``limits``: the run's task-scope limits
+    (:mod:`phong_pipeline.limits`); ``timeout_s``: the time limit of one pass (the run has it once per pass);
     ``start_after``: its place in its wave (``{"wave", "index", "size"}``, ``client.executor.povray_waves``):
     the exported job waits, outside the thread pool, for the wave's other jobs to be exported
     (:func:`wait_for_wave`), and they start together. ``scale_from``: ``"image"`` (the default)
@@ -94,7 +94,7 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
     slots = _slots(in_flight())
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
-    w, h = task_frame_size(meta, width, height, scene)
+    w, h = task_frame_size(meta, width, height, scene, limits)
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
         n_inst = int(meta.get("instances") or 0)

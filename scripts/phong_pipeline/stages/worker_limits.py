@@ -1,21 +1,20 @@
-"""The run's limits on every worker: POV-Ray's and the bpy host's memory, a frame's pixels, unconfined POV-Ray.
+"""This worker's values of the run's worker-scope limits (:mod:`phong_pipeline.limits`): POV-Ray's and
+the bpy host's memory, unconfined POV-Ray, a .blend's external paths.
 
 :data:`LIMITS` holds them in each worker process; the client registers
-:class:`phong_pipeline.executor.Limits`, a Dask worker plugin that sets them, so every worker of the run (and one that joins or restarts later) has the run's
-values before it runs a task. A worker that never got them (a task run outside a cluster) keeps
-the defaults, which are ``phong-approx run``'s. :data:`RAISE_WITH` names the option that raises
-each limit, for the messages of a task that hits one.
+:class:`phong_pipeline.client.executor.Limits`, a Dask worker plugin that sets them, so every worker of
+the run (and one that joins or restarts later) has the run's values before it runs a task. A worker
+that never got them (a task run outside a cluster) keeps the table's defaults, which are
+``phong-approx run``'s. :data:`RAISE_WITH` names the option that raises each limit, for the
+messages of a task that hits one.
 """
 
 from __future__ import annotations
 
-from phong_approx.core.povray_run import DEFAULT_MEMORY_BYTES
-from phong_approx.core.scene_desc import MAX_PIXELS
+from .. import limits
 
-LIMITS: dict = {"memory_bytes": DEFAULT_MEMORY_BYTES, "allow_unconfined": False, "max_pixels": MAX_PIXELS,
-                "allow_external_paths": False}
-RAISE_WITH = {"time": "--timeout", "memory": "--memory-limit", "sandbox": "--allow-unconfined",
-              "pixels": "--max-pixels"}
+LIMITS: dict = limits.defaults(limits.WORKER)
+RAISE_WITH = limits.RAISE_WITH
 
 
 def povray_limits() -> dict:
