@@ -71,7 +71,7 @@ def pages() -> dict[str, str]:
     note = ("*Generated from the commands' own argparse definitions at every docs build "
             "(`scripts/gen_cli_docs.py`): it is what `--help` prints.*\n")
     run = "\n".join(["# `phong-approx run`: every option", "", note,
-                     "What the options do, in context: [Comparing](run.md), [CI gates](ci-gates.md), "
+                     "What the options do, in context: [Comparing](run.md), [Limits](limits.md), [CI gates](ci-gates.md), "
                      "[Scaling out](scaling-out.md), [Your own files](your-files.md), "
                      "[Big scenes](big-scenes.md), [Security](../security.md).", "",
                      section("run", level=2)])

@@ -24,6 +24,8 @@ from ..cli import CommaList, UsageError
 from . import gates, transport
 
 DEFAULT_RESOLUTION = "320"
+DEFAULT_TIMEOUT = limits_mod.LIMITS["timeout"].default  # the table's, for callers that name them here
+DEFAULT_MEMORY_GB = limits_mod.LIMITS["memory_bytes"].default
 SCHEDULER_ENV = "PHONG_APPROX_SCHEDULER"
 BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzip (.blend compression)
 
