@@ -41,6 +41,7 @@ nav:
       - Which method for each material (advise): pipeline/advise.md
       - Batches: pipeline/batches.md
       - Every option of run: pipeline/run-options.md
+      - Limits: pipeline/limits.md
       - CI gates: pipeline/ci-gates.md
       - The cache: pipeline/cache.md
       - Scaling out (Dask): pipeline/scaling-out.md
