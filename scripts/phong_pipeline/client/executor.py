@@ -26,6 +26,7 @@ fails (a renderer's error, a Blender crash in the bpy host) is one failed result
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import tempfile
 import time
@@ -58,6 +59,7 @@ THREADS = 2
 # glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": 64 << 20, "MALLOC_TRIM_THRESHOLD_": 256 << 20}
 SCRATCH_PREFIX = "pa-dask-"  # the embedded cluster's local_directory: private.make_dir
+CONTROL_SCATTER_ENV = "PHONG_APPROX_CONTROL_SCATTER"  # = 1: inputs scattered on --scheduler too (as before)
 
 
 def client_security(cfg):
@@ -267,7 +269,7 @@ class Executor:
             if a.key in unrun:
                 raise _NotRun(unrun[a.key])
             if a not in scattered:
-                scattered[a] = self.client.scatter([load_input(plan, a)], hash=False)[0]
+                scattered[a] = self._send(load_input(plan, a))
             return scattered[a]
 
         for spec in plan.tasks:
@@ -317,6 +319,21 @@ class Executor:
         scattered.clear()
 
 
+    def _send(self, value):
+        """A future of ``value``, an input read on the client (a user's file, a cached result).
+
+        On a cluster of your own (``--scheduler``) a worker is a machine that may go away mid-run, and
+        data scattered to it goes with it for good (Dask: "lost scattered data, which can't be
+        recovered"): every task needing it would fail. So the value travels inside a task of its own
+        (:func:`given`), whose specification the scheduler keeps: a worker lost, the task runs again on
+        another. The embedded cluster's workers share this process' machine; there the value is
+        scattered (the scheduler, in this process, does not hold a copy of every input for the run).
+        :data:`CONTROL_SCATTER_ENV` = 1 scatters on any cluster (the positive control: as before)."""
+        if self.cfg.scheduler and os.environ.get(CONTROL_SCATTER_ENV) != "1":
+            return self.client.submit(given, value, pure=False, key=f"input-{uuid.uuid4().hex[:12]}-{self.token}",
+                                      priority=100)
+        return self.client.scatter([value], hash=False)[0]
+
     def _follow_progress(self) -> None:
         """Show the long tasks' own progress (stages.publish_progress) beside their stage's bar."""
         from ..stages import PROGRESS_TOPIC
@@ -347,6 +364,11 @@ def povray_waves(tasks, size: int) -> list:
     return [pov[i:i + size] for i in range(0, len(pov), size)]
 
 
+def given(value):
+    """The task that hands a worker an input read on the client (:meth:`Executor._send`)."""
+    return value
+
+
 class _NotRun(Exception):
     """A task that cannot be submitted: no worker can run it, or an input's task was not submitted."""
 
@@ -360,6 +382,9 @@ def _message(spec: TaskSpec, fut) -> str:
         return f"{spec.stage} task {spec.label} was not run: {type(x).__name__}: {x}"
     if isinstance(e, TaskFailed):
         return str(e)
+    if e is None:  # no error of its own: an input was lost (a worker holding scattered data died)
+        return f"{spec.stage} task {spec.label} was not run: its input was lost with a worker ({fut.status})"
+
     name = type(e).__name__
     if name == "KilledWorker":
         return f"{spec.stage} task {spec.label}: the workers running it died ({e})"
