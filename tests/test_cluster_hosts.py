@@ -106,7 +106,8 @@ def hosts(tiny, tmp_path_factory):
         pytest.fail("this test makes network and mount namespaces: it needs root and util-linux's unshare")
     tmp = tmp_path_factory.mktemp("hosts")
     client = tiny.parent.parent
-    with Lan(tmp, hide=(client, tmp / "pki")) as lan:
+    # every folder of the test run (the client's, the CA's, the other hosts'), wherever pytest keeps them
+    with Lan(tmp, hide=(tmp_path_factory.getbasetemp(),)) as lan:
         sched, a, b, foreign = (lan.add_host(n) for n in ("sched", "a", "b", "foreign"))
         ca = make_ca(tmp / "pki", "ca")
         other = make_ca(tmp / "pki", "other-ca")  # a CA the scheduler does not know
@@ -183,15 +184,18 @@ def _run_killing_a(hosts, args, out, env=None) -> dict:
     names, procs = hosts["names"], hosts["procs"]
     e = dict(os.environ, **(env or {}))
     e.pop("PHONG_APPROX_SCHEDULER", None)
-    proc = subprocess.Popen([str(EXE), "run", *args, "--out", str(out), "--scheduler", hosts["address"],
-                             *hosts["tls"]], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=e, cwd=REPO)
-    killed, held, stdout, stderr = False, None, "", ""
+    killed, held, stdout, stderr, proc = False, None, "", "", None
     try:
         with hosts["connect"]() as c:
-            c.run(_set_status, "paused", workers=[names["b"]])  # the run's first tasks go to a
+            c.run(_set_status, "paused", workers=[names["b"]])  # the run's first tasks (and inputs) go to a
+            proc = subprocess.Popen([str(EXE), "run", *args, "--out", str(out), "--scheduler", hosts["address"],
+                                     *hosts["tls"]], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=e,
+                                    cwd=REPO)
             deadline = time.monotonic() + WAIT_S
             while time.monotonic() < deadline and proc.poll() is None:
-                held = c.processing(workers=[names["a"]]).get(names["a"])
+                # a stage's task (seconds long), not an input's (Executor._send: done at once)
+                held = [k for k in c.processing(workers=[names["a"]]).get(names["a"], ())
+                        if not str(k).startswith("input-")]
                 if held:
                     time.sleep(0.3)  # well inside its task
                     os.kill(procs["a"].pid, signal.SIGKILL)
@@ -204,7 +208,7 @@ def _run_killing_a(hosts, args, out, env=None) -> dict:
             log = c.run_on_scheduler(_transitions, list(held)) if killed else []
             left = {w["name"] for w in c.scheduler_info(n_workers=-1)["workers"].values()}
     finally:
-        if proc.poll() is None:
+        if proc is not None and proc.poll() is None:
             proc.kill()
             proc.wait()
     assert killed, f"worker a never got a task; {proc.returncode}: {stderr[-1500:]}"
