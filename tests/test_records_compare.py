@@ -27,3 +27,10 @@ def test_a_real_change_is_a_difference():
     b = _rec(0.10, 0.0)
     b[("s", "exact", "beauty")]["by_object"].pop()
     assert differences(_rec(0.10, 0.0), b)
+
+
+def test_a_tiny_figure_in_a_fact_moves_with_the_noise():
+    fact = "92 % of the shading difference is on object 'floor' (mean abs {})"
+    a = _rec(0.10, 0.0, fact=fact.format("1.09e-06"))
+    assert not differences(a, _rec(0.10, 0.0, fact=fact.format("1.13e-06")))  # 4e-8 apart: noise
+    assert differences(a, _rec(0.10, 0.0, fact=fact.format("1.29e-06")))  # 2e-7 apart: a change

@@ -17,6 +17,9 @@ from pathlib import Path
 
 SHARE_ABS = 1e-2
 TEXT_REL = 1e-2  # a figure a fact quotes has 3 significant digits: 2.55e-07 and 2.54e-07 are one figure
+# and a tiny one moves with Cycles' noise by more than that (seen: an object's mean abs 1.09e-06 vs
+# 1.13e-06); 2.55e-07 against 3.55e-07 is still a difference
+TEXT_ABS = 5e-8
 _NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 TIMES = {"blender_s", "povray_s", "compare_s", "flip_s", "cached"}
 
@@ -46,7 +49,7 @@ def _same(x, y, rel: float, abs_: float) -> bool:
     if isinstance(x, str) and isinstance(y, str):  # a statement that quotes a figure ("mean abs 3.63e-06 …")
         nx, ny = _NUMBER.findall(x), _NUMBER.findall(y)
         return (_NUMBER.sub("#", x) == _NUMBER.sub("#", y) and len(nx) == len(ny)
-                and all(_same(float(p), float(q), TEXT_REL, 0.0) for p, q in zip(nx, ny, strict=True)))
+                and all(_same(float(p), float(q), TEXT_REL, TEXT_ABS) for p, q in zip(nx, ny, strict=True)))
     return x == y
 
 
