@@ -51,6 +51,12 @@ def add_arguments(p):
     p.add_argument("--peer", action="store_true",
                    help="also time the naive peer (a fresh bpy process per scene and method, idiff) beside the first run")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--batch", action="store_true",
+                   help="only a batch of user files against the machine: --corpus's files run with --no-bounds and "
+                        "as shipped, their wall time, peak load, peak memory and POV-Ray processes (bench/batch.py)")
+    p.add_argument("--corpus", metavar="DIR", help="with --batch: the folder of .blend files (default: the shared corpus)")
+    p.add_argument("--rounds", type=int, default=1, metavar="N",
+                   help="with --batch: run the pair N times, alternately (default 1)")
     p.add_argument("--scene-data", action="store_true",
                    help="only the scene data's growth: write, load and export at 1k, 10k and 100k instances, "
                         "the growth factors and each size's peak memory (quick; see bench/scene_data.py)")
@@ -140,6 +146,10 @@ def main(args) -> int:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     exe = Path(sys.executable).with_name("phong-approx")
     base = [str(exe)] if exe.exists() else [sys.executable, "-P", "-m", "phong_pipeline.cli"]  # -P: no cwd on sys.path
+    if getattr(args, "batch", False):
+        from . import batch as bench_batch
+
+        return bench_batch.main(args, base)
     keep = args.out is not None
     root = Path(args.out) if keep else Path(tempfile.mkdtemp(prefix="phong-bench-"))
     if keep and root.exists() and any(root.iterdir()):

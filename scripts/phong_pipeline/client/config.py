@@ -27,6 +27,11 @@ from . import gates, side_files, transport
 DEFAULT_RESOLUTION = "320"
 DEFAULT_TIMEOUT = 600.0
 DEFAULT_MEMORY_GB = 8.0
+MEMORY_BUDGET_OPTION = "--memory-budget"
+NO_BOUNDS_OPTION = "--no-bounds"
+DEFAULT_BUDGET_SHARE = 0.75  # of MemAvailable when the run starts: the machine is shared
+MIN_BUDGET = 64 << 20  # below this nothing at all would run
+SIZE_UNITS = {"": 2**30, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}  # --memory-budget: a bare number is GB
 SCHEDULER_ENV = "PHONG_APPROX_SCHEDULER"
 BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzip (.blend compression)
 
@@ -58,6 +63,15 @@ def add_arguments(p):
     p.add_argument("--memory-limit", type=float, default=DEFAULT_MEMORY_GB, metavar="GB",
                    help=f"address space of each POV-Ray render and of each worker's Blender (default "
                         f"{DEFAULT_MEMORY_GB:g})")
+    p.add_argument(MEMORY_BUDGET_OPTION, metavar="SIZE", default=None,
+                   help="memory the run's POV-Ray processes and Blender (bpy hosts) may hold at once, e.g. 12G or "
+                        f"800M (a bare number is GB; default {int(DEFAULT_BUDGET_SHARE * 100)} %% of the memory "
+                        "available when the run starts): a process waits for room, a scene that alone needs more "
+                        "fails")
+    p.add_argument(NO_BOUNDS_OPTION, action="store_true",
+                   help="the old scheduling, for comparing: up to 12 POV-Ray processes per worker started in "
+                        "waves, no memory budget (default: at most --jobs POV-Ray processes and --jobs Blender "
+                        "requests at once, within --memory-budget)")
     p.add_argument("--max-pixels", type=int, default=MAX_PIXELS, metavar="N",
                    help=f"refuse a frame of more than N pixels (default {MAX_PIXELS:,}; each side is at most "
                         f"{MAX_SIDE} whatever N)")
@@ -145,6 +159,8 @@ class RunConfig:
     bad_blends: tuple = ()  # (path, message) of each --blend file that cannot be read as a .blend
     povray_scale: str = "image"  # --povray-scale: POV-Ray's scale from the image or the lights' bound
     light_batches: bool = True  # --no-light-batches turns off rendering the lights in batches
+    memory_budget: int | None = None  # --memory-budget in bytes (stages.bounds); None: no budget (--no-bounds)
+    bounds: bool = True  # --no-bounds: the old scheduling (waves, 12 POV-Rays per worker, no budget)
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
@@ -227,6 +243,44 @@ def check_folder(path: Path, option: str) -> Path:
     return path
 
 
+def parse_size(text: str, option: str) -> int:
+    """``12G``, ``800M``, ``1.5g``, ``512MB``, ``2GiB`` or a bare number of GB → bytes; a UsageError naming
+    ``option`` otherwise."""
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([kmgt]?)(?:i?b)?\s*", str(text or ""), re.I)
+    if not m:
+        raise UsageError(f"{option} must be a size such as 12G or 800M (a bare number is GB), got {text!r}")
+    return int(float(m.group(1)) * SIZE_UNITS[m.group(2).lower()])
+
+
+def mem_available() -> int | None:
+    """This machine's MemAvailable (``/proc/meminfo``), bytes; None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def parse_memory_budget(args) -> int | None:
+    """``--memory-budget`` in bytes (at least :data:`MIN_BUDGET`), else :data:`DEFAULT_BUDGET_SHARE` of the
+    memory available now; None with ``--no-bounds`` or where the machine's memory cannot be read."""
+    text = getattr(args, "memory_budget", None)
+    if getattr(args, "no_bounds", False):
+        if text is not None:
+            raise UsageError(f"{MEMORY_BUDGET_OPTION} and {NO_BOUNDS_OPTION} go against each other: give one")
+        return None
+    if text is None:
+        avail = mem_available()
+        return max(MIN_BUDGET, int(DEFAULT_BUDGET_SHARE * avail)) if avail else None
+    n = parse_size(text, MEMORY_BUDGET_OPTION)
+    if n < MIN_BUDGET:
+        raise UsageError(f"{MEMORY_BUDGET_OPTION} must be at least {MIN_BUDGET >> 20}M, got {text!r}")
+    return n
+
+
 def parse_budget(args) -> dict:
     """Every limit of :data:`stages.limits.LIMITS` from its option: a finite number > 0 (integers whole)."""
     out = {}
@@ -299,6 +353,7 @@ def from_args(args) -> RunConfig:
     except ValueError as e:
         raise UsageError(str(e)) from None
     budget = parse_budget(args)
+    memory_budget = parse_memory_budget(args)
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
@@ -310,4 +365,5 @@ def from_args(args) -> RunConfig:
                      allow_external_paths=bool(getattr(args, "allow_external_paths", False)),
                      povray_scale=getattr(args, "povray_scale", "image"),
                      light_batches=not getattr(args, "no_light_batches", False), **tls,
+                     memory_budget=memory_budget, bounds=not getattr(args, "no_bounds", False),
                      bad_blends=tuple(bad_blends))

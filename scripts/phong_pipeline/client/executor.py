@@ -114,7 +114,8 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False, 
 
 class Limits(WorkerPlugin):
     """Sets the run's limits (:data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present
-    and future: ``memory_bytes`` (POV-Ray's and the bpy host's), ``max_pixels`` and ``allow_unconfined``."""
+    and future: ``memory_bytes`` (POV-Ray's and the bpy host's), ``max_pixels``, ``allow_unconfined`` and
+    ``bounds`` (stages.bounds)."""
 
     name = "phong-approx-limits"
 
@@ -183,7 +184,8 @@ class Executor:
 
         self.client.register_plugin(Limits(memory_bytes=self.cfg.memory_bytes, max_pixels=self.cfg.max_pixels,
                                            allow_unconfined=self.cfg.allow_unconfined,
-                                           allow_external_paths=getattr(self.cfg, "allow_external_paths", False)))
+                                           allow_external_paths=getattr(self.cfg, "allow_external_paths", False),
+                                           bounds=self.bounds()))
         self.info = self.client.run(abilities)
         unconfined = sorted(a for a, i in self.info.items() if i.get("povray") and not i.get("confined"))
         if unconfined and self.cfg.allow_unconfined:
@@ -211,6 +213,14 @@ class Executor:
             shutil.rmtree(self.scratch, ignore_errors=True)
             self.scratch = None
         return False
+
+    def bounds(self) -> dict | None:
+        """The batch's bounds (stages.bounds) as the workers get them, or None with ``--no-bounds``:
+        ``--jobs`` processes of each kind at once, within the memory budget, under names of this run."""
+        if not getattr(self.cfg, "bounds", True):
+            return None
+        return {"run": f"phong-approx-{self.token}", "jobs": int(self.cfg.jobs),
+                "memory_budget": getattr(self.cfg, "memory_budget", None)}
 
     def describe(self) -> dict:
         return {"scheduler": self.cfg.scheduler or "embedded LocalCluster", "workers": len(self.info),
@@ -276,7 +286,10 @@ class Executor:
         # POV-Ray tasks in waves (povray_waves): each names its wave's Events, set by the tasks
         # once exported; one a task cannot set (it failed, or was never sent) is set here instead
         gate = {}  # id(POV-Ray task) -> its place in its wave
-        for i, wave in enumerate(povray_waves(plan.tasks, wave_size(self.info))):
+        # bounded (the default), at most --jobs POV-Rays run at once: a task takes the next free
+        # slot once exported, and no export waits for another's (a big file's held back the rest)
+        waves = [] if self.bounds() else povray_waves(plan.tasks, wave_size(self.info))
+        for i, wave in enumerate(waves):
             gate.update({id(t): {"wave": f"phong-approx-{self.token}-povray-{i}", "index": j, "size": len(wave)}
                          for j, t in enumerate(wave)})
 

@@ -403,7 +403,8 @@ def _main(args) -> int:
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds(),
                 "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined,
-                "povray_scale": cfg.povray_scale, "light_batches": cfg.light_batches}
+                "povray_scale": cfg.povray_scale, "light_batches": cfg.light_batches, "bounds": cfg.bounds,
+                "memory_budget_gb": cfg.memory_budget / 2**30 if cfg.memory_budget else None}
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,

@@ -20,7 +20,7 @@ from phong_approx.core import textures
 from phong_approx.core.untrusted import display_name
 
 from ..workers import aov_files
-from . import TaskFailed, bpy_host, require, scratch, worker_name
+from . import TaskFailed, bounds, bpy_host, leave_thread_pool, require, scratch, worker_name
 from .extract import check_budget, scene_meta, task_frame_size, write_side_files
 
 METHOD_FILES = aov_files.METHOD_FILES
@@ -57,11 +57,14 @@ def render_task(blend: dict, data: dict, scene: str, methods: list[str], width: 
                "antialias": bool(antialias), "auto_camera": bool(auto_camera), "aspect": aspect,
                "scene_name": scene_name, "area_grid": int(area_grid), "light_batches": bool(light_batches),
                "textures": textures.texture_job(meta, data["files"], tmp / ".tex")}
+        need = bounds.bpy_bytes(int(meta.get("triangles") or 0), w * h)
         if blender:
-            r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
+            leave_thread_pool()
+            with bounds.slot("bpy", need, f"Blender {what}"):
+                r = render_blender.render_batch([job], blender=blender, timeout=timeout_s)[0]
         else:
             try:
-                r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s)["results"][0]
+                r = bpy_host.call("render", {"jobs": [job]}, what, timeout=timeout_s, nbytes=need)["results"][0]
             except bpy_host.HostTimeout:
                 raise TaskFailed(f"{display_name(scene)}: Blender's render: more than {timeout_s:g} s, over the "
                                  "time limit (--timeout; raise it to render this scene)") from None

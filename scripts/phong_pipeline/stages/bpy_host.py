@@ -35,7 +35,7 @@ import threading
 
 from phong_approx.core import child_proc
 
-from . import TaskFailed, TaskSkipped, leave_thread_pool, registry, worker_limits
+from . import TaskFailed, TaskSkipped, bounds, leave_thread_pool, registry, worker_limits
 
 # the stage each request serves: its priority orders the requests waiting for the host
 OP_STAGE = {"build": "scene", "extract": "extract", "render": "blender"}
@@ -160,18 +160,48 @@ class HostTimeout(TaskFailed):
     """The host gave no answer within the call's time limit: it was stopped (the next call starts a new one)."""
 
 
-def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None) -> dict:
+def request_bytes(op: str, args: dict) -> int:
+    """A request's estimated peak memory (:func:`.bounds.bpy_bytes`) where its caller gives none: an
+    extraction from its .blend's size, anything else a small file's."""
+    size = 0
+    if op == "extract":
+        try:
+            size = os.path.getsize(args["blend"])
+        except (OSError, KeyError, TypeError):
+            pass
+    return bounds.bpy_bytes(file_bytes=size)
+
+
+def rss(pid: int) -> int | None:
+    """A process' resident memory (``VmRSS``), bytes; None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None,
+         nbytes: int | None = None) -> dict:
     """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc.
 
     ``timeout`` (seconds): a request that gets no answer by then kills the host (a file that makes
     Blender hang costs that request only) and raises :class:`HostTimeout`. ``on_progress(msg)``
-    gets the progress lines the request sends before its answer (``{"done", "what"}``)."""
+    gets the progress lines the request sends before its answer (``{"done", "what"}``). The request
+    holds one of the run's Blender slots and ``nbytes`` (default :func:`request_bytes`) of its memory
+    budget while the host works (:func:`.bounds.slot`); a host that keeps more than its share of the
+    budget resident afterwards is stopped (the next request starts a new one)."""
     import time
 
+    need = request_bytes(op, args) if nbytes is None else int(nbytes)
+    bounds.check(need, f"Blender {what}")
     # the host works, this task waits: the worker's thread is free for a comparison meanwhile
     leave_thread_pool()
     priority = registry.get(OP_STAGE[op]).priority if op in OP_STAGE else 0
-    with _TURNS.turn(priority):  # the child serves one request at a time
+    with _TURNS.turn(priority), bounds.slot("bpy", need, f"Blender {what}"):  # the child serves one request at a time
         deadline = None if timeout is None else time.monotonic() + timeout
         host = _HOST.get("host")
         memory, ext = worker_limits.LIMITS["memory_bytes"], worker_limits.LIMITS["allow_external_paths"]
@@ -208,6 +238,10 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             how = f"crashed (signal {-rc})" if rc < 0 else f"exited with status {rc}"
             raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
                              (f"; its last messages:\n{tail}" if tail else ""))
+        keep = bounds.share()
+        if keep is not None and (rss(proc.pid) or 0) > keep:  # what it holds idle is the budget's too
+            _stop(host)
+            _HOST.pop("host", None)
     answer = json.loads(line)
     if answer.get("skipped"):  # nothing to render: not Blender's failure
         raise TaskSkipped(answer.get("message") or f"nothing to render while {what}")

@@ -12,9 +12,12 @@ POV-Ray run, a frame each (:func:`phong_approx.core.export_pov.write_passes`), w
 ``--antialias`` one run for the anti-aliased passes and one for the id pass. A task does not hold
 its worker's thread while POV-Ray waits: once POV-Ray runs (or its wave waits), the task *secedes*
 from the worker's thread pool (``distributed.secede``) and the worker takes its next task at once.
-The runs of a wave start together, once every job of it is exported (:func:`wait_for_wave`,
-``client.executor.povray_waves``), so that their waits overlap. Up to :func:`in_flight` POV-Ray
-processes run at a time per worker process (a task beyond that waits for its turn). The images
+How many run at once is the run's bound (:mod:`.bounds`): at most ``--jobs`` POV-Ray processes on
+the whole cluster, each within the memory budget (its estimate from the scene's triangles and
+frames); an exported job takes the next free slot, whatever the other jobs' exports. With
+``--no-bounds`` (the old scheduling) up to :func:`in_flight` POV-Ray processes run at a time per
+worker process, and the runs of a wave start together, once every job of it is exported
+(:func:`wait_for_wave`, ``client.executor.povray_waves``), so that their waits overlap. The images
 are those of each pass rendered alone, bit for bit (tested).
 """
 
@@ -29,7 +32,16 @@ from pathlib import Path
 from phong_approx.core.contract import ID_PASS
 from phong_approx.core.untrusted import display_name
 
-from . import TaskFailed, leave_thread_pool, publish_progress, require, scratch, worker_limits, worker_name
+from . import (
+    TaskFailed,
+    bounds,
+    leave_thread_pool,
+    publish_progress,
+    require,
+    scratch,
+    worker_limits,
+    worker_name,
+)
 from .extract import check_budget, load_data, scene_meta, task_frame_size
 
 # POV-Ray processes at once per worker process: 12 start all of the default suite's 8 runs at once
@@ -57,6 +69,16 @@ def in_flight() -> int:
 @functools.cache
 def _slots(n: int) -> threading.BoundedSemaphore:
     return threading.BoundedSemaphore(n)
+
+
+def run_slot(meta: dict, w: int, h: int, frames: int, what: str):
+    """The slot a POV-Ray run of ``frames`` frames of ``w`` × ``h`` holds while it runs: one of the run's
+    ``--jobs`` and its estimated memory (:func:`.bounds.slot`), or without bounds one of this worker's
+    :func:`in_flight`."""
+    if bounds.settings() is None:
+        return _slots(in_flight())
+    need = bounds.povray_bytes(int(meta.get("triangles") or 0), w * h, frames)
+    return bounds.slot("povray", need, f"POV-Ray jobs {what}")
 
 
 def povray_task(data: dict, scene: str, passes, width: int, height: int | None, antialias: bool,
@@ -91,10 +113,10 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
     passes = list([passes] if isinstance(passes, str) else passes)
     what = f"{display_name(scene)} ({', '.join(passes)})"
     require("povray", f"POV-Ray jobs {what}")
-    slots = _slots(in_flight())
     meta = scene_meta(data)
     check_budget(meta, scene, limits)
     w, h = task_frame_size(meta, width, height, scene)
+    bounds.check(bounds.povray_bytes(int(meta.get("triangles") or 0), w * h, len(passes)), f"POV-Ray jobs {what}")
     with scratch("pa-povray-") as tmp:
         job = Path(tmp) / "job"
         n_inst = int(meta.get("instances") or 0)
@@ -115,7 +137,9 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
         if start_after:  # said before waiting for the slot: a wave-mate never waits on this one's turn
             seceded, t_left = leave_thread_pool(), time.perf_counter()
             wait_for_wave(start_after, timeout_s)
-        with slots:
+        elif bounds.settings() is not None:  # its slot is waited for outside the thread pool
+            seceded, t_left = leave_thread_pool(), time.perf_counter()
+        with run_slot(meta, w, h, len(passes), what):
             start = time.time()
             pov = povray.start(str(res["ini"]), timeout_s * len(passes), pass_name=passes[0],
                                **worker_limits.povray_limits())
@@ -135,7 +159,9 @@ def povray_task(data: dict, scene: str, passes, width: int, height: int | None, 
         if scale_from == "image":
             plan = {p: povray.exposure_plan(images[p], res["passes"][p]["scale"]) for p in passes if p != ID_PASS}
             if any(plan.values()):
-                with slots:  # the thread left its pool at the first run: this one is waited for outside it too
+                frames = sum(len(v) for v in plan.values())
+                # the thread left its pool at the first run: this one is waited for outside it too
+                with run_slot(meta, w, h, frames, what):
                     extra = render_exposures(scene_data, job, plan, w, h, antialias, timeout_s, what)
                 t_back = time.perf_counter()
                 log += extra.pop("log")

@@ -1,4 +1,5 @@
-"""The run's limits on every worker: POV-Ray's and the bpy host's memory, a frame's pixels, unconfined POV-Ray.
+"""The run's limits on every worker: POV-Ray's and the bpy host's memory, a frame's pixels, unconfined POV-Ray,
+and the batch's bounds (``bounds``: :mod:`.bounds`, None without).
 
 :data:`LIMITS` holds them in each worker process; the client registers
 :class:`phong_pipeline.executor.Limits`, a Dask worker plugin that sets them, so every worker of the run (and one that joins or restarts later) has the run's
@@ -13,9 +14,9 @@ from phong_approx.core.povray_run import DEFAULT_MEMORY_BYTES
 from phong_approx.core.scene_desc import MAX_PIXELS
 
 LIMITS: dict = {"memory_bytes": DEFAULT_MEMORY_BYTES, "allow_unconfined": False, "max_pixels": MAX_PIXELS,
-                "allow_external_paths": False}
+                "allow_external_paths": False, "bounds": None}
 RAISE_WITH = {"time": "--timeout", "memory": "--memory-limit", "sandbox": "--allow-unconfined",
-              "pixels": "--max-pixels"}
+              "pixels": "--max-pixels", "budget": "--memory-budget"}
 
 
 def povray_limits() -> dict:
