@@ -1,6 +1,8 @@
 """POV-Ray's passes overlap (issue 23): a POV-Ray task leaves its worker's thread while POV-Ray
 waits, up to $PHONG_APPROX_POVRAY_IN_FLIGHT processes per worker, and the images stay those of one
-job at a time, bit for bit. Real runs (bpy, POV-Ray in bubblewrap, a real embedded Dask cluster)."""
+job at a time, bit for bit. Real runs (bpy, POV-Ray in bubblewrap, a real embedded Dask cluster),
+with --no-bounds: the scheduling that overlaps them beyond --jobs (bounded, the default, is
+tests/test_batch_bounds.py's)."""
 
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ from tests.run.cli import results, run, run_env
 
 SCENES = ["spheres", "torus", "two-lights"]
 # one worker with one thread: any two POV-Rays at once are a task that left the thread
-ARGS = ["--scenes", *SCENES, "--methods", "exact", "--resolution", "64x36", "--jobs", "1", "--quiet"]
+ARGS = ["--scenes", *SCENES, "--methods", "exact", "--resolution", "64x36", "--jobs", "1", "--quiet", "--no-bounds"]
 
 
 def _pixels(png: Path) -> np.ndarray:

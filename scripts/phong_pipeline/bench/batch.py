@@ -89,10 +89,12 @@ def sample(root: int) -> dict:
     """One look at ``root``'s tree: summed RSS, POV-Ray processes, bpy hosts, runnable threads, load."""
     procs = processes()
     pids = tree(root, procs)
-    hosts = sum(1 for p in pids if HOST_MARK in _read(f"/proc/{p}/cmdline").replace("\0", " "))
-    return {"rss": sum(rss(p) for p in pids), "povray": sum(1 for p in pids if procs[p][1] == "povray"),
-            "bpy_hosts": hosts, "runnable": sum(runnable_threads(p) for p in pids),
-            "load": float(_read("/proc/loadavg").split()[0] or 0.0)}
+    sizes = {p: rss(p) for p in pids}
+    hosts = [p for p in pids if HOST_MARK in _read(f"/proc/{p}/cmdline").replace("\0", " ")]
+    povs = [p for p in pids if procs[p][1] == "povray"]
+    return {"rss": sum(sizes.values()), "povray": len(povs), "bpy_hosts": len(hosts),
+            "povray_rss": max((sizes[p] for p in povs), default=0), "host_rss": max((sizes[p] for p in hosts), default=0),
+            "runnable": sum(runnable_threads(p) for p in pids), "load": float(_read("/proc/loadavg").split()[0] or 0.0)}
 
 
 def measured_run(cmd: list, env=None) -> dict:
@@ -114,11 +116,13 @@ def measured_run(cmd: list, env=None) -> dict:
     wall = time.perf_counter() - t0
     done.set()
     w.join()
-    peak = {k: max((s[k] for s in samples), default=0) for k in ("rss", "povray", "bpy_hosts", "runnable", "load")}
+    peak = {k: max((s[k] for s in samples), default=0)
+            for k in ("rss", "povray", "bpy_hosts", "runnable", "load", "povray_rss", "host_rss")}
     mean_runnable = sum(s["runnable"] for s in samples) / len(samples) if samples else 0.0
     return {"wall_s": wall, "exit": p.returncode, "samples": len(samples), "peak_rss_bytes": peak["rss"],
             "peak_povray": peak["povray"], "peak_bpy_hosts": peak["bpy_hosts"],
-            "peak_runnable": peak["runnable"], "mean_runnable": mean_runnable, "peak_load": peak["load"],
+            "peak_runnable": peak["runnable"], "peak_one_povray_rss_bytes": peak["povray_rss"],
+            "peak_one_host_rss_bytes": peak["host_rss"], "mean_runnable": mean_runnable, "peak_load": peak["load"],
             "stderr_tail": err[-1500:], "stdout_tail": out[-500:]}
 
 
@@ -159,12 +163,13 @@ def main(args, base: list) -> int:
     print(f"batch: {len(files)} files of {corpus}, --methods exact, --jobs {args.jobs or os.cpu_count()}, "
           f"{rounds} round(s); /proc sampled every {INTERVAL_S:g} s")
     print(f"{'run':<22} {'wall':>8} {'peak RSS (ours)':>16} {'POV-Rays':>9} {'bpy hosts':>10} "
-          f"{'runnable (ours) peak/mean':>26} {'load avg peak':>14}  files")
+          f"{'runnable (ours) peak/mean':>26} {'load avg peak':>14}  files; largest POV-Ray, bpy host")
     for m in runs:
         s = m.get("summary") or {}
         print(f"{m['label']:<22} {m['wall_s']:7.1f}s {m['peak_rss_bytes'] / 2**30:14.2f} GB {m['peak_povray']:>9} "
               f"{m['peak_bpy_hosts']:>10} {m['peak_runnable']:>17} / {m['mean_runnable']:5.1f} {m['peak_load']:>14.2f}"
               f"  {s.get('pass')} pass, {s.get('fail')} fail, {s.get('error')} error, {s.get('skipped')} skipped"
-              f" (exit {m['exit']})")
+              f" (exit {m['exit']}); {m['peak_one_povray_rss_bytes'] / 2**20:.0f} MB, "
+              f"{m['peak_one_host_rss_bytes'] / 2**20:.0f} MB")
     return 0
 
