@@ -57,6 +57,7 @@ nav:
       - 2026-12-16: benchmarks/2026-12-16.md
       - 2026-12-23: benchmarks/2026-12-23.md
       - 2026-12-23, evening: benchmarks/2026-12-23-evening.md
+      - 2026-12-24: benchmarks/2026-12-24.md
       - User files: benchmarks/corpus.md
       - Big scenes: benchmarks/big-scenes.md
   - Changelog: changelog.md

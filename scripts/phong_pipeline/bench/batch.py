@@ -9,7 +9,8 @@ process tree (the client, Dask's nannies and workers, their bpy hosts, bubblewra
 its summed resident memory (``VmRSS``), its POV-Ray processes and bpy hosts, and its threads that
 are runnable (state R: the run's own share of the load average); beside them the machine's
 1-minute load average, which counts whatever else runs on the machine too. It prints, per run: the
-wall time, the peaks of each, and the files that passed.
+wall time, the peaks of each, and the files that passed (each run's figures also as a JSON line on
+stderr as soon as it ends).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -154,6 +156,7 @@ def main(args, base: list) -> int:
                     summary = json.loads(res.read_text()).get("summary") or {}
                     m["summary"] = {k: summary.get(k) for k in ("pass", "fail", "error", "skipped")}
                 runs.append(m)
+                print(json.dumps({k: v for k, v in m.items() if not k.endswith("_tail")}), file=sys.stderr, flush=True)
     finally:
         if not keep:
             shutil.rmtree(root, ignore_errors=True)

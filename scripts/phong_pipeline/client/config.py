@@ -66,8 +66,8 @@ def add_arguments(p):
     p.add_argument(MEMORY_BUDGET_OPTION, metavar="SIZE", default=None,
                    help="memory the run's POV-Ray processes and Blender (bpy hosts) may hold at once, e.g. 12G or "
                         f"800M (a bare number is GB; default {int(DEFAULT_BUDGET_SHARE * 100)} %% of the memory "
-                        "available when the run starts): a process waits for room, a scene that alone needs more "
-                        "fails")
+                        "available when the run starts; none on a --scheduler cluster): a process waits for room, a scene "
+                        "that alone needs more fails")
     p.add_argument(NO_BOUNDS_OPTION, action="store_true",
                    help="the old scheduling, for comparing: up to 12 POV-Ray processes per worker started in "
                         "waves, no memory budget (default: at most --jobs POV-Ray processes and --jobs Blender "
@@ -266,13 +266,16 @@ def mem_available() -> int | None:
 
 def parse_memory_budget(args) -> int | None:
     """``--memory-budget`` in bytes (at least :data:`MIN_BUDGET`), else :data:`DEFAULT_BUDGET_SHARE` of the
-    memory available now; None with ``--no-bounds`` or where the machine's memory cannot be read."""
+    memory available now; None with ``--no-bounds``, on a ``--scheduler`` cluster without the option (its
+    workers' memory is not this machine's) or where the machine's memory cannot be read."""
     text = getattr(args, "memory_budget", None)
     if getattr(args, "no_bounds", False):
         if text is not None:
             raise UsageError(f"{MEMORY_BUDGET_OPTION} and {NO_BOUNDS_OPTION} go against each other: give one")
         return None
     if text is None:
+        if (getattr(args, "scheduler", None) or "").strip():  # the workers' machines are not this one
+            return None
         avail = mem_available()
         return max(MIN_BUDGET, int(DEFAULT_BUDGET_SHARE * avail)) if avail else None
     n = parse_size(text, MEMORY_BUDGET_OPTION)

@@ -185,7 +185,7 @@ class Executor:
         self.client.register_plugin(Limits(memory_bytes=self.cfg.memory_bytes, max_pixels=self.cfg.max_pixels,
                                            allow_unconfined=self.cfg.allow_unconfined,
                                            allow_external_paths=getattr(self.cfg, "allow_external_paths", False),
-                                           bounds=self.bounds()))
+                                           bounds=self.bounds(len(workers))))
         self.info = self.client.run(abilities)
         unconfined = sorted(a for a, i in self.info.items() if i.get("povray") and not i.get("confined"))
         if unconfined and self.cfg.allow_unconfined:
@@ -214,13 +214,14 @@ class Executor:
             self.scratch = None
         return False
 
-    def bounds(self) -> dict | None:
+    def bounds(self, workers: int | None = None) -> dict | None:
         """The batch's bounds (stages.bounds) as the workers get them, or None with ``--no-bounds``:
-        ``--jobs`` processes of each kind at once, within the memory budget, under names of this run."""
+        ``--jobs`` processes of each kind at once (on a ``--scheduler`` cluster, as many as it has
+        ``workers``: --jobs is this machine's), within the memory budget, under names of this run."""
         if not getattr(self.cfg, "bounds", True):
             return None
-        return {"run": f"phong-approx-{self.token}", "jobs": int(self.cfg.jobs),
-                "memory_budget": getattr(self.cfg, "memory_budget", None)}
+        jobs = max(1, int(workers or 0)) if self.cfg.scheduler else int(self.cfg.jobs)
+        return {"run": f"phong-approx-{self.token}", "jobs": jobs, "memory_budget": getattr(self.cfg, "memory_budget", None)}
 
     def describe(self) -> dict:
         return {"scheduler": self.cfg.scheduler or "embedded LocalCluster", "workers": len(self.info),
@@ -288,7 +289,7 @@ class Executor:
         gate = {}  # id(POV-Ray task) -> its place in its wave
         # bounded (the default), at most --jobs POV-Rays run at once: a task takes the next free
         # slot once exported, and no export waits for another's (a big file's held back the rest)
-        waves = [] if self.bounds() else povray_waves(plan.tasks, wave_size(self.info))
+        waves = [] if getattr(self.cfg, "bounds", True) else povray_waves(plan.tasks, wave_size(self.info))
         for i, wave in enumerate(waves):
             gate.update({id(t): {"wave": f"phong-approx-{self.token}-povray-{i}", "index": j, "size": len(wave)}
                          for j, t in enumerate(wave)})

@@ -162,14 +162,21 @@ class HostTimeout(TaskFailed):
 
 def request_bytes(op: str, args: dict) -> int:
     """A request's estimated peak memory (:func:`.bounds.bpy_bytes`) where its caller gives none: an
-    extraction from its .blend's size, anything else a small file's."""
+    extraction from its .blend's size (a compressed one's times :data:`COMPRESSED`), anything else a
+    small file's."""
     size = 0
     if op == "extract":
         try:
             size = os.path.getsize(args["blend"])
+            with open(args["blend"], "rb") as f:
+                if not f.read(7).startswith(b"BLENDER"):  # zstd or gzip
+                    size *= COMPRESSED
         except (OSError, KeyError, TypeError):
             pass
     return bounds.bpy_bytes(file_bytes=size)
+
+
+COMPRESSED = 4  # a compressed .blend's size to its data's, roughly (meshes compress 3-5×)
 
 
 def rss(pid: int) -> int | None:
