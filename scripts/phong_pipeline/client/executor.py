@@ -117,7 +117,8 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False, 
 
 class Limits(WorkerPlugin):
     """Sets the run's worker-scope limits (:mod:`phong_pipeline.limits`; in a worker
-    :data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present and future."""
+    :data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present and future, and the
+    batch's ``bounds`` (stages.bounds)."""
 
     name = "phong-approx-limits"
 
@@ -185,7 +186,8 @@ class Executor:
         from ..stages import abilities, bpy_sandbox
 
         self.client.register_plugin(Limits(**{lim.key: getattr(self.cfg, lim.key)
-                                              for lim in limits.of_scope(limits.WORKER)}))
+                                              for lim in limits.of_scope(limits.WORKER)},
+                                           bounds=self.bounds(len(workers))))
         self.info = self.client.run(abilities)
         for what, warning in (("povray", povray_run.UNCONFINED_WARNING), ("bpy", bpy_sandbox.UNCONFINED_WARNING)):
             unconfined = sorted(a for a, i in self.info.items() if i.get(what) and not i.get("confined"))
@@ -214,6 +216,15 @@ class Executor:
             shutil.rmtree(self.scratch, ignore_errors=True)
             self.scratch = None
         return False
+
+    def bounds(self, workers: int | None = None) -> dict | None:
+        """The batch's bounds (stages.bounds) as the workers get them, or None with ``--no-bounds``:
+        ``--jobs`` processes of each kind at once (on a ``--scheduler`` cluster, as many as it has
+        ``workers``: --jobs is this machine's), within the memory budget, under names of this run."""
+        if not getattr(self.cfg, "bounds", True):
+            return None
+        jobs = max(1, int(workers or 0)) if self.cfg.scheduler else int(self.cfg.jobs)
+        return {"run": f"phong-approx-{self.token}", "jobs": jobs, "memory_budget": getattr(self.cfg, "memory_budget", None)}
 
     def describe(self) -> dict:
         return {"scheduler": self.cfg.scheduler or "embedded LocalCluster", "workers": len(self.info),
@@ -280,7 +291,10 @@ class Executor:
         # POV-Ray tasks in waves (povray_waves): each names its wave's Events, set by the tasks
         # once exported; one a task cannot set (it failed, or was never sent) is set here instead
         gate = {}  # id(POV-Ray task) -> its place in its wave
-        for i, wave in enumerate(povray_waves(plan.tasks, wave_size(self.info))):
+        # bounded (the default), at most --jobs POV-Rays run at once: a task takes the next free
+        # slot once exported, and no export waits for another's (a big file's held back the rest)
+        waves = [] if getattr(self.cfg, "bounds", True) else povray_waves(plan.tasks, wave_size(self.info))
+        for i, wave in enumerate(waves):
             gate.update({id(t): {"wave": f"phong-approx-{self.token}-povray-{i}", "index": j, "size": len(wave)}
                          for j, t in enumerate(wave)})
 
