@@ -17,7 +17,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from phong_pipeline.stages import bounds, bpy_host
+from phong_pipeline.stages import bounds
 
 from tests.pipeline import suite
 from tests.run.cli import EXE, REPO, results, run, run_env
@@ -153,8 +153,8 @@ def test_a_large_files_export_holds_back_no_other_run(pair):
 def test_a_too_small_memory_budget_is_that_files_message(tmp_path, inputs):
     big, tiny = inputs / BIG, inputs / "tiny.blend"
     # between what the tiny file's Blender requests and the big file's extraction are reckoned to need
-    small_need = max(bpy_host.request_bytes("extract", {"blend": str(tiny)}), bounds.bpy_bytes(2000, 64 * 36))
-    big_need = bpy_host.request_bytes("extract", {"blend": str(big)})
+    small_need = max(bounds.request_bytes("extract", {"blend": str(tiny)}), bounds.bpy_bytes(2000, 64 * 36))
+    big_need = bounds.request_bytes("extract", {"blend": str(big)})
     assert small_need < big_need
     budget = (small_need + big_need) // 2
     p = run(["--blend", str(tiny), str(big), *ARGS, "--memory-budget", f"{budget >> 20}M", "--out", str(tmp_path / "out"),

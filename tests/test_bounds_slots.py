@@ -50,10 +50,10 @@ def client():
 
 @pytest.fixture
 def limits():
-    saved = dict(worker_limits.LIMITS)
-    yield worker_limits.LIMITS
-    worker_limits.LIMITS.clear()
-    worker_limits.LIMITS.update(saved)
+    """The test sets this process' bounds (``worker_limits.BOUNDS``); they are put back after."""
+    saved = worker_limits.BOUNDS
+    yield worker_limits
+    worker_limits.BOUNDS = saved
 
 
 def _most_at_once(client, kind, nbytes, want, n=TASKS) -> int:
@@ -66,16 +66,16 @@ def _most_at_once(client, kind, nbytes, want, n=TASKS) -> int:
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_at_most_jobs_hold_a_slot_at_once(client, limits, jobs):
-    limits["bounds"] = {"run": f"test-count-{jobs}-{time.time()}", "jobs": jobs, "memory_budget": None}
+    limits.BOUNDS = {"run": f"test-count-{jobs}-{time.time()}", "jobs": jobs, "memory_budget": None}
     assert _most_at_once(client, "povray", 1 << 20, jobs) == jobs
     # the control: without bounds every task gets in (they all wait for each other)
-    limits["bounds"] = None
+    limits.BOUNDS = None
     assert _most_at_once(client, "povray", 1 << 20, TASKS) == TASKS
 
 
 def test_the_kinds_have_slots_of_their_own(client, limits):
     """POV-Ray and Blender each have ``jobs`` slots: one of each runs beside the other at --jobs 1."""
-    limits["bounds"] = {"run": f"test-kinds-{time.time()}", "jobs": 1, "memory_budget": None}
+    limits.BOUNDS = {"run": f"test-kinds-{time.time()}", "jobs": 1, "memory_budget": None}
     _inside.update(now=0, most=0)
     futs = [client.submit(_hold, kind, 1 << 20, i, 2, pure=False) for i, kind in enumerate(["povray", "bpy"] * 2)]
     client.gather(futs)
@@ -83,7 +83,7 @@ def test_the_kinds_have_slots_of_their_own(client, limits):
 
 
 def test_the_memory_budget_admits_what_fits(client, limits):
-    limits["bounds"] = {"run": f"test-memory-{time.time()}", "jobs": TASKS, "memory_budget": GB}
+    limits.BOUNDS = {"run": f"test-memory-{time.time()}", "jobs": TASKS, "memory_budget": GB}
     # the count allows all six: the memory allows floor(1 / 0.3) = 3 of 0.3 GB, and one of 0.6 GB
     assert _most_at_once(client, "povray", int(0.3 * GB), 3) == 3
     assert _most_at_once(client, "povray", int(0.6 * GB), 1) == 1
@@ -105,7 +105,7 @@ def test_units_round_up_and_are_bounded():
 
 
 def test_outside_a_worker_nothing_waits(limits):
-    limits["bounds"] = {"run": "test-outside", "jobs": 1, "memory_budget": GB}
+    limits.BOUNDS = {"run": "test-outside", "jobs": 1, "memory_budget": GB}
     with bounds.slot("povray", 1 << 20, "x"), bounds.slot("povray", 1 << 20, "y"):  # no second slot needed
         pass
     with pytest.raises(TaskFailed, match="--memory-budget"):  # the budget's check holds anywhere

@@ -130,7 +130,7 @@ def test_messages_name_the_limit_the_size_and_the_option():
         "'hang.blend': Blender's reading of the file (open, evaluate, gather): more than 20 s, over the limit "
         "of 20 s (--read-timeout; raise it to render this scene)")
     assert limits.RAISE_WITH == {"time": "--timeout", "memory": "--memory-limit", "sandbox": "--allow-unconfined",
-                                 "pixels": "--max-pixels"}
+                                 "pixels": "--max-pixels", "budget": "--memory-budget"}
     assert worker_limits.RAISE_WITH is limits.RAISE_WITH
 
 

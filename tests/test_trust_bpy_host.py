@@ -162,7 +162,7 @@ def test_the_pipelines_host_is_confined(tmp_path, host, monkeypatch, confined):
     if not confined:
         monkeypatch.setenv(bpy_sandbox.CONTROL_ENV, "1")
     assert Path(_build(tmp_path)).is_file()
-    proc = bpy_host._HOST["host"]["proc"]
+    proc = bpy_host.host_process()
     inner = _host_process(proc.pid)
     ours = {k: os.readlink(f"/proc/self/ns/{k}") for k in ("net", "pid", "mnt")}
     theirs = {k: os.readlink(f"/proc/{inner}/ns/{k}") for k in ("net", "pid", "mnt")}
@@ -178,7 +178,7 @@ def test_the_pipelines_host_is_confined(tmp_path, host, monkeypatch, confined):
 def test_a_crash_in_the_confined_host_is_a_crash(tmp_path, host):
     """bubblewrap exits 128 + the signal that ended the host: still "crashed (signal 11)"."""
     blend = _build(tmp_path)
-    inner = _host_process(bpy_host._HOST["host"]["proc"].pid)
+    inner = _host_process(bpy_host.host_process().pid)
     out = str(Path(bpy_host.workdir()) / "out")
     err = {}
 
@@ -217,11 +217,11 @@ def test_the_host_outlives_the_thread_that_started_it(tmp_path, host):
     t = threading.Thread(target=_build, args=(tmp_path,))
     t.start()
     t.join()
-    first = bpy_host._HOST["host"]["proc"]
+    first = bpy_host.host_process()
     time.sleep(1.0)
     assert first.poll() is None
     _build(tmp_path)
-    assert bpy_host._HOST["host"]["proc"] is first
+    assert bpy_host.host_process() is first
 
 
 KILLED_WORKER = """import sys, time
@@ -229,7 +229,7 @@ from pathlib import Path
 from phong_pipeline.stages import bpy_host
 blend = str(Path(bpy_host.workdir()) / "s.blend")
 bpy_host.call("build", {"name": "spheres", "blend": blend}, "building")
-print(bpy_host._HOST["host"]["proc"].pid, flush=True)
+print(bpy_host.host_process().pid, flush=True)
 time.sleep(600)
 """
 

@@ -114,7 +114,8 @@ LIMITS = {lim.key: lim for lim in (
 
 # the options that raise each limit phong_approx.core.povray_run's messages name (its ``raise_with``)
 RAISE_WITH = {"time": LIMITS["timeout"].option, "memory": LIMITS["memory_bytes"].option,
-              "sandbox": LIMITS["allow_unconfined"].option, "pixels": LIMITS["max_pixels"].option}
+              "sandbox": LIMITS["allow_unconfined"].option, "pixels": LIMITS["max_pixels"].option,
+              "budget": "--memory-budget"}  # the batch's memory budget (client.config, stages.bounds)
 
 
 def of_scope(scope: str) -> list[Limit]:

@@ -128,7 +128,9 @@ class Limits(WorkerPlugin):
     def setup(self, worker=None):
         from ..stages import worker_limits
 
-        worker_limits.LIMITS.update(self.values)
+        values = dict(self.values)
+        worker_limits.BOUNDS = values.pop("bounds", None)
+        worker_limits.LIMITS.update(values)
 
 
 class Executor:

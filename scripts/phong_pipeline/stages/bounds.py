@@ -16,13 +16,14 @@ their size. :func:`slot` bounds them instead, on the whole cluster:
 
 Dask's leases expire when the worker holding them dies (``distributed.scheduler.locks.lease-timeout``),
 so a killed worker's slots come back. Outside a Dask worker (a task called directly), or when the
-run has no bounds (``--no-bounds``: :data:`worker_limits.LIMITS` ``["bounds"]`` is None), nothing waits.
+run has no bounds (``--no-bounds``: :data:`worker_limits.BOUNDS` is None), nothing waits.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import os
 import threading
 
 from . import TaskFailed, worker_limits
@@ -55,7 +56,7 @@ def bpy_bytes(triangles: int = 0, pixels: int = 0, file_bytes: int = 0) -> int:
 
 def settings() -> dict | None:
     """The run's bounds in this worker (``{"run", "jobs", "memory_budget"}``), or None: no bounds."""
-    return worker_limits.LIMITS.get("bounds")
+    return worker_limits.BOUNDS
 
 
 def _gib(n: float) -> str:
@@ -143,3 +144,34 @@ def slot(kind: str, nbytes: int, what: str):
         for _ in range(held):
             memory.release()
         count.release()
+
+
+def request_bytes(op: str, args: dict) -> int:
+    """A request's estimated peak memory (:func:`bpy_bytes`) where its caller gives none: an
+    extraction from its .blend's size (a compressed one's times :data:`COMPRESSED`), anything else a
+    small file's."""
+    size = 0
+    if op == "extract":
+        try:
+            size = os.path.getsize(args["blend"])
+            with open(args["blend"], "rb") as f:
+                if not f.read(7).startswith(b"BLENDER"):  # zstd or gzip
+                    size *= COMPRESSED
+        except (OSError, KeyError, TypeError):
+            pass
+    return bpy_bytes(file_bytes=size)
+
+
+COMPRESSED = 4  # a compressed .blend's size to its data's, roughly (meshes compress 3-5×)
+
+
+def rss(pid: int) -> int | None:
+    """A process' resident memory (``VmRSS``), bytes; None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None

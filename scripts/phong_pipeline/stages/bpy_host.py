@@ -94,6 +94,11 @@ class Turns:
 
 _TURNS = Turns()
 _HOST: dict = {}
+
+
+def host_process():
+    """This worker's bpy host (a ``subprocess.Popen``: bubblewrap where confined), or None before it starts."""
+    return (_HOST.get("host") or {}).get("proc")
 _CHILD: dict = {}  # the child's own state (its compare-group folder)
 
 
@@ -280,37 +285,6 @@ class HostTimeout(TaskFailed):
     """The host gave no answer within the call's time limit: it was stopped (the next call starts a new one)."""
 
 
-def request_bytes(op: str, args: dict) -> int:
-    """A request's estimated peak memory (:func:`.bounds.bpy_bytes`) where its caller gives none: an
-    extraction from its .blend's size (a compressed one's times :data:`COMPRESSED`), anything else a
-    small file's."""
-    size = 0
-    if op == "extract":
-        try:
-            size = os.path.getsize(args["blend"])
-            with open(args["blend"], "rb") as f:
-                if not f.read(7).startswith(b"BLENDER"):  # zstd or gzip
-                    size *= COMPRESSED
-        except (OSError, KeyError, TypeError):
-            pass
-    return bounds.bpy_bytes(file_bytes=size)
-
-
-COMPRESSED = 4  # a compressed .blend's size to its data's, roughly (meshes compress 3-5×)
-
-
-def rss(pid: int) -> int | None:
-    """A process' resident memory (``VmRSS``), bytes; None once it is gone."""
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
 def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None,
          nbytes: int | None = None) -> dict:
     """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc.
@@ -318,12 +292,12 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
     ``timeout`` (seconds): a request that gets no answer by then kills the host (a file that makes
     Blender hang costs that request only) and raises :class:`HostTimeout`. ``on_progress(msg)``
     gets the progress lines the request sends before its answer (``{"done", "what"}``). The request
-    holds one of the run's Blender slots and ``nbytes`` (default :func:`request_bytes`) of its memory
+    holds one of the run's Blender slots and ``nbytes`` (default :func:`.bounds.request_bytes`) of its memory
     budget while the host works (:func:`.bounds.slot`); a host that keeps more than its share of the
     budget resident afterwards is stopped (the next request starts a new one)."""
     import time
 
-    need = request_bytes(op, args) if nbytes is None else int(nbytes)
+    need = bounds.request_bytes(op, args) if nbytes is None else int(nbytes)
     bounds.check(need, f"Blender {what}")
     # the host works, this task waits: the worker's thread is free for a comparison meanwhile
     leave_thread_pool()
@@ -368,7 +342,7 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
                              (f"; its last messages:\n{tail}" if tail else ""))
         keep = bounds.share()
-        if keep is not None and (rss(proc.pid) or 0) > keep:  # what it holds idle is the budget's too
+        if keep is not None and (bounds.rss(proc.pid) or 0) > keep:  # what it holds idle is the budget's too
             _stop(host)
             _HOST.pop("host", None)
     answer = json.loads(line)

@@ -1,6 +1,6 @@
 """This worker's values of the run's worker-scope limits (:mod:`phong_pipeline.limits`): POV-Ray's and
 the bpy host's memory, unconfined POV-Ray, a .blend's external paths; and the batch's bounds
-(``bounds``: :mod:`.bounds`, None without).
+(:data:`BOUNDS`, :mod:`.bounds`).
 
 :data:`LIMITS` holds them in each worker process; the client registers
 :class:`phong_pipeline.client.executor.Limits`, a Dask worker plugin that sets them, so every worker of
@@ -14,8 +14,10 @@ from __future__ import annotations
 
 from .. import limits
 
-LIMITS: dict = {**limits.defaults(limits.WORKER), "bounds": None}
-RAISE_WITH = {**limits.RAISE_WITH, "budget": "--memory-budget"}
+LIMITS: dict = limits.defaults(limits.WORKER)
+RAISE_WITH = limits.RAISE_WITH
+# the batch's bounds in this worker (stages.bounds: {"run", "jobs", "memory_budget"}); None: no bounds
+BOUNDS: dict | None = None
 
 
 def povray_limits() -> dict:
