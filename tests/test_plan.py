@@ -7,8 +7,7 @@ from pathlib import Path
 
 import pytest
 from phong_pipeline.client import cache, config, plan
-from phong_pipeline.commands import run as run_cmd
-from phong_pipeline.stages import registry
+from phong_pipeline.stages import plumbing, registry
 
 PIPE = Path(plan.__file__).resolve().parents[1]
 ADDON = PIPE.parent.parent / "addon"
@@ -61,7 +60,7 @@ def test_shared_aovs_alone_missing_renders_exact(tmp_path):
         if n.stage != "aovs":
             store.put(n.kind, n.key, {"f": b"x"})
     p = plan.make_plan(cfg, plan.scene_items(cfg), store, VERSIONS, plan.code_versions())
-    assert [(t.stage, t.args[3]) for t in p.tasks if t.stage == "blender"] == [("blender", ["exact"])]
+    assert [(t.stage, t.kwargs["methods"]) for t in p.tasks if t.stage == "blender"] == [("blender", ["exact"])]
     (render,) = [t for t in p.tasks if t.stage == "blender"]
     assert [p.nodes[k].stage for k in render.nodes] == ["aovs"]
 
@@ -74,16 +73,16 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
     # methods; comparisons: one task per scene, split by method to give each of the --jobs workers one
     assert stages == sorted(["scene", "extract", "povray", "blender"] + ["compare"] * cfg.jobs)
     (pov,) = [t for t in p.tasks if t.stage == "povray"]
-    assert pov.args[2] == ["beauty", "specular", "id"] and [p.nodes[k].pass_name for k in pov.nodes] == pov.args[2]
+    assert pov.kwargs["passes"] == ["beauty", "specular", "id"] and [p.nodes[k].pass_name for k in pov.nodes] == pov.kwargs["passes"]
     # the control: anti-aliased, the id pass (never anti-aliased) is a run of its own
     cfg_aa = _cfg(tmp_path, "--antialias")
     p_aa = plan.make_plan(cfg_aa, plan.scene_items(cfg_aa), cache.Store(cfg_aa.cache), VERSIONS, plan.code_versions())
-    assert sorted((t.args[2], t.args[5]) for t in p_aa.tasks if t.stage == "povray") == [
+    assert sorted((t.kwargs["passes"], t.kwargs["antialias"]) for t in p_aa.tasks if t.stage == "povray") == [
         (["beauty", "specular"], True), (["id"], False)]
     render = next(t for t in p.tasks if t.stage == "blender")
-    assert render.args[3] == ["exact", "schlick"] and len(render.nodes) == 3  # two methods and the shared AOVs
+    assert render.kwargs["methods"] == ["exact", "schlick"] and len(render.nodes) == 3  # two methods and the shared AOVs
     compares = [t for t in p.tasks if t.stage == "compare"]
-    items = sorted(tuple(i) for t in compares for i in t.args[6])
+    items = sorted(tuple(i) for t in compares for i in t.kwargs["items"])
     assert items == sorted((m, q) for m in ("exact", "schlick") for q in plan.PASSES)
     assert sorted(k for t in compares for k in t.nodes) == sorted(k for k, n in p.nodes.items() if n.stage == "compare")
     one = plan.make_plan(_cfg(tmp_path, "--jobs", "1"), plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS,
@@ -92,7 +91,7 @@ def test_whole_plan_is_known_up_front_and_nothing_cached_means_every_task(tmp_pa
     # tasks come in dependency order (an input's task before its consumers)
     seen = set()
     for t in p.tasks:
-        for a in plan.refs_in(t.args):
+        for a in plan.refs_in(t.kwargs):
             if a.key in p.nodes and p.nodes[a.key].needed:
                 assert a.key in seen, (t.stage, p.nodes[a.key].stage)
         seen.update(t.nodes)
@@ -109,35 +108,41 @@ def test_summary_and_report_edits_keep_every_key(tmp_path, monkeypatch):
     assert _keys(tmp_path, VERSIONS, codes) == base
 
 
+POV = {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}
+CYCLES = {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}
+BPY = {"scene", "extract"} | POV | CYCLES  # a .blend's build or extraction: everything made of it
+
+
 @pytest.mark.parametrize("edited, changes", [
-    (ADDON / "blender" / "scene_data.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                                           ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
-    (PIPE / "workers" / "blender.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
-    (ADDON / "blender" / "render_contract.py", {("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
-    (ADDON / "core" / "export_pov.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
+    # the gather: the extraction (and what is made of it) and the build (its quiet Blender context)
+    (ADDON / "blender" / "scene_data.py", BPY),
+    (PIPE / "workers" / "blender.py", CYCLES),
+    (ADDON / "blender" / "render_contract.py", CYCLES),
+    (ADDON / "core" / "export_pov.py", POV),
+    (ADDON / "core" / "pov_mesh.py", POV),
+    (PIPE / "stages" / "povray.py", POV),
+    (PIPE / "workers" / "povray.py", POV),
     # the panoramic camera: its clip test is the extraction's warnings, its SDL the POV-Ray passes'
-    (ADDON / "core" / "panorama.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"),
-                                      ("povray", None, "id"), ("blender", "exact", None), ("blender", "schlick", None),
-                                      ("aovs", None, None)}),
-    (ADDON / "core" / "povray_run.py", {("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id")}),
-    (PIPE / "compare" / "metrics.py", set()),
+    (ADDON / "core" / "panorama.py", BPY),
+    (ADDON / "core" / "povray_run.py", POV),  # the bpy hosts read its memory default, a constant
+    # the image writers of POV-Ray's EXR and preview live beside the comparisons' metrics
+    (PIPE / "compare" / "metrics.py", POV),
+    (ADDON / "core" / "compare_metrics.py", POV),  # metrics imports it whole
     (PIPE / "compare" / "prediction.py", set()),
-    (PIPE / "compare" / "flipcore.c", set()),
+    (PIPE / "compare" / "flipcore.c", set()),  # the comparisons' alone: read beside flip_kernel.py
     (PIPE / "compare" / "flip_setup.py", set()),
-    (ADDON / "core" / "compare_metrics.py", set()),
+    (PIPE / "compare" / "flip_kernel.py", set()),
+    (PIPE / "stages" / "compare.py", set()),
     (ADDON / "core" / "breakdown.py", set()),  # the split by object: the comparisons alone
-    # the passes, the exponent's clamp and the fail threshold: everything but the POV-Ray runner's own
-    (ADDON / "core" / "contract.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"),
-                                      ("povray", None, "id"), ("blender", "exact", None), ("blender", "schlick", None),
-                                      ("aovs", None, None)}),
-    (ADDON / "core" / "coverage.py", {"extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                                      ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    # the passes, the exponent's floor and the fail threshold are constants the others read; its
+    # functions (the material ids) Cycles' alone (a constant's own edit: test_code_graph)
+    (ADDON / "core" / "contract.py", CYCLES),
+    (ADDON / "core" / "coverage.py", BPY),
     # the error palette: the material's ramp (every bpy host builds it) and the heatmaps
-    (ADDON / "core" / "palette.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"),
-                                     ("povray", None, "id"), ("blender", "exact", None), ("blender", "schlick", None),
-                                     ("aovs", None, None)}),
-    (ADDON / "blender" / "auto_frame.py", {"scene", "extract", ("povray", None, "beauty"), ("povray", None, "specular"), ("povray", None, "id"),
-                                           ("blender", "exact", None), ("blender", "schlick", None), ("aovs", None, None)}),
+    (ADDON / "core" / "palette.py", BPY),
+    (ADDON / "blender" / "auto_frame.py", BPY),
+    (PIPE / "workers" / "scenes.py", BPY),  # the built-in scenes: their builds, and all made of them
+    (ADDON / "blender" / "instances.py", {"scene", "extract"} | POV | CYCLES),
 ])
 def test_edits_invalidate_what_they_make(tmp_path, monkeypatch, edited, changes):
     base = _keys(tmp_path)
@@ -169,7 +174,7 @@ def test_slug_is_safe_for_hostile_names():
 
 def test_stage_registry_is_what_plan_executor_and_run_read(tmp_path):
     """Every node and task of a plan takes its cache kind, task function and worker needs from its
-    stages.registry entry; every entry's code names are code_versions' and its ingest is the client's."""
+    stages.registry entry; every entry has a code version and a plumbing object."""
     cfg = _cfg(tmp_path)
     p = plan.make_plan(cfg, plan.scene_items(cfg), cache.Store(cfg.cache), VERSIONS, plan.code_versions())
     assert {n.stage for n in p.nodes.values()} == set(registry.STAGES)
@@ -178,10 +183,10 @@ def test_stage_registry_is_what_plan_executor_and_run_read(tmp_path):
     for t in p.tasks:
         s = registry.get(t.stage)
         assert (t.fn, t.needs) == (s.task, s.needs) and callable(plan.task_function(t.fn))
-    assert {c for s in registry.STAGES.values() for c in s.code} == set(plan.code_versions())
+    assert set(plan.code_versions()) == set(registry.STAGES)
     assert len({s.kind for s in registry.STAGES.values()}) == len(registry.STAGES)
     for s in registry.STAGES.values():
-        assert callable(getattr(run_cmd.Run, f"ingest_{s.ingest}")), s
+        assert isinstance(s.hooks(), plumbing.Plumbing), s
     # a stage no entry has: a message naming the known ones (was a bare KeyError in the executor)
     with pytest.raises(KeyError, match="no stage 'bogus' in stages.registry.*scene, extract"):
         registry.get("bogus")

@@ -291,14 +291,14 @@ class Executor:
             try:
                 if workers is not None and not workers:
                     raise _NotRun(f"no worker can run {spec.stage} tasks: {why}")
-                args = [resolve(a) for a in spec.args]
+                kwargs = {k: resolve(a) for k, a in spec.kwargs.items()}
             except _NotRun as e:  # it, and every task that needs its result, fail with that message
                 unrun.update(dict.fromkeys(spec.nodes, str(e)))
                 exported(spec)
                 on_done(spec, None, str(e))
                 self.progress.advance(stage(spec.stage).label, note=spec.label)
                 continue
-            fut = self.client.submit(task_function(spec.fn), *args, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
+            fut = self.client.submit(task_function(spec.fn), **kwargs, key=f"{spec.stage}-{spec.nodes[0][:16]}-"
                                      f"{self.token}", workers=workers, allow_other_workers=False, pure=False,
                                      priority=stage(spec.stage).priority,
                                      resources=HOST_RESOURCE if spec.needs == "bpy" and not self.cfg.scheduler else None,

@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import phong_approx
-from phong_approx.core.contract import ID_PASS, PASSES
+from phong_approx.core.contract import PASSES  # noqa: F401 (the run's passes, plan.PASSES)
 
 from ..cli import UsageError
+from ..stages import registry
 from ..stages.registry import get as stage
 from . import cache, side_files
 
@@ -61,6 +62,7 @@ class Node:
     manifest: dict | None = None  # cached, if not None
     needed: bool = False
     error: str | None = None
+    reads: list = field(default_factory=list)  # keys of the nodes its task reads
 
 
 @dataclass(frozen=True)
@@ -75,8 +77,8 @@ class Ref:
 class TaskSpec:
     stage: str
     nodes: list  # keys of the nodes this task produces
-    fn: str  # "module:function" under phong_pipeline.stages (the stage's)
-    args: tuple
+    fn: str  # "module:function" (the stage's, stages.registry.resolve)
+    kwargs: dict  # the task's keyword arguments (Refs for other results)
     needs: str | None  # "bpy", "povray" or None (any worker): the stage's
     label: str
 
@@ -130,170 +132,102 @@ def scene_items(cfg) -> list[SceneItem]:
     return out
 
 
-def code_versions() -> dict:
-    """The source each stage's results depend on (see the module doc).
+def code_versions(stages=None) -> dict:
+    """Each stage's code version: its ``code`` roots' import graph (:mod:`.code_graph`), by stage name."""
+    from . import code_graph
 
-    The scene gather, the SDL writer, the POV-Ray runner, the render contract and their helpers live
-    in the extension (addon/blender: scene_data, render_contract, auto_frame, object_id,
-    scene_warnings, image_textures; addon/core: export_pov, lights, scene_desc, panorama, povray_run, untrusted,
-    coverage, textures); each key
-    covers those its stage runs, as it did when they were in scripts/.
-    """
-    from ..compare import flip as flip_eval
-    from ..compare import metrics, prediction
-    from ..stages import blender, bpy_host, compare, extract, povray
-    from ..workers import aov_files, scenes
-    from ..workers import blender as render_blender
-    from ..workers import povray as render_povray
+    return {s.name: code_graph.version(s.code, cache.hash_file) if s.code else ""
+            for s in (stages or registry.STAGES).values()}
 
-    core = ADDON / "core"
-    stages_init = PIPELINE / "stages" / "__init__.py"
-    bl = ADDON / "blender"
-    # everything of the add-on a bpy host runs on every file: framing, object ids, the add-on's
-    # materials, nodes, operators (not the gather, the contract or the warnings: their stages' own)
-    own = {"scene_data.py", "instances.py", "render_contract.py", "scene_warnings.py"}
-    # Compare with POV-Ray and the export (the extension's own use of the same code) run in no stage
-    not_run = {"compare.py", "compare_job.py", "pov_ops.py"}
-    addon_bpy = sorted(f for f in bl.glob("*.py") if f.name not in own | not_run)
-    bpy_side = (bpy_host, stages_init, *addon_bpy, core / "__init__.py", core / "models.py", core / "passes.py",
-                core / "palette.py", core / "contract.py", core / "lights.py", core / "external.py",
-                core / "private.py", core / "textures.py")
-    gather = (bl / "scene_data.py", core / "scene_desc.py", core / "panorama.py")
-    return {
-        "scene": cache.code_version(scenes, *bpy_side, PIPELINE / "stages" / "scenes.py"),
-        "scene_data": cache.code_version(*gather, bl / "instances.py", extract, bl / "scene_warnings.py",
-                                         core / "coverage.py", core / "object_facts.py",
-                                         core / "untrusted.py", *bpy_side),
-        "export_pov": cache.code_version(core / "export_pov.py", core / "pov_mesh.py", core / "scene_desc.py",
-                                         core / "textures.py", core / "panorama.py",
-                                         core / "untrusted.py", core / "contract.py", core / "lights.py", povray,
-                                         extract, stages_init),
-        "render_povray": cache.code_version(render_povray, core / "povray_run.py"),
-        # the node groups and materials are what Blender renders with; prepare_scene uses scene_data
-        "render_blender": cache.code_version(render_blender, aov_files, blender, *gather, bl / "render_contract.py",
-                                             core / "grazing.py",
-                                             *bpy_side),
-        "compare": cache.code_version(metrics, prediction, core / "coverage.py", core / "breakdown.py",
-                                      core / "object_facts.py", core / "grazing.py", flip_eval, aov_files, render_povray,
-                                      compare, core / "models.py", core / "compare_metrics.py", core / "palette.py",
-                                      core / "contract.py",
-                                      *(PIPELINE / "compare" / f for f in ("flip_setup.py", "flip_kernel.py", "flipcore.c"))),
-    }
+
+class Planner:
+    """What a stage's plumbing (``stages.plumbing``) plans with: the run's settings, its nodes so far
+    (:meth:`get`) and :meth:`node` and :meth:`task` to add its own."""
+
+    def __init__(self, cfg, store, versions: dict, codes: dict):
+        self.cfg, self.store, self.versions, self.codes = cfg, store, versions, codes
+        self.nodes: dict = {}
+        self.by: dict = {}
+        self.tasks: list = []
+
+    def node(self, name, scene, inputs: dict, method=None, pass_name=None, reads=()) -> Node:
+        """The result of stage ``name`` whose key is made of ``inputs`` (and the stage's cache kind);
+        ``reads``: the nodes its task reads (a result made on demand is made for those)."""
+        kind = stage(name).kind
+        key = cache.make_key(kind, **inputs)
+        n = Node(name, kind, key, scene, method, pass_name, manifest=self.store.get(kind, key),
+                 reads=[r.key for r in reads if r is not None])
+        self.nodes[key] = n
+        self.by[(name, scene, method, pass_name)] = key
+        return n
+
+    def get(self, name, scene, method=None, pass_name=None) -> Node | None:
+        k = self.by.get((name, scene, method, pass_name))
+        return self.nodes.get(k) if k else None
+
+    def task(self, name, produces: list, kwargs: dict, label: str) -> TaskSpec:
+        s = stage(name)
+        t = TaskSpec(name, list(produces), s.task, dict(kwargs), s.needs, label)
+        self.tasks.append(t)
+        return t
+
+    @staticmethod
+    def ref(node: Node, via: str | None = None) -> Ref:
+        return Ref(node.key, via)
+
+    @staticmethod
+    def file_ref(path) -> Ref:
+        """A user's file as a task input (:func:`load_input` reads it)."""
+        return Ref("file:" + str(path))
+
+    def code(self, name: str) -> str:
+        return self.codes[name]
+
+    def fingerprint(self, method: str) -> str:
+        from phong_approx.core import models
+
+        return cache.method_fingerprint(models.get(method))
+
+    def size(self) -> dict:
+        return {"width": self.cfg.width, "height": self.cfg.height, "antialias": self.cfg.antialias}
+
+    def framing(self, item) -> dict:
+        """A file without camera or light is framed automatically, fitted to the run's frame shape;
+        ``--scene`` picks a user file's scene only."""
+        cfg = self.cfg
+        return {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None,
+                "scene_name": None if item.builtin else cfg.scene_name, "area_grid": cfg.area_grid}
+
+    @staticmethod
+    def source(item) -> str:
+        """How the scene data and messages name the file."""
+        return item.name if item.builtin else str(item.blend)
 
 
 def make_plan(cfg, items: list[SceneItem], store: cache.Store, versions: dict, codes: dict) -> Plan:
-    """Every node of the run with its key and cache state, and the tasks for the missing ones."""
-    from phong_approx.core import models
+    """Every node of the run with its key and cache state, and the tasks for the missing ones.
 
-    from ..workers import scenes as scenes_mod
-
-    nodes: dict = {}
-    by: dict = {}
-    tasks: list = []
-    compares: list = []
-    size = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias}
-    # a file without camera or light is framed automatically, fitted to the run's frame shape
-    framing = {"auto_camera": cfg.auto_camera, "aspect": cfg.width / cfg.height if cfg.height else None,
-               "scene_name": cfg.scene_name, "area_grid": cfg.area_grid}
-    # files read outside a .blend's folder change what it gives (a key of its own only when allowed)
-    external = {"external_paths": True} if getattr(cfg, "allow_external_paths", False) else {}
-
-    def node(name, scene, inputs: dict, method=None, pass_name=None) -> Node:
-        """The result of stage ``name`` whose key is made of ``inputs`` (and the stage's cache kind)."""
-        kind = stage(name).kind
-        key = cache.make_key(kind, **inputs)
-        n = Node(name, kind, key, scene, method, pass_name, manifest=store.get(kind, key))
-        nodes[key] = n
-        by[(name, scene, method, pass_name)] = key
-        return n
-
-    def task(name, produces, args, label) -> TaskSpec:
-        s = stage(name)
-        return TaskSpec(name, produces, s.task, args, s.needs, label)
-
-    for s in items:
-        if s.error:  # unusable from the start (a file that is no .blend): nothing to plan
-            continue
-        if s.builtin:
-            sn = node("scene", s.name, dict(name=s.name, scene=scenes_mod.scene_key(s.name), code=codes["scene"]))
-            s.blend_id = sn.key
-        source = s.name if s.builtin else str(s.blend)  # how the scene data and messages name the file
-        fr = dict(framing, scene_name=None if s.builtin else framing["scene_name"])  # --scene: user files only
-        ex = node("extract", s.name, dict(blend=s.blend_id, source=source, code=codes["scene_data"],
-                                          blender=versions.get("bpy"), **fr, **external))
-        pov = {p: node("povray", s.name, dict(
-            data=ex.key, pass_name=p, **{**size, "antialias": cfg.antialias and p != ID_PASS},
-            **({"scale_from": getattr(cfg, "povray_scale", "image")} if p != ID_PASS else {}),
-            export_code=codes["export_pov"], version=versions["povray"], code=codes["render_povray"]),
-            pass_name=p) for p in (*PASSES, ID_PASS)}
-        render = {"data": ex.key, "blend": s.blend_id, **size, "version": versions["blender"],
-                  "blender": cfg.blender or "bpy", "code": codes["render_blender"],
-                  **({} if getattr(cfg, "light_batches", True) else {"light_batches": False})}
-        bl = {m: node("blender", s.name, dict(method=cache.method_fingerprint(models.get(m)), **render), method=m)
-              for m in cfg.methods}
-        # the per-light AOVs and object ids: the same pixels whatever methods a render holds
-        aov = node("aovs", s.name, render)
-        for m in cfg.methods:
-            for p in PASSES:
-                node("compare", s.name, dict(
-                    ref=pov[p].key, test=bl[m].key, exact=bl["exact"].key, aovs=aov.key, ids=pov[ID_PASS].key,
-                    pass_name=p, flip=cfg.flip, method=cache.method_fingerprint(models.get(m)),
-                    code=codes["compare"]), m, p)
-
-        # what must run: every missing result, and the inputs those need that are missing too
-        want = [n for n in (*pov.values(), *bl.values(), aov) if n.manifest is None]
-        want += [nodes[by[("compare", s.name, m, p)]] for m in cfg.methods for p in PASSES
-                 if nodes[by[("compare", s.name, m, p)]].manifest is None]
-        if ex.manifest is None:
-            want.append(ex)
-        for n in want:
-            n.needed = True
-        blend_ref = Ref(by[("scene", s.name, None, None)]) if s.builtin else Ref("file:" + str(s.blend))
-        if s.builtin:
-            sn = nodes[blend_ref.key]
-            sn.needed = sn.manifest is None and (ex.needed or aov.needed or any(n.needed for n in bl.values()))
-            if sn.needed:
-                tasks.append(task("scene", [sn.key], (s.name,), s.name))
-        if ex.needed:
-            tasks.append(task("extract", [ex.key], (blend_ref, source, fr["auto_camera"], fr["aspect"],
-                                                    cfg.budget, fr["scene_name"], fr["area_grid"]), s.name))
-        # the scene's missing passes in one POV-Ray run (stages.povray), one per anti-aliasing setting
-        runs: dict = {}
-        for p, n in pov.items():
-            if n.needed:
-                runs.setdefault(cfg.antialias and p != ID_PASS, []).append(p)
-        for aa, ps in runs.items():
-            tasks.append(task("povray", [pov[p].key for p in ps], (Ref(ex.key), s.name, ps, cfg.width, cfg.height,
-                                                                   aa, cfg.timeout, cfg.budget,
-                                                                   getattr(cfg, "povray_scale", "image")),
-                              f"{s.name}/{'+'.join(ps)}"))
-        # ONE Cycles render for every method the scene lacks (and its shared AOVs): any method gives those
-        missing = [m for m, n in bl.items() if n.needed] or (["exact"] if aov.needed else [])
-        if missing:
-            tasks.append(task("blender", [bl[m].key for m in missing if bl[m].needed] + ([aov.key] if aov.needed else []),
-                              (blend_ref, Ref(ex.key), s.name, missing, cfg.width, cfg.height, cfg.antialias,
-                               cfg.blender, fr["auto_camera"], fr["aspect"], cfg.budget, cfg.timeout,
-                               fr["scene_name"], fr["area_grid"], getattr(cfg, "light_batches", True)),
-                              f"{s.name} ({len(missing)} method{'s' if len(missing) > 1 else ''})"))
-        items = [(m, p) for m in cfg.methods for p in PASSES if nodes[by[("compare", s.name, m, p)]].needed]
-        if items:
-            compares.append((s, items, pov, bl, aov, ex))
-    # a scene's comparisons share their inputs and work (stages.compare): one task per scene, or a
-    # few, by method, when there are fewer scenes than --jobs to keep every worker busy
-    chunks = max(1, -(-cfg.jobs // len(compares))) if compares else 1
-    for s, items, pov, bl, aov, ex in compares:
-        methods = list(dict.fromkeys(m for m, _ in items))
-        k = min(chunks, len(methods))
-        for c in range(k):
-            part = methods[c * len(methods) // k:(c + 1) * len(methods) // k]
-            mine = [[m, p] for m, p in items if m in part]
-            tasks.append(task(
-                "compare", [by[("compare", s.name, m, p)] for m, p in mine],
-                ({p: Ref(pov[p].key) for p in PASSES if any(q == p for _, q in mine)},
-                 [Ref(bl[m].key) for m in part], Ref(bl["exact"].key), Ref(aov.key),
-                 Ref(ex.key, via="extract:compare_facts"), Ref(pov[ID_PASS].key), mine, cfg.flip, s.name),
-                f"{s.name} ({', '.join(part)})"))
-    return Plan(nodes, tasks, by, cfg.max_blend_bytes)
+    Every stage of the registry, in its order, adds its nodes for each scene; every missing result is
+    needed, but one made on demand (``Stage.on_demand``) only if a needed result reads it; then every
+    stage adds the tasks for its needed nodes (a stage's tasks after those of the stages above it)."""
+    planner = Planner(cfg, store, versions, codes)
+    hooks = [s.hooks() for s in registry.STAGES.values()]
+    live = [s for s in items if not s.error]  # a file that is no .blend: nothing to plan
+    for s in live:
+        for h in hooks:
+            h.nodes(planner, s)
+    nodes = planner.nodes
+    for n in nodes.values():
+        n.needed = n.manifest is None and not stage(n.stage).on_demand
+    for s in reversed(registry.STAGES.values()):  # a made-on-demand input of one made on demand too
+        if s.on_demand:
+            wanted = {k for n in nodes.values() if n.needed for k in n.reads}
+            for k, n in nodes.items():
+                if n.stage == s.name:
+                    n.needed = n.manifest is None and k in wanted
+    for h in hooks:
+        h.tasks(planner, live)
+    return Plan(nodes, planner.tasks, planner.by, cfg.max_blend_bytes)
 
 
 def refs_in(value) -> list:
@@ -310,30 +244,23 @@ def refs_in(value) -> list:
 # --- inputs from the cache ---------------------------------------------------------------------
 
 def task_function(name: str):
-    """``"module:function"`` of phong_pipeline.stages → the function."""
-    import importlib
-
-    mod, fn = name.split(":")
-    return getattr(importlib.import_module(f"phong_pipeline.stages.{mod}"), fn)
+    """``"module:function"`` (``stages.registry.resolve``) → the function."""
+    return registry.resolve(name)
 
 
-def _files(manifest: dict, names=None) -> dict:
+def _reader(manifest: dict):
     d = Path(manifest["dir"])
-    return {n: (d / n).read_bytes() for n in (names or manifest["files"])}
+    return lambda names=None: {n: (d / n).read_bytes() for n in (names or manifest["files"])}
 
 
 def load_input(plan: Plan, ref: Ref):
-    """The value a task gets for ``ref`` when that result is cached (or a user's file)."""
+    """The value a task gets for ``ref`` when that result is cached (or a user's file): its stage's
+    ``load`` (``stages.plumbing``)."""
     if ref.key.startswith("file:"):  # a user's file, and the images it names beside it
-        return {"files": {"scene.blend": Path(ref.key[5:]).read_bytes()}, "side": side_files.read(ref.key[5:], plan.max_blend_bytes)}
+        path = ref.key[5:]
+        return stage("scene").hooks().user_file(Path(path).read_bytes(), side_files.read(path, plan.max_blend_bytes))
     n = plan.nodes[ref.key]
-    if ref.via:
-        return task_function(ref.via)({"files": _files(n.manifest, ["scene.json"])})
-    if n.stage == "blender":
-        return {"methods": {n.method: {"ok": True, "files": _files(n.manifest)}}}
-    if n.stage == "aovs":
-        return {"shared": {"files": _files(n.manifest)}}
-    if n.stage == "povray":  # a compare needs only the pass's image (the id pass: the PNG and its scale)
-        names = [f"{n.pass_name}.png", f"{n.pass_name}.json"] if n.pass_name == ID_PASS else [f"{n.pass_name}.exr"]
-        return {"passes": {n.pass_name: {"files": _files(n.manifest, names)}}}  # a task's result's shape
-    return {"files": _files(n.manifest)}
+    hooks = stage(n.stage).hooks()
+    if ref.via:  # a function of the result, computed here from what the stage loads for it
+        return task_function(ref.via)(hooks.load(n, _reader(n.manifest), ref.via))
+    return hooks.load(n, _reader(n.manifest))

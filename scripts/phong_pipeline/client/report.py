@@ -24,6 +24,7 @@ from phong_approx.core.compare_metrics import METRICS, NAMES, RANKED
 from phong_approx.core.contract import PASSES
 
 from ..compare import metrics
+from ..stages.registry import get as stage
 from . import batch, cache, report_pixels, svg_plot
 
 # beside the metrics: the all-metrics table's other columns, and the scene view's (with headings)
@@ -244,8 +245,8 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
               "compared": compared_text(getattr(s, "compared", None)), "povray": {}, "methods": {}}
         for p in PASSES:
             pov = (s.pov or {}).get(p) or {}
-            if pov.get("ok") and (Path(pov["dir"]) / "preview.png").exists():
-                sv["povray"][p] = os.path.relpath(_rel_link(Path(pov["dir"]) / "preview.png",
+            if pov.get("ok") and stage("povray").hooks().shown(pov["dir"], p).exists():
+                sv["povray"][p] = os.path.relpath(_rel_link(stage("povray").hooks().shown(pov["dir"], p),
                                                         img / s.slug / "povray" / f"{p}.png", placed), rep)
         for r in records:
             if r["scene"] != s.name:
@@ -255,14 +256,13 @@ def write_report(out: Path, results: dict, records: list[dict], scenes, paths: d
                      "numbers": {k: r.get(k) for k in (*NAMES, *SCENE_VIEW_EXTRA, "max_x", "max_y")},
                      "predicted_basis": r.get("predicted_basis")}
             if r["status"] == "ok" and r.get("dir"):
-                d = Path(r["dir"])
+                shown = stage("compare").hooks().shown(r["dir"])  # its entry's images (stages.plumbing)
                 base = img / s.slug / r["method"]
-                entry["image"] = os.path.relpath(_rel_link(d / "test.png", base / f"{r['pass']}.png", placed), rep)
-                entry["heat"] = {str(g): os.path.relpath(_rel_link(d / f"heat_g{g}.png",
-                                                               base / f"{r['pass']}_heat{g}.png", placed), rep)
-                                 for g in metrics.HEATMAP_GAINS}
-                if (d / "flip.png").exists():  # FLIP is computed on the beauty pass
-                    entry["flip"] = os.path.relpath(_rel_link(d / "flip.png", base / f"{r['pass']}_flip.png", placed), rep)
+                entry["image"] = os.path.relpath(_rel_link(shown["image"], base / f"{r['pass']}.png", placed), rep)
+                entry["heat"] = {str(g): os.path.relpath(_rel_link(f, base / f"{r['pass']}_heat{g}.png", placed), rep)
+                                 for g, f in shown["heat"].items()}
+                if shown["flip"].exists():  # FLIP is computed on the beauty pass
+                    entry["flip"] = os.path.relpath(_rel_link(shown["flip"], base / f"{r['pass']}_flip.png", placed), rep)
             mv[r["pass"]] = entry
         failing = {r["pass"] for r in results["baseline"]["rows"] if r["scene"] == s.name and not r["ok"]}
         sv["breakdown"] = breakdown_view(records, s.name, failing=failing)  # where the difference is

@@ -30,8 +30,7 @@ from ..cli import UsageError
 from ..client import cache, config, gates, report_pixels
 from ..client import plan as plan_mod
 from ..client import results as res_mod
-from ..compare import metrics
-from ..stages import compare as compare_stage
+from ..stages import registry
 from ..stages.registry import get as stage
 
 add_arguments = config.add_arguments
@@ -53,28 +52,26 @@ class Run:
 
     def __init__(self, cfg, store, plan, items, progress):
         self.cfg, self.store, self.plan, self.items, self.progress = cfg, store, plan, items, progress
-        self.render_s = {"povray": 0.0, "blender": 0.0}  # wall time of each renderer's tasks
-        self.render_cpu_s = {"povray": 0.0, "blender": 0.0}  # their CPU time, every thread
+        renderers = [s.name for s in registry.STAGES.values() if s.renderer]
+        self.render_s = dict.fromkeys(renderers, 0.0)  # wall time of each renderer's tasks
+        self.render_cpu_s = dict.fromkeys(renderers, 0.0)  # their CPU time, every thread
         self.warmup_s = 0.0  # comparison workers' one-off start (compare_scene_task's warmup_s)
         self.spans: list = []  # (start, end) of each POV-Ray process: the stage's busy time
         self.povray_thread_s = 0.0  # how long POV-Ray tasks held their workers' threads
         self.transfer: dict = {}
-        self.inputs = {k: [a.key for a in plan_mod.refs_in(spec.args)] for spec in plan.tasks for k in spec.nodes}
+        self.inputs = {k: [a.key for a in plan_mod.refs_in(spec.kwargs)] for spec in plan.tasks for k in spec.nodes}
         # the report's pixel scripts, made as the images arrive (report_pixels.Prefetch)
         self.pixels = report_pixels.Prefetch() if cfg.report else None
         self.slugs = {s.name: s.slug for s in items}
 
-    def _pixels(self, n, who: str, files: dict) -> None:
-        """Hand the images of a new result that the report reads out to :attr:`pixels`, under the
-        keys the report gives them (report.write_report)."""
+    def _pixels(self, n, files: dict) -> None:
+        """Hand the images of a new result that the report reads out (its stage's ``pixels``) to
+        :attr:`pixels`, under the keys the report gives them (report.write_report)."""
         if self.pixels is None or n.manifest is None or n.scene not in self.slugs:
             return
         d, slug = Path(n.manifest["dir"]), self.slugs[n.scene]
-        for p in PASSES:
-            if f"{p}.exr" in files:
-                self.pixels.add(f"{slug}/{who}/{p}", d / f"{p}.exr")
-        if "flip.png" in files:
-            self.pixels.add(f"{slug}/{who}/{n.pass_name}/flip", d / "flip.png")
+        for key, name in stage(n.stage).hooks().pixels(n, files):
+            self.pixels.add(f"{slug}/{key}", d / name)
 
     def _put(self, node, files: dict, meta: dict):
         try:
@@ -83,6 +80,8 @@ class Run:
             raise _disk_error(e, f"the cache entry {node.kind}/{node.key[:12]} of {display_name(node.scene)}") from None
 
     def on_done(self, spec, result, error):
+        """Store a finished task's results, each as its node's stage says (``stages.plumbing``:
+        ``ingest``), and add its figures to the run's (``account``)."""
         t = self.transfer.setdefault(spec.stage, {"tasks": 0, "result_bytes": 0})
         t["tasks"] += 1
         if error is not None:
@@ -90,57 +89,22 @@ class Run:
                 self.plan.nodes[k].error = error
             return
         t["result_bytes"] += _nbytes(result)
-        if spec.stage in self.render_s:  # a renderer's task: its time (a Blender task: all its methods')
-            self.render_s[spec.stage] += float(result.get("seconds") or 0)
-            self.render_cpu_s[spec.stage] += float(result.get("cpu_s") or 0)
+        if stage(spec.stage).renderer:  # a renderer's task: its time (a Blender task: all its methods')
+            self.render_s[spec.stage] = self.render_s.get(spec.stage, 0.0) + float(result.get("seconds") or 0)
+            self.render_cpu_s[spec.stage] = self.render_cpu_s.get(spec.stage, 0.0) + float(result.get("cpu_s") or 0)
+        figures = stage(spec.stage).hooks().account(spec, result)
+        self.spans += figures.get("spans", [])
+        self.povray_thread_s += figures.get("thread_s", 0.0)
+        self.warmup_s += figures.get("warmup_s", 0.0)
         for k in spec.nodes:
             n = self.plan.nodes[k]
             meta = {"scene": n.scene, "seconds": result.get("seconds"), "worker": result.get("worker")}
-            getattr(self, f"ingest_{stage(n.stage).ingest}")(spec, n, result, meta)
-
-    # how each stage's result goes into the cache (stages.registry's ``ingest``)
-
-    def ingest_files(self, spec, n, result, meta):
-        self._put(n, result["files"], meta)
-
-    def ingest_extract(self, spec, n, result, meta):
-        self._put(n, result["files"], {**meta, "warnings": result.get("warnings", [])})
-
-    def ingest_povray(self, spec, n, result, meta):
-        """One POV-Ray run: the scene's passes, each its own cache entry."""
-        if n.key == spec.nodes[0]:  # the run's busy time and the time its task held a thread, once
-            for k in ("span", "exposure_span"):  # the POV-Ray processes (a second one: further exposures)
-                if result.get(k):
-                    self.spans.append(tuple(result[k]))
-            self.povray_thread_s += float(result.get("thread_s") or 0)
-        mine = result["passes"][n.pass_name]
-        meta.update({k: mine.get(k) for k in ("scale", "pov", "ini", "size", "seconds", "cpu_s", "exposures", "quant_floor")},
-                    **{k: result.get(k) for k in ("confined", "span", "exported", "thread_s", "exposure_span", "exposure_frames")}, **{"pass": n.pass_name},
-                    passes=sorted(result["passes"]))
-        self._put(n, mine["files"], meta)
-        self._pixels(n, "povray", mine["files"])
-
-    def ingest_render(self, spec, n, result, meta):
-        """One Cycles render: every method's images, and the scene's shared AOVs."""
-        files = result["methods"][n.method]["files"] if n.method else result["shared"]["files"]
-        self._put(n, files, {**meta, "method": n.method, "methods": sorted(result["methods"]),
-                             "warnings": result.get("warnings", []), "size": result["size"],
-                             "lights": result.get("lights", []), "light_batches": result.get("light_batches"),
-                             "batch_tries": result.get("batch_tries")})
-        if n.method:
-            self._pixels(n, n.method, files)
-
-    def ingest_items(self, spec, n, result, meta):
-        """One compare task: several (method, pass) items of a scene."""
-        if n.key == spec.nodes[0]:
-            self.warmup_s += float(result.get("warmup_s") or 0.0)
-        item = result["results"][compare_stage.item_key(n.method, n.pass_name)]
-        if "error" in item:
-            n.error = item["error"]
-            return
-        meta.update(method=n.method, **{"pass": n.pass_name})
-        self._put(n, item["files"], meta)
-        self._pixels(n, n.method, {k: v for k, v in item["files"].items() if k == "flip.png"})
+            got = stage(n.stage).hooks().ingest(spec, n, result, meta)
+            if "error" in got:
+                n.error = got["error"]
+                continue
+            self._put(n, got["files"], got["meta"])
+            self._pixels(n, got["files"])
 
     def failure(self, key) -> str | None:
         """Why a result is missing: its own error, or the first failed input's (upstream first)."""
@@ -242,49 +206,36 @@ def _records(run: Run) -> list[dict]:
                     why = s.error or s.skipped or run.failure(c.key) or "not compared"
                     out.append(res_mod.record(s.name, m, p, "skipped" if s.skipped else "error", why, **times))
                     continue
-                res = json.loads((Path(c.manifest["dir"]) / "metrics.json").read_text())
+                res = stage("compare").hooks().figures(c)
                 out.append(res_mod.record(s.name, m, p, **times, **res, dir=c.manifest["dir"]))
     return out
 
 
+class _View:
+    """What a stage's ``publish`` reads: the run's plan, and each scene's compared records."""
+
+    def __init__(self, run: Run, records: list[dict]):
+        self.plan = run.plan
+        self._records = records
+
+    def records(self, item) -> list[dict]:
+        return [r for r in self._records if r["scene"] == item.name and r["status"] == "ok" and r.get("dir")]
+
+
 def publish(cfg, run: Run, records: list[dict]) -> dict:
-    """Readable copies (hard links) of the cached files under --out: renders/ and heatmaps/."""
+    """Readable copies (hard links) of the cached files under --out, as each stage's ``publish``
+    describes them (renders/ and heatmaps/); the report's names for them."""
     paths: dict = {}
-    for s in run.items:
-        for p in PASSES:
-            pov = s.pov.get(p) or {}
-            if not pov.get("ok"):
-                continue
-            d = Path(pov["dir"])
-            base = cfg.out / "renders" / s.slug / "povray"
-            # the folder is the job itself: `povray <pass>.ini` there renders <pass>.png again
-            # (16-bit linear, times the scale in <pass>.json); <pass>_srgb.png is the preview
-            for name, as_name in ((f"{p}.exr", f"{p}.exr"), ("preview.png", f"{p}_srgb.png"),
-                                  (f"{p}.png", f"{p}.png"), (f"{p}.json", f"{p}.json"), (f"{p}.log", f"{p}.log"),
-                                  (pov.get("pov"), pov.get("pov")), (pov.get("ini"), pov.get("ini"))):
-                if name and (d / name).exists():
-                    cache.link_or_copy(d / name, base / as_name, link=False)
-            paths[(s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}_srgb.png"
-            if (base / f"{p}.exr").is_file():
-                paths[("exr", s.name, "povray", p)] = f"renders/{s.slug}/povray/{p}.exr"  # the report's links, readout
-    slugs = {s.name: s.slug for s in run.items}
-    for r in records:
-        if r["status"] != "ok" or not r.get("dir"):
-            continue
-        b = run.plan.get("blender", r["scene"], r["method"]).manifest
-        base = cfg.out / "renders" / slugs[r["scene"]] / r["method"]
-        cache.link_or_copy(Path(b["dir"]) / f"{r['pass']}.exr", base / f"{r['pass']}.exr")
-        paths[("exr", r["scene"], r["method"], r["pass"])] = f"renders/{slugs[r['scene']]}/{r['method']}/{r['pass']}.exr"
-        cache.link_or_copy(Path(r["dir"]) / "test.png", base / f"{r['pass']}_srgb.png")
-        if r["pass"] == "specular":  # the scene's per-light x, eq. (2), and n beside each method
-            aovs = run.plan.get("aovs", r["scene"]).manifest
-            for name in ("x.exr", "n.exr"):
-                cache.link_or_copy(Path(aovs["dir"]) / name, base / name)
-        hb = cfg.out / "heatmaps" / slugs[r["scene"]] / r["method"]
-        for g in metrics.HEATMAP_GAINS:
-            cache.link_or_copy(Path(r["dir"]) / f"heat_g{g}.png", hb / f"{r['pass']}_g{g}.png")
-        if (Path(r["dir"]) / "flip.png").exists():
-            cache.link_or_copy(Path(r["dir"]) / "flip.png", hb / f"{r['pass']}_flip.png")
+    view = _View(run, records)
+    for st in registry.STAGES.values():
+        hooks = st.hooks()
+        for s in run.items:
+            for f in hooks.publish(view, s):
+                if f.optional and not f.src.exists():
+                    continue
+                cache.link_or_copy(f.src, cfg.out / f.dest, link=f.link)
+                if f.key:
+                    paths[f.key] = f.dest
     return paths
 
 
