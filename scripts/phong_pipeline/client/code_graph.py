@@ -45,7 +45,12 @@ def path_of(module: str) -> Path | None:
     top, *rest = module.split(".")
     if top not in PACKAGES or not all(rest):
         return None
-    p = PACKAGES[top].joinpath(*rest)
+    return _path_in(PACKAGES[top], tuple(rest))
+
+
+@functools.lru_cache(maxsize=4096)
+def _path_in(root: Path, rest: tuple) -> Path | None:
+    p = root.joinpath(*rest)
     if (p / "__init__.py").is_file():
         return p / "__init__.py"
     return p.with_suffix(".py") if p.with_suffix(".py").is_file() else None
@@ -172,6 +177,8 @@ def walk(roots) -> tuple[list, dict]:
         todo += [(module, TOP), (module, fn or ALL)]
     while todo:
         module, what = todo.pop()
+        if isinstance(what, str) and (module, what) in done:
+            continue
         info = _info(module)
         if info is None:
             continue

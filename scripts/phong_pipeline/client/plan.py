@@ -2,15 +2,18 @@
 
 Every result has a cache key computed up front from its inputs' keys (not from their bytes), so the
 whole plan is known before anything runs, and a run whose results are all cached starts no cluster.
-A key covers exactly what makes that result (:func:`code_versions`): the stage's own modules and the
-add-on code it runs, the renderer's version, the inputs' keys and the settings. So editing the
-summary (results.py) or the report re-uses every comparison; editing addon/blender/scene_data.py or changing
-Blender re-extracts and re-renders; a changed method definition re-renders that method only.
+A key covers exactly what makes that result (:func:`code_versions`): the code its stage's task
+runs (found from the import graph, :mod:`.code_graph`), the renderer's version, the inputs' keys and
+the settings. So editing the summary (results.py) or the report re-uses every comparison; editing
+addon/blender/scene_data.py or changing Blender re-extracts and re-renders; a changed method
+definition re-renders that method only.
 
 :func:`make_plan` → :class:`Plan`: one :class:`Node` per result (with its cache manifest when
-cached) and one :class:`TaskSpec` per task to run. Task arguments that are other results are
-:class:`Ref` placeholders, resolved by the executor to a running task's future or to the cached
-files (loaded by :func:`load_input`).
+cached) and one :class:`TaskSpec` per task to run, both made by the stages' plumbing
+(``stages.plumbing``, named by each ``stages.registry`` entry) through a :class:`Planner`. Task
+keyword arguments that are other results are :class:`Ref` placeholders, resolved by the executor
+to a running task's future or to the cached files (loaded by :func:`load_input`, as the result's
+stage says).
 """
 
 from __future__ import annotations

@@ -3,8 +3,9 @@
 The client (this process) validates the options (:mod:`..client.config`), plans every result with
 its cache key (:mod:`..client.plan`), runs the missing ones as pure tasks on Dask
 (:mod:`..client.executor`; the stages are :mod:`..stages.registry`'s, their tasks in :mod:`..stages`),
-stores each result as its stage's ``ingest`` says (:meth:`Run.ingest_files` and the others), and
-alone writes the cache and ``--out``: results.json, results.csv, renders/, heatmaps/ and the report.
+stores each result as its stage's plumbing says (``stages.plumbing``: ``ingest``), publishes what
+each stage describes (``publish``), and alone writes the cache and ``--out``: results.json,
+results.csv, renders/, heatmaps/ and the report.
 It never imports bpy (tests/test_run.py checks it). An unchanged re-run finds every result cached
 and starts no cluster.
 
