@@ -100,6 +100,25 @@ def test_every_package_is_listed():
     assert listed == found
 
 
+# what pip prints when neither the package index nor its wheel cache has a dependency
+OFFLINE = ("NewConnectionError", "Temporary failure in name resolution", "Network is unreachable",
+           "No matching distribution found", "Could not find a version that satisfies")
+
+
+def index_message(stderr: str) -> str:
+    """The first line of a failed install's message: whether it looks like the index was unreachable."""
+    if any(w in stderr for w in OFFLINE):
+        return ("this test installs the wheel's pinned dependencies into a fresh venv and needs the package index "
+                "or pip's wheel cache (`pip config list` shows the sources): it looks offline. pip said:\n")
+    return ""
+
+
+def test_an_unreachable_index_is_named():
+    err = "ERROR: No matching distribution found for bpy==5.0.1"
+    assert index_message(err).startswith("this test installs") and "offline" in index_message(err)
+    assert index_message("ERROR: invalid wheel") == ""  # the control: another failure is not called offline
+
+
 @pytest.fixture(scope="module")
 @needs("install")
 def fresh(tmp_path_factory):
@@ -121,7 +140,7 @@ def fresh(tmp_path_factory):
                    capture_output=True, cwd=tmp)
     (wheel,) = (tmp / "wheel").glob("phong_approx-*.whl")
     p = subprocess.run([*pip, "install", str(wheel)], capture_output=True, text=True, cwd=tmp)
-    assert p.returncode == 0, p.stderr[-4000:]
+    assert p.returncode == 0, index_message(p.stderr) + p.stderr[-4000:]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     return {"tmp": tmp, "venv": venv, "wheel": wheel, "exe": str(venv / "bin" / "phong-approx"), "env": env}
 
@@ -132,7 +151,7 @@ def test_wheel_carries_the_licence(fresh):
         assert lic and z.read(lic[0]) == (ROOT / "LICENSE").read_bytes()
         assert "phong_pipeline/compare/flipcore.c" in z.namelist()
         assert "phong_pipeline/client/templates/report.html.j2" in z.namelist()
-        assert "phong_pipeline/data/cost.json" in z.namelist()  # `choose`'s default table
+        assert "phong_approx/core/data/cost.json" in z.namelist()  # `choose`'s default table
 
 
 def test_fresh_venv_runs_version_and_models(fresh):
@@ -151,7 +170,7 @@ def test_fresh_venv_runs_version_and_models(fresh):
 
 
 def test_fresh_venv_chooses_from_the_shipped_table(fresh):
-    from phong_approx.core import models
+    from phong_approx.core import advice, models
     from phong_pipeline.study import analysis
 
     venv_py = str(fresh["venv"] / "bin" / "python")
@@ -161,11 +180,11 @@ def test_fresh_venv_chooses_from_the_shipped_table(fresh):
     assert table.is_relative_to(fresh["venv"]) and table.is_file()
     # the positive control: the old default, docs/cost.json beside the source tree, is not there
     assert not (table.parents[3] / "docs" / "cost.json").exists()
-    shipped = {r["id"]: r for r in json.loads((ROOT / "scripts" / "phong_pipeline" / "data" / "cost.json")
+    shipped = {r["id"]: r for r in json.loads(advice.COST_TABLE
                                               .read_text())["methods"]}
     errors = {m: analysis.max_abs_error(m)[0] for m in models.METHODS}
     for budget, target, key in ((1e-3, "c", "c_ns"), (0.2, "c", "c_ns"), (0.02, "llvmpipe", "glsl_ns")):
-        want = min((m for m in shipped if errors[m] <= budget), key=lambda m: (shipped[m][key], errors[m]))
+        want = min((m for m in shipped if key in shipped[m] and errors[m] <= budget), key=lambda m: (shipped[m][key], errors[m]))
         for cmd in ([fresh["exe"]], [venv_py, "-m", "phong_pipeline"]):
             p = subprocess.run([*cmd, "choose", "--max-error", str(budget), "--target", target, "--json"],
                                capture_output=True, text=True, cwd=fresh["tmp"], env=fresh["env"])

@@ -283,10 +283,10 @@ class Aovs(Blender):
         return []
 
     def publish(self, view, item):
-        """The scene's per-light x, eq. (2), and n beside each method."""
+        """The scene's per-light x, eq. (2), n and material ids beside each method."""
         aovs = view.plan.get(self.name, item.name)
-        return [Publish(Path(aovs.manifest["dir"]) / name, f"renders/{item.slug}/{r['method']}/{name}")
-                for r in view.records(item) if r["pass"] == "specular" for name in ("x.exr", "n.exr")]
+        return [Publish(Path(aovs.manifest["dir"]) / name, f"renders/{item.slug}/{r['method']}/{name}", optional=True)
+                for r in view.records(item) if r["pass"] == "specular" for name in ("x.exr", "n.exr", "matid.exr")]
 
 
 class Compare(Plumbing):
