@@ -124,7 +124,11 @@ BPY = {"scene", "extract"} | POV | CYCLES  # a .blend's build or extraction: eve
     (PIPE / "workers" / "povray.py", POV),
     # the panoramic camera: its clip test is the extraction's warnings, its SDL the POV-Ray passes'
     (ADDON / "core" / "panorama.py", BPY),
-    (ADDON / "core" / "povray_run.py", POV),  # the bpy hosts read its memory default, a constant
+    # Cycles' other panoramas as POV-Ray's mesh camera: its SDL the POV-Ray passes'; the gather reads
+    # its constants alone (the panorama types and their parameters)
+    (ADDON / "core" / "mesh_camera.py", POV),
+    # POV-Ray's runner, and the bubblewrap checks the bpy host's sandbox shares (stages.bpy_sandbox)
+    (ADDON / "core" / "povray_run.py", BPY),
     # the image writers of POV-Ray's EXR and preview live beside the comparisons' metrics
     (PIPE / "compare" / "metrics.py", POV),
     (ADDON / "core" / "compare_metrics.py", POV),  # metrics imports it whole

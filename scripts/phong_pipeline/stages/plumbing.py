@@ -29,11 +29,13 @@ class Publish:
     """One file of a cache entry published under ``--out`` as ``dest`` (relative to it), or skipped
     if ``optional`` and missing; ``key``: the report's name for ``dest`` (``write_report``'s paths)."""
 
-    src: Path
+    src: Path | None  # None: ``json`` is the file's content, written by the client
     dest: str
     link: bool = True  # a hard link when it can (else a copy); False: always a copy
     key: tuple | None = None
     optional: bool = False
+    json: object = None
+    names: str | None = None  # what ``key`` names, if not ``dest`` (the folder it is in)
 
 
 class Plumbing:
@@ -125,6 +127,26 @@ class Extract(Plumbing):
 
     def load(self, node, read, via=None):
         return {"files": read(["scene.json"] if via else None)}  # the facts a comparison needs: the JSON
+
+    def publish(self, view, item):
+        """The scene's id passes under ``renders/<slug>/ids`` (its key ``("ids", scene)``, the report's
+        pixel readout, ``report_pixels.IdPlanes``): POV-Ray's ``id.png`` and its sidecar ``id.json``
+        (id/65535), Cycles' ``objid.exr`` and ``matid.exr``, and ``names.json``, the names of their ids
+        (``core.breakdown.object_table`` of this extraction's scene data)."""
+        from phong_approx.core import breakdown, scene_desc
+
+        g = view.plan.get
+        pov, aov, ex = g("povray", item.name, pass_name=ID_PASS), g("aovs", item.name), g(self.name, item.name)
+        found = [(Path(n.manifest["dir"]) / f, f) for n, names in ((pov, ("id.png", "id.json")),
+                                                                   (aov, ("objid.exr", "matid.exr")))
+                 if n is not None and n.manifest for f in names if (Path(n.manifest["dir"]) / f).is_file()]
+        if not found or ex is None or not ex.manifest:
+            return []
+        base = f"renders/{item.slug}/ids"
+        table = breakdown.object_table(scene_desc.load_meta(Path(ex.manifest["dir"]), item.name))
+        names = {"objects": {k: o["name"] for k, o in table["objects"].items()}, "materials": table["materials"]}
+        return [*(Publish(src, f"{base}/{name}") for src, name in found),
+                Publish(None, f"{base}/names.json", json=names, key=("ids", item.name), names=base)]
 
     def ingest(self, spec, node, result, meta):
         return {"files": result["files"], "meta": {**meta, "warnings": result.get("warnings", [])}}
