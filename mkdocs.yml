@@ -41,6 +41,7 @@ nav:
       - Which method for each material (advise): pipeline/advise.md
       - Batches: pipeline/batches.md
       - Every option of run: pipeline/run-options.md
+      - Limits: pipeline/limits.md
       - CI gates: pipeline/ci-gates.md
       - The cache: pipeline/cache.md
       - Scaling out (Dask): pipeline/scaling-out.md
@@ -58,6 +59,7 @@ nav:
       - 2026-12-16: benchmarks/2026-12-16.md
       - 2026-12-23: benchmarks/2026-12-23.md
       - 2026-12-23, evening: benchmarks/2026-12-23-evening.md
+      - 2026-12-24: benchmarks/2026-12-24.md
       - User files: benchmarks/corpus.md
       - Big scenes: benchmarks/big-scenes.md
   - Changelog: changelog.md

@@ -10,7 +10,6 @@ when no input at all is usable is it a UsageError.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import tempfile
@@ -18,15 +17,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from phong_approx.core import lights
-from phong_approx.core.scene_desc import MAX_PIXELS, MAX_SIDE
+from phong_approx.core.scene_desc import MAX_SIDE
 
+from .. import limits as limits_mod
 from ..cli import CommaList, UsageError
-from ..stages import limits as limits_mod
-from . import gates, side_files, transport
+from . import gates, transport
 
 DEFAULT_RESOLUTION = "320"
-DEFAULT_TIMEOUT = 600.0
-DEFAULT_MEMORY_GB = 8.0
+DEFAULT_TIMEOUT = limits_mod.LIMITS["timeout"].default  # the table's, for callers that name them here
+DEFAULT_MEMORY_GB = limits_mod.LIMITS["memory_bytes"].default
+MEMORY_BUDGET_OPTION = "--memory-budget"
+NO_BOUNDS_OPTION = "--no-bounds"
+DEFAULT_BUDGET_SHARE = 0.75  # of MemAvailable when the run starts: the machine is shared
+MIN_BUDGET = 64 << 20  # below this nothing at all would run
+SIZE_UNITS = {"": 2**30, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}  # --memory-budget: a bare number is GB
 SCHEDULER_ENV = "PHONG_APPROX_SCHEDULER"
 BLEND_MAGIC = (b"BLENDER", b"\x28\xb5\x2f\xfd", b"\x1f\x8b")  # plain, zstd, gzip (.blend compression)
 
@@ -55,22 +59,15 @@ def add_arguments(p):
                    "(default: Dask's config, distributed.comm.tls.ca-file)")
     p.add_argument("--tls-cert", metavar="FILE", help="with a tls:// --scheduler: this client's certificate")
     p.add_argument("--tls-key", metavar="FILE", help="with a tls:// --scheduler: this client's private key")
-    p.add_argument("--memory-limit", type=float, default=DEFAULT_MEMORY_GB, metavar="GB",
-                   help=f"address space of each POV-Ray render and of each worker's Blender (default "
-                        f"{DEFAULT_MEMORY_GB:g})")
-    p.add_argument("--max-pixels", type=int, default=MAX_PIXELS, metavar="N",
-                   help=f"refuse a frame of more than N pixels (default {MAX_PIXELS:,}; each side is at most "
-                        f"{MAX_SIDE} whatever N)")
-    p.add_argument(side_files.OPTION, type=float, default=side_files.DEFAULT_LIMIT_GB, metavar="GB",
-                   dest="max_blend_size",
-                   help=f"refuse a compressed --blend file that decompresses to more than GB GiB (default "
-                        f"{side_files.DEFAULT_LIMIT_GB})")
-    p.add_argument("--allow-external-paths", action="store_true",
-                   help="let a .blend's images, fonts and libraries outside its folder be read (default: each is "
-                        "a warning and is not read)")
-    p.add_argument("--allow-unconfined", action="store_true",
-                   help="run POV-Ray and the bpy host without bubblewrap's sandbox where it is missing (a "
-                        "warning; the run is marked unconfined)")
+    p.add_argument(MEMORY_BUDGET_OPTION, metavar="SIZE", default=None,
+                   help="memory the run's POV-Ray processes and Blender (bpy hosts) may hold at once, e.g. 12G or "
+                        f"800M (a bare number is GB; default {int(DEFAULT_BUDGET_SHARE * 100)} %% of the memory "
+                        "available when the run starts; none on a --scheduler cluster): a process waits for room, a scene "
+                        "that alone needs more fails")
+    p.add_argument(NO_BOUNDS_OPTION, action="store_true",
+                   help="the old scheduling, for comparing: up to 12 POV-Ray processes per worker started in "
+                        "waves, no memory budget (default: at most --jobs POV-Ray processes and --jobs Blender "
+                        "requests at once, within --memory-budget)")
     p.add_argument(transport.OPTION, action="store_true",
                    help="allow a plain tcp:// --scheduler on another machine (refused otherwise: anyone who "
                         "can reach it can run code, and the files cross the network unencrypted)")
@@ -81,18 +78,12 @@ def add_arguments(p):
     p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary (run with -b) instead of the bpy module")
     p.add_argument("--antialias", action="store_true",
                    help="anti-aliased renders, for viewing (the registered comparison samples pixel centres)")
-    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
-                   help=f"time limit of one POV-Ray render, and of one Blender render, in seconds "
-                        f"(default {DEFAULT_TIMEOUT:g})")
     p.add_argument("--cache", metavar="DIR", help="cache folder (default: DIR/cache under --out)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.add_argument("--flip", default="hdr,ldr", metavar="PASSES",
                    help="FLIP on the beauty pass: hdr,ldr (default), ldr or off (docs: Benchmarks, for its cost)")
     p.add_argument("--no-auto-camera", action="store_true",
                    help="a file without a camera is a failed scene (default: framed automatically)")
-    for lim in limits_mod.LIMITS.values():  # the scene budget (limits.py): one option per limit
-        p.add_argument(lim.option, dest=f"limit_{lim.key}", type=float, default=lim.default,
-                       metavar="N" if lim.integer else "S" if lim.unit == "s" else "X", help=lim.help)
     p.add_argument("--scene", metavar="NAME",
                    help="the scene of each --blend file to compare (default: the file's active scene)")
     p.add_argument("--povray-scale", choices=("image", "bound"), default="image",
@@ -105,6 +96,7 @@ def add_arguments(p):
     p.add_argument("--area-grid", type=int, default=lights.DEFAULT_AREA_GRID, metavar="K",
                    help=f"an area light is K×K point sub-lights in both renderers (1 to {lights.MAX_AREA_GRID}, "
                         f"default {lights.DEFAULT_AREA_GRID})")
+    limits_mod.add_arguments(p)  # every limit, from its table (phong_pipeline.limits)
 
 
 @dataclass(frozen=True)
@@ -121,7 +113,7 @@ class RunConfig:
     antialias: bool
     timeout: float
     blender: str | None
-    limits: dict  # gates.cli_limits: record key → --fail-* limit or None
+    gates: dict  # gates.cli_thresholds: record key → --fail-* threshold or None
     quiet: bool
     verbose: bool
     report: bool
@@ -129,14 +121,15 @@ class RunConfig:
     flip: str = "hdr,ldr"
     gate_file: dict | None = None  # gates.load of --thresholds
     json: bool = False
-    budget: dict = field(default_factory=limits_mod.default_limits)  # the scene budget: stages.limits {key: value}
+    # the limits (phong_pipeline.limits): the task-scope ones sent with each task, the others one field each
+    budget: dict = field(default_factory=lambda: limits_mod.defaults(limits_mod.TASK))
     scene_name: str | None = None  # --scene: the scene of each --blend file to compare (default: its active one)
     area_grid: int = lights.DEFAULT_AREA_GRID  # --area-grid: sub-lights per side of an area light (core.lights)
     dashboard: bool = False
-    memory_bytes: int = int(DEFAULT_MEMORY_GB * 2**30)
+    memory_bytes: int = limits_mod.LIMITS["memory_bytes"].code_default
     allow_unconfined: bool = False
-    max_pixels: int = MAX_PIXELS
-    max_blend_bytes: int = side_files.DEFAULT_LIMIT  # --max-blend-size, in bytes (client.side_files)
+    max_pixels: int = limits_mod.LIMITS["max_pixels"].code_default
+    max_blend_bytes: int = limits_mod.LIMITS["max_blend_bytes"].code_default  # reading a --blend (client.side_files)
     allow_external_paths: bool = False
     insecure_transport: bool = False  # --insecure-transport: a plain tcp:// scheduler off this machine
     tls_ca_file: str | None = None
@@ -145,10 +138,12 @@ class RunConfig:
     bad_blends: tuple = ()  # (path, message) of each --blend file that cannot be read as a .blend
     povray_scale: str = "image"  # --povray-scale: POV-Ray's scale from the image or the lights' bound
     light_batches: bool = True  # --no-light-batches turns off rendering the lights in batches
+    memory_budget: int | None = None  # --memory-budget in bytes (stages.bounds); None: no budget (--no-bounds)
+    bounds: bool = True  # --no-bounds: the old scheduling (waves, 12 POV-Rays per worker, no budget)
 
     def thresholds(self) -> dict:
         """The gates as results.json's settings record them."""
-        out = {f"fail_{m.option}": self.limits.get(k) for k, m in gates.METRICS.items()}
+        out = {f"fail_{m.gate}": self.gates.get(k) for k, m in gates.METRICS.items()}
         return {**out, "file": self.gate_file["file"] if self.gate_file else None, "file_limits": self.gate_file}
 
 
@@ -227,15 +222,45 @@ def check_folder(path: Path, option: str) -> Path:
     return path
 
 
-def parse_budget(args) -> dict:
-    """Every limit of :data:`stages.limits.LIMITS` from its option: a finite number > 0 (integers whole)."""
-    out = {}
-    for key, lim in limits_mod.LIMITS.items():
-        v = getattr(args, f"limit_{key}", lim.default)
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0) or (lim.integer and v != int(v)):
-            raise UsageError(f"{lim.option} must be a {'whole ' if lim.integer else ''}number > 0, got {v!r}")
-        out[key] = int(v) if lim.integer else float(v)
-    return out
+def parse_size(text: str, option: str) -> int:
+    """``12G``, ``800M``, ``1.5g``, ``512MB``, ``2GiB`` or a bare number of GB → bytes; a UsageError naming
+    ``option`` otherwise."""
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([kmgt]?)(?:i?b)?\s*", str(text or ""), re.I)
+    if not m:
+        raise UsageError(f"{option} must be a size such as 12G or 800M (a bare number is GB), got {text!r}")
+    return int(float(m.group(1)) * SIZE_UNITS[m.group(2).lower()])
+
+
+def mem_available() -> int | None:
+    """This machine's MemAvailable (``/proc/meminfo``), bytes; None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def parse_memory_budget(args) -> int | None:
+    """``--memory-budget`` in bytes (at least :data:`MIN_BUDGET`), else :data:`DEFAULT_BUDGET_SHARE` of the
+    memory available now; None with ``--no-bounds``, on a ``--scheduler`` cluster without the option (its
+    workers' memory is not this machine's) or where the machine's memory cannot be read."""
+    text = getattr(args, "memory_budget", None)
+    if getattr(args, "no_bounds", False):
+        if text is not None:
+            raise UsageError(f"{MEMORY_BUDGET_OPTION} and {NO_BOUNDS_OPTION} go against each other: give one")
+        return None
+    if text is None:
+        if (getattr(args, "scheduler", None) or "").strip():  # the workers' machines are not this one
+            return None
+        avail = mem_available()
+        return max(MIN_BUDGET, int(DEFAULT_BUDGET_SHARE * avail)) if avail else None
+    n = parse_size(text, MEMORY_BUDGET_OPTION)
+    if n < MIN_BUDGET:
+        raise UsageError(f"{MEMORY_BUDGET_OPTION} must be at least {MIN_BUDGET >> 20}M, got {text!r}")
+    return n
 
 
 def from_args(args) -> RunConfig:
@@ -245,23 +270,17 @@ def from_args(args) -> RunConfig:
     from ..workers import scenes as scenes_mod
 
     width, height = parse_resolution(args.resolution)
-    memory = getattr(args, "memory_limit", DEFAULT_MEMORY_GB)
-    if not (math.isfinite(memory) and 0.25 <= memory <= 1 << 20):
-        raise UsageError(f"--memory-limit must be a number of GB ≥ 0.25, got {memory:g}")
-    max_pixels = getattr(args, "max_pixels", MAX_PIXELS)
-    if not 1 <= max_pixels <= MAX_SIDE * MAX_SIDE:
-        raise UsageError(f"--max-pixels must be 1..{MAX_SIDE * MAX_SIDE}, got {max_pixels}")
+    try:
+        limits = limits_mod.parse(args)  # every limit, checked, in the code's units
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    max_pixels = limits["max_pixels"]
     if height and width * height > max_pixels:
         raise UsageError(f"--resolution {width}x{height} is {width * height:,} pixels, beyond the limit of "
-                         f"{max_pixels:,} (--max-pixels raises it)")
-    max_blend = getattr(args, "max_blend_size", side_files.DEFAULT_LIMIT_GB)
-    if not (math.isfinite(max_blend) and max_blend > 0):
-        raise UsageError(f"{side_files.OPTION} must be a number of GB > 0, got {max_blend:g}")
+                         f"{max_pixels:,} ({limits_mod.option('max_pixels')} raises it)")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise UsageError(f"--timeout must be a number of seconds > 0, got {args.timeout:g}")
-    limits = gates.cli_limits(args)
+    thresholds = gates.cli_thresholds(args)
     blends, bad_blends = check_blends(args.blend)
     names = select_scenes(args.scenes, list(scenes_mod.SCENES), bool(args.blend))
     methods = select_methods(args.methods, list(models.METHODS))
@@ -298,16 +317,18 @@ def from_args(args) -> RunConfig:
         flip = ",".join(flip_eval.parse_choice(args.flip)) or "off"
     except ValueError as e:
         raise UsageError(str(e)) from None
-    budget = parse_budget(args)
+    memory_budget = parse_memory_budget(args)
     out = check_folder(Path(args.out), "--out")
     cache = check_folder(Path(args.cache) if args.cache else out / "cache", "--cache")
     return RunConfig(tuple(names), tuple(blends), tuple(methods), out, cache, width, height, args.jobs, scheduler,
-                     bool(args.antialias), float(args.timeout), args.blender, limits, bool(args.quiet),
+                     bool(args.antialias), limits["timeout"], args.blender, thresholds, bool(args.quiet),
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
-                     budget, args.scene, area_grid, dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=int(memory * 2**30),
-                     allow_unconfined=bool(getattr(args, "allow_unconfined", False)), max_pixels=max_pixels,
-                     max_blend_bytes=int(max_blend * 2**30), insecure_transport=insecure,
-                     allow_external_paths=bool(getattr(args, "allow_external_paths", False)),
+                     {lim.key: limits[lim.key] for lim in limits_mod.of_scope(limits_mod.TASK)}, args.scene, area_grid,
+                     dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=limits["memory_bytes"],
+                     allow_unconfined=limits["allow_unconfined"], max_pixels=max_pixels,
+                     max_blend_bytes=limits["max_blend_bytes"], insecure_transport=insecure,
+                     allow_external_paths=limits["allow_external_paths"],
                      povray_scale=getattr(args, "povray_scale", "image"),
                      light_batches=not getattr(args, "no_light_batches", False), **tls,
+                     memory_budget=memory_budget, bounds=not getattr(args, "no_bounds", False),
                      bad_blends=tuple(bad_blends))

@@ -26,6 +26,7 @@ fails (a renderer's error, a Blender crash in the bpy host) is one failed result
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import tempfile
 import time
@@ -35,6 +36,7 @@ import warnings
 from distributed.diagnostics.plugin import WorkerPlugin
 from phong_approx.core import child_proc, povray_run, private
 
+from .. import limits
 from ..cli import UsageError
 from ..stages import povray as povray_stage
 from ..stages.registry import get as stage
@@ -58,6 +60,7 @@ THREADS = 2
 # glibc: arrays below 64 MB from the heap, and up to 256 MB of freed heap kept (embedded_cluster)
 MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": 64 << 20, "MALLOC_TRIM_THRESHOLD_": 256 << 20}
 SCRATCH_PREFIX = "pa-dask-"  # the embedded cluster's local_directory: private.make_dir
+CONTROL_SCATTER_ENV = "PHONG_APPROX_CONTROL_SCATTER"  # = 1: inputs scattered on --scheduler too (as before)
 
 
 def client_security(cfg):
@@ -113,8 +116,9 @@ def embedded_cluster(jobs: int, verbose: bool = False, dashboard: bool = False, 
 
 
 class Limits(WorkerPlugin):
-    """Sets the run's limits (:data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present
-    and future: ``memory_bytes`` (POV-Ray's and the bpy host's), ``max_pixels`` and ``allow_unconfined``."""
+    """Sets the run's worker-scope limits (:mod:`phong_pipeline.limits`; in a worker
+    :data:`phong_pipeline.stages.worker_limits.LIMITS`) in every worker, present and future, and the
+    batch's ``bounds`` (stages.bounds)."""
 
     name = "phong-approx-limits"
 
@@ -124,7 +128,9 @@ class Limits(WorkerPlugin):
     def setup(self, worker=None):
         from ..stages import worker_limits
 
-        worker_limits.LIMITS.update(self.values)
+        values = dict(self.values)
+        worker_limits.BOUNDS = values.pop("bounds", None)
+        worker_limits.LIMITS.update(values)
 
 
 class Executor:
@@ -181,9 +187,9 @@ class Executor:
                              f"`.venv/bin/dask worker {self.cfg.scheduler} --nthreads 1`")
         from ..stages import abilities, bpy_sandbox
 
-        self.client.register_plugin(Limits(memory_bytes=self.cfg.memory_bytes, max_pixels=self.cfg.max_pixels,
-                                           allow_unconfined=self.cfg.allow_unconfined,
-                                           allow_external_paths=getattr(self.cfg, "allow_external_paths", False)))
+        self.client.register_plugin(Limits(**{lim.key: getattr(self.cfg, lim.key)
+                                              for lim in limits.of_scope(limits.WORKER)},
+                                           bounds=self.bounds(len(workers))))
         self.info = self.client.run(abilities)
         for what, warning in (("povray", povray_run.UNCONFINED_WARNING), ("bpy", bpy_sandbox.UNCONFINED_WARNING)):
             unconfined = sorted(a for a, i in self.info.items() if i.get(what) and not i.get("confined"))
@@ -212,6 +218,15 @@ class Executor:
             shutil.rmtree(self.scratch, ignore_errors=True)
             self.scratch = None
         return False
+
+    def bounds(self, workers: int | None = None) -> dict | None:
+        """The batch's bounds (stages.bounds) as the workers get them, or None with ``--no-bounds``:
+        ``--jobs`` processes of each kind at once (on a ``--scheduler`` cluster, as many as it has
+        ``workers``: --jobs is this machine's), within the memory budget, under names of this run."""
+        if not getattr(self.cfg, "bounds", True):
+            return None
+        jobs = max(1, int(workers or 0)) if self.cfg.scheduler else int(self.cfg.jobs)
+        return {"run": f"phong-approx-{self.token}", "jobs": jobs, "memory_budget": getattr(self.cfg, "memory_budget", None)}
 
     def describe(self) -> dict:
         return {"scheduler": self.cfg.scheduler or "embedded LocalCluster", "workers": len(self.info),
@@ -269,7 +284,7 @@ class Executor:
             if a.key in unrun:
                 raise _NotRun(unrun[a.key])
             if a not in scattered:
-                scattered[a] = self.client.scatter([load_input(plan, a)], hash=False)[0]
+                scattered[a] = self._send(load_input(plan, a))
             return scattered[a]
 
         for spec in plan.tasks:
@@ -278,7 +293,10 @@ class Executor:
         # POV-Ray tasks in waves (povray_waves): each names its wave's Events, set by the tasks
         # once exported; one a task cannot set (it failed, or was never sent) is set here instead
         gate = {}  # id(POV-Ray task) -> its place in its wave
-        for i, wave in enumerate(povray_waves(plan.tasks, wave_size(self.info))):
+        # bounded (the default), at most --jobs POV-Rays run at once: a task takes the next free
+        # slot once exported, and no export waits for another's (a big file's held back the rest)
+        waves = [] if getattr(self.cfg, "bounds", True) else povray_waves(plan.tasks, wave_size(self.info))
+        for i, wave in enumerate(waves):
             gate.update({id(t): {"wave": f"phong-approx-{self.token}-povray-{i}", "index": j, "size": len(wave)}
                          for j, t in enumerate(wave)})
 
@@ -319,6 +337,21 @@ class Executor:
         scattered.clear()
 
 
+    def _send(self, value):
+        """A future of ``value``, an input read on the client (a user's file, a cached result).
+
+        On a cluster of your own (``--scheduler``) a worker is a machine that may go away mid-run, and
+        data scattered to it goes with it for good (Dask: "lost scattered data, which can't be
+        recovered"): every task needing it would fail. So the value travels inside a task of its own
+        (:func:`given`), whose specification the scheduler keeps: a worker lost, the task runs again on
+        another. The embedded cluster's workers share this process' machine; there the value is
+        scattered (the scheduler, in this process, does not hold a copy of every input for the run).
+        :data:`CONTROL_SCATTER_ENV` = 1 scatters on any cluster (the positive control: as before)."""
+        if self.cfg.scheduler and os.environ.get(CONTROL_SCATTER_ENV) != "1":
+            return self.client.submit(given, value, pure=False, key=f"input-{uuid.uuid4().hex[:12]}-{self.token}",
+                                      priority=100)
+        return self.client.scatter([value], hash=False)[0]
+
     def _follow_progress(self) -> None:
         """Show the long tasks' own progress (stages.publish_progress) beside their stage's bar."""
         from ..stages import PROGRESS_TOPIC
@@ -349,6 +382,11 @@ def povray_waves(tasks, size: int) -> list:
     return [pov[i:i + size] for i in range(0, len(pov), size)]
 
 
+def given(value):
+    """The task that hands a worker an input read on the client (:meth:`Executor._send`)."""
+    return value
+
+
 class _NotRun(Exception):
     """A task that cannot be submitted: no worker can run it, or an input's task was not submitted."""
 
@@ -362,6 +400,9 @@ def _message(spec: TaskSpec, fut) -> str:
         return f"{spec.stage} task {spec.label} was not run: {type(x).__name__}: {x}"
     if isinstance(e, TaskFailed):
         return str(e)
+    if e is None:  # no error of its own: an input was lost (a worker holding scattered data died)
+        return f"{spec.stage} task {spec.label} was not run: its input was lost with a worker ({fut.status})"
+
     name = type(e).__name__
     if name == "KilledWorker":
         return f"{spec.stage} task {spec.label}: the workers running it died ({e})"

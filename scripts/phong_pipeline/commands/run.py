@@ -318,7 +318,7 @@ def _main(args) -> int:
     items = plan_mod.scene_items(cfg)
     for what in gates.unused(cfg.gate_file, [s.name for s in items], cfg.methods):
         print(f"phong-approx run: note: --thresholds {cfg.gate_file['file']} names {what}, which this run "
-              "does not compare: its limits check nothing here", file=sys.stderr)
+              "does not compare: its thresholds check nothing here", file=sys.stderr)
     timings: dict = {}
     t0 = time.perf_counter()
     versions = provenance.versions(cfg.blender, cfg.cache)
@@ -362,14 +362,15 @@ def _main(args) -> int:
     settings = {"width": cfg.width, "height": cfg.height, "antialias": cfg.antialias, "jobs": cfg.jobs, "flip": cfg.flip,
                 "scheduler": cfg.scheduler, "timeout_s": cfg.timeout, "thresholds": cfg.thresholds(),
                 "memory_limit_gb": cfg.memory_bytes / 2**30, "allow_unconfined": cfg.allow_unconfined,
-                "povray_scale": cfg.povray_scale, "light_batches": cfg.light_batches}
+                "povray_scale": cfg.povray_scale, "light_batches": cfg.light_batches, "bounds": cfg.bounds,
+                "memory_budget_gb": cfg.memory_budget / 2**30 if cfg.memory_budget else None}
 
     def build():
         prov = provenance.record(versions, cluster, timings, run.counts(), run.render_s, run.transfer,
                                  run.render_cpu_s, run.warmup_s,
                                  {"busy_s": busy_time(run.spans), "thread_s": run.povray_thread_s})
         out = res_mod.build(records, list(cfg.methods), scenes_json, method_info(cfg.methods), settings, prov,
-                            cfg.limits, cfg.gate_file)
+                            cfg.gates, cfg.gate_file)
         out["confinement"] = confinement(items)
         return out
 

@@ -43,7 +43,16 @@ from pathlib import Path
 
 from phong_approx.core import child_proc
 
-from . import TaskFailed, TaskSkipped, bpy_sandbox, leave_thread_pool, registry, worker_limits, worker_name
+from . import (
+    TaskFailed,
+    TaskSkipped,
+    bounds,
+    bpy_sandbox,
+    leave_thread_pool,
+    registry,
+    worker_limits,
+    worker_name,
+)
 
 # the stage each request serves: its priority orders the requests waiting for the host
 OP_STAGE = {"build": "scene", "extract": "extract", "render": "blender"}
@@ -85,6 +94,11 @@ class Turns:
 
 _TURNS = Turns()
 _HOST: dict = {}
+
+
+def host_process():
+    """This worker's bpy host (a ``subprocess.Popen``: bubblewrap where confined), or None before it starts."""
+    return (_HOST.get("host") or {}).get("proc")
 _CHILD: dict = {}  # the child's own state (its compare-group folder)
 
 
@@ -271,18 +285,24 @@ class HostTimeout(TaskFailed):
     """The host gave no answer within the call's time limit: it was stopped (the next call starts a new one)."""
 
 
-def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None) -> dict:
+def call(op: str, args: dict, what: str, timeout: float | None = None, on_progress=None,
+         nbytes: int | None = None) -> dict:
     """Run ``op`` in the host (started on first use, restarted after a crash); see the module doc.
 
     ``timeout`` (seconds): a request that gets no answer by then kills the host (a file that makes
     Blender hang costs that request only) and raises :class:`HostTimeout`. ``on_progress(msg)``
-    gets the progress lines the request sends before its answer (``{"done", "what"}``)."""
+    gets the progress lines the request sends before its answer (``{"done", "what"}``). The request
+    holds one of the run's Blender slots and ``nbytes`` (default :func:`.bounds.request_bytes`) of its memory
+    budget while the host works (:func:`.bounds.slot`); a host that keeps more than its share of the
+    budget resident afterwards is stopped (the next request starts a new one)."""
     import time
 
+    need = bounds.request_bytes(op, args) if nbytes is None else int(nbytes)
+    bounds.check(need, f"Blender {what}")
     # the host works, this task waits: the worker's thread is free for a comparison meanwhile
     leave_thread_pool()
     priority = registry.get(OP_STAGE[op]).priority if op in OP_STAGE else 0
-    with _TURNS.turn(priority):  # the child serves one request at a time
+    with _TURNS.turn(priority), bounds.slot("bpy", need, f"Blender {what}"):  # the child serves one request at a time
         deadline = None if timeout is None else time.monotonic() + timeout
         host = _HOST.get("host")
         memory, ext = worker_limits.LIMITS["memory_bytes"], worker_limits.LIMITS["allow_external_paths"]
@@ -321,6 +341,10 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             how = f"crashed (signal {-rc})" if rc < 0 else f"exited with status {rc}"
             raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
                              (f"; its last messages:\n{tail}" if tail else ""))
+        keep = bounds.share()
+        if keep is not None and (bounds.rss(proc.pid) or 0) > keep:  # what it holds idle is the budget's too
+            _stop(host)
+            _HOST.pop("host", None)
     answer = json.loads(line)
     if answer.get("skipped"):  # nothing to render: not Blender's failure
         raise TaskSkipped(answer.get("message") or f"nothing to render while {what}")
