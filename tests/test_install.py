@@ -45,6 +45,8 @@ def lock_pins() -> dict[str, str]:
 def imported_dists(folders) -> set[str]:
     """Distributions the code imports at top level or inside functions (stdlib and our own left out)."""
     found = set()
+    # a script run as its own program imports its siblings by their file names (compare_job)
+    siblings = {f.stem for folder in folders for f in folder.rglob("*.py")}
     for folder in folders:
         for f in folder.rglob("*.py"):
             for node in ast.walk(ast.parse(f.read_text(), str(f))):
@@ -56,7 +58,7 @@ def imported_dists(folders) -> set[str]:
                     continue
                 for n in names:
                     top = n.split(".")[0]
-                    if top not in sys.stdlib_module_names and top not in OWN:
+                    if top not in sys.stdlib_module_names and top not in OWN and top not in siblings:
                         found.add(canonicalize_name(DIST_OF.get(top, top)))
     return found
 

@@ -29,8 +29,11 @@ def ex(allow_unconfined=False):
 
 def test_bpy_tasks_go_to_workers_with_the_runs_bpy_version():
     ok, why = ex().route("bpy")
-    assert ok == ["tcp://a:1", "tcp://d:1"]
+    assert ok == ["tcp://a:1"]
     assert "worker tcp://b:1 has bpy 4.2.23, the run needs 5.0.1" in why and "worker tcp://c:1 has no bpy" in why
+    # d has the run's bpy but no sandbox: it opens no user's file unless the run allows it unconfined
+    assert "worker tcp://d:1 cannot confine the bpy host" in why and "--allow-unconfined" in why
+    assert ex(allow_unconfined=True).route("bpy")[0] == ["tcp://a:1", "tcp://d:1"]
 
 
 def test_povray_tasks_go_to_confined_workers_with_the_runs_version():
