@@ -15,9 +15,7 @@ emission and renders ``ids.exr``. ``job.json``: ``blend``, ``scene``, ``methods`
 
 from __future__ import annotations
 
-import json
 import sys
-import traceback
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -77,25 +75,5 @@ def run(job: dict) -> dict:
             "ids_file": "ids.exr", "material_ids": ids, "width": w, "height": h}
 
 
-def main(argv) -> int:
-    job = json.loads(Path(argv[0]).read_text())
-    out = Path(job["out_dir"])
-    try:
-        compare_job.bootstrap()
-        res = run(job)
-    except Exception as e:  # the parent reports it; the traceback goes to the child's log
-        traceback.print_exc()
-        res = {"ok": False, "message": f"{type(e).__name__}: {e}", "warnings": []}
-    tmp = out / ".child.json.tmp"
-    tmp.write_text(json.dumps(res))
-    tmp.replace(out / "child.json")
-    return 0
-
-
 if __name__ == "__main__":
-    import os
-
-    args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
-    code = main(args)
-    sys.stdout.flush()
-    os._exit(code)  # a Blender binary would otherwise go on parsing its command line
+    compare_job.serve(run)

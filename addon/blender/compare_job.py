@@ -71,12 +71,14 @@ def run(job: dict) -> dict:
     return res
 
 
-def main(argv) -> int:
+def main(argv, job_run=None) -> int:
+    """Run ``job_run`` (default :func:`run`) on the job file ``argv[0]`` and write its answer to
+    ``out_dir/child.json``; an exception is the answer's message (its traceback in the child's log)."""
     job = json.loads(Path(argv[0]).read_text())
     out = Path(job["out_dir"])
     try:
         bootstrap()
-        res = run(job)
+        res = (job_run or run)(job)
     except Exception as e:  # the parent reports it; the traceback goes to the child's log
         traceback.print_exc()
         res = {"ok": False, "message": f"{type(e).__name__}: {e}", "warnings": []}
@@ -86,10 +88,15 @@ def main(argv) -> int:
     return 0
 
 
-if __name__ == "__main__":
+def serve(job_run=None) -> None:
+    """The child's entry point (``if __name__ == "__main__"``): the job file after ``--`` (Blender) or first."""
     import os
 
     args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
-    code = main(args)
+    code = main(args, job_run)
     sys.stdout.flush()
     os._exit(code)  # a Blender binary would otherwise go on parsing its command line
+
+
+if __name__ == "__main__":
+    serve()
