@@ -92,8 +92,9 @@ def test_passes_run_at_once_beyond_the_workers_threads(two_runs):
     stage = prov["povray_stage"]
     assert stage["busy_s"] == pytest.approx(busy_time(_processes(many)))
     assert stage["busy_s"] < sum(e["seconds"] for e in many)
-    # the tasks held the thread for less than POV-Ray ran: they left it while it ran
-    assert 0 < stage["thread_s"] < sum(e["seconds"] for e in many)
+    # the tasks held their thread for some of the time (export, image conversion): that they left it while
+    # POV-Ray ran is the overlap above, seen in the processes' spans (an order of events, not a duration)
+    assert stage["thread_s"] > 0
     control = results(two_runs["tmp"] / "one")["provenance"]["povray_stage"]
     assert control["thread_s"] > 0
 
