@@ -27,22 +27,24 @@ def errors():
 
 @pytest.mark.toolchain
 def test_choose_on_sm90_is_the_cheapest_within_the_budget(errors):
+    # choose's default mode (fast_math) alone: each `choose --target sm_90` compiles every method with nvcc
     cyc = {m: a["sm_90"]["fast_math"]["cycles"]
-           for m, a in cost_gpu_isa.measure(list(models.METHODS.values()), ["sm_90"])["methods"].items()}
+           for m, a in cost_gpu_isa.measure(list(models.METHODS.values()), ["sm_90"], ["fast_math"])["methods"].items()}
+    chosen = {}
     for budget in (0.0, 1e-4, 1e-3, 0.2, 1.0):
         ok = [m for m in models.METHODS if errors[m] <= budget]
         want = min(ok, key=lambda m: (cyc[m], errors[m]))
         rc, out, err = _choose("--max-error", str(budget), "--target", "sm_90", "--json")
         assert rc == 0, err
-        res = json.loads(out)
+        res = chosen[budget] = json.loads(out)
         assert set(res) >= {"method", "max_abs_error", "cost", "ratio_to_exact", "target"}
         assert res["method"] == want and res["target"] == "sm_90" and res["cost"] == cyc[want], (budget, res)
         assert res["ratio_to_exact"] == pytest.approx(cyc[want] / cyc["exact"])
         assert res["max_abs_error"] == pytest.approx(errors[want]) and res["max_abs_error"] <= budget
     # the answers themselves, as docs/cost.md gives them: exact at 0, ours at 1e-3, ...
-    assert json.loads(_choose("--max-error", "0", "--target", "sm_90", "--json")[1])["method"] == "exact"
-    assert json.loads(_choose("--max-error", "1e-3", "--target", "sm_90", "--json")[1])["method"] == "cubic-pow4"
-    assert json.loads(_choose("--max-error", "1e-4", "--target", "sm_90", "--json")[1])["method"] == "cubic-pow8"
+    assert chosen[0.0]["method"] == "exact"
+    assert chosen[1e-3]["method"] == "cubic-pow4"
+    assert chosen[1e-4]["method"] == "cubic-pow8"
 
 
 def _table(tmp_path, device, values):
