@@ -275,6 +275,17 @@ def test_browser_counts_and_links(page, batch):
     assert page.js("location.hash") == ""  # the link does not replace the filters' fragment
 
 
+def _rows_once(page, want, seconds: float = 10.0):
+    """The table's rows once they equal ``want`` (a click's sort is applied by the page's script, after
+    the click returns), or as they are after ``seconds``."""
+    import time
+
+    deadline = time.monotonic() + seconds
+    while (rows := want[0](_rows(page))) != want[1] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return rows
+
+
 def test_browser_order_and_sort(page, batch):
     _p, out, _d = batch
     _files, order = expected(results(out))
@@ -282,11 +293,12 @@ def test_browser_order_and_sort(page, batch):
     # sortable like the metrics table: by mean abs (ascending: the not-compared last), then back by verdict
     res = results(out)
     vals = {(b["scene"], b["pass"]): b["mean_abs"] for b in res["baseline"]["rows"]}
+    want = sorted(vals, key=lambda k: (vals[k] is None, vals[k] or 0.0))
     page.click("#baseline-table thead th:nth-child(3)")
-    by_mean = [(s, ps) for s, ps, _ in _rows(page)]
-    assert by_mean == sorted(vals, key=lambda k: (vals[k] is None, vals[k] or 0.0)) != [(s, ps) for s, ps, _ in order]
+    by_mean = _rows_once(page, (lambda rows: [(s, ps) for s, ps, _ in rows], want))
+    assert by_mean == want != [(s, ps) for s, ps, _ in order]
     page.click("#baseline-table thead th:nth-child(9)")  # the verdict column: failing first again
-    assert _rows(page) == order
+    assert _rows_once(page, (lambda rows: rows, order)) == order
 
 
 def test_browser_failing_only_and_search_in_the_fragment(page, batch):
