@@ -26,6 +26,7 @@ from tests.tiers import PIPELINE, needs
 JOBS = 2
 SMALL = ["spheres", "torus", "two-lights"]
 BIG = "big.blend"
+BIG_TRIANGLES = 448 * 224 * 2  # make_big_blend.py's torus
 ARGS = ["--methods", "exact", "--resolution", "64x36", "--jobs", str(JOBS), "--quiet", "--no-report"]
 
 
@@ -152,9 +153,10 @@ def test_a_large_files_export_holds_back_no_other_run(pair):
 
 def test_a_too_small_memory_budget_is_that_files_message(tmp_path, inputs):
     big, tiny = inputs / BIG, inputs / "tiny.blend"
-    # between what the tiny file's Blender requests and the big file's extraction are reckoned to need
+    # between what the tiny file's Blender requests and the big file's render are reckoned to need (its
+    # extraction, a guess from the file's size, waits for room and never fails: the next test)
     small_need = max(bounds.request_bytes("extract", {"blend": str(tiny)}), bounds.bpy_bytes(2000, 64 * 36))
-    big_need = bounds.request_bytes("extract", {"blend": str(big)})
+    big_need = bounds.bpy_bytes(BIG_TRIANGLES, 64 * 36)
     assert small_need < big_need
     budget = (small_need + big_need) // 2
     p = run(["--blend", str(tiny), str(big), *ARGS, "--memory-budget", f"{budget >> 20}M", "--out", str(tmp_path / "out"),

@@ -21,13 +21,13 @@ _inside = {"now": 0, "most": 0}
 _count = threading.Lock()
 
 
-def _hold(kind: str, nbytes: int, i: int, want: int) -> int:
+def _hold(kind: str, nbytes: int, i: int, want: int, guess: bool = False) -> int:
     """A process's shape: wait for a slot outside the thread pool and hold it until ``want`` tasks
     are in (or ``WAIT_S`` passed), then ``HOLD_S`` more, in which a bound that let more in would show it."""
     from phong_pipeline.stages import leave_thread_pool
 
     leave_thread_pool()
-    with bounds.slot(kind, nbytes, f"task {i}"):
+    with bounds.slot(kind, nbytes, f"task {i}", guess=guess):
         with _count:
             _inside["now"] += 1
             _inside["most"] = max(_inside["most"], _inside["now"])
@@ -56,10 +56,10 @@ def limits():
     worker_limits.BOUNDS = saved
 
 
-def _most_at_once(client, kind, nbytes, want, n=TASKS) -> int:
+def _most_at_once(client, kind, nbytes, want, n=TASKS, guess=False) -> int:
     """The most tasks in a slot at once, of ``n`` that each wait for ``want`` to be in."""
     _inside.update(now=0, most=0)
-    futs = [client.submit(_hold, kind, nbytes, i, want, pure=False) for i in range(n)]
+    futs = [client.submit(_hold, kind, nbytes, i, want, guess, pure=False) for i in range(n)]
     assert sorted(client.gather(futs)) == list(range(n))
     return _inside["most"]
 
@@ -94,6 +94,17 @@ def test_the_memory_budget_admits_what_fits(client, limits):
                                          r"\(--memory-budget"):
         fut.result()
     assert _most_at_once(client, "povray", int(0.6 * GB), 1, n=2) == 1  # the failed one held nothing
+
+
+def test_a_guess_over_the_budget_waits_for_all_of_it(client, limits):
+    """An estimate from a file's size alone (``guess``) is no failure: it takes the whole budget."""
+    limits.BOUNDS = {"run": f"test-guess-{time.time()}", "jobs": TASKS, "memory_budget": GB}
+    assert client.submit(_hold, "bpy", int(1.5 * GB), 7, 1, True, pure=False).result() == 7
+    # while it holds the whole budget nothing else gets in: one at a time
+    assert _most_at_once(client, "bpy", int(1.5 * GB), 1, n=3, guess=True) == 1
+    # the control: the same figure, known, fails
+    with pytest.raises(TaskFailed, match="over the memory budget"):
+        client.submit(_hold, "bpy", int(1.5 * GB), 8, 1, pure=False).result()
 
 
 def test_units_round_up_and_are_bounded():
@@ -140,3 +151,22 @@ def test_the_default_budget_is_a_share_of_the_available_memory():
     Args.memory_budget = "4G"
     with pytest.raises(UsageError, match="--memory-budget and --no-bounds"):
         config.parse_memory_budget(Args())
+
+
+def test_a_process_trees_memory_counts_its_descendants():
+    """A confined bpy host is bubblewrap over bubblewrap over Python: its memory is its tree's."""
+    import os
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", "import sys, time; x = bytearray(200 << 20); "
+                              "x[::4096] = b'1' * len(x[::4096]); print(1, flush=True); time.sleep(60)"],
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "1"  # its 200 MB are touched
+        me = os.getpid()
+        assert bounds.tree_rss(me) >= bounds.rss(me) + bounds.rss(child.pid) >= bounds.rss(me) + (150 << 20)
+        assert bounds.rss(me) < bounds.tree_rss(me) - (150 << 20)  # the control: the process alone
+    finally:
+        child.kill()
+        child.wait()

@@ -92,7 +92,8 @@ def sample(root: int) -> dict:
     procs = processes()
     pids = tree(root, procs)
     sizes = {p: rss(p) for p in pids}
-    hosts = [p for p in pids if HOST_MARK in _read(f"/proc/{p}/cmdline").replace("\0", " ")]
+    # a confined host is bubblewrap over bubblewrap over Python, all three with the host's command line
+    hosts = [p for p in pids if HOST_MARK in _read(f"/proc/{p}/cmdline").replace("\0", " ") and procs[p][1] != "bwrap"]
     povs = [p for p in pids if procs[p][1] == "povray"]
     return {"rss": sum(sizes.values()), "povray": len(povs), "bpy_hosts": len(hosts),
             "povray_rss": max((sizes[p] for p in povs), default=0), "host_rss": max((sizes[p] for p in hosts), default=0),

@@ -115,12 +115,16 @@ def check(nbytes: int, what: str) -> None:
 
 
 @contextlib.contextmanager
-def slot(kind: str, nbytes: int, what: str):
+def slot(kind: str, nbytes: int, what: str, guess: bool = False):
     """Hold one of the run's ``kind`` slots and ``nbytes`` of its memory budget while the block runs
     (module doc); raise :class:`TaskFailed` (naming ``what`` and ``--memory-budget``) when ``nbytes``
-    alone is over the budget. The count is taken first: a process holding memory never waits."""
-    check(nbytes, what)
+    alone is over the budget. A ``guess`` (an estimate from a file's size alone, before its triangles
+    are known) is never a failure: at most the whole budget, it waits until it runs alone. The count
+    is taken first: a process holding memory never waits."""
     b = settings()
+    if guess and b and b.get("memory_budget"):
+        nbytes = min(int(nbytes), int(b["memory_budget"]))
+    check(nbytes, what)
     if not b or not _in_worker():
         yield
         return
@@ -163,6 +167,26 @@ def request_bytes(op: str, args: dict) -> int:
 
 
 COMPRESSED = 4  # a compressed .blend's size to its data's, roughly (meshes compress 3-5×)
+
+
+def tree_rss(pid: int) -> int:
+    """The resident memory of process ``pid`` and every descendant, bytes (a confined host is bubblewrap
+    over bubblewrap over Python: the outer process alone holds next to nothing)."""
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            children.setdefault(ppid, []).append(int(d))
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        total += rss(p) or 0
+        todo += children.get(p, [])
+    return total
 
 
 def rss(pid: int) -> int | None:

@@ -297,12 +297,14 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
     budget resident afterwards is stopped (the next request starts a new one)."""
     import time
 
-    need = bounds.request_bytes(op, args) if nbytes is None else int(nbytes)
-    bounds.check(need, f"Blender {what}")
+    guess = nbytes is None  # reckoned from the file's size alone: it waits for room, it never fails
+    need = bounds.request_bytes(op, args) if guess else int(nbytes)
+    if not guess:
+        bounds.check(need, f"Blender {what}")
     # the host works, this task waits: the worker's thread is free for a comparison meanwhile
     leave_thread_pool()
     priority = registry.get(OP_STAGE[op]).priority if op in OP_STAGE else 0
-    with _TURNS.turn(priority), bounds.slot("bpy", need, f"Blender {what}"):  # the child serves one request at a time
+    with _TURNS.turn(priority), bounds.slot("bpy", need, f"Blender {what}", guess=guess):  # one request at a time
         deadline = None if timeout is None else time.monotonic() + timeout
         host = _HOST.get("host")
         memory, ext = worker_limits.LIMITS["memory_bytes"], worker_limits.LIMITS["allow_external_paths"]
@@ -342,7 +344,7 @@ def call(op: str, args: dict, what: str, timeout: float | None = None, on_progre
             raise TaskFailed(f"Blender {how} while {what}{_memory_hint(host['memory_bytes'], tail)}" +
                              (f"; its last messages:\n{tail}" if tail else ""))
         keep = bounds.share()
-        if keep is not None and (bounds.rss(proc.pid) or 0) > keep:  # what it holds idle is the budget's too
+        if keep is not None and bounds.tree_rss(proc.pid) > keep:  # what it holds idle is the budget's too
             _stop(host)
             _HOST.pop("host", None)
     answer = json.loads(line)
