@@ -235,7 +235,7 @@ def test_the_choices_differ_by_material(scene):
                 env=run_env(scene["tmp"]))
     assert p.returncode == 0, p.stderr[-3000:]
     lines = p.stdout.splitlines()
-    assert any(ln.split()[:1] == ["Rough"] for ln in lines) and any("too small to judge" in ln for ln in lines)
+    assert any(ln.split()[:1] == ["'Rough'"] for ln in lines) and any("too small to judge" in ln for ln in lines)
     assert "saved" in lines[-1]
 
 

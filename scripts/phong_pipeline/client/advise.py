@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from phong_approx.core import advice, breakdown
 from phong_approx.core.contract import material_id
+from phong_approx.core.untrusted import display_name
 
 from . import results as res_mod
 
@@ -99,14 +100,14 @@ def _fmt(v) -> str:
 def console_lines(doc: dict) -> list[str]:
     """The advice as a table: one line per material, its chosen method's figures, then the saving."""
     how = "predicted over every angle" if doc["any_view"] else f"measured here ({doc['metric']})"
-    out = [f"advice for {doc['scene']!r} on {doc['target']} ({doc['unit']}): the cheapest method with error "
+    out = [f"advice for {display_name(doc['scene'])} on {doc['target']} ({doc['unit']}): the cheapest method with error "
            f"≤ {doc['max_error']:g}, {how}",
            f"  {'material':<24} {'n':>7} {'pixels':>8}  {'chosen':<20} {'error':>9} {'predicted':>9} "
            f"{'cost':>8} {'exact':>8}"]
     exact_cost = doc["saving"]["exact_cost"]
     for r in doc["materials"]:
         pick = next((m for m in r["methods"] if m["method"] == r["chosen"]), None)
-        name = r["material"] if len(r["material"]) <= 24 else r["material"][:23] + "…"
+        name = display_name(r["material"], 22)  # a name from the user's file: quoted, escaped, cut
         line = f"  {name:<24} {_fmt(r['n']):>7} {r['pixels']:>8,}  "
         if pick is None:
             out.append(line + f"{'(none)':<20} {r.get('reason', '')}")

@@ -27,6 +27,7 @@ import tempfile
 from pathlib import Path
 
 from phong_approx.core import advice
+from phong_approx.core.untrusted import display_name
 
 from ..cli import CommaList, UsageError
 from ..client import advise as advise_mod
@@ -130,7 +131,8 @@ def main(args) -> int:
         scenes = results.get("scenes") or []
         if not scenes or scenes[0].get("error") or scenes[0].get("skipped") or not results.get("records"):
             why = (scenes[0].get("error") or scenes[0].get("skipped")) if scenes else None
-            print(f"phong-approx advise: error: {args.blend}: no advice: {why or 'the run gave no results'}",
+            print(f"phong-approx advise: error: {display_name(str(args.blend))}: no advice: "
+                  f"{why or 'the run gave no results'}",
                   file=sys.stderr)
             return 1
         rows = advise_mod.advise(results, cost, args.max_error, args.metric, args.any_view, args.min_pixels)

@@ -121,6 +121,7 @@ def command() -> list[str]:
 
 WORKDIR_PREFIX = "pa-bpy-"
 WORKDIR_ENV = "PHONG_APPROX_BPY_WORKDIR"  # the job folder, as the child is told it
+_WORKDIR_LOCK = threading.Lock()
 
 
 def workdir() -> str:
@@ -131,14 +132,15 @@ def workdir() -> str:
 
     from . import scratch_root
 
-    d = _HOST.get("workdir")
-    if d is None or not os.path.isdir(d):
-        import atexit
-        import shutil
+    with _WORKDIR_LOCK:  # a worker's task threads start at once: one folder, the one its host sees
+        d = _HOST.get("workdir")
+        if d is None or not os.path.isdir(d):
+            import atexit
+            import shutil
 
-        d = _HOST["workdir"] = private.make_dir(WORKDIR_PREFIX, scratch_root() or tempfile.gettempdir())
-        atexit.register(shutil.rmtree, d, True)  # a worker that ends normally leaves nothing in /dev/shm
-    return d
+            d = _HOST["workdir"] = private.make_dir(WORKDIR_PREFIX, scratch_root() or tempfile.gettempdir())
+            atexit.register(shutil.rmtree, d, True)  # a worker that ends normally leaves nothing in /dev/shm
+        return d
 
 
 def scratch(prefix: str) -> tempfile.TemporaryDirectory:
