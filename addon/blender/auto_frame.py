@@ -14,9 +14,10 @@ renderers see the same camera and the same light (the function is deterministic:
 * no usable light (no POINT or SUN light visible for render with a non-zero colour): a sun
   "key light" of strength 1 from :data:`KEY_DIRECTION` (upper left, in front).
 
-* a scene camera POV-Ray 3.7 cannot draw as Cycles does (:func:`unmatched_camera`: a panorama other
-  than equirectangular — fisheye, mirror ball, cube-map face, cylindrical — or a custom camera): the
-  automatic camera above in its place, in both renderers, with a warning naming the file's camera
+* a scene camera the export cannot match (:func:`unmatched_camera`: a custom camera, a panorama type
+  it does not know or an empty range; Cycles' other panoramas are POV-Ray's mesh camera,
+  :mod:`phong_approx.core.mesh_camera`): the automatic camera above in its place, in both
+  renderers, with a warning naming the file's camera
   (the comparison is of the shading, which does not depend on the projection).
 
 Each is reported as a warning ("camera: automatic …", "light: automatic key light …"). With
@@ -165,13 +166,12 @@ def _add_key_light(scene) -> str:
     return "light: automatic key light (the file has no light; a sun of strength 1 added)"
 
 
-CAMERA_TYPES = {"PERSP", "ORTHO", "PANO"}  # what the export draws (PANO: equirectangular only)
+CAMERA_TYPES = {"PERSP", "ORTHO", "PANO"}  # what the export draws (PANO: the types core.panorama knows)
 
 
 def unmatched_camera(cam_obj) -> str | None:
-    """Why POV-Ray 3.7 cannot draw the camera ``cam_obj`` as Cycles does ("a fisheye equisolid
-    panorama", …), or None (perspective, orthographic, an equirectangular panorama it can match:
-    :func:`phong_approx.core.panorama.check`)."""
+    """Why the export cannot draw the camera ``cam_obj`` as Cycles does ("a custom camera", …), or None
+    (perspective, orthographic, a panorama it matches: :func:`phong_approx.core.panorama.check`)."""
     from ..core import panorama
 
     cam = cam_obj.data

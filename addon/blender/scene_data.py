@@ -29,8 +29,8 @@ subdivision its render levels, and objects hidden for render are left out):
   not, and their matrix_world is never evaluated), as the light-type spec's records
   (:func:`phong_approx.core.lights.records`: POINT, SUN, SPOT, and AREA as a grid of sub-lights,
   with the contract's colour). Other types: a warning naming the light, skipped (in ``warnings``).
-* ``camera``: type (PERSP / ORTHO / PANO: equirectangular only, with its latitude and longitude range,
-  :mod:`phong_approx.core.panorama`; other panoramas and custom cameras are replaced by the automatic
+* ``camera``: type (PERSP / ORTHO / PANO: equirectangular with its latitude and longitude range, or
+  Cycles' other panoramas as a mesh camera, :mod:`phong_approx.core.panorama`; custom cameras are replaced by the automatic
   camera, :func:`phong_approx.blender.auto_frame.unmatched_camera`, or with it off → :class:`SceneDataError`), lens, sensor width/height and
   fit, shift x/y, ortho_scale, clip range, and its world matrix with the scale removed (as Cycles
   does); ``render``: resolution, percentage and pixel aspect.
@@ -98,7 +98,7 @@ def camera_record(cam_obj, scene) -> dict:
     why = unmatched_camera(cam_obj)  # replaced by the automatic camera unless --no-auto-camera
     if why is not None:
         raise SceneDataError(f"camera {display_name(cam_obj.name)} is {why}: only perspective, orthographic "
-                             "and equirectangular panoramic cameras are compared (give the scene another camera, "
+                             "and Cycles' panoramic cameras are compared (give the scene another camera, "
                              "or leave the automatic camera on)")
     pano = {}
     if cam.type == "PANO":  # Cycles' panorama settings (Camera.*, since Blender 4.0)

@@ -79,7 +79,7 @@ LIMITS = {lim.key: lim for lim in (
     Limit("max_triangles", "--max-triangles", 20_000_000, "triangles", TASK,
           "a scene too big to render in memory and time: it fails alone before any render",
           "a scene with more triangles after instancing fails alone", "triangles after instancing", kind="int"),
-    # opening and gathering a file: the 100,000-instance test file takes ~5 s here
+    # opening and gathering a file: well above what a file of 100,000 instances takes
     Limit("read_timeout", "--read-timeout", 300.0, "s", TASK,
           "a file that makes Blender hang while it is opened, evaluated and gathered",
           "time limit of Blender opening and reading one file, in seconds: a file that makes Blender hang "

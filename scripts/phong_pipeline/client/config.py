@@ -24,8 +24,6 @@ from ..cli import CommaList, UsageError
 from . import gates, transport
 
 DEFAULT_RESOLUTION = "320"
-DEFAULT_TIMEOUT = limits_mod.LIMITS["timeout"].default  # the table's, for callers that name them here
-DEFAULT_MEMORY_GB = limits_mod.LIMITS["memory_bytes"].default
 MEMORY_BUDGET_OPTION = "--memory-budget"
 NO_BOUNDS_OPTION = "--no-bounds"
 DEFAULT_BUDGET_SHARE = 0.75  # of MemAvailable when the run starts: the machine is shared

@@ -22,8 +22,8 @@ run allows it unconfined. Its memory limit is set by ``prlimit`` before bubblewr
 Ops (run in the child): ``build`` (a built-in scene → .blend), ``extract`` (a .blend → scene.json +
 arrays.npz) and ``render`` (render_blender jobs in this bpy). A host keeps the compare groups it
 builds in a private folder of its own (``pa-groups-<pid>-<random>``, 0700, in its job folder) and
-appends them into later files (``phong_approx.blender.comparison.use_group_library``: the Python
-side of a 10-method render fell from ~0.1–0.25 s per file to ~0.01 s).
+appends them into later files (``phong_approx.blender.comparison.use_group_library``), so a
+file's render does not build the method groups anew.
 """
 
 from __future__ import annotations

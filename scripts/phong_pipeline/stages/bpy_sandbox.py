@@ -92,8 +92,7 @@ def prefix(workdir, allow_external: bool = False, env: dict | None = None, read_
 
     No ``--die-with-parent``: its parent-death signal (``prctl(2)``) follows the *thread* that started
     bubblewrap, and the task thread that starts a host ends with its task
-    (``stages.leave_thread_pool``); with it, a run saw its hosts killed (SIGKILL) under later
-    requests. The host ends instead when its stdin hangs up (:func:`.bpy_host._watch_parent`), as a
+    (``stages.leave_thread_pool``), so a host could be killed under a later request. The host ends instead when its stdin hangs up (:func:`.bpy_host._watch_parent`), as a
     killed worker's does."""
     workdir = str(Path(workdir).resolve())
     env = environment(workdir) if env is None else env
