@@ -68,7 +68,7 @@ def scene_inputs(tmp: Path, n: float, methods, h: int = 32, w: int = 48) -> tupl
     return pov_files, renders, {"shared": {"files": shared}}
 
 
-# the fixture's id passes (renders/<slug>/ids, commands.run.publish_ids): the disc is object 2 "Ball"
+# the fixture's id passes (renders/<slug>/ids, stages.plumbing.Extract.publish): the disc is object 2 "Ball"
 # (material "Red"), the rows below it object 1 "Floor" (material "Wood") to POV-Ray; Cycles sees no
 # floor in the first FLOOR_GAP columns (as where a floor lies beyond Blender's clip_end)
 BALL, FLOOR, FLOOR_ROW, FLOOR_GAP = (2, "Ball", "Red"), (1, "Floor", "Wood"), 27, 6
@@ -89,7 +89,7 @@ def id_planes(h: int, w: int, n: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def write_ids(folder: Path, h: int, w: int, n: float) -> None:
-    """The id passes as commands.run.publish_ids places them: POV-Ray's 16-bit id.png (id/65535,
+    """The id passes as stages.plumbing.Extract.publish places them: POV-Ray's 16-bit id.png (id/65535,
     scale 1 in id.json), Cycles' objid.exr and matid.exr, names.json."""
     import json
 

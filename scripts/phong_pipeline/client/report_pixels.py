@@ -79,7 +79,7 @@ NO_ID = -1.0  # an id plane's value where that renderer's id pass is missing
 
 
 class IdPlanes:
-    """One scene's id passes as published under ``renders/<slug>/ids`` (``commands.run.publish``):
+    """One scene's id passes as published under ``renders/<slug>/ids`` (``stages.plumbing.Extract.publish``):
     POV-Ray's ``id.png`` (with its sidecar ``id.json``), Cycles' ``objid.exr`` and ``matid.exr``
     and ``names.json`` (``{"objects": {id: name}, "materials": {id: name}}``); any may be missing."""
 
