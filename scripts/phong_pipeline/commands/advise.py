@@ -29,6 +29,7 @@ from pathlib import Path
 from phong_approx.core import advice
 from phong_approx.core.untrusted import display_name
 
+from .. import limits
 from ..cli import CommaList, UsageError
 from ..client import advise as advise_mod
 from ..client import cache
@@ -60,7 +61,9 @@ def add_arguments(p):
     p.add_argument("--cache", metavar="DIR", help="the run's cache folder (default: under --out, or none)")
     p.add_argument("--jobs", type=int, metavar="N", help="worker processes, as for run")
     p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary instead of the bpy module, as for run")
-    p.add_argument("--allow-unconfined", action="store_true", help="as for run")
+    p.add_argument("--memory-budget", metavar="SIZE", help="the batch's memory budget, as for run")
+    p.add_argument("--no-bounds", action="store_true", help="the old scheduling, as for run")
+    limits.add_arguments(p)  # every limit of run, passed on to it
 
 
 def costs(target: str, mode: str, cost_file: str | None) -> tuple[dict[str, float], str, str]:
@@ -100,8 +103,16 @@ def run_args(args, out: Path) -> list[str]:
         argv += ["--jobs", str(args.jobs)]
     if args.blender:
         argv += ["--blender", args.blender]
-    if args.allow_unconfined:
-        argv.append("--allow-unconfined")
+    if args.memory_budget:
+        argv += ["--memory-budget", args.memory_budget]
+    if args.no_bounds:
+        argv.append("--no-bounds")
+    for lim in limits.LIMITS.values():  # the limits given, as run takes them
+        v = getattr(args, lim.dest)
+        if lim.kind == "switch":
+            argv += [lim.option] if v else []
+        elif v != lim.default:
+            argv += [lim.option, repr(v)]
     if not args.out:
         argv.append("--no-report")
     return argv
