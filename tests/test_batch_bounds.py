@@ -164,8 +164,11 @@ def test_a_too_small_memory_budget_is_that_files_message(tmp_path, inputs):
     assert p.returncode == 1, p.stdout[-2000:] + p.stderr[-2000:]
     r = results(tmp_path / "out")
     assert r["summary"]["files"] == {"tiny.blend": "ok", BIG: "error"}
-    (err,) = [s["error"] for s in r["scenes"] if s["name"] == BIG]
-    assert BIG in err and "--memory-budget" in err and "over the memory budget" in err, err
+    # its Blender render is what does not fit (its extraction waited for room): each of its records says so
+    errs = [x["message"] for x in r["records"] if x["scene"] == BIG]
+    assert len(errs) == 2 and all(x["status"] == "error" for x in r["records"] if x["scene"] == BIG)
+    for err in errs:
+        assert BIG in err and "--memory-budget" in err and "over the memory budget" in err, err
     assert r["settings"]["memory_budget_gb"] == pytest.approx((budget >> 20) / 1024)
     # the tiny file's results are all there
     assert [x["scene"] for x in r["baseline"]["rows"] if x.get("ok")] == ["tiny.blend"] * 2
