@@ -97,7 +97,8 @@ def test_bench_json(tmp_path):
     keep = tmp_path / "bench"
     p = subprocess.run([str(EXE), "bench", "--scenes", "spheres", "--methods", "exact", "schlick",
                         "--resolution", "32x24", "--hires-resolution", "64x48", "--hires-scenes", "torus",
-                        "--hires-methods", "exact", "--peer", "--out", str(keep), "--json"], capture_output=True,
+                        "--hires-methods", "exact", "--peer", "--timeline", "--out", str(keep), "--json"],
+                       capture_output=True,
                        text=True, cwd=REPO, timeout=900, env=run_env(tmp_path))
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     fig = json.loads(p.stdout)
@@ -118,6 +119,10 @@ def test_bench_json(tmp_path):
     assert fig["first_exit"] == 0 and fig["rerun_exit"] == 0 and fig["baseline_ok"]
     assert fig["povray_jobs"] == 3 and fig["blender_jobs"] == 2  # beauty, specular and the id pass
     assert fig["povray_runs"] == 1  # all three in one POV-Ray run
+    # --timeline: the first run's tasks by stage, as Dask ran them (one POV-Ray run, one Cycles render)
+    line = fig["timeline"]
+    assert line["stages"]["povray"]["tasks"] == 1 and line["stages"]["blender"]["tasks"] == 1
+    assert 0 < line["stages"]["povray"]["busy_s"] <= line["seconds"] <= fig["total_wall_s"]
     assert fig["rerun_rendered"] == 0
     assert fig["pure_render_s"] > 0 and fig["total_wall_s"] > fig["rerun_wall_s"] > 0
     assert fig["overhead_ratio"] is not None

@@ -51,6 +51,9 @@ def add_arguments(p):
     p.add_argument("--peer", action="store_true",
                    help="also time the naive peer (a fresh bpy process per scene and method, idiff) beside the first run")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--timeline", action="store_true",
+                   help="the first run's timeline (run --timeline): each stage's tasks, first start, last stop, "
+                        "busy and compute seconds; with --out, the whole task stream in OUT/all/timeline.json")
     p.add_argument("--batch", action="store_true",
                    help="only a batch of user files against the machine: --corpus's files run with --no-bounds and "
                         "as shipped, their wall time, peak load, peak memory and POV-Ray processes (bench/batch.py)")
@@ -95,10 +98,11 @@ def _total(results: dict, field: str) -> float:
     return float(sum(r.get(field) or 0.0 for r in results["records"]))
 
 
-def _fresh_run(base: list, root: Path, name: str, scenes, methods, resolution, jobs) -> tuple[float, dict, int]:
+def _fresh_run(base: list, root: Path, name: str, scenes, methods, resolution, jobs,
+               extra=()) -> tuple[float, dict, int]:
     """One `phong-approx run` with the cache under ``root/name`` (fresh the first time): (wall s, results, exit)."""
     out = root / name
-    cmd = [*base, "run", "--scenes", *scenes, "--methods", *methods, "--out", str(out), "--quiet"]
+    cmd = [*base, "run", "--scenes", *scenes, "--methods", *methods, "--out", str(out), "--quiet", *extra]
     if resolution:
         cmd += ["--resolution", resolution]
     if jobs is not None:
@@ -157,7 +161,9 @@ def main(args) -> int:
     try:
         # side by side, each on a fresh cache: every method, the same again (unchanged re-run), exact
         # alone, and the hi-res pair that weighs the comparisons against the renders
-        t1, r1, e1 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs)
+        t1, r1, e1 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs,
+                                ["--timeline"] if args.timeline else [])
+        line = json.loads((root / "all" / "timeline.json").read_text()) if args.timeline else None
         peer = _peer(root, r1) if args.peer else None
         t2, r2, e2 = _fresh_run(base, root, "all", args.scenes, args.methods, args.resolution, args.jobs)
         te, re_, _ = _fresh_run(base, root, "exact", args.scenes, ["exact"], args.resolution, args.jobs)
@@ -216,6 +222,8 @@ def main(args) -> int:
     # renders' (their tasks' wall time, as a user waits for them); and CPU against CPU beside it
     fig["hires"]["compare_vs_render"] = _ratio(fig["hires"]["compare_cpu_s"], fig["hires"]["render_s"])
     fig["hires"]["compare_vs_render_cpu"] = _ratio(fig["hires"]["compare_cpu_s"], fig["hires"]["render_cpu_s"])
+    if line is not None:
+        fig["timeline"] = {"seconds": line["seconds"], "stages": line["stages"]}
     if args.json:
         print(json.dumps(fig, indent=1))
         return 0
@@ -260,4 +268,10 @@ def main(args) -> int:
                       f"({t['tasks']} tasks)")
     st = fig["stage_s"]
     print("stages (first run): " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
+    if line is not None:
+        print(f"timeline of the first run's tasks ({line['seconds']:.2f} s from the first submit to the last result):")
+        print(f"  {'stage':<10} {'tasks':>5} {'first start':>11} {'last stop':>10} {'busy s':>8} {'compute s':>9}")
+        for name, s in sorted(line["stages"].items(), key=lambda kv: kv[1]["first_start"]):
+            print(f"  {name:<10} {s['tasks']:>5} {s['first_start']:>11.2f} {s['last_stop']:>10.2f} "
+                  f"{s['busy_s']:>8.2f} {s['compute_s']:>9.2f}")
     return 0

@@ -71,6 +71,9 @@ def add_arguments(p):
                         "can reach it can run code, and the files cross the network unencrypted)")
     p.add_argument("--dashboard", action="store_true",
                    help="the embedded cluster's Dask dashboard, on 127.0.0.1 (default: none)")
+    p.add_argument("--timeline", action="store_true",
+                   help="write OUT/timeline.json: each task's stage, worker and compute span, and each stage's "
+                        "busy time (Dask's task stream of the run)")
     p.add_argument("--quiet", action="store_true", help="no progress display; summary and errors only")
     p.add_argument("--verbose", action="store_true", help="show Dask's own log messages")
     p.add_argument("--blender", metavar="PATH", help="a Blender 4.2+ binary (run with -b) instead of the bpy module")
@@ -124,6 +127,7 @@ class RunConfig:
     scene_name: str | None = None  # --scene: the scene of each --blend file to compare (default: its active one)
     area_grid: int = lights.DEFAULT_AREA_GRID  # --area-grid: sub-lights per side of an area light (core.lights)
     dashboard: bool = False
+    timeline: bool = False  # --timeline: OUT/timeline.json (client.executor.timeline)
     memory_bytes: int = limits_mod.LIMITS["memory_bytes"].code_default
     allow_unconfined: bool = False
     max_pixels: int = limits_mod.LIMITS["max_pixels"].code_default
@@ -322,7 +326,8 @@ def from_args(args) -> RunConfig:
                      bool(args.antialias), limits["timeout"], args.blender, thresholds, bool(args.quiet),
                      bool(args.verbose), not args.no_report, not args.no_auto_camera, flip, gate_file, bool(args.json),
                      {lim.key: limits[lim.key] for lim in limits_mod.of_scope(limits_mod.TASK)}, args.scene, area_grid,
-                     dashboard=bool(getattr(args, "dashboard", False)), memory_bytes=limits["memory_bytes"],
+                     dashboard=bool(getattr(args, "dashboard", False)), timeline=bool(getattr(args, "timeline", False)),
+                     memory_bytes=limits["memory_bytes"],
                      allow_unconfined=limits["allow_unconfined"], max_pixels=max_pixels,
                      max_blend_bytes=limits["max_blend_bytes"], insecure_transport=insecure,
                      allow_external_paths=limits["allow_external_paths"],

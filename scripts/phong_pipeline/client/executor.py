@@ -142,6 +142,7 @@ class Executor:
         self.scratch: str | None = None  # the embedded cluster's private scratch folder
         self.info: dict = {}
         self.token = uuid.uuid4().hex[:8]
+        self.timeline: dict | None = None  # the run's tasks as Dask ran them (cfg.timeline): :func:`timeline`
 
     # --- the cluster ---------------------------------------------------------------------------
 
@@ -258,7 +259,18 @@ class Executor:
     # --- running the plan ----------------------------------------------------------------------
 
     def run(self, plan, on_done) -> None:
-        """Submit every task of ``plan``; ``on_done(spec, result, error_message)`` as each completes."""
+        """Submit every task of ``plan``; ``on_done(spec, result, error_message)`` as each completes.
+        With ``cfg.timeline``, Dask's task stream of the run is kept in :attr:`timeline`."""
+        if not getattr(self.cfg, "timeline", False):
+            return self._run(plan, on_done)
+        from distributed import get_task_stream
+
+        t0 = time.time()
+        with get_task_stream(client=self.client) as ts:
+            self._run(plan, on_done)
+        self.timeline = timeline(ts.data, t0, time.time())
+
+    def _run(self, plan, on_done) -> None:
         from distributed import as_completed
 
         running: dict = {}  # node key -> future of the task producing it
@@ -407,3 +419,35 @@ def _message(spec: TaskSpec, fut) -> str:
     if name == "KilledWorker":
         return f"{spec.stage} task {spec.label}: the workers running it died ({e})"
     return f"{spec.stage} task {spec.label} failed: {name}: {e}"
+
+
+def timeline(stream: list, t0: float, t1: float) -> dict:
+    """Dask's task stream (``get_task_stream``) as the run's timeline: each task's stage (its key's
+    prefix), worker and compute span in seconds from the run's start, the run's length, and each
+    stage's busy time (the union of its spans) and summed compute."""
+    tasks = []
+    for t in stream:
+        for ss in t.get("startstops") or ():
+            if ss.get("action") == "compute":
+                key = str(t.get("key"))
+                tasks.append({"key": key, "stage": key.split("-", 1)[0], "worker": str(t.get("worker")),
+                              "start": ss["start"] - t0, "stop": ss["stop"] - t0})
+    tasks.sort(key=lambda x: x["start"])
+    stages: dict = {}
+    for x in tasks:
+        stages.setdefault(x["stage"], []).append((x["start"], x["stop"]))
+    return {"seconds": t1 - t0, "tasks": tasks,
+            "stages": {st: {"tasks": len(sp), "compute_s": sum(b - a for a, b in sp), "busy_s": _union(sp),
+                            "first_start": min(a for a, _ in sp), "last_stop": max(b for _, b in sp)}
+                       for st, sp in stages.items()}}
+
+
+def _union(spans) -> float:
+    """The length of the union of ``(start, stop)`` spans."""
+    total, end = 0.0, None
+    for a, b in sorted(spans):
+        if end is None or a > end:
+            total, end = total + (b - a), b
+        elif b > end:
+            total, end = total + (b - end), b
+    return total

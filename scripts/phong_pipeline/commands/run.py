@@ -339,6 +339,8 @@ def _main(args) -> int:
                 t0 = time.perf_counter()
                 ex.run(plan, run.on_done)
                 timings["tasks"] = time.perf_counter() - t0
+                if ex.timeline is not None:
+                    cache.atomic_write_json(cfg.out / "timeline.json", ex.timeline)
         t0 = time.perf_counter()
         for s in items:
             _scene_facts(run, s)
