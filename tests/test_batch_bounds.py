@@ -61,7 +61,8 @@ def _look(root: int) -> dict:
         except OSError:
             continue
         povray += comm.get(p) == "povray"
-        hosts += b"phong_pipeline.stages.bpy_host" in cmd
+        # a confined host is bubblewrap over bubblewrap over Python, each with the host's command line
+        hosts += b"phong_pipeline.stages.bpy_host" in cmd and comm.get(p) != "bwrap"
     return {"povray": povray, "hosts": hosts}
 
 
