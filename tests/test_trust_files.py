@@ -167,9 +167,11 @@ def test_external_files_are_not_read_unless_allowed(tmp_path):
     scene = json.loads((out / "results.json").read_text())["scenes"][0]
     assert sum("external file" in w for w in scene["warnings"]) == 3, scene["warnings"]
     assert read_since_1970(images) == {"secret.png": False, "up.png": False}  # neither image was opened
+    assert scene["compared"]["textures"] == [] and scene["compared"]["textures_missing"] == ["Label paint"]
     p = run(["--blend", str(blend), "--methods", "exact", "--out", str(tmp_path / "allowed"), "--quiet",
              "--jobs", "1", "--resolution", "32", "--allow-external-paths", "--cache", str(out / "cache")])
     scene = json.loads((tmp_path / "allowed" / "results.json").read_text())["scenes"][0]
     assert not any("external file" in w for w in scene["warnings"]), scene["warnings"]
-    # the control: allowed, the label's outside image is read (and the unused one still is not)
-    assert read_since_1970(images) == {"secret.png": True, "up.png": False}
+    # the control: allowed, the label's outside image is read and compared as its texture. (The bpy host
+    # reads it through its sandbox's read-only view of the file system, which moves no access time.)
+    assert scene["compared"]["textures"] == ["Label paint"] and scene["compared"]["textures_missing"] == []
