@@ -304,7 +304,7 @@ def test_pipeline_run_compares_the_panoramas_and_a_custom_camera_from_the_automa
     p = _run(files, files["dir"] / "run-no-auto", "custom", extra=("--no-auto-camera",))
     assert p.returncode != 0
     err = json.loads((files["dir"] / "run-no-auto" / "results.json").read_text())["scenes"][0]["error"]
-    assert "camera 'Custom' is a 'CUSTOM' camera" in err and "equirectangular" in err, err
+    assert "camera 'Custom' is a 'CUSTOM' camera" in err and "Cycles' panoramic cameras are compared" in err, err
 
 
 def test_report_line_names_the_camera_holdouts_and_objects_left_out():
