@@ -46,6 +46,21 @@ def run_scenario(version: str, script: str, args: list[str], user_resources: Pat
         raise AssertionError(f"{script} under Blender {version} failed with exit {proc.returncode}")
 
 
+@needs("blender")
+def scenario_once(runs: dict, version: str, script: str, name: str, tmp_path_factory, addon_zip,
+                  timeout=300) -> dict:
+    """The JSON a scenario writes (``OUT/<name>.json``, with ``"out"``: its folder) under Blender
+    ``version``: run the first time a module asks, then kept in ``runs`` (the module's own dict)."""
+    import json
+
+    if version not in runs:
+        out = tmp_path_factory.mktemp(f"{name}-{version}")
+        run_scenario(version, script, ["--zip", str(addon_zip), "--out", str(out)],
+                     tmp_path_factory.mktemp(f"res-{name}-{version}"), timeout=timeout)
+        runs[version] = {**json.loads((out / f"{name}.json").read_text()), "out": out}
+    return runs[version]
+
+
 def read_exr(path) -> dict[str, np.ndarray]:
     """All channels of a (multi-part) EXR by full name, e.g. 'ViewLayer.Combined.R', as float32 (H, W)."""
     import OpenImageIO as oiio

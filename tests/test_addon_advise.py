@@ -8,11 +8,10 @@ shipped JSON's costs in tests/advice_formulas.py, not from the add-on.
 
 from __future__ import annotations
 
-import json
 import sys
 
 import pytest
-from addon_helpers import ROOT, run_scenario
+from addon_helpers import ROOT, scenario_once
 from advice_formulas import FORMULAS, dense_worst, expected_choice, sm90_costs
 
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -32,12 +31,7 @@ _runs: dict = {}
 
 
 def facts(version, tmp_path_factory, addon_zip) -> dict:
-    if version not in _runs:
-        out = tmp_path_factory.mktemp(f"advise-{version}")
-        run_scenario(version, "scenario_advise.py", ["--zip", str(addon_zip), "--out", str(out)],
-                     tmp_path_factory.mktemp(f"res-advise-{version}"))
-        _runs[version] = json.loads((out / "advise.json").read_text())
-    return _runs[version]
+    return scenario_once(_runs, version, "scenario_advise.py", "advise", tmp_path_factory, addon_zip)
 
 
 def expected() -> dict[str, str]:

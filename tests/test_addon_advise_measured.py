@@ -10,12 +10,11 @@ those pixels' cosines (t = pixel^(1/n)) with the closed forms of Lyon and the sp
 
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
 import pytest
-from addon_helpers import ROOT, read_exr, run_scenario
+from addon_helpers import ROOT, read_exr, scenario_once
 from advice_formulas import FORMULAS, sm90_costs
 from phong_approx.core import advice
 from phong_approx.core.contract import material_id
@@ -37,14 +36,8 @@ _runs: dict = {}
 
 
 def facts(version, tmp_path_factory, addon_zip) -> dict:
-    if version not in _runs:
-        out = tmp_path_factory.mktemp(f"measured-{version}")
-        run_scenario(version, "scenario_advise_measured.py", ["--zip", str(addon_zip), "--out", str(out)],
-                     tmp_path_factory.mktemp(f"res-measured-{version}"), timeout=600)
-        f = json.loads((out / "measured.json").read_text())
-        f["out"] = out
-        _runs[version] = f
-    return _runs[version]
+    return scenario_once(_runs, version, "scenario_advise_measured.py", "measured", tmp_path_factory, addon_zip,
+                         timeout=600)
 
 
 def rgb(path) -> np.ndarray:

@@ -8,11 +8,10 @@ each button with the properties the draw function gave it; the assertions are he
 
 from __future__ import annotations
 
-import json
 import sys
 
 import pytest
-from addon_helpers import ROOT, run_scenario
+from addon_helpers import ROOT, scenario_once
 from phong_approx.core import palette
 
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -31,12 +30,7 @@ _runs: dict = {}
 
 
 def facts(version, tmp_path_factory, addon_zip) -> dict:
-    if version not in _runs:
-        out = tmp_path_factory.mktemp(f"menus-{version}")
-        run_scenario(version, "scenario_menus.py", ["--zip", str(addon_zip), "--out", str(out)],
-                     tmp_path_factory.mktemp(f"res-menus-{version}"))
-        _runs[version] = json.loads((out / "menus.json").read_text())
-    return _runs[version]
+    return scenario_once(_runs, version, "scenario_menus.py", "menus", tmp_path_factory, addon_zip)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
